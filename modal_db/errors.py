@@ -1,0 +1,53 @@
+"""The project's exception hierarchy.
+
+Every error a user can cause carries the file, the field path inside it and what was expected,
+so that the command line can print one readable line and exit with status 2. Nothing here may
+import the rest of the package.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class ModalDbError(Exception):
+    """Base of every error the command line reports as a one-line message (exit status 2)."""
+
+
+class ScenarioError(ModalDbError, ValueError):
+    """A scenario file, or a file it refers to, is malformed.
+
+    Parameters
+    ----------
+    source
+        The file the problem is in (a scenario TOML or a URDF it names).
+    field
+        Dotted path of the offending field, e.g. ``bodies.B1.length``.
+    expected
+        What a valid value looks like, e.g. ``"a positive number (m)"``.
+    got
+        The value found, if any; shown with ``repr``.
+    """
+
+    _MISSING = object()
+
+    def __init__(self, source: str | Path, field: str, expected: str, got: object = _MISSING):
+        self.source = str(source)
+        self.field = field
+        self.expected = expected
+        self.got = got
+        text = f"{self.source}: {field}: expected {expected}"
+        if got is not ScenarioError._MISSING:
+            shown = repr(got)
+            if len(shown) > 60:
+                shown = shown[:57] + "..."
+            text += f", got {shown}"
+        super().__init__(text)
+
+
+class ModelError(ModalDbError):
+    """A structure that is well formed but cannot be analysed (e.g. a mechanism)."""
+
+
+class SolverError(ModalDbError):
+    """The eigen-solver did not deliver what was asked (no convergence, bad residual)."""

@@ -1,0 +1,157 @@
+"""Typed reading of nested TOML tables with errors that name the file and the field path.
+
+Every accessor takes the table, the key and the dotted path of the table, and raises
+:class:`~modal_db.errors.ScenarioError` with what was expected. No physics here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .errors import ScenarioError
+
+_MISSING = object()
+
+
+class Reader:
+    """Validating accessor bound to one source file.
+
+    Parameters
+    ----------
+    source
+        The file the tables come from; quoted in every error.
+    """
+
+    def __init__(self, source: str | Path):
+        self.source = str(source)
+
+    def fail(self, field: str, expected: str, got: object = ScenarioError._MISSING) -> ScenarioError:
+        """Build (not raise) the error for ``field``."""
+        return ScenarioError(self.source, field, expected, got)
+
+    @staticmethod
+    def join(path: str, key: str) -> str:
+        return f"{path}.{key}" if path else key
+
+    def table(self, parent: Mapping, key: str, path: str, required: bool = False) -> Mapping:
+        value = parent.get(key, _MISSING)
+        field = self.join(path, key)
+        if value is _MISSING:
+            if required:
+                raise self.fail(field, "a table")
+            return {}
+        if not isinstance(value, Mapping):
+            raise self.fail(field, "a table", value)
+        return value
+
+    def known(self, tbl: Mapping, path: str, allowed: Sequence[str]) -> None:
+        """Reject keys not in ``allowed``: a typo must not be silently ignored."""
+        for key in tbl:
+            if key not in allowed:
+                raise self.fail(
+                    self.join(path, key), "one of the fields " + ", ".join(sorted(allowed)), key
+                )
+
+    def number(
+        self,
+        tbl: Mapping,
+        key: str,
+        path: str,
+        default: Any = _MISSING,
+        positive: bool = False,
+        nonnegative: bool = False,
+        unit: str = "",
+    ) -> float:
+        field = self.join(path, key)
+        what = "a positive number" if positive else (
+            "a non-negative number" if nonnegative else "a number")
+        if unit:
+            what += f" ({unit})"
+        value = tbl.get(key, _MISSING)
+        if value is _MISSING:
+            if default is _MISSING:
+                raise self.fail(field, what + "; the field is missing")
+            return default
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(field, what, value)
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(field, what, value)
+        if positive and value <= 0:
+            raise self.fail(field, what, value)
+        if nonnegative and value < 0:
+            raise self.fail(field, what, value)
+        return value
+
+    def integer(self, tbl: Mapping, key: str, path: str, default: Any = _MISSING,
+                minimum: int | None = None) -> int:
+        field = self.join(path, key)
+        what = "an integer" + (f" >= {minimum}" if minimum is not None else "")
+        value = tbl.get(key, _MISSING)
+        if value is _MISSING:
+            if default is _MISSING:
+                raise self.fail(field, what + "; the field is missing")
+            return default
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(field, what, value)
+        if minimum is not None and value < minimum:
+            raise self.fail(field, what, value)
+        return int(value)
+
+    def string(self, tbl: Mapping, key: str, path: str, default: Any = _MISSING,
+               choices: Sequence[str] | None = None) -> str:
+        field = self.join(path, key)
+        what = ("one of " + ", ".join(repr(c) for c in choices)) if choices else "a string"
+        value = tbl.get(key, _MISSING)
+        if value is _MISSING:
+            if default is _MISSING:
+                raise self.fail(field, what + "; the field is missing")
+            return default
+        if not isinstance(value, str) or (choices is not None and value not in choices):
+            raise self.fail(field, what, value)
+        return value
+
+    def boolean(self, tbl: Mapping, key: str, path: str, default: bool) -> bool:
+        value = tbl.get(key, default)
+        if not isinstance(value, bool):
+            raise self.fail(self.join(path, key), "true or false", value)
+        return value
+
+    def vector(self, tbl: Mapping, key: str, path: str, n: int = 3, default: Any = _MISSING,
+               nonzero: bool = False, unit: str = "") -> tuple[float, ...]:
+        field = self.join(path, key)
+        what = f"a list of {n} numbers" + (f" ({unit})" if unit else "")
+        if nonzero:
+            what += ", not all zero"
+        value = tbl.get(key, _MISSING)
+        if value is _MISSING:
+            if default is _MISSING:
+                raise self.fail(field, what + "; the field is missing")
+            return default
+        if (not isinstance(value, list) or len(value) != n or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                for v in value)):
+            raise self.fail(field, what, value)
+        out = tuple(float(v) for v in value)
+        if nonzero and not any(out):
+            raise self.fail(field, what, value)
+        return out
+
+    def number_list(self, tbl: Mapping, key: str, path: str, positive: bool = False,
+                    default: Any = _MISSING) -> tuple[float, ...]:
+        field = self.join(path, key)
+        what = "a list of " + ("positive " if positive else "") + "numbers"
+        value = tbl.get(key, _MISSING)
+        if value is _MISSING:
+            if default is _MISSING:
+                raise self.fail(field, what + "; the field is missing")
+            return default
+        if not isinstance(value, list) or any(
+                isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+            raise self.fail(field, what, value)
+        if positive and any(v <= 0 for v in value):
+            raise self.fail(field, what, value)
+        return tuple(float(v) for v in value)

@@ -1,0 +1,202 @@
+"""The kinematic tree as a ``pinocchio.Model``, and where it puts bodies and FE nodes.
+
+Pinocchio's sharp edges are wrapped here and nowhere else (see LIBRARY-NOTES.md): frames are
+added by hand for bodies and nodes, revolute axes are normalised, and every placement read back
+is copied.
+
+Mapping from the scenario:
+
+* a ``revolute`` joint is one Pinocchio joint (``JointModelRevoluteUnaligned``, unit axis);
+* a ``fixed`` joint is what Pinocchio's own URDF parser makes of one: its child body is merged
+  into the parent's Pinocchio joint, with a ``FIXED_JOINT`` frame at the joint;
+* a free base adds a ``JointModelFreeFlyer`` root; a clamped base attaches roots to the universe;
+* every body has a ``BODY`` frame at its frame origin, every FE node an ``OP_FRAME`` named
+  ``"<body>/node<i>"``, every named point an ``OP_FRAME`` named after the point.
+
+The configuration vector of the scenario, q (rad), holds the revolute joints' angles in
+scenario order; :func:`pin_configuration` embeds it in Pinocchio's configuration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .scenario import BASE, Scenario, rpy_matrix
+
+
+def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' formula, exp(angle [axis]x), axis unit."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def joint_world_frames(scen: Scenario, q: np.ndarray | None = None
+                       ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World rotation of each joint's child frame and its origin, by plain matrix products.
+
+    Used for validation before a model exists; the model itself goes through Pinocchio.
+    Returns ``{joint: (R (3, 3) including the joint angle, origin (3,) m)}``.
+    """
+    q = scen.q0 if q is None else np.asarray(q)
+    angle = {j.name: a for j, a in zip(scen.movable, q)}
+    body_frame = {BASE: (np.eye(3), np.zeros(3))}
+    out = {}
+    for j in scen.joints:  # topological order
+        Rp, pp = body_frame[j.parent]
+        R = Rp @ rpy_matrix(j.rpy)
+        if j.type == "revolute":
+            R = R @ _axis_rotation(np.array(j.axis), angle[j.name])
+        origin = pp + Rp @ np.array(j.at)
+        out[j.name] = (R, origin)
+        body_frame[j.child] = (R, origin)
+    return out
+
+
+@dataclass(frozen=True)
+class Tree:
+    """A scenario's kinematic tree.
+
+    Attributes
+    ----------
+    model : pinocchio.Model
+    body_frame : mapping body -> frame id of its ``BODY`` frame
+    node_frames : mapping body -> int array of the frame ids of its FE nodes
+    point_frames : mapping point -> frame id
+    q_index : int array, shape (nq,)
+        Where each scenario joint angle sits in Pinocchio's configuration vector.
+    v_index : int array, shape (nq,)
+        Where each joint rate sits in Pinocchio's velocity vector.
+    free : bool
+        The root is a free flyer (nq_pin = 7 + nq).
+    """
+
+    model: pin.Model
+    body_frame: Mapping[str, int]
+    node_frames: Mapping[str, np.ndarray]
+    point_frames: Mapping[str, int]
+    q_index: np.ndarray
+    v_index: np.ndarray
+    free: bool
+
+
+def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
+               inertias: Mapping[str, tuple[float, np.ndarray, np.ndarray]]) -> Tree:
+    """Build the Pinocchio model of a scenario.
+
+    Parameters
+    ----------
+    node_positions
+        Body -> FE node positions in the body frame, shape (n, 3), m.
+    inertias
+        Body -> (mass kg, centre of mass (3,) m in the body frame, inertia about the centre of
+        mass (3, 3) kg m^2), appended to the body's Pinocchio joint.
+    """
+    model = pin.Model()
+    model.name = scen.name
+    # body -> (pinocchio joint, placement of the body frame in that joint's frame, frame id)
+    where: dict[str, tuple[int, pin.SE3, int]] = {BASE: (0, pin.SE3.Identity(), 0)}
+    q_index, v_index = {}, {}
+    free = scen.base == "free"
+    for j in scen.joints:  # topological order
+        pj, pplace, pframe = where[j.parent]
+        local = pin.SE3(rpy_matrix(j.rpy), np.array(j.at, dtype=float))
+        placement = pplace * local
+        if j.type == "revolute" or (free and j.parent == BASE):
+            if j.type == "revolute":
+                axis = np.array(j.axis, dtype=float)
+                jm = pin.JointModelRevoluteUnaligned(axis / np.linalg.norm(axis))
+            else:
+                jm = pin.JointModelFreeFlyer()
+            jid = model.addJoint(pj, jm, placement, j.name)
+            jframe = model.addJointFrame(jid, pframe)
+            if j.type == "revolute":
+                q_index[j.name] = model.joints[jid].idx_q
+                v_index[j.name] = model.joints[jid].idx_v
+            body_place = pin.SE3.Identity()
+        else:
+            jid = pj
+            jframe = model.addFrame(pin.Frame(j.name, pj, pframe, placement,
+                                              pin.FrameType.FIXED_JOINT))
+            body_place = placement
+        m, c, Ic = inertias[j.child]
+        if m > 0:
+            model.appendBodyToJoint(jid, pin.Inertia(m, np.asarray(c, float),
+                                                     np.asarray(Ic, float)), body_place)
+        bframe = model.addBodyFrame(j.child, jid, body_place, jframe)
+        where[j.child] = (jid, body_place, bframe)
+
+    node_frames = {}
+    for body, nodes in node_positions.items():
+        jid, place, bframe = where[body]
+        ids = [model.addFrame(pin.Frame(f"{body}/node{i}", jid, bframe,
+                                        place * pin.SE3(np.eye(3), np.asarray(x, float)),
+                                        pin.FrameType.OP_FRAME))
+               for i, x in enumerate(nodes)]
+        node_frames[body] = np.array(ids, dtype=int)
+    point_frames = {}
+    for p in scen.points:
+        jid, place, bframe = where[p.body]
+        point_frames[p.name] = model.addFrame(pin.Frame(
+            p.name, jid, bframe, place * pin.SE3(np.eye(3), np.array(p.at, float)),
+            pin.FrameType.OP_FRAME))
+    names = [j.name for j in scen.movable]
+    return Tree(model, {b: where[b][2] for b in scen.body_names}, node_frames, point_frames,
+                np.array([q_index[n] for n in names], dtype=int),
+                np.array([v_index[n] for n in names], dtype=int), free)
+
+
+def pin_configuration(tree: Tree, q: np.ndarray) -> np.ndarray:
+    """Pinocchio configuration for scenario angles q (rad), free flyer (if any) at rest."""
+    qp = pin.neutral(tree.model)
+    qp[tree.q_index] = np.asarray(q, dtype=float)
+    return qp
+
+
+@dataclass(frozen=True)
+class Placement:
+    """World (base-frame) placement of every body and FE node at one configuration.
+
+    Attributes
+    ----------
+    rotation : mapping body -> (3, 3)
+        Columns are the body axes in the base frame.
+    origin : mapping body -> (3,) m
+    nodes : mapping body -> (n, 3) m
+    """
+
+    rotation: Mapping[str, np.ndarray]
+    origin: Mapping[str, np.ndarray]
+    nodes: Mapping[str, np.ndarray]
+
+
+def place(tree: Tree, q: np.ndarray) -> Placement:
+    """Forward kinematics: bodies and nodes in the base frame at scenario angles q (rad)."""
+    data = tree.model.createData()
+    pin.framesForwardKinematics(tree.model, data, pin_configuration(tree, q))
+    rot, org, nodes = {}, {}, {}
+    for body, fid in tree.body_frame.items():
+        rot[body] = data.oMf[fid].rotation.copy()  # live views: copy (LIBRARY-NOTES)
+        org[body] = data.oMf[fid].translation.copy()
+    for body, fids in tree.node_frames.items():
+        nodes[body] = np.array([data.oMf[int(f)].translation.copy() for f in fids])
+    return Placement(rot, org, nodes)
+
+
+def frame_jacobian(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
+    """6 x nq Jacobian of a frame w.r.t. the scenario angles, LOCAL_WORLD_ALIGNED (linear rows
+    first), base at rest."""
+    data = tree.model.createData()
+    J = pin.computeFrameJacobian(tree.model, data, pin_configuration(tree, q), frame,
+                                 pin.LOCAL_WORLD_ALIGNED)
+    return J[:, tree.v_index].copy()
+
+
+def frame_position(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
+    """Base-frame position of a frame at angles q, m."""
+    data = tree.model.createData()
+    pin.framesForwardKinematics(tree.model, data, pin_configuration(tree, q))
+    return data.oMf[frame].translation.copy()

@@ -1,0 +1,205 @@
+"""Generalized eigen-solutions K phi = omega^2 M phi, for assembled structures and sub-models.
+
+* Sparse shift-invert Lanczos (ARPACK through ``scipy.sparse.linalg.eigsh``, mode 3) with an
+  explicit LU factorization as the inverse operator.
+* A free structure's K is singular: its rigid-body modes are not searched for, they are known
+  exactly from the geometry (the columns of ``Assembly.rigid``), checked to satisfy K r = 0,
+  and kept apart. The elastic modes come from the inertia-relief pseudo-inverse
+  ``x = P K_c^+ P^T b`` with ``P = I - R (R^T M R)^-1 R^T M`` and K_c the stiffness with one
+  node held (Craig & Kurdila, Fundamentals of Structural Dynamics, 2nd ed., Sec. 14.6). That
+  operator maps the rigid subspace to zero, so Lanczos only sees elastic modes, ordered from
+  the lowest, and never reports a rigid mode as elastic.
+* Shapes are mass-normalised (Phi^T M Phi = I), signs fixed so that each shape's largest
+  component is positive, and every pair is checked by its residual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import ModelError, SolverError
+
+#: Below this many DOFs a dense solve is used (ARPACK needs k < n and gains nothing there).
+DENSE_LIMIT = 300
+#: Normwise backward error of an eigenpair accepted (see _normalise).
+RESIDUAL_TOL = 1e-8
+
+
+@dataclass(frozen=True)
+class ModalSet:
+    """Elastic modes of one configuration, kept apart from the rigid-body ones.
+
+    Attributes
+    ----------
+    omega : ndarray, shape (k,)
+        Circular frequencies, rad/s, ascending.
+    shapes : ndarray, shape (n, k)
+        Mass-normalised elastic mode shapes (reduced DOFs).
+    rigid_shapes : ndarray, shape (n, r)
+        Mass-normalised rigid-body modes (r = 6, 3 if planar, 0 if clamped).
+    residuals : ndarray, shape (k,)
+        Relative residual of each elastic pair.
+    participation : ndarray, shape (k, 6)
+        Phi^T M R: participation of each mode in the six unit rigid motions about the base
+        origin (kg^0.5 for translations, kg^0.5 m for rotations).
+    """
+
+    omega: np.ndarray
+    shapes: np.ndarray
+    rigid_shapes: np.ndarray
+    residuals: np.ndarray
+    participation: np.ndarray
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        """f = omega / (2 pi), Hz, shape (k,)."""
+        return self.omega / (2.0 * np.pi)
+
+    @property
+    def effective_mass(self) -> np.ndarray:
+        """Modal effective masses Gamma^2, shape (k, 6): kg for translations x, y, z and
+        kg m^2 for rotations about the base axes. Summed over all modes of a clamped structure
+        they give the mass (and inertia) moved by the base."""
+        return self.participation**2
+
+    @property
+    def count(self) -> int:
+        return self.omega.shape[0]
+
+
+def _normalise(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    order = np.argsort(lam)
+    lam, V = lam[order], V[:, order]
+    mnorm = np.sqrt(np.einsum("ij,ij->j", V, M @ V))
+    V = V / mnorm
+    big = np.argmax(np.abs(V), axis=0)
+    V = V * np.sign(V[big, np.arange(V.shape[1])])
+    # Normwise backward error ||K v - lam M v|| / ((||K|| + |lam| ||M||) ||v||) (Higham,
+    # Accuracy and Stability of Numerical Algorithms, Sec. 7.1): round-off gives ~1e-16 n.
+    KV, MV = K @ V, M @ V
+    nK, nM = spla.norm(K, 1), spla.norm(M, 1)
+    res = np.linalg.norm(KV - MV * lam, axis=0) / (
+        (nK + np.abs(lam) * nM) * np.linalg.norm(V, axis=0))
+    return lam, V, res
+
+
+def _factor(A: sp.spmatrix, what: str):
+    try:
+        lu = spla.splu(sp.csc_matrix(A))
+    except RuntimeError as exc:  # "Factor is exactly singular"
+        raise ModelError(f"{what} is singular ({exc}): the structure is a mechanism; lock or "
+                         "stiffen its joints, or check its supports") from None
+    return lu
+
+
+def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | None = None,
+                reference_dofs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray, np.ndarray]:
+    """Lowest ``count`` elastic eigenpairs of (K, M), rigid modes deflated if given.
+
+    Parameters
+    ----------
+    K, M
+        Symmetric sparse matrices, shape (n, n); M positive definite.
+    count
+        Number of elastic modes.
+    rigid
+        Rigid-body vectors spanning the null space of K, shape (n, r), or None if K is regular.
+    reference_dofs
+        With ``rigid``: r DOFs whose removal makes K regular.
+
+    Returns
+    -------
+    lam : (count,) eigenvalues omega^2, rad^2/s^2
+    V : (n, count) mass-normalised vectors
+    residuals : (count,)
+    rigid_modes : (n, r) mass-normalised rigid modes
+    """
+    n = K.shape[0]
+    r = 0 if rigid is None else rigid.shape[1]
+    if count > n - r:
+        raise ModelError(f"{count} elastic modes asked for, but the model has only {n - r} "
+                         "elastic DOFs; refine the mesh or ask for fewer modes")
+    K = sp.csr_matrix(K)
+    M = sp.csr_matrix(M)
+    if r:
+        Rm = rigid
+        mr = Rm.T @ (M @ Rm)
+        # Mass-orthonormal rigid modes: R L^-T with R^T M R = L L^T.
+        Lc = np.linalg.cholesky(mr)
+        rigid_modes = sla.solve_triangular(Lc, Rm.T, lower=True).T
+        scale = abs(K).sum(axis=1).max() * np.abs(Rm).max()
+        if np.abs(K @ Rm).max() > 1e-8 * max(scale, 1e-300):
+            raise ModelError("the rigid-body motions of this free structure strain it: a joint "
+                             "or constraint is inconsistent")
+        MR = M @ rigid_modes
+
+        def project(x: np.ndarray) -> np.ndarray:  # P x, M-orthogonal to the rigid modes
+            return x - rigid_modes @ (MR.T @ x)
+
+        def project_t(b: np.ndarray) -> np.ndarray:  # P^T b, self-equilibrated loads
+            return b - MR @ (rigid_modes.T @ b)
+
+        keep = np.setdiff1d(np.arange(n), reference_dofs)
+        Kc = K[keep][:, keep]
+        lu = _factor(Kc, "the stiffness with the reference node held")
+
+        def pinv(b: np.ndarray) -> np.ndarray:
+            b = project_t(b)
+            x = np.zeros_like(b)
+            x[keep] = lu.solve(b[keep])
+            return project(x)
+    else:
+        rigid_modes = np.zeros((n, 0))
+        lu = _factor(K, "the stiffness matrix")
+        pinv = lu.solve
+
+    if n <= DENSE_LIMIT:
+        A = K.toarray()
+        B = M.toarray()
+        if r:
+            # Restrict to the M-orthogonal complement of the rigid modes: exact deflation.
+            Q = sla.null_space((MR).T)
+            lam, W = sla.eigh(Q.T @ A @ Q, Q.T @ B @ Q, subset_by_index=[0, count - 1])
+            V = Q @ W
+        else:
+            lam, V = sla.eigh(A, B, subset_by_index=[0, count - 1])
+    else:
+        op = spla.LinearOperator((n, n), matvec=pinv, dtype=float)
+        try:
+            mu, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM",
+                               tol=1e-12, ncv=min(n, max(2 * count + 1, count + 20)))
+        except spla.ArpackNoConvergence as exc:
+            raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
+        lam = mu
+        if r:
+            V = np.column_stack([project(V[:, i]) for i in range(V.shape[1])])
+    lam, V, res = _normalise(K, M, np.asarray(lam, float), np.asarray(V, float))
+    if np.any(res > RESIDUAL_TOL):
+        raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
+    return lam, V, res, rigid_modes
+
+
+def system_modes(asm, count: int) -> ModalSet:
+    """The ``count`` lowest elastic system modes of an assembled structure.
+
+    Parameters
+    ----------
+    asm : modal_db.assembly.Assembly
+        Structure assembled at a configuration, joints locked or elastic.
+    count
+        Number of elastic modes.
+    """
+    rigid = None
+    if asm.free:
+        rigid = asm.rigid[:, list(asm.rigid_dirs)]
+    lam, V, res, rigid_modes = eigen_pairs(asm.K, asm.M, count, rigid, asm.reference_dofs)
+    lam = np.maximum(lam, 0.0)
+    participation = V.T @ (asm.M @ asm.rigid)
+    return ModalSet(np.sqrt(lam), V, rigid_modes, res, participation)

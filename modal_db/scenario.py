@@ -1,0 +1,598 @@
+"""Scenario files: TOML in, validated frozen dataclasses out.
+
+This module turns a scenario file into plain data (:class:`Scenario`) and checks everything
+that can be checked without building the finite-element model: types, signs, names, the tree's
+topology, the planar restriction. It converts degrees to radians; everything downstream works
+in SI units and radians. The field-by-field description is ``docs/scenario-format.md``.
+
+Sections the later stages own (``loads``, ``slew``, ``database``, ``outputs``, ...) are kept
+verbatim in :attr:`Scenario.extra` for them to validate.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .beams import BENDING_THEORIES, Section
+from .errors import ScenarioError
+from .fields import Reader
+
+BASE_TYPES = ("clamped", "free")
+JOINT_TYPES = ("revolute", "fixed")
+BODY_TYPES = ("beam", "rigid", "lattice")
+INTERFACES = ("clamped", "clamped-outboard-inertia", "clamped-outboard-rigid", "free",
+              "craig-bampton")
+BASE = "base"
+
+#: Sections this module validates; everything else at the top level must be a known later one.
+_OWN_SECTIONS = ("scenario", "base", "tree", "bodies", "joints", "points", "point_masses",
+                 "components", "reference", "analysis")
+_LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "damping")
+
+
+@dataclass(frozen=True)
+class BeamSpec:
+    """A straight flexible member starting at its body frame's origin.
+
+    ``direction`` is the beam axis in the body frame (unit), ``section_y`` the section's y axis
+    (unit, normal to the axis). ``elements`` is the element count of a uniform mesh; nodes are
+    added where points and attachments fall between nodes.
+    """
+
+    name: str
+    length: float
+    section: Section
+    elements: int
+    direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    section_y: tuple[float, float, float] = (0.0, 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class RigidSpec:
+    """A rigid body: mass (kg), centre of mass (m, body frame), inertia about the centre of
+    mass (kg m^2, body axes, 3x3) and a drawing shape."""
+
+    name: str
+    mass: float
+    com: tuple[float, float, float]
+    inertia: tuple[tuple[float, float, float], ...]
+    shape: Mapping = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LatticeSpec:
+    """A square-section lattice boom along the body x axis: ``bays`` bays of ``bay_length``,
+    corner longerons ``width`` apart, a batten frame at every station and one diagonal per
+    face per bay. Every member is meshed with ``elements_per_member`` frame elements."""
+
+    name: str
+    bays: int
+    bay_length: float
+    width: float
+    section: Section
+    elements_per_member: int
+
+
+@dataclass(frozen=True)
+class PointMassSpec:
+    """A concentrated mass (kg) with optional rotary inertia (kg m^2 about its own centre),
+    at a point of a body (m, body frame)."""
+
+    name: str
+    body: str
+    at: tuple[float, float, float]
+    mass: float
+    inertia: tuple[tuple[float, float, float], ...]
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """A joint from ``parent`` (a body or ``"base"``) to ``child``.
+
+    ``at`` is the attachment point in the parent's frame (m); ``rpy`` the child frame's fixed
+    orientation relative to the parent at zero joint angle (rad, roll-pitch-yaw about fixed x,
+    y, z); ``axis`` the unit rotation axis in the child (joint) frame; ``angle`` the
+    configuration (rad). ``stiffness`` (N m/rad) makes the joint elastic in modal analysis;
+    ``None`` locks it. ``limits`` are (lower, upper) in rad.
+    """
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    at: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    angle: float
+    stiffness: float | None
+    limits: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class PointSpec:
+    """A named point on a body (m, body frame), for loads and outputs."""
+
+    name: str
+    body: str
+    at: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """How to compute a body's component modes: its interface condition and mode count."""
+
+    body: str
+    interface: str
+    count: int
+
+
+@dataclass(frozen=True)
+class ReferenceSet:
+    """Expected frequencies (Hz) and where they come from."""
+
+    source: str
+    frequencies_hz: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario.
+
+    ``bodies`` and ``joints`` are in the file's order; :attr:`joint_order` is the topological
+    order from the base. ``movable`` lists the revolute joints, which make the configuration
+    vector q (rad) in that order.
+    """
+
+    path: Path
+    name: str
+    description: str
+    base: str
+    planar: bool
+    bodies: tuple
+    joints: tuple[JointSpec, ...]
+    points: tuple[PointSpec, ...]
+    point_masses: tuple[PointMassSpec, ...]
+    components: tuple[ComponentSpec, ...]
+    reference_system: ReferenceSet | None
+    reference_components: Mapping[str, ReferenceSet]
+    mode_count: int
+    urdf: Path | None
+    extra: Mapping
+
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.bodies)
+
+    @property
+    def movable(self) -> tuple[JointSpec, ...]:
+        return tuple(j for j in self.joints if j.type == "revolute")
+
+    @property
+    def q0(self) -> np.ndarray:
+        """The configuration written in the file, shape (nq,), rad."""
+        return np.array([j.angle for j in self.movable])
+
+    def body(self, name: str):
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KeyError(name)
+
+    def component(self, body: str) -> ComponentSpec:
+        """The component-mode definition of ``body`` (default: clamped, the scenario's count)."""
+        for c in self.components:
+            if c.body == body:
+                return c
+        return ComponentSpec(body, "clamped", self.mode_count)
+
+    def q_from_degrees(self, overrides: Mapping[str, float]) -> np.ndarray:
+        """q (rad) from the file's angles with some joints set, in degrees, by name."""
+        q = self.q0.copy()
+        names = [j.name for j in self.movable]
+        for key, deg in overrides.items():
+            if key not in names:
+                raise ScenarioError(self.path, f"joints.{key}",
+                                    "the name of a revolute joint: " + ", ".join(names) if names
+                                    else "no joint (this structure has no revolute joint)", key)
+            q[names.index(key)] = math.radians(deg)
+        return q
+
+
+def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    """Rotation Rz(yaw) Ry(pitch) Rx(roll), the URDF convention, shape (3, 3)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), \
+        math.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        With the file, the field path and what was expected, for any malformed input.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(path, "(file)", "an existing scenario file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(path, "(syntax)", f"valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(path, "(file)", "a UTF-8 text file") from None
+    return parse_scenario(data, path)
+
+
+def parse_scenario(data: Mapping, path: Path) -> Scenario:
+    """Validate the tables of a scenario already read from ``path`` (see :func:`load_scenario`)."""
+    rd = Reader(path)
+    rd.known(data, "", _OWN_SECTIONS + _LATER_SECTIONS)
+    meta = rd.table(data, "scenario", "")
+    rd.known(meta, "scenario", ("name", "description"))
+    name = rd.string(meta, "name", "scenario", default=path.stem)
+    description = rd.string(meta, "description", "scenario", default="")
+
+    base_t = rd.table(data, "base", "")
+    rd.known(base_t, "base", ("type", "planar"))
+    base = rd.string(base_t, "type", "base", default="clamped", choices=BASE_TYPES)
+    planar = rd.boolean(base_t, "planar", "base", default=False)
+
+    analysis = rd.table(data, "analysis", "")
+    rd.known(analysis, "analysis", ("modes",))
+    mode_count = rd.integer(analysis, "modes", "analysis", default=6, minimum=1)
+
+    tree = rd.table(data, "tree", "")
+    rd.known(tree, "tree", ("urdf",))
+    urdf = None
+    bodies_t = rd.table(data, "bodies", "", required=True)
+    joints_t = rd.table(data, "joints", "")
+    if "urdf" in tree:
+        urdf = path.parent / rd.string(tree, "urdf", "tree")
+        from .urdf import tree_from_urdf  # only URDF scenarios need the parser
+
+        bodies, joints = tree_from_urdf(urdf, bodies_t, joints_t, rd)
+    else:
+        bodies = tuple(_body(rd, n, t) for n, t in _named_tables(rd, bodies_t, "bodies"))
+        joints = tuple(_joint(rd, n, t) for n, t in _named_tables(rd, joints_t, "joints"))
+    if not bodies:
+        raise rd.fail("bodies", "at least one body")
+    body_names = [b.name for b in bodies]
+
+    points = tuple(_point(rd, n, t, body_names)
+                   for n, t in _named_tables(rd, rd.table(data, "points", ""), "points"))
+    point_masses = tuple(
+        _point_mass(rd, n, t, body_names, points)
+        for n, t in _named_tables(rd, rd.table(data, "point_masses", ""), "point_masses"))
+    joints = tuple(_resolve_attachment(rd, j, points) for j in joints)
+    order = _check_tree(rd, bodies, joints, base)
+
+    components = []
+    for n, t in _named_tables(rd, rd.table(data, "components", ""), "components"):
+        p = f"components.{n}"
+        if n not in body_names:
+            raise rd.fail(p, "the name of a body: " + ", ".join(body_names), n)
+        rd.known(t, p, ("interface", "count"))
+        components.append(ComponentSpec(
+            n, rd.string(t, "interface", p, default="clamped", choices=INTERFACES),
+            rd.integer(t, "count", p, default=mode_count, minimum=1)))
+
+    ref = rd.table(data, "reference", "")
+    rd.known(ref, "reference", ("system", "components"))
+    ref_system = _reference(rd, rd.table(ref, "system", "reference"), "reference.system") \
+        if "system" in ref else None
+    ref_comp = {}
+    for n, t in _named_tables(rd, rd.table(ref, "components", "reference"),
+                              "reference.components"):
+        if n not in body_names:
+            raise rd.fail(f"reference.components.{n}", "the name of a body: "
+                          + ", ".join(body_names), n)
+        ref_comp[n] = _reference(rd, t, f"reference.components.{n}")
+
+    scen = Scenario(
+        path=path, name=name, description=description, base=base, planar=planar,
+        bodies=tuple(bodies), joints=tuple(joints[i] for i in order), points=points,
+        point_masses=point_masses, components=tuple(components), reference_system=ref_system,
+        reference_components=ref_comp, mode_count=mode_count, urdf=urdf,
+        extra={k: data[k] for k in _LATER_SECTIONS if k in data})
+    if planar:
+        _check_planar(rd, scen)
+    return scen
+
+
+def _named_tables(rd: Reader, tbl: Mapping, path: str):
+    for name, sub in tbl.items():
+        if not isinstance(sub, Mapping):
+            raise rd.fail(f"{path}.{name}", "a table", sub)
+        if name == BASE:
+            raise rd.fail(f"{path}.{name}", f"a name other than {BASE!r} (reserved)", name)
+        yield name, sub
+
+
+def read_section(rd: Reader, t: Mapping, p: str) -> Section:
+    """Material and section fields of a beam-like body (shared by beams, lattices, URDF)."""
+    E = rd.number(t, "youngs_modulus", p, positive=True, unit="Pa")
+    if "shear_modulus" in t and "poisson_ratio" in t:
+        raise rd.fail(f"{p}.poisson_ratio", "either shear_modulus or poisson_ratio, not both")
+    if "shear_modulus" in t:
+        G = rd.number(t, "shear_modulus", p, positive=True, unit="Pa")
+    else:
+        nu = rd.number(t, "poisson_ratio", p, default=0.3)
+        if not -1.0 < nu < 0.5:
+            raise rd.fail(f"{p}.poisson_ratio", "a number in (-1, 0.5)", nu)
+        G = E / (2.0 * (1.0 + nu))
+    iy = rd.number(t, "iy", p, positive=True, unit="m^4")
+    iz = rd.number(t, "iz", p, positive=True, unit="m^4")
+    return Section(
+        E=E, G=G,
+        A=rd.number(t, "area", p, positive=True, unit="m^2"),
+        Iy=iy, Iz=iz,
+        J=rd.number(t, "torsion_constant", p, default=iy + iz, positive=True, unit="m^4"),
+        rho=rd.number(t, "density", p, positive=True, unit="kg/m^3"),
+        theory=rd.string(t, "theory", p, default="euler-bernoulli", choices=BENDING_THEORIES),
+        shear_factor=rd.number(t, "shear_factor", p, default=5.0 / 6.0, positive=True),
+    )
+
+
+SECTION_FIELDS = ("youngs_modulus", "shear_modulus", "poisson_ratio", "area", "iy", "iz",
+                  "torsion_constant", "density", "theory", "shear_factor")
+
+
+def read_beam(rd: Reader, name: str, t: Mapping, p: str, extra: tuple[str, ...] = ()) -> BeamSpec:
+    rd.known(t, p, ("type", "length", "elements", "direction", "section_y") + SECTION_FIELDS
+             + extra)
+    direction = _unit(rd, t, "direction", p, (1.0, 0.0, 0.0))
+    sy = _unit(rd, t, "section_y", p, None)
+    if sy is None:
+        sy = _default_section_y(direction)
+    else:
+        d = np.array(direction)
+        s = np.array(sy) - np.dot(sy, d) * d
+        if np.linalg.norm(s) < 1e-6:
+            raise rd.fail(f"{p}.section_y", "a vector not parallel to the beam direction", list(sy))
+        sy = tuple(s / np.linalg.norm(s))
+    return BeamSpec(
+        name=name,
+        length=rd.number(t, "length", p, positive=True, unit="m"),
+        section=read_section(rd, t, p),
+        elements=rd.integer(t, "elements", p, default=10, minimum=1),
+        direction=direction, section_y=sy)
+
+
+def _default_section_y(direction: tuple[float, float, float]) -> tuple[float, float, float]:
+    # The section's y axis: body z cross the axis (so a beam along x gets y = +y, and bending
+    # about z is in the x-y plane); for an axis along z, use body y.
+    d = np.array(direction)
+    y = np.cross([0.0, 0.0, 1.0], d)
+    if np.linalg.norm(y) < 1e-9:
+        y = np.array([0.0, 1.0, 0.0])
+    return tuple(y / np.linalg.norm(y))
+
+
+def _unit(rd: Reader, t: Mapping, key: str, p: str, default):
+    if key not in t:
+        return default
+    v = np.array(rd.vector(t, key, p, nonzero=True))
+    return tuple(v / np.linalg.norm(v))
+
+
+def read_inertia(rd: Reader, t: Mapping, key: str, p: str) -> tuple:
+    """A 3x3 symmetric positive semi-definite inertia: 3 (principal), 6 (xx yy zz xy xz yz) or
+    a 3x3 list."""
+    v = t.get(key, [0.0, 0.0, 0.0])
+    field_ = f"{p}.{key}"
+    what = ("3 principal moments, 6 components [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] or a 3x3 matrix "
+            "(kg m^2), symmetric and positive semi-definite")
+    try:
+        a = np.array(v, dtype=float)
+    except (TypeError, ValueError):
+        raise rd.fail(field_, what, v) from None
+    if a.shape == (3,):
+        m = np.diag(a)
+    elif a.shape == (6,):
+        m = np.array([[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]])
+    elif a.shape == (3, 3):
+        m = a
+    else:
+        raise rd.fail(field_, what, v)
+    if (not np.all(np.isfinite(m)) or not np.allclose(m, m.T)
+            or np.linalg.eigvalsh(m).min() < -1e-9 * max(1.0, abs(m).max())):
+        raise rd.fail(field_, what, v)
+    return tuple(tuple(r) for r in m)
+
+
+def _body(rd: Reader, name: str, t: Mapping):
+    p = f"bodies.{name}"
+    kind = rd.string(t, "type", p, choices=BODY_TYPES)
+    if kind == "beam":
+        return read_beam(rd, name, t, p)
+    if kind == "rigid":
+        rd.known(t, p, ("type", "mass", "center_of_mass", "inertia", "shape"))
+        shape = rd.table(t, "shape", p)
+        _check_shape(rd, shape, f"{p}.shape")
+        return RigidSpec(name, rd.number(t, "mass", p, positive=True, unit="kg"),
+                         rd.vector(t, "center_of_mass", p, default=(0.0, 0.0, 0.0), unit="m"),
+                         read_inertia(rd, t, "inertia", p), dict(shape))
+    rd.known(t, p, ("type", "bays", "bay_length", "width", "elements_per_member")
+             + SECTION_FIELDS)
+    return LatticeSpec(name, rd.integer(t, "bays", p, minimum=1),
+                       rd.number(t, "bay_length", p, positive=True, unit="m"),
+                       rd.number(t, "width", p, positive=True, unit="m"),
+                       read_section(rd, t, p),
+                       rd.integer(t, "elements_per_member", p, default=1, minimum=1))
+
+
+def _check_shape(rd: Reader, shape: Mapping, p: str) -> None:
+    if not shape:
+        return
+    kind = rd.string(shape, "type", p, choices=("box", "sphere", "cylinder"))
+    if kind == "box":
+        rd.known(shape, p, ("type", "size", "center"))
+        rd.vector(shape, "size", p)
+    elif kind == "sphere":
+        rd.known(shape, p, ("type", "radius", "center"))
+        rd.number(shape, "radius", p, positive=True, unit="m")
+    else:
+        rd.known(shape, p, ("type", "radius", "length", "center"))
+        rd.number(shape, "radius", p, positive=True, unit="m")
+        rd.number(shape, "length", p, positive=True, unit="m")
+    rd.vector(shape, "center", p, default=(0.0, 0.0, 0.0))
+
+
+def _joint(rd: Reader, name: str, t: Mapping) -> JointSpec:
+    p = f"joints.{name}"
+    rd.known(t, p, ("type", "parent", "child", "at", "rpy_deg", "axis", "angle_deg",
+                    "stiffness", "limits_deg"))
+    kind = rd.string(t, "type", p, choices=JOINT_TYPES)
+    at = t.get("at", [0.0, 0.0, 0.0])
+    if not isinstance(at, str):
+        at = rd.vector(t, "at", p, unit="m")
+    rpy = tuple(math.radians(v) for v in rd.vector(t, "rpy_deg", p, default=(0.0, 0.0, 0.0)))
+    axis = _unit(rd, t, "axis", p, (0.0, 0.0, 1.0))
+    angle = math.radians(rd.number(t, "angle_deg", p, default=0.0, unit="deg"))
+    stiffness = rd.number(t, "stiffness", p, positive=True, unit="N m/rad") \
+        if "stiffness" in t else None
+    limits = rd.vector(t, "limits_deg", p, n=2, default=(-180.0, 180.0), unit="deg")
+    if limits[0] >= limits[1]:
+        raise rd.fail(f"{p}.limits_deg", "[lower, upper] with lower < upper", list(limits))
+    if kind == "fixed":
+        if "stiffness" in t or "angle_deg" in t:
+            raise rd.fail(f"{p}.type", "'revolute' for a joint with an angle or a stiffness", kind)
+    elif not limits[0] <= math.degrees(angle) <= limits[1]:
+        raise rd.fail(f"{p}.angle_deg", f"an angle within limits_deg {list(limits)}",
+                      math.degrees(angle))
+    return JointSpec(name=name, type=kind,
+                     parent=rd.string(t, "parent", p), child=rd.string(t, "child", p),
+                     at=at, rpy=rpy, axis=axis, angle=angle if kind == "revolute" else 0.0,
+                     stiffness=stiffness,
+                     limits=(math.radians(limits[0]), math.radians(limits[1])))
+
+
+def _point(rd: Reader, name: str, t: Mapping, bodies: list[str]) -> PointSpec:
+    p = f"points.{name}"
+    rd.known(t, p, ("body", "at"))
+    body = rd.string(t, "body", p)
+    if body not in bodies:
+        raise rd.fail(f"{p}.body", "the name of a body: " + ", ".join(bodies), body)
+    return PointSpec(name, body, rd.vector(t, "at", p, unit="m"))
+
+
+def _point_mass(rd: Reader, name: str, t: Mapping, bodies: list[str],
+                points: tuple[PointSpec, ...]) -> PointMassSpec:
+    p = f"point_masses.{name}"
+    rd.known(t, p, ("body", "at", "point", "mass", "inertia"))
+    if "point" in t:
+        pname = rd.string(t, "point", p)
+        match = [pt for pt in points if pt.name == pname]
+        if not match:
+            raise rd.fail(f"{p}.point", "the name of a point in [points]", pname)
+        body, at = match[0].body, match[0].at
+    else:
+        body = rd.string(t, "body", p)
+        if body not in bodies:
+            raise rd.fail(f"{p}.body", "the name of a body: " + ", ".join(bodies), body)
+        at = rd.vector(t, "at", p, unit="m")
+    return PointMassSpec(name, body, at, rd.number(t, "mass", p, positive=True, unit="kg"),
+                         read_inertia(rd, t, "inertia", p))
+
+
+def _resolve_attachment(rd: Reader, j: JointSpec, points: tuple[PointSpec, ...]) -> JointSpec:
+    if not isinstance(j.at, str):
+        return j
+    match = [pt for pt in points if pt.name == j.at]
+    if not match or match[0].body != j.parent:
+        raise rd.fail(f"joints.{j.name}.at", f"[x, y, z] or the name of a point on {j.parent!r}",
+                      j.at)
+    return JointSpec(**{**j.__dict__, "at": match[0].at})
+
+
+def _check_tree(rd: Reader, bodies, joints: tuple[JointSpec, ...], base: str) -> list[int]:
+    """Check that joints make a tree rooted at the base; return the joints' topological order."""
+    names = {b.name for b in bodies}
+    seen_names = set()
+    child_of: dict[str, int] = {}
+    for i, j in enumerate(joints):
+        p = f"joints.{j.name}"
+        if j.name in names:
+            raise rd.fail(p, "a joint name distinct from every body name", j.name)
+        seen_names.add(j.name)
+        if j.parent != BASE and j.parent not in names:
+            raise rd.fail(f"{p}.parent", f"{BASE!r} or the name of a body: "
+                          + ", ".join(sorted(names)), j.parent)
+        if j.child not in names:
+            raise rd.fail(f"{p}.child", "the name of a body: " + ", ".join(sorted(names)), j.child)
+        if j.child in child_of:
+            raise rd.fail(f"{p}.child", f"a body with one parent joint ({j.child!r} is already "
+                          f"the child of {joints[child_of[j.child]].name!r})", j.child)
+        if j.parent == j.child:
+            raise rd.fail(f"{p}.parent", "a body other than the child", j.parent)
+        child_of[j.child] = i
+    for b in bodies:
+        if b.name not in child_of:
+            raise rd.fail(f"bodies.{b.name}", f"a body that is the child of a joint (from "
+                          f"{BASE!r} or another body)")
+    order: list[int] = []
+    placed = {BASE}
+    remaining = list(range(len(joints)))
+    while remaining:
+        ready = [i for i in remaining if joints[i].parent in placed]
+        if not ready:
+            j = joints[remaining[0]]
+            raise rd.fail(f"joints.{j.name}.parent", "a tree rooted at 'base' (these joints "
+                          "form a cycle: " + ", ".join(joints[i].name for i in remaining) + ")",
+                          j.parent)
+        for i in ready:
+            order.append(i)
+            placed.add(joints[i].child)
+            remaining.remove(i)
+    roots = [joints[i] for i in order if joints[i].parent == BASE]
+    if base == "free":
+        if len(roots) != 1:
+            raise rd.fail("joints", "exactly one joint from 'base' for a free base",
+                          [r.name for r in roots])
+        if roots[0].type != "fixed":
+            raise rd.fail(f"joints.{roots[0].name}.type", "'fixed' for the root joint of a free "
+                          "base (the base motion is free already)", roots[0].type)
+    return order
+
+
+def _check_planar(rd: Reader, scen: Scenario) -> None:
+    """A planar structure lives in the base x-y plane and moves about z only."""
+    from .kinematics import joint_world_frames  # geometry at q0, without Pinocchio
+
+    frames = joint_world_frames(scen)
+    for j in scen.joints:
+        R, origin = frames[j.name]
+        if abs(origin[2]) > 1e-9:
+            raise rd.fail(f"joints.{j.name}.at", "a point in the x-y plane of a planar "
+                          "structure (z = 0)", list(j.at))
+        if j.type == "revolute" and abs(abs((R @ np.array(j.axis))[2]) - 1.0) > 1e-9:
+            raise rd.fail(f"joints.{j.name}.axis", "an axis along z in a planar structure",
+                          list(j.axis))
+        if abs(abs(R[2, 2]) - 1.0) > 1e-9:
+            raise rd.fail(f"joints.{j.name}.rpy_deg", "a rotation about z only in a planar "
+                          "structure", [math.degrees(v) for v in j.rpy])
+    for b in scen.bodies:
+        if isinstance(b, BeamSpec) and abs(b.direction[2]) > 1e-9:
+            raise rd.fail(f"bodies.{b.name}.direction", "a direction in the x-y plane of a "
+                          "planar structure", list(b.direction))
+        if isinstance(b, LatticeSpec):
+            raise rd.fail(f"bodies.{b.name}.type", "'beam' or 'rigid' in a planar structure "
+                          "(a lattice is 3D)", "lattice")
+
+
+def _reference(rd: Reader, t: Mapping, p: str) -> ReferenceSet:
+    rd.known(t, p, ("source", "frequencies_hz"))
+    return ReferenceSet(rd.string(t, "source", p, default=""),
+                        rd.number_list(t, "frequencies_hz", p, positive=True))

@@ -1,0 +1,118 @@
+"""A scenario made concrete: body meshes, attachments and the Pinocchio tree.
+
+:func:`build_structure` is the one place where a :class:`~modal_db.scenario.Scenario` becomes a
+model that can be assembled at any configuration (:func:`modal_db.assembly.assemble`). It does
+not depend on the configuration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .assembly import rigid_inertia
+from .kinematics import Tree, build_tree
+from .mesh import BodyMesh, Inertia, body_mesh, with_inertias
+from .scenario import BASE, BeamSpec, Scenario
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """How a joint ties its child to its parent.
+
+    ``parent_node`` is the parent mesh's node nearest the attachment point and
+    ``parent_offset`` the point's offset from it (m, parent frame); the child's root nodes are
+    joined to that point rigidly, or with a torsional spring about the joint axis.
+    ``parent_node`` is -1 for a joint from the base.
+    """
+
+    joint: str
+    parent: str
+    child: str
+    parent_node: int
+    parent_offset: np.ndarray
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Everything configuration-independent about a structure.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    meshes : mapping body -> BodyMesh (in the body frame), scenario order
+    node_offset : mapping body -> index of its first node in the global node numbering
+    attachments : tuple of Attachment, one per joint, topological order
+    tree : Tree
+    """
+
+    scenario: Scenario
+    meshes: Mapping[str, BodyMesh]
+    node_offset: Mapping[str, int]
+    attachments: tuple[Attachment, ...]
+    tree: Tree
+
+    @property
+    def n_nodes(self) -> int:
+        return sum(m.n_nodes for m in self.meshes.values())
+
+    @property
+    def n_full_dofs(self) -> int:
+        return 6 * self.n_nodes
+
+    def node_index(self, body: str, point: np.ndarray) -> tuple[int, np.ndarray]:
+        """Global index of the node of ``body`` nearest ``point`` (body frame) and the offset
+        of the point from it (body frame)."""
+        mesh = self.meshes[body]
+        i = mesh.nearest_node(point)
+        return self.node_offset[body] + i, np.asarray(point, float) - mesh.nodes[i]
+
+
+def build_structure(scen: Scenario) -> Structure:
+    """Mesh every body, attach point masses, and build the kinematic tree."""
+    stations: dict[str, list[float]] = {b.name: [] for b in scen.bodies}
+
+    def station(body: str, at) -> None:
+        spec = scen.body(body)
+        if isinstance(spec, BeamSpec):
+            stations[body].append(float(np.dot(at, spec.direction)))
+
+    for j in scen.joints:
+        if j.parent != BASE:
+            station(j.parent, j.at)
+    for p in scen.points:
+        station(p.body, p.at)
+    for pm in scen.point_masses:
+        station(pm.body, pm.at)
+
+    meshes: dict[str, BodyMesh] = {}
+    for b in scen.bodies:
+        mesh = body_mesh(b, stations[b.name])
+        extra = []
+        for pm in scen.point_masses:
+            if pm.body == b.name:
+                node = mesh.nearest_node(pm.at)
+                extra.append(Inertia(node, pm.mass, np.array(pm.at) - mesh.nodes[node],
+                                     np.array(pm.inertia)))
+        meshes[b.name] = with_inertias(mesh, extra)
+
+    offsets, n = {}, 0
+    for name, mesh in meshes.items():
+        offsets[name] = n
+        n += mesh.n_nodes
+
+    attachments = []
+    for j in scen.joints:
+        if j.parent == BASE:
+            attachments.append(Attachment(j.name, BASE, j.child, -1, np.zeros(3)))
+        else:
+            pm = meshes[j.parent]
+            i = pm.nearest_node(j.at)
+            attachments.append(Attachment(j.name, j.parent, j.child, offsets[j.parent] + i,
+                                          np.array(j.at) - pm.nodes[i]))
+
+    tree = build_tree(scen, {k: m.nodes for k, m in meshes.items()},
+                      {k: rigid_inertia(m) for k, m in meshes.items()})
+    return Structure(scen, meshes, offsets, tuple(attachments), tree)
