@@ -28,7 +28,8 @@ class Reader:
     def __init__(self, source: str | Path):
         self.source = str(source)
 
-    def fail(self, field: str, expected: str, got: object = ScenarioError._MISSING) -> ScenarioError:
+    def fail(self, field: str, expected: str,
+             got: object = ScenarioError._MISSING) -> ScenarioError:
         """Build (not raise) the error for ``field``."""
         return ScenarioError(self.source, field, expected, got)
 
