@@ -457,7 +457,7 @@ def _joint(rd: Reader, name: str, t: Mapping) -> JointSpec:
     kind = rd.string(t, "type", p, choices=JOINT_TYPES)
     at = t.get("at", [0.0, 0.0, 0.0])
     if not isinstance(at, str):
-        at = rd.vector(t, "at", p, unit="m")
+        at = rd.vector(t, "at", p, default=(0.0, 0.0, 0.0), unit="m")
     rpy = tuple(math.radians(v) for v in rd.vector(t, "rpy_deg", p, default=(0.0, 0.0, 0.0)))
     axis = _unit(rd, t, "axis", p, (0.0, 0.0, 1.0))
     angle = math.radians(rd.number(t, "angle_deg", p, default=0.0, unit="deg"))
@@ -502,7 +502,7 @@ def _point_mass(rd: Reader, name: str, t: Mapping, bodies: list[str],
         body = rd.string(t, "body", p)
         if body not in bodies:
             raise rd.fail(f"{p}.body", "the name of a body: " + ", ".join(bodies), body)
-        at = rd.vector(t, "at", p, unit="m")
+        at = rd.vector(t, "at", p, default=(0.0, 0.0, 0.0), unit="m")
     return PointMassSpec(name, body, at, rd.number(t, "mass", p, positive=True, unit="kg"),
                          read_inertia(rd, t, "inertia", p))
 

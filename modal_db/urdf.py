@@ -1,0 +1,155 @@
+"""A scenario's kinematic tree from a URDF file.
+
+The tree (links, revolute and fixed joints, their placements, axes and limits) is read with
+Pinocchio's URDF parser; link inertias are read from the URDF's ``<inertial>`` elements, because
+Pinocchio merges the inertias of fixed-jointed links into their parent joint. The result is the
+same plain data a TOML tree gives (:class:`~modal_db.scenario.JointSpec`, body specs), so
+everything downstream treats both alike.
+
+In the scenario, ``[bodies.<link>]`` tables declare which links are flexible beams (with their
+section; the URDF inertia of such a link is replaced by the beam's own distributed mass), and
+``[joints.<joint>]`` tables may set ``angle_deg`` and ``stiffness``. Every other link is a rigid
+body with its URDF inertia.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from .fields import Reader
+from .scenario import BASE, JointSpec, RigidSpec, read_beam
+
+
+def _link_inertias(path: Path, rd: Reader) -> dict[str, tuple[float, tuple, tuple]]:
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise rd.fail("tree.urdf", f"a well-formed URDF file ({path}: {exc})") from None
+    out = {}
+    for link in root.iter("link"):
+        name = link.get("name")
+        inertial = link.find("inertial")
+        if inertial is None:
+            out[name] = (0.0, (0.0, 0.0, 0.0), ((0.0,) * 3,) * 3)
+            continue
+        try:
+            m = float(inertial.find("mass").get("value"))
+            org = inertial.find("origin")
+            xyz = tuple(float(v) for v in (org.get("xyz", "0 0 0") if org is not None
+                                           else "0 0 0").split())
+            rpy = tuple(float(v) for v in (org.get("rpy", "0 0 0") if org is not None
+                                           else "0 0 0").split())
+            it = inertial.find("inertia")
+            g = {k: float(it.get(k, 0.0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")}
+        except (AttributeError, TypeError, ValueError):
+            raise rd.fail("tree.urdf", f"link {name!r} of {path} with a valid <inertial> "
+                          "(mass value, origin xyz, inertia ixx..izz)") from None
+        from .scenario import rpy_matrix
+        Ic = np.array([[g["ixx"], g["ixy"], g["ixz"]], [g["ixy"], g["iyy"], g["iyz"]],
+                       [g["ixz"], g["iyz"], g["izz"]]])
+        R = rpy_matrix(rpy)
+        Ic = R @ Ic @ R.T
+        out[name] = (m, xyz, tuple(tuple(r) for r in Ic))
+    return out
+
+
+def _axis(jm, name: str, rd: Reader) -> tuple[float, float, float]:
+    short = jm.shortname()
+    fixed_axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
+                  "JointModelRZ": (0.0, 0.0, 1.0)}
+    if short in fixed_axes:
+        return fixed_axes[short]
+    if short == "JointModelRevoluteUnaligned":
+        a = np.array(jm.extract().axis, dtype=float)
+        return tuple(a / np.linalg.norm(a))
+    raise rd.fail(f"tree.urdf (joint {name!r})", "revolute or fixed joints only (continuous, "
+                  "prismatic and floating joints are not supported)", short)
+
+
+def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader):
+    """Body and joint specs of the tree in ``path``; see the module docstring."""
+    import pinocchio as pin
+
+    if not path.is_file():
+        raise rd.fail("tree.urdf", "an existing URDF file", str(path))
+    inertias = _link_inertias(path, rd)
+    try:
+        model = pin.buildModelFromUrdf(str(path))
+    except (RuntimeError, ValueError) as exc:
+        raise rd.fail("tree.urdf", f"a URDF file Pinocchio can parse ({exc})".replace("\n", " "),
+                      str(path)) from None
+    frames = list(model.frames)
+    links = {f.name: i for i, f in enumerate(frames) if f.type == pin.FrameType.BODY}
+    for name in bodies_t:
+        if name not in links:
+            raise rd.fail(f"bodies.{name}", "the name of a link of the URDF: "
+                          + ", ".join(links), name)
+
+    def rel(parent_link: int, placement) -> tuple[tuple, tuple]:
+        X = frames[parent_link].placement.inverse() * placement
+        return (tuple(X.translation), tuple(pin.rpy.matrixToRpy(X.rotation)))
+
+    child_of: dict[int, str] = {}  # joint-ish frame id -> child link name
+    for name, i in links.items():
+        child_of[frames[i].parentFrame] = name
+    joint_names = [f.name for f in frames if f.type in (pin.FrameType.JOINT,
+                                                        pin.FrameType.FIXED_JOINT)][1:]
+    for name in joints_t:
+        if name not in joint_names:
+            raise rd.fail(f"joints.{name}", "the name of a joint of the URDF: "
+                          + ", ".join(joint_names), name)
+
+    joints = []
+    for i, f in enumerate(frames):
+        if i == 0 or f.type not in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT):
+            continue
+        parent_link = f.parentFrame
+        if frames[parent_link].type != pin.FrameType.BODY:
+            raise rd.fail("tree.urdf", f"joint {f.name!r} with a link as parent")
+        t = joints_t.get(f.name, {})
+        p = f"joints.{f.name}"
+        if f.type == pin.FrameType.JOINT:
+            jid = f.parentJoint
+            at, rpy = rel(parent_link, model.jointPlacements[jid])
+            rd.known(t, p, ("angle_deg", "stiffness"))
+            jm = model.joints[jid]
+            lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+            angle = np.radians(rd.number(t, "angle_deg", p, default=0.0, unit="deg"))
+            if not lo - 1e-12 <= angle <= hi + 1e-12:
+                raise rd.fail(f"{p}.angle_deg", f"an angle within the URDF limits "
+                              f"[{np.degrees(lo):g}, {np.degrees(hi):g}] deg",
+                              float(np.degrees(angle)))
+            joints.append(JointSpec(
+                f.name, "revolute", frames[parent_link].name, child_of[i], at, rpy,
+                _axis(jm, f.name, rd), float(angle),
+                rd.number(t, "stiffness", p, positive=True, unit="N m/rad")
+                if "stiffness" in t else None, (float(lo), float(hi))))
+        else:
+            rd.known(t, p, ())
+            at, rpy = rel(parent_link, f.placement)
+            joints.append(JointSpec(f.name, "fixed", frames[parent_link].name, child_of[i], at,
+                                    rpy, (0.0, 0.0, 1.0), 0.0, None, (-np.pi, np.pi)))
+    root = [n for n, i in links.items() if frames[i].parentFrame == 0]
+    for r in root:
+        at, rpy = rel(0, frames[links[r]].placement)
+        joints.insert(0, JointSpec(f"{r}_mount", "fixed", BASE, r, at, rpy, (0.0, 0.0, 1.0),
+                                   0.0, None, (-np.pi, np.pi)))
+
+    bodies = []
+    for name in links:
+        if name in bodies_t:
+            t = bodies_t[name]
+            if not isinstance(t, Mapping):
+                raise rd.fail(f"bodies.{name}", "a table", t)
+            if t.get("type", "beam") != "beam":
+                raise rd.fail(f"bodies.{name}.type", "'beam' (other links are rigid bodies "
+                              "with their URDF inertia)", t.get("type"))
+            bodies.append(read_beam(rd, name, t, f"bodies.{name}"))
+        else:
+            m, com, Ic = inertias.get(name, (0.0, (0.0, 0.0, 0.0), ((0.0,) * 3,) * 3))
+            bodies.append(RigidSpec(name, m, com, Ic, {}))
+    return tuple(bodies), tuple(joints)
