@@ -265,21 +265,18 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
         off = structure.node_offset[att.child]
         roots = set(int(r) for r in mesh.root_nodes)
         spec = next(j for j in scen.joints if j.name == att.joint)
-        if att.parent == "base":
-            if not free:
-                for r in roots:
-                    for d in range(6):
-                        rows[6 * (off + r) + d] = {}
-                point_rows = None
-            else:
-                point_rows = None
-                roots = set()  # the free root's nodes are ordinary nodes
+        if att.parent == "base" and free:
+            roots = set()  # the free root's nodes are ordinary nodes
         else:
-            pn = att.parent_node
-            src = [rows[6 * pn + d] for d in range(6)]
-            Rp = pl.rotation[att.parent]
-            point_rows = rigid_follow(src, Rp @ att.parent_offset)
-            point_pos = nodes_world[pn] + Rp @ att.parent_offset
+            if att.parent == "base":  # clamped: the attachment point does not move
+                point_rows = [{} for _ in range(6)]
+                point_pos = pl.origin[att.child]
+            else:
+                pn = att.parent_node
+                src = [rows[6 * pn + d] for d in range(6)]
+                Rp = pl.rotation[att.parent]
+                point_rows = rigid_follow(src, Rp @ att.parent_offset)
+                point_pos = nodes_world[pn] + Rp @ att.parent_offset
             if spec.stiffness is not None:
                 a = pl.rotation[att.child] @ np.array(spec.axis)
                 c = new_col()

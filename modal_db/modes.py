@@ -78,6 +78,9 @@ def _normalise(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
     lam, V = lam[order], V[:, order]
     mnorm = np.sqrt(np.einsum("ij,ij->j", V, M @ V))
     V = V / mnorm
+    # Rayleigh quotients: the eigenvalue error becomes quadratic in the vector error, which
+    # matters for the soft modes of a badly conditioned K (ARPACK's Ritz value is only linear).
+    lam = np.einsum("ij,ij->j", V, K @ V)
     big = np.argmax(np.abs(V), axis=0)
     V = V * np.sign(V[big, np.arange(V.shape[1])])
     # Normwise backward error ||K v - lam M v|| / ((||K|| + |lam| ||M||) ||v||) (Higham,
