@@ -152,15 +152,26 @@ def component_modes(structure: Structure, asm: Assembly, body: str, interface: s
             sel = np.array(PLANAR_DOFS if planar else range(6))
             idx = [local[int(d)] for d in nd]
             M[np.ix_(idx, idx)] = M[np.ix_(idx, idx)].toarray() + Mn[np.ix_(sel, sel)]
+    interface_nodes: set[int] = set()
     if interface == "craig-bampton":
-        held |= set(int(a.parent_node) for a in children)
+        # Constraint modes at every connection to another body; a root clamped to the base is
+        # a support, not an interface, and stays held without one.
+        interface_nodes = set(int(a.parent_node) for a in children)
+        parent = next(a for a in structure.attachments if a.child == body).parent
+        if parent != "base":
+            interface_nodes |= root
+        held |= interface_nodes
     K, M = K.tocsr(), M.tocsr()
-    keep_mask = np.ones(len(dofs), dtype=bool)
-    for n in held:
-        for d in _node_dofs(np.array([n]), planar):
-            keep_mask[local[int(d)]] = False
-    keep = np.flatnonzero(keep_mask)
-    bnd = np.flatnonzero(~keep_mask)
+
+    def mask(nodes: set[int]) -> np.ndarray:
+        m = np.zeros(len(dofs), dtype=bool)
+        for n in nodes:
+            for d in _node_dofs(np.array([n]), planar):
+                m[local[int(d)]] = True
+        return m
+
+    keep = np.flatnonzero(~mask(held))
+    bnd = np.flatnonzero(mask(interface_nodes))
 
     Kk, Mk = K[keep][:, keep], M[keep][:, keep]
     rigid = None
@@ -177,7 +188,7 @@ def component_modes(structure: Structure, asm: Assembly, body: str, interface: s
     rigid_shapes = np.zeros((len(dofs), Rm.shape[1]))
     rigid_shapes[keep] = Rm
     psi = np.zeros((len(dofs), 0))
-    if interface == "craig-bampton" and len(bnd):
+    if len(bnd):
         Kib = K[keep][:, bnd]
         lu = spla.splu(sp.csc_matrix(Kk))
         psi = np.zeros((len(dofs), len(bnd)))

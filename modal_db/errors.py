@@ -38,11 +38,21 @@ class ScenarioError(ModalDbError, ValueError):
         self.got = got
         text = f"{self.source}: {field}: expected {expected}"
         if got is not ScenarioError._MISSING:
-            shown = repr(got)
+            shown = repr(_plain(got))
             if len(shown) > 60:
                 shown = shown[:57] + "..."
             text += f", got {shown}"
         super().__init__(text)
+
+
+def _plain(value: object) -> object:
+    """NumPy scalars and arrays as plain Python values, so messages read ``2.0``, not
+    ``np.float64(2.0)``."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
 
 
 class ModelError(ModalDbError):

@@ -6,6 +6,7 @@ Every accessor takes the table, the key and the dotted path of the table, and ra
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -52,9 +53,10 @@ class Reader:
         """Reject keys not in ``allowed``: a typo must not be silently ignored."""
         for key in tbl:
             if key not in allowed:
-                raise self.fail(
-                    self.join(path, key), "one of the fields " + ", ".join(sorted(allowed)), key
-                )
+                close = difflib.get_close_matches(str(key), list(allowed), n=1)
+                what = (f"a known field (did you mean {close[0]!r}?)" if close else
+                        "one of the fields " + ", ".join(sorted(allowed)))
+                raise self.fail(self.join(path, key), what, key)
 
     def number(
         self,

@@ -191,13 +191,14 @@ class Scenario:
                 return c
         return ComponentSpec(body, "clamped", self.mode_count)
 
-    def q_from_degrees(self, overrides: Mapping[str, float]) -> np.ndarray:
-        """q (rad) from the file's angles with some joints set, in degrees, by name."""
+    def q_from_degrees(self, overrides: Mapping[str, float], field: str = "--at") -> np.ndarray:
+        """q (rad) from the file's angles with some joints set, in degrees, by name; errors
+        name ``field`` (where the overrides came from)."""
         q = self.q0.copy()
         names = [j.name for j in self.movable]
         for key, deg in overrides.items():
             if key not in names:
-                raise ScenarioError(self.path, f"joints.{key}",
+                raise ScenarioError(self.path, f"{field} {key}",
                                     "the name of a revolute joint: " + ", ".join(names) if names
                                     else "no joint (this structure has no revolute joint)", key)
             q[names.index(key)] = math.radians(deg)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from conftest import SCENARIOS, beam_table, cantilever, modes_of
 
-from conftest import SCENARIOS, beam_table, cantilever, modes_of, structure_of
 from modal_db.assembly import assemble
 from modal_db.modes import DENSE_LIMIT, system_modes
 from modal_db.scenario import load_scenario
@@ -84,7 +84,7 @@ def test_effective_masses_sum_to_the_moved_mass():
     # Structures, Sec. 13.2). For a free-free beam r_x^T M r_x is the total mass rho A L.
     data = cantilever(planar=True, base="free", elements=12)
     st, asm, ms = modes_of(data, 3 * 13 - 3 - 1)
-    from conftest import A, RHO
+    from conftest import RHO, A
     total = RHO * A * 1.0
     rig = ms.rigid_shapes.T @ (asm.M @ asm.rigid)  # the rigid modes' own participation
     # Elastic modes of a free body carry no rigid participation: all mass is in rigid modes.
