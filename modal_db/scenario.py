@@ -257,7 +257,7 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
     tree = rd.table(data, "tree", "")
     rd.known(tree, "tree", ("urdf",))
     urdf = None
-    bodies_t = rd.table(data, "bodies", "", required=True)
+    bodies_t = rd.table(data, "bodies", "", required="urdf" not in tree)
     joints_t = rd.table(data, "joints", "")
     if "urdf" in tree:
         urdf = path.parent / rd.string(tree, "urdf", "tree")
