@@ -173,8 +173,8 @@ def side_by_side(results, markdown: bool = False) -> str:
         names = [s.name for s, _ in items]
         nrow = max(len(t.rows) for _, t in items)
         if markdown:
-            ref0 = items[0][1].reference
-            out.append(f"**{key}** ({ref0.source if ref0 else 'no reference'})\n")
+            sources = list(dict.fromkeys(t.reference.source for _, t in items if t.reference))
+            out.append(f"**{key}** (reference: {'; '.join(sources) or 'none'})\n")
             out.append("| mode | " + " | ".join(f"{n}: ours | ref | dev" for n in names) + " |")
             out.append("|---|" + "---|---|---|" * len(names))
         else:
