@@ -169,6 +169,9 @@ class Assembly:
     joint_stiffness : dict joint -> N m/rad
     reference_dofs : ndarray of int
         For a free base: reduced DOFs of one node whose removal makes K regular.
+    master_rows : ndarray of int, shape (n,)
+        The full DOF each reduced DOF is (u_full[master_rows[c]] = u[c]); -1 for a joint's
+        elastic rotation.
     elements : dict body -> (global DOFs (e, 12), element axes in base frame (e, 3, 3),
         local stiffness (e, 12, 12)) for strain-energy bookkeeping.
     """
@@ -190,6 +193,7 @@ class Assembly:
     joint_stiffness: dict
     reference_dofs: np.ndarray
     elements: dict
+    master_rows: np.ndarray
 
     @property
     def n(self) -> int:
@@ -329,4 +333,4 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
                     positions=nodes_world, node_body=node_body,
                     body_rotation=dict(pl.rotation), rigid=rigid, rigid_dirs=rigid_dirs,
                     free=free, planar=planar, joint_dof=joint_dof, joint_stiffness=joint_k,
-                    reference_dofs=ref, elements=elements)
+                    reference_dofs=ref, elements=elements, master_rows=col_row_a)

@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenarios", nargs="+", help="scenario TOML files")
     r.add_argument("--markdown", action="store_true", help="Markdown tables")
     r.set_defaults(func=_cmd_reference)
+    from .db_cli import add_database_commands  # build, info, verify, plot (the modal database)
+
+    add_database_commands(sub)
     return p
 
 
