@@ -36,6 +36,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .assembly import OUT_OF_PLANE_DOFS, PLANAR_DOFS, Assembly, rigid_field, skew
+from .errors import ModelError
 from .modes import eigen_pairs
 from .structure import Structure
 
@@ -116,11 +117,14 @@ def component_modes(structure: Structure, asm: Assembly, body: str, interface: s
     Parameters
     ----------
     interface
-        One of ``clamped``, ``clamped-outboard-inertia``, ``free``, ``craig-bampton``.
+        One of ``clamped``, ``clamped-outboard-inertia``, ``clamped-outboard-rigid``, ``free``,
+        ``craig-bampton``.
     count
         Number of elastic (for Craig-Bampton: fixed-interface) modes.
     """
     mesh = structure.meshes[body]
+    if len(mesh.elements) == 0:
+        raise ModelError(f"body {body!r} is rigid: it has no component modes")
     off = structure.node_offset[body]
     planar = asm.planar
     all_nodes = off + np.arange(mesh.n_nodes)

@@ -153,7 +153,8 @@ class Reader:
                 raise self.fail(field, what + "; the field is missing")
             return default
         if not isinstance(value, list) or any(
-                isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+                isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                for v in value):
             raise self.fail(field, what, value)
         if positive and any(v <= 0 for v in value):
             raise self.fail(field, what, value)

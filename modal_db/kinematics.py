@@ -13,8 +13,8 @@ Mapping from the scenario:
 * every body has a ``BODY`` frame at its frame origin, every FE node an ``OP_FRAME`` named
   ``"<body>/node<i>"``, every named point an ``OP_FRAME`` named after the point.
 
-The configuration vector of the scenario, q (rad), holds the revolute joints' angles in
-scenario order; :func:`pin_configuration` embeds it in Pinocchio's configuration.
+The configuration vector of the scenario, q (rad), holds the revolute joints' angles in the
+order of ``Scenario.movable`` (topological); :func:`pin_configuration` embeds it in Pinocchio's configuration.
 """
 
 from __future__ import annotations

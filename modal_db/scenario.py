@@ -144,9 +144,9 @@ class ReferenceSet:
 class Scenario:
     """A validated scenario.
 
-    ``bodies`` and ``joints`` are in the file's order; :attr:`joint_order` is the topological
-    order from the base. ``movable`` lists the revolute joints, which make the configuration
-    vector q (rad) in that order.
+    ``bodies`` are in the file's order; ``joints`` in topological order from the base (a
+    parent's joint before its children's, otherwise the file's order). ``movable`` lists the
+    revolute joints, in that order, which is the order of the configuration vector q (rad).
     """
 
     path: Path
@@ -440,7 +440,8 @@ def _check_shape(rd: Reader, shape: Mapping, p: str) -> None:
     kind = rd.string(shape, "type", p, choices=("box", "sphere", "cylinder"))
     if kind == "box":
         rd.known(shape, p, ("type", "size", "center"))
-        rd.vector(shape, "size", p)
+        if any(v <= 0 for v in rd.vector(shape, "size", p, unit="m")):
+            raise rd.fail(f"{p}.size", "three positive edge lengths (m)", shape["size"])
     elif kind == "sphere":
         rd.known(shape, p, ("type", "radius", "center"))
         rd.number(shape, "radius", p, positive=True, unit="m")
@@ -494,6 +495,9 @@ def _point_mass(rd: Reader, name: str, t: Mapping, bodies: list[str],
     p = f"point_masses.{name}"
     rd.known(t, p, ("body", "at", "point", "mass", "inertia"))
     if "point" in t:
+        for k in ("body", "at"):
+            if k in t:
+                raise rd.fail(f"{p}.{k}", "either 'point' or 'body' and 'at', not both", t[k])
         pname = rd.string(t, "point", p)
         match = [pt for pt in points if pt.name == pname]
         if not match:
@@ -588,6 +592,20 @@ def _check_planar(rd: Reader, scen: Scenario) -> None:
         if isinstance(b, BeamSpec) and abs(b.direction[2]) > 1e-9:
             raise rd.fail(f"bodies.{b.name}.direction", "a direction in the x-y plane of a "
                           "planar structure", list(b.direction))
+        if isinstance(b, BeamSpec) and abs(b.section_y[2]) > 1e-9:
+            # In-plane bending must be about the section's z axis (iz), normal to the plane.
+            raise rd.fail(f"bodies.{b.name}.section_y", "a section y axis in the x-y plane of "
+                          "a planar structure", list(b.section_y))
+        if isinstance(b, RigidSpec) and abs(b.com[2]) > 1e-9:
+            raise rd.fail(f"bodies.{b.name}.center_of_mass", "z = 0 in a planar structure",
+                          list(b.com))
+    for pt in scen.points:
+        if abs(pt.at[2]) > 1e-9:
+            raise rd.fail(f"points.{pt.name}.at", "z = 0 in a planar structure", list(pt.at))
+    for pm in scen.point_masses:
+        if abs(pm.at[2]) > 1e-9:
+            raise rd.fail(f"point_masses.{pm.name}.at", "z = 0 in a planar structure",
+                          list(pm.at))
         if isinstance(b, LatticeSpec):
             raise rd.fail(f"bodies.{b.name}.type", "'beam' or 'rigid' in a planar structure "
                           "(a lattice is 3D)", "lattice")

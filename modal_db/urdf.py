@@ -84,6 +84,9 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader)
                       str(path)) from None
     frames = list(model.frames)
     links = {f.name: i for i, f in enumerate(frames) if f.type == pin.FrameType.BODY}
+    if BASE in links:
+        raise rd.fail("tree.urdf", f"no link named {BASE!r} (the name is reserved for the "
+                      "scenario's base)", str(path))
     for name in bodies_t:
         if name not in links:
             raise rd.fail(f"bodies.{name}", "the name of a link of the URDF: "
@@ -98,7 +101,9 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader)
         child_of[frames[i].parentFrame] = name
     joint_names = [f.name for f in frames if f.type in (pin.FrameType.JOINT,
                                                         pin.FrameType.FIXED_JOINT)][1:]
-    for name in joints_t:
+    for name, t in joints_t.items():
+        if not isinstance(t, Mapping):
+            raise rd.fail(f"joints.{name}", "a table (angle_deg, stiffness)", t)
         if name not in joint_names:
             raise rd.fail(f"joints.{name}", "the name of a joint of the URDF: "
                           + ", ".join(joint_names), name)
@@ -129,7 +134,9 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader)
                 rd.number(t, "stiffness", p, positive=True, unit="N m/rad")
                 if "stiffness" in t else None, (float(lo), float(hi))))
         else:
-            rd.known(t, p, ())
+            if t:
+                raise rd.fail(f"{p}.{next(iter(t))}", "no field: a fixed URDF joint has no "
+                              "angle or stiffness", next(iter(t)))
             at, rpy = rel(parent_link, f.placement)
             joints.append(JointSpec(f.name, "fixed", frames[parent_link].name, child_of[i], at,
                                     rpy, (0.0, 0.0, 1.0), 0.0, None, (-np.pi, np.pi)))

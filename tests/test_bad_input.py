@@ -93,6 +93,12 @@ CASES = [
     ("point on an unknown body", lambda s: s + '[points.tip]\nbody = "B3"\nat = [1.0, 0, 0]\n',
      [], "points.tip.body"),
     ("unknown section", lambda s: s + "[loadz]\nx = 1\n", [], "loadz"),
+    ("point mass placed twice", lambda s: s + '[points.tip]\nbody = "B2"\nat = [1.0, 0, 0]\n'
+     '[point_masses.m]\npoint = "tip"\nbody = "B1"\nmass = 1.0\n', [], "point_masses.m.body"),
+    ("planar point off the plane", lambda s: s + '[points.tip]\nbody = "B2"\n'
+     'at = [1.0, 0, 0.2]\n', [], "points.tip.at"),
+    ("box with a negative edge", lambda s: s + '[bodies.hub]\ntype = "rigid"\nmass = 1.0\n'
+     'shape = { type = "box", size = [1.0, -1.0, 1.0] }\n', [], "bodies.hub.shape.size"),
     ("not a table", lambda s: s.replace("[bodies.B2]", "[bodies]\nB2 = 3\n[bodies.B3]"), [],
      "bodies.B2"),
 ]
