@@ -14,7 +14,8 @@ Mapping from the scenario:
   ``"<body>/node<i>"``, every named point an ``OP_FRAME`` named after the point.
 
 The configuration vector of the scenario, q (rad), holds the revolute joints' angles in the
-order of ``Scenario.movable`` (topological); :func:`pin_configuration` embeds it in Pinocchio's configuration.
+order of ``Scenario.movable`` (topological); :func:`pin_configuration` embeds it in
+Pinocchio's configuration.
 """
 
 from __future__ import annotations

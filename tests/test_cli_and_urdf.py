@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import SCENARIOS
+
 from modal_db.assembly import assemble
 from modal_db.cli import main
 from modal_db.kinematics import frame_position, place
