@@ -1,9 +1,11 @@
 """Time profiles of loads: impulse, ramp, step, harmonic and tabulated.
 
 A profile is a scalar function of time (N for a force, N m for a moment) that multiplies the
-unit spatial load of :mod:`modal_db.loads`. Every profile also lists its breakpoints, the
-instants where it or its slope jumps, so that integrators can put a step boundary there: a
-piecewise-linear load update is then exact for ramps, steps and rectangular pulses.
+unit spatial load of :mod:`modal_db.loads`. ``value(t)`` is right-continuous and
+``value(t, left=True)`` gives the left limit, so that a step of an integrator that ends on a
+jump sees the value before it and the next step the value after it. Every profile lists its
+breakpoints, where it or its slope jumps: with a step boundary on each, a piecewise-linear load
+update is exact for ramps, steps and rectangular pulses.
 """
 
 from __future__ import annotations
@@ -28,10 +30,10 @@ class Impulse:
     start: float = 0.0
     shape: str = "rectangular"
 
-    def value(self, t: np.ndarray) -> np.ndarray:
+    def value(self, t: np.ndarray, left: bool = False) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         s = (t - self.start) / self.duration
-        inside = (s >= 0.0) & (s < 1.0)
+        inside = ((s > 0.0) & (s <= 1.0)) if left else ((s >= 0.0) & (s < 1.0))
         if self.shape == "rectangular":
             return np.where(inside, self.impulse / self.duration, 0.0)
         return np.where(inside, np.pi * self.impulse / (2.0 * self.duration) * np.sin(np.pi * s),
@@ -52,11 +54,12 @@ class Ramp:
     start: float = 0.0
     after: str = "hold"
 
-    def value(self, t: np.ndarray) -> np.ndarray:
+    def value(self, t: np.ndarray, left: bool = False) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         s = np.clip((t - self.start) / self.rise_time, 0.0, None)
-        rising = np.where(s < 1.0, self.peak * s, 0.0)
-        held = np.where(s >= 1.0, self.peak if self.after == "hold" else 0.0, 0.0)
+        up = (s <= 1.0) if left else (s < 1.0)
+        rising = np.where(up, self.peak * s, 0.0)
+        held = np.where(~up, self.peak if self.after == "hold" else 0.0, 0.0)
         return rising + held
 
     @property
@@ -71,8 +74,10 @@ class Step:
     magnitude: float
     start: float = 0.0
 
-    def value(self, t: np.ndarray) -> np.ndarray:
-        return np.where(np.asarray(t, dtype=float) >= self.start, self.magnitude, 0.0)
+    def value(self, t: np.ndarray, left: bool = False) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        on = (t > self.start) if left else (t >= self.start)
+        return np.where(on, self.magnitude, 0.0)
 
     @property
     def breakpoints(self) -> tuple[float, ...]:
@@ -88,9 +93,10 @@ class Harmonic:
     phase: float = 0.0
     start: float = 0.0
 
-    def value(self, t: np.ndarray) -> np.ndarray:
+    def value(self, t: np.ndarray, left: bool = False) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        return np.where(t >= self.start, self.amplitude * np.sin(
+        on = (t > self.start) if left else (t >= self.start)
+        return np.where(on, self.amplitude * np.sin(
             2 * np.pi * self.frequency_hz * (t - self.start) + self.phase), 0.0)
 
     @property
@@ -105,8 +111,15 @@ class Table:
     t: tuple[float, ...]
     values: tuple[float, ...]
 
-    def value(self, t: np.ndarray) -> np.ndarray:
-        return np.interp(np.asarray(t, dtype=float), self.t, self.values, left=0.0, right=0.0)
+    def value(self, t: np.ndarray, left: bool = False) -> np.ndarray:
+        # Continuous inside; the table's ends jump to zero, like the other profiles' ends.
+        t = np.asarray(t, dtype=float)
+        v = np.interp(t, self.t, self.values, left=0.0, right=0.0)
+        if left:
+            v = np.where(t == self.t[0], 0.0, v)
+        else:
+            v = np.where(t == self.t[-1], 0.0, v)
+        return v
 
     @property
     def breakpoints(self) -> tuple[float, ...]:

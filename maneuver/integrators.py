@@ -1,0 +1,173 @@
+"""Time integrators for linear structural dynamics: exact modal updates and Newmark / HHT-alpha.
+
+Modal equations ``eta'' + 2 zeta omega eta' + omega^2 eta = p(t)`` (unit modal mass) are
+advanced with the update that is exact when p is linear over the step (Nigam & Jennings, Bull.
+Seismol. Soc. Am. 59, 1969; Chopra, Dynamics of Structures, 4th ed., Sec. 5.2 and Table 5.2.1):
+
+    eta_{i+1}  = A eta_i + B eta'_i + C p_i + D p_{i+1}
+    eta'_{i+1} = A' eta_i + B' eta'_i + C' p_i + D' p_{i+1}
+
+It is unconditionally stable and its step is limited only by how well a piecewise-linear p
+describes the load, not by omega.
+
+The full model ``M u'' + C u' + K u = f(t)`` is advanced by the HHT-alpha method (Hilber,
+Hughes & Taylor, Earthquake Eng. Struct. Dyn. 5, 1977), alpha in [-1/3, 0],
+beta = (1 - alpha)^2 / 4, gamma = 1/2 - alpha; alpha = 0 is Newmark's average acceleration
+(trapezoidal) rule, which conserves the energy of an undamped linear system exactly:
+
+    M a_{n+1} + (1 + alpha)(C v_{n+1} + K u_{n+1}) - alpha (C v_n + K u_n)
+        = (1 + alpha) f_{n+1} - alpha f_n
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+@dataclass(frozen=True)
+class ModalStep:
+    """Coefficients of the exact piecewise-linear update, each shape (k,)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Ap: np.ndarray
+    Bp: np.ndarray
+    Cp: np.ndarray
+    Dp: np.ndarray
+
+
+def modal_step(omega: np.ndarray, zeta: np.ndarray, dt: float) -> ModalStep:
+    """Chopra's Table 5.2.1 coefficients for unit modal mass (k = omega^2), 0 <= zeta < 1.
+
+    Parameters
+    ----------
+    omega : (k,) rad/s, > 0
+    zeta : (k,) damping ratios
+    dt : s
+    """
+    w = np.asarray(omega, dtype=float)
+    z = np.broadcast_to(np.asarray(zeta, dtype=float), w.shape)
+    if np.any(w <= 0) or np.any(z < 0) or np.any(z >= 1):
+        raise ValueError("modal_step needs omega > 0 and 0 <= zeta < 1")
+    k = w * w
+    s1 = np.sqrt(1.0 - z * z)
+    wd = w * s1
+    e = np.exp(-z * w * dt)
+    sn, cs = np.sin(wd * dt), np.cos(wd * dt)
+    A = e * (z / s1 * sn + cs)
+    B = e * sn / wd
+    C = (2 * z / (w * dt) + e * (((1 - 2 * z * z) / (wd * dt) - z / s1) * sn
+                                 - (1 + 2 * z / (w * dt)) * cs)) / k
+    D = (1 - 2 * z / (w * dt) + e * ((2 * z * z - 1) / (wd * dt) * sn
+                                     + 2 * z / (w * dt) * cs)) / k
+    Ap = -e * (w / s1 * sn)
+    Bp = e * (cs - z / s1 * sn)
+    Cp = (-1 / dt + e * ((w / s1 + z / (dt * s1)) * sn + cs / dt)) / k
+    Dp = (1 - e * (z / s1 * sn + cs)) / (k * dt)
+    return ModalStep(A, B, C, D, Ap, Bp, Cp, Dp)
+
+
+def integrate_modal(omega: np.ndarray, zeta: np.ndarray, dt: float, p: np.ndarray,
+                    p_left: np.ndarray | None = None, eta0: np.ndarray | None = None,
+                    deta0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Modal coordinates on a uniform time grid under a load linear between samples.
+
+    Parameters
+    ----------
+    p : ndarray, shape (nt, k)
+        Modal forces at t_i = i dt, right limits (N m^0.5 kg^-0.5 for mass-normalised modes).
+    p_left : ndarray, shape (nt, k), optional
+        Left limits at t_i, used as the end value of step i - 1 (default: ``p``), so that a
+        jump on a sample instant is integrated exactly.
+    eta0, deta0 : (k,) initial values (default 0).
+
+    Returns
+    -------
+    eta, deta : ndarray, shape (nt, k)
+    """
+    c = modal_step(omega, zeta, dt)
+    p_left = p if p_left is None else p_left
+    nt, k = p.shape
+    eta = np.zeros((nt, k))
+    deta = np.zeros((nt, k))
+    eta[0] = 0.0 if eta0 is None else eta0
+    deta[0] = 0.0 if deta0 is None else deta0
+    for i in range(nt - 1):
+        eta[i + 1] = c.A * eta[i] + c.B * deta[i] + c.C * p[i] + c.D * p_left[i + 1]
+        deta[i + 1] = c.Ap * eta[i] + c.Bp * deta[i] + c.Cp * p[i] + c.Dp * p_left[i + 1]
+    return eta, deta
+
+
+@dataclass(frozen=True)
+class DirectResult:
+    """Outputs of a direct integration: ``y`` (nt, m) = outputs @ u at each step; ``energy``
+    (nt,) = 1/2 v^T M v + 1/2 u^T K u (J); final state ``u``, ``v`` (n,)."""
+
+    y: np.ndarray
+    energy: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+
+
+def hht(M: sp.spmatrix, C: sp.spmatrix | None, K: sp.spmatrix, loads: np.ndarray,
+        profile: np.ndarray, dt: float, outputs: np.ndarray, alpha: float = 0.0,
+        profile_left: np.ndarray | None = None, u0: np.ndarray | None = None,
+        v0: np.ndarray | None = None) -> DirectResult:
+    """HHT-alpha (alpha = 0: Newmark average acceleration) on a sparse linear model.
+
+    Parameters
+    ----------
+    M, C, K : sparse (n, n); C may be None (undamped).
+    loads : ndarray, shape (n, nl)
+        Spatial load vectors (generalized forces per unit of each profile).
+    profile : ndarray, shape (nt, nl)
+        Profile values at t_i = i dt (right limits); f(t_i) = loads @ profile[i].
+    profile_left : ndarray, shape (nt, nl), optional
+        Left limits; where they differ, step i - 1 ends on the left value and the acceleration
+        is re-equilibrated with the right value before step i.
+    outputs : ndarray, shape (m, n)
+        Output map (e.g. point displacements).
+    alpha : HHT parameter in [-1/3, 0].
+    """
+    if not -1.0 / 3.0 - 1e-12 <= alpha <= 0.0:
+        raise ValueError("HHT alpha must lie in [-1/3, 0]")
+    n = K.shape[0]
+    nt = profile.shape[0]
+    profile_left = profile if profile_left is None else profile_left
+    C = sp.csr_matrix((n, n)) if C is None else sp.csr_matrix(C)
+    M, K = sp.csr_matrix(M), sp.csr_matrix(K)
+    beta = (1.0 - alpha) ** 2 / 4.0
+    gamma = 0.5 - alpha
+    u = np.zeros(n) if u0 is None else np.array(u0, float)
+    v = np.zeros(n) if v0 is None else np.array(v0, float)
+    f = loads @ profile[0]
+    mlu = spla.splu(sp.csc_matrix(M))
+    a = mlu.solve(f - C @ v - K @ u)
+    lu = spla.splu(sp.csc_matrix(M + (1.0 + alpha) * (gamma * dt * C + beta * dt * dt * K)))
+    y = np.zeros((nt, outputs.shape[0]))
+    energy = np.zeros(nt)
+    y[0] = outputs @ u
+    energy[0] = 0.5 * v @ (M @ v) + 0.5 * u @ (K @ u)
+    Cv_Ku = C @ v + K @ u
+    for i in range(nt - 1):
+        f1 = loads @ profile_left[i + 1]
+        ut = u + dt * v + dt * dt * (0.5 - beta) * a
+        vt = v + dt * (1.0 - gamma) * a
+        rhs = (1.0 + alpha) * f1 - alpha * f - (1.0 + alpha) * (C @ vt + K @ ut) + alpha * Cv_Ku
+        a = lu.solve(rhs)
+        u = ut + beta * dt * dt * a
+        v = vt + gamma * dt * a
+        Cv_Ku = C @ v + K @ u
+        if np.any(profile_left[i + 1] != profile[i + 1]):  # a jump: restart from equilibrium
+            f1 = loads @ profile[i + 1]
+            a = mlu.solve(f1 - Cv_Ku)
+        f = f1
+        y[i + 1] = outputs @ u
+        energy[i + 1] = 0.5 * v @ (M @ v) + 0.5 * u @ (K @ u)
+    return DirectResult(y, energy, u, v)
