@@ -1,18 +1,65 @@
-"""The ``maneuver`` command: slew simulation (issues 3, 5 and 6; not implemented yet).
+"""The ``maneuver`` command.
 
-Until those land, the command says so and exits with status 2 instead of pretending.
+``maneuver study SCENARIO [-o DIR] [--json FILE]``
+    The paper's transient comparison (system modes, component modes, Craig-Bampton, direct
+    integration) for the scenario's load cases; writes a plot, a Markdown report and a JSON
+    summary.
+
+Slew simulation (``maneuver run``) and the viewer (``maneuver view``) are open issues 5 and 6.
+Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
+
+from modal_db.cli import _Parser
+from modal_db.errors import ModalDbError
+
+
+def _cmd_study(args) -> int:
+    from .study import METHODS, study_command
+
+    res = study_command(args.scenario, args.output, args.json)
+    data, out = res["summary"], res["dir"]
+    for case, methods in data["loads"].items():
+        print(f"{case}: peak of {data['output']['point']} [m]")
+        for m in METHODS:
+            x = methods[m]
+            err = "" if m == "direct" else (f"  peak {100 * x['peak_error_vs_direct']:+6.2f} %"
+                                            f"  rms {100 * x['rms_error_vs_direct']:5.2f} %")
+            print(f"  {m:<16} {x['peak_m']:10.4g}{err}")
+    print(f"plot:    {out / 'responses.png'}")
+    print(f"report:  {out / 'report.md'}")
+    print(f"summary: {out / 'summary.json'}" + (f" and {args.json}" if args.json else ""))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="maneuver", description="Transient and slew simulation of flexible "
+                "structures.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("study", help="the paper's four-method transient comparison")
+    s.add_argument("scenario", help="scenario TOML file with [loads] and [study]")
+    s.add_argument("-o", "--output", metavar="DIR", help="output folder (default: "
+                   "out/study/<scenario name>)")
+    s.add_argument("--json", metavar="FILE", help="also write the JSON summary here")
+    s.set_defaults(func=_cmd_study)
+    return p
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    print("maneuver: not implemented yet: the transient study, slew integration and viewer "
-          "are open issues 3, 5 and 6 (see README, 'Status')", file=sys.stderr)
-    return 2
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ModalDbError as exc:
+        print(f"maneuver: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("maneuver: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,0 +1,358 @@
+"""The transient study: the paper's Fig. 3 comparison for any scenario.
+
+For each load case of a scenario (a ``[loads.<name>]`` table), the response of one output
+(a named point and a direction) is computed by four methods on the same time grid:
+
+* ``system_modes``: superposition of the lowest system modes;
+* ``component_modes``: the paper's component-mode Ritz model (:mod:`maneuver.ritz`);
+* ``craig_bampton``: Craig-Bampton synthesis;
+* ``direct``: HHT-alpha / Newmark integration of the full reduced FE model.
+
+The three modal methods use the exact piecewise-linear update; all methods share one time grid
+whose step puts ``steps_per_period`` steps in the period of the highest frequency any modal
+method retains and 10 steps in the shortest feature of the load (a pulse's duration), with
+every load breakpoint on the grid. Errors are measured against ``direct``.
+
+``[study]`` fields are documented in docs/scenario-format.md; this module validates them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from modal_db.assembly import assemble
+from modal_db.fields import Reader
+from modal_db.loads import LoadSpec, load_vector, parse_loads, point_map
+from modal_db.scenario import Scenario
+from modal_db.structure import Structure, build_structure
+
+from .integrators import hht, integrate_modal
+from .profiles import Profile, parse_profile
+from .ritz import ReducedModel, component_mode_model, craig_bampton_model, system_mode_model
+
+METHODS = ("system_modes", "component_modes", "craig_bampton", "direct")
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """Validated ``[study]`` table. Times in s, damping as ratios, angles not involved."""
+
+    duration: float
+    output: str
+    output_direction: tuple[float, float, float]
+    system_modes: int
+    component_modes_per_body: int
+    craig_bampton_modes_per_body: int
+    convergence: tuple[int, ...]
+    direct: str
+    hht_alpha: float
+    steps_per_period: int
+    damping_ratio: float
+    rayleigh: tuple[float, float]
+    reference_peaks_m: Mapping[str, float]
+    reference_source: str
+
+
+def parse_study(scen: Scenario) -> StudySpec:
+    """The scenario's ``[study]`` table (required for ``maneuver study``)."""
+    rd = Reader(scen.path)
+    t = scen.extra.get("study")
+    if not isinstance(t, Mapping):
+        raise rd.fail("study", "a [study] table (duration, output, ...)", t)
+    p = "study"
+    rd.known(t, p, ("duration", "output", "output_direction", "system_modes",
+                    "component_modes_per_body", "craig_bampton_modes_per_body", "convergence",
+                    "direct", "hht_alpha", "steps_per_period", "damping_ratio", "rayleigh",
+                    "reference"))
+    points = [pt.name for pt in scen.points]
+    output = rd.string(t, "output", p)
+    if output not in points:
+        raise rd.fail(f"{p}.output", "the name of a point in [points]: " + ", ".join(points),
+                      output)
+    d = np.array(rd.vector(t, "output_direction", p, nonzero=True))
+    zeta = rd.number(t, "damping_ratio", p, default=0.0, nonnegative=True)
+    if zeta >= 1.0:
+        raise rd.fail(f"{p}.damping_ratio", "a ratio in [0, 1)", zeta)
+    conv = t.get("convergence", [3, 6, 12])
+    if (not isinstance(conv, list) or not conv
+            or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in conv)):
+        raise rd.fail(f"{p}.convergence", "a list of mode counts per body (integers >= 1)", conv)
+    alpha = rd.number(t, "hht_alpha", p, default=-0.05)
+    if not -1.0 / 3.0 <= alpha <= 0.0:
+        raise rd.fail(f"{p}.hht_alpha", "a number in [-1/3, 0]", alpha)
+    ref = rd.table(t, "reference", p)
+    rd.known(ref, f"{p}.reference", ("source", "peaks_m"))
+    peaks = rd.table(ref, "peaks_m", f"{p}.reference")
+    for k in peaks:
+        rd.number(peaks, k, f"{p}.reference.peaks_m", positive=True, unit="m")
+    return StudySpec(
+        duration=rd.number(t, "duration", p, positive=True, unit="s"),
+        output=output, output_direction=tuple(d / np.linalg.norm(d)),
+        system_modes=rd.integer(t, "system_modes", p, default=scen.mode_count, minimum=1),
+        component_modes_per_body=rd.integer(t, "component_modes_per_body", p, default=3,
+                                            minimum=1),
+        craig_bampton_modes_per_body=rd.integer(t, "craig_bampton_modes_per_body", p,
+                                                default=3, minimum=1),
+        convergence=tuple(conv),
+        direct=rd.string(t, "direct", p, default="newmark", choices=("newmark", "hht")),
+        hht_alpha=alpha,
+        steps_per_period=rd.integer(t, "steps_per_period", p, default=20, minimum=4),
+        damping_ratio=zeta,
+        rayleigh=rd.vector(t, "rayleigh", p, n=2, default=(0.0, 0.0)),
+        reference_peaks_m=dict(peaks),
+        reference_source=rd.string(ref, "source", f"{p}.reference", default=""))
+
+
+def load_cases(scen: Scenario) -> list[tuple[LoadSpec, Profile]]:
+    """Each ``[loads.<name>]`` with its validated profile."""
+    rd = Reader(scen.path)
+    loads = parse_loads(scen)
+    if not loads:
+        raise rd.fail("loads", "at least one [loads.<name>] table for a study")
+    return [(ld, parse_profile(rd, ld.profile, f"loads.{ld.name}.profile")) for ld in loads]
+
+
+def _grid_step(dt_max: float, breakpoints: list[float]) -> float:
+    """Largest dt <= dt_max that puts every positive breakpoint on the grid (to 1e-9 s)."""
+    bps = sorted({round(b, 12) for b in breakpoints if b > 0})
+    if not bps:
+        return dt_max
+    n = max(1, math.ceil(bps[0] / dt_max))
+    while n < 10**7:
+        dt = bps[0] / n
+        if all(abs(b / dt - round(b / dt)) < 1e-6 for b in bps):
+            return dt
+        n += 1
+    return dt_max
+
+
+def _dominant_frequency(y: np.ndarray, dt: float) -> float:
+    """Frequency (Hz) of the largest peak of the Hann-windowed spectrum of y - mean(y)."""
+    z = (y - y.mean()) * np.hanning(len(y))
+    nfft = 1 << int(math.ceil(math.log2(8 * len(y))))
+    spec = np.abs(np.fft.rfft(z, nfft))
+    f = np.fft.rfftfreq(nfft, dt)
+    spec[0] = 0.0
+    return float(f[np.argmax(spec)])
+
+
+def _modal_response(model: ReducedModel, asm, spec: StudySpec, f: np.ndarray,
+                    out: np.ndarray, p_right: np.ndarray, p_left: np.ndarray, dt: float
+                    ) -> tuple[np.ndarray, float]:
+    a, b = spec.rayleigh
+    w = model.omega
+    zeta = spec.damping_ratio + a / (2 * w) + b * w / 2  # Rayleigh damping, modal form
+    g = model.shapes.T @ f  # modal participation of the load, (k,)
+    t0 = time.perf_counter()
+    eta, _ = integrate_modal(w, zeta, dt, np.outer(p_right, g), np.outer(p_left, g))
+    y = eta @ (out @ model.shapes)
+    return y, time.perf_counter() - t0
+
+
+def _damping_matrix(asm, spec: StudySpec):
+    """Rayleigh damping a M + b K, plus modal damping zeta from the complete set of modes
+    (C = M Phi diag(2 zeta omega) Phi^T M) when a modal ratio is given."""
+    a, b = spec.rayleigh
+    C = a * asm.M + b * asm.K
+    if spec.damping_ratio > 0:
+        if asm.n > 3000:
+            raise ValueError("modal damping for direct integration needs the complete set of "
+                             "modes; use [study] rayleigh for models above 3000 DOF")
+        import scipy.linalg as sla
+        lam, V = sla.eigh(asm.K.toarray(), asm.M.toarray())
+        MV = asm.M @ V
+        C = C + sp.csr_matrix(MV @ np.diag(2 * spec.damping_ratio * np.sqrt(np.maximum(lam, 0)))
+                              @ MV.T)
+    return C if (a or b or spec.damping_ratio) else None
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One load case: the time grid and each method's response and metrics."""
+
+    name: str
+    t: np.ndarray
+    y: Mapping[str, np.ndarray]
+    metrics: Mapping[str, Mapping[str, float]]
+    convergence: Mapping[int, Mapping[str, float]]
+
+
+def _metrics(y: np.ndarray, yd: np.ndarray | None, dt: float, setup: float, run: float,
+             duration: float, size: int) -> dict:
+    peak = float(np.max(np.abs(y)))
+    m = {"peak_m": peak, "time_of_peak_s": float(np.argmax(np.abs(y)) * dt),
+         "dominant_frequency_hz": _dominant_frequency(y, dt), "dofs": int(size),
+         "setup_s": setup, "run_s_per_simulated_s": run / duration}
+    if yd is not None:
+        pd = float(np.max(np.abs(yd)))
+        m["peak_error_vs_direct"] = (peak - pd) / pd
+        m["rms_error_vs_direct"] = float(np.sqrt(np.mean((y - yd) ** 2)) / pd)
+    return m
+
+
+def run_case(st: Structure, asm, spec: StudySpec, load: LoadSpec, profile: Profile,
+             models: Mapping[str, tuple[ReducedModel, float]],
+             convergence: tuple[int, ...] | None = None) -> CaseResult:
+    """All methods on one load case; ``models`` maps method -> (model, setup seconds);
+    ``convergence`` (default: the spec's) lists component-mode counts per body to compare."""
+    f = load_vector(st, asm, load)
+    out = np.array(spec.output_direction) @ point_map(st, asm, spec.output)[:3]  # (n,)
+    # The step resolves the retained frequencies (steps_per_period in the shortest retained
+    # period) and the load (10 steps in its shortest feature, e.g. a pulse's duration).
+    f_max = max(m.omega.max() for m, _ in models.values()) / (2 * np.pi)
+    bps = sorted(set(profile.breakpoints))
+    gaps = [b - a for a, b in zip(bps, bps[1:]) if b - a > 0]
+    dt_max = min([1.0 / (spec.steps_per_period * f_max)] + [g / 10.0 for g in gaps])
+    dt = _grid_step(dt_max, list(profile.breakpoints))
+    nt = int(round(spec.duration / dt)) + 1
+    t = np.arange(nt) * dt
+    p_right, p_left = profile.value(t), profile.value(t, left=True)
+
+    t0 = time.perf_counter()
+    C = _damping_matrix(asm, spec)
+    alpha = spec.hht_alpha if spec.direct == "hht" else 0.0
+    setup_d = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    yd = hht(asm.M, C, asm.K, f[:, None], p_right[:, None], dt, out[None, :], alpha=alpha,
+             profile_left=p_left[:, None]).y[:, 0]
+    run_d = time.perf_counter() - t0
+    ys = {"direct": yd}
+    metrics = {"direct": _metrics(yd, None, dt, setup_d, run_d, spec.duration, asm.n)}
+    for name, (model, setup) in models.items():
+        y, run = _modal_response(model, asm, spec, f, out, p_right, p_left, dt)
+        ys[name] = y
+        metrics[name] = _metrics(y, yd, dt, setup, run, spec.duration, model.basis_size)
+    conv = {}
+    for n in (spec.convergence if convergence is None else convergence):
+        model = component_mode_model(st, asm, n)
+        y, _ = _modal_response(model, asm, spec, f, out, p_right, p_left, dt)
+        conv[n] = {"peak_m": float(np.max(np.abs(y))),
+                   "peak_error_vs_direct": float(np.max(np.abs(y)) / np.max(np.abs(yd)) - 1),
+                   "rms_error_vs_direct": float(np.sqrt(np.mean((y - yd) ** 2))
+                                                / np.max(np.abs(yd)))}
+    return CaseResult(load.name, t, ys, metrics, conv)
+
+
+def run_study(scen: Scenario) -> tuple[StudySpec, list[CaseResult]]:
+    """Build the structure at the file's configuration and run every load case."""
+    spec = parse_study(scen)
+    cases = load_cases(scen)
+    st = build_structure(scen)
+    asm = assemble(st, scen.q0)
+    models = {}
+    for name, build in (
+            ("system_modes", lambda: system_mode_model(asm, spec.system_modes)),
+            ("component_modes", lambda: component_mode_model(st, asm,
+                                                             spec.component_modes_per_body)),
+            ("craig_bampton", lambda: craig_bampton_model(st, asm,
+                                                          spec.craig_bampton_modes_per_body))):
+        t0 = time.perf_counter()
+        models[name] = (build(), time.perf_counter() - t0)
+    return spec, [run_case(st, asm, spec, ld, prof, models) for ld, prof in cases]
+
+
+def summary(scen: Scenario, spec: StudySpec, results: list[CaseResult]) -> dict:
+    """The JSON summary: ``{"loads": {case: {method: metrics}}, ...}``."""
+    return {
+        "scenario": str(scen.path), "name": scen.name,
+        "output": {"point": spec.output, "direction": list(spec.output_direction)},
+        "loads": {r.name: {m: dict(r.metrics[m]) for m in METHODS if m in r.metrics}
+                  for r in results},
+        "convergence_component_modes": {
+            r.name: {str(n): v for n, v in r.convergence.items()} for r in results},
+        "dt_s": {r.name: float(r.t[1] - r.t[0]) for r in results},
+        "reference_peaks_m": dict(spec.reference_peaks_m),
+        "reference_source": spec.reference_source,
+        "units": {"peak_m": "m", "rms_error_vs_direct": "fraction of the direct peak",
+                  "peak_error_vs_direct": "fraction", "run_s_per_simulated_s":
+                  "wall-clock s per simulated s"},
+    }
+
+
+LABELS = {"system_modes": "system modes", "component_modes": "component modes",
+          "craig_bampton": "Craig-Bampton", "direct": "direct integration"}
+
+
+def write_plot(scen: Scenario, spec: StudySpec, results: list[CaseResult], path: Path) -> None:
+    """Fig. 3 style: one panel per load case, the four methods overlaid."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(results), 1, figsize=(8, 3.2 * len(results)), squeeze=False)
+    styles = {"direct": dict(color="k", lw=2.2), "system_modes": dict(color="C0", ls="--"),
+              "component_modes": dict(color="C3", ls="-."), "craig_bampton": dict(color="C2",
+                                                                                 ls=":")}
+    for ax, r in zip(axes[:, 0], results):
+        for m in ("direct", "system_modes", "component_modes", "craig_bampton"):
+            ax.plot(r.t, r.y[m], label=LABELS[m], **styles[m])
+        ax.set_title(f"{scen.name}: {r.name}")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{spec.output} displacement [m]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(scen: Scenario, spec: StudySpec, results: list[CaseResult], plot: str) -> str:
+    """Markdown report: peaks, dominant frequencies, errors against direct, costs."""
+    d = [float(v) for v in spec.output_direction]
+    lines = [f"# Transient study: {scen.name}", "",
+             f"Scenario `{scen.path}`. Output: displacement of point `{spec.output}` along "
+             f"{d} (base frame). Errors are against direct integration: peak error is "
+             "(peak - peak_direct) / peak_direct; RMS error is the RMS of the difference over "
+             "the whole record, as a fraction of the direct peak.", "",
+             f"![responses]({plot})", ""]
+    for r in results:
+        dt = r.t[1] - r.t[0]
+        lines += [f"## Load case `{r.name}`", "",
+                  f"{len(r.t)} samples, dt = {dt:.3g} s, duration {spec.duration:g} s.", "",
+                  "| method | basis | peak [m] | peak err | RMS err / peak | dominant f [Hz] | "
+                  "setup [s] | run [s per simulated s] |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for m in METHODS:
+            x = r.metrics[m]
+            pe = f"{100 * x['peak_error_vs_direct']:+.2f} %" if m != "direct" else "-"
+            re = f"{100 * x['rms_error_vs_direct']:.2f} %" if m != "direct" else "-"
+            lines.append(f"| {LABELS[m]} | {x['dofs']} | {x['peak_m']:.4g} | {pe} | {re} | "
+                         f"{x['dominant_frequency_hz']:.3g} | {x['setup_s']:.3g} | "
+                         f"{x['run_s_per_simulated_s']:.3g} |")
+        if r.name in spec.reference_peaks_m:
+            ref = spec.reference_peaks_m[r.name]
+            pk = r.metrics["direct"]["peak_m"]
+            lines += ["", f"Published peak ({spec.reference_source}): {ref:g} m; direct "
+                      f"integration here: {pk:.4g} m ({100 * (pk / ref - 1):+.1f} %)."]
+        lines += ["", "Component modes against direct, by modes per body:", "",
+                  "| modes per body | peak [m] | peak err | RMS err / peak |", "|---|---|---|---|"]
+        for n, c in r.convergence.items():
+            lines.append(f"| {n} | {c['peak_m']:.4g} | {100 * c['peak_error_vs_direct']:+.2f} % "
+                         f"| {100 * c['rms_error_vs_direct']:.2f} % |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def study_command(path: str, outdir: str | None, json_path: str | None) -> dict:
+    """``maneuver study``: run, write the plot, the report and the JSON; return the summary."""
+    from modal_db.scenario import load_scenario
+
+    scen = load_scenario(path)
+    out = Path(outdir) if outdir else Path("out") / "study" / scen.path.stem
+    spec, results = run_study(scen)
+    out.mkdir(parents=True, exist_ok=True)
+    write_plot(scen, spec, results, out / "responses.png")
+    (out / "report.md").write_text(write_report(scen, spec, results, "responses.png"))
+    data = summary(scen, spec, results)
+    (out / "summary.json").write_text(json.dumps(data, indent=1))
+    if json_path:
+        Path(json_path).write_text(json.dumps(data, indent=1))
+    return {"summary": data, "dir": out}
