@@ -17,6 +17,8 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/modal-db reference scenarios/paper/l_beam_case1.toml scenarios/paper/l_beam_case2.toml scenarios/paper/l_beam_case3.toml
+	@echo
+	$(BIN)/maneuver study scenarios/paper/l_beam_case2.toml -o out/study/l_beam_case2
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

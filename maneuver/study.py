@@ -36,9 +36,12 @@ from modal_db.structure import Structure, build_structure
 
 from .integrators import hht, integrate_modal
 from .profiles import Profile, parse_profile
-from .ritz import ReducedModel, component_mode_model, craig_bampton_model, system_mode_model
+from .ritz import ReducedModel, component_mode_model, craig_bampton_model, ritz, system_mode_model
 
 METHODS = ("system_modes", "component_modes", "craig_bampton", "direct")
+#: Up to this size the study also computes the exact all-mode solution to measure how
+#: accurate the direct-integration yardstick itself is.
+EXACT_LIMIT = 2000
 
 
 @dataclass(frozen=True)
@@ -185,11 +188,21 @@ class CaseResult:
     convergence: Mapping[int, Mapping[str, float]]
 
 
+def _first_peak(y: np.ndarray, dt: float, load_end: float, f_dom: float) -> float:
+    """Largest |y| before the load's last breakpoint plus 3/4 of a dominant period: the first
+    swing, which is what a reader of a short plot sees (undamped multi-mode records can beat
+    to larger values later)."""
+    n = int(min(len(y), (load_end + 0.75 / max(f_dom, 1e-12)) / dt + 1))
+    return float(np.max(np.abs(y[:max(n, 1)])))
+
+
 def _metrics(y: np.ndarray, yd: np.ndarray | None, dt: float, setup: float, run: float,
-             duration: float, size: int) -> dict:
+             duration: float, size: int, load_end: float) -> dict:
     peak = float(np.max(np.abs(y)))
+    f_dom = _dominant_frequency(y, dt)
     m = {"peak_m": peak, "time_of_peak_s": float(np.argmax(np.abs(y)) * dt),
-         "dominant_frequency_hz": _dominant_frequency(y, dt), "dofs": int(size),
+         "first_peak_m": _first_peak(y, dt, load_end, f_dom),
+         "dominant_frequency_hz": f_dom, "dofs": int(size),
          "setup_s": setup, "run_s_per_simulated_s": run / duration}
     if yd is not None:
         pd = float(np.max(np.abs(yd)))
@@ -225,11 +238,22 @@ def run_case(st: Structure, asm, spec: StudySpec, load: LoadSpec, profile: Profi
              profile_left=p_left[:, None]).y[:, 0]
     run_d = time.perf_counter() - t0
     ys = {"direct": yd}
-    metrics = {"direct": _metrics(yd, None, dt, setup_d, run_d, spec.duration, asm.n)}
+    load_end = max(profile.breakpoints)
+    metrics = {"direct": _metrics(yd, None, dt, setup_d, run_d, spec.duration, asm.n,
+                                  load_end)}
+    if asm.n <= EXACT_LIMIT:
+        # The yardstick's own error: superposition of every mode with the exact update is
+        # the exact solution of the FE model for this piecewise-linear load.
+        ye, _ = _modal_response(ritz("all modes", asm, np.eye(asm.n)), asm, spec, f, out,
+                                p_right, p_left, dt)
+        pe = float(np.max(np.abs(ye)))
+        metrics["direct"]["rms_error_vs_exact"] = float(np.sqrt(np.mean((yd - ye) ** 2)) / pe)
+        metrics["direct"]["peak_error_vs_exact"] = float(np.max(np.abs(yd)) / pe - 1)
     for name, (model, setup) in models.items():
         y, run = _modal_response(model, asm, spec, f, out, p_right, p_left, dt)
         ys[name] = y
-        metrics[name] = _metrics(y, yd, dt, setup, run, spec.duration, model.basis_size)
+        metrics[name] = _metrics(y, yd, dt, setup, run, spec.duration, model.basis_size,
+                                 load_end)
     conv = {}
     for n in (spec.convergence if convergence is None else convergence):
         model = component_mode_model(st, asm, n)
@@ -317,21 +341,31 @@ def write_report(scen: Scenario, spec: StudySpec, results: list[CaseResult], plo
         dt = r.t[1] - r.t[0]
         lines += [f"## Load case `{r.name}`", "",
                   f"{len(r.t)} samples, dt = {dt:.3g} s, duration {spec.duration:g} s.", "",
-                  "| method | basis | peak [m] | peak err | RMS err / peak | dominant f [Hz] | "
-                  "setup [s] | run [s per simulated s] |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| method | basis | peak [m] | first peak [m] | peak err | RMS err / peak | "
+                  "dominant f [Hz] | setup [s] | run [s per simulated s] |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for m in METHODS:
             x = r.metrics[m]
             pe = f"{100 * x['peak_error_vs_direct']:+.2f} %" if m != "direct" else "-"
             re = f"{100 * x['rms_error_vs_direct']:.2f} %" if m != "direct" else "-"
-            lines.append(f"| {LABELS[m]} | {x['dofs']} | {x['peak_m']:.4g} | {pe} | {re} | "
+            lines.append(f"| {LABELS[m]} | {x['dofs']} | {x['peak_m']:.4g} | "
+                         f"{x['first_peak_m']:.4g} | {pe} | {re} | "
                          f"{x['dominant_frequency_hz']:.3g} | {x['setup_s']:.3g} | "
                          f"{x['run_s_per_simulated_s']:.3g} |")
+        xd = r.metrics["direct"]
+        if "rms_error_vs_exact" in xd:
+            lines += ["", "Direct integration against the exact solution of the same FE model "
+                      "(all modes, exact piecewise-linear update): peak "
+                      f"{100 * xd['peak_error_vs_exact']:+.3f} %, RMS "
+                      f"{100 * xd['rms_error_vs_exact']:.3f} % of the peak. Differences "
+                      "between methods below this are not resolved."]
         if r.name in spec.reference_peaks_m:
             ref = spec.reference_peaks_m[r.name]
             pk = r.metrics["direct"]["peak_m"]
+            fp = r.metrics["direct"]["first_peak_m"]
             lines += ["", f"Published peak ({spec.reference_source}): {ref:g} m; direct "
-                      f"integration here: {pk:.4g} m ({100 * (pk / ref - 1):+.1f} %)."]
+                      f"integration here: {pk:.4g} m over the record ({100 * (pk / ref - 1):+.1f} "
+                      f"%), {fp:.4g} m on the first swing ({100 * (fp / ref - 1):+.1f} %)."]
         lines += ["", "Component modes against direct, by modes per body:", "",
                   "| modes per body | peak [m] | peak err | RMS err / peak |", "|---|---|---|---|"]
         for n, c in r.convergence.items():

@@ -128,3 +128,28 @@ def test_bad_study_input_one_line(tmp_path, capsys, edit, field):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(p) in err and field in err and "expected" in err
     assert not (tmp_path / "summary.json").exists()
+
+
+def _impulse_study(c):
+    scen, st, asm = _setup(c)
+    spec = parse_study(scen)
+    # The study's own models, so that the shared time grid (and the direct reference's
+    # accuracy) is the study's.
+    models = {"system_modes": (system_mode_model(asm, 6), 0.0),
+              "component_modes": (component_mode_model(st, asm, 3), 0.0),
+              "craig_bampton": (craig_bampton_model(st, asm, 3), 0.0)}
+    (load, prof), _ = load_cases(scen)
+    return run_case(st, asm, spec, load, prof, models, convergence=(6, 12))
+
+
+def test_component_mode_error_across_cases_and_its_convergence():
+    # What the README reports about the paper's claims, held here: with 3 modes per body the
+    # component-mode error is largest in case 3 (close frequencies), at least twice cases 1
+    # and 2; and a correct Ritz model converges: 6 and 12 modes per body bring it under 2 %
+    # and 1 % RMS, far from the paper's "about 50 % low" with 6.
+    r = {c: _impulse_study(c) for c in (1, 2, 3)}
+    rms = {c: r[c].metrics["component_modes"]["rms_error_vs_direct"] for c in r}
+    assert rms[3] > 2 * max(rms[1], rms[2]), rms
+    conv = r[3].convergence
+    assert conv[6]["rms_error_vs_direct"] < 0.02 and conv[12]["rms_error_vs_direct"] < 0.01
+    assert abs(conv[6]["peak_error_vs_direct"]) < 0.02
