@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "out/study/<scenario name>)")
     s.add_argument("--json", metavar="FILE", help="also write the JSON summary here")
     s.set_defaults(func=_cmd_study)
+    from .viewer.commands import add_view_commands
+
+    add_view_commands(sub)
     return p
 
 
