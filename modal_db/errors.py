@@ -61,3 +61,26 @@ class ModelError(ModalDbError):
 
 class SolverError(ModalDbError):
     """The eigen-solver did not deliver what was asked (no convergence, bad residual)."""
+
+
+class DatabaseError(ModalDbError):
+    """A modal database file is unusable: not HDF5, another schema, another structure, corrupt.
+
+    Parameters
+    ----------
+    source
+        The database file (or the scenario it was checked against).
+    expected
+        What a usable file has, e.g. ``"schema version 1"``.
+    got
+        What was found, if anything (free text, shown as is).
+    """
+
+    def __init__(self, source: str | Path, expected: str, got: str | None = None):
+        self.source = str(source)
+        self.expected = expected
+        self.got = got
+        text = f"{self.source}: expected {expected}"
+        if got is not None:
+            text += f", got {got}"
+        super().__init__(text)

@@ -102,8 +102,8 @@ def _factor(A: sp.spmatrix, what: str):
 
 
 def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | None = None,
-                reference_dofs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray,
-                                                                    np.ndarray, np.ndarray]:
+                reference_dofs: np.ndarray | None = None, v0: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Lowest ``count`` elastic eigenpairs of (K, M), rigid modes deflated if given.
 
     Parameters
@@ -116,6 +116,11 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
         Rigid-body vectors spanning the null space of K, shape (n, r), or None if K is regular.
     reference_dofs
         With ``rigid``: r DOFs whose removal makes K regular.
+    v0
+        Starting vector of the Lanczos iteration, shape (n,). ARPACK's default is drawn from
+        a random state that persists across calls within a process, so two solves of the
+        same pencil can differ in the last digits; pass a fixed vector for bitwise
+        reproducibility (the modal database does).
 
     Returns
     -------
@@ -177,7 +182,7 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
         op = spla.LinearOperator((n, n), matvec=pinv, dtype=float)
         try:
             mu, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM",
-                               tol=1e-12, ncv=min(n, max(2 * count + 1, count + 20)))
+                               tol=1e-12, ncv=min(n, max(2 * count + 1, count + 20)), v0=v0)
         except spla.ArpackNoConvergence as exc:
             raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
         lam = mu
@@ -206,3 +211,203 @@ def system_modes(asm, count: int) -> ModalSet:
     lam = np.maximum(lam, 0.0)
     participation = V.T @ (asm.M @ asm.rigid)
     return ModalSet(np.sqrt(lam), V, rigid_modes, res, participation)
+
+
+
+#: Krylov blocks a warm start may add before it gives up and falls back to the cold solve.
+WARM_BLOCKS = 4
+
+
+def deterministic_start(n: int) -> np.ndarray:
+    """A fixed Lanczos starting vector of length n (a seeded normal draw), for reproducible
+    cold solves (see ``v0`` in :func:`eigen_pairs`)."""
+    return np.random.default_rng(20240611).standard_normal(n)
+
+
+def _rigid_projector(M: sp.csr_matrix, rigid: np.ndarray | None):
+    """(mass-orthonormal rigid modes (n, r), x -> P x with P = I - R R^T M)."""
+    n = M.shape[0]
+    if rigid is None or rigid.shape[1] == 0:
+        return np.zeros((n, 0)), None
+    Lc = np.linalg.cholesky(rigid.T @ (M @ rigid))
+    rm = sla.solve_triangular(Lc, rigid.T, lower=True).T
+    Mrm = M @ rm
+    return rm, lambda x: x - rm @ (Mrm.T @ x)
+
+
+def stiffness_solver(K: sp.spmatrix, M: sp.spmatrix, rigid: np.ndarray | None = None,
+                     reference_dofs: np.ndarray | None = None):
+    """``x = K^+ b`` for a block of right-hand sides, rigid-deflated for a free structure.
+
+    The same operator as the cold solve of :func:`eigen_pairs` (``K^-1``, or the
+    inertia-relief pseudo-inverse ``P K_c^-1 P^T`` of a free structure), but factored with a
+    symmetric fill-reducing ordering (minimum degree on K + K^T, diagonal pivots): K is
+    symmetric positive definite, so no pivoting is needed, and on the 20,000-DOF lattice
+    this gives 3x fewer non-zeros in L than the default column ordering, and a factorization
+    and solves about twice as fast.
+
+    Returns
+    -------
+    callable
+        (n, p) -> (n, p), also (n,) -> (n,).
+    """
+    n = K.shape[0]
+    K = sp.csr_matrix(K)
+    M = sp.csr_matrix(M)
+    rm, project = _rigid_projector(M, rigid)
+    keep = np.arange(n) if project is None else np.setdiff1d(np.arange(n), reference_dofs)
+    Kc = K if project is None else K[keep][:, keep]
+    try:
+        lu = spla.splu(sp.csc_matrix(Kc), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except RuntimeError:
+        lu = _factor(Kc, "the stiffness matrix")
+    if project is None:
+        return lambda b: lu.solve(np.ascontiguousarray(b))
+    Mrm = M @ rm
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        b = b - Mrm @ (rm.T @ b)
+        x = np.zeros_like(b)
+        x[keep] = lu.solve(np.ascontiguousarray(b[keep]))
+        return project(x)
+
+    return solve
+
+
+def cold_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, solve=None,
+                     rigid: np.ndarray | None = None, reference_dofs: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`eigen_pairs` made reproducible: a fixed Lanczos start and the symmetric
+    factorization of :func:`stiffness_solver` (or ``solve``, if given).
+
+    Returns
+    -------
+    lam : (count,) rad^2/s^2; V : (n, count) mass-normalised; residuals : (count,)
+    """
+    n = K.shape[0]
+    r = 0 if rigid is None else rigid.shape[1]
+    if n <= DENSE_LIMIT or count > n - r:
+        lam, V, res, _ = eigen_pairs(K, M, count, rigid, reference_dofs)
+        return lam, V, res
+    K = sp.csr_matrix(K)
+    M = sp.csr_matrix(M)
+    if solve is None:
+        solve = stiffness_solver(K, M, rigid, reference_dofs)
+    _, project = _rigid_projector(M, rigid)
+    op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
+    try:
+        mu, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM", tol=1e-12,
+                           ncv=min(n, max(2 * count + 1, count + 20)),
+                           v0=deterministic_start(n))
+    except spla.ArpackNoConvergence as exc:
+        raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
+    if project is not None:
+        V = project(V)
+    lam, V, res = _normalise(K, M, np.asarray(mu, float), np.asarray(V, float))
+    if np.any(res > RESIDUAL_TOL):
+        raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
+    return lam, V, res
+
+
+def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarray,
+                     solve=None, rigid: np.ndarray | None = None,
+                     reference_dofs: np.ndarray | None = None, blocks: int = WARM_BLOCKS
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """The lowest ``count`` elastic pairs of (K, M), warm-started from nearby modes.
+
+    Rayleigh-Ritz of (K, M) on the block Krylov space ``[X, A X, A^2 X, ...]``,
+    ``X = start``, ``A = K^+ M`` (``solve`` from :func:`stiffness_solver`). Each block is
+    orthogonalised against the basis before the next product (block Arnoldi with full
+    reorthogonalisation), so later blocks add new directions instead of round-off. The basis
+    grows until the lowest ``count`` pairs pass the cold solve's backward-error test
+    (:data:`RESIDUAL_TOL`); after ``blocks`` blocks the caller is told to fall back to a cold
+    solve. One factorization serves every block, and a block is one multi-right-hand-side
+    solve where ARPACK does one solve per Lanczos step (warm-starting ARPACK gains little:
+    its ``v0`` is one vector, LIBRARY-NOTES.md). The result depends only on the arguments,
+    so it is deterministic.
+
+    ``start`` may have more columns than ``count`` (oversampling): a cluster of close
+    eigenvalues straddling ``count`` then does not stall convergence. A Ritz set that passes
+    the residual test is a set of true eigenpairs, but not necessarily the lowest: a mode far
+    from ``span(start)`` can be missed. Callers keep guard modes beyond those they track and
+    track across neighbours, which shows such a gap as a lost match.
+
+    Parameters
+    ----------
+    K, M
+        Symmetric sparse matrices, shape (n, n).
+    count
+        Number of pairs that must pass the residual test.
+    start
+        Approximate eigenvectors, shape (n, p), count <= p.
+    solve
+        From :func:`stiffness_solver` for this (K, M); built if not given.
+    rigid, reference_dofs
+        As :func:`eigen_pairs`, for a free structure.
+    blocks
+        Maximum number of Krylov blocks beyond ``start``.
+
+    Returns
+    -------
+    lam : (p,) eigenvalues, rad^2/s^2, ascending (only the first ``count`` are checked)
+    V : (n, p) mass-normalised vectors
+    residuals : (p,)
+    status : str
+        ``"warm"`` if the first ``count`` pairs passed, ``"failed"`` otherwise (the arrays
+        are then the last Ritz approximation, not to be used).
+    """
+    K = sp.csr_matrix(K)
+    M = sp.csr_matrix(M)
+    p = start.shape[1]
+    if solve is None:
+        solve = stiffness_solver(K, M, rigid, reference_dofs)
+    _, project = _rigid_projector(M, rigid)
+    if project is None:
+        def project(x: np.ndarray) -> np.ndarray:
+            return x
+    nK, nM = spla.norm(K, 1), spla.norm(M, 1)
+    n = K.shape[0]
+    blocks = max(1, blocks)
+    # Preallocated basis and its K, M images: column_stack copies would dominate.
+    Q = np.empty((n, p * (blocks + 1)))
+    KQ, MQ = np.empty_like(Q), np.empty_like(Q)
+    Q[:, :p] = _orthonormal(project(np.asarray(start, dtype=float)))
+    KQ[:, :p], MQ[:, :p] = K @ Q[:, :p], M @ Q[:, :p]
+    lam = V = res = None
+    status = "failed"
+    for b in range(1, blocks + 1):
+        used = p * b
+        Y = project(solve(MQ[:, used - p:used]))
+        for _ in range(2):  # classical Gram-Schmidt twice ("twice is enough", Giraud et al.)
+            Y -= Q[:, :used] @ (Q[:, :used].T @ Y)
+        Q[:, used:used + p] = _orthonormal(Y)
+        KQ[:, used:used + p] = K @ Q[:, used:used + p]
+        MQ[:, used:used + p] = M @ Q[:, used:used + p]
+        used += p
+        A = Q[:, :used].T @ KQ[:, :used]
+        B = Q[:, :used].T @ MQ[:, :used]
+        lam, W = sla.eigh(0.5 * (A + A.T), 0.5 * (B + B.T), subset_by_index=[0, p - 1])
+        # W is B-orthonormal, so V = Q W is mass-normalised and its Rayleigh quotients are lam.
+        V, KV, MV = Q[:, :used] @ W, KQ[:, :used] @ W, MQ[:, :used] @ W
+        res = np.linalg.norm(KV - MV * lam, axis=0) / (
+            (nK + np.abs(lam) * nM) * np.linalg.norm(V, axis=0))
+        if np.all(res[:count] <= RESIDUAL_TOL):
+            status = "warm"
+            break
+    # The cold solve's conventions: Rayleigh quotients, unit modal mass, largest entry > 0.
+    lam, V, res = _normalise(K, M, np.asarray(lam, float), V)
+    return lam, V, res, status
+
+
+def _orthonormal(Y: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the columns of Y (n, p) by Cholesky QR done twice (CholQR2: as
+    accurate as Householder for a well-conditioned Y, and all BLAS-3; Yamamoto et al.,
+    ETNA 44, 2015); Householder QR if Y is too ill-conditioned for it."""
+    try:
+        for _ in range(2):
+            R = np.linalg.cholesky(Y.T @ Y).T
+            Y = sla.solve_triangular(R, Y.T, trans="T", lower=False).T
+        return Y
+    except np.linalg.LinAlgError:
+        return np.linalg.qr(Y)[0]

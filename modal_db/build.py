@@ -1,0 +1,366 @@
+"""Building a modal database: parallel over grid points, resumable, reproducible bit for bit.
+
+Work units are **chains**: runs of at most ``warm_chain`` consecutive points along the grid's
+last axis (:func:`modal_db.grid.chains`). A chain's first point is solved cold (shift-invert
+Lanczos from a fixed starting vector); each next point is warm-started from the previous
+point's modes (:func:`modal_db.modes.warm_eigen_pairs`), falling back to a cold solve when
+the residuals do not pass. Why chains: a warm start that took whichever neighbour happened
+to be finished would make the stored numbers depend on completion order, and a resumed or
+Dask build would then differ from an uninterrupted one in the last bits. A chain depends
+only on the grid and ``warm_chain``, never on the number of workers or on timing. Tracking
+and sign alignment are a post-pass over the completed file (:mod:`modal_db.tracking`), also
+independent of order. Worker processes run single-threaded BLAS (so that reductions are
+summed in the same order everywhere; Dask's nanny does the same by default).
+
+One process, the caller, writes the file (:mod:`modal_db.store`): each point as soon as its
+chain returns, then each grid edge's overlap ``C = X_a^T M_body X_b`` (shapes in body-attached
+axes, :func:`modal_db.reduced.body_frame_shapes`) as soon as both ends are in memory. A
+SIGKILL loses at most the chains in flight. On resume, the chains holding a missing point,
+or an end of a missing edge, are recomputed from their first point (the shapes are not kept
+in the file unless asked for); completed points are not rewritten.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import functools
+import json
+import multiprocessing as mp
+import os
+import platform
+import socket
+import sys
+import time
+import tomllib
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .assembly import assemble
+from .errors import DatabaseError
+from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
+from .loads import parse_loads
+from .modes import DENSE_LIMIT, cold_eigen_pairs, stiffness_solver, warm_eigen_pairs
+from .reduced import body_frame_shapes, point_data
+from .scenario import load_scenario, parse_scenario
+from .store import (
+    Layout,
+    check_structure,
+    create,
+    loads_hash,
+    open_file,
+    spec_to_json,
+    structure_hash,
+    write_edge,
+    write_point,
+    write_tracking,
+)
+from .structure import build_structure
+from .tracking import track
+
+#: Extra Ritz vectors carried along a chain beyond the stored modes (see warm_eigen_pairs).
+OVERSAMPLE = 4
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class BuildReport:
+    """What a build did: points computed now, points already there, warm starts accepted
+    out of tried, wall time (s) and whether the database is complete."""
+
+    path: Path
+    computed: int
+    already: int
+    warm_accepted: int
+    warm_tried: int
+    seconds: float
+    complete: bool
+
+
+def default_output(scenario_path: str | Path) -> Path:
+    """``<scenario>.db.h5`` next to the scenario file."""
+    p = Path(scenario_path)
+    return p.with_name(p.stem + ".db.h5")
+
+
+# ---------------------------------------------------------------------------------------------
+# Worker side (must be importable and picklable: runs in pool processes or Dask workers)
+
+
+@functools.lru_cache(maxsize=2)
+def _structure(text: str, path: str):
+    # Workers get the scenario's text, not a path they might not see (a Dask cluster).
+    scen = parse_scenario(tomllib.loads(text), Path(path))
+    return build_structure(scen)
+
+
+def solve_chain(job: dict) -> list[dict]:
+    """Solve the points of one chain in order; returns, per point, its flat index, the
+    arrays to store, the body-frame shapes X and ``M_body X`` (for the overlaps), and the
+    time."""
+    st = _structure(job["text"], job["path"])
+    keep = job["count"]
+    out = []
+    prev = None
+    for p, q in job["points"]:
+        t0 = time.perf_counter()
+        asm = assemble(st, np.asarray(q))
+        rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
+        lam = V = res = None
+        warm = False
+        want = keep + (OVERSAMPLE if job["warm_start"] and asm.n > DENSE_LIMIT else 0)
+        want = min(want, asm.n - (0 if rigid is None else rigid.shape[1]))
+        solve = None
+        tried = prev is not None and job["warm_start"] and asm.n > DENSE_LIMIT \
+            and prev.shape[1] == want
+        if tried:
+            solve = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)
+            lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, prev, solve, rigid,
+                                                   asm.reference_dofs)
+            warm = status == "warm"
+        if not warm:
+            lam, V, res = cold_eigen_pairs(asm.K, asm.M, want, solve, rigid, asm.reference_dofs)
+        prev = V
+        V, lam, res = V[:, :keep], lam[:keep], res[:keep]
+        omega = np.sqrt(np.maximum(lam, 0.0))
+        pdata = point_data(st, asm, omega, V, res, warm, job["full_shapes"], job["node_shapes"])
+        values = {"omega": omega, "frequency_hz": omega / (2 * np.pi), "residual": res,
+                  "point_maps": pdata.point_maps, "load_maps": pdata.load_maps,
+                  "rigid_influence": pdata.rigid_influence,
+                  "velocity_influence": pdata.velocity_influence,
+                  "base_influence": pdata.base_influence, "warm": np.uint8(warm)}
+        if pdata.shapes is not None:
+            values["shapes"] = pdata.shapes
+        if pdata.node_shapes is not None:
+            values["node_shapes"] = pdata.node_shapes
+        X, MX = body_frame_shapes(st, asm, V)
+        out.append({"p": p, "values": values, "phi": X, "mphi": MX,
+                    "tried": tried,
+                    "time": time.perf_counter() - t0})
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Executors
+
+
+@contextmanager
+def _single_threaded_env():
+    old = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS})
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class _Pool:
+    """Local process pool (spawned processes with single-threaded BLAS)."""
+
+    def __init__(self, workers: int):
+        with _single_threaded_env():
+            self.ex = cf.ProcessPoolExecutor(max_workers=workers,
+                                             mp_context=mp.get_context("spawn"))
+            # Start the processes now, while the environment says one thread.
+            list(self.ex.map(int, range(workers)))
+        self.workers = workers
+        self.where = f"local process pool, {workers} workers"
+
+    def submit(self, job):
+        return self.ex.submit(solve_chain, job)
+
+    def wait(self, fs):
+        done, _ = cf.wait(fs, return_when=cf.FIRST_COMPLETED)
+        return done
+
+    def close(self):
+        self.ex.shutdown(cancel_futures=True)
+
+
+class _Dask:
+    """A Dask distributed cluster named by its scheduler address."""
+
+    def __init__(self, address: str):
+        try:
+            from distributed import Client
+        except ImportError:  # pragma: no cover - dependency declared in pyproject
+            raise DatabaseError(address, "dask[distributed] installed for --scheduler") from None
+        try:
+            self.client = Client(address, timeout="10s")
+        except (OSError, TimeoutError) as exc:
+            raise DatabaseError(address, "a reachable Dask scheduler (tcp://HOST:PORT)",
+                                str(exc).splitlines()[0]) from None
+        self.workers = max(1, len(self.client.scheduler_info()["workers"]))
+        self.where = f"Dask scheduler {address}, {self.workers} workers"
+
+    def submit(self, job):
+        return self.client.submit(solve_chain, job, pure=False)
+
+    def wait(self, fs):
+        from distributed import wait
+        return wait(list(fs), return_when="FIRST_COMPLETED").done
+
+    def close(self):
+        self.client.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# The build
+
+
+def build_database(scenario_path: str | Path, out: str | Path | None = None,
+                   workers: int | None = None, scheduler: str | None = None,
+                   progress: bool = True) -> BuildReport:
+    """Compute (or complete) the modal database of a scenario's ``[database]`` grid.
+
+    Parameters
+    ----------
+    scenario_path
+        Scenario TOML with a ``[database]`` section.
+    out
+        Database file; default :func:`default_output`. An existing file is resumed.
+    workers
+        Local worker processes (default: every core). Ignored with ``scheduler``.
+    scheduler
+        Address of a Dask distributed scheduler, ``tcp://HOST:PORT``.
+    progress
+        Show a progress bar with ETA on stderr.
+    """
+    t_start = time.perf_counter()
+    scen = load_scenario(scenario_path)
+    spec = parse_database(scen)
+    st = build_structure(scen)
+    out = Path(out) if out else default_output(scenario_path)
+    h = structure_hash(st)
+    loads = parse_loads(scen)
+    qs = grid_points(spec, scen)
+    edges, edge_axis = grid_edges(spec.shape)
+    asm0 = assemble(st, qs[0])
+    if spec.count > asm0.n - (len(asm0.rigid_dirs) if asm0.free else 0):
+        raise DatabaseError(scen.path, f"at most {asm0.n} modes (modes + guard) for this "
+                            f"model", f"{spec.count}")
+    lay = Layout(n_points=len(qs), n_edges=len(edges), count=spec.count, nq=qs.shape[1],
+                 n_dof=asm0.n, n_nodes=st.n_nodes, points=tuple(p.name for p in scen.points),
+                 loads=tuple(ld.name for ld in loads))
+    if not out.exists():
+        create(out, spec, lay, qs, edges, edge_axis, {
+            "structure_hash": h, "loads_hash": loads_hash(loads),
+            "software_version": __version__, "scenario_name": scen.name,
+            "q_columns": json.dumps([[j.name for j in scen.movable].index(n)
+                                     for n in spec.joints]),
+            "provenance": _provenance(scenario_path, workers, scheduler)})
+    f = open_file(out, "r+")
+    try:
+        check_structure(f, out, h, scen.path)
+        if str(f.attrs["spec"]) != spec_to_json(spec):
+            raise DatabaseError(out, f"a database of the [database] section of {scen.path} "
+                                "(delete the file, or write to another with -o)",
+                                "one built with another grid or other options")
+        report = _run(f, out, scen, spec, qs, edges, workers, scheduler, progress)
+    finally:
+        f.close()
+    return BuildReport(out, report[0], report[1], report[2], report[3],
+                       time.perf_counter() - t_start, report[4])
+
+
+def _provenance(scenario_path, workers, scheduler) -> str:
+    import scipy
+
+    return json.dumps({
+        "command": " ".join(sys.argv), "scenario": str(scenario_path),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": socket.gethostname(),
+        "python": platform.python_version(), "numpy": np.__version__,
+        "scipy": scipy.__version__, "workers": workers, "scheduler": scheduler})
+
+
+def _run(f, out, scen, spec: DatabaseSpec, qs, edges, workers, scheduler, progress):
+    done_p = f["points/complete"][()].astype(bool)
+    done_e = f["edges/complete"][()].astype(bool)
+    P = len(qs)
+    needed = set(np.nonzero(~done_p)[0].tolist())
+    for e in np.nonzero(~done_e)[0]:
+        needed.update(int(v) for v in edges[e])
+    chain_list = chains(spec.shape, spec.warm_chain if spec.warm_start else 1)
+    jobs = []
+    text = Path(scen.path).read_text(encoding="utf-8")
+    for ch in chain_list:
+        hit = [i for i, p in enumerate(ch) if p in needed]
+        if not hit:
+            continue
+        pts = ch[:max(hit) + 1]  # a chain is recomputed from its cold start
+        jobs.append({"text": text, "path": str(scen.path),
+                     "points": [(p, qs[p].tolist()) for p in pts], "count": spec.count,
+                     "warm_start": spec.warm_start,
+                     "full_shapes": spec.full_shapes, "node_shapes": spec.node_shapes})
+    already = int(done_p.sum())
+    to_compute = int((~done_p).sum())
+    edges_of: dict[int, list[int]] = {p: [] for p in range(P)}
+    for e, (a, b) in enumerate(edges):
+        edges_of[int(a)].append(e)
+        edges_of[int(b)].append(e)
+    mem: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    warm_ok = warm_tried = computed = 0
+    bar = None
+    if progress and jobs:
+        from tqdm import tqdm
+        bar = tqdm(total=to_compute, unit="pt", file=sys.stderr, desc="modes",
+                   dynamic_ncols=True, initial=0)
+    ex = None
+    try:
+        if jobs:
+            ex = _Dask(scheduler) if scheduler else _Pool(workers or os.cpu_count() or 1)
+            if bar is not None:
+                bar.set_postfix_str(ex.where, refresh=False)
+            limit = 2 * ex.workers  # chains in flight: bounds the shapes held in memory
+            queue = list(jobs)
+            pending = set()
+            while queue or pending:
+                while queue and len(pending) < limit:
+                    pending.add(ex.submit(queue.pop(0)))
+                for fut in ex.wait(pending):
+                    pending.discard(fut)
+                    for r in fut.result():
+                        p = r["p"]
+                        warm_tried += bool(r["tried"])
+                        warm_ok += bool(r["values"]["warm"])
+                        if not done_p[p]:
+                            write_point(f, p, r["values"], r["time"])
+                            done_p[p] = True
+                            computed += 1
+                            if bar is not None:
+                                bar.update(1)
+                        mem[p] = (r["phi"], r["mphi"])
+                    _edges_ready(f, edges, edges_of, done_e, mem)
+    finally:
+        if bar is not None:
+            bar.close()
+        if ex is not None:
+            ex.close()
+    complete = bool(done_p.all() and done_e.all())
+    if complete and (computed or not int(f.attrs.get("tracking_complete", 0))):
+        omega = f["points/omega"][()]
+        tr = track(omega, edges, f["edges/overlap"][()] if len(edges) else
+                   np.zeros((0, spec.count, spec.count)), spec.shape,
+                   spec.tracking.min_mac, spec.tracking.veering_mac)
+        write_tracking(f, tr, spec.modes)
+    return computed, already, warm_ok, warm_tried, complete
+
+
+def _edges_ready(f, edges, edges_of, done_e, mem) -> None:
+    """Write every missing edge whose two ends are in memory; forget shapes no longer needed."""
+    for p in list(mem):
+        for e in edges_of[p]:
+            a, b = (int(v) for v in edges[e])
+            if not done_e[e] and a in mem and b in mem:
+                write_edge(f, e, mem[a][1].T @ mem[b][0])  # X_a^T M_body X_b
+                done_e[e] = True
+    for p in list(mem):
+        if all(done_e[e] for e in edges_of[p]):
+            del mem[p]

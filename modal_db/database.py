@@ -1,0 +1,332 @@
+"""Reading a modal database: the modal set at a grid point or interpolated at any q.
+
+::
+
+    db = open_database("scenarios/l_beam_unfold.db.h5", scenario="scenarios/l_beam_unfold.toml")
+    mp = grid_point(db, 3)                 # tracked, sign-aligned modal data of point 3
+    mp = interpolate(db, np.radians([42.0]))
+    C = overlap(db, 3, 4)                  # Phi_3^T M_3 Phi_4, tracked order
+
+Everything but the full shapes is read into memory when the file is opened (the reduced data
+of a point is a few kilobytes whatever the model size), so a query costs the same on a
+100-DOF and on a 20,000-DOF model. Data are returned in **tracked order** (identity t is the
+same physical mode at every point) with **aligned signs**, which is what makes interpolating
+between points meaningful. Interpolation is multilinear in the grid cell that holds q, on
+omega^2 for the frequencies (the stiffness is linear in the element matrices) and on the
+reduced maps for the rest.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DatabaseError
+from .store import check_structure, loads_hash, open_file, read_all, spec_from_json
+
+#: Per-point datasets and the axis that indexes modes (tracking permutes and signs it).
+MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
+             "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0}
+
+
+@dataclass(frozen=True)
+class ModalPoint:
+    """The tracked modal set at one configuration (k tracked modes).
+
+    Attributes
+    ----------
+    q : (nq,) rad
+    omega : (k,) rad/s
+    point_maps : (npts, 6, k), per named point (``point_names``)
+    load_maps : (L, k), per load (``load_names``)
+    rigid_influence : (k, nq); velocity_influence : (k, nq, nq); base_influence : (k, 6)
+    """
+
+    q: np.ndarray
+    omega: np.ndarray
+    point_maps: np.ndarray
+    load_maps: np.ndarray
+    rigid_influence: np.ndarray
+    velocity_influence: np.ndarray
+    base_influence: np.ndarray
+    point_names: tuple[str, ...]
+    load_names: tuple[str, ...]
+
+    @property
+    def frequencies_hz(self) -> np.ndarray:
+        return self.omega / (2 * np.pi)
+
+
+@dataclass(frozen=True)
+class Database:
+    """An opened, complete database, in memory (full shapes stay in the file).
+
+    ``data[name]`` are the tracked, sign-aligned per-point arrays, shape (P, ...);
+    ``overlaps`` (E, k, k) tracked; ``axes`` the grid angles (rad) per grid joint.
+    """
+
+    path: Path
+    joints: tuple[str, ...]
+    joint_index: tuple[int, ...]
+    axes: tuple[np.ndarray, ...]
+    q: np.ndarray
+    modes: int
+    data: dict
+    edges: np.ndarray
+    overlaps: np.ndarray
+    edge_mac: np.ndarray
+    order: np.ndarray
+    sign: np.ndarray
+    structure_hash: str
+    point_names: tuple[str, ...]
+    load_names: tuple[str, ...]
+    attrs: dict
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(a) for a in self.axes)
+
+
+def _strs(ds) -> tuple[str, ...]:
+    return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in ds[()])
+
+
+def _scenario_check(f, path: Path, scenario) -> None:
+    from .loads import parse_loads
+    from .scenario import load_scenario
+    from .store import structure_hash
+    from .structure import build_structure
+
+    scen = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
+    check_structure(f, path, structure_hash(build_structure(scen)), scen.path)
+    if str(f.attrs["loads_hash"]) != loads_hash(parse_loads(scen)):
+        raise DatabaseError(path, f"load maps of the [loads] of {scen.path}",
+                            "maps of other loads (rebuild the database)")
+
+
+def open_database(path: str | Path, scenario=None) -> Database:
+    """Open a complete database.
+
+    Parameters
+    ----------
+    scenario
+        A scenario (path or :class:`~modal_db.scenario.Scenario`): the file must have been
+        built for its structure and loads, else :class:`DatabaseError`.
+    """
+    path = Path(path)
+    with open_file(path) as f:
+        if scenario is not None:
+            _scenario_check(f, path, scenario)
+        spec = spec_from_json(str(f.attrs["spec"]))
+        n_done = int(f["points/complete"][()].sum())
+        P = f["points/complete"].shape[0]
+        if n_done < P or not int(f.attrs["tracking_complete"]):
+            raise DatabaseError(path, "a complete database",
+                                f"{n_done} of {P} points done (resume it with modal-db build)")
+        order = f["tracking/order"][()][:, :spec.modes]
+        sign = f["tracking/sign"][()][:, :spec.modes].astype(float)
+        rows = np.arange(P)[:, None]
+        data = {}
+        for name, ax in MODE_AXIS.items():
+            raw = f["points"][name][()]
+            moved = np.moveaxis(raw, ax + 1, 1)[rows, order]  # (P, k, ...)
+            if name != "residual" and name != "omega":
+                moved = moved * sign.reshape(P, spec.modes, *([1] * (moved.ndim - 2)))
+            data[name] = np.moveaxis(moved, 1, ax + 1)
+        edges = f["grid/edges"][()]
+        ov = f["edges/overlap"][()] if len(edges) else np.zeros((0, spec.count, spec.count))
+        tracked = np.zeros((len(edges), spec.modes, spec.modes))
+        for e, (a, b) in enumerate(edges):
+            tracked[e] = (ov[e][order[a]][:, order[b]] * sign[a][:, None] * sign[b][None, :])
+        return Database(
+            path=path, joints=spec.joints,
+            joint_index=tuple(json.loads(str(f.attrs["q_columns"]))),
+            axes=spec.axes, q=f["grid/q"][()], modes=spec.modes, data=data, edges=edges,
+            overlaps=tracked, edge_mac=f["tracking/edge_mac"][()][:, :spec.modes],
+            order=order, sign=sign.astype(np.int8),
+            structure_hash=str(f.attrs["structure_hash"]),
+            point_names=_strs(f["grid/point_names"]), load_names=_strs(f["grid/load_names"]),
+            attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
+
+
+def grid_point(db: Database, index: int | tuple[int, ...]) -> ModalPoint:
+    """The tracked modal set at a grid point (flat index or multi-index)."""
+    p = index if isinstance(index, (int, np.integer)) else int(np.ravel_multi_index(index,
+                                                                                    db.shape))
+    return ModalPoint(q=db.q[p].copy(), **{k: db.data[k][p].copy() for k in MODE_AXIS
+                                            if k != "residual"},
+                      point_names=db.point_names, load_names=db.load_names)
+
+
+def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Corner points (flat indices, (2^G,)) and multilinear weights of the cell holding q.
+
+    Raises
+    ------
+    DatabaseError
+        If q lies outside the grid, naming the joint and the grid's range.
+    """
+    q = np.asarray(q, float).reshape(-1)
+    lo_idx, frac = [], []
+    for name, c, axis in zip(db.joints, db.joint_index, db.axes):
+        x = q[c]
+        if x < axis[0] - 1e-12 or x > axis[-1] + 1e-12:
+            raise DatabaseError(db.path, f"{name} within the grid "
+                                f"[{np.degrees(axis[0]):g}, {np.degrees(axis[-1]):g}] deg",
+                                f"{np.degrees(x):g} deg")
+        if len(axis) == 1:
+            lo_idx.append(0)
+            frac.append(0.0)
+            continue
+        i = int(np.clip(np.searchsorted(axis, x, side="right") - 1, 0, len(axis) - 2))
+        lo_idx.append(i)
+        frac.append((x - axis[i]) / (axis[i + 1] - axis[i]))
+    corners, weights = [], []
+    G = len(db.axes)
+    for bits in range(2 ** G):
+        idx, w = [], 1.0
+        for d in range(G):
+            up = (bits >> d) & 1
+            if up and len(db.axes[d]) == 1:
+                w = 0.0
+            idx.append(min(lo_idx[d] + up, len(db.axes[d]) - 1))
+            w *= frac[d] if up else 1.0 - frac[d]
+        if w > 0.0:
+            corners.append(int(np.ravel_multi_index(idx, db.shape)))
+            weights.append(w)
+    return np.array(corners), np.array(weights)
+
+
+def interpolate(db: Database, q: np.ndarray) -> ModalPoint:
+    """The tracked modal set at any q inside the grid, multilinear in the cell (see the module
+    docstring); joints not on the grid are taken as stored."""
+    corners, w = locate(db, q)
+    out = {}
+    for k in MODE_AXIS:
+        if k == "residual":
+            continue
+        arr = db.data[k][corners]
+        if k == "omega":
+            out[k] = np.sqrt(np.tensordot(w, arr**2, axes=1))
+        else:
+            out[k] = np.tensordot(w, arr, axes=1)
+    qq = db.q[corners[0]].copy()
+    qq[list(db.joint_index)] = np.asarray(q, float).reshape(-1)[list(db.joint_index)]
+    return ModalPoint(q=qq, point_names=db.point_names, load_names=db.load_names, **out)
+
+
+def overlap(db: Database, a: int, b: int) -> np.ndarray:
+    """Tracked ``Phi_a^T M_a Phi_b`` (k, k) of two neighbouring points (a < b); the mass
+    matrix is that of the lower-index point. For state transfer from b to a, use its
+    transpose (``eta_b = C^T eta_a`` to first order)."""
+    for e, (x, y) in enumerate(db.edges):
+        if (x, y) == (a, b):
+            return db.overlaps[e].copy()
+        if (x, y) == (b, a):
+            return db.overlaps[e].T.copy()
+    raise DatabaseError(db.path, f"points {a} and {b} to be grid neighbours")
+
+
+def full_shapes(db: Database, p: int) -> np.ndarray:
+    """Tracked, signed full reduced shapes of point p (n, k), if the file keeps them."""
+    with open_file(db.path) as f:
+        if "shapes" not in f["points"]:
+            raise DatabaseError(db.path, "full shapes ([database] full_shapes = true)",
+                                "a database without them")
+        raw = f["points/shapes"][p]
+    return raw[:, db.order[p]].astype(float) * db.sign[p][None, :]
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    """Outcome of :func:`verify_database`: ``problems`` is empty when the file is sound."""
+
+    path: Path
+    datasets: int
+    points_complete: int
+    points: int
+    edges_complete: int
+    edges: int
+    problems: tuple[str, ...]
+
+
+def verify_database(path: str | Path, scenario=None) -> VerifyReport:
+    """Read every dataset (fletcher32 checksums), check completeness and, with a scenario,
+    that the file belongs to its structure and loads.
+
+    Raises
+    ------
+    DatabaseError
+        For a file that is not a database of this schema, or of another structure.
+    """
+    path = Path(path)
+    problems = []
+    with open_file(path) as f:
+        if scenario is not None:
+            _scenario_check(f, path, scenario)
+        n = [0]
+        f.visititems(lambda _, o: n.__setitem__(0, n[0] + isinstance(o, type(f["grid/q"]))))
+        bad = read_all(f)
+        problems += [f"checksum failure in /{b}" for b in bad]
+        try:
+            pc = f["points/complete"][()]
+            ec = f["edges/complete"][()]
+        except OSError:
+            pc = ec = np.zeros(0)
+        if pc.size and not pc.all():
+            problems.append(f"incomplete: {int((pc == 0).sum())} of {pc.size} points missing")
+        if ec.size and not ec.all():
+            problems.append(f"incomplete: {int((ec == 0).sum())} of {ec.size} overlaps missing")
+        if not int(f.attrs.get("tracking_complete", 0)):
+            problems.append("tracking not written (the build has not finished)")
+        return VerifyReport(path, n[0], int(pc.sum()), int(pc.size), int(ec.sum()),
+                            int(ec.size), tuple(problems))
+
+
+def database_info(path: str | Path) -> dict:
+    """Grid, modes, tracked mode list with frequency ranges, events, completion, size and
+    provenance, as plain JSON-ready data."""
+    path = Path(path)
+    with open_file(path) as f:
+        spec = spec_from_json(str(f.attrs["spec"]))
+        pc = f["points/complete"][()]
+        ec = f["edges/complete"][()]
+        info = {
+            "file": str(path), "size_bytes": path.stat().st_size,
+            "schema_version": int(f.attrs["schema_version"]),
+            "software_version": str(f.attrs["software_version"]),
+            "scenario": str(f.attrs["scenario_name"]),
+            "structure_hash": str(f.attrs["structure_hash"]),
+            "grid": [{"joint": j, "points": len(a), "from_deg": float(np.degrees(a[0])),
+                      "to_deg": float(np.degrees(a[-1]))} for j, a in zip(spec.joints, spec.axes)],
+            "points": int(pc.size), "points_complete": int(pc.sum()),
+            "edges": int(ec.size), "edges_complete": int(ec.sum()),
+            "modes": spec.modes, "guard": spec.guard, "full_shapes": spec.full_shapes,
+            "provenance": json.loads(str(f.attrs["provenance"])),
+            "tracking_complete": bool(int(f.attrs["tracking_complete"])),
+            "warm_solves": int(f["points/warm"][()][pc.astype(bool)].sum()),
+        }
+        if info["tracking_complete"]:
+            om = f["points/omega"][()]
+            order = f["tracking/order"][()]
+            P = om.shape[0]
+            fr = om[np.arange(P)[:, None], order] / (2 * np.pi)
+            mac = f["tracking/edge_mac"][()]
+            info["tracked"] = [{"mode": t + 1, "min_hz": float(fr[:, t].min()),
+                                "max_hz": float(fr[:, t].max()),
+                                "min_neighbour_mac": float(mac[:, t].min()) if len(mac) else 1.0,
+                                "guard": t >= spec.modes}
+                               for t in range(spec.count)]
+            ev = f["tracking/events"][()]
+            edges = f["grid/edges"][()]
+            q = f["grid/q"][()]
+            info["events"] = [{"kind": e["kind"].decode(), "edge": int(e["edge"]),
+                               "modes": [int(e["mode_a"]) + 1] + ([int(e["mode_b"]) + 1]
+                                                                  if e["mode_b"] >= 0 else []),
+                               "between_deg": [np.degrees(q[int(v)]).round(6).tolist()
+                                               for v in edges[int(e["edge"])]]}
+                              for e in ev]
+    return info

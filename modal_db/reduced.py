@@ -1,0 +1,182 @@
+"""What one grid point of the modal database holds: modes and their reduced forcing maps.
+
+At a configuration q the system modes Phi (n x k, mass-normalised, reduced DOFs) give the
+modal equations an integrator needs (ARCHITECTURE.md, "Maneuver integration")::
+
+    eta'' + 2 Z Omega eta' + Omega^2 eta = Phi^T (f_ext - T^T M_full a_r)
+
+with a_r the rigid-motion acceleration of every full nodal DOF,
+``a_r = J q'' + (dJ/dq_j q'_j) q' + R a_base``. Everything spatial in that right-hand side is
+projected here once per grid point, so that the integrator's cost does not depend on n:
+
+* ``load_maps``  Phi^T f_l for each scenario load (unit magnitude), (L, k);
+* ``rigid_influence``  Phi^T T^T M_full J, (k, nq): J (6N x nq) is d(node position, node
+  rotation)/dq from Pinocchio's joint Jacobians (WORLD, shifted to each node);
+* ``velocity_influence``  Phi^T T^T M_full dJ[:, i]/dq_j, (k, nq, nq), by central
+  differences of J in q (step 1e-5 rad: truncation ~1e-10 L, round-off ~1e-11 L);
+  ``J' q' = sum_ij dJ[:, i]/dq_j q'_j q'_i``;
+* ``base_influence``  Phi^T T^T M_full R, (k, 6): R the six unit rigid motions about the
+  base origin, for base accelerations;
+* ``point_maps``  P Phi for every named point, (npts, 6, k) (``loads.point_map``).
+
+The inertial maps use ``T^T M_full`` on full-DOF fields, not ``M`` on reduced ones, because a
+joint's motion rotates the child's root nodes relative to the parent node they are slaved to:
+that field is not in the range of T, and projecting it through the reduced DOFs would drop
+the root nodes' share. (For a field in the range of T, ``T^T M_full T x = M x``.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .assembly import Assembly, rigid_field
+from .kinematics import pin_configuration
+from .loads import load_vector, parse_loads, point_map
+from .structure import Structure
+
+#: Step of the central differences of the node Jacobians, rad (see the module docstring).
+FD_STEP = 1e-5
+
+
+@dataclass(frozen=True)
+class PointData:
+    """Modal data of one grid point, modes in the solver's order (ascending frequency, each
+    shape's largest component positive); tracking is applied later, over the whole grid.
+
+    Attributes
+    ----------
+    omega : (k,) rad/s
+    residual : (k,) normwise backward error of each pair
+    warm : bool, the pairs come from an accepted warm start
+    point_maps : (npts, 6, k) m and rad per unit modal coordinate
+    load_maps : (L, k) N (or N m) per unit load, per unit modal coordinate
+    rigid_influence : (k, nq) kg m / rad (generalized modal mass units)
+    velocity_influence : (k, nq, nq)
+    base_influence : (k, 6)
+    shapes : (n, k) or None, reduced mode shapes
+    node_shapes : (N, 6, k) or None, every node's displacement and rotation
+    """
+
+    omega: np.ndarray
+    residual: np.ndarray
+    warm: bool
+    point_maps: np.ndarray
+    load_maps: np.ndarray
+    rigid_influence: np.ndarray
+    velocity_influence: np.ndarray
+    base_influence: np.ndarray
+    shapes: np.ndarray | None
+    node_shapes: np.ndarray | None
+
+
+def node_frame_ids(structure: Structure) -> np.ndarray:
+    """Pinocchio frame ids of every FE node, in global node order, shape (N,)."""
+    return np.concatenate([structure.tree.node_frames[b] for b in structure.meshes])
+
+
+def node_jacobian(structure: Structure, q: np.ndarray) -> np.ndarray:
+    """d(node position, node rotation)/dq of every FE node, base frame, shape (6 N, nq).
+
+    From Pinocchio's joint Jacobians in the WORLD frame (the velocity of the point at the
+    base origin moving with the joint, and the angular velocity), shifted to each node:
+    ``v_x = v_O + omega x x``.
+    """
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    qp = pin_configuration(tree, q)
+    pin.computeJointJacobians(model, data, qp)
+    pin.updateFramePlacements(model, data)
+    fids = node_frame_ids(structure)
+    out = np.zeros((len(fids), 6, len(tree.v_index)))
+    joint_of = np.array([model.frames[int(f)].parentJoint for f in fids])
+    pos = np.array([data.oMf[int(f)].translation.copy() for f in fids])
+    for jid in np.unique(joint_of):
+        if jid == 0:
+            continue  # the universe: fixed nodes
+        # reshape: a 6 x 1 matrix comes back from eigenpy as a 1-D array
+        Jw = np.array(pin.getJointJacobian(model, data, int(jid), pin.WORLD)).reshape(6, -1)
+        Jw = Jw[:, tree.v_index]
+        sel = joint_of == jid
+        x = pos[sel]
+        # v_x = v_O - [x]x omega, for all nodes of this joint at once.
+        w = Jw[3:]
+        out[sel, :3, :] = Jw[:3][None] - np.cross(x[:, :, None], w[None], axis=1)
+        out[sel, 3:, :] = w[None]
+    return out.reshape(6 * len(fids), -1)
+
+
+def inertial_fields(structure: Structure, asm: Assembly) -> np.ndarray:
+    """``T^T M_full [J, dJ/dq_1, ..., dJ/dq_nq, R]``, shape (n, nq + nq^2 + 6).
+
+    Column blocks: J (nq), then dJ[:, i]/dq_j at column ``nq + i * nq + j``, then the six
+    rigid motions about the base origin.
+    """
+    q = asm.q
+    nq = q.size
+    J = node_jacobian(structure, q)
+    dJ = np.zeros((J.shape[0], nq, nq))
+    for j in range(nq):
+        e = np.zeros(nq)
+        e[j] = FD_STEP
+        dJ[:, :, j] = (node_jacobian(structure, q + e)
+                       - node_jacobian(structure, q - e)) / (2 * FD_STEP)
+    R = rigid_field(asm.positions, np.zeros(3))
+    fields = np.column_stack([J, dJ.reshape(J.shape[0], nq * nq), R])
+    return asm.T.T @ (asm.M_full @ fields)
+
+
+def point_data(structure: Structure, asm: Assembly, omega: np.ndarray, shapes: np.ndarray,
+               residual: np.ndarray, warm: bool, full_shapes: bool = False,
+               node_shapes: bool = False) -> PointData:
+    """Project everything the integrator needs on the modes ``shapes`` (n, k) at ``asm``."""
+    scen = structure.scenario
+    nq = asm.q.size
+    k = shapes.shape[1]
+    G = shapes.T @ inertial_fields(structure, asm)
+    pts = np.array([point_map(structure, asm, p.name) @ shapes for p in scen.points]) \
+        if scen.points else np.zeros((0, 6, k))
+    loads = parse_loads(scen)
+    lm = np.array([load_vector(structure, asm, ld) @ shapes for ld in loads]) \
+        if loads else np.zeros((0, k))
+    ns = None
+    if node_shapes:
+        ns = (asm.T @ shapes).reshape(-1, 6, k)
+    return PointData(
+        omega=np.asarray(omega, float), residual=np.asarray(residual, float), warm=warm,
+        point_maps=pts, load_maps=lm, rigid_influence=G[:, :nq],
+        velocity_influence=G[:, nq:nq + nq * nq].reshape(k, nq, nq),
+        base_influence=G[:, nq + nq * nq:], shapes=shapes if full_shapes else None,
+        node_shapes=ns)
+
+
+def body_frame_shapes(structure: Structure, asm: Assembly, shapes: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Mode shapes as every node's displacement and rotation in its own body's axes.
+
+    Used for the overlaps between grid neighbours: with the elastic field moving with its
+    bodies, a mode of a rotated subtree is the same mode, and only body-attached components
+    show that (in base-frame components a 30 deg rotation alone drops the MAC to cos^2 30).
+    The mass in body axes, ``M_body = L^T M_full L`` with L the nodes' body rotations, does
+    not depend on q, so ``C_ab = X_a^T M_body X_b`` uses one and the same mass matrix on both
+    sides.
+
+    Returns
+    -------
+    X : (6 N, k) body-frame nodal shapes, ``L^T T Phi``
+    MX : (6 N, k) ``M_body X = L^T M_full T Phi``
+    """
+    k = shapes.shape[1]
+    full = asm.T @ shapes
+    mfull = asm.M_full @ full
+    names = list(structure.meshes)
+    Rn = np.array([asm.body_rotation[names[b]] for b in asm.node_body])  # (N, 3, 3)
+
+    def to_body(v: np.ndarray) -> np.ndarray:
+        v = v.reshape(-1, 2, 3, k)
+        return np.einsum("nji,nsjk->nsik", Rn, v).reshape(-1, k)
+
+    return to_body(full), to_body(mfull)

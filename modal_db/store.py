@@ -1,0 +1,297 @@
+"""The modal database file: its HDF5 layout, and the only code that touches h5py.
+
+Layout (schema version :data:`SCHEMA_VERSION`; documented in ``docs/database-format.md``)::
+
+    /                 attrs: format, schema_version, structure_hash, loads_hash,
+                      software_version, scenario_name, spec (JSON), units (JSON),
+                      provenance (JSON), tracking_complete
+    /grid/joints      (G,) names of the grid joints;  /grid/axis<d> angles, rad
+    /grid/q           (P, nq) rad, every point's configuration (C order)
+    /grid/edges       (E, 2) int, neighbour pairs (a < b);  /grid/edge_axis (E,)
+    /points/<name>    (P, ...) per-point data, one point per chunk
+    /points/complete  (P,) uint8, 1 once every dataset of the point is on disk
+    /edges/overlap    (E, m, m) Phi_a^T M_a Phi_b;  /edges/complete (E,) uint8
+    /tracking/...     written once every point and edge is complete
+    /provenance/...   solve times and methods (not reproducible, not compared)
+
+Crash safety (LIBRARY-NOTES.md, h5py): all datasets are created, fully shaped, before the
+first point; a point's data is written and flushed, then its completion flag is set and
+flushed, so a flag on disk implies the data on disk. One point per chunk, so a flush never
+leaves a partly filled compressed chunk. The file is created under a temporary name and
+renamed once its layout is flushed, so a kill during creation leaves no half-made file.
+Every dataset has fletcher32 checksums.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .errors import DatabaseError
+from .grid import DatabaseSpec, TrackingSpec
+
+FORMAT = "flexslew-modal-db"
+SCHEMA_VERSION = 1
+
+UNITS = {
+    "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",
+    "point_maps": "m or rad per unit modal coordinate (rows ux uy uz rx ry rz, base frame)",
+    "load_maps": "N or N m per unit load magnitude, per unit modal coordinate",
+    "rigid_influence": "kg^0.5 m/rad (Phi^T T^T M_full J)",
+    "velocity_influence": "kg^0.5 m/rad^2 (Phi^T T^T M_full dJ_i/dq_j)",
+    "base_influence": "kg^0.5 (translations), kg^0.5 m (rotations)",
+    "shapes": "kg^-0.5 (mass-normalised)", "node_shapes": "m or rad per unit modal coordinate",
+    "overlap": "1 (Phi_a^T M_a Phi_b)",
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Hashes
+
+
+def _canon(obj):
+    if isinstance(obj, dict):
+        return {str(k): _canon(v) for k, v in sorted(obj.items())}
+    if isinstance(obj, (list, tuple)):
+        return [_canon(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _canon(obj.tolist())
+    if isinstance(obj, float):
+        return repr(obj)  # exact, platform independent
+    if hasattr(obj, "__dataclass_fields__"):
+        return {k: _canon(getattr(obj, k)) for k in obj.__dataclass_fields__}
+    return obj
+
+
+def structure_hash(structure) -> str:
+    """SHA-256 of what determines K(q) and M(q): base, planar, bodies, joints (without their
+    angles, which are the configuration), points, point masses, and every mesh (nodes,
+    elements, sections, inertias). Not the grid, the file path, comments or names of the
+    scenario."""
+    scen = structure.scenario
+    joints = [{k: v for k, v in j.__dict__.items() if k != "angle"} for j in scen.joints]
+    content = {
+        "base": scen.base, "planar": scen.planar, "bodies": list(scen.bodies),
+        "joints": joints, "points": list(scen.points), "point_masses": list(scen.point_masses),
+        "meshes": {name: {"nodes": m.nodes, "elements": m.elements, "sections": list(m.sections),
+                          "roots": m.root_nodes, "inertias": list(m.inertias)}
+                   for name, m in structure.meshes.items()},
+    }
+    h = hashlib.sha256(json.dumps(_canon(content), sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def loads_hash(loads) -> str:
+    """SHA-256 of the spatial part of the scenario's loads (the load maps depend on it)."""
+    content = [{"name": ld.name, "point": ld.point, "type": ld.type,
+                "direction": ld.direction, "frame": ld.frame} for ld in loads]
+    return hashlib.sha256(json.dumps(_canon(content), sort_keys=True).encode()).hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------
+# Spec <-> JSON
+
+
+def spec_to_json(spec: DatabaseSpec) -> str:
+    d = {"joints": list(spec.joints), "axes_rad": [a.tolist() for a in spec.axes],
+         "q_fixed_rad": spec.q_fixed.tolist(), "modes": spec.modes, "guard": spec.guard,
+         "full_shapes": spec.full_shapes, "precision": spec.precision,
+         "compression": spec.compression, "node_shapes": spec.node_shapes,
+         "warm_start": spec.warm_start, "warm_chain": spec.warm_chain,
+         "tracking": {"min_mac": spec.tracking.min_mac,
+                      "veering_mac": spec.tracking.veering_mac}}
+    return json.dumps(d, sort_keys=True)
+
+
+def spec_from_json(text: str) -> DatabaseSpec:
+    d = json.loads(text)
+    return DatabaseSpec(
+        joints=tuple(d["joints"]), axes=tuple(np.array(a) for a in d["axes_rad"]),
+        q_fixed=np.array(d["q_fixed_rad"]), modes=d["modes"], guard=d["guard"],
+        full_shapes=d["full_shapes"], precision=d["precision"], compression=d["compression"],
+        node_shapes=d["node_shapes"], warm_start=d["warm_start"], warm_chain=d["warm_chain"],
+        tracking=TrackingSpec(**d["tracking"]))
+
+
+# ---------------------------------------------------------------------------------------------
+# Opening
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Sizes that fix the datasets' shapes."""
+
+    n_points: int
+    n_edges: int
+    count: int  # modes per point, tracked + guard
+    nq: int
+    n_dof: int  # reduced DOFs
+    n_nodes: int
+    points: tuple[str, ...]
+    loads: tuple[str, ...]
+
+
+def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Per-point datasets: name -> (shape of one point, dtype)."""
+    m = lay.count
+    out = {
+        "omega": ((m,), "f8"), "frequency_hz": ((m,), "f8"), "residual": ((m,), "f8"),
+        "point_maps": ((len(lay.points), 6, m), "f8"), "load_maps": ((len(lay.loads), m), "f8"),
+        "rigid_influence": ((m, lay.nq), "f8"),
+        "velocity_influence": ((m, lay.nq, lay.nq), "f8"),
+        "base_influence": ((m, 6), "f8"), "warm": ((), "u1"),
+    }
+    if spec.full_shapes:
+        out["shapes"] = ((lay.n_dof, m), "f4" if spec.precision == "float32" else "f8")
+    if spec.node_shapes:
+        out["node_shapes"] = ((lay.n_nodes, 6, m), "f8")
+    return out
+
+
+def _filters(spec: DatabaseSpec) -> dict:
+    f = {"fletcher32": True}
+    if spec.compression:
+        f.update(compression="gzip", compression_opts=spec.compression, shuffle=True)
+    return f
+
+
+def create(path: Path, spec: DatabaseSpec, lay: Layout, q: np.ndarray, edges: np.ndarray,
+           edge_axis: np.ndarray, attrs: dict) -> None:
+    """Create an empty database (every dataset shaped, nothing complete), atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial")
+    with h5py.File(tmp, "w") as f:
+        for k, v in attrs.items():
+            f.attrs[k] = v
+        f.attrs["format"] = FORMAT
+        f.attrs["schema_version"] = SCHEMA_VERSION
+        f.attrs["spec"] = spec_to_json(spec)
+        f.attrs["units"] = json.dumps(UNITS)
+        f.attrs["tracking_complete"] = 0
+        g = f.create_group("grid")
+        g.create_dataset("joints", data=np.array(spec.joints, dtype=h5py.string_dtype()))
+        for d, a in enumerate(spec.axes):
+            g.create_dataset(f"axis{d}", data=a, dtype="f8", fletcher32=True).attrs["units"] \
+                = "rad"
+        g.create_dataset("q", data=q, dtype="f8", fletcher32=True).attrs["units"] = "rad"
+        g.create_dataset("edges", data=edges.reshape(-1, 2), dtype="i8", fletcher32=True)
+        g.create_dataset("edge_axis", data=edge_axis, dtype="i8", fletcher32=True)
+        g.create_dataset("point_names", data=np.array(lay.points, dtype=h5py.string_dtype()))
+        g.create_dataset("load_names", data=np.array(lay.loads, dtype=h5py.string_dtype()))
+        pg = f.create_group("points")
+        for name, (shape, dt) in _dsets(spec, lay).items():
+            if 0 in shape:  # e.g. no loads: nothing to chunk or checksum
+                opts = {}
+            elif shape:
+                opts = {"chunks": (1, *shape), **_filters(spec)}
+            else:
+                opts = {"fletcher32": True}
+            ds = pg.create_dataset(name, shape=(lay.n_points, *shape), dtype=dt, **opts)
+            ds.attrs["units"] = UNITS.get(name, "1")
+        pg.create_dataset("complete", shape=(lay.n_points,), dtype="u1", fletcher32=True)
+        eg = f.create_group("edges")
+        m = lay.count
+        ne = lay.n_edges
+        eg.create_dataset("overlap", shape=(ne, m, m), dtype="f8",
+                          **({"chunks": (1, m, m), **_filters(spec)} if ne else {})
+                          ).attrs["units"] = UNITS["overlap"]
+        eg.create_dataset("complete", shape=(ne,), dtype="u1",
+                          **({"fletcher32": True} if ne else {}))
+        prov = f.create_group("provenance")
+        prov.create_dataset("solve_time", shape=(lay.n_points,), dtype="f8").attrs["units"] \
+            = "s"
+        f.flush()
+    os.replace(tmp, path)
+
+
+def open_file(path: Path, mode: str = "r") -> h5py.File:
+    """Open a database file, refusing anything that is not one of ours of this schema."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatabaseError(path, "an existing modal database file")
+    try:
+        f = h5py.File(path, mode)
+    except OSError as exc:
+        raise DatabaseError(path, "an HDF5 modal database file",
+                            f"a file h5py cannot open ({str(exc).split(';')[0]})") from None
+    fmt = f.attrs.get("format")
+    if fmt != FORMAT:
+        f.close()
+        raise DatabaseError(path, f"a modal database (format {FORMAT!r})",
+                            "an HDF5 file of another kind")
+    ver = int(f.attrs.get("schema_version", -1))
+    if ver != SCHEMA_VERSION:
+        f.close()
+        raise DatabaseError(path, f"schema version {SCHEMA_VERSION}",
+                            f"version {ver} (rebuild it with this modal-db)")
+    return f
+
+
+def check_structure(f: h5py.File, path: Path, st_hash: str, scenario_path) -> None:
+    """Refuse a database built for another structure."""
+    have = str(f.attrs["structure_hash"])
+    if have != st_hash:
+        raise DatabaseError(path, f"a database of the structure of {scenario_path} "
+                            f"(structure hash {st_hash[:12]})",
+                            f"one built for another structure (hash {have[:12]})")
+
+
+def write_point(f: h5py.File, p: int, values: dict[str, np.ndarray], solve_time: float) -> None:
+    """Write one point's datasets, flush, then mark it complete and flush again."""
+    pg = f["points"]
+    for name, v in values.items():
+        pg[name][p] = v
+    f["provenance/solve_time"][p] = solve_time
+    f.flush()
+    pg["complete"][p] = 1
+    f.flush()
+
+
+def write_edge(f: h5py.File, e: int, overlap: np.ndarray) -> None:
+    f["edges/overlap"][e] = overlap
+    f.flush()
+    f["edges/complete"][e] = 1
+    f.flush()
+
+
+def write_tracking(f: h5py.File, tr, modes: int) -> None:
+    """Replace /tracking with ``tr`` (a :class:`modal_db.tracking.Tracking`)."""
+    f.attrs["tracking_complete"] = 0
+    f.flush()
+    if "tracking" in f:
+        del f["tracking"]
+    g = f.create_group("tracking")
+    g.attrs["tracked_modes"] = modes
+    g.create_dataset("order", data=tr.order, dtype="i8", fletcher32=True)
+    g.create_dataset("sign", data=tr.sign, dtype="i1", fletcher32=True)
+    g.create_dataset("edge_mac", data=tr.edge_mac, dtype="f8", fletcher32=True)
+    ev = np.zeros(len(tr.events), dtype=[("kind", "S12"), ("edge", "i8"), ("mode_a", "i8"),
+                                         ("mode_b", "i8"), ("size", "i8")])
+    for i, e in enumerate(tr.events):
+        ev[i] = (e.kind.encode(), e.edge, e.modes[0], e.modes[1] if len(e.modes) > 1 else -1,
+                 len(e.modes))
+    g.create_dataset("events", data=ev, **({"fletcher32": True} if len(ev) else {}))
+    f.flush()
+    f.attrs["tracking_complete"] = 1
+    f.flush()
+
+
+def read_all(f: h5py.File) -> list[str]:
+    """Read every dataset (checksums are verified on read); return the names that failed."""
+    bad = []
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            try:
+                obj[()]
+            except OSError:
+                bad.append(name)
+
+    f.visititems(visit)
+    return bad

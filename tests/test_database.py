@@ -1,0 +1,416 @@
+"""The modal database (issue 4): grid, tracking, HDF5 store, resumable parallel build, API, CLI.
+
+Builds here use small models (well under a second of solving per point) so that the file
+runs in about a minute on two cores; the kill-and-resume test spends most of its time
+starting subprocesses.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import SCENARIOS, beam_table
+
+from modal_db import assemble, build_structure, load_scenario, system_modes
+from modal_db.build import build_database
+from modal_db.cli import main
+from modal_db.database import (
+    full_shapes,
+    grid_point,
+    interpolate,
+    open_database,
+    overlap,
+    verify_database,
+)
+from modal_db.errors import DatabaseError
+from modal_db.kinematics import frame_jacobian
+from modal_db.loads import point_map
+from modal_db.modes import DENSE_LIMIT
+from modal_db.reduced import node_frame_ids, node_jacobian
+
+ROOT = SCENARIOS.parent
+PY = str(ROOT / ".venv" / "bin" / "python")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def to_toml(d: dict, prefix: str = "") -> str:
+    """Enough of a TOML writer for scenario dicts (tables of scalars and lists)."""
+    out, subs = [], []
+    for k, v in d.items():
+        (subs if isinstance(v, dict) else out).append((k, v))
+    text = ""
+    if prefix and out:
+        text += f"[{prefix}]\n"
+    text += "".join(f"{k} = {_toml_value(v)}\n" for k, v in out)
+    for k, v in subs:
+        text += "\n" + to_toml(v, f"{prefix}.{k}" if prefix else k)
+    return text
+
+
+def l_frame_3d(elements=6, database=None, loads=True) -> dict:
+    """A 3-D (not planar) L-frame: in-plane and out-of-plane modes are decoupled by the
+    symmetry plane z = 0, so their frequencies cross freely as the elbow turns."""
+    d = {"base": {"type": "clamped", "planar": False},
+         "bodies": {"B1": beam_table(length=1.0, elements=elements, iy=2e-6, iz=1e-6),
+                    "B2": beam_table(length=1.0, elements=elements, iy=1e-6, iz=2e-6)},
+         "joints": {"root": {"type": "fixed", "parent": "base", "child": "B1"},
+                    "elbow": {"type": "revolute", "parent": "B1", "child": "B2",
+                              "at": [1.0, 0.0, 0.0], "axis": [0.0, 0.0, 1.0],
+                              "angle_deg": 0.0}},
+         "points": {"tip": {"body": "B2", "at": [1.0, 0.0, 0.0]}}}
+    if loads:
+        d["loads"] = {"push": {"point": "tip", "direction": [0.0, 1.0, 1.0],
+                               "profile": {"type": "step"}}}
+    if database:
+        d["database"] = database
+    return d
+
+
+def write(tmp_path: Path, d: dict, name="s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(to_toml(d))
+    return p
+
+
+def datasets(path: Path) -> dict[str, np.ndarray]:
+    """Every dataset except provenance (solve times are not reproducible by nature)."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda n, o: out.__setitem__(n, o[()])
+                     if isinstance(o, h5py.Dataset) and not n.startswith("provenance")
+                     else None)
+    return out
+
+
+def assert_bitwise_equal(a: Path, b: Path) -> None:
+    da, db = datasets(a), datasets(b)
+    assert sorted(da) == sorted(db)
+    for k in da:
+        assert da[k].dtype == db[k].dtype and da[k].shape == db[k].shape, k
+        if da[k].dtype == object:  # variable-length strings: compare the values
+            assert da[k].tolist() == db[k].tolist(), f"{k} differs"
+        else:
+            assert da[k].tobytes() == db[k].tobytes(), f"{k} differs"
+
+
+@pytest.fixture(scope="module")
+def unfold_db(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("db") / "unfold.h5"
+    build_database(SCENARIOS / "l_beam_unfold.toml", out, workers=2, progress=False)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Content
+
+
+def test_one_point_grid_equals_modal_db_modes(tmp_path, capsys):
+    path = write(tmp_path, l_frame_3d(database={
+        "modes": 5, "guard": 1, "full_shapes": True,
+        "joints": {"elbow": {"values_deg": [35.0]}}}))
+    out = tmp_path / "one.h5"
+    assert main(["build", str(path), "-o", str(out), "-q"]) == 0
+    assert main(["modes", str(path), "--at", "elbow=35", "--count", "5", "--json"]) == 0
+    text = capsys.readouterr().out
+    ref = __import__("json").loads(text[text.index("{"):])["frequencies_hz"]
+    db = open_database(out, path)
+    mp = grid_point(db, 0)
+    # Same solver path (dense, n < DENSE_LIMIT) on the same matrices: agreement to round-off;
+    # 1e-10 leaves room for the Rayleigh-quotient recomputation.
+    assert np.allclose(mp.frequencies_hz, ref, rtol=1e-10)
+    scen = load_scenario(path)
+    st = build_structure(scen)
+    asm = assemble(st, np.radians([35.0]))
+    assert asm.n < DENSE_LIMIT
+    ms = system_modes(asm, 5)
+    phi = full_shapes(db, 0)
+    # Shapes equal up to the tracked sign; 1e-8 relative: normalised-vector round-off.
+    s = np.sign(np.sum(phi * ms.shapes, axis=0))
+    assert np.allclose(phi, ms.shapes * s, atol=1e-8 * np.abs(ms.shapes).max())
+    assert np.allclose(mp.point_maps[0], point_map(st, asm, "tip") @ (ms.shapes * s),
+                       atol=1e-8 * np.abs(mp.point_maps).max())
+
+
+def test_node_jacobian_matches_pinocchio_frame_jacobians():
+    scen = load_scenario(SCENARIOS / "two_link_arm.toml")
+    st = build_structure(scen)
+    q = np.radians([30.0, -50.0])
+    J = node_jacobian(st, q).reshape(-1, 6, 2)
+    fids = node_frame_ids(st)
+    for i in (0, 5, len(fids) // 2, len(fids) - 1):
+        # Same kinematics through two Pinocchio routes: agreement to round-off (1e-12 m/rad).
+        assert np.allclose(J[i], frame_jacobian(st.tree, q, int(fids[i])), atol=1e-12)
+
+
+def test_rigid_influence_is_the_modal_inertia_of_the_joint_motion(unfold_db):
+    # For a joint motion the inertial load is -T^T M_full J qdd. Its modal projection, summed
+    # as Gamma^2 over *all* modes, would be the rotational inertia of B2 about the elbow; with
+    # 8 of 48 modes it is a lower bound, and B2's rigid inertia about the elbow bounds it.
+    db = open_database(unfold_db)
+    g = db.data["rigid_influence"][:, :, 0]  # (P, k)
+    I_elbow = 3.75 * 3.5 * 10.0**3 / 3.0 + 3.75 * 1.0 * 10.0  # rho A L^3/3 + rho Iz L
+    assert np.all(np.sum(g**2, axis=1) <= I_elbow * (1 + 1e-9))
+    assert np.all(np.sum(g**2, axis=1) > 0.5 * I_elbow)  # the first modes carry most of it
+
+
+def test_signs_continuous_and_identities_kept(unfold_db):
+    db = open_database(unfold_db)
+    for e, (a, b) in enumerate(db.edges):
+        C = overlap(db, int(a), int(b))
+        # Tracked, signed overlaps: each identity's overlap with itself is positive...
+        assert np.all(np.diag(C) > 0), (e, np.diag(C))
+    # ... and the tip motion of each mode changes smoothly: no jump larger than the largest
+    # entry over the grid between 5-degree neighbours (a sign flip would be a jump of 2x).
+    tip = db.data["point_maps"][:, 0, :2, :]  # (P, 2, k)
+    jumps = np.abs(np.diff(tip, axis=0)).max(axis=(0, 1))
+    assert np.all(jumps < np.abs(tip).max(axis=(0, 1)))
+
+
+def test_constructed_crossing_keeps_identity(tmp_path):
+    # Between elbow 150 and 180 deg the 2nd in-plane and the 1st out-of-plane bending modes of
+    # this frame exchange order (a true crossing: the symmetry plane decouples them).
+    path = write(tmp_path, l_frame_3d(database={
+        "modes": 4, "guard": 2, "full_shapes": True,
+        "joints": {"elbow": {"from_deg": 150.0, "to_deg": 180.0, "step_deg": 2.5}}}))
+    out = tmp_path / "cross.h5"
+    build_database(path, out, workers=2, progress=False)
+    db = open_database(out, path)
+    st = build_structure(load_scenario(path))
+    frac = []
+    for p in range(len(db.q)):
+        asm = assemble(st, db.q[p])
+        full = (asm.T @ full_shapes(db, p)).reshape(-1, 6, db.modes)
+        frac.append((full[:, 2:5] ** 2).sum(axis=(0, 1)) / (full**2).sum(axis=(0, 1)))
+    frac = np.array(frac)  # out-of-plane energy-like fraction, (P, k)
+    # Decoupled families: each shape is 0 or 1 out of plane to round-off (1e-6 is loose).
+    assert np.all((frac < 1e-6) | (frac > 1 - 1e-6))
+    # Each tracked identity stays in its family over the whole grid.
+    assert np.all((frac > 0.5) == (frac[0] > 0.5))
+    f = db.data["omega"]
+    order_flips = [(t, u) for t in range(db.modes) for u in range(t + 1, db.modes)
+                   if np.any(np.sign(f[:, t] - f[:, u]) != np.sign(f[0, t] - f[0, u]))]
+    assert order_flips, "the constructed grid must contain a crossing"
+    with h5py.File(out) as fh:
+        kinds = [e["kind"].decode() for e in fh["tracking/events"][()]]
+    assert "crossing" in kinds
+
+
+def test_interpolation_hits_grid_points_and_stays_between(unfold_db):
+    db = open_database(unfold_db)
+    for p in (0, 7, 18):
+        mp = interpolate(db, db.q[p])
+        # At a node the weights are (1, 0): exact up to sqrt(omega^2) round-off.
+        assert np.allclose(mp.omega, db.data["omega"][p], rtol=1e-14)
+    mid = interpolate(db, 0.5 * (db.q[3] + db.q[4]))
+    lo = np.minimum(db.data["omega"][3], db.data["omega"][4])
+    hi = np.maximum(db.data["omega"][3], db.data["omega"][4])
+    assert np.all((mid.omega >= lo) & (mid.omega <= hi))
+    with pytest.raises(DatabaseError, match="elbow within the grid"):
+        interpolate(db, np.radians([93.0]))
+
+
+def test_two_joint_grid(tmp_path):
+    out = tmp_path / "arm.h5"
+    r = build_database(SCENARIOS / "two_link_arm.toml", out, workers=2, progress=False)
+    assert r.complete and r.computed == 4 * 7
+    db = open_database(out, SCENARIOS / "two_link_arm.toml")
+    assert db.shape == (4, 7)
+    # Turning the shoulder turns the whole arm rigidly about the clamped base: the modes do
+    # not change (frequencies to solver round-off, 1e-9), and in body axes the neighbour
+    # overlaps along the shoulder axis are the identity (MAC 1 to 1e-9).
+    f = db.data["omega"].reshape(4, 7, -1)
+    assert np.allclose(f, f[:1], rtol=1e-9)
+    with h5py.File(out) as fh:
+        axis = fh["grid/edge_axis"][()]
+    assert np.allclose(db.edge_mac[axis == 0], 1.0, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------------
+# Files: integrity, provenance, refusal
+
+
+def test_verify_ok_then_flipped_byte_reported(unfold_db, tmp_path, capsys):
+    assert main(["verify", str(unfold_db), str(SCENARIOS / "l_beam_unfold.toml")]) == 0
+    bad = tmp_path / "flipped.h5"
+    bad.write_bytes(unfold_db.read_bytes())
+    with h5py.File(bad, "r") as f:
+        off = f["points/omega"].id.get_chunk_info(5).byte_offset
+    with open(bad, "r+b") as fh:
+        fh.seek(off + 3)
+        b = fh.read(1)
+        fh.seek(off + 3)
+        fh.write(bytes([b[0] ^ 0x40]))
+    capsys.readouterr()
+    assert main(["verify", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert "checksum failure in /points/omega" in err
+
+
+def test_other_structure_refused_by_verify_and_api(unfold_db, tmp_path, capsys):
+    other = SCENARIOS / "two_link_arm.toml"
+    assert main(["verify", str(unfold_db), str(other)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "another structure" in err
+    with pytest.raises(DatabaseError, match="another structure"):
+        open_database(unfold_db, other)
+    # Moving the scenario or editing its comments and grid does not change the structure.
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    moved = tmp_path / "elsewhere.toml"
+    moved.write_text("# a comment\n" + text.replace("step_deg = 5.0", "step_deg = 10.0"))
+    assert verify_database(unfold_db, moved).problems == ()
+    # A stiffer B2 is another structure.
+    stiff = tmp_path / "stiff.toml"
+    stiff.write_text(text.replace("youngs_modulus = 2.0e5", "youngs_modulus = 2.1e5"))
+    with pytest.raises(DatabaseError, match="another structure"):
+        verify_database(unfold_db, stiff)
+
+
+def test_info_lists_tracked_modes_and_provenance(unfold_db, capsys):
+    assert main(["info", str(unfold_db), "--json"]) == 0
+    info = __import__("json").loads(capsys.readouterr().out)
+    assert info["points"] == 19 and info["points_complete"] == 19
+    assert info["grid"][0]["joint"] == "elbow"
+    assert len(info["tracked"]) == 8 and sum(t["guard"] for t in info["tracked"]) == 2
+    # Mode 1 at 90 deg is the paper's 0.67 Hz, at 0 deg 0.648 Hz (README's tour)
+    assert info["tracked"][0]["min_hz"] == pytest.approx(0.6479, abs=1e-4)
+    assert info["tracked"][0]["max_hz"] == pytest.approx(0.6724, abs=1e-4)
+    assert info["provenance"]["host"]
+    assert main(["info", str(unfold_db)]) == 0
+    assert "veering" in capsys.readouterr().out
+
+
+def test_plot(unfold_db, tmp_path):
+    png = tmp_path / "f.png"
+    assert main(["plot", str(unfold_db), "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+BAD_GRIDS = [
+    ("outside limits", {"from_deg": 90.0, "to_deg": 120.0, "step_deg": 10.0},
+     "database.joints.elbow", "limits"),
+    ("empty range", {"from_deg": 30.0, "to_deg": 30.0, "step_deg": 5.0},
+     "database.joints.elbow.to_deg", "empty"),
+    ("empty list", {"values_deg": []}, "database.joints.elbow.values_deg", "non-empty"),
+    ("step does not divide", {"from_deg": 0.0, "to_deg": 10.0, "step_deg": 3.0},
+     "database.joints.elbow.step_deg", "divides"),
+]
+
+
+@pytest.mark.parametrize("name, axis, field, word", BAD_GRIDS, ids=[b[0] for b in BAD_GRIDS])
+def test_bad_grid_one_line_exit_2(tmp_path, capsys, name, axis, field, word):
+    d = l_frame_3d(database={"joints": {"elbow": axis}})
+    d["joints"]["elbow"]["limits_deg"] = [-10.0, 100.0]
+    path = write(tmp_path, d)
+    assert main(["build", str(path), "-o", str(tmp_path / "x.h5"), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and field in err and word in err
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_bad_files_one_line_exit_2(unfold_db, tmp_path, capsys):
+    junk = tmp_path / "junk.h5"
+    junk.write_text("not an HDF5 file\n")
+    old = tmp_path / "old.h5"
+    old.write_bytes(unfold_db.read_bytes())
+    with h5py.File(old, "r+") as f:
+        f.attrs["schema_version"] = 0
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f.create_dataset("x", data=np.zeros(3))
+    for args, words in ((["info", str(junk)], "HDF5"), (["verify", str(old)], "schema version"),
+                        (["plot", str(other), "-o", str(tmp_path / "p.png")], "format"),
+                        (["info", str(tmp_path / "missing.h5")], "existing")):
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and words in err, err
+    proc = subprocess.run([PY, "-m", "modal_db.cli", "info", str(junk)], capture_output=True,
+                          text=True, cwd=ROOT)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# Build: kill and resume, schedulers
+
+
+def _warm_scenario(tmp_path) -> Path:
+    # 30 elements per beam: n > DENSE_LIMIT, so the sparse cold solve and the warm starts are
+    # exercised; chains of 3 points along a 121-point grid (the solving must outlast the
+    # start-up for the kills to land mid-build).
+    return write(tmp_path, l_frame_3d(elements=30, database={
+        "modes": 6, "guard": 2, "warm_chain": 3, "compression": 4,
+        "joints": {"elbow": {"from_deg": 0.0, "to_deg": 120.0, "step_deg": 1.0}}}))
+
+
+def test_kill_at_random_moments_then_resume_is_bitwise_equal(tmp_path):
+    path = _warm_scenario(tmp_path)
+    assert assemble(build_structure(load_scenario(path)), np.zeros(1)).n > DENSE_LIMIT
+    ref = tmp_path / "ref.h5"
+    out = tmp_path / "killed.h5"
+
+    def cmd(target: Path) -> list[str]:
+        return [PY, "-m", "modal_db.cli", "build", str(path), "-o", str(target),
+                "--workers", "2", "-q"]
+
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd(ref), cwd=ROOT, capture_output=True, text=True)
+    duration = time.perf_counter() - t0  # start-up, pool spawn and the points, uninterrupted
+    assert proc.returncode == 0, proc.stderr
+    assert "warm starts 0/" not in proc.stdout, "the test must exercise warm starts"
+    rng = random.Random(4)  # fixed seed: the moments vary between kills, the test repeats
+    partial = []
+    for _ in range(4):
+        proc = subprocess.Popen(cmd(out), cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL, start_new_session=True)
+        # Points arrive in the last part of a run (start-up and pool spawn come first).
+        time.sleep(rng.uniform(0.4, 1.0) * duration)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the writer and its workers, at once
+        proc.wait()
+        if out.exists():
+            with h5py.File(out, "r") as f:  # readable, whatever the moment of the kill
+                done = f["points/complete"][()]
+            partial.append(0 < done.sum() < done.size)
+    proc = subprocess.run(cmd(out), cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert any(partial), "at least one kill must land mid-build for the test to mean anything"
+    assert verify_database(out, path).problems == ()
+    assert_bitwise_equal(ref, out)
+
+
+def test_dask_local_cluster_equals_process_pool(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    path = _warm_scenario(tmp_path)
+    pool = tmp_path / "pool.h5"
+    build_database(path, pool, workers=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        dask = tmp_path / "dask.h5"
+        build_database(path, dask, scheduler=cluster.scheduler_address, progress=False)
+    assert_bitwise_equal(pool, dask)
+
+
+def test_rerun_computes_nothing_and_other_grid_is_refused(unfold_db, tmp_path, capsys):
+    r = build_database(SCENARIOS / "l_beam_unfold.toml", unfold_db, workers=1, progress=False)
+    assert r.computed == 0 and r.already == 19 and r.complete
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    p = tmp_path / "coarse.toml"
+    p.write_text(text.replace("step_deg = 5.0", "step_deg = 10.0"))
+    assert main(["build", str(p), "-o", str(unfold_db), "-q"]) == 2
+    assert "another grid" in capsys.readouterr().err
