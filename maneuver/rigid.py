@@ -1,0 +1,100 @@
+"""The rigid motion of a slew: velocities and accelerations of every FE DOF, and joint torques.
+
+For each body, Pinocchio gives the classical acceleration a_O, the angular velocity omega and
+the angular acceleration alpha of its frame (LOCAL_WORLD_ALIGNED). A point P of the rigid body
+at r = P - O then has (e.g. Shabana, Dynamics of Multibody Systems, Sec. 2.7)
+
+    v_P = v_O + omega x r,        a_P = a_O + alpha x r + omega x (omega x r),
+
+and a node's rotational DOFs take the body's omega and alpha. On the reduced DOFs this is the
+field a_r = J(q) q'' + h(q, q') with J the motion field of unit joint rates; the modal forcing
+of the slew is -Phi^T M a_r. The torques of the rigid slew come from ``pinocchio.rnea`` with
+the bodies' inertias; the elastic reaction adds J^T M u''_elastic (virtual work of the elastic
+inertial forces on each joint's motion field).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from modal_db.assembly import Assembly
+from modal_db.kinematics import pin_configuration
+from modal_db.structure import Structure
+
+
+def _pin_rates(tree, x: np.ndarray) -> np.ndarray:
+    out = np.zeros(tree.model.nv)
+    out[tree.v_index] = x
+    return out
+
+
+@dataclass(frozen=True)
+class RigidMotion:
+    """Rigid-motion field of one instant on the reduced DOFs, base frame.
+
+    ``velocity`` (n,): m/s and rad/s; ``acceleration`` (n,): m/s^2 and rad/s^2; ``omega``:
+    body -> angular velocity (3,), rad/s; ``alpha``: body -> angular acceleration (3,)."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    omega: dict
+    alpha: dict
+
+
+def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarray,
+                 a: np.ndarray) -> RigidMotion:
+    """Velocities and accelerations of every reduced DOF for joint angles, rates and
+    accelerations q, v, a (rad, rad/s, rad/s^2); ``asm`` must be assembled at q."""
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin_configuration(tree, q), _pin_rates(tree, v),
+                          _pin_rates(tree, a))
+    pin.updateFramePlacements(model, data)
+    n_nodes = structure.n_nodes
+    vel = np.zeros((n_nodes, 6))
+    acc = np.zeros((n_nodes, 6))
+    omegas, alphas = {}, {}
+    for body, fid in tree.body_frame.items():
+        frame = pin.LOCAL_WORLD_ALIGNED
+        vO = pin.getFrameVelocity(model, data, fid, frame)
+        aO = pin.getFrameClassicalAcceleration(model, data, fid, frame)
+        w, al = vO.angular.copy(), aO.angular.copy()
+        O = data.oMf[fid].translation.copy()
+        off = structure.node_offset[body]
+        n = structure.meshes[body].n_nodes
+        r = asm.positions[off:off + n] - O
+        vel[off:off + n, :3] = vO.linear + np.cross(w, r)
+        vel[off:off + n, 3:] = w
+        acc[off:off + n, :3] = (aO.linear + np.cross(al, r)
+                                + np.cross(w, np.cross(w, r)))
+        acc[off:off + n, 3:] = al
+        omegas[body], alphas[body] = w, al
+    rows = asm.master_rows
+    node = rows >= 0
+    vr, ar = np.zeros(asm.n), np.zeros(asm.n)
+    vr[node] = vel.reshape(-1)[rows[node]]
+    ar[node] = acc.reshape(-1)[rows[node]]
+    return RigidMotion(vr, ar, omegas, alphas)
+
+
+def motion_jacobian(structure: Structure, asm: Assembly, q: np.ndarray) -> np.ndarray:
+    """J (n, nq): the reduced-DOF rigid displacement per unit joint rotation (the columns are
+    the velocity fields of unit joint rates)."""
+    nq = len(q)
+    cols = [rigid_motion(structure, asm, q, np.eye(nq)[i], np.zeros(nq)).velocity
+            for i in range(nq)]
+    return np.stack(cols, axis=1) if cols else np.zeros((asm.n, 0))
+
+
+def rigid_torques(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray
+                  ) -> np.ndarray:
+    """Joint torques of the rigid slew, ``rnea``, shape (nq,), N m."""
+    tree = structure.tree
+    data = tree.model.createData()
+    tau = pin.rnea(tree.model, data, pin_configuration(tree, q), _pin_rates(tree, v),
+                   _pin_rates(tree, a))
+    return tau[tree.v_index].copy()

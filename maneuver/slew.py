@@ -1,0 +1,246 @@
+"""Scripted slews: joint angles q(t) with analytic rates and accelerations.
+
+A slew script gives, per revolute joint, a sequence of segments that start where the previous
+one ended:
+
+* ``move``: rest-to-rest to ``to_deg`` in ``duration`` s, with a normalised motion law
+  s(tau), tau = t / T in [0, 1], s(0) = 0, s(1) = 1, s'(0) = s'(1) = 0:
+
+  - ``cycloidal``: s = tau - sin(2 pi tau) / (2 pi) (zero acceleration at both ends);
+  - ``polynomial-345``: s = 10 tau^3 - 15 tau^4 + 6 tau^5;
+  - ``trapezoidal``: bang-coast-bang velocity, accelerating over ``accel_fraction`` of T;
+  - ``jerk-limited``: the same with the acceleration ramped over ``jerk_fraction`` of each
+    acceleration phase (an S-curve);
+
+  q = q0 + (q1 - q0) s, q' = (q1 - q0) s' / T, q'' = (q1 - q0) s'' / T^2
+  (e.g. Biagiotti & Melchiorri, Trajectory Planning for Automatic Machines and Robots, 2008,
+  Ch. 2-3);
+* ``hold``: stay for ``duration`` s;
+* ``waypoints``: rest-to-rest moves through (t, angle) pairs with strictly increasing times.
+
+After its last segment a joint holds. Trapezoidal and jerk-limited laws are built by exact
+integration of a piecewise-linear acceleration, so all laws share one mechanism.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from modal_db.fields import Reader
+from modal_db.scenario import Scenario
+
+LAWS = ("cycloidal", "polynomial-345", "trapezoidal", "jerk-limited")
+
+
+@dataclass(frozen=True)
+class PiecewiseLinearAccel:
+    """Normalised motion law whose s'' is piecewise linear through (tau_k, a_k), with jumps
+    allowed (repeated tau). Integrated exactly; scaled so that s(1) = 1."""
+
+    tau: tuple[float, ...]
+    acc: tuple[float, ...]
+
+    def _pieces(self):
+        # Exact integration, piece by piece: on [t0, t1], a = a0 + m (t - t0).
+        out, v, s = [], 0.0, 0.0
+        for t0, t1, a0, a1 in zip(self.tau[:-1], self.tau[1:], self.acc[:-1], self.acc[1:]):
+            h = t1 - t0
+            if h <= 0:
+                continue
+            m = (a1 - a0) / h
+            out.append((t0, t1, a0, m, v, s))
+            v1 = v + a0 * h + 0.5 * m * h * h
+            s = s + v * h + 0.5 * a0 * h * h + m * h**3 / 6.0
+            v = v1
+        return out, s
+
+    def __call__(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pieces, total = self._pieces()
+        tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+        s, ds, dds = np.zeros_like(tau), np.zeros_like(tau), np.zeros_like(tau)
+        for i, (t0, t1, a0, m, v, s0) in enumerate(pieces):
+            last = i == len(pieces) - 1
+            sel = (tau >= t0) & ((tau <= t1) if last else (tau < t1))
+            x = tau[sel] - t0
+            dds[sel] = a0 + m * x
+            ds[sel] = v + a0 * x + 0.5 * m * x * x
+            s[sel] = s0 + v * x + 0.5 * a0 * x * x + m * x**3 / 6.0
+        return s / total, ds / total, dds / total
+
+
+def trapezoidal_law(accel_fraction: float) -> PiecewiseLinearAccel:
+    a = accel_fraction
+    return PiecewiseLinearAccel((0.0, 0.0, a, a, 1 - a, 1 - a, 1.0, 1.0),
+                                (0.0, 1.0, 1.0, 0.0, 0.0, -1.0, -1.0, 0.0))
+
+
+def jerk_limited_law(accel_fraction: float, jerk_fraction: float) -> PiecewiseLinearAccel:
+    a, j = accel_fraction, jerk_fraction * accel_fraction
+    return PiecewiseLinearAccel((0.0, j, a - j, a, 1 - a, 1 - a + j, 1 - j, 1.0),
+                                (0.0, 1.0, 1.0, 0.0, 0.0, -1.0, -1.0, 0.0))
+
+
+def motion_law(name: str, accel_fraction: float = 0.25, jerk_fraction: float = 0.5):
+    """The normalised law s(tau) -> (s, s', s'') of a move."""
+    if name == "cycloidal":
+        def law(tau):
+            tau = np.clip(np.asarray(tau, float), 0.0, 1.0)
+            w = 2 * np.pi * tau
+            return tau - np.sin(w) / (2 * np.pi), 1 - np.cos(w), 2 * np.pi * np.sin(w)
+        return law
+    if name == "polynomial-345":
+        def law(tau):
+            t = np.clip(np.asarray(tau, float), 0.0, 1.0)
+            return (10 * t**3 - 15 * t**4 + 6 * t**5, 30 * t**2 - 60 * t**3 + 30 * t**4,
+                    60 * t - 180 * t**2 + 120 * t**3)
+        return law
+    if name == "trapezoidal":
+        return trapezoidal_law(accel_fraction)
+    return jerk_limited_law(accel_fraction, jerk_fraction)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One piece of a joint's script: from angle q0 at t0 to q1 at t0 + T (rad, s)."""
+
+    t0: float
+    T: float
+    q0: float
+    q1: float
+    law: object | None  # None: hold
+
+    def evaluate(self, t: np.ndarray):
+        if self.law is None or self.q1 == self.q0:
+            return np.full_like(t, self.q0), np.zeros_like(t), np.zeros_like(t)
+        s, ds, dds = self.law((t - self.t0) / self.T)
+        d = self.q1 - self.q0
+        return self.q0 + d * s, d * ds / self.T, d * dds / self.T**2
+
+
+@dataclass(frozen=True)
+class JointScript:
+    joint: str
+    q_start: float
+    segments: tuple[Segment, ...]
+
+    @property
+    def end_time(self) -> float:
+        return self.segments[-1].t0 + self.segments[-1].T if self.segments else 0.0
+
+    def evaluate(self, t: np.ndarray):
+        t = np.asarray(t, dtype=float)
+        q = np.full_like(t, self.q_start)
+        v = np.zeros_like(t)
+        a = np.zeros_like(t)
+        for seg in self.segments:
+            sel = t >= seg.t0
+            qs, vs, as_ = seg.evaluate(t[sel])
+            q[sel], v[sel], a[sel] = qs, vs, as_
+        return q, v, a
+
+
+@dataclass(frozen=True)
+class Slew:
+    """A scenario's slew: one script per revolute joint (in ``Scenario.movable`` order) and
+    the simulated duration (s), which may extend past the scripts (free vibration)."""
+
+    duration: float
+    scripts: tuple[JointScript, ...]
+
+    def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = [s.evaluate(t) for s in self.scripts]
+        if not out:
+            z = np.zeros((t.shape[0], 0))
+            return z, z, z
+        return tuple(np.stack([o[i] for o in out], axis=1) for i in range(3))
+
+    @property
+    def breakpoints(self) -> tuple[float, ...]:
+        return tuple(sorted({seg.t0 for s in self.scripts for seg in s.segments}
+                            | {seg.t0 + seg.T for s in self.scripts for seg in s.segments}))
+
+    def max_rate(self, samples: int = 4001) -> np.ndarray:
+        """max |q'| per joint (rad/s), sampled densely and at the moves' midpoints."""
+        t = np.union1d(np.linspace(0.0, self.duration, samples),
+                       [seg.t0 + seg.T / 2 for s in self.scripts for seg in s.segments])
+        return np.abs(self(t)[1]).max(axis=0) if self.scripts else np.zeros(0)
+
+
+def parse_slew(scen: Scenario) -> Slew:
+    """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables."""
+    rd = Reader(scen.path)
+    t = scen.extra.get("slew")
+    if not isinstance(t, Mapping):
+        raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
+                      "segments", t)
+    rd.known(t, "slew", ("duration", "joints"))
+    duration = rd.number(t, "duration", "slew", positive=True, unit="s")
+    joints_t = rd.table(t, "joints", "slew")
+    names = [j.name for j in scen.movable]
+    for name in joints_t:
+        if name not in names:
+            raise rd.fail(f"slew.joints.{name}", "the name of a revolute joint: "
+                          + ", ".join(names), name)
+    scripts = []
+    for j in scen.movable:
+        segs_t = joints_t.get(j.name, [])
+        p = f"slew.joints.{j.name}"
+        if not isinstance(segs_t, list):
+            raise rd.fail(p, "an array of tables [[slew.joints.<joint>]]", segs_t)
+        q, t0, segments = j.angle, 0.0, []
+        for k, st in enumerate(segs_t):
+            sp = f"{p}[{k}]"
+            if not isinstance(st, Mapping):
+                raise rd.fail(sp, "a table", st)
+            kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints"))
+            if kind == "hold":
+                rd.known(st, sp, ("type", "duration"))
+                T = rd.number(st, "duration", sp, positive=True, unit="s")
+                segments.append(Segment(t0, T, q, q, None))
+                t0 += T
+                continue
+            law_name = rd.string(st, "profile", sp, default="cycloidal", choices=LAWS)
+            af = rd.number(st, "accel_fraction", sp, default=0.25, positive=True)
+            jf = rd.number(st, "jerk_fraction", sp, default=0.5, positive=True)
+            if af > 0.5:
+                raise rd.fail(f"{sp}.accel_fraction", "a fraction in (0, 0.5]", af)
+            if jf > 1.0:
+                raise rd.fail(f"{sp}.jerk_fraction", "a fraction in (0, 1]", jf)
+            law = motion_law(law_name, af, jf)
+            if kind == "move":
+                rd.known(st, sp, ("type", "to_deg", "duration", "profile", "accel_fraction",
+                                  "jerk_fraction"))
+                targets = [(rd.number(st, "duration", sp, positive=True, unit="s"),
+                            math.radians(rd.number(st, "to_deg", sp, unit="deg")))]
+                fields = [f"{sp}.to_deg"]
+            else:
+                rd.known(st, sp, ("type", "t", "deg", "profile", "accel_fraction",
+                                  "jerk_fraction"))
+                ts = rd.number_list(st, "t", sp)
+                ds = rd.number_list(st, "deg", sp)
+                if not ts or len(ts) != len(ds):
+                    raise rd.fail(f"{sp}.deg", f"as many angles as times ({len(ts)})", len(ds))
+                if ts[0] <= 0 or any(b <= a for a, b in zip(ts, ts[1:])):
+                    raise rd.fail(f"{sp}.t", "strictly increasing times after the segment's "
+                                  "start, relative to it (s)", list(ts))
+                prev = 0.0
+                targets = []
+                for ti, di in zip(ts, ds):
+                    targets.append((ti - prev, math.radians(di)))
+                    prev = ti
+                fields = [f"{sp}.deg"] * len(ts)
+            for (T, q1), fld in zip(targets, fields):
+                lo, hi = j.limits
+                if not lo - 1e-12 <= q1 <= hi + 1e-12:
+                    raise rd.fail(fld, f"an angle within the joint limits [{math.degrees(lo):g},"
+                                  f" {math.degrees(hi):g}] deg", math.degrees(q1))
+                segments.append(Segment(t0, T, q, q1, law))
+                q, t0 = q1, t0 + T
+        scripts.append(JointScript(j.name, j.angle, tuple(segments)))
+    return Slew(duration, tuple(scripts))
