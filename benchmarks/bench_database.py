@@ -1,0 +1,216 @@
+"""Modal database performance, every ratio measured side by side in one run.
+
+    .venv/bin/python benchmarks/bench_database.py [--points 50] [--out FILE.md]
+
+1. Warm against cold solves on the lattice boom (20,000 DOF) with a lattice arm on a revolute
+   `deploy` joint at its tip, along a grid of --points angles: per point, the existing cold
+   solve (`eigen_pairs`, shift-invert ARPACK), the reproducible cold solve of the build
+   (symmetric factorization), and the chain warm start, all at the same 1e-8 backward error.
+   Interleaved point by point, so that machine load hits all three alike.
+2. Speed-up of a build with 2 workers against 1 (a 40-bay boom, 16 points).
+3. File size against naive float64 full shapes (P x n x m x 8 bytes).
+4. Interpolation query time against model size (3-point databases of 5, 20 and 84 bays).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # the build's workers run single-threaded
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def boom_arm(bays: int, grid: str, extra: str = "") -> str:
+    t = (ROOT / "scenarios" / "lattice_boom.toml").read_text()
+    L = bays * 0.5
+    t = t.replace("bays = 84", f"bays = {bays}").replace("at = [42.0, 0.25, 0.25]",
+                                                         f"at = [{L}, 0.25, 0.25]")
+    return t + f"""
+[bodies.arm]
+type = "lattice"
+bays = 8
+bay_length = 0.5
+width = 0.5
+elements_per_member = 2
+area = 8.718e-5
+iy = 3.599e-9
+iz = 3.599e-9
+torsion_constant = 7.198e-9
+youngs_modulus = 70.0e9
+poisson_ratio = 0.33
+density = 2700.0
+
+[joints.deploy]
+type = "revolute"
+parent = "boom"
+child = "arm"
+at = [{L}, 0.25, 0.25]
+axis = [0.0, 0.0, 1.0]
+angle_deg = 0.0
+
+[database]
+modes = 20
+guard = 4
+{extra}
+[database.joints.deploy]
+{grid}
+"""
+
+
+def bench_warm(tmp: Path, points: int) -> dict:
+    from modal_db import assemble, build_structure, load_scenario
+    from modal_db.build import OVERSAMPLE
+    from modal_db.modes import cold_eigen_pairs, eigen_pairs, stiffness_solver, warm_eigen_pairs
+
+    p = tmp / "boom.toml"
+    p.write_text(boom_arm(84, "values_deg = [0.0]"))
+    st = build_structure(load_scenario(p))
+    m, chain = 24, 4
+    angles = np.linspace(0.0, 90.0, points)
+    t_cold = t_sym = t_chain = 0.0
+    accepted = tried = 0
+    prev = None
+    worst = 0.0
+    for i, a in enumerate(angles):
+        asm = assemble(st, np.radians([a]))
+        t0 = time.perf_counter()
+        lam_c, _, res_c, _ = eigen_pairs(asm.K, asm.M, m)
+        t_cold += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        cold_eigen_pairs(asm.K, asm.M, m)
+        t_sym += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if i % chain == 0:
+            lam, V, res = cold_eigen_pairs(asm.K, asm.M, m + OVERSAMPLE)
+        else:
+            tried += 1
+            S = stiffness_solver(asm.K, asm.M)
+            lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, m, prev, S)
+            if status == "warm":
+                accepted += 1
+            else:
+                lam, V, res = cold_eigen_pairs(asm.K, asm.M, m + OVERSAMPLE, S)
+        t_chain += time.perf_counter() - t0
+        prev = V
+        worst = max(worst, float(np.abs(lam[:m] / lam_c - 1).max()))
+    return {"n": asm.n, "points": points, "cold": t_cold / points, "cold_sym": t_sym / points,
+            "chain": t_chain / points, "accepted": accepted, "tried": tried, "dev": worst}
+
+
+def bench_workers(tmp: Path) -> dict:
+    from modal_db.build import build_database
+
+    p = tmp / "mid.toml"
+    p.write_text(boom_arm(40, "from_deg = 0.0\nto_deg = 90.0\ncount = 16"))
+    out = {}
+    for w in (1, 2, 1, 2, 1, 2):  # alternating, the fastest of three: the machine is shared
+        f = tmp / f"w{w}.h5"
+        if f.exists():
+            f.unlink()
+        r = build_database(p, f, workers=w, progress=False)
+        out[w] = min(out.get(w, np.inf), r.seconds)
+    return {"t1": out[1], "t2": out[2], "n_points": 16, "file": tmp / "w2.h5"}
+
+
+def bench_size(path: Path) -> dict:
+    import h5py
+
+    with h5py.File(path) as f:
+        P = f["points/omega"].shape[0]
+        m = f["points/omega"].shape[1]
+        spec = __import__("json").loads(f.attrs["spec"])
+    from modal_db import assemble, build_structure, load_scenario
+    st = build_structure(load_scenario(path.parent / "mid.toml"))
+    n = assemble(st, np.zeros(1)).n
+    naive = P * n * m * 8
+    return {"size": path.stat().st_size, "naive": naive, "n": n, "P": P, "m": m,
+            "full_shapes": spec["full_shapes"]}
+
+
+def bench_query(tmp: Path) -> list[dict]:
+    from modal_db.build import build_database
+    from modal_db.database import interpolate, open_database
+
+    rows = []
+    for bays in (5, 20, 84):
+        p = tmp / f"q{bays}.toml"
+        p.write_text(boom_arm(bays, "values_deg = [0.0, 10.0, 20.0]"))
+        f = tmp / f"q{bays}.h5"
+        build_database(p, f, workers=2, progress=False)
+        db = open_database(f)
+        qs = np.radians(np.linspace(0.5, 19.5, 2000))
+        interpolate(db, qs[:1])
+        t0 = time.perf_counter()
+        for q in qs:
+            interpolate(db, np.array([q]))
+        dt = (time.perf_counter() - t0) / len(qs)
+        from modal_db import assemble, build_structure, load_scenario
+        n = assemble(build_structure(load_scenario(p)), np.zeros(1)).n
+        rows.append({"bays": bays, "n": n, "us": dt * 1e6})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, default=50)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "database-results.md"))
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        w = bench_warm(tmp, args.points)
+        k = bench_workers(tmp)
+        s = bench_size(k["file"])
+        qrows = bench_query(tmp)
+    lines = [
+        "# Modal database benchmarks",
+        "",
+        f"Measured by `benchmarks/bench_database.py` on {os.cpu_count()} cores, "
+        f"{time.strftime('%Y-%m-%d')}; all ratios from the same run. Load average at the "
+        f"end: {os.getloadavg()[0]:.1f} (the machine is shared; timings are noisy).",
+        "",
+        f"## Warm against cold solves ({w['n']:,} DOF, {w['points']} grid points, 24 modes, "
+        "backward error <= 1e-8)",
+        "",
+        "| solve | s per point | ratio to cold eigsh |",
+        "|---|---|---|",
+        f"| cold `eigen_pairs` (ARPACK shift-invert) | {w['cold']:.3f} | 1.00 |",
+        f"| cold, symmetric factorization (the build's) | {w['cold_sym']:.3f} | "
+        f"{w['cold'] / w['cold_sym']:.2f}x faster |",
+        f"| chains of 4, warm starts ({w['accepted']}/{w['tried']} accepted) | "
+        f"{w['chain']:.3f} | {w['cold'] / w['chain']:.2f}x faster |",
+        "",
+        f"Largest eigenvalue deviation of the chain from the cold solve: {w['dev']:.1e} "
+        "(relative).",
+        "",
+        "## Workers (40-bay boom with arm, 16 points)",
+        "",
+        f"1 worker {k['t1']:.2f} s, 2 workers {k['t2']:.2f} s: speed-up "
+        f"{k['t1'] / k['t2']:.2f}x.",
+        "",
+        "## File size",
+        "",
+        f"{s['P']} points, n = {s['n']:,}, m = {s['m']}: file {s['size'] / 1e3:.1f} kB "
+        f"against {s['naive'] / 1e6:.1f} MB of naive float64 full shapes: "
+        f"{100 * s['size'] / s['naive']:.2f} %.",
+        "",
+        "## Interpolation query time",
+        "",
+        "| model | DOF | us per query |",
+        "|---|---|---|",
+    ] + [f"| {r['bays']} bays | {r['n']:,} | {r['us']:.1f} |" for r in qrows] + [
+        "",
+        f"Ratio largest/smallest model: {qrows[-1]['us'] / qrows[0]['us']:.2f}.",
+        ""]
+    Path(args.out).write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
