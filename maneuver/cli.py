@@ -5,7 +5,8 @@
     integration) for the scenario's load cases; writes a plot, a Markdown report and a JSON
     summary.
 
-Slew simulation (``maneuver run``) and the viewer (``maneuver view``) are open issues 5 and 6.
+``maneuver run SCENARIO [--db FILE] [--method ...] [-o RESULTS.h5] [--csv DIR] [--plot DIR]``
+    The scenario's slew (see :mod:`maneuver.run`).
 Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit status 2.
 """
 
@@ -36,6 +37,12 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def _cmd_run(args) -> int:
+    from .run import run_command
+
+    return run_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="maneuver", description="Transient and slew simulation of flexible "
                 "structures.")
@@ -46,6 +53,19 @@ def build_parser() -> argparse.ArgumentParser:
                    "out/study/<scenario name>)")
     s.add_argument("--json", metavar="FILE", help="also write the JSON summary here")
     s.set_defaults(func=_cmd_study)
+    r = sub.add_parser("run", help="simulate the scenario's slew")
+    r.add_argument("scenario", help="scenario TOML file with [slew]")
+    r.add_argument("--db", metavar="FILE", help="modal database (default: reuse, complete or "
+                   "build <scenario>.db.h5 next to the scenario)")
+    r.add_argument("--method", choices=("system-modes", "direct", "floating-frame"),
+                   default="system-modes", help="system-modes (default), or a full-order "
+                   "reference: direct (quasistatic, all DOFs) or floating-frame (with the "
+                   "Coriolis, centrifugal and Euler coupling)")
+    r.add_argument("-o", "--output", metavar="RESULTS.h5", help="results file (default: "
+                   "out/<scenario>/<method>.h5)")
+    r.add_argument("--csv", metavar="DIR", help="also write CSV files here")
+    r.add_argument("--plot", metavar="DIR", help="also write PNG plots here")
+    r.set_defaults(func=_cmd_run)
     from .viewer.commands import add_view_commands
 
     add_view_commands(sub)

@@ -35,11 +35,16 @@ def _pin_rates(tree, x: np.ndarray) -> np.ndarray:
 class RigidMotion:
     """Rigid-motion field of one instant on the reduced DOFs, base frame.
 
-    ``velocity`` (n,): m/s and rad/s; ``acceleration`` (n,): m/s^2 and rad/s^2; ``omega``:
+    ``velocity`` (n,): m/s and rad/s; ``acceleration`` (n,): m/s^2 and rad/s^2; the same on
+    every full nodal DOF in ``velocity_full``, ``acceleration_full`` (6 N,) (a joint's motion
+    turns a child's root nodes relative to the parent node they follow, so the full field is
+    not in the range of T: inertial forces must use ``T^T M_full a_full``); ``omega``:
     body -> angular velocity (3,), rad/s; ``alpha``: body -> angular acceleration (3,)."""
 
     velocity: np.ndarray
     acceleration: np.ndarray
+    velocity_full: np.ndarray
+    acceleration_full: np.ndarray
     omega: dict
     alpha: dict
 
@@ -78,7 +83,7 @@ def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarr
     vr, ar = np.zeros(asm.n), np.zeros(asm.n)
     vr[node] = vel.reshape(-1)[rows[node]]
     ar[node] = acc.reshape(-1)[rows[node]]
-    return RigidMotion(vr, ar, omegas, alphas)
+    return RigidMotion(vr, ar, vel.reshape(-1), acc.reshape(-1), omegas, alphas)
 
 
 def motion_jacobian(structure: Structure, asm: Assembly, q: np.ndarray) -> np.ndarray:

@@ -179,7 +179,8 @@ def parse_slew(scen: Scenario) -> Slew:
     if not isinstance(t, Mapping):
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
-    rd.known(t, "slew", ("duration", "joints"))
+    # loads, damping_ratio and transfer belong to maneuver.run; validated there.
+    rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer"))
     duration = rd.number(t, "duration", "slew", positive=True, unit="s")
     joints_t = rd.table(t, "joints", "slew")
     names = [j.name for j in scen.movable]

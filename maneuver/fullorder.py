@@ -1,0 +1,149 @@
+"""Full-order references for a slew: every FE DOF, no modal truncation, no database.
+
+The elastic DOFs are held in body-attached axes, w, with u = R(q) w in the base frame (R rotates
+each node's translation and rotation triples with its body; an elastic joint's rotation is a
+scalar). A material point is at x = x_rigid(q) + R w, so
+
+    x'' = a_rigid + R w'' + 2 R' w' + R'' w,   R' = Omega R,  R'' = (Alpha + Omega^2) R,
+
+with Omega = [omega_b]x and Alpha = [alpha_b]x of each node's body. Projecting
+M x'' + K(q) u = f on the body axes gives (e.g. Shabana, Dynamics of Multibody Systems,
+Ch. 5, linearised in w, geometric stiffening neglected):
+
+    M_w w'' + G w' + (K_w + K_inertial) w = R^T (f_ext - T^T M_full a_full)
+    M_w = R^T M R,  K_w = R^T K(q) R,  G = 2 R^T M Omega R,  K_inertial = R^T M (Alpha + Omega^2) R
+
+* ``direct``: G = K_inertial = 0. The same physics as the system-modes model (quasistatic, the
+  configuration updated every step), without truncation, interpolation or switching: it
+  isolates those errors.
+* ``floating-frame``: with G and K_inertial, the Coriolis, centrifugal and Euler coupling of
+  the elastic DOFs: it measures the quasistatic assumption itself.
+
+Both are integrated by Newmark's average-acceleration rule with the matrices of the new time
+level, re-assembled at every step (slow by design: this is the yardstick).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from modal_db.assembly import Assembly, assemble, skew
+from modal_db.loads import LoadSpec, load_vector, point_map
+from modal_db.reduced import inertial_fields
+from modal_db.structure import Structure
+
+from .rigid import rigid_motion
+
+
+def body_rotation_operator(structure: Structure, asm: Assembly, blocks: dict) -> sp.csr_matrix:
+    """Reduced-DOF operator applying a 3x3 block per body to every node's translation and
+    rotation triples (identity on elastic joint rotations): S B_full S^T with S picking the
+    master rows. ``blocks``: body -> (3, 3)."""
+    n_nodes = structure.n_nodes
+    mats = []
+    for body, mesh in structure.meshes.items():
+        b = blocks[body]
+        node_blk = sp.block_diag([b, b])
+        mats.extend([node_blk] * mesh.n_nodes)
+    full = sp.block_diag(mats, format="csr") if n_nodes else sp.csr_matrix((0, 0))
+    rows = asm.master_rows
+    node = rows >= 0
+    S = sp.csr_matrix((np.ones(node.sum()), (np.flatnonzero(node), rows[node])),
+                      shape=(asm.n, 6 * n_nodes))
+    out = S @ full @ S.T
+    joints = np.flatnonzero(~node)
+    if len(joints):
+        out = out + sp.csr_matrix((np.ones(len(joints)), (joints, joints)), shape=out.shape)
+    return out.tocsr()
+
+
+@dataclass(frozen=True)
+class FullRun:
+    """elastic: point -> (nt, 3) m, base frame; elastic_torque: (nt, nq) N m; energy: (nt,)
+    J, 1/2 w'^T M_w w' + 1/2 w^T K_w w."""
+
+    t: np.ndarray
+    elastic: dict
+    elastic_torque: np.ndarray
+    energy: np.ndarray
+
+
+def _state_matrices(structure, q, v, a, loads, floating):
+    asm = assemble(structure, q)
+    rm = rigid_motion(structure, asm, q, v, a)
+    R = body_rotation_operator(structure, asm, asm.body_rotation)
+    M, K = asm.M, asm.K
+    Mw = (R.T @ M @ R).tocsc()
+    Kw = (R.T @ K @ R).tocsc()
+    G = None
+    if floating:
+        W = body_rotation_operator(structure, asm, {b: skew(w) for b, w in rm.omega.items()})
+        A = body_rotation_operator(structure, asm, {b: skew(al) for b, al in rm.alpha.items()})
+        G = (2.0 * (R.T @ M @ W @ R)).tocsc()
+        Kw = (Kw + R.T @ M @ (A + W @ W) @ R).tocsc()
+    f = -(asm.T.T @ (asm.M_full @ rm.acceleration_full))
+    for spec, value in loads:
+        if value != 0.0:
+            f = f + value * load_vector(structure, asm, spec)
+    return asm, R, Mw, Kw, G, R.T @ f
+
+
+def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
+                         a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
+                         method: str = "direct", points: tuple[str, ...] = (),
+                         torques: bool = True) -> FullRun:
+    """Newmark average acceleration with the matrices at each new time level.
+
+    Parameters
+    ----------
+    t : (nt,) s; q, v, a : (nt, nq) the slew at t
+    loads : (spec, values (nt,)) for each external load
+    method : ``"direct"`` or ``"floating-frame"``
+    points : named points whose elastic displacement to return
+    torques : also compute the elastic joint reaction (costs a Jacobian per step)
+    """
+    floating = method == "floating-frame"
+    nt = len(t)
+    nq = q.shape[1]
+    elastic = {p: np.zeros((nt, 3)) for p in points}
+    torque = np.zeros((nt, nq))
+    energy = np.zeros(nt)
+
+    def at(i):
+        return _state_matrices(structure, q[i], v[i], a[i],
+                               [(s, vals[i]) for s, vals in loads], floating)
+
+    asm, R, Mw, Kw, G, F = at(0)
+    w = np.zeros(asm.n)
+    wd = np.zeros(asm.n)
+    wdd = spla.splu(Mw).solve(F)
+
+    def record(i, asm, R, Mw, Kw):
+        u = R @ w
+        for p in points:
+            elastic[p][i] = point_map(structure, asm, p)[:3] @ u
+        if nq and torques:
+            L = inertial_fields(structure, asm)[:, :nq]  # T^T M_full J, (n, nq)
+            torque[i] = L.T @ (R @ wdd)
+        energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
+
+    record(0, asm, R, Mw, Kw)
+    for i in range(nt - 1):
+        dt = t[i + 1] - t[i]
+        asm, R, Mw, Kw, G, F = at(i + 1)
+        wp = w + dt * wd + 0.25 * dt * dt * wdd
+        vp = wd + 0.5 * dt * wdd
+        lhs = Mw + 0.25 * dt * dt * Kw
+        rhs = F - Kw @ wp
+        if G is not None:
+            lhs = lhs + 0.5 * dt * G
+            rhs = rhs - G @ vp
+        wdd = spla.splu(sp.csc_matrix(lhs)).solve(rhs)
+        w = wp + 0.25 * dt * dt * wdd
+        wd = vp + 0.5 * dt * wdd
+        record(i + 1, asm, R, Mw, Kw)
+    return FullRun(t, elastic, torque, energy)

@@ -1,0 +1,238 @@
+"""The system-modes slew integrator: walk through the modal database, interpolating and
+switching.
+
+Model (ARCHITECTURE.md, "Maneuver integration"; the paper's quasistatic system-mode solution):
+
+    eta'' + 2 zeta omega(q) eta' + omega(q)^2 eta = sum_l g_l(q) p_l(t)
+                                                   - L(q) q'' - q'^T H(q) q'
+
+with, from the database at q (tracked, sign-aligned, multilinear in the grid cell):
+g_l = Phi^T f_l (``load_maps``), L = Phi^T T^T M_full J (``rigid_influence``) and
+H = Phi^T T^T M_full dJ/dq (``velocity_influence``), so that the right-hand side is
+Phi^T (f_ext - M a_r) with a_r = J q'' + J' q'. The elastic displacement of a named point is
+u_P = P(q) Phi(q) eta (``point_maps``): the elastic field moves with its bodies.
+
+Each step [t_i, t_{i+1}] takes omega at the step's midpoint configuration and the exact update
+for a right-hand side linear over the step (:func:`maneuver.integrators.modal_step`), so the
+step is set by the slew and the loads only. The cost of a step depends on the number of modes,
+not on the FE model's size.
+
+Reference set and switching (``transfer``): the reference set is the grid point nearest to
+q. When the slew crosses the midpoint between two grid points a and b, the stored overlap
+C_ab = Phi_a^T M Phi_b (body-frame components, see :mod:`modal_db.reduced`) gives the state
+in the new set, eta_b = C_ab^T eta_a, eta'_b = C_ab^T eta'_a. Two ways to use it:
+
+* ``"interpolate"`` (default): the tracked data are interpolated in the cell and eta stays
+  continuous: the amplitudes follow the tracked modes, which is what the adiabatic theorem
+  says they do when the configuration changes slowly. Interpolated shapes are continuous
+  across the midpoint, so applying C there would count the basis change twice; C is used to
+  measure the energy a projection would move (the monitor's transfer loss).
+* ``"project"``: no interpolation; the data of the reference set are used as stored and the
+  state is projected at each switch, eta_b = C_ab^T eta_a. The physical field is kept, and
+  the energy change at each switch is the transfer loss.
+
+In both, the modal energy change E = 1/2 (|eta'|^2 + |omega eta|^2) across the transfer is
+recorded for every switch.
+
+Validity monitor, at every step:
+
+* rate ratio: max_j |q'_j| / omega_1(q) (the paper's condition, measured);
+* basis-change rate: max over mode pairs of |A_ij q'| / |omega_i - omega_j|, with A the basis
+  rotation per radian of the current grid cell, (C_ab - I) / dq: the adiabatic parameter of the
+  modes, which must stay small for the quasistatic modes to hold;
+* state-transfer loss: the energy lost at a switch, as a fraction of the largest modal energy
+  reached so far (a fraction of the energy at the switch itself would be meaningless when
+  the structure is nearly at rest).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from modal_db.database import Database, grid_point, interpolate, locate, overlap
+
+from .integrators import modal_step
+
+#: Warning thresholds of the validity monitor (documented in docs/results-format.md).
+THRESHOLDS = {"rate_ratio": 0.1, "basis_change_rate": 0.1, "transfer_loss": 0.05}
+
+
+@dataclass(frozen=True)
+class ModalRun:
+    """Result of a system-modes run on the time grid t (nt,).
+
+    eta, deta : (nt, k) modal coordinates in the tracked modes
+    eta_dd : (nt, k) modal accelerations from the equations of motion
+    omega : (nt, k) rad/s along the slew
+    elastic : point -> (nt, 3) elastic displacement, base frame, m
+    elastic_torque : (nt, nq) elastic reaction on the joints, L^T eta'', N m
+    monitor : name -> (nt,) array
+    switches : list of (time s, from point, to point, energy lost J, fraction)
+    warnings : list of str
+    """
+
+    t: np.ndarray
+    eta: np.ndarray
+    deta: np.ndarray
+    eta_dd: np.ndarray
+    omega: np.ndarray
+    elastic: dict
+    elastic_torque: np.ndarray
+    monitor: dict
+    switches: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+
+
+def _nearest(db: Database, q: np.ndarray) -> int:
+    idx = []
+    for c, axis in zip(db.joint_index, db.axes):
+        idx.append(int(np.argmin(np.abs(axis - q[c]))))
+    return int(np.ravel_multi_index(idx, db.shape))
+
+
+def _path(db: Database, a: int, b: int) -> list[tuple[int, int]]:
+    """Grid edges from point a to point b, one axis at a time."""
+    ia, ib = list(np.unravel_index(a, db.shape)), np.unravel_index(b, db.shape)
+    out = []
+    for d in range(len(db.shape)):
+        while ia[d] != ib[d]:
+            prev = int(np.ravel_multi_index(ia, db.shape))
+            ia[d] += 1 if ib[d] > ia[d] else -1
+            out.append((prev, int(np.ravel_multi_index(ia, db.shape))))
+    return out
+
+
+def _forcing(mp, load_values: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Right-hand side of the modal equations, (k,)."""
+    p = load_values @ mp.load_maps if len(load_values) else np.zeros(mp.omega.shape)
+    p = p - mp.rigid_influence @ a
+    if v.size:
+        p = p - np.einsum("kij,i,j->k", mp.velocity_influence, v, v)
+    return p
+
+
+def _basis_rate(db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray) -> float:
+    corners, _ = locate(db, q)
+    if len(corners) < 2:
+        return 0.0
+    worst = 0.0
+    k = db.modes
+    gaps = np.abs(omega[:, None] - omega[None, :]) + np.eye(k)
+    for d, (c, axis) in enumerate(zip(db.joint_index, db.axes)):
+        if len(axis) < 2:
+            continue
+        i = int(np.clip(np.searchsorted(axis, q[c], side="right") - 1, 0, len(axis) - 2))
+        idx = list(np.unravel_index(corners[0], db.shape))
+        idx[d] = i
+        a = int(np.ravel_multi_index(idx, db.shape))
+        idx[d] = i + 1
+        b = int(np.ravel_multi_index(idx, db.shape))
+        A = (overlap(db, a, b) - np.eye(k)) / (axis[i + 1] - axis[i])
+        A = A - np.diag(np.diag(A))
+        worst = max(worst, float(np.max(np.abs(A * v[c]) / gaps)))
+    return worst
+
+
+def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
+                           a: np.ndarray, load_values: np.ndarray, zeta: float = 0.0,
+                           points: tuple[str, ...] | None = None,
+                           eta0: np.ndarray | None = None,
+                           deta0: np.ndarray | None = None,
+                           transfer: str = "interpolate") -> ModalRun:
+    """Integrate the tracked modal equations along a slew sampled on t.
+
+    Parameters
+    ----------
+    t : (nt,) s, increasing; q, v, a : (nt, nq) rad, rad/s, rad/s^2 of the slew at t
+    load_values : (nt, L) profile values of the database's loads (``db.load_names`` order)
+    zeta : modal damping ratio, 0 <= zeta < 1
+    points : named points whose elastic displacement to return (default: all stored)
+    eta0, deta0 : (k,) initial modal state in the tracked modes at q[0] (default: rest)
+    transfer : ``"interpolate"`` or ``"project"`` (module docstring)
+    """
+    if transfer not in ("interpolate", "project"):
+        raise ValueError("transfer must be 'interpolate' or 'project'")
+    project = transfer == "project"
+    nt = len(t)
+    k = db.modes
+    points = db.point_names if points is None else points
+    pidx = [db.point_names.index(p) for p in points]
+    eta = np.zeros((nt, k))
+    deta = np.zeros((nt, k))
+    eta_dd = np.zeros((nt, k))
+    omega = np.zeros((nt, k))
+    elastic = {p: np.zeros((nt, 3)) for p in points}
+    nq = q.shape[1]
+    torque = np.zeros((nt, nq))
+    mon = {"rate_ratio": np.zeros(nt), "basis_change_rate": np.zeros(nt),
+           "transfer_loss": np.zeros(nt), "reference_point": np.zeros(nt, dtype=int)}
+    switches = []
+    zeta_v = np.full(k, zeta)
+    if eta0 is not None:
+        eta[0] = eta0
+    if deta0 is not None:
+        deta[0] = deta0
+
+    ref = _nearest(db, q[0])
+
+    def data(qq, reference):
+        return grid_point(db, reference) if project else interpolate(db, qq)
+
+    mp = data(q[0], ref)
+    p0 = _forcing(mp, load_values[0], v[0], a[0])
+    e_max = 0.0
+
+    def record(i, mp, p):
+        omega[i] = mp.omega
+        eta_dd[i] = p - 2 * zeta_v * mp.omega * deta[i] - mp.omega**2 * eta[i]
+        for name, j in zip(points, pidx):
+            elastic[name][i] = mp.point_maps[j, :3] @ eta[i]
+        torque[i] = mp.rigid_influence.T @ eta_dd[i]
+        rate = np.max(np.abs(v[i])) if nq else 0.0
+        mon["rate_ratio"][i] = rate / mp.omega[0]
+        mon["basis_change_rate"][i] = _basis_rate(db, q[i], v[i], mp.omega)
+        mon["reference_point"][i] = ref
+
+    record(0, mp, p0)
+    for i in range(nt - 1):
+        dt = t[i + 1] - t[i]
+        mid = data(0.5 * (q[i] + q[i + 1]), ref)
+        mp1 = data(q[i + 1], ref)
+        p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1])
+        c = modal_step(mid.omega, zeta_v, dt)
+        eta[i + 1] = c.A * eta[i] + c.B * deta[i] + c.C * p0 + c.D * p1
+        deta[i + 1] = c.Ap * eta[i] + c.Bp * deta[i] + c.Cp * p0 + c.Dp * p1
+        new = _nearest(db, q[i + 1])
+        if new != ref:
+            for x, y in _path(db, ref, new):
+                C = overlap(db, x, y)
+                w0, w1 = grid_point(db, x).omega, grid_point(db, y).omega
+                e, de = eta[i + 1], deta[i + 1]
+                e0 = 0.5 * (de @ de + (w0 * e) @ (w0 * e))
+                e, de = C.T @ e, C.T @ de
+                e1 = 0.5 * (de @ de + (w1 * e) @ (w1 * e))
+                if project:
+                    eta[i + 1], deta[i + 1] = e, de
+                e_max = max(e_max, e0)
+                frac = (e0 - e1) / e_max if e_max > 0 else 0.0
+                switches.append((float(t[i + 1]), x, y, float(e0 - e1), float(frac)))
+                mon["transfer_loss"][i + 1] = max(mon["transfer_loss"][i + 1], abs(frac))
+            ref = new
+            if project:
+                mp1 = data(q[i + 1], ref)
+                p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1])
+        record(i + 1, mp1, p1)
+        w = mp1.omega
+        e_max = max(e_max, 0.5 * (deta[i + 1] @ deta[i + 1] + (w * eta[i + 1]) @ (w * eta[i + 1])))
+        p0 = p1
+
+    warnings = []
+    for name, thr in THRESHOLDS.items():
+        over = np.flatnonzero(mon[name] > thr)
+        if len(over):
+            warnings.append(f"{name.replace('_', ' ')} {mon[name].max():.3g} exceeds "
+                            f"{thr:g} from t = {t[over[0]]:.3g} s: the quasistatic system "
+                            "modes may not hold")
+    return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches, warnings)

@@ -1,0 +1,181 @@
+"""The results of a slew: one HDF5 file (layout in docs/results-format.md), CSV and PNG plots.
+
+This module owns the results layout and nothing else: it writes what a run computed and reads
+it back for ``maneuver view`` and for tests.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+RESULTS_SCHEMA = 1
+
+
+@dataclass(frozen=True)
+class SlewResults:
+    """Everything a run writes. Arrays on the time grid t (nt,).
+
+    q, qd, qdd : (nt, nq) rad, rad/s, rad/s^2;  eta : (nt, k) (k = 0 for full-order methods)
+    elastic, total : point -> (nt, 3) m, base frame
+    torque, torque_rigid : (nt, nq) N m
+    monitor : name -> (nt,);  switches : (s, 5) rows (t, from, to, energy lost J, fraction)
+    attrs : file attributes (scenario and database hashes, method, version, warnings ...)
+    """
+
+    t: np.ndarray
+    joints: tuple[str, ...]
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    eta: np.ndarray
+    elastic: dict
+    total: dict
+    torque: np.ndarray
+    torque_rigid: np.ndarray
+    monitor: dict
+    switches: np.ndarray
+    attrs: dict = field(default_factory=dict)
+
+
+def write_results(path: Path, r: SlewResults) -> None:
+    """Write to ``path`` through a temporary file renamed at the end, so that an interrupted
+    write never leaves a half file under the final name and an existing file is replaced
+    only by a complete one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["schema_version"] = RESULTS_SCHEMA
+        for k, v in r.attrs.items():
+            f.attrs[k] = v
+        f.create_dataset("t", data=r.t, dtype="f8")
+        f.create_dataset("joints", data=np.array(r.joints, dtype=object),
+                         dtype=h5py.string_dtype())
+        for name in ("q", "qd", "qdd", "eta"):
+            f.create_dataset(name, data=getattr(r, name), dtype="f8")
+        f.create_dataset("joint_torque", data=r.torque, dtype="f8")
+        f.create_dataset("joint_torque_rigid", data=r.torque_rigid, dtype="f8")
+        out = f.create_group("outputs")
+        for p in r.elastic:
+            g = out.create_group(p)
+            g.create_dataset("elastic_displacement", data=r.elastic[p], dtype="f8")
+            g.create_dataset("total_position", data=r.total[p], dtype="f8")
+        mon = f.create_group("monitor")
+        for k, v in r.monitor.items():
+            mon.create_dataset(k, data=v)
+        mon.create_dataset("switches", data=np.asarray(r.switches, float).reshape(-1, 5),
+                           dtype="f8")
+    tmp.replace(path)
+
+
+def read_results(path: Path) -> SlewResults:
+    with h5py.File(path, "r") as f:
+        elastic = {p: f["outputs"][p]["elastic_displacement"][()] for p in f["outputs"]}
+        total = {p: f["outputs"][p]["total_position"][()] for p in f["outputs"]}
+        mon = {k: f["monitor"][k][()] for k in f["monitor"] if k != "switches"}
+        return SlewResults(
+            t=f["t"][()], joints=tuple(s.decode() if isinstance(s, bytes) else s
+                                       for s in f["joints"][()]),
+            q=f["q"][()], qd=f["qd"][()], qdd=f["qdd"][()], eta=f["eta"][()],
+            elastic=elastic, total=total, torque=f["joint_torque"][()],
+            torque_rigid=f["joint_torque_rigid"][()], monitor=mon,
+            switches=f["monitor"]["switches"][()],
+            attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
+
+
+def write_csv(folder: Path, r: SlewResults) -> list[Path]:
+    """One CSV per output point (t, joint angles in deg, elastic and total x, y, z) and one of
+    the monitor."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for p in r.elastic:
+        path = folder / f"{p}.csv"
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t_s"] + [f"{j}_deg" for j in r.joints]
+                       + [f"elastic_{c}_m" for c in "xyz"] + [f"total_{c}_m" for c in "xyz"])
+            for i in range(len(r.t)):
+                w.writerow([f"{r.t[i]:.9g}"] + [f"{v:.9g}" for v in np.degrees(r.q[i])]
+                           + [f"{v:.9g}" for v in r.elastic[p][i]]
+                           + [f"{v:.9g}" for v in r.total[p][i]])
+        written.append(path)
+    path = folder / "monitor.csv"
+    keys = list(r.monitor)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t_s"] + keys + [f"torque_{j}_Nm" for j in r.joints])
+        for i in range(len(r.t)):
+            w.writerow([f"{r.t[i]:.9g}"] + [f"{r.monitor[k][i]:.9g}" for k in keys]
+                       + [f"{v:.9g}" for v in r.torque[i]])
+    written.append(path)
+    return written
+
+
+def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
+    """outputs.png (elastic displacement of each point), joints.png (angles, rates, torques),
+    monitor.png (the validity monitor against its thresholds)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .quasistatic import THRESHOLDS
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, axes = plt.subplots(len(r.elastic) or 1, 1, figsize=(8, 3 * max(len(r.elastic), 1)),
+                             squeeze=False)
+    for ax, p in zip(axes[:, 0], r.elastic):
+        for c, lab in enumerate("xyz"):
+            if np.abs(r.elastic[p][:, c]).max() > 0:
+                ax.plot(r.t, r.elastic[p][:, c], label=f"{lab}")
+        ax.set_title(f"{title}: elastic displacement of {p}")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("m (base frame)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    paths.append(folder / "outputs.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for j, name in enumerate(r.joints):
+        axes[0].plot(r.t, np.degrees(r.q[:, j]), label=name)
+        axes[1].plot(r.t, np.degrees(r.qd[:, j]), label=name)
+        axes[2].plot(r.t, r.torque[:, j], label=f"{name} total")
+        axes[2].plot(r.t, r.torque_rigid[:, j], ls="--", label=f"{name} rigid")
+    for ax, lab in zip(axes, ("angle [deg]", "rate [deg/s]", "torque [N m]")):
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_title(f"{title}: joints")
+    axes[2].set_xlabel("t [s]")
+    fig.tight_layout()
+    paths.append(folder / "joints.png")
+    fig.savefig(paths[-1], dpi=100)
+    plt.close(fig)
+
+    names = [k for k in THRESHOLDS if k in r.monitor]
+    if names:
+        fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.4 * len(names)), sharex=True,
+                                 squeeze=False)
+        for ax, k in zip(axes[:, 0], names):
+            ax.plot(r.t, r.monitor[k])
+            ax.axhline(THRESHOLDS[k], color="r", ls="--", label="warning threshold")
+            ax.set_ylabel(k.replace("_", " "))
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        axes[0, 0].set_title(f"{title}: validity monitor")
+        axes[-1, 0].set_xlabel("t [s]")
+        fig.tight_layout()
+        paths.append(folder / "monitor.png")
+        fig.savefig(paths[-1], dpi=100)
+        plt.close(fig)
+    return paths

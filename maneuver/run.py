@@ -1,0 +1,247 @@
+"""``maneuver run``: a scenario's slew by one method, from scenario to results file.
+
+Choices written down:
+
+* External loads act during a slew only if ``[slew] loads`` names them (the paper scenarios
+  define loads for the transient study; a slew does not apply them unless asked).
+* The time step: every slew and load breakpoint on the grid; at least 200 steps per move; the
+  joint angle changes by at most a tenth of the database's grid step per step (so the
+  switching and interpolation see every cell); 10 steps per shortest load feature. The
+  full-order references also put 20 steps in the period of the highest mode the database
+  retains, because Newmark, unlike the exact modal update, needs them.
+* Without ``--db``, the database is ``<scenario>.db.h5`` next to the scenario
+  (:func:`modal_db.build.default_output`): reused when it was built for this structure and
+  complete, completed when it is partial, and refused (with a message) when it belongs to
+  another structure, rather than overwritten: it may have cost hours.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from modal_db.errors import DatabaseError, ScenarioError
+from modal_db.fields import Reader
+from modal_db.kinematics import frame_position
+from modal_db.loads import parse_loads
+from modal_db.scenario import Scenario, load_scenario
+from modal_db.structure import build_structure
+
+from .profiles import parse_profile
+from .results import SlewResults, write_csv, write_plots, write_results
+from .rigid import rigid_torques
+from .slew import Slew, parse_slew
+
+METHODS = ("system-modes", "direct", "floating-frame")
+
+
+def slew_loads(scen: Scenario):
+    """The loads named in ``[slew] loads``, with their profiles."""
+    rd = Reader(scen.path)
+    names = scen.extra.get("slew", {}).get("loads", [])
+    if not isinstance(names, list) or any(not isinstance(n, str) for n in names):
+        raise rd.fail("slew.loads", "a list of load names", names)
+    specs = {ld.name: ld for ld in parse_loads(scen)}
+    out = []
+    for n in names:
+        if n not in specs:
+            raise rd.fail("slew.loads", "names of [loads.<name>] tables: " + ", ".join(specs), n)
+        out.append((specs[n], parse_profile(rd, specs[n].profile, f"loads.{n}.profile")))
+    return out
+
+
+def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
+              f_max: float | None) -> np.ndarray:
+    """Time samples (s) following the rules in the module docstring."""
+    moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
+    dt = slew.duration / 200.0
+    if moves:
+        dt = min(dt, min(moves) / 200.0)
+    rate = float(np.max(slew.max_rate())) if slew.scripts else 0.0
+    if grid_step and rate > 0:
+        dt = min(dt, grid_step / (10.0 * rate))
+    bps = sorted({b for b in list(slew.breakpoints) + list(load_breaks)
+                  if 0.0 < b < slew.duration})
+    gaps = [b - a for a, b in zip([0.0] + bps, bps + [slew.duration]) if b - a > 1e-12]
+    if load_breaks:
+        lb = sorted(set(load_breaks))
+        lgaps = [b - a for a, b in zip(lb, lb[1:]) if b - a > 1e-12]
+        if lgaps:
+            dt = min(dt, min(lgaps) / 10.0)
+    if f_max:
+        dt = min(dt, 1.0 / (20.0 * f_max))
+    # Piecewise uniform between breakpoints, so every breakpoint is a sample.
+    t = [0.0]
+    start = 0.0
+    for g in gaps:
+        n = max(1, math.ceil(g / dt - 1e-9))
+        t.extend(start + g * np.arange(1, n + 1) / n)
+        start += g
+    return np.array(t)
+
+
+def _structure_hash(st) -> str:
+    from modal_db.store import structure_hash
+    return structure_hash(st)
+
+
+def _scenario_hash(scen: Scenario, st) -> str:
+    h = hashlib.sha256(_structure_hash(st).encode())
+    h.update(repr(sorted(scen.extra.get("slew", {}).items())).encode())
+    h.update(repr(sorted(scen.extra.get("loads", {}).items())).encode())
+    return h.hexdigest()
+
+
+def resolve_database(scen: Scenario, db_path: str | None, log) -> tuple[object, str]:
+    """Open ``db_path``, or reuse / complete / build the cached database. Returns the opened
+    database and a sentence saying which."""
+    from modal_db.build import build_database, default_output
+    from modal_db.database import open_database
+    if db_path:
+        return open_database(db_path, scen), f"database {db_path} (given)"
+    path = default_output(scen.path)
+    if path.exists():
+        try:
+            return open_database(path, scen), f"reused cached database {path}"
+        except DatabaseError as exc:
+            if "points done" not in str(exc):
+                raise DatabaseError(path, "a cached database of this structure (delete it, or "
+                                    "pass --db)", str(exc).split(": ", 1)[-1]) from None
+            log(f"completing the cached database {path} ...")
+            build_database(scen.path, path, progress=True)
+            return open_database(path, scen), f"completed cached database {path}"
+    log(f"building the modal database {path} ...")
+    build_database(scen.path, path, progress=True)
+    return open_database(path, scen), f"built database {path}"
+
+
+def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
+    """Stop before integrating if the slew leaves the database grid (joint, time, limit)."""
+    for c, name, axis in zip(db.joint_index, db.joints, db.axes):
+        lo, hi = axis.min(), axis.max()
+        bad = np.flatnonzero((q[:, c] < lo - 1e-9) | (q[:, c] > hi + 1e-9))
+        if len(bad):
+            i = bad[0]
+            raise ScenarioError(scen.path, f"slew.joints.{name}",
+                                f"angles within the database grid [{math.degrees(lo):g}, "
+                                f"{math.degrees(hi):g}] deg of {db.path}",
+                                f"{math.degrees(q[i, c]):.4g} deg at t = {t[i]:.4g} s")
+    fixed = [j for j in range(q.shape[1]) if j not in db.joint_index]
+    for j in fixed:
+        q0 = db.q[0, j]
+        if np.abs(q[:, j] - q0).max() > 1e-9:
+            name = scen.movable[j].name
+            raise ScenarioError(scen.path, f"slew.joints.{name}",
+                                f"no motion: the database holds {name} at "
+                                f"{math.degrees(q0):g} deg", "a moving joint")
+
+
+def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
+             log=print) -> SlewResults:
+    """Simulate the scenario's slew; see the module docstring."""
+    from modal_db import __version__
+    from modal_db.assembly import assemble
+    from modal_db.modes import system_modes
+
+    slew = parse_slew(scen)
+    loads = slew_loads(scen)
+    st = build_structure(scen)
+    rd = Reader(scen.path)
+    zeta = rd.number(scen.extra.get("slew", {}), "damping_ratio", "slew", default=0.0,
+                     nonnegative=True)
+    if zeta >= 1:
+        raise rd.fail("slew.damping_ratio", "a ratio in [0, 1)", zeta)
+    points = tuple(p.name for p in scen.points)
+    attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st),
+             "structure_hash": _structure_hash(st), "method": method,
+             "software_version": __version__, "units": "SI; angles in rad"}
+    load_breaks = [b for _, prof in loads for b in prof.breakpoints]
+    db = None
+    if method == "system-modes":
+        db, how = resolve_database(scen, db_path, log)
+        log(how)
+        attrs["database"] = str(db.path)
+        attrs["database_hash"] = db.structure_hash
+        steps = [float(np.min(np.diff(a))) for a in db.axes if len(a) > 1]
+        t = time_grid(slew, load_breaks, min(steps) if steps else None, None)
+    else:
+        asm0 = assemble(st, scen.q0)
+        f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
+        t = time_grid(slew, load_breaks, None, f_max)
+        attrs["database_hash"] = ""
+    q, v, a = slew(t)
+    if db is not None:
+        check_within_grid(scen, db, t, q)
+
+    if method == "system-modes":
+        from .quasistatic import integrate_system_modes
+        names = db.load_names
+        values = np.zeros((len(t), len(names)))
+        for spec, prof in loads:
+            values[:, names.index(spec.name)] = prof.value(t)
+        transfer = rd.string(scen.extra.get("slew", {}), "transfer", "slew",
+                             default="interpolate", choices=("interpolate", "project"))
+        run = integrate_system_modes(db, t, q, v, a, values, zeta, points, transfer=transfer)
+        elastic, tau_el, eta = run.elastic, run.elastic_torque, run.eta
+        monitor = run.monitor
+        switches = np.array(run.switches, float).reshape(-1, 5)
+        warnings = run.warnings
+    else:
+        from .fullorder import integrate_full_order
+        if zeta:
+            raise rd.fail("slew.damping_ratio", "0 for the full-order methods (modal damping "
+                          "is a system-modes option)", zeta)
+        run = integrate_full_order(st, t, q, v, a, [(s, p.value(t)) for s, p in loads],
+                                   method, points)
+        elastic, tau_el, eta = run.elastic, run.elastic_torque, np.zeros((len(t), 0))
+        monitor = {"energy": run.energy}
+        switches = np.zeros((0, 5))
+        warnings = []
+    tau_rigid = np.array([rigid_torques(st, q[i], v[i], a[i]) for i in range(len(t))]) \
+        if q.shape[1] else np.zeros((len(t), 0))
+    total = {}
+    for p in points:
+        fid = st.tree.point_frames[p]
+        rigid_pos = np.array([frame_position(st.tree, q[i], fid) for i in range(len(t))])
+        total[p] = rigid_pos + elastic[p]
+    attrs["warnings"] = "\n".join(warnings)
+    return SlewResults(t=t, joints=tuple(j.name for j in scen.movable), q=q, qd=v, qdd=a,
+                       eta=eta, elastic=elastic, total=total, torque=tau_rigid + tau_el,
+                       torque_rigid=tau_rigid, monitor=monitor, switches=switches,
+                       attrs=attrs)
+
+
+def run_command(args) -> int:
+    """The ``maneuver run`` command."""
+    scen = load_scenario(args.scenario)
+    out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
+        f"{args.method}.h5")
+    if out.exists() and out.is_dir():
+        raise ScenarioError(scen.path, "-o", "a results file path, not a folder", str(out))
+
+    def log(msg):
+        print(msg, file=sys.stderr)
+
+    r = run_slew(scen, args.method, args.db, log)
+    write_results(out, r)
+    print(f"{scen.name}: {args.method}, {len(r.t)} steps over {r.t[-1]:g} s")
+    for p, u in r.elastic.items():
+        mag = np.linalg.norm(u, axis=1)
+        i = int(np.argmax(mag))
+        print(f"  {p}: peak elastic displacement {mag[i]:.4g} m at t = {r.t[i]:.4g} s")
+    for w in filter(None, r.attrs["warnings"].split("\n")):
+        print(f"  warning: {w}")
+    print(f"results: {out}")
+    if args.csv:
+        paths = write_csv(Path(args.csv), r)
+        print(f"csv:     {', '.join(str(p) for p in paths)}")
+    if args.plot:
+        paths = write_plots(Path(args.plot), r, scen.name)
+        print(f"plots:   {', '.join(str(p) for p in paths)}")
+    return 0
+
+
