@@ -1,0 +1,273 @@
+"""Slew simulation: the system-modes integrator against closed forms, an adiabatic invariant,
+the full-order references, and bad input."""
+
+from __future__ import annotations
+
+import shutil
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SCENARIOS
+
+from maneuver.cli import main as maneuver_main
+from maneuver.fullorder import integrate_full_order
+from maneuver.quasistatic import integrate_system_modes
+from maneuver.results import read_results
+from maneuver.slew import parse_slew
+from modal_db.build import build_database
+from modal_db.database import open_database
+from modal_db.scenario import load_scenario
+from modal_db.structure import build_structure
+
+
+def _toml_value(v):
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def _with(path: Path, dest: Path, grid_step: float | None = None, **slew_move) -> Path:
+    """A copy of a shipped scenario with another grid step or slew move."""
+    text = path.read_text()
+    if grid_step is not None:
+        text = text.replace("step_deg = 5.0", f"step_deg = {grid_step}")
+    for k, v in slew_move.items():
+        data = tomllib.loads(text)
+        old = data["slew"]["joints"]["elbow"][0][k]
+        text = text.replace(f"{k} = {_toml_value(old)}", f"{k} = {_toml_value(v)}")
+    dest.write_text(text)
+    return dest
+
+
+@pytest.fixture(scope="module")
+def unfold(tmp_path_factory):
+    d = tmp_path_factory.mktemp("unfold")
+    p = shutil.copy(SCENARIOS / "l_beam_unfold.toml", d / "l_beam_unfold.toml")
+    build_database(p, d / "db.h5", workers=2, progress=False)
+    return Path(p), d / "db.h5"
+
+
+def _run(scen, db, dt, transfer="interpolate", methods=("floating-frame",)):
+    slew = parse_slew(scen)
+    t = np.arange(0.0, slew.duration + dt / 2, dt)
+    q, v, a = slew(t)
+    sm = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), len(db.load_names))),
+                                transfer=transfer)
+    st = build_structure(scen)
+    full = {m: integrate_full_order(st, t, q, v, a, [], m, ("tip",), torques=False)
+            for m in methods}
+    return t, sm, full
+
+
+def test_slow_unfold_system_modes_against_floating_frame(unfold):
+    # Issue bound: tip elastic displacement within 2 % of its peak. dt = 0.02 s puts 75 steps
+    # in the first period, so Newmark's period error in the reference (~(w dt)^2 / 12 per
+    # radian) stays near 0.1 % over the record.
+    path, dbp = unfold
+    scen = load_scenario(path)
+    db = open_database(dbp, scen)
+    t, sm, full = _run(scen, db, 0.02)
+    y = full["floating-frame"].elastic["tip"]
+    peak = np.abs(y).max()
+    err = np.abs(sm.elastic["tip"] - y).max() / peak
+    assert err <= 0.02, err
+    assert peak > 5e-3  # 10 mm: the slew does deflect the tip
+    assert not sm.warnings  # rate ratio 0.03: the monitor stays quiet
+    assert sm.monitor["rate_ratio"].max() == pytest.approx(0.03, abs=0.003)
+
+
+def test_fast_unfold_error_grows_and_the_monitor_warns_first(unfold, tmp_path):
+    path, dbp = unfold
+    fast = load_scenario(_with(SCENARIOS / "l_beam_unfold_fast.toml",
+                               tmp_path / "fast.toml"))
+    db = open_database(dbp)  # same structure, same grid
+    t, sm, full = _run(fast, db, 0.005, methods=("floating-frame", "direct"))
+    y = full["floating-frame"].elastic["tip"]
+    e = np.linalg.norm(sm.elastic["tip"] - y, axis=1) / np.abs(y).max()
+    assert e.max() > 0.05  # far more than the slow unfold's error
+    t10 = t[np.argmax(e > 0.10)] if np.any(e > 0.10) else np.inf
+    first_warning = t[np.argmax(sm.monitor["rate_ratio"] > 0.1)]
+    assert sm.warnings and first_warning < t10
+    # The error is the quasistatic assumption itself: against the quasistatic full-order
+    # reference (direct), the system modes stay close.
+    yd = full["direct"].elastic["tip"]
+    assert np.abs(sm.elastic["tip"] - yd).max() / np.abs(yd).max() < 0.02
+
+
+def test_grid_refinement_converges_to_direct(unfold, tmp_path):
+    # Multilinear interpolation of the tracked data: error O(h^2) in the grid step h. The
+    # order comes from the three grids themselves (Roache's observed order,
+    # p = log2 |y10 - y5| / |y5 - y2.5|); against direct integration the differences level off
+    # at what grid refinement cannot remove: 6-mode truncation and the reference's own step.
+    path, _ = unfold
+    ys = []
+    for h in (10.0, 5.0, 2.5):
+        p = _with(path, tmp_path / f"g{h}.toml", grid_step=h)
+        build_database(p, tmp_path / f"g{h}.h5", workers=2, progress=False)
+        scen = load_scenario(p)
+        db = open_database(tmp_path / f"g{h}.h5", scen)
+        t, sm, full = _run(scen, db, 0.02, methods=("direct",) if not ys else ())
+        if not ys:
+            ref = full["direct"].elastic["tip"]
+        ys.append(sm.elastic["tip"])
+    peak = np.abs(ref).max()
+    to_direct = [np.abs(y - ref).max() / peak for y in ys]
+    d1 = np.abs(ys[0] - ys[1]).max() / peak
+    d2 = np.abs(ys[1] - ys[2]).max() / peak
+    order = np.log2(d1 / d2)
+    print(f"\n[grid refinement] max |y_h - y_direct| / peak for h = 10, 5, 2.5 deg: "
+          f"{np.round(to_direct, 5)}; |y10 - y5| = {d1:.2e}, |y5 - y2.5| = {d2:.2e}, "
+          f"observed order {order:.2f}")
+    assert 1.5 < order < 2.5, order
+    assert to_direct[2] <= to_direct[0] and to_direct[2] < 0.01
+
+
+def test_adiabatic_invariant_of_a_free_vibration(tmp_path):
+    # A free vibration of mode 1 while the elbow unfolds slowly (case 3: f1 from 2.29 to
+    # 1.73 Hz): E / omega stays constant (Landau & Lifshitz, Mechanics, Sec. 49), although E
+    # itself falls by about 25 %. The slew's own forcing is kept 1000 times smaller than the
+    # initial vibration.
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text().replace(
+        "youngs_modulus = 2.0e5", "youngs_modulus = 2.0e7").replace(
+        "duration = 25.7", "duration = 60.0").replace("duration = 40.0", "duration = 60.0")
+    p = tmp_path / "adiabatic.toml"
+    p.write_text(text)
+    build_database(p, tmp_path / "a.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    db = open_database(tmp_path / "a.h5", scen)
+    slew = parse_slew(scen)
+    t = np.arange(0.0, 60.0, 0.01)
+    q, v, a = slew(t)
+    eta0 = np.zeros(db.modes)
+    eta0[0] = 100.0
+    sm = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), len(db.load_names))),
+                                eta0=eta0)
+    w = sm.omega[:, 0]
+    E = 0.5 * (sm.deta[:, 0] ** 2 + (w * sm.eta[:, 0]) ** 2)
+    inv = E / w
+    assert w[-1] / w[0] < 0.8  # the frequency really changes
+    assert np.abs(inv / inv[0] - 1).max() < 0.01
+    assert np.abs(E[-1] / E[0] - 1) > 0.15
+
+
+def test_beam_on_a_hub_under_constant_angular_acceleration(tmp_path):
+    # A cantilever of length L on a rigid hub of radius r, the hub spun up at constant
+    # alpha: the quasi-static tangential deflection under the inertial load
+    # p(x) = rho A alpha (r + x) is, by superposing a uniform and a triangular load
+    # (Roark, Table 8.1), w(L) = rho A alpha (r L^4 / 8 + 11 L^5 / 120) / (E I).
+    L, r, E, rho, A, I = 2.0, 0.5, 7e10, 2700.0, 1e-3, 2e-7
+    alpha = 0.05
+    T = 200.0  # accelerate for T/2 at alpha (trapezoidal law with accel_fraction 0.5)
+    turn = np.degrees(alpha * (T / 2) ** 2)  # angle covered: alpha (T/2)^2
+    text = f"""
+[base]
+type = "clamped"
+planar = true
+[bodies.hub]
+type = "rigid"
+mass = 50.0
+inertia = [1.0, 1.0, 5.0]
+[bodies.arm]
+type = "beam"
+length = {L}
+area = {A}
+iy = {I}
+iz = {I}
+youngs_modulus = {E}
+density = {rho}
+elements = 16
+[joints.spin]
+type = "revolute"
+parent = "base"
+child = "hub"
+limits_deg = [-1.0, {turn + 1.0}]
+[joints.mount]
+type = "fixed"
+parent = "hub"
+child = "arm"
+at = [{r}, 0.0, 0.0]
+[points.tip]
+body = "arm"
+at = [{L}, 0.0, 0.0]
+[database]
+modes = 6
+[database.joints.spin]
+from_deg = 0.0
+to_deg = {turn}
+count = 5
+[slew]
+duration = {T / 2}
+[[slew.joints.spin]]
+type = "move"
+to_deg = {turn}
+duration = {T}
+profile = "trapezoidal"
+accel_fraction = 0.5
+"""
+    p = tmp_path / "hub.toml"
+    p.write_text(text)
+    build_database(p, tmp_path / "hub.h5", workers=1, progress=False)
+    scen = load_scenario(p)
+    db = open_database(tmp_path / "hub.h5", scen)
+    slew = parse_slew(scen)
+    t = np.linspace(0.0, T / 2 - 1e-6, 2001)
+    q, v, a = slew(t)
+    assert np.allclose(a[:, 0], alpha)
+    sm = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), 0)), zeta=0.3)
+    # Tangential deflection: the component along the arm's current y axis (the load trails).
+    th = q[:, 0]
+    u = sm.elastic["tip"]
+    w_t = -u[:, 0] * np.sin(th) + u[:, 1] * np.cos(th)
+    exact = -rho * A * alpha * (r * L**4 / 8 + 11 * L**5 / 120) / (E * I)
+    # 30 % damping has long settled the start-up transient; 6 modes and 16 cubic elements
+    # give the static tip deflection to ~1e-4; the centrifugal load is along the arm.
+    assert w_t[-1] == pytest.approx(exact, rel=2e-3)
+
+
+def test_run_command_writes_results_and_reuses_the_database(unfold, tmp_path, capsys):
+    path, dbp = unfold
+    out = tmp_path / "r.h5"
+    assert maneuver_main(["run", str(path), "--db", str(dbp), "-o", str(out), "--csv",
+                          str(tmp_path / "csv"), "--plot", str(tmp_path / "plots")]) == 0
+    text = capsys.readouterr().out
+    assert "peak elastic displacement" in text and "results:" in text
+    r = read_results(out)
+    assert r.q.shape == (len(r.t), 1) and r.eta.shape[1] == 6
+    assert r.elastic["tip"].shape == (len(r.t), 3)
+    # Total position = rigid position + elastic: at t = 0 the tip is at (10, 10, 0).
+    assert np.allclose(r.total["tip"][0], [10.0, 10.0, 0.0], atol=1e-9)
+    assert r.attrs["method"] == "system-modes" and r.attrs["database_hash"]
+    assert (tmp_path / "csv" / "tip.csv").exists()
+    assert (tmp_path / "plots" / "monitor.png").stat().st_size > 5000
+    # The cached database next to the scenario: built on the first run, reused on the next.
+    cached = path.with_name(path.stem + ".db.h5")
+    if not cached.exists():
+        shutil.copy(dbp, cached)
+    assert maneuver_main(["run", str(path), "-o", str(out)]) == 0
+    assert "reused cached database" in capsys.readouterr().err
+
+
+def test_slew_leaving_the_grid_is_stopped_before_integrating(unfold, tmp_path, capsys):
+    path, dbp = unfold
+    bad = _with(path, tmp_path / "beyond.toml", to_deg=-3.0)  # in the limits, off the grid
+    out = tmp_path / "r.h5"
+    assert maneuver_main(["run", str(bad), "--db", str(dbp), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "slew.joints.elbow" in err and "grid [0, 90] deg" in err and "t = " in err
+    assert not out.exists()
+
+
+def test_database_of_another_structure_is_refused(unfold, tmp_path, capsys):
+    path, dbp = unfold
+    other = tmp_path / "other.toml"
+    other.write_text(path.read_text().replace("youngs_modulus = 2.0e5", "youngs_modulus = 3e5"))
+    assert maneuver_main(["run", str(other), "--db", str(dbp), "-o",
+                          str(tmp_path / "r.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "another structure" in err
