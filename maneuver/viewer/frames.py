@@ -1,0 +1,437 @@
+"""What the viewer draws: the structure's motion sampled at display frames.
+
+A :class:`Frames` holds, for each display frame and each body, the FE node positions of the
+deformed structure and of its rigid configuration, and the body's pose. It is plain data: the
+slew simulation (``maneuver run``) builds one with :func:`frames_from_motion` and stores it in
+its results file with :func:`write_frames`; ``maneuver view`` reads it back with
+:func:`read_frames`; :func:`frames_from_modes` builds one for a mode-shape oscillation at a
+fixed configuration.
+
+Deformation scale
+-----------------
+Positions are stored **unscaled** (physical, m, base frame). The viewer draws
+``rigid + scale * (total - rigid)``; ``Frames.scale`` is the scale to draw with, or ``None``
+for the automatic one (:func:`auto_scale`: the largest elastic displacement becomes
+:data:`TARGET_FRACTION` of the structure's size). The results file thus keeps physical data,
+and the scale stays a viewing choice (``maneuver view --scale``).
+
+This module does not draw and does not touch MeshCat; it may use ``modal_db`` (placements) and
+h5py (storage).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from modal_db.scenario import BeamSpec, LatticeSpec, RigidSpec
+
+#: Default display frame rate, frames per second.
+DEFAULT_FPS = 30.0
+#: The automatic scale makes the largest elastic displacement this fraction of the structure's
+#: size (the diagonal of the bounding box of its rigid configuration).
+TARGET_FRACTION = 0.075
+#: Tubes are drawn with the section's equivalent radius sqrt(A / pi), but no thicker than this
+#: fraction of the structure's size, so that stocky sections do not hide the deflection.
+MAX_RADIUS_FRACTION = 0.012
+#: One colour per body, cycled in the scenario's body order (0xRRGGBB, a colour-blind-safe set:
+#: Okabe and Ito, "Color Universal Design", 2008).
+PALETTE = (0xE69F00, 0x0072B2, 0x009E73, 0xD55E00, 0xCC79A7, 0x56B4E9, 0xF0E442)
+
+FORMAT = "flexslew-viewer-frames"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class BodyFrames:
+    """One body's motion at every display frame.
+
+    Attributes
+    ----------
+    kind : str
+        ``"beam"``, ``"rigid"`` or ``"lattice"``.
+    elements : ndarray of int, shape (e, 2)
+        Node indices of each element (empty for a rigid body).
+    nodes : ndarray of float32, shape (nf, n, 3)
+        Total (rigid + elastic, unscaled) node positions, base frame, m.
+    rigid_nodes : ndarray of float32, shape (nf, n, 3)
+        Node positions of the rigid (undeformed) configuration, base frame, m.
+    rotation : ndarray of float32, shape (nf, 3, 3)
+        Body frame axes (columns) in the base frame, rigid configuration.
+    origin : ndarray of float32, shape (nf, 3)
+        Body frame origin, base frame, rigid configuration, m.
+    elastic_rotation : ndarray of float32, shape (nf, 3)
+        Small elastic rotation of the body (rotation vector, base frame, rad): for a rigid
+        body, the rotation of its node. Drawn scaled, like the displacements.
+    color : int
+        0xRRGGBB.
+    radius : float
+        Drawing radius of the tubes, m (beams and lattices).
+    shape : mapping
+        A rigid body's drawing shape, as in the scenario (``type`` box / sphere / cylinder,
+        ``size`` / ``radius`` / ``length``, ``center``); empty for none. Cylinders are drawn
+        along the body x axis.
+    """
+
+    kind: str
+    elements: np.ndarray
+    nodes: np.ndarray
+    rigid_nodes: np.ndarray
+    rotation: np.ndarray
+    origin: np.ndarray
+    elastic_rotation: np.ndarray
+    color: int
+    radius: float
+    shape: Mapping = field(default_factory=dict)
+
+    @property
+    def n_nodes(self) -> int:
+        return self.nodes.shape[1]
+
+
+@dataclass(frozen=True)
+class Frames:
+    """The structure's motion at display frames.
+
+    Attributes
+    ----------
+    t : ndarray, shape (nf,)
+        Display time of each frame, s, increasing.
+    bodies : mapping body -> BodyFrames
+        In the scenario's order.
+    scale : float or None
+        Deformation scale to draw with; ``None``: automatic (:func:`auto_scale`).
+    title : str
+        Shown in the page and the scene.
+    """
+
+    t: np.ndarray
+    bodies: Mapping[str, BodyFrames]
+    scale: float | None = None
+    title: str = ""
+
+    @property
+    def count(self) -> int:
+        return self.t.shape[0]
+
+    def with_scale(self, scale: float | None) -> Frames:
+        return replace(self, scale=scale)
+
+    def subset(self, index: np.ndarray) -> Frames:
+        """The frames at ``index`` (sorted sample indices)."""
+        index = np.asarray(index, dtype=int)
+        bodies = {name: replace(b, nodes=b.nodes[index], rigid_nodes=b.rigid_nodes[index],
+                                rotation=b.rotation[index], origin=b.origin[index],
+                                elastic_rotation=b.elastic_rotation[index])
+                  for name, b in self.bodies.items()}
+        return replace(self, t=self.t[index], bodies=bodies)
+
+
+def decimate(times: np.ndarray, fps: float = DEFAULT_FPS) -> np.ndarray:
+    """Indices of the samples to keep so that ``times`` is shown at about ``fps`` frames/s.
+
+    For each tick of a uniform grid of step 1/fps from the first to the last time, the sample
+    nearest the tick is kept; the first and last samples are always kept. Samples already
+    sparser than the grid are all kept. Returns sorted unique indices, shape (m,).
+    """
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if fps <= 0 or not np.isfinite(fps):
+        raise ValueError(f"fps must be a positive number, got {fps}")
+    if t.size == 0:
+        return np.zeros(0, dtype=int)
+    if np.any(np.diff(t) < 0):
+        raise ValueError("times must be non-decreasing")
+    ticks = np.arange(t[0], t[-1] + 0.5 / fps, 1.0 / fps)
+    right = np.clip(np.searchsorted(t, ticks), 1, t.size - 1) if t.size > 1 else np.zeros(
+        ticks.size, dtype=int)
+    left = np.maximum(right - 1, 0)
+    pick = np.where(np.abs(t[left] - ticks) <= np.abs(t[right] - ticks), left, right)
+    return np.unique(np.concatenate([[0], pick, [t.size - 1]]))
+
+
+def structure_size(frames: Frames) -> float:
+    """Largest diagonal, over the frames, of the bounding box of the rigid configuration, m
+    (at least 1e-9, so that a point-like structure still has a size)."""
+    size = 0.0
+    for k in range(frames.count):
+        pts = np.concatenate([b.rigid_nodes[k] for b in frames.bodies.values()])
+        size = max(size, float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))))
+    return max(size, 1e-9)
+
+
+def max_elastic(frames: Frames) -> float:
+    """Largest elastic node displacement |total - rigid| over all frames and bodies, m."""
+    out = 0.0
+    for b in frames.bodies.values():
+        d = (b.nodes.astype(np.float64) - b.rigid_nodes.astype(np.float64))
+        if d.size:
+            out = max(out, float(np.sqrt((d**2).sum(axis=-1)).max()))
+    return out
+
+
+def nice(x: float) -> float:
+    """x rounded to two significant digits (a scale a reader can take in)."""
+    if x <= 0 or not np.isfinite(x):
+        return x
+    e = np.floor(np.log10(x)) - 1
+    return float(np.round(x / 10**e) * 10**e)
+
+
+def auto_scale(frames: Frames, fraction: float = TARGET_FRACTION) -> float:
+    """The automatic deformation scale: the largest elastic displacement is drawn as
+    ``fraction`` of the structure's size, rounded to two significant digits; 1 if the
+    structure does not deform."""
+    d = max_elastic(frames)
+    if d <= 0.0:
+        return 1.0
+    return nice(fraction * structure_size(frames) / d)
+
+
+def draw_scale(frames: Frames) -> float:
+    """The scale the viewer draws with: ``frames.scale``, or the automatic one."""
+    return auto_scale(frames) if frames.scale is None else float(frames.scale)
+
+
+def _kind(spec) -> str:
+    if isinstance(spec, BeamSpec):
+        return "beam"
+    if isinstance(spec, RigidSpec):
+        return "rigid"
+    if isinstance(spec, LatticeSpec):
+        return "lattice"
+    raise TypeError(f"unknown body spec {type(spec).__name__}")
+
+
+def drawing_radius(spec, size: float) -> float:
+    """Tube radius for a body: sqrt(A / pi) of its section, capped at
+    :data:`MAX_RADIUS_FRACTION` of the structure's size (m)."""
+    cap = MAX_RADIUS_FRACTION * size
+    section = getattr(spec, "section", None)
+    area = getattr(section, "A", None)
+    if area is None or area <= 0:
+        return cap
+    return float(min(np.sqrt(area / np.pi), cap))
+
+
+def _rigid_size(st, q) -> float:
+    from modal_db.kinematics import place
+
+    pts = np.concatenate(list(place(st.tree, q).nodes.values()))
+    return max(float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))), 1e-9)
+
+
+def frames_from_motion(st, t: np.ndarray, q, u, *, fps: float | None = DEFAULT_FPS,
+                       scale: float | None = None, title: str = "",
+                       colors: Mapping[str, int] | None = None) -> Frames:
+    """Frames of a motion: joint angles q(t) and elastic nodal displacements u(t).
+
+    Parameters
+    ----------
+    st : modal_db.structure.Structure
+    t : array, shape (ns,)
+        Sample times, s.
+    q : array-like, shape (ns, nq)
+        Joint angles at the samples, rad (a constant configuration may be given as (nq,)).
+    u : array-like, shape (ns, 6 N)
+        Full nodal elastic DOFs at the samples (``asm.T @ u_reduced``: per node u_x, u_y, u_z,
+        theta_x, theta_y, theta_z in the base frame, m and rad). Only the kept samples are
+        read, so an h5py dataset works without loading it whole.
+    fps
+        Display frame rate: the samples are decimated with :func:`decimate`; ``None`` keeps
+        them all.
+    scale, title
+        As in :class:`Frames`.
+    colors
+        Body -> 0xRRGGBB; default :data:`PALETTE` in body order.
+    """
+    from modal_db.kinematics import place
+
+    t = np.asarray(t, dtype=float).reshape(-1)
+    keep = np.arange(t.size) if fps is None else decimate(t, fps)
+    q_arr = np.asarray(q, dtype=float)
+    const_q = q_arr.ndim == 1
+    scen = st.scenario
+    names = list(st.meshes)
+    nf = keep.size
+    buf = {n: dict(nodes=np.zeros((nf, st.meshes[n].n_nodes, 3)),
+                   rigid=np.zeros((nf, st.meshes[n].n_nodes, 3)),
+                   rot=np.zeros((nf, 3, 3)), org=np.zeros((nf, 3)), erot=np.zeros((nf, 3)))
+           for n in names}
+    pl = place(st.tree, q_arr) if const_q else None
+    for i, k in enumerate(keep):
+        if not const_q:
+            pl = place(st.tree, q_arr[k])
+        uk = np.asarray(u[k], dtype=float).reshape(-1, 6)
+        for n in names:
+            off, m = st.node_offset[n], st.meshes[n].n_nodes
+            b = buf[n]
+            b["rigid"][i] = pl.nodes[n]
+            b["nodes"][i] = pl.nodes[n] + uk[off:off + m, :3]
+            b["rot"][i] = pl.rotation[n]
+            b["org"][i] = pl.origin[n]
+            if st.meshes[n].elements.shape[0] == 0:  # rigid body: its node's rotation
+                b["erot"][i] = uk[off, 3:]
+    size = _rigid_size(st, q_arr if const_q else q_arr[keep[0]])
+    bodies = {}
+    for j, n in enumerate(names):
+        spec, b = scen.body(n), buf[n]
+        bodies[n] = BodyFrames(
+            kind=_kind(spec), elements=np.asarray(st.meshes[n].elements, dtype=np.int32),
+            nodes=b["nodes"].astype(np.float32), rigid_nodes=b["rigid"].astype(np.float32),
+            rotation=b["rot"].astype(np.float32), origin=b["org"].astype(np.float32),
+            elastic_rotation=b["erot"].astype(np.float32),
+            color=int((colors or {}).get(n, PALETTE[j % len(PALETTE)])),
+            radius=drawing_radius(spec, size),
+            shape=dict(getattr(spec, "shape", {}) or {}))
+    return Frames(t[keep], bodies, scale, title)
+
+
+def frames_from_modes(st, q, modal_set, mode_index: int, amplitude: float | None = None, *,
+                      cycles: int = 2, period_s: float = 2.0, fps: float = DEFAULT_FPS,
+                      scale: float | None = None, title: str | None = None, asm=None) -> Frames:
+    """Frames of one system mode oscillating at a fixed configuration.
+
+    The mode is shown as ``u(t) = a phi sin(2 pi t / period_s)`` over ``cycles`` periods: the
+    display period is ``period_s`` whatever the mode's frequency (a 20 Hz mode at 30 fps would
+    otherwise alias), and the title gives the true frequency.
+
+    Parameters
+    ----------
+    st : modal_db.structure.Structure
+    q : array, shape (nq,)
+        Configuration, rad.
+    modal_set : modal_db.modes.ModalSet
+        Modes assembled at q (``system_modes(assemble(st, q), k)``).
+    mode_index
+        0-based index of the mode in ``modal_set``.
+    amplitude
+        Peak nodal translation of the shown oscillation, m (physical, before the drawing
+        scale); default 1 % of the structure's size.
+    asm
+        The assembly at q, if already at hand (else it is rebuilt for its ``T``).
+    """
+    from modal_db.assembly import assemble
+
+    if not 0 <= mode_index < modal_set.count:
+        raise ValueError(f"mode_index {mode_index} out of range: the set has "
+                         f"{modal_set.count} modes")
+    q = np.asarray(q, dtype=float).reshape(-1)
+    asm = assemble(st, q) if asm is None else asm
+    phi = np.asarray(asm.T @ modal_set.shapes[:, mode_index]).reshape(-1)
+    peak = float(np.sqrt((phi.reshape(-1, 6)[:, :3] ** 2).sum(axis=1)).max())
+    if amplitude is None:
+        amplitude = 0.01 * _rigid_size(st, q)
+    a = amplitude / peak if peak > 0 else 0.0
+    n = max(int(round(cycles * period_s * fps)), 1)
+    t = np.arange(n + 1) / fps
+    u = np.sin(2 * np.pi * t / period_s)[:, None] * (a * phi)[None, :]
+    if title is None:
+        angles = ", ".join(f"{j.name}={np.degrees(v):g} deg"
+                           for j, v in zip(st.scenario.movable, q))
+        title = (f"{st.scenario.name}: mode {mode_index + 1}, "
+                 f"{modal_set.frequencies_hz[mode_index]:.4g} Hz"
+                 + (f" at {angles}" if angles else "")
+                 + f" (shown with a period of {period_s:g} s)")
+    return frames_from_motion(st, t, q, u, fps=None, scale=scale, title=title)
+
+
+# ---------------------------------------------------------------------------------------------
+# Storage in an h5py group.
+
+def _write(g, name: str, data: np.ndarray, dtype) -> None:
+    data = np.asarray(data, dtype=dtype)
+    kw = {}
+    if data.size >= 1024:  # small arrays: chunking overhead exceeds what compression saves
+        kw = dict(compression="gzip", shuffle=True, chunks=True)
+    g.create_dataset(name, data=data, dtype=dtype, **kw)
+
+
+def write_frames(group, frames: Frames) -> None:
+    """Store ``frames`` in the (empty) h5py group ``group``.
+
+    Layout: attributes ``format``, ``version``, ``title``, ``scale`` (NaN for automatic),
+    ``body_order`` (JSON list); dataset ``t`` (nf,) float64; one subgroup ``bodies/<name>``
+    per body with attributes ``kind``, ``color``, ``radius``, ``shape`` (JSON) and datasets
+    ``elements`` int32, ``nodes``, ``rigid_nodes``, ``rotation``, ``origin``,
+    ``elastic_rotation`` float32 (gzip + shuffle when large).
+    """
+    group.attrs["format"] = FORMAT
+    group.attrs["version"] = FORMAT_VERSION
+    group.attrs["title"] = frames.title
+    group.attrs["scale"] = np.nan if frames.scale is None else float(frames.scale)
+    group.attrs["body_order"] = json.dumps(list(frames.bodies))
+    _write(group, "t", frames.t, np.float64)
+    bg = group.create_group("bodies")
+    for name, b in frames.bodies.items():
+        g = bg.create_group(name)
+        g.attrs["kind"] = b.kind
+        g.attrs["color"] = int(b.color)
+        g.attrs["radius"] = float(b.radius)
+        g.attrs["shape"] = json.dumps(dict(b.shape))
+        _write(g, "elements", b.elements.reshape(-1, 2), np.int32)
+        for key in ("nodes", "rigid_nodes", "rotation", "origin", "elastic_rotation"):
+            _write(g, key, getattr(b, key), np.float32)
+
+
+def read_frames(group) -> Frames:
+    """The :class:`Frames` stored by :func:`write_frames` in the h5py group ``group``."""
+    from modal_db.errors import ModalDbError
+
+    fmt = group.attrs.get("format")
+    if isinstance(fmt, bytes):
+        fmt = fmt.decode()
+    if fmt != FORMAT:
+        raise ModalDbError(f"{group.file.filename}: {group.name}: not viewer frames "
+                           f"(format attribute {fmt!r}, expected {FORMAT!r})")
+    version = int(group.attrs["version"])
+    if version > FORMAT_VERSION:
+        raise ModalDbError(f"{group.file.filename}: {group.name}: viewer frames version "
+                           f"{version}; this program reads up to {FORMAT_VERSION}")
+    scale = float(group.attrs["scale"])
+    bodies = {}
+    for name in json.loads(group.attrs["body_order"]):
+        g = group["bodies"][name]
+        bodies[name] = BodyFrames(
+            kind=str(g.attrs["kind"]), elements=g["elements"][()].astype(int),
+            nodes=g["nodes"][()], rigid_nodes=g["rigid_nodes"][()],
+            rotation=g["rotation"][()], origin=g["origin"][()],
+            elastic_rotation=g["elastic_rotation"][()], color=int(g.attrs["color"]),
+            radius=float(g.attrs["radius"]), shape=json.loads(g.attrs["shape"]))
+    return Frames(group["t"][()], bodies, None if np.isnan(scale) else scale,
+                  str(group.attrs["title"]))
+
+
+def synthetic_frames(n_bodies: int = 2, n_nodes: int = 9, n_frames: int = 3600,
+                     fps: float = DEFAULT_FPS, length: float = 10.0,
+                     names: Sequence[str] | None = None) -> Frames:
+    """A chain of straight beams swinging and vibrating, for size measurements and tests:
+    ``n_bodies`` beams of ``n_nodes`` nodes, ``n_frames`` frames at ``fps``. The first beam
+    is clamped along x, each next one hinged at the previous tip and unfolding from 90 deg to
+    0; every beam bends in its first cantilever-like shape at 0.7 Hz."""
+    t = np.arange(n_frames) / fps
+    names = list(names or [f"B{i + 1}" for i in range(n_bodies)])
+    s = np.linspace(0.0, length, n_nodes)
+    bend = (s / length) ** 2
+    bodies = {}
+    origin = np.zeros((n_frames, 3))
+    heading = np.zeros(n_frames)
+    for j, name in enumerate(names):
+        if j:
+            heading = heading + np.radians(90.0) * (1 - t / max(t[-1], 1e-9))
+        c, sn = np.cos(heading), np.sin(heading)
+        R = np.zeros((n_frames, 3, 3))
+        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -sn, sn, c, 1.0
+        rigid = origin[:, None, :] + s[None, :, None] * R[:, None, :, 0]
+        w = 0.1 * np.sin(2 * np.pi * 0.7 * t + j)
+        total = rigid + (w[:, None] * bend[None, :])[:, :, None] * R[:, None, :, 1]
+        bodies[name] = BodyFrames(
+            "beam", np.stack([np.arange(n_nodes - 1), np.arange(1, n_nodes)], axis=1),
+            total.astype(np.float32), rigid.astype(np.float32), R.astype(np.float32),
+            origin.astype(np.float32), np.zeros((n_frames, 3), np.float32),
+            PALETTE[j % len(PALETTE)], 0.1, {})
+        origin = rigid[:, -1, :]
+    return Frames(t, bodies, None, f"synthetic: {n_bodies} beams x {n_nodes} nodes, "
+                  f"{n_frames} frames")
