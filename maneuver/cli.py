@@ -65,6 +65,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "out/<scenario>/<method>.h5)")
     r.add_argument("--csv", metavar="DIR", help="also write CSV files here")
     r.add_argument("--plot", metavar="DIR", help="also write PNG plots here")
+    r.add_argument("--html", metavar="FILE", help="write a standalone animation (plays "
+                   "offline)")
+    r.add_argument("--view", action="store_true", help="show the animation in MeshCat "
+                   "(loopback only) after the run, until Ctrl-C")
+    r.add_argument("--scale", type=float, help="deformation scale of the animation "
+                   "(default: automatic, stated)")
+    r.add_argument("--fps", type=float, default=30.0, help="animation frame rate (default 30)")
     r.set_defaults(func=_cmd_run)
     from .viewer.commands import add_view_commands
 

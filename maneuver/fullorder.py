@@ -64,12 +64,14 @@ def body_rotation_operator(structure: Structure, asm: Assembly, blocks: dict) ->
 @dataclass(frozen=True)
 class FullRun:
     """elastic: point -> (nt, 3) m, base frame; elastic_torque: (nt, nq) N m; energy: (nt,)
-    J, 1/2 w'^T M_w w' + 1/2 w^T K_w w."""
+    J, 1/2 w'^T M_w w' + 1/2 w^T K_w w; u_record: (len(record), 6 N) full nodal elastic DOFs
+    (base frame) at the requested steps, for drawing."""
 
     t: np.ndarray
     elastic: dict
     elastic_torque: np.ndarray
     energy: np.ndarray
+    u_record: np.ndarray | None = None
 
 
 def _state_matrices(structure, q, v, a, loads, floating):
@@ -95,7 +97,7 @@ def _state_matrices(structure, q, v, a, loads, floating):
 def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
-                         torques: bool = True) -> FullRun:
+                         torques: bool = True, record: np.ndarray | None = None) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -105,6 +107,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     method : ``"direct"`` or ``"floating-frame"``
     points : named points whose elastic displacement to return
     torques : also compute the elastic joint reaction (costs a Jacobian per step)
+    record : step indices at which to keep the full nodal elastic field
     """
     floating = method == "floating-frame"
     nt = len(t)
@@ -112,6 +115,9 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     elastic = {p: np.zeros((nt, 3)) for p in points}
     torque = np.zeros((nt, nq))
     energy = np.zeros(nt)
+    record = np.zeros(0, dtype=int) if record is None else np.asarray(record, dtype=int)
+    slot = {int(k): j for j, k in enumerate(record)}
+    u_rec = np.zeros((len(record), 6 * structure.n_nodes))
 
     def at(i):
         return _state_matrices(structure, q[i], v[i], a[i],
@@ -130,6 +136,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
             L = inertial_fields(structure, asm)[:, :nq]  # T^T M_full J, (n, nq)
             torque[i] = L.T @ (R @ wdd)
         energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
+        if i in slot:
+            u_rec[slot[i]] = asm.T @ u
 
     record(0, asm, R, Mw, Kw)
     for i in range(nt - 1):
@@ -146,4 +154,4 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         w = wp + 0.25 * dt * dt * wdd
         wd = vp + 0.5 * dt * wdd
         record(i + 1, asm, R, Mw, Kw)
-    return FullRun(t, elastic, torque, energy)
+    return FullRun(t, elastic, torque, energy, u_rec)

@@ -40,9 +40,11 @@ Validity monitor, at every step:
 * basis-change rate: max over mode pairs of |A_ij q'| / |omega_i - omega_j|, with A the basis
   rotation per radian of the current grid cell, (C_ab - I) / dq: the adiabatic parameter of the
   modes, which must stay small for the quasistatic modes to hold;
-* state-transfer loss: the energy lost at a switch, as a fraction of the largest modal energy
-  reached so far (a fraction of the energy at the switch itself would be meaningless when
-  the structure is nearly at rest).
+* state-transfer loss: the part of the state a projection onto the new set drops, in the mass
+  norm of displacement and velocity (|eta'|^2 + omega_1^2 |eta|^2, which a projection cannot
+  increase), as a fraction of the largest state norm so far (a fraction of the state at the
+  switch itself would be meaningless when the structure is nearly at rest). The modal
+  energy change, which mixes frequencies, is recorded per switch but not thresholded.
 """
 
 from __future__ import annotations
@@ -69,7 +71,7 @@ class ModalRun:
     elastic : point -> (nt, 3) elastic displacement, base frame, m
     elastic_torque : (nt, nq) elastic reaction on the joints, L^T eta'', N m
     monitor : name -> (nt,) array
-    switches : list of (time s, from point, to point, energy lost J, fraction)
+    switches : list of (time s, from point, to point, modal energy lost J, projection loss)
     warnings : list of str
     """
 
@@ -182,7 +184,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
 
     mp = data(q[0], ref)
     p0 = _forcing(mp, load_values[0], v[0], a[0])
-    e_max = 0.0
+    n_max = 0.0
 
     def record(i, mp, p):
         omega[i] = mp.omega
@@ -211,21 +213,28 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                 w0, w1 = grid_point(db, x).omega, grid_point(db, y).omega
                 e, de = eta[i + 1], deta[i + 1]
                 e0 = 0.5 * (de @ de + (w0 * e) @ (w0 * e))
-                e, de = C.T @ e, C.T @ de
-                e1 = 0.5 * (de @ de + (w1 * e) @ (w1 * e))
+                ep, dep = C.T @ e, C.T @ de
+                e1 = 0.5 * (dep @ dep + (w1 * ep) @ (w1 * ep))
+                # Projection loss in a norm that a projection cannot increase (the mass
+                # norm of displacement and velocity, one frequency scale): |C^T x| <= |x| as
+                # C is a block of an orthogonal matrix. Weighted by the state's size relative
+                # to its largest so far, so that switching while at rest reads as no loss.
+                w_ref = w0[0]
+                n0 = de @ de + w_ref**2 * (e @ e)
+                n1 = dep @ dep + w_ref**2 * (ep @ ep)
+                n_max = max(n_max, n0)
+                frac = (n0 - n1) / n_max if n_max > 0 else 0.0
                 if project:
-                    eta[i + 1], deta[i + 1] = e, de
-                e_max = max(e_max, e0)
-                frac = (e0 - e1) / e_max if e_max > 0 else 0.0
+                    eta[i + 1], deta[i + 1] = ep, dep
                 switches.append((float(t[i + 1]), x, y, float(e0 - e1), float(frac)))
-                mon["transfer_loss"][i + 1] = max(mon["transfer_loss"][i + 1], abs(frac))
+                mon["transfer_loss"][i + 1] = max(mon["transfer_loss"][i + 1], frac)
             ref = new
             if project:
                 mp1 = data(q[i + 1], ref)
                 p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1])
         record(i + 1, mp1, p1)
-        w = mp1.omega
-        e_max = max(e_max, 0.5 * (deta[i + 1] @ deta[i + 1] + (w * eta[i + 1]) @ (w * eta[i + 1])))
+        n_max = max(n_max, deta[i + 1] @ deta[i + 1]
+                    + mp1.omega[0] ** 2 * (eta[i + 1] @ eta[i + 1]))
         p0 = p1
 
     warnings = []

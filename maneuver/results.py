@@ -25,6 +25,7 @@ class SlewResults:
     torque, torque_rigid : (nt, nq) N m
     monitor : name -> (nt,);  switches : (s, 5) rows (t, from, to, energy lost J, fraction)
     attrs : file attributes (scenario and database hashes, method, version, warnings ...)
+    frames : the viewer's decimated frames of the deforming structure, or None
     """
 
     t: np.ndarray
@@ -40,6 +41,7 @@ class SlewResults:
     monitor: dict
     switches: np.ndarray
     attrs: dict = field(default_factory=dict)
+    frames: object = None  # maneuver.viewer.frames.Frames, written to /viewer
 
 
 def write_results(path: Path, r: SlewResults) -> None:
@@ -70,6 +72,9 @@ def write_results(path: Path, r: SlewResults) -> None:
             mon.create_dataset(k, data=v)
         mon.create_dataset("switches", data=np.asarray(r.switches, float).reshape(-1, 5),
                            dtype="f8")
+        if r.frames is not None:
+            from .viewer.frames import write_frames
+            write_frames(f.create_group("viewer"), r.frames)
     tmp.replace(path)
 
 

@@ -141,11 +141,15 @@ def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
 
 
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
-             log=print) -> SlewResults:
-    """Simulate the scenario's slew; see the module docstring."""
+             log=print, fps: float | None = 30.0, scale: float | None = None) -> SlewResults:
+    """Simulate the scenario's slew; see the module docstring. With ``fps``, the results carry
+    the viewer's frames of the deforming structure at that rate (system modes need the
+    database's node shapes, ``[database] node_shapes = true``; without them, no frames)."""
     from modal_db import __version__
     from modal_db.assembly import assemble
     from modal_db.modes import system_modes
+
+    from .viewer.frames import decimate
 
     slew = parse_slew(scen)
     loads = slew_loads(scen)
@@ -176,6 +180,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     q, v, a = slew(t)
     if db is not None:
         check_within_grid(scen, db, t, q)
+    keep = decimate(t, fps) if fps else np.zeros(0, dtype=int)
 
     if method == "system-modes":
         from .quasistatic import integrate_system_modes
@@ -190,17 +195,30 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         monitor = run.monitor
         switches = np.array(run.switches, float).reshape(-1, 5)
         warnings = run.warnings
+        frames = None
+        if len(keep):
+            from modal_db.database import interpolate_node_shapes, node_shapes
+            try:
+                shapes = node_shapes(db)
+            except DatabaseError:
+                log(f"no animation: {db.path} keeps no node shapes ([database] node_shapes)")
+            else:
+                rows = np.array([(interpolate_node_shapes(db, shapes, q[k]) @ eta[k]).reshape(-1)
+                                 for k in keep])
+                frames = _frames(scen, st, t, q, rows, keep, method, fps, scale)
     else:
         from .fullorder import integrate_full_order
         if zeta:
             raise rd.fail("slew.damping_ratio", "0 for the full-order methods (modal damping "
                           "is a system-modes option)", zeta)
         run = integrate_full_order(st, t, q, v, a, [(s, p.value(t)) for s, p in loads],
-                                   method, points)
+                                   method, points, record=keep)
         elastic, tau_el, eta = run.elastic, run.elastic_torque, np.zeros((len(t), 0))
         monitor = {"energy": run.energy}
         switches = np.zeros((0, 5))
         warnings = []
+        frames = _frames(scen, st, t, q, run.u_record, keep, method, fps, scale) \
+            if len(keep) else None
     tau_rigid = np.array([rigid_torques(st, q[i], v[i], a[i]) for i in range(len(t))]) \
         if q.shape[1] else np.zeros((len(t), 0))
     total = {}
@@ -212,7 +230,16 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     return SlewResults(t=t, joints=tuple(j.name for j in scen.movable), q=q, qd=v, qdd=a,
                        eta=eta, elastic=elastic, total=total, torque=tau_rigid + tau_el,
                        torque_rigid=tau_rigid, monitor=monitor, switches=switches,
-                       attrs=attrs)
+                       attrs=attrs, frames=frames)
+
+
+def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):
+    from .viewer.frames import frames_from_motion
+
+    u = np.zeros((len(t), st.n_full_dofs))
+    u[keep] = u_rows
+    return frames_from_motion(st, t, q, u, fps=fps, scale=scale,
+                              title=f"{scen.name} ({method})")
 
 
 def run_command(args) -> int:
@@ -226,7 +253,7 @@ def run_command(args) -> int:
     def log(msg):
         print(msg, file=sys.stderr)
 
-    r = run_slew(scen, args.method, args.db, log)
+    r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale)
     write_results(out, r)
     print(f"{scen.name}: {args.method}, {len(r.t)} steps over {r.t[-1]:g} s")
     for p, u in r.elastic.items():
@@ -242,6 +269,20 @@ def run_command(args) -> int:
     if args.plot:
         paths = write_plots(Path(args.plot), r, scen.name)
         print(f"plots:   {', '.join(str(p) for p in paths)}")
+    if r.frames is not None and args.html:
+        from .viewer.frames import draw_scale
+        from .viewer.scene import write_html
+        size = write_html(Path(args.html), r.frames)
+        print(f"html:    {args.html} ({size / 1e6:.2f} MB, {len(r.frames.t)} frames, "
+              f"deformation x {draw_scale(r.frames):g}"
+              f"{' (automatic)' if args.scale is None else ''}; opens offline in a browser)")
+    if r.frames is not None and args.view:
+        from .viewer.live import LiveViewer
+        with LiveViewer(build_structure(scen), scale=args.scale, title=scen.name) as lv:
+            if lv.active:
+                print(f"viewer:  {lv.url} (Ctrl-C to stop)")
+                lv.play(r.frames)
+                lv.hold()
     return 0
 
 

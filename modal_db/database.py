@@ -240,6 +240,28 @@ def full_shapes(db: Database, p: int) -> np.ndarray:
     return raw[:, db.order[p]].astype(float) * db.sign[p][None, :]
 
 
+def node_shapes(db: Database) -> np.ndarray:
+    """Tracked, signed node shapes of every point, (P, N, 6, k): each FE node's displacement
+    and rotation (base frame) per unit modal coordinate, if the file keeps them
+    (``[database] node_shapes = true``); for drawing the deformed structure."""
+    with open_file(db.path) as f:
+        if "node_shapes" not in f["points"]:
+            raise DatabaseError(db.path, "node shapes ([database] node_shapes = true) to draw "
+                                "the deformed structure", "a database without them")
+        raw = f["points/node_shapes"][()]
+    P = raw.shape[0]
+    out = np.zeros(raw.shape[:3] + (db.modes,))
+    for p in range(P):
+        out[p] = raw[p][:, :, db.order[p]] * db.sign[p][None, None, :]
+    return out
+
+
+def interpolate_node_shapes(db: Database, shapes: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Node shapes (N, 6, k) at q, multilinear in the grid cell like :func:`interpolate`."""
+    corners, w = locate(db, q)
+    return np.tensordot(w, shapes[corners], axes=1)
+
+
 @dataclass(frozen=True)
 class VerifyReport:
     """Outcome of :func:`verify_database`: ``problems`` is empty when the file is sound."""
