@@ -65,7 +65,9 @@ class Database:
     """An opened, complete database, in memory (full shapes stay in the file).
 
     ``data[name]`` are the tracked, sign-aligned per-point arrays, shape (P, ...);
-    ``overlaps`` (E, k, k) tracked; ``axes`` the grid angles (rad) per grid joint.
+    ``overlaps`` (E, k, k) tracked; ``axes`` the grid angles (rad) per grid joint;
+    ``rotation`` (P, k, k) the orthogonal alignment applied within groups of degenerate modes
+    (:func:`align_degenerate`), identity elsewhere.
     """
 
     path: Path
@@ -84,6 +86,7 @@ class Database:
     point_names: tuple[str, ...]
     load_names: tuple[str, ...]
     attrs: dict
+    rotation: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -141,8 +144,9 @@ def open_database(path: str | Path, scenario=None) -> Database:
         tracked = np.zeros((len(edges), spec.modes, spec.modes))
         for e, (a, b) in enumerate(edges):
             tracked[e] = (ov[e][order[a]][:, order[b]] * sign[a][:, None] * sign[b][None, :])
+        rotation = align_degenerate(spec.shape, data, edges, tracked)
         return Database(
-            path=path, joints=spec.joints,
+            rotation=rotation, path=path, joints=spec.joints,
             joint_index=tuple(json.loads(str(f.attrs["q_columns"]))),
             axes=spec.axes, q=f["grid/q"][()], modes=spec.modes, data=data, edges=edges,
             overlaps=tracked, edge_mac=f["tracking/edge_mac"][()][:, :spec.modes],
@@ -150,6 +154,66 @@ def open_database(path: str | Path, scenario=None) -> Database:
             structure_hash=str(f.attrs["structure_hash"]),
             point_names=_strs(f["grid/point_names"]), load_names=_strs(f["grid/load_names"]),
             attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
+
+
+#: Relative frequency gap below which tracked modes are one degenerate group.
+DEGENERATE_GAP = 1e-4
+
+
+def align_degenerate(shape: tuple[int, ...], data: dict, edges: np.ndarray,
+                     overlaps: np.ndarray) -> np.ndarray:
+    """Align the bases of degenerate mode groups between grid points, in place.
+
+    Modes of (nearly) equal frequency, such as the two bending modes of a square boom, span a
+    subspace in which the eigen-solver's basis is arbitrary; permutation and sign cannot make
+    it consistent from point to point, and interpolating mismatched bases is wrong. Along the
+    tracking tree, each point's group basis is rotated by the orthogonal Procrustes solution
+    R = V U^T of its overlap block with its parent (U S V^T = SVD of R_parent^T C), so that
+    the rotated overlap is as close to the identity as an orthogonal change allows
+    (Golub & Van Loan, Matrix Computations, Sec. 6.4.1). Every mode-indexed array, and every
+    stored overlap, is transformed consistently; a group of one mode is left alone.
+
+    Returns
+    -------
+    rotation : (P, k, k), the rotation applied at each point.
+    """
+    from .tracking import tree_parent
+
+    omega = data["omega"]
+    P, k = omega.shape
+    rot = np.tile(np.eye(k), (P, 1, 1))
+    edge_of = {(int(a), int(b)): e for e, (a, b) in enumerate(edges)}
+    changed = False
+    for p in range(P):
+        a = tree_parent(shape, p)
+        if a < 0:
+            continue
+        w = 0.5 * (omega[a] + omega[p])
+        groups, start = [], 0
+        for i in range(1, k + 1):
+            if i == k or abs(w[i] - w[i - 1]) > DEGENERATE_GAP * w[i]:
+                if i - start > 1:
+                    groups.append(np.arange(start, i))
+                start = i
+        if not groups:
+            continue
+        e = edge_of.get((a, p))
+        C = overlaps[e] if e is not None else overlaps[edge_of[(p, a)]].T
+        C = rot[a].T @ C  # parent already aligned
+        for g in groups:
+            U, _, Vt = np.linalg.svd(C[np.ix_(g, g)])
+            rot[p][np.ix_(g, g)] = Vt.T @ U.T
+            changed = True
+    if not changed:
+        return rot
+    for name in ("point_maps", "load_maps"):
+        data[name] = np.einsum("p...k,pkj->p...j", data[name], rot)
+    for name in ("rigid_influence", "base_influence"):
+        data[name] = np.einsum("pki,pk...->pi...", rot, data[name])
+    data["velocity_influence"] = np.einsum("pki,pkab->piab", rot, data["velocity_influence"])
+    for e, (a, b) in enumerate(edges):
+        overlaps[e] = rot[a].T @ overlaps[e] @ rot[b]
+    return rot
 
 
 def grid_point(db: Database, index: int | tuple[int, ...]) -> ModalPoint:
@@ -237,7 +301,8 @@ def full_shapes(db: Database, p: int) -> np.ndarray:
             raise DatabaseError(db.path, "full shapes ([database] full_shapes = true)",
                                 "a database without them")
         raw = f["points/shapes"][p]
-    return raw[:, db.order[p]].astype(float) * db.sign[p][None, :]
+    out = raw[:, db.order[p]].astype(float) * db.sign[p][None, :]
+    return out @ db.rotation[p] if db.rotation is not None else out
 
 
 def node_shapes(db: Database) -> np.ndarray:
@@ -253,6 +318,8 @@ def node_shapes(db: Database) -> np.ndarray:
     out = np.zeros(raw.shape[:3] + (db.modes,))
     for p in range(P):
         out[p] = raw[p][:, :, db.order[p]] * db.sign[p][None, None, :]
+        if db.rotation is not None:
+            out[p] = out[p] @ db.rotation[p]
     return out
 
 

@@ -229,13 +229,13 @@ def test_interpolation_hits_grid_points_and_stays_between(unfold_db):
 def test_two_joint_grid(tmp_path):
     out = tmp_path / "arm.h5"
     r = build_database(SCENARIOS / "two_link_arm.toml", out, workers=2, progress=False)
-    assert r.complete and r.computed == 4 * 7
+    assert r.complete and r.computed == 4 * 13  # shoulder every 30 deg, elbow every 10
     db = open_database(out, SCENARIOS / "two_link_arm.toml")
-    assert db.shape == (4, 7)
+    assert db.shape == (4, 13)
     # Turning the shoulder turns the whole arm rigidly about the clamped base: the modes do
     # not change (frequencies to solver round-off, 1e-9), and in body axes the neighbour
     # overlaps along the shoulder axis are the identity (MAC 1 to 1e-9).
-    f = db.data["omega"].reshape(4, 7, -1)
+    f = db.data["omega"].reshape(4, 13, -1)
     assert np.allclose(f, f[:1], rtol=1e-9)
     with h5py.File(out) as fh:
         axis = fh["grid/edge_axis"][()]

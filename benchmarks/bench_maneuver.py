@@ -1,0 +1,143 @@
+"""Slew simulation: system modes against the full-order references, measured in one run.
+
+    .venv/bin/python benchmarks/bench_maneuver.py [--quick]
+
+Writes benchmarks/results_maneuver.md. Measures, side by side on the same time grid:
+
+* the slow L-beam unfold (48 DOF): system-modes, direct, floating-frame: wall time per
+  simulated second and the tip error against floating-frame;
+* the lattice-boom slew (20,232 DOF): system-modes against direct: speed ratio and error
+  (target: >= 1000x faster at <= 2 % error);
+* system-modes cost per step at ~10^2 and ~10^4 DOF (target: ratio <= 1.5);
+* simulated seconds per wall-clock second.
+
+Database builds are excluded from the integration times and reported separately.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from maneuver.fullorder import integrate_full_order  # noqa: E402
+from maneuver.quasistatic import integrate_system_modes  # noqa: E402
+from maneuver.run import time_grid  # noqa: E402
+from maneuver.slew import parse_slew  # noqa: E402
+from modal_db.assembly import assemble  # noqa: E402
+from modal_db.build import build_database  # noqa: E402
+from modal_db.database import open_database  # noqa: E402
+from modal_db.modes import system_modes  # noqa: E402
+from modal_db.scenario import load_scenario  # noqa: E402
+from modal_db.structure import build_structure  # noqa: E402
+
+
+def setup(name: str, tmp: Path):
+    scen = load_scenario(ROOT / "scenarios" / name)
+    t0 = time.perf_counter()
+    build_database(scen.path, tmp / (name + ".h5"), progress=False)
+    t_db = time.perf_counter() - t0
+    db = open_database(tmp / (name + ".h5"), scen)
+    st = build_structure(scen)
+    slew = parse_slew(scen)
+    f_max = system_modes(assemble(st, scen.q0), db.modes).frequencies_hz.max()
+    t = time_grid(slew, [], None, f_max)  # the full-order grid; system modes use it too
+    q, v, a = slew(t)
+    return scen, st, db, t, q, v, a, t_db
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="skip the 20k-DOF direct run")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp())
+    rows = []
+    lines = [f"Produced by `.venv/bin/python benchmarks/bench_maneuver.py` on "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; Python "
+             f"{platform.python_version()}, 2-core machine shared with other work.", ""]
+
+    # Slow unfold: all three methods.
+    scen, st, db, t, q, v, a, t_db = setup("l_beam_unfold.toml", tmp)
+    L = np.zeros((len(t), len(db.load_names)))
+    sm, t_sm = timed(lambda: integrate_system_modes(db, t, q, v, a, L))
+    ff, t_ff = timed(lambda: integrate_full_order(st, t, q, v, a, [], "floating-frame",
+                                                  ("tip",), torques=False))
+    di, t_di = timed(lambda: integrate_full_order(st, t, q, v, a, [], "direct", ("tip",),
+                                                  torques=False))
+    T = t[-1]
+    y = ff.elastic["tip"]
+    pk = np.abs(y).max()
+    e_sm = np.abs(sm.elastic["tip"] - y).max() / pk
+    e_di = np.abs(di.elastic["tip"] - y).max() / pk
+    small_step = t_sm / (len(t) - 1)
+    lines += ["### Slow L-beam unfold (48 DOF, 6 modes)", "",
+              f"{len(t)} steps over {T:g} s (the full-order step: 20 per period of the 6th "
+              f"mode); database build {t_db:.2f} s, excluded.", "",
+              "| method | wall [s] | simulated s per wall s | tip error vs floating-frame |",
+              "|---|---:|---:|---:|",
+              f"| system-modes | {t_sm:.3f} | {T / t_sm:.0f} | {100 * e_sm:.2f} % |",
+              f"| direct | {t_di:.2f} | {T / t_di:.2f} | {100 * e_di:.2f} % |",
+              f"| floating-frame | {t_ff:.2f} | {T / t_ff:.2f} | - |", "",
+              f"system-modes / direct speed: **{t_di / t_sm:.0f}x**; / floating-frame: "
+              f"**{t_ff / t_sm:.0f}x**.", ""]
+
+    # Lattice slew: 20k DOF.
+    scen, st, db, t, q, v, a, t_db = setup("lattice_boom_slew.toml", tmp)
+    L = np.zeros((len(t), len(db.load_names)))
+    sm, t_sm2 = timed(lambda: integrate_system_modes(db, t, q, v, a, L))
+    big_step = t_sm2 / (len(t) - 1)
+    n_dof = assemble(st, scen.q0).n
+    T = t[-1]
+    lines += [f"### Lattice-boom slew ({n_dof:,} DOF, 6 modes)", "",
+              f"{len(t)} steps over {T:g} s; database build {t_db:.1f} s, excluded.", ""]
+    if args.quick:
+        k = 5
+        di, t_part = timed(lambda: integrate_full_order(st, t[:k], q[:k], v[:k], a[:k], [],
+                                                        "direct", ("tip",), torques=False))
+        per = t_part / (k - 1)
+        lines += [f"direct: {per:.3f} s per step measured over {k - 1} steps "
+                  f"(--quick: the whole run is skipped, so no error figure); system-modes "
+                  f"{big_step * 1e3:.3f} ms per step: **{per / big_step:.0f}x** faster "
+                  "per step.", ""]
+    else:
+        di, t_di2 = timed(lambda: integrate_full_order(st, t, q, v, a, [], "direct", ("tip",),
+                                                       torques=False))
+        y = di.elastic["tip"]
+        e = np.abs(sm.elastic["tip"] - y).max() / np.abs(y).max()
+        ok = t_di2 / t_sm2 >= 1000 and e <= 0.02
+        lines += ["| method | wall [s] | simulated s per wall s | tip error vs direct |",
+                  "|---|---:|---:|---:|",
+                  f"| system-modes | {t_sm2:.3f} | {T / t_sm2:.0f} | {100 * e:.3f} % |",
+                  f"| direct | {t_di2:.1f} | {T / t_di2:.4f} | - |", "",
+                  f"system-modes / direct speed: **{t_di2 / t_sm2:.0f}x** at "
+                  f"{100 * e:.3f} % error (target >= 1000x at <= 2 %: "
+                  f"{'pass' if ok else 'FAIL'}).", ""]
+    ratio = big_step / small_step
+    lines += ["### System-modes cost per step against model size", "",
+              "| model | DOF | per step |", "|---|---:|---:|",
+              f"| L-beam unfold | 48 | {small_step * 1e6:.0f} us |",
+              f"| lattice-boom slew | {n_dof:,} | {big_step * 1e6:.0f} us |", "",
+              f"ratio {ratio:.2f} (target <= 1.5: {'pass' if ratio <= 1.5 else 'FAIL'}); both "
+              "with 6 modes: the step touches only modal data.", ""]
+    text = "\n".join(lines)
+    (ROOT / "benchmarks" / "results_maneuver.md").write_text(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
