@@ -65,7 +65,6 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="skip the 20k-DOF direct run")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
-    rows = []
     lines = [f"Produced by `.venv/bin/python benchmarks/bench_maneuver.py` on "
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; Python "
              f"{platform.python_version()}, 2-core machine shared with other work.", ""]
