@@ -16,15 +16,26 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
+	@echo "== The paper's mode tables (Tables 2-4), ours beside theirs"
 	$(BIN)/modal-db reference scenarios/paper/l_beam_case1.toml scenarios/paper/l_beam_case2.toml scenarios/paper/l_beam_case3.toml
 	@echo
-	$(BIN)/maneuver study scenarios/paper/l_beam_case2.toml -o out/study/l_beam_case2
+	@echo "== The default scenario: the L-beam unfolding (database, slew, plots, animation)"
+	$(BIN)/maneuver run scenarios/l_beam_unfold.toml -o out/demo/l_beam_unfold.h5 --plot out/demo/plots --csv out/demo/csv --html out/demo/l_beam_unfold.html
+	$(BIN)/modal-db plot scenarios/l_beam_unfold.db.h5 -o out/demo/plots/frequencies.png
+	@echo
+	@echo "== The paper's transient study, case 2"
+	$(BIN)/maneuver study scenarios/paper/l_beam_case2.toml -o out/demo/study
+	@echo
+	@echo "Results are in out/demo/: l_beam_unfold.h5 (results), plots/*.png, csv/*.csv,"
+	@echo "l_beam_unfold.html (animation: open it in a browser, it plays offline), study/report.md."
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_modes.py --update-readme
+	$(BIN)/python benchmarks/bench_database.py
+	$(BIN)/python benchmarks/bench_maneuver.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
