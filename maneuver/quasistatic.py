@@ -121,7 +121,11 @@ def _basis_rate(db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray) -
         return 0.0
     worst = 0.0
     k = db.modes
-    gaps = np.abs(omega[:, None] - omega[None, :]) + np.eye(k)
+    gaps = np.abs(omega[:, None] - omega[None, :])
+    # Rotation inside a degenerate group is free (the database aligns those groups): only
+    # pairs with a real frequency gap count.
+    degenerate = gaps <= 1e-3 * np.maximum(omega[:, None], omega[None, :])
+    gaps = np.where(degenerate, np.inf, gaps)
     for d, (c, axis) in enumerate(zip(db.joint_index, db.axes)):
         if len(axis) < 2:
             continue
