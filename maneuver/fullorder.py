@@ -97,7 +97,8 @@ def _state_matrices(structure, q, v, a, loads, floating):
 def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
-                         torques: bool = True, record: np.ndarray | None = None) -> FullRun:
+                         torques: bool = True, record: np.ndarray | None = None,
+                         on_record=None) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -108,6 +109,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     points : named points whose elastic displacement to return
     torques : also compute the elastic joint reaction (costs a Jacobian per step)
     record : step indices at which to keep the full nodal elastic field
+    on_record : called as ``on_record(i, u_full)`` at those steps, during the integration
     """
     floating = method == "floating-frame"
     nt = len(t)
@@ -138,6 +140,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
         if i in slot:
             u_rec[slot[i]] = asm.T @ u
+            if on_record is not None:
+                on_record(i, u_rec[slot[i]])
 
     record(0, asm, R, Mw, Kw)
     for i in range(nt - 1):

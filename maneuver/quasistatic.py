@@ -146,7 +146,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            points: tuple[str, ...] | None = None,
                            eta0: np.ndarray | None = None,
                            deta0: np.ndarray | None = None,
-                           transfer: str = "interpolate") -> ModalRun:
+                           transfer: str = "interpolate", on_step=None) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -157,6 +157,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     points : named points whose elastic displacement to return (default: all stored)
     eta0, deta0 : (k,) initial modal state in the tracked modes at q[0] (default: rest)
     transfer : ``"interpolate"`` or ``"project"`` (module docstring)
+    on_step : called as ``on_step(i, eta_i)`` after each step (e.g. to stream to a viewer)
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -202,6 +203,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         mon["reference_point"][i] = ref
 
     record(0, mp, p0)
+    if on_step is not None:
+        on_step(0, eta[0])
     for i in range(nt - 1):
         dt = t[i + 1] - t[i]
         mid = data(0.5 * (q[i] + q[i + 1]), ref)
@@ -237,6 +240,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                 mp1 = data(q[i + 1], ref)
                 p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1])
         record(i + 1, mp1, p1)
+        if on_step is not None:
+            on_step(i + 1, eta[i + 1])
         n_max = max(n_max, deta[i + 1] @ deta[i + 1]
                     + mp1.omega[0] ** 2 * (eta[i + 1] @ eta[i + 1]))
         p0 = p1

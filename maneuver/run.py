@@ -141,10 +141,13 @@ def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
 
 
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
-             log=print, fps: float | None = 30.0, scale: float | None = None) -> SlewResults:
+             log=print, fps: float | None = 30.0, scale: float | None = None,
+             live=None) -> SlewResults:
     """Simulate the scenario's slew; see the module docstring. With ``fps``, the results carry
     the viewer's frames of the deforming structure at that rate (system modes need the
-    database's node shapes, ``[database] node_shapes = true``; without them, no frames)."""
+    database's node shapes, ``[database] node_shapes = true``; without them, no frames).
+    ``live``: a :class:`~maneuver.viewer.live.LiveViewer` to stream those frames to while
+    integrating."""
     from modal_db import __version__
     from modal_db.assembly import assemble
     from modal_db.modes import system_modes
@@ -190,7 +193,21 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
             values[:, names.index(spec.name)] = prof.value(t)
         transfer = rd.string(scen.extra.get("slew", {}), "transfer", "slew",
                              default="interpolate", choices=("interpolate", "project"))
-        run = integrate_system_modes(db, t, q, v, a, values, zeta, points, transfer=transfer)
+        stream = None
+        if live is not None and live.active and len(keep):
+            from modal_db.database import interpolate_node_shapes, node_shapes
+            try:
+                live_shapes = node_shapes(db)
+            except DatabaseError:
+                live_shapes = None
+            keep_set = set(int(k) for k in keep)
+
+            def stream(i, eta_i):
+                if i in keep_set and live_shapes is not None:
+                    u_i = (interpolate_node_shapes(db, live_shapes, q[i]) @ eta_i).reshape(-1)
+                    live.show(q[i], u_i, float(t[i]))
+        run = integrate_system_modes(db, t, q, v, a, values, zeta, points, transfer=transfer,
+                                     on_step=stream)
         elastic, tau_el, eta = run.elastic, run.elastic_torque, run.eta
         monitor = run.monitor
         switches = np.array(run.switches, float).reshape(-1, 5)
@@ -211,8 +228,12 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         if zeta:
             raise rd.fail("slew.damping_ratio", "0 for the full-order methods (modal damping "
                           "is a system-modes option)", zeta)
+        on_record = None
+        if live is not None and live.active:
+            def on_record(i, u_i):
+                live.show(q[i], u_i, float(t[i]))
         run = integrate_full_order(st, t, q, v, a, [(s, p.value(t)) for s, p in loads],
-                                   method, points, record=keep)
+                                   method, points, record=keep, on_record=on_record)
         elastic, tau_el, eta = run.elastic, run.elastic_torque, np.zeros((len(t), 0))
         monitor = {"energy": run.energy}
         switches = np.zeros((0, 5))
@@ -253,7 +274,17 @@ def run_command(args) -> int:
     def log(msg):
         print(msg, file=sys.stderr)
 
-    r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale)
+    live = None
+    if args.view:
+        from .viewer.live import LiveViewer
+        live = LiveViewer(build_structure(scen), scale=args.scale, title=scen.name).__enter__()
+    try:
+        r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
+                     live=live)
+    except BaseException:
+        if live is not None:
+            live.close()
+        raise
     write_results(out, r)
     print(f"{scen.name}: {args.method}, {len(r.t)} steps over {r.t[-1]:g} s")
     for p, u in r.elastic.items():
@@ -276,13 +307,15 @@ def run_command(args) -> int:
         print(f"html:    {args.html} ({size / 1e6:.2f} MB, {len(r.frames.t)} frames, "
               f"deformation x {draw_scale(r.frames):g}"
               f"{' (automatic)' if args.scale is None else ''}; opens offline in a browser)")
-    if r.frames is not None and args.view:
-        from .viewer.live import LiveViewer
-        with LiveViewer(build_structure(scen), scale=args.scale, title=scen.name) as lv:
-            if lv.active:
-                print(f"viewer:  {lv.url} (Ctrl-C to stop)")
-                lv.play(r.frames)
-                lv.hold()
+    if live is not None:
+        try:
+            if live.active and r.frames is not None:
+                print(f"viewer:  {live.url}: the finished run, with the time slider "
+                      "(Ctrl-C to stop)")
+                live.play(r.frames)
+                live.hold()
+        finally:
+            live.close()
     return 0
 
 
