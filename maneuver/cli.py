@@ -15,8 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from modal_db.cli import _Parser
-from modal_db.errors import ModalDbError
+from modal_db.cli import _Parser, dispatch
 
 
 def _cmd_study(args) -> int:
@@ -81,15 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except ModalDbError as exc:
-        print(f"maneuver: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("maneuver: interrupted", file=sys.stderr)
-        return 130
+    return dispatch("maneuver", build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -103,6 +103,24 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def dispatch(prog: str, args) -> int:
+    """Run a parsed command: a :class:`ModalDbError` becomes one line on stderr and exit
+    status 2, Ctrl-C status 130, a closed stdout pipe a quiet 0. Shared by ``modal-db`` and
+    ``maneuver``."""
+    try:
+        return args.func(args)
+    except ModalDbError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `modal-db reference ... | head`: not an error
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status."""
     args = build_parser().parse_args(argv)
@@ -110,18 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"modal-db: {args.scenario}: --count: expected an integer >= 1, got {args.count}",
               file=sys.stderr)
         return 2
-    try:
-        return args.func(args)
-    except ModalDbError as exc:
-        print(f"modal-db: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("modal-db: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # e.g. `modal-db reference ... | head`: not an error
-        import os
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+    return dispatch("modal-db", args)
 
 
 if __name__ == "__main__":
