@@ -41,6 +41,9 @@ from modal_db.structure import build_structure  # noqa: E402
 
 
 def setup(name: str, tmp: Path):
+    """Each method on the time grid it needs (maneuver.run.time_grid): the system-modes grid
+    is set by the slew and the database grid; the full-order one also by 20 steps per period
+    of the highest retained mode, because Newmark needs them and the exact update does not."""
     scen = load_scenario(ROOT / "scenarios" / name)
     t0 = time.perf_counter()
     build_database(scen.path, tmp / (name + ".h5"), progress=False)
@@ -49,9 +52,16 @@ def setup(name: str, tmp: Path):
     st = build_structure(scen)
     slew = parse_slew(scen)
     f_max = system_modes(assemble(st, scen.q0), db.modes).frequencies_hz.max()
-    t = time_grid(slew, [], None, f_max)  # the full-order grid; system modes use it too
-    q, v, a = slew(t)
-    return scen, st, db, t, q, v, a, t_db
+    steps = [float(np.min(np.diff(a))) for a in db.axes if len(a) > 1]
+    t_s = time_grid(slew, [], min(steps), None)
+    t_f = time_grid(slew, [], None, f_max)
+    return scen, st, db, slew, t_s, t_f, t_db
+
+
+def on_grid(t_from, y, t_to):
+    """A (nt, 3) record resampled at other times (linear; the system-modes grid has at least
+    10 samples per first-mode period here, so this adds < 0.1 % of the peak)."""
+    return np.column_stack([np.interp(t_to, t_from, y[:, c]) for c in range(y.shape[1])])
 
 
 def timed(fn):
@@ -69,23 +79,25 @@ def main() -> int:
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; Python "
              f"{platform.python_version()}, 2-core machine shared with other work.", ""]
 
-    # Slow unfold: all three methods.
-    scen, st, db, t, q, v, a, t_db = setup("l_beam_unfold.toml", tmp)
-    L = np.zeros((len(t), len(db.load_names)))
-    sm, t_sm = timed(lambda: integrate_system_modes(db, t, q, v, a, L))
-    ff, t_ff = timed(lambda: integrate_full_order(st, t, q, v, a, [], "floating-frame",
+    # Slow unfold: all three methods, each on its own grid.
+    scen, st, db, slew, t_s, t_f, t_db = setup("l_beam_unfold.toml", tmp)
+    q, v, a = slew(t_s)
+    sm, t_sm = timed(lambda: integrate_system_modes(
+        db, t_s, q, v, a, np.zeros((len(t_s), len(db.load_names)))))
+    small_step = t_sm / (len(t_s) - 1)
+    q, v, a = slew(t_f)
+    ff, t_ff = timed(lambda: integrate_full_order(st, t_f, q, v, a, [], "floating-frame",
                                                   ("tip",), torques=False))
-    di, t_di = timed(lambda: integrate_full_order(st, t, q, v, a, [], "direct", ("tip",),
+    di, t_di = timed(lambda: integrate_full_order(st, t_f, q, v, a, [], "direct", ("tip",),
                                                   torques=False))
-    T = t[-1]
+    T = t_f[-1]
     y = ff.elastic["tip"]
     pk = np.abs(y).max()
-    e_sm = np.abs(sm.elastic["tip"] - y).max() / pk
+    e_sm = np.abs(on_grid(t_s, sm.elastic["tip"], t_f) - y).max() / pk
     e_di = np.abs(di.elastic["tip"] - y).max() / pk
-    small_step = t_sm / (len(t) - 1)
     lines += ["### Slow L-beam unfold (48 DOF, 6 modes)", "",
-              f"{len(t)} steps over {T:g} s (the full-order step: 20 per period of the 6th "
-              f"mode); database build {t_db:.2f} s, excluded.", "",
+              f"system-modes: {len(t_s)} steps; full order: {len(t_f)} steps (20 per period "
+              f"of the 6th mode), over {T:g} s; database build {t_db:.2f} s, excluded.", "",
               "| method | wall [s] | simulated s per wall s | tip error vs floating-frame |",
               "|---|---:|---:|---:|",
               f"| system-modes | {t_sm:.3f} | {T / t_sm:.0f} | {100 * e_sm:.2f} % |",
@@ -95,28 +107,30 @@ def main() -> int:
               f"**{t_ff / t_sm:.0f}x**.", ""]
 
     # Lattice slew: 20k DOF.
-    scen, st, db, t, q, v, a, t_db = setup("lattice_boom_slew.toml", tmp)
-    L = np.zeros((len(t), len(db.load_names)))
-    sm, t_sm2 = timed(lambda: integrate_system_modes(db, t, q, v, a, L))
-    big_step = t_sm2 / (len(t) - 1)
+    scen, st, db, slew, t_s, t_f, t_db = setup("lattice_boom_slew.toml", tmp)
+    q, v, a = slew(t_s)
+    sm, t_sm2 = timed(lambda: integrate_system_modes(
+        db, t_s, q, v, a, np.zeros((len(t_s), len(db.load_names)))))
+    big_step = t_sm2 / (len(t_s) - 1)
     n_dof = assemble(st, scen.q0).n
-    T = t[-1]
+    T = t_f[-1]
+    q, v, a = slew(t_f)
     lines += [f"### Lattice-boom slew ({n_dof:,} DOF, 6 modes)", "",
-              f"{len(t)} steps over {T:g} s; database build {t_db:.1f} s, excluded.", ""]
+              f"system-modes: {len(t_s)} steps, {t_sm2:.3f} s; full order: {len(t_f)} steps; "
+              f"database build {t_db:.1f} s, excluded.", ""]
     if args.quick:
         k = 5
-        di, t_part = timed(lambda: integrate_full_order(st, t[:k], q[:k], v[:k], a[:k], [],
+        di, t_part = timed(lambda: integrate_full_order(st, t_f[:k], q[:k], v[:k], a[:k], [],
                                                         "direct", ("tip",), torques=False))
-        per = t_part / (k - 1)
-        lines += [f"direct: {per:.3f} s per step measured over {k - 1} steps "
-                  f"(--quick: the whole run is skipped, so no error figure); system-modes "
-                  f"{big_step * 1e3:.3f} ms per step: **{per / big_step:.0f}x** faster "
-                  "per step.", ""]
+        est = t_part / (k - 1) * (len(t_f) - 1)
+        lines += [f"direct: {t_part / (k - 1):.3f} s per step over {k - 1} steps, so about "
+                  f"{est:.0f} s for the run (--quick: not run to the end, no error figure); "
+                  f"system-modes / direct: **~{est / t_sm2:.0f}x**.", ""]
     else:
-        di, t_di2 = timed(lambda: integrate_full_order(st, t, q, v, a, [], "direct", ("tip",),
+        di, t_di2 = timed(lambda: integrate_full_order(st, t_f, q, v, a, [], "direct", ("tip",),
                                                        torques=False))
         y = di.elastic["tip"]
-        e = np.abs(sm.elastic["tip"] - y).max() / np.abs(y).max()
+        e = np.abs(on_grid(t_s, sm.elastic["tip"], t_f) - y).max() / np.abs(y).max()
         ok = t_di2 / t_sm2 >= 1000 and e <= 0.02
         lines += ["| method | wall [s] | simulated s per wall s | tip error vs direct |",
                   "|---|---:|---:|---:|",

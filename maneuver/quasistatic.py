@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from modal_db.database import Database, grid_point, interpolate, locate, overlap
+from modal_db.database import Database, grid_point, interpolate, locate
 
 from .integrators import modal_step
 
@@ -115,7 +115,18 @@ def _forcing(mp, load_values: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.nd
     return p
 
 
-def _basis_rate(db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray) -> float:
+def _overlap_table(db: Database) -> dict:
+    """(a, b) -> tracked overlap, both directions: a dictionary, because the integrator asks
+    at every step and a search over the edges would grow with the grid."""
+    out = {}
+    for e, (a, b) in enumerate(db.edges):
+        out[(int(a), int(b))] = db.overlaps[e]
+        out[(int(b), int(a))] = db.overlaps[e].T
+    return out
+
+
+def _basis_rate(db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray,
+                table: dict) -> float:
     corners, _ = locate(db, q)
     if len(corners) < 2:
         return 0.0
@@ -135,7 +146,7 @@ def _basis_rate(db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray) -
         a = int(np.ravel_multi_index(idx, db.shape))
         idx[d] = i + 1
         b = int(np.ravel_multi_index(idx, db.shape))
-        A = (overlap(db, a, b) - np.eye(k)) / (axis[i + 1] - axis[i])
+        A = (table[(a, b)] - np.eye(k)) / (axis[i + 1] - axis[i])
         A = A - np.diag(np.diag(A))
         worst = max(worst, float(np.max(np.abs(A * v[c]) / gaps)))
     return worst
@@ -183,6 +194,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         deta[0] = deta0
 
     ref = _nearest(db, q[0])
+    table = _overlap_table(db)
 
     def data(qq, reference):
         return grid_point(db, reference) if project else interpolate(db, qq)
@@ -199,7 +211,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         torque[i] = mp.rigid_influence.T @ eta_dd[i]
         rate = np.max(np.abs(v[i])) if nq else 0.0
         mon["rate_ratio"][i] = rate / mp.omega[0]
-        mon["basis_change_rate"][i] = _basis_rate(db, q[i], v[i], mp.omega)
+        mon["basis_change_rate"][i] = _basis_rate(db, q[i], v[i], mp.omega, table)
         mon["reference_point"][i] = ref
 
     record(0, mp, p0)
@@ -216,7 +228,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         new = _nearest(db, q[i + 1])
         if new != ref:
             for x, y in _path(db, ref, new):
-                C = overlap(db, x, y)
+                C = table[(x, y)]
                 w0, w1 = grid_point(db, x).omega, grid_point(db, y).omega
                 e, de = eta[i + 1], deta[i + 1]
                 e0 = 0.5 * (de @ de + (w0 * e) @ (w0 * e))
