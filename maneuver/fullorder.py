@@ -74,9 +74,9 @@ class FullRun:
     u_record: np.ndarray | None = None
 
 
-def _state_matrices(structure, q, v, a, loads, floating):
+def _state_matrices(structure, q, v, a, loads, floating, base=None):
     asm = assemble(structure, q)
-    rm = rigid_motion(structure, asm, q, v, a)
+    rm = rigid_motion(structure, asm, q, v, a, base)
     R = body_rotation_operator(structure, asm, asm.body_rotation)
     M, K = asm.M, asm.K
     Mw = (R.T @ M @ R).tocsc()
@@ -98,7 +98,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
                          torques: bool = True, record: np.ndarray | None = None,
-                         on_record=None) -> FullRun:
+                         on_record=None, base=None) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -110,6 +110,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     torques : also compute the elastic joint reaction (costs a Jacobian per step)
     record : step indices at which to keep the full nodal elastic field
     on_record : called as ``on_record(i, u_full)`` at those steps, during the integration
+    base : :class:`maneuver.base.BaseMotion` of a free base (the equations are then written in
+        the moving base frame's axes, with the bodies' absolute angular velocities)
     """
     floating = method == "floating-frame"
     nt = len(t)
@@ -122,8 +124,9 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     u_rec = np.zeros((len(record), 6 * structure.n_nodes))
 
     def at(i):
+        b = None if base is None else (base.q[i], base.v[i], base.a[i])
         return _state_matrices(structure, q[i], v[i], a[i],
-                               [(s, vals[i]) for s, vals in loads], floating)
+                               [(s, vals[i]) for s, vals in loads], floating, b)
 
     asm, R, Mw, Kw, G, F = at(0)
     w = np.zeros(asm.n)

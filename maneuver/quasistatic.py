@@ -106,10 +106,13 @@ def _path(db: Database, a: int, b: int) -> list[tuple[int, int]]:
     return out
 
 
-def _forcing(mp, load_values: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+def _forcing(mp, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
+             ab: np.ndarray | None = None) -> np.ndarray:
     """Right-hand side of the modal equations, (k,)."""
     p = load_values @ mp.load_maps if len(load_values) else np.zeros(mp.omega.shape)
     p = p - mp.rigid_influence @ a
+    if ab is not None:
+        p = p - mp.base_influence @ ab
     if v.size:
         p = p - np.einsum("kij,i,j->k", mp.velocity_influence, v, v)
     return p
@@ -157,7 +160,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            points: tuple[str, ...] | None = None,
                            eta0: np.ndarray | None = None,
                            deta0: np.ndarray | None = None,
-                           transfer: str = "interpolate", on_step=None) -> ModalRun:
+                           transfer: str = "interpolate", on_step=None,
+                           base_acc: np.ndarray | None = None) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -169,6 +173,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     eta0, deta0 : (k,) initial modal state in the tracked modes at q[0] (default: rest)
     transfer : ``"interpolate"`` or ``"project"`` (module docstring)
     on_step : called as ``on_step(i, eta_i)`` after each step (e.g. to stream to a viewer)
+    base_acc : (nt, 6) free base: classical acceleration of the base origin and angular
+        acceleration, base axes (:func:`maneuver.rigid.base_acceleration`); its modal forcing
+        is -Phi^T M R a_b (``base_influence``). Terms in the base's angular velocity are
+        neglected with the other Coriolis and centrifugal terms (quasistatic).
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -200,7 +208,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         return grid_point(db, reference) if project else interpolate(db, qq)
 
     mp = data(q[0], ref)
-    p0 = _forcing(mp, load_values[0], v[0], a[0])
+    bacc = (lambda i: None) if base_acc is None else (lambda i: base_acc[i])
+    p0 = _forcing(mp, load_values[0], v[0], a[0], bacc(0))
     n_max = 0.0
 
     def record(i, mp, p):
@@ -221,7 +230,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         dt = t[i + 1] - t[i]
         mid = data(0.5 * (q[i] + q[i + 1]), ref)
         mp1 = data(q[i + 1], ref)
-        p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1])
+        p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1], bacc(i + 1))
         c = modal_step(mid.omega, zeta_v, dt)
         eta[i + 1] = c.A * eta[i] + c.B * deta[i] + c.C * p0 + c.D * p1
         deta[i + 1] = c.Ap * eta[i] + c.Bp * deta[i] + c.Cp * p0 + c.Dp * p1
@@ -250,7 +259,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
             ref = new
             if project:
                 mp1 = data(q[i + 1], ref)
-                p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1])
+                p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1], bacc(i + 1))
         record(i + 1, mp1, p1)
         if on_step is not None:
             on_step(i + 1, eta[i + 1])

@@ -111,7 +111,7 @@ def write_csv(folder: Path, r: SlewResults) -> list[Path]:
                            + [f"{v:.9g}" for v in r.total[p][i]])
         written.append(path)
     path = folder / "monitor.csv"
-    keys = list(r.monitor)
+    keys = [k for k in r.monitor if np.ndim(r.monitor[k]) == 1]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["t_s"] + keys + [f"torque_{j}_Nm" for j in r.joints])

@@ -25,10 +25,19 @@ from modal_db.kinematics import pin_configuration
 from modal_db.structure import Structure
 
 
-def _pin_rates(tree, x: np.ndarray) -> np.ndarray:
+def _pin_rates(tree, x: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
     out = np.zeros(tree.model.nv)
     out[tree.v_index] = x
+    if base is not None:
+        out[:6] = base
     return out
+
+
+def _pin_q(tree, q: np.ndarray, base_q: np.ndarray | None) -> np.ndarray:
+    qp = pin_configuration(tree, q)
+    if base_q is not None:
+        qp[:7] = base_q
+    return qp
 
 
 @dataclass(frozen=True)
@@ -50,15 +59,25 @@ class RigidMotion:
 
 
 def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarray,
-                 a: np.ndarray) -> RigidMotion:
+                 a: np.ndarray, base: tuple | None = None) -> RigidMotion:
     """Velocities and accelerations of every reduced DOF for joint angles, rates and
-    accelerations q, v, a (rad, rad/s, rad/s^2); ``asm`` must be assembled at q."""
+    accelerations q, v, a (rad, rad/s, rad/s^2); ``asm`` must be assembled at q.
+
+    ``base``: for a free base, its (configuration (7,), twist (6,), acceleration (6,)) in
+    Pinocchio's free-flyer convention (:mod:`maneuver.base`). Everything is then returned in
+    the axes of the moving base frame of the FE model (``Tree.base_frame``), in which the
+    assembly is written; quasistatically, the elastic field is carried by that frame."""
     tree = structure.tree
     model = tree.model
     data = model.createData()
-    pin.forwardKinematics(model, data, pin_configuration(tree, q), _pin_rates(tree, v),
-                          _pin_rates(tree, a))
+    bq, bv, ba = base if base is not None else (None, None, None)
+    pin.forwardKinematics(model, data, _pin_q(tree, q, bq), _pin_rates(tree, v, bv),
+                          _pin_rates(tree, a, ba))
     pin.updateFramePlacements(model, data)
+    # World quantities are expressed in the FE base frame: R_b^T (.), positions relative to
+    # the base origin (identity for a clamped base).
+    Rb = data.oMf[tree.base_frame].rotation.copy()
+    pb = data.oMf[tree.base_frame].translation.copy()
     n_nodes = structure.n_nodes
     vel = np.zeros((n_nodes, 6))
     acc = np.zeros((n_nodes, 6))
@@ -67,14 +86,15 @@ def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarr
         frame = pin.LOCAL_WORLD_ALIGNED
         vO = pin.getFrameVelocity(model, data, fid, frame)
         aO = pin.getFrameClassicalAcceleration(model, data, fid, frame)
-        w, al = vO.angular.copy(), aO.angular.copy()
-        O = data.oMf[fid].translation.copy()
+        w, al = Rb.T @ vO.angular, Rb.T @ aO.angular
+        vlin, alin = Rb.T @ vO.linear, Rb.T @ aO.linear
+        O = Rb.T @ (data.oMf[fid].translation - pb)
         off = structure.node_offset[body]
         n = structure.meshes[body].n_nodes
         r = asm.positions[off:off + n] - O
-        vel[off:off + n, :3] = vO.linear + np.cross(w, r)
+        vel[off:off + n, :3] = vlin + np.cross(w, r)
         vel[off:off + n, 3:] = w
-        acc[off:off + n, :3] = (aO.linear + np.cross(al, r)
+        acc[off:off + n, :3] = (alin + np.cross(al, r)
                                 + np.cross(w, np.cross(w, r)))
         acc[off:off + n, 3:] = al
         omegas[body], alphas[body] = w, al
@@ -95,11 +115,27 @@ def motion_jacobian(structure: Structure, asm: Assembly, q: np.ndarray) -> np.nd
     return np.stack(cols, axis=1) if cols else np.zeros((asm.n, 0))
 
 
-def rigid_torques(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray
-                  ) -> np.ndarray:
-    """Joint torques of the rigid slew, ``rnea``, shape (nq,), N m."""
+def rigid_torques(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                  base: tuple | None = None) -> np.ndarray:
+    """Joint torques of the rigid slew, ``rnea``, shape (nq,), N m (free base: with the
+    base's own motion, ``base`` as in :func:`rigid_motion`)."""
     tree = structure.tree
     data = tree.model.createData()
-    tau = pin.rnea(tree.model, data, pin_configuration(tree, q), _pin_rates(tree, v),
-                   _pin_rates(tree, a))
+    bq, bv, ba = base if base is not None else (None, None, None)
+    tau = pin.rnea(tree.model, data, _pin_q(tree, q, bq), _pin_rates(tree, v, bv),
+                   _pin_rates(tree, a, ba))
     return tau[tree.v_index].copy()
+
+
+def base_acceleration(structure: Structure, q: np.ndarray, base: tuple) -> np.ndarray:
+    """Classical acceleration of the FE base frame's origin and its angular acceleration, in
+    its own axes, shape (6,): what the database's ``base_influence`` multiplies."""
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    bq, bv, ba = base
+    pin.forwardKinematics(model, data, _pin_q(tree, q, bq), _pin_rates(tree, np.zeros_like(q),
+                                                                         bv),
+                          _pin_rates(tree, np.zeros_like(q), ba))
+    acc = pin.getFrameClassicalAcceleration(model, data, tree.base_frame, pin.LOCAL)
+    return np.concatenate([acc.linear, acc.angular])

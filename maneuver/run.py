@@ -140,6 +140,19 @@ def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
                                 f"{math.degrees(q0):g} deg", "a moving joint")
 
 
+def _world_point(st, q, base_q, fid, u_base_axes):
+    import pinocchio as pin
+
+    from modal_db.kinematics import pin_configuration
+    model = st.tree.model
+    data = model.createData()
+    qp = pin_configuration(st.tree, q)
+    qp[:7] = base_q
+    pin.framesForwardKinematics(model, data, qp)
+    R = data.oMf[st.tree.base_frame].rotation
+    return data.oMf[fid].translation + R @ u_base_axes
+
+
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
              log=print, fps: float | None = 30.0, scale: float | None = None,
              live=None) -> SlewResults:
@@ -183,6 +196,15 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     q, v, a = slew(t)
     if db is not None:
         check_within_grid(scen, db, t, q)
+    bm, base_of, base_acc = None, (lambda i: None), None
+    if scen.base == "free":
+        from .base import free_base_motion
+        from .rigid import base_acceleration
+        bm = free_base_motion(st, t, q, v, a)
+
+        def base_of(i):
+            return (bm.q[i], bm.v[i], bm.a[i])
+        base_acc = np.array([base_acceleration(st, q[i], base_of(i)) for i in range(len(t))])
     keep = decimate(t, fps) if fps else np.zeros(0, dtype=int)
 
     if method == "system-modes":
@@ -207,7 +229,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
                     u_i = (interpolate_node_shapes(db, live_shapes, q[i]) @ eta_i).reshape(-1)
                     live.show(q[i], u_i, float(t[i]))
         run = integrate_system_modes(db, t, q, v, a, values, zeta, points, transfer=transfer,
-                                     on_step=stream)
+                                     on_step=stream, base_acc=base_acc)
         elastic, tau_el, eta = run.elastic, run.elastic_torque, run.eta
         monitor = run.monitor
         switches = np.array(run.switches, float).reshape(-1, 5)
@@ -233,20 +255,27 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
             def on_record(i, u_i):
                 live.show(q[i], u_i, float(t[i]))
         run = integrate_full_order(st, t, q, v, a, [(s, p.value(t)) for s, p in loads],
-                                   method, points, record=keep, on_record=on_record)
+                                   method, points, record=keep, on_record=on_record,
+                                   base=bm)
         elastic, tau_el, eta = run.elastic, run.elastic_torque, np.zeros((len(t), 0))
         monitor = {"energy": run.energy}
         switches = np.zeros((0, 5))
         warnings = []
         frames = _frames(scen, st, t, q, run.u_record, keep, method, fps, scale) \
             if len(keep) else None
-    tau_rigid = np.array([rigid_torques(st, q[i], v[i], a[i]) for i in range(len(t))]) \
-        if q.shape[1] else np.zeros((len(t), 0))
+    tau_rigid = np.array([rigid_torques(st, q[i], v[i], a[i], base_of(i))
+                          for i in range(len(t))]) if q.shape[1] else np.zeros((len(t), 0))
     total = {}
     for p in points:
         fid = st.tree.point_frames[p]
-        rigid_pos = np.array([frame_position(st.tree, q[i], fid) for i in range(len(t))])
-        total[p] = rigid_pos + elastic[p]
+        if bm is None:
+            rigid_pos = np.array([frame_position(st.tree, q[i], fid) for i in range(len(t))])
+            total[p] = rigid_pos + elastic[p]
+        else:  # world position; the elastic field is carried by the moving base frame
+            total[p] = np.array([_world_point(st, q[i], bm.q[i], fid, elastic[p][i])
+                                 for i in range(len(t))])
+    if bm is not None:
+        monitor["base_pose"] = bm.q
     attrs["warnings"] = "\n".join(warnings)
     return SlewResults(t=t, joints=tuple(j.name for j in scen.movable), q=q, qd=v, qdd=a,
                        eta=eta, elastic=elastic, total=total, torque=tau_rigid + tau_el,

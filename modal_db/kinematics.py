@@ -73,6 +73,11 @@ class Tree:
         Where each joint rate sits in Pinocchio's velocity vector.
     free : bool
         The root is a free flyer (nq_pin = 7 + nq).
+    base_frame : int
+        Free base: an ``OP_FRAME`` on the free flyer that coincides with the base frame of the
+        FE model (the world frame at the neutral configuration), so that the moving base's
+        pose, velocity and acceleration are read in the axes the FE model uses; 0 (the
+        universe) for a clamped base.
     """
 
     model: pin.Model
@@ -82,6 +87,7 @@ class Tree:
     q_index: np.ndarray
     v_index: np.ndarray
     free: bool
+    base_frame: int = 0
 
 
 def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
@@ -102,6 +108,7 @@ def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
     where: dict[str, tuple[int, pin.SE3, int]] = {BASE: (0, pin.SE3.Identity(), 0)}
     q_index, v_index = {}, {}
     free = scen.base == "free"
+    base_frame = 0
     for j in scen.joints:  # topological order
         pj, pplace, pframe = where[j.parent]
         local = pin.SE3(rpy_matrix(j.rpy), np.array(j.at, dtype=float))
@@ -114,6 +121,10 @@ def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
                 jm = pin.JointModelFreeFlyer()
             jid = model.addJoint(pj, jm, placement, j.name)
             jframe = model.addJointFrame(jid, pframe)
+            if j.type != "revolute":
+                base_frame = model.addFrame(pin.Frame("fe_base", jid, jframe,
+                                                      placement.inverse(),
+                                                      pin.FrameType.OP_FRAME))
             if j.type == "revolute":
                 q_index[j.name] = model.joints[jid].idx_q
                 v_index[j.name] = model.joints[jid].idx_v
@@ -147,7 +158,7 @@ def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
     names = [j.name for j in scen.movable]
     return Tree(model, {b: where[b][2] for b in scen.body_names}, node_frames, point_frames,
                 np.array([q_index[n] for n in names], dtype=int),
-                np.array([v_index[n] for n in names], dtype=int), free)
+                np.array([v_index[n] for n in names], dtype=int), free, base_frame)
 
 
 def pin_configuration(tree: Tree, q: np.ndarray) -> np.ndarray:

@@ -1,0 +1,61 @@
+"""The motion of a free-floating base during a slew: the rigid tree's momentum is conserved.
+
+A spacecraft's hub is not driven: when its appendages slew, it moves so that the total linear
+and angular momentum of the rigid tree stays what it was, here zero (starting at rest). With
+Pinocchio's centroidal momentum matrix A_g(q) (Orin, Goswami & Lee, Auton. Robots 35, 2013),
+h = A_g [v_b; q'] = 0 splits as
+
+    v_b = -A_b^-1 A_q q',        a_b = -A_b^-1 (A_q q'' + A_g' [v_b; q']),
+
+with A_b the base's six columns. v_b is the free flyer's twist in its own frame, which does not
+depend on where the base is, so it follows from the joint motion alone; the base pose is then
+integrated on SE(3) with the midpoint twist of each step (second order).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from modal_db.kinematics import pin_configuration
+from modal_db.structure import Structure
+
+
+@dataclass(frozen=True)
+class BaseMotion:
+    """Free-flyer configuration (nt, 7) (xyz, quaternion xyzw), twist (nt, 6) and spatial
+    acceleration (nt, 6), both in the free flyer's own frame (linear first), at times t."""
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+
+
+def free_base_motion(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
+                     a: np.ndarray) -> BaseMotion:
+    """Base motion conserving zero momentum, along a joint slew sampled at t."""
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    nt = len(t)
+    vb = np.zeros((nt, 6))
+    ab = np.zeros((nt, 6))
+    for i in range(nt):
+        qp = pin_configuration(tree, q[i])  # base at rest pose: v_b is frame-local
+        vp = np.zeros(model.nv)
+        vp[tree.v_index] = v[i]
+        Ag = pin.computeCentroidalMap(model, data, qp)
+        vb[i] = -np.linalg.solve(Ag[:, :6], Ag[:, tree.v_index] @ v[i])
+        vp[:6] = vb[i]
+        dAg = pin.computeCentroidalMapTimeVariation(model, data, qp, vp)
+        ab[i] = -np.linalg.solve(Ag[:, :6], Ag[:, tree.v_index] @ a[i] + dAg @ vp)
+    qb = np.zeros((nt, 7))
+    qb[0] = pin.neutral(model)[:7]
+    ff = pin.Model()
+    ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    for i in range(nt - 1):
+        dt = t[i + 1] - t[i]
+        qb[i + 1] = pin.integrate(ff, qb[i], 0.5 * (vb[i] + vb[i + 1]) * dt)
+    return BaseMotion(qb, vb, ab)

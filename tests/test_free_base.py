@@ -1,0 +1,58 @@
+"""A free-floating base: the hub moves so that the rigid tree's momentum stays zero."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conftest import SCENARIOS
+from maneuver.base import free_base_motion
+from maneuver.rigid import rigid_motion
+from maneuver.slew import parse_slew
+from modal_db.assembly import assemble, rigid_field
+from modal_db.scenario import load_scenario
+from modal_db.structure import build_structure
+
+
+def _momentum(st, asm, q, v, a, base):
+    # Independent of Pinocchio's inertias: the FE model's own mass, P = R^T M_full v_full,
+    # linear momentum and angular momentum about the base origin (base axes).
+    rm = rigid_motion(st, asm, q, v, a, base)
+    R = rigid_field(asm.positions, np.zeros(3))
+    return R.T @ (asm.M_full @ rm.velocity_full)
+
+
+def test_free_base_conserves_linear_and_angular_momentum():
+    scen = load_scenario(SCENARIOS / "spacecraft_array_slew.toml")
+    st = build_structure(scen)
+    slew = parse_slew(scen)
+    t = np.linspace(0.0, 80.0, 801)
+    q, v, a = slew(t)
+    bm = free_base_motion(st, t, q, v, a)
+    for i in (150, 300, 450):
+        asm = assemble(st, q[i])
+        P_free = _momentum(st, asm, q[i], v[i], a[i], (bm.q[i], bm.v[i], bm.a[i]))
+        P_held = _momentum(st, asm, q[i], v[i], a[i], None)  # the same slew, hub held
+        # FE mass and Pinocchio inertias are the same rigid-body inertia (rigid_inertia
+        # projects the FE mass), so the residual is round-off.
+        assert np.abs(P_free).max() < 1e-9 * np.abs(P_held).max(), (P_free, P_held)
+        assert np.abs(P_held).max() > 1.0  # the boom does carry momentum
+    # The hub reacts: it turns against the boom (quaternion z component) and drifts.
+    yaw = 2 * np.arctan2(bm.q[-1, 5], bm.q[-1, 6])
+    assert yaw < -np.radians(0.5)
+    assert np.linalg.norm(bm.q[-1, :3]) > 1e-3
+    # At rest after the slew, the base is at rest too.
+    assert np.abs(bm.v[-1]).max() < 1e-12
+
+
+def test_free_base_pose_integration_is_second_order():
+    scen = load_scenario(SCENARIOS / "spacecraft_array_slew.toml")
+    st = build_structure(scen)
+    slew = parse_slew(scen)
+    finals = []
+    for n in (101, 201, 401):
+        t = np.linspace(0.0, 60.0, n)
+        bm = free_base_motion(st, t, *slew(t))
+        finals.append(bm.q[-1].copy())
+    d1 = np.linalg.norm(finals[0] - finals[1])
+    d2 = np.linalg.norm(finals[1] - finals[2])
+    assert 3.0 < d1 / d2 < 5.0  # midpoint rule: error ratio 4 per halving
