@@ -129,13 +129,22 @@ def main() -> int:
     else:
         di, t_di2 = timed(lambda: integrate_full_order(st, t_f, q, v, a, [], "direct", ("tip",),
                                                        torques=False))
+        ff, t_ff2 = timed(lambda: integrate_full_order(st, t_f, q, v, a, [], "floating-frame",
+                                                       ("tip",), torques=False))
         y = di.elastic["tip"]
-        e = np.abs(on_grid(t_s, sm.elastic["tip"], t_f) - y).max() / np.abs(y).max()
+        ys = on_grid(t_s, sm.elastic["tip"], t_f)
+        e = np.abs(ys - y).max() / np.abs(y).max()
+        yf = ff.elastic["tip"]
+        e_f = np.abs(ys - yf).max() / np.abs(yf).max()
+        e_df = np.abs(y - yf).max() / np.abs(yf).max()
         ok = t_di2 / t_sm2 >= 1000 and e <= 0.02
-        lines += ["| method | wall [s] | simulated s per wall s | tip error vs direct |",
-                  "|---|---:|---:|---:|",
-                  f"| system-modes | {t_sm2:.3f} | {T / t_sm2:.0f} | {100 * e:.3f} % |",
-                  f"| direct | {t_di2:.1f} | {T / t_di2:.4f} | - |", "",
+        lines += ["| method | wall [s] | simulated s per wall s | tip error vs direct | "
+                  "vs floating-frame |",
+                  "|---|---:|---:|---:|---:|",
+                  f"| system-modes | {t_sm2:.3f} | {T / t_sm2:.0f} | {100 * e:.3f} % | "
+                  f"{100 * e_f:.2f} % |",
+                  f"| direct | {t_di2:.1f} | {T / t_di2:.4f} | - | {100 * e_df:.2f} % |",
+                  f"| floating-frame | {t_ff2:.1f} | {T / t_ff2:.4f} | - | - |", "",
                   f"system-modes / direct speed: **{t_di2 / t_sm2:.0f}x** at "
                   f"{100 * e:.3f} % error (target >= 1000x at <= 2 %: "
                   f"{'pass' if ok else 'FAIL'}).", ""]
