@@ -521,7 +521,7 @@ def run(args) -> dict:
         row = dict(target=target, bays=bays, n=a.n, ours=min(t_o), dense=min(t_d),
                    dense_reps=reps, diff=rel_diff(f_o, f_d), rq=rq, bound=bound, full=None,
                    full_diff=None)
-        if target == DENSE_TARGETS[-1] and not args.skip_full_eigh:
+        if target == DENSE_TARGETS[-1] and args.full_eigh:
             t, f_f = timed(lambda A=A, Bm=Bm: dense_full(A, Bm, MODES))
             row["full"], row["full_diff"] = t, rel_diff(f_o, f_f)
         sizes.append(row)
@@ -680,7 +680,9 @@ def update_block(path: Path, block: str) -> bool:
     if not path.is_file():
         return False
     text = path.read_text(encoding="utf-8")
-    pat = re.compile(re.escape(START) + r".*?" + re.escape(END), re.S)
+    # Markers count only on lines of their own, so that prose may mention them.
+    pat = re.compile(r"^" + re.escape(START) + r"[ \t]*\n.*?^" + re.escape(END) + r"[ \t]*$",
+                     re.S | re.M)
     if not pat.search(text):
         return False
     new = pat.sub(lambda _: f"{START}\n{block}{END}", text, count=1)
@@ -697,8 +699,8 @@ def main(argv=None) -> int:
     p.add_argument("--repeat", type=int, default=7, help="best of N for the sparse timings")
     p.add_argument("--dense-repeat", type=int, default=2,
                    help="best of N for the dense solve at ~5,000 DOF")
-    p.add_argument("--skip-full-eigh", action="store_true",
-                   help="skip the all-pairs dense eigh at ~5,000 DOF (about 40 s)")
+    p.add_argument("--full-eigh", action="store_true",
+                   help="also time the all-pairs dense eigh(K, M) at ~5,000 DOF (20-60 s)")
     p.add_argument("--dense-full", action="store_true",
                    help="also run dense eigh once at the full size (slow: minutes)")
     p.add_argument("--blas-threads", metavar="N",
