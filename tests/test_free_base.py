@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-
 from conftest import SCENARIOS
+
 from maneuver.base import free_base_motion
 from maneuver.rigid import rigid_motion
 from maneuver.slew import parse_slew
