@@ -620,7 +620,8 @@ def render(v: dict) -> str:
     s = v["solves"]
     L.append(f"Lattice boom as shipped: {v['full_bays']} bays, {n_full:,} DOF, "
              f"{v['K'].nnz:,} non-zeros in K. `system_modes` made {min(s)}-{max(s)} LU solves "
-             f"per call (ARPACK from a random start); its 20 frequencies moved by up to "
+             f"per call (ARPACK from its start vector: `system_modes` now passes a fixed "
+             f"one); its 20 frequencies moved by up to "
              f"{v['spread']:.1e} (relative) between the {v['N']} runs. L+U non-zeros: "
              f"{v['nnz_def']:,} with the default ordering (factorization "
              f"{fmt_t(v['t_fact_def'])}), {v['nnz_sym']:,} with the symmetric one "

@@ -93,6 +93,9 @@ def _normalise(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
 
 
 def _factor(A: sp.spmatrix, what: str):
+    # SuperLU's default (COLAMD) ordering. A symmetric ordering (MMD_AT_PLUS_A with diagonal
+    # pivots) has a third of the fill on the 20,000-DOF lattice and makes system_modes ~30 %
+    # faster (benchmarks/README.md); not switched yet, see the README's benchmark notes.
     try:
         lu = spla.splu(sp.csc_matrix(A))
     except RuntimeError as exc:  # "Factor is exactly singular"
@@ -207,7 +210,11 @@ def system_modes(asm, count: int) -> ModalSet:
     rigid = None
     if asm.free:
         rigid = asm.rigid[:, list(asm.rigid_dirs)]
-    lam, V, res, rigid_modes = eigen_pairs(asm.K, asm.M, count, rigid, asm.reference_dofs)
+    # A fixed Lanczos start vector: ARPACK's default is random, which made the same call
+    # differ by ~1e-9 from run to run.
+    v0 = np.random.default_rng(0).standard_normal(asm.n)
+    lam, V, res, rigid_modes = eigen_pairs(asm.K, asm.M, count, rigid, asm.reference_dofs,
+                                           v0=v0)
     lam = np.maximum(lam, 0.0)
     participation = V.T @ (asm.M @ asm.rigid)
     return ModalSet(np.sqrt(lam), V, rigid_modes, res, participation)
