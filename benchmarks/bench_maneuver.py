@@ -52,7 +52,7 @@ def setup(name: str, tmp: Path):
     st = build_structure(scen)
     slew = parse_slew(scen)
     f_max = system_modes(assemble(st, scen.q0), db.modes).frequencies_hz.max()
-    steps = [float(np.min(np.diff(a))) for a in db.axes if len(a) > 1]
+    steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
     t_s = time_grid(slew, [], min(steps), None)
     t_f = time_grid(slew, [], None, f_max)
     return scen, st, db, slew, t_s, t_f, t_db

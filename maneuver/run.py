@@ -186,7 +186,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         log(how)
         attrs["database"] = str(db.path)
         attrs["database_hash"] = db.structure_hash
-        steps = [float(np.min(np.diff(a))) for a in db.axes if len(a) > 1]
+        steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
         t = time_grid(slew, load_breaks, min(steps) if steps else None, None)
     else:
         asm0 = assemble(st, scen.q0)
