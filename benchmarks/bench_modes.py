@@ -225,20 +225,8 @@ SYM_SPLU = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                 options=dict(SymmetricMode=True))
 
 
-def _normalise_copy(K, M, lam, V):
-    """Copy of modal_db.modes._normalise (Rayleigh-quotient version of 2026-12-12)."""
-    order = np.argsort(lam)
-    lam, V = lam[order], V[:, order]
-    mnorm = np.sqrt(np.einsum("ij,ij->j", V, M @ V))
-    V = V / mnorm
-    lam = np.einsum("ij,ij->j", V, K @ V)
-    big = np.argmax(np.abs(V), axis=0)
-    V = V * np.sign(V[big, np.arange(V.shape[1])])
-    KV, MV = K @ V, M @ V
-    nK, nM = spla.norm(K, 1), spla.norm(M, 1)
-    res = np.linalg.norm(KV - MV * lam, axis=0) / (
-        (nK + np.abs(lam) * nM) * np.linalg.norm(V, axis=0))
-    return lam, V, res
+# The solver's own normalisation, called rather than copied, so variants stay comparable.
+_normalise_copy = mm._normalise
 
 
 def _normalise_lean(K, M, lam, V):

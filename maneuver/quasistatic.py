@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from modal_db.database import Database, locate
+from modal_db.database import Database, grid_point, interpolate, locate
 
 from .integrators import modal_step
 
@@ -116,42 +116,6 @@ def _forcing(mp, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
     if v.size:
         p = p - np.einsum("kij,i,j->k", mp.velocity_influence, v, v)
     return p
-
-
-@dataclass(frozen=True)
-class _Point:
-    """The modal data the integrator reads at one q (a light ModalPoint)."""
-
-    omega: np.ndarray
-    point_maps: np.ndarray
-    load_maps: np.ndarray
-    rigid_influence: np.ndarray
-    velocity_influence: np.ndarray
-    base_influence: np.ndarray
-
-
-class _Interpolator:
-    """Multilinear interpolation of the database's tracked data, as
-    :func:`modal_db.database.interpolate` (omega^2 linear, maps linear), with the arrays
-    stacked once so that a query is a few weighted sums: the integrator asks every step."""
-
-    def __init__(self, db: Database):
-        self.db = db
-        self.w2 = db.data["omega"] ** 2
-        self.arrays = [db.data[k] for k in ("point_maps", "load_maps", "rigid_influence",
-                                            "velocity_influence", "base_influence")]
-
-    def __call__(self, q: np.ndarray) -> _Point:
-        corners, w = locate(self.db, q)
-        if len(corners) == 1:
-            c = corners[0]
-            return _Point(np.sqrt(self.w2[c]), *(a[c] for a in self.arrays))
-        w2 = sum(wi * self.w2[c] for wi, c in zip(w, corners))
-        return _Point(np.sqrt(w2), *(sum(wi * a[c] for wi, c in zip(w, corners))
-                                     for a in self.arrays))
-
-    def at_point(self, p: int) -> _Point:
-        return _Point(np.sqrt(self.w2[p]), *(a[p] for a in self.arrays))
 
 
 def _overlap_table(db: Database) -> dict:
@@ -239,10 +203,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
 
     ref = _nearest(db, q[0])
     table = _overlap_table(db)
-    interp = _Interpolator(db)
 
     def data(qq, reference):
-        return interp.at_point(reference) if project else interp(qq)
+        return grid_point(db, reference) if project else interpolate(db, qq)
 
     mp = data(q[0], ref)
     bacc = (lambda i: None) if base_acc is None else (lambda i: base_acc[i])
@@ -277,7 +240,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         if new != ref:
             for x, y in _path(db, ref, new):
                 C = table[(x, y)]
-                w0, w1 = interp.at_point(x).omega, interp.at_point(y).omega
+                w0, w1 = db.data["omega"][x], db.data["omega"][y]
                 e, de = eta[i + 1], deta[i + 1]
                 e0 = 0.5 * (de @ de + (w0 * e) @ (w0 * e))
                 ep, dep = C.T @ e, C.T @ de

@@ -7,7 +7,8 @@ at r = P - O then has (e.g. Shabana, Dynamics of Multibody Systems, Sec. 2.7)
     v_P = v_O + omega x r,        a_P = a_O + alpha x r + omega x (omega x r),
 
 and a node's rotational DOFs take the body's omega and alpha. On the reduced DOFs this is the
-field a_r = J(q) q'' + h(q, q') with J the motion field of unit joint rates; the modal forcing
+field a_r = J(q) q'' + h(q, q') with J the motion field of unit joint rates
+(:func:`modal_db.reduced.node_jacobian`); the modal forcing
 of the slew is -Phi^T M a_r. The torques of the rigid slew come from ``pinocchio.rnea`` with
 the bodies' inertias; the elastic reaction adds J^T M u''_elastic (virtual work of the elastic
 inertial forces on each joint's motion field).
@@ -104,15 +105,6 @@ def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarr
     vr[node] = vel.reshape(-1)[rows[node]]
     ar[node] = acc.reshape(-1)[rows[node]]
     return RigidMotion(vr, ar, vel.reshape(-1), acc.reshape(-1), omegas, alphas)
-
-
-def motion_jacobian(structure: Structure, asm: Assembly, q: np.ndarray) -> np.ndarray:
-    """J (n, nq): the reduced-DOF rigid displacement per unit joint rotation (the columns are
-    the velocity fields of unit joint rates)."""
-    nq = len(q)
-    cols = [rigid_motion(structure, asm, q, np.eye(nq)[i], np.zeros(nq)).velocity
-            for i in range(nq)]
-    return np.stack(cols, axis=1) if cols else np.zeros((asm.n, 0))
 
 
 def rigid_torques(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray,

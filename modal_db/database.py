@@ -269,14 +269,16 @@ def interpolate(db: Database, q: np.ndarray) -> ModalPoint:
     docstring); joints not on the grid are taken as stored."""
     corners, w = locate(db, q)
     out = {}
+    # Weighted sums over the (at most 2^G) corners: the slew integrator calls this every
+    # step, and tensordot's set-up costs more than the arithmetic on arrays this small.
     for k in MODE_AXIS:
         if k == "residual":
             continue
-        arr = db.data[k][corners]
+        arr = db.data[k]
         if k == "omega":
-            out[k] = np.sqrt(np.tensordot(w, arr**2, axes=1))
+            out[k] = np.sqrt(sum(wi * arr[c] ** 2 for wi, c in zip(w, corners)))
         else:
-            out[k] = np.tensordot(w, arr, axes=1)
+            out[k] = sum(wi * arr[c] for wi, c in zip(w, corners))
     qq = db.q[corners[0]].copy()
     qq[list(db.joint_index)] = np.asarray(q, float).reshape(-1)[list(db.joint_index)]
     return ModalPoint(q=qq, point_names=db.point_names, load_names=db.load_names, **out)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import beam_table, structure_of
 
-from maneuver.rigid import motion_jacobian, rigid_motion, rigid_torques
+from maneuver.rigid import rigid_motion, rigid_torques
 from maneuver.slew import LAWS, motion_law, parse_slew
 from modal_db.assembly import assemble
 from modal_db.scenario import parse_scenario
@@ -86,9 +86,10 @@ def test_rigid_accelerations_match_finite_differences_of_positions():
     assert np.allclose(rm.velocity[trans], fd_v[node, comp], atol=1e-7)
     assert np.allclose(rm.acceleration[trans], fd_a[node, comp], atol=1e-4)
     assert np.abs(rm.acceleration[trans]).max() > 0.1  # not vacuous
-    # Jacobian columns: velocity is J q'.
-    J = motion_jacobian(st, asm, q)
-    assert np.allclose(J @ v, rm.velocity, atol=1e-12)
+    # Jacobian columns: velocity is J q' (J of the database's maps, a second implementation).
+    from modal_db.reduced import node_jacobian
+    J = node_jacobian(st, q)
+    assert np.allclose(J @ v, rm.velocity_full, atol=1e-12)
 
 
 def test_single_rigid_body_torque_is_inertia_times_acceleration():
