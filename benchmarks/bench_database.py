@@ -64,20 +64,20 @@ guard = 4
 """
 
 
-def bench_warm(tmp: Path, points: int) -> dict:
+def bench_warm(tmp: Path, points: int, chain: int) -> dict:
     from modal_db import assemble, build_structure, load_scenario
-    from modal_db.build import OVERSAMPLE
-    from modal_db.modes import cold_eigen_pairs, eigen_pairs, stiffness_solver, warm_eigen_pairs
+    from modal_db.modes import cold_eigen_pairs, eigen_pairs
+    from modal_db.warm import chain_step
 
     p = tmp / "boom.toml"
     p.write_text(boom_arm(84, "values_deg = [0.0]"))
     st = build_structure(load_scenario(p))
-    m, chain = 24, 4
+    m = 24
     angles = np.linspace(0.0, 90.0, points)
     t_cold = t_sym = t_chain = 0.0
-    accepted = tried = 0
-    prev = None
-    worst = 0.0
+    accepted = tried = no_factor = 0
+    link = None
+    worst = worst_res = 0.0
     for i, a in enumerate(angles):
         asm = assemble(st, np.radians([a]))
         t0 = time.perf_counter()
@@ -87,21 +87,18 @@ def bench_warm(tmp: Path, points: int) -> dict:
         cold_eigen_pairs(asm.K, asm.M, m)
         t_sym += time.perf_counter() - t0
         t0 = time.perf_counter()
-        if i % chain == 0:
-            lam, V, res = cold_eigen_pairs(asm.K, asm.M, m + OVERSAMPLE)
-        else:
-            tried += 1
-            S = stiffness_solver(asm.K, asm.M)
-            lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, m, prev, S)
-            if status == "warm":
-                accepted += 1
-            else:
-                lam, V, res = cold_eigen_pairs(asm.K, asm.M, m + OVERSAMPLE, S)
+        # The build's own step (modal_db.build.solve_chain): cold at a chain's first point.
+        step = chain_step(st, asm, m, True, None if i % chain == 0 else link)
         t_chain += time.perf_counter() - t0
-        prev = V
-        worst = max(worst, float(np.abs(lam[:m] / lam_c - 1).max()))
+        lam, res, link = step.lam, step.residuals, step.link
+        tried += step.tried
+        accepted += step.warm
+        no_factor += step.warm and not step.factored
+        worst = max(worst, float(np.abs(lam / lam_c - 1).max()))
+        worst_res = max(worst_res, float(res.max()))
     return {"n": asm.n, "points": points, "cold": t_cold / points, "cold_sym": t_sym / points,
-            "chain": t_chain / points, "accepted": accepted, "tried": tried, "dev": worst}
+            "chain": t_chain / points, "accepted": accepted, "tried": tried, "dev": worst,
+            "res": worst_res, "length": chain, "no_factor": no_factor}
 
 
 def bench_workers(tmp: Path) -> dict:
@@ -160,11 +157,14 @@ def bench_query(tmp: Path) -> list[dict]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=50)
+    ap.add_argument("--chain", type=int, default=None,
+                    help="points per chain (default: the build's warm_chain default)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "database-results.md"))
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        w = bench_warm(tmp, args.points)
+        from modal_db.grid import WARM_CHAIN
+        w = bench_warm(tmp, args.points, args.chain or WARM_CHAIN)
         k = bench_workers(tmp)
         s = bench_size(k["file"])
         qrows = bench_query(tmp)
@@ -183,11 +183,12 @@ def main() -> None:
         f"| cold `eigen_pairs` (ARPACK shift-invert) | {w['cold']:.3f} | 1.00 |",
         f"| cold, symmetric factorization (the build's) | {w['cold_sym']:.3f} | "
         f"{w['cold'] / w['cold_sym']:.2f}x faster |",
-        f"| chains of 4, warm starts ({w['accepted']}/{w['tried']} accepted) | "
-        f"{w['chain']:.3f} | {w['cold'] / w['chain']:.2f}x faster |",
+        f"| the build's chains of {w['length']} (`modal_db.warm.chain_step`): "
+        f"{w['accepted']}/{w['tried']} warm starts accepted, {w['no_factor']} of them without "
+        f"factorizing K | {w['chain']:.3f} | {w['cold'] / w['chain']:.2f}x faster |",
         "",
         f"Largest eigenvalue deviation of the chain from the cold solve: {w['dev']:.1e} "
-        "(relative).",
+        f"(relative); largest backward error of the chain's pairs: {w['res']:.1e}.",
         "",
         "## Workers (40-bay boom with arm, 16 points)",
         "",

@@ -200,6 +200,40 @@ class Assembly:
         return self.K.shape[0]
 
 
+def body_axes(structure: Structure, asm: Assembly) -> sp.csr_matrix:
+    """The rotation G from body-attached to base-frame components of the reduced DOFs.
+
+    Each node's displacement and rotation triplets turn with its body:
+    ``u_base = R_b u_body`` (R_b from ``asm.body_rotation``); a joint's elastic rotation is a
+    scalar and stays. In body axes, a subtree that only turns with its joint keeps the same
+    components, which is why the warm starts of the modal database carry modes from one grid
+    point to the next as ``G(q_b) G(q_a)^T phi_a``. G is orthogonal when every node keeps
+    its three translations and rotations, or, for a planar structure, when the bodies turn
+    about z.
+
+    Returns
+    -------
+    csr_matrix, shape (n, n)
+    """
+    rows_of = np.full(asm.T.shape[0], -1, dtype=int)
+    node_cols = np.nonzero(asm.master_rows >= 0)[0]
+    rows_of[asm.master_rows[node_cols]] = node_cols
+    node, d = np.divmod(asm.master_rows[node_cols], 6)
+    names = list(structure.meshes)  # node_body indexes the scenario's body order
+    Rn = np.array([asm.body_rotation[names[b]] for b in asm.node_body[node]])  # (c, 3, 3)
+    ri, ci, vi = [np.nonzero(asm.master_rows < 0)[0]], [np.nonzero(asm.master_rows < 0)[0]], \
+        [np.ones(int((asm.master_rows < 0).sum()))]
+    for j in range(3):
+        other = rows_of[6 * node + 3 * (d // 3) + j]
+        ok = other >= 0
+        ri.append(node_cols[ok])
+        ci.append(other[ok])
+        vi.append(Rn[ok, d[ok] % 3, j])
+    n = asm.n
+    return sp.csr_matrix((np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))),
+                         shape=(n, n))
+
+
 def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     """K(q) and M(q) of the whole structure with every joint locked or elastic at angles q.
 

@@ -3,7 +3,7 @@
 Work units are **chains**: runs of at most ``warm_chain`` consecutive points along the grid's
 last axis (:func:`modal_db.grid.chains`). A chain's first point is solved cold (shift-invert
 Lanczos from a fixed starting vector); each next point is warm-started from the previous
-point's modes (:func:`modal_db.modes.warm_eigen_pairs`), falling back to a cold solve when
+point's modes (:mod:`modal_db.warm`), falling back to a cold solve when
 the residuals do not pass. Why chains: a warm start that took whichever neighbour happened
 to be finished would make the stored numbers depend on completion order, and a resumed or
 Dask build would then differ from an uninterrupted one in the last bits. A chain depends
@@ -43,7 +43,6 @@ from .assembly import assemble
 from .errors import DatabaseError
 from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
 from .loads import parse_loads
-from .modes import DENSE_LIMIT, cold_eigen_pairs, stiffness_solver, warm_eigen_pairs
 from .reduced import body_frame_shapes, point_data
 from .scenario import load_scenario, parse_scenario
 from .store import (
@@ -60,9 +59,8 @@ from .store import (
 )
 from .structure import build_structure
 from .tracking import track
+from .warm import chain_step
 
-#: Extra Ritz vectors carried along a chain beyond the stored modes (see warm_eigen_pairs).
-OVERSAMPLE = 4
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -104,27 +102,12 @@ def solve_chain(job: dict) -> list[dict]:
     st = _structure(job["text"], job["path"])
     keep = job["count"]
     out = []
-    prev = None
+    link = None
     for p, q in job["points"]:
         t0 = time.perf_counter()
         asm = assemble(st, np.asarray(q))
-        rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
-        lam = V = res = None
-        warm = False
-        want = keep + (OVERSAMPLE if job["warm_start"] and asm.n > DENSE_LIMIT else 0)
-        want = min(want, asm.n - (0 if rigid is None else rigid.shape[1]))
-        solve = None
-        tried = prev is not None and job["warm_start"] and asm.n > DENSE_LIMIT \
-            and prev.shape[1] == want
-        if tried:
-            solve = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)
-            lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, prev, solve, rigid,
-                                                   asm.reference_dofs)
-            warm = status == "warm"
-        if not warm:
-            lam, V, res = cold_eigen_pairs(asm.K, asm.M, want, solve, rigid, asm.reference_dofs)
-        prev = V
-        V, lam, res = V[:, :keep], lam[:keep], res[:keep]
+        step = chain_step(st, asm, keep, job["warm_start"], link)
+        lam, V, res, warm, link = step.lam, step.shapes, step.residuals, step.warm, step.link
         omega = np.sqrt(np.maximum(lam, 0.0))
         pdata = point_data(st, asm, omega, V, res, warm, job["full_shapes"], job["node_shapes"])
         values = {"omega": omega, "frequency_hz": omega / (2 * np.pi), "residual": res,
@@ -138,7 +121,7 @@ def solve_chain(job: dict) -> list[dict]:
             values["node_shapes"] = pdata.node_shapes
         X, MX = body_frame_shapes(st, asm, V)
         out.append({"p": p, "values": values, "phi": X, "mphi": MX,
-                    "tried": tried,
+                    "tried": step.tried,
                     "time": time.perf_counter() - t0})
     return out
 

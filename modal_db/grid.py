@@ -17,6 +17,12 @@ import numpy as np
 from .fields import Reader
 
 PRECISIONS = ("float32", "float64")
+#: Default points per warm-start chain. A chain's first point is cold and its second has one
+#: predecessor to start from; from the third on, the start space of two predecessors usually
+#: passes with no Krylov block (modal_db.warm). Longer chains amortise the first two, fewer
+#: chains leave less to share among workers: 8 gave 2.4x the cold eigsh throughput against
+#: 2.1x for 4 and 2.5x for 12 on the lattice boom (benchmarks/database-results.md).
+WARM_CHAIN = 8
 _FIELDS = ("modes", "guard", "full_shapes", "precision", "compression", "node_shapes",
            "warm_start", "warm_chain", "joints", "tracking")
 _AXIS_FIELDS = ("from_deg", "to_deg", "step_deg", "count", "values_deg")
@@ -143,7 +149,7 @@ def parse_database(scen) -> DatabaseSpec:
         compression=compression,
         node_shapes=rd.boolean(t, "node_shapes", "database", default=False),
         warm_start=rd.boolean(t, "warm_start", "database", default=True),
-        warm_chain=rd.integer(t, "warm_chain", "database", default=4, minimum=1),
+        warm_chain=rd.integer(t, "warm_chain", "database", default=WARM_CHAIN, minimum=1),
         tracking=tracking)
 
 

@@ -76,19 +76,21 @@ def _normalise(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     order = np.argsort(lam)
     lam, V = lam[order], V[:, order]
-    mnorm = np.sqrt(np.einsum("ij,ij->j", V, M @ V))
-    V = V / mnorm
+    MV = M @ V
+    # Unit modal mass, and each shape's largest component positive: one column scaling.
+    big = np.argmax(np.abs(V), axis=0)
+    scale = np.sign(V[big, np.arange(V.shape[1])]) / np.sqrt(np.einsum("ij,ij->j", V, MV))
+    V, MV = V * scale, MV * scale
+    KV = K @ V
     # Rayleigh quotients: the eigenvalue error becomes quadratic in the vector error, which
     # matters for the soft modes of a badly conditioned K (ARPACK's Ritz value is only linear).
-    lam = np.einsum("ij,ij->j", V, K @ V)
-    big = np.argmax(np.abs(V), axis=0)
-    V = V * np.sign(V[big, np.arange(V.shape[1])])
+    lam = np.einsum("ij,ij->j", V, KV)
     # Normwise backward error ||K v - lam M v|| / ((||K|| + |lam| ||M||) ||v||) (Higham,
     # Accuracy and Stability of Numerical Algorithms, Sec. 7.1): round-off gives ~1e-16 n.
-    KV, MV = K @ V, M @ V
     nK, nM = spla.norm(K, 1), spla.norm(M, 1)
-    res = np.linalg.norm(KV - MV * lam, axis=0) / (
-        (nK + np.abs(lam) * nM) * np.linalg.norm(V, axis=0))
+    R = KV - MV * lam
+    res = np.sqrt(np.einsum("ij,ij->j", R, R)) / (
+        (nK + np.abs(lam) * nM) * np.sqrt(np.einsum("ij,ij->j", V, V)))
     return lam, V, res
 
 
@@ -221,10 +223,6 @@ def system_modes(asm, count: int) -> ModalSet:
 
 
 
-#: Krylov blocks a warm start may add before it gives up and falls back to the cold solve.
-WARM_BLOCKS = 4
-
-
 def deterministic_start(n: int) -> np.ndarray:
     """A fixed Lanczos starting vector of length n (a seeded normal draw), for reproducible
     cold solves (see ``v0`` in :func:`eigen_pairs`)."""
@@ -270,13 +268,13 @@ def stiffness_solver(K: sp.spmatrix, M: sp.spmatrix, rigid: np.ndarray | None = 
     except RuntimeError:
         lu = _factor(Kc, "the stiffness matrix")
     if project is None:
-        return lambda b: lu.solve(np.ascontiguousarray(b))
+        return lu.solve
     Mrm = M @ rm
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = b - Mrm @ (rm.T @ b)
         x = np.zeros_like(b)
-        x[keep] = lu.solve(np.ascontiguousarray(b[keep]))
+        x[keep] = lu.solve(b[keep])
         return project(x)
 
     return solve
@@ -315,106 +313,3 @@ def cold_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, solve=None,
     if np.any(res > RESIDUAL_TOL):
         raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
     return lam, V, res
-
-
-def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarray,
-                     solve=None, rigid: np.ndarray | None = None,
-                     reference_dofs: np.ndarray | None = None, blocks: int = WARM_BLOCKS
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
-    """The lowest ``count`` elastic pairs of (K, M), warm-started from nearby modes.
-
-    Rayleigh-Ritz of (K, M) on the block Krylov space ``[X, A X, A^2 X, ...]``,
-    ``X = start``, ``A = K^+ M`` (``solve`` from :func:`stiffness_solver`). Each block is
-    orthogonalised against the basis before the next product (block Arnoldi with full
-    reorthogonalisation), so later blocks add new directions instead of round-off. The basis
-    grows until the lowest ``count`` pairs pass the cold solve's backward-error test
-    (:data:`RESIDUAL_TOL`); after ``blocks`` blocks the caller is told to fall back to a cold
-    solve. One factorization serves every block, and a block is one multi-right-hand-side
-    solve where ARPACK does one solve per Lanczos step (warm-starting ARPACK gains little:
-    its ``v0`` is one vector, LIBRARY-NOTES.md). The result depends only on the arguments,
-    so it is deterministic.
-
-    ``start`` may have more columns than ``count`` (oversampling): a cluster of close
-    eigenvalues straddling ``count`` then does not stall convergence. A Ritz set that passes
-    the residual test is a set of true eigenpairs, but not necessarily the lowest: a mode far
-    from ``span(start)`` can be missed. Callers keep guard modes beyond those they track and
-    track across neighbours, which shows such a gap as a lost match.
-
-    Parameters
-    ----------
-    K, M
-        Symmetric sparse matrices, shape (n, n).
-    count
-        Number of pairs that must pass the residual test.
-    start
-        Approximate eigenvectors, shape (n, p), count <= p.
-    solve
-        From :func:`stiffness_solver` for this (K, M); built if not given.
-    rigid, reference_dofs
-        As :func:`eigen_pairs`, for a free structure.
-    blocks
-        Maximum number of Krylov blocks beyond ``start``.
-
-    Returns
-    -------
-    lam : (p,) eigenvalues, rad^2/s^2, ascending (only the first ``count`` are checked)
-    V : (n, p) mass-normalised vectors
-    residuals : (p,)
-    status : str
-        ``"warm"`` if the first ``count`` pairs passed, ``"failed"`` otherwise (the arrays
-        are then the last Ritz approximation, not to be used).
-    """
-    K = sp.csr_matrix(K)
-    M = sp.csr_matrix(M)
-    p = start.shape[1]
-    if solve is None:
-        solve = stiffness_solver(K, M, rigid, reference_dofs)
-    _, project = _rigid_projector(M, rigid)
-    if project is None:
-        def project(x: np.ndarray) -> np.ndarray:
-            return x
-    nK, nM = spla.norm(K, 1), spla.norm(M, 1)
-    n = K.shape[0]
-    blocks = max(1, blocks)
-    # Preallocated basis and its K, M images: column_stack copies would dominate.
-    Q = np.empty((n, p * (blocks + 1)))
-    KQ, MQ = np.empty_like(Q), np.empty_like(Q)
-    Q[:, :p] = _orthonormal(project(np.asarray(start, dtype=float)))
-    KQ[:, :p], MQ[:, :p] = K @ Q[:, :p], M @ Q[:, :p]
-    lam = V = res = None
-    status = "failed"
-    for b in range(1, blocks + 1):
-        used = p * b
-        Y = project(solve(MQ[:, used - p:used]))
-        for _ in range(2):  # classical Gram-Schmidt twice ("twice is enough", Giraud et al.)
-            Y -= Q[:, :used] @ (Q[:, :used].T @ Y)
-        Q[:, used:used + p] = _orthonormal(Y)
-        KQ[:, used:used + p] = K @ Q[:, used:used + p]
-        MQ[:, used:used + p] = M @ Q[:, used:used + p]
-        used += p
-        A = Q[:, :used].T @ KQ[:, :used]
-        B = Q[:, :used].T @ MQ[:, :used]
-        lam, W = sla.eigh(0.5 * (A + A.T), 0.5 * (B + B.T), subset_by_index=[0, p - 1])
-        # W is B-orthonormal, so V = Q W is mass-normalised and its Rayleigh quotients are lam.
-        V, KV, MV = Q[:, :used] @ W, KQ[:, :used] @ W, MQ[:, :used] @ W
-        res = np.linalg.norm(KV - MV * lam, axis=0) / (
-            (nK + np.abs(lam) * nM) * np.linalg.norm(V, axis=0))
-        if np.all(res[:count] <= RESIDUAL_TOL):
-            status = "warm"
-            break
-    # The cold solve's conventions: Rayleigh quotients, unit modal mass, largest entry > 0.
-    lam, V, res = _normalise(K, M, np.asarray(lam, float), V)
-    return lam, V, res, status
-
-
-def _orthonormal(Y: np.ndarray) -> np.ndarray:
-    """Orthonormal basis of the columns of Y (n, p) by Cholesky QR done twice (CholQR2: as
-    accurate as Householder for a well-conditioned Y, and all BLAS-3; Yamamoto et al.,
-    ETNA 44, 2015); Householder QR if Y is too ill-conditioned for it."""
-    try:
-        for _ in range(2):
-            R = np.linalg.cholesky(Y.T @ Y).T
-            Y = sla.solve_triangular(R, Y.T, trans="T", lower=False).T
-        return Y
-    except np.linalg.LinAlgError:
-        return np.linalg.qr(Y)[0]

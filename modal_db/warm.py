@@ -1,0 +1,301 @@
+"""Warm-started eigen-solutions along a chain of neighbouring configurations.
+
+The modal database solves the same structure at many nearby joint angles. Each point of a
+chain (:mod:`modal_db.build`) starts from the previous point's modes:
+
+1. **Transfer.** The previous modes are carried into the new configuration in body axes,
+   ``X = G(q_b) G(q_a)^T Phi_a`` (:func:`modal_db.assembly.body_axes`): a subtree that only
+   turns with its joint keeps its components, so what is left to correct is the genuine
+   change of the modes, not the rotation of the shapes. On the lattice boom this saves one
+   Krylov block.
+2. **Block Krylov Rayleigh-Ritz** of (K, M) on ``span[X, A X, A V_1, ...]`` with
+   ``A = K^+ M``, where each new block is A applied only to the Ritz vectors that have not
+   yet converged (plus the oversampled ones that shield the top wanted pair): converged
+   pairs are not expanded again (deflation, as in thick-restart Lanczos; Stewart, Matrix
+   Algorithms II, Sec. 5.1). Blocks are orthogonalised twice against the basis
+   (CGS2, "twice is enough", Giraud et al., Numer. Math. 101, 2005) and made orthonormal by
+   CholQR2 (Yamamoto et al., ETNA 44, 2015).
+3. **The cold solve's acceptance test**: the normwise backward error of every wanted pair
+   (:data:`modal_db.modes.RESIDUAL_TOL`), recomputed from the final vectors. Failing it, the
+   caller falls back to a cold solve.
+
+The projected matrices are grown block by block (never recomputed) and the residuals of the
+Ritz pairs are formed from the stored products ``K Q`` and ``M Q``; with orthonormal Q,
+``||Q w|| = ||w||``. Everything is deterministic: the result depends only on the arguments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .assembly import body_axes
+from .modes import (
+    DENSE_LIMIT,
+    RESIDUAL_TOL,
+    _normalise,
+    _rigid_projector,
+    cold_eigen_pairs,
+    stiffness_solver,
+)
+
+#: Krylov blocks a warm start may add before it gives up and falls back to the cold solve.
+#: A start space that misses the test by a little (residuals near 1e-8) passes after one
+#: block; one that misses by orders of magnitude converges at a rate set by the gap between
+#: the last wanted eigenvalue and the next ones, and a cold solve is cheaper than the blocks
+#: it would take (a cold solve costs about five blocks on the lattice boom).
+WARM_BLOCKS = 2
+#: Extra Ritz vectors carried along a chain beyond the stored modes: a cluster of close
+#: eigenvalues straddling the last wanted one then does not stall its convergence.
+OVERSAMPLE = 4
+#: A new direction whose norm fell below this fraction in the orthogonalisation is already
+#: in the basis (a converged Ritz vector): dropped, it would only add round-off. 1e-10 keeps
+#: directions two orders above what CGS2 leaves of a dependent one (~1e-12 on these models).
+_DROP = 1e-10
+
+
+def _orthonormal(Y: np.ndarray) -> np.ndarray:
+    """Orthonormal basis of the significant column space of Y (n, p), shape (n, r), r <= p.
+
+    SVQB (Stathopoulos & Wu, SIAM J. Sci. Comput. 23, 2002): with D the column norms and
+    ``D^-1 Y^T Y D^-1 = U S U^T``, the basis is ``Y D^-1 U S^-1/2`` over the eigenvalues
+    above ``_DROP**2 max(S)``; directions below that are dependent (a converged Ritz vector
+    expanded again) and are dropped instead of turned into noise. Done twice, like CholQR2,
+    for orthogonality to round-off; all BLAS-3.
+    """
+    for _ in range(2):
+        G = Y.T @ Y
+        d = 1.0 / np.sqrt(np.diag(G))
+        S, U = np.linalg.eigh(G * d[:, None] * d[None, :])
+        keep = S > _DROP**2 * S[-1]
+        Y = Y @ (d[:, None] * U[:, keep] / np.sqrt(S[keep]))
+    return Y
+
+
+def _combine(blocks: list[np.ndarray], W: np.ndarray) -> np.ndarray:
+    """``[B_1, B_2, ...] @ W`` without concatenating the blocks, shape (n, W.shape[1])."""
+    out, row = None, 0
+    for b in blocks:
+        part = b @ W[row:row + b.shape[1]]
+        out = part if out is None else out + part
+        row += b.shape[1]
+    return out
+
+
+def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarray,
+                     solve=None, rigid: np.ndarray | None = None,
+                     reference_dofs: np.ndarray | None = None, blocks: int = WARM_BLOCKS,
+                     width: int | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """The lowest ``count`` elastic pairs of (K, M), warm-started from nearby modes.
+
+    A Ritz set that passes the residual test is a set of true eigenpairs, but not
+    necessarily the lowest: a mode far from ``span(start)`` can be missed. Callers keep
+    guard modes beyond those they track and track across neighbours, which shows such a gap
+    as a lost match.
+
+    Parameters
+    ----------
+    K, M
+        Symmetric sparse matrices, shape (n, n).
+    count
+        Number of pairs that must pass the residual test.
+    start
+        Approximate eigenvectors, or a basis of a space close to the wanted eigenvectors,
+        shape (n, s), s >= count.
+    solve
+        ``b -> K^+ b`` from :func:`modal_db.modes.stiffness_solver`; built if not given.
+    rigid, reference_dofs
+        As :func:`modal_db.modes.eigen_pairs`, for a free structure.
+    blocks
+        Maximum number of Krylov blocks beyond ``start``.
+    width
+        Ritz pairs kept, p, count <= p <= s (default s); the p - count beyond the wanted
+        ones are oversampling, expanded at every block.
+
+    Returns
+    -------
+    lam : (p,) eigenvalues, rad^2/s^2, ascending (only the first ``count`` are checked)
+    V : (n, p) mass-normalised vectors, largest entry positive
+    residuals : (p,) normwise backward errors
+    status : str
+        ``"warm"`` if the first ``count`` pairs passed, ``"failed"`` otherwise (the arrays
+        are then the last Ritz approximation, not to be used).
+    """
+    K = sp.csr_matrix(K)
+    M = sp.csr_matrix(M)
+    p = start.shape[1] if width is None else width
+    if solve is None:
+        solve = stiffness_solver(K, M, rigid, reference_dofs)
+    _, project = _rigid_projector(M, rigid)
+    if project is None:
+        def project(x: np.ndarray) -> np.ndarray:
+            return x
+    nK, nM = spla.norm(K, 1), spla.norm(M, 1)
+    Q = [_orthonormal(project(np.asarray(start, dtype=float)))]
+    KQ, MQ = [K @ Q[0]], [M @ Q[0]]
+    A, B = Q[0].T @ KQ[0], Q[0].T @ MQ[0]
+    open_ = np.arange(count)  # wanted pairs not yet converged
+    for _ in range(blocks + 1):
+        lam, W = sla.eigh(0.5 * (A + A.T), 0.5 * (B + B.T), subset_by_index=[0, p - 1])
+        # Backward errors of the open pairs; W is B-orthonormal and Q orthonormal, so the
+        # Ritz vector Q w has norm ||w||.
+        Wo = W[:, open_]
+        R = _combine(KQ, Wo) - _combine(MQ, Wo) * lam[open_]
+        res = _col_norms(R) / ((nK + np.abs(lam[open_]) * nM) * _col_norms(Wo))
+        open_ = open_[res > RESIDUAL_TOL]
+        if open_.size == 0 or len(Q) > blocks:
+            break
+        grow = np.concatenate([open_, np.arange(count, p)])
+        # A v = K^+ M v for the Ritz vectors to expand: M v from the stored M Q.
+        Y = project(solve(_combine(MQ, W[:, grow])))
+        before = _col_norms(Y)
+        for _ in range(2):
+            for q in Q:
+                Y -= q @ (q.T @ Y)
+        Y = Y[:, _col_norms(Y) > _DROP * before]
+        if Y.shape[1] == 0:
+            break
+        Y = _orthonormal(Y)
+        KY, MY = K @ Y, M @ Y
+        # Grow the projected pencil by one block row and column.
+        QKY, QMY = _stack_t(Q, KY), _stack_t(Q, MY)
+        A = np.block([[A, QKY], [QKY.T, Y.T @ KY]])
+        B = np.block([[B, QMY], [QMY.T, Y.T @ MY]])
+        Q.append(Y)
+        KQ.append(KY)
+        MQ.append(MY)
+    V = _combine(Q, W)
+    lam, V, res = _normalise(K, M, np.asarray(lam, float), V)
+    status = "warm" if np.all(res[:count] <= RESIDUAL_TOL) else "failed"
+    return lam, V, res, status
+
+
+def _col_norms(X: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each column of X (n, p)."""
+    return np.sqrt(np.einsum("ij,ij->j", X, X))
+
+
+def _stack_t(Q: list[np.ndarray], Z: np.ndarray) -> np.ndarray:
+    """``[Q_1, Q_2, ...]^T Z``, shape (sum of block widths, Z.shape[1])."""
+    return np.vstack([q.T @ Z for q in Q])
+
+
+@dataclass(frozen=True)
+class ChainLink:
+    """What the next point of a chain starts from: this point's modes and, if there was
+    one, the point before it.
+
+    Attributes
+    ----------
+    axes : csr_matrix (n, n)
+        Body-to-base rotation of the reduced DOFs at this point (:func:`body_axes`).
+    shapes : ndarray (n, p)
+        This point's mass-normalised modes, oversampled ones included.
+    previous : ChainLink or None
+        The point before (its own ``previous`` dropped: two points are all a start uses).
+    """
+
+    axes: sp.csr_matrix
+    shapes: np.ndarray
+    previous: ChainLink | None = None
+
+    def start(self, axes: sp.csr_matrix) -> np.ndarray:
+        """The start space at a point with body axes ``axes``: ``[Phi_k, Phi_k-1]``, each
+        carried over as ``G(q) G(q_j)^T Phi_j``, shape (n, p) or (n, 2 p).
+
+        Why two points: for modes varying smoothly with q, the span of two neighbours holds
+        the linear extrapolation ``2 Phi_k - Phi_k-1`` (error O(h^2) instead of the O(h) of
+        ``Phi_k`` alone), and the Rayleigh-Ritz picks the best combination, also where two
+        modes mix in a veering. On the lattice boom it passes the residual test with no
+        Krylov block at all, on steps from 2 to 6 degrees (benchmarks/README.md).
+        """
+        links = [self] if self.previous is None else [self, self.previous]
+        return np.column_stack([axes @ (ln.axes.T @ ln.shapes) for ln in links])
+
+
+class _LazySolver:
+    """``b -> K^+ b`` (:func:`stiffness_solver`), factored on first use: a warm start that
+    passes on its start space needs no factorization at all."""
+
+    def __init__(self, K, M, rigid, reference_dofs):
+        self._args = (K, M, rigid, reference_dofs)
+        self._solve = None
+
+    @property
+    def factored(self) -> bool:
+        return self._solve is not None
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        if self._solve is None:
+            self._solve = stiffness_solver(*self._args)
+        return self._solve(b)
+
+
+@dataclass(frozen=True)
+class ChainStep:
+    """One solved chain point.
+
+    Attributes
+    ----------
+    lam : (keep,) eigenvalues, rad^2/s^2
+    shapes : (n, keep) mass-normalised modes
+    residuals : (keep,) normwise backward errors
+    warm : bool, the pairs come from an accepted warm start
+    tried : bool, a warm start was attempted
+    factored : bool, K was factored (a cold solve, or a warm start that needed Krylov blocks)
+    link : ChainLink for the next point
+    """
+
+    lam: np.ndarray
+    shapes: np.ndarray
+    residuals: np.ndarray
+    warm: bool
+    tried: bool
+    factored: bool
+    link: ChainLink
+
+
+def chain_step(structure, asm, keep: int, warm_start: bool = True,
+               prev: ChainLink | None = None) -> ChainStep:
+    """Modes of one chain point: warm-started from the two points before it, else cold.
+
+    The same pencil, rigid deflation and acceptance test as :func:`modal_db.modes.eigen_pairs`;
+    a chain's first two points, a small model (dense solve) or a rejected warm start is
+    solved cold with :func:`cold_eigen_pairs`. ``keep + OVERSAMPLE`` pairs are
+    computed (fewer if the model has fewer elastic DOFs) and the extra ones carried forward.
+
+    Parameters
+    ----------
+    structure, asm
+        The structure and its assembly at this point.
+    keep
+        Pairs returned.
+    warm_start
+        False: always cold.
+    prev
+        The previous point's :attr:`ChainStep.link`; None at a chain's first point.
+    """
+    rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
+    sparse = asm.n > DENSE_LIMIT
+    want = keep + (OVERSAMPLE if warm_start and sparse else 0)
+    want = min(want, asm.n - (0 if rigid is None else rigid.shape[1]))
+    G = body_axes(structure, asm)
+    solve = _LazySolver(asm.K, asm.M, rigid, asm.reference_dofs)
+    tried = warm = False
+    # Warm from the third point of a chain on: from one predecessor only, the start space is
+    # O(h) off and needs several Krylov blocks, which cost more than the cold solve.
+    if prev is not None and prev.previous is not None and warm_start and sparse \
+            and prev.shapes.shape[1] == want:
+        tried = True
+        lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, prev.start(G), solve,
+                                               rigid, asm.reference_dofs, width=want)
+        warm = status == "warm"
+    if not warm:
+        lam, V, res = cold_eigen_pairs(asm.K, asm.M, want, solve, rigid, asm.reference_dofs)
+    link = ChainLink(G, V, None if prev is None else ChainLink(prev.axes, prev.shapes))
+    return ChainStep(lam[:keep], V[:, :keep], res[:keep], warm, tried, solve.factored, link)

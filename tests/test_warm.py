@@ -1,0 +1,125 @@
+"""Warm-started chains (modal_db.warm) against independent cold solves.
+
+The reference is ``modal_db.modes.eigen_pairs``: ARPACK shift-invert with SuperLU's default
+factorization, a separate code path from the chain's (start space, Rayleigh-Ritz, Krylov
+blocks, symmetric factorization). Both accept a pair at a normwise backward error of 1e-8;
+Rayleigh quotients make the eigenvalue error quadratic in the vector error, so frequencies
+agree far below that (1e-7 relative is a loose bound), and shapes to a MAC of 1 - 1e-6.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import structure_of
+
+from modal_db.assembly import assemble, body_axes
+from modal_db.modes import RESIDUAL_TOL, eigen_pairs
+from modal_db.reduced import body_frame_shapes
+from modal_db.warm import OVERSAMPLE, ChainLink, chain_step, warm_eigen_pairs
+
+
+def lattice(bays: int) -> dict:
+    t = {"type": "lattice", "bays": bays, "bay_length": 0.5, "width": 0.5,
+         "elements_per_member": 1, "area": 8.718e-5, "iy": 3.599e-9, "iz": 3.599e-9,
+         "torsion_constant": 7.198e-9, "youngs_modulus": 70.0e9, "poisson_ratio": 0.33,
+         "density": 2700.0, "theory": "euler-bernoulli"}
+    return t
+
+
+@pytest.fixture(scope="module")
+def boom_arm():
+    """A 6 m lattice boom with a 3 m lattice arm on a revolute joint at its tip (432 DOF):
+    the benchmark's structure at a size a test affords."""
+    return structure_of({
+        "base": {"type": "clamped", "planar": False},
+        "bodies": {"boom": lattice(12), "arm": lattice(6)},
+        "joints": {"root": {"type": "fixed", "parent": "base", "child": "boom"},
+                   "deploy": {"type": "revolute", "parent": "boom", "child": "arm",
+                              "at": [6.0, 0.25, 0.25], "axis": [0.0, 0.0, 1.0],
+                              "angle_deg": 0.0}}})
+
+
+def mac(a: np.ndarray, b: np.ndarray, M) -> np.ndarray:
+    """Mass-weighted MAC of matching columns."""
+    num = np.einsum("ij,ij->j", a, M @ b) ** 2
+    return num / (np.einsum("ij,ij->j", a, M @ a) * np.einsum("ij,ij->j", b, M @ b))
+
+
+#: Modes kept in these tests: 1.8 to 52 Hz, well apart from the next ones. (Where the cut
+#: falls inside a dense cluster, e.g. the members' own bending modes of a lattice meshed with
+#: two elements per member, warm starts converge slowly and fall back to cold solves: correct,
+#: only slower; the fallback test covers that path.)
+KEEP = 8
+
+
+def test_chain_matches_independent_cold_solves(boom_arm):
+    keep = KEEP
+    link = None
+    warm = 0
+    for deg in np.arange(0.0, 40.0, 4.0):
+        asm = assemble(boom_arm, np.radians([deg]))
+        step = chain_step(boom_arm, asm, keep, True, link)
+        lam, V, res, link = step.lam, step.shapes, step.residuals, step.link
+        warm += step.warm
+        lam_c, V_c, _, _ = eigen_pairs(asm.K, asm.M, keep)
+        assert np.abs(lam / lam_c - 1).max() < 1e-7
+        assert res.max() <= RESIDUAL_TOL
+        # Only non-degenerate modes have a unique shape to compare.
+        f = np.sqrt(lam_c)
+        gap = np.minimum(np.r_[np.inf, np.diff(f)], np.r_[np.diff(f), np.inf]) / f
+        assert mac(V, V_c, asm.M)[gap > 1e-3].min() > 1 - 1e-6
+    assert warm == 8, "every point after the second must come from an accepted warm start"
+
+
+def start_residual(st, link, asm, keep) -> float:
+    """Largest backward error of the Rayleigh-Ritz pairs on a link's start space alone."""
+    start = link.start(body_axes(st, asm))
+    return warm_eigen_pairs(asm.K, asm.M, keep, start, blocks=0,
+                            width=keep + OVERSAMPLE)[2][:keep].max()
+
+
+def test_two_point_start_space_is_second_order_in_the_step(boom_arm):
+    # The start space [Phi_k, Phi_k-1] holds the linear extrapolation of the modes, so its
+    # Ritz pairs are O(h^2) off; Phi_k alone is O(h). Measured on steps h = 2, 1, 0.5 deg
+    # ending at 20 deg: observed orders 2.3 and 2.0 (1.7 is the pre-asymptotic floor
+    # accepted); a one-point start stays ~1e-3.
+    keep = KEEP
+    two, one = [], []
+    for h in (2.0, 1.0, 0.5):
+        asms = [assemble(boom_arm, np.radians([20.0 - k * h])) for k in (2, 1, 0)]
+        link = None
+        for asm in asms[:2]:
+            link = chain_step(boom_arm, asm, keep, True, link).link
+        two.append(start_residual(boom_arm, link, asms[2], keep))
+        one.append(start_residual(boom_arm, ChainLink(link.axes, link.shapes), asms[2], keep))
+    order = np.log2(np.array(two[:-1]) / np.array(two[1:]))
+    assert order.min() > 1.7, order
+    assert max(two[i] / one[i] for i in range(3)) < 1e-3, (two, one)
+
+
+def test_bad_start_fails_and_chain_falls_back_to_cold(boom_arm):
+    keep = KEEP
+    asm = assemble(boom_arm, np.radians([20.0]))
+    rng = np.random.default_rng(1)
+    junk = rng.standard_normal((asm.n, keep + OVERSAMPLE))
+    *_, status = warm_eigen_pairs(asm.K, asm.M, keep, junk, blocks=0)
+    assert status == "failed"  # a random space passes no residual test
+    G = body_axes(boom_arm, asm)
+    link = ChainLink(G, junk, ChainLink(G, junk))
+    step = chain_step(boom_arm, asm, keep, True, link)
+    assert step.tried and not step.warm, "a warm start from junk must be tried and refused"
+    lam_c = eigen_pairs(asm.K, asm.M, keep)[0]
+    assert np.abs(step.lam / lam_c - 1).max() < 1e-7
+
+
+def test_body_axes_agree_with_body_frame_shapes(boom_arm):
+    # Two code paths: body_axes builds G from master rows; body_frame_shapes rotates full
+    # nodal DOFs node by node. At master rows they must agree, and G must be orthogonal.
+    asm = assemble(boom_arm, np.radians([33.0]))
+    G = body_axes(boom_arm, asm)
+    assert abs(G.T @ G - np.eye(asm.n)).max() < 1e-14
+    V = np.random.default_rng(2).standard_normal((asm.n, 3))
+    X, _ = body_frame_shapes(boom_arm, asm, V)
+    rows = asm.master_rows >= 0
+    assert np.abs((G.T @ V)[rows] - X[asm.master_rows[rows]]).max() < 1e-13
