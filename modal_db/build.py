@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import functools
+import importlib
 import json
 import multiprocessing as mp
 import os
@@ -44,13 +45,16 @@ from .errors import DatabaseError
 from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
 from .loads import parse_loads
 from .reduced import body_frame_shapes, point_data
+from .refine import Interval, flagged_intervals, level_maps, refine_axes
 from .scenario import load_scenario, parse_scenario
 from .store import (
     Layout,
     check_structure,
+    copy_level,
     create,
     loads_hash,
     open_file,
+    spec_from_json,
     spec_to_json,
     structure_hash,
     write_edge,
@@ -65,9 +69,18 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)
+class RefineRound:
+    """One round of local refinement: the level it made and the intervals it bisected."""
+
+    level: int
+    intervals: tuple[Interval, ...]
+
+
+@dataclass(frozen=True)
 class BuildReport:
-    """What a build did: points computed now, points already there, warm starts accepted
-    out of tried, wall time (s) and whether the database is complete."""
+    """What a build did: points computed now, points already there (or copied from a
+    coarser level), warm starts accepted out of tried, wall time (s), whether the database is
+    complete, the refinement rounds run now, and the intervals still flagged at the end."""
 
     path: Path
     computed: int
@@ -76,6 +89,8 @@ class BuildReport:
     warm_tried: int
     seconds: float
     complete: bool
+    rounds: tuple[RefineRound, ...] = ()
+    unresolved: tuple[Interval, ...] = ()
 
 
 def default_output(scenario_path: str | Path) -> Path:
@@ -145,14 +160,19 @@ def _single_threaded_env():
 
 
 class _Pool:
-    """Local process pool (spawned processes with single-threaded BLAS)."""
+    """Local process pool (spawned processes with single-threaded BLAS).
+
+    The processes are spawned at once, while the environment says one thread, and each
+    imports the solver in the background (``importlib.import_module``): the caller goes on
+    with its own set-up meanwhile, instead of waiting for the imports.
+    """
 
     def __init__(self, workers: int):
         with _single_threaded_env():
             self.ex = cf.ProcessPoolExecutor(max_workers=workers,
                                              mp_context=mp.get_context("spawn"))
-            # Start the processes now, while the environment says one thread.
-            list(self.ex.map(int, range(workers)))
+            for _ in range(workers):  # each submit spawns a process while none is idle
+                self.ex.submit(importlib.import_module, __name__)
         self.workers = workers
         self.where = f"local process pool, {workers} workers"
 
@@ -194,14 +214,50 @@ class _Dask:
         self.client.close()
 
 
+class _Executor:
+    """The pool or cluster of a build, started on first use (or early with ``start``) and
+    shared by every refinement level."""
+
+    def __init__(self, workers: int | None, scheduler: str | None):
+        self._args = (workers, scheduler)
+        self._ex = None
+
+    def get(self):
+        if self._ex is None:
+            workers, scheduler = self._args
+            self._ex = _Dask(scheduler) if scheduler else _Pool(workers or os.cpu_count() or 1)
+        return self._ex
+
+    def close(self):
+        if self._ex is not None:
+            self._ex.close()
+
+
 # ---------------------------------------------------------------------------------------------
 # The build
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What every level of a build shares."""
+
+    scen: object
+    spec: DatabaseSpec  # the [database] section as given (the base grid)
+    st: object
+    attrs: dict
+    lay: dict  # Layout fields that do not depend on the grid
+    progress: bool
 
 
 def build_database(scenario_path: str | Path, out: str | Path | None = None,
                    workers: int | None = None, scheduler: str | None = None,
                    progress: bool = True) -> BuildReport:
     """Compute (or complete) the modal database of a scenario's ``[database]`` grid.
+
+    With ``[database.refine]``, each complete level is checked (:mod:`modal_db.refine`) and,
+    where neighbouring sets disagree, a finer level is built next to it (``FILE.refining``,
+    the coarser level's points copied) and replaces it once complete. A rerun resumes the
+    level in progress; a complete database is left alone.
 
     Parameters
     ----------
@@ -219,38 +275,110 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
     t_start = time.perf_counter()
     scen = load_scenario(scenario_path)
     spec = parse_database(scen)
-    st = build_structure(scen)
     out = Path(out) if out else default_output(scenario_path)
-    h = structure_hash(st)
-    loads = parse_loads(scen)
-    qs = grid_points(spec, scen)
-    edges, edge_axis = grid_edges(spec.shape)
-    asm0 = assemble(st, qs[0])
-    if spec.count > asm0.n - (len(asm0.rigid_dirs) if asm0.free else 0):
-        raise DatabaseError(scen.path, f"at most {asm0.n} modes (modes + guard) for this "
-                            f"model", f"{spec.count}")
-    lay = Layout(n_points=len(qs), n_edges=len(edges), count=spec.count, nq=qs.shape[1],
-                 n_dof=asm0.n, n_nodes=st.n_nodes, points=tuple(p.name for p in scen.points),
-                 loads=tuple(ld.name for ld in loads))
-    if not out.exists():
-        create(out, spec, lay, qs, edges, edge_axis, {
-            "structure_hash": h, "loads_hash": loads_hash(loads),
+    executor = _Executor(workers, scheduler)
+    if not out.exists() and scheduler is None:
+        executor.get()  # spawn the workers now: their imports overlap the set-up below
+    try:
+        st = build_structure(scen)
+        loads = parse_loads(scen)
+        asm0 = assemble(st, grid_points(spec, scen)[0])
+        if spec.count > asm0.n - (len(asm0.rigid_dirs) if asm0.free else 0):
+            raise DatabaseError(scen.path, f"at most {asm0.n} modes (modes + guard) for this "
+                                f"model", f"{spec.count}")
+        ctx = _Context(scen, spec, st, attrs={
+            "structure_hash": structure_hash(st), "loads_hash": loads_hash(loads),
             "software_version": __version__, "scenario_name": scen.name,
             "q_columns": json.dumps([[j.name for j in scen.movable].index(n)
                                      for n in spec.joints]),
-            "provenance": _provenance(scenario_path, workers, scheduler)})
-    f = open_file(out, "r+")
+            "provenance": _provenance(scenario_path, workers, scheduler),
+            "base_spec": spec_to_json(spec)},
+            lay={"count": spec.count, "nq": len(scen.movable), "n_dof": asm0.n,
+                 "n_nodes": st.n_nodes, "points": tuple(p.name for p in scen.points),
+                 "loads": tuple(ld.name for ld in loads)}, progress=progress)
+        if not out.exists():
+            _create(out, ctx, spec, [])
+        level, totals = _build_level(out, ctx, executor)
+        rounds, unresolved = [], []
+        while spec.refine is not None and totals[4]:
+            step = _refine_round(out, ctx, level, executor)
+            if step is None:
+                break
+            if isinstance(step, list):  # nothing left to split: the intervals still flagged
+                unresolved = step
+                break
+            level, counts, rnd = step
+            rounds.append(rnd)
+            # Points "already there" are those found at the start; copies do not count.
+            totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
+                      totals[3] + counts[3], counts[4]]
+    finally:
+        executor.close()
+    computed, already, warm_ok, warm_tried, complete = totals
+    return BuildReport(out, computed, already, warm_ok, warm_tried,
+                       time.perf_counter() - t_start, complete, tuple(rounds),
+                       tuple(unresolved))
+
+
+def _create(path: Path, ctx: _Context, level: DatabaseSpec, history: list) -> None:
+    """An empty database file for grid ``level`` (the base grid or a refined one)."""
+    qs = grid_points(level, ctx.scen)
+    edges, edge_axis = grid_edges(level.shape)
+    lay = Layout(n_points=len(qs), n_edges=len(edges), **ctx.lay)
+    create(path, level, lay, qs, edges, edge_axis,
+           {**ctx.attrs, "refinement": json.dumps({"rounds": history, "unresolved": []})})
+
+
+def _build_level(path: Path, ctx: _Context, executor: _Executor):
+    """Complete the level in ``path``: returns its spec and (computed, already, warm
+    accepted, warm tried, complete)."""
+    f = open_file(path, "r+")
     try:
-        check_structure(f, out, h, scen.path)
-        if str(f.attrs["spec"]) != spec_to_json(spec):
-            raise DatabaseError(out, f"a database of the [database] section of {scen.path} "
-                                "(delete the file, or write to another with -o)",
-                                "one built with another grid or other options")
-        report = _run(f, out, scen, spec, qs, edges, workers, scheduler, progress)
+        check_structure(f, path, ctx.attrs["structure_hash"], ctx.scen.path)
+        base = str(f.attrs.get("base_spec", f.attrs["spec"]))
+        if base != ctx.attrs["base_spec"]:
+            raise DatabaseError(path, f"a database of the [database] section of "
+                                f"{ctx.scen.path} (delete the file, or write to another "
+                                "with -o)", "one built with another grid or other options")
+        level = spec_from_json(str(f.attrs["spec"]))
+        return level, _run(f, ctx, level, executor)
     finally:
         f.close()
-    return BuildReport(out, report[0], report[1], report[2], report[3],
-                       time.perf_counter() - t_start, report[4])
+
+
+def _refine_round(out: Path, ctx: _Context, level: DatabaseSpec, executor: _Executor):
+    """Check the complete level in ``out``; build the next one if it flags intervals.
+
+    Returns None when nothing is flagged, the list of flagged intervals when none can be
+    split (or ``levels`` rounds are done), else (new level spec, counts, RefineRound)."""
+    with open_file(out, "r+") as f:
+        history = json.loads(str(f.attrs.get("refinement", '{"rounds": []}')))["rounds"]
+        edges = f["grid/edges"][()]
+        flagged = flagged_intervals(
+            level, f["points/omega"][()], f["tracking/order"][()],
+            f["edges/overlap"][()] if len(edges) else np.zeros((0, level.count, level.count)),
+            edges, f["grid/edge_axis"][()])
+        new, split, unresolved = refine_axes(level, flagged)
+        if not split or len(history) >= ctx.spec.refine.levels:
+            f.attrs["refinement"] = json.dumps(
+                {"rounds": history, "unresolved": [iv.as_dict() for iv in flagged]})
+            return flagged or None
+    rnd = RefineRound(len(history) + 1, tuple(split))
+    tmp = out.with_name(out.name + ".refining")
+    if tmp.exists():
+        with open_file(tmp) as g:
+            same = str(g.attrs["spec"]) == spec_to_json(new)
+        if not same:  # a leftover of another refinement: start this level afresh
+            tmp.unlink()
+    if not tmp.exists():
+        _create(tmp, ctx, new, history + [{"level": rnd.level,
+                                           "intervals": [iv.as_dict() for iv in split]}])
+    with open_file(out) as src, open_file(tmp, "r+") as dst:
+        pmap, emap = level_maps(level, new, src["grid/edges"][()], dst["grid/edges"][()])
+        copy_level(src, dst, pmap, emap)
+    level, counts = _build_level(tmp, ctx, executor)
+    os.replace(tmp, out)
+    return level, counts, rnd
 
 
 def _provenance(scenario_path, workers, scheduler) -> str:
@@ -263,14 +391,21 @@ def _provenance(scenario_path, workers, scheduler) -> str:
         "scipy": scipy.__version__, "workers": workers, "scheduler": scheduler})
 
 
-def _run(f, out, scen, spec: DatabaseSpec, qs, edges, workers, scheduler, progress):
+def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor):
+    """Compute the missing points and edges of the open file ``f`` (grid ``spec``), then
+    track; returns (computed, already, warm accepted, warm tried, complete)."""
+    scen = ctx.scen
+    qs = f["grid/q"][()]
+    edges = f["grid/edges"][()]
     done_p = f["points/complete"][()].astype(bool)
     done_e = f["edges/complete"][()].astype(bool)
     P = len(qs)
     needed = set(np.nonzero(~done_p)[0].tolist())
     for e in np.nonzero(~done_e)[0]:
         needed.update(int(v) for v in edges[e])
-    chain_list = chains(spec.shape, spec.warm_chain if spec.warm_start else 1)
+    # Chains over the base grid's values of the last axis; inserted values stand alone.
+    base = np.isin(spec.axes[-1], ctx.spec.axes[-1])
+    chain_list = chains(spec.shape, spec.warm_chain if spec.warm_start else 1, base)
     jobs = []
     text = Path(scen.path).read_text(encoding="utf-8")
     for ch in chain_list:
@@ -291,14 +426,13 @@ def _run(f, out, scen, spec: DatabaseSpec, qs, edges, workers, scheduler, progre
     mem: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     warm_ok = warm_tried = computed = 0
     bar = None
-    if progress and jobs:
+    if ctx.progress and jobs:
         from tqdm import tqdm
         bar = tqdm(total=to_compute, unit="pt", file=sys.stderr, desc="modes",
                    dynamic_ncols=True, initial=0)
-    ex = None
     try:
         if jobs:
-            ex = _Dask(scheduler) if scheduler else _Pool(workers or os.cpu_count() or 1)
+            ex = executor.get()
             if bar is not None:
                 bar.set_postfix_str(ex.where, refresh=False)
             limit = 2 * ex.workers  # chains in flight: bounds the shapes held in memory
@@ -324,8 +458,6 @@ def _run(f, out, scen, spec: DatabaseSpec, qs, edges, workers, scheduler, progre
     finally:
         if bar is not None:
             bar.close()
-        if ex is not None:
-            ex.close()
     complete = bool(done_p.all() and done_e.all())
     if complete and (computed or not int(f.attrs.get("tracking_complete", 0))):
         omega = f["points/omega"][()]

@@ -399,6 +399,8 @@ def database_info(path: str | Path) -> dict:
             "provenance": json.loads(str(f.attrs["provenance"])),
             "tracking_complete": bool(int(f.attrs["tracking_complete"])),
             "warm_solves": int(f["points/warm"][()][pc.astype(bool)].sum()),
+            "refinement": json.loads(str(f.attrs.get("refinement",
+                                                     '{"rounds": [], "unresolved": []}'))),
         }
         if info["tracking_complete"]:
             om = f["points/omega"][()]

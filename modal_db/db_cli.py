@@ -30,6 +30,15 @@ def _cmd_build(args) -> int:
     state = "complete" if r.complete else "incomplete"
     print(f"{r.path}: {r.computed} points computed, {r.already} already there, "
           f"warm starts {r.warm_accepted}/{r.warm_tried}, {r.seconds:.1f} s, {state}")
+    for rnd in r.rounds:
+        print(f"refinement level {rnd.level}: {len(rnd.intervals)} intervals bisected")
+        for iv in rnd.intervals:
+            print(f"  {iv.describe()}")
+    if r.unresolved:
+        print(f"still flagged, not refined further ([database.refine] levels or "
+              f"min_step_deg reached): {len(r.unresolved)} intervals")
+        for iv in r.unresolved:
+            print(f"  {iv.describe()}")
     return 0
 
 
@@ -62,6 +71,15 @@ def _cmd_info(args) -> int:
         tag = "  (guard)" if t["guard"] else ""
         print(f"{t['mode']:4d} {t['min_hz']:10.4f} {t['max_hz']:10.4f} "
               f"{t['min_neighbour_mac']:8.3f}{tag}")
+    ref = info.get("refinement", {})
+    for rnd in ref.get("rounds", []):
+        spans = ", ".join(f"{iv['joint']} {iv['from_deg']:g}..{iv['to_deg']:g}"
+                          for iv in rnd["intervals"])
+        print(f"refinement level {rnd['level']}: bisected {spans} deg")
+    if ref.get("unresolved"):
+        spans = ", ".join(f"{iv['joint']} {iv['from_deg']:g}..{iv['to_deg']:g}"
+                          for iv in ref["unresolved"])
+        print(f"refinement: still flagged {spans} deg")
     for e in info["events"]:
         print(f"{e['kind']}: modes {', '.join(map(str, e['modes']))} between "
               f"{e['between_deg'][0]} and {e['between_deg'][1]} deg")

@@ -24,9 +24,10 @@ PRECISIONS = ("float32", "float64")
 #: 2.1x for 4 and 2.5x for 12 on the lattice boom (benchmarks/database-results.md).
 WARM_CHAIN = 8
 _FIELDS = ("modes", "guard", "full_shapes", "precision", "compression", "node_shapes",
-           "warm_start", "warm_chain", "joints", "tracking")
+           "warm_start", "warm_chain", "joints", "tracking", "refine")
 _AXIS_FIELDS = ("from_deg", "to_deg", "step_deg", "count", "values_deg")
 _TRACKING_FIELDS = ("min_mac", "veering_mac")
+_REFINE_FIELDS = ("min_mac", "max_frequency_jump", "levels", "min_step_deg")
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,21 @@ class TrackingSpec:
 
     min_mac: float = 0.8
     veering_mac: float = 0.9
+
+
+@dataclass(frozen=True)
+class RefineSpec:
+    """Local grid refinement (``[database.refine]``; see :mod:`modal_db.refine`).
+
+    A grid interval is bisected when, across an edge in it, a tracked mode's MAC falls
+    below ``min_mac`` or its frequency changes by more than ``max_frequency_jump``
+    (relative), for at most ``levels`` rounds and never below ``min_step_deg`` of spacing.
+    """
+
+    min_mac: float = 0.9
+    max_frequency_jump: float = 0.1
+    levels: int = 2
+    min_step_deg: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -71,6 +87,8 @@ class DatabaseSpec:
     warm_chain : int
         Points per chain along the last axis; each chain starts with a cold solve.
     tracking : TrackingSpec
+    refine : RefineSpec or None
+        Local refinement, if ``[database.refine]`` is given.
     """
 
     joints: tuple[str, ...]
@@ -85,6 +103,7 @@ class DatabaseSpec:
     warm_start: bool
     warm_chain: int
     tracking: TrackingSpec
+    refine: RefineSpec | None = None
 
     @property
     def count(self) -> int:
@@ -150,7 +169,23 @@ def parse_database(scen) -> DatabaseSpec:
         node_shapes=rd.boolean(t, "node_shapes", "database", default=False),
         warm_start=rd.boolean(t, "warm_start", "database", default=True),
         warm_chain=rd.integer(t, "warm_chain", "database", default=WARM_CHAIN, minimum=1),
-        tracking=tracking)
+        tracking=tracking, refine=_refine(rd, t))
+
+
+def _refine(rd: Reader, t: Mapping) -> RefineSpec | None:
+    if "refine" not in t:
+        return None
+    p = "database.refine"
+    r = rd.table(t, "refine", "database")
+    rd.known(r, p, _REFINE_FIELDS)
+    d = RefineSpec()
+    return RefineSpec(
+        min_mac=_fraction(rd, r, "min_mac", p, d.min_mac),
+        max_frequency_jump=rd.number(r, "max_frequency_jump", p, default=d.max_frequency_jump,
+                                     positive=True),
+        levels=rd.integer(r, "levels", p, default=d.levels, minimum=1),
+        min_step_deg=rd.number(r, "min_step_deg", p, default=d.min_step_deg, positive=True,
+                               unit="deg"))
 
 
 def _fraction(rd: Reader, t: Mapping, key: str, p: str, default: float) -> float:
@@ -234,15 +269,25 @@ def grid_edges(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     return edges[order].astype(np.int64), ax[order].astype(np.int64)
 
 
-def chains(shape: tuple[int, ...], length: int) -> list[list[int]]:
+def chains(shape: tuple[int, ...], length: int, base: np.ndarray | None = None
+           ) -> list[list[int]]:
     """Warm-start chains: runs of at most ``length`` consecutive points along the last axis.
 
     The chains depend only on the grid and ``length`` (never on the number of workers or on
     completion order), so a warm-started build is reproducible bit for bit.
+
+    ``base`` (bool, one per value of the last axis) marks the values of the grid as first
+    given, before local refinement inserted others: the chains run over the base values
+    only, as in the unrefined grid, and every inserted value is a chain of its own. So a
+    point's solve never depends on what refinement inserted next to it, and a refined
+    database is consistent with the points it kept from the coarser one.
     """
     flat = np.arange(int(np.prod(shape))).reshape(-1, shape[-1])
+    is_base = np.ones(shape[-1], bool) if base is None else np.asarray(base, bool)
+    keep = np.nonzero(is_base)[0]
     out = []
     for row in flat:
-        for s in range(0, len(row), length):
-            out.append([int(v) for v in row[s:s + length]])
+        for s in range(0, len(keep), length):
+            out.append([int(v) for v in row[keep[s:s + length]]])
+        out.extend([int(row[i])] for i in np.nonzero(~is_base)[0])
     return out

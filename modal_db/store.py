@@ -34,7 +34,7 @@ import h5py
 import numpy as np
 
 from .errors import DatabaseError
-from .grid import DatabaseSpec, TrackingSpec
+from .grid import DatabaseSpec, RefineSpec, TrackingSpec
 
 FORMAT = "flexslew-modal-db"
 SCHEMA_VERSION = 1
@@ -106,6 +106,8 @@ def spec_to_json(spec: DatabaseSpec) -> str:
          "warm_start": spec.warm_start, "warm_chain": spec.warm_chain,
          "tracking": {"min_mac": spec.tracking.min_mac,
                       "veering_mac": spec.tracking.veering_mac}}
+    if spec.refine is not None:  # absent otherwise: files built before refinement still match
+        d["refine"] = {k: getattr(spec.refine, k) for k in RefineSpec.__dataclass_fields__}
     return json.dumps(d, sort_keys=True)
 
 
@@ -116,7 +118,8 @@ def spec_from_json(text: str) -> DatabaseSpec:
         q_fixed=np.array(d["q_fixed_rad"]), modes=d["modes"], guard=d["guard"],
         full_shapes=d["full_shapes"], precision=d["precision"], compression=d["compression"],
         node_shapes=d["node_shapes"], warm_start=d["warm_start"], warm_chain=d["warm_chain"],
-        tracking=TrackingSpec(**d["tracking"]))
+        tracking=TrackingSpec(**d["tracking"]),
+        refine=RefineSpec(**d["refine"]) if "refine" in d else None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -295,3 +298,28 @@ def read_all(f: h5py.File) -> list[str]:
 
     f.visititems(visit)
     return bad
+
+
+def copy_level(src: h5py.File, dst: h5py.File, points: np.ndarray, edges: np.ndarray) -> int:
+    """Copy the complete points and edges of a coarser level into a refined file.
+
+    ``points[p]`` / ``edges[e]``: the source index of the destination's point / edge, -1 for
+    none (see :func:`modal_db.refine.level_maps`). Idempotent: what the destination already
+    has complete is left alone, so an interrupted copy is resumed. Returns the points copied.
+    """
+    done_src = src["points/complete"][()].astype(bool)
+    done_dst = dst["points/complete"][()].astype(bool)
+    n = 0
+    for p in np.nonzero((points >= 0) & ~done_dst)[0]:
+        s = int(points[p])
+        if not done_src[s]:
+            continue
+        values = {name: ds[s] for name, ds in src["points"].items() if name != "complete"}
+        write_point(dst, int(p), values, float(src["provenance/solve_time"][s]))
+        n += 1
+    e_src = src["edges/complete"][()].astype(bool)
+    e_dst = dst["edges/complete"][()].astype(bool)
+    for e in np.nonzero((edges >= 0) & ~e_dst)[0]:
+        if e_src[int(edges[e])]:
+            write_edge(dst, int(e), src["edges/overlap"][int(edges[e])])
+    return n
