@@ -214,15 +214,22 @@ def test_refinement_killed_at_random_moments_then_resumed_is_bitwise_equal(tmp_p
     duration = time.perf_counter() - t0
     assert proc.returncode == 0 and "refinement level 1" in proc.stdout, proc.stdout
     rng = random.Random(7)
+    refining = out.with_name(out.name + ".refining")
     states = set()
-    for _ in range(4):
+    for k in range(4):
         p = subprocess.Popen(cmd(out), cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL, start_new_session=True)
-        time.sleep(rng.uniform(0.3, 1.0) * duration)
+        if k % 2 == 0:  # any moment of the run
+            time.sleep(rng.uniform(0.3, 1.0) * duration)
+        else:  # a moment while a refined level is being built
+            t_end = time.perf_counter() + duration
+            while not refining.exists() and p.poll() is None and time.perf_counter() < t_end:
+                time.sleep(0.01)
+            time.sleep(rng.uniform(0.0, 0.2))
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
         p.wait()
-        states.add(out.with_name(out.name + ".refining").exists())
+        states.add(refining.exists())
     proc = subprocess.run(cmd(out), cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert True in states, "at least one kill must land while a refined level is built"
