@@ -7,7 +7,7 @@
    solve (`eigen_pairs`, shift-invert ARPACK), the reproducible cold solve of the build
    (symmetric factorization), and the chain warm start, all at the same 1e-8 backward error.
    Interleaved point by point, so that machine load hits all three alike.
-2. Speed-up of a build with 2 workers against 1 (a 40-bay boom, 16 points).
+2. Speed-up of a whole build with 2 workers against 1 (the same structure and grid).
 3. File size against naive float64 full shapes (P x n x m x 8 bytes).
 4. Interpolation query time against model size (3-point databases of 5, 20 and 84 bays).
 """
@@ -101,19 +101,19 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
             "res": worst_res, "length": chain, "no_factor": no_factor}
 
 
-def bench_workers(tmp: Path) -> dict:
+def bench_workers(tmp: Path, points: int) -> dict:
     from modal_db.build import build_database
 
     p = tmp / "mid.toml"
-    p.write_text(boom_arm(40, "from_deg = 0.0\nto_deg = 90.0\ncount = 16"))
+    p.write_text(boom_arm(84, f"from_deg = 0.0\nto_deg = 90.0\ncount = {points}"))
     out = {}
-    for w in (1, 2, 1, 2, 1, 2):  # alternating, the fastest of three: the machine is shared
+    for w in (1, 2, 1, 2):  # alternating, the faster of two: the machine is shared
         f = tmp / f"w{w}.h5"
         if f.exists():
             f.unlink()
         r = build_database(p, f, workers=w, progress=False)
         out[w] = min(out.get(w, np.inf), r.seconds)
-    return {"t1": out[1], "t2": out[2], "n_points": 16, "file": tmp / "w2.h5"}
+    return {"t1": out[1], "t2": out[2], "n_points": points, "file": tmp / "w2.h5"}
 
 
 def bench_size(path: Path) -> dict:
@@ -165,7 +165,7 @@ def main() -> None:
         tmp = Path(d)
         from modal_db.grid import WARM_CHAIN
         w = bench_warm(tmp, args.points, args.chain or WARM_CHAIN)
-        k = bench_workers(tmp)
+        k = bench_workers(tmp, args.points)
         s = bench_size(k["file"])
         qrows = bench_query(tmp)
     lines = [
@@ -190,8 +190,9 @@ def main() -> None:
         f"Largest eigenvalue deviation of the chain from the cold solve: {w['dev']:.1e} "
         f"(relative); largest backward error of the chain's pairs: {w['res']:.1e}.",
         "",
-        "## Workers (40-bay boom with arm, 16 points)",
+        f"## Workers (the same boom and arm, a {k['n_points']}-point `modal-db build`)",
         "",
+        f"Whole builds (`build_database`: set-up, pool start, solves, writing, tracking), "
         f"1 worker {k['t1']:.2f} s, 2 workers {k['t2']:.2f} s: speed-up "
         f"{k['t1'] / k['t2']:.2f}x.",
         "",
