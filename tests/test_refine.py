@@ -237,3 +237,28 @@ def test_refinement_killed_at_random_moments_then_resumed_is_bitwise_equal(tmp_p
     assert verify_database(out, path).problems == ()
     assert_bitwise_equal(ref, out)
     assert sorted(datasets(ref)) == sorted(datasets(out))
+
+
+def test_two_joint_grid_is_refined_along_the_axis_that_needs_it(tmp_path):
+    # Turning the shoulder turns the arm rigidly about the clamped base: its modes do not
+    # change, so no shoulder interval may be flagged; the elbow changes the modes.
+    text = (SCENARIOS / "two_link_arm.toml").read_text()
+    path = tmp_path / "arm.toml"
+    path.write_text(text.replace(
+        "[database.joints.shoulder]",
+        "[database.refine]\nmin_mac = 0.01\nmax_frequency_jump = 0.03\nlevels = 1\n\n"
+        "[database.joints.shoulder]"))
+    out = tmp_path / "arm.h5"
+    r = build_database(path, out, workers=2, progress=False)
+    assert len(r.rounds) == 1 and r.rounds[0].intervals
+    assert {iv.joint for iv in r.rounds[0].intervals} == {"elbow"}
+    db = open_database(out, path)
+    assert np.degrees(db.axes[0]) == pytest.approx([0.0, 30.0, 90.0 / 3 * 2, 90.0])
+    elbow = np.degrees(db.axes[1])
+    mids = [0.5 * (math.degrees(iv.lo) + math.degrees(iv.hi)) for iv in r.rounds[0].intervals]
+    assert len(elbow) == 13 + len(mids) and all(np.isclose(elbow, m).any() for m in mids)
+    st = build_structure(load_scenario(path))
+    f = db.data["omega"].reshape(4, len(elbow), -1)
+    for j, e in enumerate(elbow):
+        fresh = system_modes(assemble(st, np.radians([45.0, e])), 4).omega
+        assert np.abs(f[:, j] / fresh - 1).max() < 1e-9
