@@ -1,10 +1,10 @@
 """Building a modal database: parallel over grid points, resumable, reproducible bit for bit.
 
 Work units are **chains**: runs of at most ``warm_chain`` consecutive points along the grid's
-last axis (:func:`modal_db.grid.chains`). A chain's first point is solved cold (shift-invert
-Lanczos from a fixed starting vector); each next point is warm-started from the previous
-point's modes (:mod:`modal_db.warm`), falling back to a cold solve when
-the residuals do not pass. Why chains: a warm start that took whichever neighbour happened
+last axis (:func:`modal_db.grid.chains`). A chain's first two points are solved cold
+(shift-invert Lanczos from a fixed starting vector); each next point is warm-started from the
+two points before it (:mod:`modal_db.warm`), falling back to a cold solve when the residuals
+do not pass. Why chains: a warm start that took whichever neighbour happened
 to be finished would make the stored numbers depend on completion order, and a resumed or
 Dask build would then differ from an uninterrupted one in the last bits. A chain depends
 only on the grid and ``warm_chain``, never on the number of workers or on timing. Tracking
@@ -18,6 +18,12 @@ axes, :func:`modal_db.reduced.body_frame_shapes`) as soon as both ends are in me
 SIGKILL loses at most the chains in flight. On resume, the chains holding a missing point,
 or an end of a missing edge, are recomputed from their first point (the shapes are not kept
 in the file unless asked for); completed points are not rewritten.
+
+Local refinement (``[database.refine]``, :mod:`modal_db.refine`) builds each finer level as
+``FILE.refining`` with the same machinery: the coarser level's points and overlaps are
+copied in, and the points that a new edge needs are recomputed. Chains run over the base
+grid's values only (inserted values are solved alone), so a recomputed point is bitwise the
+point that was copied, and every overlap agrees with the data stored at its ends.
 """
 
 from __future__ import annotations

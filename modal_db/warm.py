@@ -1,21 +1,27 @@
 """Warm-started eigen-solutions along a chain of neighbouring configurations.
 
-The modal database solves the same structure at many nearby joint angles. Each point of a
-chain (:mod:`modal_db.build`) starts from the previous point's modes:
+The modal database solves the same structure at many nearby joint angles. From the third
+point of a chain (:mod:`modal_db.build`) on, a point starts from the modes of the two points
+before it:
 
-1. **Transfer.** The previous modes are carried into the new configuration in body axes,
-   ``X = G(q_b) G(q_a)^T Phi_a`` (:func:`modal_db.assembly.body_axes`): a subtree that only
+1. **Transfer.** Their modes are carried into the new configuration in body axes,
+   ``X_j = G(q) G(q_j)^T Phi_j`` (:func:`modal_db.assembly.body_axes`): a subtree that only
    turns with its joint keeps its components, so what is left to correct is the genuine
-   change of the modes, not the rotation of the shapes. On the lattice boom this saves one
-   Krylov block.
-2. **Block Krylov Rayleigh-Ritz** of (K, M) on ``span[X, A X, A V_1, ...]`` with
+   change of the modes, not the rotation of the shapes.
+2. **Start space** ``span[X_k, X_k-1]`` (:meth:`ChainLink.start`). It holds the linear
+   extrapolation ``2 X_k - X_k-1``, so its Ritz pairs are O(h^2) off where one point's modes
+   are O(h) off (``tests/test_warm.py`` measures the order). On the 21,024-DOF lattice boom
+   with 1.84 deg steps its backward errors are ~6e-10 with the transfer and ~8e-7 without:
+   most points pass with this step alone, and need no factorization of K.
+3. **Block Krylov Rayleigh-Ritz** of (K, M) on ``span[X, A V_1, A V_2, ...]`` with
    ``A = K^+ M``, where each new block is A applied only to the Ritz vectors that have not
    yet converged (plus the oversampled ones that shield the top wanted pair): converged
    pairs are not expanded again (deflation, as in thick-restart Lanczos; Stewart, Matrix
    Algorithms II, Sec. 5.1). Blocks are orthogonalised twice against the basis
    (CGS2, "twice is enough", Giraud et al., Numer. Math. 101, 2005) and made orthonormal by
-   CholQR2 (Yamamoto et al., ETNA 44, 2015).
-3. **The cold solve's acceptance test**: the normwise backward error of every wanted pair
+   SVQB (Stathopoulos & Wu, SIAM J. Sci. Comput. 23, 2002), which drops dependent
+   directions instead of amplifying them.
+4. **The cold solve's acceptance test**: the normwise backward error of every wanted pair
    (:data:`modal_db.modes.RESIDUAL_TOL`), recomputed from the final vectors. Failing it, the
    caller falls back to a cold solve.
 
@@ -192,15 +198,16 @@ class ChainLink:
 
     Attributes
     ----------
-    axes : csr_matrix (n, n)
-        Body-to-base rotation of the reduced DOFs at this point (:func:`body_axes`).
+    axes : csr_matrix (n, n) or None
+        Body-to-base rotation of the reduced DOFs at this point (:func:`body_axes`); None
+        when the chain is not warm-started.
     shapes : ndarray (n, p)
         This point's mass-normalised modes, oversampled ones included.
     previous : ChainLink or None
         The point before (its own ``previous`` dropped: two points are all a start uses).
     """
 
-    axes: sp.csr_matrix
+    axes: sp.csr_matrix | None
     shapes: np.ndarray
     previous: ChainLink | None = None
 
@@ -212,7 +219,7 @@ class ChainLink:
         the linear extrapolation ``2 Phi_k - Phi_k-1`` (error O(h^2) instead of the O(h) of
         ``Phi_k`` alone), and the Rayleigh-Ritz picks the best combination, also where two
         modes mix in a veering. On the lattice boom it passes the residual test with no
-        Krylov block at all, on steps from 2 to 6 degrees (benchmarks/README.md).
+        Krylov block at all on most points (benchmarks/README.md).
         """
         links = [self] if self.previous is None else [self, self.previous]
         return np.column_stack([axes @ (ln.axes.T @ ln.shapes) for ln in links])
@@ -284,7 +291,8 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
     sparse = asm.n > DENSE_LIMIT
     want = keep + (OVERSAMPLE if warm_start and sparse else 0)
     want = min(want, asm.n - (0 if rigid is None else rigid.shape[1]))
-    G = body_axes(structure, asm)
+    # The body axes are only needed to carry modes to the next point.
+    G = body_axes(structure, asm) if warm_start and sparse else None
     solve = _LazySolver(asm.K, asm.M, rigid, asm.reference_dofs)
     tried = warm = False
     # Warm from the third point of a chain on: from one predecessor only, the start space is
