@@ -335,7 +335,7 @@ def _create(path: Path, ctx: _Context, level: DatabaseSpec, history: list) -> No
            {**ctx.attrs, "refinement": json.dumps({"rounds": history, "unresolved": []})})
 
 
-def _build_level(path: Path, ctx: _Context, executor: _Executor):
+def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "modes"):
     """Complete the level in ``path``: returns its spec and (computed, already, warm
     accepted, warm tried, complete)."""
     f = open_file(path, "r+")
@@ -347,7 +347,7 @@ def _build_level(path: Path, ctx: _Context, executor: _Executor):
                                 f"{ctx.scen.path} (delete the file, or write to another "
                                 "with -o)", "one built with another grid or other options")
         level = spec_from_json(str(f.attrs["spec"]))
-        return level, _run(f, ctx, level, executor)
+        return level, _run(f, ctx, level, executor, desc)
     finally:
         f.close()
 
@@ -382,7 +382,7 @@ def _refine_round(out: Path, ctx: _Context, level: DatabaseSpec, executor: _Exec
     with open_file(out) as src, open_file(tmp, "r+") as dst:
         pmap, emap = level_maps(level, new, src["grid/edges"][()], dst["grid/edges"][()])
         copy_level(src, dst, pmap, emap)
-    level, counts = _build_level(tmp, ctx, executor)
+    level, counts = _build_level(tmp, ctx, executor, f"refine {rnd.level}")
     os.replace(tmp, out)
     return level, counts, rnd
 
@@ -397,7 +397,7 @@ def _provenance(scenario_path, workers, scheduler) -> str:
         "scipy": scipy.__version__, "workers": workers, "scheduler": scheduler})
 
 
-def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor):
+def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = "modes"):
     """Compute the missing points and edges of the open file ``f`` (grid ``spec``), then
     track; returns (computed, already, warm accepted, warm tried, complete)."""
     scen = ctx.scen
@@ -434,7 +434,7 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor):
     bar = None
     if ctx.progress and jobs:
         from tqdm import tqdm
-        bar = tqdm(total=to_compute, unit="pt", file=sys.stderr, desc="modes",
+        bar = tqdm(total=to_compute, unit="pt", file=sys.stderr, desc=desc,
                    dynamic_ncols=True, initial=0)
     try:
         if jobs:
