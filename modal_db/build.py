@@ -84,8 +84,8 @@ class RefineRound:
 
 @dataclass(frozen=True)
 class BuildReport:
-    """What a build did: points computed now, points already there (or copied from a
-    coarser level), warm starts accepted out of tried, wall time (s), whether the database is
+    """What a build did: points computed now (over every level), points already in the file
+    when it started, warm starts accepted out of tried, wall time (s), whether the database is
     complete, the refinement rounds run now, and the intervals still flagged at the end."""
 
     path: Path
@@ -221,8 +221,8 @@ class _Dask:
 
 
 class _Executor:
-    """The pool or cluster of a build, started on first use (or early with ``start``) and
-    shared by every refinement level."""
+    """The pool or cluster of a build, started on the first ``get`` and shared by every
+    refinement level."""
 
     def __init__(self, workers: int | None, scheduler: str | None):
         self._args = (workers, scheduler)
@@ -307,13 +307,10 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
         level, totals = _build_level(out, ctx, executor)
         rounds, unresolved = [], []
         while spec.refine is not None and totals[4]:
-            step = _refine_round(out, ctx, level, executor)
-            if step is None:
+            new, rnd, unresolved = _plan_round(out, ctx, level)
+            if new is None:
                 break
-            if isinstance(step, list):  # nothing left to split: the intervals still flagged
-                unresolved = step
-                break
-            level, counts, rnd = step
+            level, counts = _build_round(out, ctx, level, new, rnd, executor)
             rounds.append(rnd)
             # Points "already there" are those found at the start; copies do not count.
             totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
@@ -352,11 +349,13 @@ def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "mo
         f.close()
 
 
-def _refine_round(out: Path, ctx: _Context, level: DatabaseSpec, executor: _Executor):
-    """Check the complete level in ``out``; build the next one if it flags intervals.
+def _plan_round(out: Path, ctx: _Context, level: DatabaseSpec
+                ) -> tuple[DatabaseSpec | None, RefineRound | None, list[Interval]]:
+    """Check the complete level in ``out`` (:mod:`modal_db.refine`).
 
-    Returns None when nothing is flagged, the list of flagged intervals when none can be
-    split (or ``levels`` rounds are done), else (new level spec, counts, RefineRound)."""
+    Returns (the next level's spec, its round, []) if intervals are to be bisected, else
+    (None, None, the intervals still flagged), after recording those in ``out``: nothing is
+    flagged, none is wide enough to split, or ``levels`` rounds are done."""
     with open_file(out, "r+") as f:
         history = json.loads(str(f.attrs.get("refinement", '{"rounds": []}')))["rounds"]
         edges = f["grid/edges"][()]
@@ -364,12 +363,18 @@ def _refine_round(out: Path, ctx: _Context, level: DatabaseSpec, executor: _Exec
             level, f["points/omega"][()], f["tracking/order"][()],
             f["edges/overlap"][()] if len(edges) else np.zeros((0, level.count, level.count)),
             edges, f["grid/edge_axis"][()])
-        new, split, unresolved = refine_axes(level, flagged)
-        if not split or len(history) >= ctx.spec.refine.levels:
-            f.attrs["refinement"] = json.dumps(
-                {"rounds": history, "unresolved": [iv.as_dict() for iv in flagged]})
-            return flagged or None
-    rnd = RefineRound(len(history) + 1, tuple(split))
+        new, split, _ = refine_axes(level, flagged)
+        if split and len(history) < ctx.spec.refine.levels:
+            return new, RefineRound(len(history) + 1, tuple(split)), []
+        f.attrs["refinement"] = json.dumps(
+            {"rounds": history, "unresolved": [iv.as_dict() for iv in flagged]})
+        return None, None, flagged
+
+
+def _build_round(out: Path, ctx: _Context, level: DatabaseSpec, new: DatabaseSpec,
+                 rnd: RefineRound, executor: _Executor):
+    """Build level ``new`` beside ``out`` (``FILE.refining``), then let it replace ``out``.
+    Returns its spec and counts as :func:`_build_level`."""
     tmp = out.with_name(out.name + ".refining")
     if tmp.exists():
         with open_file(tmp) as g:
@@ -377,14 +382,16 @@ def _refine_round(out: Path, ctx: _Context, level: DatabaseSpec, executor: _Exec
         if not same:  # a leftover of another refinement: start this level afresh
             tmp.unlink()
     if not tmp.exists():
+        with open_file(out) as f:
+            history = json.loads(str(f.attrs.get("refinement", '{"rounds": []}')))["rounds"]
         _create(tmp, ctx, new, history + [{"level": rnd.level,
-                                           "intervals": [iv.as_dict() for iv in split]}])
+                                           "intervals": [iv.as_dict() for iv in rnd.intervals]}])
     with open_file(out) as src, open_file(tmp, "r+") as dst:
         pmap, emap = level_maps(level, new, src["grid/edges"][()], dst["grid/edges"][()])
         copy_level(src, dst, pmap, emap)
     level, counts = _build_level(tmp, ctx, executor, f"refine {rnd.level}")
     os.replace(tmp, out)
-    return level, counts, rnd
+    return level, counts
 
 
 def _provenance(scenario_path, workers, scheduler) -> str:

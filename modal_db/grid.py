@@ -17,11 +17,11 @@ import numpy as np
 from .fields import Reader
 
 PRECISIONS = ("float32", "float64")
-#: Default points per warm-start chain. A chain's first point is cold and its second has one
-#: predecessor to start from; from the third on, the start space of two predecessors usually
-#: passes with no Krylov block (modal_db.warm). Longer chains amortise the first two, fewer
-#: chains leave less to share among workers: 8 gave 2.4x the cold eigsh throughput against
-#: 2.1x for 4 and 2.5x for 12 on the lattice boom (benchmarks/database-results.md).
+#: Default points per warm-start chain. A chain's first two points are solved cold (from one
+#: predecessor a warm start costs more than that); from the third on, the start space of two
+#: predecessors usually passes with no Krylov block (modal_db.warm). Longer chains amortise
+#: the first two, fewer chains leave less to share among workers: 8 gave 2.4x the cold eigsh
+#: throughput against 2.1x for 4 and 2.5x for 12 on the lattice boom (benchmarks/README.md).
 WARM_CHAIN = 8
 _FIELDS = ("modes", "guard", "full_shapes", "precision", "compression", "node_shapes",
            "warm_start", "warm_chain", "joints", "tracking", "refine")
@@ -85,7 +85,7 @@ class DatabaseSpec:
     warm_start : bool
         Warm-start solves from the previous point of the same chain (see :mod:`.build`).
     warm_chain : int
-        Points per chain along the last axis; each chain starts with a cold solve.
+        Points per chain along the last axis; each chain starts with two cold solves.
     tracking : TrackingSpec
     refine : RefineSpec or None
         Local refinement, if ``[database.refine]`` is given.
