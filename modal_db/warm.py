@@ -143,6 +143,8 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
             return x
     nK, nM = spla.norm(K, 1), spla.norm(M, 1)
     Q = [_orthonormal(project(np.asarray(start, dtype=float)))]
+    if Q[0].shape[1] < p:  # the start spans fewer directions than pairs asked for
+        return (np.zeros(p), np.zeros((K.shape[0], p)), np.full(p, np.inf), "failed")
     KQ, MQ = [K @ Q[0]], [M @ Q[0]]
     A, B = Q[0].T @ KQ[0], Q[0].T @ MQ[0]
     open_ = np.arange(count)  # wanted pairs not yet converged

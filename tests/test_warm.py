@@ -105,6 +105,9 @@ def test_bad_start_fails_and_chain_falls_back_to_cold(boom_arm):
     junk = rng.standard_normal((asm.n, keep + OVERSAMPLE))
     *_, status = warm_eigen_pairs(asm.K, asm.M, keep, junk, blocks=0)
     assert status == "failed"  # a random space passes no residual test
+    flat = np.repeat(junk[:, :1], keep + OVERSAMPLE, axis=1)  # one direction, repeated
+    *_, status = warm_eigen_pairs(asm.K, asm.M, keep, flat)
+    assert status == "failed"
     G = body_axes(boom_arm, asm)
     link = ChainLink(G, junk, ChainLink(G, junk))
     step = chain_step(boom_arm, asm, keep, True, link)
