@@ -262,3 +262,15 @@ def test_two_joint_grid_is_refined_along_the_axis_that_needs_it(tmp_path):
     for j, e in enumerate(elbow):
         fresh = system_modes(assemble(st, np.radians([45.0, e])), 4).omega
         assert np.abs(f[:, j] / fresh - 1).max() < 1e-9
+
+
+def test_refined_dask_build_equals_process_pool(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    path = _sparse(tmp_path, True)
+    pool = tmp_path / "pool.h5"
+    assert build_database(path, pool, workers=2, progress=False).rounds
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        dask = tmp_path / "dask.h5"
+        build_database(path, dask, scheduler=cluster.scheduler_address, progress=False)
+    assert_bitwise_equal(pool, dask)
