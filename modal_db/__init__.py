@@ -16,7 +16,7 @@ from .modes import ModalSet, system_modes
 from .scenario import Scenario, load_scenario
 from .structure import Structure, build_structure
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "Assembly", "ComponentModes", "ModalDbError", "ModalSet", "ModelError", "Scenario",

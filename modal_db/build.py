@@ -328,8 +328,11 @@ def _create(path: Path, ctx: _Context, level: DatabaseSpec, history: list) -> No
     qs = grid_points(level, ctx.scen)
     edges, edge_axis = grid_edges(level.shape)
     lay = Layout(n_points=len(qs), n_edges=len(edges), **ctx.lay)
+    # "checked": False until the level has been checked for refinement (a kill after a level
+    # replaced the file and before its check must not look like a finished refinement).
     create(path, level, lay, qs, edges, edge_axis,
-           {**ctx.attrs, "refinement": json.dumps({"rounds": history, "unresolved": []})})
+           {**ctx.attrs, "refinement": json.dumps({"rounds": history, "checked": False,
+                                                   "unresolved": []})})
 
 
 def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "modes"):
@@ -344,9 +347,21 @@ def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "mo
                                 f"{ctx.scen.path} (delete the file, or write to another "
                                 "with -o)", "one built with another grid or other options")
         level = spec_from_json(str(f.attrs["spec"]))
+        if not (f["points/complete"][()].all() and f["edges/complete"][()].all()):
+            _check_version(f, path, ctx)
         return level, _run(f, ctx, level, executor, desc)
     finally:
         f.close()
+
+
+def _check_version(f, path: Path, ctx: _Context) -> None:
+    """Refuse to add points to a file another version of modal-db started: its solves may
+    differ in the last bits, and overlaps between old and new points would not match."""
+    have = str(f.attrs.get("software_version", "?"))
+    if have != ctx.attrs["software_version"]:
+        raise DatabaseError(path, f"a database started by this modal-db "
+                            f"({ctx.attrs['software_version']}) to add points to (delete it "
+                            "or write to another with -o)", f"one from modal-db {have}")
 
 
 def _plan_round(out: Path, ctx: _Context, level: DatabaseSpec
@@ -365,9 +380,12 @@ def _plan_round(out: Path, ctx: _Context, level: DatabaseSpec
             edges, f["grid/edge_axis"][()])
         new, split, _ = refine_axes(level, flagged)
         if split and len(history) < ctx.spec.refine.levels:
+            _check_version(f, out, ctx)
             return new, RefineRound(len(history) + 1, tuple(split)), []
-        f.attrs["refinement"] = json.dumps(
-            {"rounds": history, "unresolved": [iv.as_dict() for iv in flagged]})
+        state = json.dumps({"rounds": history, "checked": True,
+                            "unresolved": [iv.as_dict() for iv in flagged]})
+        if str(f.attrs.get("refinement", "")) != state:
+            f.attrs["refinement"] = state
         return None, None, flagged
 
 
@@ -376,11 +394,8 @@ def _build_round(out: Path, ctx: _Context, level: DatabaseSpec, new: DatabaseSpe
     """Build level ``new`` beside ``out`` (``FILE.refining``), then let it replace ``out``.
     Returns its spec and counts as :func:`_build_level`."""
     tmp = out.with_name(out.name + ".refining")
-    if tmp.exists():
-        with open_file(tmp) as g:
-            same = str(g.attrs["spec"]) == spec_to_json(new)
-        if not same:  # a leftover of another refinement: start this level afresh
-            tmp.unlink()
+    if tmp.exists() and not _same_build(tmp, ctx, new):
+        tmp.unlink()  # a leftover of another scenario, section or version: start afresh
     if not tmp.exists():
         with open_file(out) as f:
             history = json.loads(str(f.attrs.get("refinement", '{"rounds": []}')))["rounds"]
@@ -390,8 +405,24 @@ def _build_round(out: Path, ctx: _Context, level: DatabaseSpec, new: DatabaseSpe
         pmap, emap = level_maps(level, new, src["grid/edges"][()], dst["grid/edges"][()])
         copy_level(src, dst, pmap, emap)
     level, counts = _build_level(tmp, ctx, executor, f"refine {rnd.level}")
+    if not counts[4]:  # pragma: no cover - _run completes a level or raises
+        raise DatabaseError(tmp, "a complete refined level", "an incomplete one")
     os.replace(tmp, out)
     return level, counts
+
+
+#: Attributes that must agree for a file to be resumed (or a leftover level to be reused).
+_SAME = ("structure_hash", "loads_hash", "base_spec", "software_version")
+
+
+def _same_build(path: Path, ctx: _Context, spec: DatabaseSpec) -> bool:
+    """Whether ``path`` is a (partial) build of exactly this level of this scenario."""
+    try:
+        with open_file(path) as g:
+            return str(g.attrs["spec"]) == spec_to_json(spec) and all(
+                str(g.attrs.get(k, "")) == str(ctx.attrs[k]) for k in _SAME)
+    except DatabaseError:
+        return False
 
 
 def _provenance(scenario_path, workers, scheduler) -> str:
@@ -458,12 +489,15 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = 
                     pending.discard(fut)
                     for r in fut.result():
                         p = r["p"]
-                        warm_tried += bool(r["tried"])
-                        warm_ok += bool(r["values"]["warm"])
-                        if not done_p[p]:
+                        if done_p[p]:
+                            # Recomputed for an overlap: its shapes must be the stored ones.
+                            _check_recomputed(f, f.filename, p, r["values"])
+                        else:
                             write_point(f, p, r["values"], r["time"])
                             done_p[p] = True
                             computed += 1
+                            warm_tried += bool(r["tried"])
+                            warm_ok += bool(r["values"]["warm"])
                             if bar is not None:
                                 bar.update(1)
                         mem[p] = (r["phi"], r["mphi"])
@@ -479,6 +513,27 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = 
                    spec.tracking.min_mac, spec.tracking.veering_mac)
         write_tracking(f, tr, spec.modes)
     return computed, already, warm_ok, warm_tried, complete
+
+
+#: Relative agreement required of a recomputed point with its stored data. Chains make a
+#: recomputation bitwise equal with the same software and BLAS settings. With other rounding
+#: (e.g. Dask workers started without single-threaded BLAS) a warm start may land anywhere
+#: within the 1e-8 backward-error test, which moves well-separated modes by far less than
+#: 1e-6, while a degenerate pair turned within its plane changes the maps by O(1).
+RECOMPUTE_TOL = 1e-6
+
+
+def _check_recomputed(f, path, p: int, values: dict) -> None:
+    """Refuse to write overlaps from shapes that differ from the point's stored data."""
+    for name in ("omega", "point_maps", "rigid_influence", "load_maps"):
+        new = np.asarray(values[name], float)
+        old = f["points"][name][p]
+        scale = max(float(np.abs(old).max()) if old.size else 0.0, 1e-300)
+        if old.size and float(np.abs(new - old).max()) > RECOMPUTE_TOL * scale:
+            raise DatabaseError(path, f"point {p} recomputed as it is stored ({name}), to add "
+                                "the overlaps next to it",
+                                "different values: the file was built by another machine, "
+                                "BLAS or modal-db; rebuild it")
 
 
 def _edges_ready(f, edges, edges_of, done_e, mem) -> None:

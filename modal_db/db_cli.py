@@ -72,6 +72,8 @@ def _cmd_info(args) -> int:
         print(f"{t['mode']:4d} {t['min_hz']:10.4f} {t['max_hz']:10.4f} "
               f"{t['min_neighbour_mac']:8.3f}{tag}")
     ref = info.get("refinement", {})
+    if ref.get("checked") is False:
+        print("refinement: the last level is not checked yet (rerun modal-db build)")
     for rnd in ref.get("rounds", []):
         spans = ", ".join(f"{iv['joint']} {iv['from_deg']:g}..{iv['to_deg']:g}"
                           for iv in rnd["intervals"])

@@ -83,9 +83,10 @@ class DatabaseSpec:
     node_shapes : bool
         Store displacement and rotation of every FE node per mode (for a viewer).
     warm_start : bool
-        Warm-start solves from the previous point of the same chain (see :mod:`.build`).
+        Warm-start solves from the two previous points of the same chain (:mod:`.warm`).
     warm_chain : int
-        Points per chain along the last axis; each chain starts with two cold solves.
+        Points per chain along the last axis; each chain starts with two cold solves, so
+        warm starts need 3 or more.
     tracking : TrackingSpec
     refine : RefineSpec or None
         Local refinement, if ``[database.refine]`` is given.

@@ -6,8 +6,9 @@ tracked modes t (guard modes excluded):
 * **MAC** of t across the edge, ``C_ab[t, t]^2`` with ``C_ab = Phi_a^T M Phi_b`` in tracked
   order (the cross-orthogonality of :mod:`modal_db.tracking`). In a degenerate group (modes
   whose frequencies agree to :data:`modal_db.database.DEGENERATE_GAP` at both ends, e.g. the
-  two bending planes of a square boom) single shapes are arbitrary, so the group's subspace
-  MAC ``||C_GG||_F^2 / |G|`` (mean squared cosine of the principal angles) is used instead;
+  two bending planes of a square boom; groups may reach into the guard modes) single shapes
+  are arbitrary, so the group's subspace MAC ``||C_GG||_F^2 / |G|`` (mean squared cosine of
+  the principal angles) is used instead;
 * **frequency jump** ``|f_b - f_a| / min(f_a, f_b)``.
 
 An edge with MAC below ``refine.min_mac`` or a jump above ``refine.max_frequency_jump``
@@ -117,10 +118,12 @@ def flagged_intervals(spec: DatabaseSpec, omega: np.ndarray, order: np.ndarray,
         np.zeros((0, len(spec.shape)), int)
     worst: dict[tuple[int, int], list] = {}
     for e, (a, b) in enumerate(edges):
-        oa, ob = order[a, :m], order[b, :m]
+        # Groups are formed over every stored mode, so that a degenerate pair cut by the
+        # tracked/guard boundary is still judged as a pair; only tracked modes can flag.
+        oa, ob = order[a], order[b]
         wa, wb = omega[a, oa], omega[b, ob]
-        mac = tracked_mac(wa, wb, overlaps[e][oa][:, ob], DEGENERATE_GAP)
-        jump = np.abs(wb - wa) / np.maximum(np.minimum(wa, wb), 1e-300)
+        mac = tracked_mac(wa, wb, overlaps[e][oa][:, ob], DEGENERATE_GAP)[:m]
+        jump = (np.abs(wb - wa) / np.maximum(np.minimum(wa, wb), 1e-300))[:m]
         bad = (mac < r.min_mac) | (jump > r.max_frequency_jump)
         if not bad.any():
             continue

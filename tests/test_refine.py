@@ -27,6 +27,7 @@ from modal_db.build import build_database
 from modal_db.cli import main
 from modal_db.database import database_info, interpolate, open_database, verify_database
 from modal_db.grid import DatabaseSpec, RefineSpec, TrackingSpec, grid_edges
+from modal_db.reduced import body_frame_shapes
 from modal_db.refine import flagged_intervals, level_maps, refine_axes
 
 
@@ -56,6 +57,15 @@ def test_flags_follow_the_mac_and_frequency_thresholds():
         == [(0, 10, 20), (0, 30, 40)]
     assert got[0].modes == (1, 2) and got[0].min_mac == pytest.approx(0.68)
     assert got[1].modes == (3,) and got[1].max_jump == pytest.approx(0.2)
+
+
+def test_degenerate_pair_cut_by_the_guard_boundary_is_judged_as_a_pair():
+    spec = spec_1d([0, 10, 20], modes=1, guard=1, min_mac=0.9)
+    omega = np.tile([1.0, 1.0], (3, 1)) * 2 * np.pi  # one tracked mode, its twin a guard
+    edges, axis = grid_edges((3,))
+    c, s = math.cos(math.pi / 4), math.sin(math.pi / 4)
+    C = np.tile(np.array([[c, -s], [s, c]]), (2, 1, 1))  # the pair turns 45 deg per edge
+    assert flagged_intervals(spec, omega, np.tile([0, 1], (3, 1)), C, edges, axis) == []
 
 
 def test_refine_axes_bisects_down_to_the_minimum_step():
@@ -147,6 +157,7 @@ def test_refinement_inserts_points_where_the_frequencies_jump(refined_unfold, ca
     for a, b, j in zip(deg[:-1], deg[1:], jumps(f)):
         assert j <= JUMP or (round(a, 6), round(b, 6)) in left
     assert verify_database(out, path).problems == ()
+    assert info["refinement"]["checked"]
     # Interpolation works on the non-uniform grid: at a grid value it returns that point.
     mid = interpolate(db, np.radians([deg[1]]))
     assert mid.omega == pytest.approx(db.data["omega"][1], rel=1e-12)
@@ -274,3 +285,62 @@ def test_refined_dask_build_equals_process_pool(tmp_path):
         dask = tmp_path / "dask.h5"
         build_database(path, dask, scheduler=cluster.scheduler_address, progress=False)
     assert_bitwise_equal(pool, dask)
+
+
+def test_every_overlap_agrees_with_the_stored_shapes_after_refinement(tmp_path):
+    # Independent of the build's bookkeeping: recompute each edge's overlap from the full
+    # shapes stored at its two ends (C = X_a^T M_body X_b in body axes) and compare with the
+    # stored one. An overlap made from a recomputed shape that differs from the stored data
+    # (e.g. a point warm-started differently) would show here. 1e-9: the overlaps are O(1)
+    # inner products of shapes that are equal to round-off.
+    path = _sparse(tmp_path, True)
+    text = path.read_text().replace('warm_chain = 4', 'warm_chain = 4\nfull_shapes = true')
+    path.write_text(text)
+    out = tmp_path / "fine.h5"
+    assert build_database(path, out, workers=2, progress=False).rounds
+    st = build_structure(load_scenario(path))
+    with h5py.File(out) as f:
+        q, edges = f["grid/q"][()], f["grid/edges"][()]
+        shapes, ov = f["points/shapes"][()], f["edges/overlap"][()]
+    body = {}
+    for p in range(len(q)):
+        body[p] = body_frame_shapes(st, assemble(st, q[p]), shapes[p])
+    worst = max(float(np.abs(body[a][1].T @ body[b][0] - ov[e]).max())
+                for e, (a, b) in enumerate(edges))
+    assert worst < 1e-9, worst
+
+
+def test_a_stale_refining_file_of_other_loads_is_not_reused(tmp_path):
+    path = _sparse(tmp_path, True)
+    out = tmp_path / "db.h5"
+    refining = out.with_name(out.name + ".refining")
+    cmd = [PY, "-m", "modal_db.cli", "build", str(path), "-o", str(out), "--workers", "2",
+           "-q"]
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    t_end = time.perf_counter() + 60
+    while not refining.exists() and p.poll() is None and time.perf_counter() < t_end:
+        time.sleep(0.01)
+    time.sleep(0.05)
+    if p.poll() is None:
+        os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    assert refining.exists(), "the kill must leave a refined level behind"
+    out.unlink()
+    path.write_text(path.read_text().replace("direction = [0.0, 1.0, 1.0]",
+                                             "direction = [1.0, 0.0, 0.0]"))
+    assert main(["build", str(path), "-o", str(out), "-q", "--workers", "2"]) == 0
+    assert verify_database(out, path).problems == ()  # the new loads' maps, not the old
+
+
+def test_a_recomputed_point_that_differs_from_the_stored_one_is_refused(tmp_path, capsys):
+    path = _sparse(tmp_path, False)
+    out = tmp_path / "db.h5"
+    build_database(path, out, workers=1, progress=False)
+    with h5py.File(out, "r+") as f:  # forget one overlap, and corrupt an end's stored data
+        a = int(f["grid/edges"][3][0])
+        f["edges/complete"][3] = 0
+        f["points/point_maps"][a] = -f["points/point_maps"][a]
+    assert main(["build", str(path), "-o", str(out), "-q", "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"point {a} recomputed" in err, err
