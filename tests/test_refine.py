@@ -344,3 +344,18 @@ def test_a_recomputed_point_that_differs_from_the_stored_one_is_refused(tmp_path
     assert main(["build", str(path), "-o", str(out), "-q", "--workers", "1"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"point {a} recomputed" in err, err
+
+
+def test_points_are_not_added_to_a_file_another_version_started(tmp_path, capsys):
+    path = _sparse(tmp_path, False)
+    out = tmp_path / "db.h5"
+    build_database(path, out, workers=1, progress=False)
+    with h5py.File(out, "r+") as f:
+        f.attrs["software_version"] = "0.1.0"
+        f["points/complete"][5] = 0
+        before = f["points/omega"][()]
+    assert main(["build", str(path), "-o", str(out), "-q", "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "from modal-db 0.1.0" in err, err
+    with h5py.File(out) as f:  # nothing written
+        assert np.array_equal(f["points/omega"][()], before)
