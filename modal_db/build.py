@@ -354,6 +354,11 @@ def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "mo
         f.close()
 
 
+def _rounds(f) -> list:
+    """The refinement rounds recorded in an open database file (none for older files)."""
+    return json.loads(str(f.attrs.get("refinement", '{"rounds": []}')))["rounds"]
+
+
 def _check_version(f, path: Path, ctx: _Context) -> None:
     """Refuse to add points to a file another version of modal-db started: its solves may
     differ in the last bits, and overlaps between old and new points would not match."""
@@ -372,7 +377,7 @@ def _plan_round(out: Path, ctx: _Context, level: DatabaseSpec
     (None, None, the intervals still flagged), after recording those in ``out``: nothing is
     flagged, none is wide enough to split, or ``levels`` rounds are done."""
     with open_file(out, "r+") as f:
-        history = json.loads(str(f.attrs.get("refinement", '{"rounds": []}')))["rounds"]
+        history = _rounds(f)
         edges = f["grid/edges"][()]
         flagged = flagged_intervals(
             level, f["points/omega"][()], f["tracking/order"][()],
@@ -398,7 +403,7 @@ def _build_round(out: Path, ctx: _Context, level: DatabaseSpec, new: DatabaseSpe
         tmp.unlink()  # a leftover of another scenario, section or version: start afresh
     if not tmp.exists():
         with open_file(out) as f:
-            history = json.loads(str(f.attrs.get("refinement", '{"rounds": []}')))["rounds"]
+            history = _rounds(f)
         _create(tmp, ctx, new, history + [{"level": rnd.level,
                                            "intervals": [iv.as_dict() for iv in rnd.intervals]}])
     with open_file(out) as src, open_file(tmp, "r+") as dst:
