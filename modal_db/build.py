@@ -58,6 +58,7 @@ from .store import (
     check_structure,
     copy_level,
     create,
+    finalize,
     loads_hash,
     open_file,
     spec_from_json,
@@ -65,7 +66,6 @@ from .store import (
     structure_hash,
     write_edge,
     write_point,
-    write_tracking,
 )
 from .structure import build_structure
 from .tracking import track
@@ -328,11 +328,12 @@ def _create(path: Path, ctx: _Context, level: DatabaseSpec, history: list) -> No
     qs = grid_points(level, ctx.scen)
     edges, edge_axis = grid_edges(level.shape)
     lay = Layout(n_points=len(qs), n_edges=len(edges), **ctx.lay)
-    # "checked": False until the level has been checked for refinement (a kill after a level
-    # replaced the file and before its check must not look like a finished refinement).
-    create(path, level, lay, qs, edges, edge_axis,
-           {**ctx.attrs, "refinement": json.dumps({"rounds": history, "checked": False,
-                                                   "unresolved": []})})
+    attrs = dict(ctx.attrs)
+    if ctx.spec.refine is not None:
+        # "checked": False until the level has been tracked and checked for refinement.
+        attrs["refinement"] = json.dumps({"rounds": history, "checked": False,
+                                          "unresolved": []})
+    create(path, level, lay, qs, edges, edge_axis, attrs)
 
 
 def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "modes"):
@@ -349,9 +350,13 @@ def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "mo
         level = spec_from_json(str(f.attrs["spec"]))
         if not (f["points/complete"][()].all() and f["edges/complete"][()].all()):
             _check_version(f, path, ctx)
-        return level, _run(f, ctx, level, executor, desc)
+        counts = _run(f, ctx, level, executor, desc)
+        tracked = bool(int(f.attrs.get("tracking_complete", 0)))
     finally:
         f.close()
+    if counts[4] and (counts[0] or not tracked):
+        _finish_level(path, ctx, level)
+    return level, counts
 
 
 def _rounds(f) -> list:
@@ -371,12 +376,13 @@ def _check_version(f, path: Path, ctx: _Context) -> None:
 
 def _plan_round(out: Path, ctx: _Context, level: DatabaseSpec
                 ) -> tuple[DatabaseSpec | None, RefineRound | None, list[Interval]]:
-    """Check the complete level in ``out`` (:mod:`modal_db.refine`).
+    """Check the complete, tracked level in ``out`` (:mod:`modal_db.refine`).
 
     Returns (the next level's spec, its round, []) if intervals are to be bisected, else
-    (None, None, the intervals still flagged), after recording those in ``out``: nothing is
-    flagged, none is wide enough to split, or ``levels`` rounds are done."""
-    with open_file(out, "r+") as f:
+    (None, None, the intervals still flagged): nothing is flagged, none is wide enough to
+    split, or ``levels`` rounds are done. (The same check was recorded in the file when the
+    level was tracked, :func:`_finish_level`.)"""
+    with open_file(out) as f:
         history = _rounds(f)
         edges = f["grid/edges"][()]
         flagged = flagged_intervals(
@@ -387,10 +393,6 @@ def _plan_round(out: Path, ctx: _Context, level: DatabaseSpec
         if split and len(history) < ctx.spec.refine.levels:
             _check_version(f, out, ctx)
             return new, RefineRound(len(history) + 1, tuple(split)), []
-        state = json.dumps({"rounds": history, "checked": True,
-                            "unresolved": [iv.as_dict() for iv in flagged]})
-        if str(f.attrs.get("refinement", "")) != state:
-            f.attrs["refinement"] = state
         return None, None, flagged
 
 
@@ -511,13 +513,31 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = 
         if bar is not None:
             bar.close()
     complete = bool(done_p.all() and done_e.all())
-    if complete and (computed or not int(f.attrs.get("tracking_complete", 0))):
-        omega = f["points/omega"][()]
-        tr = track(omega, edges, f["edges/overlap"][()] if len(edges) else
-                   np.zeros((0, spec.count, spec.count)), spec.shape,
-                   spec.tracking.min_mac, spec.tracking.veering_mac)
-        write_tracking(f, tr, spec.modes)
     return computed, already, warm_ok, warm_tried, complete
+
+
+def _finish_level(path: Path, ctx: _Context, level: DatabaseSpec) -> None:
+    """Track the complete level in ``path`` and record its refinement check, in one atomic
+    step (:func:`modal_db.store.finalize`): creating and deleting HDF5 objects is the one
+    kind of write a SIGKILL could leave half done, so it happens on a copy that replaces the
+    file only once written."""
+    with open_file(path) as f:
+        omega = f["points/omega"][()]
+        edges = f["grid/edges"][()]
+        overlaps = f["edges/overlap"][()] if len(edges) else \
+            np.zeros((0, level.count, level.count))
+        edge_axis = f["grid/edge_axis"][()]
+        rounds = _rounds(f)
+    tr = track(omega, edges, overlaps, level.shape, level.tracking.min_mac,
+               level.tracking.veering_mac)
+    attrs = {}
+    if ctx.spec.refine is not None:
+        flagged = flagged_intervals(level, omega, tr.order, overlaps, edges, edge_axis)
+        _, split, _ = refine_axes(level, flagged)
+        last = not split or len(rounds) >= ctx.spec.refine.levels
+        attrs["refinement"] = json.dumps({"rounds": rounds, "checked": True, "unresolved": [
+            iv.as_dict() for iv in flagged] if last else []})
+    finalize(path, tr, level.modes, attrs)
 
 
 #: Relative agreement required of a recomputed point with its stored data. Chains make a

@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -283,6 +284,28 @@ def write_tracking(f: h5py.File, tr, modes: int) -> None:
     f.flush()
     f.attrs["tracking_complete"] = 1
     f.flush()
+
+
+def finalize(path: Path, tr, modes: int, attrs: dict) -> None:
+    """Write the tracking (and ``attrs``) of a complete database atomically.
+
+    Points are written into datasets that exist from the start, one chunk each, with a flush
+    after every point; a SIGKILL then leaves the file readable (LIBRARY-NOTES.md, h5py). The
+    tracking deletes and creates groups and datasets, many metadata blocks at once, and a
+    kill in the middle of that flush was seen to leave a file HDF5 could no longer open. So
+    the tracking goes into a copy, which replaces the file once closed and synced: a kill
+    leaves either the untracked file or the tracked one, never a mixture.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tracking")
+    shutil.copyfile(path, tmp)
+    with h5py.File(tmp, "r+") as f:
+        write_tracking(f, tr, modes)
+        for k, v in attrs.items():
+            f.attrs[k] = v
+    with open(tmp, "rb+") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
 
 
 def read_all(f: h5py.File) -> list[str]:
