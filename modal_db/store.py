@@ -18,8 +18,9 @@ Crash safety (LIBRARY-NOTES.md, h5py): all datasets are created, fully shaped, b
 first point; a point's data is written and flushed, then its completion flag is set and
 flushed, so a flag on disk implies the data on disk. One point per chunk, so a flush never
 leaves a partly filled compressed chunk. The file is created under a temporary name and
-renamed once its layout is flushed, so a kill during creation leaves no half-made file.
-Every dataset has fletcher32 checksums.
+renamed once its layout is flushed, so a kill during creation leaves no half-made file. The
+tracking, the only later step that creates objects, is written on a copy that then replaces
+the file (:func:`finalize`). Every dataset has fletcher32 checksums.
 """
 
 from __future__ import annotations
