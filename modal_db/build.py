@@ -376,24 +376,20 @@ def _check_version(f, path: Path, ctx: _Context) -> None:
 
 def _plan_round(out: Path, ctx: _Context, level: DatabaseSpec
                 ) -> tuple[DatabaseSpec | None, RefineRound | None, list[Interval]]:
-    """Check the complete, tracked level in ``out`` (:mod:`modal_db.refine`).
-
-    Returns (the next level's spec, its round, []) if intervals are to be bisected, else
-    (None, None, the intervals still flagged): nothing is flagged, none is wide enough to
-    split, or ``levels`` rounds are done. (The same check was recorded in the file when the
-    level was tracked, :func:`_finish_level`.)"""
+    """Check the complete, tracked level in ``out`` (:func:`_next_level`; the same check was
+    recorded in the file when the level was tracked): (the next level's spec, its round, [])
+    or (None, None, the intervals still flagged)."""
     with open_file(out) as f:
-        history = _rounds(f)
+        rounds = _rounds(f)
         edges = f["grid/edges"][()]
-        flagged = flagged_intervals(
-            level, f["points/omega"][()], f["tracking/order"][()],
+        new, intervals = _next_level(
+            ctx, level, rounds, f["points/omega"][()], f["tracking/order"][()],
             f["edges/overlap"][()] if len(edges) else np.zeros((0, level.count, level.count)),
             edges, f["grid/edge_axis"][()])
-        new, split, _ = refine_axes(level, flagged)
-        if split and len(history) < ctx.spec.refine.levels:
-            _check_version(f, out, ctx)
-            return new, RefineRound(len(history) + 1, tuple(split)), []
-        return None, None, flagged
+        if new is None:
+            return None, None, intervals
+        _check_version(f, out, ctx)
+        return new, RefineRound(len(rounds) + 1, tuple(intervals)), []
 
 
 def _build_round(out: Path, ctx: _Context, level: DatabaseSpec, new: DatabaseSpec,
@@ -532,12 +528,23 @@ def _finish_level(path: Path, ctx: _Context, level: DatabaseSpec) -> None:
                level.tracking.veering_mac)
     attrs = {}
     if ctx.spec.refine is not None:
-        flagged = flagged_intervals(level, omega, tr.order, overlaps, edges, edge_axis)
-        _, split, _ = refine_axes(level, flagged)
-        last = not split or len(rounds) >= ctx.spec.refine.levels
+        new, flagged = _next_level(ctx, level, rounds, omega, tr.order, overlaps, edges,
+                                   edge_axis)
         attrs["refinement"] = json.dumps({"rounds": rounds, "checked": True, "unresolved": [
-            iv.as_dict() for iv in flagged] if last else []})
+            iv.as_dict() for iv in flagged] if new is None else []})
     finalize(path, tr, level.modes, attrs)
+
+
+def _next_level(ctx: _Context, level: DatabaseSpec, rounds: list, omega, order, overlaps,
+                edges, edge_axis) -> tuple[DatabaseSpec | None, list[Interval]]:
+    """The refinement decision for a complete, tracked level: (the next level's spec, the
+    intervals it bisects), or (None, the intervals still flagged) when nothing is flagged,
+    none is wide enough to split, or ``levels`` rounds are done."""
+    flagged = flagged_intervals(level, omega, order, overlaps, edges, edge_axis)
+    new, split, _ = refine_axes(level, flagged)
+    if split and len(rounds) < ctx.spec.refine.levels:
+        return new, split
+    return None, flagged
 
 
 #: Relative agreement required of a recomputed point with its stored data. Chains make a
