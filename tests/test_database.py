@@ -375,11 +375,27 @@ def test_kill_at_random_moments_then_resume_is_bitwise_equal(tmp_path):
     assert "warm starts 0/" not in proc.stdout, "the test must exercise warm starts"
     rng = random.Random(4)  # fixed seed: the moments vary between kills, the test repeats
     partial = []
-    for _ in range(4):
+    for k in range(4):
+        seen = out.stat().st_size if out.exists() else None
         proc = subprocess.Popen(cmd(out), cwd=ROOT, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, start_new_session=True)
-        # Points arrive in the last part of a run (start-up and pool spawn come first).
-        time.sleep(rng.uniform(0.4, 1.0) * duration)
+        if k % 2 == 0:
+            # Any moment: points arrive in the last part of a run (start-up and pool spawn
+            # come first).
+            time.sleep(rng.uniform(0.4, 1.0) * duration)
+        else:
+            # While points are being written: the file grows with every point (one chunk
+            # each), so wait for it to grow, then kill a little later. On a loaded machine
+            # the fixed fractions of the first kind can all miss the points phase.
+            t_end = time.perf_counter() + duration
+            while proc.poll() is None and time.perf_counter() < t_end:
+                size = out.stat().st_size if out.exists() else None
+                if seen is None:
+                    seen = size
+                elif size is not None and size > seen:
+                    break
+                time.sleep(0.005)
+            time.sleep(rng.uniform(0.0, 0.3))
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)  # the writer and its workers, at once
         proc.wait()
