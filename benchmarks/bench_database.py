@@ -9,7 +9,8 @@
    Interleaved point by point, so that machine load hits all three alike.
 2. Speed-up of a whole build with 2 workers against 1 (the same structure and grid).
 3. File size against naive float64 full shapes (P x n x m x 8 bytes).
-4. Interpolation query time against model size (3-point databases of 5, 20 and 84 bays).
+4. Interpolation query time against model size (3-point databases of 5, 20 and 84 bays),
+   the models interleaved, best of 7 rounds of 300 queries.
 """
 
 from __future__ import annotations
@@ -131,27 +132,32 @@ def bench_size(path: Path) -> dict:
             "full_shapes": spec["full_shapes"]}
 
 
-def bench_query(tmp: Path) -> list[dict]:
+def bench_query(tmp: Path, rounds: int = 7, queries: int = 300) -> list[dict]:
+    """Interpolation time per query; the models interleaved, best of ``rounds`` (the machine
+    is shared: a burst of load hits one round of every model, not one model)."""
+    from modal_db import assemble, build_structure, load_scenario
     from modal_db.build import build_database
     from modal_db.database import interpolate, open_database
 
-    rows = []
+    models = []
     for bays in (5, 20, 84):
         p = tmp / f"q{bays}.toml"
         p.write_text(boom_arm(bays, "values_deg = [0.0, 10.0, 20.0]"))
         f = tmp / f"q{bays}.h5"
         build_database(p, f, workers=2, progress=False)
         db = open_database(f)
-        qs = np.radians(np.linspace(0.5, 19.5, 2000))
-        interpolate(db, qs[:1])
-        t0 = time.perf_counter()
-        for q in qs:
-            interpolate(db, np.array([q]))
-        dt = (time.perf_counter() - t0) / len(qs)
-        from modal_db import assemble, build_structure, load_scenario
+        interpolate(db, np.radians([1.0]))
         n = assemble(build_structure(load_scenario(p)), np.zeros(1)).n
-        rows.append({"bays": bays, "n": n, "us": dt * 1e6})
-    return rows
+        models.append((bays, n, db))
+    qs = np.radians(np.linspace(0.5, 19.5, queries))
+    best = {bays: np.inf for bays, _, _ in models}
+    for _ in range(rounds):
+        for bays, _, db in models:
+            t0 = time.perf_counter()
+            for q in qs:
+                interpolate(db, np.array([q]))
+            best[bays] = min(best[bays], (time.perf_counter() - t0) / len(qs))
+    return [{"bays": bays, "n": n, "us": best[bays] * 1e6} for bays, n, _ in models]
 
 
 def main() -> None:
