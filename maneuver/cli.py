@@ -56,10 +56,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="scenario TOML file with [slew]")
     r.add_argument("--db", metavar="FILE", help="modal database (default: reuse, complete or "
                    "build <scenario>.db.h5 next to the scenario)")
-    r.add_argument("--method", choices=("system-modes", "direct", "floating-frame"),
+    r.add_argument("--method", choices=("system-modes", "direct", "floating-frame", "exudyn"),
                    default="system-modes", help="system-modes (default), or a full-order "
-                   "reference: direct (quasistatic, all DOFs) or floating-frame (with the "
-                   "Coriolis, centrifugal and Euler coupling)")
+                   "reference: direct (quasistatic, all DOFs), floating-frame (with the "
+                   "Coriolis, centrifugal and Euler coupling), exudyn (the independent engine "
+                   "Exudyn, geometrically exact beams; pip install 'flexslew[exudyn]')")
+    r.add_argument("--exudyn-split", type=int, metavar="N", help="Exudyn beam elements per FE "
+                   "element (default: at least 2, and 16 per beam)")
+    r.add_argument("--exudyn-step", type=float, metavar="S", help="Exudyn time step, s "
+                   "(default: the full-order references' step)")
     r.add_argument("-o", "--output", metavar="RESULTS.h5", help="results file (default: "
                    "out/<scenario>/<method>.h5)")
     r.add_argument("--csv", metavar="DIR", help="also write CSV files here")

@@ -36,7 +36,7 @@ from .results import SlewResults, write_csv, write_plots, write_results
 from .rigid import rigid_torques
 from .slew import Slew, parse_slew
 
-METHODS = ("system-modes", "direct", "floating-frame")
+METHODS = ("system-modes", "direct", "floating-frame", "exudyn")
 
 
 def slew_loads(scen: Scenario):
@@ -155,12 +155,13 @@ def _world_point(st, q, base_q, fid, u_base_axes):
 
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
              log=print, fps: float | None = 30.0, scale: float | None = None,
-             live=None) -> SlewResults:
+             live=None, engine_options: dict | None = None) -> SlewResults:
     """Simulate the scenario's slew; see the module docstring. With ``fps``, the results carry
     the viewer's frames of the deforming structure at that rate (system modes need the
     database's node shapes, ``[database] node_shapes = true``; without them, no frames).
     ``live``: a :class:`~maneuver.viewer.live.LiveViewer` to stream those frames to while
-    integrating."""
+    integrating. ``engine_options``: ``split`` and ``step`` overrides of the Exudyn model
+    (:func:`maneuver.exudyn_engine.choose_settings`)."""
     from modal_db import __version__
     from modal_db.assembly import assemble
     from modal_db.modes import system_modes
@@ -189,10 +190,25 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
         t = time_grid(slew, load_breaks, min(steps) if steps else None, None)
     else:
+        if zeta:
+            raise rd.fail("slew.damping_ratio", f"0 for --method {method} (modal damping is "
+                          "a system-modes option)", zeta)
+        if method == "exudyn":
+            from .exudyn_engine import check_representable, exudyn_version
+            attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
+            check_representable(st, scen.path, loads)
         asm0 = assemble(st, scen.q0)
         f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
         t = time_grid(slew, load_breaks, None, f_max)
         attrs["database_hash"] = ""
+    engine = None
+    if method == "exudyn":
+        from .exudyn_engine import choose_settings
+        engine = choose_settings(st, float(np.min(np.diff(t))), **(engine_options or {}))
+        n = max(1, math.ceil(slew.duration / engine.step - 1e-9))
+        t = np.linspace(0.0, slew.duration, n + 1)
+        log(f"exudyn {attrs['engine'].split()[-1]}: {engine.describe(st)}, {n} steps")
+        attrs["engine_settings"] = engine.describe(st)
     q, v, a = slew(t)
     if db is not None:
         check_within_grid(scen, db, t, q)
@@ -245,11 +261,24 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
                 rows = np.array([(interpolate_node_shapes(db, shapes, q[k]) @ eta[k]).reshape(-1)
                                  for k in keep])
                 frames = _frames(scen, st, t, q, rows, keep, method, fps, scale)
+    elif method == "exudyn":
+        from .exudyn_engine import engine_motion, simulate
+        free = scen.base == "free"
+        run = simulate(st, slew, scen.q0, loads, engine, slew.duration,
+                       node_steps=None if free else keep, source=scen.path)
+        if len(run.t) != len(t) or np.abs(run.t - t).max() > 1e-9 * slew.duration:
+            t = run.t
+            q, v, a = slew(t)
+        motion = engine_motion(st, run, q, keep)
+        elastic, eta = motion.elastic, np.zeros((len(t), 0))
+        tau_el = None  # the engine gives the whole torque, below
+        monitor = {}
+        switches = np.zeros((0, 5))
+        warnings = []
+        frames = _frames(scen, st, t, q, motion.u_record, keep, method, fps, scale) \
+            if len(keep) else None
     else:
         from .fullorder import integrate_full_order
-        if zeta:
-            raise rd.fail("slew.damping_ratio", "0 for the full-order methods (modal damping "
-                          "is a system-modes option)", zeta)
         on_record = None
         if live is not None and live.active:
             def on_record(i, u_i):
@@ -265,8 +294,13 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
             if len(keep) else None
     tau_rigid = np.array([rigid_torques(st, q[i], v[i], a[i], base_of(i))
                           for i in range(len(t))]) if q.shape[1] else np.zeros((len(t), 0))
+    if method == "exudyn":
+        tau_el = run.torque - tau_rigid
     total = {}
     for p in points:
+        if method == "exudyn":
+            total[p] = motion.total[p]
+            continue
         fid = st.tree.point_frames[p]
         if bm is None:
             rigid_pos = np.array([frame_position(st.tree, q[i], fid) for i in range(len(t))])
@@ -274,7 +308,9 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         else:  # world position; the elastic field is carried by the moving base frame
             total[p] = np.array([_world_point(st, q[i], bm.q[i], fid, elastic[p][i])
                                  for i in range(len(t))])
-    if bm is not None:
+    if method == "exudyn" and bm is not None:
+        monitor["base_pose"] = motion.base_pose
+    elif bm is not None:
         monitor["base_pose"] = bm.q
     attrs["warnings"] = "\n".join(warnings)
     return SlewResults(t=t, joints=tuple(j.name for j in scen.movable), q=q, qd=v, qdd=a,
@@ -290,6 +326,25 @@ def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):
     u[keep] = u_rows
     return frames_from_motion(st, t, q, u, fps=fps, scale=scale,
                               title=f"{scen.name} ({method})")
+
+
+def engine_options(scen: Scenario, args) -> dict:
+    """``--exudyn-split`` / ``--exudyn-step``, checked; only with ``--method exudyn``."""
+    out = {}
+    for opt, key, ok, what in (("--exudyn-split", "split", lambda x: 1 <= x <= 64,
+                                "an integer in [1, 64]"),
+                               ("--exudyn-step", "step", lambda x: 1e-6 <= x <= 1.0,
+                                "a step in [1e-6, 1] s")):
+        value = getattr(args, opt[2:].replace("-", "_"), None)
+        if value is None:
+            continue
+        if args.method != "exudyn":
+            raise ScenarioError(scen.path, opt, "--method exudyn with this option",
+                                args.method)
+        if not (math.isfinite(value) and ok(value)):
+            raise ScenarioError(scen.path, opt, what, value)
+        out[key] = value
+    return out
 
 
 def run_command(args) -> int:
@@ -309,7 +364,7 @@ def run_command(args) -> int:
         live = LiveViewer(build_structure(scen), scale=args.scale, title=scen.name).__enter__()
     try:
         r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
-                     live=live)
+                     live=live, engine_options=engine_options(scen, args))
     except BaseException:
         if live is not None:
             live.close()

@@ -1,0 +1,414 @@
+"""``--method exudyn``: the independent reference engine.
+
+First the engine model itself against closed forms (a static tip load on a cantilever, the
+rigid torque of a slow slew), then its discretisation against itself refined (convergence),
+then system modes against it on every shipped planar slew and over the unfold rate sweep, and
+bad input. Every figure compared is max |diff| / peak of the Exudyn run, the measure the issue
+and the README use.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import SCENARIOS, beam_table
+from unfold_sweep import DURATIONS, unfold_variant
+
+from maneuver.cli import main as maneuver_main
+from maneuver.exudyn_engine import choose_settings
+from maneuver.results import read_results
+from maneuver.run import run_slew
+from modal_db.build import build_database
+from modal_db.scenario import load_scenario
+from modal_db.structure import build_structure
+
+QUIET = dict(log=lambda m: None, fps=None)
+
+
+def _toml(d: dict, prefix: str = "") -> str:
+    """A small TOML writer for the test scenarios (tables, arrays of tables, scalars)."""
+    scalars, tables = [], []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            tables.append((k, v))
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for item in v:
+                tables.append((f"[{k}]", item))
+        else:
+            scalars.append(f"{k} = {_value(v)}")
+    out = ""
+    if scalars:
+        out += (f"[{prefix}]\n" if prefix else "") + "\n".join(scalars) + "\n\n"
+    for k, v in tables:
+        if k.startswith("["):
+            name = f"{prefix}.{k[1:-1]}" if prefix else k[1:-1]
+            out += f"[[{name}]]\n" + "".join(f"{a} = {_value(b)}\n" for a, b in v.items()) + "\n"
+        else:
+            out += _toml(v, f"{prefix}.{k}" if prefix else k)
+    return out
+
+
+def _value(v) -> str:
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def _diff(a, b, point="tip") -> float:
+    """max |a - b| / peak |b| of a point's elastic displacement, b interpolated on a's grid."""
+    yb = np.column_stack([np.interp(a.t, b.t, b.elastic[point][:, k]) for k in range(3)])
+    return float(np.abs(a.elastic[point] - yb).max() / np.linalg.norm(b.elastic[point],
+                                                                       axis=1).max())
+
+
+def _torque_diff(a, b, j=0) -> float:
+    tb = np.interp(a.t, b.t, b.torque[:, j])
+    return float(np.abs(a.torque[:, j] - tb).max() / np.abs(b.torque[:, j]).max())
+
+
+def _peak(r, point="tip") -> float:
+    return float(np.linalg.norm(r.elastic[point], axis=1).max())
+
+
+# -- the engine model against closed forms -----------------------------------------------
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_static_tip_load_matches_beam_theory(tmp_path, theory):
+    # A 1 m steel cantilever (0.1 m square, first mode 80 Hz) under a tip force ramped over
+    # 0.5 s (40 periods: residual vibration < 0.8 % of the static deflection) and held; the
+    # mean over 32 periods of the hold is the static deflection (averaging error < 1e-4),
+    # P L^3 / (3 EI) (Euler-Bernoulli) plus P L / (k G A) (Timoshenko; Timoshenko & Gere,
+    # Mechanics of Materials, Sec. 10.10). Meshed finely (8 engine elements per FE element,
+    # 64 per beam): the linear geometrically exact element is too stiff by about 1 / (4 n^2)
+    # (measured: -3.9e-3, -9.8e-4, -2.4e-4, -6e-5 at n = 8, 16, 32, 64). Tolerance 4e-4: the
+    # "shear-rigid" Euler-Bernoulli beam keeps 3 / RIGID_SHEAR = 3e-4 of its bending
+    # flexibility as shear, plus that 6e-5.
+    P = 1000.0
+    d = {"scenario": {"name": "static tip load"},
+         "base": {"type": "clamped", "planar": True},
+         "analysis": {"modes": 2},
+         "bodies": {"B": beam_table(elements=8, theory=theory, shear_factor=5 / 6)},
+         "joints": {"root": {"type": "fixed", "parent": "base", "child": "B"}},
+         "points": {"tip": {"body": "B", "at": [1.0, 0.0, 0.0]}},
+         "loads": {"push": {"point": "tip", "type": "force", "direction": [0.0, 1.0, 0.0],
+                            "profile": {"type": "ramp", "peak": P, "rise_time": 0.5,
+                                        "after": "hold"}}},
+         "slew": {"duration": 1.0, "loads": ["push"]}}
+    path = tmp_path / "static.toml"
+    path.write_text(_toml(d))
+    r = run_slew(load_scenario(path), "exudyn", **QUIET, engine_options={"split": 8})
+    hold = r.t >= 0.6
+    got = r.elastic["tip"][hold, 1].mean()
+    E, nu, A, I = 2.0e11, 0.3, 0.01, 0.01**2 / 12
+    want = P / (3 * E * I)
+    if theory == "timoshenko":
+        want += P / (5 / 6 * E / (2 * (1 + nu)) * A)
+    assert got == pytest.approx(want, rel=4e-4)
+
+
+def test_rigid_slew_torque_matches_inertia(tmp_path):
+    # A stiff beam (first mode 58 Hz with its payload) and a rigid payload (centre of mass
+    # 0.05 m beyond the tip) turned by a joint at the base, 90 deg in 2 s: the drive's torque
+    # is the rigid I_O alpha(t), I_O = rho A L^3 / 3 + rho I L + m (L + c)^2 + I_c (rotary
+    # inertia of the Rayleigh section included). The cycloid's jerk at the start rings the
+    # beam at 58 Hz (0.9 % of the peak torque, ~ I J_0 / omega_1); a 0.2 s running mean of
+    # both sides removes that ringing (12 periods) and nothing of alpha (the same linear
+    # filter on both). Achieved 1.6e-4 of the peak; tolerance 3e-4.
+    rho, A, I, L = 7800.0, 0.01, 0.01**2 / 12, 1.0
+    m, c, Ic = 20.0, 0.05, 0.4
+    d = {"scenario": {"name": "rigid slew"},
+         "base": {"type": "clamped", "planar": True},
+         "analysis": {"modes": 2},
+         "bodies": {"B": beam_table(elements=8, theory="rayleigh"),
+                    "P": {"type": "rigid", "mass": m, "center_of_mass": [c, 0.0, 0.0],
+                          "inertia": [Ic, Ic, Ic]}},
+         "joints": {"shoulder": {"type": "revolute", "parent": "base", "child": "B",
+                                 "axis": [0.0, 0.0, 1.0], "limits_deg": [-10.0, 100.0]},
+                    "wrist": {"type": "fixed", "parent": "B", "child": "P",
+                              "at": [1.0, 0.0, 0.0]}},
+         "points": {"tip": {"body": "B", "at": [1.0, 0.0, 0.0]}},
+         "slew": {"duration": 2.0,
+                  "joints": {"shoulder": [{"type": "move", "to_deg": 90.0, "duration": 2.0,
+                                           "profile": "cycloidal"}]}}}
+    path = tmp_path / "rigid.toml"
+    path.write_text(_toml(d))
+    r = run_slew(load_scenario(path), "exudyn", **QUIET)
+    I_O = rho * A * L**3 / 3 + rho * I * L + m * (L + c) ** 2 + Ic
+    want = I_O * r.qdd[:, 0]
+    n = int(round(0.2 / np.median(np.diff(r.t))))
+    box = np.ones(n) / n
+    got_f = np.convolve(r.torque[:, 0], box, mode="valid")
+    want_f = np.convolve(want, box, mode="valid")
+    assert np.abs(got_f - want_f).max() <= 3e-4 * np.abs(want).max()
+    ringing = np.abs(r.torque[:, 0] - want).max() / np.abs(want).max()
+    assert 1e-3 < ringing < 0.02  # the elastic beam is there, and small
+
+
+# -- discretisation -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def unfold_runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("unfold_exudyn")
+    p = Path(shutil.copy(SCENARIOS / "l_beam_unfold.toml", d / "l_beam_unfold.toml"))
+    build_database(p, d / "db.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    sm = run_slew(scen, "system-modes", str(d / "db.h5"), **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET)
+    return p, d / "db.h5", sm, ex
+
+
+def test_unfold_choice_is_converged(unfold_runs):
+    # Issue bound: halving the element length and the step changes the peak by < 0.3 %.
+    # Achieved 0.03 % (the linear geometrically exact element converges at second order: 8 ->
+    # 16 elements per beam moved the peak by 0.08 %, 16 -> 32 by 0.02 %); bound 0.1 %.
+    p, _, _, ex = unfold_runs
+    scen = load_scenario(p)
+    st = build_structure(scen)
+    s = ex.attrs["engine_settings"]
+    assert "16 elements per body (2 per FE element)" in s
+    default = choose_settings(st, 1.0)
+    assert default.split == 2
+    step = float(np.median(np.diff(ex.t)))
+    fine = run_slew(scen, "exudyn", **QUIET,
+                    engine_options={"split": 2 * default.split, "step": step / 2})
+    assert abs(_peak(fine) / _peak(ex) - 1) < 1e-3
+    assert _diff(ex, fine) < 3e-3  # the whole history, not only the peak
+
+
+def test_unfold_exudyn_agrees_with_system_modes(unfold_runs):
+    # Issue bound: within 0.5 % of the peak on the slow shipped unfold (rate ratio 0.03).
+    # Achieved 0.15 % (displacement) and 0.12 % (torque): bounds 0.25 % each.
+    _, _, sm, ex = unfold_runs
+    assert _peak(ex) > 5e-3  # the unfold does deflect the tip (10 mm)
+    assert _diff(sm, ex) <= 2.5e-3
+    assert _torque_diff(sm, ex) <= 2.5e-3
+
+
+def test_exudyn_results_have_the_common_layout(unfold_runs, tmp_path, capsys):
+    # The same datasets as a system-modes file, and the CSV, plots and animation work on it.
+    p, db, _, _ = unfold_runs
+    out = tmp_path / "ex.h5"
+    rc = maneuver_main(["run", str(p), "--method", "exudyn", "-o", str(out), "--csv",
+                        str(tmp_path / "csv"), "--plot", str(tmp_path / "plots"), "--html",
+                        str(tmp_path / "a.html")])
+    assert rc == 0
+    text = capsys.readouterr()
+    assert "2D geometrically exact beams, 16 elements per body" in text.err
+    sm_out = tmp_path / "sm.h5"
+    assert maneuver_main(["run", str(p), "--db", str(db), "-o", str(sm_out)]) == 0
+
+    def names(path):
+        with h5py.File(path) as f:
+            found = []
+            f.visit(found.append)
+            return {n for n in found if not n.startswith(("monitor/", "viewer/"))}
+    assert names(out) == names(sm_out)
+    r = read_results(out)
+    assert r.attrs["method"] == "exudyn" and r.attrs["engine"].startswith("exudyn ")
+    assert (tmp_path / "csv" / "tip.csv").exists()
+    assert (tmp_path / "plots" / "outputs.png").exists()
+    assert (tmp_path / "a.html").stat().st_size > 1e5
+    # The animation's nodes move: the viewer frames carry the engine's deformation.
+    with h5py.File(out) as f:
+        assert "viewer" in f
+
+
+# -- the shipped slews ----------------------------------------------------------------------
+
+
+def test_fast_unfold_shows_what_the_quasistatic_model_misses(tmp_path):
+    # Rate ratio 0.3: system modes (quasistatic) are 12.5 % of the peak from the engine
+    # (issue 10 measured 14 % at 2.5 s); the torque 2.0 %. A band, not a bound: the test
+    # fails if the engine stopped seeing the inertial coupling (error too small) or if the
+    # system-modes model got worse. Issue 12 is to bring it under 3 %.
+    p = Path(shutil.copy(SCENARIOS / "l_beam_unfold_fast.toml", tmp_path / "fast.toml"))
+    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET)
+    assert 0.10 <= _diff(sm, ex) <= 0.15
+    assert _torque_diff(sm, ex) <= 0.025
+
+
+def test_two_link_arm_against_exudyn(tmp_path):
+    # Rate ratio 0.02, yet system modes are 3.3 % of the peak from the engine: the database's
+    # base-frame maps are interpolated linearly across a 30 deg shoulder grid that rotates
+    # them (issue 12: the response ratio follows cos(d/2), 0.966 mid-cell). Bounds near what
+    # is achieved: 4 % (displacement), 4.5 % and 7 % (shoulder and elbow torques; achieved
+    # 3.5 % and 6.0 %).
+    p = Path(shutil.copy(SCENARIOS / "two_link_arm.toml", tmp_path / "arm.toml"))
+    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET)
+    assert _diff(sm, ex) <= 0.04
+    assert _torque_diff(sm, ex, 0) <= 0.045
+    assert _torque_diff(sm, ex, 1) <= 0.07
+
+
+def test_spacecraft_free_base_against_exudyn(tmp_path):
+    # A free-floating hub: nothing holds the Exudyn model, so its momentum stays zero by
+    # itself; the base frame of the elastic outputs is the mean-axis frame. System modes
+    # against it: achieved 2.8 % (antenna) and 1.5 % (array tip) of the peak, torques 0.26 %
+    # and 0.36 %; bounds 3.5 %, 2 %, 0.5 %, 0.5 %. The fitted base pose equals the rigid
+    # tree's momentum-conserving pose to 1e-6 m / 6e-6 rad (of 0.07 m / 0.08 rad): the
+    # elastic motion carries no momentum in either model.
+    p = Path(shutil.copy(SCENARIOS / "spacecraft_array_slew.toml", tmp_path / "sc.toml"))
+    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET)
+    assert _diff(sm, ex, "antenna") <= 0.035
+    assert _diff(sm, ex, "array_tip") <= 0.02
+    assert _torque_diff(sm, ex, 0) <= 5e-3
+    assert _torque_diff(sm, ex, 1) <= 5e-3
+    bs, bx = sm.monitor["base_pose"], ex.monitor["base_pose"]
+    for k in (0, 1, 5):
+        moved = np.abs(bs[:, k]).max()
+        assert moved > 0.02
+        assert np.abs(np.interp(sm.t, ex.t, bx[:, k]) - bs[:, k]).max() <= 2e-4 * moved / 0.02
+
+
+# -- the unfold rate sweep --------------------------------------------------------------------
+
+# System modes against the engine, max |diff| / peak of the tip: what was achieved (README,
+# "Slew accuracy") and the bound each test holds, about 1.3x above it. The quasistatic model
+# is within 0.5 % up to rate ratio 0.075 (T = 10 s), then degrades for the soft case 2 (its
+# first mode is 6x slower than case 3's: the same T is 6x the rate ratio).
+SWEEP = {  # (case, T): (achieved, bound)
+    (2, 40.0): (0.0018, 0.0025), (2, 20.0): (0.0016, 0.0025), (2, 10.0): (0.0041, 0.0055),
+    (2, 5.0): (0.0205, 0.026), (2, 2.5): (0.139, 0.17),
+    (3, 40.0): (0.0034, 0.0045), (3, 20.0): (0.0044, 0.0057), (3, 10.0): (0.0024, 0.0032),
+    (3, 5.0): (0.0028, 0.0037), (3, 2.5): (0.0047, 0.0062),
+}
+
+
+@pytest.fixture(scope="module")
+def sweep_dbs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweep")
+    out = {}
+    for case in (2, 3):
+        p = unfold_variant(d, 40.0, case)
+        build_database(p, d / f"db{case}.h5", workers=2, progress=False)
+        out[case] = d / f"db{case}.h5"
+    return d, out
+
+
+@pytest.mark.parametrize("case,T", sorted(SWEEP))
+def test_unfold_rate_sweep(sweep_dbs, case, T):
+    d, dbs = sweep_dbs
+    scen = load_scenario(unfold_variant(d, T, case))
+    sm = run_slew(scen, "system-modes", str(dbs[case]), **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET)
+    achieved, bound = SWEEP[(case, T)]
+    err = _diff(sm, ex)
+    assert err <= bound, err
+    if case == 2 and T <= 5.0:
+        # The engine sees what the quasistatic model leaves out: the error is real, not noise.
+        assert err >= 0.7 * achieved
+
+
+assert set(DURATIONS) == {T for _, T in SWEEP}
+
+
+# -- bad input ----------------------------------------------------------------------------
+
+
+def _status(args) -> int:
+    """Exit status of ``maneuver ARGS``: argparse exits, our errors return 2."""
+    try:
+        return maneuver_main(args)
+    except SystemExit as exc:
+        return exc.code
+
+
+@pytest.mark.parametrize("scenario,field", [
+    ("lattice_boom_slew.toml", "base.planar"),      # 3D
+    ("urdf_flexible_arm.toml", "slew"),             # no slew at all
+])
+def test_unrepresentable_scenarios_are_one_line(tmp_path, capsys, scenario, field):
+    src = SCENARIOS / scenario
+    out = tmp_path / "r.h5"
+    assert _status(["run", str(src), "--method", "exudyn", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and field in err and "Traceback" not in err
+    assert not out.exists() and not Path(str(out) + ".partial").exists()
+
+
+@pytest.mark.parametrize("edit,field", [
+    (("[slew]\n", "[slew]\ndamping_ratio = 0.02\n"), "slew.damping_ratio"),
+    (("[points.tip]\nbody = \"B2\"\nat = [10.0, 0.0, 0.0]",
+      "[points.tip]\nbody = \"B2\"\nat = [10.0, 0.5, 0.0]"), "points.tip.at"),
+    (('child = "B2"\nat = [10.0, 0.0, 0.0]', 'child = "B2"\nat = [10.0, 0.4, 0.0]'),
+     "joints.elbow.at"),
+])
+def test_features_the_engine_does_not_model_are_one_line(tmp_path, capsys, edit, field):
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    assert edit[0] in text
+    p = tmp_path / "bad.toml"
+    p.write_text(text.replace(edit[0], edit[1], 1))
+    out = tmp_path / "r.h5"
+    assert _status(["run", str(p), "--method", "exudyn", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and field in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("opts,name", [
+    (["--exudyn-split", "0"], "--exudyn-split"),
+    (["--exudyn-split", "1000"], "--exudyn-split"),
+    (["--exudyn-step", "-1"], "--exudyn-step"),
+    (["--exudyn-step", "nan"], "--exudyn-step"),
+    (["--exudyn-step", "inf"], "--exudyn-step"),
+    (["--exudyn-step", "0"], "--exudyn-step"),
+    (["--exudyn-split", "x"], "--exudyn-split"),
+])
+def test_bad_engine_options_are_one_line(tmp_path, capsys, opts, name):
+    assert _status(["run", str(SCENARIOS / "l_beam_unfold.toml"), "--method", "exudyn",
+                    "-o", str(tmp_path / "r.h5")] + opts) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and name in err
+    assert not (tmp_path / "r.h5").exists()
+
+
+def test_engine_options_need_the_engine(tmp_path, capsys):
+    assert _status(["run", str(SCENARIOS / "l_beam_unfold.toml"), "--exudyn-split", "2",
+                    "-o", str(tmp_path / "r.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--method exudyn" in err
+
+
+def test_without_exudyn_says_how_to_get_it(tmp_path):
+    # Exudyn hidden from the import system: one line naming the extra, exit 2.
+    import subprocess
+    code = ("import sys; sys.modules['exudyn'] = None; from maneuver.cli import main; "
+            f"sys.exit(main(['run', {str(SCENARIOS / 'l_beam_unfold.toml')!r}, '--method', "
+            f"'exudyn', '-o', {str(tmp_path / 'r.h5')!r}]))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "pip install" in lines[0] and "exudyn" in lines[0], p.stderr
+    assert not (tmp_path / "r.h5").exists()
+
+
+def test_loads_on_a_free_base_are_refused(tmp_path, capsys):
+    text = (SCENARIOS / "spacecraft_array_slew.toml").read_text()
+    text = text.replace("[slew]\n", "[slew]\nloads = [\"kick\"]\n", 1)
+    text += ("\n[loads.kick]\npoint = \"antenna\"\ntype = \"force\"\ndirection = [0.0, 1.0, 0.0]"
+             "\n\n[loads.kick.profile]\ntype = \"ramp\"\npeak = 1.0\nrise_time = 1.0\n")
+    p = tmp_path / "sc.toml"
+    p.write_text(text)
+    assert _status(["run", str(p), "--method", "exudyn", "-o", str(tmp_path / "r.h5")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "loads.kick" in err and "free base" in err, err
