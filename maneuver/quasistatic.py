@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from modal_db.database import Database, grid_point, interpolate, locate
+from modal_db.database import MODE_AXIS, Database, interpolate_many, locate_many
 
 from .integrators import modal_step
 
@@ -87,11 +87,11 @@ class ModalRun:
     warnings: list = field(default_factory=list)
 
 
-def _nearest(db: Database, q: np.ndarray) -> int:
-    idx = []
-    for c, axis in zip(db.joint_index, db.axes):
-        idx.append(int(np.argmin(np.abs(axis - q[c]))))
-    return int(np.ravel_multi_index(idx, db.shape))
+def _nearest(db: Database, q: np.ndarray) -> np.ndarray:
+    """Flat index of the grid point nearest each q (n, nq): per axis, the nearest value."""
+    idx = [np.argmin(np.abs(axis[None, :] - q[:, c, None]), axis=1)
+           for c, axis in zip(db.joint_index, db.axes)]
+    return np.ravel_multi_index(idx, db.shape)
 
 
 def _path(db: Database, a: int, b: int) -> list[tuple[int, int]]:
@@ -106,15 +106,17 @@ def _path(db: Database, a: int, b: int) -> list[tuple[int, int]]:
     return out
 
 
-def _forcing(mp, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
+def _forcing(data: dict, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
              ab: np.ndarray | None = None) -> np.ndarray:
-    """Right-hand side of the modal equations, (k,)."""
-    p = load_values @ mp.load_maps if len(load_values) else np.zeros(mp.omega.shape)
-    p = p - mp.rigid_influence @ a
+    """Right-hand side of the modal equations at n instants, (n, k), from modal data with a
+    leading axis n (:func:`modal_db.database.interpolate_many`), load values (n, L), rates
+    and accelerations (n, nq) and the base's acceleration (n, 6) or None."""
+    p = np.einsum("tl,tlk->tk", load_values, data["load_maps"])
+    p = p - np.einsum("tkj,tj->tk", data["rigid_influence"], a)
     if ab is not None:
-        p = p - mp.base_influence @ ab
-    if v.size:
-        p = p - np.einsum("kij,i,j->k", mp.velocity_influence, v, v)
+        p = p - np.einsum("tkj,tj->tk", data["base_influence"], ab)
+    if v.shape[1]:
+        p = p - np.einsum("tkij,ti,tj->tk", data["velocity_influence"], v, v)
     return p
 
 
@@ -129,30 +131,38 @@ def _overlap_table(db: Database) -> dict:
 
 
 def _basis_rate(db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray,
-                table: dict) -> float:
-    corners, _ = locate(db, q)
-    if len(corners) < 2:
-        return 0.0
-    worst = 0.0
-    k = db.modes
-    gaps = np.abs(omega[:, None] - omega[None, :])
-    # Rotation inside a degenerate group is free (the database aligns those groups): only
-    # pairs with a real frequency gap count.
-    degenerate = gaps <= 1e-3 * np.maximum(omega[:, None], omega[None, :])
+                table: dict) -> np.ndarray:
+    """The monitor's basis-change rate at n instants (n,): for each grid axis, the basis
+    rotation per radian of the current cell, (C_ab - I) / dq off its diagonal, times the
+    joint rate, over the frequency gap of each mode pair (pairs in a degenerate group, whose
+    rotation the database aligns, do not count)."""
+    n, k = omega.shape
+    worst = np.zeros(n)
+    lo, frac, _, weights = locate_many(db, q)
+    # On a grid point (one corner of nonzero weight) there is no cell to rotate across.
+    inside = (weights > 0.0).sum(axis=1) >= 2
+    gaps = np.abs(omega[:, :, None] - omega[:, None, :])
+    degenerate = gaps <= 1e-3 * np.maximum(omega[:, :, None], omega[:, None, :])
     gaps = np.where(degenerate, np.inf, gaps)
+    # The cell's reference corner on the other axes: the lower one, or the upper one where
+    # q sits on it (fraction 1).
+    base = [np.where(frac[:, d] >= 1.0, lo[:, d] + 1, lo[:, d]) if len(ax) > 1
+            else np.zeros(n, dtype=int) for d, ax in enumerate(db.axes)]
+    off = ~np.eye(k, dtype=bool)
     for d, (c, axis) in enumerate(zip(db.joint_index, db.axes)):
         if len(axis) < 2:
             continue
-        i = int(np.clip(np.searchsorted(axis, q[c], side="right") - 1, 0, len(axis) - 2))
-        idx = list(np.unravel_index(corners[0], db.shape))
+        i = lo[:, d]
+        idx = list(base)
         idx[d] = i
-        a = int(np.ravel_multi_index(idx, db.shape))
+        pa = np.ravel_multi_index(idx, db.shape)
         idx[d] = i + 1
-        b = int(np.ravel_multi_index(idx, db.shape))
-        A = (table[(a, b)] - np.eye(k)) / (axis[i + 1] - axis[i])
-        A = A - np.diag(np.diag(A))
-        worst = max(worst, float(np.max(np.abs(A * v[c]) / gaps)))
-    return worst
+        pb = np.ravel_multi_index(idx, db.shape)
+        A = np.stack([table[(int(x), int(y))] for x, y in zip(pa, pb)]) - np.eye(k)
+        A = A / (axis[i + 1] - axis[i])[:, None, None]
+        r = np.abs(A * v[:, c, None, None]) / gaps
+        worst = np.maximum(worst, np.where(off, r, 0.0).max(axis=(1, 2)))
+    return np.where(inside, worst, 0.0)
 
 
 def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
@@ -201,44 +211,39 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     if deta0 is not None:
         deta[0] = deta0
 
-    ref = _nearest(db, q[0])
+    # Every instant's modal data and forcing at once; only the recurrence and the switching
+    # are sequential. The reference set of step i is the grid point nearest q_i.
+    refs = _nearest(db, q)
     table = _overlap_table(db)
-
-    def data(qq, reference):
-        return grid_point(db, reference) if project else interpolate(db, qq)
-
-    mp = data(q[0], ref)
-    bacc = (lambda i: None) if base_acc is None else (lambda i: base_acc[i])
-    p0 = _forcing(mp, load_values[0], v[0], a[0], bacc(0))
+    ab = base_acc
+    if project:
+        # The data of the reference set, as stored, at both ends of each step.
+        here = {f: db.data[f][refs] for f in MODE_AXIS if f != "residual"}
+        ahead = {f: x[:-1] for f, x in here.items()}
+        p_rec = _forcing(here, load_values, v, a, ab)
+        p_end = _forcing(ahead, load_values[1:], v[1:], a[1:], None if ab is None else ab[1:])
+        w_end = ahead["omega"]
+    else:
+        here = interpolate_many(db, q)
+        p_rec = _forcing(here, load_values, v, a, ab)
+        p_end = p_rec[1:]
+        w_end = here["omega"][1:]
+    omega[:] = here["omega"]
+    # omega at each step's midpoint: omega^2 is interpolated linearly, so within a cell its
+    # midpoint value is the mean of the ends'.
+    w_mid = np.sqrt(0.5 * (omega[:-1] ** 2 + w_end**2))
+    c = modal_step(w_mid, zeta_v, np.diff(t)[:, None]) if nt > 1 else None
+    p_start = p_rec[:-1]
     n_max = 0.0
-
-    def record(i, mp, p):
-        omega[i] = mp.omega
-        eta_dd[i] = p - 2 * zeta_v * mp.omega * deta[i] - mp.omega**2 * eta[i]
-        for name, j in zip(points, pidx):
-            elastic[name][i] = mp.point_maps[j, :3] @ eta[i]
-        torque[i] = mp.rigid_influence.T @ eta_dd[i]
-        rate = np.max(np.abs(v[i])) if nq else 0.0
-        mon["rate_ratio"][i] = rate / mp.omega[0]
-        mon["basis_change_rate"][i] = _basis_rate(db, q[i], v[i], mp.omega, table)
-        mon["reference_point"][i] = ref
-
-    record(0, mp, p0)
     if on_step is not None:
         on_step(0, eta[0])
     for i in range(nt - 1):
-        dt = t[i + 1] - t[i]
-        mp1 = data(q[i + 1], ref)
-        p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1], bacc(i + 1))
-        # omega at the step's midpoint: omega^2 is interpolated linearly, so within a cell
-        # its midpoint value is the mean of the ends'.
-        w_mid = np.sqrt(0.5 * (mp.omega**2 + mp1.omega**2))
-        c = modal_step(w_mid, zeta_v, dt)
-        eta[i + 1] = c.A * eta[i] + c.B * deta[i] + c.C * p0 + c.D * p1
-        deta[i + 1] = c.Ap * eta[i] + c.Bp * deta[i] + c.Cp * p0 + c.Dp * p1
-        new = _nearest(db, q[i + 1])
-        if new != ref:
-            for x, y in _path(db, ref, new):
+        eta[i + 1] = (c.A[i] * eta[i] + c.B[i] * deta[i] + c.C[i] * p_start[i]
+                      + c.D[i] * p_end[i])
+        deta[i + 1] = (c.Ap[i] * eta[i] + c.Bp[i] * deta[i] + c.Cp[i] * p_start[i]
+                       + c.Dp[i] * p_end[i])
+        if refs[i + 1] != refs[i]:
+            for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
                 C = table[(x, y)]
                 w0, w1 = db.data["omega"][x], db.data["omega"][y]
                 e, de = eta[i + 1], deta[i + 1]
@@ -258,16 +263,19 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                     eta[i + 1], deta[i + 1] = ep, dep
                 switches.append((float(t[i + 1]), x, y, float(e0 - e1), float(frac)))
                 mon["transfer_loss"][i + 1] = max(mon["transfer_loss"][i + 1], frac)
-            ref = new
-            if project:
-                mp1 = data(q[i + 1], ref)
-                p1 = _forcing(mp1, load_values[i + 1], v[i + 1], a[i + 1], bacc(i + 1))
-        record(i + 1, mp1, p1)
         if on_step is not None:
             on_step(i + 1, eta[i + 1])
         n_max = max(n_max, deta[i + 1] @ deta[i + 1]
-                    + mp1.omega[0] ** 2 * (eta[i + 1] @ eta[i + 1]))
-        p0, mp = p1, mp1
+                    + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
+
+    eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
+    for name, j in zip(points, pidx):
+        elastic[name][:] = np.einsum("tck,tk->tc", here["point_maps"][:, j, :3], eta)
+    torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
+    rate = np.max(np.abs(v), axis=1) if nq else np.zeros(nt)
+    mon["rate_ratio"][:] = rate / omega[:, 0]
+    mon["basis_change_rate"][:] = _basis_rate(db, q, v, omega, table)
+    mon["reference_point"][:] = refs
 
     warnings = []
     for name, thr in THRESHOLDS.items():

@@ -225,62 +225,86 @@ def grid_point(db: Database, index: int | tuple[int, ...]) -> ModalPoint:
                       point_names=db.point_names, load_names=db.load_names)
 
 
-def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Corner points (flat indices, (2^G,)) and multilinear weights of the cell holding q.
+def locate_many(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cells of many configurations at once: for q (n, nq) rad, the lower grid index of the
+    cell on each axis (n, G), the fraction across it (n, G), and the 2^G corners (flat
+    indices, (n, 2^G)) with their multilinear weights (n, 2^G), corner ``bits`` taking the
+    upper index on axis d where bit d is set. A corner off a one-point axis has weight 0.
 
     Raises
     ------
     DatabaseError
-        If q lies outside the grid, naming the joint and the grid's range.
+        If a q lies outside the grid, naming the joint and the grid's range.
     """
-    q = np.asarray(q, float).reshape(-1)
-    lo_idx, frac = [], []
-    for name, c, axis in zip(db.joints, db.joint_index, db.axes):
-        x = q[c]
-        if x < axis[0] - 1e-12 or x > axis[-1] + 1e-12:
+    q = np.atleast_2d(np.asarray(q, float))
+    n, G = q.shape[0], len(db.axes)
+    lo = np.zeros((n, G), dtype=int)
+    frac = np.zeros((n, G))
+    for d, (name, c, axis) in enumerate(zip(db.joints, db.joint_index, db.axes)):
+        x = q[:, c]
+        bad = np.flatnonzero((x < axis[0] - 1e-12) | (x > axis[-1] + 1e-12))
+        if len(bad):
             raise DatabaseError(db.path, f"{name} within the grid "
                                 f"[{np.degrees(axis[0]):g}, {np.degrees(axis[-1]):g}] deg",
-                                f"{np.degrees(x):g} deg")
+                                f"{np.degrees(x[bad[0]]):g} deg")
         if len(axis) == 1:
-            lo_idx.append(0)
-            frac.append(0.0)
             continue
-        i = int(np.clip(np.searchsorted(axis, x, side="right") - 1, 0, len(axis) - 2))
-        lo_idx.append(i)
-        frac.append((x - axis[i]) / (axis[i + 1] - axis[i]))
-    corners, weights = [], []
-    G = len(db.axes)
+        i = np.clip(np.searchsorted(axis, x, side="right") - 1, 0, len(axis) - 2)
+        lo[:, d] = i
+        frac[:, d] = (x - axis[i]) / (axis[i + 1] - axis[i])
+    corners = np.zeros((n, 2 ** G), dtype=int)
+    weights = np.zeros((n, 2 ** G))
     for bits in range(2 ** G):
-        idx, w = [], 1.0
+        idx, w = [], np.ones(n)
         for d in range(G):
             up = (bits >> d) & 1
             if up and len(db.axes[d]) == 1:
-                w = 0.0
-            idx.append(min(lo_idx[d] + up, len(db.axes[d]) - 1))
-            w *= frac[d] if up else 1.0 - frac[d]
-        if w > 0.0:
-            corners.append(int(np.ravel_multi_index(idx, db.shape)))
-            weights.append(w)
-    return np.array(corners), np.array(weights)
+                w = np.zeros(n)
+            idx.append(np.minimum(lo[:, d] + up, len(db.axes[d]) - 1))
+            w = w * (frac[:, d] if up else 1.0 - frac[:, d])
+        corners[:, bits] = np.ravel_multi_index(idx, db.shape)
+        weights[:, bits] = w
+    return lo, frac, corners, weights
+
+
+def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Corner points (flat indices) and multilinear weights of the cell holding q (nq,),
+    the corners of zero weight left out; see :func:`locate_many`."""
+    _, _, corners, weights = locate_many(db, np.asarray(q, float).reshape(1, -1))
+    keep = weights[0] > 0.0
+    return corners[0, keep], weights[0, keep]
+
+
+def interpolate_many(db: Database, q: np.ndarray) -> dict:
+    """The tracked modal data at many q (n, nq) inside the grid, multilinear in the cell (see
+    the module docstring; omega^2 is interpolated, not omega): name -> array with a leading
+    axis of length n, one entry per field of :class:`ModalPoint` but ``q``."""
+    _, _, corners, w = locate_many(db, q)
+    out = {}
+    for k in MODE_AXIS:
+        if k == "residual":
+            continue
+        arr = db.data[k]
+        # Corner by corner, in a fixed order: one multiply-add per corner and element.
+        sq = k == "omega"
+        acc = None
+        for j in range(corners.shape[1]):
+            x = arr[corners[:, j]]
+            x = x * x if sq else x
+            term = w[:, j].reshape((-1,) + (1,) * (x.ndim - 1)) * x
+            acc = term if acc is None else acc + term
+        out[k] = np.sqrt(acc) if sq else acc
+    return out
 
 
 def interpolate(db: Database, q: np.ndarray) -> ModalPoint:
     """The tracked modal set at any q inside the grid, multilinear in the cell (see the module
     docstring); joints not on the grid are taken as stored."""
-    corners, w = locate(db, q)
-    out = {}
-    # Weighted sums over the (at most 2^G) corners: the slew integrator calls this every
-    # step, and tensordot's set-up costs more than the arithmetic on arrays this small.
-    for k in MODE_AXIS:
-        if k == "residual":
-            continue
-        arr = db.data[k]
-        if k == "omega":
-            out[k] = np.sqrt(sum(wi * arr[c] ** 2 for wi, c in zip(w, corners)))
-        else:
-            out[k] = sum(wi * arr[c] for wi, c in zip(w, corners))
+    q = np.asarray(q, float).reshape(-1)
+    corners, _ = locate(db, q)
+    out = {k: v[0] for k, v in interpolate_many(db, q.reshape(1, -1)).items()}
     qq = db.q[corners[0]].copy()
-    qq[list(db.joint_index)] = np.asarray(q, float).reshape(-1)[list(db.joint_index)]
+    qq[list(db.joint_index)] = q[list(db.joint_index)]
     return ModalPoint(q=qq, point_names=db.point_names, load_names=db.load_names, **out)
 
 

@@ -1,0 +1,174 @@
+"""Ours against an existing engine (Exudyn), side by side in one run, over a growing mesh.
+
+    .venv/bin/python benchmarks/bench_peers.py [--quick] [--update-readme]
+
+Writes benchmarks/results_peers.md (and, with --update-readme, the README's table between
+its ``bench_peers`` markers). For each mesh of the shipped L-beam unfold (cycloidal 90 -> 0
+deg in 25.7 s, 40 s simulated; ``elements`` = 8, 32, 128, 512 per beam, the database grid
+unchanged) it times, each as a whole process (``maneuver run ...``, Python start-up included)
+and in-process (the same API call, imports excluded):
+
+(a) our whole first run: database build plus the system-modes slew;
+(b) one more slew on the existing database;
+(c) Exudyn's run of the same structure, slew and loads at the same mesh
+    (``--method exudyn --exudyn-split 1``: one geometrically exact element per FE element).
+
+and the error of each against the finest Exudyn run (max |diff| / peak of the tip's elastic
+displacement). Whole-process times are the best of ``REPEAT`` runs (one for runs over 10 s),
+in-process times likewise; the machine is shared, so the minimum is the least disturbed.
+
+Targets (issue 10): (c) / (b) >= 100 from ~500 DOF up, >= 1000 at 5,000 DOF and more, at
+<= 1 % of the peak; (a) no slower than (c) at the paper's mesh (8 elements per beam).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from maneuver.run import run_slew  # noqa: E402
+from modal_db.assembly import assemble  # noqa: E402
+from modal_db.build import build_database  # noqa: E402
+from modal_db.scenario import load_scenario  # noqa: E402
+from modal_db.structure import build_structure  # noqa: E402
+
+MESHES = (8, 32, 128, 512)
+REPEAT = 3
+BIN = Path(sys.executable).parent
+QUIET = dict(log=lambda m: None, fps=None)
+
+
+def variant(folder: Path, n: int) -> Path:
+    text = (ROOT / "scenarios" / "l_beam_unfold.toml").read_text()
+    text, k = re.subn(r"^elements = 8$", f"elements = {n}", text, flags=re.M)
+    assert k == 2
+    p = folder / f"unfold_{n}.toml"
+    p.write_text(text)
+    return p
+
+
+def wall(cmd: list[str], repeat: int, before=None) -> float:
+    """Best wall time of a whole process (s); ``before`` runs ahead of each (not timed)."""
+    best = np.inf
+    for _ in range(repeat):
+        if before:
+            before()
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, env=dict(os.environ))
+        best = min(best, time.perf_counter() - t0)
+        if best > 10:
+            break
+    return best
+
+
+def timed(fn, repeat: int):
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+        if best > 10:
+            break
+    return best, out
+
+
+def tip_error(a, ref) -> float:
+    y = np.column_stack([np.interp(ref.t, a.t, a.elastic["tip"][:, k]) for k in range(3)])
+    return float(np.abs(y - ref.elastic["tip"]).max()
+                 / np.linalg.norm(ref.elastic["tip"], axis=1).max())
+
+
+def measure(folder: Path, n: int, repeat: int) -> dict:
+    p = variant(folder, n)
+    scen = load_scenario(p)
+    dof = assemble(build_structure(scen), scen.q0).n
+    db = p.with_suffix(".db.h5")  # the default cached database of `maneuver run`
+    out = folder / f"r{n}.h5"
+
+    def fresh():
+        db.unlink(missing_ok=True)
+
+    mr = str(BIN / "maneuver")
+    a_proc = wall([mr, "run", str(p), "-o", str(out)], repeat, before=fresh)
+    b_proc = wall([mr, "run", str(p), "-o", str(out)], repeat)
+    c_proc = wall([mr, "run", str(p), "--method", "exudyn", "--exudyn-split", "1", "-o",
+                   str(out)], repeat)
+
+    def first():
+        fresh()
+        build_database(p, db, progress=False)
+        return run_slew(scen, "system-modes", str(db), **QUIET)
+    a_in, _ = timed(first, repeat)
+    b_in, sm = timed(lambda: run_slew(scen, "system-modes", str(db), **QUIET), repeat)
+    c_in, ex = timed(lambda: run_slew(scen, "exudyn", **QUIET, engine_options={"split": 1}),
+                     repeat)
+    return dict(n=n, dof=dof, a_proc=a_proc, b_proc=b_proc, c_proc=c_proc, a_in=a_in,
+                b_in=b_in, c_in=c_in, sm=sm, ex=ex)
+
+
+def table(rows: list[dict]) -> list[str]:
+    ref = rows[-1]["ex"]
+    lines = ["| elements per beam | DOF | (a) our first run, process / in-process [s] | "
+             "(b) one more slew [s] | (c) Exudyn [s] | (c)/(b) in-process | "
+             "(c)/(b) process | (c)/(a) process | ours vs finest Exudyn | Exudyn vs finest |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        e_sm = tip_error(r["sm"], ref)
+        e_ex = tip_error(r["ex"], ref) if r is not rows[-1] else 0.0
+        lines.append(f"| {r['n']} | {r['dof']:,} | {r['a_proc']:.2f} / {r['a_in']:.3f} | "
+                     f"{r['b_proc']:.2f} / {r['b_in']:.3f} | {r['c_proc']:.2f} / "
+                     f"{r['c_in']:.2f} | **{r['c_in'] / r['b_in']:.0f}x** | "
+                     f"{r['c_proc'] / r['b_proc']:.1f}x | {r['c_proc'] / r['a_proc']:.2f}x | "
+                     f"{100 * e_sm:.2f} % | "
+                     f"{'(reference)' if r is rows[-1] else f'{100 * e_ex:.2f} %'} |")
+    return lines
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="meshes 8 and 32 only, one repeat")
+    ap.add_argument("--update-readme", action="store_true")
+    args = ap.parse_args()
+    meshes = MESHES[:2] if args.quick else MESHES
+    repeat = 1 if args.quick else REPEAT
+    import exudyn
+    with tempfile.TemporaryDirectory() as d:
+        rows = []
+        for n in meshes:
+            rows.append(measure(Path(d), n, repeat))
+            r = rows[-1]
+            print(f"{n:4d} el/beam {r['dof']:6d} DOF: (a) {r['a_proc']:.2f}/{r['a_in']:.3f} s"
+                  f"  (b) {r['b_proc']:.2f}/{r['b_in']:.3f} s  (c) {r['c_proc']:.2f}/"
+                  f"{r['c_in']:.2f} s", flush=True)
+    lines = table(rows)
+    head = [f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"Python {platform.python_version()}, Exudyn {exudyn.__version__}. Command: "
+            f"`.venv/bin/python benchmarks/bench_peers.py`"
+            + (" --quick" if args.quick else "") + ".", ""]
+    text = "\n".join(head + lines) + "\n"
+    print(text)
+    (ROOT / "benchmarks" / "results_peers.md").write_text(
+        "# Ours against Exudyn (benchmarks/bench_peers.py)\n\n" + text)
+    if args.update_readme:
+        readme = ROOT / "README.md"
+        s = readme.read_text()
+        a, b = "<!-- bench_peers:start -->", "<!-- bench_peers:end -->"
+        i, j = s.index(a), s.index(b)
+        readme.write_text(s[:i + len(a)] + "\n" + text + s[j:])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
