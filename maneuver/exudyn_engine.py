@@ -10,10 +10,11 @@ centrifugal, Euler), geometric stiffening and the basis motion that the modal mo
 approximate or leave out. What it shares with the code under test is only the scenario's data
 and, for the outputs, the rigid configuration q(t) the outputs are measured against.
 
-Planar scenarios (the only kind built today): every FE element of ours becomes ``split``
-geometrically exact 2D beams (Simo-Reissner, shear deformable; ``ObjectBeamGeometricallyExact2D``
-on ``NodeRigidBody2D`` nodes), so that each of our nodes is an Exudyn node and the outputs need
-no interpolation. Bending theories map as:
+Planar scenarios only (3D is not built yet; see the README's status): every FE element of
+ours becomes ``split`` geometrically exact 2D beams (Simo-Reissner, shear deformable;
+``ObjectBeamGeometricallyExact2D`` on ``NodeRigidBody2D`` nodes), so that each of our nodes
+is an Exudyn node and the outputs need no interpolation (:mod:`maneuver.exudyn_model` builds
+the items). Bending theories map as:
 
 =================  =====================  =========================================
 theory             rotary inertia         shear stiffness
@@ -26,17 +27,21 @@ timoshenko         rho I                  k G A
 Euler-Bernoulli beams keep rho I because Exudyn's mass matrix needs it; for the slender beams
 this admits, rotary inertia changes the bending frequencies by ~ (pi r_g / L)^2, under 1e-4
 for the shipped scenarios (r_g the section's radius of gyration). A "no shear" stiffness of
-1e4 EI / L_b^2 (L_b the beam's length) makes the shear flexibility 1e-4 of the bending
-flexibility of the beam's first mode; larger values stall Newton on slender beams
-(LIBRARY-NOTES).
+1e4 EI / L_b^2 (L_b the beam's length) makes the shear flexibility 3e-4 of the bending
+flexibility of a cantilever; larger values stall Newton on slender beams (LIBRARY-NOTES).
+The linear element is too stiff by about 1 / (4 n^2) in static flexibility (n elements per
+beam; measured against P L^3 / 3 EI), hence at least ``MIN_ELEMENTS_PER_BEAM``.
 
 Rigid bodies and point masses are ``ObjectRigidBody2D`` on the node that carries them (mass,
 centre-of-mass offset, inertia about the node). A joint ties the child's root node to the
-parent's point: ``RevoluteJoint2D`` for the position and a coordinate constraint on the two
-rotation coordinates, whose offset is the scripted q(t) - q(0) (a locked joint: zero); an
-elastic joint is a rotational coordinate spring about the scripted angle. A clamped base ties
+parent's point: a ``RevoluteJoint2D`` for the position and a coordinate constraint on the two
+rotation coordinates, whose offset is the scripted q(t) - q(0) (a locked joint: zero; an
+elastic joint: a rotational coordinate spring about the scripted angle). A clamped base ties
 the root to the ground; a free base leaves it free, so the system's momentum stays zero by
 itself.
+
+Not built (refused in one line): 3D scenarios, lattice bodies, points and joints off a beam's
+axis, ``[slew] loads`` on a free base, modal damping.
 
 Outputs, in the layout of the other methods:
 
@@ -61,8 +66,6 @@ from modal_db.errors import ScenarioError
 from modal_db.scenario import BASE, BeamSpec, RigidSpec
 from modal_db.structure import Structure
 
-# Shear stiffness of a shear-rigid beam, in units of EI / L_b^2 (see the module docstring).
-RIGID_SHEAR = 1.0e4
 # Newton's absolute tolerance, in units of the stiffest member's axial or shear stiffness (N):
 # round-off in the residual is ~ 1e-16 of it, so a fixed absolute tolerance (Exudyn's 1e-10 N)
 # cannot be met by stiff slender members (the aluminium arm: EA = 3.8e7 N).
@@ -101,6 +104,7 @@ class EngineSettings:
     newton_tol: float = 1e-4
 
     def describe(self, structure: Structure) -> str:
+        """One line for the log and the results file."""
         per_beam = [self.split * len(m.elements) for m in structure.meshes.values()
                     if len(m.elements)]
         els = (f"{min(per_beam)}-{max(per_beam)}" if per_beam and min(per_beam) != max(per_beam)
@@ -153,24 +157,33 @@ def choose_settings(structure: Structure, dt_max: float, split: int | None = Non
 
 @dataclass(frozen=True)
 class EngineRun:
-    """An Exudyn run sampled at its steps t (nt,) s: point -> (nt, 3) world positions m,
-    joint torques (nt, nq) N m (the drive's torque on the child), our mesh nodes' world
-    positions (nt, N, 3) and rotations about z (nt, N) rad at the steps ``node_steps``, and
-    their reference angles ``node_angle0`` (N,) rad (cross section or body, at t = 0)."""
+    """An Exudyn run sampled at its steps t (nt,) s.
+
+    point_position : point -> (nt, 3) m, world
+    torque : (nt, nq) N m, the drive's torque on the child about the joint axis
+    node_steps : the steps at which our mesh nodes were kept; node_position (ns, N, 3) m and
+        node_rotation (ns, N, 3, 3) there (world), node_rotation0 (N, 3, 3) at t = 0
+    wall : s, Exudyn's model build and solve
+    """
 
     t: np.ndarray
     point_position: dict
     torque: np.ndarray
     node_steps: np.ndarray
     node_position: np.ndarray
-    node_angle: np.ndarray
-    node_angle0: np.ndarray
+    node_rotation: np.ndarray
+    node_rotation0: np.ndarray
     settings: EngineSettings
+    wall: float = 0.0
 
 
-def _rot2(phi: float) -> np.ndarray:
-    c, s = math.cos(phi), math.sin(phi)
-    return np.array([[c, -s], [s, c]])
+def _rotz(phi: np.ndarray) -> np.ndarray:
+    """Rotations about z, (..., 3, 3)."""
+    c, s = np.cos(phi), np.sin(phi)
+    out = np.zeros(np.shape(phi) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+    out[..., 2, 2] = 1.0
+    return out
 
 
 def _angle(R: np.ndarray) -> float:
@@ -181,7 +194,7 @@ def _angle(R: np.ndarray) -> float:
 def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: EngineSettings,
              duration: float, node_steps: np.ndarray | None = None,
              source=None) -> EngineRun:
-    """Build the planar Exudyn model at q0 and integrate the slew over ``duration``.
+    """Build the Exudyn model at q0 and integrate the slew over ``duration``.
 
     Parameters
     ----------
@@ -191,168 +204,81 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     node_steps : step indices at which to keep every mesh node of ours (for the viewer and the
         free base's frame), None for every step
     """
+    import time
+
     import exudyn as exu
     from exudyn import itemInterface as ei
 
     from modal_db.kinematics import place
 
+    from .exudyn_model import build_planar
+
     scen = structure.scenario
     source = source or scen.path
     check_representable(structure, source, loads)
+    wall0 = time.perf_counter()
     SC = exu.SystemContainer()
     mbs = SC.AddSystem()
     pl = place(structure.tree, q0)
-    split = settings.split
-
-    # Nodes: ours first (global numbering), each with its world position and the reference
-    # angle of its cross section (beam axis) or body.
-    n_nodes = structure.n_nodes
-    pos0 = np.zeros((n_nodes, 2))
-    phi0 = np.zeros(n_nodes)
-    exu_node = np.zeros(n_nodes, dtype=int)
-    for body, mesh in structure.meshes.items():
-        off = structure.node_offset[body]
-        R = pl.rotation[body]
-        ang_body = _angle(R)
-        ang = np.full(mesh.n_nodes, ang_body)
-        for e, (a, b) in enumerate(mesh.elements):
-            d = R @ mesh.axes[e][:, 0]
-            ang[a] = ang[b] = math.atan2(d[1], d[0])
-        for i in range(mesh.n_nodes):
-            g = off + i
-            pos0[g] = pl.nodes[body][i][:2]
-            phi0[g] = ang[i]
-            exu_node[g] = mbs.AddNode(ei.NodeRigidBody2D(
-                referenceCoordinates=[pos0[g, 0], pos0[g, 1], phi0[g]]))
-
-    # Beams: each FE element of ours split into `split` geometrically exact elements.
-    max_stiffness = 1.0
-    for body, mesh in structure.meshes.items():
-        off = structure.node_offset[body]
-        spec = scen.body(body)
-        L_b = spec.length if isinstance(spec, BeamSpec) else None
-        for e, (a, b) in enumerate(mesh.elements):
-            s = mesh.sections[e]
-            # Bending in the plane: about the element axis that is normal to the plane.
-            z_world = (pl.rotation[body] @ mesh.axes[e])[:, 2]
-            inertia = s.Iz if abs(z_world[2]) > 0.5 else s.Iy
-            EI = s.E * inertia
-            if s.theory == "timoshenko":
-                shear = s.shear_factor * s.G * s.A
-            else:
-                shear = RIGID_SHEAR * EI / L_b**2
-            max_stiffness = max(max_stiffness, s.E * s.A, shear)
-            ga, gb = off + a, off + b
-            chain = [exu_node[ga]]
-            for k in range(1, split):
-                f = k / split
-                p = (1 - f) * pos0[ga] + f * pos0[gb]
-                chain.append(mbs.AddNode(ei.NodeRigidBody2D(
-                    referenceCoordinates=[p[0], p[1], phi0[ga]])))
-            chain.append(exu_node[gb])
-            Le = float(np.linalg.norm(pos0[gb] - pos0[ga])) / split
-            for n1, n2 in zip(chain[:-1], chain[1:]):
-                mbs.AddObject(ei.ObjectBeamGeometricallyExact2D(
-                    nodeNumbers=[n1, n2], length=Le, massPerLength=s.rho * s.A,
-                    crossSectionInertia=s.rho * inertia, bendingStiffness=EI,
-                    axialStiffness=s.E * s.A, shearStiffness=shear))
-
-    # Rigid inertias (rigid bodies, point masses) on the nodes that carry them.
-    body_obj: dict[int, int] = {}
-    for body, mesh in structure.meshes.items():
-        off = structure.node_offset[body]
-        R = pl.rotation[body]
-        for ine in mesh.inertias:
-            g = off + ine.node
-            c_world = R @ ine.offset
-            c_local = _rot2(phi0[g]).T @ c_world[:2]
-            Izz = float((R @ ine.inertia @ R.T)[2, 2]) + ine.mass * float(c_local @ c_local)
-            o = mbs.AddObject(ei.ObjectRigidBody2D(nodeNumber=exu_node[g], mass=ine.mass,
-                                                   inertia=Izz, centerOfMass=list(c_local)))
-            body_obj.setdefault(g, o)
-
-    def coordinate_marker(g: int, c: int) -> int:
-        return mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=exu_node[g], coordinate=c))
-
-    ground = mbs.AddNode(ei.NodePointGround())
-    ground_coord = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
-
-    # Joints. A driven rotation offset follows the slew script of its joint.
-    movable = [j.name for j in scen.movable]
-    torque_sensors: list[int | None] = [None] * len(movable)
-    offsets = {}
-    for k, name in enumerate(movable):
-        script = slew.scripts[k]
-        base_angle = float(q0[k])
-        offsets[name] = _script_offset(script, base_angle)
-    for att in structure.attachments:
-        spec = next(j for j in scen.joints if j.name == att.joint)
-        child = structure.meshes[att.child]
-        root = structure.node_offset[att.child] + int(child.root_nodes[0])
-        if att.parent == BASE and scen.base == "free":
-            continue
-        if att.parent == BASE:
-            for c in range(2):
-                mbs.AddObject(ei.ObjectConnectorCoordinate(
-                    markerNumbers=[ground_coord, coordinate_marker(root, c)]))
-            rot_parent = ground_coord
-        else:
-            pn = att.parent_node
-            if np.linalg.norm(att.parent_offset) > 1e-9:
-                r_world = pl.rotation[att.parent] @ att.parent_offset
-                loc = _rot2(phi0[pn]).T @ r_world[:2]
-                m_parent = mbs.AddMarker(ei.MarkerBodyPosition(
-                    bodyNumber=body_obj[pn], localPosition=[loc[0], loc[1], 0.0]))
-            else:
-                m_parent = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=exu_node[pn]))
-            m_child = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=exu_node[root]))
-            mbs.AddObject(ei.ObjectJointRevolute2D(markerNumbers=[m_parent, m_child]))
-            rot_parent = coordinate_marker(pn, 2)
-        rot_child = coordinate_marker(root, 2)
-        if spec.type != "revolute":
-            mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[rot_parent, rot_child]))
-            continue
-        axis_z = float((pl.rotation[att.child] @ np.array(spec.axis))[2])
-        sign = 1.0 if axis_z > 0 else -1.0
-        drive = offsets[spec.name]
-        k = movable.index(spec.name)
-        if spec.stiffness is None:
-            obj = mbs.AddObject(ei.ObjectConnectorCoordinate(
-                markerNumbers=[rot_parent, rot_child],
-                offsetUserFunction=lambda mbs_, t, item, off, d=drive, s=sign: s * d(t)))
-        else:
-            def spring(mbs_, t, item, dl, dl_t, kk, dd, off, d=drive, s=sign):
-                return kk * (dl - s * d(t))
-            obj = mbs.AddObject(ei.ObjectConnectorCoordinateSpringDamper(
-                markerNumbers=[rot_parent, rot_child], stiffness=spec.stiffness,
-                springForceUserFunction=spring))
-        # The multiplier (spring force) acts on the child against the positive coordinate:
-        # the drive's torque about the joint axis is -sign times it.
-        torque_sensors[k] = (mbs.AddSensor(ei.SensorObject(
-            objectNumber=obj, storeInternal=True,
-            outputVariableType=exu.OutputVariableType.Force)), -sign)
-
+    n_steps = max(1, math.ceil(duration / settings.step - 1e-9))
+    drives = {j.name: _script_offset(slew.scripts[k], float(q0[k]), duration / n_steps, n_steps)
+              for k, j in enumerate(scen.movable)}
+    model = build_planar(mbs, exu, ei, structure, pl, settings.split, drives)
     for spec, prof in loads:
-        _add_load(mbs, ei, structure, spec, prof, exu_node, phi0, body_obj, pl, slew, source)
+        _add_load(mbs, ei, structure, spec, prof, model, pl, slew)
 
+    out = exu.OutputVariableType
     point_nodes = {}
     for p in scen.points:
         g, off_body = structure.node_index(p.body, np.array(p.at))
-        point_nodes[p.name] = (g, (pl.rotation[p.body] @ off_body)[:2])
-    needed = sorted({g for g, _ in point_nodes.values()})
-    node_sensor = {g: mbs.AddSensor(ei.SensorNode(
-        nodeNumber=exu_node[g], storeInternal=True,
-        outputVariableType=exu.OutputVariableType.Coordinates)) for g in needed}
+        point_nodes[p.name] = (g, pl.rotation[p.body] @ off_body)
+    wanted = {g for g, _ in point_nodes.values()}
     all_nodes = node_steps is None or len(node_steps) > 0
     if all_nodes:
-        for g in range(n_nodes):
-            if g not in node_sensor:
-                node_sensor[g] = mbs.AddSensor(ei.SensorNode(
-                    nodeNumber=exu_node[g], storeInternal=True,
-                    outputVariableType=exu.OutputVariableType.Coordinates))
+        wanted = set(range(structure.n_nodes))
+
+    def sensor(g, kind):
+        return mbs.AddSensor(ei.SensorNode(nodeNumber=int(model.node[g]), storeInternal=True,
+                                           outputVariableType=kind))
+    sensors = {g: sensor(g, out.Coordinates) for g in sorted(wanted)}
 
     mbs.Assemble()
-    n_steps = max(1, math.ceil(duration / settings.step - 1e-9))
+    _solve(mbs, exu, settings, duration, n_steps, model.max_stiffness, source)
+    wall = time.perf_counter() - wall0
+
+    def read(g):
+        """Times (nt,), world positions (nt, 3) and node frames (nt, 3, 3) of our node g."""
+        d = mbs.GetSensorStoredData(sensors[g])
+        pos = model.pos0[g] + np.column_stack([d[:, 1], d[:, 2], np.zeros(len(d))])
+        return d[:, 0], pos, _rotz(d[:, 3]) @ model.rot0[g]
+
+    t = read(next(iter(sensors)))[0] if sensors else np.linspace(0.0, duration, n_steps + 1)
+    point_position = {}
+    for name, (g, r) in point_nodes.items():
+        _, pos, R = read(g)
+        point_position[name] = pos + R @ (model.rot0[g].T @ r)
+    torque = np.zeros((len(t), len(scen.movable)))
+    for k, ts in enumerate(model.torque):
+        if ts is not None:
+            sid, factor, comp = ts
+            torque[:, k] = factor * mbs.GetSensorStoredData(sid)[:, 1 + comp]
+    steps = np.arange(len(t)) if node_steps is None else np.asarray(node_steps, dtype=int)
+    n = structure.n_nodes
+    node_position = np.zeros((len(steps), n, 3))
+    node_rotation = np.zeros((len(steps), n, 3, 3))
+    if all_nodes and len(steps):
+        for g in range(n):
+            _, pos, R = read(g)
+            node_position[:, g] = pos[steps]
+            node_rotation[:, g] = R[steps]
+    return EngineRun(t, point_position, torque, steps, node_position, node_rotation,
+                     model.rot0.copy(), settings, wall)
+
+
+def _solve(mbs, exu, settings: EngineSettings, duration: float, n_steps: int,
+           max_stiffness: float, source) -> None:
+    """Generalized-alpha over [0, duration] in n_steps, every step recorded; a Newton failure
+    becomes a one-line ScenarioError."""
     ss = exu.SimulationSettings()
     ti = ss.timeIntegration
     ti.numberOfSteps = n_steps
@@ -361,13 +287,12 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     ti.newton.relativeTolerance = settings.newton_tol
     ti.newton.absoluteTolerance = ABS_TOL_PER_STIFFNESS * max_stiffness
     ti.verboseMode = 0
-
     ss.solution.file.write = False
     ss.solution.sensors.writePeriod = 0.5 * duration / n_steps  # every step
     ss.show.computationTime = False
     ss.show.statistics = False
-    n_coords = mbs.systemData.ODE2Size()
-    ss.linearSolver.solverType = (exu.LinearSolverType.EigenSparse if n_coords > 100
+    ss.linearSolver.solverType = (exu.LinearSolverType.EigenSparse
+                                  if mbs.systemData.ODE2Size() > 100
                                   else exu.LinearSolverType.EXUdense)
     printing = exu.config.printToConsole
     exu.config.printToConsole = False  # its failure banner would bypass our one-line message
@@ -382,52 +307,38 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
                             f"at step {settings.step:.3g} s (try a smaller --exudyn-step)",
                             "no convergence")
 
-    def series(g):
-        d = mbs.GetSensorStoredData(node_sensor[g])
-        return d[:, 0], d[:, 1:4]
 
-    t, _ = series(needed[0]) if needed else (None, None)
-    if t is None:
-        t = np.linspace(0.0, duration, n_steps + 1)
-    point_position = {}
-    for name, (g, r) in point_nodes.items():
-        _, c = series(g)
-        phi = c[:, 2]  # rotation since the reference
-        cs, sn = np.cos(phi), np.sin(phi)
-        px = pos0[g, 0] + c[:, 0] + cs * r[0] - sn * r[1]
-        py = pos0[g, 1] + c[:, 1] + sn * r[0] + cs * r[1]
-        point_position[name] = np.column_stack([px, py, np.zeros_like(px)])
-    torque = np.zeros((len(t), len(movable)))
-    for k, ts in enumerate(torque_sensors):
-        if ts is not None:
-            sid, sgn = ts
-            torque[:, k] = sgn * mbs.GetSensorStoredData(sid)[:, 1]
-    steps = np.arange(len(t)) if node_steps is None else np.asarray(node_steps, dtype=int)
-    node_position = np.zeros((len(steps), n_nodes, 3))
-    node_angle = np.zeros((len(steps), n_nodes))
-    if all_nodes and len(steps):
-        for g in range(n_nodes):
-            _, c = series(g)
-            node_position[:, g, :2] = pos0[g] + c[steps, :2]
-            node_angle[:, g] = phi0[g] + c[steps, 2]
-    return EngineRun(t, point_position, torque, steps, node_position, node_angle, phi0.copy(),
-                     settings)
-
-
-def _script_offset(script, q_start: float):
-    """A scalar function t -> q(t) - q_start of one joint's script, cached on the last t
-    (Newton calls it at one time many times)."""
-    last = [None, 0.0]
+def _script_offset(script, q_start: float, step: float, n_steps: int):
+    """A scalar function t -> q(t) - q_start of one joint's script, called by Newton many
+    times per step. q and its rate are tabulated at t_k = k h in one vectorised evaluation;
+    in between (Exudyn shortens steps where Newton struggles, which shifts its times off the
+    table) the cubic Hermite interpolant of both is used, whose error, h^4 max|q^(4)| / 384,
+    is ~1e-13 rad at the default steps; in an interval holding a breakpoint of the script
+    (where the acceleration may jump) q is evaluated exactly."""
+    tk = step * np.arange(n_steps + 1)
+    q, v, _ = script.evaluate(tk)
+    q = q - q_start
+    breaks = np.array(sorted({seg.t0 for seg in script.segments}
+                             | {seg.t0 + seg.T for seg in script.segments}))
+    exact = np.zeros(n_steps + 1, dtype=bool)
+    if len(breaks):
+        exact[np.clip(np.floor(breaks / step).astype(int), 0, n_steps)] = True
 
     def d(t: float) -> float:
-        if t != last[0]:
-            q, _, _ = script.evaluate(np.array([t]))
-            last[0], last[1] = t, float(q[0]) - q_start
-        return last[1]
+        x = t / step
+        k = min(max(int(x), 0), n_steps)
+        s = x - k
+        if s <= 1e-9:
+            return float(q[k])
+        if k >= n_steps or exact[k]:
+            return float(script.evaluate(np.array([t]))[0][0]) - q_start
+        s2, s3 = s * s, s * s * s
+        return float((2 * s3 - 3 * s2 + 1) * q[k] + (s3 - 2 * s2 + s) * step * v[k]
+                     + (3 * s2 - 2 * s3) * q[k + 1] + (s3 - s2) * step * v[k + 1])
     return d
 
 
-def _add_load(mbs, ei, structure, spec, prof, exu_node, phi0, body_obj, pl, slew, source):
+def _add_load(mbs, ei, structure, spec, prof, model, pl, slew) -> None:
     """A named load of ``[slew] loads``: a force or moment at a point, value(t) times its
     direction (base frame, or turning with the body's rigid rotation for frame = "body")."""
     from modal_db.kinematics import place
@@ -436,14 +347,15 @@ def _add_load(mbs, ei, structure, spec, prof, exu_node, phi0, body_obj, pl, slew
     point = next(p for p in scen.points if p.name == spec.point)
     g, off_body = structure.node_index(point.body, np.array(point.at))
     d0 = np.array(spec.direction, float)
+    node = int(model.node[g])
     if spec.type == "force" and np.linalg.norm(off_body) > 1e-9:
-        r = _rot2(phi0[g]).T @ (pl.rotation[point.body] @ off_body)[:2]
-        marker = mbs.AddMarker(ei.MarkerBodyPosition(bodyNumber=body_obj[g],
+        r = model.rot0[g].T @ (pl.rotation[point.body] @ off_body)
+        marker = mbs.AddMarker(ei.MarkerBodyPosition(bodyNumber=model.body_obj[g],
                                                      localPosition=[r[0], r[1], 0.0]))
     elif spec.type == "force":
-        marker = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=exu_node[g]))
+        marker = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node))
     else:
-        marker = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=exu_node[g]))
+        marker = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=node))
 
     def direction(t):
         if spec.frame != "body":
@@ -499,7 +411,7 @@ def engine_motion(structure: Structure, run: EngineRun, q: np.ndarray,
     """Elastic displacements of the points and nodes against the rigid configuration q(t)
     (nt, nq) rad, in the base frame (free base: the mean-axis frame of the module docstring,
     which needs every node at every step)."""
-    from modal_db.kinematics import place
+    from modal_db.kinematics import frame_positions, place
 
     scen = structure.scenario
     tree = structure.tree
@@ -509,8 +421,7 @@ def engine_motion(structure: Structure, run: EngineRun, q: np.ndarray,
     counts = [m.n_nodes for m in structure.meshes.values()]
     body_of_node = np.repeat(np.arange(len(names)), counts)
     pl0 = place(tree, q[0])
-    ang0 = np.array([_angle(pl0.rotation[b]) for b in names])
-    phi_ref = run.node_angle0
+    R0_body = np.stack([pl0.rotation[b] for b in names])
     pose = np.zeros((nt, 3))  # x, y, theta of the base frame
     slot = {int(k): j for j, k in enumerate(run.node_steps)}
     if free:
@@ -521,66 +432,76 @@ def engine_motion(structure: Structure, run: EngineRun, q: np.ndarray,
     u_rec = np.zeros((len(record), structure.n_full_dofs))
     rec_slot = {int(k): j for j, k in enumerate(record)}
     guess = np.zeros(3)
+    pts = list(scen.points)
+    rigid_pts = frame_positions(tree, q, [tree.point_frames[p.name] for p in pts])
     for i in range(nt):
+        if not (free or i in rec_slot):
+            continue
         pl = place(tree, q[i])
-        if free or i in rec_slot:
-            X = np.concatenate([pl.nodes[b] for b in names])[:, :2]
-            ang = np.array([_angle(pl.rotation[b]) for b in names])
-            phi_rigid = phi_ref + (ang - ang0)[body_of_node]
-            x = run.node_position[slot[i], :, :2]
-            phi = run.node_angle[slot[i]]
-
-            if free:
-                ca, sa = np.cos(ang)[body_of_node], np.sin(ang)[body_of_node]
-                Phi = np.zeros((len(X), 3, 3))  # node, (w_x, w_y, theta), mode
-                for m, e in enumerate(([1.0, 0.0], [0.0, 1.0])):
-                    Phi[:, 0, m] = ca * e[0] + sa * e[1]
-                    Phi[:, 1, m] = -sa * e[0] + ca * e[1]
-                Phi[:, 0, 2] = ca * -X[:, 1] + sa * X[:, 0]
-                Phi[:, 1, 2] = -sa * -X[:, 1] + ca * X[:, 0]
-                Phi[:, 2, 2] = 1.0
-                Phi = Phi.reshape(-1, 3)
-                MPhi = Mb @ Phi
-                A = Phi.T @ MPhi
-                for _ in range(3):  # Gauss-Newton on Phi_r^T M (w - Phi delta) = 0
-                    u, th = _residual(x, phi, X, phi_rigid, guess)
-                    w = np.column_stack([ca * u[:, 0] + sa * u[:, 1],
-                                         -sa * u[:, 0] + ca * u[:, 1], th]).reshape(-1)
-                    dlt = np.linalg.solve(A, MPhi.T @ w)
-                    c, s = math.cos(guess[2]), math.sin(guess[2])
-                    guess = guess + np.array([c * dlt[0] - s * dlt[1], s * dlt[0] + c * dlt[1],
-                                              dlt[2]])
-                pose[i] = guess
-            if i in rec_slot:
-                u, th = _residual(x, phi, X, phi_rigid, pose[i])
-                full = np.zeros((len(X), 6))
-                full[:, :2] = u
-                full[:, 5] = th
-                u_rec[rec_slot[i]] = full.reshape(-1)
-        c, s = math.cos(pose[i, 2]), math.sin(pose[i, 2])
-        for p in scen.points:
-            xp = run.point_position[p.name][i]
-            d = xp[:2] - pose[i, :2]
-            rigid = pl_point(structure, pl, p)
-            elastic[p.name][i, :2] = [c * d[0] + s * d[1] - rigid[0],
-                                      -s * d[0] + c * d[1] - rigid[1]]
+        X = np.concatenate([pl.nodes[b] for b in names])
+        turn = np.stack([pl.rotation[b] for b in names]) @ R0_body.transpose(0, 2, 1)
+        # Node frames of the rigid motion, and each node's rotation against them.
+        rel = np.einsum("nji,njk->nik", turn[body_of_node] @ run.node_rotation0,
+                        run.node_rotation[slot[i]])
+        x = run.node_position[slot[i]]
+        if free:
+            th_rel = np.arctan2(rel[:, 1, 0], rel[:, 0, 0])
+            ang = np.arctan2(turn[:, 1, 0], turn[:, 0, 0]) + np.array(
+                [_angle(R0_body[b]) for b in range(len(names))])
+            guess = _mean_axis_pose(Mb, x[:, :2], th_rel, X[:, :2], ang[body_of_node], guess)
+            pose[i] = guess
+        if i in rec_slot:
+            full = np.zeros((len(X), 6))
+            u, th = _residual(x[:, :2], np.arctan2(rel[:, 1, 0], rel[:, 0, 0]), X[:, :2],
+                              pose[i])
+            full[:, :2], full[:, 5] = u, th
+            u_rec[rec_slot[i]] = full.reshape(-1)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    for j, p in enumerate(pts):
+        d = run.point_position[p.name] - np.column_stack([pose[:, :2], np.zeros(nt)])
+        elastic[p.name][:, 0] = c * d[:, 0] + s * d[:, 1] - rigid_pts[:, j, 0]
+        elastic[p.name][:, 1] = -s * d[:, 0] + c * d[:, 1] - rigid_pts[:, j, 1]
+        elastic[p.name][:, 2] = d[:, 2] - rigid_pts[:, j, 2]
     half = pose[:, 2] / 2
     base_pose = np.column_stack([pose[:, 0], pose[:, 1], np.zeros(nt), np.zeros(nt),
                                  np.zeros(nt), np.sin(half), np.cos(half)])
     return EngineMotion(run.t, elastic, dict(run.point_position), base_pose, u_rec)
 
 
-def _residual(x: np.ndarray, phi: np.ndarray, X: np.ndarray, phi_rigid: np.ndarray,
+def _mean_axis_pose(Mb, x: np.ndarray, th_rel: np.ndarray, X: np.ndarray, ang: np.ndarray,
+                    guess: np.ndarray) -> np.ndarray:
+    """Planar pose (x, y, theta) of the base frame that leaves the nodes' elastic field
+    mass-orthogonal to the rigid motions: Phi_r^T M (w - Phi_r delta) = 0 by Gauss-Newton
+    (three passes from the previous step's pose; the correction is of the order of the
+    elastic field). x: world node positions (N, 2); th_rel: node rotations against their
+    rigid frames in a base frame at rest (N,); X: rigid positions in the base frame (N, 2);
+    ang: each node's body angle in the base frame (N,); Mb: in-plane body-axes mass."""
+    ca, sa = np.cos(ang), np.sin(ang)
+    Phi = np.zeros((len(X), 3, 3))  # node, (w_x, w_y, theta), rigid mode
+    Phi[:, 0, 0], Phi[:, 1, 0] = ca, -sa
+    Phi[:, 0, 1], Phi[:, 1, 1] = sa, ca
+    Phi[:, 0, 2] = -ca * X[:, 1] + sa * X[:, 0]
+    Phi[:, 1, 2] = sa * X[:, 1] + ca * X[:, 0]
+    Phi[:, 2, 2] = 1.0
+    Phi = Phi.reshape(-1, 3)
+    MPhi = Mb @ Phi
+    A = Phi.T @ MPhi
+    for _ in range(3):
+        u, th = _residual(x, th_rel, X, guess)
+        w = np.column_stack([ca * u[:, 0] + sa * u[:, 1], -sa * u[:, 0] + ca * u[:, 1],
+                             th]).reshape(-1)
+        dlt = np.linalg.solve(A, MPhi.T @ w)
+        c, s = math.cos(guess[2]), math.sin(guess[2])
+        guess = guess + np.array([c * dlt[0] - s * dlt[1], s * dlt[0] + c * dlt[1], dlt[2]])
+    return guess
+
+
+def _residual(x: np.ndarray, th_rel: np.ndarray, X: np.ndarray,
               pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Elastic displacement (N, 2) and rotation (N,) of nodes at world positions x and angles
-    phi against their rigid positions X and angles phi_rigid in a base frame at pose
-    (x, y, theta)."""
+    """Elastic displacement (N, 2) and rotation (N,) of nodes at world positions x whose
+    rotations against their rigid frames (base frame at rest) are th_rel, against their rigid
+    positions X in a base frame at pose (x, y, theta)."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     d = x - pose[:2]
     u = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]) - X
-    return u, phi - pose[2] - phi_rigid
-
-
-def pl_point(structure: Structure, pl, point) -> np.ndarray:
-    """Rigid base-frame position of a named point from a placement."""
-    return pl.origin[point.body] + pl.rotation[point.body] @ np.array(point.at)
+    return u, th_rel - pose[2]

@@ -26,7 +26,7 @@ import numpy as np
 
 from modal_db.errors import DatabaseError, ScenarioError
 from modal_db.fields import Reader
-from modal_db.kinematics import frame_position
+from modal_db.kinematics import frame_positions
 from modal_db.loads import parse_loads
 from modal_db.scenario import Scenario, load_scenario
 from modal_db.structure import build_structure
@@ -270,6 +270,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
             t = run.t
             q, v, a = slew(t)
         motion = engine_motion(st, run, q, keep)
+        attrs["engine_wall_s"] = run.wall
         elastic, eta = motion.elastic, np.zeros((len(t), 0))
         tau_el = None  # the engine gives the whole torque, below
         monitor = {}
@@ -303,7 +304,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
             continue
         fid = st.tree.point_frames[p]
         if bm is None:
-            rigid_pos = np.array([frame_position(st.tree, q[i], fid) for i in range(len(t))])
+            rigid_pos = frame_positions(st.tree, q, [fid])[:, 0]
             total[p] = rigid_pos + elastic[p]
         else:  # world position; the elastic field is carried by the moving base frame
             total[p] = np.array([_world_point(st, q[i], bm.q[i], fid, elastic[p][i])

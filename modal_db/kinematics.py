@@ -209,6 +209,19 @@ def frame_jacobian(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
 
 def frame_position(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
     """Base-frame position of a frame at angles q, m."""
-    data = tree.model.createData()
-    pin.framesForwardKinematics(tree.model, data, pin_configuration(tree, q))
-    return data.oMf[frame].translation.copy()
+    return frame_positions(tree, np.asarray(q, float).reshape(1, -1), [frame])[0, 0]
+
+
+def frame_positions(tree: Tree, q: np.ndarray, frames) -> np.ndarray:
+    """Base-frame positions (n, len(frames), 3) m of frames at n configurations q (n, nq):
+    one forward-kinematics pass per configuration, only the frames asked for."""
+    model = tree.model
+    data = model.createData()
+    qp = pin.neutral(model)
+    out = np.zeros((q.shape[0], len(frames), 3))
+    for i, qi in enumerate(q):
+        qp[tree.q_index] = qi
+        pin.forwardKinematics(model, data, qp)
+        for j, f in enumerate(frames):
+            out[i, j] = pin.updateFramePlacement(model, data, int(f)).translation
+    return out

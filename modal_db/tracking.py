@@ -36,7 +36,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 #: Overlap (MAC) above which two modes are considered mixed when grouping a veering.
 MIX_MAC = 0.1
@@ -95,6 +94,10 @@ def _assign(mac: np.ndarray, omega_a: np.ndarray, omega_b: np.ndarray, min_mac: 
     Returns the column of each identity and the (kind, identities) of groups that needed
     the subspace treatment.
     """
+    # Imported here: scipy.optimize costs 0.1 s of start-up, and a slew on an existing
+    # database never tracks.
+    from scipy.optimize import linear_sum_assignment
+
     m = mac.shape[0]
     rows, cols = linear_sum_assignment(-mac)
     col = np.empty(m, dtype=int)

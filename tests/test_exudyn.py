@@ -334,7 +334,7 @@ def _status(args) -> int:
 
 
 @pytest.mark.parametrize("scenario,field", [
-    ("lattice_boom_slew.toml", "base.planar"),      # 3D
+    ("lattice_boom_slew.toml", "base.planar"),       # 3D
     ("urdf_flexible_arm.toml", "slew"),             # no slew at all
 ])
 def test_unrepresentable_scenarios_are_one_line(tmp_path, capsys, scenario, field):

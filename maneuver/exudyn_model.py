@@ -1,0 +1,175 @@
+"""A structure as an Exudyn multibody system: nodes, geometrically exact beams, rigid inertias,
+joints and sensors (planar structures). Called by :func:`maneuver.exudyn_engine.simulate`,
+which owns the settings, the solve and the outputs; the mapping of our data onto Exudyn's
+items (and why) is in that module's docstring.
+
+The builder numbers Exudyn's nodes from ours (every FE node of ours is an Exudyn node, the
+engine's extra nodes lie between them), so that outputs need no interpolation, and return a
+:class:`Model` with the reference frame of every node of ours and the sensors to read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from modal_db.scenario import BASE
+from modal_db.structure import Structure
+
+# Shear stiffness of a shear-rigid beam, in units of EI / L_b^2 (see maneuver.exudyn_engine).
+RIGID_SHEAR = 1.0e4
+
+
+@dataclass(frozen=True)
+class Model:
+    """Handles of a built system.
+
+    node : (N,) Exudyn node of each node of ours
+    pos0 : (N, 3) m, world reference positions; rot0 : (N, 3, 3) reference node frames
+    body_obj : node of ours -> the Exudyn rigid body on it (for markers off the node)
+    torque : per movable joint, (sensor, factor, component) or None: the drive's torque on
+        the child is factor times the component of the sensor's value
+    max_stiffness : N, the largest axial or shear stiffness (Newton's tolerance scale)
+    """
+
+    node: np.ndarray
+    pos0: np.ndarray
+    rot0: np.ndarray
+    body_obj: dict
+    torque: list
+    max_stiffness: float
+
+
+def _rotz(phi: float) -> np.ndarray:
+    c, s = np.cos(phi), np.sin(phi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _node_frames(structure: Structure, pl) -> tuple[np.ndarray, np.ndarray]:
+    """World reference positions (N, 3) and frames (N, 3, 3) of our nodes: a beam node takes
+    its element's frame (x along the beam, y and z the section's axes), a rigid body's node
+    its body's frame."""
+    n = structure.n_nodes
+    pos0 = np.zeros((n, 3))
+    rot0 = np.zeros((n, 3, 3))
+    for body, mesh in structure.meshes.items():
+        off = structure.node_offset[body]
+        R = pl.rotation[body]
+        frames = np.repeat(R[None], mesh.n_nodes, axis=0)
+        for e, (a, b) in enumerate(mesh.elements):
+            frames[a] = frames[b] = R @ mesh.axes[e]
+        pos0[off:off + mesh.n_nodes] = pl.nodes[body]
+        rot0[off:off + mesh.n_nodes] = frames
+    return pos0, rot0
+
+
+def _shear(s, EI: float, L_b: float) -> float:
+    return s.shear_factor * s.G * s.A if s.theory == "timoshenko" else RIGID_SHEAR * EI / L_b**2
+
+
+def _chains(structure: Structure, pos0: np.ndarray, split: int, add_node):
+    """Per FE element of ours: (body, section, chain of nodes, element length), the element
+    split into ``split`` pieces. The chain's ends are our node indices, the nodes between
+    are Exudyn's, made by ``add_node(position, g)`` (g: the element's first node of ours)."""
+    for body, mesh in structure.meshes.items():
+        off = structure.node_offset[body]
+        for e, (a, b) in enumerate(mesh.elements):
+            ga, gb = off + a, off + b
+            chain = [ga]
+            for k in range(1, split):
+                f = k / split
+                chain.append(add_node((1 - f) * pos0[ga] + f * pos0[gb], ga))
+            chain.append(gb)
+            yield body, mesh.sections[e], chain, float(np.linalg.norm(pos0[gb] - pos0[ga]))
+
+
+def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dict) -> Model:
+    """The planar system. ``drives``: joint -> t -> q(t) - q(0) (rad) of each movable joint."""
+    scen = structure.scenario
+    pos0, frames = _node_frames(structure, pl)
+    # The 2D node frame turns about z only: x along the beam (or the body's x), y in-plane.
+    phi0 = np.arctan2(frames[:, 1, 0], frames[:, 0, 0])
+    rot0 = np.array([_rotz(p) for p in phi0])
+    node = np.array([mbs.AddNode(ei.NodeRigidBody2D(
+        referenceCoordinates=[pos0[g, 0], pos0[g, 1], phi0[g]])) for g in range(len(pos0))],
+        dtype=int)
+
+    def add_node(p, g):
+        return mbs.AddNode(ei.NodeRigidBody2D(referenceCoordinates=[p[0], p[1], phi0[g]]))
+
+    max_k = 1.0
+    for body, s, chain, L in _chains(structure, pos0, split, add_node):
+        # Bending in the plane: about the element axis that is normal to the plane.
+        inertia = s.Iz if abs(frames[chain[0]][2, 2]) > 0.5 else s.Iy
+        EI = s.E * inertia
+        shear = _shear(s, EI, scen.body(body).length)
+        max_k = max(max_k, s.E * s.A, shear)
+        nodes = [node[c] if i in (0, len(chain) - 1) else c for i, c in enumerate(chain)]
+        for n1, n2 in zip(nodes[:-1], nodes[1:]):
+            mbs.AddObject(ei.ObjectBeamGeometricallyExact2D(
+                nodeNumbers=[n1, n2], length=L / split, massPerLength=s.rho * s.A,
+                crossSectionInertia=s.rho * inertia, bendingStiffness=EI,
+                axialStiffness=s.E * s.A, shearStiffness=shear))
+
+    body_obj = {}
+    for body, mesh in structure.meshes.items():
+        R = pl.rotation[body]
+        for ine in mesh.inertias:
+            g = structure.node_offset[body] + ine.node
+            c = rot0[g].T @ (R @ ine.offset)
+            Izz = float((R @ ine.inertia @ R.T)[2, 2]) + ine.mass * float(c[:2] @ c[:2])
+            o = mbs.AddObject(ei.ObjectRigidBody2D(nodeNumber=node[g], mass=ine.mass,
+                                                   inertia=Izz, centerOfMass=list(c[:2])))
+            body_obj.setdefault(g, o)
+
+    def coordinate(g, c):
+        return mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=node[g], coordinate=c))
+
+    ground = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=mbs.AddNode(
+        ei.NodePointGround()), coordinate=0))
+    movable = [j.name for j in scen.movable]
+    torque = [None] * len(movable)
+    for att in structure.attachments:
+        spec = next(j for j in scen.joints if j.name == att.joint)
+        root = structure.node_offset[att.child] + int(structure.meshes[att.child].root_nodes[0])
+        if att.parent == BASE and scen.base == "free":
+            continue
+        if att.parent == BASE:
+            for c in range(2):
+                mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[ground,
+                                                                          coordinate(root, c)]))
+            rot_parent = ground
+        else:
+            pn = att.parent_node
+            if np.linalg.norm(att.parent_offset) > 1e-9:
+                r = rot0[pn].T @ (pl.rotation[att.parent] @ att.parent_offset)
+                m_parent = mbs.AddMarker(ei.MarkerBodyPosition(
+                    bodyNumber=body_obj[pn], localPosition=[r[0], r[1], 0.0]))
+            else:
+                m_parent = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[pn]))
+            m_child = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[root]))
+            mbs.AddObject(ei.ObjectJointRevolute2D(markerNumbers=[m_parent, m_child]))
+            rot_parent = coordinate(pn, 2)
+        rot_child = coordinate(root, 2)
+        if spec.type != "revolute":
+            mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[rot_parent, rot_child]))
+            continue
+        sign = 1.0 if (pl.rotation[att.child] @ np.array(spec.axis))[2] > 0 else -1.0
+        drive = drives[spec.name]
+        if spec.stiffness is None:
+            obj = mbs.AddObject(ei.ObjectConnectorCoordinate(
+                markerNumbers=[rot_parent, rot_child],
+                offsetUserFunction=lambda mbs_, t, item, off, d=drive, s=sign: s * d(t)))
+        else:
+            def spring(mbs_, t, item, dl, dl_t, kk, dd, off, d=drive, s=sign):
+                return kk * (dl - s * d(t))
+            obj = mbs.AddObject(ei.ObjectConnectorCoordinateSpringDamper(
+                markerNumbers=[rot_parent, rot_child], stiffness=spec.stiffness,
+                springForceUserFunction=spring))
+        # The multiplier (spring force) acts on the child against the positive coordinate:
+        # the drive's torque about the joint axis is -sign times it.
+        torque[movable.index(spec.name)] = (mbs.AddSensor(ei.SensorObject(
+            objectNumber=obj, storeInternal=True,
+            outputVariableType=exu.OutputVariableType.Force)), -sign, 0)
+    return Model(node, pos0, rot0, body_obj, torque, max_k)
