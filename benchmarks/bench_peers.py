@@ -11,7 +11,8 @@ and in-process (the same API call, imports excluded):
 (a) our whole first run: database build plus the system-modes slew;
 (b) one more slew on the existing database;
 (c) Exudyn's run of the same structure, slew and loads at the same mesh
-    (``--method exudyn --exudyn-split 1``: one geometrically exact element per FE element).
+    (``--method exudyn --exudyn-split 1``: one geometrically exact element per FE element);
+    in-process, Exudyn's own model build and solve only.
 
 and the error of each against the finest Exudyn run (max |diff| / peak of the tip's elastic
 displacement). Whole-process times are the best of ``REPEAT`` runs (one for runs over 10 s),
@@ -19,6 +20,9 @@ in-process times likewise; the machine is shared, so the minimum is the least di
 
 Targets (issue 10): (c) / (b) >= 100 from ~500 DOF up, >= 1000 at 5,000 DOF and more, at
 <= 1 % of the peak; (a) no slower than (c) at the paper's mesh (8 elements per beam).
+
+Not measured: the issue's 3D structure of >= 5,000 DOF, because ``--method exudyn`` builds
+planar structures only (README, Status).
 """
 
 from __future__ import annotations
@@ -112,8 +116,14 @@ def measure(folder: Path, n: int, repeat: int) -> dict:
         return run_slew(scen, "system-modes", str(db), **QUIET)
     a_in, _ = timed(first, repeat)
     b_in, sm = timed(lambda: run_slew(scen, "system-modes", str(db), **QUIET), repeat)
-    c_in, ex = timed(lambda: run_slew(scen, "exudyn", **QUIET, engine_options={"split": 1}),
-                     repeat)
+    # Exudyn in-process: its model build and solve (``engine_wall_s``), without the
+    # post-processing of its outputs into ours that the whole process includes.
+    c_in, ex = np.inf, None
+    for _ in range(repeat):
+        ex = run_slew(scen, "exudyn", **QUIET, engine_options={"split": 1})
+        c_in = min(c_in, float(ex.attrs["engine_wall_s"]))
+        if c_in > 10:
+            break
     return dict(n=n, dof=dof, a_proc=a_proc, b_proc=b_proc, c_proc=c_proc, a_in=a_in,
                 b_in=b_in, c_in=c_in, sm=sm, ex=ex)
 
@@ -152,7 +162,8 @@ def main() -> int:
             print(f"{n:4d} el/beam {r['dof']:6d} DOF: (a) {r['a_proc']:.2f}/{r['a_in']:.3f} s"
                   f"  (b) {r['b_proc']:.2f}/{r['b_in']:.3f} s  (c) {r['c_proc']:.2f}/"
                   f"{r['c_in']:.2f} s", flush=True)
-    lines = table(rows)
+    lines = table(rows) + ["", "The 3D structure of >= 5,000 DOF the issue asks for is not "
+                               "measured: `--method exudyn` builds planar structures only."]
     head = [f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
             f"Python {platform.python_version()}, Exudyn {exudyn.__version__}. Command: "
             f"`.venv/bin/python benchmarks/bench_peers.py`"
