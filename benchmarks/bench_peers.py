@@ -42,6 +42,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from maneuver.results import elastic_difference  # noqa: E402
 from maneuver.run import run_slew  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
@@ -89,9 +90,7 @@ def timed(fn, repeat: int):
 
 
 def tip_error(a, ref) -> float:
-    y = np.column_stack([np.interp(ref.t, a.t, a.elastic["tip"][:, k]) for k in range(3)])
-    return float(np.abs(y - ref.elastic["tip"]).max()
-                 / np.linalg.norm(ref.elastic["tip"], axis=1).max())
+    return elastic_difference(a, ref, "tip")
 
 
 def measure(folder: Path, n: int, repeat: int) -> dict:
@@ -146,6 +145,29 @@ def table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def verdicts(rows: list[dict]) -> list[str]:
+    """The issue's targets against the rows, one line each."""
+    ref = rows[-1]["ex"]
+    out = ["| target | figure | result |", "|---|---|---|"]
+    for r in rows:
+        if r["dof"] >= 500:
+            x = r["c_in"] / r["b_in"]
+            out.append(f"| one more slew >= 100x faster than Exudyn from ~500 DOF (in-process) "
+                       f"| {x:.0f}x at {r['dof']:,} DOF | {'pass' if x >= 100 else 'fail'} |")
+    first = rows[0]
+    out.append(f"| our whole first run no slower than Exudyn's at {first['n']} elements per "
+               f"beam (whole processes) | {first['a_proc']:.2f} s against "
+               f"{first['c_proc']:.2f} s | "
+               f"{'pass' if first['a_proc'] <= first['c_proc'] else 'fail'} |")
+    for r in rows:
+        e = tip_error(r["sm"], ref)
+        out.append(f"| ours within 1 % of the peak of the finest Exudyn run, {r['n']} elements "
+                   f"per beam | {100 * e:.2f} % | {'pass' if e <= 0.01 else 'fail'} |")
+    out.append("| >= 1000x at 5,000 DOF and more (a 3D structure) | not measured: "
+               "`--method exudyn` builds planar structures only | not done |")
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="meshes 8 and 32 only, one repeat")
@@ -162,8 +184,7 @@ def main() -> int:
             print(f"{n:4d} el/beam {r['dof']:6d} DOF: (a) {r['a_proc']:.2f}/{r['a_in']:.3f} s"
                   f"  (b) {r['b_proc']:.2f}/{r['b_in']:.3f} s  (c) {r['c_proc']:.2f}/"
                   f"{r['c_in']:.2f} s", flush=True)
-    lines = table(rows) + ["", "The 3D structure of >= 5,000 DOF the issue asks for is not "
-                               "measured: `--method exudyn` builds planar structures only."]
+    lines = table(rows) + [""] + verdicts(rows)
     head = [f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
             f"Python {platform.python_version()}, Exudyn {exudyn.__version__}. Command: "
             f"`.venv/bin/python benchmarks/bench_peers.py`"
@@ -173,11 +194,8 @@ def main() -> int:
     (ROOT / "benchmarks" / "results_peers.md").write_text(
         "# Ours against Exudyn (benchmarks/bench_peers.py)\n\n" + text)
     if args.update_readme:
-        readme = ROOT / "README.md"
-        s = readme.read_text()
-        a, b = "<!-- bench_peers:start -->", "<!-- bench_peers:end -->"
-        i, j = s.index(a), s.index(b)
-        readme.write_text(s[:i + len(a)] + "\n" + text + s[j:])
+        from readme_block import write_block
+        write_block("bench_peers", text)
     return 0
 
 

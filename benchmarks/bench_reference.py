@@ -5,11 +5,12 @@ measured against Exudyn, on the unfold rate sweep and every shipped planar slew.
 
 Writes benchmarks/results_reference.md (and, with --update-readme, the README's table between
 its ``bench_reference`` markers). Each figure is max |diff| / peak of the tip's (or each
-output point's) elastic displacement, the other method interpolated onto Exudyn's steps, and
-the same for the joint torque. The figures the tests hold (tests/test_exudyn.py) are the
-system-modes ones; floating-frame (our own full-order reference, linear, without geometric
-stiffening) is shown beside them because it was the yardstick before issue 10. It is slow
-(Newmark with a re-assembly per step): ``--no-floating`` leaves it out.
+output point's) elastic displacement, at the other method's samples with Exudyn's run
+interpolated there (:func:`maneuver.results.elastic_difference`), and the same for the joint
+torque. The tests (tests/test_exudyn.py) hold the system-modes figures; floating-frame (our
+own full-order reference: linear, no geometric stiffening) stands beside them because it was
+the yardstick before issue 10. It is slow (Newmark with a re-assembly per step):
+``--no-floating`` leaves it out.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from unfold_sweep import CASES, DURATIONS, rate_ratio, unfold_variant  # noqa: E402
 
+from maneuver.results import elastic_difference, torque_difference  # noqa: E402
 from maneuver.run import run_slew  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
 from modal_db.database import open_database  # noqa: E402
@@ -39,20 +41,10 @@ SHIPPED = ("l_beam_unfold.toml", "l_beam_unfold_fast.toml", "two_link_arm.toml",
            "spacecraft_array_slew.toml")
 
 
-def diff(a, ref, point: str) -> float:
-    y = np.column_stack([np.interp(ref.t, a.t, a.elastic[point][:, k]) for k in range(3)])
-    return float(np.abs(y - ref.elastic[point]).max()
-                 / np.linalg.norm(ref.elastic[point], axis=1).max())
-
-
 def torque_diff(a, ref) -> float:
-    if not ref.torque.shape[1]:
-        return 0.0
-    out = []
-    for j in range(ref.torque.shape[1]):
-        y = np.interp(ref.t, a.t, a.torque[:, j])
-        out.append(np.abs(y - ref.torque[:, j]).max() / np.abs(ref.torque[:, j]).max())
-    return float(max(out))
+    """The worst joint's torque difference (0 without joints)."""
+    return max((torque_difference(a, ref, j) for j in range(ref.torque.shape[1])),
+               default=0.0)
 
 
 def compare(scen, db: Path, floating: bool) -> dict:
@@ -65,7 +57,8 @@ def compare(scen, db: Path, floating: bool) -> dict:
         ff.attrs["wall"] = time.perf_counter() - t0
     out = {"points": {}}
     for p in ex.elastic:
-        out["points"][p] = (diff(sm, ex, p), diff(ff, ex, p) if ff else None,
+        out["points"][p] = (elastic_difference(sm, ex, p),
+                            elastic_difference(ff, ex, p) if ff else None,
                             float(np.linalg.norm(ex.elastic[p], axis=1).max()))
     out["torque"] = (torque_diff(sm, ex), torque_diff(ff, ex) if ff else None)
     return out
@@ -111,11 +104,8 @@ def main() -> int:
     (ROOT / "benchmarks" / "results_reference.md").write_text(
         "# Slew accuracy against Exudyn (benchmarks/bench_reference.py)\n\n" + text)
     if args.update_readme:
-        readme = ROOT / "README.md"
-        s = readme.read_text()
-        a, b = "<!-- bench_reference:start -->", "<!-- bench_reference:end -->"
-        i, j = s.index(a), s.index(b)
-        readme.write_text(s[:i + len(a)] + "\n" + text + s[j:])
+        from readme_block import write_block
+        write_block("bench_reference", text)
     print(text)
     return 0
 

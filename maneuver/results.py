@@ -184,3 +184,20 @@ def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
         fig.savefig(paths[-1], dpi=100)
         plt.close(fig)
     return paths
+
+
+def elastic_difference(r: SlewResults, ref: SlewResults, point: str) -> float:
+    """max |u - u_ref| / max |u_ref| of a point's elastic displacement, at r's samples with
+    the reference interpolated there (linearly: give the finer-sampled run as ``ref``; a
+    0.65 Hz swing sampled every 70 ms would otherwise be off by ~1 % from interpolation
+    alone)."""
+    y = np.column_stack([np.interp(r.t, ref.t, ref.elastic[point][:, k]) for k in range(3)])
+    return float(np.abs(r.elastic[point] - y).max()
+                 / np.linalg.norm(ref.elastic[point], axis=1).max())
+
+
+def torque_difference(r: SlewResults, ref: SlewResults, joint: int) -> float:
+    """max |tau - tau_ref| / max |tau_ref| of a joint's torque, sampled as
+    :func:`elastic_difference`."""
+    y = np.interp(r.t, ref.t, ref.torque[:, joint])
+    return float(np.abs(r.torque[:, joint] - y).max() / np.abs(ref.torque[:, joint]).max())

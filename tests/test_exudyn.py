@@ -21,7 +21,7 @@ from unfold_sweep import DURATIONS, unfold_variant
 
 from maneuver.cli import main as maneuver_main
 from maneuver.exudyn_engine import choose_settings
-from maneuver.results import read_results
+from maneuver.results import elastic_difference, read_results, torque_difference
 from maneuver.run import run_slew
 from modal_db.build import build_database
 from modal_db.scenario import load_scenario
@@ -64,15 +64,12 @@ def _value(v) -> str:
 
 
 def _diff(a, b, point="tip") -> float:
-    """max |a - b| / peak |b| of a point's elastic displacement, b interpolated on a's grid."""
-    yb = np.column_stack([np.interp(a.t, b.t, b.elastic[point][:, k]) for k in range(3)])
-    return float(np.abs(a.elastic[point] - yb).max() / np.linalg.norm(b.elastic[point],
-                                                                       axis=1).max())
+    """max |a - b| / peak |b| of a point's elastic displacement at a's samples."""
+    return elastic_difference(a, b, point)
 
 
 def _torque_diff(a, b, j=0) -> float:
-    tb = np.interp(a.t, b.t, b.torque[:, j])
-    return float(np.abs(a.torque[:, j] - tb).max() / np.abs(b.torque[:, j]).max())
+    return torque_difference(a, b, j)
 
 
 def _peak(r, point="tip") -> float:
@@ -241,16 +238,21 @@ def test_exudyn_results_have_the_common_layout(unfold_runs, tmp_path, capsys):
 # -- the shipped slews ----------------------------------------------------------------------
 
 
+def _shipped(tmp_path: Path, name: str):
+    """System modes (on a database built here) and Exudyn on a shipped scenario."""
+    p = Path(shutil.copy(SCENARIOS / name, tmp_path / name))
+    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    return (run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET),
+            run_slew(scen, "exudyn", **QUIET))
+
+
 def test_fast_unfold_shows_what_the_quasistatic_model_misses(tmp_path):
     # Rate ratio 0.3: system modes (quasistatic) are 12.5 % of the peak from the engine
     # (issue 10 measured 14 % at 2.5 s); the torque 2.0 %. A band, not a bound: the test
     # fails if the engine stopped seeing the inertial coupling (error too small) or if the
     # system-modes model got worse. Issue 12 is to bring it under 3 %.
-    p = Path(shutil.copy(SCENARIOS / "l_beam_unfold_fast.toml", tmp_path / "fast.toml"))
-    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
-    scen = load_scenario(p)
-    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
-    ex = run_slew(scen, "exudyn", **QUIET)
+    sm, ex = _shipped(tmp_path, "l_beam_unfold_fast.toml")
     assert 0.10 <= _diff(sm, ex) <= 0.15
     assert _torque_diff(sm, ex) <= 0.025
 
@@ -261,11 +263,7 @@ def test_two_link_arm_against_exudyn(tmp_path):
     # them (issue 12: the response ratio follows cos(d/2), 0.966 mid-cell). Bounds near what
     # is achieved: 4 % (displacement), 4.5 % and 7 % (shoulder and elbow torques; achieved
     # 3.5 % and 6.0 %).
-    p = Path(shutil.copy(SCENARIOS / "two_link_arm.toml", tmp_path / "arm.toml"))
-    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
-    scen = load_scenario(p)
-    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
-    ex = run_slew(scen, "exudyn", **QUIET)
+    sm, ex = _shipped(tmp_path, "two_link_arm.toml")
     assert _diff(sm, ex) <= 0.04
     assert _torque_diff(sm, ex, 0) <= 0.045
     assert _torque_diff(sm, ex, 1) <= 0.07
@@ -276,13 +274,9 @@ def test_spacecraft_free_base_against_exudyn(tmp_path):
     # itself; the base frame of the elastic outputs is the mean-axis frame. System modes
     # against it: achieved 2.8 % (antenna) and 1.5 % (array tip) of the peak, torques 0.26 %
     # and 0.36 %; bounds 3.5 %, 2 %, 0.5 %, 0.5 %. The fitted base pose equals the rigid
-    # tree's momentum-conserving pose to 1e-6 m / 6e-6 rad (of 0.07 m / 0.08 rad): the
-    # elastic motion carries no momentum in either model.
-    p = Path(shutil.copy(SCENARIOS / "spacecraft_array_slew.toml", tmp_path / "sc.toml"))
-    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
-    scen = load_scenario(p)
-    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
-    ex = run_slew(scen, "exudyn", **QUIET)
+    # tree's momentum-conserving pose to 8e-5 of its motion at most (1e-6 m / 6e-6 rad of
+    # 0.07 m / 0.08 rad): the elastic motion carries no momentum in either model. Bound 1.5e-4.
+    sm, ex = _shipped(tmp_path, "spacecraft_array_slew.toml")
     assert _diff(sm, ex, "antenna") <= 0.035
     assert _diff(sm, ex, "array_tip") <= 0.02
     assert _torque_diff(sm, ex, 0) <= 5e-3
@@ -291,15 +285,16 @@ def test_spacecraft_free_base_against_exudyn(tmp_path):
     for k in (0, 1, 5):
         moved = np.abs(bs[:, k]).max()
         assert moved > 0.02
-        assert np.abs(np.interp(sm.t, ex.t, bx[:, k]) - bs[:, k]).max() <= 2e-4 * moved / 0.02
+        assert np.abs(np.interp(sm.t, ex.t, bx[:, k]) - bs[:, k]).max() <= 1.5e-4 * moved
 
 
 # -- the unfold rate sweep --------------------------------------------------------------------
 
 # System modes against the engine, max |diff| / peak of the tip: what was achieved (README,
-# "Slew accuracy") and the bound each test holds, about 1.3x above it. The quasistatic model
-# is within 0.5 % up to rate ratio 0.075 (T = 10 s), then degrades for the soft case 2 (its
-# first mode is 6x slower than case 3's: the same T is 6x the rate ratio).
+# "The independent reference: Exudyn") and the bound each test holds, about 1.3x above it.
+# The quasistatic model is within 0.5 % up to rate ratio 0.075 (T = 10 s), then degrades for
+# the soft case 2 (its first mode is slower than case 3's, so the same T is a higher rate
+# ratio; README table).
 SWEEP = {  # (case, T): (achieved, bound)
     (2, 40.0): (0.0018, 0.0025), (2, 20.0): (0.0016, 0.0025), (2, 10.0): (0.0041, 0.0055),
     (2, 5.0): (0.0205, 0.026), (2, 2.5): (0.139, 0.17),
