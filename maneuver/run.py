@@ -89,24 +89,25 @@ def _structure_hash(st) -> str:
     return structure_hash(st)
 
 
-def _scenario_hash(scen: Scenario, st) -> str:
-    h = hashlib.sha256(_structure_hash(st).encode())
+def _scenario_hash(scen: Scenario, st_hash: str) -> str:
+    h = hashlib.sha256(st_hash.encode())
     h.update(repr(sorted(scen.extra.get("slew", {}).items())).encode())
     h.update(repr(sorted(scen.extra.get("loads", {}).items())).encode())
     return h.hexdigest()
 
 
-def resolve_database(scen: Scenario, db_path: str | None, log) -> tuple[object, str]:
+def resolve_database(scen: Scenario, db_path: str | None, log,
+                     st_hash: str | None = None) -> tuple[object, str]:
     """Open ``db_path``, or reuse / complete / build the cached database. Returns the opened
-    database and a sentence saying which."""
+    database and a sentence saying which. ``st_hash``: the structure hash, if known."""
     from modal_db.build import build_database, default_output
     from modal_db.database import open_database
     if db_path:
-        return open_database(db_path, scen), f"database {db_path} (given)"
+        return open_database(db_path, scen, st_hash), f"database {db_path} (given)"
     path = default_output(scen.path)
     if path.exists():
         try:
-            return open_database(path, scen), f"reused cached database {path}"
+            return open_database(path, scen, st_hash), f"reused cached database {path}"
         except DatabaseError as exc:
             if "points done" not in str(exc):
                 raise DatabaseError(path, "a cached database of this structure (delete it, or "
@@ -177,13 +178,14 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     if zeta >= 1:
         raise rd.fail("slew.damping_ratio", "a ratio in [0, 1)", zeta)
     points = tuple(p.name for p in scen.points)
-    attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st),
-             "structure_hash": _structure_hash(st), "method": method,
+    st_hash = _structure_hash(st)
+    attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st_hash),
+             "structure_hash": st_hash, "method": method,
              "software_version": __version__, "units": "SI; angles in rad"}
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     db = None
     if method == "system-modes":
-        db, how = resolve_database(scen, db_path, log)
+        db, how = resolve_database(scen, db_path, log, st_hash)
         log(how)
         attrs["database"] = str(db.path)
         attrs["database_hash"] = db.structure_hash

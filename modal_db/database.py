@@ -97,20 +97,23 @@ def _strs(ds) -> tuple[str, ...]:
     return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in ds[()])
 
 
-def _scenario_check(f, path: Path, scenario) -> None:
+def _scenario_check(f, path: Path, scenario, st_hash: str | None = None) -> None:
     from .loads import parse_loads
     from .scenario import load_scenario
     from .store import structure_hash
     from .structure import build_structure
 
     scen = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
-    check_structure(f, path, structure_hash(build_structure(scen)), scen.path)
+    if st_hash is None:
+        st_hash = structure_hash(build_structure(scen))
+    check_structure(f, path, st_hash, scen.path)
     if str(f.attrs["loads_hash"]) != loads_hash(parse_loads(scen)):
         raise DatabaseError(path, f"load maps of the [loads] of {scen.path}",
                             "maps of other loads (rebuild the database)")
 
 
-def open_database(path: str | Path, scenario=None) -> Database:
+def open_database(path: str | Path, scenario=None, structure_hash: str | None = None
+                  ) -> Database:
     """Open a complete database.
 
     Parameters
@@ -118,11 +121,14 @@ def open_database(path: str | Path, scenario=None) -> Database:
     scenario
         A scenario (path or :class:`~modal_db.scenario.Scenario`): the file must have been
         built for its structure and loads, else :class:`DatabaseError`.
+    structure_hash
+        The scenario's structure hash (:func:`modal_db.store.structure_hash`), if the caller
+        has it: hashing a large structure costs more than opening the file.
     """
     path = Path(path)
     with open_file(path) as f:
         if scenario is not None:
-            _scenario_check(f, path, scenario)
+            _scenario_check(f, path, scenario, structure_hash)
         spec = spec_from_json(str(f.attrs["spec"]))
         n_done = int(f["points/complete"][()].sum())
         P = f["points/complete"].shape[0]
