@@ -220,18 +220,63 @@ class _Dask:
         self.client.close()
 
 
+class _InProcess:
+    """No pool: each chain solved when submitted, in this process. For builds so small that
+    spawning workers (each importing the solver, ~0.5 s) costs more than the solves; the
+    results are those of the pool (a chain's result depends only on the chain)."""
+
+    workers = 1
+    where = "in this process"
+
+    def submit(self, job):
+        fut = cf.Future()
+        fut.set_result(solve_chain(job))
+        return fut
+
+    def wait(self, fs):
+        return set(fs)
+
+    def close(self):
+        pass
+
+
+#: A build whose FE nodes times grid points stay below this runs in this process unless
+#: workers are asked for: the unfold (18 nodes x 19 points) solves in 0.1 s, a pool's start
+#: alone takes 0.5-0.7 s on two cores.
+IN_PROCESS_WORK = 5000
+
+
+def _small(scen, spec) -> bool:
+    """Beams and rigid bodies only, and few nodes times grid points (IN_PROCESS_WORK)."""
+    from .scenario import BeamSpec, RigidSpec
+    nodes = 0
+    for b in scen.bodies:
+        if isinstance(b, BeamSpec):
+            nodes += b.elements + 1
+        elif isinstance(b, RigidSpec):
+            nodes += 1
+        else:
+            return False
+    return nodes * int(np.prod(spec.shape)) <= IN_PROCESS_WORK
+
+
 class _Executor:
     """The pool or cluster of a build, started on the first ``get`` and shared by every
-    refinement level."""
+    refinement level; ``in_process``: no pool at all (:class:`_InProcess`)."""
 
-    def __init__(self, workers: int | None, scheduler: str | None):
+    def __init__(self, workers: int | None, scheduler: str | None, in_process: bool = False):
         self._args = (workers, scheduler)
+        self._in_process = in_process and workers is None and scheduler is None
         self._ex = None
 
     def get(self):
         if self._ex is None:
             workers, scheduler = self._args
-            self._ex = _Dask(scheduler) if scheduler else _Pool(workers or os.cpu_count() or 1)
+            if self._in_process:
+                self._ex = _InProcess()
+            else:
+                self._ex = (_Dask(scheduler) if scheduler
+                            else _Pool(workers or os.cpu_count() or 1))
         return self._ex
 
     def close(self):
@@ -272,7 +317,8 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
     out
         Database file; default :func:`default_output`. An existing file is resumed.
     workers
-        Local worker processes (default: every core). Ignored with ``scheduler``.
+        Local worker processes (default: every core, or none for a small build, see
+        ``IN_PROCESS_WORK``). Ignored with ``scheduler``.
     scheduler
         Address of a Dask distributed scheduler, ``tcp://HOST:PORT``.
     progress
@@ -282,7 +328,7 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
     scen = load_scenario(scenario_path)
     spec = parse_database(scen)
     out = Path(out) if out else default_output(scenario_path)
-    executor = _Executor(workers, scheduler)
+    executor = _Executor(workers, scheduler, in_process=_small(scen, spec))
     if not out.exists() and scheduler is None:
         executor.get()  # spawn the workers now: their imports overlap the set-up below
     try:

@@ -422,6 +422,19 @@ def test_dask_local_cluster_equals_process_pool(tmp_path):
     assert_bitwise_equal(pool, dask)
 
 
+def test_small_build_in_process_equals_process_pool(tmp_path):
+    # The unfold is small enough (18 nodes x 19 points) to be built without a pool by
+    # default; the datasets must be those of a pool build, bit for bit.
+    from modal_db.build import IN_PROCESS_WORK, _small
+    from modal_db.grid import parse_database
+    scen = load_scenario(SCENARIOS / "l_beam_unfold.toml")
+    assert _small(scen, parse_database(scen)) and 18 * 19 <= IN_PROCESS_WORK
+    here, pool = tmp_path / "here.h5", tmp_path / "pool.h5"
+    build_database(scen.path, here, progress=False)
+    build_database(scen.path, pool, workers=2, progress=False)
+    assert_bitwise_equal(pool, here)
+
+
 def test_rerun_computes_nothing_and_other_grid_is_refused(unfold_db, tmp_path, capsys):
     r = build_database(SCENARIOS / "l_beam_unfold.toml", unfold_db, workers=1, progress=False)
     assert r.computed == 0 and r.already == 19 and r.complete
