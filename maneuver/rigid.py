@@ -111,12 +111,25 @@ def rigid_torques(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndar
                   base: tuple | None = None) -> np.ndarray:
     """Joint torques of the rigid slew, ``rnea``, shape (nq,), N m (free base: with the
     base's own motion, ``base`` as in :func:`rigid_motion`)."""
+    b = None if base is None else tuple(np.asarray(x)[None] for x in base)
+    return rigid_torques_many(structure, np.asarray(q)[None], np.asarray(v)[None],
+                              np.asarray(a)[None], b)[0]
+
+
+def rigid_torques_many(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                       base: tuple | None = None) -> np.ndarray:
+    """:func:`rigid_torques` along a slew: q, v, a (nt, nq), ``base`` (q (nt, 7), v (nt, 6),
+    a (nt, 6)) or None; returns (nt, nq) N m. One Pinocchio workspace for all instants."""
     tree = structure.tree
     data = tree.model.createData()
-    bq, bv, ba = base if base is not None else (None, None, None)
-    tau = pin.rnea(tree.model, data, _pin_q(tree, q, bq), _pin_rates(tree, v, bv),
-                   _pin_rates(tree, a, ba))
-    return tau[tree.v_index].copy()
+    out = np.zeros((q.shape[0], len(tree.v_index)))
+    for i in range(q.shape[0]):
+        bq, bv, ba = (None, None, None) if base is None else (base[0][i], base[1][i],
+                                                              base[2][i])
+        tau = pin.rnea(tree.model, data, _pin_q(tree, q[i], bq), _pin_rates(tree, v[i], bv),
+                       _pin_rates(tree, a[i], ba))
+        out[i] = tau[tree.v_index]
+    return out
 
 
 def base_acceleration(structure: Structure, q: np.ndarray, base: tuple) -> np.ndarray:

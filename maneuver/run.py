@@ -33,7 +33,7 @@ from modal_db.structure import build_structure
 
 from .profiles import parse_profile
 from .results import SlewResults, write_csv, write_plots, write_results
-from .rigid import rigid_torques
+from .rigid import rigid_torques_many
 from .slew import Slew, parse_slew
 
 METHODS = ("system-modes", "direct", "floating-frame", "exudyn")
@@ -295,8 +295,8 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         warnings = []
         frames = _frames(scen, st, t, q, run.u_record, keep, method, fps, scale) \
             if len(keep) else None
-    tau_rigid = np.array([rigid_torques(st, q[i], v[i], a[i], base_of(i))
-                          for i in range(len(t))]) if q.shape[1] else np.zeros((len(t), 0))
+    tau_rigid = rigid_torques_many(st, q, v, a, None if bm is None else (bm.q, bm.v, bm.a)) \
+        if q.shape[1] else np.zeros((len(t), 0))
     if method == "exudyn":
         tau_el = run.torque - tau_rigid
     total = {}
