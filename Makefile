@@ -23,10 +23,14 @@ demo: $(STAMP)
 	$(BIN)/maneuver run scenarios/l_beam_unfold.toml -o out/demo/l_beam_unfold.h5 --plot out/demo/plots --csv out/demo/csv --html out/demo/l_beam_unfold.html
 	$(BIN)/modal-db plot scenarios/l_beam_unfold.db.h5 -o out/demo/plots/frequencies.png
 	@echo
+	@echo "== The same slew in the independent engine Exudyn (geometrically exact beams), and system modes against it"
+	$(BIN)/maneuver run scenarios/l_beam_unfold.toml --method exudyn -o out/demo/l_beam_unfold_exudyn.h5 --fps 0
+	$(BIN)/maneuver compare out/demo/l_beam_unfold.h5 out/demo/l_beam_unfold_exudyn.h5
+	@echo
 	@echo "== The paper's transient study, case 2"
 	$(BIN)/maneuver study scenarios/paper/l_beam_case2.toml -o out/demo/study
 	@echo
-	@echo "Results are in out/demo/: l_beam_unfold.h5 (results), plots/*.png, csv/*.csv,"
+	@echo "Results are in out/demo/: l_beam_unfold.h5 (results; l_beam_unfold_exudyn.h5 the Exudyn run), plots/*.png, csv/*.csv,"
 	@echo "l_beam_unfold.html (animation: open it in a browser, it plays offline), study/report.md."
 
 test: $(STAMP)

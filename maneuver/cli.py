@@ -7,6 +7,10 @@
 
 ``maneuver run SCENARIO [--db FILE] [--method ...] [-o RESULTS.h5] [--csv DIR] [--plot DIR]``
     The scenario's slew (see :mod:`maneuver.run`).
+
+``maneuver compare RESULTS.h5 REFERENCE.h5``
+    Max |diff| / peak of every shared point's elastic displacement and joint torque, at the
+    first file's samples with the reference interpolated there.
 Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit status 2.
 """
 
@@ -40,6 +44,22 @@ def _cmd_run(args) -> int:
     from .run import run_command
 
     return run_command(args)
+
+
+def _cmd_compare(args) -> int:
+    from .results import compare_results, read_results
+
+    ref, other = read_results(args.reference), read_results(args.results)
+    c = compare_results(other, ref)
+    print(f"{args.results} ({other.attrs.get('method', '?')}) against {args.reference} "
+          f"({ref.attrs.get('method', '?')}): max |diff| / peak of the reference")
+    for name, (d, peak) in c["points"].items():
+        print(f"  {name}: elastic displacement {100 * d:.3f} % (peak {peak:.4g} m)")
+    for name, (d, peak) in c["torques"].items():
+        print(f"  {name}: joint torque {100 * d:.3f} % (peak {peak:.4g} N m)")
+    if not c["points"] and not c["torques"]:
+        print("  nothing in common to compare")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -77,6 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: automatic, stated)")
     r.add_argument("--fps", type=float, default=30.0, help="animation frame rate (default 30)")
     r.set_defaults(func=_cmd_run)
+    c = sub.add_parser("compare", help="one results file against another (a reference)")
+    c.add_argument("results", help="results file to judge")
+    c.add_argument("reference", help="results file of the reference run (e.g. --method "
+                   "exudyn)")
+    c.set_defaults(func=_cmd_compare)
     from .viewer.commands import add_view_commands
 
     add_view_commands(sub)

@@ -79,6 +79,33 @@ def write_results(path: Path, r: SlewResults) -> None:
 
 
 def read_results(path: Path) -> SlewResults:
+    """Read a results file; a file that is not one raises :class:`ModalDbError` naming it."""
+    from modal_db.errors import ModalDbError
+
+    path = Path(path)
+    try:
+        return _read(path)
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ModalDbError(f"{path}: expected a results file of maneuver run, got a file "
+                           f"that does not read as one ({why[:80]})") from None
+
+
+def compare_results(r: SlewResults, ref: SlewResults) -> dict:
+    """Each shared point's max |diff| / peak of the elastic displacement and each joint's of
+    the torque, r against ref (:func:`elastic_difference`), with the peaks of ref:
+    ``{"points": {name: (difference, peak m)}, "torques": {joint: (difference, peak N m)}}``.
+    """
+    points = {p: (elastic_difference(r, ref, p),
+                  float(np.linalg.norm(ref.elastic[p], axis=1).max()))
+              for p in ref.elastic if p in r.elastic}
+    torques = {name: (torque_difference(r, ref, r.joints.index(name), j),
+                      float(np.abs(ref.torque[:, j]).max()))
+               for j, name in enumerate(ref.joints) if name in r.joints}
+    return {"points": points, "torques": torques}
+
+
+def _read(path: Path) -> SlewResults:
     with h5py.File(path, "r") as f:
         elastic = {p: f["outputs"][p]["elastic_displacement"][()] for p in f["outputs"]}
         total = {p: f["outputs"][p]["total_position"][()] for p in f["outputs"]}
@@ -196,8 +223,12 @@ def elastic_difference(r: SlewResults, ref: SlewResults, point: str) -> float:
                  / np.linalg.norm(ref.elastic[point], axis=1).max())
 
 
-def torque_difference(r: SlewResults, ref: SlewResults, joint: int) -> float:
-    """max |tau - tau_ref| / max |tau_ref| of a joint's torque, sampled as
-    :func:`elastic_difference`."""
-    y = np.interp(r.t, ref.t, ref.torque[:, joint])
-    return float(np.abs(r.torque[:, joint] - y).max() / np.abs(ref.torque[:, joint]).max())
+def torque_difference(r: SlewResults, ref: SlewResults, joint: int,
+                      ref_joint: int | None = None) -> float:
+    """max |tau - tau_ref| / max |tau_ref| of a joint's torque (column ``joint`` of r,
+    ``ref_joint`` of ref, default the same), sampled as :func:`elastic_difference`; 0 if the
+    reference torque is zero throughout."""
+    j = joint if ref_joint is None else ref_joint
+    y = np.interp(r.t, ref.t, ref.torque[:, j])
+    peak = float(np.abs(ref.torque[:, j]).max())
+    return float(np.abs(r.torque[:, joint] - y).max() / peak) if peak else 0.0

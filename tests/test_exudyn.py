@@ -421,3 +421,52 @@ def test_loads_on_a_free_base_are_refused(tmp_path, capsys):
     assert _status(["run", str(p), "--method", "exudyn", "-o", str(tmp_path / "r.h5")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "loads.kick" in err and "free base" in err, err
+
+
+# -- maneuver compare ---------------------------------------------------------------------
+
+
+def _synthetic(path: Path, t: np.ndarray, tip: np.ndarray, torque: np.ndarray, method: str):
+    from maneuver.results import SlewResults, write_results
+    nt = len(t)
+    z = np.zeros((nt, 1))
+    write_results(path, SlewResults(
+        t=t, joints=("elbow",), q=z, qd=z, qdd=z, eta=np.zeros((nt, 0)),
+        elastic={"tip": tip}, total={"tip": tip}, torque=torque, torque_rigid=0 * torque,
+        monitor={}, switches=np.zeros((0, 5)), attrs={"method": method}))
+
+
+def test_compare_reports_a_known_difference(tmp_path, capsys):
+    # Reference u = A sin(w t) on a fine grid; the other run A sin(w t) + B cos(w t) on a
+    # coarse one whose samples include t = 0, where |B cos| peaks: max |diff| / peak = B / A
+    # exactly, whatever the interpolation of the fine reference (error (w h)^2 A / 8 = 2e-7
+    # of A at h = 1 ms, far below the 0.001 % printed). Torques likewise, 2 %.
+    A, B, w = 2.0, 0.1, 2 * np.pi
+    tf, tc = np.linspace(0, 2, 2001), np.linspace(0, 2, 41)
+
+    def tip(t, b):
+        return np.column_stack([A * np.sin(w * t) + b * np.cos(w * t), 0 * t, 0 * t])
+    _synthetic(tmp_path / "ref.h5", tf, tip(tf, 0.0), 10 * np.sin(w * tf)[:, None], "exudyn")
+    _synthetic(tmp_path / "r.h5", tc, tip(tc, B),
+               (10 * np.sin(w * tc) + 0.2 * np.cos(w * tc))[:, None], "system-modes")
+    assert maneuver_main(["compare", str(tmp_path / "r.h5"), str(tmp_path / "ref.h5")]) == 0
+    out = capsys.readouterr().out
+    assert "tip: elastic displacement 5.000 % (peak 2 m)" in out
+    assert "elbow: joint torque 2.000 % (peak 10 N m)" in out
+
+
+@pytest.mark.parametrize("content", [None, b"not hdf5 at all", "empty-hdf5"])
+def test_compare_refuses_what_is_not_a_results_file(tmp_path, capsys, content):
+    good = tmp_path / "good.h5"
+    t = np.linspace(0, 1, 11)
+    _synthetic(good, t, np.zeros((11, 3)) + 1.0, np.ones((11, 1)), "exudyn")
+    bad = tmp_path / "bad.h5"
+    if content == "empty-hdf5":
+        h5py.File(bad, "w").close()
+    elif content is not None:
+        bad.write_bytes(content)
+    for args in (["compare", str(good), str(bad)], ["compare", str(bad), str(good)]):
+        assert _status(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(bad) in err and "Traceback" not in err
+
