@@ -167,8 +167,9 @@ def unfold_runs(tmp_path_factory):
 
 def test_unfold_choice_is_converged(unfold_runs):
     # Issue bound: halving the element length and the step changes the peak by < 0.3 %.
-    # Achieved 0.03 % (the linear geometrically exact element converges at second order: 8 ->
-    # 16 elements per beam moved the peak by 0.08 %, 16 -> 32 by 0.02 %); bound 0.1 %.
+    # Achieved 0.02 % for the peak and 0.18 % of it for the whole history (the linear
+    # geometrically exact element converges at second order: 8 -> 16 elements per beam moved
+    # the peak by 0.08 %, 16 -> 32 by 0.02 %); bounds 0.1 % and 0.3 %.
     p, _, _, ex = unfold_runs
     scen = load_scenario(p)
     st = build_structure(scen)
