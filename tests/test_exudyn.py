@@ -207,6 +207,25 @@ def test_unfold_exudyn_agrees_with_system_modes(unfold_runs):
     assert _torque_diff(sm, ex) <= 2.5e-3
 
 
+def test_elastic_joint_against_system_modes(unfold_runs, tmp_path):
+    # The unfold with an elastic elbow (2e5 N m/rad about the scripted angle): the engine's
+    # rotational spring against the system modes' joint DOF. Achieved 0.14 % (tip) and
+    # 0.15 % (torque) of the peak; bounds 0.25 %. The spring matters: the tip's peak grows by
+    # a third against the locked elbow.
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    old = "limits_deg = [-5.0, 95.0]\n"
+    assert old in text
+    p = tmp_path / "elastic.toml"
+    p.write_text(text.replace(old, old + "stiffness = 2.0e5\n", 1))
+    build_database(p, tmp_path / "db.h5", progress=False)
+    scen = load_scenario(p)
+    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET)
+    assert _diff(sm, ex) <= 2.5e-3
+    assert _torque_diff(sm, ex) <= 2.5e-3
+    assert _peak(ex) > 1.25 * _peak(unfold_runs[3])
+
+
 def test_exudyn_results_have_the_common_layout(unfold_runs, tmp_path, capsys):
     # The same datasets as a system-modes file, and the CSV, plots and animation work on it.
     p, db, _, _ = unfold_runs
