@@ -177,15 +177,6 @@ class EngineRun:
     wall: float = 0.0
 
 
-def _rotz(phi: np.ndarray) -> np.ndarray:
-    """Rotations about z, (..., 3, 3)."""
-    c, s = np.cos(phi), np.sin(phi)
-    out = np.zeros(np.shape(phi) + (3, 3))
-    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
-    out[..., 2, 2] = 1.0
-    return out
-
-
 def _angle(R: np.ndarray) -> float:
     """Rotation angle about z of a planar rotation matrix (3, 3)."""
     return math.atan2(R[1, 0], R[0, 0])
@@ -211,7 +202,7 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
 
     from modal_db.kinematics import place
 
-    from .exudyn_model import build_planar
+    from .exudyn_model import build_planar, rotz
 
     scen = structure.scenario
     source = source or scen.path
@@ -250,7 +241,7 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
         """Times (nt,), world positions (nt, 3) and node frames (nt, 3, 3) of our node g."""
         d = mbs.GetSensorStoredData(sensors[g])
         pos = model.pos0[g] + np.column_stack([d[:, 1], d[:, 2], np.zeros(len(d))])
-        return d[:, 0], pos, _rotz(d[:, 3]) @ model.rot0[g]
+        return d[:, 0], pos, rotz(d[:, 3]) @ model.rot0[g]
 
     t = read(next(iter(sensors)))[0] if sensors else np.linspace(0.0, duration, n_steps + 1)
     point_position = {}

@@ -41,9 +41,13 @@ class Model:
     max_stiffness: float
 
 
-def _rotz(phi: float) -> np.ndarray:
+def rotz(phi) -> np.ndarray:
+    """Rotations about z by angles phi (rad, any shape), shape (..., 3, 3)."""
     c, s = np.cos(phi), np.sin(phi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out = np.zeros(np.shape(phi) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+    out[..., 2, 2] = 1.0
+    return out
 
 
 def _node_frames(structure: Structure, pl) -> tuple[np.ndarray, np.ndarray]:
@@ -90,7 +94,7 @@ def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dic
     pos0, frames = _node_frames(structure, pl)
     # The 2D node frame turns about z only: x along the beam (or the body's x), y in-plane.
     phi0 = np.arctan2(frames[:, 1, 0], frames[:, 0, 0])
-    rot0 = np.array([_rotz(p) for p in phi0])
+    rot0 = rotz(phi0)
     node = np.array([mbs.AddNode(ei.NodeRigidBody2D(
         referenceCoordinates=[pos0[g, 0], pos0[g, 1], phi0[g]])) for g in range(len(pos0))],
         dtype=int)
