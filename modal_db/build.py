@@ -61,6 +61,7 @@ from .store import (
     finalize,
     loads_hash,
     open_file,
+    rewrite,
     spec_from_json,
     spec_to_json,
     structure_hash,
@@ -384,7 +385,13 @@ def _create(path: Path, ctx: _Context, level: DatabaseSpec, history: list) -> No
 
 def _build_level(path: Path, ctx: _Context, executor: _Executor, desc: str = "modes"):
     """Complete the level in ``path``: returns its spec and (computed, already, warm
-    accepted, warm tried, complete)."""
+    accepted, warm tried, complete). A level resumed after an interruption is first copied
+    into a fresh file (:func:`modal_db.store.rewrite`)."""
+    with open_file(path) as f:
+        done, edges = f["points/complete"][()], f["edges/complete"][()]
+        resumed = bool(done.any() or edges.any()) and not (done.all() and edges.all())
+    if resumed:
+        rewrite(path)
     f = open_file(path, "r+")
     try:
         check_structure(f, path, ctx.attrs["structure_hash"], ctx.scen.path)

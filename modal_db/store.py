@@ -238,6 +238,26 @@ def open_file(path: Path, mode: str = "r") -> h5py.File:
     return f
 
 
+def rewrite(path: Path) -> None:
+    """Copy a database into a fresh file that replaces it (objects, attributes with their
+    types, chunking and filters as they are), under a temporary name until complete.
+
+    Resuming writes into a file a SIGKILL interrupted. HDF5 without SWMR has no crash
+    consistency: a kill between a chunk's allocation and the flush of the file's end address
+    left a file whose completed points read back fine but into which a later write failed
+    ("addr overflow", seen in the kill-and-resume test). The copy reads every stored chunk
+    (checksummed) and allocates afresh, so the resumed build writes into a consistent file.
+    """
+    path = Path(path)
+    tmp = path.with_name(path.name + ".resume.partial")
+    with h5py.File(path, "r") as src, h5py.File(tmp, "w") as dst:
+        for k in src.attrs:
+            dst.attrs.create(k, src.attrs[k], dtype=src.attrs.get_id(k).dtype)
+        for name in src:
+            src.copy(src[name], dst, name=name)
+    tmp.replace(path)
+
+
 def check_structure(f: h5py.File, path: Path, st_hash: str, scenario_path) -> None:
     """Refuse a database built for another structure."""
     have = str(f.attrs["structure_hash"])
