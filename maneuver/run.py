@@ -269,8 +269,13 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         run = simulate(st, slew, scen.q0, loads, engine, slew.duration,
                        node_steps=None if free else keep, source=scen.path)
         if len(run.t) != len(t) or np.abs(run.t - t).max() > 1e-9 * slew.duration:
+            # Exudyn shortened steps where Newton struggled: its own samples are the record,
+            # and everything sampled on the planned grid follows them.
             t = run.t
             q, v, a = slew(t)
+            if bm is not None:
+                from .base import free_base_motion
+                bm = free_base_motion(st, t, q, v, a)
         motion = engine_motion(st, run, q, keep)
         attrs["engine_wall_s"] = run.wall
         elastic, eta = motion.elastic, np.zeros((len(t), 0))
