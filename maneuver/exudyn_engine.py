@@ -63,7 +63,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from modal_db.errors import ScenarioError
-from modal_db.scenario import BASE, BeamSpec, RigidSpec
+from modal_db.frames import BASE
+from modal_db.scenario import BeamSpec, RigidSpec
 from modal_db.structure import Structure
 
 # Newton's absolute tolerance, in units of the stiffest member's axial or shear stiffness (N):

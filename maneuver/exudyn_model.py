@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from modal_db.scenario import BASE
+from modal_db.frames import BASE
 from modal_db.structure import Structure
 
 # Shear stiffness of a shear-rigid beam, in units of EI / L_b^2 (see maneuver.exudyn_engine).

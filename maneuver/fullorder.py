@@ -31,7 +31,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from modal_db.assembly import Assembly, assemble, skew
+from modal_db.assembly import Assembly, assemble
+from modal_db.frames import skew
 from modal_db.loads import LoadSpec, load_vector, point_map
 from modal_db.reduced import inertial_fields
 from modal_db.structure import Structure

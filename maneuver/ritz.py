@@ -26,9 +26,10 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from modal_db.assembly import Assembly, skew
+from modal_db.assembly import Assembly
 from modal_db.components import component_modes
 from modal_db.errors import ModelError
+from modal_db.frames import skew
 from modal_db.modes import eigen_pairs, system_modes
 from modal_db.structure import Structure
 

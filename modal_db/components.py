@@ -35,10 +35,13 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .assembly import OUT_OF_PLANE_DOFS, PLANAR_DOFS, Assembly, rigid_field, skew
+from .assembly import Assembly
+from .bodies import rigid_field
 from .errors import ModelError
+from .frames import skew
 from .modes import eigen_pairs
 from .structure import Structure
+from .topology import OUT_OF_PLANE_DOFS, PLANAR_DOFS
 
 
 @dataclass(frozen=True)

@@ -26,35 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .scenario import BASE, Scenario, rpy_matrix
-
-
-def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues' formula, exp(angle [axis]x), axis unit."""
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
-
-
-def joint_world_frames(scen: Scenario, q: np.ndarray | None = None
-                       ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """World rotation of each joint's child frame and its origin, by plain matrix products.
-
-    Used for validation before a model exists; the model itself goes through Pinocchio.
-    Returns ``{joint: (R (3, 3) including the joint angle, origin (3,) m)}``.
-    """
-    q = scen.q0 if q is None else np.asarray(q)
-    angle = {j.name: a for j, a in zip(scen.movable, q)}
-    body_frame = {BASE: (np.eye(3), np.zeros(3))}
-    out = {}
-    for j in scen.joints:  # topological order
-        Rp, pp = body_frame[j.parent]
-        R = Rp @ rpy_matrix(j.rpy)
-        if j.type == "revolute":
-            R = R @ _axis_rotation(np.array(j.axis), angle[j.name])
-        origin = pp + Rp @ np.array(j.at)
-        out[j.name] = (R, origin)
-        body_frame[j.child] = (R, origin)
-    return out
+from .frames import BASE, rpy_matrix
+from .scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -78,6 +51,8 @@ class Tree:
         FE model (the world frame at the neutral configuration), so that the moving base's
         pose, velocity and acceleration are read in the axes the FE model uses; 0 (the
         universe) for a clamped base.
+    node_positions : mapping body -> (n, 3) m
+        The FE nodes in the body frame (what the node frames were placed at).
     """
 
     model: pin.Model
@@ -88,6 +63,7 @@ class Tree:
     v_index: np.ndarray
     free: bool
     base_frame: int = 0
+    node_positions: Mapping[str, np.ndarray] | None = None
 
 
 def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
@@ -158,7 +134,8 @@ def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
     names = [j.name for j in scen.movable]
     return Tree(model, {b: where[b][2] for b in scen.body_names}, node_frames, point_frames,
                 np.array([q_index[n] for n in names], dtype=int),
-                np.array([v_index[n] for n in names], dtype=int), free, base_frame)
+                np.array([v_index[n] for n in names], dtype=int), free, base_frame,
+                {b: np.asarray(x, float) for b, x in node_positions.items()})
 
 
 def pin_configuration(tree: Tree, q: np.ndarray) -> np.ndarray:
@@ -188,13 +165,16 @@ class Placement:
 def place(tree: Tree, q: np.ndarray) -> Placement:
     """Forward kinematics: bodies and nodes in the base frame at scenario angles q (rad)."""
     data = tree.model.createData()
-    pin.framesForwardKinematics(tree.model, data, pin_configuration(tree, q))
+    pin.forwardKinematics(tree.model, data, pin_configuration(tree, q))
     rot, org, nodes = {}, {}, {}
     for body, fid in tree.body_frame.items():
-        rot[body] = data.oMf[fid].rotation.copy()  # live views: copy (LIBRARY-NOTES)
-        org[body] = data.oMf[fid].translation.copy()
-    for body, fids in tree.node_frames.items():
-        nodes[body] = np.array([data.oMf[int(f)].translation.copy() for f in fids])
+        oMf = pin.updateFramePlacement(tree.model, data, fid)
+        rot[body] = oMf.rotation.copy()  # live views: copy (LIBRARY-NOTES)
+        org[body] = oMf.translation.copy()
+    # A node is fixed in its body frame: x = o_b + R_b x_body, one product per body instead
+    # of a frame placement per node (same point, round-off apart).
+    for body, xb in tree.node_positions.items():
+        nodes[body] = org[body] + xb @ rot[body].T
     return Placement(rot, org, nodes)
 
 

@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .assembly import Assembly, skew
+from .assembly import Assembly
 from .fields import Reader
+from .frames import skew
 from .structure import Structure
 
 LOAD_TYPES = ("force", "moment")

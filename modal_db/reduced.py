@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .assembly import Assembly, rigid_field
+from .assembly import Assembly
+from .bodies import rigid_field
 from .kinematics import pin_configuration
 from .loads import load_vector, parse_loads, point_map
 from .structure import Structure

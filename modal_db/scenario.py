@@ -22,13 +22,13 @@ import numpy as np
 from .beams import BENDING_THEORIES, Section
 from .errors import ScenarioError
 from .fields import Reader
+from .frames import BASE, joint_world_frames
 
 BASE_TYPES = ("clamped", "free")
 JOINT_TYPES = ("revolute", "fixed")
 BODY_TYPES = ("beam", "rigid", "lattice")
 INTERFACES = ("clamped", "clamped-outboard-inertia", "clamped-outboard-rigid", "free",
               "craig-bampton")
-BASE = "base"
 
 #: Sections this module validates; everything else at the top level must be a known later one.
 _OWN_SECTIONS = ("scenario", "base", "tree", "bodies", "joints", "points", "point_masses",
@@ -203,17 +203,6 @@ class Scenario:
                                     else "no joint (this structure has no revolute joint)", key)
             q[names.index(key)] = math.radians(deg)
         return q
-
-
-def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
-    """Rotation Rz(yaw) Ry(pitch) Rx(roll), the URDF convention, shape (3, 3)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), \
-        math.sin(y)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return rz @ ry @ rx
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -574,9 +563,7 @@ def _check_tree(rd: Reader, bodies, joints: tuple[JointSpec, ...], base: str) ->
 
 def _check_planar(rd: Reader, scen: Scenario) -> None:
     """A planar structure lives in the base x-y plane and moves about z only."""
-    from .kinematics import joint_world_frames  # geometry at q0, without Pinocchio
-
-    frames = joint_world_frames(scen)
+    frames = joint_world_frames(scen.joints, {j.name: a for j, a in zip(scen.movable, scen.q0)})
     for j in scen.joints:
         R, origin = frames[j.name]
         if abs(origin[2]) > 1e-9:

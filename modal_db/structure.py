@@ -1,8 +1,9 @@
 """A scenario made concrete: body meshes, attachments and the Pinocchio tree.
 
 :func:`build_structure` is the one place where a :class:`~modal_db.scenario.Scenario` becomes a
-model that can be assembled at any configuration (:func:`modal_db.assembly.assemble`). It does
-not depend on the configuration.
+model that can be assembled at any configuration (:func:`modal_db.assembly.assemble`): the
+meshes, the Pinocchio tree and the :class:`~modal_db.topology.AssemblyModel` are built here
+once, and nothing here depends on the configuration.
 """
 
 from __future__ import annotations
@@ -12,10 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assembly import rigid_inertia
+from .bodies import rigid_inertia
+from .frames import BASE
 from .kinematics import Tree, build_tree
 from .mesh import BodyMesh, Inertia, body_mesh, with_inertias
-from .scenario import BASE, BeamSpec, Scenario
+from .scenario import BeamSpec, Scenario
+from .topology import AssemblyModel, build_model
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,9 @@ class Structure:
     node_offset : mapping body -> index of its first node in the global node numbering
     attachments : tuple of Attachment, one per joint, topological order
     tree : Tree
+    model : AssemblyModel
+        The DOF maps, local matrices and sparsity patterns (:mod:`modal_db.topology`),
+        filled at a configuration by :func:`modal_db.assembly.assemble`.
     """
 
     scenario: Scenario
@@ -53,6 +59,7 @@ class Structure:
     node_offset: Mapping[str, int]
     attachments: tuple[Attachment, ...]
     tree: Tree
+    model: AssemblyModel
 
     @property
     def n_nodes(self) -> int:
@@ -115,4 +122,5 @@ def build_structure(scen: Scenario) -> Structure:
 
     tree = build_tree(scen, {k: m.nodes for k, m in meshes.items()},
                       {k: rigid_inertia(m) for k, m in meshes.items()})
-    return Structure(scen, meshes, offsets, tuple(attachments), tree)
+    model = build_model(scen, meshes, offsets, attachments)
+    return Structure(scen, meshes, offsets, tuple(attachments), tree, model)

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from .fields import Reader
-from .scenario import BASE, JointSpec, RigidSpec, read_beam
+from .frames import BASE, rpy_matrix
+from .scenario import JointSpec, RigidSpec, read_beam
 
 
 def _link_inertias(path: Path, rd: Reader) -> dict[str, tuple[float, tuple, tuple]]:
@@ -48,7 +49,6 @@ def _link_inertias(path: Path, rd: Reader) -> dict[str, tuple[float, tuple, tupl
         except (AttributeError, TypeError, ValueError):
             raise rd.fail("tree.urdf", f"link {name!r} of {path} with a valid <inertial> "
                           "(mass value, origin xyz, inertia ixx..izz)") from None
-        from .scenario import rpy_matrix
         Ic = np.array([[g["ixx"], g["ixy"], g["ixz"]], [g["ixy"], g["iyy"], g["iyz"]],
                        [g["ixz"], g["iyz"], g["izz"]]])
         R = rpy_matrix(rpy)

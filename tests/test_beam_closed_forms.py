@@ -178,8 +178,8 @@ def test_mesh_convergence_order():
 def test_timoshenko_simply_supported_closed_form():
     # Simply supported Timoshenko beam, w = sin(k x), k = n pi / L (Timoshenko 1921):
     # (rho^2 I / (kappa G)) w^4 - (rho A + rho I k^2 + E I rho k^2 / (kappa G)) w^2 + E I k^4 = 0.
-    from modal_db.assembly import body_matrices
     from modal_db.beams import Section
+    from modal_db.bodies import body_matrices
     from modal_db.mesh import beam_mesh
     from modal_db.scenario import BeamSpec
 

@@ -8,7 +8,8 @@ from conftest import SCENARIOS
 from maneuver.base import free_base_motion
 from maneuver.rigid import rigid_motion
 from maneuver.slew import parse_slew
-from modal_db.assembly import assemble, rigid_field
+from modal_db.assembly import assemble
+from modal_db.bodies import rigid_field
 from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 

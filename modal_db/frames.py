@@ -1,0 +1,69 @@
+"""Frames and angles: the base frame's name, the URDF roll-pitch-yaw convention, the skew
+operator and Rodrigues' rotation. A leaf module: it imports nothing from the package, so that
+the scenario reader, the URDF reader, the kinematics and the assembly can all use it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+#: Name of the base frame, the parent of a structure's root joints.
+BASE = "base"
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]x such that [v]x w = v x w; v shape (3,), result (3, 3)."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    """Rotation Rz(yaw) Ry(pitch) Rx(roll), the URDF convention, shape (3, 3)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), \
+        math.sin(y)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues' formula exp(angle [axis]x), axis a unit vector (3,), angle in rad; (3, 3)."""
+    k = skew(np.asarray(axis, dtype=float))
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def joint_world_frames(joints, angles: Mapping[str, float]
+                       ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World rotation of each joint's child frame and its origin, by plain matrix products.
+
+    Used to validate a scenario before any model exists (the model itself goes through
+    Pinocchio, :mod:`modal_db.kinematics`).
+
+    Parameters
+    ----------
+    joints
+        Joint specifications in topological order (``name``, ``parent``, ``child``, ``type``,
+        ``rpy`` rad, ``at`` m, ``axis``), e.g. ``Scenario.joints``.
+    angles
+        Joint name -> angle, rad, for the revolute joints.
+
+    Returns
+    -------
+    dict
+        ``{joint: (R (3, 3) including the joint angle, origin (3,) m)}``.
+    """
+    body_frame = {BASE: (np.eye(3), np.zeros(3))}
+    out = {}
+    for j in joints:
+        Rp, pp = body_frame[j.parent]
+        R = Rp @ rpy_matrix(j.rpy)
+        if j.type == "revolute":
+            R = R @ axis_rotation(np.array(j.axis), angles[j.name])
+        origin = pp + Rp @ np.array(j.at)
+        out[j.name] = (R, origin)
+        body_frame[j.child] = (R, origin)
+    return out

@@ -1,0 +1,332 @@
+"""The configuration-independent part of the assembly: DOF maps, local matrices, patterns.
+
+Pinocchio splits a ``Model`` (built once) from a ``Data`` (filled per configuration); this
+module is our ``Model`` side. :func:`build_model` runs once per structure and records
+
+* the local (element-axis) stiffness and mass of every element and the body-frame 6x6 mass
+  of every rigid inertia, with the full DOFs they sit on;
+* the sparsity patterns of ``K_full`` and ``M_full`` (6 DOFs per node, block-diagonal by
+  body), with the slot of every element entry in them;
+* the constraint map ``u_full = T u`` (reduced DOFs u) as a fixed pattern whose values are
+  a recipe in the node positions and joint axes; :func:`modal_db.assembly.assemble` fills
+  it at each configuration with a few vectorised gathers.
+
+The constraint map (e.g. Cook et al., Concepts and Applications of FEA, 4th ed., Sec. 9.2):
+
+* an ordinary ("master") node keeps its 6 DOFs as reduced DOFs (u_x, u_y, theta_z only in
+  a planar structure);
+* the root nodes of a body follow the attachment point on the parent rigidly. Following the
+  chain of attachments down to the first master node m (or to a clamped base), a root node
+  s moves as
+
+      u_s     = u_m + theta_m x (x_s - x_m) + sum_j alpha_j a_j x (x_s - x_Pj)
+      theta_s = theta_m + sum_j alpha_j a_j
+
+  with alpha_j the elastic rotation of every elastic joint j on the chain, a_j its axis and
+  x_Pj its point (the child body's frame origin), all in the base frame;
+* an elastic joint adds one reduced DOF alpha (strain energy k alpha^2 / 2); a clamped base
+  has no DOF at all.
+
+The column order is topological: for each joint, its elastic rotation (if any), then the
+child's master nodes in order, 6 (or 3) DOFs each.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bodies import inertia_matrix, local_element_matrices
+from .frames import BASE
+from .mesh import BodyMesh
+
+PLANAR_DOFS = (0, 1, 5)
+OUT_OF_PLANE_DOFS = (2, 3, 4)
+
+# Kinds of entries of T and what their value is (see TRecipe).
+_ONE, _LEVER, _AXIS, _AXIS_LEVER = 0, 1, 2, 3
+# -[l]x[i, k] = sign * l[comp] for the off-diagonal (i, k) of the skew matrix.
+_SKEW = {(0, 1): (1.0, 2), (0, 2): (-1.0, 1), (1, 0): (-1.0, 2), (1, 2): (1.0, 0),
+         (2, 0): (1.0, 1), (2, 1): (-1.0, 0)}
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """A fixed CSR pattern and where the entries of a list of dense blocks go in it.
+
+    Attributes
+    ----------
+    indptr, indices : CSR structure, shape (n + 1,) and (nnz,)
+    slot : ndarray of int, shape (entries,)
+        Position in the CSR data of each block entry (blocks raveled in order); duplicates
+        are summed (``np.bincount``).
+    shape : (n, n)
+    """
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    slot: np.ndarray
+    shape: tuple[int, int]
+
+    def data(self, values: np.ndarray) -> np.ndarray:
+        """CSR data of the summed block entries ``values`` (entries,)."""
+        return np.bincount(self.slot, weights=values, minlength=len(self.indices))
+
+
+def pattern(rows: np.ndarray, cols: np.ndarray, n: int) -> Pattern:
+    """The CSR pattern of entries at (rows, cols) of an n x n matrix, duplicates merged."""
+    key = rows.astype(np.int64) * n + cols
+    uniq, slot = np.unique(key, return_inverse=True)
+    r, c = np.divmod(uniq, n)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(indptr, r + 1, 1)
+    return Pattern(np.cumsum(indptr), c.astype(np.int64), slot.ravel(), (n, n))
+
+
+@dataclass(frozen=True)
+class TRecipe:
+    """The constraint map T (6 N x n) as a CSR pattern plus the recipe of its values.
+
+    Entry e has value, by ``kind[e]``:
+
+    * ``_ONE``: 1;
+    * ``_LEVER``: ``sign[e] (x[a[e], comp[e]] - x[b[e], comp[e]])``, an entry of
+      ``-[x_s - x_m]x`` (a = s, b = m);
+    * ``_AXIS``: ``axis[b[e], comp[e]]``, the elastic joint b's axis;
+    * ``_AXIS_LEVER``: ``(axis_b x (x_a - origin_b))[comp]``, with x the node positions
+      and origin_b the joint's point, all in the base frame at the configuration.
+    """
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    kind: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    comp: np.ndarray
+    sign: np.ndarray
+    shape: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class AssemblyModel:
+    """What :func:`modal_db.assembly.assemble` needs that does not depend on q.
+
+    Attributes
+    ----------
+    body_names : tuple of str
+        Scenario body order (``node_body`` and ``elem_body`` index it).
+    node_body : (N,) int
+    nodes_body : (N, 3) m, each node in its body's frame
+    elem_body : (E,) int
+    elem_axes : (E, 3, 3) element axes in the body frame
+    k_local, m_local : (E, 12, 12) element-axis stiffness and mass
+    elem_dofs : (E, 12) int, full DOFs of each element
+    body_elements : mapping body -> slice of its elements
+    inert_body : (I,) int; inert_node : (I,) int
+    inert_block : (I, 6, 6) body-frame mass of each rigid inertia about its node
+    K_pattern, M_pattern : Pattern of K_full (elements) and M_full (elements, then inertias)
+    T : TRecipe
+    master_rows : (n,) int
+        The full DOF each reduced DOF is (``u_full[master_rows[c]] = u[c]``); -1 for an
+        elastic joint's rotation.
+    joint_names : tuple of str, the elastic joints
+    joint_cols : (J,) int, their reduced DOF
+    joint_stiffness : (J,) N m/rad
+    joint_body : (J,) int, the child body of each elastic joint
+    joint_axis : (J, 3), the axis in the child's frame
+    reference_dofs : (r,) int
+        Free base: reduced DOFs of one node whose removal makes K regular; empty otherwise.
+    rigid_dirs : tuple of int, the rigid directions (all six, or (0, 1, 5) if planar)
+    free, planar : bool
+    """
+
+    body_names: tuple[str, ...]
+    node_body: np.ndarray
+    nodes_body: np.ndarray
+    elem_body: np.ndarray
+    elem_axes: np.ndarray
+    k_local: np.ndarray
+    m_local: np.ndarray
+    elem_dofs: np.ndarray
+    body_elements: Mapping[str, slice]
+    inert_body: np.ndarray
+    inert_node: np.ndarray
+    inert_block: np.ndarray
+    K_pattern: Pattern
+    M_pattern: Pattern
+    T: TRecipe
+    master_rows: np.ndarray
+    joint_names: tuple[str, ...]
+    joint_cols: np.ndarray
+    joint_stiffness: np.ndarray
+    joint_body: np.ndarray
+    joint_axis: np.ndarray
+    reference_dofs: np.ndarray
+    rigid_dirs: tuple[int, ...]
+    free: bool
+    planar: bool
+
+    @property
+    def n(self) -> int:
+        """Number of reduced DOFs."""
+        return len(self.master_rows)
+
+    @property
+    def n_full(self) -> int:
+        """Number of full DOFs, 6 per node."""
+        return 6 * len(self.node_body)
+
+
+def _element_data(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int]):
+    """Local matrices, axes and DOFs of all elements and inertias, body by body."""
+    names = list(meshes)
+    kl, ml, axes, dofs, ebody, slices = [], [], [], [], [], {}
+    ib, inode, iblk = [], [], []
+    start = 0
+    for b, (name, mesh) in enumerate(meshes.items()):
+        k, m = local_element_matrices(mesh)
+        e = len(k)
+        kl.append(k)
+        ml.append(m)
+        axes.append(mesh.axes.reshape(-1, 3, 3) if e else np.zeros((0, 3, 3)))
+        off = node_offset[name]
+        dofs.append((6 * (off + mesh.elements[:, :, None]) + np.arange(6)).reshape(-1, 12)
+                    if e else np.zeros((0, 12), dtype=int))
+        ebody.append(np.full(e, b))
+        slices[name] = slice(start, start + e)
+        start += e
+        for inert in mesh.inertias:
+            ib.append(b)
+            inode.append(off + inert.node)
+            iblk.append(inertia_matrix(inert.mass, np.asarray(inert.offset, float),
+                                       np.asarray(inert.inertia, float)))
+    return (names, np.concatenate(kl), np.concatenate(ml), np.concatenate(axes),
+            np.concatenate(dofs).astype(np.int64), np.concatenate(ebody).astype(int), slices,
+            np.array(ib, dtype=int), np.array(inode, dtype=np.int64),
+            np.array(iblk).reshape(-1, 6, 6))
+
+
+def _block_entries(dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the entries of dense blocks on ``dofs`` (blocks, d), raveled."""
+    d = dofs.shape[1]
+    return np.repeat(dofs, d, axis=1).ravel(), np.tile(dofs, (1, d)).ravel()
+
+
+def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int],
+                attachments) -> AssemblyModel:
+    """Record the DOF maps, local matrices and patterns of a structure (see module doc).
+
+    Parameters
+    ----------
+    scen : modal_db.scenario.Scenario
+    meshes, node_offset, attachments
+        As in :class:`modal_db.structure.Structure`.
+    """
+    planar = scen.planar
+    free = scen.base == "free"
+    (names, kl, ml, axes, edofs, ebody, slices, ibody, inode, iblk) = \
+        _element_data(meshes, node_offset)
+    n_nodes = sum(m.n_nodes for m in meshes.values())
+    n_full = 6 * n_nodes
+    node_body = np.concatenate([np.full(m.n_nodes, i) for i, m in enumerate(meshes.values())])
+    nodes_body = np.concatenate([m.nodes for m in meshes.values()]).reshape(-1, 3)
+
+    # Reduced columns, topological order; a node is a master or follows (master, joints).
+    col_row: list[int] = []
+    node_col = np.full((n_nodes, 6), -1, dtype=np.int64)
+    follows: dict[int, tuple[int, tuple[int, ...]]] = {}  # slave node -> (master, joints)
+    jnames, jcols, jk, jbody, jaxis = [], [], [], [], []
+    joint_of = {j.name: j for j in scen.joints}
+    for att in attachments:
+        mesh = meshes[att.child]
+        off = node_offset[att.child]
+        spec = joint_of[att.joint]
+        roots = set() if (att.parent == BASE and free) else {int(r) for r in mesh.root_nodes}
+        if roots:
+            if att.parent == BASE:
+                master, chain = -1, ()
+            else:
+                pn = att.parent_node
+                master, chain = follows.get(pn, (pn, ()))
+            if spec.stiffness is not None:
+                jcols.append(len(col_row))
+                col_row.append(-1)
+                jnames.append(att.joint)
+                jk.append(float(spec.stiffness))
+                jbody.append(names.index(att.child))
+                jaxis.append(np.asarray(spec.axis, float))
+                chain = chain + (len(jnames) - 1,)
+            for r in roots:
+                follows[off + r] = (master, chain)
+        for i in range(mesh.n_nodes):
+            if i in roots:
+                continue
+            for d in range(6):
+                if planar and d in OUT_OF_PLANE_DOFS:
+                    continue
+                node_col[off + i, d] = len(col_row)
+                col_row.append(6 * (off + i) + d)
+    n = len(col_row)
+
+    # T's entries, with the recipe of their values.
+    rows, cols, kind, a, b, comp, sign = [], [], [], [], [], [], []
+
+    def entry(r, c, k, aa=0, bb=0, cc=0, s=1.0):
+        rows.append(r)
+        cols.append(c)
+        kind.append(k)
+        a.append(aa)
+        b.append(bb)
+        comp.append(cc)
+        sign.append(s)
+
+    for node in range(n_nodes):
+        for d in range(6):
+            if node_col[node, d] >= 0:
+                entry(6 * node + d, node_col[node, d], _ONE)
+    in_plane = PLANAR_DOFS if planar else tuple(range(6))
+    for s, (m, chain) in follows.items():
+        for i in (d for d in in_plane if d < 3):  # translations
+            if m >= 0:
+                if node_col[m, i] >= 0:
+                    entry(6 * s + i, node_col[m, i], _ONE)
+                for k in range(3):
+                    if k != i and node_col[m, 3 + k] >= 0:
+                        sg, c = _SKEW[(i, k)]
+                        entry(6 * s + i, node_col[m, 3 + k], _LEVER, s, m, c, sg)
+            for j in chain:
+                entry(6 * s + i, jcols[j], _AXIS_LEVER, s, j, i)
+        for k in (d - 3 for d in in_plane if d >= 3):  # rotations
+            if m >= 0 and node_col[m, 3 + k] >= 0:
+                entry(6 * s + 3 + k, node_col[m, 3 + k], _ONE)
+            for j in chain:
+                entry(6 * s + 3 + k, jcols[j], _AXIS, 0, j, k)
+    rows_a = np.array(rows, dtype=np.int64)
+    cols_a = np.array(cols, dtype=np.int64)
+    order = np.lexsort((cols_a, rows_a))
+    indptr = np.zeros(n_full + 1, dtype=np.int64)
+    np.add.at(indptr, rows_a + 1, 1)
+    T = TRecipe(np.cumsum(indptr), cols_a[order], np.array(kind, dtype=np.int8)[order],
+                np.array(a, dtype=np.int64)[order], np.array(b, dtype=np.int64)[order],
+                np.array(comp, dtype=np.int64)[order], np.array(sign)[order], (n_full, n))
+
+    er, ec = _block_entries(edofs)
+    idofs = (6 * inode[:, None] + np.arange(6)).reshape(-1, 6)
+    ir, ic = _block_entries(idofs)
+    ref = np.zeros(0, dtype=np.int64)
+    rigid_dirs = PLANAR_DOFS if planar else tuple(range(6))
+    if free:
+        r0 = node_offset[scen.joints[0].child]
+        ref = node_col[r0, list(rigid_dirs)]
+    return AssemblyModel(
+        body_names=tuple(names), node_body=node_body, nodes_body=nodes_body,
+        elem_body=ebody, elem_axes=axes, k_local=kl, m_local=ml, elem_dofs=edofs,
+        body_elements=slices, inert_body=ibody, inert_node=inode, inert_block=iblk,
+        K_pattern=pattern(er, ec, n_full),
+        M_pattern=pattern(np.concatenate([er, ir]), np.concatenate([ec, ic]), n_full),
+        T=T, master_rows=np.array(col_row, dtype=np.int64), joint_names=tuple(jnames),
+        joint_cols=np.array(jcols, dtype=np.int64), joint_stiffness=np.array(jk),
+        joint_body=np.array(jbody, dtype=int), joint_axis=np.array(jaxis).reshape(-1, 3),
+        reference_dofs=ref, rigid_dirs=rigid_dirs, free=free, planar=planar)
