@@ -31,35 +31,13 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from modal_db.assembly import Assembly, assemble
+from modal_db.assembly import assemble, body_rotations, node_operator
 from modal_db.frames import skew
 from modal_db.loads import LoadSpec, load_vector, point_map
-from modal_db.reduced import inertial_fields
+from modal_db.reduced import jacobian_field
 from modal_db.structure import Structure
 
 from .rigid import rigid_motion
-
-
-def body_rotation_operator(structure: Structure, asm: Assembly, blocks: dict) -> sp.csr_matrix:
-    """Reduced-DOF operator applying a 3x3 block per body to every node's translation and
-    rotation triples (identity on elastic joint rotations): S B_full S^T with S picking the
-    master rows. ``blocks``: body -> (3, 3)."""
-    n_nodes = structure.n_nodes
-    mats = []
-    for body, mesh in structure.meshes.items():
-        b = blocks[body]
-        node_blk = sp.block_diag([b, b])
-        mats.extend([node_blk] * mesh.n_nodes)
-    full = sp.block_diag(mats, format="csr") if n_nodes else sp.csr_matrix((0, 0))
-    rows = asm.master_rows
-    node = rows >= 0
-    S = sp.csr_matrix((np.ones(node.sum()), (np.flatnonzero(node), rows[node])),
-                      shape=(asm.n, 6 * n_nodes))
-    out = S @ full @ S.T
-    joints = np.flatnonzero(~node)
-    if len(joints):
-        out = out + sp.csr_matrix((np.ones(len(joints)), (joints, joints)), shape=out.shape)
-    return out.tocsr()
 
 
 @dataclass(frozen=True)
@@ -78,14 +56,15 @@ class FullRun:
 def _state_matrices(structure, q, v, a, loads, floating, base=None):
     asm = assemble(structure, q)
     rm = rigid_motion(structure, asm, q, v, a, base)
-    R = body_rotation_operator(structure, asm, asm.body_rotation)
+    names = structure.model.body_names
+    R = node_operator(structure, body_rotations(structure, asm))
     M, K = asm.M, asm.K
     Mw = (R.T @ M @ R).tocsc()
     Kw = (R.T @ K @ R).tocsc()
     G = None
     if floating:
-        W = body_rotation_operator(structure, asm, {b: skew(w) for b, w in rm.omega.items()})
-        A = body_rotation_operator(structure, asm, {b: skew(al) for b, al in rm.alpha.items()})
+        W = node_operator(structure, [skew(rm.omega[b]) for b in names])
+        A = node_operator(structure, [skew(rm.alpha[b]) for b in names])
         G = (2.0 * (R.T @ M @ W @ R)).tocsc()
         Kw = (Kw + R.T @ M @ (A + W @ W) @ R).tocsc()
     f = -(asm.T.T @ (asm.M_full @ rm.acceleration_full))
@@ -139,7 +118,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         for p in points:
             elastic[p][i] = point_map(structure, asm, p)[:3] @ u
         if nq and torques:
-            L = inertial_fields(structure, asm)[:, :nq]  # T^T M_full J, (n, nq)
+            L = jacobian_field(structure, asm)  # T^T M_full J, (n, nq)
             torque[i] = L.T @ (R @ wdd)
         energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
         if i in slot:

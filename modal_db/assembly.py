@@ -22,11 +22,12 @@ constraint equations). Two levels of degrees of freedom:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
 
-from .bodies import rigid_field, rotate_blocks
+from .bodies import rigid_field
 from .kinematics import place
 from .structure import Structure
 from .topology import _AXIS, _AXIS_LEVER, _LEVER, AssemblyModel
@@ -44,8 +45,12 @@ class Assembly:
         Reduced stiffness (N/m, N, N m/rad) and mass (kg, kg m, kg m^2), base frame.
     T : csr_matrix, shape (6 N, n)
         Full nodal DOFs from reduced DOFs.
-    K_full, M_full : csr_matrix, shape (6 N, 6 N)
-        Unconstrained, block-diagonal by body.
+    L : csr_matrix, shape (6 N, 6 N)
+        Every node's translation and rotation triples turned with its body, body axes to
+        base frame.
+    model : AssemblyModel
+        What the assembly was filled from (``K_full``, ``M_full`` and ``elements`` are
+        computed from it on first use).
     positions : ndarray, shape (N, 3)
         Node positions in the base frame, m.
     node_body : ndarray of int, shape (N,)
@@ -63,16 +68,14 @@ class Assembly:
     master_rows : ndarray of int, shape (n,)
         The full DOF each reduced DOF is (u_full[master_rows[c]] = u[c]); -1 for a joint's
         elastic rotation.
-    elements : dict body -> (global DOFs (e, 12), element axes in base frame (e, 3, 3),
-        local stiffness (e, 12, 12)) for strain-energy bookkeeping.
     """
 
     q: np.ndarray
     K: sp.csr_matrix
     M: sp.csr_matrix
     T: sp.csr_matrix
-    K_full: sp.csr_matrix
-    M_full: sp.csr_matrix
+    L: sp.csr_matrix
+    model: AssemblyModel
     positions: np.ndarray
     node_body: np.ndarray
     body_rotation: dict
@@ -83,46 +86,74 @@ class Assembly:
     joint_dof: dict
     joint_stiffness: dict
     reference_dofs: np.ndarray
-    elements: dict
     master_rows: np.ndarray
 
     @property
     def n(self) -> int:
         return self.K.shape[0]
 
+    @cached_property
+    def K_full(self) -> sp.csr_matrix:
+        """Unconstrained stiffness, base frame, ``L K_body L^T``, shape (6 N, 6 N)."""
+        return (self.L @ self.model.K_body @ self.L.T).tocsr()
 
-def body_axes(structure: Structure, asm: Assembly) -> sp.csr_matrix:
-    """The rotation G from body-attached to base-frame components of the reduced DOFs.
+    @cached_property
+    def M_full(self) -> sp.csr_matrix:
+        """Unconstrained mass, base frame, ``L M_body L^T``, shape (6 N, 6 N)."""
+        return (self.L @ self.model.M_body @ self.L.T).tocsr()
 
-    Each node's displacement and rotation triplets turn with its body:
-    ``u_base = R_b u_body`` (R_b from ``asm.body_rotation``); a joint's elastic rotation is a
-    scalar and stays. In body axes, a subtree that only turns with its joint keeps the same
-    components, which is why the warm starts of the modal database carry modes from one grid
-    point to the next as ``G(q_b) G(q_a)^T phi_a``. G is orthogonal when every node keeps
-    its three translations and rotations, or, for a planar structure, when the bodies turn
-    about z.
+    @cached_property
+    def elements(self) -> dict:
+        """body -> (global DOFs (e, 12), element axes in the base frame (e, 3, 3), local
+        stiffness (e, 12, 12)), for strain-energy bookkeeping."""
+        m = self.model
+        out = {}
+        for name, sl in m.body_elements.items():
+            Re = np.einsum("ij,ejk->eik", self.body_rotation[name], m.elem_axes[sl])
+            out[name] = (m.elem_dofs[sl], Re, m.k_local[sl])
+        return out
+
+
+def node_operator(structure: Structure, blocks: np.ndarray) -> sp.csr_matrix:
+    """The reduced-DOF operator applying a 3x3 block per body to every node's translation and
+    rotation triples, identity on elastic joint rotations (the one rotation operator).
+
+    With ``blocks`` the body rotations R_b (``body_rotations``), it is the rotation G from
+    body-attached to base-frame components, ``u_base = G u_body``; with ``[omega_b]x`` it is
+    the angular-velocity operator of the floating-frame equations. G is orthogonal when
+    every node keeps its three translations and rotations, or, for a planar structure, when
+    the bodies turn about z.
+
+    Parameters
+    ----------
+    blocks : (B, 3, 3), one per body in scenario order
 
     Returns
     -------
     csr_matrix, shape (n, n)
     """
-    rows_of = np.full(asm.T.shape[0], -1, dtype=int)
-    node_cols = np.nonzero(asm.master_rows >= 0)[0]
-    rows_of[asm.master_rows[node_cols]] = node_cols
-    node, d = np.divmod(asm.master_rows[node_cols], 6)
-    names = list(structure.meshes)  # node_body indexes the scenario's body order
-    Rn = np.array([asm.body_rotation[names[b]] for b in asm.node_body[node]])  # (c, 3, 3)
-    ri, ci, vi = [np.nonzero(asm.master_rows < 0)[0]], [np.nonzero(asm.master_rows < 0)[0]], \
-        [np.ones(int((asm.master_rows < 0).sum()))]
-    for j in range(3):
-        other = rows_of[6 * node + 3 * (d // 3) + j]
-        ok = other >= 0
-        ri.append(node_cols[ok])
-        ci.append(other[ok])
-        vi.append(Rn[ok, d[ok] % 3, j])
-    n = asm.n
-    return sp.csr_matrix((np.concatenate(vi), (np.concatenate(ri), np.concatenate(ci))),
-                         shape=(n, n))
+    rp = structure.model.rotation
+    blocks = np.asarray(blocks, dtype=float)
+    v = np.ones(len(rp.body))
+    m = rp.body >= 0
+    v[m] = blocks[rp.body[m], rp.i[m], rp.j[m]]
+    return sp.csr_matrix((v, rp.indices, rp.indptr), shape=rp.shape)
+
+
+def body_rotations(structure: Structure, asm: Assembly) -> np.ndarray:
+    """The body rotations of ``asm`` stacked in scenario body order, shape (B, 3, 3)."""
+    return np.array([asm.body_rotation[b] for b in structure.model.body_names]).reshape(-1, 3, 3)
+
+
+def body_axes(structure: Structure, asm: Assembly) -> sp.csr_matrix:
+    """The rotation G from body-attached to base-frame components of the reduced DOFs,
+    :func:`node_operator` of the body rotations.
+
+    In body axes, a subtree that only turns with its joint keeps the same components, which
+    is why the warm starts of the modal database carry modes from one grid point to the next
+    as ``G(q_b) G(q_a)^T phi_a``.
+    """
+    return node_operator(structure, body_rotations(structure, asm))
 
 
 def _t_values(model: AssemblyModel, x: np.ndarray, axis: np.ndarray, point: np.ndarray
@@ -165,27 +196,25 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     Rb = np.array([pl.rotation[b] for b in names]).reshape(-1, 3, 3)
     nodes_world = np.concatenate([pl.nodes[b] for b in names]).reshape(-1, 3)
 
-    # Element and inertia blocks in the base frame, summed into the fixed patterns.
-    Re = np.einsum("eij,ejk->eik", Rb[model.elem_body], model.elem_axes)
-    kg = rotate_blocks(model.k_local, Re)
-    mg = rotate_blocks(model.m_local, Re)
-    ig = rotate_blocks(model.inert_block, Rb[model.inert_body])
-    kp, mp = model.K_pattern, model.M_pattern
-    K_full = sp.csr_matrix((kp.data(kg.ravel()), kp.indices, kp.indptr), shape=kp.shape)
-    M_full = sp.csr_matrix((mp.data(np.concatenate([mg.ravel(), ig.ravel()])), mp.indices,
-                            mp.indptr), shape=mp.shape)
+    # Every node's triples turned with its body: 3x3 blocks along the diagonal, in CSR order.
+    n_full = model.n_full
+    L = sp.csr_matrix((np.repeat(Rb[model.node_body], 2, axis=0).ravel(),
+                       np.repeat(np.arange(n_full).reshape(-1, 3), 3, axis=0).ravel(),
+                       np.arange(0, 3 * n_full + 1, 3)), shape=(n_full, n_full))
 
-    # The constraint map at q, and the reduced matrices.
+    # The constraint map at q, in base-frame and in body axes, and the reduced matrices:
+    # K = T^T K_full T = (L^T T)^T K_body (L^T T), the element matrices never rotated.
     axis = np.einsum("jik,jk->ji", Rb[model.joint_body], model.joint_axis)
     point = np.array([pl.origin[names[b]] for b in model.joint_body]).reshape(-1, 3)
     T = sp.csr_matrix((_t_values(model, nodes_world, axis, point), model.T.indices,
                        model.T.indptr), shape=model.T.shape)
+    Tb = (L.T @ T).tocsr()
+    Tbt = Tb.T.tocsr()
     ncol = model.n
     jc = model.joint_cols
     Kj = sp.csr_matrix((model.joint_stiffness, (jc, jc)), shape=(ncol, ncol))
-    Tt = T.T.tocsr()
-    K = Tt @ K_full @ T + Kj
-    M = Tt @ M_full @ T
+    K = Tbt @ model.K_body @ Tb + Kj
+    M = Tbt @ model.M_body @ Tb
     K = 0.5 * (K + K.T)
     M = 0.5 * (M + M.T)
 
@@ -195,15 +224,11 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     is_node = model.master_rows >= 0
     rigid[is_node] = R_full[model.master_rows[is_node]]
 
-    elements = {}
-    for name, sl in model.body_elements.items():
-        elements[name] = (model.elem_dofs[sl], Re[sl], model.k_local[sl])
-    return Assembly(q=q, K=K.tocsr(), M=M.tocsr(), T=T, K_full=K_full, M_full=M_full,
+    return Assembly(q=q, K=K.tocsr(), M=M.tocsr(), T=T, L=L, model=model,
                     positions=nodes_world, node_body=model.node_body,
                     body_rotation=dict(pl.rotation), rigid=rigid, rigid_dirs=model.rigid_dirs,
                     free=model.free, planar=model.planar,
                     joint_dof=dict(zip(model.joint_names, model.joint_cols.tolist())),
                     joint_stiffness=dict(zip(model.joint_names,
                                              model.joint_stiffness.tolist())),
-                    reference_dofs=model.reference_dofs, elements=elements,
-                    master_rows=model.master_rows)
+                    reference_dofs=model.reference_dofs, master_rows=model.master_rows)

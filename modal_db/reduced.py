@@ -88,26 +88,32 @@ def node_jacobian(structure: Structure, q: np.ndarray) -> np.ndarray:
     tree = structure.tree
     model = tree.model
     data = model.createData()
-    qp = pin_configuration(tree, q)
-    pin.computeJointJacobians(model, data, qp)
-    pin.updateFramePlacements(model, data)
-    fids = node_frame_ids(structure)
-    out = np.zeros((len(fids), 6, len(tree.v_index)))
-    joint_of = np.array([model.frames[int(f)].parentJoint for f in fids])
-    pos = np.array([data.oMf[int(f)].translation.copy() for f in fids])
-    for jid in np.unique(joint_of):
+    pin.computeJointJacobians(model, data, pin_configuration(tree, q))
+    out = np.zeros((structure.n_nodes, 6, len(tree.v_index)))
+    jac = {}
+    for body, fid in tree.body_frame.items():
+        jid = int(model.frames[fid].parentJoint)
         if jid == 0:
-            continue  # the universe: fixed nodes
-        # reshape: a 6 x 1 matrix comes back from eigenpy as a 1-D array
-        Jw = np.array(pin.getJointJacobian(model, data, int(jid), pin.WORLD)).reshape(6, -1)
-        Jw = Jw[:, tree.v_index]
-        sel = joint_of == jid
-        x = pos[sel]
-        # v_x = v_O - [x]x omega, for all nodes of this joint at once.
+            continue  # on the universe: fixed nodes
+        if jid not in jac:
+            # reshape: a 6 x 1 matrix comes back from eigenpy as a 1-D array
+            Jw = np.array(pin.getJointJacobian(model, data, jid, pin.WORLD)).reshape(6, -1)
+            jac[jid] = Jw[:, tree.v_index]
+        Jw = jac[jid]
+        oMf = pin.updateFramePlacement(model, data, fid)
+        x = oMf.translation + tree.node_positions[body] @ oMf.rotation.T
+        sl = slice(structure.node_offset[body], structure.node_offset[body] + len(x))
+        # v_x = v_O - [x]x omega, for all nodes of this body at once.
         w = Jw[3:]
-        out[sel, :3, :] = Jw[:3][None] - np.cross(x[:, :, None], w[None], axis=1)
-        out[sel, 3:, :] = w[None]
-    return out.reshape(6 * len(fids), -1)
+        out[sl, :3, :] = Jw[:3][None] - np.cross(x[:, :, None], w[None], axis=1)
+        out[sl, 3:, :] = w[None]
+    return out.reshape(6 * structure.n_nodes, -1)
+
+
+def jacobian_field(structure: Structure, asm: Assembly) -> np.ndarray:
+    """``T^T M_full J``, shape (n, nq): the reduced inertial load per unit joint acceleration
+    (the first block of :func:`inertial_fields`, without the finite differences)."""
+    return asm.T.T @ (asm.M_full @ node_jacobian(structure, asm.q))
 
 
 def inertial_fields(structure: Structure, asm: Assembly) -> np.ndarray:

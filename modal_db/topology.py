@@ -37,8 +37,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
-from .bodies import inertia_matrix, local_element_matrices
+from .bodies import inertia_matrix, local_element_matrices, rotate_blocks
 from .frames import BASE
 from .mesh import BodyMesh
 
@@ -85,6 +86,12 @@ def pattern(rows: np.ndarray, cols: np.ndarray, n: int) -> Pattern:
     return Pattern(np.cumsum(indptr), c.astype(np.int64), slot.ravel(), (n, n))
 
 
+def _summed(pat: Pattern, *blocks: np.ndarray) -> sp.csr_matrix:
+    """The sum of dense blocks (in the order the pattern was made from) as a CSR matrix."""
+    values = np.concatenate([b.ravel() for b in blocks])
+    return sp.csr_matrix((pat.data(values), pat.indices, pat.indptr), shape=pat.shape)
+
+
 @dataclass(frozen=True)
 class TRecipe:
     """The constraint map T (6 N x n) as a CSR pattern plus the recipe of its values.
@@ -110,6 +117,52 @@ class TRecipe:
 
 
 @dataclass(frozen=True)
+class RotationPattern:
+    """CSR pattern of a reduced-DOF operator applying one 3x3 block per body to every node's
+    translation and rotation triples (identity on elastic joint rotations).
+
+    Entry e is ``block[body[e]][i[e], j[e]]``, or 1 where ``body[e]`` is -1 (a joint's
+    rotation). See :func:`modal_db.assembly.node_operator`.
+    """
+
+    indptr: np.ndarray
+    indices: np.ndarray
+    body: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+    shape: tuple[int, int]
+
+
+def _rotation_pattern(node_col: np.ndarray, col_row: np.ndarray, node_body: np.ndarray
+                      ) -> RotationPattern:
+    """Entries (c, c') between the reduced DOFs of one node triple, d = row of c, d' of c'."""
+    n = len(col_row)
+    rows, cols, body, bi, bj = [], [], [], [], []
+    joints = np.flatnonzero(col_row < 0)
+    rows.append(joints)
+    cols.append(joints)
+    body.append(np.full(len(joints), -1))
+    bi.append(np.zeros(len(joints), dtype=np.int64))
+    bj.append(np.zeros(len(joints), dtype=np.int64))
+    nodes_c = np.flatnonzero(col_row >= 0)
+    node, d = np.divmod(col_row[nodes_c], 6)
+    for j in range(3):
+        other = node_col[node, 3 * (d // 3) + j]
+        ok = other >= 0
+        rows.append(nodes_c[ok])
+        cols.append(other[ok])
+        body.append(node_body[node[ok]])
+        bi.append(d[ok] % 3)
+        bj.append(np.full(int(ok.sum()), j))
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    order = np.lexsort((c, r))
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(indptr, r + 1, 1)
+    return RotationPattern(np.cumsum(indptr), c[order], np.concatenate(body)[order],
+                           np.concatenate(bi)[order], np.concatenate(bj)[order], (n, n))
+
+
+@dataclass(frozen=True)
 class AssemblyModel:
     """What :func:`modal_db.assembly.assemble` needs that does not depend on q.
 
@@ -126,8 +179,11 @@ class AssemblyModel:
     body_elements : mapping body -> slice of its elements
     inert_body : (I,) int; inert_node : (I,) int
     inert_block : (I, 6, 6) body-frame mass of each rigid inertia about its node
-    K_pattern, M_pattern : Pattern of K_full (elements) and M_full (elements, then inertias)
+    K_body, M_body : csr_matrix (6 N, 6 N)
+        Stiffness and mass of the free bodies with every node's DOFs in its body's axes:
+        constant, ``K_full(q) = L(q) K_body L(q)^T`` with L the nodes' body rotations.
     T : TRecipe
+    rotation : RotationPattern, of the operators that turn every node's triples with its body
     master_rows : (n,) int
         The full DOF each reduced DOF is (``u_full[master_rows[c]] = u[c]``); -1 for an
         elastic joint's rotation.
@@ -154,9 +210,10 @@ class AssemblyModel:
     inert_body: np.ndarray
     inert_node: np.ndarray
     inert_block: np.ndarray
-    K_pattern: Pattern
-    M_pattern: Pattern
+    K_body: sp.csr_matrix
+    M_body: sp.csr_matrix
     T: TRecipe
+    rotation: RotationPattern
     master_rows: np.ndarray
     joint_names: tuple[str, ...]
     joint_cols: np.ndarray
@@ -324,9 +381,12 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
         body_names=tuple(names), node_body=node_body, nodes_body=nodes_body,
         elem_body=ebody, elem_axes=axes, k_local=kl, m_local=ml, elem_dofs=edofs,
         body_elements=slices, inert_body=ibody, inert_node=inode, inert_block=iblk,
-        K_pattern=pattern(er, ec, n_full),
-        M_pattern=pattern(np.concatenate([er, ir]), np.concatenate([ec, ic]), n_full),
-        T=T, master_rows=np.array(col_row, dtype=np.int64), joint_names=tuple(jnames),
+        K_body=_summed(pattern(er, ec, n_full), rotate_blocks(kl, axes)),
+        M_body=_summed(pattern(np.concatenate([er, ir]), np.concatenate([ec, ic]), n_full),
+                       rotate_blocks(ml, axes), iblk),
+        T=T, rotation=_rotation_pattern(node_col, np.array(col_row, dtype=np.int64),
+                                        node_body),
+        master_rows=np.array(col_row, dtype=np.int64), joint_names=tuple(jnames),
         joint_cols=np.array(jcols, dtype=np.int64), joint_stiffness=np.array(jk),
         joint_body=np.array(jbody, dtype=int), joint_axis=np.array(jaxis).reshape(-1, 3),
         reference_dofs=ref, rigid_dirs=rigid_dirs, free=free, planar=planar)
