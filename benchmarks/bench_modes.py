@@ -226,7 +226,7 @@ SYM_SPLU = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
 
 
 # The solver's own normalisation, called rather than copied, so variants stay comparable.
-_normalise_copy = mm._normalise
+_normalise_copy = mm.normalise_pairs
 
 
 def _normalise_lean(K, M, lam, V):
@@ -251,7 +251,7 @@ def eigen_pairs_copy(K, M, count, rigid=None, reference_dofs=None, *, splu_kw=No
     """Copy of modal_db.modes.eigen_pairs (sparse path), with switches:
 
     splu_kw : options of spla.splu (None: the default COLAMD ordering, as modal_db's _factor)
-    lean    : _normalise_lean instead of the copy of modal_db's _normalise
+    lean    : _normalise_lean instead of the copy of modal_db's normalise_pairs
     v0_seed : seeded ARPACK start vector (None: ARPACK's random one, as system_modes)
     ncv, tol: Lanczos basis size (None: modal_db's 2k+1) and ARPACK tolerance
     timers  : a dict; if given, filled with the time of each phase and the number of solves
@@ -342,7 +342,7 @@ EXPERIMENTS = (
     ("D", "A with the symmetric LU: `splu(K, permc_spec=\"MMD_AT_PLUS_A\", "
           "diag_pivot_thresh=0, options={\"SymmetricMode\": True})`", dict(splu_kw=SYM_SPLU)),
     ("E", "D with a seeded start vector `v0`", dict(splu_kw=SYM_SPLU, v0_seed=0)),
-    ("F", "E with a lean `_normalise` (K V, M V once each, no einsum)",
+    ("F", "E with a lean `normalise_pairs` (K V, M V once each, no einsum)",
      dict(splu_kw=SYM_SPLU, v0_seed=0, lean=True)),
 )
 

@@ -11,6 +11,19 @@
 ``maneuver compare RESULTS.h5 REFERENCE.h5``
     Max |diff| / peak of every shared point's elastic displacement and joint torque, at the
     first file's samples with the reference interpolated there.
+
+``maneuver view RESULTS.h5 [--html FILE] [--scale S] [--fps F] [--group G] [--port P]``
+    Replay the frames a run stored in its results file (group ``/viewer`` by default): write
+    the offline page with ``--html``, else serve it live on 127.0.0.1 until Ctrl-C (or, if
+    the server cannot start, write the page to ``out/view/<results name>.html``).
+``maneuver modeshape SCENARIO [--at JOINT=DEG] [--mode N] [--html FILE] [--view] [--png FILE]``
+    Animate one system mode at a configuration (default: the file's angles, mode 1): an
+    offline page (``--html``, default ``out/modeshape/<scenario>_mode<N>.html``), live
+    (``--view``), and/or a screenshot from headless Chromium (``--png``).
+
+This module is the package's command layer: it alone parses arguments, prints and chooses
+exit codes; everything it calls returns values or raises.
+
 Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit status 2.
 """
 
@@ -18,8 +31,18 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-from modal_db.cli import _Parser, dispatch
+from modal_db.cli import Parser, dispatch
+from modal_db.errors import ModalDbError, ScenarioError
+
+
+def _say(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def _warn(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
 
 
 def _cmd_study(args) -> int:
@@ -41,8 +64,6 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .run import run_command
-
     return run_command(args)
 
 
@@ -62,10 +83,220 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def run_command(args) -> int:
+    """The ``maneuver run`` command."""
+    import numpy as np
+
+    from modal_db.scenario import load_scenario
+    from modal_db.structure import build_structure
+
+    from .results import write_csv, write_plots, write_results
+    from .run import engine_options, run_slew
+    scen = load_scenario(args.scenario)
+    out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
+        f"{args.method}.h5")
+    if out.exists() and out.is_dir():
+        raise ScenarioError(scen.path, "-o", "a results file path, not a folder", str(out))
+
+    def log(msg):
+        print(msg, file=sys.stderr)
+
+    live = None
+    if args.view:
+        from .viewer.live import LiveViewer
+        live = LiveViewer(build_structure(scen), scale=args.scale, title=scen.name,
+                          log=_say, warn=_warn).__enter__()
+    try:
+        r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
+                     live=live, engine_options=engine_options(scen, args))
+    except BaseException:
+        if live is not None:
+            live.close()
+        raise
+    write_results(out, r)
+    print(f"{scen.name}: {args.method}, {len(r.t)} steps over {r.t[-1]:g} s")
+    for p, u in r.elastic.items():
+        mag = np.linalg.norm(u, axis=1)
+        i = int(np.argmax(mag))
+        print(f"  {p}: peak elastic displacement {mag[i]:.4g} m at t = {r.t[i]:.4g} s")
+    for w in filter(None, r.attrs["warnings"].split("\n")):
+        print(f"  warning: {w}")
+    print(f"results: {out}")
+    if args.csv:
+        paths = write_csv(Path(args.csv), r)
+        print(f"csv:     {', '.join(str(p) for p in paths)}")
+    if args.plot:
+        paths = write_plots(Path(args.plot), r, scen.name)
+        print(f"plots:   {', '.join(str(p) for p in paths)}")
+    if r.frames is not None and args.html:
+        from .viewer.frames import draw_scale
+        from .viewer.scene import write_html
+        size = write_html(Path(args.html), r.frames)
+        print(f"html:    {args.html} ({size / 1e6:.2f} MB, {len(r.frames.t)} frames, "
+              f"deformation x {draw_scale(r.frames):g}"
+              f"{' (automatic)' if args.scale is None else ''}; opens offline in a browser)")
+    if live is not None:
+        try:
+            if live.active and r.frames is not None:
+                print(f"viewer:  {live.url}: the finished run, with the time slider "
+                      "(Ctrl-C to stop)")
+                live.play(r.frames)
+                live.hold()
+        finally:
+            live.close()
+    return 0
+
+
+def _positive(kind):
+    def parse(text: str):
+        import argparse
+
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        return v
+    return parse
+
+
+def _report_html(path: Path, size: int, frames, scale) -> None:
+    from .viewer.scene import scale_text
+
+    print(f"html:    {path} ({size / 1e6:.2f} MB, {frames.count} frames, "
+          f"{scale_text(frames, scale)})")
+
+
+def _serve(frames, scale, port, title) -> bool:
+    from .viewer.live import LiveViewer
+
+    with LiveViewer(scale=scale, title=title, web_port=port, log=_say, warn=_warn) as lv:
+        if not lv.active:
+            return False
+        lv.play(frames.with_scale(scale) if scale is not None else frames)
+        lv.hold()
+    return True
+
+
+def _cmd_view(args) -> int:
+    import h5py
+
+    from .viewer.frames import decimate, read_frames
+    from .viewer.scene import write_html
+
+    path = Path(args.results)
+    try:
+        with h5py.File(path, "r") as f:
+            if args.group not in f:
+                raise ModalDbError(f"{path}: no group {args.group} (a results file written "
+                                   "with viewer frames is expected)")
+            frames = read_frames(f[args.group])
+    except OSError as exc:
+        raise ModalDbError(f"{path}: cannot read as HDF5 ({exc})") from None
+    frames = frames.subset(decimate(frames.t, args.fps))
+    if args.scale is not None:
+        frames = frames.with_scale(args.scale)
+    if args.html is None and _serve(frames, args.scale, args.port, frames.title):
+        return 0
+    out = Path(args.html) if args.html else Path("out/view") / (path.stem + ".html")
+    _report_html(out, write_html(out, frames), frames, args.scale)
+    return 0
+
+
+def _cmd_modeshape(args) -> int:
+    from modal_db import assemble, build_structure, load_scenario, system_modes
+    from modal_db.cli import parse_at
+
+    from .viewer.frames import frames_from_modes
+    from .viewer.scene import scale_text, write_html
+
+    scen = load_scenario(args.scenario)
+    q = scen.q_from_degrees(parse_at(args.at, args.scenario))
+    st = build_structure(scen)
+    asm = assemble(st, q)
+    count = max(args.mode, scen.mode_count)
+    ms = system_modes(asm, count)
+    if not 1 <= args.mode <= ms.count:
+        raise ScenarioError(args.scenario, "--mode", f"a mode number from 1 to {ms.count}",
+                            args.mode)
+    frames = frames_from_modes(st, q, ms, args.mode - 1, asm=asm, fps=args.fps,
+                               scale=args.scale)
+    print(f"{frames.title}: {scale_text(frames)}")
+    wrote = None
+    if args.html or not args.view:
+        out = Path(args.html) if args.html else (
+            Path("out/modeshape") / f"{Path(args.scenario).stem}_mode{args.mode}.html")
+        _report_html(out, write_html(out, frames), frames, args.scale)
+        wrote = out
+    if args.png:
+        from .viewer.browser import find_chromium, screenshots
+
+        if find_chromium() is None:
+            print("maneuver: --png: no Chromium found (apt-get install chromium); "
+                  "no screenshot")
+        else:
+            import tempfile
+
+            html = wrote
+            tmp = None
+            if html is None:
+                tmp = tempfile.NamedTemporaryFile(suffix=".html", delete=False)
+                tmp.close()
+                html = Path(tmp.name)
+                write_html(html, frames)
+            # a quarter period in: the largest deflection of the first half-cycle
+            shots, _ = screenshots(html, [0.25 * 2.0])
+            png = Path(args.png)
+            png.parent.mkdir(parents=True, exist_ok=True)
+            png.write_bytes(shots[0])
+            print(f"png:     {png}")
+            if tmp is not None:
+                Path(tmp.name).unlink()
+    if args.view:
+        _serve(frames, args.scale, args.port, frames.title)
+    return 0
+
+
+def add_view_commands(sub) -> None:
+    """Register ``view`` and ``modeshape`` on the ``maneuver`` subparsers ``sub``."""
+    v = sub.add_parser("view", help="replay a results file in MeshCat or as an offline page")
+    v.add_argument("results", help="results file (HDF5) with viewer frames")
+    v.add_argument("--html", metavar="FILE", help="write the offline page here instead of "
+                   "serving it")
+    v.add_argument("--scale", type=_positive(float), metavar="S",
+                   help="deformation scale (default: automatic, stated on the page)")
+    v.add_argument("--fps", type=_positive(float), default=30.0, metavar="F",
+                   help="display frame rate (default 30)")
+    v.add_argument("--group", default="/viewer", help="HDF5 group of the frames "
+                   "(default /viewer)")
+    v.add_argument("--port", type=int, metavar="P", help="web port of the live viewer "
+                   "(default: the first free one from 7000)")
+    v.set_defaults(func=_cmd_view)
+
+    m = sub.add_parser("modeshape", help="animate a system mode (offline page, live or PNG)")
+    m.add_argument("scenario", help="scenario TOML file")
+    m.add_argument("--at", action="append", metavar="JOINT=DEG",
+                   help="set a joint angle in degrees (repeatable); default: the file's angles")
+    m.add_argument("--mode", type=_positive(int), default=1, metavar="N",
+                   help="mode number, 1 = lowest (default 1)")
+    m.add_argument("--html", metavar="FILE", help="offline page (default without --view: "
+                   "out/modeshape/<scenario>_mode<N>.html)")
+    m.add_argument("--view", action="store_true", help="serve it live on 127.0.0.1 until "
+                   "Ctrl-C")
+    m.add_argument("--png", metavar="FILE", help="also a screenshot from headless Chromium")
+    m.add_argument("--scale", type=_positive(float), metavar="S",
+                   help="deformation scale (default: automatic, stated on the page)")
+    m.add_argument("--fps", type=_positive(float), default=30.0, metavar="F",
+                   help="display frame rate (default 30)")
+    m.add_argument("--port", type=int, metavar="P", help="web port of the live viewer")
+    m.set_defaults(func=_cmd_modeshape)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="maneuver", description="Transient and slew simulation of flexible "
+    p = Parser(prog="maneuver", description="Transient and slew simulation of flexible "
                 "structures.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     s = sub.add_parser("study", help="the paper's four-method transient comparison")
     s.add_argument("scenario", help="scenario TOML file with [loads] and [study]")
     s.add_argument("-o", "--output", metavar="DIR", help="output folder (default: "
@@ -102,8 +333,6 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("reference", help="results file of the reference run (e.g. --method "
                    "exudyn)")
     c.set_defaults(func=_cmd_compare)
-    from .viewer.commands import add_view_commands
-
     add_view_commands(sub)
     return p
 

@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -28,11 +26,11 @@ from modal_db.errors import DatabaseError, ScenarioError
 from modal_db.fields import Reader
 from modal_db.kinematics import frame_positions
 from modal_db.loads import parse_loads
-from modal_db.scenario import Scenario, load_scenario
+from modal_db.scenario import Scenario
 from modal_db.structure import build_structure
 
 from .profiles import parse_profile
-from .results import SlewResults, write_csv, write_plots, write_results
+from .results import SlewResults
 from .rigid import rigid_torques_many
 from .slew import Slew, parse_slew
 
@@ -354,60 +352,5 @@ def engine_options(scen: Scenario, args) -> dict:
         out[key] = value
     return out
 
-
-def run_command(args) -> int:
-    """The ``maneuver run`` command."""
-    scen = load_scenario(args.scenario)
-    out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
-        f"{args.method}.h5")
-    if out.exists() and out.is_dir():
-        raise ScenarioError(scen.path, "-o", "a results file path, not a folder", str(out))
-
-    def log(msg):
-        print(msg, file=sys.stderr)
-
-    live = None
-    if args.view:
-        from .viewer.live import LiveViewer
-        live = LiveViewer(build_structure(scen), scale=args.scale, title=scen.name).__enter__()
-    try:
-        r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
-                     live=live, engine_options=engine_options(scen, args))
-    except BaseException:
-        if live is not None:
-            live.close()
-        raise
-    write_results(out, r)
-    print(f"{scen.name}: {args.method}, {len(r.t)} steps over {r.t[-1]:g} s")
-    for p, u in r.elastic.items():
-        mag = np.linalg.norm(u, axis=1)
-        i = int(np.argmax(mag))
-        print(f"  {p}: peak elastic displacement {mag[i]:.4g} m at t = {r.t[i]:.4g} s")
-    for w in filter(None, r.attrs["warnings"].split("\n")):
-        print(f"  warning: {w}")
-    print(f"results: {out}")
-    if args.csv:
-        paths = write_csv(Path(args.csv), r)
-        print(f"csv:     {', '.join(str(p) for p in paths)}")
-    if args.plot:
-        paths = write_plots(Path(args.plot), r, scen.name)
-        print(f"plots:   {', '.join(str(p) for p in paths)}")
-    if r.frames is not None and args.html:
-        from .viewer.frames import draw_scale
-        from .viewer.scene import write_html
-        size = write_html(Path(args.html), r.frames)
-        print(f"html:    {args.html} ({size / 1e6:.2f} MB, {len(r.frames.t)} frames, "
-              f"deformation x {draw_scale(r.frames):g}"
-              f"{' (automatic)' if args.scale is None else ''}; opens offline in a browser)")
-    if live is not None:
-        try:
-            if live.active and r.frames is not None:
-                print(f"viewer:  {live.url}: the finished run, with the time slider "
-                      "(Ctrl-C to stop)")
-                live.play(r.frames)
-                live.hold()
-        finally:
-            live.close()
-    return 0
 
 

@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from .bodies import rigid_field
 from .kinematics import place
 from .structure import Structure
-from .topology import _AXIS, _AXIS_LEVER, _LEVER, AssemblyModel
+from .topology import AssemblyModel
 
 
 @dataclass(frozen=True)
@@ -156,25 +156,6 @@ def body_axes(structure: Structure, asm: Assembly) -> sp.csr_matrix:
     return node_operator(structure, body_rotations(structure, asm))
 
 
-def _t_values(model: AssemblyModel, x: np.ndarray, axis: np.ndarray, point: np.ndarray
-              ) -> np.ndarray:
-    """Values of T's entries (:class:`modal_db.topology.TRecipe`) at node positions x (N, 3),
-    elastic joint axes (J, 3) and points (J, 3), base frame."""
-    t = model.T
-    v = np.ones(len(t.kind))
-    m = t.kind == _LEVER
-    v[m] = t.sign[m] * (x[t.a[m], t.comp[m]] - x[t.b[m], t.comp[m]])
-    m = t.kind == _AXIS
-    v[m] = axis[t.b[m], t.comp[m]]
-    m = t.kind == _AXIS_LEVER
-    if m.any():
-        i1, i2 = (t.comp[m] + 1) % 3, (t.comp[m] + 2) % 3
-        aj, lv = axis[t.b[m]], x[t.a[m]] - point[t.b[m]]
-        r = np.arange(len(aj))
-        v[m] = aj[r, i1] * lv[r, i2] - aj[r, i2] * lv[r, i1]
-    return v
-
-
 def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     """K(q) and M(q) of the whole structure with every joint locked or elastic at angles q.
 
@@ -206,7 +187,7 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     # K = T^T K_full T = (L^T T)^T K_body (L^T T), the element matrices never rotated.
     axis = np.einsum("jik,jk->ji", Rb[model.joint_body], model.joint_axis)
     point = np.array([pl.origin[names[b]] for b in model.joint_body]).reshape(-1, 3)
-    T = sp.csr_matrix((_t_values(model, nodes_world, axis, point), model.T.indices,
+    T = sp.csr_matrix((model.T.values(nodes_world, axis, point), model.T.indices,
                        model.T.indptr), shape=model.T.shape)
     Tb = (L.T @ T).tocsr()
     Tbt = Tb.T.tocsr()

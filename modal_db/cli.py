@@ -7,6 +7,17 @@ Subcommands:
     scenario has them, reference values and deviations.
 ``modal-db reference SCENARIO [SCENARIO ...] [--markdown]``
     Every reference table of the scenarios, side by side (``make demo`` uses it for the paper).
+``modal-db build SCENARIO [-o FILE] [--workers N] [--scheduler ADDRESS]``
+    Compute the system modes on the scenario's ``[database]`` grid; rerun to complete only
+    what is missing.
+``modal-db info FILE [--json]``
+    Grid, modes, tracked modes with frequency ranges, crossings and veerings, completion,
+    size and provenance.
+``modal-db verify FILE [SCENARIO]``
+    Checksums (every dataset is read), completeness, and that the file belongs to the
+    scenario's structure. Exit status 1 if a problem is found.
+``modal-db plot FILE -o PNG``
+    Frequencies against joint angle by tracked identity, and the neighbour MAC.
 
 Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit status 2.
 """
@@ -20,14 +31,14 @@ import sys
 from .errors import ModalDbError, ScenarioError
 
 
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
     """argparse with a one-line error (the usage is one ``--help`` away)."""
 
     def error(self, message: str):  # noqa: D401 - argparse API
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _parse_at(items: list[str], source: str) -> dict[str, float]:
+def parse_at(items: list[str], source: str) -> dict[str, float]:
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
@@ -46,7 +57,7 @@ def _cmd_modes(args) -> int:
     from .structure import build_structure
 
     scen = load_scenario(args.scenario)
-    q = scen.q_from_degrees(_parse_at(args.at, args.scenario))
+    q = scen.q_from_degrees(parse_at(args.at, args.scenario))
     for j, a in zip(scen.movable, q):
         if not j.limits[0] - 1e-12 <= a <= j.limits[1] + 1e-12:
             raise ScenarioError(args.scenario, f"--at {j.name}",
@@ -79,10 +90,162 @@ def _cmd_reference(args) -> int:
     return 0
 
 
+def _cmd_build(args) -> int:
+    from .build import build_database
+
+    if args.workers is not None and args.workers < 1:
+        from .errors import ScenarioError
+        raise ScenarioError(args.scenario, "--workers", "an integer >= 1", args.workers)
+    r = build_database(args.scenario, args.output, workers=args.workers,
+                       scheduler=args.scheduler, progress=not args.quiet)
+    state = "complete" if r.complete else "incomplete"
+    print(f"{r.path}: {r.computed} points computed, {r.already} already there, "
+          f"warm starts {r.warm_accepted}/{r.warm_tried}, {r.seconds:.1f} s, {state}")
+    for rnd in r.rounds:
+        print(f"refinement level {rnd.level}: {len(rnd.intervals)} intervals bisected")
+        for iv in rnd.intervals:
+            print(f"  {iv.describe()}")
+    if r.unresolved:
+        print(f"still flagged, not refined further ([database.refine] levels or "
+              f"min_step_deg reached): {len(r.unresolved)} intervals")
+        for iv in r.unresolved:
+            print(f"  {iv.describe()}")
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from .database import database_info
+
+    info = database_info(args.file)
+    if args.json:
+        json.dump(info, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return 0
+    grid = " x ".join(f"{g['joint']} {g['from_deg']:g}..{g['to_deg']:g} deg ({g['points']})"
+                      for g in info["grid"])
+    print(f"{info['file']}: {info['scenario']} (schema {info['schema_version']}, "
+          f"modal-db {info['software_version']}, {info['size_bytes'] / 1e3:.1f} kB)")
+    print(f"grid: {grid}; {info['points_complete']}/{info['points']} points, "
+          f"{info['edges_complete']}/{info['edges']} overlaps complete")
+    print(f"modes: {info['modes']} tracked + {info['guard']} guard; full shapes: "
+          f"{'yes' if info['full_shapes'] else 'no'}; warm-started solves: "
+          f"{info['warm_solves']}")
+    print(f"structure hash: {info['structure_hash'][:16]}")
+    prov = info["provenance"]
+    print(f"built: {prov.get('created')} on {prov.get('host')}, "
+          f"{prov.get('scheduler') or 'local pool'}")
+    if not info["tracking_complete"]:
+        print("tracking: not yet written (the build has not finished)")
+        return 0
+    print("mode   min [Hz]   max [Hz]  min MAC")
+    for t in info["tracked"]:
+        tag = "  (guard)" if t["guard"] else ""
+        print(f"{t['mode']:4d} {t['min_hz']:10.4f} {t['max_hz']:10.4f} "
+              f"{t['min_neighbour_mac']:8.3f}{tag}")
+    ref = info.get("refinement", {})
+    if ref.get("checked") is False:
+        print("refinement: the last level is not checked yet (rerun modal-db build)")
+    for rnd in ref.get("rounds", []):
+        spans = ", ".join(f"{iv['joint']} {iv['from_deg']:g}..{iv['to_deg']:g}"
+                          for iv in rnd["intervals"])
+        print(f"refinement level {rnd['level']}: bisected {spans} deg")
+    if ref.get("unresolved"):
+        spans = ", ".join(f"{iv['joint']} {iv['from_deg']:g}..{iv['to_deg']:g}"
+                          for iv in ref["unresolved"])
+        print(f"refinement: still flagged {spans} deg")
+    for e in info["events"]:
+        print(f"{e['kind']}: modes {', '.join(map(str, e['modes']))} between "
+              f"{e['between_deg'][0]} and {e['between_deg'][1]} deg")
+    if not info["events"]:
+        print("no crossings or veerings")
+    return 0
+
+
+def _cmd_verify(args) -> int:
+    from .database import verify_database
+
+    r = verify_database(args.file, args.scenario)
+    for p in r.problems:
+        print(f"modal-db: {args.file}: {p}", file=sys.stderr)
+    if r.problems:
+        return 1
+    belongs = f", structure of {args.scenario}" if args.scenario else ""
+    print(f"{args.file}: ok ({r.datasets} datasets read, checksums good, "
+          f"{r.points_complete}/{r.points} points, {r.edges_complete}/{r.edges} overlaps"
+          f"{belongs})")
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .database import open_database
+
+    db = open_database(args.file)
+    d0 = 0  # the first grid axis; other axes at their first value
+    sel = [p for p in range(len(db.q)) if all(
+        np.unravel_index(p, db.shape)[d] == 0 for d in range(len(db.shape)) if d != d0)]
+    x = np.degrees(db.axes[d0])
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 7), sharex=True,
+                                 gridspec_kw={"height_ratios": [3, 1]})
+    f = db.data["omega"][sel] / (2 * np.pi)
+    for t in range(db.modes):
+        a1.plot(x, f[:, t], "o-", ms=3, label=f"mode {t + 1}", color=f"C{t % 10}")
+    a1.set_ylabel("frequency [Hz]")
+    a1.legend(fontsize=7, ncol=2)
+    a1.set_title(f"{db.attrs.get('scenario_name', '')}: tracked system modes")
+    mid, macs = [], []
+    for e, (a, b) in enumerate(db.edges):
+        if a in sel and b in sel:
+            mid.append(0.5 * (np.degrees(db.q[a][db.joint_index[d0]])
+                              + np.degrees(db.q[b][db.joint_index[d0]])))
+            macs.append(db.edge_mac[e])
+    if mid:
+        macs = np.array(macs)
+        for t in range(db.modes):
+            a2.plot(mid, macs[:, t], ".-", color=f"C{t % 10}")
+    a2.set_ylabel("MAC with neighbour")
+    a2.set_xlabel(f"{db.joints[d0]} [deg]")
+    a2.set_ylim(0, 1.05)
+    fig.tight_layout()
+    fig.savefig(args.output, dpi=120)
+    print(f"{args.output}: {db.modes} modes over {len(sel)} points")
+    return 0
+
+
+def add_database_commands(sub) -> None:
+    """Register ``build``, ``info``, ``verify`` and ``plot`` on the subparsers ``sub``."""
+    b = sub.add_parser("build", help="build or complete a modal database")
+    b.add_argument("scenario", help="scenario TOML file with a [database] section")
+    b.add_argument("-o", "--output", metavar="FILE", help="database file (default: "
+                   "<scenario>.db.h5 next to the scenario); an existing one is completed")
+    b.add_argument("--workers", type=int, metavar="N", help="local worker processes "
+                   "(default: all cores)")
+    b.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, tcp://HOST:PORT")
+    b.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=_cmd_build)
+    i = sub.add_parser("info", help="what a modal database holds")
+    i.add_argument("file", help="database file")
+    i.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    i.set_defaults(func=_cmd_info)
+    v = sub.add_parser("verify", help="check a modal database's checksums and completeness")
+    v.add_argument("file", help="database file")
+    v.add_argument("scenario", nargs="?", help="scenario the file must belong to")
+    v.set_defaults(func=_cmd_verify)
+    p = sub.add_parser("plot", help="frequencies against joint angle, and neighbour MAC")
+    p.add_argument("file", help="database file")
+    p.add_argument("-o", "--output", required=True, metavar="PNG", help="output image")
+    p.set_defaults(func=_cmd_plot)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="modal-db", description="System and component modes of articulated "
+    p = Parser(prog="modal-db", description="System and component modes of articulated "
                 "flexible structures.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     m = sub.add_parser("modes", help="modes at one configuration")
     m.add_argument("scenario", help="scenario TOML file")
     m.add_argument("--at", action="append", metavar="JOINT=DEG",
@@ -97,9 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenarios", nargs="+", help="scenario TOML files")
     r.add_argument("--markdown", action="store_true", help="Markdown tables")
     r.set_defaults(func=_cmd_reference)
-    from .db_cli import add_database_commands  # build, info, verify, plot (the modal database)
-
-    add_database_commands(sub)
+    add_database_commands(sub)  # build, info, verify, plot (the modal database)
     return p
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DatabaseError
+from .modes import DEGENERATE_GAP
 from .store import check_structure, loads_hash, open_file, read_all, spec_from_json
 
 #: Per-point datasets and the axis that indexes modes (tracking permutes and signs it).
@@ -162,8 +163,6 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
             attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
 
 
-#: Relative frequency gap below which tracked modes are one degenerate group.
-DEGENERATE_GAP = 1e-4
 
 
 def align_degenerate(shape: tuple[int, ...], data: dict, edges: np.ndarray,

@@ -11,6 +11,11 @@
   the lowest, and never reports a rigid mode as elastic.
 * Shapes are mass-normalised (Phi^T M Phi = I), signs fixed so that each shape's largest
   component is positive, and every pair is checked by its residual.
+* A Sturm-sequence check (:func:`missed_modes`) proves that no eigenvalue below the returned
+  ones was skipped: by Sylvester's law of inertia, the number of negative pivots of
+  ``K - sigma M = L D L^T`` is the number of eigenvalues below sigma (Bathe, Finite Element
+  Procedures, 2nd ed., Sec. 11.4.3). A residual test cannot see a missed mode, since the
+  pairs returned are then true eigenpairs, only not the lowest ones.
 """
 
 from __future__ import annotations
@@ -26,8 +31,11 @@ from .errors import ModelError, SolverError
 
 #: Below this many DOFs a dense solve is used (ARPACK needs k < n and gains nothing there).
 DENSE_LIMIT = 300
-#: Normwise backward error of an eigenpair accepted (see _normalise).
+#: Normwise backward error of an eigenpair accepted (see normalise_pairs).
 RESIDUAL_TOL = 1e-8
+#: Relative frequency gap below which modes are one degenerate group: the one degeneracy
+#: rule of the package (mode groups in the database, the Sturm check's top cluster).
+DEGENERATE_GAP = 1e-4
 
 
 @dataclass(frozen=True)
@@ -72,7 +80,7 @@ class ModalSet:
         return self.omega.shape[0]
 
 
-def _normalise(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
+def normalise_pairs(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     order = np.argsort(lam)
     lam, V = lam[order], V[:, order]
@@ -104,6 +112,58 @@ def _factor(A: sp.spmatrix, what: str):
         raise ModelError(f"{what} is singular ({exc}): the structure is a mechanism; lock or "
                          "stiffen its joints, or check its supports") from None
     return lu
+
+
+def count_below(K: sp.spmatrix, M: sp.spmatrix, sigma: float) -> int:
+    """Number of eigenvalues of (K, M) below ``sigma`` (rad^2/s^2), rigid modes included.
+
+    The negative pivots of a symmetric ``L D L^T`` of ``K - sigma M``: SuperLU with a
+    symmetric minimum-degree ordering and diagonal pivots (``P A P^T = L U``, U = D L^T).
+    Should SuperLU pivot off the diagonal (the permutations then differ), the count comes
+    from a dense Bunch-Kaufman ``L D L^T`` (``scipy.linalg.ldl``) instead.
+
+    Raises
+    ------
+    SolverError
+        If ``K - sigma M`` is singular (sigma is an eigenvalue) or too large for the dense
+        fallback.
+    """
+    A = sp.csc_matrix(sp.csr_matrix(K) - sigma * sp.csr_matrix(M))
+    try:
+        lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except RuntimeError:
+        raise SolverError(f"K - sigma M is singular at sigma = {sigma:.6g} rad^2/s^2: an "
+                          "eigenvalue sits on the Sturm shift") from None
+    if np.array_equal(lu.perm_r, lu.perm_c):
+        return int(np.count_nonzero(lu.U.diagonal() < 0))
+    if A.shape[0] > 5000:
+        raise SolverError("the Sturm count needed off-diagonal pivots on a model of "
+                          f"{A.shape[0]} DOFs")
+    _, D, _ = sla.ldl(A.toarray())
+    return int(np.count_nonzero(np.linalg.eigvalsh(D) < 0))  # D: 1x1 and 2x2 blocks
+
+
+def missed_modes(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, rigid_count: int = 0
+                 ) -> int:
+    """How many eigenvalues below the top cluster of ``lam`` the pairs do not account for.
+
+    The shift sits just under the highest returned frequency, ``sigma = (omega_max (1 -
+    DEGENERATE_GAP))^2``, so that a degenerate partner of the top mode (one of a pair of
+    equal frequencies, arbitrary which) is not taken for a missed one. Zero means that every
+    eigenvalue below sigma is among ``lam``; positive, that many were skipped.
+
+    Parameters
+    ----------
+    K, M : (n, n)
+    lam : (p,) returned elastic eigenvalues, rad^2/s^2
+    rigid_count : rigid-body modes of the structure (their eigenvalue 0 is below sigma)
+    """
+    lam = np.sort(np.asarray(lam, dtype=float))
+    if lam.size == 0 or lam[-1] <= 0:
+        return 0
+    sigma = (np.sqrt(lam[-1]) * (1.0 - DEGENERATE_GAP)) ** 2
+    return count_below(K, M, sigma) - rigid_count - int(np.count_nonzero(lam < sigma))
 
 
 def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | None = None,
@@ -193,10 +253,19 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
         lam = mu
         if r:
             V = np.column_stack([project(V[:, i]) for i in range(V.shape[1])])
-    lam, V, res = _normalise(K, M, np.asarray(lam, float), np.asarray(V, float))
+    lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), np.asarray(V, float))
     if np.any(res > RESIDUAL_TOL):
         raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
+    _sturm_or_raise(K, M, lam, r)
     return lam, V, res, rigid_modes
+
+
+def _sturm_or_raise(K, M, lam: np.ndarray, rigid_count: int) -> None:
+    missed = missed_modes(K, M, lam, rigid_count)
+    if missed:
+        raise SolverError(f"the Sturm count finds {missed:+d} eigenvalue(s) below "
+                          f"{np.sqrt(lam.max()) / (2 * np.pi):.6g} Hz that the solver did not "
+                          "return")
 
 
 def system_modes(asm, count: int) -> ModalSet:
@@ -229,7 +298,7 @@ def deterministic_start(n: int) -> np.ndarray:
     return np.random.default_rng(20240611).standard_normal(n)
 
 
-def _rigid_projector(M: sp.csr_matrix, rigid: np.ndarray | None):
+def rigid_projector(M: sp.csr_matrix, rigid: np.ndarray | None):
     """(mass-orthonormal rigid modes (n, r), x -> P x with P = I - R R^T M)."""
     n = M.shape[0]
     if rigid is None or rigid.shape[1] == 0:
@@ -259,7 +328,7 @@ def stiffness_solver(K: sp.spmatrix, M: sp.spmatrix, rigid: np.ndarray | None = 
     n = K.shape[0]
     K = sp.csr_matrix(K)
     M = sp.csr_matrix(M)
-    rm, project = _rigid_projector(M, rigid)
+    rm, project = rigid_projector(M, rigid)
     keep = np.arange(n) if project is None else np.setdiff1d(np.arange(n), reference_dofs)
     Kc = K if project is None else K[keep][:, keep]
     try:
@@ -299,7 +368,7 @@ def cold_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, solve=None,
     M = sp.csr_matrix(M)
     if solve is None:
         solve = stiffness_solver(K, M, rigid, reference_dofs)
-    _, project = _rigid_projector(M, rigid)
+    _, project = rigid_projector(M, rigid)
     op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
     try:
         mu, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM", tol=1e-12,
@@ -309,7 +378,8 @@ def cold_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, solve=None,
         raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
     if project is not None:
         V = project(V)
-    lam, V, res = _normalise(K, M, np.asarray(mu, float), np.asarray(V, float))
+    lam, V, res = normalise_pairs(K, M, np.asarray(mu, float), np.asarray(V, float))
     if np.any(res > RESIDUAL_TOL):
         raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
+    _sturm_or_raise(K, M, lam, r)
     return lam, V, res

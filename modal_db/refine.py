@@ -5,7 +5,7 @@ tracked modes t (guard modes excluded):
 
 * **MAC** of t across the edge, ``C_ab[t, t]^2`` with ``C_ab = Phi_a^T M Phi_b`` in tracked
   order (the cross-orthogonality of :mod:`modal_db.tracking`). In a degenerate group (modes
-  whose frequencies agree to :data:`modal_db.database.DEGENERATE_GAP` at both ends, e.g. the
+  whose frequencies agree to :data:`modal_db.modes.DEGENERATE_GAP` at both ends, e.g. the
   two bending planes of a square boom; groups may reach into the guard modes) single shapes
   are arbitrary, so the group's subspace MAC ``||C_GG||_F^2 / |G|`` (mean squared cosine of
   the principal angles) is used instead;
@@ -110,7 +110,7 @@ def flagged_intervals(spec: DatabaseSpec, omega: np.ndarray, order: np.ndarray,
     overlaps : (E, count, count) ``Phi_a^T M Phi_b`` in solver order
     edges : (E, 2), edge_axis : (E,)
     """
-    from .database import DEGENERATE_GAP
+    from .modes import DEGENERATE_GAP
 
     r = spec.refine
     m = spec.modes

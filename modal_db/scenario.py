@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,17 @@ from .beams import BENDING_THEORIES, Section
 from .errors import ScenarioError
 from .fields import Reader
 from .frames import BASE, joint_world_frames
+from .specs import (
+    BeamSpec,
+    ComponentSpec,
+    JointSpec,
+    LatticeSpec,
+    PointMassSpec,
+    PointSpec,
+    ReferenceSet,
+    RigidSpec,
+    Scenario,
+)
 
 BASE_TYPES = ("clamped", "free")
 JOINT_TYPES = ("revolute", "fixed")
@@ -34,175 +44,6 @@ INTERFACES = ("clamped", "clamped-outboard-inertia", "clamped-outboard-rigid", "
 _OWN_SECTIONS = ("scenario", "base", "tree", "bodies", "joints", "points", "point_masses",
                  "components", "reference", "analysis")
 _LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "damping")
-
-
-@dataclass(frozen=True)
-class BeamSpec:
-    """A straight flexible member starting at its body frame's origin.
-
-    ``direction`` is the beam axis in the body frame (unit), ``section_y`` the section's y axis
-    (unit, normal to the axis). ``elements`` is the element count of a uniform mesh; nodes are
-    added where points and attachments fall between nodes.
-    """
-
-    name: str
-    length: float
-    section: Section
-    elements: int
-    direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    section_y: tuple[float, float, float] = (0.0, 1.0, 0.0)
-
-
-@dataclass(frozen=True)
-class RigidSpec:
-    """A rigid body: mass (kg), centre of mass (m, body frame), inertia about the centre of
-    mass (kg m^2, body axes, 3x3) and a drawing shape."""
-
-    name: str
-    mass: float
-    com: tuple[float, float, float]
-    inertia: tuple[tuple[float, float, float], ...]
-    shape: Mapping = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class LatticeSpec:
-    """A square-section lattice boom along the body x axis: ``bays`` bays of ``bay_length``,
-    corner longerons ``width`` apart, a batten frame at every station and one diagonal per
-    face per bay. Every member is meshed with ``elements_per_member`` frame elements."""
-
-    name: str
-    bays: int
-    bay_length: float
-    width: float
-    section: Section
-    elements_per_member: int
-
-
-@dataclass(frozen=True)
-class PointMassSpec:
-    """A concentrated mass (kg) with optional rotary inertia (kg m^2 about its own centre),
-    at a point of a body (m, body frame)."""
-
-    name: str
-    body: str
-    at: tuple[float, float, float]
-    mass: float
-    inertia: tuple[tuple[float, float, float], ...]
-
-
-@dataclass(frozen=True)
-class JointSpec:
-    """A joint from ``parent`` (a body or ``"base"``) to ``child``.
-
-    ``at`` is the attachment point in the parent's frame (m); ``rpy`` the child frame's fixed
-    orientation relative to the parent at zero joint angle (rad, roll-pitch-yaw about fixed x,
-    y, z); ``axis`` the unit rotation axis in the child (joint) frame; ``angle`` the
-    configuration (rad). ``stiffness`` (N m/rad) makes the joint elastic in modal analysis;
-    ``None`` locks it. ``limits`` are (lower, upper) in rad.
-    """
-
-    name: str
-    type: str
-    parent: str
-    child: str
-    at: tuple[float, float, float]
-    rpy: tuple[float, float, float]
-    axis: tuple[float, float, float]
-    angle: float
-    stiffness: float | None
-    limits: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class PointSpec:
-    """A named point on a body (m, body frame), for loads and outputs."""
-
-    name: str
-    body: str
-    at: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class ComponentSpec:
-    """How to compute a body's component modes: its interface condition and mode count."""
-
-    body: str
-    interface: str
-    count: int
-
-
-@dataclass(frozen=True)
-class ReferenceSet:
-    """Expected frequencies (Hz) and where they come from."""
-
-    source: str
-    frequencies_hz: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A validated scenario.
-
-    ``bodies`` are in the file's order; ``joints`` in topological order from the base (a
-    parent's joint before its children's, otherwise the file's order). ``movable`` lists the
-    revolute joints, in that order, which is the order of the configuration vector q (rad).
-    """
-
-    path: Path
-    name: str
-    description: str
-    base: str
-    planar: bool
-    bodies: tuple
-    joints: tuple[JointSpec, ...]
-    points: tuple[PointSpec, ...]
-    point_masses: tuple[PointMassSpec, ...]
-    components: tuple[ComponentSpec, ...]
-    reference_system: ReferenceSet | None
-    reference_components: Mapping[str, ReferenceSet]
-    mode_count: int
-    urdf: Path | None
-    extra: Mapping
-
-    @property
-    def body_names(self) -> tuple[str, ...]:
-        return tuple(b.name for b in self.bodies)
-
-    @property
-    def movable(self) -> tuple[JointSpec, ...]:
-        return tuple(j for j in self.joints if j.type == "revolute")
-
-    @property
-    def q0(self) -> np.ndarray:
-        """The configuration written in the file, shape (nq,), rad."""
-        return np.array([j.angle for j in self.movable])
-
-    def body(self, name: str):
-        for b in self.bodies:
-            if b.name == name:
-                return b
-        raise KeyError(name)
-
-    def component(self, body: str) -> ComponentSpec:
-        """The component-mode definition of ``body`` (default: clamped, the scenario's count)."""
-        for c in self.components:
-            if c.body == body:
-                return c
-        return ComponentSpec(body, "clamped", self.mode_count)
-
-    def q_from_degrees(self, overrides: Mapping[str, float], field: str = "--at") -> np.ndarray:
-        """q (rad) from the file's angles with some joints set, in degrees, by name; errors
-        name ``field`` (where the overrides came from)."""
-        q = self.q0.copy()
-        names = [j.name for j in self.movable]
-        for key, deg in overrides.items():
-            if key not in names:
-                raise ScenarioError(self.path, f"{field} {key}",
-                                    "the name of a revolute joint: " + ", ".join(names) if names
-                                    else "no joint (this structure has no revolute joint)", key)
-            q[names.index(key)] = math.radians(deg)
-        return q
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -252,7 +93,7 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
         urdf = path.parent / rd.string(tree, "urdf", "tree")
         from .urdf import tree_from_urdf  # only URDF scenarios need the parser
 
-        bodies, joints = tree_from_urdf(urdf, bodies_t, joints_t, rd)
+        bodies, joints = tree_from_urdf(urdf, bodies_t, joints_t, rd, read_beam)
     else:
         bodies = tuple(_body(rd, n, t) for n, t in _named_tables(rd, bodies_t, "bodies"))
         joints = tuple(_joint(rd, n, t) for n, t in _named_tables(rd, joints_t, "joints"))

@@ -115,6 +115,22 @@ class TRecipe:
     sign: np.ndarray
     shape: tuple[int, int]
 
+    def values(self, x: np.ndarray, axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """The entries' values, CSR order, at node positions x (N, 3) m, elastic joint
+        axes (J, 3) and joint points (J, 3) m, all in the base frame."""
+        v = np.ones(len(self.kind))
+        m = self.kind == _LEVER
+        v[m] = self.sign[m] * (x[self.a[m], self.comp[m]] - x[self.b[m], self.comp[m]])
+        m = self.kind == _AXIS
+        v[m] = axis[self.b[m], self.comp[m]]
+        m = self.kind == _AXIS_LEVER
+        if m.any():
+            i1, i2 = (self.comp[m] + 1) % 3, (self.comp[m] + 2) % 3
+            aj, lv = axis[self.b[m]], x[self.a[m]] - origin[self.b[m]]
+            r = np.arange(len(aj))
+            v[m] = aj[r, i1] * lv[r, i2] - aj[r, i2] * lv[r, i1]
+        return v
+
 
 @dataclass(frozen=True)
 class RotationPattern:

@@ -15,14 +15,14 @@ body with its URDF inertia.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
 
 from .fields import Reader
 from .frames import BASE, rpy_matrix
-from .scenario import JointSpec, RigidSpec, read_beam
+from .specs import JointSpec, RigidSpec
 
 
 def _link_inertias(path: Path, rd: Reader) -> dict[str, tuple[float, tuple, tuple]]:
@@ -70,8 +70,14 @@ def _axis(jm, name: str, rd: Reader) -> tuple[float, float, float]:
                   "prismatic and floating joints are not supported)", short)
 
 
-def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader):
-    """Body and joint specs of the tree in ``path``; see the module docstring."""
+def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
+                   read_beam: Callable):
+    """Body and joint specs of the tree in ``path``; see the module docstring.
+
+    ``read_beam(rd, name, table, field_path)`` is the scenario reader's beam parser
+    (:func:`modal_db.scenario.read_beam`), passed in so that a flexible link is read exactly
+    as a TOML beam is, without this module importing the scenario reader.
+    """
     import pinocchio as pin
 
     if not path.is_file():

@@ -22,8 +22,9 @@ before it:
    SVQB (Stathopoulos & Wu, SIAM J. Sci. Comput. 23, 2002), which drops dependent
    directions instead of amplifying them.
 4. **The cold solve's acceptance test**: the normwise backward error of every wanted pair
-   (:data:`modal_db.modes.RESIDUAL_TOL`), recomputed from the final vectors. Failing it, the
-   caller falls back to a cold solve.
+   (:data:`modal_db.modes.RESIDUAL_TOL`), recomputed from the final vectors, and the Sturm
+   count (:func:`modal_db.modes.missed_modes`), which proves that no mode below the wanted
+   ones was skipped. Failing either, the caller falls back to a cold solve.
 
 The projected matrices are grown block by block (never recomputed) and the residuals of the
 Ritz pairs are formed from the stored products ``K Q`` and ``M Q``; with orthonormal Q,
@@ -43,9 +44,10 @@ from .assembly import body_axes
 from .modes import (
     DENSE_LIMIT,
     RESIDUAL_TOL,
-    _normalise,
-    _rigid_projector,
     cold_eigen_pairs,
+    missed_modes,
+    normalise_pairs,
+    rigid_projector,
     stiffness_solver,
 )
 
@@ -129,15 +131,17 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
     V : (n, p) mass-normalised vectors, largest entry positive
     residuals : (p,) normwise backward errors
     status : str
-        ``"warm"`` if the first ``count`` pairs passed, ``"failed"`` otherwise (the arrays
-        are then the last Ritz approximation, not to be used).
+        ``"warm"`` if the first ``count`` pairs passed the residual test and the Sturm check
+        (:func:`modal_db.modes.missed_modes`); ``"missed"`` if they passed the residual test
+        but the Sturm count shows a mode below them that they skip; ``"failed"`` otherwise.
+        The arrays are not to be used unless ``"warm"``.
     """
     K = sp.csr_matrix(K)
     M = sp.csr_matrix(M)
     p = start.shape[1] if width is None else width
     if solve is None:
         solve = stiffness_solver(K, M, rigid, reference_dofs)
-    _, project = _rigid_projector(M, rigid)
+    _, project = rigid_projector(M, rigid)
     if project is None:
         def project(x: np.ndarray) -> np.ndarray:
             return x
@@ -178,8 +182,13 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
         KQ.append(KY)
         MQ.append(MY)
     V = _combine(Q, W)
-    lam, V, res = _normalise(K, M, np.asarray(lam, float), V)
+    lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), V)
     status = "warm" if np.all(res[:count] <= RESIDUAL_TOL) else "failed"
+    # Pairs that pass the residual test are eigenpairs, but a mode far from the start space
+    # can be missing: the Sturm count proves none below the wanted ones is.
+    if status == "warm" and missed_modes(K, M, lam[:count],
+                                         0 if rigid is None else rigid.shape[1]):
+        status = "missed"
     return lam, V, res, status
 
 

@@ -85,7 +85,8 @@ def test_port_taken_gives_one_warning_line_and_no_ops(capsys):
     blocker.listen()
     port = blocker.getsockname()[1]
     try:
-        with LiveViewer(web_port=port, title="t") as lv:
+        warn = lambda m: print(m, file=sys.stderr)  # noqa: E731 - what the CLI passes
+        with LiveViewer(web_port=port, title="t", warn=warn) as lv:
             assert not lv.active
             lv.play(synthetic_frames(n_frames=3))  # no-op, no exception
             lv.show_frame(synthetic_frames(n_frames=3), 1)

@@ -126,3 +126,45 @@ def test_body_axes_agree_with_body_frame_shapes(boom_arm):
     X, _ = body_frame_shapes(boom_arm, asm, V)
     rows = asm.master_rows >= 0
     assert np.abs((G.T @ V)[rows] - X[asm.master_rows[rows]]).max() < 1e-13
+
+
+def test_sturm_count_equals_the_dense_spectrum(boom_arm):
+    # The count of eigenvalues below sigma from the L D L^T pivots against the complete
+    # dense spectrum of the same pencil (scipy.linalg.eigh, LAPACK's tridiagonal QR): exact
+    # integers, at shifts inside every gap of the lowest 20 and on both sides of a
+    # degenerate pair (the boom's two bending directions).
+    import scipy.linalg as sla
+
+    from modal_db.modes import count_below
+
+    asm = assemble(boom_arm, np.radians([10.0]))
+    lam = sla.eigh(asm.K.toarray(), asm.M.toarray(), eigvals_only=True)
+    for i in range(20):
+        if lam[i + 1] - lam[i] > 1e-6 * lam[i + 1]:
+            sigma = 0.5 * (lam[i] + lam[i + 1])
+            assert count_below(asm.K, asm.M, sigma) == i + 1
+
+
+def test_sturm_check_catches_a_mode_missing_from_a_warm_start(boom_arm):
+    # A start space of exact eigenvectors with mode 3 taken out: its Ritz pairs are exact
+    # eigenpairs (modes 1, 2, 4, 5, ...), so every residual passes, and only the Sturm
+    # count can tell that one below the top is missing. The chain must then refuse the
+    # warm start and solve cold.
+    from modal_db.modes import missed_modes
+
+    keep = KEEP
+    asm = assemble(boom_arm, np.radians([20.0]))
+    lam_c, V_c, _, _ = eigen_pairs(asm.K, asm.M, keep + OVERSAMPLE + 1)
+    holed = np.delete(V_c, 2, axis=1)
+    lam, _, res, status = warm_eigen_pairs(asm.K, asm.M, keep, holed, blocks=0)
+    assert res[:keep].max() <= RESIDUAL_TOL, "the holed start passes the residual test"
+    assert np.isclose(lam[2], lam_c[3], rtol=1e-10)
+    assert missed_modes(asm.K, asm.M, lam[:keep]) == 1
+    assert status == "missed"
+    full, *_ = warm_eigen_pairs(asm.K, asm.M, keep, V_c[:, :keep + OVERSAMPLE], blocks=0)
+    assert missed_modes(asm.K, asm.M, full[:keep]) == 0
+    G = body_axes(boom_arm, asm)
+    X = G.T @ holed
+    step = chain_step(boom_arm, asm, keep, True, ChainLink(G, X, ChainLink(G, X)))
+    assert step.tried and not step.warm
+    assert np.abs(step.lam / lam_c[:keep] - 1).max() < 1e-7

@@ -19,8 +19,8 @@ decrease: each shown frame's largest elastic displacement so far sets it (the sa
 
 from __future__ import annotations
 
-import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -44,21 +44,26 @@ class LiveViewer:
         Fixed ports (default: MeshCat's search from 7000 and 6000).
     open_browser
         Open the system browser on the page.
+    log, warn
+        Where the viewer's messages (URL, scale) and its one-line warnings go, e.g.
+        ``print``; None: nowhere (``active`` still tells whether the server runs).
     """
 
     def __init__(self, st=None, *, scale: float | None = None, title: str = "",
                  web_port: int | None = None, zmq_port: int | None = None,
-                 open_browser: bool = False, out=None):
+                 open_browser: bool = False, log: Callable[[str], None] | None = None,
+                 warn: Callable[[str], None] | None = None):
         self.st, self.title, self.open_browser = st, title, open_browser
         self.fixed_scale = scale
         self.scale: float | None = scale
-        self.out = out
-        self.server = MeshcatServer(web_port, zmq_port, warn=out)
+        self.log = log
+        self.server = MeshcatServer(web_port, zmq_port, warn=warn)
         self._drawn = False
         self._max_elastic = 0.0
 
     def _print(self, msg: str) -> None:
-        print(msg, file=self.out or sys.stdout, flush=True)
+        if self.log is not None:  # the command layer's printer; a library user's logger
+            self.log(msg)
 
     @property
     def active(self) -> bool:

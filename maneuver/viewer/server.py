@@ -24,6 +24,7 @@ import os
 import subprocess
 import sys
 import threading
+from collections.abc import Callable
 
 HOST = "127.0.0.1"
 #: Deadline (s) for the server to print its URLs, and for each command's reply.
@@ -41,12 +42,14 @@ class MeshcatServer:
     zmq_port
         ZeroMQ port; None: the first free one from 6000.
     warn
-        Where the one-line warnings go (default: stderr).
+        Callable taking the one-line warnings (the command layer passes a printer to
+        stderr); None: dropped.
     """
 
-    def __init__(self, web_port: int | None = None, zmq_port: int | None = None, warn=None):
+    def __init__(self, web_port: int | None = None, zmq_port: int | None = None,
+                 warn: Callable[[str], None] | None = None):
         self.web_port, self.zmq_port = web_port, zmq_port
-        self.warn_stream = warn
+        self.warn_to = warn
         self.proc: subprocess.Popen | None = None
         self.web_url: str | None = None
         self.zmq_url: str | None = None
@@ -61,7 +64,8 @@ class MeshcatServer:
         return self.proc is not None and self._sock is not None and not self.failed
 
     def warn(self, message: str) -> None:
-        print(f"maneuver: viewer: {message}", file=self.warn_stream or sys.stderr, flush=True)
+        if self.warn_to is not None:
+            self.warn_to(f"maneuver: viewer: {message}")
 
     def start(self) -> bool:
         """Start the server and connect; False (after a one-line warning) if it cannot."""

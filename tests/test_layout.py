@@ -1,0 +1,155 @@
+"""The package layout rules of issue 11, checked on the source (AST, no imports run).
+
+* The import graph of ``modal_db`` and ``maneuver`` has no cycle: every ``import`` counts,
+  module-level, function-level and ``TYPE_CHECKING`` alike, since a cycle hidden in a
+  function is still two modules that cannot be understood apart.
+* Only the command layer prints or exits: ``modal_db/cli.py`` and ``maneuver/cli.py``; and
+  the MeshCat bridge's own process entry (``maneuver/viewer/server.py``, ``_serve`` and its
+  ``__main__`` block, and its parent watch), which speaks a line protocol to its parent on stdout.
+* No module imports a private (underscore) name from another module.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("modal_db", "maneuver")
+COMMAND_LAYER = {"modal_db/cli.py", "maneuver/cli.py"}
+PROCESS_ENTRY = {("maneuver/viewer/server.py", f) for f in ("_serve", "_watch_parent", None)}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for pkg in PACKAGES:
+        for f in (ROOT / pkg).rglob("*.py"):
+            parts = f.relative_to(ROOT).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            out[name] = f
+    return out
+
+
+def imports(name: str, path: Path, known: dict) -> list[tuple[str, list[str]]]:
+    """(imported module, imported names) of every import statement in the file."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[:len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            names = [a.name for a in node.names]
+            subs = [f"{target}.{n}" for n in names if f"{target}.{n}" in known]
+            out.append((target, names))
+            out.extend((s, []) for s in subs)
+        elif isinstance(node, ast.Import):
+            out.extend((a.name, []) for a in node.names)
+    return out
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_import_graph_has_no_cycle():
+    known = modules()
+    graph = {m: set() for m in known}
+    for name, path in known.items():
+        for target, _ in imports(name, path, known):
+            if target in known and target != name and target not in PACKAGES:
+                graph[name].add(target)
+    assert len(graph) > 40  # the walk saw the packages
+    assert cycles(graph) == []
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+def test_no_private_name_is_imported_across_modules():
+    known = modules()
+    found = []
+    for name, path in known.items():
+        for target, names in imports(name, path, known):
+            if target.split(".")[0] in PACKAGES and target != name:
+                found += [f"{name}: {target}.{n}" for n in names
+                          if n.startswith("_") and not n.startswith("__")]
+    assert found == []
+
+
+def _enclosing_functions(tree: ast.AST) -> dict[ast.AST, str | None]:
+    owner: dict[ast.AST, str | None] = {}
+
+    def walk(node, fn):
+        for child in ast.iter_child_nodes(node):
+            name = child.name if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)) \
+                and fn is None else fn
+            owner[child] = name
+            walk(child, name)
+
+    walk(tree, None)
+    return owner
+
+
+def printing_or_exiting(path: Path) -> list[tuple[int, str | None]]:
+    """(line, top-level function or None) of every print, sys.exit, exit, quit and
+    ``raise SystemExit`` in a file."""
+    tree = ast.parse(path.read_text())
+    owner = _enclosing_functions(tree)
+    out = []
+    for node in ast.walk(tree):
+        hit = False
+        if isinstance(node, ast.Call):
+            f = node.func
+            hit = (isinstance(f, ast.Name) and f.id in ("print", "exit", "quit")) or (
+                isinstance(f, ast.Attribute) and f.attr in ("exit", "_exit")
+                and isinstance(f.value, ast.Name) and f.value.id in ("sys", "os"))
+        elif isinstance(node, ast.Raise) and node.exc is not None:
+            e = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            hit = isinstance(e, ast.Name) and e.id == "SystemExit"
+        if hit:
+            out.append((node.lineno, owner.get(node)))
+    return out
+
+
+def test_only_the_command_layer_prints_or_exits():
+    offenders = []
+    for path in modules().values():
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in COMMAND_LAYER:
+            continue
+        offenders += [f"{rel}:{line} ({fn})" for line, fn in printing_or_exiting(path)
+                      if (rel, fn) not in PROCESS_ENTRY]
+    assert offenders == []
+    # The check sees what it looks for.
+    assert printing_or_exiting(ROOT / "maneuver" / "cli.py")
