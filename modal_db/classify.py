@@ -19,6 +19,10 @@ from .assembly import Assembly
 from .scenario import LatticeSpec
 from .structure import Structure
 
+#: Bodies whose strain energy in a mode is within this fraction of the largest are a tie
+#: (mirror images): far above round-off (1e-12 here), far below any real asymmetry.
+TIE = 1e-6
+
 _GROUPS = {
     "axial": [0, 6],
     "torsion": [3, 9],
@@ -122,13 +126,20 @@ def label_full_shapes(structure: Structure, asm: Assembly, u: np.ndarray,
         where = max(per_where, key=per_where.get)
         share = per_where[where] / total if total > 0 else 0.0
         groups = {g: E[i, m] for i, (w, g) in enumerate(keys) if w == where}
+        # Mirror-image bodies share a mode's energy equally, and which one is "largest" is
+        # then round-off: name them all (in scenario order), so the label is reproducible.
+        ties = [w for w, e in per_where.items() if e >= (1.0 - TIE) * per_where[where]]
+        if len(ties) > 1:
+            where = "+".join(ties)
+            share = sum(per_where[w] for w in ties) / total
         g = max(groups, key=groups.get)
+        first = where.split("+")[0]
         if g == "joint":
             kind = "joint flexure"
-        elif isinstance(structure.scenario.body(where), LatticeSpec):
+        elif len(ties) == 1 and isinstance(structure.scenario.body(where), LatticeSpec):
             kind = _lattice_kind(structure, asm, where, u[:, m])
         elif g.startswith("bending"):
-            kind = _bending_name(structure, asm, where, g)
+            kind = _bending_name(structure, asm, first, g)
         else:
             kind = g
         labels.append(ModeLabel(where, kind, share))

@@ -126,3 +126,16 @@ def test_paper_structure_mesh_and_dofs():
     asm = assemble(st, st.scenario.q0)
     assert asm.n == 3 * 16  # planar: 16 free nodes (B2's root follows B1's tip) x 3 DOF
     assert system_modes(asm, 6).count == 6
+
+
+def test_mirror_image_bodies_share_the_label():
+    # The spacecraft's two arrays are mirror images about the boom: by symmetry every mode
+    # strains both equally, and which one the label names was round-off (it flipped when
+    # the assembly's summation order changed). Both are named, in scenario order.
+    from modal_db.classify import label_modes
+
+    scen = load_scenario(SCENARIOS / "spacecraft_array_slew.toml")
+    st = build_structure(scen)
+    asm = assemble(st, scen.q0)
+    labels = label_modes(st, asm, system_modes(asm, 3).shapes)
+    assert [lb.where for lb in labels] == ["array_left+array_right"] * 2 + ["boom1"]
