@@ -9,7 +9,7 @@ subprocess whose ``PYTHONPATH`` points at it; this tree is timed the same way, s
 under the same interpreter, libraries and machine load, interleaved. Measured, for the
 shipped L-beam unfold (48 DOF) and the lattice boom slew (20,232 DOF):
 
-* ``assemble(structure, q)`` at a configuration off the grid (best of REPEAT calls);
+* ``assemble(structure, q)`` at a configuration off the grid (best of 5 REPEAT calls);
 * one step of the floating-frame full-order reference (``integrate_full_order``,
   ``method="floating-frame"``, tip point recorded, joint torque on): the time of a run of
   STEPS + 1 time levels minus a run of 1 level, over STEPS (best of REPEAT runs).
@@ -37,7 +37,7 @@ from benchmarks.readme_block import write_block  # noqa: E402
 
 CASES = (("L-beam unfold", "scenarios/l_beam_unfold.toml", 40),
          ("lattice boom slew", "scenarios/lattice_boom_slew.toml", 4))
-REPEAT = 3
+REPEAT = 5
 
 # Runs in a subprocess against the tree given by PYTHONPATH; prints one JSON line.
 _MEASURE = r"""
@@ -59,7 +59,7 @@ def timed_assemble():
     assemble(st, q0)
     return time.perf_counter() - t0
 
-best_asm = min(timed_assemble() for _ in range(max(repeat, 5)))
+best_asm = min(timed_assemble() for _ in range(5 * repeat))
 
 def run(nt):
     t = np.linspace(0.0, 0.01 * max(nt - 1, 1), nt)
