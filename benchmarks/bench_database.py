@@ -4,9 +4,9 @@
 
 1. Warm against cold solves on the lattice boom (20,000 DOF) with a lattice arm on a revolute
    `deploy` joint at its tip, along a grid of --points angles: per point, the existing cold
-   solve (`eigen_pairs`, shift-invert ARPACK), the reproducible cold solve of the build
-   (symmetric factorization), and the chain warm start, all at the same 1e-8 backward error.
-   Interleaved point by point, so that machine load hits all three alike.
+   solve (`eigen_pairs`, shift-invert ARPACK on the symmetric factorization, the build's own
+   cold solve) and the chain warm start, both at the same 1e-8 backward error and Sturm check.
+   Interleaved point by point, so that machine load hits both alike.
 2. Speed-up of a whole build with 2 workers against 1 (the same structure and grid).
 3. File size against naive float64 full shapes (P x n x m x 8 bytes).
 4. Interpolation query time against model size (3-point databases of 5, 20 and 84 bays),
@@ -67,7 +67,7 @@ guard = 4
 
 def bench_warm(tmp: Path, points: int, chain: int) -> dict:
     from modal_db import assemble, build_structure, load_scenario
-    from modal_db.modes import cold_eigen_pairs, eigen_pairs
+    from modal_db.modes import eigen_pairs
     from modal_db.warm import chain_step
 
     p = tmp / "boom.toml"
@@ -75,7 +75,7 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
     st = build_structure(load_scenario(p))
     m = 24
     angles = np.linspace(0.0, 90.0, points)
-    t_cold = t_sym = t_chain = 0.0
+    t_cold = t_chain = 0.0
     accepted = tried = no_factor = 0
     link = None
     worst = worst_res = 0.0
@@ -84,9 +84,6 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
         t0 = time.perf_counter()
         lam_c, _, res_c, _ = eigen_pairs(asm.K, asm.M, m)
         t_cold += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        cold_eigen_pairs(asm.K, asm.M, m)
-        t_sym += time.perf_counter() - t0
         t0 = time.perf_counter()
         # The build's own step (modal_db.build.solve_chain): cold at a chain's first point.
         step = chain_step(st, asm, m, True, None if i % chain == 0 else link)
@@ -97,7 +94,7 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
         no_factor += step.warm and not step.factored
         worst = max(worst, float(np.abs(lam / lam_c - 1).max()))
         worst_res = max(worst_res, float(res.max()))
-    return {"n": asm.n, "points": points, "cold": t_cold / points, "cold_sym": t_sym / points,
+    return {"n": asm.n, "points": points, "cold": t_cold / points,
             "chain": t_chain / points, "accepted": accepted, "tried": tried, "dev": worst,
             "res": worst_res, "length": chain, "no_factor": no_factor}
 
@@ -187,11 +184,10 @@ def main() -> None:
         "| solve | s per point | ratio to cold eigsh |",
         "|---|---|---|",
         f"| cold `eigen_pairs` (ARPACK shift-invert) | {w['cold']:.3f} | 1.00 |",
-        f"| cold, symmetric factorization (the build's) | {w['cold_sym']:.3f} | "
-        f"{w['cold'] / w['cold_sym']:.2f}x faster |",
         f"| the build's chains of {w['length']} (`modal_db.warm.chain_step`): "
         f"{w['accepted']}/{w['tried']} warm starts accepted, {w['no_factor']} of them without "
-        f"factorizing K | {w['chain']:.3f} | {w['cold'] / w['chain']:.2f}x faster |",
+        f"factorizing K (each still factors K - sigma M once, for the Sturm check) "
+        f"| {w['chain']:.3f} | {w['cold'] / w['chain']:.2f}x faster |",
         "",
         f"Largest eigenvalue deviation of the chain from the cold solve: {w['dev']:.1e} "
         f"(relative); largest backward error of the chain's pairs: {w['res']:.1e}.",

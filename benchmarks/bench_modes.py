@@ -165,19 +165,19 @@ class CountingLU:
 
 
 def count_solves(fn) -> int:
-    """Run ``fn`` with modal_db.modes._factor wrapped so as to count LU solves."""
+    """Run ``fn`` with modal_db.modes.stiffness_solver wrapped so as to count its solves."""
     made = []
-    orig = mm._factor
+    orig = mm.stiffness_solver
 
-    def factor(A, what):
-        made.append(CountingLU(orig(A, what)))
-        return made[-1]
+    def solver(*args, **kw):
+        made.append(CountingLU(type("LU", (), {"solve": staticmethod(orig(*args, **kw))})()))
+        return made[-1].solve
 
-    mm._factor = factor
+    mm.stiffness_solver = solver
     try:
         fn()
     finally:
-        mm._factor = orig
+        mm.stiffness_solver = orig
     return sum(c.solves for c in made)
 
 
@@ -347,14 +347,6 @@ EXPERIMENTS = (
 )
 
 
-def cold_modes(asm, count):
-    """modal_db.modes.cold_eigen_pairs (symmetric LU, fixed start), if modal_db has it."""
-    rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
-    lam = mm.cold_eigen_pairs(asm.K, asm.M, count, rigid=rigid,
-                              reference_dofs=asm.reference_dofs)[0]
-    return np.sqrt(np.maximum(lam, 0.0)) / (2 * np.pi)
-
-
 # --------------------------------------------------------------------------------------------
 # Environment
 # --------------------------------------------------------------------------------------------
@@ -444,8 +436,6 @@ def run(args) -> dict:
     }
     for key, _, kw in EXPERIMENTS:
         contenders[key] = lambda kw=kw: system_modes_copy(asm, MODES, **kw)
-    if hasattr(mm, "cold_eigen_pairs"):
-        contenders["cold"] = lambda: cold_modes(asm, MODES)
     for fn in contenders.values():  # warm-up
         fn()
     times = {k: [] for k in contenders}
@@ -595,10 +585,6 @@ def render(v: dict) -> str:
     L.append(f"| ours vs a lower floor: symmetric LU (`MMD_AT_PLUS_A`, `SymmetricMode`) + "
              f"{FLOOR_SOLVES} solves | {n_full:,} | {fmt_t(ours)} | {fmt_t(floor_sym)} | "
              f"{ours / floor_sym:.2f}x | info | |")
-    if "cold" in best:
-        L.append(f"| `modal_db.modes.cold_eigen_pairs` (symmetric LU, fixed start) vs the "
-                 f"symmetric floor | {n_full:,} | {fmt_t(best['cold'])} | {fmt_t(floor_sym)} | "
-                 f"{best['cold'] / floor_sym:.2f}x | info | |")
     L.append(f"| first (cold) call of `system_modes`, not in the best-of | {n_full:,} | "
              f"{fmt_t(v['t_cold'])} | | | info | |")
     L.append(f"| `build_structure` / `assemble(structure, q0)`, excluded above | {n_full:,} | "

@@ -1,7 +1,12 @@
 """Generalized eigen-solutions K phi = omega^2 M phi, for assembled structures and sub-models.
 
-* Sparse shift-invert Lanczos (ARPACK through ``scipy.sparse.linalg.eigsh``, mode 3) with an
-  explicit LU factorization as the inverse operator.
+* One cold solver, :func:`eigen_pairs`: dense LAPACK ``eigh`` for small models, else sparse
+  shift-invert Lanczos (ARPACK through ``scipy.sparse.linalg.eigsh``, mode 3) from a fixed
+  start vector, with one factorization strategy for the inverse operator
+  (:func:`stiffness_solver`: a symmetric minimum-degree ordering with diagonal pivots, chosen
+  by measurement, about 3x less fill than SuperLU's default on the 20,000-DOF lattice,
+  benchmarks/README.md). The warm-started chains of :mod:`modal_db.warm` use the same
+  operator and acceptance tests.
 * A free structure's K is singular: its rigid-body modes are not searched for, they are known
   exactly from the geometry (the columns of ``Assembly.rigid``), checked to satisfy K r = 0,
   and kept apart. The elastic modes come from the inertia-relief pseudo-inverse
@@ -103,9 +108,9 @@ def normalise_pairs(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarr
 
 
 def _factor(A: sp.spmatrix, what: str):
-    # SuperLU's default (COLAMD) ordering. A symmetric ordering (MMD_AT_PLUS_A with diagonal
-    # pivots) has a third of the fill on the 20,000-DOF lattice and makes system_modes ~30 %
-    # faster (benchmarks/README.md); not switched yet, see the README's benchmark notes.
+    """SuperLU with its default column ordering and partial pivoting: the fallback of
+    :func:`stiffness_solver` when diagonal pivots fail, and the mechanism check of small
+    models. A singular matrix becomes a one-line :class:`ModelError`."""
     try:
         lu = spla.splu(sp.csc_matrix(A))
     except RuntimeError as exc:  # "Factor is exactly singular"
@@ -167,9 +172,17 @@ def missed_modes(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, rigid_count: i
 
 
 def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | None = None,
-                reference_dofs: np.ndarray | None = None, v0: np.ndarray | None = None
+                reference_dofs: np.ndarray | None = None, solve=None,
+                v0: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Lowest ``count`` elastic eigenpairs of (K, M), rigid modes deflated if given.
+    """Lowest ``count`` elastic eigenpairs of (K, M), rigid modes deflated if given: the one
+    cold eigen-solver of the package.
+
+    Small models (n <= DENSE_LIMIT) go to LAPACK's dense ``eigh``; larger ones to ARPACK in
+    shift-invert mode about 0 with the operator of :func:`stiffness_solver` (``K^-1``, or
+    the inertia-relief pseudo-inverse of a free structure) and a fixed start vector, so that
+    the same call gives the same digits. Every pair passes the backward-error test and the
+    Sturm check (:func:`missed_modes`).
 
     Parameters
     ----------
@@ -181,11 +194,12 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
         Rigid-body vectors spanning the null space of K, shape (n, r), or None if K is regular.
     reference_dofs
         With ``rigid``: r DOFs whose removal makes K regular.
+    solve
+        ``b -> K^+ b`` from :func:`stiffness_solver` when the caller has it already.
     v0
-        Starting vector of the Lanczos iteration, shape (n,). ARPACK's default is drawn from
-        a random state that persists across calls within a process, so two solves of the
-        same pencil can differ in the last digits; pass a fixed vector for bitwise
-        reproducibility (the modal database does).
+        Lanczos start vector, shape (n,); default :func:`deterministic_start`. (ARPACK's own
+        default is drawn from a random state that persists across calls, so two solves of
+        the same pencil would differ in the last digits.)
 
     Returns
     -------
@@ -201,58 +215,38 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
                          "elastic DOFs; refine the mesh or ask for fewer modes")
     K = sp.csr_matrix(K)
     M = sp.csr_matrix(M)
+    rigid_modes, project = rigid_projector(M, rigid)
     if r:
-        Rm = rigid
-        mr = Rm.T @ (M @ Rm)
-        # Mass-orthonormal rigid modes: R L^-T with R^T M R = L L^T.
-        Lc = np.linalg.cholesky(mr)
-        rigid_modes = sla.solve_triangular(Lc, Rm.T, lower=True).T
-        scale = abs(K).sum(axis=1).max() * np.abs(Rm).max()
-        if np.abs(K @ Rm).max() > 1e-8 * max(scale, 1e-300):
+        scale = abs(K).sum(axis=1).max() * np.abs(rigid).max()
+        if np.abs(K @ rigid).max() > 1e-8 * max(scale, 1e-300):
             raise ModelError("the rigid-body motions of this free structure strain it: a joint "
                              "or constraint is inconsistent")
-        MR = M @ rigid_modes
-
-        def project(x: np.ndarray) -> np.ndarray:  # P x, M-orthogonal to the rigid modes
-            return x - rigid_modes @ (MR.T @ x)
-
-        def project_t(b: np.ndarray) -> np.ndarray:  # P^T b, self-equilibrated loads
-            return b - MR @ (rigid_modes.T @ b)
-
-        keep = np.setdiff1d(np.arange(n), reference_dofs)
-        Kc = K[keep][:, keep]
-        lu = _factor(Kc, "the stiffness with the reference node held")
-
-        def pinv(b: np.ndarray) -> np.ndarray:
-            b = project_t(b)
-            x = np.zeros_like(b)
-            x[keep] = lu.solve(b[keep])
-            return project(x)
-    else:
-        rigid_modes = np.zeros((n, 0))
-        lu = _factor(K, "the stiffness matrix")
-        pinv = lu.solve
-
     if n <= DENSE_LIMIT:
+        # A factorization only to tell a mechanism (singular K) in one line.
+        keep = np.arange(n) if not r else np.setdiff1d(np.arange(n), reference_dofs)
+        _factor(K[keep][:, keep], "the stiffness matrix" if not r else
+                "the stiffness with the reference node held")
         A = K.toarray()
         B = M.toarray()
         if r:
             # Restrict to the M-orthogonal complement of the rigid modes: exact deflation.
-            Q = sla.null_space((MR).T)
+            Q = sla.null_space((M @ rigid_modes).T)
             lam, W = sla.eigh(Q.T @ A @ Q, Q.T @ B @ Q, subset_by_index=[0, count - 1])
             V = Q @ W
         else:
             lam, V = sla.eigh(A, B, subset_by_index=[0, count - 1])
     else:
-        op = spla.LinearOperator((n, n), matvec=pinv, dtype=float)
+        if solve is None:
+            solve = stiffness_solver(K, M, rigid, reference_dofs)
+        op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
         try:
-            mu, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM",
-                               tol=1e-12, ncv=min(n, max(2 * count + 1, count + 20)), v0=v0)
+            lam, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM", tol=1e-12,
+                                ncv=min(n, max(2 * count + 1, count + 20)),
+                                v0=deterministic_start(n) if v0 is None else v0)
         except spla.ArpackNoConvergence as exc:
             raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
-        lam = mu
-        if r:
-            V = np.column_stack([project(V[:, i]) for i in range(V.shape[1])])
+        if project is not None:
+            V = project(V)
     lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), np.asarray(V, float))
     if np.any(res > RESIDUAL_TOL):
         raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
@@ -281,11 +275,7 @@ def system_modes(asm, count: int) -> ModalSet:
     rigid = None
     if asm.free:
         rigid = asm.rigid[:, list(asm.rigid_dirs)]
-    # A fixed Lanczos start vector: ARPACK's default is random, which made the same call
-    # differ by ~1e-9 from run to run.
-    v0 = np.random.default_rng(0).standard_normal(asm.n)
-    lam, V, res, rigid_modes = eigen_pairs(asm.K, asm.M, count, rigid, asm.reference_dofs,
-                                           v0=v0)
+    lam, V, res, rigid_modes = eigen_pairs(asm.K, asm.M, count, rigid, asm.reference_dofs)
     lam = np.maximum(lam, 0.0)
     participation = V.T @ (asm.M @ asm.rigid)
     return ModalSet(np.sqrt(lam), V, rigid_modes, res, participation)
@@ -334,8 +324,9 @@ def stiffness_solver(K: sp.spmatrix, M: sp.spmatrix, rigid: np.ndarray | None = 
     try:
         lu = spla.splu(sp.csc_matrix(Kc), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
-    except RuntimeError:
-        lu = _factor(Kc, "the stiffness matrix")
+    except RuntimeError:  # a zero pivot on the diagonal: partial pivoting, or a mechanism
+        lu = _factor(Kc, "the stiffness matrix" if project is None else
+                     "the stiffness with the reference node held")
     if project is None:
         return lu.solve
     Mrm = M @ rm
@@ -347,39 +338,3 @@ def stiffness_solver(K: sp.spmatrix, M: sp.spmatrix, rigid: np.ndarray | None = 
         return project(x)
 
     return solve
-
-
-def cold_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, solve=None,
-                     rigid: np.ndarray | None = None, reference_dofs: np.ndarray | None = None
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`eigen_pairs` made reproducible: a fixed Lanczos start and the symmetric
-    factorization of :func:`stiffness_solver` (or ``solve``, if given).
-
-    Returns
-    -------
-    lam : (count,) rad^2/s^2; V : (n, count) mass-normalised; residuals : (count,)
-    """
-    n = K.shape[0]
-    r = 0 if rigid is None else rigid.shape[1]
-    if n <= DENSE_LIMIT or count > n - r:
-        lam, V, res, _ = eigen_pairs(K, M, count, rigid, reference_dofs)
-        return lam, V, res
-    K = sp.csr_matrix(K)
-    M = sp.csr_matrix(M)
-    if solve is None:
-        solve = stiffness_solver(K, M, rigid, reference_dofs)
-    _, project = rigid_projector(M, rigid)
-    op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
-    try:
-        mu, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM", tol=1e-12,
-                           ncv=min(n, max(2 * count + 1, count + 20)),
-                           v0=deterministic_start(n))
-    except spla.ArpackNoConvergence as exc:
-        raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
-    if project is not None:
-        V = project(V)
-    lam, V, res = normalise_pairs(K, M, np.asarray(mu, float), np.asarray(V, float))
-    if np.any(res > RESIDUAL_TOL):
-        raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
-    _sturm_or_raise(K, M, lam, r)
-    return lam, V, res

@@ -44,7 +44,7 @@ from .assembly import body_axes
 from .modes import (
     DENSE_LIMIT,
     RESIDUAL_TOL,
-    cold_eigen_pairs,
+    eigen_pairs,
     missed_modes,
     normalise_pairs,
     rigid_projector,
@@ -284,7 +284,7 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
 
     The same pencil, rigid deflation and acceptance test as :func:`modal_db.modes.eigen_pairs`;
     a chain's first two points, a small model (dense solve) or a rejected warm start is
-    solved cold with :func:`cold_eigen_pairs`. ``keep + OVERSAMPLE`` pairs are
+    solved cold with :func:`modal_db.modes.eigen_pairs`. ``keep + OVERSAMPLE`` pairs are
     computed (fewer if the model has fewer elastic DOFs) and the extra ones carried forward.
 
     Parameters
@@ -315,6 +315,6 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
                                                rigid, asm.reference_dofs, width=want)
         warm = status == "warm"
     if not warm:
-        lam, V, res = cold_eigen_pairs(asm.K, asm.M, want, solve, rigid, asm.reference_dofs)
+        lam, V, res, _ = eigen_pairs(asm.K, asm.M, want, rigid, asm.reference_dofs, solve=solve)
     link = ChainLink(G, V, None if prev is None else ChainLink(prev.axes, prev.shapes))
     return ChainStep(lam[:keep], V[:, :keep], res[:keep], warm, tried, solve.factored, link)

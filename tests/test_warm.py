@@ -1,8 +1,8 @@
 """Warm-started chains (modal_db.warm) against independent cold solves.
 
-The reference is ``modal_db.modes.eigen_pairs``: ARPACK shift-invert with SuperLU's default
-factorization, a separate code path from the chain's (start space, Rayleigh-Ritz, Krylov
-blocks, symmetric factorization). Both accept a pair at a normwise backward error of 1e-8;
+The reference is LAPACK's dense ``eigh`` of the same pencil (432 DOF), a separate method from
+the chain's (start space, Rayleigh-Ritz, Krylov blocks on a sparse factorization) and from the
+package's cold solver (ARPACK). The chain accepts a pair at a normwise backward error of 1e-8;
 Rayleigh quotients make the eigenvalue error quadratic in the vector error, so frequencies
 agree far below that (1e-7 relative is a loose bound), and shapes to a MAC of 1 - 1e-6.
 """
@@ -14,7 +14,7 @@ import pytest
 from conftest import structure_of
 
 from modal_db.assembly import assemble, body_axes
-from modal_db.modes import RESIDUAL_TOL, eigen_pairs
+from modal_db.modes import RESIDUAL_TOL
 from modal_db.reduced import body_frame_shapes
 from modal_db.warm import OVERSAMPLE, ChainLink, chain_step, warm_eigen_pairs
 
@@ -40,6 +40,13 @@ def boom_arm():
                               "angle_deg": 0.0}}})
 
 
+def dense_pairs(asm, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest ``count`` pairs by dense LAPACK eigh, mass-normalised."""
+    import scipy.linalg as sla
+
+    return sla.eigh(asm.K.toarray(), asm.M.toarray(), subset_by_index=[0, count - 1])
+
+
 def mac(a: np.ndarray, b: np.ndarray, M) -> np.ndarray:
     """Mass-weighted MAC of matching columns."""
     num = np.einsum("ij,ij->j", a, M @ b) ** 2
@@ -62,7 +69,7 @@ def test_chain_matches_independent_cold_solves(boom_arm):
         step = chain_step(boom_arm, asm, keep, True, link)
         lam, V, res, link = step.lam, step.shapes, step.residuals, step.link
         warm += step.warm
-        lam_c, V_c, _, _ = eigen_pairs(asm.K, asm.M, keep)
+        lam_c, V_c = dense_pairs(asm, keep)
         assert np.abs(lam / lam_c - 1).max() < 1e-7
         assert res.max() <= RESIDUAL_TOL
         # Only non-degenerate modes have a unique shape to compare.
@@ -112,7 +119,7 @@ def test_bad_start_fails_and_chain_falls_back_to_cold(boom_arm):
     link = ChainLink(G, junk, ChainLink(G, junk))
     step = chain_step(boom_arm, asm, keep, True, link)
     assert step.tried and not step.warm, "a warm start from junk must be tried and refused"
-    lam_c = eigen_pairs(asm.K, asm.M, keep)[0]
+    lam_c = dense_pairs(asm, keep)[0]
     assert np.abs(step.lam / lam_c - 1).max() < 1e-7
 
 
@@ -154,7 +161,7 @@ def test_sturm_check_catches_a_mode_missing_from_a_warm_start(boom_arm):
 
     keep = KEEP
     asm = assemble(boom_arm, np.radians([20.0]))
-    lam_c, V_c, _, _ = eigen_pairs(asm.K, asm.M, keep + OVERSAMPLE + 1)
+    lam_c, V_c = dense_pairs(asm, keep + OVERSAMPLE + 1)
     holed = np.delete(V_c, 2, axis=1)
     lam, _, res, status = warm_eigen_pairs(asm.K, asm.M, keep, holed, blocks=0)
     assert res[:keep].max() <= RESIDUAL_TOL, "the holed start passes the residual test"
