@@ -19,8 +19,9 @@ Ch. 5, linearised in w, geometric stiffening neglected):
 * ``floating-frame``: with G and K_inertial, the Coriolis, centrifugal and Euler coupling of
   the elastic DOFs: it measures the quasistatic assumption itself.
 
-Both are integrated by Newmark's average-acceleration rule with the matrices of the new time
-level, re-assembled at every step (slow by design: this is the yardstick).
+Both are integrated by Newmark's average-acceleration rule (the HHT step of
+:func:`maneuver.integrators.hht_step` at alpha = 0) with the matrices of the new time level,
+re-assembled and re-factored at every step.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from modal_db.loads import LoadSpec, load_vector, point_map
 from modal_db.reduced import jacobian_field
 from modal_db.structure import Structure
 
+from .integrators import hht_matrix, hht_step
 from .rigid import rigid_motion
 
 
@@ -127,18 +129,14 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                 on_record(i, u_rec[slot[i]])
 
     record(0, asm, R, Mw, Kw)
+    restoring = Kw @ w if G is None else G @ wd + Kw @ w
     for i in range(nt - 1):
         dt = t[i + 1] - t[i]
-        asm, R, Mw, Kw, G, F = at(i + 1)
-        wp = w + dt * wd + 0.25 * dt * dt * wdd
-        vp = wd + 0.5 * dt * wdd
-        lhs = Mw + 0.25 * dt * dt * Kw
-        rhs = F - Kw @ wp
-        if G is not None:
-            lhs = lhs + 0.5 * dt * G
-            rhs = rhs - G @ vp
-        wdd = spla.splu(sp.csc_matrix(lhs)).solve(rhs)
-        w = wp + 0.25 * dt * dt * wdd
-        wd = vp + 0.5 * dt * wdd
+        asm, R, Mw, Kw, G, F1 = at(i + 1)
+        # Trapezoidal rule (HHT, alpha = 0) with the matrices of the new time level; the
+        # restoring force of the old level does not enter at alpha = 0.
+        solve = spla.splu(sp.csc_matrix(hht_matrix(Mw, G, Kw, dt))).solve
+        w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, G, Kw, F1, F, restoring)
+        F = F1
         record(i + 1, asm, R, Mw, Kw)
     return FullRun(t, elastic, torque, energy, u_rec)

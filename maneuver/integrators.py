@@ -115,6 +115,56 @@ class DirectResult:
     v: np.ndarray
 
 
+def hht_coefficients(alpha: float) -> tuple[float, float]:
+    """Newmark's beta and gamma of the HHT-alpha method, alpha in [-1/3, 0]."""
+    if not -1.0 / 3.0 - 1e-12 <= alpha <= 0.0:
+        raise ValueError("HHT alpha must lie in [-1/3, 0]")
+    return (1.0 - alpha) ** 2 / 4.0, 0.5 - alpha
+
+
+def hht_matrix(M, C, K, dt: float, alpha: float = 0.0):
+    """The matrix of one HHT-alpha step, ``M + (1 + alpha)(gamma dt C + beta dt^2 K)``
+    (C may be None)."""
+    beta, gamma = hht_coefficients(alpha)
+    A = M + (1.0 + alpha) * beta * dt * dt * K
+    return A if C is None else A + (1.0 + alpha) * gamma * dt * C
+
+
+def hht_step(u: np.ndarray, v: np.ndarray, a: np.ndarray, dt: float, solve, C, K,
+             f1: np.ndarray, f0: np.ndarray, restoring0: np.ndarray, alpha: float = 0.0
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One step of HHT-alpha, the one time-stepping core of the full models (the study's
+    direct integration and the slew's full-order references).
+
+    Solves ``M a1 + (1 + alpha)(C v1 + K u1) - alpha r0 = (1 + alpha) f1 - alpha f0`` with
+    Newmark's ``u1 = u + dt v + dt^2 ((1/2 - beta) a + beta a1)``,
+    ``v1 = v + dt ((1 - gamma) a + gamma a1)``. C and K are those of the new time level
+    (constant for a linear model; the slew's references pass K(q), M(q) and the gyroscopic
+    matrix of t_{i+1}); with alpha = 0 the step is the trapezoidal rule.
+
+    Parameters
+    ----------
+    u, v, a : (n,) state at t_i
+    solve : b -> x solving :func:`hht_matrix` x = b, at the new level
+    C : (n, n) or None; K : (n, n)
+    f1, f0 : (n,) loads at t_{i+1} and t_i
+    restoring0 : (n,) ``C v + K u`` at t_i (with the matrices of t_i)
+
+    Returns
+    -------
+    u1, v1, a1, restoring1 : the state at t_{i+1} and its ``C v1 + K u1``
+    """
+    beta, gamma = hht_coefficients(alpha)
+    ut = u + dt * v + dt * dt * (0.5 - beta) * a
+    vt = v + dt * (1.0 - gamma) * a
+    inner = K @ ut if C is None else C @ vt + K @ ut
+    rhs = (1.0 + alpha) * (f1 - inner) - alpha * (f0 - restoring0)
+    a1 = solve(rhs)
+    u1 = ut + beta * dt * dt * a1
+    v1 = vt + gamma * dt * a1
+    return u1, v1, a1, (K @ u1 if C is None else C @ v1 + K @ u1)
+
+
 def hht(M: sp.spmatrix, C: sp.spmatrix | None, K: sp.spmatrix, loads: np.ndarray,
         profile: np.ndarray, dt: float, outputs: np.ndarray, alpha: float = 0.0,
         profile_left: np.ndarray | None = None, u0: np.ndarray | None = None,
@@ -135,38 +185,29 @@ def hht(M: sp.spmatrix, C: sp.spmatrix | None, K: sp.spmatrix, loads: np.ndarray
         Output map (e.g. point displacements).
     alpha : HHT parameter in [-1/3, 0].
     """
-    if not -1.0 / 3.0 - 1e-12 <= alpha <= 0.0:
-        raise ValueError("HHT alpha must lie in [-1/3, 0]")
+    hht_coefficients(alpha)  # checks alpha
     n = K.shape[0]
     nt = profile.shape[0]
     profile_left = profile if profile_left is None else profile_left
-    C = sp.csr_matrix((n, n)) if C is None else sp.csr_matrix(C)
+    C = None if C is None else sp.csr_matrix(C)
     M, K = sp.csr_matrix(M), sp.csr_matrix(K)
-    beta = (1.0 - alpha) ** 2 / 4.0
-    gamma = 0.5 - alpha
     u = np.zeros(n) if u0 is None else np.array(u0, float)
     v = np.zeros(n) if v0 is None else np.array(v0, float)
     f = loads @ profile[0]
     mlu = spla.splu(sp.csc_matrix(M))
-    a = mlu.solve(f - C @ v - K @ u)
-    lu = spla.splu(sp.csc_matrix(M + (1.0 + alpha) * (gamma * dt * C + beta * dt * dt * K)))
+    restoring = K @ u if C is None else C @ v + K @ u
+    a = mlu.solve(f - restoring)
+    solve = spla.splu(sp.csc_matrix(hht_matrix(M, C, K, dt, alpha))).solve
     y = np.zeros((nt, outputs.shape[0]))
     energy = np.zeros(nt)
     y[0] = outputs @ u
     energy[0] = 0.5 * v @ (M @ v) + 0.5 * u @ (K @ u)
-    Cv_Ku = C @ v + K @ u
     for i in range(nt - 1):
         f1 = loads @ profile_left[i + 1]
-        ut = u + dt * v + dt * dt * (0.5 - beta) * a
-        vt = v + dt * (1.0 - gamma) * a
-        rhs = (1.0 + alpha) * f1 - alpha * f - (1.0 + alpha) * (C @ vt + K @ ut) + alpha * Cv_Ku
-        a = lu.solve(rhs)
-        u = ut + beta * dt * dt * a
-        v = vt + gamma * dt * a
-        Cv_Ku = C @ v + K @ u
+        u, v, a, restoring = hht_step(u, v, a, dt, solve, C, K, f1, f, restoring, alpha)
         if np.any(profile_left[i + 1] != profile[i + 1]):  # a jump: restart from equilibrium
             f1 = loads @ profile[i + 1]
-            a = mlu.solve(f1 - Cv_Ku)
+            a = mlu.solve(f1 - restoring)
         f = f1
         y[i + 1] = outputs @ u
         energy[i + 1] = 0.5 * v @ (M @ v) + 0.5 * u @ (K @ u)
