@@ -26,6 +26,7 @@ def test_modes_json_equals_the_api(capsys):
     s = load_scenario(CASE2)
     st = build_structure(s)
     ms = system_modes(assemble(st, np.radians([45.0])), 8)
+    # Plumbing (the CLI prints what the API computes); the values are verified elsewhere.
     assert np.allclose(out["frequencies_hz"], ms.frequencies_hz, rtol=1e-12)
     assert out["at_deg"] == {"elbow": 45.0}
     assert all(m["reference_hz"] is None for m in out["modes"])  # reference is for 90 deg
@@ -37,7 +38,9 @@ def test_modes_table_shows_reference_and_deviation(capsys):
     text = capsys.readouterr().out
     assert "ref [Hz]" in text and "paper, Table 2, case 2" in text
     first = text.splitlines()[2].split()
-    assert first[:2] == ["1", "0.6724"] and first[2] == "B2" and first[-2] == "0.67"
+    # Plumbing of the table; the number itself against the paper's two digits.
+    assert first[0] == "1" and first[2] == "B2" and first[-2] == "0.67"
+    assert abs(float(first[1]) - 0.67) <= 0.005
     assert main(["modes", str(CASE2), "--component", "B1"]) == 0
     text = capsys.readouterr().out
     assert "clamped-outboard-inertia" in text and "B1         axial" in text

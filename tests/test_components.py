@@ -53,9 +53,19 @@ def test_outboard_inertia_equals_a_tip_mass_with_the_inertia_about_the_joint():
 
 
 def test_outboard_rigid_coupling_moves_the_axial_mode():
-    # With the static moment kept, B1's axial motion drags B2's rotation about the elbow: the
-    # axial-like mode of the paper's L-beam moves from 31.6 Hz to about 43 Hz (module docs).
+    # The paper's L-beam, case 3 (B1 and B2 10 m, E = 2e7 Pa, rho = 3.75, A = 3.5, Rayleigh).
+    # - "clamped-outboard-inertia": B2 lumped at the elbow, so B1's axial mode is a bar with
+    #   a tip mass m2: beta L tan(beta L) = rho A L / m2 = 1, f = beta sqrt(E / rho) / 2 pi =
+    #   31.622 Hz (Meirovitch, Fundamentals of Vibrations, Sec. 8.6). The FE value lies above
+    #   it (Rayleigh-Ritz) by the discretisation error, O(h^2): 0.013 % with 8 elements;
+    #   the bound is 0.03 %.
+    # - "clamped-outboard-rigid": B2 as a rigid body with its static moment. A second method:
+    #   the system modes of B1 carrying a rigid body of B2's mass, centre and inertia, typed in
+    #   by hand (m2 = rho A L2, centre L2 / 2 along B2, I_c = m2 L2^2 / 12 + rho I L2). Same
+    #   discrete problem, so they agree to solver round-off (1e-9); and the coupling moves the
+    #   axial-like mode away from 31.6 Hz.
     from conftest import SCENARIOS
+    from scipy.optimize import brentq
 
     from modal_db.scenario import load_scenario
     from modal_db.structure import build_structure
@@ -64,9 +74,26 @@ def test_outboard_rigid_coupling_moves_the_axial_mode():
     asm = assemble(st, s.q0)
     f_in = component_modes(st, asm, "B1", "clamped-outboard-inertia", 6).frequencies_hz
     f_rg = component_modes(st, asm, "B1", "clamped-outboard-rigid", 6).frequencies_hz
-    assert f_in[2] == pytest.approx(31.63, abs=0.05)
-    assert np.min(np.abs(f_rg - 31.63)) > 5.0
-    assert np.min(np.abs(f_rg - 43.3)) < 0.5
+    E3, rho3, A3, I3, L = 2.0e7, 3.75, 3.5, 1.0, 10.0
+    x = brentq(lambda x: x * np.tan(x) - 1.0, 1e-6, np.pi / 2 - 1e-9)
+    axial = x / L * np.sqrt(E3 / rho3) / (2 * np.pi)
+    assert axial == pytest.approx(31.622, abs=1e-3)
+    assert 0 < f_in[2] / axial - 1 < 3e-4, f_in[2] / axial - 1
+    m2 = rho3 * A3 * L
+    Ic = m2 * L**2 / 12 + rho3 * I3 * L
+    beam = {"type": "beam", "length": L, "area": A3, "iy": I3, "iz": I3,
+            "youngs_modulus": E3, "poisson_ratio": 0.3, "density": rho3,
+            "elements": s.body("B1").elements, "theory": "rayleigh"}
+    ref = modes_of({
+        "base": {"type": "clamped", "planar": True},
+        "bodies": {"B1": beam, "B2": {"type": "rigid", "mass": m2,
+                                      "center_of_mass": [0.0, L / 2, 0.0],
+                                      "inertia": [Ic, Ic, Ic]}},
+        "joints": {"root": {"type": "fixed", "parent": "base", "child": "B1"},
+                   "elbow": {"type": "fixed", "parent": "B1", "child": "B2",
+                             "at": [L, 0.0, 0.0]}}}, 6)[2].frequencies_hz
+    assert np.allclose(f_rg, ref, rtol=1e-9), (f_rg, ref)
+    assert np.min(np.abs(f_rg - axial)) > 5.0
 
 
 def test_craig_bampton_fixed_interface_modes_and_static_completeness():

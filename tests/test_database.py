@@ -288,9 +288,14 @@ def test_info_lists_tracked_modes_and_provenance(unfold_db, capsys):
     assert info["points"] == 19 and info["points_complete"] == 19
     assert info["grid"][0]["joint"] == "elbow"
     assert len(info["tracked"]) == 8 and sum(t["guard"] for t in info["tracked"]) == 2
-    # Mode 1 at 90 deg is the paper's 0.67 Hz, at 0 deg 0.648 Hz (README's tour)
-    assert info["tracked"][0]["min_hz"] == pytest.approx(0.6479, abs=1e-4)
-    assert info["tracked"][0]["max_hz"] == pytest.approx(0.6724, abs=1e-4)
+    # Mode 1's range over the grid: its ends are independent cold solves at 0 and 90 deg
+    # (dense eigh; to round-off); at 90 deg it is the paper's 0.67 Hz (Table 2, two digits).
+    scen = load_scenario(SCENARIOS / "l_beam_unfold.toml")
+    st = build_structure(scen)
+    ends = [system_modes(assemble(st, np.radians([d])), 1).frequencies_hz[0] for d in (0, 90)]
+    assert info["tracked"][0]["min_hz"] == pytest.approx(min(ends), rel=1e-9)
+    assert info["tracked"][0]["max_hz"] == pytest.approx(max(ends), rel=1e-9)
+    assert ends[1] == pytest.approx(0.67, abs=0.005)
     assert info["provenance"]["host"]
     assert main(["info", str(unfold_db)]) == 0
     assert "veering" in capsys.readouterr().out

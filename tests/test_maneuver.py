@@ -66,9 +66,13 @@ def _run(scen, db, dt, transfer="interpolate", methods=("floating-frame",)):
 
 
 def test_slow_unfold_system_modes_against_floating_frame(unfold):
-    # Issue bound: tip elastic displacement within 2 % of its peak. dt = 0.02 s puts 75 steps
-    # in the first period, so Newmark's period error in the reference (~(w dt)^2 / 12 per
-    # radian) stays near 0.1 % over the record.
+    # Tip elastic displacement against the floating-frame reference: 0.44 % of the peak
+    # (README, Slew simulation; the issue's bound was 2 %). Deterministic: what the figure
+    # holds is the quasistatic assumption, the 5 deg grid and 6 modes, not noise, so the bound
+    # sits 1.15x above it. dt = 0.02 s puts 75 steps in the first period, so Newmark's period
+    # error in the reference (~(w dt)^2 / 12 per radian) stays near 0.1 % over the record.
+    # The "project" transfer (switch at cell midpoints, eta+ = C^T eta-) is the README's
+    # 4.6 %: ten times worse than interpolation.
     path, dbp = unfold
     scen = load_scenario(path)
     db = open_database(dbp, scen)
@@ -76,7 +80,14 @@ def test_slow_unfold_system_modes_against_floating_frame(unfold):
     y = full["floating-frame"].elastic["tip"]
     peak = np.abs(y).max()
     err = np.abs(sm.elastic["tip"] - y).max() / peak
-    assert err <= 0.02, err
+    assert 0.003 < err <= 0.0051, err
+    slew = parse_slew(scen)
+    q, v, a = slew(t)
+    proj = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), len(db.load_names))),
+                                  transfer="project")
+    err_p = np.abs(proj.elastic["tip"] - y).max() / peak
+    assert 0.040 < err_p < 0.052, err_p
+    assert err_p > 8 * err
     assert peak > 5e-3  # 10 mm: the slew does deflect the tip
     assert not sm.warnings  # rate ratio 0.03: the monitor stays quiet
     assert sm.monitor["rate_ratio"].max() == pytest.approx(0.03, abs=0.003)
@@ -96,8 +107,10 @@ def test_fast_unfold_error_grows_and_the_monitor_warns_first(unfold, tmp_path):
     assert sm.warnings and first_warning < t10
     # The error is the quasistatic assumption itself: against the quasistatic full-order
     # reference (direct), the system modes stay close.
+    # README: 13.6 % against floating-frame, 0.11 % against direct; bounds 1.2x above.
+    assert 0.12 < e.max() < 0.16, e.max()
     yd = full["direct"].elastic["tip"]
-    assert np.abs(sm.elastic["tip"] - yd).max() / np.abs(yd).max() < 0.02
+    assert np.abs(sm.elastic["tip"] - yd).max() / np.abs(yd).max() < 0.0014
 
 
 def test_grid_refinement_converges_to_direct(unfold, tmp_path):
@@ -125,7 +138,8 @@ def test_grid_refinement_converges_to_direct(unfold, tmp_path):
           f"{np.round(to_direct, 5)}; |y10 - y5| = {d1:.2e}, |y5 - y2.5| = {d2:.2e}, "
           f"observed order {order:.2f}")
     assert 1.5 < order < 2.5, order
-    assert to_direct[2] <= to_direct[0] and to_direct[2] < 0.01
+    # README: 0.66, 0.35, 0.34 %; the finest grid sits at what truncation leaves.
+    assert to_direct[2] <= to_direct[0] and to_direct[2] < 0.004
 
 
 def test_adiabatic_invariant_of_a_free_vibration(tmp_path):

@@ -78,7 +78,7 @@ def test_mode_shape_frames_are_the_mode_times_a_sine(l_beam):
         np.testing.assert_allclose(b.nodes[15] - b.rigid_nodes[15], phi[off:off + n],
                                    atol=1e-5)
     assert max_elastic(fr) == pytest.approx(0.3, rel=1e-5)
-    assert "0.6724 Hz" in fr.title
+    assert f"{ms.frequencies_hz[0]:.4f} Hz" in fr.title  # the title names the mode drawn
 
 
 def test_automatic_scale_makes_the_deflection_visible(l_beam):
