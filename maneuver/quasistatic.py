@@ -1,7 +1,7 @@
 """The system-modes slew integrator: walk through the modal database, interpolating and
 switching.
 
-Model (ARCHITECTURE.md, "Maneuver integration"; the paper's quasistatic system-mode solution):
+Model (README, "Slew simulation"; the paper's quasistatic system-mode solution):
 
     eta'' + 2 zeta omega(q) eta' + omega(q)^2 eta = sum_l g_l(q) p_l(t)
                                                    - L(q) q'' - q'^T H(q) q'
@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from modal_db.database import MODE_AXIS, Database, interpolate_many, locate_many
+from modal_db.modes import DEGENERATE_GAP
 
 from .integrators import modal_step
 
@@ -142,7 +143,7 @@ def _basis_rate(db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray,
     # On a grid point (one corner of nonzero weight) there is no cell to rotate across.
     inside = (weights > 0.0).sum(axis=1) >= 2
     gaps = np.abs(omega[:, :, None] - omega[:, None, :])
-    degenerate = gaps <= 1e-3 * np.maximum(omega[:, :, None], omega[:, None, :])
+    degenerate = gaps <= DEGENERATE_GAP * np.maximum(omega[:, :, None], omega[:, None, :])
     gaps = np.where(degenerate, np.inf, gaps)
     # The cell's reference corner on the other axes: the lower one, or the upper one where
     # q sits on it (fraction 1).

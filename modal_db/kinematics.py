@@ -178,15 +178,6 @@ def place(tree: Tree, q: np.ndarray) -> Placement:
     return Placement(rot, org, nodes)
 
 
-def frame_jacobian(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
-    """6 x nq Jacobian of a frame w.r.t. the scenario angles, LOCAL_WORLD_ALIGNED (linear rows
-    first), base at rest."""
-    data = tree.model.createData()
-    J = pin.computeFrameJacobian(tree.model, data, pin_configuration(tree, q), frame,
-                                 pin.LOCAL_WORLD_ALIGNED)
-    return J[:, tree.v_index].copy()
-
-
 def frame_position(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
     """Base-frame position of a frame at angles q, m."""
     return frame_positions(tree, np.asarray(q, float).reshape(1, -1), [frame])[0, 0]

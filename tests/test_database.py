@@ -18,6 +18,7 @@ import h5py
 import numpy as np
 import pytest
 from conftest import SCENARIOS, beam_table
+from helpers import frame_jacobian
 
 from modal_db import assemble, build_structure, load_scenario, system_modes
 from modal_db.build import build_database
@@ -31,7 +32,6 @@ from modal_db.database import (
     verify_database,
 )
 from modal_db.errors import DatabaseError
-from modal_db.kinematics import frame_jacobian
 from modal_db.loads import point_map
 from modal_db.modes import DENSE_LIMIT
 from modal_db.reduced import node_frame_ids, node_jacobian

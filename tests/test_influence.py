@@ -15,7 +15,7 @@ against references outside the code that builds them.
 from __future__ import annotations
 
 import numpy as np
-from conftest import A, RHO, SCENARIOS, cantilever, structure_of
+from conftest import RHO, SCENARIOS, A, cantilever, structure_of
 
 from maneuver.rigid import rigid_motion
 from modal_db.assembly import assemble

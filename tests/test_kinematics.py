@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import SCENARIOS, beam_table, structure_of
+from helpers import frame_jacobian
 
-from modal_db.kinematics import frame_jacobian, frame_position, place
+from modal_db.kinematics import frame_position, place
 from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from helpers import synthetic_frames
 from scipy.spatial.transform import Rotation
 
 from maneuver.viewer.frames import (
@@ -26,7 +27,6 @@ from maneuver.viewer.frames import (
     max_elastic,
     read_frames,
     structure_size,
-    synthetic_frames,
     write_frames,
 )
 from maneuver.viewer.scene import drawn_nodes, static_html, tracks, write_html

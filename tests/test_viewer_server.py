@@ -19,12 +19,13 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import psutil
 import pytest
+from helpers import synthetic_frames
 
-from maneuver.viewer.frames import synthetic_frames
 from maneuver.viewer.live import LiveViewer
 from maneuver.viewer.scene import scene_commands, static_html
 from maneuver.viewer.server import MeshcatServer
@@ -102,7 +103,8 @@ def test_port_taken_gives_one_warning_line_and_no_ops(capsys):
 SCRIPT = textwrap.dedent("""
     import os, signal, sys, time
     from maneuver.viewer.live import LiveViewer
-    from maneuver.viewer.frames import synthetic_frames
+    sys.path.insert(0, sys.argv[2])
+    from helpers import synthetic_frames
     how = sys.argv[1]
     with LiveViewer(title="lifetime test") as lv:
         lv.play(synthetic_frames(n_frames=30))
@@ -121,7 +123,8 @@ SCRIPT = textwrap.dedent("""
 def test_server_never_outlives_its_program(how, tmp_path):
     script = tmp_path / "prog.py"
     script.write_text(SCRIPT)
-    p = subprocess.Popen([sys.executable, str(script), how], stdin=subprocess.PIPE,
+    p = subprocess.Popen([sys.executable, str(script), how, str(Path(__file__).parent)],
+                         stdin=subprocess.PIPE,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     pid = None
     for line in p.stdout:

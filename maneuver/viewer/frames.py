@@ -22,7 +22,7 @@ h5py (storage).
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -402,36 +402,3 @@ def read_frames(group) -> Frames:
             radius=float(g.attrs["radius"]), shape=json.loads(g.attrs["shape"]))
     return Frames(group["t"][()], bodies, None if np.isnan(scale) else scale,
                   str(group.attrs["title"]))
-
-
-def synthetic_frames(n_bodies: int = 2, n_nodes: int = 9, n_frames: int = 3600,
-                     fps: float = DEFAULT_FPS, length: float = 10.0,
-                     names: Sequence[str] | None = None) -> Frames:
-    """A chain of straight beams swinging and vibrating, for size measurements and tests:
-    ``n_bodies`` beams of ``n_nodes`` nodes, ``n_frames`` frames at ``fps``. The first beam
-    is clamped along x, each next one hinged at the previous tip and unfolding from 90 deg to
-    0; every beam bends in its first cantilever-like shape at 0.7 Hz."""
-    t = np.arange(n_frames) / fps
-    names = list(names or [f"B{i + 1}" for i in range(n_bodies)])
-    s = np.linspace(0.0, length, n_nodes)
-    bend = (s / length) ** 2
-    bodies = {}
-    origin = np.zeros((n_frames, 3))
-    heading = np.zeros(n_frames)
-    for j, name in enumerate(names):
-        if j:
-            heading = heading + np.radians(90.0) * (1 - t / max(t[-1], 1e-9))
-        c, sn = np.cos(heading), np.sin(heading)
-        R = np.zeros((n_frames, 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -sn, sn, c, 1.0
-        rigid = origin[:, None, :] + s[None, :, None] * R[:, None, :, 0]
-        w = 0.1 * np.sin(2 * np.pi * 0.7 * t + j)
-        total = rigid + (w[:, None] * bend[None, :])[:, :, None] * R[:, None, :, 1]
-        bodies[name] = BodyFrames(
-            "beam", np.stack([np.arange(n_nodes - 1), np.arange(1, n_nodes)], axis=1),
-            total.astype(np.float32), rigid.astype(np.float32), R.astype(np.float32),
-            origin.astype(np.float32), np.zeros((n_frames, 3), np.float32),
-            PALETTE[j % len(PALETTE)], 0.1, {})
-        origin = rigid[:, -1, :]
-    return Frames(t, bodies, None, f"synthetic: {n_bodies} beams x {n_nodes} nodes, "
-                  f"{n_frames} frames")

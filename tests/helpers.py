@@ -1,0 +1,55 @@
+"""Helpers the tests share that the product does not need: synthetic viewer frames and a
+frame Jacobian from Pinocchio's own routine (the reference the node Jacobians are checked
+against)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from maneuver.viewer.frames import DEFAULT_FPS, PALETTE, BodyFrames, Frames
+from modal_db.kinematics import Tree, pin_configuration
+
+
+def frame_jacobian(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
+    """6 x nq Jacobian of a frame w.r.t. the scenario angles, LOCAL_WORLD_ALIGNED (linear rows
+    first), base at rest."""
+    data = tree.model.createData()
+    J = pin.computeFrameJacobian(tree.model, data, pin_configuration(tree, q), frame,
+                                 pin.LOCAL_WORLD_ALIGNED)
+    return J[:, tree.v_index].copy()
+
+
+def synthetic_frames(n_bodies: int = 2, n_nodes: int = 9, n_frames: int = 3600,
+                     fps: float = DEFAULT_FPS, length: float = 10.0,
+                     names: Sequence[str] | None = None) -> Frames:
+    """A chain of straight beams swinging and vibrating, for size measurements and tests:
+    ``n_bodies`` beams of ``n_nodes`` nodes, ``n_frames`` frames at ``fps``. The first beam
+    is clamped along x, each next one hinged at the previous tip and unfolding from 90 deg to
+    0; every beam bends in its first cantilever-like shape at 0.7 Hz."""
+    t = np.arange(n_frames) / fps
+    names = list(names or [f"B{i + 1}" for i in range(n_bodies)])
+    s = np.linspace(0.0, length, n_nodes)
+    bend = (s / length) ** 2
+    bodies = {}
+    origin = np.zeros((n_frames, 3))
+    heading = np.zeros(n_frames)
+    for j, name in enumerate(names):
+        if j:
+            heading = heading + np.radians(90.0) * (1 - t / max(t[-1], 1e-9))
+        c, sn = np.cos(heading), np.sin(heading)
+        R = np.zeros((n_frames, 3, 3))
+        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -sn, sn, c, 1.0
+        rigid = origin[:, None, :] + s[None, :, None] * R[:, None, :, 0]
+        w = 0.1 * np.sin(2 * np.pi * 0.7 * t + j)
+        total = rigid + (w[:, None] * bend[None, :])[:, :, None] * R[:, None, :, 1]
+        bodies[name] = BodyFrames(
+            "beam", np.stack([np.arange(n_nodes - 1), np.arange(1, n_nodes)], axis=1),
+            total.astype(np.float32), rigid.astype(np.float32), R.astype(np.float32),
+            origin.astype(np.float32), np.zeros((n_frames, 3), np.float32),
+            PALETTE[j % len(PALETTE)], 0.1, {})
+        origin = rigid[:, -1, :]
+    return Frames(t, bodies, None, f"synthetic: {n_bodies} beams x {n_nodes} nodes, "
+                  f"{n_frames} frames")
