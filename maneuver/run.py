@@ -37,12 +37,10 @@ from .slew import Slew, parse_slew
 METHODS = ("system-modes", "direct", "floating-frame", "exudyn")
 
 
-def slew_loads(scen: Scenario):
+def slew_loads(scen: Scenario, slew: Slew):
     """The loads named in ``[slew] loads``, with their profiles."""
     rd = Reader(scen.path)
-    names = scen.extra.get("slew", {}).get("loads", [])
-    if not isinstance(names, list) or any(not isinstance(n, str) for n in names):
-        raise rd.fail("slew.loads", "a list of load names", names)
+    names = slew.loads
     specs = {ld.name: ld for ld in parse_loads(scen)}
     out = []
     for n in names:
@@ -168,13 +166,10 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     from .viewer.frames import decimate
 
     slew = parse_slew(scen)
-    loads = slew_loads(scen)
+    loads = slew_loads(scen, slew)
     st = build_structure(scen)
     rd = Reader(scen.path)
-    zeta = rd.number(scen.extra.get("slew", {}), "damping_ratio", "slew", default=0.0,
-                     nonnegative=True)
-    if zeta >= 1:
-        raise rd.fail("slew.damping_ratio", "a ratio in [0, 1)", zeta)
+    zeta = slew.damping_ratio
     points = tuple(p.name for p in scen.points)
     st_hash = _structure_hash(st)
     attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st_hash),
@@ -229,8 +224,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         values = np.zeros((len(t), len(names)))
         for spec, prof in loads:
             values[:, names.index(spec.name)] = prof.value(t)
-        transfer = rd.string(scen.extra.get("slew", {}), "transfer", "slew",
-                             default="interpolate", choices=("interpolate", "project"))
+        transfer = slew.transfer
         stream = None
         if live is not None and live.active and len(keep):
             from modal_db.database import interpolate_node_shapes, node_shapes

@@ -146,10 +146,15 @@ class JointScript:
 @dataclass(frozen=True)
 class Slew:
     """A scenario's slew: one script per revolute joint (in ``Scenario.movable`` order) and
-    the simulated duration (s), which may extend past the scripts (free vibration)."""
+    the simulated duration (s), which may extend past the scripts (free vibration); and the
+    rest of ``[slew]``: the loads applied (names of ``[loads]`` tables), the modal damping
+    ratio and the transfer between grid cells of the system-modes integrator."""
 
     duration: float
     scripts: tuple[JointScript, ...]
+    loads: tuple[str, ...] = ()
+    damping_ratio: float = 0.0
+    transfer: str = "interpolate"
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -179,9 +184,16 @@ def parse_slew(scen: Scenario) -> Slew:
     if not isinstance(t, Mapping):
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
-    # loads, damping_ratio and transfer belong to maneuver.run; validated there.
     rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer"))
     duration = rd.number(t, "duration", "slew", positive=True, unit="s")
+    loads = t.get("loads", [])
+    if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
+        raise rd.fail("slew.loads", "a list of load names", loads)
+    zeta = rd.number(t, "damping_ratio", "slew", default=0.0, nonnegative=True)
+    if zeta >= 1:
+        raise rd.fail("slew.damping_ratio", "a ratio in [0, 1)", zeta)
+    transfer = rd.string(t, "transfer", "slew", default="interpolate",
+                         choices=("interpolate", "project"))
     joints_t = rd.table(t, "joints", "slew")
     names = [j.name for j in scen.movable]
     for name in joints_t:
@@ -244,4 +256,4 @@ def parse_slew(scen: Scenario) -> Slew:
                 segments.append(Segment(t0, T, q, q1, law))
                 q, t0 = q1, t0 + T
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
-    return Slew(duration, tuple(scripts))
+    return Slew(duration, tuple(scripts), tuple(loads), zeta, transfer)
