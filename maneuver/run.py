@@ -151,17 +151,22 @@ def _world_point(st, q, base_q, fid, u_base_axes):
 
 
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
-             log=print, fps: float | None = 30.0, scale: float | None = None,
+             log=None, fps: float | None = 30.0, scale: float | None = None,
              live=None, engine_options: dict | None = None) -> SlewResults:
     """Simulate the scenario's slew; see the module docstring. With ``fps``, the results carry
     the viewer's frames of the deforming structure at that rate (system modes need the
     database's node shapes, ``[database] node_shapes = true``; without them, no frames).
     ``live``: a :class:`~maneuver.viewer.live.LiveViewer` to stream those frames to while
     integrating. ``engine_options``: ``split`` and ``step`` overrides of the Exudyn model
-    (:func:`maneuver.exudyn_engine.choose_settings`)."""
+    (:func:`maneuver.exudyn_engine.choose_settings`). ``log``: where the progress lines go
+    (the command layer passes a printer); None: nowhere."""
     from modal_db import __version__
     from modal_db.assembly import assemble
     from modal_db.modes import system_modes
+
+    if log is None:
+        def log(msg: str) -> None:
+            pass
 
     from .viewer.frames import decimate
 

@@ -285,6 +285,11 @@ def interpolate_many(db: Database, q: np.ndarray) -> dict:
     the module docstring; omega^2 is interpolated, not omega): name -> array with a leading
     axis of length n, one entry per field of :class:`ModalPoint` but ``q``."""
     _, _, corners, w = locate_many(db, q)
+    return _blend(db, corners, w)
+
+
+def _blend(db: Database, corners: np.ndarray, w: np.ndarray) -> dict:
+    """sum_j w[:, j] data[corners[:, j]] for every mode-indexed field (omega squared first)."""
     out = {}
     for k in MODE_AXIS:
         if k == "residual":
@@ -304,10 +309,11 @@ def interpolate_many(db: Database, q: np.ndarray) -> dict:
 
 def interpolate(db: Database, q: np.ndarray) -> ModalPoint:
     """The tracked modal set at any q inside the grid, multilinear in the cell (see the module
-    docstring); joints not on the grid are taken as stored."""
+    docstring); joints not on the grid are taken as stored. The same sums as
+    :func:`interpolate_many`, over the corners of nonzero weight only."""
     q = np.asarray(q, float).reshape(-1)
-    corners, _ = locate(db, q)
-    out = {k: v[0] for k, v in interpolate_many(db, q.reshape(1, -1)).items()}
+    corners, w = locate(db, q)
+    out = {k: v[0] for k, v in _blend(db, corners[None], w[None]).items()}
     qq = db.q[corners[0]].copy()
     qq[list(db.joint_index)] = q[list(db.joint_index)]
     return ModalPoint(q=qq, point_names=db.point_names, load_names=db.load_names, **out)

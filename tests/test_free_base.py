@@ -57,3 +57,35 @@ def test_free_base_pose_integration_is_second_order():
     d1 = np.linalg.norm(finals[0] - finals[1])
     d2 = np.linalg.norm(finals[1] - finals[2])
     assert 3.0 < d1 / d2 < 5.0  # midpoint rule: error ratio 4 per halving
+
+
+def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
+    # The README's free-base figures (Slew simulation): the spacecraft slew shortened to 20 s
+    # (moves and record; rate ratio 0.03), system modes against floating-frame 3.5 % of the
+    # peak at the antenna and 5.0 % at the array tip; direct against floating-frame 1.3 %
+    # and 1.2 %; joint torques of system modes against direct 0.31 % and 0.42 %. What the
+    # figures hold is deterministic (the terms the database's maps lack, truncation, the
+    # grid), so each bound sits 1.1x above its figure; the first is the point of the test:
+    # most of the system-modes error is not the quasistatic assumption (direct shares it).
+    from maneuver.results import elastic_difference, torque_difference
+    from maneuver.run import run_slew
+    from modal_db.build import build_database
+
+    text = (SCENARIOS / "spacecraft_array_slew.toml").read_text()
+    text = text.replace("duration = 80.0", "duration = 20.0")
+    text = text.replace("duration = 60.0", "duration = 20.0")
+    p = tmp_path / "sc20.toml"
+    p.write_text(text)
+    build_database(p, tmp_path / "sc20.db.h5", progress=False)
+    scen = load_scenario(p)
+    r = {m: run_slew(scen, m, str(tmp_path / "sc20.db.h5"), fps=None)
+         for m in ("system-modes", "direct", "floating-frame")}
+    sm_ff = [elastic_difference(r["system-modes"], r["floating-frame"], pt)
+             for pt in ("antenna", "array_tip")]
+    di_ff = [elastic_difference(r["direct"], r["floating-frame"], pt)
+             for pt in ("antenna", "array_tip")]
+    tq = [torque_difference(r["system-modes"], r["direct"], j) for j in range(2)]
+    assert 0.030 < sm_ff[0] < 0.0385 and 0.045 < sm_ff[1] < 0.055, sm_ff
+    assert di_ff[0] < 0.0143 and di_ff[1] < 0.0132, di_ff
+    assert tq[0] < 0.0034 and tq[1] < 0.0046, tq
+    assert min(sm_ff) > 2 * max(di_ff)
