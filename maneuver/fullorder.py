@@ -32,9 +32,16 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from modal_db.assembly import assemble, body_rotations, node_operator
+from modal_db.assembly import (
+    assemble,
+    axial_forces,
+    body_rotations,
+    geometric_stiffness_matrix,
+    node_operator,
+)
 from modal_db.frames import skew
 from modal_db.loads import LoadSpec, load_vector, point_map
+from modal_db.modes import stiffness_solver
 from modal_db.reduced import jacobian_field
 from modal_db.structure import Structure
 
@@ -55,7 +62,7 @@ class FullRun:
     u_record: np.ndarray | None = None
 
 
-def _state_matrices(structure, q, v, a, loads, floating, base=None):
+def _state_matrices(structure, q, v, a, loads, floating, base=None, geometric=False):
     asm = assemble(structure, q)
     rm = rigid_motion(structure, asm, q, v, a, base)
     names = structure.model.body_names
@@ -73,6 +80,13 @@ def _state_matrices(structure, q, v, a, loads, floating, base=None):
     for spec, value in loads:
         if value != 0.0:
             f = f + value * load_vector(structure, asm, spec)
+    if geometric:
+        # The stress state of the rigid-motion inertial loads and the external loads (their
+        # quasi-static response), and the geometric stiffness of its axial forces.
+        rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
+        u_s = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)(f)
+        KG = geometric_stiffness_matrix(structure, asm, axial_forces(structure, asm, u_s))
+        Kw = (Kw + R.T @ KG @ R).tocsc()
     return asm, R, Mw, Kw, G, R.T @ f
 
 
@@ -80,7 +94,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
                          torques: bool = True, record: np.ndarray | None = None,
-                         on_record=None, base=None) -> FullRun:
+                         on_record=None, base=None, geometric: bool = False) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -108,7 +122,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     def at(i):
         b = None if base is None else (base.q[i], base.v[i], base.a[i])
         return _state_matrices(structure, q[i], v[i], a[i],
-                               [(s, vals[i]) for s, vals in loads], floating, b)
+                               [(s, vals[i]) for s, vals in loads], floating, b, geometric)
 
     asm, R, Mw, Kw, G, F = at(0)
     w = np.zeros(asm.n)

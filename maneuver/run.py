@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -150,6 +151,55 @@ def _world_point(st, q, base_q, fid, u_base_axes):
     return data.oMf[fid].translation + R @ u_base_axes
 
 
+@dataclass
+class _Plan:
+    """What every method shares: the slew, its loads, the structure, the time grid and the
+    rigid motion on it (for a free base, the base's own motion too)."""
+
+    scen: Scenario
+    method: str
+    slew: Slew
+    loads: list
+    st: object
+    attrs: dict
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    keep: np.ndarray
+    db: object = None
+    engine: object = None
+    bm: object = None
+    base_acc: np.ndarray | None = None
+
+    def resample(self, t: np.ndarray) -> None:
+        """Move everything sampled on the grid to new samples t."""
+        self.t = t
+        self.q, self.v, self.a = self.slew(t)
+        if self.bm is not None:
+            from .base import free_base_motion
+            self.bm = free_base_motion(self.st, t, self.q, self.v, self.a)
+
+
+@dataclass
+class _Motion:
+    """What a method computed on the plan's grid: elastic point displacements, the elastic
+    joint torque (None: the method gives the whole torque, ``torque``), modal coordinates,
+    monitor, switches, warnings, viewer frames; and, for Exudyn, the points' total positions
+    and the base pose it computed."""
+
+    elastic: dict
+    tau_el: np.ndarray | None
+    eta: np.ndarray
+    monitor: dict
+    switches: np.ndarray
+    warnings: list
+    frames: object
+    torque: np.ndarray | None = None
+    total: dict | None = None
+    base_pose: np.ndarray | None = None
+
+
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
              log=None, fps: float | None = 30.0, scale: float | None = None,
              live=None, engine_options: dict | None = None) -> SlewResults:
@@ -160,13 +210,25 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     integrating. ``engine_options``: ``split`` and ``step`` overrides of the Exudyn model
     (:func:`maneuver.exudyn_engine.choose_settings`). ``log``: where the progress lines go
     (the command layer passes a printer); None: nowhere."""
-    from modal_db import __version__
-    from modal_db.assembly import assemble
-    from modal_db.modes import system_modes
-
     if log is None:
         def log(msg: str) -> None:
             pass
+    plan = _plan(scen, method, db_path, log, fps, engine_options)
+    if method == "system-modes":
+        m = _system_modes(plan, log, fps, scale, live)
+    elif method == "exudyn":
+        m = _exudyn(plan, fps, scale)
+    else:
+        m = _full_order(plan, fps, scale, live)
+    return _results(plan, m)
+
+
+def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options) -> _Plan:
+    """Validate, build the structure, choose the time grid (and open the database or set up
+    the engine), and sample the rigid motion on it."""
+    from modal_db import __version__
+    from modal_db.assembly import assemble
+    from modal_db.modes import system_modes
 
     from .viewer.frames import decimate
 
@@ -174,14 +236,12 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     loads = slew_loads(scen, slew)
     st = build_structure(scen)
     rd = Reader(scen.path)
-    zeta = slew.damping_ratio
-    points = tuple(p.name for p in scen.points)
     st_hash = _structure_hash(st)
     attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st_hash),
              "structure_hash": st_hash, "method": method,
              "software_version": __version__, "units": "SI; angles in rad"}
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
-    db = None
+    db = engine = None
     if method == "system-modes":
         db, how = resolve_database(scen, db_path, log, st_hash)
         log(how)
@@ -190,9 +250,9 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
         t = time_grid(slew, load_breaks, min(steps) if steps else None, None)
     else:
-        if zeta:
+        if slew.damping_ratio:
             raise rd.fail("slew.damping_ratio", f"0 for --method {method} (modal damping is "
-                          "a system-modes option)", zeta)
+                          "a system-modes option)", slew.damping_ratio)
         if method == "exudyn":
             from .exudyn_engine import check_representable, exudyn_version
             attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
@@ -201,7 +261,6 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
         t = time_grid(slew, load_breaks, None, f_max)
         attrs["database_hash"] = ""
-    engine = None
     if method == "exudyn":
         from .exudyn_engine import choose_settings
         engine = choose_settings(st, float(np.min(np.diff(t))), **(engine_options or {}))
@@ -212,116 +271,123 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     q, v, a = slew(t)
     if db is not None:
         check_within_grid(scen, db, t, q)
-    bm, base_of, base_acc = None, (lambda i: None), None
+    keep = decimate(t, fps) if fps else np.zeros(0, dtype=int)
+    plan = _Plan(scen, method, slew, loads, st, attrs, t, q, v, a, keep, db, engine)
     if scen.base == "free":
         from .base import free_base_motion
         from .rigid import base_acceleration
-        bm = free_base_motion(st, t, q, v, a)
+        plan.bm = bm = free_base_motion(st, t, q, v, a)
+        plan.base_acc = np.array([base_acceleration(st, q[i], (bm.q[i], bm.v[i], bm.a[i]))
+                                  for i in range(len(t))])
+    return plan
 
-        def base_of(i):
-            return (bm.q[i], bm.v[i], bm.a[i])
-        base_acc = np.array([base_acceleration(st, q[i], base_of(i)) for i in range(len(t))])
-    keep = decimate(t, fps) if fps else np.zeros(0, dtype=int)
 
-    if method == "system-modes":
-        from .quasistatic import integrate_system_modes
-        names = db.load_names
-        values = np.zeros((len(t), len(names)))
-        for spec, prof in loads:
-            values[:, names.index(spec.name)] = prof.value(t)
-        transfer = slew.transfer
-        stream = None
-        if live is not None and live.active and len(keep):
-            from modal_db.database import interpolate_node_shapes, node_shapes
-            try:
-                live_shapes = node_shapes(db)
-            except DatabaseError:
-                live_shapes = None
-            keep_set = set(int(k) for k in keep)
+def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
+    """The system-modes integrator on the database (issue 5)."""
+    from modal_db.database import interpolate_node_shapes, node_shapes
 
-            def stream(i, eta_i):
-                if i in keep_set and live_shapes is not None:
-                    u_i = (interpolate_node_shapes(db, live_shapes, q[i]) @ eta_i).reshape(-1)
-                    live.show(q[i], u_i, float(t[i]))
-        run = integrate_system_modes(db, t, q, v, a, values, zeta, points, transfer=transfer,
-                                     on_step=stream, base_acc=base_acc)
-        elastic, tau_el, eta = run.elastic, run.elastic_torque, run.eta
-        monitor = run.monitor
-        switches = np.array(run.switches, float).reshape(-1, 5)
-        warnings = run.warnings
-        frames = None
-        if len(keep):
-            from modal_db.database import interpolate_node_shapes, node_shapes
-            try:
-                shapes = node_shapes(db)
-            except DatabaseError:
-                log(f"no animation: {db.path} keeps no node shapes ([database] node_shapes)")
-            else:
-                rows = np.array([(interpolate_node_shapes(db, shapes, q[k]) @ eta[k]).reshape(-1)
-                                 for k in keep])
-                frames = _frames(scen, st, t, q, rows, keep, method, fps, scale)
-    elif method == "exudyn":
-        from .exudyn_engine import engine_motion, simulate
-        free = scen.base == "free"
-        run = simulate(st, slew, scen.q0, loads, engine, slew.duration,
-                       node_steps=None if free else keep, source=scen.path)
-        if len(run.t) != len(t) or np.abs(run.t - t).max() > 1e-9 * slew.duration:
-            # Exudyn shortened steps where Newton struggled: its own samples are the record,
-            # and everything sampled on the planned grid follows them.
-            t = run.t
-            q, v, a = slew(t)
-            if bm is not None:
-                from .base import free_base_motion
-                bm = free_base_motion(st, t, q, v, a)
-        motion = engine_motion(st, run, q, keep)
-        attrs["engine_wall_s"] = run.wall
-        elastic, eta = motion.elastic, np.zeros((len(t), 0))
-        tau_el = None  # the engine gives the whole torque, below
-        monitor = {}
-        switches = np.zeros((0, 5))
-        warnings = []
-        frames = _frames(scen, st, t, q, motion.u_record, keep, method, fps, scale) \
-            if len(keep) else None
-    else:
-        from .fullorder import integrate_full_order
-        on_record = None
-        if live is not None and live.active:
-            def on_record(i, u_i):
+    from .quasistatic import integrate_system_modes
+
+    db, t, q = p.db, p.t, p.q
+    names = db.load_names
+    values = np.zeros((len(t), len(names)))
+    for spec, prof in p.loads:
+        values[:, names.index(spec.name)] = prof.value(t)
+    stream = None
+    if live is not None and live.active and len(p.keep):
+        try:
+            live_shapes = node_shapes(db)
+        except DatabaseError:
+            live_shapes = None
+        keep_set = set(int(k) for k in p.keep)
+
+        def stream(i, eta_i):
+            if i in keep_set and live_shapes is not None:
+                u_i = (interpolate_node_shapes(db, live_shapes, q[i]) @ eta_i).reshape(-1)
                 live.show(q[i], u_i, float(t[i]))
-        run = integrate_full_order(st, t, q, v, a, [(s, p.value(t)) for s, p in loads],
-                                   method, points, record=keep, on_record=on_record,
-                                   base=bm)
-        elastic, tau_el, eta = run.elastic, run.elastic_torque, np.zeros((len(t), 0))
-        monitor = {"energy": run.energy}
-        switches = np.zeros((0, 5))
-        warnings = []
-        frames = _frames(scen, st, t, q, run.u_record, keep, method, fps, scale) \
-            if len(keep) else None
-    tau_rigid = rigid_torques_many(st, q, v, a, None if bm is None else (bm.q, bm.v, bm.a)) \
+    points = tuple(pt.name for pt in p.scen.points)
+    run = integrate_system_modes(db, t, q, p.v, p.a, values, p.slew.damping_ratio, points,
+                                 transfer=p.slew.transfer, on_step=stream,
+                                 base_acc=p.base_acc)
+    frames = None
+    if len(p.keep):
+        try:
+            shapes = node_shapes(db)
+        except DatabaseError:
+            log(f"no animation: {db.path} keeps no node shapes ([database] node_shapes)")
+        else:
+            rows = np.array([(interpolate_node_shapes(db, shapes, q[k]) @ run.eta[k]).reshape(-1)
+                             for k in p.keep])
+            frames = _frames(p.scen, p.st, t, q, rows, p.keep, p.method, fps, scale)
+    return _Motion(run.elastic, run.elastic_torque, run.eta, run.monitor,
+                   np.array(run.switches, float).reshape(-1, 5), run.warnings, frames)
+
+
+def _exudyn(p: _Plan, fps, scale) -> _Motion:
+    """The independent engine (issue 10)."""
+    from .exudyn_engine import engine_motion, simulate
+
+    free = p.scen.base == "free"
+    run = simulate(p.st, p.slew, p.scen.q0, p.loads, p.engine, p.slew.duration,
+                   node_steps=None if free else p.keep, source=p.scen.path)
+    if len(run.t) != len(p.t) or np.abs(run.t - p.t).max() > 1e-9 * p.slew.duration:
+        # Exudyn shortened steps where Newton struggled: its own samples are the record,
+        # and everything sampled on the planned grid follows them.
+        p.resample(run.t)
+    motion = engine_motion(p.st, run, p.q, p.keep)
+    p.attrs["engine_wall_s"] = run.wall
+    frames = _frames(p.scen, p.st, p.t, p.q, motion.u_record, p.keep, p.method, fps, scale) \
+        if len(p.keep) else None
+    return _Motion(motion.elastic, None, np.zeros((len(p.t), 0)), {}, np.zeros((0, 5)), [],
+                   frames, torque=run.torque, total=motion.total,
+                   base_pose=motion.base_pose if free else None)
+
+
+def _full_order(p: _Plan, fps, scale, live) -> _Motion:
+    """The full-order references, direct and floating-frame (issue 5)."""
+    from .fullorder import integrate_full_order
+
+    on_record = None
+    if live is not None and live.active:
+        def on_record(i, u_i):
+            live.show(p.q[i], u_i, float(p.t[i]))
+    points = tuple(pt.name for pt in p.scen.points)
+    run = integrate_full_order(p.st, p.t, p.q, p.v, p.a,
+                               [(s, pr.value(p.t)) for s, pr in p.loads], p.method, points,
+                               record=p.keep, on_record=on_record, base=p.bm)
+    frames = _frames(p.scen, p.st, p.t, p.q, run.u_record, p.keep, p.method, fps, scale) \
+        if len(p.keep) else None
+    return _Motion(run.elastic, run.elastic_torque, np.zeros((len(p.t), 0)),
+                   {"energy": run.energy}, np.zeros((0, 5)), [], frames)
+
+
+def _results(p: _Plan, m: _Motion) -> SlewResults:
+    """Rigid torques and total positions added; everything in the results layout."""
+    st, t, q, bm = p.st, p.t, p.q, p.bm
+    tau_rigid = rigid_torques_many(st, q, p.v, p.a, None if bm is None else (bm.q, bm.v, bm.a)) \
         if q.shape[1] else np.zeros((len(t), 0))
-    if method == "exudyn":
-        tau_el = run.torque - tau_rigid
+    tau_el = m.torque - tau_rigid if m.tau_el is None else m.tau_el
     total = {}
-    for p in points:
-        if method == "exudyn":
-            total[p] = motion.total[p]
+    for name in (pt.name for pt in p.scen.points):
+        if m.total is not None:
+            total[name] = m.total[name]
             continue
-        fid = st.tree.point_frames[p]
+        fid = st.tree.point_frames[name]
         if bm is None:
-            rigid_pos = frame_positions(st.tree, q, [fid])[:, 0]
-            total[p] = rigid_pos + elastic[p]
+            total[name] = frame_positions(st.tree, q, [fid])[:, 0] + m.elastic[name]
         else:  # world position; the elastic field is carried by the moving base frame
-            total[p] = np.array([_world_point(st, q[i], bm.q[i], fid, elastic[p][i])
-                                 for i in range(len(t))])
-    if method == "exudyn" and bm is not None:
-        monitor["base_pose"] = motion.base_pose
+            total[name] = np.array([_world_point(st, q[i], bm.q[i], fid, m.elastic[name][i])
+                                    for i in range(len(t))])
+    monitor = dict(m.monitor)
+    if m.base_pose is not None:
+        monitor["base_pose"] = m.base_pose
     elif bm is not None:
         monitor["base_pose"] = bm.q
-    attrs["warnings"] = "\n".join(warnings)
-    return SlewResults(t=t, joints=tuple(j.name for j in scen.movable), q=q, qd=v, qdd=a,
-                       eta=eta, elastic=elastic, total=total, torque=tau_rigid + tau_el,
-                       torque_rigid=tau_rigid, monitor=monitor, switches=switches,
-                       attrs=attrs, frames=frames)
+    p.attrs["warnings"] = "\n".join(m.warnings)
+    return SlewResults(t=t, joints=tuple(j.name for j in p.scen.movable), q=q, qd=p.v,
+                       qdd=p.a, eta=m.eta, elastic=m.elastic, total=total,
+                       torque=tau_rigid + tau_el, torque_rigid=tau_rigid, monitor=monitor,
+                       switches=m.switches, attrs=p.attrs, frames=m.frames)
 
 
 def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):

@@ -213,3 +213,28 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
                     joint_stiffness=dict(zip(model.joint_names,
                                              model.joint_stiffness.tolist())),
                     reference_dofs=model.reference_dofs, master_rows=model.master_rows)
+
+
+def axial_forces(structure: Structure, asm: Assembly, u: np.ndarray) -> np.ndarray:
+    """Axial force of every element (E,), N, tension positive, for reduced displacements u
+    (n,) at ``asm``: ``N = EA / L e_x . (u_2 - u_1)`` with e_x the element axis (the
+    displacements read in body axes, where the element axes are stored)."""
+    model = structure.model
+    ub = (asm.L.T @ (asm.T @ u)).reshape(-1, 6)
+    n1, n2 = model.elem_dofs[:, 0] // 6, model.elem_dofs[:, 6] // 6
+    ex = model.elem_axes[:, :, 0]
+    return model.axial_stiffness * np.einsum("ei,ei->e", ex, ub[n2, :3] - ub[n1, :3])
+
+
+def geometric_stiffness_matrix(structure: Structure, asm: Assembly, N: np.ndarray
+                               ) -> sp.csr_matrix:
+    """The geometric stiffness K_G (n, n) of element axial forces N (E,), N, reduced DOFs in
+    the base frame: ``T^T L (sum_e N_e k_G,e) L^T T`` with the element matrices of
+    :func:`modal_db.beams.geometric_stiffness` (in body axes, built once)."""
+    model = structure.model
+    kp = model.K_pattern
+    G = sp.csr_matrix((kp.data((N[:, None, None] * model.kg_body).ravel()), kp.indices,
+                       kp.indptr), shape=kp.shape)
+    Tb = (asm.L.T @ asm.T).tocsr()
+    out = Tb.T.tocsr() @ G @ Tb
+    return (0.5 * (out + out.T)).tocsr()

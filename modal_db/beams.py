@@ -239,3 +239,45 @@ def section_arrays(sections: list[Section]) -> dict[str, np.ndarray]:
         "shear": np.array([s.theory == "timoshenko" for s in sections]),
         "shear_factor": np.array([s.shear_factor for s in sections]),
     }
+
+
+def geometric_stiffness(L: np.ndarray, A: np.ndarray, Iy: np.ndarray, Iz: np.ndarray
+                        ) -> np.ndarray:
+    """Element-frame geometric stiffness per unit axial force, shape (n, 12, 12), 1/m.
+
+    The consistent matrix of the cubic bending shapes (Przemieniecki, Theory of Matrix
+    Structural Analysis, 1968, Sec. 15.2; Cook et al., Concepts and Applications of FEA, 4th
+    ed., Sec. 18.3): for a tension N, ``k_G = N/(30 L) [[36, 3L, -36, 3L], [3L, 4L^2, -3L,
+    -L^2], ...]`` in each bending plane (the x-z plane with theta_y = -dw/dx, as in
+    :func:`frame_element_matrices`), and ``N (Iy + Iz) / (A L) [[1, -1], [-1, 1]]`` in torsion
+    (the Wagner term of a doubly symmetric section). Tension stiffens, compression softens;
+    the axial DOFs get nothing (the matrix is the second variation of N times the axial strain
+    ``u' + (v'^2 + w'^2) / 2``).
+
+    Parameters
+    ----------
+    L, A, Iy, Iz : (n,) element length (m) and section properties (m^2, m^4)
+    """
+    L = np.atleast_1d(np.asarray(L, dtype=float))
+    n = L.shape[0]
+    g = np.zeros((n, 12, 12))
+    c = 1.0 / (30.0 * L)
+    plane = np.zeros((n, 4, 4))
+    plane[:, 0, 0] = plane[:, 2, 2] = 36.0
+    plane[:, 0, 2] = plane[:, 2, 0] = -36.0
+    plane[:, 0, 1] = plane[:, 1, 0] = plane[:, 0, 3] = plane[:, 3, 0] = 3.0 * L
+    plane[:, 1, 2] = plane[:, 2, 1] = plane[:, 2, 3] = plane[:, 3, 2] = -3.0 * L
+    plane[:, 1, 1] = plane[:, 3, 3] = 4.0 * L * L
+    plane[:, 1, 3] = plane[:, 3, 1] = -L * L
+    plane *= c[:, None, None]
+    for dofs, flip in (([1, 5, 7, 11], False), ([2, 4, 8, 10], True)):
+        idx = np.asarray(dofs)
+        p = plane
+        if flip:
+            s = np.array([1.0, -1.0, 1.0, -1.0])
+            p = plane * (s[:, None] * s[None, :])
+        g[:, idx[:, None], idx[None, :]] += p
+    rt = (np.asarray(Iy, float) + np.asarray(Iz, float)) / (np.asarray(A, float) * L)
+    g[:, 3, 3] = g[:, 9, 9] = rt
+    g[:, 3, 9] = g[:, 9, 3] = -rt
+    return g

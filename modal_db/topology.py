@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .beams import geometric_stiffness, section_arrays
 from .bodies import inertia_matrix, local_element_matrices, rotate_blocks
 from .frames import BASE
 from .mesh import BodyMesh
@@ -198,6 +199,10 @@ class AssemblyModel:
     K_body, M_body : csr_matrix (6 N, 6 N)
         Stiffness and mass of the free bodies with every node's DOFs in its body's axes:
         constant, ``K_full(q) = L(q) K_body L(q)^T`` with L the nodes' body rotations.
+    K_pattern : Pattern of K_body (the element blocks), for matrices of the same sparsity
+    kg_body : (E, 12, 12) each element's geometric stiffness per unit axial force, body axes
+        (:func:`modal_db.beams.geometric_stiffness`), 1/m
+    axial_stiffness : (E,) EA / L of each element, N/m
     T : TRecipe
     rotation : RotationPattern, of the operators that turn every node's triples with its body
     master_rows : (n,) int
@@ -228,6 +233,9 @@ class AssemblyModel:
     inert_block: np.ndarray
     K_body: sp.csr_matrix
     M_body: sp.csr_matrix
+    K_pattern: Pattern
+    kg_body: np.ndarray
+    axial_stiffness: np.ndarray
     T: TRecipe
     rotation: RotationPattern
     master_rows: np.ndarray
@@ -256,6 +264,7 @@ def _element_data(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int]
     """Local matrices, axes and DOFs of all elements and inertias, body by body."""
     names = list(meshes)
     kl, ml, axes, dofs, ebody, slices = [], [], [], [], [], {}
+    gl, ea = [], []
     ib, inode, iblk = [], [], []
     start = 0
     for b, (name, mesh) in enumerate(meshes.items()):
@@ -263,6 +272,15 @@ def _element_data(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int]
         e = len(k)
         kl.append(k)
         ml.append(m)
+        if e:
+            Le = np.linalg.norm(mesh.nodes[mesh.elements[:, 1]] - mesh.nodes[mesh.elements[:, 0]],
+                                axis=1)
+            sec = section_arrays(list(mesh.sections))
+            gl.append(geometric_stiffness(Le, sec["A"], sec["Iy"], sec["Iz"]))
+            ea.append(sec["E"] * sec["A"] / Le)
+        else:
+            gl.append(np.zeros((0, 12, 12)))
+            ea.append(np.zeros(0))
         axes.append(mesh.axes.reshape(-1, 3, 3) if e else np.zeros((0, 3, 3)))
         off = node_offset[name]
         dofs.append((6 * (off + mesh.elements[:, :, None]) + np.arange(6)).reshape(-1, 12)
@@ -276,6 +294,7 @@ def _element_data(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int]
             iblk.append(inertia_matrix(inert.mass, np.asarray(inert.offset, float),
                                        np.asarray(inert.inertia, float)))
     return (names, np.concatenate(kl), np.concatenate(ml), np.concatenate(axes),
+            np.concatenate(gl), np.concatenate(ea),
             np.concatenate(dofs).astype(np.int64), np.concatenate(ebody).astype(int), slices,
             np.array(ib, dtype=int), np.array(inode, dtype=np.int64),
             np.array(iblk).reshape(-1, 6, 6))
@@ -299,7 +318,7 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
     """
     planar = scen.planar
     free = scen.base == "free"
-    (names, kl, ml, axes, edofs, ebody, slices, ibody, inode, iblk) = \
+    (names, kl, ml, axes, gl, ea, edofs, ebody, slices, ibody, inode, iblk) = \
         _element_data(meshes, node_offset)
     n_nodes = sum(m.n_nodes for m in meshes.values())
     n_full = 6 * n_nodes
@@ -398,6 +417,7 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
         elem_body=ebody, elem_axes=axes, k_local=kl, m_local=ml, elem_dofs=edofs,
         body_elements=slices, inert_body=ibody, inert_node=inode, inert_block=iblk,
         K_body=_summed(pattern(er, ec, n_full), rotate_blocks(kl, axes)),
+        K_pattern=pattern(er, ec, n_full), kg_body=rotate_blocks(gl, axes), axial_stiffness=ea,
         M_body=_summed(pattern(np.concatenate([er, ir]), np.concatenate([ec, ic]), n_full),
                        rotate_blocks(ml, axes), iblk),
         T=T, rotation=_rotation_pattern(node_col, np.array(col_row, dtype=np.int64),
