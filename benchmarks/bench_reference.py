@@ -8,9 +8,9 @@ its ``bench_reference`` markers). Each figure is max |diff| / peak of the tip's 
 output point's) elastic displacement, at the other method's samples with Exudyn's run
 interpolated there (:func:`maneuver.results.elastic_difference`), and the same for the joint
 torque. The tests (tests/test_exudyn.py) hold the system-modes figures; floating-frame (our
-own full-order reference: linear, no geometric stiffening) stands beside them because it was
-the yardstick before issue 10. It is slow (Newmark with a re-assembly per step):
-``--no-floating`` leaves it out.
+own full-order reference: linear in the elastic DOFs, with Coriolis, centrifugal, Euler and
+geometric-stiffness terms since issue 12) stands beside them. It is slow (Newmark with a
+re-assembly per step): ``--no-floating`` leaves it out.
 """
 
 from __future__ import annotations

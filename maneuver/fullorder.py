@@ -8,16 +8,24 @@ scalar). A material point is at x = x_rigid(q) + R w, so
 
 with Omega = [omega_b]x and Alpha = [alpha_b]x of each node's body. Projecting
 M x'' + K(q) u = f on the body axes gives (e.g. Shabana, Dynamics of Multibody Systems,
-Ch. 5, linearised in w, geometric stiffening neglected):
+Ch. 5, linearised in w):
 
-    M_w w'' + G w' + (K_w + K_inertial) w = R^T (f_ext - T^T M_full a_full)
+    M_w w'' + G w' + (K_w + K_inertial + K_G) w = R^T f,   f = f_ext - T^T M_full a_full
     M_w = R^T M R,  K_w = R^T K(q) R,  G = 2 R^T M Omega R,  K_inertial = R^T M (Alpha + Omega^2) R
 
-* ``direct``: G = K_inertial = 0. The same physics as the system-modes model (quasistatic, the
-  configuration updated every step), without truncation, interpolation or switching: it
-  isolates those errors.
-* ``floating-frame``: with G and K_inertial, the Coriolis, centrifugal and Euler coupling of
-  the elastic DOFs: it measures the quasistatic assumption itself.
+K_G is the geometric stiffness of the stress state that the rigid-motion inertial loads and
+the external loads set up, their quasi-static response ``K u_s = f``: each element's axial
+force ``N = EA/L e_x . (u_2 - u_1)`` times its geometric matrix
+(:func:`modal_db.beams.geometric_stiffness`). It is the centrifugal stiffening of a spinning
+or swinging beam, which the softening in K_inertial alone turns into the wrong sign
+(w^2 = w0^2 - W^2 instead of about w0^2 + 0.19 W^2 for a cantilever turning about a transverse
+axis: Kane, Ryan & Banerjee, J. Guid. Control Dyn. 10, 1987).
+
+* ``direct``: G = K_inertial = K_G = 0. The same physics as the system-modes model
+  (quasistatic, the configuration updated every step), without truncation, interpolation or
+  switching: it isolates those errors.
+* ``floating-frame``: with G, K_inertial and K_G, the Coriolis, centrifugal and Euler coupling
+  of the elastic DOFs and their stiffening: it measures the quasistatic assumption itself.
 
 Both are integrated by Newmark's average-acceleration rule (the HHT step of
 :func:`maneuver.integrators.hht_step` at alpha = 0) with the matrices of the new time level,
@@ -94,7 +102,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
                          torques: bool = True, record: np.ndarray | None = None,
-                         on_record=None, base=None, geometric: bool = False) -> FullRun:
+                         on_record=None, base=None, geometric: bool | None = None
+                         ) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -108,8 +117,11 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     on_record : called as ``on_record(i, u_full)`` at those steps, during the integration
     base : :class:`maneuver.base.BaseMotion` of a free base (the equations are then written in
         the moving base frame's axes, with the bodies' absolute angular velocities)
+    geometric : include K_G (default: with floating-frame only); False measures what the
+        stiffening contributes
     """
     floating = method == "floating-frame"
+    geometric = floating if geometric is None else geometric
     nt = len(t)
     nq = q.shape[1]
     elastic = {p: np.zeros((nt, 3)) for p in points}

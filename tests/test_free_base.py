@@ -61,12 +61,13 @@ def test_free_base_pose_integration_is_second_order():
 
 def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     # The README's free-base figures (Slew simulation): the spacecraft slew shortened to 20 s
-    # (moves and record; rate ratio 0.03), system modes against floating-frame 3.5 % of the
-    # peak at the antenna and 5.0 % at the array tip; direct against floating-frame 1.3 %
-    # and 1.2 %; joint torques of system modes against direct 0.31 % and 0.42 %. What the
-    # figures hold is deterministic (the terms the database's maps lack, truncation, the
-    # grid), so each bound sits 1.1x above its figure; the first is the point of the test:
-    # most of the system-modes error is not the quasistatic assumption (direct shares it).
+    # (moves and record; rate ratio 0.03), system modes against floating-frame 2.6 % of the
+    # peak at the antenna and 2.5 % at the array tip; system modes against direct 3.8 % at
+    # both; joint torques of system modes against direct 0.31 % and 0.42 %. What the figures
+    # hold is deterministic (the terms the database's maps lack, truncation, the grid), so
+    # each bound sits 1.1x above its figure. Direct shares the quasistatic assumption and is
+    # no closer to floating-frame (2.1 %, 1.4 %): what separates system modes from the
+    # references is mostly the base-rate products the database's maps do not hold.
     from maneuver.results import elastic_difference, torque_difference
     from maneuver.run import run_slew
     from modal_db.build import build_database
@@ -85,7 +86,9 @@ def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     di_ff = [elastic_difference(r["direct"], r["floating-frame"], pt)
              for pt in ("antenna", "array_tip")]
     tq = [torque_difference(r["system-modes"], r["direct"], j) for j in range(2)]
-    assert 0.030 < sm_ff[0] < 0.0385 and 0.045 < sm_ff[1] < 0.055, sm_ff
-    assert di_ff[0] < 0.0143 and di_ff[1] < 0.0132, di_ff
+    sm_di = [elastic_difference(r["system-modes"], r["direct"], pt)
+             for pt in ("antenna", "array_tip")]
+    assert 0.022 < sm_ff[0] < 0.0282 and 0.022 < sm_ff[1] < 0.0274, sm_ff
+    assert 0.034 < min(sm_di) and max(sm_di) < 0.0422, sm_di
+    assert di_ff[0] < 0.0236 and di_ff[1] < 0.0157, di_ff
     assert tq[0] < 0.0034 and tq[1] < 0.0046, tq
-    assert min(sm_ff) > 2 * max(di_ff)

@@ -66,13 +66,13 @@ def _run(scen, db, dt, transfer="interpolate", methods=("floating-frame",)):
 
 
 def test_slow_unfold_system_modes_against_floating_frame(unfold):
-    # Tip elastic displacement against the floating-frame reference: 0.44 % of the peak
+    # Tip elastic displacement against the floating-frame reference: 0.34 % of the peak
     # (README, Slew simulation; the bound was 2 %). Deterministic: what the figure
     # holds is the quasistatic assumption, the 5 deg grid and 6 modes, not noise, so the bound
-    # sits 1.15x above it. dt = 0.02 s puts 75 steps in the first period, so Newmark's period
+    # sits 1.2x above it. dt = 0.02 s puts 75 steps in the first period, so Newmark's period
     # error in the reference (~(w dt)^2 / 12 per radian) stays near 0.1 % over the record.
     # The "project" transfer (switch at cell midpoints, eta+ = C^T eta-) is the README's
-    # 4.6 %: ten times worse than interpolation.
+    # 4.5 %: thirteen times worse than interpolation.
     path, dbp = unfold
     scen = load_scenario(path)
     db = open_database(dbp, scen)
@@ -80,37 +80,47 @@ def test_slow_unfold_system_modes_against_floating_frame(unfold):
     y = full["floating-frame"].elastic["tip"]
     peak = np.abs(y).max()
     err = np.abs(sm.elastic["tip"] - y).max() / peak
-    assert 0.003 < err <= 0.0051, err
+    assert 0.0025 < err <= 0.0041, err
     slew = parse_slew(scen)
     q, v, a = slew(t)
     proj = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), len(db.load_names))),
                                   transfer="project")
     err_p = np.abs(proj.elastic["tip"] - y).max() / peak
-    assert 0.040 < err_p < 0.052, err_p
-    assert err_p > 8 * err
+    assert 0.040 < err_p < 0.050, err_p
+    assert err_p > 10 * err
     assert peak > 5e-3  # 10 mm: the slew does deflect the tip
     assert not sm.warnings  # rate ratio 0.03: the monitor stays quiet
     assert sm.monitor["rate_ratio"].max() == pytest.approx(0.03, abs=0.003)
 
 
-def test_fast_unfold_error_grows_and_the_monitor_warns_first(unfold, tmp_path):
+def test_fast_unfold_the_complete_linear_reference_stays_close(unfold, tmp_path):
+    # At a rate ratio of 0.3 the quasistatic system modes stay within 0.62 % of the peak of
+    # the floating-frame reference, which adds the Coriolis, centrifugal, Euler and
+    # geometric-stiffness terms: in this planar unfold the centrifugal softening and the
+    # stiffening nearly cancel (w^2 = w0^2 + (K - 1) W^2, K near 1.19), and the Coriolis
+    # force of an in-plane bending velocity is axial, where the beam is stiff. (Without the
+    # stiffening the reference was 13.6 % away: the classic failure of linear floating-frame
+    # models.) Against the geometrically exact Exudyn run both are ~14 % off: at 2.3 m of
+    # deflection on a 10 m beam, linear elasticity itself (tests/test_exudyn.py). The monitor
+    # still warns on the rate ratio. Against direct (the same quasistatic physics), 0.11 %.
     path, dbp = unfold
     fast = load_scenario(_with(SCENARIOS / "l_beam_unfold_fast.toml",
                                tmp_path / "fast.toml"))
     db = open_database(dbp)  # same structure, same grid
     t, sm, full = _run(fast, db, 0.005, methods=("floating-frame", "direct"))
     y = full["floating-frame"].elastic["tip"]
-    e = np.linalg.norm(sm.elastic["tip"] - y, axis=1) / np.abs(y).max()
-    assert e.max() > 0.05  # far more than the slow unfold's error
-    t10 = t[np.argmax(e > 0.10)] if np.any(e > 0.10) else np.inf
-    first_warning = t[np.argmax(sm.monitor["rate_ratio"] > 0.1)]
-    assert sm.warnings and first_warning < t10
-    # The error is the quasistatic assumption itself: against the quasistatic full-order
-    # reference (direct), the system modes stay close.
-    # README: 13.6 % against floating-frame, 0.11 % against direct; bounds 1.2x above.
-    assert 0.12 < e.max() < 0.16, e.max()
+    e = np.abs(sm.elastic["tip"] - y).max() / np.abs(y).max()
+    assert 0.004 < e < 0.0075, e
+    assert sm.warnings and sm.monitor["rate_ratio"].max() > 0.1
     yd = full["direct"].elastic["tip"]
     assert np.abs(sm.elastic["tip"] - yd).max() / np.abs(yd).max() < 0.0014
+    # What the stiffening contributes: without it the reference is far off.
+    st = build_structure(fast)
+    slew = parse_slew(fast)
+    q, v, a = slew(t)
+    soft = integrate_full_order(st, t, q, v, a, [], "floating-frame", ("tip",), torques=False,
+                                geometric=False).elastic["tip"]
+    assert np.abs(sm.elastic["tip"] - soft).max() / np.abs(soft).max() > 0.10
 
 
 def test_grid_refinement_converges_to_direct(unfold, tmp_path):
