@@ -28,7 +28,7 @@ import argparse
 import json
 import sys
 
-from .errors import ModalDbError, ScenarioError
+from .errors import ModalDbError, ModelError, ScenarioError
 
 
 class Parser(argparse.ArgumentParser):
@@ -264,14 +264,45 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Longest message printed: a 50 MB value or a long solver text must not flood the terminal.
+MESSAGE_CHARS = 290
+
+
+def _message(exc: ModalDbError, args) -> str:
+    """One line of at most MESSAGE_CHARS characters that names the file: an error raised
+    where no file is known (a solver failure, a mechanism) gets the command's scenario or
+    database in front."""
+    text = " ".join(str(exc).split())
+    if getattr(exc, "source", None) is None:
+        for name in ("scenario", "file", "results", "database"):
+            src = getattr(args, name, None)
+            if isinstance(src, str) and src not in text:
+                text = f"{src}: {text}"
+                break
+    if len(text) > MESSAGE_CHARS:
+        text = text[:MESSAGE_CHARS - 3] + "..."
+    return text
+
+
 def dispatch(prog: str, args) -> int:
     """Run a parsed command: a :class:`ModalDbError` becomes one line on stderr and exit
     status 2, Ctrl-C status 130, a closed stdout pipe a quiet 0. Shared by ``modal-db`` and
     ``maneuver``."""
+    import numpy as np
+
     try:
-        return args.func(args)
+        # An overflow or an invalid operation anywhere means numbers the model cannot carry
+        # (a modulus of 1e300, a density of 1e-300): one line instead of stray warnings and
+        # a wrong diagnosis further down.
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            return args.func(args)
     except ModalDbError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
+        print(f"{prog}: {_message(exc, args)}", file=sys.stderr)
+        return 2
+    except FloatingPointError as exc:
+        err = ModelError(f"the computation overflowed ({exc}): some number of the input is "
+                         "too large or too small for the model (check its units)")
+        print(f"{prog}: {_message(err, args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)

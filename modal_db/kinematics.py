@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .errors import ScenarioError
 from .frames import BASE, rpy_matrix
 from .scenario import Scenario
 
@@ -112,8 +113,14 @@ def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
             body_place = placement
         m, c, Ic = inertias[j.child]
         if m > 0:
-            model.appendBodyToJoint(jid, pin.Inertia(m, np.asarray(c, float),
-                                                     np.asarray(Ic, float)), body_place)
+            try:
+                inertia = pin.Inertia(m, np.asarray(c, float), np.asarray(Ic, float))
+                model.appendBodyToJoint(jid, inertia, body_place)
+            except RuntimeError as exc:  # e.g. "The 3d inertia should be positive."
+                raise ScenarioError(scen.path, f"bodies.{j.child}",
+                                    "a body whose mass and inertia Pinocchio accepts (positive "
+                                    f"and finite; {str(exc).strip().rstrip('.')})",
+                                    [m, list(c)]) from None
         bframe = model.addBodyFrame(j.child, jid, body_place, jframe)
         where[j.child] = (jid, body_place, bframe)
 

@@ -228,13 +228,18 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
                 "the stiffness with the reference node held")
         A = K.toarray()
         B = M.toarray()
-        if r:
-            # Restrict to the M-orthogonal complement of the rigid modes: exact deflation.
-            Q = sla.null_space((M @ rigid_modes).T)
-            lam, W = sla.eigh(Q.T @ A @ Q, Q.T @ B @ Q, subset_by_index=[0, count - 1])
-            V = Q @ W
-        else:
-            lam, V = sla.eigh(A, B, subset_by_index=[0, count - 1])
+        try:
+            if r:
+                # Restrict to the M-orthogonal complement of the rigid modes: exact deflation.
+                Q = sla.null_space((M @ rigid_modes).T)
+                lam, W = sla.eigh(Q.T @ A @ Q, Q.T @ B @ Q, subset_by_index=[0, count - 1])
+                V = Q @ W
+            else:
+                lam, V = sla.eigh(A, B, subset_by_index=[0, count - 1])
+        except np.linalg.LinAlgError:
+            raise SolverError("the mass matrix is not positive definite at working precision: "
+                              "check the densities, masses and inertias (and their units)"
+                              ) from None
     else:
         if solve is None:
             solve = stiffness_solver(K, M, rigid, reference_dofs)
@@ -247,6 +252,10 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
             raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
         if project is not None:
             V = project(V)
+    if np.asarray(V).shape[1] != count or not np.all(np.isfinite(lam)):
+        raise SolverError(f"the eigen-solver returned {np.asarray(V).shape[1]} finite pairs of "
+                          f"the {count} asked for: the stiffness and mass are too far apart in "
+                          "scale (check the units of moduli, densities and lengths)")
     lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), np.asarray(V, float))
     if np.any(res > RESIDUAL_TOL):
         raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
@@ -293,7 +302,11 @@ def rigid_projector(M: sp.csr_matrix, rigid: np.ndarray | None):
     n = M.shape[0]
     if rigid is None or rigid.shape[1] == 0:
         return np.zeros((n, 0)), None
-    Lc = np.linalg.cholesky(rigid.T @ (M @ rigid))
+    try:
+        Lc = np.linalg.cholesky(rigid.T @ (M @ rigid))
+    except np.linalg.LinAlgError:
+        raise SolverError("the rigid-body mass of the free structure is not positive "
+                          "definite: check the densities, masses and inertias") from None
     rm = sla.solve_triangular(Lc, rigid.T, lower=True).T
     Mrm = M @ rm
     return rm, lambda x: x - rm @ (Mrm.T @ x)
