@@ -33,7 +33,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from modal_db.cli import Parser, dispatch
+from modal_db.cli import Parser, dispatch, output_path
 from modal_db.errors import ModalDbError, ScenarioError
 
 
@@ -48,6 +48,10 @@ def _warn(msg: str) -> None:
 def _cmd_study(args) -> int:
     from .study import METHODS, study_command
 
+    if args.output:
+        output_path(args.output, "-o", args.scenario, folder=True)
+    if args.json:
+        output_path(args.json, "--json", args.scenario)
     res = study_command(args.scenario, args.output, args.json)
     data, out = res["summary"], res["dir"]
     for case, methods in data["loads"].items():
@@ -95,8 +99,13 @@ def run_command(args) -> int:
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
         f"{args.method}.h5")
-    if out.exists() and out.is_dir():
-        raise ScenarioError(scen.path, "-o", "a results file path, not a folder", str(out))
+    # Every output checked before the slew is computed.
+    output_path(out, "-o", scen.path)
+    for opt, value in (("--csv", args.csv), ("--plot", args.plot)):
+        if value:
+            output_path(value, opt, scen.path, folder=True)
+    if args.html:
+        output_path(args.html, "--html", scen.path)
 
     def log(msg):
         print(msg, file=sys.stderr)
@@ -186,6 +195,8 @@ def _cmd_view(args) -> int:
     from .viewer.scene import write_html
 
     path = Path(args.results)
+    if args.html:
+        output_path(args.html, "--html", path)
     try:
         with h5py.File(path, "r") as f:
             if args.group not in f:
@@ -212,6 +223,9 @@ def _cmd_modeshape(args) -> int:
     from .viewer.scene import scale_text, write_html
 
     scen = load_scenario(args.scenario)
+    for opt, value in (("--html", args.html), ("--png", args.png)):
+        if value:
+            output_path(value, opt, scen.path)
     q = scen.q_from_degrees(parse_at(args.at, args.scenario))
     st = build_structure(scen)
     asm = assemble(st, q)

@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
 
 from .errors import ModalDbError, ModelError, ScenarioError
 
@@ -36,6 +38,35 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str):  # noqa: D401 - argparse API
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def output_path(value: str | Path, option: str, source: str | Path, folder: bool = False
+                ) -> Path:
+    """Check an output path before any computation: a file (or, with ``folder``, a folder)
+    that can be written. Missing folders are made later, by the writer (``mkdir -p``), so
+    the first existing ancestor must be a writable folder, and the path itself must not be
+    of the other kind.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``source`` (the scenario or input file) and the option.
+    """
+    path = Path(value)
+    kind = "a folder" if folder else "a file"
+    if path.exists() and path.is_dir() != folder:
+        raise ScenarioError(source, option, f"{kind} path; it is "
+                            + ("a file" if folder else "a folder"), str(path))
+    up = path if folder and path.exists() else path.parent
+    while not up.exists() and up != up.parent:
+        up = up.parent
+    if not up.is_dir():
+        raise ScenarioError(source, option, f"{kind} path under a folder; {up} is a file",
+                            str(path))
+    if not os.access(up, os.W_OK | os.X_OK):
+        raise ScenarioError(source, option, f"{kind} path in a writable folder; {up} is not",
+                            str(path))
+    return path
 
 
 def parse_at(items: list[str], source: str) -> dict[str, float]:
@@ -94,8 +125,9 @@ def _cmd_build(args) -> int:
     from .build import build_database
 
     if args.workers is not None and args.workers < 1:
-        from .errors import ScenarioError
         raise ScenarioError(args.scenario, "--workers", "an integer >= 1", args.workers)
+    if args.output is not None:
+        output_path(args.output, "-o", args.scenario)
     r = build_database(args.scenario, args.output, workers=args.workers,
                        scheduler=args.scheduler, progress=not args.quiet)
     state = "complete" if r.complete else "incomplete"
@@ -177,6 +209,7 @@ def _cmd_verify(args) -> int:
 
 
 def _cmd_plot(args) -> int:
+    output_path(args.output, "-o", args.file)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -212,6 +245,7 @@ def _cmd_plot(args) -> int:
     a2.set_xlabel(f"{db.joints[d0]} [deg]")
     a2.set_ylim(0, 1.05)
     fig.tight_layout()
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.output, dpi=120)
     print(f"{args.output}: {db.modes} modes over {len(sel)} points")
     return 0

@@ -170,6 +170,7 @@ def create(path: Path, spec: DatabaseSpec, lay: Layout, q: np.ndarray, edges: np
            edge_axis: np.ndarray, attrs: dict) -> None:
     """Create an empty database (every dataset shaped, nothing complete), atomically."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)  # the command layer checked the path
     tmp = path.with_name(path.name + ".partial")
     with h5py.File(tmp, "w") as f:
         for k, v in attrs.items():
