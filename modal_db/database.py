@@ -26,11 +26,14 @@ import numpy as np
 
 from .errors import DatabaseError
 from .modes import DEGENERATE_GAP
-from .store import check_structure, loads_hash, open_file, read_all, spec_from_json
-
-#: Per-point datasets and the axis that indexes modes (tracking permutes and signs it).
-MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
-             "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0}
+from .store import (  # MODE_AXIS: the mode axis of each per-point dataset
+    MODE_AXIS,
+    check_structure,
+    loads_hash,
+    open_file,
+    read_all,
+    spec_from_json,
+)
 
 
 @dataclass(frozen=True)

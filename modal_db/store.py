@@ -231,12 +231,81 @@ def open_file(path: Path, mode: str = "r") -> h5py.File:
         f.close()
         raise DatabaseError(path, f"a modal database (format {FORMAT!r})",
                             "an HDF5 file of another kind")
-    ver = int(f.attrs.get("schema_version", -1))
+    raw = f.attrs.get("schema_version", -1)
+    try:
+        ver = int(raw)
+    except (TypeError, ValueError):
+        f.close()
+        raise DatabaseError(path, f"schema version {SCHEMA_VERSION} (an integer)",
+                            repr(raw)[:40]) from None
     if ver != SCHEMA_VERSION:
         f.close()
         raise DatabaseError(path, f"schema version {SCHEMA_VERSION}",
                             f"version {ver} (rebuild it with this modal-db)")
+    try:
+        check_layout(f, path)
+    except DatabaseError:
+        f.close()
+        raise
     return f
+
+
+#: Per-point datasets and the axis (after the point axis) that indexes modes.
+MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
+             "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0}
+
+
+def check_layout(f: h5py.File, path: Path) -> None:
+    """Refuse a file of our format whose attributes or datasets are missing or malformed
+    (a damaged or hand-edited file), naming the first problem, before anyone reads it.
+
+    Checked: the root attributes the readers use (``spec`` as JSON of a database spec,
+    ``q_columns``, ``structure_hash``, ``tracking_complete``); the grid, point and edge
+    datasets with their shapes against the spec (P points, m stored modes); and, once the
+    tracking is marked complete, its datasets.
+    """
+    def bad(what: str):
+        return DatabaseError(path, "an intact modal database", what)
+
+    for key in ("spec", "q_columns", "structure_hash", "tracking_complete"):
+        if key not in f.attrs:
+            raise bad(f"no root attribute {key!r}")
+    try:
+        spec = spec_from_json(str(f.attrs["spec"]))
+        cols = json.loads(str(f.attrs["q_columns"]))
+        int(f.attrs["tracking_complete"])
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise bad(f"a malformed root attribute ({type(exc).__name__}: "
+                  f"{str(exc)[:60]})") from None
+    if not isinstance(cols, list) or not all(isinstance(c, int) for c in cols):
+        raise bad("q_columns that is not a list of integers")
+
+    def dataset(name: str, lead: tuple):
+        if name not in f or not isinstance(f[name], h5py.Dataset):
+            raise bad(f"no dataset /{name}")
+        shape = f[name].shape
+        if shape[:len(lead)] != lead:
+            raise bad(f"/{name} of shape {shape}, where {lead} + ... was expected")
+        return shape
+
+    P = dataset("grid/q", ())[0] if "grid/q" in f else None
+    if P is None:
+        raise bad("no dataset /grid/q")
+    for name in ("grid/point_names", "grid/load_names"):
+        dataset(name, ())
+    E = dataset("grid/edges", ())[0]
+    dataset("points/complete", (P,))
+    m = spec.count
+    for name, ax in MODE_AXIS.items():
+        shape = dataset(f"points/{name}", (P,))
+        if len(shape) <= ax + 1 or shape[ax + 1] != m:
+            raise bad(f"/points/{name} of shape {shape}, without {m} modes on axis {ax + 1}")
+    if E:
+        dataset("edges/overlap", (E, m, m))
+    if int(f.attrs["tracking_complete"]):
+        dataset("tracking/order", (P,))
+        dataset("tracking/sign", (P,))
+        dataset("tracking/edge_mac", (E,))
 
 
 def rewrite(path: Path) -> None:

@@ -1,0 +1,104 @@
+"""Files that are HDF5 but not ours, or ours but damaged (issue 13), through every command
+that reads a database: one line naming the file, exit status 2, no traceback, nothing
+written, and the file itself left as it was."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+from conftest import SCENARIOS
+
+from maneuver.cli import main as maneuver
+from modal_db.cli import main as modal_db
+
+SLEW = "two_link_arm.toml"
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory):
+    d = tmp_path_factory.mktemp("good")
+    scen = shutil.copy(SCENARIOS / SLEW, d / SLEW)
+    assert modal_db(["build", str(scen), "-q"]) == 0
+    return d / SLEW, d / (SLEW.replace(".toml", ".db.h5"))
+
+
+def _del_attr(name):
+    return lambda f: f.attrs.__delitem__(name)
+
+
+def _set_attr(name, value):
+    return lambda f: f.attrs.__setitem__(name, value)
+
+
+def _del(name):
+    return lambda f: f.__delitem__(name)
+
+
+def _reshape(name, cut):
+    def edit(f):
+        d = f[name][()]
+        del f[name]
+        f[name] = cut(d)
+    return edit
+
+
+DAMAGE = {
+    "no spec": _del_attr("spec"),
+    "spec not JSON": _set_attr("spec", "{not json"),
+    "spec JSON of the wrong kind": _set_attr("spec", "[1, 2, 3]"),
+    "schema version a string": _set_attr("schema_version", "one"),
+    "schema version 99": _set_attr("schema_version", 99),
+    "no q_columns": _del_attr("q_columns"),
+    "q_columns not a list": _set_attr("q_columns", '"elbow"'),
+    "no grid": _del("grid"),
+    "no points/omega": _del("points/omega"),
+    "omega with too few modes": _reshape("points/omega", lambda d: d[:, :2]),
+    "point maps of one point less": _reshape("points/point_maps", lambda d: d[:-1]),
+    "no tracking": _del("tracking"),
+    "no overlaps": _del("edges/overlap"),
+}
+
+
+def _commands(scen, db, out):
+    return [
+        (modal_db, ["info", str(db)]),
+        (modal_db, ["verify", str(db)]),
+        (modal_db, ["plot", str(db), "-o", str(out / "p.png")]),
+        (maneuver, ["run", str(scen), "--db", str(db), "--fps", "0", "-o", str(out / "r.h5")]),
+    ]
+
+
+@pytest.mark.parametrize("damage", sorted(DAMAGE))
+def test_damaged_database_is_one_line_for_every_reader(damage, good, tmp_path, capsys):
+    scen, src = good
+    db = tmp_path / "db.h5"
+    shutil.copy(src, db)
+    with h5py.File(db, "r+") as f:
+        DAMAGE[damage](f)
+    digest = hashlib.sha256(db.read_bytes()).hexdigest()
+    out = tmp_path / "out"
+    out.mkdir()
+    for fn, argv in _commands(scen, db, out):
+        status = fn(argv)
+        err = capsys.readouterr().err.strip()
+        assert status in (1, 2) if argv[0] == "verify" else status == 2, (argv[0], err)
+        assert len(err.splitlines()) == 1 and len(err) <= 300, (argv[0], err)
+        assert str(db) in err and "Traceback" not in err, (argv[0], err)
+        assert list(out.iterdir()) == [], argv[0]
+    assert hashlib.sha256(db.read_bytes()).hexdigest() == digest
+
+
+def test_hdf5_of_another_kind_is_refused(tmp_path, capsys, good):
+    scen, _ = good
+    db = tmp_path / "foreign.h5"
+    with h5py.File(db, "w") as f:
+        f["x"] = np.arange(3)
+    out = tmp_path / "out"
+    out.mkdir()
+    for fn, argv in _commands(scen, db, out):
+        assert fn(argv) == 2
+        assert "another kind" in capsys.readouterr().err
