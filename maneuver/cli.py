@@ -156,16 +156,18 @@ def run_command(args) -> int:
     return 0
 
 
-def _positive(kind):
-    def parse(text: str):
-        import argparse
+def _positive(kind, zero: bool = False):
+    """argparse type: a finite number > 0 (or >= 0 with ``zero``)."""
+    import math
 
+    def parse(text: str):
         try:
             v = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        if not (math.isfinite(v) and (v >= 0 if zero else v > 0)):
+            what = "a finite number >= 0" if zero else "a positive finite number"
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
         return v
     return parse
 
@@ -229,7 +231,11 @@ def _cmd_modeshape(args) -> int:
     q = scen.q_from_degrees(parse_at(args.at, args.scenario))
     st = build_structure(scen)
     asm = assemble(st, q)
-    count = max(args.mode, scen.mode_count)
+    n_elastic = asm.n - (len(asm.rigid_dirs) if asm.free else 0)
+    if args.mode > n_elastic:
+        raise ScenarioError(args.scenario, "--mode", f"a mode number from 1 to {n_elastic} "
+                            "(the model's elastic DOFs)", args.mode)
+    count = min(max(args.mode, scen.mode_count), n_elastic)
     ms = system_modes(asm, count)
     if not 1 <= args.mode <= ms.count:
         raise ScenarioError(args.scenario, "--mode", f"a mode number from 1 to {ms.count}",
@@ -338,9 +344,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "offline)")
     r.add_argument("--view", action="store_true", help="show the animation in MeshCat "
                    "(loopback only) after the run, until Ctrl-C")
-    r.add_argument("--scale", type=float, help="deformation scale of the animation "
+    r.add_argument("--scale", type=_positive(float), help="deformation scale of the animation "
                    "(default: automatic, stated)")
-    r.add_argument("--fps", type=float, default=30.0, help="animation frame rate (default 30)")
+    r.add_argument("--fps", type=_positive(float, zero=True), default=30.0,
+                   help="animation frame rate (default 30; 0: no animation)")
     r.set_defaults(func=_cmd_run)
     c = sub.add_parser("compare", help="one results file against another (a reference)")
     c.add_argument("results", help="results file to judge")

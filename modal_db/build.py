@@ -204,9 +204,9 @@ class _Dask:
             raise DatabaseError(address, "dask[distributed] installed for --scheduler") from None
         try:
             self.client = Client(address, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise DatabaseError(address, "a reachable Dask scheduler (tcp://HOST:PORT)",
-                                str(exc).splitlines()[0]) from None
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:  # ValueError: malformed
+            raise DatabaseError(f"--scheduler {address!r}", "a reachable Dask scheduler "
+                                "(tcp://HOST:PORT)", str(exc).splitlines()[0]) from None
         self.workers = max(1, len(self.client.scheduler_info()["workers"]))
         self.where = f"Dask scheduler {address}, {self.workers} workers"
 
@@ -330,8 +330,10 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
     spec = parse_database(scen)
     out = Path(out) if out else default_output(scenario_path)
     executor = _Executor(workers, scheduler, in_process=_small(scen, spec))
-    if not out.exists() and scheduler is None:
-        executor.get()  # spawn the workers now: their imports overlap the set-up below
+    if not out.exists():
+        # Local workers: spawned now, their imports overlap the set-up below. A scheduler:
+        # connected now, so that an unreachable or malformed address leaves no file behind.
+        executor.get()
     try:
         st = build_structure(scen)
         loads = parse_loads(scen)

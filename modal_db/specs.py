@@ -182,5 +182,10 @@ class Scenario:
                 raise ScenarioError(self.path, f"{field} {key}",
                                     "the name of a revolute joint: " + ", ".join(names) if names
                                     else "no joint (this structure has no revolute joint)", key)
+            j = self.movable[names.index(key)]
+            lo, hi = (math.degrees(x) for x in j.limits)
+            if not (math.isfinite(deg) and lo - 1e-9 <= deg <= hi + 1e-9):
+                raise ScenarioError(self.path, f"{field} {key}",
+                                    f"an angle within the joint limits [{lo:g}, {hi:g}] deg", deg)
             q[names.index(key)] = math.radians(deg)
         return q

@@ -203,4 +203,4 @@ def test_modeshape_command_writes_a_page(tmp_path, capsys):
     assert "mode 2" in text and "elbow=45 deg" in text and "deformation x" in text
     assert out.stat().st_size > 800_000
     assert main(["modeshape", str(ARM), "--mode", "99", "--html", str(out)]) == 2
-    assert "99 elastic modes asked for" in capsys.readouterr().err
+    assert "--mode: expected a mode number from 1 to 48" in capsys.readouterr().err

@@ -1,0 +1,90 @@
+"""Command-line options (issue 13): numbers out of range, non-finite or of the wrong kind,
+angles beyond the joint limits, a malformed scheduler address. One line naming the option,
+exit status 2, no traceback, nothing written."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+from conftest import SCENARIOS
+
+from maneuver.cli import main as maneuver
+from modal_db.cli import main as modal_db
+
+SLEW = "two_link_arm.toml"
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    d = tmp_path_factory.mktemp("shipped")
+    scen = shutil.copy(SCENARIOS / SLEW, d / SLEW)
+    assert modal_db(["build", str(scen), "-q"]) == 0
+    return d / SLEW
+
+
+CASES = [  # (program, arguments after the scenario, option named in the message)
+    ("maneuver run", ["--fps", "-1"], "--fps"),
+    ("maneuver run", ["--fps", "inf"], "--fps"),
+    ("maneuver run", ["--fps", "nan"], "--fps"),
+    ("maneuver run", ["--scale", "-2"], "--scale"),
+    ("maneuver run", ["--scale", "inf"], "--scale"),
+    ("maneuver run", ["--scale", "nan"], "--scale"),
+    ("maneuver run", ["--exudyn-split", "0", "--method", "exudyn"], "--exudyn-split"),
+    ("maneuver run", ["--exudyn-step", "inf", "--method", "exudyn"], "--exudyn-step"),
+    ("maneuver run", ["--exudyn-step", "0.01"], "--exudyn-step"),
+    ("maneuver modeshape", ["--at", "shoulder=720"], "--at shoulder"),
+    ("maneuver modeshape", ["--at", "shoulder=inf"], "--at shoulder"),
+    ("maneuver modeshape", ["--at", "shoulder=nan"], "--at shoulder"),
+    ("maneuver modeshape", ["--at", "wrist=10"], "--at wrist"),
+    ("maneuver modeshape", ["--mode", "0"], "--mode"),
+    ("maneuver modeshape", ["--mode", "99"], "--mode"),
+    ("maneuver modeshape", ["--fps", "-3"], "--fps"),
+    ("modal-db modes", ["--at", "shoulder=720"], "--at shoulder"),
+    ("modal-db modes", ["--at", "elbow=-inf"], "--at elbow"),
+    ("modal-db modes", ["--at", "elbow"], "--at"),
+    ("modal-db modes", ["--count", "0"], "--count"),
+    ("modal-db modes", ["--count", "100000"], "100000"),
+    ("modal-db build", ["--workers", "0"], "--workers"),
+    ("modal-db build", ["--scheduler", "not a url"], "--scheduler"),
+]
+
+
+@pytest.mark.parametrize("prog,args,option", CASES, ids=[" ".join([c[0]] + c[1]) for c in CASES])
+def test_bad_option_is_one_line(prog, args, option, shipped, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    tool, command = prog.split()
+    argv = [command, str(shipped)] + args
+    if command == "run":
+        argv += ["-o", str(out / "r.h5")]
+    elif command == "modeshape":
+        argv += ["--html", str(out / "m.html")]
+    elif command == "build":
+        argv += ["-o", str(out / "db.h5"), "-q"]
+    fn = maneuver if tool == "maneuver" else modal_db
+    try:
+        status = fn(argv)
+    except SystemExit as exc:  # argparse's own errors
+        status = exc.code
+    err = capsys.readouterr().err.strip()
+    assert status == 2, err
+    assert len(err.splitlines()) == 1 and len(err) <= 300, err
+    assert option in err and "Traceback" not in err, err
+    assert list(out.iterdir()) == []
+
+
+def test_unreachable_scheduler_is_one_line_and_leaves_no_file(shipped, tmp_path):
+    # In a subprocess: Dask's client keeps an event loop that a refused connection can leave
+    # waiting inside pytest's process. 60 s guards against a hang only.
+    import subprocess
+    import sys
+
+    out = tmp_path / "db.h5"
+    p = subprocess.run([sys.executable, "-m", "modal_db.cli", "build", str(shipped), "-o",
+                        str(out), "-q", "--scheduler", "tcp://127.0.0.1:1"],
+                       capture_output=True, text=True, timeout=60)
+    err = p.stderr.strip()
+    assert p.returncode == 2, err
+    assert len(err.splitlines()) == 1 and "--scheduler" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
