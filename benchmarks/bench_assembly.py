@@ -12,7 +12,9 @@ shipped L-beam unfold (48 DOF) and the lattice boom slew (20,232 DOF):
 * ``assemble(structure, q)`` at a configuration off the grid (best of 5 REPEAT calls);
 * one step of the floating-frame full-order reference (``integrate_full_order``,
   ``method="floating-frame"``, tip point recorded, joint torque on): the time of a run of
-  STEPS + 1 time levels minus a run of 1 level, over STEPS (best of REPEAT runs).
+  STEPS + 1 time levels minus a run of 1 level, over STEPS (best of REPEAT runs); like for
+  like, without the geometric stiffness the baseline does not have, and, for this tree, with
+  it (one more sparse solve per step).
 
 Writes benchmarks/results_assembly.md and, with --update-readme, the README block between
 its ``bench_assembly`` markers.
@@ -61,20 +63,30 @@ def timed_assemble():
 
 best_asm = min(timed_assemble() for _ in range(5 * repeat))
 
-def run(nt):
+import inspect
+has_kg = "geometric" in inspect.signature(integrate_full_order).parameters
+
+def run(nt, kg=False):
     t = np.linspace(0.0, 0.01 * max(nt - 1, 1), nt)
     q = q0 + 0.05 * t[:, None] * np.ones((1, nq))
     v = np.full((nt, nq), 0.05)
     a = np.zeros((nt, nq))
     pts = tuple(p.name for p in scen.points)[:1]
+    kw = {"geometric": kg} if has_kg else {}
     t0 = time.perf_counter()
-    integrate_full_order(st, t, q, v, a, [], "floating-frame", pts)
+    integrate_full_order(st, t, q, v, a, [], "floating-frame", pts, **kw)
     return time.perf_counter() - t0
 
-run(2)
-one = min(run(1) for _ in range(repeat))
-many = min(run(steps + 1) for _ in range(repeat))
-print(json.dumps({"n": int(asm.n), "assemble": best_asm, "step": (many - one) / steps}))
+def step(kg=False):
+    run(2, kg)
+    one = min(run(1, kg) for _ in range(repeat))
+    many = min(run(steps + 1, kg) for _ in range(repeat))
+    return (many - one) / steps
+
+out = {"n": int(asm.n), "assemble": best_asm, "step": step(False)}
+if has_kg:
+    out["step_kg"] = step(True)
+print(json.dumps(out))
 """
 
 
@@ -119,13 +131,14 @@ def main(argv: list[str] | None = None) -> int:
              f"whole run {time.time() - t_start:.0f} s. Best of {REPEAT}.",
              "",
              "| structure | DOF | assemble, before | after | ratio "
-             "| floating-frame step, before | after | ratio |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| floating-frame step, before | after | ratio | after, with K_G |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for label, n, old, new in rows:
         lines.append(f"| {label} | {n:,} | {old['assemble'] * 1e3:.2f} ms "
                      f"| {new['assemble'] * 1e3:.2f} ms | {old['assemble'] / new['assemble']:.1f}x "
                      f"| {old['step'] * 1e3:.1f} ms | {new['step'] * 1e3:.1f} ms "
-                     f"| {old['step'] / new['step']:.1f}x |")
+                     f"| {old['step'] / new['step']:.1f}x "
+                     f"| {new.get('step_kg', float('nan')) * 1e3:.1f} ms |")
     text = "\n".join(lines) + "\n"
     (ROOT / "benchmarks" / "results_assembly.md").write_text(text)
     print(text)
