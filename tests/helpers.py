@@ -7,15 +7,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import pinocchio as pin
 
 from maneuver.viewer.frames import DEFAULT_FPS, PALETTE, BodyFrames, Frames
-from modal_db.kinematics import Tree, pin_configuration
 
 
-def frame_jacobian(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
+def frame_jacobian(tree, q: np.ndarray, frame: int) -> np.ndarray:
     """6 x nq Jacobian of a frame w.r.t. the scenario angles, LOCAL_WORLD_ALIGNED (linear rows
-    first), base at rest."""
+    first), base at rest. (Pinocchio imported here: the viewer tests' child programs import
+    this module for synthetic_frames and must stay as light as they were.)"""
+    import pinocchio as pin
+
+    from modal_db.kinematics import pin_configuration
+
     data = tree.model.createData()
     J = pin.computeFrameJacobian(tree.model, data, pin_configuration(tree, q), frame,
                                  pin.LOCAL_WORLD_ALIGNED)
