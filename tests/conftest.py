@@ -56,3 +56,17 @@ def write_toml(tmp_path):
         p.write_text(text)
         return p
     return _write
+
+
+@pytest.fixture(scope="module")
+def two_link_arm(tmp_path_factory) -> Path:
+    """A copy of the shipped two-link arm with its database built beside it
+    (``two_link_arm.db.h5``), for the bad-input families that need a real run."""
+    import shutil
+
+    from modal_db.cli import main
+
+    d = tmp_path_factory.mktemp("two_link_arm")
+    scen = Path(shutil.copy(SCENARIOS / "two_link_arm.toml", d / "two_link_arm.toml"))
+    assert main(["build", str(scen), "-q"]) == 0
+    return scen

@@ -10,20 +10,14 @@ import shutil
 import h5py
 import numpy as np
 import pytest
-from conftest import SCENARIOS
 
 from maneuver.cli import main as maneuver
 from modal_db.cli import main as modal_db
 
-SLEW = "two_link_arm.toml"
 
-
-@pytest.fixture(scope="module")
-def good(tmp_path_factory):
-    d = tmp_path_factory.mktemp("good")
-    scen = shutil.copy(SCENARIOS / SLEW, d / SLEW)
-    assert modal_db(["build", str(scen), "-q"]) == 0
-    return d / SLEW, d / (SLEW.replace(".toml", ".db.h5"))
+@pytest.fixture
+def good(two_link_arm):
+    return two_link_arm, two_link_arm.with_name("two_link_arm.db.h5")
 
 
 def _del_attr(name):

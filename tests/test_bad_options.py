@@ -4,23 +4,15 @@ exit status 2, no traceback, nothing written."""
 
 from __future__ import annotations
 
-import shutil
-
 import pytest
-from conftest import SCENARIOS
 
 from maneuver.cli import main as maneuver
 from modal_db.cli import main as modal_db
 
-SLEW = "two_link_arm.toml"
 
-
-@pytest.fixture(scope="module")
-def shipped(tmp_path_factory):
-    d = tmp_path_factory.mktemp("shipped")
-    scen = shutil.copy(SCENARIOS / SLEW, d / SLEW)
-    assert modal_db(["build", str(scen), "-q"]) == 0
-    return d / SLEW
+@pytest.fixture
+def shipped(two_link_arm):
+    return two_link_arm
 
 
 CASES = [  # (program, arguments after the scenario, option named in the message)

@@ -7,7 +7,6 @@ status 2, and nothing is written.
 
 from __future__ import annotations
 
-import shutil
 import time
 
 import pytest
@@ -16,15 +15,10 @@ from conftest import SCENARIOS
 from maneuver.cli import main as maneuver
 from modal_db.cli import main as modal_db
 
-SLEW = "two_link_arm.toml"
 
-
-@pytest.fixture(scope="module")
-def shipped(tmp_path_factory):
-    d = tmp_path_factory.mktemp("shipped")
-    scen = shutil.copy(SCENARIOS / SLEW, d / SLEW)
-    assert modal_db(["build", str(scen), "-q"]) == 0
-    return d / SLEW
+@pytest.fixture
+def shipped(two_link_arm):
+    return two_link_arm
 
 
 def _places(tmp):
