@@ -38,7 +38,6 @@ CASES = [  # (program, arguments after the scenario, option named in the message
     ("modal-db modes", ["--count", "0"], "--count"),
     ("modal-db modes", ["--count", "100000"], "100000"),
     ("modal-db build", ["--workers", "0"], "--workers"),
-    ("modal-db build", ["--scheduler", "not a url"], "--scheduler"),
 ]
 
 
@@ -66,15 +65,17 @@ def test_bad_option_is_one_line(prog, args, option, shipped, tmp_path, capsys):
     assert list(out.iterdir()) == []
 
 
-def test_unreachable_scheduler_is_one_line_and_leaves_no_file(shipped, tmp_path):
-    # In a subprocess: Dask's client keeps an event loop that a refused connection can leave
-    # waiting inside pytest's process. 60 s guards against a hang only.
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:1", "not a url"])
+def test_bad_scheduler_is_one_line_and_leaves_no_file(address, shipped, tmp_path):
+    # In a subprocess: a Dask client started in pytest's own process keeps an event loop
+    # that a refused connection can leave waiting, and its signal set-up reached later
+    # tests' children (a SIGINT test timed out after it). 60 s guards against a hang only.
     import subprocess
     import sys
 
     out = tmp_path / "db.h5"
     p = subprocess.run([sys.executable, "-m", "modal_db.cli", "build", str(shipped), "-o",
-                        str(out), "-q", "--scheduler", "tcp://127.0.0.1:1"],
+                        str(out), "-q", "--scheduler", address],
                        capture_output=True, text=True, timeout=60)
     err = p.stderr.strip()
     assert p.returncode == 2, err
