@@ -102,6 +102,10 @@ def test_port_taken_gives_one_warning_line_and_no_ops(capsys):
 
 SCRIPT = textwrap.dedent("""
     import os, signal, sys, time
+    # Ctrl-C raises KeyboardInterrupt even when this program inherits SIGINT ignored (a
+    # non-interactive shell ignores it in background jobs, and CPython then installs no
+    # handler): the test is about the viewer's clean-up, not the caller's shell.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from maneuver.viewer.live import LiveViewer
     sys.path.insert(0, sys.argv[2])
     from helpers import synthetic_frames
