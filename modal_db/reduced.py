@@ -73,11 +73,6 @@ class PointData:
     node_shapes: np.ndarray | None
 
 
-def node_frame_ids(structure: Structure) -> np.ndarray:
-    """Pinocchio frame ids of every FE node, in global node order, shape (N,)."""
-    return np.concatenate([structure.tree.node_frames[b] for b in structure.meshes])
-
-
 def node_jacobian(structure: Structure, q: np.ndarray) -> np.ndarray:
     """d(node position, node rotation)/dq of every FE node, base frame, shape (6 N, nq).
 

@@ -11,6 +11,11 @@ import numpy as np
 from maneuver.viewer.frames import DEFAULT_FPS, PALETTE, BodyFrames, Frames
 
 
+def node_frame_ids(structure) -> np.ndarray:
+    """Pinocchio frame ids of every FE node, in global node order, shape (N,)."""
+    return np.concatenate([structure.tree.node_frames[b] for b in structure.meshes])
+
+
 def frame_jacobian(tree, q: np.ndarray, frame: int) -> np.ndarray:
     """6 x nq Jacobian of a frame w.r.t. the scenario angles, LOCAL_WORLD_ALIGNED (linear rows
     first), base at rest. (Pinocchio imported here: the viewer tests' child programs import

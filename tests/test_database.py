@@ -18,7 +18,7 @@ import h5py
 import numpy as np
 import pytest
 from conftest import SCENARIOS, beam_table
-from helpers import frame_jacobian
+from helpers import frame_jacobian, node_frame_ids
 
 from modal_db import assemble, build_structure, load_scenario, system_modes
 from modal_db.build import build_database
@@ -34,7 +34,7 @@ from modal_db.database import (
 from modal_db.errors import DatabaseError
 from modal_db.loads import point_map
 from modal_db.modes import DENSE_LIMIT
-from modal_db.reduced import node_frame_ids, node_jacobian
+from modal_db.reduced import node_jacobian
 
 ROOT = SCENARIOS.parent
 PY = str(ROOT / ".venv" / "bin" / "python")
