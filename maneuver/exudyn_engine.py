@@ -74,6 +74,14 @@ ABS_TOL_PER_STIFFNESS = 1e-12
 # Each beam gets at least this many Exudyn elements: the linear geometrically exact element
 # converges like a second-order element; the convergence test shows the peak settled to < 0.1 %.
 MIN_ELEMENTS_PER_BEAM = 16
+# The 3D model (Euler-parameter nodes, index-3 joint constraints) with the planar model's Newton
+# tolerance (1e-4) drifts and then diverges at small steps (the 3D unfold at 2.5 ms: Newton
+# fails after 2.7 s; at 1.3 ms the tip is 9 % and the torque 300x off the 2D run). 1e-6 holds
+# at every step tried (12, 2.5, 1.3 ms: tip within 5e-5 of the 2D run), and rho_inf 0.9 calms
+# the joint multipliers (torque within 3e-4 of the 2D run at 1.3 ms, 1e-2 with 0.98); its
+# damping of the resolved band at >= 20 steps per period is below what the convergence test
+# resolves (tests/test_exudyn.py).
+SPATIAL_SETTINGS = {"spectral_radius": 0.9, "newton_tol": 1e-6}
 INSTALL_HINT = "pip install 'flexslew[exudyn]' (or pip install exudyn)"
 
 
@@ -94,9 +102,10 @@ class EngineSettings:
     split : Exudyn beam elements per FE element of ours
     step : s, constant time step
     spectral_radius : generalized-alpha rho_infinity (0.98: barely any numerical damping of the
-        resolved band, enough to calm the unresolved axial and shear modes)
-    newton_tol : Newton's relative tolerance (1e-6 fails at the start of slow motions where
-        the residual is tiny; LIBRARY-NOTES)
+        resolved band, enough to calm the unresolved axial and shear modes; 3D models get
+        ``SPATIAL_SETTINGS``)
+    newton_tol : Newton's relative tolerance (planar: 1e-6 fails at the start of slow motions
+        where the residual is tiny, LIBRARY-NOTES; 3D: ``SPATIAL_SETTINGS``)
     """
 
     split: int
@@ -110,7 +119,8 @@ class EngineSettings:
                     if len(m.elements)]
         els = (f"{min(per_beam)}-{max(per_beam)}" if per_beam and min(per_beam) != max(per_beam)
                else str(per_beam[0]) if per_beam else "0")
-        return (f"2D geometrically exact beams, {els} elements per body ({self.split} per FE "
+        dim = "2D" if structure.scenario.planar else "3D"
+        return (f"{dim} geometrically exact beams, {els} elements per body ({self.split} per FE "
                 f"element), step {1e3 * self.step:.4g} ms, generalized-alpha "
                 f"rho_inf {self.spectral_radius:g}")
 
@@ -124,9 +134,10 @@ def check_representable(structure: Structure, source, loads=()) -> None:
         raise ScenarioError(source, f"loads.{name}", "no [slew] loads on a free base for "
                             "--method exudyn (their base-frame direction moves with the "
                             "mean-axis frame, which the engine run only knows afterwards)", name)
-    if not scen.planar:
-        raise ScenarioError(source, "base.planar", "a planar scenario for --method exudyn "
-                            "(3D structures are not built in Exudyn yet)", False)
+    if not scen.planar and scen.base == "free":
+        raise ScenarioError(source, "base.type", "a clamped base for a 3D scenario with "
+                            "--method exudyn (the free-floating base is built for planar "
+                            "scenarios only)", "free")
     for b in scen.bodies:
         if not isinstance(b, (BeamSpec, RigidSpec)):
             raise ScenarioError(source, f"bodies.{b.name}.type", "beam or rigid bodies for "
@@ -153,7 +164,9 @@ def choose_settings(structure: Structure, dt_max: float, split: int | None = Non
     if split is None:
         counts = [len(m.elements) for m in structure.meshes.values() if len(m.elements)]
         split = max(2, math.ceil(MIN_ELEMENTS_PER_BEAM / min(counts))) if counts else 1
-    return EngineSettings(split=int(split), step=float(step if step is not None else dt_max))
+    extra = {} if structure.scenario.planar else SPATIAL_SETTINGS
+    return EngineSettings(split=int(split), step=float(step if step is not None else dt_max),
+                          **extra)
 
 
 @dataclass(frozen=True)
@@ -203,7 +216,7 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
 
     from modal_db.kinematics import place
 
-    from .exudyn_model import build_planar, rotz
+    from .exudyn_model import build_planar, build_spatial, rotz
 
     scen = structure.scenario
     source = source or scen.path
@@ -215,7 +228,8 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     n_steps = max(1, math.ceil(duration / settings.step - 1e-9))
     drives = {j.name: _script_offset(slew.scripts[k], float(q0[k]), duration / n_steps, n_steps)
               for k, j in enumerate(scen.movable)}
-    model = build_planar(mbs, exu, ei, structure, pl, settings.split, drives)
+    build = build_planar if scen.planar else build_spatial
+    model = build(mbs, exu, ei, structure, pl, settings.split, drives)
     for spec, prof in loads:
         _add_load(mbs, ei, structure, spec, prof, model, pl, slew)
 
@@ -232,7 +246,11 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     def sensor(g, kind):
         return mbs.AddSensor(ei.SensorNode(nodeNumber=int(model.node[g]), storeInternal=True,
                                            outputVariableType=kind))
-    sensors = {g: sensor(g, out.Coordinates) for g in sorted(wanted)}
+    if model.spatial:
+        sensors = {g: (sensor(g, out.Position), sensor(g, out.RotationMatrix))
+                   for g in sorted(wanted)}
+    else:
+        sensors = {g: sensor(g, out.Coordinates) for g in sorted(wanted)}
 
     mbs.Assemble()
     _solve(mbs, exu, settings, duration, n_steps, model.max_stiffness, source)
@@ -240,6 +258,10 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
 
     def read(g):
         """Times (nt,), world positions (nt, 3) and node frames (nt, 3, 3) of our node g."""
+        if model.spatial:
+            d = mbs.GetSensorStoredData(sensors[g][0])
+            R = mbs.GetSensorStoredData(sensors[g][1])[:, 1:].reshape(-1, 3, 3)
+            return d[:, 0], d[:, 1:4], R
         d = mbs.GetSensorStoredData(sensors[g])
         pos = model.pos0[g] + np.column_stack([d[:, 1], d[:, 2], np.zeros(len(d))])
         return d[:, 0], pos, rotz(d[:, 3]) @ model.rot0[g]
@@ -343,7 +365,8 @@ def _add_load(mbs, ei, structure, spec, prof, model, pl, slew) -> None:
     if spec.type == "force" and np.linalg.norm(off_body) > 1e-9:
         r = model.rot0[g].T @ (pl.rotation[point.body] @ off_body)
         marker = mbs.AddMarker(ei.MarkerBodyPosition(bodyNumber=model.body_obj[g],
-                                                     localPosition=[r[0], r[1], 0.0]))
+                                                     localPosition=list(r) if model.spatial
+                                                     else [r[0], r[1], 0.0]))
     elif spec.type == "force":
         marker = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node))
     else:
@@ -442,7 +465,16 @@ def engine_motion(structure: Structure, run: EngineRun, q: np.ndarray,
                 [_angle(R0_body[b]) for b in range(len(names))])
             guess = _mean_axis_pose(Mb, x[:, :2], th_rel, X[:, :2], ang[body_of_node], guess)
             pose[i] = guess
-        if i in rec_slot:
+        if i in rec_slot and not scen.planar:
+            # Clamped 3D: displacement and the rotation vector of the world elastic rotation
+            # R(t) (turn R0)^T of each node (small: our elastic rotation DOFs).
+            from scipy.spatial.transform import Rotation
+
+            rigid = turn[body_of_node] @ run.node_rotation0
+            elastic_rot = run.node_rotation[slot[i]] @ rigid.transpose(0, 2, 1)
+            full = np.column_stack([x - X, Rotation.from_matrix(elastic_rot).as_rotvec()])
+            u_rec[rec_slot[i]] = full.reshape(-1)
+        elif i in rec_slot:
             full = np.zeros((len(X), 6))
             u, th = _residual(x[:, :2], np.arctan2(rel[:, 1, 0], rel[:, 0, 0]), X[:, :2],
                               pose[i])

@@ -1,5 +1,5 @@
 """A structure as an Exudyn multibody system: nodes, geometrically exact beams, rigid inertias,
-joints and sensors (planar structures). Called by :func:`maneuver.exudyn_engine.simulate`,
+joints and sensors, planar (:func:`build_planar`) or spatial (:func:`build_spatial`). Called by :func:`maneuver.exudyn_engine.simulate`,
 which owns the settings, the solve and the outputs; the mapping of our data onto Exudyn's
 items (and why) is in that module's docstring.
 
@@ -31,6 +31,7 @@ class Model:
     torque : per movable joint, (sensor, factor, component) or None: the drive's torque on
         the child is factor times the component of the sensor's value
     max_stiffness : N, the largest axial or shear stiffness (Newton's tolerance scale)
+    spatial : 3D nodes (position and rotation matrix sensors) rather than planar ones
     """
 
     node: np.ndarray
@@ -39,6 +40,7 @@ class Model:
     body_obj: dict
     torque: list
     max_stiffness: float
+    spatial: bool = False
 
 
 def rotz(phi) -> np.ndarray:
@@ -177,3 +179,117 @@ def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dic
             objectNumber=obj, storeInternal=True,
             outputVariableType=exu.OutputVariableType.Force)), -sign, 0)
     return Model(node, pos0, rot0, body_obj, torque, max_k)
+
+
+def _axis_frame(z: np.ndarray) -> np.ndarray:
+    """A right-handed orthonormal frame (3, 3) whose third column is the unit vector z."""
+    z = z / np.linalg.norm(z)
+    x = np.cross([0.0, 1.0, 0.0] if abs(z[1]) < 0.9 else [1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _inertia6(I: np.ndarray) -> list:
+    """Exudyn's inertia ordering [Jxx, Jyy, Jzz, Jyz, Jxz, Jxy] of a 3x3 tensor."""
+    return [I[0, 0], I[1, 1], I[2, 2], I[1, 2], I[0, 2], I[0, 1]]
+
+
+def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: dict) -> Model:
+    """The spatial system (clamped base): every node a 3D rigid-body node with Euler
+    parameters (``NodeRigidBodyEP``, singularity-free, for the implicit solver), beams
+    ``ObjectBeamGeometricallyExact`` (Simo-Reissner, section stiffness
+    diag(EA, GA_y, GA_z, GJ, EI_y, EI_z), section inertia rho diag(I_y + I_z, I_y, I_z) about
+    the beam's axes, the node frames being the element frames), inertias ``ObjectRigidBody``
+    on their node, joints ``ObjectJointGeneric`` between the parent's point and the child's
+    root node in a joint frame whose z is the joint axis: all six axes held, the rotation
+    about z offset by the scripted q(t) - q(0); an elastic joint frees that axis and adds a
+    torsional spring about the scripted angle. ``drives`` as in :func:`build_planar`."""
+    from exudyn.rigidBodyUtilities import RotationMatrix2EulerParameters
+
+    scen = structure.scenario
+    pos0, rot0 = _node_frames(structure, pl)
+
+    def add_node(p, g):
+        return mbs.AddNode(ei.NodeRigidBodyEP(referenceCoordinates=list(p) + list(
+            RotationMatrix2EulerParameters(rot0[g]))))
+    node = np.array([add_node(pos0[g], g) for g in range(len(pos0))], dtype=int)
+
+    max_k = 1.0
+    for body, s, chain, L in _chains(structure, pos0, split, add_node):
+        L_b = scen.body(body).length
+        # Shear along y goes with bending about z, along z with bending about y.
+        shear_y, shear_z = _shear(s, s.E * s.Iz, L_b), _shear(s, s.E * s.Iy, L_b)
+        sec = exu.BeamSection()
+        sec.stiffnessMatrix = np.diag([s.E * s.A, shear_y, shear_z, s.G * s.J, s.E * s.Iy,
+                                       s.E * s.Iz])
+        sec.inertia = s.rho * np.diag([s.Iy + s.Iz, s.Iy, s.Iz])
+        sec.massPerLength = s.rho * s.A
+        max_k = max(max_k, s.E * s.A, shear_y, shear_z)
+        nodes = [node[c] if i in (0, len(chain) - 1) else c for i, c in enumerate(chain)]
+        for n1, n2 in zip(nodes[:-1], nodes[1:]):
+            mbs.AddObject(ei.ObjectBeamGeometricallyExact(nodeNumbers=[n1, n2],
+                                                          length=L / split, sectionData=sec))
+
+    body_obj = {}
+    for body, mesh in structure.meshes.items():
+        R = pl.rotation[body]
+        for ine in mesh.inertias:
+            g = structure.node_offset[body] + ine.node
+            Rn = rot0[g]
+            c = Rn.T @ (R @ ine.offset)
+            # About the node, in node axes (parallel axis theorem).
+            J = Rn.T @ R @ ine.inertia @ R.T @ Rn + ine.mass * (c @ c * np.eye(3)
+                                                                 - np.outer(c, c))
+            o = mbs.AddObject(ei.ObjectRigidBody(nodeNumber=int(node[g]), mass=ine.mass,
+                                                 inertia=_inertia6(J), centerOfMass=list(c)))
+            body_obj.setdefault(g, o)
+
+    ground = mbs.AddObject(ei.ObjectGround())
+    movable = [j.name for j in scen.movable]
+    torque = [None] * len(movable)
+    for att in structure.attachments:
+        spec = next(j for j in scen.joints if j.name == att.joint)
+        root = structure.node_offset[att.child] + int(structure.meshes[att.child].root_nodes[0])
+        if att.parent == BASE:
+            R_parent = np.eye(3)
+            m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=ground,
+                                                        localPosition=list(pos0[root])))
+        else:
+            pn = att.parent_node
+            R_parent = rot0[pn]
+            if np.linalg.norm(att.parent_offset) > 1e-9:
+                r = R_parent.T @ (pl.rotation[att.parent] @ att.parent_offset)
+                m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=body_obj[pn],
+                                                            localPosition=list(r)))
+            else:
+                m_parent = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[pn])))
+        m_child = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[root])))
+        revolute = spec.type == "revolute"
+        J = _axis_frame(pl.rotation[att.child] @ np.array(spec.axis, float)) if revolute \
+            else np.eye(3)
+        frames = dict(rotationMarker0=(R_parent.T @ J).tolist(),
+                      rotationMarker1=(rot0[root].T @ J).tolist())
+        if not revolute:
+            mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child], **frames))
+            continue
+        drive = drives[spec.name]
+        if spec.stiffness is None:
+            obj = mbs.AddObject(ei.ObjectJointGeneric(
+                markerNumbers=[m_parent, m_child], **frames,
+                offsetUserFunction=lambda mbs_, t, item, par, d=drive: [0, 0, 0, 0, 0, d(t)]))
+            sensor_kind = exu.OutputVariableType.TorqueLocal
+            comp, factor = 2, 1.0
+        else:
+            mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child],
+                                                constrainedAxes=[1, 1, 1, 1, 1, 0], **frames))
+
+            def spring(mbs_, t, item, rot, vel, kk, dd, off, d=drive):
+                return kk * (rot - d(t))
+            obj = mbs.AddObject(ei.ObjectConnectorTorsionalSpringDamper(
+                markerNumbers=[m_parent, m_child], stiffness=spec.stiffness, **frames,
+                springTorqueUserFunction=spring))
+            sensor_kind = exu.OutputVariableType.TorqueLocal
+            comp, factor = 2, 1.0
+        torque[movable.index(spec.name)] = (mbs.AddSensor(ei.SensorObject(
+            objectNumber=obj, storeInternal=True, outputVariableType=sensor_kind)), factor, comp)
+    return Model(node, pos0, rot0, body_obj, torque, max_k, spatial=True)

@@ -113,7 +113,57 @@ def test_static_tip_load_matches_beam_theory(tmp_path, theory):
     assert got == pytest.approx(want, rel=4e-4)
 
 
-def test_rigid_slew_torque_matches_inertia(tmp_path):
+def test_spatial_static_loads_match_beam_theory(tmp_path):
+    # The 3D model: a 1 m steel cantilever with unequal bending stiffnesses (I_z = 4 I_y, so
+    # that a swapped axis shows) and a light rigid lever at the tip, loads ramped over 0.5 s
+    # and held (as above). One run with a tip force in y and one in z: w_y = P_y L^3 /
+    # (3 E I_z), w_z = P_z L^3 / (3 E I_y); tolerance 4e-4 as above (shear-rigid remainder
+    # 3e-4 and the element's 6e-5 at 64 per beam; achieved 2.4e-4 and 2.6e-4). One run with
+    # a tip moment about the beam's axis alone: theta = T L / (G J), read from the lever's end
+    # 0.5 m off the axis (its y motion against the tip's is -0.5 sin(theta)), so node
+    # rotations are checked as well as positions. Exact for the linear element under a
+    # uniform torque (achieved 2e-7); tolerance 1e-5. Alone, because combined with the two
+    # bending rotations the lever's y picks up their product (5.6e-9 m, 6e-4 of the twist's
+    # 9.3e-6 m), and small, because a geometrically exact beam under an end torque couples
+    # twist and bending by ~ T / T_cr (Greenhill, T_cr ~ pi EI / 2L = 2.6e6 N m here).
+    E, nu, A, I, J = 2.0e11, 0.3, 0.01, 0.01**2 / 12, 1.4e-5
+    ramp = {"type": "ramp", "rise_time": 0.5, "after": "hold"}
+    loads = {"py": {"point": "tip", "type": "force", "direction": [0.0, 1.0, 0.0],
+                    "profile": dict(ramp, peak=1000.0)},
+             "pz": {"point": "tip", "type": "force", "direction": [0.0, 0.0, 1.0],
+                    "profile": dict(ramp, peak=500.0)},
+             "twist": {"point": "tip", "type": "moment", "direction": [1.0, 0.0, 0.0],
+                       "profile": dict(ramp, peak=20.0)}}
+
+    def held(names):
+        d = {"scenario": {"name": "spatial static loads"},
+             "base": {"type": "clamped", "planar": False},
+             "analysis": {"modes": 2},
+             "bodies": {"B": beam_table(elements=8, iz=4 * I, torsion_constant=J),
+                        "lever": {"type": "rigid", "mass": 0.1,
+                                  "inertia": [1e-4, 1e-4, 1e-4]}},
+             "joints": {"root": {"type": "fixed", "parent": "base", "child": "B"},
+                        "weld": {"type": "fixed", "parent": "B", "child": "lever",
+                                 "at": [1.0, 0.0, 0.0]}},
+             "points": {"tip": {"body": "B", "at": [1.0, 0.0, 0.0]},
+                        "lever_end": {"body": "lever", "at": [0.0, 0.0, 0.5]}},
+             "loads": loads, "slew": {"duration": 1.0, "loads": names}}
+        path = tmp_path / f"static3d_{len(names)}.toml"
+        path.write_text(_toml(d))
+        r = run_slew(load_scenario(path), "exudyn", **QUIET, engine_options={"split": 8})
+        hold = r.t >= 0.6
+        return r.elastic["tip"][hold].mean(axis=0), r.elastic["lever_end"][hold].mean(axis=0)
+
+    tip, _ = held(["py", "pz"])
+    assert tip[1] == pytest.approx(1000.0 / (3 * E * 4 * I), rel=4e-4)
+    assert tip[2] == pytest.approx(500.0 / (3 * E * I), rel=4e-4)
+    tip, lever = held(["twist"])
+    G = E / (2 * (1 + nu))
+    assert -(lever[1] - tip[1]) / 0.5 == pytest.approx(np.sin(20.0 / (G * J)), rel=1e-5)
+
+
+@pytest.mark.parametrize("planar", [True, False])
+def test_rigid_slew_torque_matches_inertia(tmp_path, planar):
     # A stiff beam (first mode 58 Hz with its payload) and a rigid payload (centre of mass
     # 0.05 m beyond the tip) turned by a joint at the base, 90 deg in 2 s: the drive's torque
     # is the rigid I_O alpha(t), I_O = rho A L^3 / 3 + rho I L + m (L + c)^2 + I_c (rotary
@@ -121,16 +171,20 @@ def test_rigid_slew_torque_matches_inertia(tmp_path):
     # beam at 58 Hz (0.9 % of the peak torque, ~ I J_0 / omega_1); a 0.2 s running mean of
     # both sides removes that ringing (12 periods) and nothing of alpha (the same linear
     # filter on both). Achieved 1.6e-4 of the peak; tolerance 3e-4.
+    # The 3D model (planar = false) turns the same arm about y instead of z (a pitch joint):
+    # the same I_O, through the 3D joint's constraint torque. Achieved 1.6e-4 (planar) and
+    # 2.3e-4 (3D) of the peak; tolerance 3e-4 for both.
     rho, A, I, L = 7800.0, 0.01, 0.01**2 / 12, 1.0
     m, c, Ic = 20.0, 0.05, 0.4
+    axis = [0.0, 0.0, 1.0] if planar else [0.0, 1.0, 0.0]
     d = {"scenario": {"name": "rigid slew"},
-         "base": {"type": "clamped", "planar": True},
+         "base": {"type": "clamped", "planar": planar},
          "analysis": {"modes": 2},
          "bodies": {"B": beam_table(elements=8, theory="rayleigh"),
                     "P": {"type": "rigid", "mass": m, "center_of_mass": [c, 0.0, 0.0],
                           "inertia": [Ic, Ic, Ic]}},
          "joints": {"shoulder": {"type": "revolute", "parent": "base", "child": "B",
-                                 "axis": [0.0, 0.0, 1.0], "limits_deg": [-10.0, 100.0]},
+                                 "axis": axis, "limits_deg": [-10.0, 100.0]},
                     "wrist": {"type": "fixed", "parent": "B", "child": "P",
                               "at": [1.0, 0.0, 0.0]}},
          "points": {"tip": {"body": "B", "at": [1.0, 0.0, 0.0]}},
@@ -363,11 +417,16 @@ def _status(args) -> int:
 
 
 @pytest.mark.parametrize("scenario,field", [
-    ("lattice_boom_slew.toml", "base.planar"),       # 3D
+    ("lattice_boom_slew.toml", "bodies.boom.type"),  # a lattice
     ("urdf_flexible_arm.toml", "slew"),             # no slew at all
+    ("spatial:spacecraft_array_slew.toml", "base.type"),  # a 3D free base
 ])
 def test_unrepresentable_scenarios_are_one_line(tmp_path, capsys, scenario, field):
     src = SCENARIOS / scenario
+    if scenario.startswith("spatial:"):  # a shipped scenario made 3D
+        src = tmp_path / "s.toml"
+        src.write_text((SCENARIOS / scenario[8:]).read_text().replace("planar = true",
+                                                                      "planar = false"))
     out = tmp_path / "r.h5"
     assert _status(["run", str(src), "--method", "exudyn", "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
