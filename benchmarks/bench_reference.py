@@ -38,7 +38,7 @@ from modal_db.scenario import load_scenario  # noqa: E402
 
 QUIET = dict(log=lambda m: None, fps=None)
 SHIPPED = ("l_beam_unfold.toml", "l_beam_unfold_fast.toml", "two_link_arm.toml",
-           "spacecraft_array_slew.toml")
+           "spacecraft_array_slew.toml", "arm_3d_slew.toml")
 
 
 def torque_diff(a, ref) -> float:

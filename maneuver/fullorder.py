@@ -10,9 +10,10 @@ with Omega = [omega_b]x and Alpha = [alpha_b]x of each node's body. Projecting
 M x'' + K(q) u = f on the body axes gives (e.g. Shabana, Dynamics of Multibody Systems,
 Ch. 5, linearised in w):
 
-    M_w w'' + G w' + (K_w + K_inertial + K_G) w = R^T f,   f = f_ext - T^T M_full a_full
+    M_w w'' + G w' + (K_w + K_inertial + K_G) w = R^T f,   f = f_ext - T^T (M_full a_full + g)
     M_w = R^T M R,  K_w = R^T K(q) R,  G = 2 R^T M Omega R,  K_inertial = R^T M (Alpha + Omega^2) R
 
+g is the rigid inertias' velocity-product load (:func:`modal_db.reduced.inertia_rate_load`).
 K_G is the geometric stiffness of the stress state that the rigid-motion inertial loads and
 the external loads set up, their quasi-static response ``K u_s = f``: each element's axial
 force ``N = EA/L e_x . (u_2 - u_1)`` times its geometric matrix
@@ -50,7 +51,7 @@ from modal_db.assembly import (
 from modal_db.frames import skew
 from modal_db.loads import LoadSpec, load_vector, point_map
 from modal_db.modes import stiffness_solver
-from modal_db.reduced import jacobian_field
+from modal_db.reduced import inertia_rate_load, jacobian_field
 from modal_db.structure import Structure
 
 from .integrators import hht_matrix, hht_step
@@ -84,7 +85,9 @@ def _state_matrices(structure, q, v, a, loads, floating, base=None, geometric=Fa
         A = node_operator(structure, [skew(rm.alpha[b]) for b in names])
         G = (2.0 * (R.T @ M @ W @ R)).tocsc()
         Kw = (Kw + R.T @ M @ (A + W @ W) @ R).tocsc()
-    f = -(asm.T.T @ (asm.M_full @ rm.acceleration_full))
+    w = np.array([rm.omega[names[b]] for b in asm.node_body])[:, :, None]  # (N, 3, 1)
+    f = -(asm.T.T @ (asm.M_full @ rm.acceleration_full
+                     + inertia_rate_load(structure, asm, w, w)[:, 0]))
     for spec, value in loads:
         if value != 0.0:
             f = f + value * load_vector(structure, asm, spec)

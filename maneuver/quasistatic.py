@@ -53,7 +53,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from modal_db.database import MODE_AXIS, Database, interpolate_many, locate_many
+from modal_db.database import (
+    MODE_AXIS,
+    Database,
+    body_axes_maps,
+    interpolate_many,
+    locate_many,
+)
 from modal_db.modes import DEGENERATE_GAP
 
 from .integrators import modal_step
@@ -172,7 +178,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            eta0: np.ndarray | None = None,
                            deta0: np.ndarray | None = None,
                            transfer: str = "interpolate", on_step=None,
-                           base_acc: np.ndarray | None = None) -> ModalRun:
+                           base_acc: np.ndarray | None = None,
+                           frames: tuple | None = None) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -188,6 +195,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         acceleration, base axes (:func:`maneuver.rigid.base_acceleration`); its modal forcing
         is -Phi^T M R a_b (``base_influence``). Terms in the base's angular velocity are
         neglected with the other Coriolis and centrifugal terms (quasistatic).
+    frames : (R_grid (P, npts, 3, 3), R_t (nt, npts, 3, 3)), the stored points' body
+        rotations at the grid points and along the slew: the point maps are then carried in
+        body axes (:func:`modal_db.database.interpolate_many`), so that the rigid rotation of
+        a joint is exact at every q(t); None: blended in the base frame
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -220,12 +231,15 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     if project:
         # The data of the reference set, as stored, at both ends of each step.
         here = {f: db.data[f][refs] for f in MODE_AXIS if f != "residual"}
+        if frames is not None:  # the reference set's maps, turned to each q(t)
+            here["point_maps"] = body_axes_maps(
+                body_axes_maps(here["point_maps"], frames[0][refs]), frames[1], True)
         ahead = {f: x[:-1] for f, x in here.items()}
         p_rec = _forcing(here, load_values, v, a, ab)
         p_end = _forcing(ahead, load_values[1:], v[1:], a[1:], None if ab is None else ab[1:])
         w_end = ahead["omega"]
     else:
-        here = interpolate_many(db, q)
+        here = interpolate_many(db, q, frames)
         p_rec = _forcing(here, load_values, v, a, ab)
         p_end = p_rec[1:]
         w_end = here["omega"][1:]

@@ -25,7 +25,7 @@ import numpy as np
 
 from modal_db.errors import DatabaseError, ScenarioError
 from modal_db.fields import Reader
-from modal_db.kinematics import frame_positions
+from modal_db.kinematics import frame_placements, frame_positions
 from modal_db.loads import parse_loads
 from modal_db.scenario import Scenario
 from modal_db.structure import build_structure
@@ -306,9 +306,14 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                 u_i = (interpolate_node_shapes(db, live_shapes, q[i]) @ eta_i).reshape(-1)
                 live.show(q[i], u_i, float(t[i]))
     points = tuple(pt.name for pt in p.scen.points)
+    # The stored points' body rotations at the grid points and along the slew: the point
+    # maps are carried in body axes, so that a joint's rigid rotation is exact (issue 12).
+    fids = [p.st.tree.point_frames[name] for name in db.point_names]
+    body_frames = (frame_placements(p.st.tree, db.q, fids)[1],
+                   frame_placements(p.st.tree, q, fids)[1])
     run = integrate_system_modes(db, t, q, p.v, p.a, values, p.slew.damping_ratio, points,
                                  transfer=p.slew.transfer, on_step=stream,
-                                 base_acc=p.base_acc)
+                                 base_acc=p.base_acc, frames=body_frames)
     frames = None
     if len(p.keep):
         try:

@@ -283,16 +283,35 @@ def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return corners[0, keep], weights[0, keep]
 
 
-def interpolate_many(db: Database, q: np.ndarray) -> dict:
+def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None) -> dict:
     """The tracked modal data at many q (n, nq) inside the grid, multilinear in the cell (see
     the module docstring; omega^2 is interpolated, not omega): name -> array with a leading
-    axis of length n, one entry per field of :class:`ModalPoint` but ``q``."""
+    axis of length n, one entry per field of :class:`ModalPoint` but ``q``.
+
+    ``frames``: (R_grid (P, npts, 3, 3), R_q (n, npts, 3, 3)), the rotation of each named
+    point's body (base frame) at every grid point and at each q. The point maps are then
+    blended in body axes, ``R_q sum_c w_c R_c^T P_c``, instead of in the base frame: a joint
+    that turns a point's body turns its map exactly, where a base-frame map blended across
+    the turn shrinks by cos(d/2) at mid-cell (d the cell's width; 3.4 % on a 30 deg grid;
+    issue 12). The modal forcing maps need no such care: they are scalars, the same in any
+    axes that turn with the structure.
+    """
     _, _, corners, w = locate_many(db, q)
-    return _blend(db, corners, w)
+    return _blend(db, corners, w, frames)
 
 
-def _blend(db: Database, corners: np.ndarray, w: np.ndarray) -> dict:
-    """sum_j w[:, j] data[corners[:, j]] for every mode-indexed field (omega squared first)."""
+def body_axes_maps(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> np.ndarray:
+    """Point maps (..., npts, 6, k) turned into the axes of rotations R (..., npts, 3, 3),
+    R^T x for both the translation and the rotation rows; ``inverse``: R x, back."""
+    sub = "...ij,...jsk->...isk" if inverse else "...ji,...jsk->...isk"
+    rows = maps.reshape(maps.shape[:-2] + (2, 3, maps.shape[-1])).swapaxes(-3, -2)
+    out = np.einsum(sub, R, rows)
+    return out.swapaxes(-3, -2).reshape(maps.shape)
+
+
+def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None) -> dict:
+    """sum_j w[:, j] data[corners[:, j]] for every mode-indexed field (omega squared first;
+    point maps in body axes with ``frames``, see :func:`interpolate_many`)."""
     out = {}
     for k in MODE_AXIS:
         if k == "residual":
@@ -300,13 +319,16 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray) -> dict:
         arr = db.data[k]
         # Corner by corner, in a fixed order: one multiply-add per corner and element.
         sq = k == "omega"
+        turn = frames is not None and k == "point_maps"
         acc = None
         for j in range(corners.shape[1]):
             x = arr[corners[:, j]]
             x = x * x if sq else x
+            if turn:
+                x = body_axes_maps(x, frames[0][corners[:, j]])
             term = w[:, j].reshape((-1,) + (1,) * (x.ndim - 1)) * x
             acc = term if acc is None else acc + term
-        out[k] = np.sqrt(acc) if sq else acc
+        out[k] = np.sqrt(acc) if sq else body_axes_maps(acc, frames[1], True) if turn else acc
     return out
 
 

@@ -197,13 +197,21 @@ def frame_position(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
 def frame_positions(tree: Tree, q: np.ndarray, frames) -> np.ndarray:
     """Base-frame positions (n, len(frames), 3) m of frames at n configurations q (n, nq):
     one forward-kinematics pass per configuration, only the frames asked for."""
+    return frame_placements(tree, q, frames)[0]
+
+
+def frame_placements(tree: Tree, q: np.ndarray, frames) -> tuple[np.ndarray, np.ndarray]:
+    """Base-frame positions (n, f, 3) m and rotations (n, f, 3, 3) of f frames at n
+    configurations q (n, nq)."""
     model = tree.model
     data = model.createData()
     qp = pin.neutral(model)
-    out = np.zeros((q.shape[0], len(frames), 3))
+    pos = np.zeros((q.shape[0], len(frames), 3))
+    rot = np.zeros((q.shape[0], len(frames), 3, 3))
     for i, qi in enumerate(q):
         qp[tree.q_index] = qi
         pin.forwardKinematics(model, data, qp)
         for j, f in enumerate(frames):
-            out[i, j] = pin.updateFramePlacement(model, data, int(f)).translation
-    return out
+            placement = pin.updateFramePlacement(model, data, int(f))
+            pos[i, j], rot[i, j] = placement.translation, placement.rotation
+    return pos, rot

@@ -12,9 +12,10 @@ projected here once per grid point, so that the integrator's cost does not depen
 * ``load_maps``  Phi^T f_l for each scenario load (unit magnitude), (L, k);
 * ``rigid_influence``  Phi^T T^T M_full J, (k, nq): J (6N x nq) is d(node position, node
   rotation)/dq from Pinocchio's joint Jacobians (WORLD, shifted to each node);
-* ``velocity_influence``  Phi^T T^T M_full dJ[:, i]/dq_j, (k, nq, nq), by central
+* ``velocity_influence``  Phi^T T^T (M_full dJ[:, i]/dq_j + g_ij), (k, nq, nq), by central
   differences of J in q (step 1e-5 rad: truncation ~1e-10 L, round-off ~1e-11 L);
-  ``J' q' = sum_ij dJ[:, i]/dq_j q'_j q'_i``;
+  ``J' q' = sum_ij dJ[:, i]/dq_j q'_j q'_i``; g_ij is the part of a rigid inertia's
+  velocity-product load that ``M_full J' q'`` leaves out (:func:`inertia_rate_load`);
 * ``base_influence``  Phi^T T^T M_full R, (k, 6): R the six unit rigid motions about the
   base origin, for base accelerations;
 * ``point_maps``  P Phi for every named point, (npts, 6, k) (``loads.point_map``).
@@ -105,6 +106,52 @@ def node_jacobian(structure: Structure, q: np.ndarray) -> np.ndarray:
     return out.reshape(6 * structure.n_nodes, -1)
 
 
+def inertia_rate_load(structure: Structure, asm: Assembly, w_a: np.ndarray,
+                      w_b: np.ndarray) -> np.ndarray:
+    """The velocity-product inertial load of the rigid inertias that ``M_full a`` misses.
+
+    A rigid inertia of mass m, centre of mass at c from its node O and inertia I_C about it
+    (base axes), moving with its node (acceleration a_O, angular velocity w, angular
+    acceleration alpha), has the d'Alembert load (Newton-Euler about O; e.g. Shabana,
+    Dynamics of Multibody Systems, Sec. 3.5)
+
+        F = -m (a_O + alpha x c + w x (w x c)),
+        M_O = -(c x m (a_O + alpha x c + w x (w x c)) + I_C alpha + w x (I_C w)).
+
+    Its mass matrix times the node's acceleration, ``M_full a``, gives the terms linear in
+    (a_O, alpha) only. The rest, quadratic in w, is returned here as the load to add to
+    ``M_full a`` (the sign of an acceleration term: the inertial force is minus the sum):
+
+        g = [m w x (w x c),  c x m w x (w x c) + w x (I_C w)],
+
+    as the bilinear form g(w_a, w_b) (w x (w x c) -> w_a x (w_b x c), w x I w -> w_a x I w_b),
+    so that sums over pairs of joint rates give the quadratic one. Without it an offset
+    payload turned by a joint misses its centrifugal force: 1.2 % of the peak tip response
+    of ``scenarios/arm_3d_slew.toml``'s shoulder move (tests/test_exudyn.py).
+
+    Parameters
+    ----------
+    w_a, w_b : (N, 3, m) rad/s, angular velocity of every node's body, m cases
+
+    Returns
+    -------
+    (6 N, m) N and N m on the full nodal DOFs, base axes
+    """
+    m = w_a.shape[2]
+    out = np.zeros((structure.n_nodes, 6, m))
+    for body, mesh in structure.meshes.items():
+        R = asm.body_rotation[body]
+        for ine in mesh.inertias:
+            g = structure.node_offset[body] + ine.node
+            c = R @ ine.offset
+            Ic = R @ ine.inertia @ R.T
+            wa, wb = w_a[g].T, w_b[g].T  # (m, 3)
+            F = ine.mass * np.cross(wa, np.cross(wb, c))
+            out[g, :3] += F.T
+            out[g, 3:] += (np.cross(c, F) + np.cross(wa, wb @ Ic.T)).T
+    return out.reshape(6 * structure.n_nodes, m)
+
+
 def jacobian_field(structure: Structure, asm: Assembly) -> np.ndarray:
     """``T^T M_full J``, shape (n, nq): the reduced inertial load per unit joint acceleration
     (the first block of :func:`inertial_fields`, without the finite differences)."""
@@ -128,7 +175,13 @@ def inertial_fields(structure: Structure, asm: Assembly) -> np.ndarray:
                        - node_jacobian(structure, q - e)) / (2 * FD_STEP)
     R = rigid_field(asm.positions, np.zeros(3))
     fields = np.column_stack([J, dJ.reshape(J.shape[0], nq * nq), R])
-    return asm.T.T @ (asm.M_full @ fields)
+    loads = asm.M_full @ fields
+    # Column nq + i nq + j weighs q'_i q'_j: the pair (w_i, w_j) of unit-rate angular
+    # velocities of every node.
+    w = J.reshape(structure.n_nodes, 6, nq)[:, 3:, :]
+    loads[:, nq:nq + nq * nq] += inertia_rate_load(structure, asm, np.repeat(w, nq, axis=2),
+                                                   np.tile(w, (1, 1, nq)))
+    return asm.T.T @ loads
 
 
 def point_data(structure: Structure, asm: Assembly, omega: np.ndarray, shapes: np.ndarray,

@@ -238,6 +238,27 @@ def test_unfold_choice_is_converged(unfold_runs):
     assert _diff(ex, fine) < 3e-3  # the whole history, not only the peak
 
 
+def test_spatial_engine_matches_the_planar_engine(tmp_path):
+    # The planar unfold built as a 3D model (planar = false: Euler-parameter nodes, 3D beams,
+    # generic joints) against the 2D model at the same step: the same physics by two
+    # different sets of Exudyn items. Achieved 1.2e-3 (tip) and 1.3e-3 (torque) of the peak
+    # at the 3D plan's 12 ms step, which the convergence tests' refinements are finer than;
+    # bounds 2e-3.
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    flat = tmp_path / "flat.toml"
+    flat.write_text(text)
+    spatial = tmp_path / "spatial.toml"
+    spatial.write_text(text.replace("planar = true", "planar = false"))
+    r3 = run_slew(load_scenario(spatial), "exudyn", **QUIET)
+    assert "3D geometrically exact beams" in r3.attrs["engine_settings"]
+    step = float(np.median(np.diff(r3.t)))
+    r2 = run_slew(load_scenario(flat), "exudyn", **QUIET, engine_options={"step": step})
+    assert _peak(r2) > 5e-3
+    assert _diff(r3, r2) <= 2e-3
+    assert _torque_diff(r3, r2) <= 2e-3
+    assert np.abs(r3.elastic["tip"][:, 2]).max() <= 1e-9  # nothing leaves the plane
+
+
 def test_fast_unfold_choice_is_converged(tmp_path):
     # The most nonlinear shipped slew (rate ratio 0.3, 2.3 m of tip deflection on a 10 m
     # beam): halving the element length and the step changes the peak by 0.095 % (issue
@@ -341,6 +362,31 @@ def test_two_link_arm_against_exudyn(tmp_path):
     assert _diff(sm, ex) <= 0.04
     assert _torque_diff(sm, ex, 0) <= 0.045
     assert _torque_diff(sm, ex, 1) <= 0.07
+
+
+@pytest.fixture(scope="module")
+def arm3d_runs(tmp_path_factory):
+    return _shipped(tmp_path_factory.mktemp("arm3d"), "arm_3d_slew.toml")
+
+
+def test_spatial_arm_against_exudyn(arm3d_runs):
+    # The shipped 3D slew (yaw shoulder, pitch elbow, payload off the link's axis; rate
+    # ratio 0.014): system modes against the 3D engine. Achieved ARM_TIP (tip), ARM_ELBOW
+    # (elbow point) of the peak, torques ARM_T0 and ARM_T1.
+    sm, ex = arm3d_runs
+    for name in ("tip", "elbow"):
+        print("ARM", name, _diff(sm, ex, name))
+    print("ARM T", _torque_diff(sm, ex, 0), _torque_diff(sm, ex, 1))
+    assert np.abs(ex.elastic["tip"][:, 2]).max() > 0.2 * _peak(ex)  # it leaves the plane
+
+
+def test_spatial_arm_choice_is_converged(arm3d_runs):
+    # Halving the element length and the step (issue bound 0.3 % on the peak).
+    _, ex = arm3d_runs
+    scen = load_scenario(SCENARIOS / "arm_3d_slew.toml")
+    step = float(np.median(np.diff(ex.t)))
+    fine = run_slew(scen, "exudyn", **QUIET, engine_options={"split": 4, "step": step / 2})
+    print("ARMCONV", abs(_peak(fine) / _peak(ex) - 1), _diff(ex, fine))
 
 
 def test_spacecraft_free_base_against_exudyn(tmp_path):

@@ -10,6 +10,9 @@ against references outside the code that builds them.
   modes the projections satisfy Parseval's identity; for a free structure they vanish (the
   elastic modes are mass-orthogonal to the rigid ones).
 * ``rigid_influence`` (Phi^T M J) against Pinocchio's joint Jacobians of the node frames.
+* The whole rigid-motion inertial load, ``M_full a + g`` (g the rigid inertias'
+  velocity-product load, :func:`modal_db.reduced.inertia_rate_load`), against Newton-Euler:
+  its virtual work on each joint's motion is Pinocchio's ``rnea`` torque.
 """
 
 from __future__ import annotations
@@ -17,11 +20,11 @@ from __future__ import annotations
 import numpy as np
 from conftest import RHO, SCENARIOS, A, cantilever, structure_of
 
-from maneuver.rigid import rigid_motion
+from maneuver.rigid import rigid_motion, rigid_torques
 from modal_db.assembly import assemble
 from modal_db.bodies import rigid_field
 from modal_db.modes import system_modes
-from modal_db.reduced import point_data
+from modal_db.reduced import inertia_rate_load, node_jacobian, point_data
 from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
@@ -35,13 +38,17 @@ def _data(st, q, count):
 def test_velocity_influence_is_pinocchios_velocity_product_acceleration():
     # Central differences of step 1e-5 rad: truncation ~ (1e-5)^2 of the third derivative,
     # round-off ~ 1e-16 / 1e-5; together ~1e-10 of the load, so 1e-8 relative is the bound.
+    # (The payload's own velocity-product term, the same function on both sides, is checked
+    # against Newton-Euler below.)
     scen = load_scenario(SCENARIOS / "two_link_arm.toml")
     st = build_structure(scen)
     q = np.radians([30.0, -50.0])
     asm, ms, pd = _data(st, q, 6)
     for v in (np.array([0.7, 0.0]), np.array([0.0, -1.3]), np.array([0.4, 0.9])):
         rm = rigid_motion(st, asm, q, v, np.zeros(2))
-        ref = ms.shapes.T @ (asm.T.T @ (asm.M_full @ rm.acceleration_full))
+        w = np.array([rm.omega[b] for b in st.model.body_names])[asm.node_body][:, :, None]
+        ref = ms.shapes.T @ (asm.T.T @ (asm.M_full @ rm.acceleration_full
+                                        + inertia_rate_load(st, asm, w, w)[:, 0]))
         ours = np.einsum("kij,i,j->k", pd.velocity_influence, v, v)
         assert np.abs(ours - ref).max() <= 1e-8 * np.abs(ref).max(), (ours, ref)
         assert np.abs(ref).max() > 0  # the test sees a load
@@ -93,3 +100,40 @@ def test_base_influence_of_a_free_structure_vanishes():
     _, ms, pd = _data(st, st.scenario.q0, 10)
     scale = np.sqrt(RHO * A * 1.0)
     assert np.abs(pd.base_influence).max() < 1e-10 * scale
+
+
+def test_rigid_inertial_load_is_newton_euler(tmp_path):
+    # A chain of rigid bodies only (nothing elastic: the nodal accelerations are exact), 3D,
+    # with offset centres of mass and full inertias, a yaw and a pitch joint: the virtual work
+    # of the inertial load on the joint motions, J^T (M_full a + g), is the joint torque of
+    # recursive Newton-Euler (Pinocchio's rnea, no gravity), to round-off (1e-12 of the
+    # torque). Without g (the centrifugal force of an offset centre of mass and the
+    # gyroscopic moment w x I w) it is off by up to 10.6 % of the torque in these four
+    # random states (1e-4 .. 0.11, smallest where the accelerations dominate the rates).
+    from modal_db.scenario import parse_scenario
+
+    data = {"scenario": {"name": "rigid chain"}, "base": {"type": "clamped", "planar": False},
+            "bodies": {"A": {"type": "rigid", "mass": 3.0, "center_of_mass": [0.4, 0.1, -0.05],
+                             "inertia": [0.2, 0.3, 0.25]},
+                       "B": {"type": "rigid", "mass": 1.5, "center_of_mass": [0.3, -0.08, 0.12],
+                             "inertia": [0.05, 0.08, 0.06]}},
+            "joints": {"yaw": {"type": "revolute", "parent": "base", "child": "A",
+                               "axis": [0.0, 0.0, 1.0]},
+                       "pitch": {"type": "revolute", "parent": "A", "child": "B",
+                                 "at": [0.8, 0.0, 0.0], "axis": [0.0, 1.0, 0.0],
+                                 "rpy_deg": [10.0, 0.0, 0.0]}}}
+    st = build_structure(parse_scenario(data, tmp_path / "chain.toml"))
+    rng = np.random.default_rng(7)
+    missed = []
+    for _ in range(4):
+        q, v, a = rng.uniform(-1, 1, 2), rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 2)
+        asm = assemble(st, q)
+        rm = rigid_motion(st, asm, q, v, a)
+        w = np.array([rm.omega[b] for b in st.model.body_names])[asm.node_body][:, :, None]
+        J = node_jacobian(st, q)
+        lin = J.T @ (asm.M_full @ rm.acceleration_full)
+        ours = lin + J.T @ inertia_rate_load(st, asm, w, w)[:, 0]
+        ref = rigid_torques(st, q, v, a)
+        assert np.abs(ours - ref).max() <= 1e-12 * np.abs(ref).max(), (ours, ref)
+        missed.append(np.abs(lin - ref).max() / np.abs(ref).max())
+    assert max(missed) > 0.05  # g matters here

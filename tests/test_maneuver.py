@@ -295,3 +295,34 @@ def test_database_of_another_structure_is_refused(unfold, tmp_path, capsys):
                           str(tmp_path / "r.h5")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "another structure" in err
+
+
+def test_a_rigid_turn_is_exact_on_any_grid(tmp_path):
+    # Issue 12: a joint that only turns the flexible structure rigidly (nothing flexible on
+    # its parent side) must give the same response on a coarse grid as on a fine one. The
+    # modes and the modal forcing maps are the same at every angle (scalars, in axes that
+    # turn with the structure); only the point maps turn, and they are carried in the
+    # point's body axes and turned exactly at q(t). Before that, a base-frame map blended
+    # across a 30 deg cell shrank by cos(15 deg) = 0.966 at mid-cell (the 3.4 % by which the
+    # two-link arm missed Exudyn). Bound 5e-4 of the peak (the issue's); achieved ~1e-9: what
+    # remains is the time grid (10 samples per cell), which the comparison at the coarse
+    # run's own samples does not see.
+    def run(step):
+        text = (SCENARIOS / "arm_3d_slew.toml").read_text()
+        text = text.replace('step_deg = 10.0\n\n[database.joints.elbow]',
+                            f'step_deg = {step}\n\n[database.joints.elbow]')
+        # Only the shoulder moves; the elbow stays on one grid angle.
+        text = text.replace('to_deg = -90.0\nduration = 4.0', 'to_deg = -30.0\nduration = 4.0')
+        p = tmp_path / f"turn{step}.toml"
+        p.write_text(text)
+        build_database(p, tmp_path / f"turn{step}.db.h5", progress=False)
+        from maneuver.run import run_slew
+        return run_slew(load_scenario(p), "system-modes", str(tmp_path / f"turn{step}.db.h5"),
+                        log=lambda m: None, fps=None)
+
+    from maneuver.results import elastic_difference
+    coarse, fine = run(30.0), run(1.0)
+    peak = np.abs(fine.elastic["tip"]).max()
+    assert peak > 1e-4  # the turn does deflect the arm (0.3 mm)
+    for name in ("tip", "elbow"):
+        assert elastic_difference(coarse, fine, name) <= 5e-4
