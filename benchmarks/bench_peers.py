@@ -21,8 +21,12 @@ in-process times likewise; the machine is shared, so the minimum is the least di
 Targets (issue 10): (c) / (b) >= 100 from ~500 DOF up, >= 1000 at 5,000 DOF and more, at
 <= 1 % of the peak; (a) no slower than (c) at the paper's mesh (8 elements per beam).
 
-Not measured: the issue's 3D structure of >= 5,000 DOF, because ``--method exudyn`` builds
-planar structures only (README, Status).
+The same for the shipped 3D arm (``scenarios/arm_3d_slew.toml``, 16 and 420 elements per
+link: 200 and 5,000 DOF), against its own finest Exudyn run; there Exudyn runs once, as a
+whole process, and its in-process time is the model build and solve it records
+(``engine_wall_s``), because one run at 5,000 DOF takes minutes.
+
+    .venv/bin/python benchmarks/bench_peers.py --only spatial   # the 3D rows alone
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from maneuver.results import elastic_difference  # noqa: E402
+from maneuver.results import elastic_difference, read_results  # noqa: E402
 from maneuver.run import run_slew  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
@@ -50,16 +54,18 @@ from modal_db.scenario import load_scenario  # noqa: E402
 from modal_db.structure import build_structure  # noqa: E402
 
 MESHES = (8, 32, 128, 512)
+MESHES_3D = (16, 420)
 REPEAT = 3
 BIN = Path(sys.executable).parent
 QUIET = dict(log=lambda m: None, fps=None)
 
 
-def variant(folder: Path, n: int) -> Path:
-    text = (ROOT / "scenarios" / "l_beam_unfold.toml").read_text()
+def variant(folder: Path, n: int, name: str = "l_beam_unfold") -> Path:
+    """The shipped scenario ``name`` with n elements in each of its two beams."""
+    text = (ROOT / "scenarios" / f"{name}.toml").read_text()
     text, k = re.subn(r"^elements = 8$", f"elements = {n}", text, flags=re.M)
     assert k == 2
-    p = folder / f"unfold_{n}.toml"
+    p = folder / f"{name}_{n}.toml"
     p.write_text(text)
     return p
 
@@ -93,8 +99,9 @@ def tip_error(a, ref) -> float:
     return elastic_difference(a, ref, "tip")
 
 
-def measure(folder: Path, n: int, repeat: int) -> dict:
-    p = variant(folder, n)
+def measure(folder: Path, n: int, repeat: int, name: str = "l_beam_unfold") -> dict:
+    p = variant(folder, n, name)
+    spatial = name != "l_beam_unfold"
     scen = load_scenario(p)
     dof = assemble(build_structure(scen), scen.q0).n
     db = p.with_suffix(".db.h5")  # the default cached database of `maneuver run`
@@ -106,8 +113,9 @@ def measure(folder: Path, n: int, repeat: int) -> dict:
     mr = str(BIN / "maneuver")
     a_proc = wall([mr, "run", str(p), "-o", str(out)], repeat, before=fresh)
     b_proc = wall([mr, "run", str(p), "-o", str(out)], repeat)
+    ex_out = folder / f"ex{n}.h5"
     c_proc = wall([mr, "run", str(p), "--method", "exudyn", "--exudyn-split", "1", "-o",
-                   str(out)], repeat)
+                   str(ex_out)], 1 if spatial else repeat)
 
     def first():
         fresh()
@@ -118,18 +126,22 @@ def measure(folder: Path, n: int, repeat: int) -> dict:
     # Exudyn in-process: its model build and solve (``engine_wall_s``), without the
     # post-processing of its outputs into ours that the whole process includes.
     c_in, ex = np.inf, None
-    for _ in range(repeat):
+    if spatial:  # the whole process's own record (module docstring)
+        ex = read_results(ex_out)
+        c_in = float(ex.attrs["engine_wall_s"])
+    for _ in range(0 if spatial else repeat):
         ex = run_slew(scen, "exudyn", **QUIET, engine_options={"split": 1})
         c_in = min(c_in, float(ex.attrs["engine_wall_s"]))
         if c_in > 10:
             break
     return dict(n=n, dof=dof, a_proc=a_proc, b_proc=b_proc, c_proc=c_proc, a_in=a_in,
-                b_in=b_in, c_in=c_in, sm=sm, ex=ex)
+                b_in=b_in, c_in=c_in, sm=sm, ex=ex, name=name)
 
 
 def table(rows: list[dict]) -> list[str]:
     ref = rows[-1]["ex"]
-    lines = ["| elements per beam | DOF | (a) our first run, process / in-process [s] | "
+    unit = "beam" if rows[0]["name"] == "l_beam_unfold" else "link"
+    lines = [f"| elements per {unit} | DOF | (a) our first run, process / in-process [s] | "
              "(b) one more slew [s] | (c) Exudyn [s] | (c)/(b) in-process | "
              "(c)/(b) process | (c)/(a) process | ours vs finest Exudyn | Exudyn vs finest |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -145,10 +157,26 @@ def table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def verdicts(rows: list[dict]) -> list[str]:
-    """The issue's targets against the rows, one line each."""
-    ref = rows[-1]["ex"]
+def verdicts(rows: list[dict], spatial: list[dict]) -> list[str]:
+    """The issue's targets against the rows (planar, then 3D), one line each."""
     out = ["| target | figure | result |", "|---|---|---|"]
+    if rows:
+        out += _planar_verdicts(rows)
+    for r in spatial:
+        x = r["c_in"] / r["b_in"]
+        if r["dof"] >= 5000:
+            out.append(f"| one more slew >= 1000x faster than Exudyn at 5,000 DOF and more "
+                       f"(3D arm, in-process) | {x:.0f}x at {r['dof']:,} DOF | "
+                       f"{'pass' if x >= 1000 else 'fail'} |")
+        e = tip_error(r["sm"], spatial[-1]["ex"])
+        out.append(f"| ours within 1 % of the peak of the finest Exudyn run, 3D arm, {r['n']} "
+                   f"elements per link | {100 * e:.2f} % | {'pass' if e <= 0.01 else 'fail'} |")
+    return out
+
+
+def _planar_verdicts(rows: list[dict]) -> list[str]:
+    ref = rows[-1]["ex"]
+    out = []
     for r in rows:
         if r["dof"] >= 500:
             x = r["c_in"] / r["b_in"]
@@ -163,39 +191,47 @@ def verdicts(rows: list[dict]) -> list[str]:
         e = tip_error(r["sm"], ref)
         out.append(f"| ours within 1 % of the peak of the finest Exudyn run, {r['n']} elements "
                    f"per beam | {100 * e:.2f} % | {'pass' if e <= 0.01 else 'fail'} |")
-    out.append("| >= 1000x at 5,000 DOF and more (a 3D structure) | not measured: "
-               "`--method exudyn` builds planar structures only | not done |")
     return out
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="meshes 8 and 32 only, one repeat")
+    ap.add_argument("--only", choices=("planar", "spatial"), help="one of the two tables")
     ap.add_argument("--update-readme", action="store_true")
     args = ap.parse_args()
     meshes = MESHES[:2] if args.quick else MESHES
+    meshes_3d = MESHES_3D[:1] if args.quick else MESHES_3D
     repeat = 1 if args.quick else REPEAT
     import exudyn
-    with tempfile.TemporaryDirectory() as d:
-        rows = []
-        for n in meshes:
-            rows.append(measure(Path(d), n, repeat))
-            r = rows[-1]
-            print(f"{n:4d} el/beam {r['dof']:6d} DOF: (a) {r['a_proc']:.2f}/{r['a_in']:.3f} s"
-                  f"  (b) {r['b_proc']:.2f}/{r['b_in']:.3f} s  (c) {r['c_proc']:.2f}/"
-                  f"{r['c_in']:.2f} s", flush=True)
-    lines = table(rows) + [""] + verdicts(rows)
-    head = [f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+    head = (f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
             f"Python {platform.python_version()}, Exudyn {exudyn.__version__}. Command: "
-            f"`.venv/bin/python benchmarks/bench_peers.py`"
-            + (" --quick" if args.quick else "") + ".", ""]
-    text = "\n".join(head + lines) + "\n"
-    print(text)
-    (ROOT / "benchmarks" / "results_peers.md").write_text(
-        "# Ours against Exudyn (benchmarks/bench_peers.py)\n\n" + text)
-    if args.update_readme:
-        from readme_block import write_block
-        write_block("bench_peers", text)
+            f"`.venv/bin/python benchmarks/bench_peers.py"
+            + (" --quick" if args.quick else ""))
+    with tempfile.TemporaryDirectory() as d:
+        # One table, results file and README block per structure (planar unfold, 3D arm).
+        for name, sizes, key, only in (("l_beam_unfold", meshes, "peers", "planar"),
+                                       ("arm_3d_slew", meshes_3d, "peers_3d", "spatial")):
+            if args.only and args.only != only:
+                continue
+            rows = []
+            for n in sizes:
+                rows.append(measure(Path(d), n, repeat, name))
+                r = rows[-1]
+                print(f"{name} {n:4d} el {r['dof']:6d} DOF: (a) {r['a_proc']:.2f}/"
+                      f"{r['a_in']:.3f} s  (b) {r['b_proc']:.2f}/{r['b_in']:.3f} s  (c) "
+                      f"{r['c_proc']:.2f}/{r['c_in']:.2f} s", flush=True)
+            planar = only == "planar"
+            lines = table(rows) + [""] + verdicts(rows if planar else [],
+                                                  [] if planar else rows)
+            text = "\n".join([head + f" --only {only}`.", ""] + lines) + "\n"
+            print(text)
+            (ROOT / "benchmarks" / f"results_{key}.md").write_text(
+                f"# Ours against Exudyn, {'planar unfold' if planar else '3D arm'} "
+                "(benchmarks/bench_peers.py)\n\n" + text)
+            if args.update_readme:
+                from readme_block import write_block
+                write_block(f"bench_{key}", text)
     return 0
 
 

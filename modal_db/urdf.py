@@ -25,11 +25,97 @@ from .frames import BASE, rpy_matrix
 from .specs import JointSpec, RigidSpec
 
 
+#: The URDF joint types the tree can hold (a scenario's joints are revolute or fixed).
+SUPPORTED_JOINTS = ("revolute", "fixed")
+
+
+def _floats(text: str | None, default: str, n: int = 3) -> tuple[float, ...] | None:
+    """n finite numbers from a URDF attribute (None if it is not that)."""
+    try:
+        v = tuple(float(x) for x in (default if text is None else text).split())
+    except ValueError:
+        return None
+    return v if len(v) == n and all(np.isfinite(v)) else None
+
+
+def _check_joints(root, rd: Reader) -> None:
+    """What Pinocchio's URDF parser would reject with C++ messages on stderr, or accept into
+    something we cannot hold, refused first in one line naming the joint and attribute."""
+    links = {link.get("name") for link in root.iter("link")}
+    for joint in root.iter("joint"):
+        name = joint.get("name")
+        where = f"tree.urdf (joint {name!r})"
+        kind = joint.get("type")
+        if kind not in SUPPORTED_JOINTS:
+            raise rd.fail(f"{where} type", "a revolute or fixed joint (continuous, prismatic, "
+                          "planar and floating joints are not supported)", kind)
+        for tag in ("parent", "child"):
+            el = joint.find(tag)
+            if el is None or el.get("link") not in links:
+                raise rd.fail(f"{where} {tag}", "the name of a link of the URDF",
+                              None if el is None else el.get("link"))
+        org = joint.find("origin")
+        for attr in ("xyz", "rpy"):
+            if _floats(None if org is None else org.get(attr), "0 0 0") is None:
+                raise rd.fail(f"{where} origin {attr}", "three finite numbers",
+                              org.get(attr))
+        if kind != "revolute":
+            continue
+        ax = joint.find("axis")
+        a = _floats(None if ax is None else ax.get("xyz"), "1 0 0")
+        if a is None or not any(a):
+            raise rd.fail(f"{where} axis xyz", "three finite numbers, not all zero",
+                          None if ax is None else ax.get("xyz"))
+        lim = joint.find("limit")
+        lo = _floats(None if lim is None else lim.get("lower"), "0", 1)
+        hi = _floats(None if lim is None else lim.get("upper"), "0", 1)
+        if lim is None or lo is None or hi is None or lo[0] > hi[0]:
+            raise rd.fail(f"{where} limit", "lower <= upper, finite (rad)",
+                          None if lim is None else [lim.get("lower"), lim.get("upper")])
+
+
+def _check_inertia(name: str, m: float, Ic: np.ndarray, rd: Reader) -> None:
+    """A link's mass finite and >= 0, its inertia finite and positive semi-definite."""
+    where = f"tree.urdf (link {name!r})"
+    if not (np.isfinite(m) and m >= 0.0):
+        raise rd.fail(f"{where} inertial mass", "a finite mass >= 0 (kg)", m)
+    if not np.all(np.isfinite(Ic)):
+        raise rd.fail(f"{where} inertial inertia", "finite ixx..izz (kg m^2)",
+                      [float(x) for x in np.diag(Ic)])
+    ev = np.linalg.eigvalsh(Ic)
+    if ev[0] < -1e-12 * max(abs(ev[-1]), 1e-300):
+        raise rd.fail(f"{where} inertial inertia", "a positive semi-definite inertia "
+                      "(principal moments >= 0)", [float(x) for x in ev])
+
+
+def _quiet_parse(build, path: Path):
+    """Run Pinocchio's URDF parser with the process's stderr (file descriptor 2) captured:
+    its C++ side (urdfdom) prints errors there that no Python handler sees. Returns the
+    result and the captured text (for a failure's message; dropped otherwise)."""
+    import os
+    import tempfile
+
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(2)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            result, error = build(str(path)), None
+        except (RuntimeError, ValueError) as exc:
+            result, error = None, exc
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        captured = tmp.read().decode(errors="replace")
+    return result, error, captured
+
+
 def _link_inertias(path: Path, rd: Reader) -> dict[str, tuple[float, tuple, tuple]]:
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise rd.fail("tree.urdf", f"a well-formed URDF file ({path}: {exc})") from None
+    _check_joints(root, rd)
     out = {}
     for link in root.iter("link"):
         name = link.get("name")
@@ -51,6 +137,10 @@ def _link_inertias(path: Path, rd: Reader) -> dict[str, tuple[float, tuple, tupl
                           "(mass value, origin xyz, inertia ixx..izz)") from None
         Ic = np.array([[g["ixx"], g["ixy"], g["ixz"]], [g["ixy"], g["iyy"], g["iyz"]],
                        [g["ixz"], g["iyz"], g["izz"]]])
+        if len(xyz) != 3 or len(rpy) != 3 or not np.all(np.isfinite(xyz + rpy)):
+            raise rd.fail(f"tree.urdf (link {name!r}) inertial origin", "three finite "
+                          "numbers each in xyz and rpy", [list(xyz), list(rpy)])
+        _check_inertia(name, m, Ic, rd)
         R = rpy_matrix(rpy)
         Ic = R @ Ic @ R.T
         out[name] = (m, xyz, tuple(tuple(r) for r in Ic))
@@ -83,10 +173,10 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
     if not path.is_file():
         raise rd.fail("tree.urdf", "an existing URDF file", str(path))
     inertias = _link_inertias(path, rd)
-    try:
-        model = pin.buildModelFromUrdf(str(path))
-    except (RuntimeError, ValueError) as exc:
-        raise rd.fail("tree.urdf", f"a URDF file Pinocchio can parse ({exc})".replace("\n", " "),
+    model, exc, said = _quiet_parse(pin.buildModelFromUrdf, path)
+    if model is None:
+        first = (said.strip().splitlines() or [str(exc)])[0].removeprefix("Error:").strip()
+        raise rd.fail("tree.urdf", f"a URDF file Pinocchio can parse ({first})",
                       str(path)) from None
     frames = list(model.frames)
     links = {f.name: i for i, f in enumerate(frames) if f.type == pin.FrameType.BODY}

@@ -2,8 +2,8 @@
 
 First the engine model itself against closed forms (a static tip load on a cantilever, the
 rigid torque of a slow slew), then its discretisation against itself refined (convergence),
-then system modes against it on every shipped planar slew and over the unfold rate sweep, and
-bad input. Every figure compared is max |diff| / peak of the Exudyn run, the measure the issue
+then system modes against it on every shipped slew (planar and 3D) and over the unfold rate
+sweep, and bad input. Every figure compared is max |diff| / peak of the Exudyn run, the measure the issue
 and the README use.
 """
 
@@ -371,22 +371,30 @@ def arm3d_runs(tmp_path_factory):
 
 def test_spatial_arm_against_exudyn(arm3d_runs):
     # The shipped 3D slew (yaw shoulder, pitch elbow, payload off the link's axis; rate
-    # ratio 0.014): system modes against the 3D engine. Achieved ARM_TIP (tip), ARM_ELBOW
-    # (elbow point) of the peak, torques ARM_T0 and ARM_T1.
+    # ratio 0.014): system modes against the 3D engine. Achieved 1.13 % (tip) and 1.91 %
+    # (elbow point) of the peak, torques 0.82 % (shoulder) and 5.7 % (elbow, whose peak is a
+    # third of the shoulder's). Most of it is the database's 10 deg elbow grid: the elbow
+    # changes the shapes, and linear interpolation of them costs 0.68 % of the tip and 4.4 %
+    # of the elbow torque against a 2.5 deg grid (the shoulder grid costs nothing: it only
+    # turns the arm, test_maneuver.py). Bounds about 1.25x the achieved.
     sm, ex = arm3d_runs
-    for name in ("tip", "elbow"):
-        print("ARM", name, _diff(sm, ex, name))
-    print("ARM T", _torque_diff(sm, ex, 0), _torque_diff(sm, ex, 1))
     assert np.abs(ex.elastic["tip"][:, 2]).max() > 0.2 * _peak(ex)  # it leaves the plane
+    assert _diff(sm, ex, "tip") <= 0.014
+    assert _diff(sm, ex, "elbow") <= 0.024
+    assert _torque_diff(sm, ex, 0) <= 0.010
+    assert _torque_diff(sm, ex, 1) <= 0.07
 
 
 def test_spatial_arm_choice_is_converged(arm3d_runs):
-    # Halving the element length and the step (issue bound 0.3 % on the peak).
+    # Halving the element length and the step: the peak moves by 0.017 % (issue bound
+    # 0.3 %), the whole history by 0.14 % of the peak; bounds 0.1 % and 0.3 %.
     _, ex = arm3d_runs
+    assert "3D geometrically exact beams, 16 elements per body" in ex.attrs["engine_settings"]
     scen = load_scenario(SCENARIOS / "arm_3d_slew.toml")
     step = float(np.median(np.diff(ex.t)))
     fine = run_slew(scen, "exudyn", **QUIET, engine_options={"split": 4, "step": step / 2})
-    print("ARMCONV", abs(_peak(fine) / _peak(ex) - 1), _diff(ex, fine))
+    assert abs(_peak(fine) / _peak(ex) - 1) < 1e-3
+    assert _diff(ex, fine) < 3e-3
 
 
 def test_spacecraft_free_base_against_exudyn(tmp_path):
