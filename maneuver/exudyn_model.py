@@ -1,7 +1,8 @@
 """A structure as an Exudyn multibody system: nodes, geometrically exact beams, rigid inertias,
-joints and sensors, planar (:func:`build_planar`) or spatial (:func:`build_spatial`). Called by :func:`maneuver.exudyn_engine.simulate`,
-which owns the settings, the solve and the outputs; the mapping of our data onto Exudyn's
-items (and why) is in that module's docstring.
+joints and sensors, planar (:func:`build_planar`) or spatial (:func:`build_spatial`).
+Called by :func:`maneuver.exudyn_engine.simulate`, which owns the settings, the solve and
+the outputs; the mapping of our data onto Exudyn's items (and why) is in that module's
+docstring.
 
 The builder numbers Exudyn's nodes from ours (every FE node of ours is an Exudyn node, the
 engine's extra nodes lie between them), so that outputs need no interpolation, and return a

@@ -24,7 +24,6 @@ from .fields import Reader
 from .frames import BASE, rpy_matrix
 from .specs import JointSpec, RigidSpec
 
-
 #: The URDF joint types the tree can hold (a scenario's joints are revolute or fixed).
 SUPPORTED_JOINTS = ("revolute", "fixed")
 

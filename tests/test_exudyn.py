@@ -3,8 +3,8 @@
 First the engine model itself against closed forms (a static tip load on a cantilever, the
 rigid torque of a slow slew), then its discretisation against itself refined (convergence),
 then system modes against it on every shipped slew (planar and 3D) and over the unfold rate
-sweep, and bad input. Every figure compared is max |diff| / peak of the Exudyn run, the measure the issue
-and the README use.
+sweep, and bad input. Every figure compared is max |diff| / peak of the Exudyn run, the
+measure the issue and the README use.
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def test_spatial_static_loads_match_beam_theory(tmp_path):
     # bending rotations the lever's y picks up their product (5.6e-9 m, 6e-4 of the twist's
     # 9.3e-6 m), and small, because a geometrically exact beam under an end torque couples
     # twist and bending by ~ T / T_cr (Greenhill, T_cr ~ pi EI / 2L = 2.6e6 N m here).
-    E, nu, A, I, J = 2.0e11, 0.3, 0.01, 0.01**2 / 12, 1.4e-5
+    E, nu, I, J = 2.0e11, 0.3, 0.01**2 / 12, 1.4e-5
     ramp = {"type": "ramp", "rise_time": 0.5, "after": "hold"}
     loads = {"py": {"point": "tip", "type": "force", "direction": [0.0, 1.0, 0.0],
                     "profile": dict(ramp, peak=1000.0)},
