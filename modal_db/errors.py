@@ -7,6 +7,7 @@ import the rest of the package.
 
 from __future__ import annotations
 
+import reprlib
 from pathlib import Path
 
 
@@ -36,22 +37,44 @@ class ScenarioError(ModalDbError, ValueError):
         self.field = field
         self.expected = expected
         self.got = got
-        text = f"{self.source}: {field}: expected {expected}"
+        text = f"{_short_path(self.source)}: {_short_field(field)}: expected {expected}"
         if got is not ScenarioError._MISSING:
-            shown = repr(_plain(got))
+            shown = _SHORT.repr(_plain(got))
             if len(shown) > 60:
                 shown = shown[:57] + "..."
             text += f", got {shown}"
         super().__init__(text)
 
 
-def _plain(value: object) -> object:
+def _short_field(field: str, part: int = 40) -> str:
+    """A dotted field path with every component cut to ``part`` characters (a 50 MB key must
+    not become the message)."""
+    return ".".join(c if len(c) <= part else c[:part - 13] + "..." + c[-10:]
+                    for c in field.split("."))
+
+
+def _short_path(path: str, limit: int = 120) -> str:
+    return path if len(path) <= limit else "..." + path[-(limit - 3):]
+
+
+# A bounded repr: a few levels, items and characters of a value, whatever its size or depth
+# (a 5,000-deep array or a 50 MB string must not become the message, nor overflow the stack).
+_SHORT = reprlib.Repr()  # keyword arguments only from Python 3.12 on
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxtuple, _SHORT.maxdict = 3, 6, 6, 4
+_SHORT.maxstring, _SHORT.maxother, _SHORT.maxlong = 50, 50, 30
+
+
+def _plain(value: object, depth: int = 0) -> object:
     """NumPy scalars and arrays as plain Python values, so messages read ``2.0``, not
-    ``np.float64(2.0)``."""
-    if hasattr(value, "tolist"):
+    ``np.float64(2.0)``; only as deep as the message shows."""
+    if hasattr(value, "tolist") and getattr(value, "size", 1) <= 64:
         return value.tolist()
+    if hasattr(value, "shape") and hasattr(value, "dtype"):
+        return f"<array of shape {tuple(value.shape)}>"
+    if isinstance(value, (list, tuple)) and depth < 3:
+        return [_plain(v, depth + 1) for v in value[:8]] + (["..."] if len(value) > 8 else [])
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return "[...]"
     return value
 
 

@@ -63,6 +63,13 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(path, "(syntax)", f"valid TOML ({exc})") from None
     except UnicodeDecodeError:
         raise ScenarioError(path, "(file)", "a UTF-8 text file") from None
+    except ValueError as exc:  # Python refuses integers of more than 4,300 digits
+        what = ("integers of at most 4,300 digits" if "digits" in str(exc)
+                else str(exc)[:80])
+        raise ScenarioError(path, "(syntax)", f"valid TOML ({what})") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ScenarioError(path, "(syntax)", "TOML nested at most a few hundred levels "
+                            "deep (arrays or inline tables)", "deeper") from None
     return parse_scenario(data, path)
 
 
