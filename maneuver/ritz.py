@@ -28,7 +28,7 @@ import scipy.sparse.linalg as spla
 
 from modal_db.assembly import Assembly
 from modal_db.components import component_modes
-from modal_db.errors import ModelError
+from modal_db.errors import ModeCountError, ModelError
 from modal_db.frames import skew
 from modal_db.modes import eigen_pairs, system_modes
 from modal_db.structure import Structure
@@ -151,8 +151,9 @@ def craig_bampton_model(structure: Structure, asm: Assembly, per_body: int) -> R
         dofs = i[body_of[i] == ib]
         if len(dofs) == 0:
             continue
-        count = min(per_body, len(dofs) - 1)
-        lam, V, _, _ = eigen_pairs(K[dofs][:, dofs], M[dofs][:, dofs], count)
+        if per_body > len(dofs) - 1:  # (once capped silently, to a basis of every DOF)
+            raise ModeCountError(per_body, len(dofs) - 1)
+        lam, V, _, _ = eigen_pairs(K[dofs][:, dofs], M[dofs][:, dofs], per_body)
         phi = np.zeros((asm.n, V.shape[1]))
         phi[dofs] = V
         vectors.append(phi)

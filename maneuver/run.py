@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from modal_db.errors import DatabaseError, ScenarioError
-from modal_db.fields import Reader
+from modal_db.errors import DatabaseError, ScenarioError, asking
+from modal_db.fields import MAX_TIME_SAMPLES, Reader
 from modal_db.kinematics import frame_placements, frame_positions
 from modal_db.loads import parse_loads
 from modal_db.scenario import Scenario
@@ -52,8 +52,10 @@ def slew_loads(scen: Scenario, slew: Slew):
 
 
 def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
-              f_max: float | None) -> np.ndarray:
-    """Time samples (s) following the rules in the module docstring."""
+              f_max: float | None, source=None, count_only: bool = False) -> np.ndarray:
+    """Time samples (s) following the rules in the module docstring; more than
+    ``MAX_TIME_SAMPLES`` is a ScenarioError naming ``source`` (checked before allocating;
+    ``count_only``: only that check, returning an empty array)."""
     moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
     dt = slew.duration / 200.0
     if moves:
@@ -71,6 +73,15 @@ def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
             dt = min(dt, min(lgaps) / 10.0)
     if f_max:
         dt = min(dt, 1.0 / (20.0 * f_max))
+    count = sum(max(1, math.ceil(g / dt - 1e-9)) for g in gaps) + 1
+    if count > MAX_TIME_SAMPLES:
+        shortest = min(moves) if moves else slew.duration
+        raise ScenarioError(source, "slew", f"a slew of at most {MAX_TIME_SAMPLES:,} time "
+                            f"samples (the step is {dt:.3g} s, from the shortest move "
+                            f"{shortest:.3g} s, the grid and the modes; the duration "
+                            f"{slew.duration:.3g} s)", f"{count:.3g} samples")
+    if count_only:
+        return np.zeros(0)
     # Piecewise uniform between breakpoints, so every breakpoint is a sample.
     t = [0.0]
     start = 0.0
@@ -243,12 +254,22 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options) -> _Pl
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     db = engine = None
     if method == "system-modes":
+        # The slew's time samples are counted on the scenario's own grid before a database
+        # is built for it (a refused slew must not cost a build, nor leave a file).
+        from modal_db.grid import parse_database
+        try:
+            spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in parse_database(scen).axes
+                          if len(a) > 1]
+        except ScenarioError:
+            spec_steps = []  # resolve_database says what is wrong with [database]
+        time_grid(slew, load_breaks, min(spec_steps) if spec_steps else None, None,
+                  scen.path, count_only=True)
         db, how = resolve_database(scen, db_path, log, st_hash)
         log(how)
         attrs["database"] = str(db.path)
         attrs["database_hash"] = db.structure_hash
         steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
-        t = time_grid(slew, load_breaks, min(steps) if steps else None, None)
+        t = time_grid(slew, load_breaks, min(steps) if steps else None, None, scen.path)
     else:
         if slew.damping_ratio:
             raise rd.fail("slew.damping_ratio", f"0 for --method {method} (modal damping is "
@@ -258,8 +279,9 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options) -> _Pl
             attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
             check_representable(st, scen.path, loads)
         asm0 = assemble(st, scen.q0)
-        f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
-        t = time_grid(slew, load_breaks, None, f_max)
+        with asking(scen.path, "analysis.modes"):
+            f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
+        t = time_grid(slew, load_breaks, None, f_max, scen.path)
         attrs["database_hash"] = ""
     if method == "exudyn":
         from .exudyn_engine import choose_settings

@@ -29,7 +29,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from modal_db.assembly import assemble
-from modal_db.fields import Reader
+from modal_db.errors import ScenarioError, asking
+from modal_db.fields import MAX_MODES, MAX_TIME_SAMPLES, Reader
 from modal_db.loads import LoadSpec, load_vector, parse_loads, point_map
 from modal_db.scenario import Scenario
 from modal_db.structure import Structure, build_structure
@@ -85,9 +86,11 @@ def parse_study(scen: Scenario) -> StudySpec:
     if zeta >= 1.0:
         raise rd.fail(f"{p}.damping_ratio", "a ratio in [0, 1)", zeta)
     conv = t.get("convergence", [3, 6, 12])
-    if (not isinstance(conv, list) or not conv
-            or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in conv)):
-        raise rd.fail(f"{p}.convergence", "a list of mode counts per body (integers >= 1)", conv)
+    if (not isinstance(conv, list) or not conv or len(conv) > 20
+            or any(isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_MODES
+                   for v in conv)):
+        raise rd.fail(f"{p}.convergence", f"a list of at most 20 mode counts per body "
+                      f"(integers 1 .. {MAX_MODES:,})", conv)
     alpha = rd.number(t, "hht_alpha", p, default=-0.05)
     if not -1.0 / 3.0 <= alpha <= 0.0:
         raise rd.fail(f"{p}.hht_alpha", "a number in [-1/3, 0]", alpha)
@@ -99,15 +102,17 @@ def parse_study(scen: Scenario) -> StudySpec:
     return StudySpec(
         duration=rd.number(t, "duration", p, positive=True, unit="s"),
         output=output, output_direction=tuple(d / np.linalg.norm(d)),
-        system_modes=rd.integer(t, "system_modes", p, default=scen.mode_count, minimum=1),
+        system_modes=rd.integer(t, "system_modes", p, default=scen.mode_count, minimum=1,
+                                maximum=MAX_MODES),
         component_modes_per_body=rd.integer(t, "component_modes_per_body", p, default=3,
-                                            minimum=1),
+                                            minimum=1, maximum=MAX_MODES),
         craig_bampton_modes_per_body=rd.integer(t, "craig_bampton_modes_per_body", p,
-                                                default=3, minimum=1),
+                                                default=3, minimum=1, maximum=MAX_MODES),
         convergence=tuple(conv),
         direct=rd.string(t, "direct", p, default="newmark", choices=("newmark", "hht")),
         hht_alpha=alpha,
-        steps_per_period=rd.integer(t, "steps_per_period", p, default=20, minimum=4),
+        steps_per_period=rd.integer(t, "steps_per_period", p, default=20, minimum=4,
+                                    maximum=10_000),
         damping_ratio=zeta,
         rayleigh=rd.vector(t, "rayleigh", p, n=2, default=(0.0, 0.0)),
         reference_peaks_m=dict(peaks),
@@ -226,6 +231,11 @@ def run_case(st: Structure, asm, spec: StudySpec, load: LoadSpec, profile: Profi
     dt_max = min([1.0 / (spec.steps_per_period * f_max)] + [g / 10.0 for g in gaps])
     dt = _grid_step(dt_max, list(profile.breakpoints))
     nt = int(round(spec.duration / dt)) + 1
+    if nt > MAX_TIME_SAMPLES:
+        raise ScenarioError(st.scenario.path, "study.duration", f"a case of at most "
+                            f"{MAX_TIME_SAMPLES:,} time steps (the step is {dt:.3g} s: "
+                            f"steps_per_period in the period of {f_max:.4g} Hz and the load's "
+                            "features)", f"{nt:.3g} steps")
     t = np.arange(nt) * dt
     p_right, p_left = profile.value(t), profile.value(t, left=True)
 
@@ -272,15 +282,20 @@ def run_study(scen: Scenario) -> tuple[StudySpec, list[CaseResult]]:
     st = build_structure(scen)
     asm = assemble(st, scen.q0)
     models = {}
-    for name, build in (
-            ("system_modes", lambda: system_mode_model(asm, spec.system_modes)),
+    for name, build, field in (
+            ("system_modes", lambda: system_mode_model(asm, spec.system_modes),
+             "study.system_modes"),
             ("component_modes", lambda: component_mode_model(st, asm,
-                                                             spec.component_modes_per_body)),
+                                                             spec.component_modes_per_body),
+             "study.component_modes_per_body"),
             ("craig_bampton", lambda: craig_bampton_model(st, asm,
-                                                          spec.craig_bampton_modes_per_body))):
+                                                          spec.craig_bampton_modes_per_body),
+             "study.craig_bampton_modes_per_body")):
         t0 = time.perf_counter()
-        models[name] = (build(), time.perf_counter() - t0)
-    return spec, [run_case(st, asm, spec, ld, prof, models) for ld, prof in cases]
+        with asking(scen.path, field, per_body=name != "system_modes"):
+            models[name] = (build(), time.perf_counter() - t0)
+    with asking(scen.path, "study.convergence", per_body=True):
+        return spec, [run_case(st, asm, spec, ld, prof, models) for ld, prof in cases]
 
 
 def summary(scen: Scenario, spec: StudySpec, results: list[CaseResult]) -> dict:

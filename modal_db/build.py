@@ -47,7 +47,7 @@ import numpy as np
 
 from . import __version__
 from .assembly import assemble
-from .errors import DatabaseError
+from .errors import DatabaseError, ScenarioError
 from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
 from .loads import parse_loads
 from .reduced import body_frame_shapes, point_data
@@ -338,9 +338,10 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
         st = build_structure(scen)
         loads = parse_loads(scen)
         asm0 = assemble(st, grid_points(spec, scen)[0])
-        if spec.count > asm0.n - (len(asm0.rigid_dirs) if asm0.free else 0):
-            raise DatabaseError(scen.path, f"at most {asm0.n} modes (modes + guard) for this "
-                                f"model", f"{spec.count}")
+        available = asm0.n - (len(asm0.rigid_dirs) if asm0.free else 0)
+        if spec.count > available:
+            raise ScenarioError(scen.path, "database.modes", f"modes + guard <= {available} "
+                                "(the model's elastic DOFs; or a finer mesh)", spec.count)
         ctx = _Context(scen, spec, st, attrs={
             "structure_hash": structure_hash(st), "loads_hash": loads_hash(loads),
             "software_version": __version__, "scenario_name": scen.name,

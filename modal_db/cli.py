@@ -30,7 +30,7 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import ModalDbError, ModelError, ScenarioError
+from .errors import ModalDbError, ModelError, ScenarioError, asking
 
 
 class Parser(argparse.ArgumentParser):
@@ -95,9 +95,12 @@ def _cmd_modes(args) -> int:
             raise ScenarioError(args.scenario, "--component",
                                 "the name of a body: " + ", ".join(scen.body_names),
                                 args.component)
-        table = component_table(st, q, args.component, args.count)
+        with asking(args.scenario, "--count" if args.count else
+                    f"components.{args.component}.count", per_body=True):
+            table = component_table(st, q, args.component, args.count)
     else:
-        table = system_table(st, q, args.count or scen.mode_count)
+        with asking(args.scenario, "--count" if args.count else "analysis.modes"):
+            table = system_table(st, q, args.count or scen.mode_count)
     if args.json:
         json.dump({"scenario": str(args.scenario), **table.to_json()}, sys.stdout, indent=1)
         sys.stdout.write("\n")

@@ -8,6 +8,7 @@ import the rest of the package.
 from __future__ import annotations
 
 import reprlib
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -80,6 +81,28 @@ def _plain(value: object, depth: int = 0) -> object:
 
 class ModelError(ModalDbError):
     """A structure that is well formed but cannot be analysed (e.g. a mechanism)."""
+
+
+class ModeCountError(ModelError):
+    """More modes asked for than the model (or a body of it) has elastic DOFs; the command
+    that knows which field asked re-raises it as a ScenarioError (:func:`asking`)."""
+
+    def __init__(self, count: int, available: int):
+        self.count, self.available = count, available
+        super().__init__(f"{count} elastic modes asked for, but the model has only "
+                         f"{available} elastic DOFs; refine the mesh or ask for fewer modes")
+
+
+@contextmanager
+def asking(source: str | Path, field: str, per_body: bool = False):
+    """Within it, a :class:`ModeCountError` names ``source`` and ``field`` (the scenario
+    field or option that set the count)."""
+    try:
+        yield
+    except ModeCountError as exc:
+        what = "the body's" if per_body else "the model's"
+        raise ScenarioError(source, field, f"at most {exc.available} modes ({what} elastic "
+                            "DOFs; or a finer mesh)", exc.count) from None
 
 
 class SolverError(ModalDbError):

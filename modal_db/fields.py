@@ -16,6 +16,18 @@ from .errors import ScenarioError
 
 _MISSING = object()
 
+# Size limits, checked before anything is allocated (issue 13): far above any model this tool
+# can analyse in reasonable time on one machine, far below an allocation that fails.
+#: elements of one beam body, and bays x elements per member of one lattice
+MAX_ELEMENTS = 100_000
+#: mode counts ([analysis] modes, [database] modes + guard, component modes per body)
+MAX_MODES = 10_000
+#: points on one database axis, and in the whole grid
+MAX_AXIS_POINTS = 100_000
+MAX_GRID_POINTS = 1_000_000
+#: time samples of one slew or study case
+MAX_TIME_SAMPLES = 20_000_000
+
 
 class Reader:
     """Validating accessor bound to one source file.
@@ -90,9 +102,11 @@ class Reader:
         return value
 
     def integer(self, tbl: Mapping, key: str, path: str, default: Any = _MISSING,
-                minimum: int | None = None) -> int:
+                minimum: int | None = None, maximum: int | None = None) -> int:
         field = self.join(path, key)
         what = "an integer" + (f" >= {minimum}" if minimum is not None else "")
+        if maximum is not None:
+            what += (" and" if minimum is not None else "") + f" <= {maximum:,}"
         value = tbl.get(key, _MISSING)
         if value is _MISSING:
             if default is _MISSING:
@@ -100,7 +114,8 @@ class Reader:
             return default
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(field, what, value)
-        if minimum is not None and value < minimum:
+        if (minimum is not None and value < minimum) or (maximum is not None
+                                                          and value > maximum):
             raise self.fail(field, what, value)
         return int(value)
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fields import Reader
+from .fields import MAX_AXIS_POINTS, MAX_GRID_POINTS, MAX_MODES, Reader
 
 PRECISIONS = ("float32", "float64")
 #: Default points per warm-start chain. A chain's first two points are solved cold (from one
@@ -136,8 +136,9 @@ def parse_database(scen) -> DatabaseSpec:
     if not isinstance(t, Mapping):
         raise rd.fail("database", "a table", t)
     rd.known(t, "database", _FIELDS)
-    modes = rd.integer(t, "modes", "database", default=scen.mode_count, minimum=1)
-    guard = rd.integer(t, "guard", "database", default=2, minimum=0)
+    modes = rd.integer(t, "modes", "database", default=scen.mode_count, minimum=1,
+                       maximum=MAX_MODES)
+    guard = rd.integer(t, "guard", "database", default=2, minimum=0, maximum=MAX_MODES)
     compression = rd.integer(t, "compression", "database", default=0, minimum=0)
     if compression > 9:
         raise rd.fail("database.compression", "a gzip level 0-9", compression)
@@ -155,6 +156,9 @@ def parse_database(scen) -> DatabaseSpec:
             raise rd.fail(p, "a table", at)
         names.append(name)
         axes.append(_axis(rd, at, p, movable[name][1]))
+        if math.prod(len(a) for a in axes) > MAX_GRID_POINTS:
+            raise rd.fail("database.joints", f"a grid of at most {MAX_GRID_POINTS:,} points",
+                          math.prod(len(a) for a in axes))
     tr = rd.table(t, "tracking", "database")
     rd.known(tr, "database.tracking", _TRACKING_FIELDS)
     tracking = TrackingSpec(
@@ -203,6 +207,8 @@ def _axis(rd: Reader, t: Mapping, p: str, joint) -> np.ndarray:
             raise rd.fail(f"{p}.values_deg", "either values_deg or a range (from_deg, to_deg "
                           "and step_deg or count), not both")
         deg = np.array(rd.number_list(t, "values_deg", p))
+        if deg.size > MAX_AXIS_POINTS:
+            raise rd.fail(f"{p}.values_deg", f"at most {MAX_AXIS_POINTS:,} angles", deg.size)
         if deg.size == 0:
             raise rd.fail(f"{p}.values_deg", "a non-empty list of angles (deg)", [])
     else:
@@ -214,10 +220,13 @@ def _axis(rd: Reader, t: Mapping, p: str, joint) -> np.ndarray:
         if ("step_deg" in t) == ("count" in t):
             raise rd.fail(p, "exactly one of step_deg or count")
         if "count" in t:
-            count = rd.integer(t, "count", p, minimum=2)
+            count = rd.integer(t, "count", p, minimum=2, maximum=MAX_AXIS_POINTS)
         else:
             step = rd.number(t, "step_deg", p, positive=True, unit="deg")
             span = abs(hi - lo) / step
+            if span >= MAX_AXIS_POINTS:
+                raise rd.fail(f"{p}.step_deg", f"a step giving at most {MAX_AXIS_POINTS:,} "
+                              f"points from {lo:g} to {hi:g} deg", step)
             if abs(span - round(span)) > 1e-9 * max(1.0, span) or round(span) < 1:
                 raise rd.fail(f"{p}.step_deg", f"a step that divides the range {lo:g} to "
                               f"{hi:g} deg into whole steps", step)

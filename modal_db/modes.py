@@ -32,7 +32,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .errors import ModelError, SolverError
+from .errors import ModeCountError, ModelError, SolverError
 
 #: Below this many DOFs a dense solve is used (ARPACK needs k < n and gains nothing there).
 DENSE_LIMIT = 300
@@ -211,8 +211,7 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
     n = K.shape[0]
     r = 0 if rigid is None else rigid.shape[1]
     if count > n - r:
-        raise ModelError(f"{count} elastic modes asked for, but the model has only {n - r} "
-                         "elastic DOFs; refine the mesh or ask for fewer modes")
+        raise ModeCountError(count, n - r)
     K = sp.csr_matrix(K)
     M = sp.csr_matrix(M)
     rigid_modes, project = rigid_projector(M, rigid)

@@ -20,7 +20,7 @@ import numpy as np
 
 from .beams import BENDING_THEORIES, Section
 from .errors import ScenarioError
-from .fields import Reader
+from .fields import MAX_ELEMENTS, MAX_MODES, Reader
 from .frames import BASE, joint_world_frames
 from .specs import (
     BeamSpec,
@@ -89,7 +89,8 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
 
     analysis = rd.table(data, "analysis", "")
     rd.known(analysis, "analysis", ("modes",))
-    mode_count = rd.integer(analysis, "modes", "analysis", default=6, minimum=1)
+    mode_count = rd.integer(analysis, "modes", "analysis", default=6, minimum=1,
+                            maximum=MAX_MODES)
 
     tree = rd.table(data, "tree", "")
     rd.known(tree, "tree", ("urdf",))
@@ -124,7 +125,7 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
         rd.known(t, p, ("interface", "count"))
         components.append(ComponentSpec(
             n, rd.string(t, "interface", p, default="clamped", choices=INTERFACES),
-            rd.integer(t, "count", p, default=mode_count, minimum=1)))
+            rd.integer(t, "count", p, default=mode_count, minimum=1, maximum=MAX_MODES)))
 
     ref = rd.table(data, "reference", "")
     rd.known(ref, "reference", ("system", "components"))
@@ -204,7 +205,7 @@ def read_beam(rd: Reader, name: str, t: Mapping, p: str, extra: tuple[str, ...] 
         name=name,
         length=rd.number(t, "length", p, positive=True, unit="m"),
         section=read_section(rd, t, p),
-        elements=rd.integer(t, "elements", p, default=10, minimum=1),
+        elements=rd.integer(t, "elements", p, default=10, minimum=1, maximum=MAX_ELEMENTS),
         direction=direction, section_y=sy)
 
 
@@ -264,11 +265,15 @@ def _body(rd: Reader, name: str, t: Mapping):
                          read_inertia(rd, t, "inertia", p), dict(shape))
     rd.known(t, p, ("type", "bays", "bay_length", "width", "elements_per_member")
              + SECTION_FIELDS)
-    return LatticeSpec(name, rd.integer(t, "bays", p, minimum=1),
-                       rd.number(t, "bay_length", p, positive=True, unit="m"),
+    bays = rd.integer(t, "bays", p, minimum=1, maximum=MAX_ELEMENTS)
+    per_member = rd.integer(t, "elements_per_member", p, default=1, minimum=1,
+                            maximum=MAX_ELEMENTS)
+    if bays * per_member > MAX_ELEMENTS:
+        raise rd.fail(f"{p}.elements_per_member", f"bays x elements_per_member <= "
+                      f"{MAX_ELEMENTS:,}", bays * per_member)
+    return LatticeSpec(name, bays, rd.number(t, "bay_length", p, positive=True, unit="m"),
                        rd.number(t, "width", p, positive=True, unit="m"),
-                       read_section(rd, t, p),
-                       rd.integer(t, "elements_per_member", p, default=1, minimum=1))
+                       read_section(rd, t, p), per_member)
 
 
 def _check_shape(rd: Reader, shape: Mapping, p: str) -> None:
@@ -424,6 +429,10 @@ def _check_planar(rd: Reader, scen: Scenario) -> None:
             raise rd.fail(f"joints.{j.name}.rpy_deg", "a rotation about z only in a planar "
                           "structure", [math.degrees(v) for v in j.rpy])
     for b in scen.bodies:
+        # (This check once sat in the point-mass loop below: without point masses, none.)
+        if isinstance(b, LatticeSpec):
+            raise rd.fail(f"bodies.{b.name}.type", "'beam' or 'rigid' in a planar structure "
+                          "(a lattice is 3D)", "lattice")
         if isinstance(b, BeamSpec) and abs(b.direction[2]) > 1e-9:
             raise rd.fail(f"bodies.{b.name}.direction", "a direction in the x-y plane of a "
                           "planar structure", list(b.direction))
@@ -441,9 +450,7 @@ def _check_planar(rd: Reader, scen: Scenario) -> None:
         if abs(pm.at[2]) > 1e-9:
             raise rd.fail(f"point_masses.{pm.name}.at", "z = 0 in a planar structure",
                           list(pm.at))
-        if isinstance(b, LatticeSpec):
-            raise rd.fail(f"bodies.{b.name}.type", "'beam' or 'rigid' in a planar structure "
-                          "(a lattice is 3D)", "lattice")
+
 
 
 def _reference(rd: Reader, t: Mapping, p: str) -> ReferenceSet:

@@ -133,7 +133,7 @@ def test_missing_scenario_file(tmp_path, capsys):
 def test_too_many_modes_is_a_clear_error(write_toml, capsys):
     assert main(["modes", str(write_toml(GOOD)), "--count", "500"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "500 elastic modes" in err
+    assert err.count("\n") == 0 and "--count" in err and "got 500" in err
 
 
 @pytest.mark.parametrize("args", [["modes"], ["modes", "x.toml", "--count", "zero"], ["nope"]])

@@ -98,7 +98,7 @@ def test_urdf_errors_are_one_line(write_toml, tmp_path, capsys):
     p = write_toml(f'[tree]\nurdf = "{cont.name}"\n', name="c.toml")
     assert main(["modes", str(p)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "revolute or fixed joints only" in err
+    assert err.count("\n") == 1 and "a revolute or fixed joint" in err and "not supported" in err
 
 
 def test_lattice_boom_default_size_is_large():
