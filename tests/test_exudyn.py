@@ -353,13 +353,13 @@ def test_fast_unfold_shows_what_the_quasistatic_model_misses(tmp_path):
 
 
 def test_two_link_arm_against_exudyn(tmp_path):
-    # Rate ratio 0.02, yet system modes are 3.3 % of the peak from the engine: the database's
-    # base-frame maps are interpolated linearly across a 30 deg shoulder grid that rotates
-    # them (issue 12: the response ratio follows cos(d/2), 0.966 mid-cell). Bounds near what
-    # is achieved: 4 % (displacement), 4.5 % and 7 % (shoulder and elbow torques; achieved
-    # 3.5 % and 6.0 %).
+    # Rate ratio 0.02: system modes 1.01 % of the peak from the engine. It was 3.35 % while
+    # the point maps were blended in the base frame across the 30 deg shoulder grid that
+    # turns them (a rotating vector blended linearly shrinks by cos(15 deg) at mid-cell);
+    # they are now blended in body axes (issue 12). The torques (achieved 3.6 % and 6.15 %)
+    # are the elbow grid's interpolation of changing shapes. Bounds 1.3 %, 4.5 % and 7 %.
     sm, ex = _shipped(tmp_path, "two_link_arm.toml")
-    assert _diff(sm, ex) <= 0.04
+    assert _diff(sm, ex) <= 0.013
     assert _torque_diff(sm, ex, 0) <= 0.045
     assert _torque_diff(sm, ex, 1) <= 0.07
 
