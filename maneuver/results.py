@@ -84,11 +84,38 @@ def read_results(path: Path) -> SlewResults:
 
     path = Path(path)
     try:
-        return _read(path)
+        r = _read(path)
     except (OSError, KeyError, ValueError, TypeError) as exc:
         why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ModalDbError(f"{path}: expected a results file of maneuver run, got a file "
                            f"that does not read as one ({why[:80]})") from None
+    _check_shapes(path, r)
+    return r
+
+
+def _check_shapes(path: Path, r: SlewResults) -> None:
+    """The datasets of a results file agree with each other: one sample axis of len(t) and
+    one joint axis; a damaged file is a one-line ModalDbError naming the dataset."""
+    from modal_db.errors import ModalDbError
+
+    def bad(name: str, expected: str, got: object) -> ModalDbError:
+        return ModalDbError(f"{path}: {name}: expected {expected}, got {got}")
+
+    version = r.attrs.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int) or version != RESULTS_SCHEMA:
+        raise bad("schema_version attribute", f"the integer {RESULTS_SCHEMA}", repr(version)[:40])
+    if r.t.ndim != 1 or len(r.t) < 1 or np.any(np.diff(r.t) < 0):
+        raise bad("/t", "one or more times in increasing order", f"shape {r.t.shape}")
+    nt, nq = len(r.t), len(r.joints)
+    for name, x, shape in [("/q", r.q, (nt, nq)), ("/qd", r.qd, (nt, nq)),
+                           ("/qdd", r.qdd, (nt, nq)), ("/joint_torque", r.torque, (nt, nq)),
+                           ("/joint_torque_rigid", r.torque_rigid, (nt, nq))] + [
+            (f"/outputs/{p}/elastic_displacement", x, (nt, 3)) for p, x in r.elastic.items()] + [
+            (f"/outputs/{p}/total_position", x, (nt, 3)) for p, x in r.total.items()]:
+        if x.shape != shape:
+            raise bad(name, f"shape {shape} (samples, joints or xyz)", f"shape {x.shape}")
+        if not np.issubdtype(x.dtype, np.number):
+            raise bad(name, "numbers", str(x.dtype))
 
 
 def compare_results(r: SlewResults, ref: SlewResults) -> dict:
