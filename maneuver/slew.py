@@ -177,6 +177,18 @@ class Slew:
         return np.abs(self(t)[1]).max(axis=0) if self.scripts else np.zeros(0)
 
 
+#: The longest slew or segment, s (three years): past it, t / T and T^2 lose meaning long
+#: before the time-sample limit is reached (and a Python float T^2 overflows at 1e154).
+MAX_DURATION = 1e8
+
+
+def _duration(rd: Reader, tbl, path: str) -> float:
+    T = rd.number(tbl, "duration", path, positive=True, unit="s")
+    if T > MAX_DURATION:
+        raise rd.fail(f"{path}.duration", f"a duration <= {MAX_DURATION:g} s", T)
+    return T
+
+
 def parse_slew(scen: Scenario) -> Slew:
     """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables."""
     rd = Reader(scen.path)
@@ -185,7 +197,7 @@ def parse_slew(scen: Scenario) -> Slew:
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
     rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer"))
-    duration = rd.number(t, "duration", "slew", positive=True, unit="s")
+    duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
         raise rd.fail("slew.loads", "a list of load names", loads)
@@ -214,7 +226,7 @@ def parse_slew(scen: Scenario) -> Slew:
             kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints"))
             if kind == "hold":
                 rd.known(st, sp, ("type", "duration"))
-                T = rd.number(st, "duration", sp, positive=True, unit="s")
+                T = _duration(rd, st, sp)
                 segments.append(Segment(t0, T, q, q, None))
                 t0 += T
                 continue
@@ -229,7 +241,7 @@ def parse_slew(scen: Scenario) -> Slew:
             if kind == "move":
                 rd.known(st, sp, ("type", "to_deg", "duration", "profile", "accel_fraction",
                                   "jerk_fraction"))
-                targets = [(rd.number(st, "duration", sp, positive=True, unit="s"),
+                targets = [(_duration(rd, st, sp),
                             math.radians(rd.number(st, "to_deg", sp, unit="deg")))]
                 fields = [f"{sp}.to_deg"]
             else:

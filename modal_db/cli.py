@@ -329,7 +329,7 @@ def dispatch(prog: str, args) -> int:
     except ModalDbError as exc:
         print(f"{prog}: {_message(exc, args)}", file=sys.stderr)
         return 2
-    except FloatingPointError as exc:
+    except (FloatingPointError, OverflowError) as exc:  # (OverflowError: Python floats)
         err = ModelError(f"the computation overflowed ({exc}): some number of the input is "
                          "too large or too small for the model (check its units)")
         print(f"{prog}: {_message(err, args)}", file=sys.stderr)

@@ -7,8 +7,11 @@ Each mutant goes through
 ``modal-db modes`` in-process (scenario reading, meshing, assembly, the eigen-solve). The
 outcome must be exit status 0, or status 2 with at most two lines and 300 characters on
 stderr that name the file, no stray warning, and never a Python exception. Seeds 1-7 were
-also run clean when this was written (after three fixes it found). Reproducible: the cases come from
-``random.Random(SEED)``; a failure names its mutation, so it can be replayed alone.
+also run clean when this was written (after three fixes it found). A second set mutates the
+``[slew]`` tables of two shipped slews and goes through ``maneuver run`` on the shipped
+database (it found a move of 1e300 s overflowing a Python float: a traceback).
+Reproducible: the cases come from ``random.Random(SEED)``; a failure names its mutation, so
+it can be replayed alone.
 """
 
 from __future__ import annotations
@@ -103,3 +106,58 @@ def test_mutated_scenario_runs_or_fails_in_one_short_line(name, text, what, tmp_
         assert "Traceback" not in err
     else:
         assert not err, (what, err)
+
+
+# -- maneuver run: the [slew] tables ----------------------------------------------------------
+
+RUN_FILES = ("two_link_arm.toml", "l_beam_unfold.toml")
+RUN_PER_FILE = 100
+
+
+def _run_cases():
+    """Mutants of the [slew] tables only (everything from the ``[slew]`` line on), so that
+    the shipped database of the structure is reused and a case costs one slew."""
+    rng = random.Random(SEED + 1)
+    out = []
+    for name in RUN_FILES:
+        text = (SCENARIOS / name).read_text()
+        cut = text.index("\n[slew]")
+        for k in range(RUN_PER_FILE):
+            tail, whats = text[cut:], []
+            for _ in range(rng.choice((1, 1, 2))):
+                tail, what = _mutate(tail, rng)
+                whats.append(what)
+            out.append(pytest.param(name, text[:cut] + tail, "; ".join(whats),
+                                    id=f"run-{name}-{k}"))
+    return out
+
+
+@pytest.mark.parametrize("name,text,what", _run_cases())
+def test_mutated_slew_runs_or_fails_in_one_short_line(name, text, what, tmp_path, capsys):
+    import shutil
+
+    from maneuver.cli import main as maneuver
+
+    path = tmp_path / name
+    path.write_text(text)
+    shutil.copy(SCENARIOS / name.replace(".toml", ".db.h5"), tmp_path / path.name.replace(
+        ".toml", ".db.h5"))
+    out = tmp_path / "out" / "r.h5"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            status = maneuver(["run", str(path), "-o", str(out), "--fps", "0"])
+        except SystemExit as exc:  # argparse only
+            status = exc.code
+    err = capsys.readouterr().err.strip()
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], \
+        (what, [str(w.message) for w in caught])
+    assert status in (0, 2), (what, status, err)
+    if status == 2:
+        # At most the progress line (the database reused) and the message, each short.
+        lines = err.splitlines()
+        assert len(lines) <= 2 and all(len(x) <= 300 for x in lines), (what, err)
+        assert path.name in lines[-1] and "Traceback" not in err, (what, err)
+        assert not out.exists() and not (out.parent / "r.h5.partial").exists(), what
+    else:
+        assert out.exists(), what
