@@ -16,6 +16,25 @@ from modal_db.structure import build_structure
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"
 
+#: Bad input must be refused promptly (issue 13): each case of the bad-input and fuzz
+#: modules fails past this wall time. A guard against hangs, not a benchmark.
+HANG_GUARD_S = 60.0
+
+
+@pytest.fixture(autouse=True)
+def _refused_promptly(request):
+    import time
+
+    name = request.module.__name__
+    if not (name.startswith("test_bad_") or name == "test_fuzz"):
+        yield
+        return
+    t0 = time.perf_counter()
+    yield
+    spent = time.perf_counter() - t0
+    assert spent < HANG_GUARD_S, f"{request.node.name} took {spent:.0f} s (a hang?)"
+
+
 # A steel-like square section, 0.1 m side: E, rho, A, I.
 E, RHO, A, I = 2.0e11, 7800.0, 0.01, 0.01**2 / 12.0
 
