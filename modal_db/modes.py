@@ -138,8 +138,10 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, sigma: float) -> int:
         lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
     except RuntimeError:
+        hint = (" (frequencies this low mean a near-zero stiffness: check the moduli, "
+                "the spring stiffnesses and their units)" if sigma < 1e-6 else "")
         raise SolverError(f"K - sigma M is singular at sigma = {sigma:.6g} rad^2/s^2: an "
-                          "eigenvalue sits on the Sturm shift") from None
+                          f"eigenvalue sits on the Sturm shift{hint}") from None
     if np.array_equal(lu.perm_r, lu.perm_c):
         return int(np.count_nonzero(lu.U.diagonal() < 0))
     if A.shape[0] > 5000:
