@@ -278,6 +278,8 @@ def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: di
             obj = mbs.AddObject(ei.ObjectJointGeneric(
                 markerNumbers=[m_parent, m_child], **frames,
                 offsetUserFunction=lambda mbs_, t, item, par, d=drive: [0, 0, 0, 0, 0, d(t)]))
+            # The joint's constraint torque about z of its frame (checked against the 2D
+            # model and the rigid I_O alpha).
             sensor_kind = exu.OutputVariableType.TorqueLocal
             comp, factor = 2, 1.0
         else:
@@ -289,8 +291,10 @@ def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: di
             obj = mbs.AddObject(ei.ObjectConnectorTorsionalSpringDamper(
                 markerNumbers=[m_parent, m_child], stiffness=spec.stiffness, **frames,
                 springTorqueUserFunction=spring))
+            # Its TorqueLocal is the scalar spring torque about the joint axis, the reaction
+            # on the child: the drive's torque is minus it (checked against the 2D model).
             sensor_kind = exu.OutputVariableType.TorqueLocal
-            comp, factor = 2, 1.0
+            comp, factor = 0, -1.0
         torque[movable.index(spec.name)] = (mbs.AddSensor(ei.SensorObject(
             objectNumber=obj, storeInternal=True, outputVariableType=sensor_kind)), factor, comp)
     return Model(node, pos0, rot0, body_obj, torque, max_k, spatial=True)

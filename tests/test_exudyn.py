@@ -238,13 +238,18 @@ def test_unfold_choice_is_converged(unfold_runs):
     assert _diff(ex, fine) < 3e-3  # the whole history, not only the peak
 
 
-def test_spatial_engine_matches_the_planar_engine(tmp_path):
+@pytest.mark.parametrize("elastic", [False, True])
+def test_spatial_engine_matches_the_planar_engine(tmp_path, elastic):
     # The planar unfold built as a 3D model (planar = false: Euler-parameter nodes, 3D beams,
     # generic joints) against the 2D model at the same step: the same physics by two
-    # different sets of Exudyn items. Achieved 1.2e-3 (tip) and 1.3e-3 (torque) of the peak
-    # at the 3D plan's 12 ms step, which the convergence tests' refinements are finer than;
-    # bounds 2e-3.
+    # different sets of Exudyn items. Achieved 3.8e-5 (tip) and 9.3e-5 (torque) of the peak
+    # at the 3D plan's 12 ms step; with an elastic elbow (2e5 N m/rad, as above: the 3D
+    # model's torsional spring about the scripted angle against the 2D model's coordinate
+    # spring) 4.0e-5 and 7.8e-5. Bounds 2e-4: the two Newton tolerances (1e-6 and 1e-4).
     text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    if elastic:
+        old = "limits_deg = [-5.0, 95.0]\n"
+        text = text.replace(old, old + "stiffness = 2.0e5\n", 1)
     flat = tmp_path / "flat.toml"
     flat.write_text(text)
     spatial = tmp_path / "spatial.toml"
@@ -254,8 +259,8 @@ def test_spatial_engine_matches_the_planar_engine(tmp_path):
     step = float(np.median(np.diff(r3.t)))
     r2 = run_slew(load_scenario(flat), "exudyn", **QUIET, engine_options={"step": step})
     assert _peak(r2) > 5e-3
-    assert _diff(r3, r2) <= 2e-3
-    assert _torque_diff(r3, r2) <= 2e-3
+    assert _diff(r3, r2) <= 2e-4
+    assert _torque_diff(r3, r2) <= 2e-4
     assert np.abs(r3.elastic["tip"][:, 2]).max() <= 1e-9  # nothing leaves the plane
 
 

@@ -304,9 +304,10 @@ def test_a_rigid_turn_is_exact_on_any_grid(tmp_path):
     # turn with the structure); only the point maps turn, and they are carried in the
     # point's body axes and turned exactly at q(t). Before that, a base-frame map blended
     # across a 30 deg cell shrank by cos(15 deg) = 0.966 at mid-cell (the 3.4 % by which the
-    # two-link arm missed Exudyn). Bound 5e-4 of the peak (the issue's); achieved ~1e-9: what
-    # remains is the time grid (10 samples per cell), which the comparison at the coarse
-    # run's own samples does not see.
+    # two-link arm missed Exudyn). Bound 5e-4 of the peak (the issue's); achieved 2.7e-4, and
+    # that is the time grid, not the database: a slew samples 10 times per grid cell, so the
+    # 30 deg run's modal forcing is sampled 30 times more coarsely. On equal time grids the
+    # shoulder's grid costs 1e-9 (the 3D arm, 10 against 2.5 deg, the elbow grid the same).
     def run(step):
         text = (SCENARIOS / "arm_3d_slew.toml").read_text()
         text = text.replace('step_deg = 10.0\n\n[database.joints.elbow]',
