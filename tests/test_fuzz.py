@@ -82,6 +82,19 @@ def _cases():
     return out
 
 
+def _quiet_status(main_fn, argv, what) -> int:
+    """Exit status of a command run in-process, asserting it raised no RuntimeWarning."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            status = main_fn(argv)
+        except SystemExit as exc:  # argparse only
+            status = exc.code
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], \
+        (what, [str(w.message) for w in caught])
+    return status
+
+
 @pytest.mark.parametrize("name,text,what", _cases())
 def test_mutated_scenario_runs_or_fails_in_one_short_line(name, text, what, tmp_path,
                                                          capsys):
@@ -89,15 +102,8 @@ def test_mutated_scenario_runs_or_fails_in_one_short_line(name, text, what, tmp_
     path.write_text(text)
     if name.startswith("paper/") is False and "urdf" in text:
         pytest.skip("URDF scenarios read a second file")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            status = main(["modes", str(path), "--count", "3"])
-        except SystemExit as exc:  # argparse only
-            status = exc.code
+    status = _quiet_status(main, ["modes", str(path), "--count", "3"], what)
     err = capsys.readouterr().err.strip()
-    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], \
-        (what, [str(w.message) for w in caught])
     assert status in (0, 2), (what, status, err)
     if status == 2:
         assert err, what
@@ -143,15 +149,8 @@ def test_mutated_slew_runs_or_fails_in_one_short_line(name, text, what, tmp_path
     shutil.copy(SCENARIOS / name.replace(".toml", ".db.h5"), tmp_path / path.name.replace(
         ".toml", ".db.h5"))
     out = tmp_path / "out" / "r.h5"
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            status = maneuver(["run", str(path), "-o", str(out), "--fps", "0"])
-        except SystemExit as exc:  # argparse only
-            status = exc.code
+    status = _quiet_status(maneuver, ["run", str(path), "-o", str(out), "--fps", "0"], what)
     err = capsys.readouterr().err.strip()
-    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], \
-        (what, [str(w.message) for w in caught])
     assert status in (0, 2), (what, status, err)
     if status == 2:
         # At most the progress line (the database reused) and the message, each short.
