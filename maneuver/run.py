@@ -113,6 +113,9 @@ def resolve_database(scen: Scenario, db_path: str | None, log,
     if db_path:
         return open_database(db_path, scen, st_hash), f"database {db_path} (given)"
     path = default_output(scen.path)
+    if path.exists() and _stale_cache(path):
+        log(f"rebuilding the cached database {path}: it holds an older model's maps")
+        path.unlink()
     if path.exists():
         try:
             return open_database(path, scen, st_hash), f"reused cached database {path}"
@@ -126,6 +129,20 @@ def resolve_database(scen: Scenario, db_path: str | None, log,
     log(f"building the modal database {path} ...")
     build_database(scen.path, path, progress=True)
     return open_database(path, scen), f"built database {path}"
+
+
+def _stale_cache(path) -> bool:
+    """Whether a cached database was built for another model version (it is ours to rebuild;
+    a file given with --db is refused instead, by open_database)."""
+    import h5py
+
+    from modal_db.database import model_version
+    from modal_db.store import MODEL_VERSION
+    try:
+        with h5py.File(path, "r") as f:
+            return model_version(f) != MODEL_VERSION
+    except OSError:
+        return False  # not HDF5: open_database says so
 
 
 def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:

@@ -54,6 +54,7 @@ from .reduced import body_frame_shapes, point_data
 from .refine import Interval, flagged_intervals, level_maps, refine_axes
 from .scenario import load_scenario, parse_scenario
 from .store import (
+    MODEL_VERSION,
     Layout,
     check_structure,
     copy_level,
@@ -344,7 +345,8 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
                                 "(the model's elastic DOFs; or a finer mesh)", spec.count)
         ctx = _Context(scen, spec, st, attrs={
             "structure_hash": structure_hash(st), "loads_hash": loads_hash(loads),
-            "software_version": __version__, "scenario_name": scen.name,
+            "software_version": __version__, "model_version": MODEL_VERSION,
+            "scenario_name": scen.name,
             "q_columns": json.dumps([[j.name for j in scen.movable].index(n)
                                      for n in spec.joints]),
             "provenance": _provenance(scenario_path, workers, scheduler),
@@ -471,7 +473,7 @@ def _build_round(out: Path, ctx: _Context, level: DatabaseSpec, new: DatabaseSpe
 
 
 #: Attributes that must agree for a file to be resumed (or a leftover level to be reused).
-_SAME = ("structure_hash", "loads_hash", "base_spec", "software_version")
+_SAME = ("structure_hash", "loads_hash", "base_spec", "software_version", "model_version")
 
 
 def _same_build(path: Path, ctx: _Context, spec: DatabaseSpec) -> bool:

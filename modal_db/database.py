@@ -28,6 +28,7 @@ from .errors import DatabaseError
 from .modes import DEGENERATE_GAP
 from .store import (  # MODE_AXIS: the mode axis of each per-point dataset
     MODE_AXIS,
+    MODEL_VERSION,
     check_structure,
     loads_hash,
     open_file,
@@ -116,6 +117,14 @@ def _scenario_check(f, path: Path, scenario, st_hash: str | None = None) -> None
                             "maps of other loads (rebuild the database)")
 
 
+def model_version(f) -> int:
+    """The ``model_version`` attribute of an open database file (1 if absent)."""
+    try:
+        return int(f.attrs.get("model_version", 1))
+    except (TypeError, ValueError):
+        return 0
+
+
 def open_database(path: str | Path, scenario=None, structure_hash: str | None = None
                   ) -> Database:
     """Open a complete database.
@@ -131,6 +140,11 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
     """
     path = Path(path)
     with open_file(path) as f:
+        version = model_version(f)
+        if version != MODEL_VERSION:
+            raise DatabaseError(path, f"a database of model version {MODEL_VERSION} (rebuild "
+                                "this file: version 2 maps carry the centrifugal load of "
+                                "offset rigid bodies)", f"version {version}")
         if scenario is not None:
             _scenario_check(f, path, scenario, structure_hash)
         spec = spec_from_json(str(f.attrs["spec"]))

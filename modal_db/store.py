@@ -40,6 +40,12 @@ from .grid import DatabaseSpec, RefineSpec, TrackingSpec
 
 FORMAT = "flexslew-modal-db"
 SCHEMA_VERSION = 1
+#: What the stored maps hold (attribute ``model_version``; files without it are 1). 2: the
+#: velocity maps carry the velocity-product load of offset rigid bodies
+#: (:func:`modal_db.reduced.inertia_rate_load`). The layout is the same, the numbers are not:
+#: a file of another model version is refused by :func:`modal_db.database.open_database`, and
+#: a cached one is rebuilt.
+MODEL_VERSION = 2
 
 UNITS = {
     "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",

@@ -97,7 +97,7 @@ RESULTS = {
 def results(tmp_path_factory):
     d = tmp_path_factory.mktemp("results")
     scen = shutil.copy(SCENARIOS / "l_beam_unfold.toml", d / "u.toml")
-    shutil.copy(SCENARIOS / "l_beam_unfold.db.h5", d / "u.db.h5")
+    # (builds its database beside the copy: the shipped .db.h5 files are local caches)
     assert maneuver(["run", str(scen), "-o", str(d / "good.h5"), "--fps", "5"]) == 0
     return d / "good.h5"
 

@@ -138,16 +138,29 @@ def _run_cases():
     return out
 
 
+@pytest.fixture(scope="module")
+def run_databases(tmp_path_factory):
+    """The two structures' databases, built once (the .db.h5 beside a shipped scenario is a
+    local cache, not in the repository)."""
+    d = tmp_path_factory.mktemp("fuzz_db")
+    out = {}
+    for name in RUN_FILES:
+        (d / name).write_text((SCENARIOS / name).read_text())
+        assert main(["build", str(d / name), "-q"]) == 0
+        out[name] = d / name.replace(".toml", ".db.h5")
+    return out
+
+
 @pytest.mark.parametrize("name,text,what", _run_cases())
-def test_mutated_slew_runs_or_fails_in_one_short_line(name, text, what, tmp_path, capsys):
+def test_mutated_slew_runs_or_fails_in_one_short_line(name, text, what, tmp_path, capsys,
+                                                     run_databases):
     import shutil
 
     from maneuver.cli import main as maneuver
 
     path = tmp_path / name
     path.write_text(text)
-    shutil.copy(SCENARIOS / name.replace(".toml", ".db.h5"), tmp_path / path.name.replace(
-        ".toml", ".db.h5"))
+    shutil.copy(run_databases[name], tmp_path / name.replace(".toml", ".db.h5"))
     out = tmp_path / "out" / "r.h5"
     status = _quiet_status(maneuver, ["run", str(path), "-o", str(out), "--fps", "0"], what)
     err = capsys.readouterr().err.strip()
