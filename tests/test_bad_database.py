@@ -96,3 +96,27 @@ def test_hdf5_of_another_kind_is_refused(tmp_path, capsys, good):
     for fn, argv in _commands(scen, db, out):
         assert fn(argv) == 2
         assert "another kind" in capsys.readouterr().err
+
+
+def test_a_database_of_an_older_model_is_refused_or_rebuilt(good, tmp_path, capfd):
+    # model_version 1 (no attribute): velocity maps without the offset-inertia load. Given
+    # with --db: refused in one line, nothing written, the file untouched. As the cached
+    # database beside the scenario: rebuilt, then used.
+    scen, db = good
+    old = tmp_path / "old.db.h5"
+    shutil.copy(db, old)
+    with h5py.File(old, "a") as f:
+        del f.attrs["model_version"]
+    before = old.read_bytes()
+    out = tmp_path / "r.h5"
+    assert maneuver(["run", str(scen), "--db", str(old), "-o", str(out), "--fps", "0"]) == 2
+    err = capfd.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "old.db.h5" in err and "model version 2" in err
+    assert not out.exists() and old.read_bytes() == before
+    cached = tmp_path / "two_link_arm.toml"
+    shutil.copy(scen, cached)
+    shutil.copy(old, tmp_path / "two_link_arm.db.h5")
+    assert maneuver(["run", str(cached), "-o", str(out), "--fps", "0"]) == 0
+    assert "rebuilding the cached database" in capfd.readouterr().err
+    with h5py.File(tmp_path / "two_link_arm.db.h5") as f:
+        assert int(f.attrs["model_version"]) == 2
