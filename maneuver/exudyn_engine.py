@@ -10,11 +10,13 @@ centrifugal, Euler), geometric stiffening and the basis motion that the modal mo
 approximate or leave out. What it shares with the code under test is only the scenario's data
 and, for the outputs, the rigid configuration q(t) the outputs are measured against.
 
-Planar scenarios only (3D is not built yet; see the README's status): every FE element of
-ours becomes ``split`` geometrically exact 2D beams (Simo-Reissner, shear deformable;
-``ObjectBeamGeometricallyExact2D`` on ``NodeRigidBody2D`` nodes), so that each of our nodes
-is an Exudyn node and the outputs need no interpolation (:mod:`maneuver.exudyn_model` builds
-the items). Bending theories map as:
+Every FE element of ours becomes ``split`` geometrically exact beams (Simo-Reissner, shear
+deformable), so that each of our nodes is an Exudyn node and the outputs need no
+interpolation (:mod:`maneuver.exudyn_model` builds the items): planar scenarios as
+``ObjectBeamGeometricallyExact2D`` on ``NodeRigidBody2D`` nodes, 3D ones as
+``ObjectBeamGeometricallyExact`` on ``NodeRigidBodyEP`` nodes (Euler parameters: no
+singularity, and the implicit solver handles their normalisation constraint). Bending
+theories map as:
 
 =================  =====================  =========================================
 theory             rotary inertia         shear stiffness
@@ -40,8 +42,17 @@ elastic joint: a rotational coordinate spring about the scripted angle). A clamp
 the root to the ground; a free base leaves it free, so the system's momentum stays zero by
 itself.
 
-Not built (refused in one line): 3D scenarios, lattice bodies, points and joints off a beam's
-axis, ``[slew] loads`` on a free base, modal damping.
+In 3D a joint is an ``ObjectJointGeneric`` between the parent's point and the child's root
+node, in a joint frame whose z is the joint axis: all six axes held, the rotation about z
+offset by the scripted q(t) - q(0); an elastic joint frees that axis and adds an
+``ObjectConnectorTorsionalSpringDamper`` about the scripted angle. Its torque is the joint's
+``TorqueLocal`` about z (the spring's, sign reversed: its reaction on the child). Sharp edges
+met on the way (Exudyn 1.13.6): with Newton's relative tolerance at the planar 1e-4 the 3D
+model drifts and diverges at small steps, hence ``SPATIAL_SETTINGS``; the joint frames are
+given as ``rotationMarker0/1``, which Exudyn deprecates for 2031 (markers with ``localHT``).
+
+Not built (refused in one line): a 3D free-floating base, lattice bodies, points and joints
+off a beam's axis, ``[slew] loads`` on a free base, modal damping.
 
 Outputs, in the layout of the other methods:
 
