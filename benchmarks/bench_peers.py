@@ -24,7 +24,8 @@ Targets (issue 10): (c) / (b) >= 100 from ~500 DOF up, >= 1000 at 5,000 DOF and 
 The same for the shipped 3D arm (``scenarios/arm_3d_slew.toml``, 16 and 420 elements per
 link: 200 and 5,000 DOF), against its own finest Exudyn run; there Exudyn runs once, as a
 whole process, and its in-process time is the model build and solve it records
-(``engine_wall_s``), because one run at 5,000 DOF takes minutes.
+(``engine_wall_s``), because one run at 5,000 DOF takes long (on the 2-core machine of the
+README it had not finished after 44 minutes of CPU, and was stopped).
 
     .venv/bin/python benchmarks/bench_peers.py --only spatial   # the 3D rows alone
 """
