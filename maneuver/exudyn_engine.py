@@ -49,7 +49,7 @@ offset by the scripted q(t) - q(0); an elastic joint frees that axis and adds an
 ``TorqueLocal`` about z (the spring's, sign reversed: its reaction on the child). Sharp edges
 met on the way (Exudyn 1.13.6): with Newton's relative tolerance at the planar 1e-4 the 3D
 model drifts and diverges at small steps, hence ``SPATIAL_SETTINGS``; the joint frames are
-given as ``rotationMarker0/1``, which Exudyn deprecates for 2031 (markers with ``localHT``).
+the markers' ``localHT`` (the joints' ``rotationMarker0/1`` are deprecated since 1.12).
 
 Not built (refused in one line): a 3D free-floating base, lattice bodies, points and joints
 off a beam's axis, ``[slew] loads`` on a free base, modal damping.

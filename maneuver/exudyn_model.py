@@ -251,32 +251,36 @@ def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: di
     for att in structure.attachments:
         spec = next(j for j in scen.joints if j.name == att.joint)
         root = structure.node_offset[att.child] + int(structure.meshes[att.child].root_nodes[0])
-        if att.parent == BASE:
-            R_parent = np.eye(3)
-            m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=ground,
-                                                        localPosition=list(pos0[root])))
-        else:
-            pn = att.parent_node
-            R_parent = rot0[pn]
-            if np.linalg.norm(att.parent_offset) > 1e-9:
-                r = R_parent.T @ (pl.rotation[att.parent] @ att.parent_offset)
-                m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=body_obj[pn],
-                                                            localPosition=list(r)))
-            else:
-                m_parent = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[pn])))
-        m_child = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[root])))
         revolute = spec.type == "revolute"
         J = _axis_frame(pl.rotation[att.child] @ np.array(spec.axis, float)) if revolute \
             else np.eye(3)
-        frames = dict(rotationMarker0=(R_parent.T @ J).tolist(),
-                      rotationMarker1=(rot0[root].T @ J).tolist())
+        # Both markers carry the joint frame J (their localHT: rotation from the node's or
+        # body's frame, and the attachment point).
+        if att.parent == BASE:
+            m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=ground, localHT=exu.HT(
+                rotation=J, translation=pos0[root])))
+        else:
+            pn = att.parent_node
+            R_parent = rot0[pn]
+            at = exu.HT(rotation=R_parent.T @ J, translation=np.zeros(3))
+            if np.linalg.norm(att.parent_offset) > 1e-9:
+                r = R_parent.T @ (pl.rotation[att.parent] @ att.parent_offset)
+                m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=body_obj[pn],
+                                                            localHT=exu.HT(
+                                                                rotation=R_parent.T @ J,
+                                                                translation=r)))
+            else:
+                m_parent = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[pn]),
+                                                            localHT=at))
+        m_child = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[root]), localHT=exu.HT(
+            rotation=rot0[root].T @ J, translation=np.zeros(3))))
         if not revolute:
-            mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child], **frames))
+            mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child]))
             continue
         drive = drives[spec.name]
         if spec.stiffness is None:
             obj = mbs.AddObject(ei.ObjectJointGeneric(
-                markerNumbers=[m_parent, m_child], **frames,
+                markerNumbers=[m_parent, m_child],
                 offsetUserFunction=lambda mbs_, t, item, par, d=drive: [0, 0, 0, 0, 0, d(t)]))
             # The joint's constraint torque about z of its frame (checked against the 2D
             # model and the rigid I_O alpha).
@@ -284,12 +288,12 @@ def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: di
             comp, factor = 2, 1.0
         else:
             mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child],
-                                                constrainedAxes=[1, 1, 1, 1, 1, 0], **frames))
+                                                constrainedAxes=[1, 1, 1, 1, 1, 0]))
 
             def spring(mbs_, t, item, rot, vel, kk, dd, off, d=drive):
                 return kk * (rot - d(t))
             obj = mbs.AddObject(ei.ObjectConnectorTorsionalSpringDamper(
-                markerNumbers=[m_parent, m_child], stiffness=spec.stiffness, **frames,
+                markerNumbers=[m_parent, m_child], stiffness=spec.stiffness,
                 springTorqueUserFunction=spring))
             # Its TorqueLocal is the scalar spring torque about the joint axis, the reaction
             # on the child: the drive's torque is minus it (checked against the 2D model).
