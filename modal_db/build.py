@@ -331,7 +331,8 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
     spec = parse_database(scen)
     out = Path(out) if out else default_output(scenario_path)
     executor = _Executor(workers, scheduler, in_process=_small(scen, spec))
-    if not out.exists():
+    created = not out.exists()
+    if created:
         # Local workers: spawned now, their imports overlap the set-up below. A scheduler:
         # connected now, so that an unreachable or malformed address leaves no file behind.
         executor.get()
@@ -367,12 +368,31 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
             # Points "already there" are those found at the start; copies do not count.
             totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
                       totals[3] + counts[3], counts[4]]
+    except BaseException:
+        if created:
+            _discard_if_empty(out)
+        raise
     finally:
         executor.close()
     computed, already, warm_ok, warm_tried, complete = totals
     return BuildReport(out, computed, already, warm_ok, warm_tried,
                        time.perf_counter() - t_start, complete, tuple(rounds),
                        tuple(unresolved))
+
+
+def _discard_if_empty(path: Path) -> None:
+    """Remove a database this build created when it failed before any point was complete
+    (a solver failure at the first point, Ctrl-C during set-up): an empty file is no
+    progress to resume, only a file left behind. One with points in it stays, to resume."""
+    if not path.exists():
+        return
+    try:
+        with open_file(path) as f:
+            empty = not f["points/complete"][()].any()
+    except (OSError, KeyError, DatabaseError):
+        empty = True  # not even the layout was written
+    if empty:
+        path.unlink()
 
 
 def _create(path: Path, ctx: _Context, level: DatabaseSpec, history: list) -> None:
@@ -531,7 +551,9 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = 
     mem: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     warm_ok = warm_tried = computed = 0
     bar = None
-    if ctx.progress and jobs:
+    # A bar only on a terminal: in a log or a pipe it is noise, and an error after it would
+    # no longer be the one line a script reads.
+    if ctx.progress and jobs and sys.stderr.isatty():
         from tqdm import tqdm
         bar = tqdm(total=to_compute, unit="pt", file=sys.stderr, desc=desc,
                    dynamic_ncols=True, initial=0)

@@ -303,6 +303,10 @@ def _message(exc: ModalDbError, args) -> str:
     where no file is known (a solver failure, a mechanism) gets the command's scenario or
     database in front."""
     text = " ".join(str(exc).split())
+    suspect = _suspect(exc, args)
+    if suspect is not None:
+        text = (f"{suspect.field} = {suspect.value:.6g} is the likely cause (expected "
+                f"{suspect.expected}): {text}")
     if getattr(exc, "source", None) is None:
         for name in ("scenario", "file", "results", "database"):
             src = getattr(args, name, None)
@@ -312,6 +316,25 @@ def _message(exc: ModalDbError, args) -> str:
     if len(text) > MESSAGE_CHARS:
         text = text[:MESSAGE_CHARS - 3] + "..."
     return text
+
+
+def _suspect(exc: ModalDbError, args):
+    """The scenario field most likely behind a solver failure (:mod:`modal_db.diagnose`),
+    or None: only for failures a wrong number causes, and only when the command has a
+    scenario that parses (the error would have been a ScenarioError otherwise)."""
+    symptom = getattr(exc, "symptom", None)
+    path = getattr(args, "scenario", None)
+    if symptom is None or not isinstance(path, str):
+        return None
+    import tomllib
+
+    from .diagnose import likely_field
+    try:
+        with open(path, "rb") as f:
+            raw = tomllib.load(f)
+    except (OSError, ValueError, RecursionError):
+        return None
+    return likely_field(raw, symptom)
 
 
 def dispatch(prog: str, args) -> int:
@@ -331,7 +354,7 @@ def dispatch(prog: str, args) -> int:
         return 2
     except (FloatingPointError, OverflowError) as exc:  # (OverflowError: Python floats)
         err = ModelError(f"the computation overflowed ({exc}): some number of the input is "
-                         "too large or too small for the model (check its units)")
+                         "too large or too small for the model (check its units)", "scale")
         print(f"{prog}: {_message(err, args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -80,7 +80,21 @@ def _plain(value: object, depth: int = 0) -> object:
 
 
 class ModelError(ModalDbError):
-    """A structure that is well formed but cannot be analysed (e.g. a mechanism)."""
+    """A structure that is well formed but cannot be analysed (e.g. a mechanism).
+
+    Parameters
+    ----------
+    message
+        What failed, one line.
+    symptom
+        ``"stiffness"``, ``"mass"`` or ``"scale"`` when the failure is one that a wrong number
+        of the input causes: the command line then names the most likely field
+        (:func:`modal_db.diagnose.likely_field`). None for a failure of topology.
+    """
+
+    def __init__(self, message: str, symptom: str | None = None):
+        self.symptom = symptom
+        super().__init__(message)
 
 
 class ModeCountError(ModelError):
@@ -105,7 +119,7 @@ def asking(source: str | Path, field: str, per_body: bool = False):
                             "DOFs; or a finer mesh)", exc.count) from None
 
 
-class SolverError(ModalDbError):
+class SolverError(ModelError):
     """The eigen-solver did not deliver what was asked (no convergence, bad residual)."""
 
 

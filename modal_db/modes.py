@@ -115,7 +115,7 @@ def _factor(A: sp.spmatrix, what: str):
         lu = spla.splu(sp.csc_matrix(A))
     except RuntimeError as exc:  # "Factor is exactly singular"
         raise ModelError(f"{what} is singular ({exc}): the structure is a mechanism; lock or "
-                         "stiffen its joints, or check its supports") from None
+                         "stiffen its joints, or check its supports", "stiffness") from None
     return lu
 
 
@@ -141,7 +141,7 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, sigma: float) -> int:
         hint = (" (frequencies this low mean a near-zero stiffness: check the moduli, "
                 "the spring stiffnesses and their units)" if sigma < 1e-6 else "")
         raise SolverError(f"K - sigma M is singular at sigma = {sigma:.6g} rad^2/s^2: an "
-                          f"eigenvalue sits on the Sturm shift{hint}") from None
+                          f"eigenvalue sits on the Sturm shift{hint}", "scale") from None
     if np.array_equal(lu.perm_r, lu.perm_c):
         return int(np.count_nonzero(lu.U.diagonal() < 0))
     if A.shape[0] > 5000:
@@ -239,8 +239,8 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
                 lam, V = sla.eigh(A, B, subset_by_index=[0, count - 1])
         except np.linalg.LinAlgError:
             raise SolverError("the mass matrix is not positive definite at working precision: "
-                              "check the densities, masses and inertias (and their units)"
-                              ) from None
+                              "check the densities, masses and inertias (and their units)",
+                              "mass") from None
     else:
         if solve is None:
             solve = stiffness_solver(K, M, rigid, reference_dofs)
@@ -250,16 +250,21 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
                                 ncv=min(n, max(2 * count + 1, count + 20)),
                                 v0=deterministic_start(n) if v0 is None else v0)
         except spla.ArpackNoConvergence as exc:
-            raise SolverError(f"eigsh did not converge for {count} modes ({exc})") from None
+            raise SolverError(f"eigsh did not converge for {count} modes ({exc})",
+                              "scale") from None
+        except spla.ArpackError as exc:  # e.g. "Starting vector is zero": inf or nan in K, M
+            raise SolverError(f"the sparse eigen-solver (ARPACK) failed: "
+                              f"{str(exc).split('.')[0]}", "scale") from None
         if project is not None:
             V = project(V)
     if np.asarray(V).shape[1] != count or not np.all(np.isfinite(lam)):
         raise SolverError(f"the eigen-solver returned {np.asarray(V).shape[1]} finite pairs of "
                           f"the {count} asked for: the stiffness and mass are too far apart in "
-                          "scale (check the units of moduli, densities and lengths)")
+                          "scale (check the units of moduli, densities and lengths)", "scale")
     lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), np.asarray(V, float))
     if np.any(res > RESIDUAL_TOL):
-        raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}")
+        raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}",
+                          "scale")
     _sturm_or_raise(K, M, lam, r)
     return lam, V, res, rigid_modes
 
@@ -269,7 +274,7 @@ def _sturm_or_raise(K, M, lam: np.ndarray, rigid_count: int) -> None:
     if missed:
         raise SolverError(f"the Sturm count finds {missed:+d} eigenvalue(s) below "
                           f"{np.sqrt(lam.max()) / (2 * np.pi):.6g} Hz that the solver did not "
-                          "return")
+                          "return", "scale")
 
 
 def system_modes(asm, count: int) -> ModalSet:
@@ -307,7 +312,7 @@ def rigid_projector(M: sp.csr_matrix, rigid: np.ndarray | None):
         Lc = np.linalg.cholesky(rigid.T @ (M @ rigid))
     except np.linalg.LinAlgError:
         raise SolverError("the rigid-body mass of the free structure is not positive "
-                          "definite: check the densities, masses and inertias") from None
+                          "definite: check the densities, masses and inertias", "mass") from None
     rm = sla.solve_triangular(Lc, rigid.T, lower=True).T
     Mrm = M @ rm
     return rm, lambda x: x - rm @ (Mrm.T @ x)
