@@ -16,7 +16,17 @@ one ended:
   (e.g. Biagiotti & Melchiorri, Trajectory Planning for Automatic Machines and Robots, 2008,
   Ch. 2-3);
 * ``hold``: stay for ``duration`` s;
-* ``waypoints``: rest-to-rest moves through (t, angle) pairs with strictly increasing times.
+* ``waypoints``: rest-to-rest moves through (t, angle) pairs with strictly increasing times;
+* ``path``: one motion through the same kind of (t, angle) pairs without stopping at them:
+  the interpolating quintic spline (C4, so rate and acceleration are continuous) with rest,
+  q' = q'' = 0, at both ends (de Boor, A Practical Guide to Splines, 2001, Ch. XIII;
+  ``scipy.interpolate.make_interp_spline``). With one pair it is the 3-4-5 polynomial; a
+  midway pair on the straight line leaves it so (the spline space holds the polynomial,
+  and the interpolant is unique).
+
+``[slew.limits.<joint>]`` may bound a joint's rate and acceleration (``rate_deg_s``,
+``accel_deg_s2``); every script is checked against them and against the joint's angle
+limits between its samples (a path can overshoot its waypoints).
 
 After its last segment a joint holds. Trapezoidal and jerk-limited laws are built by exact
 integration of a piecewise-linear acceleration, so all laws share one mechanism.
@@ -122,6 +132,36 @@ class Segment:
 
 
 @dataclass(frozen=True)
+class PathSegment:
+    """A motion through waypoints without stopping (module docstring), from q0 at t0 to q1 at
+    t0 + T (rad, s). ``spline``: the quintic B-spline of q over t - t0."""
+
+    t0: float
+    T: float
+    q0: float
+    q1: float
+    spline: object
+    law: str = "path"  # not None: a motion, for the time grid's rules
+
+    def evaluate(self, t: np.ndarray):
+        x = np.clip(np.asarray(t, float) - self.t0, 0.0, self.T)
+        return self.spline(x), self.spline(x, 1), self.spline(x, 2)
+
+
+def path_segment(t0: float, times: list[float], angles: list[float], q0: float
+                 ) -> PathSegment:
+    """The rest-to-rest quintic spline through (0, q0) and (times[k], angles[k]), times
+    relative to t0 (s, increasing), angles in rad."""
+    from scipy.interpolate import make_interp_spline
+
+    x = np.concatenate([[0.0], times])
+    y = np.concatenate([[q0], angles])
+    rest = [(1, 0.0), (2, 0.0)]
+    spline = make_interp_spline(x, y, k=5, bc_type=(rest, rest))
+    return PathSegment(t0, float(x[-1]), q0, float(y[-1]), spline)
+
+
+@dataclass(frozen=True)
 class JointScript:
     joint: str
     q_start: float
@@ -170,6 +210,18 @@ class Slew:
         return tuple(sorted({seg.t0 for s in self.scripts for seg in s.segments}
                             | {seg.t0 + seg.T for s in self.scripts for seg in s.segments}))
 
+    def peaks(self) -> tuple[np.ndarray, np.ndarray]:
+        """max |q'| (rad/s) and max |q''| (rad/s^2) per joint, each motion sampled at
+        ``CHECK_SAMPLES`` points (the same samples the limits are checked on)."""
+        rate, acc = np.zeros(len(self.scripts)), np.zeros(len(self.scripts))
+        for j, script in enumerate(self.scripts):
+            for seg in script.segments:
+                if seg.law is not None:
+                    _, v, a, _ = segment_samples(seg)
+                    rate[j] = max(rate[j], np.abs(v).max())
+                    acc[j] = max(acc[j], np.abs(a).max())
+        return rate, acc
+
     def max_rate(self, samples: int = 4001) -> np.ndarray:
         """max |q'| per joint (rad/s), sampled densely and at the moves' midpoints."""
         t = np.union1d(np.linspace(0.0, self.duration, samples),
@@ -196,7 +248,7 @@ def parse_slew(scen: Scenario) -> Slew:
     if not isinstance(t, Mapping):
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
-    rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer"))
+    rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits"))
     duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
@@ -223,7 +275,7 @@ def parse_slew(scen: Scenario) -> Slew:
             sp = f"{p}[{k}]"
             if not isinstance(st, Mapping):
                 raise rd.fail(sp, "a table", st)
-            kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints"))
+            kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints", "path"))
             if kind == "hold":
                 rd.known(st, sp, ("type", "duration"))
                 T = _duration(rd, st, sp)
@@ -245,15 +297,16 @@ def parse_slew(scen: Scenario) -> Slew:
                             math.radians(rd.number(st, "to_deg", sp, unit="deg")))]
                 fields = [f"{sp}.to_deg"]
             else:
-                rd.known(st, sp, ("type", "t", "deg", "profile", "accel_fraction",
-                                  "jerk_fraction"))
-                ts = rd.number_list(st, "t", sp)
-                ds = rd.number_list(st, "deg", sp)
-                if not ts or len(ts) != len(ds):
-                    raise rd.fail(f"{sp}.deg", f"as many angles as times ({len(ts)})", len(ds))
-                if ts[0] <= 0 or any(b <= a for a, b in zip(ts, ts[1:])):
-                    raise rd.fail(f"{sp}.t", "strictly increasing times after the segment's "
-                                  "start, relative to it (s)", list(ts))
+                rd.known(st, sp, ("type", "t", "deg") + (() if kind == "path" else (
+                    "profile", "accel_fraction", "jerk_fraction")))
+                ts, ds = _waypoints(rd, st, sp)
+                if kind == "path":
+                    for di in ds:
+                        _within(rd, j, math.radians(di), f"{sp}.deg")
+                    seg = path_segment(t0, ts, [math.radians(d) for d in ds], q)
+                    segments.append(seg)
+                    q, t0 = seg.q1, t0 + seg.T
+                    continue
                 prev = 0.0
                 targets = []
                 for ti, di in zip(ts, ds):
@@ -261,11 +314,78 @@ def parse_slew(scen: Scenario) -> Slew:
                     prev = ti
                 fields = [f"{sp}.deg"] * len(ts)
             for (T, q1), fld in zip(targets, fields):
-                lo, hi = j.limits
-                if not lo - 1e-12 <= q1 <= hi + 1e-12:
-                    raise rd.fail(fld, f"an angle within the joint limits [{math.degrees(lo):g},"
-                                  f" {math.degrees(hi):g}] deg", math.degrees(q1))
+                _within(rd, j, q1, fld)
                 segments.append(Segment(t0, T, q, q1, law))
                 q, t0 = q1, t0 + T
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
-    return Slew(duration, tuple(scripts), tuple(loads), zeta, transfer)
+    slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer)
+    _check_limits(rd, scen, slew, rd.table(t, "limits", "slew"))
+    return slew
+
+
+def _waypoints(rd: Reader, st: Mapping, sp: str) -> tuple[list[float], list[float]]:
+    """The (t, deg) lists of a waypoints or path segment, checked."""
+    ts = rd.number_list(st, "t", sp)
+    ds = rd.number_list(st, "deg", sp)
+    if not ts or len(ts) != len(ds):
+        raise rd.fail(f"{sp}.deg", f"as many angles as times ({len(ts)})", len(ds))
+    if ts[0] <= 0 or any(b <= a for a, b in zip(ts, ts[1:])):
+        raise rd.fail(f"{sp}.t", "strictly increasing times after the segment's "
+                      "start, relative to it (s)", list(ts))
+    if ts[-1] > MAX_DURATION:
+        raise rd.fail(f"{sp}.t", f"times <= {MAX_DURATION:g} s", ts[-1])
+    return ts, ds
+
+
+def _within(rd: Reader, joint, q: float, fld: str) -> None:
+    lo, hi = joint.limits
+    if not lo - 1e-12 <= q <= hi + 1e-12:
+        raise rd.fail(fld, f"an angle within the joint limits [{math.degrees(lo):g}, "
+                      f"{math.degrees(hi):g}] deg", math.degrees(q))
+
+
+#: Samples per segment for the checks between waypoints: a quintic's overshoot and its peak
+#: rate are found to < 1e-6 of their size (the error of a sampled maximum is quadratic in
+#: the spacing, (T / 2000)^2 relative to the curvature scale T^2).
+CHECK_SAMPLES = 2001
+
+
+def segment_samples(seg) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """q, q', q'' of a segment at ``CHECK_SAMPLES`` instants over it, and the instants."""
+    tk = seg.t0 + seg.T * np.linspace(0.0, 1.0, CHECK_SAMPLES)
+    q, v, a = seg.evaluate(tk)
+    return q, v, a, tk
+
+
+def _check_limits(rd: Reader, scen: Scenario, slew: Slew, limits: Mapping) -> None:
+    """Angles between the samples within the joint limits; rates and accelerations within
+    ``[slew.limits.<joint>]`` (deg/s, deg/s^2)."""
+    names = [j.name for j in scen.movable]
+    for name in limits:
+        if name not in names:
+            raise rd.fail(f"slew.limits.{name}", "the name of a revolute joint: "
+                          + ", ".join(names), name)
+    for j, script in zip(scen.movable, slew.scripts):
+        lim = rd.table(limits, j.name, "slew.limits")
+        p = f"slew.limits.{j.name}"
+        rd.known(lim, p, ("rate_deg_s", "accel_deg_s2"))
+        rate = rd.number(lim, "rate_deg_s", p, default=math.inf, positive=True, unit="deg/s")
+        acc = rd.number(lim, "accel_deg_s2", p, default=math.inf, positive=True,
+                        unit="deg/s^2")
+        for k, seg in enumerate(script.segments):
+            if seg.law is None:
+                continue
+            q, v, a, tk = segment_samples(seg)
+            sp = f"slew.joints.{j.name}[{k}]"
+            lo, hi = j.limits
+            worst = int(np.argmax(np.maximum(lo - q, q - hi)))
+            if not lo - 1e-9 <= q[worst] <= hi + 1e-9:
+                raise rd.fail(sp, f"a motion within the joint limits [{math.degrees(lo):g}, "
+                              f"{math.degrees(hi):g}] deg between its waypoints",
+                              f"{math.degrees(q[worst]):.4g} deg at t = {tk[worst]:.4g} s")
+            for what, x, bound, unit in (("rate", v, rate, "deg/s"),
+                                         ("acceleration", a, acc, "deg/s^2")):
+                peak = math.degrees(float(np.abs(x).max()))
+                if peak > bound * (1 + 1e-9):
+                    raise rd.fail(sp, f"a peak {what} within {p} ({bound:g} {unit})",
+                                  f"{peak:.4g} {unit}")
