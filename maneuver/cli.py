@@ -8,6 +8,11 @@
 ``maneuver run SCENARIO [--db FILE] [--method ...] [-o RESULTS.h5] [--csv DIR] [--plot DIR]``
     The scenario's slew (see :mod:`maneuver.run`).
 
+``maneuver sweep SCENARIO [--db FILE] [-o DIR] [--find-shortest --max-residual M ...]``
+    A trade study over the ``[sweep]`` durations and profiles from one database (see
+    :mod:`maneuver.sweep`): a table (CSV, HDF5) and plots; with ``--find-shortest``, the
+    shortest duration per profile that meets the limits.
+
 ``maneuver compare RESULTS.h5 REFERENCE.h5``
     Max |diff| / peak of every shared point's elastic displacement and joint torque, at the
     first file's samples with the reference interpolated there.
@@ -283,6 +288,47 @@ def _cmd_modeshape(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from modal_db.scenario import load_scenario
+
+    from .results import write_sweep
+    from .sweep import Limits, find_shortest, prepare
+    scen = load_scenario(args.scenario)
+    out = Path(args.output) if args.output else Path("out") / scen.path.stem / "sweep"
+    output_path(out, "-o", scen.path, folder=True)
+    limits = None
+    given = {"residual": args.max_residual, "peak": args.max_peak, "torque": args.max_torque}
+    if args.find_shortest and not any(v is not None for v in given.values()):
+        raise ScenarioError(scen.path, "--find-shortest", "at least one of --max-residual, "
+                            "--max-peak, --max-torque", "none")
+    if not args.find_shortest and (args.point or any(v is not None for v in given.values())):
+        raise ScenarioError(scen.path, "--max-*", "--find-shortest with the limits", "no "
+                            "--find-shortest")
+    sw = prepare(scen, args.db, lambda m: print(m, file=sys.stderr))
+    if args.find_shortest:
+        point = args.point or sw.spec.points[0]
+        if point not in sw.spec.points:
+            raise ScenarioError(scen.path, "--point", "one of the sweep's points: "
+                                + ", ".join(sw.spec.points), point)
+        limits = Limits(point, **given)
+    res = sw.run()
+    print(f"{scen.name}: {len(res.duration)} slews ({', '.join(sw.spec.profiles)}), "
+          f"{res.duration.min():g} to {res.duration.max():g} s, settle {sw.spec.settle:g} s")
+    shortest = find_shortest(sw, res, limits) if limits is not None else []
+    for s in shortest:
+        if s.duration is None:
+            print(f"  {s.profile}: no duration up to {s.failing:g} s meets the limits")
+        elif s.failing is None:
+            print(f"  {s.profile}: the shortest swept duration, {s.duration:g} s, meets the "
+                  "limits already (sweep shorter ones)")
+        else:
+            print(f"  {s.profile}: shortest duration meeting the limits {s.duration:.5g} s "
+                  f"({s.failing:.5g} s does not; {s.slews} more slews)")
+    for path in write_sweep(out, res, scen.name, shortest):
+        print(f"{path.suffix[1:]:<8} {path}")
+    return 0
+
+
 def add_view_commands(sub) -> None:
     """Register ``view`` and ``modeshape`` on the ``maneuver`` subparsers ``sub``."""
     v = sub.add_parser("view", help="replay a results file in MeshCat or as an offline page")
@@ -354,6 +400,23 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--fps", type=_positive(float, zero=True), default=30.0,
                    help="animation frame rate (default 30; 0: no animation)")
     r.set_defaults(func=_cmd_run)
+    w = sub.add_parser("sweep", help="a trade study: the slew over many durations and "
+                       "profiles from one database")
+    w.add_argument("scenario", help="scenario TOML file with [slew] and [sweep]")
+    w.add_argument("--db", metavar="FILE", help="modal database (default as for run)")
+    w.add_argument("-o", "--output", metavar="DIR", help="output folder (default: "
+                   "out/<scenario>/sweep)")
+    w.add_argument("--find-shortest", action="store_true", help="the shortest duration per "
+                   "profile that meets the --max-* limits")
+    w.add_argument("--point", metavar="NAME", help="the point the limits apply to (default: "
+                   "the first of [sweep] points)")
+    w.add_argument("--max-residual", type=_positive(float), metavar="M",
+                   help="residual vibration limit, m")
+    w.add_argument("--max-peak", type=_positive(float), metavar="M",
+                   help="peak elastic displacement limit, m")
+    w.add_argument("--max-torque", type=_positive(float), metavar="NM",
+                   help="peak joint torque limit, N m")
+    w.set_defaults(func=_cmd_sweep)
     c = sub.add_parser("compare", help="one results file against another (a reference)")
     c.add_argument("results", help="results file to judge")
     c.add_argument("reference", help="results file of the reference run (e.g. --method "

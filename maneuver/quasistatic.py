@@ -127,6 +127,18 @@ def _forcing(data: dict, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
     return p
 
 
+def _advance(c, i: int, eta: np.ndarray, deta: np.ndarray, p0: np.ndarray, p1: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """(eta, eta') after step i: the exact update for a forcing linear from p0 to p1 over
+    the step (:func:`maneuver.integrators.modal_step`). Any leading axes: the coefficients
+    are (..., nt - 1, k), the states and forcings (..., k). The one update of both the
+    single run and the batch, so that the two agree to the last bit of each product."""
+    def at(x):
+        return x[..., i, :]
+    return (at(c.A) * eta + at(c.B) * deta + at(c.C) * p0 + at(c.D) * p1,
+            at(c.Ap) * eta + at(c.Bp) * deta + at(c.Cp) * p0 + at(c.Dp) * p1)
+
+
 def _overlap_table(db: Database) -> dict:
     """(a, b) -> tracked overlap, both directions: a dictionary, because the integrator asks
     at every step and a search over the edges would grow with the grid."""
@@ -253,10 +265,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     if on_step is not None:
         on_step(0, eta[0])
     for i in range(nt - 1):
-        eta[i + 1] = (c.A[i] * eta[i] + c.B[i] * deta[i] + c.C[i] * p_start[i]
-                      + c.D[i] * p_end[i])
-        deta[i + 1] = (c.Ap[i] * eta[i] + c.Bp[i] * deta[i] + c.Cp[i] * p_start[i]
-                       + c.Dp[i] * p_end[i])
+        eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], p_start[i], p_end[i])
         if refs[i + 1] != refs[i]:
             for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
                 C = table[(x, y)]
@@ -300,3 +309,75 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                             f"{thr:g} from t = {t[over[0]]:.3g} s: the quasistatic system "
                             "modes may not hold")
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches, warnings)
+
+
+@dataclass(frozen=True)
+class BatchRun:
+    """S slews integrated together (:func:`integrate_batch`), on time grids padded to one
+    length n; slew s is valid up to its ``count[s]`` samples.
+
+    t : (S, n) s; count : (S,)
+    eta, deta : (S, n, k) modal coordinates in the tracked modes
+    omega : (S, n, k) rad/s
+    elastic : point -> (S, n, 3) elastic displacement, base frame, m
+    elastic_torque : (S, n, nq) elastic reaction on the joints, N m
+    rate_ratio : (S, n) the monitor's max_j |q'_j| / omega_1
+    """
+
+    t: np.ndarray
+    count: np.ndarray
+    eta: np.ndarray
+    deta: np.ndarray
+    omega: np.ndarray
+    elastic: dict
+    elastic_torque: np.ndarray
+    rate_ratio: np.ndarray
+
+
+def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
+                    a: np.ndarray, load_values: np.ndarray, count: np.ndarray,
+                    zeta: float = 0.0, points: tuple[str, ...] | None = None,
+                    frames: tuple | None = None) -> BatchRun:
+    """Many slews of one database advanced together, vectorised over the slews: the same
+    model, data and update as :func:`integrate_system_modes` with ``transfer =
+    "interpolate"`` and a clamped base, from rest.
+
+    Parameters
+    ----------
+    t : (S, n) s, each row increasing; rows shorter than n are padded past ``count[s]``
+        (any positive steps: the update is causal, so padding never reaches a valid sample)
+    q, v, a : (S, n, nq) rad, rad/s, rad/s^2; load_values : (S, n, L)
+    count : (S,) valid samples per slew
+    frames : (R_grid (P, npts, 3, 3), R_t (S, n, npts, 3, 3)) as in
+        :func:`integrate_system_modes`
+    """
+    S, n = t.shape
+    k = db.modes
+    points = db.point_names if points is None else points
+
+    def flat(x):
+        return x.reshape((S * n,) + x.shape[2:])
+
+    here = interpolate_many(db, flat(q), None if frames is None else (frames[0],
+                                                                        flat(frames[1])))
+    p = _forcing(here, flat(load_values), flat(v), flat(a)).reshape(S, n, k)
+    omega = here["omega"].reshape(S, n, k)
+    zeta_v = np.full(k, zeta)
+    w_mid = np.sqrt(0.5 * (omega[:, :-1] ** 2 + omega[:, 1:] ** 2))
+    c = modal_step(w_mid, zeta_v, np.diff(t, axis=1)[..., None])
+    eta = np.zeros((S, n, k))
+    deta = np.zeros((S, n, k))
+    for i in range(n - 1):
+        eta[:, i + 1], deta[:, i + 1] = _advance(c, i, eta[:, i], deta[:, i], p[:, i],
+                                                 p[:, i + 1])
+    eta_dd = p - 2 * zeta_v * omega * deta - omega**2 * eta
+    elastic = {}
+    for name in points:
+        j = db.point_names.index(name)
+        elastic[name] = np.einsum("tck,tk->tc", here["point_maps"][:, j, :3],
+                                  flat(eta)).reshape(S, n, 3)
+    torque = np.einsum("tkj,tk->tj", here["rigid_influence"], flat(eta_dd)).reshape(
+        S, n, q.shape[2])
+    rate = np.max(np.abs(v), axis=2) if q.shape[2] else np.zeros((S, n))
+    return BatchRun(t, np.asarray(count), eta, deta, omega, elastic, torque,
+                    rate / omega[..., 0])

@@ -259,3 +259,76 @@ def torque_difference(r: SlewResults, ref: SlewResults, joint: int,
     y = np.interp(r.t, ref.t, ref.torque[:, j])
     peak = float(np.abs(ref.torque[:, j]).max())
     return float(np.abs(r.torque[:, joint] - y).max() / peak) if peak else 0.0
+
+
+def _sweep_columns(res) -> list[tuple[str, np.ndarray]]:
+    """(header, column) of a sweep's table, one row per slew."""
+    cols = [("duration_s", res.duration)]
+    for j, p in enumerate(res.points):
+        cols += [(f"{p}_peak_m", res.peak[:, j]), (f"{p}_residual_m", res.residual[:, j]),
+                 (f"{p}_settling_s", res.settling[:, j])]
+    for j, name in enumerate(res.joints):
+        cols.append((f"{name}_peak_torque_Nm", res.torque[:, j]))
+    cols.append(("rate_ratio", res.rate_ratio))
+    return cols
+
+
+def write_sweep(folder: Path, res, title: str, shortest=()) -> list[Path]:
+    """sweep.csv and sweep.h5 (the table, one row per slew; the shortest durations found,
+    if any) and sweep.png (peak, residual, settling and torque against duration, one curve
+    per profile), each written through a temporary name."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    cols = _sweep_columns(res)
+    csv_path, h5_path, png_path = (folder / f"sweep.{x}" for x in ("csv", "h5", "png"))
+    tmp = csv_path.with_name("sweep.csv.partial")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["profile"] + [h for h, _ in cols])
+        for r in range(len(res.duration)):
+            w.writerow([res.profile[r]] + [f"{c[r]:.10g}" for _, c in cols])
+    tmp.replace(csv_path)
+    tmp = h5_path.with_name("sweep.h5.partial")
+    with h5py.File(tmp, "w") as f:
+        f.attrs["scenario"] = res.source
+        f.attrs["units"] = "SI"
+        f.create_dataset("profile", data=np.array(res.profile, dtype=object),
+                         dtype=h5py.string_dtype())
+        for h, c in cols:
+            f.create_dataset(h, data=c, dtype="f8")
+        if shortest:
+            g = f.create_group("shortest")
+            for s in shortest:
+                g.attrs[s.profile] = np.nan if s.duration is None else s.duration
+    tmp.replace(h5_path)
+    p0 = res.points[0]
+    panels = [("peak elastic displacement of " + p0, res.peak[:, 0], "m"),
+              ("residual vibration of " + p0, res.residual[:, 0], "m"),
+              ("settling time of " + p0, res.settling[:, 0], "s"),
+              ("peak joint torque", res.torque.max(axis=1) if res.torque.size
+               else np.zeros(len(res.duration)), "N m")]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), squeeze=False)
+    for ax, (name, y, unit) in zip(axes.ravel(), panels):
+        for prof in dict.fromkeys(res.profile):
+            sel = np.array([p == prof for p in res.profile])
+            ax.plot(res.duration[sel], y[sel], ".-", label=prof, ms=3)
+        for s in shortest:
+            if s.duration is not None and name.startswith("residual"):
+                ax.axvline(s.duration, ls=":", lw=0.8)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("slew duration [s]")
+        ax.set_ylabel(unit)
+        if name.startswith(("residual", "peak elastic")):
+            ax.set_yscale("log")
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    tmp = png_path.with_name("sweep.partial.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(png_path)
+    return [csv_path, h5_path, png_path]

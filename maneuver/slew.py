@@ -141,6 +141,8 @@ class PathSegment:
     q0: float
     q1: float
     spline: object
+    times: tuple[float, ...] = ()  # the waypoints, s after t0, rad
+    angles: tuple[float, ...] = ()
     law: str = "path"  # not None: a motion, for the time grid's rules
 
     def evaluate(self, t: np.ndarray):
@@ -158,7 +160,8 @@ def path_segment(t0: float, times: list[float], angles: list[float], q0: float
     y = np.concatenate([[q0], angles])
     rest = [(1, 0.0), (2, 0.0)]
     spline = make_interp_spline(x, y, k=5, bc_type=(rest, rest))
-    return PathSegment(t0, float(x[-1]), q0, float(y[-1]), spline)
+    return PathSegment(t0, float(x[-1]), q0, float(y[-1]), spline, tuple(times),
+                       tuple(angles))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,375 @@
+"""Trade studies: a family of slews from one modal database, integrated as a batch.
+
+A sweep takes the scenario's ``[slew]`` as the shape of the motion and varies its duration
+and its motion law. For each duration T and profile, every segment of every joint's script
+is stretched in time by T / T0 (T0 the end of the scripted motion; angles unchanged), each
+``move`` and ``waypoints`` piece takes the profile's law (``"scripted"`` keeps its own; a
+``path`` keeps its spline, stretched), and ``settle`` seconds of free vibration follow. The
+loads of ``[slew] loads`` act as scripted (not stretched), times ``load_scale``. Each slew
+has the time grid ``maneuver run`` would give it (:func:`maneuver.run.time_grid`); the family
+is integrated together by :func:`maneuver.quasistatic.integrate_batch`.
+
+What is measured, per slew (``docs/slews-and-sweeps.md``), at each named point P with
+u_P(t) its elastic displacement (base frame, m) and T the end of the motion:
+
+* ``peak``: max |u_P(t)| over the whole run;
+* ``residual``: max |u_P(t)| over [T, T + settle], the residual vibration amplitude;
+* ``settling``: the time after T at which |u_P| last exceeds ``band`` (0 if it never does
+  after T; NaN if it still does at the end of the window: not settled);
+* ``torque``: max |tau_j(t)| of each joint's total torque (rigid and elastic);
+* ``rate_ratio``: the largest rate ratio of the validity monitor, max_j |q'_j| / omega_1.
+
+The shortest slew that meets limits (:func:`find_shortest`): the durations of the sweep are
+scanned from the shortest; the first that meets every limit, and the one before it, bracket
+the answer, which rounds of ``ROUND`` durations in the bracket (each round one batch) narrow
+to ``rel_tol`` of the duration. Between the scanned durations a narrow window that meets
+the limits can be missed (the residual of a rest-to-rest move oscillates with T): the answer
+is the shortest on the scan, refined.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from modal_db.errors import ScenarioError
+from modal_db.fields import MAX_TIME_SAMPLES, Reader
+from modal_db.kinematics import frame_placements
+from modal_db.scenario import Scenario
+
+from .quasistatic import integrate_batch
+from .rigid import rigid_torques_many
+from .slew import LAWS, MAX_DURATION, PathSegment, Segment, Slew, motion_law, path_segment
+
+PROFILES = ("scripted",) + LAWS
+MAX_SLEWS = 10_000
+#: Samples integrated in one batch (slews x padded time samples): the modal data of each
+#: sample, ~100 floats for the shipped scenarios, stay under ~200 MB.
+BATCH_SAMPLES = 250_000
+ROUND = 8
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """``[sweep]``: durations (s) of the motion, profiles, settle time (s), settling band
+    (m, or None: no settling time), the points measured and a scale on the loads."""
+
+    durations: tuple[float, ...]
+    profiles: tuple[str, ...]
+    settle: float
+    band: float | None
+    points: tuple[str, ...]
+    load_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """One row per slew (m rows): ``profile`` (m,) and ``duration`` (m,) s; ``peak``,
+    ``residual``, ``settling`` (m, npts) m, m, s; ``torque`` (m, nq) N m; ``rate_ratio``
+    (m,); the names of ``points`` and ``joints``; the scenario's file."""
+
+    profile: tuple[str, ...]
+    duration: np.ndarray
+    peak: np.ndarray
+    residual: np.ndarray
+    settling: np.ndarray
+    torque: np.ndarray
+    rate_ratio: np.ndarray
+    points: tuple[str, ...]
+    joints: tuple[str, ...]
+    source: str
+
+
+def motion_end(slew: Slew) -> float:
+    """End of the last scripted segment (s)."""
+    return max((s.end_time for s in slew.scripts), default=0.0)
+
+
+def parse_sweep(scen: Scenario, slew: Slew) -> SweepSpec:
+    """Validate ``[sweep]`` (``docs/slews-and-sweeps.md``)."""
+    rd = Reader(scen.path)
+    t = scen.extra.get("sweep")
+    if not isinstance(t, Mapping):
+        raise rd.fail("sweep", "a [sweep] table with durations (and profiles, settle, band)",
+                      t)
+    rd.known(t, "sweep", ("durations", "profiles", "settle", "band", "points", "load_scale"))
+    if motion_end(slew) <= 0:
+        raise rd.fail("slew.joints", "a scripted motion to stretch", "none")
+    d = t.get("durations")
+    if isinstance(d, Mapping):
+        rd.known(d, "sweep.durations", ("from", "to", "count", "spacing"))
+        lo = rd.number(d, "from", "sweep.durations", positive=True, unit="s")
+        hi = rd.number(d, "to", "sweep.durations", positive=True, unit="s")
+        n = rd.integer(d, "count", "sweep.durations", minimum=1, maximum=MAX_SLEWS)
+        spacing = rd.string(d, "spacing", "sweep.durations", default="linear",
+                            choices=("linear", "log"))
+        if hi < lo:
+            raise rd.fail("sweep.durations.to", f"a duration >= from ({lo:g} s)", hi)
+        durations = np.geomspace(lo, hi, n) if spacing == "log" else np.linspace(lo, hi, n)
+    else:
+        durations = np.array(rd.number_list(t, "durations", "sweep", positive=True))
+        if not 1 <= len(durations) <= MAX_SLEWS:
+            raise rd.fail("sweep.durations", f"1 to {MAX_SLEWS:,} durations (s)",
+                          len(durations))
+    if durations.max() > MAX_DURATION:
+        raise rd.fail("sweep.durations", f"durations <= {MAX_DURATION:g} s",
+                      float(durations.max()))
+    profiles = t.get("profiles", ["scripted"])
+    if (not isinstance(profiles, list) or not profiles
+            or any(p not in PROFILES for p in profiles) or len(set(profiles)) < len(profiles)):
+        raise rd.fail("sweep.profiles", "a list of distinct profiles among "
+                      + ", ".join(PROFILES), profiles)
+    if len(durations) * len(profiles) > MAX_SLEWS:
+        raise rd.fail("sweep.durations", f"at most {MAX_SLEWS:,} slews (durations x "
+                      "profiles)", len(durations) * len(profiles))
+    tail = slew.duration - motion_end(slew)
+    settle = rd.number(t, "settle", "sweep", default=tail if tail > 0 else None,
+                       positive=True, unit="s") if ("settle" in t or tail > 0) else None
+    if settle is None:
+        raise rd.fail("sweep.settle", "a settle time after the motion (s): the [slew] "
+                      "has no free vibration after it", None)
+    band = rd.number(t, "band", "sweep", positive=True, unit="m") if "band" in t else None
+    names = [p.name for p in scen.points]
+    points = t.get("points", names)
+    if (not isinstance(points, list) or not points
+            or any(p not in names for p in points)):
+        raise rd.fail("sweep.points", "names of [points.<name>] tables: " + ", ".join(names),
+                      points)
+    scale = rd.number(t, "load_scale", "sweep", default=1.0)
+    if not math.isfinite(scale):
+        raise rd.fail("sweep.load_scale", "a finite number", scale)
+    return SweepSpec(tuple(float(x) for x in durations), tuple(profiles), float(settle),
+                     band, tuple(points), float(scale))
+
+
+def stretched(slew: Slew, duration: float, profile: str, settle: float) -> Slew:
+    """The scripted motion stretched to end at ``duration`` (s) with ``profile`` (module
+    docstring), then ``settle`` s of free vibration."""
+    f = duration / motion_end(slew)
+    law = None if profile == "scripted" else motion_law(profile)
+    scripts = []
+    for script in slew.scripts:
+        segs = []
+        for seg in script.segments:
+            if isinstance(seg, PathSegment):
+                segs.append(path_segment(seg.t0 * f, [x * f for x in seg.times],
+                                         list(seg.angles), seg.q0))
+            else:
+                segs.append(Segment(seg.t0 * f, seg.T * f, seg.q0, seg.q1,
+                                    seg.law if seg.law is None or law is None else law))
+        scripts.append(replace(script, segments=tuple(segs)))
+    return replace(slew, duration=duration + settle, scripts=tuple(scripts))
+
+
+def sweep_slews(slew: Slew, spec: SweepSpec) -> list[tuple[str, float, Slew]]:
+    """(profile, duration, slew) of the whole family, profile by profile."""
+    return [(p, T, stretched(slew, T, p, spec.settle)) for p in spec.profiles
+            for T in spec.durations]
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """What a sweep works on: the scenario, its structure, the database, the scripted slew,
+    its loads and ``[sweep]``."""
+
+    scen: Scenario
+    st: object
+    db: object
+    slew: Slew
+    loads: list
+    spec: SweepSpec
+
+    def run(self, family: list[tuple[str, float, Slew]] | None = None) -> SweepResult:
+        """The sweep's own family (default) or another one, integrated."""
+        fam = sweep_slews(self.slew, self.spec) if family is None else family
+        return run_family(self.scen, self.st, self.db, self.slew, self.loads, self.spec, fam)
+
+
+def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
+    """Validate ``[slew]`` and ``[sweep]`` (and the family's time samples) before opening,
+    completing or building the database, as ``maneuver run`` does."""
+    from modal_db.structure import build_structure
+
+    from .run import resolve_database, slew_loads
+    from .slew import parse_slew
+
+    slew = parse_slew(scen)
+    if scen.base == "free":
+        raise ScenarioError(scen.path, "base.type", "a clamped base for a sweep (the batch "
+                            "integrator has no free-base terms yet)", "free")
+    if slew.transfer != "interpolate":
+        raise ScenarioError(scen.path, "slew.transfer", "'interpolate' for a sweep",
+                            slew.transfer)
+    spec = parse_sweep(scen, slew)
+    loads = slew_loads(scen, slew)
+    st = build_structure(scen)
+    db, how = resolve_database(scen, db_path, log or (lambda m: None))
+    if log:
+        log(how)
+    return Sweep(scen, st, db, slew, loads, spec)
+
+
+def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
+               family: list[tuple[str, float, Slew]]) -> SweepResult:
+    """Integrate a family of slews (:func:`sweep_slews`) on database ``db`` in batches and
+    measure each (module docstring)."""
+    from .run import check_within_grid, time_grid
+
+    load_breaks = [b for _, prof in loads for b in prof.breakpoints]
+    steps = [float(np.min(np.abs(np.diff(ax)))) for ax in db.axes if len(ax) > 1]
+    total = 0
+    grids = []
+    for _, _, s in family:
+        g = time_grid(s, load_breaks, min(steps) if steps else None, None, scen.path)
+        total += len(g)
+        if total > MAX_TIME_SAMPLES:
+            raise ScenarioError(scen.path, "sweep.durations", f"a family of at most "
+                                f"{MAX_TIME_SAMPLES:,} time samples in all", f"more than "
+                                f"{total:,} after {len(grids) + 1} slews")
+        grids.append(g)
+    rows = []
+    order = np.argsort([len(g) for g in grids])  # batches of similar lengths pad little
+    batch: list[int] = []
+    for idx in order:
+        n_max = max([len(grids[i]) for i in batch] + [len(grids[idx])])
+        if batch and n_max * (len(batch) + 1) > BATCH_SAMPLES:
+            rows += _batch(scen, st, db, loads, spec, family, grids, batch, check_within_grid)
+            batch = []
+        batch.append(int(idx))
+    if batch:
+        rows += _batch(scen, st, db, loads, spec, family, grids, batch, check_within_grid)
+    rows.sort(key=lambda r: r[0])
+    peak, residual, settling, torque, ratio = (np.array([r[k] for r in rows])
+                                               for k in range(1, 6))
+    return SweepResult(tuple(p for p, _, _ in family), np.array([T for _, T, _ in family]),
+                       peak, residual, settling, torque, ratio, spec.points,
+                       tuple(j.name for j in scen.movable), str(scen.path))
+
+
+def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid) -> list:
+    """Integrate the slews ``members`` of ``family`` together; one row of measures each."""
+    n = max(len(grids[i]) for i in members)
+    S, nq = len(members), len(scen.movable)
+    t = np.zeros((S, n))
+    q, v, a = (np.zeros((S, n, nq)) for _ in range(3))
+    values = np.zeros((S, n, len(db.load_names)))
+    count = np.array([len(grids[i]) for i in members])
+    for r, i in enumerate(members):
+        g, slew = grids[i], family[i][2]
+        m = len(g)
+        qi, vi, ai = slew(g)
+        check_within_grid(scen, db, g, qi)
+        # Padding past the slew's end: steps of its last length, at rest, unloaded (never
+        # read: the update is causal).
+        t[r, :m] = g
+        t[r, m:] = g[-1] + (g[-1] - g[-2]) * np.arange(1, n - m + 1)
+        q[r, :m], v[r, :m], a[r, :m] = qi, vi, ai
+        q[r, m:] = qi[-1]
+        for load, prof in loads:
+            values[r, :m, db.load_names.index(load.name)] = spec.load_scale * prof.value(g)
+    fids = [st.tree.point_frames[name] for name in db.point_names]
+    R_t = frame_placements(st.tree, q.reshape(S * n, nq), fids)[1].reshape(
+        S, n, len(fids), 3, 3)
+    frames = (frame_placements(st.tree, db.q, fids)[1], R_t)
+    run = integrate_batch(db, t, q, v, a, values, count, family[members[0]][2].damping_ratio,
+                          spec.points, frames)
+    rows = []
+    for r, i in enumerate(members):
+        m = count[r]
+        tau = rigid_torques_many(st, q[r, :m], v[r, :m], a[r, :m]) + run.elastic_torque[r, :m]
+        rows.append((i, *measure(t[r, :m], {p: run.elastic[p][r, :m] for p in spec.points},
+                                 tau, family[i][1], spec.band),
+                     float(run.rate_ratio[r, :m].max())))
+    return rows
+
+
+def measure(t: np.ndarray, elastic: dict, torque: np.ndarray, motion_end_s: float,
+            band: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """peak, residual, settling per point (npts,) and peak torque per joint (nq,) of one run
+    (module docstring). The same function measures a sweep's slews and a single run's
+    results (``maneuver run``), so the two can be compared."""
+    after = t >= motion_end_s - 1e-9 * max(1.0, motion_end_s)
+    peak, residual, settling = [], [], []
+    for u in elastic.values():
+        mag = np.linalg.norm(u, axis=1)
+        peak.append(mag.max())
+        residual.append(mag[after].max())
+        if band is None:
+            settling.append(math.nan)
+            continue
+        tw, mw = t[after], mag[after]
+        over = np.flatnonzero(mw > band)
+        if not len(over):
+            settling.append(0.0)
+        elif over[-1] == len(mw) - 1:
+            settling.append(math.nan)  # still outside the band at the end of the window
+        else:
+            settling.append(float(tw[over[-1]] - motion_end_s))
+    tau = np.abs(torque).max(axis=0) if torque.size else np.zeros(torque.shape[1])
+    return np.array(peak), np.array(residual), np.array(settling), tau
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits a slew must meet (None: not limited): residual and peak elastic displacement
+    (m) at ``point``, peak torque of any joint (N m)."""
+
+    point: str
+    residual: float | None = None
+    peak: float | None = None
+    torque: float | None = None
+
+    def met(self, res: SweepResult, row: int) -> bool:
+        j = res.points.index(self.point)
+        return all(lim is None or float(x) <= lim for lim, x in (
+            (self.residual, res.residual[row, j]), (self.peak, res.peak[row, j]),
+            (self.torque, res.torque[row].max() if res.torque.size else 0.0)))
+
+
+@dataclass(frozen=True)
+class Shortest:
+    """The shortest duration (s) of one profile that meets the limits, or None; the bracket
+    it was found in (the longest scanned duration that fails, s, or None when the shortest
+    scanned one meets them already) and the number of slews integrated to find it."""
+
+    profile: str
+    duration: float | None
+    failing: float | None
+    slews: int
+
+
+def find_shortest(sw: Sweep, res: SweepResult, limits: Limits,
+                  rel_tol: float = 1e-3) -> list[Shortest]:
+    """Per profile, the shortest duration meeting ``limits`` (module docstring), from the
+    sweep ``res`` and rounds of ``ROUND`` slews in the bracket, each round one batch."""
+    spec = sw.spec
+    out = []
+    for prof in spec.profiles:
+        rows = [r for r in range(len(res.profile)) if res.profile[r] == prof]
+        rows.sort(key=lambda r: res.duration[r])
+        ok = [limits.met(res, r) for r in rows]
+        if not any(ok):
+            out.append(Shortest(prof, None, float(res.duration[rows[-1]]), 0))
+            continue
+        first = ok.index(True)
+        if first == 0:
+            out.append(Shortest(prof, float(res.duration[rows[0]]), None, 0))
+            continue
+        lo, hi = float(res.duration[rows[first - 1]]), float(res.duration[rows[first]])
+        slews = 0
+        while hi - lo > rel_tol * hi:
+            Ts = list(np.linspace(lo, hi, ROUND + 2)[1:-1])
+            r2 = sw.run([(prof, T, stretched(sw.slew, T, prof, spec.settle)) for T in Ts])
+            slews += len(Ts)
+            met = [limits.met(r2, r) for r in range(len(Ts))]
+            if any(met):
+                k = met.index(True)
+                hi = Ts[k]
+                lo = Ts[k - 1] if k else lo
+            else:
+                lo = Ts[-1]
+        out.append(Shortest(prof, hi, lo, slews))
+    return out

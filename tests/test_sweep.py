@@ -1,0 +1,153 @@
+"""Trade studies (issue 15): a family of slews from one database, integrated as a batch.
+
+Checked against what does not come from the batch: the same slews run one by one through
+``maneuver run``'s own path (``run_slew``, <= 1e-12), the single-run integrator on whole
+histories, the independent engine Exudyn on one slew of the trade curve, and, for the
+shortest duration found, single runs on both sides of it.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+from conftest import SCENARIOS
+
+from maneuver.cli import main as maneuver
+from maneuver.quasistatic import integrate_batch, integrate_system_modes
+from maneuver.run import run_slew, time_grid
+from maneuver.sweep import Limits, find_shortest, measure, prepare, stretched
+from modal_db.build import build_database
+from modal_db.kinematics import frame_placements
+from modal_db.scenario import load_scenario
+
+UNFOLD = SCENARIOS / "l_beam_unfold.toml"
+SETTLE = 14.3  # the shipped [slew]'s free vibration after its 25.7 s motion
+
+
+@pytest.fixture(scope="module")
+def unfold(tmp_path_factory):
+    """The shipped unfold and a database built for it here (tests build their own)."""
+    d = tmp_path_factory.mktemp("sweep")
+    path = d / "unfold.toml"
+    shutil.copy(UNFOLD, path)
+    build_database(path, d / "unfold.db.h5", progress=False)
+    return path
+
+
+def _single(scenario_path, tmp_path, T, profile, method="system-modes"):
+    """The slew of duration T with ``profile`` as its own scenario, run by run_slew."""
+    T = float(T)
+    text = scenario_path.read_text()
+    text = text[:text.index("[slew]")] + (
+        f'[slew]\nduration = {T + SETTLE!r}\n\n[[slew.joints.elbow]]\ntype = "move"\n'
+        f'to_deg = 0.0\nduration = {T!r}\nprofile = "{profile}"\n')
+    path = tmp_path / f"single_{profile}_{T:.6g}.toml"
+    path.write_text(text)
+    return run_slew(load_scenario(path), method,
+                    db_path=str(scenario_path.with_suffix(".db.h5")) if method ==
+                    "system-modes" else None, fps=None)
+
+
+def test_batch_equals_the_same_slews_run_one_by_one(unfold, tmp_path):
+    sw = prepare(load_scenario(unfold), str(unfold.with_suffix(".db.h5")))
+    cases = [("cycloidal", 2.5), ("polynomial-345", 17.3), ("trapezoidal", 60.0)]
+    res = sw.run([(p, T, stretched(sw.slew, T, p, SETTLE)) for p, T in cases])
+    for row, (p, T) in enumerate(cases):
+        r = _single(unfold, tmp_path, T, p)
+        peak, residual, _, torque = measure(r.t, r.elastic, r.torque, T, None)
+        # Same arithmetic, batched: products and sums in another order at most (1e-15).
+        assert res.peak[row, 0] == pytest.approx(peak[0], rel=1e-12)
+        assert res.residual[row, 0] == pytest.approx(residual[0], rel=1e-12)
+        assert res.torque[row, 0] == pytest.approx(torque[0], rel=1e-12)
+    # Not vacuous: the three differ by orders of magnitude.
+    assert res.residual[0, 0] > 100 * res.residual[2, 0] > 0
+
+
+def test_batch_histories_equal_the_single_run_integrator(unfold):
+    """Whole histories, two slews of different lengths in one batch (the shorter padded)."""
+    sw = prepare(load_scenario(unfold), str(unfold.with_suffix(".db.h5")))
+    db, st = sw.db, sw.st
+    slews = [stretched(sw.slew, T, "cycloidal", SETTLE) for T in (5.0, 30.0)]
+    step = float(np.min(np.abs(np.diff(db.axes[0]))))
+    grids = [time_grid(s, [], step, None) for s in slews]
+    n = max(len(g) for g in grids)
+    S, nq = 2, 1
+    t = np.zeros((S, n))
+    q, v, a = (np.zeros((S, n, nq)) for _ in range(3))
+    for r, (g, s) in enumerate(zip(grids, slews)):
+        m = len(g)
+        t[r, :m] = g
+        t[r, m:] = g[-1] + np.arange(1, n - m + 1)
+        q[r, :m], v[r, :m], a[r, :m] = s(g)
+        q[r, m:] = q[r, m - 1]
+    fids = [st.tree.point_frames[p] for p in db.point_names]
+    R_grid = frame_placements(st.tree, db.q, fids)[1]
+    R_t = frame_placements(st.tree, q.reshape(-1, nq), fids)[1].reshape(S, n, -1, 3, 3)
+    values = np.zeros((S, n, len(db.load_names)))
+    batch = integrate_batch(db, t, q, v, a, values, [len(g) for g in grids],
+                            frames=(R_grid, R_t))
+    assert min(len(g) for g in grids) < n  # padding exercised
+    for r, g in enumerate(grids):
+        m = len(g)
+        one = integrate_system_modes(db, g, q[r, :m], v[r, :m], a[r, :m], values[r, :m],
+                                     frames=(R_grid, R_t[r, :m]))
+        for x, y in ((batch.eta[r, :m], one.eta), (batch.elastic["tip"][r, :m],
+                                                    one.elastic["tip"]),
+                     (batch.elastic_torque[r, :m], one.elastic_torque)):
+            assert np.abs(x - y).max() <= 1e-12 * np.abs(y).max()
+
+
+def test_trade_curve_against_exudyn_where_the_model_holds(unfold, tmp_path):
+    """The shipped trade curve (50 durations from 2.5 to 60 s, three profiles); at T = 20 s
+    (rate ratio 0.04, inside the monitor's 0.1) the residual vibration and the peak of the
+    cycloidal slew against the independent engine. The issue's acceptance bound is 2 % of
+    the peak; achieved: residual 0.09 % of the peak (1.3 % of itself), peak 0.005 %, torque
+    0.04 %; the bounds sit 2-3x above, room for Exudyn's step and mesh choice."""
+    pytest.importorskip("exudyn")
+    sw = prepare(load_scenario(unfold), str(unfold.with_suffix(".db.h5")))
+    res = sw.run()
+    assert len(res.duration) == 150 and res.duration.min() == 2.5 and res.duration.max() == 60
+    assert set(res.profile) == {"cycloidal", "polynomial-345", "trapezoidal"}
+    T = 20.0
+    row = sw.run([("cycloidal", T, stretched(sw.slew, T, "cycloidal", SETTLE))])
+    assert row.rate_ratio[0] < 0.1
+    ex = _single(unfold, tmp_path, T, "cycloidal", "exudyn")
+    peak, residual, _, torque = measure(ex.t, ex.elastic, ex.torque, T, None)
+    assert abs(row.residual[0, 0] - residual[0]) <= 0.003 * peak[0]
+    assert abs(row.peak[0, 0] - peak[0]) <= 0.0002 * peak[0]
+    assert abs(row.torque[0, 0] - torque[0]) <= 0.001 * torque[0]
+    # The residual is a real signal here, not the round-off of a vanishing one.
+    assert residual[0] > 0.05 * peak[0]
+
+
+def test_find_shortest_meets_the_limit_and_five_percent_less_does_not(unfold, tmp_path):
+    sw = prepare(load_scenario(unfold), str(unfold.with_suffix(".db.h5")))
+    res = sw.run()
+    limit = 1e-3
+    out = find_shortest(sw, res, Limits("tip", residual=limit))
+    by = {s.profile: s for s in out}
+    assert by["trapezoidal"].duration is None  # its residual stays above 1 mm to 60 s
+    for prof in ("cycloidal", "polynomial-345"):
+        T = by[prof].duration
+        assert T is not None and by[prof].failing < T
+        for TT, ok in ((T, True), (0.95 * T, False)):
+            r = _single(unfold, tmp_path, TT, prof)
+            residual = measure(r.t, r.elastic, r.torque, TT, None)[1][0]
+            assert (residual <= limit) == ok, (prof, TT, residual)
+
+
+def test_sweep_command_writes_table_and_plot(unfold, tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert maneuver(["sweep", str(unfold), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "150 slews" in text
+    rows = (out / "sweep.csv").read_text().splitlines()
+    assert len(rows) == 151 and rows[0].startswith("profile,duration_s,tip_peak_m")
+    assert (out / "sweep.png").stat().st_size > 10_000
+    import h5py
+    with h5py.File(out / "sweep.h5") as f:
+        assert f["tip_residual_m"].shape == (150,)
+        assert math.isclose(float(f["duration_s"][0]), 2.5)
