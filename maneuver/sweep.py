@@ -271,8 +271,17 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid)
         for load, prof in loads:
             values[r, :m, db.load_names.index(load.name)] = spec.load_scale * prof.value(g)
     fids = [st.tree.point_frames[name] for name in db.point_names]
-    R_t = frame_placements(st.tree, q.reshape(S * n, nq), fids)[1].reshape(
-        S, n, len(fids), 3, 3)
+    # The points' body rotations on the valid samples only (Pinocchio, one call per
+    # sample: the padding would cost as much as it holds); the padding repeats the last.
+    valid = np.concatenate([q[r, :count[r]] for r in range(S)])
+    R_valid = frame_placements(st.tree, valid, fids)[1]
+    R_t = np.empty((S, n, len(fids), 3, 3))
+    start = 0
+    for r in range(S):
+        m = count[r]
+        R_t[r, :m] = R_valid[start:start + m]
+        R_t[r, m:] = R_valid[start + m - 1]
+        start += m
     frames = (frame_placements(st.tree, db.q, fids)[1], R_t)
     run = integrate_batch(db, t, q, v, a, values, count, family[members[0]][2].damping_ratio,
                           spec.points, frames)

@@ -317,10 +317,11 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None) -
 def body_axes_maps(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> np.ndarray:
     """Point maps (..., npts, 6, k) turned into the axes of rotations R (..., npts, 3, 3),
     R^T x for both the translation and the rotation rows; ``inverse``: R x, back."""
-    sub = "...ij,...jsk->...isk" if inverse else "...ji,...jsk->...isk"
-    rows = maps.reshape(maps.shape[:-2] + (2, 3, maps.shape[-1])).swapaxes(-3, -2)
-    out = np.einsum(sub, R, rows)
-    return out.swapaxes(-3, -2).reshape(maps.shape)
+    rows = maps.reshape(maps.shape[:-2] + (2, 3, maps.shape[-1]))
+    Rm = R if inverse else np.swapaxes(R, -1, -2)
+    # A batched 3x3 product (matmul), both row blocks at once: several times faster than
+    # the equivalent einsum with broadcast axes on 10^5 instants.
+    return np.matmul(Rm[..., None, :, :], rows).reshape(maps.shape)
 
 
 def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None) -> dict:
@@ -334,12 +335,12 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None) -> dic
         # Corner by corner, in a fixed order: one multiply-add per corner and element.
         sq = k == "omega"
         turn = frames is not None and k == "point_maps"
+        if turn:  # in body axes once per grid point, not once per instant and corner
+            arr = body_axes_maps(arr, frames[0])
         acc = None
         for j in range(corners.shape[1]):
             x = arr[corners[:, j]]
             x = x * x if sq else x
-            if turn:
-                x = body_axes_maps(x, frames[0][corners[:, j]])
             term = w[:, j].reshape((-1,) + (1,) * (x.ndim - 1)) * x
             acc = term if acc is None else acc + term
         out[k] = np.sqrt(acc) if sq else body_axes_maps(acc, frames[1], True) if turn else acc

@@ -1,0 +1,139 @@
+"""A trade study's cost: the batch sweep against one slew at a time and against Exudyn.
+
+    .venv/bin/python benchmarks/bench_sweep.py [--update-readme]
+
+Measured side by side in one process, on the shipped L-beam unfold (case 2) and its
+``[sweep]`` (150 slews: 50 durations from 2.5 to 60 s, three profiles, 14.3 s of free
+vibration each), all from one database built beforehand (its build is reported, not counted):
+
+* the sweep: ``Sweep.run()``, the whole family in batches;
+* the same 150 slews run one by one through ``run_slew`` (what a script looping over
+  ``maneuver run`` does, without the process start-ups): target >= 10x slower;
+* a shell loop over ``maneuver run`` (a process per slew), timed on every tenth slew;
+* one Exudyn run of one slew of the family (the 20 s cycloidal one) with the settings
+  ``--method exudyn`` chooses: how many slews the sweep does in the time Exudyn does one.
+
+The sweep's timing is the best of ``--repeat`` runs (default 3); the sequential loop and
+Exudyn, the slow sides, run once. Writes
+benchmarks/results_sweep.md and, with ``--update-readme``, the README block ``bench_sweep``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from maneuver.run import run_slew  # noqa: E402
+from maneuver.sweep import prepare, sweep_slews  # noqa: E402
+from modal_db.build import build_database  # noqa: E402
+from modal_db.scenario import load_scenario  # noqa: E402
+
+UNFOLD = ROOT / "scenarios" / "l_beam_unfold.toml"
+
+
+def _scenario_of(base: Path, folder: Path, T: float, profile: str, settle: float) -> Path:
+    """The unfold with one slew of the family as its [slew] (what a user loops over)."""
+    text = base.read_text()
+    text = text[:text.index("[slew]")] + (
+        f'[slew]\nduration = {T + settle!r}\n\n[[slew.joints.elbow]]\ntype = "move"\n'
+        f'to_deg = 0.0\nduration = {T!r}\nprofile = "{profile}"\n')
+    path = folder / f"slew_{profile}_{T:.6g}.toml"
+    path.write_text(text)
+    return path
+
+
+def best(f, repeat: int) -> float:
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        f()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--update-readme", action="store_true")
+    args = ap.parse_args()
+    t_all = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        scen_path = tmp / "unfold.toml"
+        shutil.copy(UNFOLD, scen_path)
+        db_path = tmp / "unfold.db.h5"
+        t0 = time.perf_counter()
+        build_database(scen_path, db_path, progress=False)
+        t_build = time.perf_counter() - t0
+        sw = prepare(load_scenario(scen_path), str(db_path))
+        family = sweep_slews(sw.slew, sw.spec)
+        n = len(family)
+        t_sweep = best(sw.run, args.repeat)
+        paths = [_scenario_of(scen_path, tmp, T, p, sw.spec.settle) for p, T, _ in family]
+        scens = [load_scenario(p) for p in paths]
+
+        def one_by_one():
+            for s in scens:
+                run_slew(s, db_path=str(db_path), fps=None)
+        t_seq = best(one_by_one, 1)  # the slow side: once
+        # What a shell loop over `maneuver run` costs: a process per slew (start-up, imports,
+        # database opened, results written). Every tenth slew of the family, per slew.
+        import subprocess
+        sub = paths[::10]
+        t0 = time.perf_counter()
+        for i, pth in enumerate(sub):
+            subprocess.run([sys.executable, "-m", "maneuver.cli", "run", str(pth), "--db",
+                            str(db_path), "--fps", "0", "-o", str(tmp / f"r{i}.h5")],
+                           cwd=ROOT, check=True, capture_output=True)
+        t_cli = (time.perf_counter() - t0) / len(sub)
+        try:
+            import exudyn  # noqa: F401
+            ex_scen = load_scenario(_scenario_of(scen_path, tmp, 20.0, "cycloidal",
+                                                 sw.spec.settle))
+            t_ex = best(lambda: run_slew(ex_scen, "exudyn", fps=None), 1)
+        except ImportError:
+            t_ex = None
+    per = t_sweep / n
+    lines = [
+        f"Produced by `.venv/bin/python benchmarks/bench_sweep.py --update-readme` on "
+        f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC ({platform.processor() or platform.machine()}, "
+        f"Python {platform.python_version()}); whole run {time.perf_counter() - t_all:.0f} s. "
+        f"The L-beam unfold's [sweep]: {n} slews, one database (built in {t_build:.1f} s, not "
+        "counted).",
+        "",
+        "| what | wall time | per slew | ratio |",
+        "|---|---|---|---|",
+        f"| `maneuver sweep`: the {n} slews as a batch | {t_sweep:.2f} s | {1e3 * per:.1f} ms | 1 |",
+        f"| the same {n} slews one by one (`run_slew`) | {t_seq:.1f} s | {1e3 * t_seq / n:.0f} ms "
+        f"| **{t_seq / t_sweep:.1f}x** slower (target >= 10x) |",
+    ]
+    lines.append(f"| a shell loop over `maneuver run` ({len(sub)} of the {n} slews timed, one "
+                 f"process each) | {t_cli * n:.0f} s for {n} (extrapolated) | "
+                 f"{1e3 * t_cli:.0f} ms | **{t_cli / per:.0f}x** slower |")
+    if t_ex is not None:
+        lines.append(f"| one Exudyn run (20 s cycloidal slew, `--method exudyn` settings) | "
+                     f"{t_ex:.2f} s | {t_ex:.2f} s | the sweep does **{t_ex / per:.0f}** slews "
+                     "in the time Exudyn does one |")
+    else:
+        lines.append("| one Exudyn run | not measured: Exudyn is not installed | | |")
+    text = "\n".join(lines) + "\n"
+    (ROOT / "benchmarks" / "results_sweep.md").write_text("# Sweep benchmark\n\n" + text)
+    print(text)
+    if args.update_readme:
+        from readme_block import write_block
+        write_block("bench_sweep", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
