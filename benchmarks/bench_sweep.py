@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from maneuver.run import run_slew  # noqa: E402
-from maneuver.sweep import prepare, sweep_slews  # noqa: E402
+from maneuver.sweep import prepare  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
 from modal_db.scenario import load_scenario  # noqa: E402
 
@@ -76,7 +76,7 @@ def main() -> int:
         build_database(scen_path, db_path, progress=False)
         t_build = time.perf_counter() - t0
         sw = prepare(load_scenario(scen_path), str(db_path))
-        family = sweep_slews(sw.slew, sw.spec)
+        family = sw.family()
         n = len(family)
         t_sweep = best(sw.run, args.repeat)
         paths = [_scenario_of(scen_path, tmp, T, p, sw.spec.settle) for p, T, _ in family]

@@ -101,7 +101,6 @@ def run_command(args) -> int:
 
     from .results import write_csv, write_plots, write_results
     from .run import engine_options, run_slew
-    from .slew import parse_slew
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
         f"{args.method}.h5")
@@ -134,7 +133,7 @@ def run_command(args) -> int:
         mag = np.linalg.norm(u, axis=1)
         i = int(np.argmax(mag))
         print(f"  {p}: peak elastic displacement {mag[i]:.4g} m at t = {r.t[i]:.4g} s")
-    rate, acc = parse_slew(scen).peaks()
+    rate, acc = r.slew.peaks()
     for name, w, dw in zip(r.joints, np.degrees(rate), np.degrees(acc)):
         if w > 0:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")

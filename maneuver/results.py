@@ -42,6 +42,7 @@ class SlewResults:
     switches: np.ndarray
     attrs: dict = field(default_factory=dict)
     frames: object = None  # maneuver.viewer.frames.Frames, written to /viewer
+    slew: object = None  # the maneuver.slew.Slew run (not written: the scenario holds it)
 
 
 def write_results(path: Path, r: SlewResults) -> None:

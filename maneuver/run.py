@@ -260,9 +260,9 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options) -> _Pl
 
     from .viewer.frames import decimate
 
-    slew = parse_slew(scen)
-    loads = slew_loads(scen, slew)
     st = build_structure(scen)
+    slew = parse_slew(scen, st)
+    loads = slew_loads(scen, slew)
     rd = Reader(scen.path)
     st_hash = _structure_hash(st)
     attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st_hash),
@@ -431,7 +431,7 @@ def _results(p: _Plan, m: _Motion) -> SlewResults:
     return SlewResults(t=t, joints=tuple(j.name for j in p.scen.movable), q=q, qd=p.v,
                        qdd=p.a, eta=m.eta, elastic=m.elastic, total=total,
                        torque=tau_rigid + tau_el, torque_rigid=tau_rigid, monitor=monitor,
-                       switches=m.switches, attrs=p.attrs, frames=m.frames)
+                       switches=m.switches, attrs=p.attrs, frames=m.frames, slew=p.slew)
 
 
 def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from modal_db.fields import Reader
+from modal_db.fields import MAX_MODES, Reader
 from modal_db.scenario import Scenario
 
 LAWS = ("cycloidal", "polynomial-345", "trapezoidal", "jerk-limited")
@@ -53,6 +53,11 @@ class PiecewiseLinearAccel:
 
     tau: tuple[float, ...]
     acc: tuple[float, ...]
+
+    @property
+    def breaks(self) -> tuple[float, ...]:
+        """Inner tau where s'' jumps or kinks: samples of the time grid."""
+        return tuple(sorted({t for t in self.tau if 0.0 < t < 1.0}))
 
     def _pieces(self):
         # Exact integration, piece by piece: on [t0, t1], a = a0 + m (t - t0).
@@ -210,8 +215,13 @@ class Slew:
 
     @property
     def breakpoints(self) -> tuple[float, ...]:
+        """Segment starts and ends, and the inner instants where a law's q'' jumps or kinks
+        (trapezoidal phases, a shaper's copies): every one a sample of the time grid."""
+        inner = {seg.t0 + seg.T * b for s in self.scripts for seg in s.segments
+                 for b in getattr(seg.law, "breaks", ())}
         return tuple(sorted({seg.t0 for s in self.scripts for seg in s.segments}
-                            | {seg.t0 + seg.T for s in self.scripts for seg in s.segments}))
+                            | {seg.t0 + seg.T for s in self.scripts for seg in s.segments}
+                            | inner))
 
     def peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """max |q'| (rad/s) and max |q''| (rad/s^2) per joint, each motion sampled at
@@ -244,8 +254,12 @@ def _duration(rd: Reader, tbl, path: str) -> float:
     return T
 
 
-def parse_slew(scen: Scenario) -> Slew:
-    """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables."""
+def parse_slew(scen: Scenario, structure=None) -> Slew:
+    """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables.
+    Shaped moves are tuned to the structure's modes (:func:`maneuver.shaping.tune`; the
+    structure is built here if not given)."""
+    from .shaping import SHAPERS, PendingShaper, tune
+
     rd = Reader(scen.path)
     t = scen.extra.get("slew")
     if not isinstance(t, Mapping):
@@ -293,15 +307,23 @@ def parse_slew(scen: Scenario) -> Slew:
             if jf > 1.0:
                 raise rd.fail(f"{sp}.jerk_fraction", "a fraction in (0, 1]", jf)
             law = motion_law(law_name, af, jf)
+            if kind != "path" and "shaper" in st:
+                law = PendingShaper(law, rd.string(st, "shaper", sp, choices=SHAPERS),
+                                    rd.integer(st, "shaper_mode", sp, default=1, minimum=1,
+                                               maximum=MAX_MODES))
+            elif "shaper_mode" in st:
+                raise rd.fail(f"{sp}.shaper_mode", "a shaper (shaper = \"zv\", \"zvd\" or "
+                              "\"ei\") to tune to the mode", st["shaper_mode"])
+            shaped = ("shaper", "shaper_mode")
             if kind == "move":
                 rd.known(st, sp, ("type", "to_deg", "duration", "profile", "accel_fraction",
-                                  "jerk_fraction"))
+                                  "jerk_fraction") + shaped)
                 targets = [(_duration(rd, st, sp),
                             math.radians(rd.number(st, "to_deg", sp, unit="deg")))]
                 fields = [f"{sp}.to_deg"]
             else:
                 rd.known(st, sp, ("type", "t", "deg") + (() if kind == "path" else (
-                    "profile", "accel_fraction", "jerk_fraction")))
+                    "profile", "accel_fraction", "jerk_fraction") + shaped))
                 ts, ds = _waypoints(rd, st, sp)
                 if kind == "path":
                     for di in ds:
@@ -322,6 +344,11 @@ def parse_slew(scen: Scenario) -> Slew:
                 q, t0 = q1, t0 + T
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
     slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer)
+    if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
+        if structure is None:
+            from modal_db.structure import build_structure
+            structure = build_structure(scen)
+        slew = tune(slew, structure, scen.path)
     _check_limits(rd, scen, slew, rd.table(t, "limits", "slew"))
     return slew
 

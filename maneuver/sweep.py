@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -42,9 +42,10 @@ from modal_db.scenario import Scenario
 
 from .quasistatic import integrate_batch
 from .rigid import rigid_torques_many
+from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
 from .slew import LAWS, MAX_DURATION, PathSegment, Segment, Slew, motion_law, path_segment
 
-PROFILES = ("scripted",) + LAWS
+PROFILES = ("scripted",) + LAWS + tuple(f"{law}+{s}" for law in LAWS for s in SHAPERS)
 MAX_SLEWS = 10_000
 #: Samples integrated in one batch (slews x padded time samples): the modal data of each
 #: sample, ~100 floats for the shipped scenarios, stay under ~200 MB.
@@ -145,11 +146,23 @@ def parse_sweep(scen: Scenario, slew: Slew) -> SweepSpec:
                      band, tuple(points), float(scale))
 
 
-def stretched(slew: Slew, duration: float, profile: str, settle: float) -> Slew:
+def profile_law(profile: str):
+    """The law of a sweep profile: a motion law, or ``"<law>+<shaper>"``, a shaper still to
+    be tuned (:class:`maneuver.shaping.PendingShaper`, first mode); None for "scripted"."""
+    if profile == "scripted":
+        return None
+    name, _, shaper = profile.partition("+")
+    law = motion_law(name)
+    return PendingShaper(law, shaper, 1) if shaper else law
+
+
+def stretched(slew: Slew, duration: float, profile: str, settle: float,
+              source=None) -> Slew:
     """The scripted motion stretched to end at ``duration`` (s) with ``profile`` (module
-    docstring), then ``settle`` s of free vibration."""
+    docstring), then ``settle`` s of free vibration. A tuned shaper keeps its impulses (s);
+    a move shorter than its shaper is refused, naming ``sweep.durations``."""
     f = duration / motion_end(slew)
-    law = None if profile == "scripted" else motion_law(profile)
+    law = profile_law(profile)
     scripts = []
     for script in slew.scripts:
         segs = []
@@ -157,17 +170,17 @@ def stretched(slew: Slew, duration: float, profile: str, settle: float) -> Slew:
             if isinstance(seg, PathSegment):
                 segs.append(path_segment(seg.t0 * f, [x * f for x in seg.times],
                                          list(seg.angles), seg.q0))
-            else:
-                segs.append(Segment(seg.t0 * f, seg.T * f, seg.q0, seg.q1,
-                                    seg.law if seg.law is None or law is None else law))
+                continue
+            new = seg.law if seg.law is None or law is None else law
+            if isinstance(new, ShapedLaw):
+                if new.t[-1] >= seg.T * f:
+                    raise ScenarioError(source, "sweep.durations", f"durations whose moves "
+                                        f"outlast their {new.kind.upper()} shaper "
+                                        f"({new.t[-1]:.4g} s)", duration)
+                new = new.retimed(seg.T * f)
+            segs.append(Segment(seg.t0 * f, seg.T * f, seg.q0, seg.q1, new))
         scripts.append(replace(script, segments=tuple(segs)))
     return replace(slew, duration=duration + settle, scripts=tuple(scripts))
-
-
-def sweep_slews(slew: Slew, spec: SweepSpec) -> list[tuple[str, float, Slew]]:
-    """(profile, duration, slew) of the whole family, profile by profile."""
-    return [(p, T, stretched(slew, T, p, spec.settle)) for p in spec.profiles
-            for T in spec.durations]
 
 
 @dataclass(frozen=True)
@@ -181,10 +194,20 @@ class Sweep:
     slew: Slew
     loads: list
     spec: SweepSpec
+    tuned: dict = field(default_factory=dict)  # shaped profile -> its tuned slew
+
+    def family(self, durations=None, profile=None) -> list[tuple[str, float, Slew]]:
+        """(profile, duration, slew) of the sweep, or of given durations of one profile."""
+        profiles = self.spec.profiles if profile is None else (profile,)
+        durations = self.spec.durations if durations is None else durations
+        return [(p, float(T), stretched(self.tuned.get(p, self.slew), float(T),
+                                        "scripted" if p in self.tuned else p,
+                                        self.spec.settle, self.scen.path))
+                for p in profiles for T in durations]
 
     def run(self, family: list[tuple[str, float, Slew]] | None = None) -> SweepResult:
         """The sweep's own family (default) or another one, integrated."""
-        fam = sweep_slews(self.slew, self.spec) if family is None else family
+        fam = self.family() if family is None else family
         return run_family(self.scen, self.st, self.db, self.slew, self.loads, self.spec, fam)
 
 
@@ -196,7 +219,8 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     from .run import resolve_database, slew_loads
     from .slew import parse_slew
 
-    slew = parse_slew(scen)
+    st = build_structure(scen)
+    slew = parse_slew(scen, st)
     if scen.base == "free":
         raise ScenarioError(scen.path, "base.type", "a clamped base for a sweep (the batch "
                             "integrator has no free-base terms yet)", "free")
@@ -205,16 +229,19 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
                             slew.transfer)
     spec = parse_sweep(scen, slew)
     loads = slew_loads(scen, slew)
-    st = build_structure(scen)
     db, how = resolve_database(scen, db_path, log or (lambda m: None))
     if log:
         log(how)
-    return Sweep(scen, st, db, slew, loads, spec)
+    # Each shaped profile tuned once: stretching keeps the path and the base law, so the
+    # tuned frequency is the same at every duration.
+    tuned = {p: tune(stretched(slew, motion_end(slew), p, spec.settle), st, scen.path)
+             for p in spec.profiles if "+" in p}
+    return Sweep(scen, st, db, slew, loads, spec, tuned)
 
 
 def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
                family: list[tuple[str, float, Slew]]) -> SweepResult:
-    """Integrate a family of slews (:func:`sweep_slews`) on database ``db`` in batches and
+    """Integrate a family of slews (:meth:`Sweep.family`) on database ``db`` in batches and
     measure each (module docstring)."""
     from .run import check_within_grid, time_grid
 
@@ -371,7 +398,7 @@ def find_shortest(sw: Sweep, res: SweepResult, limits: Limits,
         slews = 0
         while hi - lo > rel_tol * hi:
             Ts = list(np.linspace(lo, hi, ROUND + 2)[1:-1])
-            r2 = sw.run([(prof, T, stretched(sw.slew, T, prof, spec.settle)) for T in Ts])
+            r2 = sw.run(sw.family(Ts, prof))
             slews += len(Ts)
             met = [limits.met(r2, r) for r in range(len(Ts))]
             if any(met):
