@@ -52,10 +52,11 @@ def slew_loads(scen: Scenario, slew: Slew):
 
 
 def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
-              f_max: float | None, source=None, count_only: bool = False) -> np.ndarray:
+              f_max: float | None, source=None, count_only: bool | str = False):
     """Time samples (s) following the rules in the module docstring; more than
     ``MAX_TIME_SAMPLES`` is a ScenarioError naming ``source`` (checked before allocating;
-    ``count_only``: only that check, returning an empty array)."""
+    ``count_only``: only that check, returning an empty array; ``"number"``: the number of
+    samples, unchecked)."""
     moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
     dt = slew.duration / 200.0
     if moves:
@@ -74,6 +75,8 @@ def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
     if f_max:
         dt = min(dt, 1.0 / (20.0 * f_max))
     count = sum(max(1, math.ceil(g / dt - 1e-9)) for g in gaps) + 1
+    if count_only == "number":
+        return count
     if count > MAX_TIME_SAMPLES:
         shortest = min(moves) if moves else slew.duration
         raise ScenarioError(source, "slew", f"a slew of at most {MAX_TIME_SAMPLES:,} time "

@@ -216,7 +216,9 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     completing or building the database, as ``maneuver run`` does."""
     from modal_db.structure import build_structure
 
-    from .run import resolve_database, slew_loads
+    from modal_db.grid import parse_database
+
+    from .run import resolve_database, slew_loads, time_grid
     from .slew import parse_slew
 
     st = build_structure(scen)
@@ -229,14 +231,29 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
                             slew.transfer)
     spec = parse_sweep(scen, slew)
     loads = slew_loads(scen, slew)
-    db, how = resolve_database(scen, db_path, log or (lambda m: None))
-    if log:
-        log(how)
     # Each shaped profile tuned once: stretching keeps the path and the base law, so the
     # tuned frequency is the same at every duration.
     tuned = {p: tune(stretched(slew, motion_end(slew), p, spec.settle), st, scen.path)
              for p in spec.profiles if "+" in p}
-    return Sweep(scen, st, db, slew, loads, spec, tuned)
+    sw = Sweep(scen, st, None, slew, loads, spec, tuned)
+    # Every slew of the family valid, and their time samples counted, on the scenario's own
+    # grid, before a database is opened or built.
+    family = sw.family()
+    try:
+        steps = [float(np.min(np.abs(np.diff(a)))) for a in parse_database(scen).axes
+                 if len(a) > 1]
+    except ScenarioError:
+        steps = []  # resolve_database says what is wrong with [database]
+    breaks = [b for _, prof in loads for b in prof.breakpoints]
+    total = sum(time_grid(s, breaks, min(steps) if steps else None, None, scen.path,
+                          count_only="number") for _, _, s in family)
+    if total > MAX_TIME_SAMPLES:
+        raise ScenarioError(scen.path, "sweep.durations", f"a family of at most "
+                            f"{MAX_TIME_SAMPLES:,} time samples in all", f"{total:,}")
+    db, how = resolve_database(scen, db_path, log or (lambda m: None))
+    if log:
+        log(how)
+    return replace(sw, db=db)
 
 
 def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
@@ -247,16 +264,8 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
 
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     steps = [float(np.min(np.abs(np.diff(ax)))) for ax in db.axes if len(ax) > 1]
-    total = 0
-    grids = []
-    for _, _, s in family:
-        g = time_grid(s, load_breaks, min(steps) if steps else None, None, scen.path)
-        total += len(g)
-        if total > MAX_TIME_SAMPLES:
-            raise ScenarioError(scen.path, "sweep.durations", f"a family of at most "
-                                f"{MAX_TIME_SAMPLES:,} time samples in all", f"more than "
-                                f"{total:,} after {len(grids) + 1} slews")
-        grids.append(g)
+    grids = [time_grid(s, load_breaks, min(steps) if steps else None, None, scen.path)
+             for _, _, s in family]
     rows = []
     order = np.argsort([len(g) for g in grids])  # batches of similar lengths pad little
     batch: list[int] = []
