@@ -291,7 +291,7 @@ def _cmd_sweep(args) -> int:
     from modal_db.scenario import load_scenario
 
     from .results import write_sweep
-    from .sweep import Limits, find_shortest, prepare
+    from .sweep import Limits, check_shortest, find_shortest, prepare
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / "sweep"
     output_path(out, "-o", scen.path, folder=True)
@@ -314,6 +314,12 @@ def _cmd_sweep(args) -> int:
     print(f"{scen.name}: {len(res.duration)} slews ({', '.join(sw.spec.profiles)}), "
           f"{res.duration.min():g} to {res.duration.max():g} s, settle {sw.spec.settle:g} s")
     shortest = find_shortest(sw, res, limits) if limits is not None else []
+    method = args.check
+    if method == "auto":
+        import importlib.util
+        method = "exudyn" if importlib.util.find_spec("exudyn") else "none"
+    if method != "none":
+        shortest = [check_shortest(sw, s, limits, method) for s in shortest]
     for s in shortest:
         if s.duration is None:
             print(f"  {s.profile}: no duration up to {s.failing:g} s meets the limits")
@@ -323,6 +329,10 @@ def _cmd_sweep(args) -> int:
         else:
             print(f"  {s.profile}: shortest duration meeting the limits {s.duration:.5g} s "
                   f"({s.failing:.5g} s does not; {s.slews} more slews)")
+        if s.check is not None:
+            m, res_m, peak_m, tau = s.check
+            print(f"    {m} at {s.duration:.5g} s: residual {res_m:.4g} m, peak {peak_m:.4g} m, "
+                  f"torque {tau:.4g} N m")
     for path in write_sweep(out, res, scen.name, shortest):
         print(f"{path.suffix[1:]:<8} {path}")
     return 0
@@ -415,6 +425,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="peak elastic displacement limit, m")
     w.add_argument("--max-torque", type=_positive(float), metavar="NM",
                    help="peak joint torque limit, N m")
+    w.add_argument("--check", choices=("auto", "exudyn", "floating-frame", "direct", "none"),
+                   default="auto", help="run each shortest duration once more with this "
+                   "full-order method (default auto: Exudyn if installed, else none)")
     w.set_defaults(func=_cmd_sweep)
     c = sub.add_parser("compare", help="one results file against another (a reference)")
     c.add_argument("results", help="results file to judge")

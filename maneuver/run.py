@@ -233,18 +233,20 @@ class _Motion:
 
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
              log=None, fps: float | None = 30.0, scale: float | None = None,
-             live=None, engine_options: dict | None = None) -> SlewResults:
+             live=None, engine_options: dict | None = None,
+             slew: Slew | None = None) -> SlewResults:
     """Simulate the scenario's slew; see the module docstring. With ``fps``, the results carry
     the viewer's frames of the deforming structure at that rate (system modes need the
     database's node shapes, ``[database] node_shapes = true``; without them, no frames).
     ``live``: a :class:`~maneuver.viewer.live.LiveViewer` to stream those frames to while
     integrating. ``engine_options``: ``split`` and ``step`` overrides of the Exudyn model
     (:func:`maneuver.exudyn_engine.choose_settings`). ``log``: where the progress lines go
-    (the command layer passes a printer); None: nowhere."""
+    (the command layer passes a printer); None: nowhere. ``slew``: run this slew instead of
+    the scenario's ``[slew]`` (a sweep checking one of its family)."""
     if log is None:
         def log(msg: str) -> None:
             pass
-    plan = _plan(scen, method, db_path, log, fps, engine_options)
+    plan = _plan(scen, method, db_path, log, fps, engine_options, slew)
     if method == "system-modes":
         m = _system_modes(plan, log, fps, scale, live)
     elif method == "exudyn":
@@ -254,7 +256,8 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     return _results(plan, m)
 
 
-def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options) -> _Plan:
+def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
+          given: Slew | None = None) -> _Plan:
     """Validate, build the structure, choose the time grid (and open the database or set up
     the engine), and sample the rigid motion on it."""
     from modal_db import __version__
@@ -264,13 +267,15 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options) -> _Pl
     from .viewer.frames import decimate
 
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
+    slew = parse_slew(scen, st) if given is None else given
     loads = slew_loads(scen, slew)
     rd = Reader(scen.path)
     st_hash = _structure_hash(st)
     attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st_hash),
              "structure_hash": st_hash, "method": method,
              "software_version": __version__, "units": "SI; angles in rad"}
+    if given is not None:
+        attrs["slew"] = "given by the caller, not the scenario's [slew] (a sweep's check)"
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     db = engine = None
     if method == "system-modes":

@@ -378,12 +378,30 @@ class Limits:
 class Shortest:
     """The shortest duration (s) of one profile that meets the limits, or None; the bracket
     it was found in (the longest scanned duration that fails, s, or None when the shortest
-    scanned one meets them already) and the number of slews integrated to find it."""
+    scanned one meets them already), the number of slews integrated to find it, and
+    ``check``: (method, residual m, peak m, torque N m) of one full-order run of the answer
+    at the limits' point (:func:`check_shortest`), or None."""
 
     profile: str
     duration: float | None
     failing: float | None
     slews: int
+    check: tuple | None = None
+
+
+def check_shortest(sw: Sweep, found: Shortest, limits: Limits, method: str) -> Shortest:
+    """The answer run once more by a full-order method (``"exudyn"``, the independent
+    engine, or our ``"floating-frame"`` / ``"direct"``), measured the same way."""
+    from .run import run_slew
+
+    if found.duration is None:
+        return found
+    _, T, slew = sw.family([found.duration], found.profile)[0]
+    r = run_slew(sw.scen, method, fps=None, slew=slew)
+    peak, residual, _, torque = measure(r.t, {limits.point: r.elastic[limits.point]},
+                                        r.torque, T, None)
+    return replace(found, check=(method, float(residual[0]), float(peak[0]),
+                                 float(torque.max()) if torque.size else 0.0))
 
 
 def find_shortest(sw: Sweep, res: SweepResult, limits: Limits,

@@ -8,6 +8,7 @@ shortest duration found, single runs on both sides of it.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import shutil
 
@@ -18,7 +19,7 @@ from conftest import SCENARIOS
 from maneuver.cli import main as maneuver
 from maneuver.quasistatic import integrate_batch, integrate_system_modes
 from maneuver.run import run_slew, time_grid
-from maneuver.sweep import Limits, find_shortest, measure, prepare, stretched
+from maneuver.sweep import Limits, check_shortest, find_shortest, measure, prepare, stretched
 from modal_db.build import build_database
 from modal_db.kinematics import frame_placements
 from modal_db.scenario import load_scenario
@@ -135,8 +136,20 @@ def test_find_shortest_meets_the_limit_and_five_percent_less_does_not(unfold, tm
         assert T is not None and by[prof].failing < T
         for TT, ok in ((T, True), (0.95 * T, False)):
             r = _single(unfold, tmp_path, TT, prof)
-            residual = measure(r.t, r.elastic, r.torque, TT, None)[1][0]
-            assert (residual <= limit) == ok, (prof, TT, residual)
+            residual = measure(r.t, r.elastic, r.torque, TT, None)
+            assert (residual[1][0] <= limit) == ok, (prof, TT, residual)
+            if ok:
+                ours = residual
+    # The answer checked by the independent engine, as `--find-shortest` reports it: it
+    # meets the limit too, its residual within 0.4 % of the peak of ours and its peak within
+    # 0.1 % (achieved 0.19 % and 0.03 %: the model holds at this rate, ratio 0.04).
+    if importlib.util.find_spec("exudyn") is None:
+        return
+    checked = check_shortest(sw, by["polynomial-345"], Limits("tip", residual=limit), "exudyn")
+    method, res_ex, peak_ex, _ = checked.check
+    assert method == "exudyn" and res_ex <= limit
+    assert abs(res_ex - ours[1][0]) <= 0.004 * peak_ex
+    assert abs(peak_ex - ours[0][0]) <= 0.001 * peak_ex
 
 
 def test_sweep_command_writes_table_and_plot(unfold, tmp_path, capsys):
