@@ -127,12 +127,51 @@ def main() -> int:
     else:
         lines.append("| one Exudyn run | not measured: Exudyn is not installed | | |")
     text = "\n".join(lines) + "\n"
-    (ROOT / "benchmarks" / "results_sweep.md").write_text("# Sweep benchmark\n\n" + text)
     print(text)
+    shapers = shaper_table()
+    (ROOT / "benchmarks" / "results_sweep.md").write_text("# Sweep benchmark\n\n" + text
+                                                          + "\n" + shapers)
+    print(shapers)
     if args.update_readme:
         from readme_block import write_block
         write_block("bench_sweep", text)
+        write_block("bench_shapers", shapers)
     return 0
+
+
+SHAPER_DURATIONS = (10.0, 15.0, 20.0, 25.7, 40.0)
+SHAPER_PROFILES = ("cycloidal", "polynomial-345", "trapezoidal", "cycloidal+zv",
+                   "cycloidal+zvd", "cycloidal+ei", "trapezoidal+zv", "trapezoidal+zvd",
+                   "trapezoidal+ei")
+
+
+def shaper_table() -> str:
+    """Residual vibration of the unfold's tip for each profile at equal durations: what
+    the shapers buy (issue 15), one sweep."""
+    text = UNFOLD.read_text()
+    i = text.index("[sweep]")
+    text = text[:i] + ("[sweep]\ndurations = [" + ", ".join(map(repr, SHAPER_DURATIONS))
+                       + "]\nprofiles = [" + ", ".join(f'"{p}"' for p in SHAPER_PROFILES)
+                       + "]\n")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "unfold.toml"
+        path.write_text(text)
+        build_database(path, Path(tmp) / "unfold.db.h5", progress=False)
+        sw = prepare(load_scenario(path))
+        res = sw.run()
+        freq = {p: sw.tuned[p].scripts[0].segments[0].law.omega / (2 * 3.141592653589793)
+                for p in sw.tuned}
+    rows = ["Residual vibration of the L-beam unfold's tip (m, max |u| in the 14.3 s after "
+            "the motion), every profile at the same durations of the motion; shapers on the "
+            "first mode, tuned along the slew to "
+            f"{next(iter(freq.values())):.4f} Hz (0.6724 Hz at the L, 0.6479 Hz straight). "
+            "Written by `benchmarks/bench_sweep.py`.", "",
+            "| profile | " + " | ".join(f"{T:g} s" for T in SHAPER_DURATIONS) + " |",
+            "|---|" + "---|" * len(SHAPER_DURATIONS)]
+    for p in SHAPER_PROFILES:
+        vals = [res.residual[r, 0] for r in range(len(res.profile)) if res.profile[r] == p]
+        rows.append(f"| {p} | " + " | ".join(f"{v:.2e}" for v in vals) + " |")
+    return "\n".join(rows) + "\n"
 
 
 if __name__ == "__main__":
