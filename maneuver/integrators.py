@@ -56,6 +56,8 @@ def modal_step(omega: np.ndarray, zeta: np.ndarray, dt: float) -> ModalStep:
     if np.any(w <= 0) or np.any(z < 0) or np.any(z >= 1):
         raise ValueError("modal_step needs omega > 0 and 0 <= zeta < 1")
     k = w * w
+    if not np.any(z):
+        return _undamped_step(w, k, dt)
     s1 = np.sqrt(1.0 - z * z)
     wd = w * s1
     e = np.exp(-z * w * dt)
@@ -71,6 +73,17 @@ def modal_step(omega: np.ndarray, zeta: np.ndarray, dt: float) -> ModalStep:
     Cp = (-1 / dt + e * ((w / s1 + z / (dt * s1)) * sn + cs / dt)) / k
     Dp = (1 - e * (z / s1 * sn + cs)) / (k * dt)
     return ModalStep(A, B, C, D, Ap, Bp, Cp, Dp)
+
+
+def _undamped_step(w: np.ndarray, k: np.ndarray, dt) -> ModalStep:
+    """Table 5.2.1 at zeta = 0 (e = 1, omega_d = omega): the same coefficients with the
+    damping terms, which vanish, not computed; a third of the work on the 10^5-step arrays
+    of a sweep."""
+    wdt = w * dt
+    sn, cs = np.sin(wdt), np.cos(wdt)
+    sw = sn / wdt
+    return ModalStep(cs, sn / w, (sw - cs) / k, (1.0 - sw) / k, -w * sn, cs,
+                     (-1.0 + wdt * sn + cs) / (k * dt), (1.0 - cs) / (k * dt))
 
 
 def integrate_modal(omega: np.ndarray, zeta: np.ndarray, dt: float, p: np.ndarray,

@@ -62,7 +62,7 @@ from modal_db.database import (
 )
 from modal_db.modes import DEGENERATE_GAP
 
-from .integrators import modal_step
+from .integrators import ModalStep, modal_step
 
 #: Warning thresholds of the validity monitor (documented in docs/results-format.md).
 THRESHOLDS = {"rate_ratio": 0.1, "basis_change_rate": 0.1, "transfer_loss": 0.05}
@@ -127,16 +127,21 @@ def _forcing(data: dict, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
     return p
 
 
-def _advance(c, i: int, eta: np.ndarray, deta: np.ndarray, p0: np.ndarray, p1: np.ndarray
+def _forced(c, p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The forcing's share of every step's exact update, C p_i + D p_{i+1} and
+    C' p_i + D' p_{i+1}, for all steps at once (it does not depend on the state); the step
+    axis first, coefficients and forcings (nt - 1, ..., k)."""
+    return c.C * p0 + c.D * p1, c.Cp * p0 + c.Dp * p1
+
+
+def _advance(c, i: int, eta: np.ndarray, deta: np.ndarray, f: np.ndarray, fp: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
-    """(eta, eta') after step i: the exact update for a forcing linear from p0 to p1 over
-    the step (:func:`maneuver.integrators.modal_step`). Any leading axes: the coefficients
-    are (..., nt - 1, k), the states and forcings (..., k). The one update of both the
-    single run and the batch, so that the two agree to the last bit of each product."""
-    def at(x):
-        return x[..., i, :]
-    return (at(c.A) * eta + at(c.B) * deta + at(c.C) * p0 + at(c.D) * p1,
-            at(c.Ap) * eta + at(c.Bp) * deta + at(c.Cp) * p0 + at(c.Dp) * p1)
+    """(eta, eta') after step i: the exact update for a forcing linear over the step
+    (:func:`maneuver.integrators.modal_step`), its forcing share f, f' from :func:`_forced`.
+    The step axis first: the coefficients are (nt - 1, ..., k), the states and f, f'
+    (..., k), contiguous for a batch (..., = the slews). The one update of both the single
+    run and the batch, so that the two agree to the last bit of each product."""
+    return c.A[i] * eta + c.B[i] * deta + f, c.Ap[i] * eta + c.Bp[i] * deta + fp
 
 
 def _overlap_table(db: Database) -> dict:
@@ -261,11 +266,13 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     w_mid = np.sqrt(0.5 * (omega[:-1] ** 2 + w_end**2))
     c = modal_step(w_mid, zeta_v, np.diff(t)[:, None]) if nt > 1 else None
     p_start = p_rec[:-1]
+    if nt > 1:
+        f, fp = _forced(c, p_start, p_end)
     n_max = 0.0
     if on_step is not None:
         on_step(0, eta[0])
     for i in range(nt - 1):
-        eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], p_start[i], p_end[i])
+        eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], f[i], fp[i])
         if refs[i + 1] != refs[i]:
             for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
                 C = table[(x, y)]
@@ -353,7 +360,6 @@ def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
     """
     S, n = t.shape
     k = db.modes
-    points = db.point_names if points is None else points
 
     def flat(x):
         return x.reshape((S * n,) + x.shape[2:])
@@ -361,23 +367,60 @@ def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
     here = interpolate_many(db, flat(q), None if frames is None else (frames[0],
                                                                         flat(frames[1])))
     p = _forcing(here, flat(load_values), flat(v), flat(a)).reshape(S, n, k)
-    omega = here["omega"].reshape(S, n, k)
+    rate = np.max(np.abs(v), axis=2) if q.shape[2] else np.zeros((S, n))
+    return advance_batch(db, t, here, None, p, count, zeta, points, rate)
+
+
+def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | None,
+                  p: np.ndarray, count, zeta: float = 0.0,
+                  points: tuple[str, ...] | None = None,
+                  rate: np.ndarray | None = None) -> BatchRun:
+    """The recurrence and the outputs of :func:`integrate_batch`, from the modal data of
+    each sample and its forcing: ``table`` holds the interpolated data of U configurations
+    (name -> (U, ...)), ``index`` (S, n) the row of each sample (None: U = S n, in order),
+    ``p`` (S, n, k) the forcing, ``rate`` (S, n) max_j |q'_j| for the monitor. A family whose
+    slews pass through the same configurations (a sweep) interpolates each once."""
+    S, n = t.shape
+    k = db.modes
+    points = db.point_names if points is None else points
+    rows = np.arange(S * n) if index is None else index.reshape(-1)
+
+    def at(name):
+        x = table[name]
+        return x if index is None else x[rows]
+    omega = at("omega").reshape(S, n, k)
     zeta_v = np.full(k, zeta)
-    w_mid = np.sqrt(0.5 * (omega[:, :-1] ** 2 + omega[:, 1:] ** 2))
-    c = modal_step(w_mid, zeta_v, np.diff(t, axis=1)[..., None])
-    eta = np.zeros((S, n, k))
-    deta = np.zeros((S, n, k))
+    # Step-major (n - 1, S, k), so that each step reads contiguous rows; the coefficients
+    # of the valid steps only, the padding's an identity (its states are never read).
+    w_mid = np.sqrt(0.5 * (omega[:, :-1] ** 2 + omega[:, 1:] ** 2)).swapaxes(0, 1)
+    dt = np.diff(t, axis=1).T
+    valid = np.nonzero(np.arange(n - 1)[:, None] < (np.asarray(count) - 1)[None, :])
+    cv = modal_step(w_mid[valid], zeta_v, dt[valid][:, None])
+    pt = p.swapaxes(0, 1)
+    fv, fpv = _forced(cv, pt[:-1][valid], pt[1:][valid])
+
+    def scatter(x, fill):
+        out = np.full((n - 1, S, k), fill)
+        out[valid] = x
+        return out
+    c = ModalStep(scatter(cv.A, 1.0), scatter(cv.B, 0.0), None, None, scatter(cv.Ap, 0.0),
+                  scatter(cv.Bp, 1.0), None, None)
+    f, fp = scatter(fv, 0.0), scatter(fpv, 0.0)
+    eta_t = np.zeros((n, S, k))
+    deta_t = np.zeros((n, S, k))
     for i in range(n - 1):
-        eta[:, i + 1], deta[:, i + 1] = _advance(c, i, eta[:, i], deta[:, i], p[:, i],
-                                                 p[:, i + 1])
+        eta_t[i + 1], deta_t[i + 1] = _advance(c, i, eta_t[i], deta_t[i], f[i], fp[i])
+    eta, deta = eta_t.swapaxes(0, 1), deta_t.swapaxes(0, 1)
     eta_dd = p - 2 * zeta_v * omega * deta - omega**2 * eta
+    flat_eta = np.ascontiguousarray(eta).reshape(S * n, k)
     elastic = {}
     for name in points:
         j = db.point_names.index(name)
-        elastic[name] = np.einsum("tck,tk->tc", here["point_maps"][:, j, :3],
-                                  flat(eta)).reshape(S, n, 3)
-    torque = np.einsum("tkj,tk->tj", here["rigid_influence"], flat(eta_dd)).reshape(
-        S, n, q.shape[2])
-    rate = np.max(np.abs(v), axis=2) if q.shape[2] else np.zeros((S, n))
+        maps = table["point_maps"][:, j, :3]
+        elastic[name] = np.einsum("tck,tk->tc", maps if index is None else maps[rows],
+                                  flat_eta).reshape(S, n, 3)
+    L = at("rigid_influence")
+    torque = np.einsum("tkj,tk->tj", L, eta_dd.reshape(S * n, k)).reshape(S, n, L.shape[-1])
+    rate = np.zeros((S, n)) if rate is None else rate
     return BatchRun(t, np.asarray(count), eta, deta, omega, elastic, torque,
                     rate / omega[..., 0])

@@ -37,10 +37,11 @@ import numpy as np
 
 from modal_db.errors import ScenarioError
 from modal_db.fields import MAX_TIME_SAMPLES, Reader
+from modal_db.database import interpolate_many
 from modal_db.kinematics import frame_placements
 from modal_db.scenario import Scenario
 
-from .quasistatic import integrate_batch
+from .quasistatic import advance_batch
 from .rigid import rigid_torques_many
 from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
 from .slew import LAWS, MAX_DURATION, PathSegment, Segment, Slew, motion_law, path_segment
@@ -286,49 +287,97 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
 
 
 def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid) -> list:
-    """Integrate the slews ``members`` of ``family`` together; one row of measures each."""
+    """Integrate the slews ``members`` of ``family`` together; one row of measures each.
+
+    A family of stretched slews passes through the same configurations: a slew stretched by
+    f = T / T0 is at time t where its unstretched base is at u = t / f,
+
+        q(t) = Q(u),  q'(t) = Q_u(u) / f,  q''(t) = Q_uu(u) / f^2,
+
+    so its rigid torque, gravity-free, is tau(t) = rnea(Q, Q_u, Q_uu)(u) / f^2, its points'
+    body rotations are those of Q(u), and its rigid-motion forcing is
+    -(L(Q) Q_uu + Q_u^T H(Q) Q_u) / f^2. The kinematics (Pinocchio) and the interpolation
+    of the database are done once per distinct u (to 2^-42 of T0), not once per sample of
+    every slew; the members whose base this does not reproduce (checked on samples) are
+    their own group."""
     n = max(len(grids[i]) for i in members)
     S, nq = len(members), len(scen.movable)
     t = np.zeros((S, n))
-    q, v, a = (np.zeros((S, n, nq)) for _ in range(3))
     values = np.zeros((S, n, len(db.load_names)))
     count = np.array([len(grids[i]) for i in members])
+    f = np.zeros(S)
+    groups: list[tuple[Slew, float, list[int]]] = []  # (base, T0, rows)
     for r, i in enumerate(members):
         g, slew = grids[i], family[i][2]
         m = len(g)
-        qi, vi, ai = slew(g)
-        check_within_grid(scen, db, g, qi)
         # Padding past the slew's end: steps of its last length, at rest, unloaded (never
         # read: the update is causal).
         t[r, :m] = g
         t[r, m:] = g[-1] + (g[-1] - g[-2]) * np.arange(1, n - m + 1)
-        q[r, :m], v[r, :m], a[r, :m] = qi, vi, ai
-        q[r, m:] = qi[-1]
         for load, prof in loads:
             values[r, :m, db.load_names.index(load.name)] = spec.load_scale * prof.value(g)
+        T = motion_end(slew)
+        for base, T0, rows in groups:
+            if _same_path(slew, base, T / T0, g):
+                f[r] = T / T0
+                rows.append(r)
+                break
+        else:
+            groups.append((slew, T, [r]))
+            f[r] = 1.0
+    index = np.zeros((S, n), dtype=np.int64)
+    Q, Qu, Quu, offset = [], [], [], 0
+    for base, T0, rows in groups:
+        u = np.minimum(t[rows] / f[rows, None], T0)  # at rest after the motion
+        key = np.rint(u / T0 * 2.0**42).astype(np.int64)
+        uniq, inverse = np.unique(key, return_inverse=True)
+        index[rows] = offset + inverse.reshape(len(rows), n)
+        qu, vu, au = base(uniq * (T0 / 2.0**42))
+        Q.append(qu)
+        Qu.append(vu)
+        Quu.append(au)
+        offset += len(uniq)
+    Q, Qu, Quu = (np.concatenate(x) for x in (Q, Qu, Quu))
+    for r, i in enumerate(members):
+        check_within_grid(scen, db, t[r, :count[r]], Q[index[r, :count[r]]])
     fids = [st.tree.point_frames[name] for name in db.point_names]
-    # The points' body rotations on the valid samples only (Pinocchio, one call per
-    # sample: the padding would cost as much as it holds); the padding repeats the last.
-    valid = np.concatenate([q[r, :count[r]] for r in range(S)])
-    R_valid = frame_placements(st.tree, valid, fids)[1]
-    R_t = np.empty((S, n, len(fids), 3, 3))
-    start = 0
-    for r in range(S):
-        m = count[r]
-        R_t[r, :m] = R_valid[start:start + m]
-        R_t[r, m:] = R_valid[start + m - 1]
-        start += m
-    frames = (frame_placements(st.tree, db.q, fids)[1], R_t)
-    run = integrate_batch(db, t, q, v, a, values, count, family[members[0]][2].damping_ratio,
-                          spec.points, frames)
-    rows = []
+    frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
+    table = interpolate_many(db, Q, frames)
+    tau0 = rigid_torques_many(st, Q, Qu, Quu)
+    motion = np.einsum("ukj,uj->uk", table["rigid_influence"], Quu)
+    if nq:
+        motion = motion + np.einsum("ukij,ui,uj->uk", table["velocity_influence"], Qu, Qu)
+    f2 = (f * f)[:, None, None]
+    p = -motion[index] / f2
+    if loads:
+        p = p + np.einsum("snl,snlk->snk", values, table["load_maps"][index])
+    rate = np.abs(Qu[index]).max(axis=2) / f[:, None] if nq else np.zeros((S, n))
+    run = advance_batch(db, t, table, index, p, count,
+                        family[members[0]][2].damping_ratio, spec.points, rate)
+    out = []
     for r, i in enumerate(members):
         m = count[r]
-        tau = rigid_torques_many(st, q[r, :m], v[r, :m], a[r, :m]) + run.elastic_torque[r, :m]
-        rows.append((i, *measure(t[r, :m], {p: run.elastic[p][r, :m] for p in spec.points},
-                                 tau, family[i][1], spec.band),
-                     float(run.rate_ratio[r, :m].max())))
-    return rows
+        tau = tau0[index[r, :m]] / f[r] ** 2 + run.elastic_torque[r, :m]
+        out.append((i, *measure(t[r, :m], {p: run.elastic[p][r, :m] for p in spec.points},
+                                tau, family[i][1], spec.band),
+                    float(run.rate_ratio[r, :m].max())))
+    return out
+
+
+#: Samples on which a member is checked to be a stretched copy of its group's base.
+SAME_PATH_SAMPLES = 16
+
+
+def _same_path(slew: Slew, base: Slew, f: float, t: np.ndarray) -> bool:
+    """Whether ``slew`` is ``base`` stretched by f in time (q(t) = Q(t / f), rates scaled),
+    on SAME_PATH_SAMPLES of its samples t, to 1e-12 of the motion's angles and rates."""
+    pick = t[np.linspace(0, len(t) - 1, SAME_PATH_SAMPLES).astype(int)]
+    q, v, a = slew(pick)
+    Q, V, A = base(np.minimum(pick / f, motion_end(base)))
+    scale = max(np.abs(Q).max(), 1.0)
+    return bool(np.abs(q - Q).max() <= 1e-12 * scale
+                and np.abs(v * f - V).max() <= 1e-12 * max(np.abs(V).max(), 1e-300)
+                and np.abs(a * f * f - A).max() <= 1e-12 * max(np.abs(A).max(), 1e-300))
 
 
 def measure(t: np.ndarray, elastic: dict, torque: np.ndarray, motion_end_s: float,
