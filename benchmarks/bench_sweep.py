@@ -13,8 +13,8 @@ vibration each), all from one database built beforehand (its build is reported, 
 * one Exudyn run of one slew of the family (the 20 s cycloidal one) with the settings
   ``--method exudyn`` chooses: how many slews the sweep does in the time Exudyn does one.
 
-The sweep's timing is the best of ``--repeat`` runs (default 3); the sequential loop and
-Exudyn, the slow sides, run once. Writes
+The sweep and the one-by-one loop are each the best of ``--repeat`` runs (default 3); the
+shell loop and Exudyn, the slowest sides, run once. Writes
 benchmarks/results_sweep.md and, with ``--update-readme``, the README block ``bench_sweep``.
 """
 
@@ -85,7 +85,7 @@ def main() -> int:
         def one_by_one():
             for s in scens:
                 run_slew(s, db_path=str(db_path), fps=None)
-        t_seq = best(one_by_one, 1)  # the slow side: once
+        t_seq = best(one_by_one, args.repeat)  # best of the same number as the sweep
         # What a shell loop over `maneuver run` costs: a process per slew (start-up, imports,
         # database opened, results written). Every tenth slew of the family, per slew.
         import subprocess
