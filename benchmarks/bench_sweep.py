@@ -139,39 +139,48 @@ def main() -> int:
     return 0
 
 
-SHAPER_DURATIONS = (10.0, 15.0, 20.0, 25.7, 40.0)
+#: The shipped slews the shapers are measured on, with durations of their motions (s). The
+#: lattice boom's database takes minutes to build and the spacecraft's base is free (no
+#: sweep yet): not here.
+SHAPER_CASES = (("l_beam_unfold.toml", (10.0, 15.0, 20.0, 25.7, 40.0)),
+                ("two_link_arm.toml", (2.0, 4.0, 6.0)),
+                ("arm_3d_slew.toml", (2.0, 4.0, 6.0)))
 SHAPER_PROFILES = ("cycloidal", "polynomial-345", "trapezoidal", "cycloidal+zv",
                    "cycloidal+zvd", "cycloidal+ei", "trapezoidal+zv", "trapezoidal+zvd",
                    "trapezoidal+ei")
 
 
 def shaper_table() -> str:
-    """Residual vibration of the unfold's tip for each profile at equal durations: what
-    the shapers buy (issue 15), one sweep."""
-    text = UNFOLD.read_text()
-    i = text.index("[sweep]")
-    text = text[:i] + ("[sweep]\ndurations = [" + ", ".join(map(repr, SHAPER_DURATIONS))
-                       + "]\nprofiles = [" + ", ".join(f'"{p}"' for p in SHAPER_PROFILES)
-                       + "]\n")
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "unfold.toml"
-        path.write_text(text)
-        build_database(path, Path(tmp) / "unfold.db.h5", progress=False)
-        sw = prepare(load_scenario(path))
-        res = sw.run()
-        freq = {p: sw.tuned[p].scripts[0].segments[0].law.omega / (2 * 3.141592653589793)
-                for p in sw.tuned}
-    rows = ["Residual vibration of the L-beam unfold's tip (m, max |u| in the 14.3 s after "
-            "the motion), every profile at the same durations of the motion; shapers on the "
-            "first mode, tuned along the slew to "
-            f"{next(iter(freq.values())):.4f} Hz (0.6724 Hz at the L, 0.6479 Hz straight). "
-            "Written by `benchmarks/bench_sweep.py`.", "",
-            "| profile | " + " | ".join(f"{T:g} s" for T in SHAPER_DURATIONS) + " |",
-            "|---|" + "---|" * len(SHAPER_DURATIONS)]
-    for p in SHAPER_PROFILES:
-        vals = [res.residual[r, 0] for r in range(len(res.profile)) if res.profile[r] == p]
-        rows.append(f"| {p} | " + " | ".join(f"{v:.2e}" for v in vals) + " |")
-    return "\n".join(rows) + "\n"
+    """Residual vibration of each shipped slew's first point for each profile at equal
+    durations: what the shapers buy (issue 15), one sweep per slew."""
+    import math
+
+    out = ["Residual vibration (m, max |u| over the free vibration after the motion) of each "
+           "shipped slew's first point, every profile at the same durations of the motion; "
+           "shapers on the first mode, tuned along the slew, on every joint's move. Written "
+           "by `benchmarks/bench_sweep.py`.", ""]
+    for name, durations in SHAPER_CASES:
+        text = (ROOT / "scenarios" / name).read_text()
+        if "[sweep]" in text:
+            text = text[:text.index("[sweep]")]
+        text += ("\n[sweep]\ndurations = [" + ", ".join(map(repr, durations))
+                 + "]\nprofiles = [" + ", ".join(f'"{p}"' for p in SHAPER_PROFILES) + "]\n")
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / name
+            path.write_text(text)
+            build_database(path, path.with_suffix(".db.h5"), progress=False)
+            sw = prepare(load_scenario(path))
+            res = sw.run()
+            hz = sw.tuned[SHAPER_PROFILES[3]].scripts[0].segments[0].law.omega / (2 * math.pi)
+        out += [f"**{sw.scen.name}** (`{name}`, point `{res.points[0]}`, settle "
+                f"{sw.spec.settle:g} s, shaped on {hz:.4g} Hz):", "",
+                "| profile | " + " | ".join(f"{T:g} s" for T in durations) + " |",
+                "|---|" + "---|" * len(durations)]
+        for p in SHAPER_PROFILES:
+            vals = [res.residual[r, 0] for r in range(len(res.profile)) if res.profile[r] == p]
+            out.append(f"| {p} | " + " | ".join(f"{v:.2e}" for v in vals) + " |")
+        out.append("")
+    return "\n".join(out)
 
 
 if __name__ == "__main__":

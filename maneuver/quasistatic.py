@@ -196,7 +196,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            deta0: np.ndarray | None = None,
                            transfer: str = "interpolate", on_step=None,
                            base_acc: np.ndarray | None = None,
-                           frames: tuple | None = None) -> ModalRun:
+                           frames: tuple | None = None,
+                           a_left: np.ndarray | None = None,
+                           load_left: np.ndarray | None = None) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -216,6 +218,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         rotations at the grid points and along the slew: the point maps are then carried in
         body axes (:func:`modal_db.database.interpolate_many`), so that the rigid rotation of
         a joint is exact at every q(t); None: blended in the base frame
+    a_left, load_left : (nt, nq), (nt, L) the accelerations and load values as left limits
+        where they jump on a sample (:meth:`maneuver.slew.Slew.left_accelerations`, the
+        profiles' ``value(left=True)``): each step then ends on the value it reaches, not on
+        the next step's (default: a, load_values)
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -242,6 +248,12 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
 
     # Every instant's modal data and forcing at once; only the recurrence and the switching
     # are sequential. The reference set of step i is the grid point nearest q_i.
+    # Left limits where the forcing jumps on a sample (a trapezoid's acceleration, a
+    # rectangular load): each step ends on the value it reaches.
+    a_left = a if a_left is None else a_left
+    load_left = load_values if load_left is None else load_left
+    jumps = not (a_left is a or np.array_equal(a_left, a)) or not (
+        load_left is load_values or np.array_equal(load_left, load_values))
     refs = _nearest(db, q)
     table = _overlap_table(db)
     ab = base_acc
@@ -253,12 +265,13 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                 body_axes_maps(here["point_maps"], frames[0][refs]), frames[1], True)
         ahead = {f: x[:-1] for f, x in here.items()}
         p_rec = _forcing(here, load_values, v, a, ab)
-        p_end = _forcing(ahead, load_values[1:], v[1:], a[1:], None if ab is None else ab[1:])
+        p_end = _forcing(ahead, load_left[1:], v[1:], a_left[1:],
+                         None if ab is None else ab[1:])
         w_end = ahead["omega"]
     else:
         here = interpolate_many(db, q, frames)
         p_rec = _forcing(here, load_values, v, a, ab)
-        p_end = p_rec[1:]
+        p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab)[1:]
         w_end = here["omega"][1:]
     omega[:] = here["omega"]
     # omega at each step's midpoint: omega^2 is interpolated linearly, so within a cell its
@@ -374,12 +387,15 @@ def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
 def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | None,
                   p: np.ndarray, count, zeta: float = 0.0,
                   points: tuple[str, ...] | None = None,
-                  rate: np.ndarray | None = None) -> BatchRun:
+                  rate: np.ndarray | None = None,
+                  p_left: np.ndarray | None = None) -> BatchRun:
     """The recurrence and the outputs of :func:`integrate_batch`, from the modal data of
     each sample and its forcing: ``table`` holds the interpolated data of U configurations
     (name -> (U, ...)), ``index`` (S, n) the row of each sample (None: U = S n, in order),
     ``p`` (S, n, k) the forcing, ``rate`` (S, n) max_j |q'_j| for the monitor. A family whose
-    slews pass through the same configurations (a sweep) interpolates each once."""
+    slews pass through the same configurations (a sweep) interpolates each once.
+    ``p_left`` (S, n, k): the forcing's left limits where it jumps on a sample (default p),
+    as in :func:`integrate_system_modes`."""
     S, n = t.shape
     k = db.modes
     points = db.point_names if points is None else points
@@ -397,7 +413,8 @@ def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | 
     valid = np.nonzero(np.arange(n - 1)[:, None] < (np.asarray(count) - 1)[None, :])
     cv = modal_step(w_mid[valid], zeta_v, dt[valid][:, None])
     pt = p.swapaxes(0, 1)
-    fv, fpv = _forced(cv, pt[:-1][valid], pt[1:][valid])
+    pl = pt if p_left is None else p_left.swapaxes(0, 1)
+    fv, fpv = _forced(cv, pt[:-1][valid], pl[1:][valid])
 
     def scatter(x, fill):
         out = np.full((n - 1, S, k), fill)

@@ -338,8 +338,10 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     db, t, q = p.db, p.t, p.q
     names = db.load_names
     values = np.zeros((len(t), len(names)))
+    left = np.zeros((len(t), len(names)))
     for spec, prof in p.loads:
         values[:, names.index(spec.name)] = prof.value(t)
+        left[:, names.index(spec.name)] = prof.value(t, left=True)
     stream = None
     if live is not None and live.active and len(p.keep):
         try:
@@ -360,7 +362,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                    frame_placements(p.st.tree, q, fids)[1])
     run = integrate_system_modes(db, t, q, p.v, p.a, values, p.slew.damping_ratio, points,
                                  transfer=p.slew.transfer, on_step=stream,
-                                 base_acc=p.base_acc, frames=body_frames)
+                                 base_acc=p.base_acc, frames=body_frames,
+                                 a_left=p.slew.left_accelerations(t, p.a), load_left=left)
     frames = None
     if len(p.keep):
         try:

@@ -96,7 +96,8 @@ class ShapedLaw:
         for a, ti in zip(self.A, self.t):
             x = (tau - ti / self.T) / fb
             b, db, ddb = self.base(np.clip(x, 0.0, 1.0))
-            inside = (x >= 0.0) & (x <= 1.0)
+            # Right limits, as everywhere in a slew: a copy's end belongs to what follows.
+            inside = (x >= 0.0) & (x < 1.0)
             s += a * np.where(x < 0.0, 0.0, b)
             ds += a * np.where(inside, db, 0.0) / fb
             dds += a * np.where(inside, ddb, 0.0) / fb**2

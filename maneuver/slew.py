@@ -188,6 +188,10 @@ class JointScript:
             sel = t >= seg.t0
             qs, vs, as_ = seg.evaluate(t[sel])
             q[sel], v[sel], a[sel] = qs, vs, as_
+            # Right limits: from its end on, a segment holds (a trapezoid's law would keep
+            # its final deceleration, s''(1) = -a_max, at rest).
+            done = t >= seg.t0 + seg.T
+            q[done], v[done], a[done] = seg.q1, 0.0, 0.0
         return q, v, a
 
 
@@ -223,6 +227,29 @@ class Slew:
                             | {seg.t0 + seg.T for s in self.scripts for seg in s.segments}
                             | inner))
 
+    def left_accelerations(self, t, a: np.ndarray | None = None) -> np.ndarray:
+        """q'' at times t as the left limit where a breakpoint falls on t (a trapezoid's or
+        a shaper copy's acceleration jumps there), shape (len(t), nq); elsewhere q''(t).
+        ``a``: q''(t) if already evaluated. The left limit is the left piece evaluated
+        ``LEFT_EPS`` (relative to the slew) before the breakpoint: exact to that times the
+        jerk, ~1e-9 of the acceleration."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        a = self(t)[2] if a is None else a
+        bps = np.array(self.breakpoints)
+        if not len(bps) or not self.scripts:
+            return a
+        eps = LEFT_EPS * max(self.duration, 1.0)
+        k = np.searchsorted(bps, t)
+        near = np.zeros(len(t), dtype=bool)
+        for kk in (k - 1, k):
+            ok = (kk >= 0) & (kk < len(bps))
+            near[ok] |= np.abs(t[ok] - bps[kk[ok]]) <= 1e-12 * max(self.duration, 1.0)
+        if not near.any():
+            return a
+        out = a.copy()
+        out[near] = self(t[near] - eps)[2]
+        return out
+
     def peaks(self) -> tuple[np.ndarray, np.ndarray]:
         """max |q'| (rad/s) and max |q''| (rad/s^2) per joint, each motion sampled at
         ``CHECK_SAMPLES`` points (the same samples the limits are checked on)."""
@@ -241,6 +268,9 @@ class Slew:
                        [seg.t0 + seg.T / 2 for s in self.scripts for seg in s.segments])
         return np.abs(self(t)[1]).max(axis=0) if self.scripts else np.zeros(0)
 
+
+#: How far before a breakpoint its left limit is evaluated, relative to the slew's duration.
+LEFT_EPS = 1e-9
 
 #: The longest slew or segment, s (three years): past it, t / T and T^2 lose meaning long
 #: before the time-sample limit is reached (and a Python float T^2 overflows at 1e154).

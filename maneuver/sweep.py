@@ -297,7 +297,7 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid)
     so its rigid torque, gravity-free, is tau(t) = rnea(Q, Q_u, Q_uu)(u) / f^2, its points'
     body rotations are those of Q(u), and its rigid-motion forcing is
     -(L(Q) Q_uu + Q_u^T H(Q) Q_u) / f^2. The kinematics (Pinocchio) and the interpolation
-    of the database are done once per distinct u (to 2^-42 of T0), not once per sample of
+    of the database are done once per distinct u (to 2^-46 of T0), not once per sample of
     every slew; the members whose base this does not reproduce (checked on samples) are
     their own group."""
     n = max(len(grids[i]) for i in members)
@@ -326,34 +326,61 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid)
             groups.append((slew, T, [r]))
             f[r] = 1.0
     index = np.zeros((S, n), dtype=np.int64)
-    Q, Qu, Quu, offset = [], [], [], 0
+    Q, Qu, Quu, Quu_left, offset = [], [], [], [], 0
     for base, T0, rows in groups:
         u = np.minimum(t[rows] / f[rows, None], T0)  # at rest after the motion
-        key = np.rint(u / T0 * 2.0**42).astype(np.int64)
+        key = np.rint(u / T0 * 2.0**46).astype(np.int64)
         uniq, inverse = np.unique(key, return_inverse=True)
         index[rows] = offset + inverse.reshape(len(rows), n)
-        qu, vu, au = base(uniq * (T0 / 2.0**42))
+        qu, vu, au = base(uniq * (T0 / 2.0**46))
         Q.append(qu)
         Qu.append(vu)
         Quu.append(au)
+        Quu_left.append(au)
         offset += len(uniq)
-    Q, Qu, Quu = (np.concatenate(x) for x in (Q, Qu, Quu))
+    # A sample on a breakpoint of its slew, where q'' may jump, is its own row: its q, q'
+    # and both limits of q'' evaluated by the member itself, as its single run does (a
+    # shift of 1e-12 s across the jump would take the other side).
+    for r, i in enumerate(members):
+        slew, m = family[i][2], count[r]
+        bps = np.array(slew.breakpoints)
+        if not len(bps):
+            continue
+        on = np.flatnonzero(np.min(np.abs(t[r, :m, None] - bps[None, :]), axis=1)
+                            <= 1e-12 * max(slew.duration, 1.0))
+        if not len(on):
+            continue
+        qb, vb, ab = slew(t[r, on])
+        Q.append(qb)
+        Qu.append(vb * f[r])
+        Quu.append(ab * f[r] ** 2)
+        Quu_left.append(slew.left_accelerations(t[r, on], ab) * f[r] ** 2)
+        index[r, on] = offset + np.arange(len(on))
+        offset += len(on)
+    Q, Qu, Quu, Quu_left = (np.concatenate(x) for x in (Q, Qu, Quu, Quu_left))
     for r, i in enumerate(members):
         check_within_grid(scen, db, t[r, :count[r]], Q[index[r, :count[r]]])
     fids = [st.tree.point_frames[name] for name in db.point_names]
     frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
     table = interpolate_many(db, Q, frames)
     tau0 = rigid_torques_many(st, Q, Qu, Quu)
-    motion = np.einsum("ukj,uj->uk", table["rigid_influence"], Quu)
-    if nq:
-        motion = motion + np.einsum("ukij,ui,uj->uk", table["velocity_influence"], Qu, Qu)
+    quad = np.einsum("ukij,ui,uj->uk", table["velocity_influence"], Qu, Qu) if nq else 0.0
     f2 = (f * f)[:, None, None]
-    p = -motion[index] / f2
+    p, p_left = (-(np.einsum("ukj,uj->uk", table["rigid_influence"], acc) + quad)[index] / f2
+                 for acc in (Quu, Quu_left))
     if loads:
-        p = p + np.einsum("snl,snlk->snk", values, table["load_maps"][index])
+        left = np.zeros_like(values)
+        for r, i in enumerate(members):
+            g = t[r, :count[r]]
+            for load, prof in loads:
+                left[r, :len(g), db.load_names.index(load.name)] = (spec.load_scale
+                                                                    * prof.value(g, left=True))
+        maps = table["load_maps"][index]
+        p = p + np.einsum("snl,snlk->snk", values, maps)
+        p_left = p_left + np.einsum("snl,snlk->snk", left, maps)
     rate = np.abs(Qu[index]).max(axis=2) / f[:, None] if nq else np.zeros((S, n))
     run = advance_batch(db, t, table, index, p, count,
-                        family[members[0]][2].damping_ratio, spec.points, rate)
+                        family[members[0]][2].damping_ratio, spec.points, rate, p_left)
     out = []
     for r, i in enumerate(members):
         m = count[r]

@@ -167,3 +167,21 @@ def test_reported_peaks_match_closed_forms():
         assert rate[0] == 0.0 and acc[0] == 0.0  # the shoulder does not move
         assert rate[1] == pytest.approx(v_pk, rel=1e-6)
         assert acc[1] == pytest.approx(a_pk, rel=1e-6)
+
+
+@pytest.mark.parametrize("law", ["cycloidal", "polynomial-345", "trapezoidal", "jerk-limited"])
+def test_a_move_holds_from_its_end_and_its_jumps_have_both_limits(law):
+    """From the end of a move on, q' = q'' = 0 (a trapezoid's law alone would keep its final
+    deceleration: it did, and put a static load on the structure after every trapezoidal
+    move). Where q'' jumps on a sample (a trapezoid's phases, its end), the left limit is
+    the value the acceleration reaches: the one-sided difference of q' there."""
+    slew = _slew(_arm([{"type": "move", "to_deg": 80.0, "duration": 4.0, "profile": law}]))
+    t = np.array([4.0, 4.5, 8.0])
+    _, v, a = _elbow(slew, t)
+    assert np.all(v == 0.0) and np.all(a == 0.0)
+    bps = np.array(slew.breakpoints)
+    a_left = slew.left_accelerations(bps)[:, 1]
+    h = 1e-6
+    fd = (slew(bps)[1][:, 1] - slew(bps - h)[1][:, 1]) / h  # q' is continuous: O(h) error
+    scale = np.abs(slew(np.linspace(0, 4, 401))[2][:, 1]).max()
+    assert np.abs(a_left - fd).max() < 1e-5 * scale

@@ -54,17 +54,38 @@ def _single(scenario_path, tmp_path, T, profile, method="system-modes"):
 
 def test_batch_equals_the_same_slews_run_one_by_one(unfold, tmp_path):
     sw = prepare(load_scenario(unfold), str(unfold.with_suffix(".db.h5")))
-    cases = [("cycloidal", 2.5), ("polynomial-345", 17.3), ("trapezoidal", 60.0)]
+    cases = [("cycloidal", 2.5), ("polynomial-345", 17.3), ("trapezoidal", 60.0),
+             ("trapezoidal", 10.0)]
     res = sw.run([(p, T, stretched(sw.slew, T, p, SETTLE)) for p, T in cases])
     for row, (p, T) in enumerate(cases):
         r = _single(unfold, tmp_path, T, p)
         peak, residual, _, torque = measure(r.t, r.elastic, r.torque, T, None)
-        # Same arithmetic, batched: products and sums in another order at most (1e-15).
-        assert res.peak[row, 0] == pytest.approx(peak[0], rel=1e-12)
-        assert res.residual[row, 0] == pytest.approx(residual[0], rel=1e-12)
-        assert res.torque[row, 0] == pytest.approx(torque[0], rel=1e-12)
-    # Not vacuous: the three differ by orders of magnitude.
+        # The batch takes each distinct point of the stretched path once (to 2^-46 of the
+        # motion's time) and divides by f^2 what a single run multiplies: 1e-13 of the peak
+        # achieved, the issue's 1e-12 asked.
+        assert abs(res.peak[row, 0] - peak[0]) <= 1e-12 * peak[0]
+        assert abs(res.residual[row, 0] - residual[0]) <= 1e-12 * peak[0]
+        assert abs(res.torque[row, 0] - torque[0]) <= 1e-12 * torque[0]
+    # Not vacuous: the slews differ by orders of magnitude.
     assert res.residual[0, 0] > 100 * res.residual[2, 0] > 0
+
+
+def test_shaped_batch_equals_single_runs(unfold, tmp_path):
+    """Shaped trapezoids: accelerations that jump inside the move (each copy's phases) and
+    impulse delays that do not stretch with the move (each duration its own path)."""
+    sw = prepare(load_scenario(unfold), str(unfold.with_suffix(".db.h5")))
+    tuned = stretched(sw.slew, 25.7, "trapezoidal+zv", SETTLE)
+    from maneuver.shaping import tune
+    tuned = tune(tuned, sw.st)
+    family = [("trapezoidal+zv", T, stretched(tuned, T, "scripted", SETTLE))
+              for T in (10.0, 20.0)]
+    res = sw.run(family)
+    for row, (_, T, slew) in enumerate(family):
+        r = run_slew(sw.scen, db_path=str(unfold.with_suffix(".db.h5")), fps=None, slew=slew)
+        peak, residual, _, torque = measure(r.t, r.elastic, r.torque, T, None)
+        assert abs(res.peak[row, 0] - peak[0]) <= 1e-12 * peak[0]
+        assert abs(res.residual[row, 0] - residual[0]) <= 1e-12 * peak[0]
+        assert abs(res.torque[row, 0] - torque[0]) <= 1e-12 * torque[0]
 
 
 def test_batch_histories_equal_the_single_run_integrator(unfold):
