@@ -26,7 +26,7 @@ import shutil
 import sys
 import tempfile
 import time
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -106,14 +106,15 @@ def main() -> int:
     per = t_sweep / n
     lines = [
         f"Produced by `.venv/bin/python benchmarks/bench_sweep.py --update-readme` on "
-        f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC ({platform.processor() or platform.machine()}, "
+        f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC ({platform.processor() or platform.machine()}, "
         f"Python {platform.python_version()}); whole run {time.perf_counter() - t_all:.0f} s. "
         f"The L-beam unfold's [sweep]: {n} slews, one database (built in {t_build:.1f} s, not "
         "counted).",
         "",
         "| what | wall time | per slew | ratio |",
         "|---|---|---|---|",
-        f"| `maneuver sweep`: the {n} slews as a batch | {t_sweep:.2f} s | {1e3 * per:.1f} ms | 1 |",
+        f"| `maneuver sweep`: the {n} slews as a batch | {t_sweep:.2f} s | "
+        f"{1e3 * per:.1f} ms | 1 |",
         f"| the same {n} slews one by one (`run_slew`) | {t_seq:.1f} s | {1e3 * t_seq / n:.0f} ms "
         f"| **{t_seq / t_sweep:.1f}x** slower (target >= 10x) |",
     ]

@@ -52,16 +52,18 @@ def slew_loads(scen: Scenario, slew: Slew):
 
 
 def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
-              f_max: float | None, source=None, count_only: bool | str = False):
+              f_max: float | None, source=None, count_only: bool | str = False,
+              rate: float | None = None):
     """Time samples (s) following the rules in the module docstring; more than
     ``MAX_TIME_SAMPLES`` is a ScenarioError naming ``source`` (checked before allocating;
     ``count_only``: only that check, returning an empty array; ``"number"``: the number of
-    samples, unchecked)."""
+    samples, unchecked). ``rate``: the slew's peak joint rate (rad/s) if known."""
     moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
     dt = slew.duration / 200.0
     if moves:
         dt = min(dt, min(moves) / 200.0)
-    rate = float(np.max(slew.max_rate())) if slew.scripts else 0.0
+    if rate is None:
+        rate = float(np.max(slew.max_rate())) if slew.scripts else 0.0
     if grid_step and rate > 0:
         dt = min(dt, grid_step / (10.0 * rate))
     bps = sorted({b for b in list(slew.breakpoints) + list(load_breaks)

@@ -82,7 +82,7 @@ class ShapedLaw:
         inner = (0.0,) + tuple(getattr(self.base, "breaks", ())) + (1.0,)
         return tuple(sorted({ti / self.T + fb * b for ti in self.t for b in inner}))
 
-    def retimed(self, T: float) -> "ShapedLaw":
+    def retimed(self, T: float) -> ShapedLaw:
         """The same shaper on a move of another duration (the impulses stay in seconds)."""
         return ShapedLaw(self.base, self.kind, self.mode, self.omega, self.zeta, T, self.A,
                          self.t)

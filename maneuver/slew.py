@@ -149,10 +149,17 @@ class PathSegment:
     times: tuple[float, ...] = ()  # the waypoints, s after t0, rad
     angles: tuple[float, ...] = ()
     law: str = "path"  # not None: a motion, for the time grid's rules
+    scale: float = 1.0  # the spline's time runs 1 / scale as fast (a stretched copy)
 
     def evaluate(self, t: np.ndarray):
-        x = np.clip(np.asarray(t, float) - self.t0, 0.0, self.T)
-        return self.spline(x), self.spline(x, 1), self.spline(x, 2)
+        c = self.scale
+        x = np.clip((np.asarray(t, float) - self.t0) / c, 0.0, self.T / c)
+        return self.spline(x), self.spline(x, 1) / c, self.spline(x, 2) / (c * c)
+
+    def stretched(self, f: float) -> PathSegment:
+        """This path run f times slower, from f t0: the same spline, its time scaled."""
+        from dataclasses import replace
+        return replace(self, t0=self.t0 * f, T=self.T * f, scale=self.scale * f)
 
 
 def path_segment(t0: float, times: list[float], angles: list[float], q0: float
@@ -231,14 +238,17 @@ class Slew:
         """q'' at times t as the left limit where a breakpoint falls on t (a trapezoid's or
         a shaper copy's acceleration jumps there), shape (len(t), nq); elsewhere q''(t).
         ``a``: q''(t) if already evaluated. The left limit is the left piece evaluated
-        ``LEFT_EPS`` (relative to the slew) before the breakpoint: exact to that times the
-        jerk, ~1e-9 of the acceleration."""
+        ``LEFT_EPS`` (relative to the scripted motion) before the breakpoint: exact to that
+        times the jerk, ~1e-9 of the acceleration."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         a = self(t)[2] if a is None else a
         bps = np.array(self.breakpoints)
         if not len(bps) or not self.scripts:
             return a
-        eps = LEFT_EPS * max(self.duration, 1.0)
+        # Relative to the scripted motion, not to the simulated duration: a slew stretched in
+        # time by f takes its left limits at f times the distance (a sweep relies on it).
+        span = max(max(s.end_time for s in self.scripts), 1e-300)
+        eps = LEFT_EPS * span
         k = np.searchsorted(bps, t)
         near = np.zeros(len(t), dtype=bool)
         for kk in (k - 1, k):
@@ -262,14 +272,14 @@ class Slew:
                     acc[j] = max(acc[j], np.abs(a).max())
         return rate, acc
 
-    def max_rate(self, samples: int = 4001) -> np.ndarray:
-        """max |q'| per joint (rad/s), sampled densely and at the moves' midpoints."""
-        t = np.union1d(np.linspace(0.0, self.duration, samples),
-                       [seg.t0 + seg.T / 2 for s in self.scripts for seg in s.segments])
-        return np.abs(self(t)[1]).max(axis=0) if self.scripts else np.zeros(0)
+    def max_rate(self) -> np.ndarray:
+        """max |q'| per joint (rad/s): :meth:`peaks`, sampled per segment at the same
+        fractions of it (midpoints included), so that a slew stretched in time by f has
+        exactly its base's peak rate over f (a sweep relies on it)."""
+        return self.peaks()[0]
 
 
-#: How far before a breakpoint its left limit is evaluated, relative to the slew's duration.
+#: How far before a breakpoint its left limit is evaluated, relative to the scripted motion.
 LEFT_EPS = 1e-9
 
 #: The longest slew or segment, s (three years): past it, t / T and T^2 lose meaning long

@@ -35,16 +35,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from modal_db.database import interpolate_many
 from modal_db.errors import ScenarioError
 from modal_db.fields import MAX_TIME_SAMPLES, Reader
-from modal_db.database import interpolate_many
 from modal_db.kinematics import frame_placements
 from modal_db.scenario import Scenario
 
 from .quasistatic import advance_batch
 from .rigid import rigid_torques_many
 from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
-from .slew import LAWS, MAX_DURATION, PathSegment, Segment, Slew, motion_law, path_segment
+from .slew import LAWS, MAX_DURATION, PathSegment, Segment, Slew, motion_law
 
 PROFILES = ("scripted",) + LAWS + tuple(f"{law}+{s}" for law in LAWS for s in SHAPERS)
 MAX_SLEWS = 10_000
@@ -169,8 +169,7 @@ def stretched(slew: Slew, duration: float, profile: str, settle: float,
         segs = []
         for seg in script.segments:
             if isinstance(seg, PathSegment):
-                segs.append(path_segment(seg.t0 * f, [x * f for x in seg.times],
-                                         list(seg.angles), seg.q0))
+                segs.append(seg.stretched(f))
                 continue
             new = seg.law if seg.law is None or law is None else law
             if isinstance(new, ShapedLaw):
@@ -201,6 +200,10 @@ class Sweep:
         """(profile, duration, slew) of the sweep, or of given durations of one profile."""
         profiles = self.spec.profiles if profile is None else (profile,)
         durations = self.spec.durations if durations is None else durations
+        for p in profiles:
+            if "+" in p and p not in self.tuned:  # a shaped profile asked for afresh
+                self.tuned[p] = tune(stretched(self.slew, motion_end(self.slew), p,
+                                               self.spec.settle), self.st, self.scen.path)
         return [(p, float(T), stretched(self.tuned.get(p, self.slew), float(T),
                                         "scripted" if p in self.tuned else p,
                                         self.spec.settle, self.scen.path))
@@ -215,9 +218,8 @@ class Sweep:
 def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     """Validate ``[slew]`` and ``[sweep]`` (and the family's time samples) before opening,
     completing or building the database, as ``maneuver run`` does."""
-    from modal_db.structure import build_structure
-
     from modal_db.grid import parse_database
+    from modal_db.structure import build_structure
 
     from .run import resolve_database, slew_loads, time_grid
     from .slew import parse_slew
@@ -265,19 +267,28 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
 
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     steps = [float(np.min(np.abs(np.diff(ax)))) for ax in db.axes if len(ax) > 1]
-    grids = [time_grid(s, load_breaks, min(steps) if steps else None, None, scen.path)
-             for _, _, s in family]
+    groups, f = _groups(family)
+    # A stretched copy's peak rate is its base's over f: sampled once per group.
+    rates = {g: float(np.max(base.max_rate())) if base.scripts else 0.0
+             for g, (base, _, _) in enumerate(groups)}
+    member_group = {i: g for g, (_, _, members) in enumerate(groups) for i in members}
+    grids = [time_grid(s, load_breaks, min(steps) if steps else None, None, scen.path,
+                       rate=rates[member_group[i]] / f[i])
+             for i, (_, _, s) in enumerate(family)]
+    grouping = (groups, f, member_group)
     rows = []
     order = np.argsort([len(g) for g in grids])  # batches of similar lengths pad little
     batch: list[int] = []
     for idx in order:
         n_max = max([len(grids[i]) for i in batch] + [len(grids[idx])])
         if batch and n_max * (len(batch) + 1) > BATCH_SAMPLES:
-            rows += _batch(scen, st, db, loads, spec, family, grids, batch, check_within_grid)
+            rows += _batch(scen, st, db, loads, spec, family, grids, batch, check_within_grid,
+                           grouping)
             batch = []
         batch.append(int(idx))
     if batch:
-        rows += _batch(scen, st, db, loads, spec, family, grids, batch, check_within_grid)
+        rows += _batch(scen, st, db, loads, spec, family, grids, batch, check_within_grid,
+                       grouping)
     rows.sort(key=lambda r: r[0])
     peak, residual, settling, torque, ratio = (np.array([r[k] for r in rows])
                                                for k in range(1, 6))
@@ -286,7 +297,25 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
                        tuple(j.name for j in scen.movable), str(scen.path))
 
 
-def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid) -> list:
+def _groups(family) -> tuple[list[tuple[Slew, float, list[int]]], np.ndarray]:
+    """The family's members grouped by the path they stretch: (base slew, its motion's
+    end T0, member indices) per group, and each member's stretch f = T / T0."""
+    groups: list[tuple[Slew, float, list[int]]] = []
+    f = np.ones(len(family))
+    for i, (_, _, slew) in enumerate(family):
+        T = motion_end(slew)
+        for base, T0, members in groups:
+            if _same_path(slew, base, T / T0, np.linspace(0.0, T, SAME_PATH_SAMPLES)):
+                f[i] = T / T0
+                members.append(i)
+                break
+        else:
+            groups.append((slew, T, [i]))
+    return groups, f
+
+
+def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
+           grouping) -> list:
     """Integrate the slews ``members`` of ``family`` together; one row of measures each.
 
     A family of stretched slews passes through the same configurations: a slew stretched by
@@ -305,10 +334,11 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid)
     t = np.zeros((S, n))
     values = np.zeros((S, n, len(db.load_names)))
     count = np.array([len(grids[i]) for i in members])
-    f = np.zeros(S)
-    groups: list[tuple[Slew, float, list[int]]] = []  # (base, T0, rows)
+    all_groups, f_all, member_group = grouping
+    f = f_all[members]
+    local: dict[int, list[int]] = {}
     for r, i in enumerate(members):
-        g, slew = grids[i], family[i][2]
+        g = grids[i]
         m = len(g)
         # Padding past the slew's end: steps of its last length, at rest, unloaded (never
         # read: the update is causal).
@@ -316,19 +346,13 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid)
         t[r, m:] = g[-1] + (g[-1] - g[-2]) * np.arange(1, n - m + 1)
         for load, prof in loads:
             values[r, :m, db.load_names.index(load.name)] = spec.load_scale * prof.value(g)
-        T = motion_end(slew)
-        for base, T0, rows in groups:
-            if _same_path(slew, base, T / T0, g):
-                f[r] = T / T0
-                rows.append(r)
-                break
-        else:
-            groups.append((slew, T, [r]))
-            f[r] = 1.0
+        local.setdefault(member_group[i], []).append(r)
+    groups = [(all_groups[g][0], all_groups[g][1], rows) for g, rows in local.items()]
     index = np.zeros((S, n), dtype=np.int64)
     Q, Qu, Quu, Quu_left, offset = [], [], [], [], 0
     for base, T0, rows in groups:
-        u = np.minimum(t[rows] / f[rows, None], T0)  # at rest after the motion
+        u_raw = t[rows] / f[rows, None]
+        u = np.minimum(u_raw, T0)  # at rest after the motion
         key = np.rint(u / T0 * 2.0**46).astype(np.int64)
         uniq, inverse = np.unique(key, return_inverse=True)
         index[rows] = offset + inverse.reshape(len(rows), n)
@@ -338,27 +362,27 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid)
         Quu.append(au)
         Quu_left.append(au)
         offset += len(uniq)
-    # A sample on a breakpoint of its slew, where q'' may jump, is its own row: its q, q'
-    # and both limits of q'' evaluated by the member itself, as its single run does (a
-    # shift of 1e-12 s across the jump would take the other side).
-    for r, i in enumerate(members):
-        slew, m = family[i][2], count[r]
-        bps = np.array(slew.breakpoints)
-        if not len(bps):
-            continue
-        on = np.flatnonzero(np.min(np.abs(t[r, :m, None] - bps[None, :]), axis=1)
-                            <= 1e-12 * max(slew.duration, 1.0))
-        if not len(on):
-            continue
-        qb, vb, ab = slew(t[r, on])
-        Q.append(qb)
-        Qu.append(vb * f[r])
-        Quu.append(ab * f[r] ** 2)
-        Quu_left.append(slew.left_accelerations(t[r, on], ab) * f[r] ** 2)
-        index[r, on] = offset + np.arange(len(on))
-        offset += len(on)
+        # A sample on a breakpoint, where q'' may jump, takes the base evaluated exactly
+        # there, and both limits of q'' (a shift of 1e-13 s across the jump would take the
+        # other side): the values its single run takes.
+        bps = np.array(base.breakpoints)
+        if len(bps):
+            k = np.clip(np.searchsorted(bps, u_raw), 1, len(bps) - 1) if len(bps) > 1 \
+                else np.zeros(u.shape, dtype=int)
+            near = np.where(np.abs(u_raw - bps[k - 1]) < np.abs(u_raw - bps[k]), k - 1, k) \
+                if len(bps) > 1 else k
+            on = np.abs(u_raw - bps[near]) <= 1e-12 * max(T0, 1.0)
+            qb, vb, ab = base(bps)
+            Q.append(qb)
+            Qu.append(vb)
+            Quu.append(ab)
+            Quu_left.append(base.left_accelerations(bps, ab))
+            sub = index[rows]
+            sub[on] = offset + near[on]
+            index[rows] = sub
+            offset += len(bps)
     Q, Qu, Quu, Quu_left = (np.concatenate(x) for x in (Q, Qu, Quu, Quu_left))
-    for r, i in enumerate(members):
+    for r in range(S):
         check_within_grid(scen, db, t[r, :count[r]], Q[index[r, :count[r]]])
     fids = [st.tree.point_frames[name] for name in db.point_names]
     frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
@@ -370,7 +394,7 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid)
                  for acc in (Quu, Quu_left))
     if loads:
         left = np.zeros_like(values)
-        for r, i in enumerate(members):
+        for r in range(S):
             g = t[r, :count[r]]
             for load, prof in loads:
                 left[r, :len(g), db.load_names.index(load.name)] = (spec.load_scale

@@ -79,7 +79,8 @@ class Suspect:
 
 
 def _numbers(raw: Mapping) -> Iterator[tuple[str, str, float]]:
-    """(field path, quantity, value) of every physical number of bodies, joints, points and point masses."""
+    """(field path, quantity, value) of every physical number of bodies, joints, points
+    and point masses."""
     for section in ("bodies", "joints", "points", "point_masses"):
         tables = raw.get(section)
         if not isinstance(tables, Mapping):

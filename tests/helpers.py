@@ -61,3 +61,22 @@ def synthetic_frames(n_bodies: int = 2, n_nodes: int = 9, n_frames: int = 3600,
         origin = rigid[:, -1, :]
     return Frames(t, bodies, None, f"synthetic: {n_bodies} beams x {n_nodes} nodes, "
                   f"{n_frames} frames")
+
+
+def command_argv(command: str, path, tmp):
+    """(entry point, argv) of one command on scenario ``path`` writing into folder ``tmp``:
+    ``modes``, ``build`` (``build2``: two workers), ``study``, ``run`` (``run-direct``,
+    ``run-ff``: the full-order references)."""
+    from maneuver.cli import main as maneuver
+    from modal_db.cli import main as modal_db
+
+    if command == "modes":
+        return modal_db, ["modes", str(path)]
+    if command in ("build", "build2"):
+        workers = ["--workers", "2"] if command == "build2" else []
+        return modal_db, ["build", str(path), "-o", str(tmp / "db.h5"), "-q"] + workers
+    if command == "study":
+        return maneuver, ["study", str(path), "-o", str(tmp / "study")]
+    method = {"run-direct": ["--method", "direct"],
+              "run-ff": ["--method", "floating-frame"]}.get(command, [])
+    return maneuver, ["run", str(path), "-o", str(tmp / "r.h5"), "--fps", "0"] + method

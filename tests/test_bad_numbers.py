@@ -25,9 +25,8 @@ import tomllib
 
 import pytest
 from conftest import SCENARIOS
+from helpers import command_argv
 
-from maneuver.cli import main as maneuver
-from modal_db.cli import main as modal_db
 from modal_db.diagnose import SPANS, likely_field
 
 ARM = SCENARIOS / "two_link_arm.toml"
@@ -105,18 +104,6 @@ CASES = [
 ]
 
 
-def _argv(command, path, tmp):
-    if command == "modes":
-        return modal_db, ["modes", str(path)]
-    if command in ("build", "build2"):
-        workers = ["--workers", "2"] if command == "build2" else []
-        return modal_db, ["build", str(path), "-o", str(tmp / "db.h5"), "-q"] + workers
-    if command == "study":
-        return maneuver, ["study", str(path), "-o", str(tmp / "study")]
-    extra = ["--method", "floating-frame"] if command == "run-ff" else []
-    return maneuver, ["run", str(path), "-o", str(tmp / "r.h5"), "--fps", "0"] + extra
-
-
 @pytest.mark.parametrize("src,old,new,command,field", [c[1:] for c in CASES],
                          ids=[c[0] for c in CASES])
 def test_solver_failure_names_the_field(tmp_path, capfd, src, old, new, command, field):
@@ -127,7 +114,7 @@ def test_solver_failure_names_the_field(tmp_path, capfd, src, old, new, command,
     path = tmp_path / "s.toml"
     path.write_text(text.replace(old, new, 1))
     before = sorted(p.name for p in tmp_path.iterdir())
-    main, argv = _argv(command, path, tmp_path)
+    main, argv = command_argv(command, path, tmp_path)
     t0 = time.perf_counter()
     status = main(argv)
     assert time.perf_counter() - t0 < 60  # a guard against hangs, not a benchmark

@@ -10,7 +10,6 @@ less residual than tuned at either end.
 
 from __future__ import annotations
 
-import copy
 import math
 import shutil
 from dataclasses import replace

@@ -185,3 +185,23 @@ def test_sweep_command_writes_table_and_plot(unfold, tmp_path, capsys):
     with h5py.File(out / "sweep.h5") as f:
         assert f["tip_residual_m"].shape == (150,)
         assert math.isclose(float(f["duration_s"][0]), 2.5)
+
+
+def test_stretched_paths_equal_single_runs(unfold, tmp_path):
+    """A scripted path (a spline whose peak rate is not at a midpoint) stretched to several
+    durations: one group in the batch, each member on the grid its single run takes."""
+    text = unfold.read_text().replace(
+        'type = "move"\nto_deg = 0.0\nduration = 25.7\nprofile = "cycloidal"',
+        'type = "path"\nt = [10.0, 25.7]\ndeg = [60.0, 0.0]')
+    path = tmp_path / "path.toml"
+    path.write_text(text)
+    shutil.copy(unfold.with_suffix(".db.h5"), tmp_path / "path.db.h5")
+    sw = prepare(load_scenario(path), str(tmp_path / "path.db.h5"))
+    family = sw.family([8.0, 20.0, 33.0], "scripted")
+    res = sw.run(family)
+    for row, (_, T, slew) in enumerate(family):
+        r = run_slew(sw.scen, db_path=str(tmp_path / "path.db.h5"), fps=None, slew=slew)
+        peak, residual, _, torque = measure(r.t, r.elastic, r.torque, T, None)
+        assert abs(res.peak[row, 0] - peak[0]) <= 1e-12 * peak[0]
+        assert abs(res.residual[row, 0] - residual[0]) <= 1e-12 * peak[0]
+        assert abs(res.torque[row, 0] - torque[0]) <= 1e-12 * torque[0]
