@@ -36,10 +36,26 @@ class BaseMotion:
 def free_base_motion(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                      a: np.ndarray) -> BaseMotion:
     """Base motion conserving zero momentum, along a joint slew sampled at t."""
+    vb, ab = base_rates(structure, q, v, a)
+    qb = np.zeros((len(t), 7))
+    qb[0] = pin.neutral(structure.tree.model)[:7]
+    ff = pin.Model()
+    ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    for i in range(len(t) - 1):
+        dt = t[i + 1] - t[i]
+        qb[i + 1] = pin.integrate(ff, qb[i], 0.5 * (vb[i] + vb[i + 1]) * dt)
+    return BaseMotion(qb, vb, ab)
+
+
+def base_rates(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The base's twist and spatial acceleration (n, 6) each, its own frame, at n joint
+    states (module docstring): algebraic in (q, q', q''), so a slew run f times slower has
+    them 1 / f and 1 / f^2 times as large."""
     tree = structure.tree
     model = tree.model
     data = model.createData()
-    nt = len(t)
+    nt = len(q)
     vb = np.zeros((nt, 6))
     ab = np.zeros((nt, 6))
     for i in range(nt):
@@ -51,11 +67,4 @@ def free_base_motion(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.n
         vp[:6] = vb[i]
         dAg = pin.computeCentroidalMapTimeVariation(model, data, qp, vp)
         ab[i] = -np.linalg.solve(Ag[:, :6], Ag[:, tree.v_index] @ a[i] + dAg @ vp)
-    qb = np.zeros((nt, 7))
-    qb[0] = pin.neutral(model)[:7]
-    ff = pin.Model()
-    ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
-    for i in range(nt - 1):
-        dt = t[i + 1] - t[i]
-        qb[i + 1] = pin.integrate(ff, qb[i], 0.5 * (vb[i] + vb[i + 1]) * dt)
-    return BaseMotion(qb, vb, ab)
+    return vb, ab

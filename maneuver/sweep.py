@@ -226,9 +226,6 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
 
     st = build_structure(scen)
     slew = parse_slew(scen, st)
-    if scen.base == "free":
-        raise ScenarioError(scen.path, "base.type", "a clamped base for a sweep (the batch "
-                            "integrator has no free-base terms yet)", "free")
     if slew.transfer != "interpolate":
         raise ScenarioError(scen.path, "slew.transfer", "'interpolate' for a sweep",
                             slew.transfer)
@@ -387,8 +384,21 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
     fids = [st.tree.point_frames[name] for name in db.point_names]
     frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
     table = interpolate_many(db, Q, frames)
-    tau0 = rigid_torques_many(st, Q, Qu, Quu)
     quad = np.einsum("ukij,ui,uj->uk", table["velocity_influence"], Qu, Qu) if nq else 0.0
+    if scen.base == "free":
+        # The base's motion conserves zero momentum: its twist and acceleration, and so the
+        # classical acceleration the database's base_influence multiplies, scale as the
+        # joints' (maneuver.base); the torques need no base pose (gravity-free).
+        from .base import base_rates
+        from .rigid import base_acceleration
+        vb, ab = base_rates(st, Q, Qu, Quu)
+        pose = np.tile(pin_neutral_base(st), (len(Q), 1))
+        acc_b = np.array([base_acceleration(st, Q[i], (pose[i], vb[i], ab[i]))
+                          for i in range(len(Q))])
+        quad = quad + np.einsum("ukj,uj->uk", table["base_influence"], acc_b)
+        tau0 = rigid_torques_many(st, Q, Qu, Quu, (pose, vb, ab))
+    else:
+        tau0 = rigid_torques_many(st, Q, Qu, Quu)
     f2 = (f * f)[:, None, None]
     p, p_left = (-(np.einsum("ukj,uj->uk", table["rigid_influence"], acc) + quad)[index] / f2
                  for acc in (Quu, Quu_left))
@@ -413,6 +423,13 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
                                 tau, family[i][1], spec.band),
                     float(run.rate_ratio[r, :m].max())))
     return out
+
+
+def pin_neutral_base(st) -> np.ndarray:
+    """The free flyer's neutral configuration (7,): a pose for quantities that need one but
+    do not depend on it."""
+    import pinocchio as pin
+    return pin.neutral(st.tree.model)[:7]
 
 
 #: Samples on which a member is checked to be a stretched copy of its group's base.

@@ -205,3 +205,23 @@ def test_stretched_paths_equal_single_runs(unfold, tmp_path):
         assert abs(res.peak[row, 0] - peak[0]) <= 1e-12 * peak[0]
         assert abs(res.residual[row, 0] - residual[0]) <= 1e-12 * peak[0]
         assert abs(res.torque[row, 0] - torque[0]) <= 1e-12 * torque[0]
+
+
+def test_free_base_sweep_equals_single_runs(tmp_path):
+    """The spacecraft's free hub: its momentum-conserving motion scales with the joints'
+    (twist 1/f, acceleration 1/f^2), so the family shares its kinematics too."""
+    path = tmp_path / "craft.toml"
+    path.write_text((SCENARIOS / "spacecraft_array_slew.toml").read_text()
+                    + '\n[sweep]\ndurations = [20.0, 60.0]\nprofiles = ["cycloidal", '
+                      '"trapezoidal"]\n')
+    build_database(path, tmp_path / "craft.db.h5", progress=False)
+    sw = prepare(load_scenario(path), str(tmp_path / "craft.db.h5"))
+    family = sw.family()
+    res = sw.run(family)
+    for row, (_, T, slew) in enumerate(family):
+        r = run_slew(sw.scen, db_path=str(tmp_path / "craft.db.h5"), fps=None, slew=slew)
+        peak, residual, _, torque = measure(r.t, {p: r.elastic[p] for p in res.points},
+                                            r.torque, T, None)
+        assert abs(res.peak[row, 0] - peak[0]) <= 1e-12 * peak[0]
+        assert abs(res.residual[row, 0] - residual[0]) <= 1e-12 * peak[0]
+        assert np.all(np.abs(res.torque[row] - torque) <= 1e-12 * torque)
