@@ -141,11 +141,11 @@ def main() -> int:
 
 
 #: The shipped slews the shapers are measured on, with durations of their motions (s). The
-#: lattice boom's database takes minutes to build and the spacecraft's base is free (no
-#: sweep yet): not here.
+#: lattice boom's 20,000-DOF database takes minutes to build: not here.
 SHAPER_CASES = (("l_beam_unfold.toml", (10.0, 15.0, 20.0, 25.7, 40.0)),
                 ("two_link_arm.toml", (2.0, 4.0, 6.0)),
-                ("arm_3d_slew.toml", (2.0, 4.0, 6.0)))
+                ("arm_3d_slew.toml", (2.0, 4.0, 6.0)),
+                ("spacecraft_array_slew.toml", (20.0, 40.0, 60.0)))
 SHAPER_PROFILES = ("cycloidal", "polynomial-345", "trapezoidal", "cycloidal+zv",
                    "cycloidal+zvd", "cycloidal+ei", "trapezoidal+zv", "trapezoidal+zvd",
                    "trapezoidal+ei")
