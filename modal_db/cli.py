@@ -18,6 +18,9 @@ Subcommands:
     scenario's structure. Exit status 1 if a problem is found.
 ``modal-db plot FILE -o PNG``
     Frequencies against joint angle by tracked identity, and the neighbour MAC.
+``modal-db export FILE SCENARIO [--at JOINT=DEG ...] [--damping Z] [--format npz|mat|json]``
+    The database as a state-space plant at a configuration, or as the LPV family of plants
+    at every grid point (:mod:`modal_db.statespace`, :mod:`modal_db.export`).
 
 Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit status 2.
 """
@@ -204,6 +207,69 @@ def _cmd_verify(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    import math
+
+    from .database import open_database
+    from .export import lpv_variables, plant_variables, write
+    from .fields import Reader
+    from .kinematics import frame_placements
+    from .scenario import load_scenario
+    from .statespace import lpv, plant_at
+    from .structure import build_structure
+
+    scen = load_scenario(args.scenario)
+    stem = Path(args.file).stem + ("_plant" if args.at else "_lpv")
+    out = Path(args.output) if args.output else Path(args.file).with_name(
+        f"{stem}.{args.format}")
+    output_path(out, "-o", args.scenario)
+    if args.damping is not None:
+        zeta = args.damping
+        if not (math.isfinite(zeta) and 0.0 <= zeta < 1.0):
+            raise ScenarioError(args.scenario, "--damping", "a ratio in [0, 1)", zeta)
+    else:
+        slew = scen.extra.get("slew")
+        zeta = Reader(scen.path).number(slew, "damping_ratio", "slew", default=0.0,
+                                        nonnegative=True) if isinstance(slew, dict) else 0.0
+        if zeta >= 1.0:
+            raise ScenarioError(args.scenario, "slew.damping_ratio", "a ratio in [0, 1)", zeta)
+    db = open_database(args.file, scen)
+    joints = tuple(j.name for j in scen.movable)
+    free = scen.base == "free"
+    if args.at:
+        q = scen.q_from_degrees(parse_at(args.at, args.scenario))
+        for c, name, axis in zip(db.joint_index, db.joints, db.axes):
+            if not axis.min() - 1e-9 <= q[c] <= axis.max() + 1e-9:
+                raise ScenarioError(args.scenario, "--at", f"{name} within the database grid "
+                                    f"[{math.degrees(axis.min()):g}, "
+                                    f"{math.degrees(axis.max()):g}] deg",
+                                    f"{math.degrees(q[c]):g}")
+        for j in (j for j in range(len(q)) if j not in db.joint_index):
+            if abs(q[j] - db.q[0, j]) > 1e-9:
+                raise ScenarioError(args.scenario, "--at", f"{joints[j]} at "
+                                    f"{math.degrees(db.q[0, j]):g} deg, where the database "
+                                    "holds it", f"{math.degrees(q[j]):g}")
+        st = build_structure(scen)
+        fids = [st.tree.point_frames[name] for name in db.point_names]
+        frames = (frame_placements(st.tree, db.q, fids)[1],
+                  frame_placements(st.tree, q[None], fids)[1])
+        model = plant_at(db, q, zeta, joints, free, frames)
+        write(out, plant_variables(model), args.format, stacked=False)
+        where = ", ".join(f"{n}={math.degrees(q[j]):g}" for j, n in enumerate(joints))
+        hz = ", ".join(f"{w / (2 * math.pi):.4g}" for w in model.omega)
+        print(f"{out}: plant at {where} deg: {model.A.shape[0]} states, "
+              f"{model.B.shape[1]} inputs, {model.C.shape[0]} outputs, zeta {zeta:g}; "
+              f"modes at {hz} Hz")
+    else:
+        family = lpv(db, zeta, joints, free)
+        write(out, lpv_variables(family), args.format, stacked=True)
+        print(f"{out}: LPV family over {' x '.join(map(str, family['grid_shape']))} grid "
+              f"points of {', '.join(family['grid_joints'])}: {family['A'].shape[1]} states, "
+              f"{family['B'].shape[2]} inputs, {family['C'].shape[1]} outputs, "
+              f"zeta {zeta:g}")
+    return 0
+
+
 def _cmd_plot(args) -> int:
     output_path(args.output, "-o", args.file)
     import matplotlib
@@ -270,6 +336,20 @@ def add_database_commands(sub) -> None:
     p.add_argument("file", help="database file")
     p.add_argument("-o", "--output", required=True, metavar="PNG", help="output image")
     p.set_defaults(func=_cmd_plot)
+    e = sub.add_parser("export", help="the database as a state-space plant at a "
+                       "configuration (--at) or as an LPV family over its grid")
+    e.add_argument("file", help="database file")
+    e.add_argument("scenario", help="the scenario it was built for (names, damping)")
+    e.add_argument("--at", action="append", metavar="JOINT=DEG",
+                   help="one plant at this configuration (repeatable; default: the family "
+                   "of plants at every grid point)")
+    e.add_argument("--damping", type=float, metavar="ZETA", help="modal damping ratio "
+                   "(default: the scenario's [slew] damping_ratio, else 0)")
+    e.add_argument("--format", choices=("npz", "mat", "json"), default="npz",
+                   help="npz (default), mat (MATLAB / Octave) or json")
+    e.add_argument("-o", "--output", metavar="FILE", help="output file (default: beside the "
+                   "database, <name>_plant.<format> or <name>_lpv.<format>)")
+    e.set_defaults(func=_cmd_export)
 
 
 def build_parser() -> argparse.ArgumentParser:
