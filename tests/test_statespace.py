@@ -159,3 +159,21 @@ def test_bad_export_options(held, tmp_path, capfd, argv, field):
     err = capfd.readouterr().err
     assert field in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not out.exists()
+
+
+def test_free_base_plant_takes_the_base_acceleration(tmp_path):
+    """The spacecraft: six more inputs, the base's classical acceleration, entering as the
+    database's base_influence (-Phi^T M R a_b) and nothing else."""
+    path = tmp_path / "craft.toml"
+    shutil.copy(SCENARIOS / "spacecraft_array_slew.toml", path)
+    build_database(path, tmp_path / "craft.db.h5", progress=False)
+    scen = load_scenario(path)
+    db = open_database(tmp_path / "craft.db.h5", scen)
+    joints = tuple(j.name for j in scen.movable)
+    free = plant_at(db, db.q[0], 0.0, joints, free=True)
+    clamped = plant_at(db, db.q[0], 0.0, joints, free=False)
+    assert free.B.shape[1] == clamped.B.shape[1] + 6
+    assert free.inputs[-6:][0].startswith("base.a_x")
+    k = db.modes
+    assert np.array_equal(free.B[k:, -6:], -db.data["base_influence"][0])
+    assert np.array_equal(free.B[:, :-6], clamped.B)
