@@ -298,7 +298,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
     """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables.
     Shaped moves are tuned to the structure's modes (:func:`maneuver.shaping.tune`; the
     structure is built here if not given)."""
-    from .shaping import SHAPERS, PendingShaper, tune
+    from .shaping import PendingShaper, tune
 
     rd = Reader(scen.path)
     t = scen.extra.get("slew")
@@ -329,59 +329,9 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             raise rd.fail(p, "an array of tables [[slew.joints.<joint>]]", segs_t)
         q, t0, segments = j.angle, 0.0, []
         for k, st in enumerate(segs_t):
-            sp = f"{p}[{k}]"
-            if not isinstance(st, Mapping):
-                raise rd.fail(sp, "a table", st)
-            kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints", "path"))
-            if kind == "hold":
-                rd.known(st, sp, ("type", "duration"))
-                T = _duration(rd, st, sp)
-                segments.append(Segment(t0, T, q, q, None))
-                t0 += T
-                continue
-            law_name = rd.string(st, "profile", sp, default="cycloidal", choices=LAWS)
-            af = rd.number(st, "accel_fraction", sp, default=0.25, positive=True)
-            jf = rd.number(st, "jerk_fraction", sp, default=0.5, positive=True)
-            if af > 0.5:
-                raise rd.fail(f"{sp}.accel_fraction", "a fraction in (0, 0.5]", af)
-            if jf > 1.0:
-                raise rd.fail(f"{sp}.jerk_fraction", "a fraction in (0, 1]", jf)
-            law = motion_law(law_name, af, jf)
-            if kind != "path" and "shaper" in st:
-                law = PendingShaper(law, rd.string(st, "shaper", sp, choices=SHAPERS),
-                                    rd.integer(st, "shaper_mode", sp, default=1, minimum=1,
-                                               maximum=MAX_MODES))
-            elif "shaper_mode" in st:
-                raise rd.fail(f"{sp}.shaper_mode", "a shaper (shaper = \"zv\", \"zvd\" or "
-                              "\"ei\") to tune to the mode", st["shaper_mode"])
-            shaped = ("shaper", "shaper_mode")
-            if kind == "move":
-                rd.known(st, sp, ("type", "to_deg", "duration", "profile", "accel_fraction",
-                                  "jerk_fraction") + shaped)
-                targets = [(_duration(rd, st, sp),
-                            math.radians(rd.number(st, "to_deg", sp, unit="deg")))]
-                fields = [f"{sp}.to_deg"]
-            else:
-                rd.known(st, sp, ("type", "t", "deg") + (() if kind == "path" else (
-                    "profile", "accel_fraction", "jerk_fraction") + shaped))
-                ts, ds = _waypoints(rd, st, sp)
-                if kind == "path":
-                    for di in ds:
-                        _within(rd, j, math.radians(di), f"{sp}.deg")
-                    seg = path_segment(t0, ts, [math.radians(d) for d in ds], q)
-                    segments.append(seg)
-                    q, t0 = seg.q1, t0 + seg.T
-                    continue
-                prev = 0.0
-                targets = []
-                for ti, di in zip(ts, ds):
-                    targets.append((ti - prev, math.radians(di)))
-                    prev = ti
-                fields = [f"{sp}.deg"] * len(ts)
-            for (T, q1), fld in zip(targets, fields):
-                _within(rd, j, q1, fld)
-                segments.append(Segment(t0, T, q, q1, law))
-                q, t0 = q1, t0 + T
+            new = _segment(rd, j, st, f"{p}[{k}]", t0, q)
+            segments += new
+            q, t0 = new[-1].q1, new[-1].t0 + new[-1].T
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
     slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer)
     if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
@@ -391,6 +341,57 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         slew = tune(slew, structure, scen.path)
     _check_limits(rd, scen, slew, rd.table(t, "limits", "slew"))
     return slew
+
+
+def _segment(rd: Reader, joint, st, sp: str, t0: float, q: float) -> list:
+    """The segments of table ``st`` of joint ``joint``'s script (field path ``sp``),
+    starting at t0 (s) from angle q (rad): one, or one per waypoint."""
+    from .shaping import SHAPERS, PendingShaper
+
+    if not isinstance(st, Mapping):
+        raise rd.fail(sp, "a table", st)
+    kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints", "path"))
+    if kind == "hold":
+        rd.known(st, sp, ("type", "duration"))
+        return [Segment(t0, _duration(rd, st, sp), q, q, None)]
+    if kind == "path":
+        rd.known(st, sp, ("type", "t", "deg"))
+        ts, ds = _waypoints(rd, st, sp)
+        for di in ds:
+            _within(rd, joint, math.radians(di), f"{sp}.deg")
+        return [path_segment(t0, ts, [math.radians(d) for d in ds], q)]
+    law_name = rd.string(st, "profile", sp, default="cycloidal", choices=LAWS)
+    af = rd.number(st, "accel_fraction", sp, default=0.25, positive=True)
+    jf = rd.number(st, "jerk_fraction", sp, default=0.5, positive=True)
+    if af > 0.5:
+        raise rd.fail(f"{sp}.accel_fraction", "a fraction in (0, 0.5]", af)
+    if jf > 1.0:
+        raise rd.fail(f"{sp}.jerk_fraction", "a fraction in (0, 1]", jf)
+    law = motion_law(law_name, af, jf)
+    if "shaper" in st:
+        law = PendingShaper(law, rd.string(st, "shaper", sp, choices=SHAPERS),
+                            rd.integer(st, "shaper_mode", sp, default=1, minimum=1,
+                                       maximum=MAX_MODES))
+    elif "shaper_mode" in st:
+        raise rd.fail(f"{sp}.shaper_mode", "a shaper (shaper = \"zv\", \"zvd\" or \"ei\") "
+                      "to tune to the mode", st["shaper_mode"])
+    laws = ("profile", "accel_fraction", "jerk_fraction", "shaper", "shaper_mode")
+    if kind == "move":
+        rd.known(st, sp, ("type", "to_deg", "duration") + laws)
+        targets = [(_duration(rd, st, sp), math.radians(rd.number(st, "to_deg", sp,
+                                                                     unit="deg")))]
+        fields = [f"{sp}.to_deg"]
+    else:  # waypoints: a rest-to-rest move to each
+        rd.known(st, sp, ("type", "t", "deg") + laws)
+        ts, ds = _waypoints(rd, st, sp)
+        targets = [(b - a, math.radians(d)) for a, b, d in zip([0.0] + list(ts[:-1]), ts, ds)]
+        fields = [f"{sp}.deg"] * len(ts)
+    out = []
+    for (T, q1), fld in zip(targets, fields):
+        _within(rd, joint, q1, fld)
+        out.append(Segment(t0, T, q, q1, law))
+        q, t0 = q1, t0 + T
+    return out
 
 
 def _waypoints(rd: Reader, st: Mapping, sp: str) -> tuple[list[float], list[float]]:

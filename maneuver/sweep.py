@@ -324,91 +324,28 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
     body rotations are those of Q(u), and its rigid-motion forcing is
     -(L(Q) Q_uu + Q_u^T H(Q) Q_u) / f^2. The kinematics (Pinocchio) and the interpolation
     of the database are done once per distinct u (to 2^-46 of T0), not once per sample of
-    every slew; the members whose base this does not reproduce (checked on samples) are
-    their own group."""
-    n = max(len(grids[i]) for i in members)
-    S, nq = len(members), len(scen.movable)
-    t = np.zeros((S, n))
-    values = np.zeros((S, n, len(db.load_names)))
-    count = np.array([len(grids[i]) for i in members])
+    every slew (:func:`_path_points`); the members whose base this does not reproduce
+    (checked on samples, :func:`_groups`) are their own group."""
+    t, values, left, count = _padded(db, loads, spec, grids, members)
+    S, n = t.shape
+    nq = len(scen.movable)
     all_groups, f_all, member_group = grouping
     f = f_all[members]
     local: dict[int, list[int]] = {}
     for r, i in enumerate(members):
-        g = grids[i]
-        m = len(g)
-        # Padding past the slew's end: steps of its last length, at rest, unloaded (never
-        # read: the update is causal).
-        t[r, :m] = g
-        t[r, m:] = g[-1] + (g[-1] - g[-2]) * np.arange(1, n - m + 1)
-        for load, prof in loads:
-            values[r, :m, db.load_names.index(load.name)] = spec.load_scale * prof.value(g)
         local.setdefault(member_group[i], []).append(r)
     groups = [(all_groups[g][0], all_groups[g][1], rows) for g, rows in local.items()]
-    index = np.zeros((S, n), dtype=np.int64)
-    Q, Qu, Quu, Quu_left, offset = [], [], [], [], 0
-    for base, T0, rows in groups:
-        u_raw = t[rows] / f[rows, None]
-        u = np.minimum(u_raw, T0)  # at rest after the motion
-        key = np.rint(u / T0 * 2.0**46).astype(np.int64)
-        uniq, inverse = np.unique(key, return_inverse=True)
-        index[rows] = offset + inverse.reshape(len(rows), n)
-        qu, vu, au = base(uniq * (T0 / 2.0**46))
-        Q.append(qu)
-        Qu.append(vu)
-        Quu.append(au)
-        Quu_left.append(au)
-        offset += len(uniq)
-        # A sample on a breakpoint, where q'' may jump, takes the base evaluated exactly
-        # there, and both limits of q'' (a shift of 1e-13 s across the jump would take the
-        # other side): the values its single run takes.
-        bps = np.array(base.breakpoints)
-        if len(bps):
-            k = np.clip(np.searchsorted(bps, u_raw), 1, len(bps) - 1) if len(bps) > 1 \
-                else np.zeros(u.shape, dtype=int)
-            near = np.where(np.abs(u_raw - bps[k - 1]) < np.abs(u_raw - bps[k]), k - 1, k) \
-                if len(bps) > 1 else k
-            on = np.abs(u_raw - bps[near]) <= 1e-12 * max(T0, 1.0)
-            qb, vb, ab = base(bps)
-            Q.append(qb)
-            Qu.append(vb)
-            Quu.append(ab)
-            Quu_left.append(base.left_accelerations(bps, ab))
-            sub = index[rows]
-            sub[on] = offset + near[on]
-            index[rows] = sub
-            offset += len(bps)
-    Q, Qu, Quu, Quu_left = (np.concatenate(x) for x in (Q, Qu, Quu, Quu_left))
+    Q, Qu, Quu, Quu_left, index = _path_points(groups, t, f)
     for r in range(S):
         check_within_grid(scen, db, t[r, :count[r]], Q[index[r, :count[r]]])
     fids = [st.tree.point_frames[name] for name in db.point_names]
     frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
     table = interpolate_many(db, Q, frames)
-    quad = np.einsum("ukij,ui,uj->uk", table["velocity_influence"], Qu, Qu) if nq else 0.0
-    if scen.base == "free":
-        # The base's motion conserves zero momentum: its twist and acceleration, and so the
-        # classical acceleration the database's base_influence multiplies, scale as the
-        # joints' (maneuver.base); the torques need no base pose (gravity-free).
-        from .base import base_rates
-        from .rigid import base_acceleration
-        vb, ab = base_rates(st, Q, Qu, Quu)
-        pose = np.tile(pin_neutral_base(st), (len(Q), 1))
-        acc_b = np.array([base_acceleration(st, Q[i], (pose[i], vb[i], ab[i]))
-                          for i in range(len(Q))])
-        quad = quad + np.einsum("ukj,uj->uk", table["base_influence"], acc_b)
-        tau0 = rigid_torques_many(st, Q, Qu, Quu, (pose, vb, ab))
-    else:
-        tau0 = rigid_torques_many(st, Q, Qu, Quu)
+    quad, tau0 = _rigid_terms(scen, st, table, Q, Qu, Quu)
     f2 = (f * f)[:, None, None]
     p, p_left = (-(np.einsum("ukj,uj->uk", table["rigid_influence"], acc) + quad)[index] / f2
                  for acc in (Quu, Quu_left))
     if loads:
-        left = np.zeros_like(values)
-        for r in range(S):
-            g = t[r, :count[r]]
-            for load, prof in loads:
-                left[r, :len(g), db.load_names.index(load.name)] = (spec.load_scale
-                                                                    * prof.value(g, left=True))
         maps = table["load_maps"][index]
         p = p + np.einsum("snl,snlk->snk", values, maps)
         p_left = p_left + np.einsum("snl,snlk->snk", left, maps)
@@ -423,6 +360,89 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
                                 tau, family[i][1], spec.band),
                     float(run.rate_ratio[r, :m].max())))
     return out
+
+
+def _padded(db, loads, spec, grids, members):
+    """The members' time grids padded to one length, (S, n), with their load values (S, n,
+    L) and the values' left limits, and the valid samples per member. The padding: steps
+    of the last length, at rest, unloaded (never read: the update is causal)."""
+    n = max(len(grids[i]) for i in members)
+    S = len(members)
+    t = np.zeros((S, n))
+    values = np.zeros((S, n, len(db.load_names)))
+    left = np.zeros_like(values)
+    count = np.array([len(grids[i]) for i in members])
+    for r, i in enumerate(members):
+        g = grids[i]
+        m = len(g)
+        t[r, :m] = g
+        t[r, m:] = g[-1] + (g[-1] - g[-2]) * np.arange(1, n - m + 1)
+        for load, prof in loads:
+            c = db.load_names.index(load.name)
+            values[r, :m, c] = spec.load_scale * prof.value(g)
+            left[r, :m, c] = spec.load_scale * prof.value(g, left=True)
+    return t, values, left, count
+
+
+def _path_points(groups, t: np.ndarray, f: np.ndarray):
+    """The distinct points of the groups' paths their members' samples t (S, n) pass
+    through: Q, Q_u, Q_uu and Q_uu's left limits (U, nq) of the bases, and the row of each
+    sample (S, n). A sample on a breakpoint, where q'' may jump, takes the base evaluated
+    exactly there with both limits (a shift of 1e-13 s across the jump would take the
+    other side): the values its single run takes."""
+    S, n = t.shape
+    index = np.zeros((S, n), dtype=np.int64)
+    Q, Qu, Quu, Quu_left, offset = [], [], [], [], 0
+    for base, T0, rows in groups:
+        u_raw = t[rows] / f[rows, None]
+        u = np.minimum(u_raw, T0)  # at rest after the motion
+        key = np.rint(u / T0 * 2.0**46).astype(np.int64)
+        uniq, inverse = np.unique(key, return_inverse=True)
+        index[rows] = offset + inverse.reshape(len(rows), n)
+        qu, vu, au = base(uniq * (T0 / 2.0**46))
+        Q.append(qu)
+        Qu.append(vu)
+        Quu.append(au)
+        Quu_left.append(au)
+        offset += len(uniq)
+        bps = np.array(base.breakpoints)
+        if not len(bps):
+            continue
+        k = np.clip(np.searchsorted(bps, u_raw), 1, max(len(bps) - 1, 1))
+        near = np.where(np.abs(u_raw - bps[k - 1]) < np.abs(u_raw - bps[np.minimum(
+            k, len(bps) - 1)]), k - 1, np.minimum(k, len(bps) - 1))
+        on = np.abs(u_raw - bps[near]) <= 1e-12 * max(T0, 1.0)
+        qb, vb, ab = base(bps)
+        Q.append(qb)
+        Qu.append(vb)
+        Quu.append(ab)
+        Quu_left.append(base.left_accelerations(bps, ab))
+        sub = index[rows]
+        sub[on] = offset + near[on]
+        index[rows] = sub
+        offset += len(bps)
+    Q, Qu, Quu, Quu_left = (np.concatenate(x) for x in (Q, Qu, Quu, Quu_left))
+    return Q, Qu, Quu, Quu_left, index
+
+
+def _rigid_terms(scen, st, table, Q, Qu, Quu):
+    """At the path's points: the forcing's quadratic-velocity (and, for a free base, base
+    acceleration) part (U, k), at unit stretch, and the rigid joint torques (U, nq). The
+    free base's motion conserves zero momentum: its twist and acceleration, and so the
+    classical acceleration the database's base_influence multiplies, scale as the joints'
+    (:mod:`maneuver.base`); the torques need no base pose (gravity-free)."""
+    nq = Q.shape[1]
+    quad = np.einsum("ukij,ui,uj->uk", table["velocity_influence"], Qu, Qu) if nq else 0.0
+    if scen.base != "free":
+        return quad, rigid_torques_many(st, Q, Qu, Quu)
+    from .base import base_rates
+    from .rigid import base_acceleration
+    vb, ab = base_rates(st, Q, Qu, Quu)
+    pose = np.tile(pin_neutral_base(st), (len(Q), 1))
+    acc_b = np.array([base_acceleration(st, Q[i], (pose[i], vb[i], ab[i]))
+                      for i in range(len(Q))])
+    quad = quad + np.einsum("ukj,uj->uk", table["base_influence"], acc_b)
+    return quad, rigid_torques_many(st, Q, Qu, Quu, (pose, vb, ab))
 
 
 def pin_neutral_base(st) -> np.ndarray:
