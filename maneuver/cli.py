@@ -313,6 +313,13 @@ def _cmd_sweep(args) -> int:
     res = sw.run()
     print(f"{scen.name}: {len(res.duration)} slews ({', '.join(sw.spec.profiles)}), "
           f"{res.duration.min():g} to {res.duration.max():g} s, settle {sw.spec.settle:g} s")
+    from .quasistatic import THRESHOLDS
+    over = res.rate_ratio > THRESHOLDS["rate_ratio"]
+    if over.any():
+        print(f"  warning: {int(over.sum())} slews have a rate ratio above "
+              f"{THRESHOLDS['rate_ratio']:g} (up to {res.rate_ratio.max():.3g}; durations up "
+              f"to {res.duration[over].max():.4g} s): the quasistatic system modes may not "
+              "hold there (shaded in the plot)")
     shortest = find_shortest(sw, res, limits) if limits is not None else []
     method = args.check
     if method == "auto":

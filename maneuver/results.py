@@ -306,10 +306,14 @@ def write_sweep(folder: Path, res, title: str, shortest=()) -> list[Path]:
             for s in shortest:
                 g.attrs[s.profile] = np.nan if s.duration is None else s.duration
     tmp.replace(h5_path)
+    from .quasistatic import THRESHOLDS
+
     p0 = res.points[0]
+    settling = "settling time of " + p0 if np.isfinite(res.settling).any() else \
+        "settling time (no [sweep] band, or never settled)"
     panels = [("peak elastic displacement of " + p0, res.peak[:, 0], "m"),
               ("residual vibration of " + p0, res.residual[:, 0], "m"),
-              ("settling time of " + p0, res.settling[:, 0], "s"),
+              (settling, res.settling[:, 0], "s"),
               ("peak joint torque", res.torque.max(axis=1) if res.torque.size
                else np.zeros(len(res.duration)), "N m")]
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), squeeze=False)
@@ -320,10 +324,14 @@ def write_sweep(folder: Path, res, title: str, shortest=()) -> list[Path]:
         for s in shortest:
             if s.duration is not None and name.startswith("residual"):
                 ax.axvline(s.duration, ls=":", lw=0.8)
+        over = res.rate_ratio > THRESHOLDS["rate_ratio"]
+        if over.any():  # where the monitor says the quasistatic model may not hold
+            ax.axvspan(res.duration.min(), res.duration[over].max(), color="0.85", zorder=0,
+                       label=f"rate ratio > {THRESHOLDS['rate_ratio']:g}")
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("slew duration [s]")
         ax.set_ylabel(unit)
-        if name.startswith(("residual", "peak elastic")):
+        if name.startswith(("residual", "peak")):
             ax.set_yscale("log")
         ax.legend(fontsize=8)
     fig.suptitle(title)
