@@ -288,24 +288,13 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], f[i], fp[i])
         if refs[i + 1] != refs[i]:
             for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
-                C = table[(x, y)]
-                w0, w1 = db.data["omega"][x], db.data["omega"][y]
-                e, de = eta[i + 1], deta[i + 1]
-                e0 = 0.5 * (de @ de + (w0 * e) @ (w0 * e))
-                ep, dep = C.T @ e, C.T @ de
-                e1 = 0.5 * (dep @ dep + (w1 * ep) @ (w1 * ep))
-                # Projection loss in a norm that a projection cannot increase (the mass
-                # norm of displacement and velocity, one frequency scale): |C^T x| <= |x| as
-                # C is a block of an orthogonal matrix. Weighted by the state's size relative
-                # to its largest so far, so that switching while at rest reads as no loss.
-                w_ref = w0[0]
-                n0 = de @ de + w_ref**2 * (e @ e)
-                n1 = dep @ dep + w_ref**2 * (ep @ ep)
-                n_max = max(n_max, n0)
-                frac = (n0 - n1) / n_max if n_max > 0 else 0.0
+                ep, dep, lost, n0, n_max = _transfer(db, table[(x, y)], x, y, eta[i + 1],
+                                                     deta[i + 1], n_max)
+                frac = (n0 - (dep @ dep + db.data["omega"][x][0] ** 2 * (ep @ ep))) / n_max \
+                    if n_max > 0 else 0.0
                 if project:
                     eta[i + 1], deta[i + 1] = ep, dep
-                switches.append((float(t[i + 1]), x, y, float(e0 - e1), float(frac)))
+                switches.append((float(t[i + 1]), x, y, lost, float(frac)))
                 mon["transfer_loss"][i + 1] = max(mon["transfer_loss"][i + 1], frac)
         if on_step is not None:
             on_step(i + 1, eta[i + 1])
@@ -321,14 +310,36 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     mon["basis_change_rate"][:] = _basis_rate(db, q, v, omega, table)
     mon["reference_point"][:] = refs
 
-    warnings = []
+    return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
+                    _warnings(mon, t))
+
+
+def _transfer(db: Database, C: np.ndarray, x: int, y: int, e: np.ndarray, de: np.ndarray,
+              n_max: float) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    """The state (e, de) in set x projected onto set y across their edge (overlap C):
+    (eta_y, eta'_y, modal energy lost J, the state's norm before, the largest norm so far).
+    The norm is the mass norm of displacement and velocity at one frequency scale, which a
+    projection cannot increase (|C^T x| <= |x|, C a block of an orthogonal matrix); the
+    loss is taken relative to the largest state so far, so that switching while at rest
+    reads as no loss."""
+    w0, w1 = db.data["omega"][x], db.data["omega"][y]
+    e0 = 0.5 * (de @ de + (w0 * e) @ (w0 * e))
+    ep, dep = C.T @ e, C.T @ de
+    e1 = 0.5 * (dep @ dep + (w1 * ep) @ (w1 * ep))
+    n0 = de @ de + w0[0] ** 2 * (e @ e)
+    return ep, dep, float(e0 - e1), n0, max(n_max, n0)
+
+
+def _warnings(mon: dict, t: np.ndarray) -> list[str]:
+    """One line per monitor indicator past its threshold (THRESHOLDS)."""
+    out = []
     for name, thr in THRESHOLDS.items():
         over = np.flatnonzero(mon[name] > thr)
         if len(over):
-            warnings.append(f"{name.replace('_', ' ')} {mon[name].max():.3g} exceeds "
-                            f"{thr:g} from t = {t[over[0]]:.3g} s: the quasistatic system "
-                            "modes may not hold")
-    return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches, warnings)
+            out.append(f"{name.replace('_', ' ')} {mon[name].max():.3g} exceeds {thr:g} "
+                       f"from t = {t[over[0]]:.3g} s: the quasistatic system modes may not "
+                       "hold")
+    return out
 
 
 @dataclass(frozen=True)
