@@ -225,3 +225,32 @@ def test_free_base_sweep_equals_single_runs(tmp_path):
         assert abs(res.peak[row, 0] - peak[0]) <= 1e-12 * peak[0]
         assert abs(res.residual[row, 0] - residual[0]) <= 1e-12 * peak[0]
         assert np.all(np.abs(res.torque[row] - torque) <= 1e-12 * torque)
+
+
+def test_loads_and_their_scale_in_a_batch(unfold, tmp_path):
+    """The slew's loads act in every member (the impulse's jumps on samples, the ramp's
+    kink), times [sweep] load_scale: the batch with load_scale = 2 equals single runs of
+    the same slews with the impulse and the ramp doubled in their own tables."""
+    text = unfold.read_text().replace("[slew]\nduration = 40.0",
+                                      '[slew]\nduration = 40.0\nloads = ["impulse", "ramp"]')
+    scaled = tmp_path / "loaded.toml"
+    scaled.write_text(text.replace("band = 0.001", "band = 0.001\nload_scale = 2.0"))
+    doubled = tmp_path / "doubled.toml"
+    doubled.write_text(text.replace("impulse = 5.0", "impulse = 10.0")
+                       .replace("peak = 50.0", "peak = 100.0"))
+    for p in (scaled, doubled):
+        shutil.copy(unfold.with_suffix(".db.h5"), p.with_suffix(".db.h5"))
+    sw = prepare(load_scenario(scaled), str(scaled.with_suffix(".db.h5")))
+    family = sw.family([10.0, 25.7], "trapezoidal")
+    res = sw.run(family)
+    single = load_scenario(doubled)
+    for row, (_, T, slew) in enumerate(family):
+        r = run_slew(single, db_path=str(doubled.with_suffix(".db.h5")), fps=None, slew=slew)
+        peak, residual, _, torque = measure(r.t, r.elastic, r.torque, T, None)
+        assert abs(res.peak[row, 0] - peak[0]) <= 1e-12 * peak[0]
+        assert abs(res.residual[row, 0] - residual[0]) <= 1e-12 * peak[0]
+        assert abs(res.torque[row, 0] - torque[0]) <= 1e-12 * torque[0]
+    # Not vacuous: the loads change the response (the ramp's 100 N holds after 2 s).
+    bare = prepare(load_scenario(unfold), str(unfold.with_suffix(".db.h5")))
+    assert abs(bare.run(bare.family([10.0], "trapezoidal")).residual[0, 0]
+               - res.residual[0, 0]) > 0.01 * res.peak[0, 0]
