@@ -146,8 +146,6 @@ class PathSegment:
     q0: float
     q1: float
     spline: object
-    times: tuple[float, ...] = ()  # the waypoints, s after t0, rad
-    angles: tuple[float, ...] = ()
     law: str = "path"  # not None: a motion, for the time grid's rules
     scale: float = 1.0  # the spline's time runs 1 / scale as fast (a stretched copy)
 
@@ -172,8 +170,7 @@ def path_segment(t0: float, times: list[float], angles: list[float], q0: float
     y = np.concatenate([[q0], angles])
     rest = [(1, 0.0), (2, 0.0)]
     spline = make_interp_spline(x, y, k=5, bc_type=(rest, rest))
-    return PathSegment(t0, float(x[-1]), q0, float(y[-1]), spline, tuple(times),
-                       tuple(angles))
+    return PathSegment(t0, float(x[-1]), q0, float(y[-1]), spline)
 
 
 @dataclass(frozen=True)
