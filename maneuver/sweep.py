@@ -128,11 +128,10 @@ def parse_sweep(scen: Scenario, slew: Slew) -> SweepSpec:
         raise rd.fail("sweep.durations", f"at most {MAX_SLEWS:,} slews (durations x "
                       "profiles)", len(durations) * len(profiles))
     tail = slew.duration - motion_end(slew)
-    settle = rd.number(t, "settle", "sweep", default=tail if tail > 0 else None,
-                       positive=True, unit="s") if ("settle" in t or tail > 0) else None
-    if settle is None:
+    if "settle" not in t and tail <= 0:
         raise rd.fail("sweep.settle", "a settle time after the motion (s): the [slew] "
                       "has no free vibration after it", None)
+    settle = rd.number(t, "settle", "sweep", default=tail, positive=True, unit="s")
     band = rd.number(t, "band", "sweep", positive=True, unit="m") if "band" in t else None
     names = [p.name for p in scen.points]
     points = t.get("points", names)
