@@ -80,3 +80,24 @@ def command_argv(command: str, path, tmp):
     method = {"run-direct": ["--method", "direct"],
               "run-ff": ["--method", "floating-frame"]}.get(command, [])
     return maneuver, ["run", str(path), "-o", str(tmp / "r.h5"), "--fps", "0"] + method
+
+
+def run_edited(source, old: str, new: str, command: str, tmp, prepare=None):
+    """Run ``command`` (:func:`command_argv`) on a copy of scenario ``source`` with ``old``
+    replaced by ``new`` once, written to ``tmp/s.toml``; ``prepare(text) -> text`` edits it
+    further first. Returns (status, stderr lines, whether the folder holds exactly what it
+    held before the command), for the bad-input families to assert on. The command must
+    finish within 60 s: a guard against hangs, not a benchmark."""
+    import time
+
+    text = source.read_text()
+    assert old in text, old
+    text = text.replace(old, new, 1)
+    path = tmp / "s.toml"
+    path.write_text(prepare(text) if prepare else text)
+    before = sorted(p.name for p in tmp.iterdir())
+    main, argv = command_argv(command, path, tmp)
+    t0 = time.perf_counter()
+    status = main(argv)
+    assert time.perf_counter() - t0 < 60
+    return status, sorted(p.name for p in tmp.iterdir()) == before

@@ -20,12 +20,11 @@ from __future__ import annotations
 
 import math
 import shutil
-import time
 import tomllib
 
 import pytest
 from conftest import SCENARIOS
-from helpers import command_argv
+from helpers import run_edited
 
 from modal_db.diagnose import SPANS, likely_field
 
@@ -107,17 +106,9 @@ CASES = [
 @pytest.mark.parametrize("src,old,new,command,field", [c[1:] for c in CASES],
                          ids=[c[0] for c in CASES])
 def test_solver_failure_names_the_field(tmp_path, capfd, src, old, new, command, field):
-    text = src.read_text()
-    assert old in text
     if src == URDF:
         shutil.copytree(SCENARIOS / "urdf", tmp_path / "urdf")
-    path = tmp_path / "s.toml"
-    path.write_text(text.replace(old, new, 1))
-    before = sorted(p.name for p in tmp_path.iterdir())
-    main, argv = command_argv(command, path, tmp_path)
-    t0 = time.perf_counter()
-    status = main(argv)
-    assert time.perf_counter() - t0 < 60  # a guard against hangs, not a benchmark
+    status, untouched = run_edited(src, old, new, command, tmp_path)
     _, err = capfd.readouterr()
     lines = err.strip().splitlines()
     assert status == 2, err
@@ -125,7 +116,7 @@ def test_solver_failure_names_the_field(tmp_path, capfd, src, old, new, command,
     assert len(lines) <= 2 and len(lines[-1]) <= 300, err
     assert "s.toml" in lines[-1] and f"{field} = " in lines[-1], err
     assert "likely cause" in lines[-1] and "Traceback" not in err, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert untouched
 
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIOS.glob("**/*.toml")),

@@ -11,11 +11,9 @@ scenario; the time limit is only a guard against hangs.
 
 from __future__ import annotations
 
-import time
-
 import pytest
 from conftest import SCENARIOS
-from helpers import command_argv
+from helpers import run_edited
 
 from modal_db.cli import main as modal_db
 
@@ -72,24 +70,17 @@ CASES = [
 @pytest.mark.parametrize("src,old,new,command,field", [c[1:] for c in CASES],
                          ids=[c[0] for c in CASES])
 def test_absurd_size_is_refused_before_work(tmp_path, capfd, src, old, new, command, field):
-    text = src.read_text()
-    assert old in text
-    if "no points" in new or field == "bodies.boom.type":
+    def no_points(text):
         # Without points or point masses, whose own planar checks would fire first.
-        text = text[:text.index("[points")] if "[points" in text else text
-    path = tmp_path / "s.toml"
-    path.write_text(text.replace(old, new, 1))
-    before = sorted(p.name for p in tmp_path.iterdir())
-    main, argv = command_argv(command, path, tmp_path)
-    t0 = time.perf_counter()
-    status = main(argv)
-    assert time.perf_counter() - t0 < 60  # a guard against hangs, not a benchmark
+        return text[:text.index("[points")] if "[points" in text else text
+    status, untouched = run_edited(src, old, new, command, tmp_path,
+                                   no_points if field == "bodies.boom.type" else None)
     _, err = capfd.readouterr()
     lines = err.strip().splitlines()
     assert status == 2, err
     assert len(lines) == 1 and len(lines[0]) <= 300, err
     assert "s.toml" in err and field in err and "Traceback" not in err, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert untouched
 
 
 def test_count_option_is_named(capfd):
