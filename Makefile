@@ -30,8 +30,15 @@ demo: $(STAMP)
 	@echo "== The paper's transient study, case 2"
 	$(BIN)/maneuver study scenarios/paper/l_beam_case2.toml -o out/demo/study
 	@echo
+	@echo "== A trade study: the unfold over 50 durations and 3 profiles, and the shortest slew leaving 1 mm of vibration"
+	$(BIN)/maneuver sweep scenarios/l_beam_unfold.toml -o out/demo/sweep --find-shortest --max-residual 0.001
+	@echo
+	@echo "== The database as a control plant at elbow = 45 deg (MATLAB file)"
+	$(BIN)/modal-db export scenarios/l_beam_unfold.db.h5 scenarios/l_beam_unfold.toml --at elbow=45 --format mat -o out/demo/plant_elbow45.mat
+	@echo
 	@echo "Results are in out/demo/: l_beam_unfold.h5 (results; l_beam_unfold_exudyn.h5 the Exudyn run), plots/*.png, csv/*.csv,"
-	@echo "l_beam_unfold.html (animation: open it in a browser, it plays offline), study/report.md."
+	@echo "l_beam_unfold.html (animation: open it in a browser, it plays offline), study/report.md,"
+	@echo "sweep/sweep.{csv,h5,png} (the trade study) and plant_elbow45.mat (the state-space plant)."
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
