@@ -184,6 +184,12 @@ def _cmd_info(args) -> int:
         spans = ", ".join(f"{iv['joint']} {iv['from_deg']:g}..{iv['to_deg']:g}"
                           for iv in ref["unresolved"])
         print(f"refinement: still flagged {spans} deg")
+    mm = info.get("midedge_modal_mass")
+    if mm:
+        where = " .. ".join("(" + ", ".join(f"{x:g}" for x in q) + ")"
+                            for q in mm["between_deg"])
+        print(f"interpolation: the worst mid-edge modal mass is {mm['worst']:.4f} (mode "
+              f"{mm['mode']}, between {where} deg); 1 where the modes do not change")
     for e in info["events"]:
         print(f"{e['kind']}: modes {', '.join(map(str, e['modes']))} between "
               f"{e['between_deg'][0]} and {e['between_deg'][1]} deg")

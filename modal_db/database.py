@@ -497,4 +497,24 @@ def database_info(path: str | Path) -> dict:
                                "between_deg": [np.degrees(q[int(v)]).round(6).tolist()
                                                for v in edges[int(e["edge"])]]}
                               for e in ev]
+    if info["tracking_complete"] and info["points_complete"] == info["points"] \
+            and info["edges_complete"] == info["edges"] and info["edges"]:
+        db = open_database(path)
+        mass = midedge_modal_mass(db)
+        e, k = np.unravel_index(int(np.argmin(mass)), mass.shape)
+        a, b = db.edges[e]
+        info["midedge_modal_mass"] = {
+            "worst": float(mass[e, k]), "mode": int(k) + 1,
+            "between_deg": [np.degrees(db.q[a]).round(6).tolist(),
+                            np.degrees(db.q[b]).round(6).tolist()]}
     return info
+
+
+def midedge_modal_mass(db: Database) -> np.ndarray:
+    """Modal mass of each tracked mode halfway along each grid edge, (E, k), as the
+    multilinear interpolation makes it: Phi = (Phi_a + Phi_b) / 2 has
+    Phi^T M Phi = (2 I + C + C^T) / 4 with C = Phi_a^T M Phi_b the stored overlap, whose
+    diagonal is (1 + C_kk) / 2 (M taken as one end's; its change over an edge is of second
+    order). Unit where the modes do not change along the edge; it falls where they do
+    (a veering): the interpolated shape is then short by sqrt of it (issue 12, item 3)."""
+    return 0.5 * (1.0 + np.einsum("ekk->ek", db.overlaps))
