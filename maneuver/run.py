@@ -51,13 +51,12 @@ def slew_loads(scen: Scenario, slew: Slew):
     return out
 
 
-def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
-              f_max: float | None, source=None, count_only: bool | str = False,
-              rate: float | None = None):
-    """Time samples (s) following the rules in the module docstring; more than
-    ``MAX_TIME_SAMPLES`` is a ScenarioError naming ``source`` (checked before allocating;
-    ``count_only``: only that check, returning an empty array; ``"number"``: the number of
-    samples, unchecked). ``rate``: the slew's peak joint rate (rad/s) if known."""
+def grid_plan(slew: Slew, load_breaks: list[float], grid_step: float | None,
+              f_max: float | None, rate: float | None = None
+              ) -> tuple[float, list[float], int]:
+    """The time grid's step dt (s), the gaps between breakpoints (s) and the number of
+    samples, by the rules in the module docstring, without building it. ``rate``: the
+    slew's peak joint rate (rad/s) if known."""
     moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
     dt = slew.duration / 200.0
     if moves:
@@ -76,10 +75,18 @@ def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
             dt = min(dt, min(lgaps) / 10.0)
     if f_max:
         dt = min(dt, 1.0 / (20.0 * f_max))
-    count = sum(max(1, math.ceil(g / dt - 1e-9)) for g in gaps) + 1
-    if count_only == "number":
-        return count
+    return dt, gaps, sum(max(1, math.ceil(g / dt - 1e-9)) for g in gaps) + 1
+
+
+def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
+              f_max: float | None, source=None, count_only: bool = False,
+              rate: float | None = None) -> np.ndarray:
+    """Time samples (s) of :func:`grid_plan`; more than ``MAX_TIME_SAMPLES`` is a
+    ScenarioError naming ``source`` (checked before allocating; ``count_only``: only that
+    check, returning an empty array)."""
+    dt, gaps, count = grid_plan(slew, load_breaks, grid_step, f_max, rate)
     if count > MAX_TIME_SAMPLES:
+        moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
         shortest = min(moves) if moves else slew.duration
         raise ScenarioError(source, "slew", f"a slew of at most {MAX_TIME_SAMPLES:,} time "
                             f"samples (the step is {dt:.3g} s, from the shortest move "

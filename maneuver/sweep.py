@@ -220,7 +220,7 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     from modal_db.grid import parse_database
     from modal_db.structure import build_structure
 
-    from .run import resolve_database, slew_loads, time_grid
+    from .run import grid_plan, resolve_database, slew_loads
     from .slew import parse_slew
 
     st = build_structure(scen)
@@ -244,8 +244,8 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     except ScenarioError:
         steps = []  # resolve_database says what is wrong with [database]
     breaks = [b for _, prof in loads for b in prof.breakpoints]
-    total = sum(time_grid(s, breaks, min(steps) if steps else None, None, scen.path,
-                          count_only="number") for _, _, s in family)
+    total = sum(grid_plan(s, breaks, min(steps) if steps else None, None)[2]
+                for _, _, s in family)
     if total > MAX_TIME_SAMPLES:
         raise ScenarioError(scen.path, "sweep.durations", f"a family of at most "
                             f"{MAX_TIME_SAMPLES:,} time samples in all", f"{total:,}")
