@@ -5,7 +5,8 @@
 1. Warm against cold solves on the lattice boom (20,000 DOF) with a lattice arm on a revolute
    `deploy` joint at its tip, along a grid of --points angles: per point, the existing cold
    solve (`eigen_pairs`, shift-invert ARPACK on the symmetric factorization, the build's own
-   cold solve) and the chain warm start, both at the same 1e-8 backward error and Sturm check.
+   cold solve) and the chain warm start, both with the same per-mode residual test and Sturm
+   check (modal_db.modes).
    Interleaved point by point, so that machine load hits both alike.
 2. Speed-up of a whole build with 2 workers against 1 (the same structure and grid).
 3. File size against naive float64 full shapes (P x n x m x 8 bytes).
@@ -76,7 +77,7 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
     m = 24
     angles = np.linspace(0.0, 90.0, points)
     t_cold = t_chain = 0.0
-    accepted = tried = no_factor = 0
+    accepted = tried = 0
     link = None
     worst = worst_res = 0.0
     for i, a in enumerate(angles):
@@ -91,12 +92,11 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
         lam, res, link = step.lam, step.residuals, step.link
         tried += step.tried
         accepted += step.warm
-        no_factor += step.warm and not step.factored
         worst = max(worst, float(np.abs(lam / lam_c - 1).max()))
-        worst_res = max(worst_res, float(res.max()))
+        worst_res = max(worst_res, float(res.relative.max()))
     return {"n": asm.n, "points": points, "cold": t_cold / points,
             "chain": t_chain / points, "accepted": accepted, "tried": tried, "dev": worst,
-            "res": worst_res, "length": chain, "no_factor": no_factor}
+            "res": worst_res, "length": chain}
 
 
 def bench_workers(tmp: Path, points: int) -> dict:
@@ -179,18 +179,20 @@ def main() -> None:
         f"end: {os.getloadavg()[0]:.1f} (the machine is shared; timings are noisy).",
         "",
         f"## Warm against cold solves ({w['n']:,} DOF, {w['points']} grid points, 24 modes, "
-        "backward error <= 1e-8)",
+        "the per-mode residual test of modal_db.modes)",
         "",
         "| solve | s per point | ratio to cold eigsh |",
         "|---|---|---|",
         f"| cold `eigen_pairs` (ARPACK shift-invert) | {w['cold']:.3f} | 1.00 |",
         f"| the build's chains of {w['length']} (`modal_db.warm.chain_step`): "
-        f"{w['accepted']}/{w['tried']} warm starts accepted, {w['no_factor']} of them without "
-        f"factorizing K (each still factors K - sigma M once, for the Sturm check) "
+        f"{w['accepted']}/{w['tried']} warm starts accepted (each point factors K once, for "
+        f"the residuals' energy norm and any Krylov block, and K - sigma M once, for the "
+        f"Sturm check) "
         f"| {w['chain']:.3f} | {w['cold'] / w['chain']:.2f}x faster |",
         "",
         f"Largest eigenvalue deviation of the chain from the cold solve: {w['dev']:.1e} "
-        f"(relative); largest backward error of the chain's pairs: {w['res']:.1e}.",
+        f"(relative); largest per-mode relative residual of the chain's pairs: "
+        f"{w['res']:.1e}.",
         "",
         f"## Workers (the same boom and arm, a {k['n_points']}-point `modal-db build`)",
         "",

@@ -3,14 +3,15 @@
 Work units are **chains**: runs of at most ``warm_chain`` consecutive points along the grid's
 last axis (:func:`modal_db.grid.chains`). A chain's first two points are solved cold
 (shift-invert Lanczos from a fixed starting vector); each next point is warm-started from the
-two points before it (:mod:`modal_db.warm`), falling back to a cold solve when the residuals
-do not pass. Why chains: a warm start that took whichever neighbour happened
-to be finished would make the stored numbers depend on completion order, and a resumed or
-Dask build would then differ from an uninterrupted one in the last bits. A chain depends
-only on the grid and ``warm_chain``, never on the number of workers or on timing. Tracking
-and sign alignment are a post-pass over the completed file (:mod:`modal_db.tracking`), also
-independent of order. Worker processes run single-threaded BLAS (so that reductions are
-summed in the same order everywhere; Dask's nanny does the same by default).
+two points before it (:mod:`modal_db.warm`), falling back to a cold solve when the per-mode
+residuals (:func:`modal_db.modes.pair_residuals`) do not pass. Why chains: a warm start
+that took whichever neighbour happened to be finished would make the stored numbers depend
+on completion order, and a resumed or Dask build would then differ from an uninterrupted one
+in the last bits. A chain depends only on the grid and ``warm_chain``, never on the number
+of workers or on timing. Tracking and sign alignment are a post-pass over the completed file
+(:mod:`modal_db.tracking`), also independent of order. Worker processes run single-threaded
+BLAS (so that reductions are summed in the same order everywhere; Dask's nanny does the same
+by default).
 
 One process, the caller, writes the file (:mod:`modal_db.store`): each point as soon as its
 chain returns, then each grid edge's overlap ``C = X_a^T M_body X_b`` (shapes in body-attached
@@ -132,8 +133,10 @@ def solve_chain(job: dict) -> list[dict]:
         step = chain_step(st, asm, keep, job["warm_start"], link)
         lam, V, res, warm, link = step.lam, step.shapes, step.residuals, step.warm, step.link
         omega = np.sqrt(np.maximum(lam, 0.0))
-        pdata = point_data(st, asm, omega, V, res, warm, job["full_shapes"], job["node_shapes"])
-        values = {"omega": omega, "frequency_hz": omega / (2 * np.pi), "residual": res,
+        pdata = point_data(st, asm, omega, V, res.relative, warm, job["full_shapes"],
+                           job["node_shapes"])
+        values = {"omega": omega, "frequency_hz": omega / (2 * np.pi),
+                  "residual": res.relative, "residual_floor": res.floor,
                   "point_maps": pdata.point_maps, "load_maps": pdata.load_maps,
                   "rigid_influence": pdata.rigid_influence,
                   "velocity_influence": pdata.velocity_influence,
@@ -629,9 +632,10 @@ def _next_level(ctx: _Context, level: DatabaseSpec, rounds: list, omega, order, 
 
 #: Relative agreement required of a recomputed point with its stored data. Chains make a
 #: recomputation bitwise equal with the same software and BLAS settings. With other rounding
-#: (e.g. Dask workers started without single-threaded BLAS) a warm start may land anywhere
-#: within the 1e-8 backward-error test, which moves well-separated modes by far less than
-#: 1e-6, while a degenerate pair turned within its plane changes the maps by O(1).
+#: (e.g. Dask workers started without single-threaded BLAS) a warm start may stop anywhere
+#: within the residual test (modal_db.modes.PairResiduals.threshold), which bounds the
+#: shapes' change by about twice the residual over the relative gap; a degenerate pair turned
+#: within its plane changes the maps by O(1).
 RECOMPUTE_TOL = 1e-6
 
 

@@ -144,10 +144,30 @@ def _cmd_build(args) -> int:
     return 0
 
 
+def _residual_line(r: dict) -> str:
+    """One line on the stored residuals (:func:`modal_db.store.residual_summary`)."""
+    if not r["per_mode"]:
+        worst = "none" if r["normwise_worst"] is None else f"{r['normwise_worst']:.1e}"
+        return (f"residuals: normwise backward errors only (worst {worst}), an older model "
+                "version: rebuild for per-mode residuals")
+    if not r["pairs"]:
+        return "residuals: no complete point yet"
+    at = ", ".join(f"{x:g}" for x in r["at_deg"])
+    parts = [f"worst {r['worst']:.1e} (pair {r['pair']} at {at} deg)"]
+    parts += [f"{k} {r[f'{k}_worst']:.1e}" for k in ("warm", "cold")
+              if r[f"{k}_worst"] is not None]
+    return (f"per-mode relative residuals: {', '.join(parts)}; the worst is "
+            f"{r['worst_of_threshold']:.2g} of its threshold (max of {r['tolerance']:.0e} and "
+            f"{r['floor_factor']:g} x its round-off floor; {r['floor_limited']} of "
+            f"{r['pairs']} pairs set by the floor)")
+
+
 def _cmd_info(args) -> int:
     from .database import database_info
+    from .store import residual_summary
 
     info = database_info(args.file)
+    info["residuals"] = residual_summary(args.file)
     if args.json:
         json.dump(info, sys.stdout, indent=1)
         sys.stdout.write("\n")
@@ -162,6 +182,7 @@ def _cmd_info(args) -> int:
           f"{'yes' if info['full_shapes'] else 'no'}; warm-started solves: "
           f"{info['warm_solves']}")
     print(f"structure hash: {info['structure_hash'][:16]}")
+    print(_residual_line(info["residuals"]))
     prov = info["provenance"]
     print(f"built: {prov.get('created')} on {prov.get('host')}, "
           f"{prov.get('scheduler') or 'local pool'}")

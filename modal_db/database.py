@@ -28,6 +28,7 @@ from .errors import DatabaseError
 from .modes import DEGENERATE_GAP
 from .store import (  # MODE_AXIS: the mode axis of each per-point dataset
     MODE_AXIS,
+    MODEL_CHANGE,
     MODEL_VERSION,
     check_structure,
     loads_hash,
@@ -143,8 +144,7 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
         version = model_version(f)
         if version != MODEL_VERSION:
             raise DatabaseError(path, f"a database of model version {MODEL_VERSION} (rebuild "
-                                "this file: version 2 maps carry the centrifugal load of "
-                                "offset rigid bodies)", f"version {version}")
+                                f"this file: {MODEL_CHANGE})", f"version {version}")
         if scenario is not None:
             _scenario_check(f, path, scenario, structure_hash)
         spec = spec_from_json(str(f.attrs["spec"]))

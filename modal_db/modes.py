@@ -15,7 +15,10 @@
   operator maps the rigid subspace to zero, so Lanczos only sees elastic modes, ordered from
   the lowest, and never reports a rigid mode as elastic.
 * Shapes are mass-normalised (Phi^T M Phi = I), signs fixed so that each shape's largest
-  component is positive, and every pair is checked by its residual.
+  component is positive, and every pair, cold or warm-started (:mod:`modal_db.warm`), is
+  checked by its per-mode relative residual (:func:`pair_residuals`) against
+  ``max(RESIDUAL_TOL, FLOOR_FACTOR * floor)``, the floor being what round-off alone leaves
+  in that residual.
 * A Sturm-sequence check (:func:`missed_modes`) proves that no eigenvalue below the returned
   ones was skipped: by Sylvester's law of inertia, the number of negative pivots of
   ``K - sigma M = L D L^T`` is the number of eigenvalues below sigma (Bathe, Finite Element
@@ -25,6 +28,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,8 +40,22 @@ from .errors import ModeCountError, ModelError, SolverError
 
 #: Below this many DOFs a dense solve is used (ARPACK needs k < n and gains nothing there).
 DENSE_LIMIT = 300
-#: Normwise backward error of an eigenpair accepted (see normalise_pairs).
-RESIDUAL_TOL = 1e-8
+#: Per-mode relative residual accepted (:func:`pair_residuals`) where round-off allows it:
+#: each accepted frequency is then within about 1e-5 (relative) of an eigenfrequency of the
+#: discrete model whatever the gaps, within ~4e-10 / g with a relative gap g, and each shape
+#: within an angle of ~2e-5 / g of the exact one (the bounds in pair_residuals). Cold solves
+#: were measured at 1e-9 (the lattice boom, 21,024 DOF) to 4e-6 (the 3D arm at 420 elements
+#: per link) and 9e-6 (the unfold at 2,048 elements per beam; 1e-7 at 512); the warm starts
+#: of the lattice boom pass at 3e-6 to 4e-6 on their start space (no Krylov block), and those
+#: that made the 512-element unfold 1.1 % of the peak off Exudyn were at 1e-4 to 0.2.
+RESIDUAL_TOL = 1e-5
+#: Multiple of a pair's round-off floor (:attr:`PairResiduals.floor`) also accepted, where
+#: that floor is above RESIDUAL_TOL / FLOOR_FACTOR: on a fine enough mesh no pair, however
+#: exact, shows a smaller residual in float64. Cold solves were measured at 0.02 to 1.4
+#: floors on clamped beams (the unfold at 8 to 2,048 elements per beam, the two-link and 3D
+#: arms at 400 and 420); on a free base (the spacecraft) at up to 30 floors, but there the
+#: residuals are below RESIDUAL_TOL (3e-7 at 200 elements per boom).
+FLOOR_FACTOR = 10.0
 #: Relative frequency gap below which modes are one degenerate group: the one degeneracy
 #: rule of the package (mode groups in the database, the Sturm check's top cluster).
 DEGENERATE_GAP = 1e-4
@@ -56,7 +74,7 @@ class ModalSet:
     rigid_shapes : ndarray, shape (n, r)
         Mass-normalised rigid-body modes (r = 6, 3 if planar, 0 if clamped).
     residuals : ndarray, shape (k,)
-        Relative residual of each elastic pair.
+        Per-mode relative residual of each elastic pair (:func:`pair_residuals`).
     participation : ndarray, shape (k, 6)
         Phi^T M R: participation of each mode in the six unit rigid motions about the base
         origin (kg^0.5 for translations, kg^0.5 m for rotations).
@@ -85,8 +103,121 @@ class ModalSet:
         return self.omega.shape[0]
 
 
-def normalise_pairs(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class PairResiduals:
+    """The per-mode relative residuals of p eigenpairs and their round-off floors.
+
+    Attributes
+    ----------
+    relative : ndarray, shape (p,)
+        r_i of :func:`pair_residuals`, dimensionless.
+    floor : ndarray, shape (p,)
+        An estimate of the part of r_i that rounding alone makes: the componentwise bound
+        ``u (|K| + |lam_i| |M|) |phi_i|`` on the error of evaluating ``K phi - lam M phi``
+        (Higham, Accuracy and Stability of Numerical Algorithms, 2nd ed., Sec. 3.5), given
+        independent random signs (rounding errors behave as random variables, op. cit.
+        Sec. 2.8) and measured like r_i. Signs matter here: K^-1 passes smooth vectors and
+        damps oscillating ones, and the same-signed bound overstates the floor 30 to 300
+        times in this norm. NaN where it was not needed (r_i <= RESIDUAL_TOL passes).
+    """
+
+    relative: np.ndarray
+    floor: np.ndarray
+
+    @property
+    def threshold(self) -> np.ndarray:
+        """What each r_i must not exceed: ``max(RESIDUAL_TOL, FLOOR_FACTOR * floor)``, (p,)."""
+        return np.fmax(RESIDUAL_TOL, FLOOR_FACTOR * self.floor)
+
+    @property
+    def accepted(self) -> np.ndarray:
+        """Whether each pair passes, bool (p,) (a NaN residual does not)."""
+        return self.relative <= self.threshold
+
+    def __getitem__(self, index) -> PairResiduals:
+        return PairResiduals(self.relative[index], self.floor[index])
+
+
+def pair_residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray, solve,
+                   KV: np.ndarray | None = None, MV: np.ndarray | None = None
+                   ) -> PairResiduals:
+    """Per-mode relative residual of each pair (lam_i, phi_i) of the pencil (K, M).
+
+    ``r_i = ||K phi - lam M phi|| / (||K phi|| + |lam| ||M phi||)`` with every norm the
+    energy norm of a force, ``||f|| = (f^T K^+ f)^(1/2)`` (the strain energy of the static
+    deflection f causes; K^+ the inertia-relief pseudo-inverse of a free structure). The
+    residual bounds of a symmetric-definite pencil hold in the norm of its definite matrix
+    (Bai, Demmel, Dongarra, Ruhe & van der Vorst, eds., Templates for the Solution of
+    Algebraic Eigenvalue Problems, SIAM 2000, Sec. 5.7; Parlett, The Symmetric Eigenvalue
+    Problem, SIAM 1998, Ch. 4 and 11); written for the pencil (M, K), eigenvalues
+    ``mu = 1 / lam``, they read, with ``rho = ||r|| / ||phi||_K`` and
+    ``||phi||_K^2 = phi^T K phi``:
+
+    * some eigenvalue has ``|mu - mu*| / mu <= rho``, and ``r_i >= rho / (2 + rho)`` for a
+      Rayleigh quotient, so the frequency is within about r_i (relative) of an exact one,
+      whatever the gaps;
+    * with lam the Rayleigh quotient and g = min |1 - lam / lam_j| over the other
+      eigenvalues (the relative gap of mu), ``|mu - mu*| / mu <= rho^2 / g`` and
+      ``sin angle_K(phi, phi*) <= rho / g``.
+
+    The energy norm weighs the residual by what it does to the structure: a force pattern
+    that oscillates from node to node (which rounding errors are, and an error in a stiff
+    high mode) deflects little, so r_i is not dominated by round-off as the Euclidean or
+    mass norms are: on the 512-element unfold cold pairs show 1e-7 here against 5e-6 in
+    the M^-1-norm, while the warm pairs with a 10 % frequency error show 1e-4 to 0.2. The
+    normwise backward error ``||r||_2 / ((||K|| + |lam| ||M||) ||phi||_2)`` that the solver
+    used before gave those pairs 1e-10: it shrinks with ||K|| (1e14 there).
+
+    Parameters
+    ----------
+    K, M : (n, n) sparse
+    lam : (p,) eigenvalues, rad^2/s^2, positive
+    V : (n, p) vectors (any scaling; rigid-free for a free structure)
+    solve : ``F -> K^+ F`` for an (n, p) block (:func:`stiffness_solver`)
+    KV, MV : (n, p) ``K V`` and ``M V`` if the caller has them
+    """
+    KV = K @ V if KV is None else KV
+    MV = M @ V if MV is None else MV
+    R = KV - MV * lam
+    dot = functools.partial(np.einsum, "ij,ij->j")
+    S = solve(R)
+    rr = np.abs(dot(R, S))
+    vkv = np.abs(dot(V, KV))
+    # K^+ M v = (v - K^+ r) / lam, so ||M v||^2 = v^T M (v - s) / lam: no second solve.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mm = np.abs(dot(MV, V - S) / lam)
+        den = np.sqrt(vkv) + np.abs(lam) * np.sqrt(mm)
+        rel = np.sqrt(rr) / den
+    floor = np.full(rel.shape, np.nan)
+    need = ~(rel <= RESIDUAL_TOL)
+    if need.any():  # the floor only decides pairs above RESIDUAL_TOL
+        absV = np.abs(V[:, need])
+        G = (abs(K) @ absV + (abs(M) @ absV) * np.abs(lam[need])) * _signs(V.shape[0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            floor[need] = _U * np.sqrt(np.abs(dot(G, solve(G)))) / den[need]
+    return PairResiduals(rel, floor)
+
+
+#: Unit round-off of float64.
+_U = np.finfo(float).eps / 2
+
+
+def _signs(n: int) -> np.ndarray:
+    """A fixed pattern of n random signs, shape (n, 1) (seeded: the floor is reproducible)."""
+    return np.random.default_rng(20240612).choice([-1.0, 1.0], size=(n, 1))
+
+
+def normalise_pairs(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray, solve,
+                    checked: int | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, PairResiduals]:
+    """Pairs sorted by eigenvalue, mass-normalised with each shape's largest component
+    positive, eigenvalues replaced by Rayleigh quotients, and the residuals of the first
+    ``checked`` of them (default all).
+
+    Returns
+    -------
+    lam : (p,) rad^2/s^2;  V : (n, p);  residuals : :class:`PairResiduals` (checked,)
+    """
     order = np.argsort(lam)
     lam, V = lam[order], V[:, order]
     MV = M @ V
@@ -98,13 +229,20 @@ def normalise_pairs(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarr
     # Rayleigh quotients: the eigenvalue error becomes quadratic in the vector error, which
     # matters for the soft modes of a badly conditioned K (ARPACK's Ritz value is only linear).
     lam = np.einsum("ij,ij->j", V, KV)
-    # Normwise backward error ||K v - lam M v|| / ((||K|| + |lam| ||M||) ||v||) (Higham,
-    # Accuracy and Stability of Numerical Algorithms, Sec. 7.1): round-off gives ~1e-16 n.
-    nK, nM = spla.norm(K, 1), spla.norm(M, 1)
-    R = KV - MV * lam
-    res = np.sqrt(np.einsum("ij,ij->j", R, R)) / (
-        (nK + np.abs(lam) * nM) * np.sqrt(np.einsum("ij,ij->j", V, V)))
-    return lam, V, res
+    c = slice(0, V.shape[1] if checked is None else checked)
+    return lam, V, pair_residuals(K, M, lam[c], V[:, c], solve, KV[:, c], MV[:, c])
+
+
+def check_residuals(res: PairResiduals, what: str = "eigenpair") -> None:
+    """Raise :class:`SolverError` (kind ``"scale"``) unless every pair passes."""
+    bad = ~res.accepted
+    if bad.any():
+        i = int(np.flatnonzero(bad)[np.argmax((res.relative / res.threshold)[bad])]) \
+            if np.all(np.isfinite(res.relative)) else int(np.flatnonzero(bad)[0])
+        raise SolverError(f"{what} {i + 1}: relative residual {res.relative[i]:.1e} above "
+                          f"{res.threshold[i]:.1e} (the larger of {RESIDUAL_TOL:.0e} and "
+                          f"{FLOOR_FACTOR:.0f} x its round-off floor, {res.floor[i]:.1e})",
+                          "scale")
 
 
 def _factor(A: sp.spmatrix, what: str):
@@ -176,15 +314,16 @@ def missed_modes(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, rigid_count: i
 def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | None = None,
                 reference_dofs: np.ndarray | None = None, solve=None,
                 v0: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                ) -> tuple[np.ndarray, np.ndarray, PairResiduals, np.ndarray]:
     """Lowest ``count`` elastic eigenpairs of (K, M), rigid modes deflated if given: the one
     cold eigen-solver of the package.
 
     Small models (n <= DENSE_LIMIT) go to LAPACK's dense ``eigh``; larger ones to ARPACK in
     shift-invert mode about 0 with the operator of :func:`stiffness_solver` (``K^-1``, or
     the inertia-relief pseudo-inverse of a free structure) and a fixed start vector, so that
-    the same call gives the same digits. Every pair passes the backward-error test and the
-    Sturm check (:func:`missed_modes`).
+    the same call gives the same digits. Every pair passes the per-mode residual test
+    (:func:`pair_residuals`, :attr:`PairResiduals.accepted`) and the Sturm check
+    (:func:`missed_modes`).
 
     Parameters
     ----------
@@ -197,7 +336,8 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
     reference_dofs
         With ``rigid``: r DOFs whose removal makes K regular.
     solve
-        ``b -> K^+ b`` from :func:`stiffness_solver` when the caller has it already.
+        ``b -> K^+ b`` from :func:`stiffness_solver` when the caller has it already: the
+        shift-invert operator, and the residuals' norm (also on the dense path).
     v0
         Lanczos start vector, shape (n,); default :func:`deterministic_start`. (ARPACK's own
         default is drawn from a random state that persists across calls, so two solves of
@@ -207,7 +347,7 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
     -------
     lam : (count,) eigenvalues omega^2, rad^2/s^2
     V : (n, count) mass-normalised vectors
-    residuals : (count,)
+    residuals : PairResiduals of the count pairs
     rigid_modes : (n, r) mass-normalised rigid modes
     """
     n = K.shape[0]
@@ -222,11 +362,10 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
         if np.abs(K @ rigid).max() > 1e-8 * max(scale, 1e-300):
             raise ModelError("the rigid-body motions of this free structure strain it: a joint "
                              "or constraint is inconsistent")
+    if solve is None:
+        # Also tells a mechanism (singular K) in one line, before any eigen-solve.
+        solve = stiffness_solver(K, M, rigid, reference_dofs)
     if n <= DENSE_LIMIT:
-        # A factorization only to tell a mechanism (singular K) in one line.
-        keep = np.arange(n) if not r else np.setdiff1d(np.arange(n), reference_dofs)
-        _factor(K[keep][:, keep], "the stiffness matrix" if not r else
-                "the stiffness with the reference node held")
         A = K.toarray()
         B = M.toarray()
         try:
@@ -242,8 +381,6 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
                               "check the densities, masses and inertias (and their units)",
                               "mass") from None
     else:
-        if solve is None:
-            solve = stiffness_solver(K, M, rigid, reference_dofs)
         op = spla.LinearOperator((n, n), matvec=solve, dtype=float)
         try:
             lam, V = spla.eigsh(K, k=count, M=M, sigma=0.0, OPinv=op, which="LM", tol=1e-12,
@@ -261,10 +398,8 @@ def eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, rigid: np.ndarray | 
         raise SolverError(f"the eigen-solver returned {np.asarray(V).shape[1]} finite pairs of "
                           f"the {count} asked for: the stiffness and mass are too far apart in "
                           "scale (check the units of moduli, densities and lengths)", "scale")
-    lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), np.asarray(V, float))
-    if np.any(res > RESIDUAL_TOL):
-        raise SolverError(f"eigenpair residual {res.max():.1e} above {RESIDUAL_TOL:.0e}",
-                          "scale")
+    lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), np.asarray(V, float), solve)
+    check_residuals(res)
     _sturm_or_raise(K, M, lam, r)
     return lam, V, res, rigid_modes
 
@@ -293,7 +428,7 @@ def system_modes(asm, count: int) -> ModalSet:
     lam, V, res, rigid_modes = eigen_pairs(asm.K, asm.M, count, rigid, asm.reference_dofs)
     lam = np.maximum(lam, 0.0)
     participation = V.T @ (asm.M @ asm.rigid)
-    return ModalSet(np.sqrt(lam), V, rigid_modes, res, participation)
+    return ModalSet(np.sqrt(lam), V, rigid_modes, res.relative, participation)
 
 
 

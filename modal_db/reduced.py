@@ -51,7 +51,7 @@ class PointData:
     Attributes
     ----------
     omega : (k,) rad/s
-    residual : (k,) normwise backward error of each pair
+    residual : (k,) per-mode relative residual of each pair (modal_db.modes.pair_residuals)
     warm : bool, the pairs come from an accepted warm start
     point_maps : (npts, 6, k) m and rad per unit modal coordinate
     load_maps : (L, k) N (or N m) per unit load, per unit modal coordinate

@@ -8,7 +8,8 @@ Layout (schema version :data:`SCHEMA_VERSION`; documented in ``docs/database-for
     /grid/joints      (G,) names of the grid joints;  /grid/axis<d> angles, rad
     /grid/q           (P, nq) rad, every point's configuration (C order)
     /grid/edges       (E, 2) int, neighbour pairs (a < b);  /grid/edge_axis (E,)
-    /points/<name>    (P, ...) per-point data, one point per chunk
+    /points/<name>    (P, ...) per-point data, one point per chunk (``residual`` and
+                      ``residual_floor``: per-mode relative residuals, modal_db.modes)
     /points/complete  (P,) uint8, 1 once every dataset of the point is on disk
     /edges/overlap    (E, m, m) Phi_a^T M_a Phi_b;  /edges/complete (E,) uint8
     /tracking/...     written once every point and edge is complete
@@ -42,13 +43,20 @@ FORMAT = "flexslew-modal-db"
 SCHEMA_VERSION = 1
 #: What the stored maps hold (attribute ``model_version``; files without it are 1). 2: the
 #: velocity maps carry the velocity-product load of offset rigid bodies
-#: (:func:`modal_db.reduced.inertia_rate_load`). The layout is the same, the numbers are not:
-#: a file of another model version is refused by :func:`modal_db.database.open_database`, and
-#: a cached one is rebuilt.
-MODEL_VERSION = 2
+#: (:func:`modal_db.reduced.inertia_rate_load`). 3: every pair, warm-started or cold, passed
+#: the per-mode relative residual test (:func:`modal_db.modes.pair_residuals`), which
+#: ``/points/residual`` now holds, with its round-off floor in ``/points/residual_floor``
+#: (version 2 held the normwise backward error, and its warm starts could keep pairs a
+#: cold solve does not give). A file of another model version is refused by
+#: :func:`modal_db.database.open_database`, and a cached one is rebuilt.
+MODEL_VERSION = 3
+#: Why a file of an older model version must be rebuilt, in a phrase.
+MODEL_CHANGE = ("version 3 checks every eigenpair by its per-mode relative residual; older "
+                "warm-started points can hold inaccurate pairs")
 
 UNITS = {
     "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",
+    "residual_floor": "1",
     "point_maps": "m or rad per unit modal coordinate (rows ux uy uz rx ry rz, base frame)",
     "load_maps": "N or N m per unit load magnitude, per unit modal coordinate",
     "rigid_influence": "kg^0.5 m/rad (Phi^T T^T M_full J)",
@@ -153,6 +161,7 @@ def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], 
     m = lay.count
     out = {
         "omega": ((m,), "f8"), "frequency_hz": ((m,), "f8"), "residual": ((m,), "f8"),
+        "residual_floor": ((m,), "f8"),
         "point_maps": ((len(lay.points), 6, m), "f8"), "load_maps": ((len(lay.loads), m), "f8"),
         "rigid_influence": ((m, lay.nq), "f8"),
         "velocity_influence": ((m, lay.nq, lay.nq), "f8"),
@@ -306,12 +315,60 @@ def check_layout(f: h5py.File, path: Path) -> None:
         shape = dataset(f"points/{name}", (P,))
         if len(shape) <= ax + 1 or shape[ax + 1] != m:
             raise bad(f"/points/{name} of shape {shape}, without {m} modes on axis {ax + 1}")
+    if _model_version(f) >= 3:
+        shape = dataset("points/residual_floor", (P,))
+        if shape[1:] != (m,):
+            raise bad(f"/points/residual_floor of shape {shape}, where {(P, m)} was expected")
     if E:
         dataset("edges/overlap", (E, m, m))
     if int(f.attrs["tracking_complete"]):
         dataset("tracking/order", (P,))
         dataset("tracking/sign", (P,))
         dataset("tracking/edge_mac", (E,))
+
+
+def _model_version(f: h5py.File) -> int:
+    try:
+        return int(f.attrs.get("model_version", 1))
+    except (TypeError, ValueError):
+        return 0
+
+
+def residual_summary(path: Path) -> dict:
+    """The per-mode residuals of a database's complete points, as plain JSON-ready data.
+
+    Keys: ``per_mode`` (False for files of model version < 3, which hold the normwise
+    backward error only: then ``normwise_worst``); else ``worst`` (the largest relative
+    residual), its ``pair`` (solver order, from 1) and ``at_deg`` (grid joint angles),
+    ``worst_of_threshold`` (the largest residual / threshold ratio, <= 1 in a file that
+    passed), ``floor_limited`` (pairs whose threshold is set by their round-off floor),
+    ``pairs``, ``warm_worst`` and ``cold_worst`` (None if no such point), ``tolerance``
+    and ``floor_factor`` (:mod:`modal_db.modes`).
+    """
+    from .modes import FLOOR_FACTOR, RESIDUAL_TOL, PairResiduals
+
+    with open_file(path) as f:
+        done = f["points/complete"][()].astype(bool)
+        rel = f["points/residual"][()][done]
+        if _model_version(f) < 3 or "residual_floor" not in f["points"]:
+            return {"per_mode": False,
+                    "normwise_worst": float(rel.max()) if rel.size else None}
+        floor = f["points/residual_floor"][()][done]
+        warm = f["points/warm"][()][done].astype(bool)
+        q = f["grid/q"][()][done][:, json.loads(str(f.attrs["q_columns"]))]
+    out = {"per_mode": True, "pairs": int(rel.size), "tolerance": RESIDUAL_TOL,
+           "floor_factor": FLOOR_FACTOR}
+    if not rel.size:
+        return out
+    res = PairResiduals(rel, floor)
+    p, k = np.unravel_index(int(np.argmax(rel)), rel.shape)
+    out.update(worst=float(rel[p, k]), pair=int(k) + 1,
+               at_deg=np.degrees(q[p]).round(6).tolist(),
+               worst_of_threshold=float((rel / res.threshold).max()),
+               floor_limited=int((res.threshold > RESIDUAL_TOL).sum()),
+               warm_worst=float(rel[warm].max()) if warm.any() else None,
+               cold_worst=float(rel[~warm].max()) if (~warm).any() else None)
+    return out
 
 
 def rewrite(path: Path) -> None:

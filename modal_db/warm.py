@@ -11,8 +11,9 @@ before it:
 2. **Start space** ``span[X_k, X_k-1]`` (:meth:`ChainLink.start`). It holds the linear
    extrapolation ``2 X_k - X_k-1``, so its Ritz pairs are O(h^2) off where one point's modes
    are O(h) off (``tests/test_warm.py`` measures the order). On the 21,024-DOF lattice boom
-   with 1.84 deg steps its backward errors are ~6e-10 with the transfer and ~8e-7 without:
-   most points pass with this step alone, and need no factorization of K.
+   with 1.84 deg steps its normwise backward errors are ~6e-10 with the transfer and ~8e-7
+   without; its per-mode relative residuals (the test of step 4) are 1e-5 to 5e-3, so a
+   Krylov block is still needed (benchmarks/README.md).
 3. **Block Krylov Rayleigh-Ritz** of (K, M) on ``span[X, A V_1, A V_2, ...]`` with
    ``A = K^+ M``, where each new block is A applied only to the Ritz vectors that have not
    yet converged (plus the oversampled ones that shield the top wanted pair): converged
@@ -21,14 +22,16 @@ before it:
    (CGS2, "twice is enough", Giraud et al., Numer. Math. 101, 2005) and made orthonormal by
    SVQB (Stathopoulos & Wu, SIAM J. Sci. Comput. 23, 2002), which drops dependent
    directions instead of amplifying them.
-4. **The cold solve's acceptance test**: the normwise backward error of every wanted pair
-   (:data:`modal_db.modes.RESIDUAL_TOL`), recomputed from the final vectors, and the Sturm
-   count (:func:`modal_db.modes.missed_modes`), which proves that no mode below the wanted
-   ones was skipped. Failing either, the caller falls back to a cold solve.
+4. **The cold solve's acceptance test**, from :mod:`modal_db.modes`: the per-mode relative
+   residual of every wanted pair (:func:`modal_db.modes.pair_residuals` against
+   :attr:`~modal_db.modes.PairResiduals.threshold`), used to decide which pairs a block
+   expands and recomputed from the final vectors, and the Sturm count
+   (:func:`modal_db.modes.missed_modes`), which proves that no mode below the wanted ones
+   was skipped. Failing either, the caller falls back to a cold solve.
 
 The projected matrices are grown block by block (never recomputed) and the residuals of the
-Ritz pairs are formed from the stored products ``K Q`` and ``M Q``; with orthonormal Q,
-``||Q w|| = ||w||``. Everything is deterministic: the result depends only on the arguments.
+Ritz pairs are formed from the stored products ``K Q`` and ``M Q``. Everything is
+deterministic: the result depends only on the arguments.
 """
 
 from __future__ import annotations
@@ -38,12 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .assembly import body_axes
 from .modes import (
     DENSE_LIMIT,
-    RESIDUAL_TOL,
+    PairResiduals,
     eigen_pairs,
     missed_modes,
     normalise_pairs,
@@ -52,10 +54,10 @@ from .modes import (
 )
 
 #: Krylov blocks a warm start may add before it gives up and falls back to the cold solve.
-#: A start space that misses the test by a little (residuals near 1e-8) passes after one
-#: block; one that misses by orders of magnitude converges at a rate set by the gap between
-#: the last wanted eigenvalue and the next ones, and a cold solve is cheaper than the blocks
-#: it would take (a cold solve costs about five blocks on the lattice boom).
+#: A start space that misses the test by a little passes after one block; one that misses by
+#: orders of magnitude converges at a rate set by the gap between the last wanted eigenvalue
+#: and the next ones, and a cold solve is cheaper than the blocks it would take (a cold
+#: solve costs about five blocks on the lattice boom).
 WARM_BLOCKS = 2
 #: Extra Ritz vectors carried along a chain beyond the stored modes: a cluster of close
 #: eigenvalues straddling the last wanted one then does not stall its convergence.
@@ -98,7 +100,7 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
                      solve=None, rigid: np.ndarray | None = None,
                      reference_dofs: np.ndarray | None = None, blocks: int = WARM_BLOCKS,
                      width: int | None = None
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+                     ) -> tuple[np.ndarray, np.ndarray, PairResiduals, str]:
     """The lowest ``count`` elastic pairs of (K, M), warm-started from nearby modes.
 
     A Ritz set that passes the residual test is a set of true eigenpairs, but not
@@ -117,6 +119,7 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
         shape (n, s), s >= count.
     solve
         ``b -> K^+ b`` from :func:`modal_db.modes.stiffness_solver`; built if not given.
+        The residuals' norm needs it, so a warm start always factors K (once).
     rigid, reference_dofs
         As :func:`modal_db.modes.eigen_pairs`, for a free structure.
     blocks
@@ -129,7 +132,7 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
     -------
     lam : (p,) eigenvalues, rad^2/s^2, ascending (only the first ``count`` are checked)
     V : (n, p) mass-normalised vectors, largest entry positive
-    residuals : (p,) normwise backward errors
+    residuals : PairResiduals of the first ``count`` pairs
     status : str
         ``"warm"`` if the first ``count`` pairs passed the residual test and the Sturm check
         (:func:`modal_db.modes.missed_modes`); ``"missed"`` if they passed the residual test
@@ -145,25 +148,22 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
     if project is None:
         def project(x: np.ndarray) -> np.ndarray:
             return x
-    nK, nM = spla.norm(K, 1), spla.norm(M, 1)
     Q = [_orthonormal(project(np.asarray(start, dtype=float)))]
     if Q[0].shape[1] < p:  # the start spans fewer directions than pairs asked for
-        return (np.zeros(p), np.zeros((K.shape[0], p)), np.full(p, np.inf), "failed")
+        return (np.zeros(p), np.zeros((K.shape[0], p)),
+                PairResiduals(np.full(count, np.inf), np.zeros(count)), "failed")
     KQ, MQ = [K @ Q[0]], [M @ Q[0]]
     A, B = Q[0].T @ KQ[0], Q[0].T @ MQ[0]
-    open_ = np.arange(count)  # wanted pairs not yet converged
     for _ in range(blocks + 1):
         lam, W = sla.eigh(0.5 * (A + A.T), 0.5 * (B + B.T), subset_by_index=[0, p - 1])
-        # Backward errors of the open pairs; W is B-orthonormal and Q orthonormal, so the
-        # Ritz vector Q w has norm ||w||.
-        Wo = W[:, open_]
-        R = _combine(KQ, Wo) - _combine(MQ, Wo) * lam[open_]
-        res = _col_norms(R) / ((nK + np.abs(lam[open_]) * nM) * _col_norms(Wo))
-        open_ = open_[res > RESIDUAL_TOL]
+        # The cold solve's acceptance test on the wanted Ritz pairs, as they would be stored.
+        lam, V, res = normalise_pairs(K, M, lam, _combine(Q, W), solve, checked=count)
+        open_ = np.flatnonzero(~res.accepted)
         if open_.size == 0 or len(Q) > blocks:
             break
         grow = np.concatenate([open_, np.arange(count, p)])
-        # A v = K^+ M v for the Ritz vectors to expand: M v from the stored M Q.
+        # A v = K^+ M v for the Ritz vectors to expand: M v from the stored M Q (the Ritz
+        # vectors' scaling does not matter here).
         Y = project(solve(_combine(MQ, W[:, grow])))
         before = _col_norms(Y)
         for _ in range(2):
@@ -181,9 +181,7 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
         Q.append(Y)
         KQ.append(KY)
         MQ.append(MY)
-    V = _combine(Q, W)
-    lam, V, res = normalise_pairs(K, M, np.asarray(lam, float), V)
-    status = "warm" if np.all(res[:count] <= RESIDUAL_TOL) else "failed"
+    status = "warm" if np.all(res.accepted) else "failed"
     # Pairs that pass the residual test are eigenpairs, but a mode far from the start space
     # can be missing: the Sturm count proves none below the wanted ones is.
     if status == "warm" and missed_modes(K, M, lam[:count],
@@ -236,24 +234,6 @@ class ChainLink:
         return np.column_stack([axes @ (ln.axes.T @ ln.shapes) for ln in links])
 
 
-class _LazySolver:
-    """``b -> K^+ b`` (:func:`stiffness_solver`), factored on first use: a warm start that
-    passes on its start space needs no factorization at all."""
-
-    def __init__(self, K, M, rigid, reference_dofs):
-        self._args = (K, M, rigid, reference_dofs)
-        self._solve = None
-
-    @property
-    def factored(self) -> bool:
-        return self._solve is not None
-
-    def __call__(self, b: np.ndarray) -> np.ndarray:
-        if self._solve is None:
-            self._solve = stiffness_solver(*self._args)
-        return self._solve(b)
-
-
 @dataclass(frozen=True)
 class ChainStep:
     """One solved chain point.
@@ -262,19 +242,17 @@ class ChainStep:
     ----------
     lam : (keep,) eigenvalues, rad^2/s^2
     shapes : (n, keep) mass-normalised modes
-    residuals : (keep,) normwise backward errors
+    residuals : PairResiduals of the keep pairs
     warm : bool, the pairs come from an accepted warm start
     tried : bool, a warm start was attempted
-    factored : bool, K was factored (a cold solve, or a warm start that needed Krylov blocks)
     link : ChainLink for the next point
     """
 
     lam: np.ndarray
     shapes: np.ndarray
-    residuals: np.ndarray
+    residuals: PairResiduals
     warm: bool
     tried: bool
-    factored: bool
     link: ChainLink
 
 
@@ -304,7 +282,8 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
     want = min(want, asm.n - (0 if rigid is None else rigid.shape[1]))
     # The body axes are only needed to carry modes to the next point.
     G = body_axes(structure, asm) if warm_start and sparse else None
-    solve = _LazySolver(asm.K, asm.M, rigid, asm.reference_dofs)
+    # One factorization of K per point, warm or cold: the residuals' norm needs it.
+    solve = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)
     tried = warm = False
     # Warm from the third point of a chain on: from one predecessor only, the start space is
     # O(h) off and needs several Krylov blocks, which cost more than the cold solve.
@@ -317,4 +296,4 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
     if not warm:
         lam, V, res, _ = eigen_pairs(asm.K, asm.M, want, rigid, asm.reference_dofs, solve=solve)
     link = ChainLink(G, V, None if prev is None else ChainLink(prev.axes, prev.shapes))
-    return ChainStep(lam[:keep], V[:, :keep], res[:keep], warm, tried, solve.factored, link)
+    return ChainStep(lam[:keep], V[:, :keep], res[:keep], warm, tried, link)

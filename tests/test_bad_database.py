@@ -13,6 +13,7 @@ import pytest
 
 from maneuver.cli import main as maneuver
 from modal_db.cli import main as modal_db
+from modal_db.store import MODEL_VERSION
 
 
 @pytest.fixture
@@ -99,19 +100,22 @@ def test_hdf5_of_another_kind_is_refused(tmp_path, capsys, good):
 
 
 def test_a_database_of_an_older_model_is_refused_or_rebuilt(good, tmp_path, capfd):
-    # model_version 1 (no attribute): velocity maps without the offset-inertia load. Given
-    # with --db: refused in one line, nothing written, the file untouched. As the cached
-    # database beside the scenario: rebuilt, then used.
+    # model_version 2: pairs accepted by the normwise backward error (version 1, no
+    # attribute: also velocity maps without the offset-inertia load). Given with --db:
+    # refused in one line, nothing written, the file untouched. As the cached database
+    # beside the scenario: rebuilt, then used.
     scen, db = good
     old = tmp_path / "old.db.h5"
     shutil.copy(db, old)
     with h5py.File(old, "a") as f:
-        del f.attrs["model_version"]
+        f.attrs["model_version"] = 2
+        del f["points/residual_floor"]
     before = old.read_bytes()
     out = tmp_path / "r.h5"
     assert maneuver(["run", str(scen), "--db", str(old), "-o", str(out), "--fps", "0"]) == 2
     err = capfd.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "old.db.h5" in err and "model version 2" in err
+    assert len(err.splitlines()) == 1 and "old.db.h5" in err
+    assert f"model version {MODEL_VERSION}" in err and "got version 2" in err
     assert not out.exists() and old.read_bytes() == before
     cached = tmp_path / "two_link_arm.toml"
     shutil.copy(scen, cached)
@@ -119,4 +123,4 @@ def test_a_database_of_an_older_model_is_refused_or_rebuilt(good, tmp_path, capf
     assert maneuver(["run", str(cached), "-o", str(out), "--fps", "0"]) == 0
     assert "rebuilding the cached database" in capfd.readouterr().err
     with h5py.File(tmp_path / "two_link_arm.db.h5") as f:
-        assert int(f.attrs["model_version"]) == 2
+        assert int(f.attrs["model_version"]) == MODEL_VERSION

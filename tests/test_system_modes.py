@@ -8,7 +8,7 @@ import scipy.linalg as sla
 from conftest import SCENARIOS, beam_table, cantilever, modes_of
 
 from modal_db.assembly import assemble
-from modal_db.modes import DENSE_LIMIT, system_modes
+from modal_db.modes import DENSE_LIMIT, RESIDUAL_TOL, system_modes
 from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
@@ -40,7 +40,9 @@ def test_mass_normalised_and_orthogonal(data):
     assert np.allclose(V.T @ (asm.M @ V), np.eye(10), atol=1e-10)
     assert np.allclose(V.T @ (asm.K @ V), np.diag(ms.omega**2),
                        atol=1e-9 * ms.omega.max() ** 2)
-    assert ms.residuals.max() < 1e-10
+    # One residual per pair, each within the acceptance test (its closed form and meaning
+    # are checked in test_residuals.py).
+    assert ms.residuals.shape == (10,) and ms.residuals.max() <= RESIDUAL_TOL
 
 
 def test_sparse_lanczos_equals_dense_eigh():

@@ -14,7 +14,6 @@ import pytest
 from conftest import structure_of
 
 from modal_db.assembly import assemble, body_axes
-from modal_db.modes import RESIDUAL_TOL
 from modal_db.reduced import body_frame_shapes
 from modal_db.warm import OVERSAMPLE, ChainLink, chain_step, warm_eigen_pairs
 
@@ -71,7 +70,7 @@ def test_chain_matches_independent_cold_solves(boom_arm):
         warm += step.warm
         lam_c, V_c = dense_pairs(asm, keep)
         assert np.abs(lam / lam_c - 1).max() < 1e-7
-        assert res.max() <= RESIDUAL_TOL
+        assert res.accepted.all()
         # Only non-degenerate modes have a unique shape to compare.
         f = np.sqrt(lam_c)
         gap = np.minimum(np.r_[np.inf, np.diff(f)], np.r_[np.diff(f), np.inf]) / f
@@ -83,7 +82,7 @@ def start_residual(st, link, asm, keep) -> float:
     """Largest backward error of the Rayleigh-Ritz pairs on a link's start space alone."""
     start = link.start(body_axes(st, asm))
     return warm_eigen_pairs(asm.K, asm.M, keep, start, blocks=0,
-                            width=keep + OVERSAMPLE)[2][:keep].max()
+                            width=keep + OVERSAMPLE)[2].relative[:keep].max()
 
 
 def test_two_point_start_space_is_second_order_in_the_step(boom_arm):
@@ -164,7 +163,7 @@ def test_sturm_check_catches_a_mode_missing_from_a_warm_start(boom_arm):
     lam_c, V_c = dense_pairs(asm, keep + OVERSAMPLE + 1)
     holed = np.delete(V_c, 2, axis=1)
     lam, _, res, status = warm_eigen_pairs(asm.K, asm.M, keep, holed, blocks=0)
-    assert res[:keep].max() <= RESIDUAL_TOL, "the holed start passes the residual test"
+    assert res[:keep].accepted.all(), "the holed start passes the residual test"
     assert np.isclose(lam[2], lam_c[3], rtol=1e-10)
     assert missed_modes(asm.K, asm.M, lam[:keep]) == 1
     assert status == "missed"
