@@ -139,8 +139,8 @@ class PairResiduals:
 
 
 def pair_residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray, solve,
-                   KV: np.ndarray | None = None, MV: np.ndarray | None = None
-                   ) -> PairResiduals:
+                   KV: np.ndarray | None = None, MV: np.ndarray | None = None,
+                   all_floors: bool = False) -> PairResiduals:
     """Per-mode relative residual of each pair (lam_i, phi_i) of the pencil (K, M).
 
     ``r_i = ||K phi - lam M phi|| / (||K phi|| + |lam| ||M phi||)`` with every norm the
@@ -175,6 +175,7 @@ def pair_residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarra
     V : (n, p) vectors (any scaling; rigid-free for a free structure)
     solve : ``F -> K^+ F`` for an (n, p) block (:func:`stiffness_solver`)
     KV, MV : (n, p) ``K V`` and ``M V`` if the caller has them
+    all_floors : the floor of every pair, not only of those above RESIDUAL_TOL
     """
     KV = K @ V if KV is None else KV
     MV = M @ V if MV is None else MV
@@ -189,7 +190,7 @@ def pair_residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarra
         den = np.sqrt(vkv) + np.abs(lam) * np.sqrt(mm)
         rel = np.sqrt(rr) / den
     floor = np.full(rel.shape, np.nan)
-    need = ~(rel <= RESIDUAL_TOL)
+    need = np.ones(rel.shape, bool) if all_floors else ~(rel <= RESIDUAL_TOL)
     if need.any():  # the floor only decides pairs above RESIDUAL_TOL
         absV = np.abs(V[:, need])
         G = (abs(K) @ absV + (abs(M) @ absV) * np.abs(lam[need])) * _signs(V.shape[0])

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import structure_of
+from conftest import SCENARIOS, structure_of
 
 from modal_db.assembly import assemble, body_axes
 from modal_db.reduced import body_frame_shapes
+from modal_db.structure import build_structure
 from modal_db.warm import OVERSAMPLE, ChainLink, chain_step, warm_eigen_pairs
 
 
@@ -169,8 +170,86 @@ def test_sturm_check_catches_a_mode_missing_from_a_warm_start(boom_arm):
     assert status == "missed"
     full, *_ = warm_eigen_pairs(asm.K, asm.M, keep, V_c[:, :keep + OVERSAMPLE], blocks=0)
     assert missed_modes(asm.K, asm.M, full[:keep]) == 0
+    # A link carries its point's shapes: the start at the same point is then the holed set
+    # itself (G G^T = I).
     G = body_axes(boom_arm, asm)
-    X = G.T @ holed
-    step = chain_step(boom_arm, asm, keep, True, ChainLink(G, X, ChainLink(G, X)))
+    step = chain_step(boom_arm, asm, keep, True, ChainLink(G, holed, ChainLink(G, holed)))
     assert step.tried and not step.warm
     assert np.abs(step.lam / lam_c[:keep] - 1).max() < 1e-7
+
+
+def normwise_backward_error(K, M, lam: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """The acceptance measure before issue 11: ||K v - lam M v||_2 / ((||K||_1 + |lam|
+    ||M||_1) ||v||_2), accepted at 1e-8."""
+    import scipy.sparse.linalg as spla
+
+    R = K @ V - (M @ V) * lam
+    return np.linalg.norm(R, axis=0) / ((spla.norm(K, 1) + np.abs(lam) * spla.norm(M, 1))
+                                        * np.linalg.norm(V, axis=0))
+
+
+def test_a_corrupted_warm_pair_is_caught_and_refined(boom_arm):
+    # A start space of exact eigenvectors (dense LAPACK) with mode 3 given a share 5e-6 of
+    # a mode outside the space (the 22nd, 177 Hz against 8.3 Hz): its Ritz pair is then off
+    # by that share. The normwise backward error the solver used to accept (<= 1e-8) lets
+    # it through; the per-mode residual (5.6e-5 against the 1e-5 tolerance) does not, and
+    # one Krylov block (K^-1 M damps the stray mode by (8.3 / 177)^2) repairs it.
+    from modal_db.modes import RESIDUAL_TOL
+
+    keep, p = KEEP, KEEP + OVERSAMPLE
+    asm = assemble(boom_arm, np.radians([20.0]))
+    lam_c, V_c = dense_pairs(asm, p + 10)
+    start = V_c[:, :p].copy()
+    start[:, 2] += 5e-6 * V_c[:, p + 9]
+    lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, start, blocks=0)
+    assert normwise_backward_error(asm.K, asm.M, lam[:keep], V[:, :keep]).max() < 1e-8
+    assert status == "failed"
+    assert np.flatnonzero(~res.accepted).tolist() == [2]
+    assert res.relative[2] > 5 * RESIDUAL_TOL
+    # Refined: with the default blocks, every pair passes and agrees with the dense solve
+    # (eigenvalues to 1e-9, achieved 2.1e-10: the dense solve's own round-off; shapes to a
+    # MAC of 1 - 1e-13, achieved 7e-16).
+    lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, start)
+    assert status == "warm" and res.accepted.all()
+    assert np.abs(lam[:keep] / lam_c[:keep] - 1).max() < 1e-9
+    assert mac(V[:, :keep], V_c[:, :keep], asm.M).min() > 1 - 1e-13
+    # The same through a chain: tried, and warm after refinement.
+    G = body_axes(boom_arm, asm)
+    step = chain_step(boom_arm, asm, keep, True, ChainLink(G, start, ChainLink(G, start)))
+    assert step.tried and step.warm and step.residuals.accepted.all()
+    assert np.abs(step.lam / lam_c[:keep] - 1).max() < 1e-9
+
+
+def test_fine_mesh_warm_starts_match_cold_solves(tmp_path):
+    # Issue 11's measurement: the unfold at 512 elements per beam (3,072 DOF, ||K||_1 ~ 1e14).
+    # With the acceptance test before issue 11 (the normwise backward error), its database's
+    # warm-started points were up to 9.5 % off the cold solve in frequency and 5e-3 off in
+    # MAC, and its slew 1.1 % of the peak off Exudyn against 0.14 % for a cold build. The
+    # start space's Ritz pairs still look like that (normwise backward error < 1e-8,
+    # per-mode residual > 1e-2) and must be refused; what the chain returns (refined or
+    # cold) must be the cold solve's: frequencies to 1e-6 (achieved 1.5e-7 and 2.6e-7 at the
+    # warm points; the chain's cold points, 12 modes, differ from the 8-mode cold solve by
+    # up to 5.5e-7, this pencil's conditioning) and shapes to a MAC of 1 - 1e-12 (achieved
+    # 2e-14).
+    from modal_db.modes import eigen_pairs
+    from modal_db.scenario import load_scenario
+
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    path = tmp_path / "unfold512.toml"
+    path.write_text(text.replace("elements = 8\n", "elements = 512\n"))
+    st = build_structure(load_scenario(path))
+    link, keep = None, 8
+    for deg in (90.0, 85.0, 80.0, 75.0):
+        asm = assemble(st, np.radians([deg]))
+        if link is not None and link.previous is not None:
+            start = link.start(body_axes(st, asm))
+            lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, start, blocks=0,
+                                                   width=keep + OVERSAMPLE)
+            assert normwise_backward_error(asm.K, asm.M, lam[:keep], V[:, :keep]).max() < 1e-8
+            assert status == "failed" and res.relative.max() > 1e-2
+        step = chain_step(st, asm, keep, True, link)
+        link = step.link
+        lam_c, V_c, *_ = eigen_pairs(asm.K, asm.M, keep)
+        assert np.abs(step.lam / lam_c - 1).max() < 1e-6
+        assert mac(step.shapes, V_c, asm.M).min() > 1 - 1e-12
+        assert step.residuals.accepted.all()
