@@ -82,6 +82,16 @@ from modal_db.structure import Structure
 # round-off in the residual is ~ 1e-16 of it, so a fixed absolute tolerance (Exudyn's 1e-10 N)
 # cannot be met by stiff slender members (the aluminium arm: EA = 3.8e7 N).
 ABS_TOL_PER_STIFFNESS = 1e-12
+# A 3D model's residual also carries round-off that grows as its elements shorten, about
+# u (EA / l_e) |x| per coordinate (positions |x| differenced over an element length l_e).
+# With 1e-12 EA alone, Newton never converged on the 3D arm (|x| = 1.74 m) from 320 Exudyn
+# elements per link (u |x| / l_e = 7.7e-14; 256 elements, 6.2e-14, still converge), and the
+# run stalled in Exudyn's step reductions: at 420 elements (5,052 DOF) it had not finished
+# after 44 CPU minutes. So a 3D model's tolerance is at least SPATIAL_ROUND_OFF u |x_max| /
+# l_min (EA): 100 is 7x above the onset of that stall, and 3x above the 3e-12 EA at which
+# 20 steps at 420 elements converge (it gives 1.0e-11 EA there). Meshes with u |x| / l_e
+# below 1e-14 keep 1e-12 EA: the shipped 3D arm (2 Exudyn elements per FE element, 4e-15).
+SPATIAL_ROUND_OFF = 100.0
 # Each beam gets at least this many Exudyn elements: the linear geometrically exact element
 # converges like a second-order element; the convergence test shows the peak settled to < 0.1 %.
 MIN_ELEMENTS_PER_BEAM = 16
@@ -264,7 +274,8 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
         sensors = {g: sensor(g, out.Coordinates) for g in sorted(wanted)}
 
     mbs.Assemble()
-    _solve(mbs, exu, settings, duration, n_steps, model.max_stiffness, source)
+    _solve(mbs, exu, settings, duration, n_steps, newton_abs_tol(structure, model,
+                                                                 settings.split), source)
     wall = time.perf_counter() - wall0
 
     def read(g):
@@ -300,8 +311,24 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
                      model.rot0.copy(), settings, wall)
 
 
+def newton_abs_tol(structure: Structure, model, split: int) -> float:
+    """Newton's absolute tolerance (N): ``ABS_TOL_PER_STIFFNESS`` of the stiffest member's
+    axial or shear stiffness, and for a 3D model at least ``SPATIAL_ROUND_OFF u |x| / l_e``
+    of it (|x| the farthest node from the origin, l_e the shortest Exudyn element)."""
+    per = ABS_TOL_PER_STIFFNESS
+    if model.spatial:
+        lengths = [np.linalg.norm(model.pos0[structure.node_offset[b] + e[1]]
+                                  - model.pos0[structure.node_offset[b] + e[0]])
+                   for b, mesh in structure.meshes.items() for e in mesh.elements]
+        if lengths:
+            u = np.finfo(float).eps / 2
+            reach = float(np.linalg.norm(model.pos0, axis=1).max())
+            per = max(per, SPATIAL_ROUND_OFF * u * reach * split / min(lengths))
+    return per * model.max_stiffness
+
+
 def _solve(mbs, exu, settings: EngineSettings, duration: float, n_steps: int,
-           max_stiffness: float, source) -> None:
+           abs_tol: float, source) -> None:
     """Generalized-alpha over [0, duration] in n_steps, every step recorded; a Newton failure
     becomes a one-line ScenarioError."""
     ss = exu.SimulationSettings()
@@ -310,7 +337,7 @@ def _solve(mbs, exu, settings: EngineSettings, duration: float, n_steps: int,
     ti.endTime = duration
     ti.generalizedAlpha.spectralRadius = settings.spectral_radius
     ti.newton.relativeTolerance = settings.newton_tol
-    ti.newton.absoluteTolerance = ABS_TOL_PER_STIFFNESS * max_stiffness
+    ti.newton.absoluteTolerance = abs_tol
     ti.verboseMode = 0
     ss.solution.file.write = False
     ss.solution.sensors.writePeriod = 0.5 * duration / n_steps  # every step
