@@ -22,10 +22,15 @@ Targets (issue 10): (c) / (b) >= 100 from ~500 DOF up, >= 1000 at 5,000 DOF and 
 <= 1 % of the peak; (a) no slower than (c) at the paper's mesh (8 elements per beam).
 
 The same for the shipped 3D arm (``scenarios/arm_3d_slew.toml``, 16 and 420 elements per
-link: 200 and 5,000 DOF), against its own finest Exudyn run; there Exudyn runs once, as a
-whole process, and its in-process time is the model build and solve it records
-(``engine_wall_s``), because one run at 5,000 DOF takes long (on the 2-core machine of the
-README it had not finished after 44 minutes of CPU, and was stopped).
+link: 192 and 5,052 DOF), against its own finest Exudyn run, on the scenario's whole slew (4 s
+of motion, 2 s of free vibration) for both engines and both meshes: the per-slew ratio of
+the target is then measured on the very slew the 16-element row and the tests use, not on a
+shortened one (a shorter slew would also lower the ratio, our per-slew time being mostly
+fixed costs). There Exudyn runs once, as a whole process, and its in-process time is the
+model build and solve it records (``engine_wall_s``): at 5,052 DOF one run is ~28,000 steps.
+(Before ``maneuver.exudyn_engine.newton_abs_tol`` the 5,052-DOF run never finished: Newton's
+absolute tolerance was below the round-off of the residual from ~300 elements per link on,
+and Exudyn kept reducing its step; stopped after 44 CPU minutes.)
 
     .venv/bin/python benchmarks/bench_peers.py --only spatial   # the 3D rows alone
 """
