@@ -198,7 +198,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            base_acc: np.ndarray | None = None,
                            frames: tuple | None = None,
                            a_left: np.ndarray | None = None,
-                           load_left: np.ndarray | None = None) -> ModalRun:
+                           load_left: np.ndarray | None = None,
+                           orthonormal: bool = False) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -222,6 +223,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         where they jump on a sample (:meth:`maneuver.slew.Slew.left_accelerations`, the
         profiles' ``value(left=True)``): each step then ends on the value it reaches, not on
         the next step's (default: a, load_values)
+    orthonormal : the interpolated basis made mass-orthonormal (``[slew] basis``,
+        :func:`modal_db.database.gram_correction`)
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -269,7 +272,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                          None if ab is None else ab[1:])
         w_end = ahead["omega"]
     else:
-        here = interpolate_many(db, q, frames)
+        here = interpolate_many(db, q, frames, orthonormal)
         p_rec = _forcing(here, load_values, v, a, ab)
         p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab)[1:]
         w_end = here["omega"][1:]

@@ -160,6 +160,8 @@ def _stale_cache(path) -> bool:
 def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
     """Stop before integrating if the slew leaves the database grid (joint, time, limit)."""
     for c, name, axis in zip(db.joint_index, db.joints, db.axes):
+        if len(axis) == 1 and name in db.turns:  # turns the structure rigidly: any angle
+            continue
         lo, hi = axis.min(), axis.max()
         bad = np.flatnonzero((q[:, c] < lo - 1e-9) | (q[:, c] > hi + 1e-9))
         if len(bad):
@@ -168,7 +170,8 @@ def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
                                 f"angles within the database grid [{math.degrees(lo):g}, "
                                 f"{math.degrees(hi):g}] deg of {db.path}",
                                 f"{math.degrees(q[i, c]):.4g} deg at t = {t[i]:.4g} s")
-    fixed = [j for j in range(q.shape[1]) if j not in db.joint_index]
+    fixed = [j for j in range(q.shape[1]) if j not in db.joint_index
+             and scen.movable[j].name not in db.turns]
     for j in fixed:
         q0 = db.q[0, j]
         if np.abs(q[:, j] - q0).max() > 1e-9:
@@ -345,6 +348,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     from .quasistatic import integrate_system_modes
 
     db, t, q = p.db, p.t, p.q
+    ortho = p.slew.basis == "orthonormal"
     names = db.load_names
     values = np.zeros((len(t), len(names)))
     left = np.zeros((len(t), len(names)))
@@ -361,7 +365,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
 
         def stream(i, eta_i):
             if i in keep_set and live_shapes is not None:
-                u_i = (interpolate_node_shapes(db, live_shapes, q[i]) @ eta_i).reshape(-1)
+                u_i = (interpolate_node_shapes(db, live_shapes, q[i], ortho)
+                       @ eta_i).reshape(-1)
                 live.show(q[i], u_i, float(t[i]))
     points = tuple(pt.name for pt in p.scen.points)
     # The stored points' body rotations at the grid points and along the slew: the point
@@ -372,7 +377,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     run = integrate_system_modes(db, t, q, p.v, p.a, values, p.slew.damping_ratio, points,
                                  transfer=p.slew.transfer, on_step=stream,
                                  base_acc=p.base_acc, frames=body_frames,
-                                 a_left=p.slew.left_accelerations(t, p.a), load_left=left)
+                                 a_left=p.slew.left_accelerations(t, p.a), load_left=left,
+                                 orthonormal=ortho)
     frames = None
     if len(p.keep):
         try:
@@ -380,7 +386,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
         except DatabaseError:
             log(f"no animation: {db.path} keeps no node shapes ([database] node_shapes)")
         else:
-            rows = np.array([(interpolate_node_shapes(db, shapes, q[k]) @ run.eta[k]).reshape(-1)
+            rows = np.array([(interpolate_node_shapes(db, shapes, q[k], ortho)
+                              @ run.eta[k]).reshape(-1)
                              for k in p.keep])
             frames = _frames(p.scen, p.st, t, q, rows, p.keep, p.method, fps, scale)
     return _Motion(run.elastic, run.elastic_torque, run.eta, run.monitor,

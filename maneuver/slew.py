@@ -24,6 +24,15 @@ one ended:
   midway pair on the straight line leaves it so (the spline space holds the polynomial,
   and the interpolant is unique).
 
+* ``rate``: bring the joint's rate from where it is to ``rate_deg_s`` over ``duration`` s,
+  the rate following a motion law, q' = w0 + (w1 - w0) s(tau); the joint then turns at that
+  rate until the next segment or the end of the slew (a ``hold`` after it coasts at the
+  rate; a ``move``, ``waypoints`` or ``path`` needs the joint at rest first). With the
+  cycloidal law from rest this is Kane, Ryan & Banerjee's spin-up (J. Guidance 10(2), 1987,
+  139-151): q' = W / Ts (t - Ts / (2 pi) sin(2 pi t / Ts)) for t < Ts, W after. Laws
+  ``cycloidal``, ``polynomial-345`` and ``linear`` (constant acceleration), whose
+  integrals S(tau) = int_0^tau s are closed forms: q = q0 + w0 t + (w1 - w0) T S(tau).
+
 ``[slew.limits.<joint>]`` may bound a joint's rate and acceleration (``rate_deg_s``,
 ``accel_deg_s2``); every script is checked against them and against the joint's angle
 limits between its samples (a path can overshoot its waypoints).
@@ -44,6 +53,10 @@ from modal_db.fields import MAX_MODES, Reader
 from modal_db.scenario import Scenario
 
 LAWS = ("cycloidal", "polynomial-345", "trapezoidal", "jerk-limited")
+
+#: ``[slew] basis``: the interpolated modes as blended, or made mass-orthonormal
+#: (:func:`modal_db.database.gram_correction`; measured in docs/slews-and-sweeps.md).
+BASES = ("blended", "orthonormal")
 
 
 @dataclass(frozen=True)
@@ -160,6 +173,65 @@ class PathSegment:
         return replace(self, t0=self.t0 * f, T=self.T * f, scale=self.scale * f)
 
 
+RATE_LAWS = ("cycloidal", "polynomial-345", "linear")
+
+
+@dataclass(frozen=True)
+class RateLaw:
+    """A normalised rate law: (S, s, s') at tau in [0, 1], s the rate's fraction of its
+    change (s(0) = 0, s(1) = 1) and S = int_0^tau s, both in closed form."""
+
+    name: str
+
+    @property
+    def breaks(self) -> tuple[float, ...]:
+        return ()
+
+    def __call__(self, tau):
+        t = np.clip(np.asarray(tau, float), 0.0, 1.0)
+        if self.name == "linear":
+            return 0.5 * t * t, t, np.ones_like(t)
+        if self.name == "polynomial-345":
+            return (2.5 * t**4 - 3 * t**5 + t**6, 10 * t**3 - 15 * t**4 + 6 * t**5,
+                    30 * t**2 - 60 * t**3 + 30 * t**4)
+        w = 2 * np.pi * t  # cycloidal: s = tau - sin(2 pi tau) / (2 pi)
+        return (0.5 * t * t + (np.cos(w) - 1.0) / (4 * np.pi**2), t - np.sin(w) / (2 * np.pi),
+                1.0 - np.cos(w))
+
+
+@dataclass(frozen=True)
+class RateSegment:
+    """A change of a joint's rate from w0 to w1 (rad/s) over T s from angle q0 (rad) at t0
+    (module docstring); the joint turns at w1 after it. A coast is w0 = w1."""
+
+    t0: float
+    T: float
+    q0: float
+    w0: float
+    w1: float
+    law: RateLaw
+
+    @property
+    def q1(self) -> float:
+        """The angle at the segment's end, rad."""
+        return self.q0 + self.w0 * self.T + (self.w1 - self.w0) * self.T * float(self.law(1.0)[0])
+
+    @property
+    def end_rate(self) -> float:
+        return self.w1
+
+    def evaluate(self, t: np.ndarray):
+        x = np.clip(np.asarray(t, float) - self.t0, 0.0, self.T)
+        S, r, dr = self.law(x / self.T)
+        d = self.w1 - self.w0
+        return self.q0 + self.w0 * x + d * self.T * S, self.w0 + d * r, d * dr / self.T
+
+    def stretched(self, f: float) -> RateSegment:
+        """This change run f times slower, from f t0: q(t) = Q(t / f), the rates over f."""
+        from dataclasses import replace
+        return replace(self, t0=self.t0 * f, T=self.T * f, w0=self.w0 / f, w1=self.w1 / f)
+
+
 def path_segment(t0: float, times: list[float], angles: list[float], q0: float
                  ) -> PathSegment:
     """The rest-to-rest quintic spline through (0, q0) and (times[k], angles[k]), times
@@ -195,7 +267,9 @@ class JointScript:
             # Right limits: from its end on, a segment holds (a trapezoid's law would keep
             # its final deceleration, s''(1) = -a_max, at rest).
             done = t >= seg.t0 + seg.T
-            q[done], v[done], a[done] = seg.q1, 0.0, 0.0
+            w = getattr(seg, "end_rate", 0.0)  # a rate segment turns on at its rate
+            q[done] = seg.q1 + w * (t[done] - seg.t0 - seg.T)
+            v[done], a[done] = w, 0.0
         return q, v, a
 
 
@@ -211,6 +285,7 @@ class Slew:
     loads: tuple[str, ...] = ()
     damping_ratio: float = 0.0
     transfer: str = "interpolate"
+    basis: str = "blended"
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -302,7 +377,8 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
     if not isinstance(t, Mapping):
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
-    rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits"))
+    rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits",
+                         "basis"))
     duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
@@ -312,6 +388,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         raise rd.fail("slew.damping_ratio", "a ratio in [0, 1)", zeta)
     transfer = rd.string(t, "transfer", "slew", default="interpolate",
                          choices=("interpolate", "project"))
+    basis = rd.string(t, "basis", "slew", default="blended", choices=BASES)
     joints_t = rd.table(t, "joints", "slew")
     names = [j.name for j in scen.movable]
     for name in joints_t:
@@ -324,13 +401,14 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         p = f"slew.joints.{j.name}"
         if not isinstance(segs_t, list):
             raise rd.fail(p, "an array of tables [[slew.joints.<joint>]]", segs_t)
-        q, t0, segments = j.angle, 0.0, []
+        q, t0, w, segments = j.angle, 0.0, 0.0, []
         for k, st in enumerate(segs_t):
-            new = _segment(rd, j, st, f"{p}[{k}]", t0, q)
+            new = _segment(rd, j, st, f"{p}[{k}]", t0, q, w)
             segments += new
             q, t0 = new[-1].q1, new[-1].t0 + new[-1].T
+            w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
-    slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer)
+    slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis)
     if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
         if structure is None:
             from modal_db.structure import build_structure
@@ -340,17 +418,29 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
     return slew
 
 
-def _segment(rd: Reader, joint, st, sp: str, t0: float, q: float) -> list:
+def _segment(rd: Reader, joint, st, sp: str, t0: float, q: float, w: float = 0.0) -> list:
     """The segments of table ``st`` of joint ``joint``'s script (field path ``sp``),
-    starting at t0 (s) from angle q (rad): one, or one per waypoint."""
+    starting at t0 (s) from angle q (rad) and rate w (rad/s): one, or one per waypoint."""
     from .shaping import SHAPERS, PendingShaper
 
     if not isinstance(st, Mapping):
         raise rd.fail(sp, "a table", st)
-    kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints", "path"))
+    kind = rd.string(st, "type", sp, choices=("move", "hold", "waypoints", "path", "rate"))
+    if kind == "rate":
+        rd.known(st, sp, ("type", "rate_deg_s", "duration", "profile"))
+        w1 = math.radians(rd.number(st, "rate_deg_s", sp, unit="deg/s"))
+        law = RateLaw(rd.string(st, "profile", sp, default="cycloidal", choices=RATE_LAWS))
+        return [RateSegment(t0, _duration(rd, st, sp), q, w, w1, law)]
     if kind == "hold":
         rd.known(st, sp, ("type", "duration"))
-        return [Segment(t0, _duration(rd, st, sp), q, q, None)]
+        T = _duration(rd, st, sp)
+        if w != 0.0:  # a turning joint coasts at its rate
+            return [RateSegment(t0, T, q, w, w, RateLaw("linear"))]
+        return [Segment(t0, T, q, q, None)]
+    if w != 0.0:
+        raise rd.fail(f"{sp}.type", f"a \"rate\" or \"hold\" segment while the joint turns at "
+                      f"{math.degrees(w):g} deg/s (bring it to rest with rate_deg_s = 0 first)",
+                      kind)
     if kind == "path":
         rd.known(st, sp, ("type", "t", "deg"))
         ts, ds = _waypoints(rd, st, sp)
@@ -440,6 +530,15 @@ def _check_limits(rd: Reader, scen: Scenario, slew: Slew, limits: Mapping) -> No
         rate = rd.number(lim, "rate_deg_s", p, default=math.inf, positive=True, unit="deg/s")
         acc = rd.number(lim, "accel_deg_s2", p, default=math.inf, positive=True,
                         unit="deg/s^2")
+        if script.segments and getattr(script.segments[-1], "end_rate", 0.0):
+            q_end = float(script.evaluate(np.array([slew.duration]))[0][0])
+            lo, hi = j.limits
+            if not lo - 1e-9 <= q_end <= hi + 1e-9:
+                raise rd.fail(f"slew.joints.{j.name}", "a joint that still turns at the end to "
+                              f"stay within its limits [{math.degrees(lo):g}, "
+                              f"{math.degrees(hi):g}] deg until the slew's duration (widen "
+                              f"joints.{j.name}.limits_deg)",
+                              f"{math.degrees(q_end):.4g} deg at t = {slew.duration:.4g} s")
         for k, seg in enumerate(script.segments):
             if seg.law is None:
                 continue

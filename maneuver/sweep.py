@@ -44,7 +44,7 @@ from modal_db.scenario import Scenario
 from .quasistatic import advance_batch
 from .rigid import rigid_torques_many
 from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
-from .slew import LAWS, MAX_DURATION, PathSegment, Segment, Slew, motion_law
+from .slew import LAWS, MAX_DURATION, Segment, Slew, motion_law
 
 PROFILES = ("scripted",) + LAWS + tuple(f"{law}+{s}" for law in LAWS for s in SHAPERS)
 MAX_SLEWS = 10_000
@@ -167,7 +167,7 @@ def stretched(slew: Slew, duration: float, profile: str, settle: float,
     for script in slew.scripts:
         segs = []
         for seg in script.segments:
-            if isinstance(seg, PathSegment):
+            if hasattr(seg, "stretched"):  # a path or a rate change: its own time scaled
                 segs.append(seg.stretched(f))
                 continue
             new = seg.law if seg.law is None or law is None else law
@@ -339,7 +339,7 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
         check_within_grid(scen, db, t[r, :count[r]], Q[index[r, :count[r]]])
     fids = [st.tree.point_frames[name] for name in db.point_names]
     frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
-    table = interpolate_many(db, Q, frames)
+    table = interpolate_many(db, Q, frames, family[0][2].basis == "orthonormal")
     quad, tau0 = _rigid_terms(scen, st, table, Q, Qu, Quu)
     f2 = (f * f)[:, None, None]
     p, p_left = (-(np.einsum("ukj,uj->uk", table["rigid_influence"], acc) + quad)[index] / f2

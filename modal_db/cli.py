@@ -188,8 +188,9 @@ def _cmd_info(args) -> int:
     if mm:
         where = " .. ".join("(" + ", ".join(f"{x:g}" for x in q) + ")"
                             for q in mm["between_deg"])
-        print(f"interpolation: the worst mid-edge modal mass is {mm['worst']:.4f} (mode "
-              f"{mm['mode']}, between {where} deg); 1 where the modes do not change")
+        print(f"interpolation: the worst mid-edge modal mass of the blended modes is "
+              f"{mm['worst']:.4f} (mode {mm['mode']}, between {where} deg; 1 where the modes "
+              "do not change; [slew] basis = \"orthonormal\" restores it)")
     for e in info["events"]:
         print(f"{e['kind']}: modes {', '.join(map(str, e['modes']))} between "
               f"{e['between_deg'][0]} and {e['between_deg'][1]} deg")

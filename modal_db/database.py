@@ -92,6 +92,9 @@ class Database:
     load_names: tuple[str, ...]
     attrs: dict
     rotation: np.ndarray | None = None
+    steps: np.ndarray | None = None  # (P, G) edge to the upper neighbour, see _corner_steps
+    overlaps_all: np.ndarray | None = None  # (E, m, m) tracked, guard modes included
+    turns: tuple[str, ...] = ()  # joints any angle of which the data hold (DatabaseSpec)
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -165,15 +168,26 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
             data[name] = np.moveaxis(moved, 1, ax + 1)
         edges = f["grid/edges"][()]
         ov = f["edges/overlap"][()] if len(edges) else np.zeros((0, spec.count, spec.count))
-        tracked = np.zeros((len(edges), spec.modes, spec.modes))
+        # With the guard modes: the Gram correction's path products across a cell's
+        # diagonal go through them (gram_correction).
+        order_all = f["tracking/order"][()]
+        sign_all = f["tracking/sign"][()].astype(float)
+        tracked_all = np.zeros((len(edges),) + (order_all.shape[1],) * 2)
         for e, (a, b) in enumerate(edges):
-            tracked[e] = (ov[e][order[a]][:, order[b]] * sign[a][:, None] * sign[b][None, :])
+            tracked_all[e] = (ov[e][order_all[a]][:, order_all[b]] * sign_all[a][:, None]
+                              * sign_all[b][None, :])
+        tracked = tracked_all[:, :spec.modes, :spec.modes].copy()
         rotation = align_degenerate(spec.shape, data, edges, tracked)
+        k = spec.modes
+        for e, (a, b) in enumerate(edges):  # the same alignment, guard modes untouched
+            tracked_all[e, :k, :] = rotation[a].T @ tracked_all[e, :k, :]
+            tracked_all[e, :, :k] = tracked_all[e, :, :k] @ rotation[b]
         return Database(
-            rotation=rotation, path=path, joints=spec.joints,
+            rotation=rotation, steps=corner_steps(edges, spec.shape), path=path,
+            joints=spec.joints, turns=spec.turns,
             joint_index=tuple(json.loads(str(f.attrs["q_columns"]))),
             axes=spec.axes, q=f["grid/q"][()], modes=spec.modes, data=data, edges=edges,
-            overlaps=tracked, edge_mac=f["tracking/edge_mac"][()][:, :spec.modes],
+            overlaps=tracked, overlaps_all=tracked_all, edge_mac=f["tracking/edge_mac"][()][:, :spec.modes],
             order=order, sign=sign.astype(np.int8),
             structure_hash=str(f.attrs["structure_hash"]),
             point_names=_strs(f["grid/point_names"]), load_names=_strs(f["grid/load_names"]),
@@ -264,6 +278,8 @@ def locate_many(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     frac = np.zeros((n, G))
     for d, (name, c, axis) in enumerate(zip(db.joints, db.joint_index, db.axes)):
         x = q[:, c]
+        if len(axis) == 1 and name in db.turns:  # turns the structure rigidly: any angle
+            continue
         bad = np.flatnonzero((x < axis[0] - 1e-12) | (x > axis[-1] + 1e-12))
         if len(bad):
             raise DatabaseError(db.path, f"{name} within the grid "
@@ -297,7 +313,8 @@ def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return corners[0, keep], weights[0, keep]
 
 
-def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None) -> dict:
+def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
+                     orthonormal: bool = False) -> dict:
     """The tracked modal data at many q (n, nq) inside the grid, multilinear in the cell (see
     the module docstring; omega^2 is interpolated, not omega): name -> array with a leading
     axis of length n, one entry per field of :class:`ModalPoint` but ``q``.
@@ -309,9 +326,12 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None) -
     the turn shrinks by cos(d/2) at mid-cell (d the cell's width; 3.4 % on a 30 deg grid;
     issue 12). The modal forcing maps need no such care: they are scalars, the same in any
     axes that turn with the structure.
+
+    ``orthonormal``: the maps of the blended basis made mass-orthonormal
+    (:func:`gram_correction`), ``[slew] basis = "orthonormal"``.
     """
     _, _, corners, w = locate_many(db, q)
-    return _blend(db, corners, w, frames)
+    return _blend(db, corners, w, frames, orthonormal)
 
 
 def body_axes_maps(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> np.ndarray:
@@ -324,9 +344,103 @@ def body_axes_maps(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> np
     return np.matmul(Rm[..., None, :, :], rows).reshape(maps.shape)
 
 
-def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None) -> dict:
+def _corner_steps(db: Database) -> np.ndarray:
+    """Edge of each grid point to its upper neighbour on each axis, (P, G), -1 where there is
+    none: the stored overlap C = Phi_a^T M Phi_b of that edge has a the lower point."""
+    if db.steps is not None:
+        return db.steps
+    return corner_steps(db.edges, db.shape)
+
+
+def corner_steps(edges: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """See :func:`_corner_steps`; from the edges (E, 2) and the grid shape."""
+    up = np.full((int(np.prod(shape)), len(shape)), -1, dtype=int)
+    if len(edges) == 0:
+        return up
+    sub = np.array(np.unravel_index(edges, shape))  # (G, E, 2)
+    axis = np.argmax(sub[:, :, 0] != sub[:, :, 1], axis=0)
+    up[edges.min(axis=1), axis] = np.arange(len(edges))
+    return up
+
+
+def _corner_overlap(db: Database, up: np.ndarray, corners: np.ndarray, i: int, j: int
+                    ) -> np.ndarray:
+    """Phi_i^T M Phi_j of cell corners i and j (bit patterns, see :func:`locate_many`) at n
+    instants, (n, k, k). Along a grid edge it is the stored overlap; across a cell's diagonal
+    the product of the overlaps on a path of edges (bits flipped in axis order), which is
+    exact when the corners span the same k-dimensional subspace and otherwise wrong only by
+    what leaves it, a second-order amount (the overlaps are near-orthogonal matrices)."""
+    n, k = corners.shape[0], db.modes
+    ov = db.overlaps if db.overlaps_all is None else db.overlaps_all
+    m = ov.shape[1]
+    out = np.broadcast_to(np.eye(m), (n, m, m))
+    cur = i
+    for d in range(len(db.axes)):
+        if ((i ^ j) >> d) & 1 == 0:
+            continue
+        nxt = cur ^ (1 << d)
+        lower = corners[:, min(cur, nxt)]
+        e = up[lower, d]
+        C = np.where((e >= 0)[:, None, None], ov[np.maximum(e, 0)], np.eye(m))
+        out = out @ (C if nxt > cur else np.swapaxes(C, 1, 2))
+        cur = nxt
+    return out[:, :k, :k]
+
+
+def gram_correction(db: Database, corners: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """S = G^{-1/2} (n, k, k) that makes the interpolated modes mass-orthonormal again.
+
+    The blended basis Phi = sum_c w_c Phi_c (body axes, tracked and sign-aligned) has the
+    Gram matrix G = Phi^T M_body Phi = sum_c w_c^2 I + sum_{c<d} w_c w_d (C_cd + C_cd^T)
+    with C_cd the corners' overlaps (:func:`_corner_overlap`). Where the modes change across
+    the cell (a veering), G falls below I: 6 % of a mode's mass at mid-cell on the shipped
+    unfold, half of it on the spacecraft's 10 deg cells. Phi S = Phi G^{-1/2} is the
+    mass-orthonormal basis nearest Phi in the mass norm (the symmetric, Loewdin
+    orthonormalisation; Higham, Functions of Matrices, Sec. 8.1, the polar decomposition), so
+    that a blended map X becomes X S along its mode axis (issue 12, item 3). On a grid point
+    S = I exactly. M_body does not depend on q (:func:`modal_db.reduced.body_frame_shapes`),
+    so the overlaps give G without the full shapes.
+
+    Parameters
+    ----------
+    corners, w : (n, 2^G) from :func:`locate_many`
+    """
+    n, k = corners.shape[0], db.modes
+    up = _corner_steps(db)
+    nc = corners.shape[1]
+    G = np.einsum("nc,nc->n", w, w)[:, None, None] * np.eye(k)
+    for i in range(nc):
+        for j in range(i + 1, nc):
+            wij = w[:, i] * w[:, j]
+            if not np.any(wij):
+                continue
+            C = _corner_overlap(db, up, corners, i, j)
+            G = G + wij[:, None, None] * (C + np.swapaxes(C, 1, 2))
+    lam, V = np.linalg.eigh(G)
+    if np.any(lam <= 0.0):
+        raise DatabaseError(db.path, "a positive Gram matrix of the interpolated modes (the "
+                            "grid is too coarse for the modes' change across a cell)",
+                            f"eigenvalue {lam.min():.3g}")
+    return np.einsum("nij,nj,nkj->nik", V, 1.0 / np.sqrt(lam), V)
+
+
+def _orthonormalised(out: dict, S: np.ndarray) -> dict:
+    """Every blended map turned by S along its mode axis (:func:`gram_correction`): the point
+    and load maps are Phi-linear on the right (X S), the forcing maps on the left (S X)."""
+    out["point_maps"] = out["point_maps"] @ S[:, None]
+    out["load_maps"] = out["load_maps"] @ S
+    for name in ("rigid_influence", "velocity_influence", "base_influence"):
+        x = out[name]
+        out[name] = np.einsum("nij,nj...->ni...", S, x)
+    return out
+
+
+def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
+           orthonormal: bool = False) -> dict:
     """sum_j w[:, j] data[corners[:, j]] for every mode-indexed field (omega squared first;
-    point maps in body axes with ``frames``, see :func:`interpolate_many`)."""
+    point maps in body axes with ``frames``, see :func:`interpolate_many`); with
+    ``orthonormal``, the maps then made those of a mass-orthonormal basis
+    (:func:`gram_correction`)."""
     out = {}
     for k in MODE_AXIS:
         if k == "residual":
@@ -343,17 +457,21 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None) -> dic
             x = x * x if sq else x
             term = w[:, j].reshape((-1,) + (1,) * (x.ndim - 1)) * x
             acc = term if acc is None else acc + term
-        out[k] = np.sqrt(acc) if sq else body_axes_maps(acc, frames[1], True) if turn else acc
+        out[k] = np.sqrt(acc) if sq else acc
+    if orthonormal:
+        out = _orthonormalised(out, gram_correction(db, corners, w))
+    if frames is not None:
+        out["point_maps"] = body_axes_maps(out["point_maps"], frames[1], True)
     return out
 
 
-def interpolate(db: Database, q: np.ndarray) -> ModalPoint:
+def interpolate(db: Database, q: np.ndarray, orthonormal: bool = False) -> ModalPoint:
     """The tracked modal set at any q inside the grid, multilinear in the cell (see the module
     docstring); joints not on the grid are taken as stored. The same sums as
     :func:`interpolate_many`, over the corners of nonzero weight only."""
     q = np.asarray(q, float).reshape(-1)
     corners, w = locate(db, q)
-    out = {k: v[0] for k, v in _blend(db, corners[None], w[None]).items()}
+    out = {k: v[0] for k, v in _blend(db, corners[None], w[None], None, orthonormal).items()}
     qq = db.q[corners[0]].copy()
     qq[list(db.joint_index)] = q[list(db.joint_index)]
     return ModalPoint(q=qq, point_names=db.point_names, load_names=db.load_names, **out)
@@ -400,10 +518,14 @@ def node_shapes(db: Database) -> np.ndarray:
     return out
 
 
-def interpolate_node_shapes(db: Database, shapes: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Node shapes (N, 6, k) at q, multilinear in the grid cell like :func:`interpolate`."""
-    corners, w = locate(db, q)
-    return np.tensordot(w, shapes[corners], axes=1)
+def interpolate_node_shapes(db: Database, shapes: np.ndarray, q: np.ndarray,
+                            orthonormal: bool = False) -> np.ndarray:
+    """Node shapes (N, 6, k) at q, multilinear in the grid cell like :func:`interpolate`
+    (and, with ``orthonormal``, made mass-orthonormal like its maps), so that drawing
+    ``shapes @ eta`` shows the displacement the integrator's eta stands for."""
+    _, _, corners, w = locate_many(db, np.asarray(q, float).reshape(1, -1))
+    out = np.tensordot(w[0], shapes[corners[0]], axes=1)
+    return out @ gram_correction(db, corners, w)[0] if orthonormal else out
 
 
 @dataclass(frozen=True)

@@ -90,6 +90,9 @@ class DatabaseSpec:
     tracking : TrackingSpec
     refine : RefineSpec or None
         Local refinement, if ``[database.refine]`` is given.
+    turns : tuple of str
+        Joints that only turn the whole flexible structure (:func:`rigid_turn_joints`) and
+        have no grid axis or a one-point one: a slew may turn them to any angle.
     """
 
     joints: tuple[str, ...]
@@ -105,6 +108,7 @@ class DatabaseSpec:
     warm_chain: int
     tracking: TrackingSpec
     refine: RefineSpec | None = None
+    turns: tuple[str, ...] = ()
 
     @property
     def count(self) -> int:
@@ -143,9 +147,15 @@ def parse_database(scen) -> DatabaseSpec:
     if compression > 9:
         raise rd.fail("database.compression", "a gzip level 0-9", compression)
     movable = {j.name: (i, j) for i, j in enumerate(scen.movable)}
-    jt = rd.table(t, "joints", "database", required=True)
-    if not jt:
+    turns = rigid_turn_joints(scen)
+    # Joints that only turn the whole flexible structure need no axis; when no other joint
+    # is left, the grid is the file's configuration alone, a one-point axis of one of them.
+    only_turns = bool(turns) and len(turns) == len(movable)
+    jt = rd.table(t, "joints", "database", required=not only_turns)
+    if not jt and not only_turns:
         raise rd.fail("database.joints", "at least one [database.joints.<name>] table")
+    if not jt:
+        jt = {turns[0]: {"values_deg": [math.degrees(movable[turns[0]][1].angle)]}}
     names, axes = [], []
     for name, at in jt.items():
         p = f"database.joints.{name}"
@@ -174,7 +184,45 @@ def parse_database(scen) -> DatabaseSpec:
         node_shapes=rd.boolean(t, "node_shapes", "database", default=False),
         warm_start=rd.boolean(t, "warm_start", "database", default=True),
         warm_chain=rd.integer(t, "warm_chain", "database", default=WARM_CHAIN, minimum=1),
-        tracking=tracking, refine=_refine(rd, t))
+        tracking=tracking, refine=_refine(rd, t),
+        turns=tuple(j for j in turns if j not in names or len(axes[names.index(j)]) == 1))
+
+
+def rigid_turn_joints(scen) -> tuple[str, ...]:
+    """The revolute joints whose motion only turns the whole flexible structure rigidly, so
+    that the modes, in body axes, do not change along them (issue 12, item 4).
+
+    A joint qualifies when the base is clamped and everything outside its subtree is rigid
+    and locked: rigid bodies only, every joint there without stiffness. Turning the joint
+    then turns the subtree, which holds every flexible body and every elastic joint, about a
+    fixed axis; its own spring, if it has one, turns about its own axis and stays the same.
+    The modal data of such a joint need no grid axis, and a slew may turn it without limit
+    (:func:`maneuver.run.check_within_grid`). A free base does not qualify: turning a
+    subtree moves the system's centre of mass and inertia relative to the hub.
+    """
+    from .specs import RigidSpec
+
+    if scen.base != "clamped":
+        return ()
+    rigid = {b.name for b in scen.bodies if isinstance(b, RigidSpec)}
+    out = []
+    for j in scen.movable:
+        inside = subtree(scen, j.child)
+        outside = [b.name for b in scen.bodies if b.name not in inside]
+        locked = all(k.stiffness is None for k in scen.joints if k.child not in inside)
+        if locked and all(b in rigid for b in outside):
+            out.append(j.name)
+    return tuple(out)
+
+
+def subtree(scen, body: str) -> set[str]:
+    """``body`` and every body below it in the scenario's tree."""
+    out, stack = set(), [body]
+    while stack:
+        b = stack.pop()
+        out.add(b)
+        stack += [k.child for k in scen.joints if k.parent == b]
+    return out
 
 
 def _refine(rd: Reader, t: Mapping) -> RefineSpec | None:

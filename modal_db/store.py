@@ -116,6 +116,8 @@ def spec_to_json(spec: DatabaseSpec) -> str:
                       "veering_mac": spec.tracking.veering_mac}}
     if spec.refine is not None:  # absent otherwise: files built before refinement still match
         d["refine"] = {k: getattr(spec.refine, k) for k in RefineSpec.__dataclass_fields__}
+    if spec.turns:  # the same
+        d["turns"] = list(spec.turns)
     return json.dumps(d, sort_keys=True)
 
 
@@ -127,7 +129,8 @@ def spec_from_json(text: str) -> DatabaseSpec:
         full_shapes=d["full_shapes"], precision=d["precision"], compression=d["compression"],
         node_shapes=d["node_shapes"], warm_start=d["warm_start"], warm_chain=d["warm_chain"],
         tracking=TrackingSpec(**d["tracking"]),
-        refine=RefineSpec(**d["refine"]) if "refine" in d else None)
+        refine=RefineSpec(**d["refine"]) if "refine" in d else None,
+        turns=tuple(d.get("turns", ())))
 
 
 # ---------------------------------------------------------------------------------------------

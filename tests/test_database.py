@@ -451,15 +451,18 @@ def test_rerun_computes_nothing_and_other_grid_is_refused(unfold_db, tmp_path, c
 
 
 def test_midedge_modal_mass_against_the_interpolated_shapes(tmp_path, capsys):
-    """`modal-db info`'s mid-edge modal mass, from the stored overlaps alone, against the
-    interpolated node shapes weighed by the mass matrix assembled at each mid-edge angle
-    (u = T^+ Phi, u^T M(q_mid) u). On the unfold the modes veer near both ends of the grid:
-    6.1 % of mode 6's mass is lost halfway between 85 and 90 deg, 2.9 % of mode 3's between
-    0 and 5 deg. The node shapes are blended in the base frame, which costs a turning body
-    another cos^2(2.5 deg) = 0.19 % of its share: the bound, 0.2 points, is that floor."""
+    """`modal-db info`'s mid-edge modal mass of plain multilinear interpolation, from the
+    stored overlaps alone, against the node shapes blended by hand (no correction) and
+    weighed by the mass matrix assembled at each mid-edge angle (u = T^+ Phi,
+    u^T M(q_mid) u). On the unfold the modes veer near both ends of the grid: 6.1 % of mode
+    6's mass is lost halfway between 85 and 90 deg, 2.9 % of mode 3's between 0 and 5 deg.
+    The node shapes are blended in the base frame, which costs a turning body another
+    cos^2(2.5 deg) = 0.19 % of its share: the bound, 0.2 points, is that floor. The
+    orthonormal interpolation (``[slew] basis = "orthonormal"``, the Gram correction) gives
+    those modes their unit mass back, to the same floor."""
     import shutil
 
-    from modal_db.database import interpolate_node_shapes, midedge_modal_mass, node_shapes
+    from modal_db.database import interpolate_node_shapes, locate, midedge_modal_mass, node_shapes
     path = tmp_path / "unfold.toml"
     shutil.copy(SCENARIOS / "l_beam_unfold.toml", path)
     build_database(path, tmp_path / "unfold.db.h5", progress=False)
@@ -473,10 +476,11 @@ def test_midedge_modal_mass_against_the_interpolated_shapes(tmp_path, capsys):
         a, b = db.edges[e]
         qm = 0.5 * (db.q[a] + db.q[b])
         asm = assemble(st, qm)
-        phi = interpolate_node_shapes(db, shapes, qm).reshape(-1, db.modes)
-        u = np.linalg.lstsq(asm.T.toarray(), phi, rcond=None)[0]
-        measured = (u.T @ (asm.M @ u))[k, k]
-        assert abs(measured - predicted[e, k]) <= 2e-3
+        corners, w = locate(db, qm)
+        for phi, expected in ((np.tensordot(w, shapes[corners], axes=1), predicted[e, k]),
+                              (interpolate_node_shapes(db, shapes, qm, True), 1.0)):
+            u = np.linalg.lstsq(asm.T.toarray(), phi.reshape(-1, db.modes), rcond=None)[0]
+            assert abs((u.T @ (asm.M @ u))[k, k] - expected) <= 2e-3
     assert predicted.min() < 0.95  # the veering is there to be seen
     assert main(["info", str(tmp_path / "unfold.db.h5")]) == 0
     assert f"{predicted.min():.4f} (mode 6" in capsys.readouterr().out
