@@ -8,7 +8,11 @@ Seismol. Soc. Am. 59, 1969; Chopra, Dynamics of Structures, 4th ed., Sec. 5.2 an
     eta'_{i+1} = A' eta_i + B' eta'_i + C' p_i + D' p_{i+1}
 
 It is unconditionally stable and its step is limited only by how well a piecewise-linear p
-describes the load, not by omega.
+describes the load, not by omega. Coupled modal equations ``eta'' + D eta' + K eta = p`` with
+full D and K (the complete model of :mod:`modal_db.inertial`) take the same update for D, K
+frozen over the step: the exponential of the augmented first-order system
+(:func:`coupled_step`; Van Loan, IEEE Trans. Autom. Control 23, 1978), which is the formula
+above when D and K are diagonal.
 
 The full model ``M u'' + C u' + K u = f(t)`` is advanced by the HHT-alpha method (Hilber,
 Hughes & Taylor, Earthquake Eng. Struct. Dyn. 5, 1977), alpha in [-1/3, 0],
@@ -84,6 +88,27 @@ def _undamped_step(w: np.ndarray, k: np.ndarray, dt) -> ModalStep:
     sw = sn / wdt
     return ModalStep(cs, sn / w, (sw - cs) / k, (1.0 - sw) / k, -w * sn, cs,
                      (-1.0 + wdt * sn + cs) / (k * dt), (1.0 - cs) / (k * dt))
+
+
+def coupled_step(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray, dt: float,
+                 eta: np.ndarray, deta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One step of ``eta'' + D eta' + K eta = p(s)``, p linear from p0 to p1 over dt, D and
+    K (k, k) constant over it: exact. With x = [eta; eta'], x' = A x + B p, and
+    y = [x; s; 1], y' = Z y with Z = [[A, B (p1 - p0) / dt, B p0], [0, 0, 1], [0, 0, 0]], so
+    y(dt) = expm(Z dt) y(0) (Van Loan 1978)."""
+    from scipy.linalg import expm
+
+    k = len(eta)
+    Z = np.zeros((2 * k + 2, 2 * k + 2))
+    Z[:k, k:2 * k] = np.eye(k)
+    Z[k:2 * k, :k] = -K
+    Z[k:2 * k, k:2 * k] = -D
+    Z[k:2 * k, 2 * k] = (p1 - p0) / dt
+    Z[k:2 * k, 2 * k + 1] = p0
+    Z[2 * k, 2 * k + 1] = 1.0
+    y0 = np.concatenate([eta, deta, [0.0, 1.0]])
+    y = expm(Z * dt) @ y0
+    return y[:k], y[k:2 * k]
 
 
 def integrate_modal(omega: np.ndarray, zeta: np.ndarray, dt: float, p: np.ndarray,

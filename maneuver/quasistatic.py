@@ -62,7 +62,7 @@ from modal_db.database import (
 )
 from modal_db.modes import DEGENERATE_GAP
 
-from .integrators import ModalStep, modal_step
+from .integrators import ModalStep, coupled_step, modal_step
 
 #: Warning thresholds of the validity monitor (documented in docs/results-format.md).
 THRESHOLDS = {"rate_ratio": 0.1, "basis_change_rate": 0.1, "transfer_loss": 0.05}
@@ -199,7 +199,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            frames: tuple | None = None,
                            a_left: np.ndarray | None = None,
                            load_left: np.ndarray | None = None,
-                           orthonormal: bool = False) -> ModalRun:
+                           orthonormal: bool = False, complete: bool = False) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -225,6 +225,11 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         the next step's (default: a, load_values)
     orthonormal : the interpolated basis made mass-orthonormal (``[slew] basis``,
         :func:`modal_db.database.gram_correction`)
+    complete : the complete linear model (``[slew] model = "complete"``): the gyroscopic,
+        centrifugal, Euler and geometric-stiffness maps of :mod:`modal_db.inertial` couple
+        the modes, and each step is the exact update of the coupled equations with their
+        coefficients at the step's midpoint (:func:`maneuver.integrators.coupled_step`);
+        with ``transfer = "interpolate"`` and a clamped base only
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -284,11 +289,20 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     p_start = p_rec[:-1]
     if nt > 1:
         f, fp = _forced(c, p_start, p_end)
+    if complete:
+        D, K = _coupling(here, zeta_v, v, a, load_values)
+        D_mid = 0.5 * (D[:-1] + D[1:])
+        K_mid = 0.5 * (K[:-1] + _coupling(here, zeta_v, v, a_left, load_left)[1][1:])
+        h = np.diff(t)
     n_max = 0.0
     if on_step is not None:
         on_step(0, eta[0])
     for i in range(nt - 1):
-        eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], f[i], fp[i])
+        if complete:
+            eta[i + 1], deta[i + 1] = coupled_step(D_mid[i], K_mid[i], p_start[i], p_end[i],
+                                                   h[i], eta[i], deta[i])
+        else:
+            eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], f[i], fp[i])
         if refs[i + 1] != refs[i]:
             for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
                 ep, dep, lost, n0, n_max = _transfer(db, table[(x, y)], x, y, eta[i + 1],
@@ -304,7 +318,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         n_max = max(n_max, deta[i + 1] @ deta[i + 1]
                     + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
 
-    eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
+    if complete:
+        eta_dd[:] = p_rec - np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
+    else:
+        eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
     for name, j in zip(points, pidx):
         elastic[name][:] = np.einsum("tck,tk->tc", here["point_maps"][:, j, :3], eta)
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
@@ -315,6 +332,23 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
 
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
                     _warnings(mon, t))
+
+
+def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
+              load_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The complete model's damping and stiffness matrices at n instants, (n, k, k) each
+    (:mod:`modal_db.inertial`): D = 2 Z Omega + sum_i q'_i G_i and
+    K = Omega^2 + sum_i q''_i A_i + sum_ij q'_i q'_j V_ij + sum_l s_l L_l."""
+    w = data["omega"]
+    D = np.einsum("tk,kl->tkl", 2 * zeta * w, np.eye(w.shape[1]))
+    K = np.einsum("tk,kl->tkl", w * w, np.eye(w.shape[1]))
+    if v.shape[1]:
+        D = D + np.einsum("ti,tikl->tkl", v, data["gyro"])
+        K = K + np.einsum("ti,tikl->tkl", a, data["accel_stiffness"])
+        K = K + np.einsum("ti,tj,tijkl->tkl", v, v, data["rate_stiffness"])
+    if load_values.shape[1]:
+        K = K + np.einsum("tl,tlkm->tkm", load_values, data["load_stiffness"])
+    return D, K
 
 
 def _transfer(db: Database, C: np.ndarray, x: int, y: int, e: np.ndarray, de: np.ndarray,

@@ -158,7 +158,9 @@ def _stale_cache(path) -> bool:
 
 
 def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
-    """Stop before integrating if the slew leaves the database grid (joint, time, limit)."""
+    """Stop before integrating if the slew leaves the database grid (joint, time, limit).
+    A joint that turns the structure rigidly and has no grid axis (``db.turns``) may move
+    anywhere (:func:`check_turned_loads`)."""
     for c, name, axis in zip(db.joint_index, db.joints, db.axes):
         if len(axis) == 1 and name in db.turns:  # turns the structure rigidly: any angle
             continue
@@ -179,6 +181,26 @@ def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
             raise ScenarioError(scen.path, f"slew.joints.{name}",
                                 f"no motion: the database holds {name} at "
                                 f"{math.degrees(q0):g} deg", "a moving joint")
+
+
+def check_turned_loads(scen: Scenario, turns: tuple[str, ...], slew: Slew, loads) -> None:
+    """Refuse a load of the slew (``loads``: (LoadSpec, profile) pairs) that acts in the base
+    frame on a body that a joint without a grid axis turns (``turns``,
+    :attr:`modal_db.grid.DatabaseSpec.turns`): that load's modal map changes with the
+    angle, and the database holds it at one."""
+    from modal_db.grid import subtree
+
+    points = {p.name: p.body for p in scen.points}
+    for joint, script in zip(scen.movable, slew.scripts):
+        if joint.name not in turns or all(s.law is None for s in script.segments):
+            continue
+        inside = subtree(scen, joint.child)
+        for spec, _ in loads:
+            if spec.frame == "base" and points.get(spec.point) in inside:
+                raise ScenarioError(scen.path, f"loads.{spec.name}.frame", "\"body\" for a "
+                                    f"load on a body that {joint.name} turns (it has no grid "
+                                    "axis, and a base-frame load's modal forcing changes with "
+                                    f"its angle; or give {joint.name} a grid axis)", spec.frame)
 
 
 def _world_point(st, q, base_q, fid, u_base_axes):
@@ -295,10 +317,12 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
         # is built for it (a refused slew must not cost a build, nor leave a file).
         from modal_db.grid import parse_database
         try:
-            spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in parse_database(scen).axes
-                          if len(a) > 1]
+            spec = parse_database(scen)
+            spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in spec.axes if len(a) > 1]
         except ScenarioError:
-            spec_steps = []  # resolve_database says what is wrong with [database]
+            spec, spec_steps = None, []  # resolve_database says what is wrong with [database]
+        if spec is not None:
+            check_turned_loads(scen, spec.turns, slew, loads)
         time_grid(slew, load_breaks, min(spec_steps) if spec_steps else None, None,
                   scen.path, count_only=True)
         db, how = resolve_database(scen, db_path, log, st_hash)
@@ -378,7 +402,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                  transfer=p.slew.transfer, on_step=stream,
                                  base_acc=p.base_acc, frames=body_frames,
                                  a_left=p.slew.left_accelerations(t, p.a), load_left=left,
-                                 orthonormal=ortho)
+                                 orthonormal=ortho, complete=p.slew.model == "complete")
     frames = None
     if len(p.keep):
         try:

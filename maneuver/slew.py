@@ -58,6 +58,10 @@ LAWS = ("cycloidal", "polynomial-345", "trapezoidal", "jerk-limited")
 #: (:func:`modal_db.database.gram_correction`; measured in docs/slews-and-sweeps.md).
 BASES = ("blended", "orthonormal")
 
+#: ``[slew] model``: the paper's quasistatic modal equations, or the complete linear model
+#: with the inertial coupling maps of :mod:`modal_db.inertial` (issue 12).
+MODELS = ("quasistatic", "complete")
+
 
 @dataclass(frozen=True)
 class PiecewiseLinearAccel:
@@ -286,6 +290,7 @@ class Slew:
     damping_ratio: float = 0.0
     transfer: str = "interpolate"
     basis: str = "blended"
+    model: str = "quasistatic"
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -378,7 +383,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
     rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits",
-                         "basis"))
+                         "basis", "model"))
     duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
@@ -389,6 +394,12 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
     transfer = rd.string(t, "transfer", "slew", default="interpolate",
                          choices=("interpolate", "project"))
     basis = rd.string(t, "basis", "slew", default="blended", choices=BASES)
+    model = rd.string(t, "model", "slew", default="quasistatic", choices=MODELS)
+    if model == "complete" and scen.base == "free":
+        raise rd.fail("slew.model", "\"quasistatic\" for a free base (the maps of the base's "
+                      "angular velocity are not built)", model)
+    if model == "complete" and transfer == "project":
+        raise rd.fail("slew.transfer", "\"interpolate\" with model = \"complete\"", transfer)
     joints_t = rd.table(t, "joints", "slew")
     names = [j.name for j in scen.movable]
     for name in joints_t:
@@ -408,7 +419,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             q, t0 = new[-1].q1, new[-1].t0 + new[-1].T
             w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
-    slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis)
+    slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis, model)
     if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
         if structure is None:
             from modal_db.structure import build_structure

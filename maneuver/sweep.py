@@ -220,11 +220,14 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     from modal_db.grid import parse_database
     from modal_db.structure import build_structure
 
-    from .run import grid_plan, resolve_database, slew_loads
+    from .run import check_turned_loads, grid_plan, resolve_database, slew_loads
     from .slew import parse_slew
 
     st = build_structure(scen)
     slew = parse_slew(scen, st)
+    if slew.model != "quasistatic":
+        raise ScenarioError(scen.path, "slew.model", "'quasistatic' for a sweep (the complete "
+                            "model is not built for batches)", slew.model)
     if slew.transfer != "interpolate":
         raise ScenarioError(scen.path, "slew.transfer", "'interpolate' for a sweep",
                             slew.transfer)
@@ -239,9 +242,12 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     # grid, before a database is opened or built.
     family = sw.family()
     try:
-        steps = [float(np.min(np.abs(np.diff(a)))) for a in parse_database(scen).axes
-                 if len(a) > 1]
-    except ScenarioError:
+        dspec = parse_database(scen)
+        steps = [float(np.min(np.abs(np.diff(a)))) for a in dspec.axes if len(a) > 1]
+        check_turned_loads(scen, dspec.turns, slew, loads)
+    except ScenarioError as exc:
+        if "loads." in exc.field:
+            raise
         steps = []  # resolve_database says what is wrong with [database]
     breaks = [b for _, prof in loads for b in prof.breakpoints]
     total = sum(grid_plan(s, breaks, min(steps) if steps else None, None)[2]

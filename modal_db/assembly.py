@@ -218,12 +218,26 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
 def axial_forces(structure: Structure, asm: Assembly, u: np.ndarray) -> np.ndarray:
     """Axial force of every element (E,), N, tension positive, for reduced displacements u
     (n,) at ``asm``: ``N = EA / L e_x . (u_2 - u_1)`` with e_x the element axis (the
-    displacements read in body axes, where the element axes are stored)."""
+    displacements read in body axes, where the element axes are stored). For u (n, c),
+    c displacement fields at once, (E, c)."""
     model = structure.model
-    ub = (asm.L.T @ (asm.T @ u)).reshape(-1, 6)
+    ub = (asm.L.T @ (asm.T @ u)).reshape(-1, 6, *np.shape(u)[1:])
     n1, n2 = model.elem_dofs[:, 0] // 6, model.elem_dofs[:, 6] // 6
     ex = model.elem_axes[:, :, 0]
-    return model.axial_stiffness * np.einsum("ei,ei->e", ex, ub[n2, :3] - ub[n1, :3])
+    stiff = model.axial_stiffness.reshape(-1, *([1] * (ub.ndim - 2)))
+    return stiff * np.einsum("ei,ei...->e...", ex, ub[n2, :3] - ub[n1, :3])
+
+
+def modal_geometric_stiffness(structure: Structure, asm: Assembly, shapes: np.ndarray
+                              ) -> np.ndarray:
+    """Each element's geometric stiffness per unit axial force in the modes ``shapes``
+    (n, k), shape (E, k, k): ``Phi^T K_G(N) Phi = sum_e N_e B_e``, the same sum as
+    :func:`geometric_stiffness_matrix` taken element by element, so that many stress states
+    cost one contraction each instead of one sparse assembly."""
+    model = structure.model
+    xb = (asm.L.T @ (asm.T @ shapes))  # (6 N, k), body axes
+    xe = xb[model.elem_dofs]  # (E, 12, k)
+    return np.einsum("eak,eab,ebl->ekl", xe, model.kg_body, xe, optimize=True)
 
 
 def geometric_stiffness_matrix(structure: Structure, asm: Assembly, N: np.ndarray

@@ -49,6 +49,7 @@ from . import __version__
 from .assembly import assemble
 from .errors import DatabaseError, ScenarioError
 from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
+from .inertial import inertial_maps
 from .loads import parse_loads
 from .reduced import body_frame_shapes, point_data
 from .refine import Interval, flagged_intervals, level_maps, refine_axes
@@ -138,6 +139,9 @@ def solve_chain(job: dict) -> list[dict]:
                   "rigid_influence": pdata.rigid_influence,
                   "velocity_influence": pdata.velocity_influence,
                   "base_influence": pdata.base_influence, "warm": np.uint8(warm)}
+        maps = inertial_maps(st, asm, V)
+        values.update(gyro=maps.gyro, accel_stiffness=maps.accel_stiffness,
+                      rate_stiffness=maps.rate_stiffness, load_stiffness=maps.load_stiffness)
         if pdata.shapes is not None:
             values["shapes"] = pdata.shapes
         if pdata.node_shapes is not None:

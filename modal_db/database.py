@@ -29,6 +29,7 @@ from .modes import DEGENERATE_GAP
 from .store import (  # MODE_AXIS: the mode axis of each per-point dataset
     MODE_AXIS,
     MODEL_VERSION,
+    PAIR_AXES,
     check_structure,
     loads_hash,
     open_file,
@@ -146,8 +147,8 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
         version = model_version(f)
         if version != MODEL_VERSION:
             raise DatabaseError(path, f"a database of model version {MODEL_VERSION} (rebuild "
-                                "this file: version 2 maps carry the centrifugal load of "
-                                "offset rigid bodies)", f"version {version}")
+                                "this file: version 3 holds the inertial coupling maps)",
+                                f"version {version}")
         if scenario is not None:
             _scenario_check(f, path, scenario, structure_hash)
         spec = spec_from_json(str(f.attrs["spec"]))
@@ -166,6 +167,12 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
             if name != "residual" and name != "omega":
                 moved = moved * sign.reshape(P, spec.modes, *([1] * (moved.ndim - 2)))
             data[name] = np.moveaxis(moved, 1, ax + 1)
+        for name, ax in PAIR_AXES.items():  # k x k maps: order and sign on both axes
+            raw = np.moveaxis(f["points"][name][()], (ax + 1, ax + 2), (1, 2))
+            moved = raw[rows[:, :, None], order[:, :, None], order[:, None, :]]
+            moved = moved * (sign[:, :, None] * sign[:, None, :]).reshape(
+                P, spec.modes, spec.modes, *([1] * (moved.ndim - 3)))
+            data[name] = np.moveaxis(moved, (1, 2), (ax + 1, ax + 2))
         edges = f["grid/edges"][()]
         ov = f["edges/overlap"][()] if len(edges) else np.zeros((0, spec.count, spec.count))
         # With the guard modes: the Gram correction's path products across a cell's
@@ -187,7 +194,8 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
             joints=spec.joints, turns=spec.turns,
             joint_index=tuple(json.loads(str(f.attrs["q_columns"]))),
             axes=spec.axes, q=f["grid/q"][()], modes=spec.modes, data=data, edges=edges,
-            overlaps=tracked, overlaps_all=tracked_all, edge_mac=f["tracking/edge_mac"][()][:, :spec.modes],
+            overlaps=tracked, overlaps_all=tracked_all,
+            edge_mac=f["tracking/edge_mac"][()][:, :spec.modes],
             order=order, sign=sign.astype(np.int8),
             structure_hash=str(f.attrs["structure_hash"]),
             point_names=_strs(f["grid/point_names"]), load_names=_strs(f["grid/load_names"]),
@@ -247,6 +255,8 @@ def align_degenerate(shape: tuple[int, ...], data: dict, edges: np.ndarray,
     for name in ("rigid_influence", "base_influence"):
         data[name] = np.einsum("pki,pk...->pi...", rot, data[name])
     data["velocity_influence"] = np.einsum("pki,pkab->piab", rot, data["velocity_influence"])
+    for name in PAIR_AXES:  # R^T X R on the two mode axes (the last two)
+        data[name] = np.einsum("pki,p...kl,plj->p...ij", rot, data[name], rot)
     for e, (a, b) in enumerate(edges):
         overlaps[e] = rot[a].T @ overlaps[e] @ rot[b]
     return rot
@@ -405,7 +415,7 @@ def gram_correction(db: Database, corners: np.ndarray, w: np.ndarray) -> np.ndar
     ----------
     corners, w : (n, 2^G) from :func:`locate_many`
     """
-    n, k = corners.shape[0], db.modes
+    k = db.modes
     up = _corner_steps(db)
     nc = corners.shape[1]
     G = np.einsum("nc,nc->n", w, w)[:, None, None] * np.eye(k)
@@ -432,6 +442,8 @@ def _orthonormalised(out: dict, S: np.ndarray) -> dict:
     for name in ("rigid_influence", "velocity_influence", "base_influence"):
         x = out[name]
         out[name] = np.einsum("nij,nj...->ni...", S, x)
+    for name in PAIR_AXES:  # S X S on the last two axes
+        out[name] = np.einsum("nij,n...jl,nlm->n...im", S, out[name], S)
     return out
 
 
@@ -442,8 +454,8 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
     ``orthonormal``, the maps then made those of a mass-orthonormal basis
     (:func:`gram_correction`)."""
     out = {}
-    for k in MODE_AXIS:
-        if k == "residual":
+    for k in tuple(MODE_AXIS) + tuple(PAIR_AXES):
+        if k == "residual" or k not in db.data:
             continue
         arr = db.data[k]
         # Corner by corner, in a fixed order: one multiply-add per corner and element.
@@ -471,7 +483,8 @@ def interpolate(db: Database, q: np.ndarray, orthonormal: bool = False) -> Modal
     :func:`interpolate_many`, over the corners of nonzero weight only."""
     q = np.asarray(q, float).reshape(-1)
     corners, w = locate(db, q)
-    out = {k: v[0] for k, v in _blend(db, corners[None], w[None], None, orthonormal).items()}
+    out = {k: v[0] for k, v in _blend(db, corners[None], w[None], None, orthonormal).items()
+           if k in MODE_AXIS}
     qq = db.q[corners[0]].copy()
     qq[list(db.joint_index)] = q[list(db.joint_index)]
     return ModalPoint(q=qq, point_names=db.point_names, load_names=db.load_names, **out)

@@ -152,6 +152,20 @@ def inertia_rate_load(structure: Structure, asm: Assembly, w_a: np.ndarray,
     return out.reshape(6 * structure.n_nodes, m)
 
 
+def jacobians(structure: Structure, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """J (6 N, nq) of :func:`node_jacobian` and dJ (6 N, nq, nq),
+    ``dJ[:, i, j] = dJ[:, i] / dq_j`` by central differences (``FD_STEP``)."""
+    J = node_jacobian(structure, q)
+    nq = q.size
+    dJ = np.zeros((J.shape[0], nq, nq))
+    for j in range(nq):
+        e = np.zeros(nq)
+        e[j] = FD_STEP
+        dJ[:, :, j] = (node_jacobian(structure, q + e)
+                       - node_jacobian(structure, q - e)) / (2 * FD_STEP)
+    return J, dJ
+
+
 def jacobian_field(structure: Structure, asm: Assembly) -> np.ndarray:
     """``T^T M_full J``, shape (n, nq): the reduced inertial load per unit joint acceleration
     (the first block of :func:`inertial_fields`, without the finite differences)."""
@@ -166,13 +180,7 @@ def inertial_fields(structure: Structure, asm: Assembly) -> np.ndarray:
     """
     q = asm.q
     nq = q.size
-    J = node_jacobian(structure, q)
-    dJ = np.zeros((J.shape[0], nq, nq))
-    for j in range(nq):
-        e = np.zeros(nq)
-        e[j] = FD_STEP
-        dJ[:, :, j] = (node_jacobian(structure, q + e)
-                       - node_jacobian(structure, q - e)) / (2 * FD_STEP)
+    J, dJ = jacobians(structure, q)
     R = rigid_field(asm.positions, np.zeros(3))
     fields = np.column_stack([J, dJ.reshape(J.shape[0], nq * nq), R])
     loads = asm.M_full @ fields

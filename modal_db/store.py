@@ -44,8 +44,8 @@ SCHEMA_VERSION = 1
 #: velocity maps carry the velocity-product load of offset rigid bodies
 #: (:func:`modal_db.reduced.inertia_rate_load`). The layout is the same, the numbers are not:
 #: a file of another model version is refused by :func:`modal_db.database.open_database`, and
-#: a cached one is rebuilt.
-MODEL_VERSION = 2
+#: a cached one is rebuilt. 3: the inertial coupling maps (``PAIR_AXES``, :mod:`.inertial`).
+MODEL_VERSION = 3
 
 UNITS = {
     "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",
@@ -56,6 +56,10 @@ UNITS = {
     "base_influence": "kg^0.5 (translations), kg^0.5 m (rotations)",
     "shapes": "kg^-0.5 (mass-normalised)", "node_shapes": "m or rad per unit modal coordinate",
     "overlap": "1 (Phi_a^T M_a Phi_b)",
+    "gyro": "1/rad (2 Phi^T M W_i Phi per unit joint rate)",
+    "accel_stiffness": "1/rad (per unit joint acceleration, s^-2 per rad/s^2)",
+    "rate_stiffness": "1/rad^2 (per unit product of joint rates)",
+    "load_stiffness": "s^-2 per unit load magnitude",
 }
 
 
@@ -160,6 +164,9 @@ def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], 
         "rigid_influence": ((m, lay.nq), "f8"),
         "velocity_influence": ((m, lay.nq, lay.nq), "f8"),
         "base_influence": ((m, 6), "f8"), "warm": ((), "u1"),
+        "gyro": ((lay.nq, m, m), "f8"), "accel_stiffness": ((lay.nq, m, m), "f8"),
+        "rate_stiffness": ((lay.nq, lay.nq, m, m), "f8"),
+        "load_stiffness": ((len(lay.loads), m, m), "f8"),
     }
     if spec.full_shapes:
         out["shapes"] = ((lay.n_dof, m), "f4" if spec.precision == "float32" else "f8")
@@ -262,6 +269,10 @@ def open_file(path: Path, mode: str = "r") -> h5py.File:
 #: Per-point datasets and the axis (after the point axis) that indexes modes.
 MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
              "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0}
+
+#: Per-point k x k maps (:mod:`modal_db.inertial`) and the first of their two mode axes
+#: (after the point axis; the second follows it).
+PAIR_AXES = {"gyro": 1, "accel_stiffness": 1, "rate_stiffness": 2, "load_stiffness": 1}
 
 
 def check_layout(f: h5py.File, path: Path) -> None:

@@ -78,3 +78,31 @@ def test_interpolated_modes_are_mass_orthonormal_at_every_mid_cell(tmp_path, nam
     if name in ("l_beam_unfold", "two_link_arm", "spacecraft_array_slew"):
         # Plain interpolation is far from it there (6 %, 9 %, 50 %): the test can fail.
         assert before > 0.05
+
+
+def test_orthonormal_basis_against_direct_on_the_stiff_unfold(tmp_path):
+    """The measurement behind the default (docs/slews-and-sweeps.md, "The interpolated
+    basis"): on the case-3 unfold in 10 s, whose modes 3 and 4 veer next to the straight
+    beam (4.4 % of their mass lost at mid-edge), the blended basis is 0.23 % of the peak from
+    `direct` (the same equations without interpolation) and the orthonormal one 0.40 %.
+    Bounds 1.3x the achieved figures, and the orthonormal one's floor, so that the
+    documented ranking holds both ways."""
+    import sys
+
+    from maneuver.results import elastic_difference
+    from maneuver.run import run_slew
+    sys.path.insert(0, str(SCENARIOS.parent / "tests"))
+    from unfold_sweep import unfold_variant
+    quiet = dict(log=lambda m: None, fps=None)
+    scen = load_scenario(unfold_variant(tmp_path, 10.0, 3))
+    build_database(scen.path, tmp_path / "db.h5", progress=False)
+    ref = run_slew(scen, "direct", **quiet)
+    blended = elastic_difference(run_slew(scen, "system-modes", str(tmp_path / "db.h5"),
+                                          **quiet), ref, "tip")
+    text = scen.path.read_text().replace("[slew]\n", "[slew]\nbasis = \"orthonormal\"\n", 1)
+    ortho_path = tmp_path / "ortho.toml"
+    ortho_path.write_text(text)
+    ortho = elastic_difference(run_slew(load_scenario(ortho_path), "system-modes",
+                                        str(tmp_path / "db.h5"), **quiet), ref, "tip")
+    assert blended <= 0.0030
+    assert 0.0030 < ortho <= 0.0052
