@@ -291,8 +291,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         f, fp = _forced(c, p_start, p_end)
     if complete:
         D, K = _coupling(here, zeta_v, v, a, load_values)
+        K_end = _coupling(here, zeta_v, v, a_left, load_left)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
-        K_mid = 0.5 * (K[:-1] + _coupling(here, zeta_v, v, a_left, load_left)[1][1:])
+        K_mid = 0.5 * (K[:-1] + K_end[1:])
         h = np.diff(t)
     n_max = 0.0
     if on_step is not None:

@@ -347,6 +347,15 @@ def _shipped(tmp_path: Path, name: str):
             run_slew(scen, "exudyn", **QUIET))
 
 
+def _complete(tmp_path: Path, name: str):
+    """The same system-modes run with ``[slew] model = "complete"`` (after :func:`_shipped`,
+    on its database)."""
+    text = (tmp_path / name).read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
+    p = tmp_path / f"complete_{name}"
+    p.write_text(text)
+    return run_slew(load_scenario(p), "system-modes", str(tmp_path / "db.h5"), **QUIET)
+
+
 def test_fast_unfold_shows_what_the_quasistatic_model_misses(tmp_path):
     # Rate ratio 0.3: system modes (quasistatic) are 12.5 % of the peak from the engine
     # (issue 10 measured 14 % at 2.5 s); the torque 2.0 %. A band, not a bound: the test
@@ -367,11 +376,14 @@ def test_two_link_arm_against_exudyn(tmp_path):
     assert _diff(sm, ex) <= 0.013
     assert _torque_diff(sm, ex, 0) <= 0.045
     assert _torque_diff(sm, ex, 1) <= 0.07
+    # The complete model (issue 12): 0.93 % of the peak; bound 1.2 %.
+    assert _diff(_complete(tmp_path, "two_link_arm.toml"), ex) <= 0.012
 
 
 @pytest.fixture(scope="module")
 def arm3d_runs(tmp_path_factory):
-    return _shipped(tmp_path_factory.mktemp("arm3d"), "arm_3d_slew.toml")
+    d = tmp_path_factory.mktemp("arm3d")
+    return _shipped(d, "arm_3d_slew.toml") + (_complete(d, "arm_3d_slew.toml"),)
 
 
 def test_spatial_arm_against_exudyn(arm3d_runs):
@@ -382,18 +394,23 @@ def test_spatial_arm_against_exudyn(arm3d_runs):
     # changes the shapes, and linear interpolation of them costs 0.68 % of the tip and 4.4 %
     # of the elbow torque against a 2.5 deg grid (the shoulder grid costs nothing: it only
     # turns the arm, test_maneuver.py). Bounds about 1.25x the achieved.
-    sm, ex = arm3d_runs
+    sm, ex, cm = arm3d_runs
     assert np.abs(ex.elastic["tip"][:, 2]).max() > 0.2 * _peak(ex)  # it leaves the plane
     assert _diff(sm, ex, "tip") <= 0.014
     assert _diff(sm, ex, "elbow") <= 0.024
     assert _torque_diff(sm, ex, 0) <= 0.010
     assert _torque_diff(sm, ex, 1) <= 0.07
+    # The complete model (issue 12): achieved 0.70 % (tip) and 0.95 % (elbow), the elbow
+    # torque 4.6 %; bounds 1.25x.
+    assert _diff(cm, ex, "tip") <= 0.0088
+    assert _diff(cm, ex, "elbow") <= 0.012
+    assert _torque_diff(cm, ex, 1) <= 0.058
 
 
 def test_spatial_arm_choice_is_converged(arm3d_runs):
     # Halving the element length and the step: the peak moves by 0.017 % (issue bound
     # 0.3 %), the whole history by 0.14 % of the peak; bounds 0.1 % and 0.3 %.
-    _, ex = arm3d_runs
+    _, ex, _ = arm3d_runs
     assert "3D geometrically exact beams, 16 elements per body" in ex.attrs["engine_settings"]
     scen = load_scenario(SCENARIOS / "arm_3d_slew.toml")
     step = float(np.median(np.diff(ex.t)))
@@ -436,6 +453,18 @@ SWEEP = {  # (case, T): (achieved, bound)
 }
 
 
+# The complete model (``[slew] model = "complete"``, issue 12) on the same sweep: achieved
+# (tip, max |diff| / peak) and bounds about 1.3x. Equal to the quasistatic figures where the
+# deflection is large (case 2 at 5 and 2.5 s: geometric nonlinearity, which neither linear
+# model has), better at case 3, T = 5 s, and worse at T = 2.5 s (0.79 % against 0.47 %).
+COMPLETE_SWEEP = {
+    (2, 40.0): (0.00165, 0.0022), (2, 20.0): (0.00129, 0.0017), (2, 10.0): (0.00405, 0.0053),
+    (2, 5.0): (0.0200, 0.026), (2, 2.5): (0.1383, 0.17),
+    (3, 40.0): (0.00315, 0.0041), (3, 20.0): (0.00402, 0.0053), (3, 10.0): (0.00215, 0.0028),
+    (3, 5.0): (0.00227, 0.003), (3, 2.5): (0.00792, 0.0103),
+}
+
+
 @pytest.fixture(scope="module")
 def sweep_dbs(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweep")
@@ -459,6 +488,11 @@ def test_unfold_rate_sweep(sweep_dbs, case, T):
     if case == 2 and T <= 5.0:
         # The engine sees what the quasistatic model leaves out: the error is real, not noise.
         assert err >= 0.7 * achieved
+    text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
+    path = d / f"complete_{case}_{T:g}.toml"
+    path.write_text(text)
+    cm = run_slew(load_scenario(path), "system-modes", str(dbs[case]), **QUIET)
+    assert _diff(cm, ex) <= COMPLETE_SWEEP[(case, T)][1]
 
 
 assert set(DURATIONS) == {T for _, T in SWEEP}
