@@ -1,5 +1,6 @@
-"""Slew accuracy against the independent engine: system modes and floating-frame, both
-measured against Exudyn, on the unfold rate sweep and every shipped planar slew.
+"""Slew accuracy against the independent engine: system modes (quasistatic and complete)
+and floating-frame, all measured against Exudyn, on the unfold rate sweep, every shipped
+slew and Kane's spin-up at four rates.
 
     .venv/bin/python benchmarks/bench_reference.py [--no-floating] [--update-readme]
 
@@ -7,7 +8,9 @@ Writes benchmarks/results_reference.md (and, with --update-readme, the README's 
 its ``bench_reference`` markers). Each figure is max |diff| / peak of the tip's (or each
 output point's) elastic displacement, at the other method's samples with Exudyn's run
 interpolated there (:func:`maneuver.results.elastic_difference`), and the same for the joint
-torque. The tests (tests/test_exudyn.py) hold the system-modes figures; floating-frame (our
+torque; for the spin-up, of the tip's deflection across the beam in the hub's axes
+(tests/test_spinup.py). The tests (tests/test_exudyn.py, tests/test_spinup.py) hold the
+system-modes figures of both models; floating-frame (our
 own full-order reference: linear in the elastic DOFs, with Coriolis, centrifugal, Euler and
 geometric-stiffness terms since issue 12) stands beside them. It is slow (Newmark with a
 re-assembly per step): ``--no-floating`` leaves it out.
@@ -39,6 +42,17 @@ from modal_db.scenario import load_scenario  # noqa: E402
 QUIET = dict(log=lambda m: None, fps=None)
 SHIPPED = ("l_beam_unfold.toml", "l_beam_unfold_fast.toml", "two_link_arm.toml",
            "spacecraft_array_slew.toml", "arm_3d_slew.toml")
+SPIN_RATES = (0.4, 1.0, 2.0, 6.0)
+
+
+def complete(scen):
+    """The scenario with ``[slew] model = "complete"``, or None where it is not built."""
+    if scen.base == "free":
+        return None
+    text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
+    path = scen.path.with_name(scen.path.stem + "_complete.toml")
+    path.write_text(text)
+    return load_scenario(path)
 
 
 def torque_diff(a, ref) -> float:
@@ -47,9 +61,12 @@ def torque_diff(a, ref) -> float:
                default=0.0)
 
 
-def compare(scen, db: Path, floating: bool) -> dict:
-    ex = run_slew(scen, "exudyn", **QUIET)
+def compare(scen, db: Path, floating: bool, engine=None, diff=None) -> dict:
+    ex = run_slew(scen, "exudyn", **QUIET, engine_options=engine)
     sm = run_slew(scen, "system-modes", str(db), **QUIET)
+    cs = complete(scen)
+    cm = run_slew(cs, "system-modes", str(db), **QUIET) if cs is not None else None
+    diff = diff or elastic_difference
     ff = None
     if floating:
         t0 = time.perf_counter()
@@ -57,15 +74,24 @@ def compare(scen, db: Path, floating: bool) -> dict:
         ff.attrs["wall"] = time.perf_counter() - t0
     out = {"points": {}}
     for p in ex.elastic:
-        out["points"][p] = (elastic_difference(sm, ex, p),
-                            elastic_difference(ff, ex, p) if ff else None,
+        out["points"][p] = (diff(sm, ex, p), diff(cm, ex, p) if cm else None,
+                            diff(ff, ex, p) if ff else None,
                             float(np.linalg.norm(ex.elastic[p], axis=1).max()))
-    out["torque"] = (torque_diff(sm, ex), torque_diff(ff, ex) if ff else None)
+    out["torque"] = (torque_diff(sm, ex), torque_diff(cm, ex) if cm else None,
+                     torque_diff(ff, ex) if ff else None)
     return out
 
 
 def pct(x) -> str:
     return "not run" if x is None else f"{100 * x:.2f} %"
+
+
+def row(label: str, ratio: str, point: str, r: dict, vals) -> str:
+    qs, cm, ff, peak = vals
+    tq = r["torque"]
+    return (f"| {label} | {ratio} | {point} | {peak:.3g} | {pct(qs)} | "
+            f"{pct(cm) if cm is not None else 'not built'} | {pct(ff)} | "
+            f"{pct(tq[0])} / {pct(tq[1]) if tq[1] is not None else '-'} / {pct(tq[2])} |")
 
 
 def main() -> int:
@@ -74,9 +100,9 @@ def main() -> int:
     ap.add_argument("--update-readme", action="store_true")
     args = ap.parse_args()
     floating = not args.no_floating
-    rows = ["| slew | rate ratio | output | peak [m] | system modes vs Exudyn | "
-            "floating-frame vs Exudyn | torque: system modes / floating-frame |",
-            "|---|---|---|---|---|---|---|"]
+    rows = ["| slew | rate ratio | output | peak [m] | system modes, quasistatic | "
+            "system modes, complete | floating-frame | torque: quasistatic / complete / "
+            "floating-frame |", "|---|---|---|---|---|---|---|---|"]
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         for case in CASES:
@@ -85,18 +111,30 @@ def main() -> int:
             f1 = float(open_database(db).data["omega"][:, 0].min() / (2 * np.pi))
             for T in DURATIONS:
                 r = compare(load_scenario(unfold_variant(d, T, case)), db, floating)
-                (sm, ff, peak), = r["points"].values()
-                rows.append(f"| unfold, case {case}, T = {T:g} s | {rate_ratio(T, f1):.3g} | "
-                            f"tip | {peak:.3g} | {pct(sm)} | {pct(ff)} | "
-                            f"{pct(r['torque'][0])} / {pct(r['torque'][1])} |")
+                vals, = r["points"].values()
+                rows.append(row(f"unfold, case {case}, T = {T:g} s", f"{rate_ratio(T, f1):.3g}",
+                                "tip", r, vals))
                 print(rows[-1], flush=True)
         for name in SHIPPED:
             p = Path(shutil.copy(ROOT / "scenarios" / name, d / name))
             build_database(p, d / (name + ".h5"), progress=False)
             r = compare(load_scenario(p), d / (name + ".h5"), floating)
-            for point, (sm, ff, peak) in r["points"].items():
-                rows.append(f"| `{name}` | | {point} | {peak:.3g} | {pct(sm)} | {pct(ff)} | "
-                            f"{pct(r['torque'][0])} / {pct(r['torque'][1])} |")
+            for point, vals in r["points"].items():
+                rows.append(row(f"`{name}`", "", point, r, vals))
+                print(rows[-1], flush=True)
+        from test_spinup import _error, variant  # the spin-up's own variants and measure
+
+        from maneuver.slew import parse_slew
+        db = d / "kane.h5"
+        build_database(variant(d, SPIN_RATES[0]), db, progress=False)
+        for W in SPIN_RATES:
+            scen = load_scenario(variant(d, W))
+            slew = parse_slew(scen)
+            r = compare(scen, db, floating, {"step": 0.0025},
+                        lambda a, b, p, slew=slew: _error(a, b, slew))
+            for vals in r["points"].values():
+                rows.append(row(f"Kane spin-up, W = {W:g} rad/s", f"{W / 3.798:.3g}",
+                                "tip, across", r, vals))
                 print(rows[-1], flush=True)
     text = ("Command: `.venv/bin/python benchmarks/bench_reference.py`"
             + (" --no-floating" if not floating else "") + ". Max |diff| / peak of the "

@@ -111,7 +111,9 @@ def test_a_database_of_an_older_model_is_refused_or_rebuilt(good, tmp_path, capf
     out = tmp_path / "r.h5"
     assert maneuver(["run", str(scen), "--db", str(old), "-o", str(out), "--fps", "0"]) == 2
     err = capfd.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "old.db.h5" in err and "model version 2" in err
+    from modal_db.store import MODEL_VERSION
+    assert len(err.splitlines()) == 1 and "old.db.h5" in err
+    assert f"model version {MODEL_VERSION}" in err
     assert not out.exists() and old.read_bytes() == before
     cached = tmp_path / "two_link_arm.toml"
     shutil.copy(scen, cached)
@@ -119,4 +121,4 @@ def test_a_database_of_an_older_model_is_refused_or_rebuilt(good, tmp_path, capf
     assert maneuver(["run", str(cached), "-o", str(out), "--fps", "0"]) == 0
     assert "rebuilding the cached database" in capfd.readouterr().err
     with h5py.File(tmp_path / "two_link_arm.db.h5") as f:
-        assert int(f.attrs["model_version"]) == 2
+        assert int(f.attrs["model_version"]) == MODEL_VERSION
