@@ -190,6 +190,11 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     T = sp.csr_matrix((model.T.values(nodes_world, axis, point), model.T.indices,
                        model.T.indptr), shape=model.T.shape)
     Tb = (L.T @ T).tocsr()
+    if model.constraint is not None:
+        # The bodies' own constraints act in body axes (modal_db.constraints): their
+        # coordinates are the node DOFs turned into body axes and the relative scalars.
+        Tb = (model.constraint @ sp.vstack([Tb, model.scalar_select]).tocsr()).tocsr()
+        T = (L @ Tb).tocsr()
     Tbt = Tb.T.tocsr()
     ncol = model.n
     jc = model.joint_cols

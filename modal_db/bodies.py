@@ -21,7 +21,10 @@ from .mesh import BodyMesh
 
 
 def local_element_matrices(mesh: BodyMesh) -> tuple[np.ndarray, np.ndarray]:
-    """Element-frame k and m of a body's elements, shape (e, 12, 12) each."""
+    """Element-frame k and m of a body's elements, shape (e, 12, 12) each: the mesh's own
+    (a Nastran deck's) or the frame elements of its sections."""
+    if mesh.element_matrices is not None:
+        return mesh.element_matrices[0], mesh.element_matrices[1]
     if len(mesh.elements) == 0:
         return np.zeros((0, 12, 12)), np.zeros((0, 12, 12))
     L = np.linalg.norm(mesh.nodes[mesh.elements[:, 1]] - mesh.nodes[mesh.elements[:, 0]], axis=1)
@@ -59,7 +62,9 @@ def inertia_matrix(mass: float, r: np.ndarray, Jc: np.ndarray) -> np.ndarray:
 
 
 def body_matrices(mesh: BodyMesh, R: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """Stiffness and mass of one body alone (6 DOF per node), axes rotated by R (body to base).
+    """Stiffness and mass of one body alone (6 DOF per node), axes rotated by R (body to base):
+    its elements, rigid inertias and any stiffness and mass given directly. The body's
+    constraint (:mod:`modal_db.constraints`) is not applied.
 
     Returns
     -------
@@ -82,7 +87,14 @@ def body_matrices(mesh: BodyMesh, R: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_
         mv.append(blk.ravel())
     M = sp.coo_matrix((np.concatenate(mv), (np.concatenate(mr), np.concatenate(mc))),
                       shape=(n, n))
-    return K.tocsr(), M.tocsr()
+    K, M = K.tocsr(), M.tocsr()
+    if mesh.direct_stiffness is not None or mesh.direct_mass is not None:
+        Lb = sp.block_diag([R] * (2 * mesh.n_nodes), format="csr")
+        if mesh.direct_stiffness is not None:
+            K = (K + Lb @ mesh.direct_stiffness @ Lb.T).tocsr()
+        if mesh.direct_mass is not None:
+            M = (M + Lb @ mesh.direct_mass @ Lb.T).tocsr()
+    return K, M
 
 
 def rigid_field(positions: np.ndarray, about: np.ndarray) -> np.ndarray:

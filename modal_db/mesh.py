@@ -5,16 +5,24 @@ configuration: node positions in the body frame, element connectivity, sections 
 axes. Beams get a uniform mesh with extra nodes where points or attachments fall between
 nodes; lattices are generated from their parameters; a rigid body is a single node at its
 frame origin carrying its inertia. Nothing here knows about joints or Pinocchio.
+
+Bodies read from other tools carry more than sections: a Nastran deck's elements bring their
+own element matrices (Nastran's mass conventions, :mod:`modal_db.nastran_mesh`), its springs
+and exported matrices a stiffness and mass given directly in body axes (a superelement,
+:mod:`modal_db.matrices`), and its rigid links or a matrix file's missing DOFs a constraint
+(:mod:`modal_db.constraints`). These fields are None for the bodies of a TOML scenario.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from .beams import Section
 from .scenario import BeamSpec, LatticeSpec, RigidSpec
+from .specs import MatricesSpec, NastranSpec
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,20 @@ class BodyMesh:
         whole root face for a lattice.
     inertias : tuple of Inertia
         Rigid inertias (the rigid body itself, point masses) carried by nodes.
+    element_matrices : (k, m, kg) or None
+        Element-axis stiffness, mass and geometric stiffness per unit axial force of every
+        element, each (e, 12, 12), when the elements are not the frame elements of their
+        sections (a Nastran deck's); None: from ``sections`` (:mod:`modal_db.beams`).
+    direct_stiffness, direct_mass : csr_matrix (6 n, 6 n) or None
+        Stiffness and mass given directly, body axes, added to the elements' (a deck's
+        springs, exported matrices).
+    constraint : modal_db.constraints.BodyConstraint or None
+        The body's DOFs from its coordinates (rigid links, missing or massless DOFs).
+    node_ids : tuple of int or None
+        The file's ids of the nodes (GRID ids), for messages; None for TOML bodies.
+    links : ndarray of int, shape (l, 2), or None
+        Node pairs drawn as lines besides the elements: a deck's rigid links, the stiffness
+        couplings of exported matrices.
     """
 
     name: str
@@ -56,10 +78,32 @@ class BodyMesh:
     axes: np.ndarray
     root_nodes: np.ndarray
     inertias: tuple[Inertia, ...]
+    element_matrices: tuple | None = None
+    direct_stiffness: sp.csr_matrix | None = None
+    direct_mass: sp.csr_matrix | None = None
+    constraint: object | None = None
+    node_ids: tuple[int, ...] | None = None
+    links: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
         return self.nodes.shape[0]
+
+    @property
+    def flexible(self) -> bool:
+        """Elements or a stiffness of its own (a rigid body has neither)."""
+        return len(self.elements) > 0 or self.direct_stiffness is not None
+
+    @property
+    def edges(self) -> np.ndarray:
+        """Node pairs to draw, shape (k, 2): the elements, then the links."""
+        if self.links is None or not len(self.links):
+            return self.elements
+        return np.concatenate([self.elements.reshape(-1, 2), self.links]).astype(int)
+
+    def node_name(self, i: int) -> str:
+        """How a message names node i: ``GRID 12`` for a file's node, ``node 3`` otherwise."""
+        return f"GRID {self.node_ids[i]}" if self.node_ids is not None else f"node {i}"
 
     def nearest_node(self, point: np.ndarray) -> int:
         """Index of the node nearest ``point`` (body frame, m)."""
@@ -158,10 +202,15 @@ def body_mesh(spec, stations: list[float]) -> BodyMesh:
         return rigid_mesh(spec)
     if isinstance(spec, LatticeSpec):
         return lattice_mesh(spec)
+    if isinstance(spec, NastranSpec):
+        from .nastran_mesh import deck_mesh
+        return deck_mesh(spec)
+    if isinstance(spec, MatricesSpec):
+        from .matrices import matrices_mesh
+        return matrices_mesh(spec)
     raise TypeError(f"unknown body spec {type(spec).__name__}")
 
 
 def with_inertias(mesh: BodyMesh, extra: list[Inertia]) -> BodyMesh:
     """The same mesh carrying more rigid inertias."""
-    return BodyMesh(mesh.name, mesh.nodes, mesh.elements, mesh.sections, mesh.axes,
-                    mesh.root_nodes, mesh.inertias + tuple(extra))
+    return replace(mesh, inertias=mesh.inertias + tuple(extra))

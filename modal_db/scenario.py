@@ -27,6 +27,8 @@ from .specs import (
     ComponentSpec,
     JointSpec,
     LatticeSpec,
+    MatricesSpec,
+    NastranSpec,
     PointMassSpec,
     PointSpec,
     ReferenceSet,
@@ -36,7 +38,7 @@ from .specs import (
 
 BASE_TYPES = ("clamped", "free")
 JOINT_TYPES = ("revolute", "fixed")
-BODY_TYPES = ("beam", "rigid", "lattice")
+BODY_TYPES = ("beam", "rigid", "lattice", "nastran", "matrices")
 INTERFACES = ("clamped", "clamped-outboard-inertia", "clamped-outboard-rigid", "free",
               "craig-bampton")
 
@@ -103,13 +105,15 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
 
         bodies, joints = tree_from_urdf(urdf, bodies_t, joints_t, rd, read_beam)
     else:
-        bodies = tuple(_body(rd, n, t) for n, t in _named_tables(rd, bodies_t, "bodies"))
+        bodies = tuple(_body(rd, n, t, path.parent)
+                       for n, t in _named_tables(rd, bodies_t, "bodies"))
         joints = tuple(_joint(rd, n, t) for n, t in _named_tables(rd, joints_t, "joints"))
     if not bodies:
         raise rd.fail("bodies", "at least one body")
     body_names = [b.name for b in bodies]
+    joints = tuple(_grid_attachment(rd, j, bodies) for j in joints)
 
-    points = tuple(_point(rd, n, t, body_names)
+    points = tuple(_point(rd, n, t, bodies)
                    for n, t in _named_tables(rd, rd.table(data, "points", ""), "points"))
     point_masses = tuple(
         _point_mass(rd, n, t, body_names, points)
@@ -251,11 +255,17 @@ def read_inertia(rd: Reader, t: Mapping, key: str, p: str) -> tuple:
     return tuple(tuple(r) for r in m)
 
 
-def _body(rd: Reader, name: str, t: Mapping):
+def _body(rd: Reader, name: str, t: Mapping, folder: Path):
     p = f"bodies.{name}"
     kind = rd.string(t, "type", p, choices=BODY_TYPES)
     if kind == "beam":
         return read_beam(rd, name, t, p)
+    if kind == "nastran":
+        from .nastran import read_deck_body  # pyNastran only for scenarios with decks
+        return read_deck_body(rd, name, t, p, folder)
+    if kind == "matrices":
+        from .matrices import read_matrices_body
+        return read_matrices_body(rd, name, t, p, folder)
     if kind == "rigid":
         rd.known(t, p, ("type", "mass", "center_of_mass", "inertia", "shape"))
         shape = rd.table(t, "shape", p)
@@ -294,13 +304,21 @@ def _check_shape(rd: Reader, shape: Mapping, p: str) -> None:
     rd.vector(shape, "center", p, default=(0.0, 0.0, 0.0))
 
 
+class GridRef(int):
+    """A joint's ``grid`` until it is resolved to the parent's grid position."""
+
+
 def _joint(rd: Reader, name: str, t: Mapping) -> JointSpec:
     p = f"joints.{name}"
-    rd.known(t, p, ("type", "parent", "child", "at", "rpy_deg", "axis", "angle_deg",
+    rd.known(t, p, ("type", "parent", "child", "at", "grid", "rpy_deg", "axis", "angle_deg",
                     "stiffness", "limits_deg"))
     kind = rd.string(t, "type", p, choices=JOINT_TYPES)
     at = t.get("at", [0.0, 0.0, 0.0])
-    if not isinstance(at, str):
+    if "grid" in t:
+        if "at" in t:
+            raise rd.fail(f"{p}.grid", "either 'at' or 'grid', not both", t["grid"])
+        at = GridRef(rd.integer(t, "grid", p, minimum=1))
+    elif not isinstance(at, str):
         at = rd.vector(t, "at", p, default=(0.0, 0.0, 0.0), unit="m")
     rpy = tuple(math.radians(v) for v in rd.vector(t, "rpy_deg", p, default=(0.0, 0.0, 0.0)))
     axis = _unit(rd, t, "axis", p, (0.0, 0.0, 1.0))
@@ -323,12 +341,42 @@ def _joint(rd: Reader, name: str, t: Mapping) -> JointSpec:
                      limits=(math.radians(limits[0]), math.radians(limits[1])))
 
 
-def _point(rd: Reader, name: str, t: Mapping, bodies: list[str]) -> PointSpec:
+def _grid_position(rd: Reader, spec, grid: int, field: str) -> tuple[float, float, float]:
+    """The position (m, body frame) of a grid of a Nastran or matrices body."""
+    if not isinstance(spec, (NastranSpec, MatricesSpec)):
+        raise rd.fail(field, "'at' (a grid only on a nastran or matrices body, and "
+                      f"{spec.name!r} is neither)", grid)
+    x = spec.grid_position(grid)
+    if x is None:
+        where = spec.file.name if isinstance(spec, NastranSpec) else "its nodes table"
+        raise rd.fail(field, f"a grid of {spec.name!r} ({where})", grid)
+    return tuple(x)
+
+
+def _grid_attachment(rd: Reader, j: JointSpec, bodies) -> JointSpec:
+    if not isinstance(j.at, GridRef):
+        return j
+    field = f"joints.{j.name}.grid"
+    spec = next((b for b in bodies if b.name == j.parent), None)
+    if spec is None:
+        raise rd.fail(field, "a grid of the parent body; the parent must be a nastran or "
+                      "matrices body", int(j.at))
+    return JointSpec(**{**j.__dict__, "at": _grid_position(rd, spec, int(j.at), field)})
+
+
+def _point(rd: Reader, name: str, t: Mapping, bodies) -> PointSpec:
     p = f"points.{name}"
-    rd.known(t, p, ("body", "at"))
+    rd.known(t, p, ("body", "at", "grid"))
     body = rd.string(t, "body", p)
-    if body not in bodies:
-        raise rd.fail(f"{p}.body", "the name of a body: " + ", ".join(bodies), body)
+    names = [b.name for b in bodies]
+    if body not in names:
+        raise rd.fail(f"{p}.body", "the name of a body: " + ", ".join(names), body)
+    if "grid" in t:
+        if "at" in t:
+            raise rd.fail(f"{p}.grid", "either 'at' or 'grid', not both", t["grid"])
+        at = _grid_position(rd, bodies[names.index(body)],
+                            rd.integer(t, "grid", p, minimum=1), f"{p}.grid")
+        return PointSpec(name, body, at)
     return PointSpec(name, body, rd.vector(t, "at", p, unit="m"))
 
 
@@ -443,6 +491,11 @@ def _check_planar(rd: Reader, scen: Scenario) -> None:
         if isinstance(b, RigidSpec) and abs(b.com[2]) > 1e-9:
             raise rd.fail(f"bodies.{b.name}.center_of_mass", "z = 0 in a planar structure",
                           list(b.com))
+        if isinstance(b, NastranSpec):
+            _check_planar_deck(b)
+        if isinstance(b, MatricesSpec):
+            from .matrices import check_planar
+            check_planar(b)
     for pt in scen.points:
         if abs(pt.at[2]) > 1e-9:
             raise rd.fail(f"points.{pt.name}.at", "z = 0 in a planar structure", list(pt.at))
@@ -451,6 +504,24 @@ def _check_planar(rd: Reader, scen: Scenario) -> None:
             raise rd.fail(f"point_masses.{pm.name}.at", "z = 0 in a planar structure",
                           list(pm.at))
 
+
+
+def _check_planar_deck(b: NastranSpec) -> None:
+    """A deck in a planar structure: grids in the x-y plane, bars bending in it about their
+    z axis (element y in the plane), no mass centre off the plane."""
+    src = Reader(b.file)
+    for gid, x in zip(b.grid_ids, b.positions):
+        if abs(x[2]) > 1e-9:
+            raise src.fail(f"GRID {gid}", "z = 0 in the body frame (a planar structure)",
+                           list(x))
+    for e in b.elements:
+        if e.kind == "bar" and abs(e.y_axis[2]) > 1e-9:
+            raise src.fail(f"{e.card} {e.eid}", "an orientation vector in the x-y plane (a "
+                           "planar structure bends about the element z axis)", list(e.y_axis))
+    for m in b.masses:
+        if abs(m.offset[2]) > 1e-9:
+            raise src.fail(f"{m.card} {m.eid}", "a centre of mass at z = 0 (a planar "
+                           "structure)", list(m.offset))
 
 
 def _reference(rd: Reader, t: Mapping, p: str) -> ReferenceSet:

@@ -61,6 +61,171 @@ class LatticeSpec:
 
 
 @dataclass(frozen=True)
+class DeckElement:
+    """One bar, beam or rod of a Nastran deck, in SI units (see :mod:`modal_db.nastran`).
+
+    ``kind`` is ``"bar"`` (CBAR, CBEAM: axial, torsion, two bending planes) or ``"rod"``
+    (CROD, CONROD: axial and torsion only). ``nodes`` are the indices of GA and GB in the
+    body's grid order; ``y_axis`` the element y axis in the body frame (unit, normal to the
+    element; the v vector of the card made normal). ``I1`` bends in plane 1 (element x-y,
+    about element z), ``I2`` in plane 2. ``k1``, ``k2`` are the shear area factors of planes
+    1 and 2, None for no shear flexibility. ``nsm`` is the nonstructural mass, kg/m.
+    """
+
+    card: str
+    eid: int
+    kind: str
+    nodes: tuple[int, int]
+    y_axis: tuple[float, float, float]
+    E: float
+    G: float
+    A: float
+    I1: float
+    I2: float
+    J: float
+    rho: float
+    nsm: float
+    k1: float | None
+    k2: float | None
+
+
+@dataclass(frozen=True)
+class DeckMass:
+    """A CONM2, or a CONM1 of a rigid body's form: mass (kg) at node ``node``, its centre of
+    mass at ``offset`` from the node (m, body frame) and its inertia about the centre of mass
+    (kg m^2, body axes)."""
+
+    card: str
+    eid: int
+    node: int
+    mass: float
+    offset: tuple[float, float, float]
+    inertia: tuple[tuple[float, float, float], ...]
+
+
+@dataclass(frozen=True)
+class DeckLink:
+    """An RBE2: the dependent nodes follow the independent node rigidly in ``components``
+    (0-5: the card's CM digits 1-6 less one, body axes)."""
+
+    eid: int
+    independent: int
+    dependent: tuple[int, ...]
+    components: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class DeckSpring:
+    """A CELAS1 or CELAS2 between two coincident nodes on one component (0-5, body axes),
+    stiffness N/m or N m/rad."""
+
+    card: str
+    eid: int
+    nodes: tuple[int, int]
+    component: int
+    stiffness: float
+
+
+@dataclass(frozen=True)
+class NastranSpec:
+    """A body read from a Nastran bulk data deck (``type = "nastran"``), in SI units.
+
+    The body frame is the deck's basic coordinate system moved to ``root_grid``: node 0 is
+    the root grid, at the origin, the other grids follow in increasing id.
+
+    Attributes
+    ----------
+    name, file : the body's name and the deck it was read from
+    units : the deck's declared unit system (``modal_db.units.UnitSystem``)
+    root_grid : the GRID id that the parent joint holds
+    coupled_mass : PARAM,COUPMASS > 0 (consistent element mass); else lumped, Nastran's
+        default
+    wtmass : PARAM,WTMASS (already applied to every mass below)
+    grid_ids : (n,) GRID ids, node order
+    positions : (n, 3) m, body frame
+    elements, masses, links, springs : the cards, as :class:`DeckElement`,
+        :class:`DeckMass`, :class:`DeckLink`, :class:`DeckSpring`
+    notes : what was read and ignored (SPCs, loads, parameters), one line each
+    """
+
+    name: str
+    file: Path
+    units: object
+    root_grid: int
+    coupled_mass: bool
+    wtmass: float
+    grid_ids: tuple[int, ...]
+    positions: tuple[tuple[float, float, float], ...]
+    elements: tuple[DeckElement, ...]
+    masses: tuple[DeckMass, ...]
+    links: tuple[DeckLink, ...]
+    springs: tuple[DeckSpring, ...]
+    notes: tuple[str, ...] = ()
+
+    def canonical(self) -> dict:
+        """What identifies the body for the structure hash: every field but the deck's path
+        and the notes (the same deck elsewhere is the same structure)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__
+                if k not in ("file", "notes")}
+
+    def grid_position(self, grid: int) -> tuple[float, float, float] | None:
+        """Position (m, body frame) of GRID ``grid``, None if the deck has none."""
+        try:
+            return self.positions[self.grid_ids.index(grid)]
+        except ValueError:
+            return None
+
+
+@dataclass(frozen=True, eq=False)
+class MatricesSpec:
+    """A body given by its stiffness and mass matrices (``type = "matrices"``), in SI units
+    and body axes (see :mod:`modal_db.matrices`).
+
+    The body frame is the coordinate table's frame moved to the root node: node 0 is the
+    root node, at the origin, the other nodes follow in the table's order.
+
+    Attributes
+    ----------
+    name : str
+    files : mapping field -> Path of every file read (stiffness, mass, nodes, dof_map)
+    units : the files' declared unit system (``modal_db.units.UnitSystem``)
+    root_node : the node id that the parent joint holds
+    node_ids : (n,) ids of the coordinate table, node order
+    positions : (n, 3) m, body frame
+    dofs : (m,) int, the body DOF (6 node + component) of every matrix row
+    K, M : csr_matrix (m, m), N/m ... and kg ..., the rows in ``dofs`` order
+    digest : SHA-256 of the files' content, what the structure hash uses instead of the
+        matrices
+    """
+
+    name: str
+    files: Mapping
+    units: object
+    root_node: int
+    node_ids: tuple[int, ...]
+    positions: np.ndarray
+    dofs: np.ndarray
+    K: object
+    M: object
+    digest: str
+
+    def grid_position(self, grid: int) -> tuple[float, float, float] | None:
+        """Position (m, body frame) of node ``grid``, None if the table has none."""
+        try:
+            return tuple(float(v) for v in self.positions[self.node_ids.index(grid)])
+        except ValueError:
+            return None
+
+    def canonical(self) -> dict:
+        """What identifies the body for the structure hash: its fields, the matrices by
+        their files' digest (hashing every entry of a large K would cost more than the
+        build's first point)."""
+        return {"name": self.name, "units": self.units, "root_node": self.root_node,
+                "node_ids": list(self.node_ids), "positions": self.positions,
+                "dofs": self.dofs, "digest": self.digest}
+
+
+@dataclass(frozen=True)
 class PointMassSpec:
     """A concentrated mass (kg) with optional rotary inertia (kg m^2 about its own centre),
     at a point of a body (m, body frame)."""

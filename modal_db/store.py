@@ -72,6 +72,8 @@ def _canon(obj):
         return _canon(obj.tolist())
     if isinstance(obj, float):
         return repr(obj)  # exact, platform independent
+    if hasattr(obj, "canonical"):  # a body that says what identifies it (a file's digest)
+        return _canon(obj.canonical())
     if hasattr(obj, "__dataclass_fields__"):
         return {k: _canon(getattr(obj, k)) for k in obj.__dataclass_fields__}
     return obj

@@ -9,15 +9,18 @@ once, and nothing here depends on the configuration.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .bodies import rigid_inertia
+from .bodies import body_matrices, rigid_inertia
+from .constraints import ConstraintError, condensed, identity
+from .errors import ScenarioError
 from .frames import BASE
 from .kinematics import Tree, build_tree
 from .mesh import BodyMesh, Inertia, body_mesh, with_inertias
 from .scenario import BeamSpec, Scenario
+from .specs import MatricesSpec, NastranSpec
 from .topology import AssemblyModel, build_model
 
 
@@ -116,11 +119,60 @@ def build_structure(scen: Scenario) -> Structure:
             attachments.append(Attachment(j.name, BASE, j.child, -1, np.zeros(3)))
         else:
             pm = meshes[j.parent]
-            i = pm.nearest_node(j.at)
+            i = _attachment_node(scen, j, pm)
             attachments.append(Attachment(j.name, j.parent, j.child, offsets[j.parent] + i,
                                           np.array(j.at) - pm.nodes[i]))
 
     tree = build_tree(scen, {k: m.nodes for k, m in meshes.items()},
                       {k: rigid_inertia(m) for k, m in meshes.items()})
+    for b in scen.bodies:
+        if isinstance(b, (NastranSpec, MatricesSpec)):
+            keep = set(int(r) for r in meshes[b.name].root_nodes)
+            keep |= {a.parent_node - offsets[b.name] for a in attachments
+                     if a.parent == b.name}
+            meshes[b.name] = _condensed(scen, b, meshes[b.name], keep)
     model = build_model(scen, meshes, offsets, attachments)
     return Structure(scen, meshes, offsets, tuple(attachments), tree, model)
+
+
+def _source(spec) -> str:
+    """The file a body of another tool came from, for messages."""
+    return str(spec.file if isinstance(spec, NastranSpec) else spec.files["stiffness"])
+
+
+def _attachment_node(scen: Scenario, joint, mesh: BodyMesh) -> int:
+    """The parent's node a joint holds: the node nearest its point, or, if that node follows
+    another rigidly (a deck's RBE2 dependent), that other node; a node whose DOFs are partly
+    free of the link or missing is refused."""
+    i = mesh.nearest_node(joint.at)
+    con = mesh.constraint
+    if con is None or not con.dependent[i].any():
+        return i
+    if con.follows[i] >= 0:
+        return int(con.follows[i])
+    raise ScenarioError(_source(scen.body(joint.parent)), f"joints.{joint.name}",
+                        f"an attachment at a grid with all six DOFs ({mesh.node_name(i)} is "
+                        "partly free of its rigid link, or has DOFs the body does not have)")
+
+
+def _condensed(scen: Scenario, spec, mesh: BodyMesh, keep: set[int]) -> BodyMesh:
+    """The mesh of a body from another tool with its massless coordinates condensed
+    (:func:`modal_db.constraints.condensed`), ``keep`` the attachment nodes."""
+    K, M = body_matrices(mesh, np.eye(3))
+    con = mesh.constraint if mesh.constraint is not None else identity(mesh.n_nodes)
+    for k in keep:
+        if con.dependent[k].any():
+            raise ScenarioError(_source(spec), f"bodies.{spec.name}",
+                                f"a root at a grid with all six DOFs ({mesh.node_name(k)} "
+                                "is a dependent grid of a rigid link, or has DOFs the body "
+                                "does not have)")
+    try:
+        out = condensed(con, K, M, keep)
+    except ConstraintError as exc:
+        where = mesh.node_name(exc.node) + ": " if exc.node >= 0 else ""
+        raise ScenarioError(_source(spec), f"bodies.{spec.name}",
+                            f"a body whose DOFs can be condensed ({where}{exc.what})"
+                            ) from None
+    if out is con and mesh.constraint is None:
+        return mesh
+    return replace(mesh, constraint=out)

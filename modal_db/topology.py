@@ -28,7 +28,14 @@ The constraint map (e.g. Cook et al., Concepts and Applications of FEA, 4th ed.,
   has no DOF at all.
 
 The column order is topological: for each joint, its elastic rotation (if any), then the
-child's master nodes in order, 6 (or 3) DOFs each.
+child's master nodes in order, 6 (or 3) DOFs each, then the child's relative scalars.
+
+A body with a constraint of its own (a Nastran deck's rigid links, the DOFs exported
+matrices do not have, condensed massless DOFs: :mod:`modal_db.constraints`) has its full DOFs
+given by ``u_body = C x`` in body axes; its dependent DOFs get no column here, its relative
+scalars (a hinge's rotation) one each, like an elastic joint's rotation, and the assembly
+applies C after turning the coordinates into body axes. Stiffness and mass given directly
+(a deck's springs, exported matrices) are added to ``K_body`` and ``M_body``.
 """
 
 from __future__ import annotations
@@ -217,6 +224,15 @@ class AssemblyModel:
         Free base: reduced DOFs of one node whose removal makes K regular; empty otherwise.
     rigid_dirs : tuple of int, the rigid directions (all six, or (0, 1, 5) if planar)
     free, planar : bool
+    constraint : csr_matrix (6 N, 6 N + S) or None
+        The bodies' own constraints, block-diagonal, body axes: the full DOFs from the node
+        DOFs and the S relative scalars (:mod:`modal_db.constraints`); None if no body has
+        one (then ``T`` alone maps the reduced DOFs).
+    scalar_select : csr_matrix (S, n) or None
+        Each relative scalar from the reduced DOFs (its own column; none out of plane).
+    extra_stiffness : csr_matrix (6 N, 6 N) or None
+        The stiffness given directly (springs, exported matrices), body axes, for the
+        strain-energy labels.
     """
 
     body_names: tuple[str, ...]
@@ -248,6 +264,9 @@ class AssemblyModel:
     rigid_dirs: tuple[int, ...]
     free: bool
     planar: bool
+    constraint: sp.csr_matrix | None = None
+    scalar_select: sp.csr_matrix | None = None
+    extra_stiffness: sp.csr_matrix | None = None
 
     @property
     def n(self) -> int:
@@ -276,7 +295,8 @@ def _element_data(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int]
             Le = np.linalg.norm(mesh.nodes[mesh.elements[:, 1]] - mesh.nodes[mesh.elements[:, 0]],
                                 axis=1)
             sec = section_arrays(list(mesh.sections))
-            gl.append(geometric_stiffness(Le, sec["A"], sec["Iy"], sec["Iz"]))
+            gl.append(mesh.element_matrices[2] if mesh.element_matrices is not None
+                      else geometric_stiffness(Le, sec["A"], sec["Iy"], sec["Iz"]))
             ea.append(sec["E"] * sec["A"] / Le)
         else:
             gl.append(np.zeros((0, 12, 12)))
@@ -298,6 +318,58 @@ def _element_data(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int]
             np.concatenate(dofs).astype(np.int64), np.concatenate(ebody).astype(int), slices,
             np.array(ib, dtype=int), np.array(inode, dtype=np.int64),
             np.array(iblk).reshape(-1, 6, 6))
+
+
+def _direct_matrices(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int],
+                     n_full: int) -> tuple[sp.csr_matrix | None, sp.csr_matrix | None]:
+    """The stiffness and mass the bodies give directly, placed on the full DOFs (body
+    axes); None where no body gives any."""
+    out = []
+    for key in ("direct_stiffness", "direct_mass"):
+        parts = [(node_offset[name], getattr(m, key)) for name, m in meshes.items()
+                 if getattr(m, key) is not None]
+        if not parts:
+            out.append(None)
+            continue
+        rows, cols, vals = [], [], []
+        for off, A in parts:
+            A = A.tocoo()
+            rows.append(A.row + 6 * off)
+            cols.append(A.col + 6 * off)
+            vals.append(A.data)
+        out.append(sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                         np.concatenate(cols))),
+                                 shape=(n_full, n_full)))
+    return out[0], out[1]
+
+
+def _body_constraints(meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int],
+                      n_full: int) -> tuple[sp.csr_matrix | None, list[tuple[int, int]]]:
+    """The block-diagonal constraint of all bodies (full DOFs from node DOFs and scalars) and,
+    per relative scalar, (global scalar index, full DOF it moves); None if no body has a
+    constraint."""
+    if all(m.constraint is None for m in meshes.values()):
+        return None, []
+    rows, cols, vals, scalars = [], [], [], []
+    for name, mesh in meshes.items():
+        off = 6 * node_offset[name]
+        n6 = 6 * mesh.n_nodes
+        if mesh.constraint is None:
+            idx = off + np.arange(n6)
+            rows.append(idx)
+            cols.append(idx)
+            vals.append(np.ones(n6))
+            continue
+        C = mesh.constraint.matrix.tocoo()
+        node_part = C.col < n6
+        rows.append(C.row + off)
+        cols.append(np.where(node_part, C.col + off, n_full + len(scalars) + C.col - n6))
+        vals.append(C.data)
+        scalars += [off + int(d) for d in mesh.constraint.scalar_dofs]
+    S = len(scalars)
+    C = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n_full, n_full + S))
+    return C, list(enumerate(scalars))
 
 
 def _block_entries(dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -325,6 +397,8 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
     node_body = np.concatenate([np.full(m.n_nodes, i) for i, m in enumerate(meshes.values())])
     nodes_body = np.concatenate([m.nodes for m in meshes.values()]).reshape(-1, 3)
 
+    constraint, scalar_dofs = _body_constraints(meshes, node_offset, n_full)
+    scalar_col: dict[int, int] = {}  # global scalar index -> its reduced column
     # Reduced columns, topological order; a node is a master or follows (master, joints).
     col_row: list[int] = []
     node_col = np.full((n_nodes, 6), -1, dtype=np.int64)
@@ -352,14 +426,23 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
                 chain = chain + (len(jnames) - 1,)
             for r in roots:
                 follows[off + r] = (master, chain)
+        dependent = mesh.constraint.dependent if mesh.constraint is not None else None
         for i in range(mesh.n_nodes):
             if i in roots:
                 continue
             for d in range(6):
                 if planar and d in OUT_OF_PLANE_DOFS:
                     continue
+                if dependent is not None and dependent[i, d]:
+                    continue
                 node_col[off + i, d] = len(col_row)
                 col_row.append(6 * (off + i) + d)
+        for k, dof in scalar_dofs:  # the body's relative scalars, as joint rotations are
+            if node_offset[att.child] <= dof // 6 < node_offset[att.child] + mesh.n_nodes:
+                if planar and dof % 6 in OUT_OF_PLANE_DOFS:
+                    continue
+                scalar_col[k] = len(col_row)
+                col_row.append(-1)
     n = len(col_row)
 
     # T's entries, with the recipe of their values.
@@ -412,17 +495,30 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
     if free:
         r0 = node_offset[scen.joints[0].child]
         ref = node_col[r0, list(rigid_dirs)]
+    K_direct, M_direct = _direct_matrices(meshes, node_offset, n_full)
+    K_body = _summed(pattern(er, ec, n_full), rotate_blocks(kl, axes))
+    M_body = _summed(pattern(np.concatenate([er, ir]), np.concatenate([ec, ic]), n_full),
+                     rotate_blocks(ml, axes), iblk)
+    if K_direct is not None:
+        K_body = (K_body + K_direct).tocsr()
+    if M_direct is not None:
+        M_body = (M_body + M_direct).tocsr()
+    select = None
+    if constraint is not None:
+        sc = np.array(sorted(scalar_col.items()), dtype=np.int64).reshape(-1, 2)
+        select = sp.csr_matrix((np.ones(len(sc)), (sc[:, 0], sc[:, 1])),
+                               shape=(len(scalar_dofs), n))
     return AssemblyModel(
         body_names=tuple(names), node_body=node_body, nodes_body=nodes_body,
         elem_body=ebody, elem_axes=axes, k_local=kl, m_local=ml, elem_dofs=edofs,
         body_elements=slices, inert_body=ibody, inert_node=inode, inert_block=iblk,
-        K_body=_summed(pattern(er, ec, n_full), rotate_blocks(kl, axes)),
+        K_body=K_body,
         K_pattern=pattern(er, ec, n_full), kg_body=rotate_blocks(gl, axes), axial_stiffness=ea,
-        M_body=_summed(pattern(np.concatenate([er, ir]), np.concatenate([ec, ic]), n_full),
-                       rotate_blocks(ml, axes), iblk),
+        M_body=M_body,
         T=T, rotation=_rotation_pattern(node_col, np.array(col_row, dtype=np.int64),
                                         node_body),
         master_rows=np.array(col_row, dtype=np.int64), joint_names=tuple(jnames),
         joint_cols=np.array(jcols, dtype=np.int64), joint_stiffness=np.array(jk),
         joint_body=np.array(jbody, dtype=int), joint_axis=np.array(jaxis).reshape(-1, 3),
-        reference_dofs=ref, rigid_dirs=rigid_dirs, free=free, planar=planar)
+        reference_dofs=ref, rigid_dirs=rigid_dirs, free=free, planar=planar,
+        constraint=constraint, scalar_select=select, extra_stiffness=K_direct)

@@ -1,0 +1,719 @@
+"""Nastran bulk data decks as bodies (``type = "nastran"``): the deck in, a checked
+:class:`~modal_db.specs.NastranSpec` in SI units out.
+
+The cards are read by pyNastran (PyPI ``pyNastran``, 1.3.4, the release that installs next to
+NumPy 2; LIBRARY-NOTES), whose sharp edges are wrapped here and nowhere else:
+
+* its file handling is not used. A missing INCLUDE makes it print to stdout and write
+  ``pyNastran_crash.bdf`` into the working directory, and a bulk-only file must be flagged
+  as a "punch" file or it is refused. So this module reads the files itself: the main deck,
+  its INCLUDEs (relative to the file that includes them) to any depth, the bulk data after
+  ``BEGIN BULK`` (or the whole file if it has no executive control), up to ``ENDDATA``; and
+  hands pyNastran the joined bulk data as text;
+* it prints and logs while it reads: its logger is silenced, stdout and stderr are captured;
+* it cross-references by raising whatever the card code raises: only grids and coordinate
+  systems are cross-referenced by it, after this module has checked every id they refer to;
+  elements, properties and materials are looked up here, so that a missing GRID, property or
+  material is one line naming the card and the id.
+
+Which file a card came from is found by scanning the card heads of the joined text (the
+first field of a line that is not a continuation, and the id after it), so that a message
+names the include file where the card is.
+
+What is read, in the deck's declared units (:mod:`modal_db.units`; PARAM,WTMASS scales every
+mass, as in Nastran):
+
+========================  ====================================================================
+GRID                      position in its CP system (basic, CORD2R, CORD1R); CD must be
+                          basic; PS (permanent SPC) reported and ignored
+CBAR, CBEAM               two-node bar with PBAR, PBARL, PBEAM or PBEAML and MAT1; the
+                          orientation vector (X1-X3 or G0) sets the element y axis (Nastran
+                          QRG, CBAR); pin flags, offsets and CBEAM warping points refused
+CROD, CONROD              axial and torsion only, PROD (or the CONROD's own fields) and MAT1
+CONM2                     mass, offset and inertia in its CID system (CID = -1: the centre of
+                          mass in basic); the inertia matrix is [[I11, -I21, -I31], ...]
+                          (Nastran QRG, CONM2, Remark 5)
+CONM1                     a 6x6 mass in its CID system, accepted where it is a rigid body's
+                          (M11 = m I, M21 = m [c]x), which makes it a CONM2
+RBE2                      rigid link, CM 1-6 (:mod:`modal_db.constraints`)
+CELAS1, CELAS2 (PELAS)    spring between two coincident grids on one component: a joint spring
+PARAM                     COUPMASS (> 0: coupled element mass; else lumped, Nastran's
+                          default), WTMASS; others reported and ignored
+SPC, SPC1, SPCADD, ...    reported and ignored: the boundary conditions are the scenario's
+                          joints (also loads and eigen-method cards: the scenario has its own)
+========================  ====================================================================
+
+Sections from dimensions (PBARL, PBEAML) are computed here for the axisymmetric types ROD
+and TUBE only (A = pi r^2, I = pi r^4 / 4, J = pi r^4 / 2 and their differences; Young &
+Budynas, Roark's Formulas, 7th ed., Table A.1 and Table 10.7): pyNastran 1.3.4 gives no
+torsion constant for the other types, and their orientation convention is not checked here.
+Nastran also derives shear-flexibility factors for PBARL and PBEAML sections; these are not
+applied (the members are shear-rigid), a difference of the order of (r / L)^2.
+
+Anything else is refused in one line naming the card and its id. This module does not build
+matrices (:mod:`modal_db.nastran_mesh` does).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import logging
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ScenarioError
+from .fields import Reader
+from .specs import DeckElement, DeckLink, DeckMass, DeckSpring, NastranSpec
+from .units import UnitSystem, read_units
+
+#: Cards turned into the body.
+SUPPORTED = ("GRID", "CORD2R", "CORD1R", "CBAR", "CBEAM", "CROD", "CONROD", "PBAR",
+             "PBARL", "PBEAM", "PBEAML", "PROD", "MAT1", "CONM2", "CONM1", "RBE2", "CELAS1",
+             "CELAS2", "PELAS", "PARAM")
+#: Cards read and ignored, with the reason the note gives.
+IGNORED = {
+    **{c: "boundary conditions come from the scenario's joints"
+       for c in ("SPC", "SPC1", "SPCADD", "SUPORT", "SUPORT1")},
+    **{c: "the scenario's [analysis] and [database] say how many modes"
+       for c in ("EIGRL", "EIGR")},
+    **{c: "loads come from the scenario's [loads]"
+       for c in ("FORCE", "MOMENT", "LOAD", "GRAV")},
+}
+#: PBARL and PBEAML section types computed here (axisymmetric: no orientation convention).
+SECTION_TYPES = ("ROD", "TUBE")
+#: Deepest nesting of INCLUDE files (a cycle is caught before).
+MAX_INCLUDE_DEPTH = 20
+#: A shear area factor at or above this is pyNastran's reading of a blank PBAR K1, K2:
+#: infinite, no shear flexibility (Nastran QRG, PBAR, Remark 4); 0.0 means the same.
+RIGID_SHEAR = 1e8
+
+_INCLUDE = re.compile(r"^include\b", re.IGNORECASE)
+_BEGIN_BULK = re.compile(r"^\s*begin\s*[, ]\s*bulk\b", re.IGNORECASE)
+_BEGIN_SUPER = re.compile(r"^\s*begin\s*[, ]\s*(super|bulk\s*=|bulk\s+super)",
+                          re.IGNORECASE)
+_CEND = re.compile(r"^\s*cend\b", re.IGNORECASE)
+_ENDDATA = re.compile(r"^\s*enddata\b", re.IGNORECASE)
+
+
+class DeckError(ScenarioError):
+    """A deck that cannot be a body: names the file, the card and id (as the field) and what
+    was expected."""
+
+
+def read_deck_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path) -> NastranSpec:
+    """The ``[bodies.<name>]`` table of ``type = "nastran"``: read, check and convert its
+    deck (see the module docstring).
+
+    Parameters
+    ----------
+    rd : the scenario's reader (errors in the table name the scenario)
+    t, p : the body's table and its field path
+    folder : the scenario's folder (``file`` is relative to it)
+    """
+    rd.known(t, p, ("type", "file", "units", "root_grid"))
+    path = folder / rd.string(t, "file", p)
+    units = read_units(rd, t, p)
+    root = rd.integer(t, "root_grid", p, minimum=1)
+    if not path.is_file():
+        raise rd.fail(f"{p}.file", "an existing Nastran bulk data file", str(path))
+    try:
+        from pyNastran.bdf.bdf import BDF  # noqa: F401  (the optional extra)
+    except ImportError:
+        raise rd.fail(f"{p}.type", "pyNastran installed for a Nastran body (pip install "
+                      "'.[nastran]')", "nastran") from None
+    text, origin = deck_text(path)
+    heads = card_heads(text, origin, path)
+    model = _parse(text, heads, path)
+    return _body(name, path, units, root, model, heads, rd, p)
+
+
+# ---------------------------------------------------------------------------------------------
+# Files
+
+
+def deck_text(path: Path) -> tuple[str, list[Path]]:
+    """The bulk data of a deck and its INCLUDEs as one text, and the file of every line.
+
+    Raises
+    ------
+    DeckError
+        A missing or unreadable file, an INCLUDE cycle, superelements, executive control
+        without ``BEGIN BULK``.
+    """
+    lines = _read_lines(path, path, "(file)")
+    start = 0
+    bulk = [i for i, ln in enumerate(lines) if _BEGIN_BULK.match(ln)]
+    for ln in lines:
+        if _BEGIN_SUPER.match(ln):
+            raise DeckError(path, "BEGIN SUPER", "a deck without superelements",
+                            ln.strip()[:40])
+    if bulk:
+        start = bulk[0] + 1
+    elif any(_CEND.match(ln) for ln in lines):
+        raise DeckError(path, "BEGIN BULK", "a BEGIN BULK line after the case control (or "
+                        "a file of bulk data only)")
+    out: list[str] = []
+    origin: list[Path] = []
+    _expand(lines[start:], path, out, origin, [path.resolve()])
+    return "".join(out), origin
+
+
+def _read_lines(path: Path, source: Path, field: str) -> list[str]:
+    try:
+        return path.read_text(encoding="utf-8", errors="strict").splitlines(keepends=True)
+    except UnicodeDecodeError:
+        try:  # decks are often Latin-1 in their comments
+            return path.read_text(encoding="latin-1").splitlines(keepends=True)
+        except OSError as exc:
+            raise DeckError(source, field, "a readable text file", str(exc)) from None
+    except OSError as exc:
+        raise DeckError(source, field, "a readable text file", str(exc)[:80]) from None
+
+
+def _expand(lines: list[str], path: Path, out: list[str], origin: list[Path],
+            stack: list[Path]) -> bool:
+    """Append ``lines`` of ``path`` to ``out``, INCLUDEs expanded; False at ENDDATA."""
+    i = 0
+    while i < len(lines):
+        ln = lines[i]
+        if _ENDDATA.match(ln):
+            return False
+        if _INCLUDE.match(ln):
+            name, i = _include_name(lines, i)
+            target = (path.parent / name)
+            field = f"INCLUDE {name}"
+            if not target.is_file():
+                raise DeckError(path, field, "an existing file (relative to the including "
+                                "file's folder)", str(target))
+            if target.resolve() in stack:
+                raise DeckError(path, field, "INCLUDE files that do not include themselves",
+                                name)
+            if len(stack) >= MAX_INCLUDE_DEPTH:
+                raise DeckError(path, field, f"INCLUDE files nested at most "
+                                f"{MAX_INCLUDE_DEPTH} deep")
+            sub = _read_lines(target, path, field)
+            if not _expand(sub, target, out, origin, stack + [target.resolve()]):
+                return False
+            continue
+        out.append(ln if ln.endswith("\n") else ln + "\n")
+        origin.append(path)
+        i += 1
+    return True
+
+
+def _include_name(lines: list[str], i: int) -> tuple[str, int]:
+    """The file name of the INCLUDE statement at line i (quoted, possibly over several lines,
+    or bare) and the index of the line after it."""
+    rest = lines[i].split("$")[0].strip()[len("INCLUDE"):].strip()
+    j = i + 1
+    if rest.startswith("'"):
+        while rest.count("'") < 2 and j < len(lines):
+            rest += lines[j].split("$")[0].strip()
+            j += 1
+        return rest.strip("'").strip(), j
+    return rest, j
+
+
+def card_heads(text: str, origin: list[Path], main: Path) -> dict[tuple[str, int], Path]:
+    """(card name, id) -> the file of the card's first line, for every card of the text: a
+    line not starting with a continuation mark, its first field the name, the second the
+    id (free field: comma separated; small field: columns 9-16; large field: 9-24)."""
+    out: dict[tuple[str, int], Path] = {}
+    for ln, where in zip(text.splitlines(), origin):
+        if not ln or ln[0] in "+*, $\t" or not ln[0].isalpha():
+            continue
+        if "," in ln[:10]:
+            fields = [f.strip() for f in ln.split("$")[0].split(",")]
+            name, first = fields[0], fields[1] if len(fields) > 1 else ""
+        else:
+            name = ln[:8].strip()
+            width = 16 if name.endswith("*") else 8
+            first = ln[8:8 + width].strip()
+        name = name.rstrip("*").upper()
+        try:
+            key = (name, int(first))
+        except ValueError:
+            continue
+        out.setdefault(key, where)
+    return out
+
+
+def _where(heads: Mapping, card: str, cid: int, main: Path) -> Path:
+    return heads.get((card, int(cid)), main) if cid is not None else main
+
+
+# ---------------------------------------------------------------------------------------------
+# pyNastran
+
+
+def _silent_log() -> logging.Logger:
+    log = logging.getLogger("modal_db.nastran.pyNastran")
+    if not log.handlers:
+        log.addHandler(logging.NullHandler())
+    log.propagate = False
+    return log
+
+
+def _parse(text: str, heads: Mapping, path: Path):
+    """pyNastran's model of the bulk data ``text`` (no cross-references), or one line."""
+    from pyNastran.bdf.bdf import BDF
+
+    model = BDF(log=_silent_log(), mode="msc")
+    sink = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+            model.read_bdf(io.StringIO(text), xref=False, punch=True)
+    except Exception as exc:  # noqa: BLE001 - the card code raises any type; one line
+        raise _pynastran_error(exc, heads, path) from None
+    return model
+
+
+def _pynastran_error(exc: Exception, heads: Mapping, path: Path) -> DeckError:
+    msg = str(exc).strip()
+    card = re.search(r"card=\['(\w+)\*?',\s*'([^']*)'", msg)
+    node = re.match(r"nid=(\d+)\s*\n\s*old_node=", msg)
+    if node:
+        nid = int(node.group(1))
+        return DeckError(_where(heads, "GRID", nid, path), f"GRID {nid}",
+                         "one GRID card per id", "a second one")
+    first = (msg.splitlines()[0] if msg else type(exc).__name__)[:120]
+    if card:
+        name = card.group(1).upper()
+        try:
+            cid = int(card.group(2))
+            return DeckError(_where(heads, name, cid, path), f"{name} {cid}",
+                             f"fields pyNastran can read ({first})")
+        except ValueError:
+            return DeckError(path, name, f"fields pyNastran can read ({first})")
+    return DeckError(path, "(bulk data)", f"cards pyNastran can read ({first})")
+
+
+def _xref_grids(model, heads: Mapping, path: Path) -> None:
+    """Cross-reference grids and coordinate systems (pyNastran), every id checked first."""
+    for cid, coord in model.coords.items():
+        if cid == 0:
+            continue
+        where = _where(heads, coord.type, cid, path)
+        if coord.type not in ("CORD2R", "CORD1R"):
+            raise DeckError(where, f"{coord.type} {cid}", "a rectangular coordinate system "
+                            "(CORD2R or CORD1R)", coord.type)
+        if coord.type == "CORD2R" and coord.rid not in model.coords:
+            raise DeckError(where, f"CORD2R {cid}", "RID: a coordinate system of the deck",
+                            coord.rid)
+        if coord.type == "CORD1R":
+            for g in (coord.g1, coord.g2, coord.g3):
+                if g not in model.nodes:
+                    raise DeckError(where, f"CORD1R {cid}", "G1, G2, G3: GRIDs of the deck",
+                                    g)
+    for nid, node in model.nodes.items():
+        if node.cp not in model.coords:
+            raise DeckError(_where(heads, "GRID", nid, path), f"GRID {nid}",
+                            "CP: a coordinate system of the deck", node.cp)
+    sink = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+            model.cross_reference(
+                xref=True, xref_nodes=True, xref_elements=False, xref_properties=False,
+                xref_masses=False, xref_materials=False, xref_loads=False,
+                xref_constraints=False, xref_aero=False, xref_sets=False,
+                xref_optimization=False)
+    except Exception as exc:  # noqa: BLE001 - e.g. a CORD1R on grids in its own system
+        raise DeckError(path, "(coordinate systems)", "coordinate systems pyNastran can "
+                        "resolve", str(exc).splitlines()[0][:100] if str(exc) else
+                        type(exc).__name__) from None
+
+
+def _axes(coord) -> np.ndarray:
+    """Columns: the system's unit axes in the basic system (pyNastran's i, j, k)."""
+    return np.column_stack([coord.i, coord.j, coord.k])
+
+
+# ---------------------------------------------------------------------------------------------
+# The body
+
+
+def _body(name: str, path: Path, units: UnitSystem, root: int, model, heads: Mapping,
+          rd: Reader, p: str) -> NastranSpec:
+    def where(card: str, cid: int) -> Path:
+        return _where(heads, card, cid, path)
+
+    _refuse_unsupported(model, heads, path)
+    notes = _notes(model, heads, path)
+    coupled, wtmass = _params(model, heads, path)
+    if not model.nodes:
+        raise DeckError(path, "GRID", "at least one GRID card")
+    for nid, node in model.nodes.items():
+        if node.cd not in (0, None):
+            raise DeckError(where("GRID", nid), f"GRID {nid}", "CD blank or 0 (displacements "
+                            "in the basic system)", node.cd)
+    if root not in model.nodes:
+        raise rd.fail(f"{p}.root_grid", f"a GRID of {path.name}", root)
+    _xref_grids(model, heads, path)
+
+    order = [root] + sorted(n for n in model.nodes if n != root)
+    index = {g: i for i, g in enumerate(order)}
+    basic = np.array([model.nodes[g].get_position() for g in order], dtype=float)
+    L = units.length
+    positions = (basic - basic[0]) * L
+    extent = max(float(np.ptp(positions, axis=0).max()), L)
+
+    def grid(card: str, cid: int, field: str, g) -> int:
+        if g not in index:
+            raise DeckError(where(card, cid), f"{card} {cid}",
+                            f"{field}: a GRID of the deck", g)
+        return index[g]
+
+    elements = [_element(model, e, grid, where, positions, units, wtmass, extent)
+                for _, e in sorted(model.elements.items())
+                if e.type in ("CBAR", "CBEAM", "CROD", "CONROD")]
+    masses = [_mass(model, m, grid, where, basic, units, wtmass)
+              for _, m in sorted(model.masses.items())]
+    links = [_link(r, grid, where, index) for _, r in sorted(model.rigid_elements.items())]
+    springs = [_spring(model, e, grid, where, positions, units, extent)
+               for _, e in sorted(model.elements.items()) if e.type in ("CELAS1", "CELAS2")]
+    return NastranSpec(
+        name=name, file=path, units=units, root_grid=root, coupled_mass=coupled,
+        wtmass=wtmass, grid_ids=tuple(order),
+        positions=tuple(tuple(float(v) for v in x) for x in positions),
+        elements=tuple(elements), masses=tuple(masses), links=tuple(links),
+        springs=tuple(springs), notes=tuple(notes))
+
+
+def _refuse_unsupported(model, heads: Mapping, path: Path) -> None:
+    for _, line in model.reject_lines:
+        fields = re.split(r"[,\s]+", line.strip(), maxsplit=2)
+        card = fields[0].rstrip("*").upper()
+        cid = fields[1] if len(fields) > 1 else ""
+        field = f"{card} {cid}".strip()
+        try:
+            src = heads.get((card, int(cid)), path)
+        except ValueError:
+            src = path
+        raise DeckError(src, field, "a supported card (" + ", ".join(SUPPORTED) + ")", card)
+    for card in model.card_count:
+        if card in SUPPORTED or card in IGNORED or card == "ENDDATA":
+            continue
+        ids = sorted(i for (c, i) in heads if c == card)
+        field = f"{card} {ids[0]}" if ids else card
+        src = heads.get((card, ids[0]), path) if ids else path
+        raise DeckError(src, field, "a supported card (" + ", ".join(SUPPORTED) + ")", card)
+
+
+def _notes(model, heads: Mapping, path: Path) -> list[str]:
+    out = []
+    counts = {c: n for c, n in model.card_count.items() if c in IGNORED}
+    by_reason: dict[str, list[str]] = {}
+    for card, n in sorted(counts.items()):
+        by_reason.setdefault(IGNORED[card], []).append(f"{n} {card}")
+    for reason, what in by_reason.items():
+        out.append(f"{path.name}: {', '.join(what)} ignored: {reason}")
+    ps = [nid for nid, node in sorted(model.nodes.items()) if node.ps not in ("", None, 0)]
+    if ps:
+        out.append(f"{path.name}: the PS (permanent single-point constraint) of "
+                   f"{len(ps)} GRID(s) ignored (GRID {ps[0]}, ...): boundary conditions come "
+                   "from the scenario's joints")
+    others = sorted(k for k in model.params if k not in ("COUPMASS", "WTMASS"))
+    if others:
+        out.append(f"{path.name}: PARAM {', '.join(others)} ignored")
+    return out
+
+
+def _params(model, heads: Mapping, path: Path) -> tuple[bool, float]:
+    coupled = False
+    if "COUPMASS" in model.params:
+        v = model.params["COUPMASS"].values[0]
+        if isinstance(v, str):
+            v = {"YES": 1, "ON": 1, "NO": -1, "OFF": -1}.get(v.upper())
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            raise DeckError(path, "PARAM COUPMASS", "an integer (> 0: coupled mass)",
+                            model.params["COUPMASS"].values[0])
+        coupled = v > 0
+    wtmass = 1.0
+    if "WTMASS" in model.params:
+        v = model.params["WTMASS"].values[0]
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not (
+                math.isfinite(v) and v > 0):
+            raise DeckError(path, "PARAM WTMASS", "a positive number", v)
+        wtmass = float(v)
+    return coupled, wtmass
+
+
+def _material(model, where, card: str, pid: int, mid, bending: bool):
+    if mid not in model.materials:
+        raise DeckError(where(card, pid), f"{card} {pid}", "MID: a MAT1 of the deck", mid)
+    mat = model.materials[mid]
+    if mat.type != "MAT1":
+        raise DeckError(where(mat.type, mid), f"{mat.type} {mid}", "a MAT1 material",
+                        mat.type)
+    if mat.e is None or not mat.e > 0:
+        raise DeckError(where("MAT1", mid), f"MAT1 {mid}", "E: a positive Young's modulus",
+                        mat.e)
+    g = mat.g if mat.g is not None else 0.0
+    if bending and not g > 0:
+        raise DeckError(where("MAT1", mid), f"MAT1 {mid}", "G or NU: a positive shear "
+                        "modulus (the torsion of bars and beams needs one)", mat.g)
+    rho = mat.rho if mat.rho is not None else 0.0
+    if rho < 0:
+        raise DeckError(where("MAT1", mid), f"MAT1 {mid}", "RHO: a non-negative density", rho)
+    return float(mat.e), float(g), float(rho)
+
+
+def _section_from_dims(card: str, pid: int, beam_type: str, dims, where
+                       ) -> tuple[float, float, float, float]:
+    """A, I1, I2, J (file units) of a ROD or TUBE section (module docstring)."""
+    d = [float(x) for x in dims]
+    if beam_type not in SECTION_TYPES:
+        raise DeckError(where(card, pid), f"{card} {pid}", "TYPE ROD or TUBE (the sections "
+                        "computed here; give a PBAR or PBEAM for others)", beam_type)
+    if beam_type == "ROD" and (len(d) < 1 or not d[0] > 0):
+        raise DeckError(where(card, pid), f"{card} {pid}", "DIM1: a positive radius", d)
+    if beam_type == "TUBE" and (len(d) < 2 or not d[0] > d[1] >= 0):
+        raise DeckError(where(card, pid), f"{card} {pid}", "DIM1 > DIM2 >= 0: outer and "
+                        "inner radius", d)
+    ro, ri = d[0], (d[1] if beam_type == "TUBE" else 0.0)
+    A = math.pi * (ro**2 - ri**2)
+    inertia = math.pi * (ro**4 - ri**4) / 4.0
+    return A, inertia, inertia, 2.0 * inertia
+
+
+def _stations_equal(card: str, pid: int, where, *arrays) -> None:
+    for a in arrays:
+        a = np.atleast_1d(np.asarray(a, dtype=float))
+        if len(a) > 1 and not np.allclose(a, a[0], rtol=1e-12, atol=0.0):
+            raise DeckError(where(card, pid), f"{card} {pid}", "a prismatic beam (the same "
+                            "section at every station)", "a tapered one")
+
+
+def _property(model, card: str, eid: int, pid, where):
+    """(kind, E, G, A, I1, I2, J, rho, nsm, k1, k2) of an element's property, file units."""
+    kinds = {"CBAR": ("PBAR", "PBARL"), "CBEAM": ("PBEAM", "PBEAML"), "CROD": ("PROD",)}
+    if pid not in model.properties or model.properties[pid].type not in kinds[card]:
+        raise DeckError(where(card, eid), f"{card} {eid}", "PID: a "
+                        + " or ".join(kinds[card]) + " of the deck", pid)
+    prop = model.properties[pid]
+    ptype = prop.type
+    k1 = k2 = None
+    if ptype == "PBAR":
+        if abs(prop.i12) > 0:
+            raise DeckError(where(ptype, pid), f"{ptype} {pid}", "I12 = 0 (the element axes "
+                            "principal)", prop.i12)
+        A, I1, I2, J, nsm = prop.A, prop.i1, prop.i2, prop.j, prop.nsm
+        k1, k2 = (None if (k == 0 or k >= RIGID_SHEAR) else float(k)
+                  for k in (prop.k1, prop.k2))
+    elif ptype == "PBEAM":
+        _stations_equal(ptype, pid, where, prop.A, prop.i1, prop.i2, prop.j, prop.nsm)
+        if np.any(np.abs(prop.i12) > 0):
+            raise DeckError(where(ptype, pid), f"{ptype} {pid}", "I12 = 0 (the element axes "
+                            "principal)", float(np.max(np.abs(prop.i12))))
+        extra = {"S1": prop.s1, "S2": prop.s2, "NSI(A)": prop.nsia, "NSI(B)": prop.nsib,
+                 "CW(A)": prop.cwa, "CW(B)": prop.cwb, "M1(A)": prop.m1a, "M2(A)": prop.m2a,
+                 "M1(B)": prop.m1b, "M2(B)": prop.m2b, "N1(A)": prop.n1a, "N2(A)": prop.n2a,
+                 "N1(B)": prop.n1b, "N2(B)": prop.n2b}
+        for key, v in extra.items():
+            if v not in (None, 0.0):
+                raise DeckError(where(ptype, pid), f"{ptype} {pid}", f"{key} blank or 0 "
+                                "(shear relief, nonstructural inertia, warping and offsets of "
+                                "the mass and neutral axes are not supported)", v)
+        A, I1, I2, J, nsm = (float(np.atleast_1d(v)[0]) for v in
+                             (prop.A, prop.i1, prop.i2, prop.j, prop.nsm))
+        k1, k2 = (None if k in (None, 0.0) else float(k) for k in (prop.k1, prop.k2))
+    elif ptype in ("PBARL", "PBEAML"):
+        dims = np.atleast_2d(np.asarray(prop.dim, dtype=float))
+        _stations_equal(ptype, pid, where, *dims.T, prop.nsm if ptype == "PBEAML" else 0.0)
+        A, I1, I2, J = _section_from_dims(ptype, pid, prop.beam_type, dims[0], where)
+        nsm = float(np.atleast_1d(prop.nsm)[0]) if prop.nsm is not None else 0.0
+    else:  # PROD
+        A, I1, I2, J, nsm = prop.A, 0.0, 0.0, prop.j or 0.0, prop.nsm or 0.0
+    E, G, rho = _material(model, where, ptype, pid, prop.mid, bending=card != "CROD")
+    if not (A is not None and A > 0):
+        raise DeckError(where(ptype, pid), f"{ptype} {pid}", "A: a positive area", A)
+    if card != "CROD":
+        for key, v in (("I1", I1), ("I2", I2), ("J", J)):
+            if not (v is not None and v > 0):
+                raise DeckError(where(ptype, pid), f"{ptype} {pid}", f"{key}: a positive "
+                                "value (a bar without it has a mechanism: bending or twist "
+                                "without stiffness)", v)
+    elif J < 0:
+        raise DeckError(where(ptype, pid), f"{ptype} {pid}", "J: a non-negative torsion "
+                        "constant", J)
+    return E, G, float(A), float(I1), float(I2), float(J), rho, float(nsm or 0.0), k1, k2
+
+
+def _element(model, e, grid, where, positions: np.ndarray, units: UnitSystem, wtmass: float,
+             extent: float) -> DeckElement:
+    card, eid = e.type, e.eid
+    if card == "CONROD":
+        a, b = (grid(card, eid, f"G{i + 1}", g) for i, g in enumerate(e.nodes))
+        E, G, rho = _material(model, where, card, eid, e.mid, bending=False)
+        if not (e.A is not None and e.A > 0):
+            raise DeckError(where(card, eid), f"{card} {eid}", "A: a positive area", e.A)
+        A, I1, I2, J, nsm, k1, k2 = e.A, 0.0, 0.0, e.j or 0.0, e.nsm or 0.0, None, None
+    else:
+        na, nb = (e.ga, e.gb) if card in ("CBAR", "CBEAM") else tuple(e.nodes)
+        a = grid(card, eid, "GA" if card != "CROD" else "G1", na)
+        b = grid(card, eid, "GB" if card != "CROD" else "G2", nb)
+        E, G, A, I1, I2, J, rho, nsm, k1, k2 = _property(model, "CROD" if card == "CROD"
+                                                         else card, eid, e.pid, where)
+    d = positions[b] - positions[a]
+    if np.linalg.norm(d) <= 1e-12 * extent:
+        raise DeckError(where(card, eid), f"{card} {eid}", "two grids at distinct points",
+                        "both at one point")
+    if card in ("CBAR", "CBEAM"):
+        y = _orientation(e, card, eid, grid, where, positions, a, d)
+        for key in ("pa", "pb"):
+            if getattr(e, key) not in (0, None, ""):
+                raise DeckError(where(card, eid), f"{card} {eid}", f"{key.upper()} blank "
+                                "(pin flags are not supported)", getattr(e, key))
+        for key in ("wa", "wb"):
+            if np.any(np.asarray(getattr(e, key), dtype=float) != 0.0):
+                raise DeckError(where(card, eid), f"{card} {eid}", f"{key.upper()} blank or "
+                                "0 (offsets are not supported)",
+                                np.asarray(getattr(e, key), float).tolist())
+        if card == "CBEAM" and (e.sa or e.sb or e.bit is not None):
+            raise DeckError(where(card, eid), f"{card} {eid}", "SA, SB blank (warping) and "
+                            "an orientation vector or G0", "given")
+    else:
+        h = np.cross([0.0, 0.0, 1.0], d)
+        if np.linalg.norm(h) < 1e-9 * np.linalg.norm(d):
+            h = np.array([0.0, 1.0, 0.0])
+        y = h / np.linalg.norm(h)
+    L = units.length
+    mass_unit = units.mass * wtmass
+    return DeckElement(
+        card=card, eid=int(eid), kind="bar" if card in ("CBAR", "CBEAM") else "rod",
+        nodes=(a, b), y_axis=tuple(float(v) for v in y),
+        E=E * units.stress, G=G * units.stress, A=A * L**2, I1=I1 * L**4, I2=I2 * L**4,
+        J=J * L**4, rho=rho * units.density * wtmass, nsm=nsm * mass_unit / L, k1=k1, k2=k2)
+
+
+def _orientation(e, card: str, eid: int, grid, where, positions: np.ndarray, a: int,
+                 d: np.ndarray) -> np.ndarray:
+    """The element y axis: the orientation vector v (X1-X3, or GA to G0; in the basic system,
+    as CD is) made normal to the element axis (Nastran QRG, CBAR, Figure 1)."""
+    if e.g0 is not None:
+        g0 = grid(card, eid, "G0", e.g0)
+        v = positions[g0] - positions[a]
+    elif e.x is not None:
+        v = np.asarray(e.x, dtype=float)
+    else:
+        raise DeckError(where(card, eid), f"{card} {eid}", "an orientation vector X1-X3 or "
+                        "G0")
+    x = d / np.linalg.norm(d)
+    y = v - np.dot(v, x) * x
+    if np.linalg.norm(y) <= 1e-9 * max(np.linalg.norm(v), 1e-300):
+        raise DeckError(where(card, eid), f"{card} {eid}", "an orientation vector not "
+                        "parallel to the element", np.asarray(v).tolist())
+    return y / np.linalg.norm(y)
+
+
+def _inertia_matrix(I6) -> np.ndarray:
+    """CONM2's I11, I21, I22, I31, I32, I33 as the inertia matrix, products with a minus
+    sign (Nastran QRG, CONM2, Remark 5)."""
+    i11, i21, i22, i31, i32, i33 = (float(v) for v in I6)
+    return np.array([[i11, -i21, -i31], [-i21, i22, -i32], [-i31, -i32, i33]])
+
+
+def _mass(model, m, grid, where, basic: np.ndarray, units: UnitSystem, wtmass: float
+          ) -> DeckMass:
+    card, eid = m.type, m.eid
+    if card not in ("CONM2", "CONM1"):
+        raise DeckError(where(card, eid), f"{card} {eid}", "a CONM2 or CONM1", card)
+    node = grid(card, eid, "G", m.nid)
+    cid = m.cid
+    if cid not in (0, -1) and cid not in model.coords:
+        raise DeckError(where(card, eid), f"{card} {eid}", "CID: a coordinate system of the "
+                        "deck", cid)
+    R = np.eye(3) if cid in (0, -1) else _axes(model.coords[cid])
+    mu = units.mass * wtmass
+    L = units.length
+    if card == "CONM2":
+        mass = float(m.mass)
+        X = np.asarray(m.X, dtype=float)
+        offset = (X - basic[node]) if cid == -1 else R @ X
+        Ic = R @ _inertia_matrix(m.I) @ R.T
+    else:
+        if cid == -1:
+            raise DeckError(where(card, eid), f"{card} {eid}", "CID >= 0", cid)
+        M6 = np.asarray(m.mass_matrix, dtype=float)
+        Rb = np.kron(np.eye(2), R)
+        M6 = Rb @ M6 @ Rb.T
+        mass, offset, Ic = _rigid_form(M6, card, eid, where)
+    if not (math.isfinite(mass) and mass >= 0):
+        raise DeckError(where(card, eid), f"{card} {eid}", "M: a non-negative mass", mass)
+    Ic = 0.5 * (Ic + Ic.T)
+    if not np.all(np.isfinite(Ic)) or np.linalg.eigvalsh(Ic).min() < -1e-9 * max(
+            1.0, np.abs(Ic).max()):
+        raise DeckError(where(card, eid), f"{card} {eid}", "an inertia matrix that is "
+                        "positive semi-definite", Ic.round(12).tolist())
+    return DeckMass(card, int(eid), node, mass * mu, tuple(float(v) for v in offset * L),
+                    tuple(tuple(float(v) for v in r) for r in Ic * mu * L**2))
+
+
+def _rigid_form(M6: np.ndarray, card: str, eid: int, where
+                ) -> tuple[float, np.ndarray, np.ndarray]:
+    """(m, c, I_c) of a 6x6 mass [[m I, -m [c]x], [m [c]x, I_c - m [c]x [c]x]] (the mass of
+    a rigid body about a point at -c from its centre; Shabana, Dynamics of Multibody
+    Systems, Sec. 3.4), or a refusal."""
+    M6 = 0.5 * (M6 + M6.T)
+    m = float(np.trace(M6[:3, :3]) / 3.0)
+    scale = max(abs(M6).max(), 1e-300)
+    if m <= 0 or np.abs(M6[:3, :3] - m * np.eye(3)).max() > 1e-9 * scale:
+        raise DeckError(where(card, eid), f"{card} {eid}", "a rigid body's mass (M11 = M22 = "
+                        "M33, no translational couplings); use a CONM2", "another form")
+    S = M6[3:, :3] / m  # [c]x
+    if np.abs(S + S.T).max() > 1e-9 * max(abs(S).max(), 1e-300) + 1e-300:
+        raise DeckError(where(card, eid), f"{card} {eid}", "a rigid body's mass (M21 = m [c]x "
+                        "skew); use a CONM2", "another form")
+    c = np.array([S[2, 1], S[0, 2], S[1, 0]])
+    Sc = np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
+    return m, c, M6[3:, 3:] + m * Sc @ Sc
+
+
+def _link(r, grid, where, index: Mapping) -> DeckLink:
+    card, eid = r.type, r.eid
+    if card != "RBE2":
+        raise DeckError(where(card, eid), f"{card} {eid}", "an RBE2 (other rigid elements are "
+                        "not supported)", card)
+    ind = grid(card, eid, "GN", r.gn)
+    cm = str(r.cm).strip()
+    if not cm or any(ch not in "123456" for ch in cm) or len(set(cm)) != len(cm):
+        raise DeckError(where(card, eid), f"{card} {eid}", "CM: components 1-6", cm)
+    deps = tuple(grid(card, eid, "GM", g) for g in r.Gmi)
+    if not deps:
+        raise DeckError(where(card, eid), f"{card} {eid}", "at least one dependent grid")
+    return DeckLink(int(eid), ind, deps, tuple(sorted(int(ch) - 1 for ch in cm)))
+
+
+def _spring(model, e, grid, where, positions: np.ndarray, units: UnitSystem, extent: float
+            ) -> DeckSpring:
+    card, eid = e.type, e.eid
+    if card == "CELAS1":
+        if e.pid not in model.properties or model.properties[e.pid].type != "PELAS":
+            raise DeckError(where(card, eid), f"{card} {eid}", "PID: a PELAS of the deck",
+                            e.pid)
+        k = model.properties[e.pid].k
+    else:
+        k = e.k
+    nodes = list(e.nodes)
+    if len(nodes) != 2 or any(g in (None, 0) for g in nodes):
+        raise DeckError(where(card, eid), f"{card} {eid}", "two grids (a spring to ground is "
+                        "a boundary condition; those come from the scenario's joints)",
+                        nodes)
+    a, b = grid(card, eid, "G1", nodes[0]), grid(card, eid, "G2", nodes[1])
+    c1, c2 = int(e.c1 or 0), int(e.c2 or 0)
+    if not (1 <= c1 <= 6 and c1 == c2):
+        raise DeckError(where(card, eid), f"{card} {eid}", "C1 = C2, one of 1-6 (a spring "
+                        "between like components)", [c1, c2])
+    if np.linalg.norm(positions[a] - positions[b]) > 1e-9 * extent:
+        raise DeckError(where(card, eid), f"{card} {eid}", "coincident grids (a spring "
+                        "between distinct points would resist a rigid rotation)",
+                        [int(nodes[0]), int(nodes[1])])
+    if not (k is not None and math.isfinite(k) and k > 0):
+        raise DeckError(where(card, eid), f"{card} {eid}", "K: a positive stiffness", k)
+    factor = units.force / units.length if c1 <= 3 else units.force * units.length
+    return DeckSpring(card, int(eid), (a, b), c1 - 1, float(k) * factor)

@@ -1,0 +1,151 @@
+"""A Nastran deck's body mesh: its grids, its elements' matrices by Nastran's conventions, its
+springs, masses and rigid links (:class:`~modal_db.mesh.BodyMesh`).
+
+Element matrices, element axes (x from GA to GB, y from the orientation vector):
+
+* **stiffness** of CBAR and CBEAM: the frame element of :mod:`modal_db.beams`
+  (Przemieniecki, Theory of Matrix Structural Analysis, 1968, Sec. 5.6) with plane 1 (I1,
+  element x-y) and plane 2 (I2, x-z), each with its own shear factor K1, K2 (shear area
+  K A G; no factor: no shear flexibility); of CROD and CONROD: EA / L and GJ / L only;
+* **mass**, with m' = rho A + NSM per length, following Nastran (QRG, PARAM,COUPMASS):
+
+  - lumped (Nastran's default): m' L / 2 on the three translations of each end, nothing on
+    the rotations. A deck's torsion and bending rotations are then massless, and
+    :func:`modal_db.constraints.condensed` condenses them statically;
+  - coupled (PARAM,COUPMASS > 0): bars and beams take the consistent mass of the cubic
+    bending and linear axial shapes (:func:`modal_db.beams.frame_element_matrices` without
+    rotary inertia), with the torsional inertia rho (I1 + I2) L / 6 [[2, 1], [1, 2]] of the
+    structural mass (NSM adds no inertia about the axis); rods the consistent mass of linear
+    shapes in all three translations, m' L / 6 [[2, 1], [1, 2]] (Cook et al., Concepts and
+    Applications of FEA, 4th ed., Sec. 11.3), and no torsional inertia.
+
+  These are read from Nastran's documentation of the parameter and its element library, and
+  agree with CoFE (Ricciardi, a Nastran-compatible MATLAB code checked against MSC Nastran)
+  for bars without NSM; they have not been compared with a Nastran run here.
+* **geometric stiffness** per unit axial force: the consistent one of
+  :func:`modal_db.beams.geometric_stiffness` for bars, N / L on the transverse translations
+  for rods (Cook et al., Sec. 18.2).
+
+CONM2 and rigid CONM1 become rigid inertias at their grid, CELAS springs a stiffness in body
+axes between two coincident grids, RBE2s the body's constraint.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .beams import Section, frame_element_matrices, geometric_stiffness
+from .constraints import ConstraintError, rigid_links
+from .errors import ScenarioError
+from .mesh import BodyMesh, Inertia, element_axes
+from .specs import NastranSpec
+
+_TRANS = (0, 1, 2, 6, 7, 8)
+
+
+def deck_element_matrices(spec: NastranSpec, lengths: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """k, m and k_G (per unit axial force) of the deck's elements in element axes, each
+    (e, 12, 12) (see the module docstring)."""
+    els = spec.elements
+    e = len(els)
+    k = np.zeros((e, 12, 12))
+    m = np.zeros((e, 12, 12))
+    kg = np.zeros((e, 12, 12))
+    if not e:
+        return k, m, kg
+    L = np.asarray(lengths, float)
+    get = {f: np.array([getattr(x, f) for x in els], dtype=float)
+           for f in ("E", "G", "A", "I1", "I2", "J", "rho", "nsm")}
+    bar = np.array([x.kind == "bar" for x in els])
+    mprime = get["rho"] * get["A"] + get["nsm"]
+
+    # Stiffness, bars: plane 1 (Iz of modal_db.beams = I1; DOFs v, theta_z) with K1, plane 2
+    # (Iy = I2; w, theta_y) with K2, from two evaluations of the frame element.
+    def frame(kappa):
+        shear = np.array([x is not None for x in kappa])
+        kap = np.array([x if x is not None else 1.0 for x in kappa])
+        return frame_element_matrices(L, get["E"], get["G"], get["A"], get["I2"], get["I1"],
+                                      get["J"], mprime / get["A"], np.zeros(e, bool), shear,
+                                      kap)
+
+    k1, _ = frame([x.k1 for x in els])
+    k2, _ = frame([x.k2 for x in els])
+    _, m_frame = frame([None] * e)  # Nastran's coupled mass has no shear terms
+    plane2 = np.array([2, 4, 8, 10])
+    kb = k1.copy()
+    kb[:, plane2[:, None], plane2[None, :]] = k2[:, plane2[:, None], plane2[None, :]]
+    k[bar] = kb[bar]
+    rod = ~bar
+    if rod.any():
+        for i, j, s in ((0, 6, get["E"] * get["A"] / L), (3, 9, get["G"] * get["J"] / L)):
+            k[rod, i, i] = k[rod, j, j] = s[rod]
+            k[rod, i, j] = k[rod, j, i] = -s[rod]
+
+    # Mass.
+    if spec.coupled_mass:
+        mb = m_frame.copy()
+        rt = get["rho"] * (get["I1"] + get["I2"]) * L / 6.0
+        mb[:, 3, 3] = mb[:, 9, 9] = 2.0 * rt
+        mb[:, 3, 9] = mb[:, 9, 3] = rt
+        m[bar] = mb[bar]
+        for i, j in ((0, 6), (1, 7), (2, 8)):
+            c = mprime * L / 6.0
+            m[rod, i, i] = m[rod, j, j] = 2.0 * c[rod]
+            m[rod, i, j] = m[rod, j, i] = c[rod]
+    else:
+        half = mprime * L / 2.0
+        for d in _TRANS:
+            m[:, d, d] = half
+
+    # Geometric stiffness per unit tension.
+    kg[bar] = geometric_stiffness(L, get["A"], get["I2"], get["I1"])[bar]
+    for i, j in ((1, 7), (2, 8)):
+        kg[rod, i, i] = kg[rod, j, j] = 1.0 / L[rod]
+        kg[rod, i, j] = kg[rod, j, i] = -1.0 / L[rod]
+    return k, m, kg
+
+
+def deck_mesh(spec: NastranSpec) -> BodyMesh:
+    """The body mesh of a deck (see the module docstring)."""
+    nodes = np.array(spec.positions, dtype=float).reshape(-1, 3)
+    n = len(nodes)
+    elements = np.array([x.nodes for x in spec.elements], dtype=int).reshape(-1, 2)
+    d = nodes[elements[:, 1]] - nodes[elements[:, 0]] if len(elements) else np.zeros((0, 3))
+    axes = element_axes(d, np.array([x.y_axis for x in spec.elements], dtype=float)
+                        .reshape(-1, 3)) if len(elements) else np.zeros((0, 3, 3))
+    sections = tuple(
+        Section(E=x.E, G=x.G, A=x.A, Iy=x.I2, Iz=x.I1, J=x.J, rho=x.rho,
+                theory="timoshenko" if x.k1 is not None or x.k2 is not None
+                else "euler-bernoulli",
+                shear_factor=x.k1 if x.k1 is not None else (x.k2 or 5.0 / 6.0))
+        for x in spec.elements)
+    lengths = np.linalg.norm(d, axis=1)
+    matrices = deck_element_matrices(spec, lengths)
+    inertias = tuple(Inertia(x.node, x.mass, np.array(x.offset), np.array(x.inertia))
+                     for x in spec.masses)
+    stiffness = None
+    if spec.springs:
+        rows, cols, vals = [], [], []
+        for s in spec.springs:
+            a, b = (6 * i + s.component for i in s.nodes)
+            rows += [a, b, a, b]
+            cols += [a, b, b, a]
+            vals += [s.stiffness, s.stiffness, -s.stiffness, -s.stiffness]
+        stiffness = sp.csr_matrix((vals, (rows, cols)), shape=(6 * n, 6 * n))
+    constraint = None
+    links = None
+    if spec.links:
+        pairs = [(dep, lk.independent, lk.components) for lk in spec.links
+                 for dep in lk.dependent]
+        try:
+            constraint = rigid_links(nodes, pairs)
+        except ConstraintError as exc:
+            raise ScenarioError(spec.file, f"GRID {spec.grid_ids[exc.node]}",
+                                "RBE2s that make a grid dependent once, without a cycle",
+                                exc.what) from None
+        links = np.array([(i, dep) for dep, i, _ in pairs], dtype=int).reshape(-1, 2)
+    return BodyMesh(spec.name, nodes, elements, sections, axes, np.array([0]), inertias,
+                    element_matrices=matrices, direct_stiffness=stiffness, constraint=constraint,
+                    node_ids=tuple(spec.grid_ids), links=links)
