@@ -96,7 +96,7 @@ def run_command(args) -> int:
     """The ``maneuver run`` command."""
     import numpy as np
 
-    from modal_db.scenario import load_scenario
+    from modal_db.scenario import load_scenario, scenario_notes
     from modal_db.structure import build_structure
 
     from .results import write_csv, write_plots, write_results
@@ -128,6 +128,8 @@ def run_command(args) -> int:
             live.close()
         raise
     write_results(out, r)
+    for note in scenario_notes(scen):
+        print(f"note: {note}")
     print(f"{scen.name}: {args.method}, {len(r.t)} steps over {r.t[-1]:g} s")
     for p, u in r.elastic.items():
         mag = np.linalg.norm(u, axis=1)

@@ -100,7 +100,7 @@ def component_mode_model(structure: Structure, asm: Assembly, per_body: int) -> 
     """The paper's component-mode model with ``per_body`` modes per flexible body."""
     vectors = []
     for body, mesh in structure.meshes.items():
-        if len(mesh.elements) == 0:
+        if not mesh.flexible:
             continue  # rigid: carried by its parent's modes
         spec = structure.scenario.component(body)
         if spec.interface not in ("clamped", "clamped-outboard-inertia",
@@ -126,11 +126,12 @@ def _reduced(asm: Assembly, u: np.ndarray) -> np.ndarray:
 
 def interface_dofs(structure: Structure, asm: Assembly) -> np.ndarray:
     """Reduced DOFs shared between bodies: the master DOFs of every attachment node of a joint
-    between two bodies, and every elastic joint rotation."""
+    between two bodies, every elastic joint rotation and every relative scalar of a body's
+    own constraint (a deck's hinge), which belong to no body's nodes."""
     nodes = {a.parent_node for a in structure.attachments if a.parent != "base"}
     rows = asm.master_rows
     sel = np.isin(np.where(rows >= 0, rows // 6, -1), list(nodes)) & (rows >= 0)
-    return np.flatnonzero(sel | np.isin(np.arange(asm.n), list(asm.joint_dof.values())))
+    return np.flatnonzero(sel | (rows < 0))
 
 
 def craig_bampton_model(structure: Structure, asm: Assembly, per_body: int) -> ReducedModel:

@@ -312,6 +312,16 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
             from .exudyn_engine import check_representable, exudyn_version
             attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
             check_representable(st, scen.path, loads)
+        if method == "floating-frame":
+            from modal_db.specs import MatricesSpec
+            for b in scen.bodies:
+                if isinstance(b, MatricesSpec):
+                    # Its geometric stiffness (the stiffening of the inertial loads' stress)
+                    # is not known from K and M; without it the reference would be the
+                    # biased one issue 12 removed.
+                    raise rd.fail(f"bodies.{b.name}.type", "bodies other than exported "
+                                  "matrices for --method floating-frame (their geometric "
+                                  "stiffness is not known from K and M)", "matrices")
         asm0 = assemble(st, scen.q0)
         with asking(scen.path, "analysis.modes"):
             f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()

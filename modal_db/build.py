@@ -249,14 +249,18 @@ IN_PROCESS_WORK = 5000
 
 
 def _small(scen, spec) -> bool:
-    """Beams and rigid bodies only, and few nodes times grid points (IN_PROCESS_WORK)."""
+    """Beams, rigid bodies, decks and matrices only (not lattices), and few nodes times grid
+    points (IN_PROCESS_WORK)."""
     from .scenario import BeamSpec, RigidSpec
+    from .specs import MatricesSpec, NastranSpec
     nodes = 0
     for b in scen.bodies:
         if isinstance(b, BeamSpec):
             nodes += b.elements + 1
         elif isinstance(b, RigidSpec):
             nodes += 1
+        elif isinstance(b, (NastranSpec, MatricesSpec)):
+            nodes += len(b.grid_ids if isinstance(b, NastranSpec) else b.node_ids)
         else:
             return False
     return nodes * int(np.prod(spec.shape)) <= IN_PROCESS_WORK
@@ -304,7 +308,7 @@ class _Context:
 
 def build_database(scenario_path: str | Path, out: str | Path | None = None,
                    workers: int | None = None, scheduler: str | None = None,
-                   progress: bool = True) -> BuildReport:
+                   progress: bool = True, notes=None) -> BuildReport:
     """Compute (or complete) the modal database of a scenario's ``[database]`` grid.
 
     With ``[database.refine]``, each complete level is checked (:mod:`modal_db.refine`) and,
@@ -325,9 +329,16 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
         Address of a Dask distributed scheduler, ``tcp://HOST:PORT``.
     progress
         Show a progress bar with ETA on stderr.
+    notes
+        Called with each line of :func:`modal_db.scenario.scenario_notes` (what a deck held
+        and the model ignores), if given.
     """
     t_start = time.perf_counter()
     scen = load_scenario(scenario_path)
+    if notes is not None:
+        from .scenario import scenario_notes
+        for note in scenario_notes(scen):
+            notes(note)
     spec = parse_database(scen)
     out = Path(out) if out else default_output(scenario_path)
     executor = _Executor(workers, scheduler, in_process=_small(scen, spec))

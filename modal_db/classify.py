@@ -6,7 +6,9 @@ energy splits exactly into axial, torsion and the two bending planes, because th
 stiffness is block-diagonal in those DOF groups (see :mod:`modal_db.beams`). For a lattice the
 members' strain says little about the boom's global shape, so the boom's corner nodes are fitted
 station by station with a rigid section motion (translation and twist) and the kinetic share of
-each global motion names the mode. Purely descriptive: nothing downstream depends on it.
+each global motion names the mode. Stiffness given directly counts as one more group of its
+body: ``spring`` for a deck's springs, ``elastic`` for exported matrices. Purely descriptive:
+nothing downstream depends on it.
 """
 
 from __future__ import annotations
@@ -70,6 +72,17 @@ def strain_energy_by_group(asm: Assembly, u: np.ndarray, joint_angles: dict | No
             ug = ul[:, idx, :]
             kg = kl[:, idx][:, :, idx]
             out[(body, g)] = 0.5 * np.einsum("eik,eij,ejk->k", ug, kg, ug)
+    Kd = asm.model.extra_stiffness
+    if Kd is not None:
+        # Stiffness given directly (a deck's springs, exported matrices), in body axes.
+        ub = asm.L.T @ u
+        for b, body in enumerate(asm.model.body_names):
+            rows = (6 * np.flatnonzero(asm.node_body == b)[:, None] + np.arange(6)).ravel()
+            Kb = Kd[rows][:, rows]
+            if Kb.nnz == 0:
+                continue
+            group = "spring" if (asm.model.elem_body == b).any() else "elastic"
+            out[(body, group)] = 0.5 * np.einsum("ik,ik->k", ub[rows], Kb @ ub[rows])
     for joint, alpha in (joint_angles or {}).items():
         out[(joint, "joint")] = 0.5 * asm.joint_stiffness[joint] * alpha**2
     return out

@@ -87,7 +87,7 @@ def parse_at(items: list[str], source: str) -> dict[str, float]:
 
 def _cmd_modes(args) -> int:
     from .report import component_table, system_table
-    from .scenario import load_scenario
+    from .scenario import load_scenario, scenario_notes
     from .structure import build_structure
 
     scen = load_scenario(args.scenario)
@@ -104,10 +104,14 @@ def _cmd_modes(args) -> int:
     else:
         with asking(args.scenario, "--count" if args.count else "analysis.modes"):
             table = system_table(st, q, args.count or scen.mode_count)
+    notes = scenario_notes(scen)
     if args.json:
-        json.dump({"scenario": str(args.scenario), **table.to_json()}, sys.stdout, indent=1)
+        json.dump({"scenario": str(args.scenario), **table.to_json(), "notes": list(notes)},
+                  sys.stdout, indent=1)
         sys.stdout.write("\n")
     else:
+        for note in notes:
+            print(f"note: {note}")
         print(table.to_text())
     return 0
 
@@ -128,7 +132,8 @@ def _cmd_build(args) -> int:
     if args.output is not None:
         output_path(args.output, "-o", args.scenario)
     r = build_database(args.scenario, args.output, workers=args.workers,
-                       scheduler=args.scheduler, progress=not args.quiet)
+                       scheduler=args.scheduler, progress=not args.quiet,
+                       notes=lambda note: print(f"note: {note}"))
     state = "complete" if r.complete else "incomplete"
     print(f"{r.path}: {r.computed} points computed, {r.already} already there, "
           f"warm starts {r.warm_accepted}/{r.warm_tried}, {r.seconds:.1f} s, {state}")

@@ -126,8 +126,13 @@ def component_modes(structure: Structure, asm: Assembly, body: str, interface: s
         Number of elastic (for Craig-Bampton: fixed-interface) modes.
     """
     mesh = structure.meshes[body]
-    if len(mesh.elements) == 0:
+    if not mesh.flexible:
         raise ModelError(f"body {body!r} is rigid: it has no component modes")
+    if mesh.constraint is not None:
+        # Its block of K_full holds the DOFs before the constraint; the component would need
+        # the body's own coordinates (modal_db.constraints), which is not built.
+        raise ModelError(f"component modes of body {body!r} are not built: it has rigid "
+                         "links, DOFs it does not have or massless DOFs condensed")
     off = structure.node_offset[body]
     planar = asm.planar
     all_nodes = off + np.arange(mesh.n_nodes)

@@ -195,13 +195,15 @@ def without(constraint: BodyConstraint, absent: np.ndarray) -> BodyConstraint:
 
 
 def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
-              keep: Iterable[int]) -> BodyConstraint:
+              keep: Iterable[int], planar: bool = False) -> BodyConstraint:
     """``constraint`` with the body's massless coordinates condensed statically.
 
     Parameters
     ----------
     K, M : (6 n, 6 n), the body's stiffness and mass in body axes
     keep : nodes whose DOFs stay coordinates whatever their mass (the attachments)
+    planar : only the in-plane components (u_x, u_y, theta_z) decide whether a triple has
+        mass (the others are held at zero by the planar restriction)
 
     Raises
     ------
@@ -224,9 +226,10 @@ def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
             idx = 6 * node + t + np.arange(3)
             if not active[idx].all():
                 continue
-            m = has_mass[idx]
+            counted = ([0, 1] if t == 0 else [2]) if planar else [0, 1, 2]
+            m = has_mass[idx[counted]]
             if node in keep:
-                if not m.any() and not has_stiffness[idx].any():
+                if not m.any() and not has_stiffness[idx[counted]].any():
                     raise ConstraintError(node, "an attachment grid whose "
                                           + ("translations" if t == 0 else "rotations")
                                           + " have neither stiffness nor mass")

@@ -406,10 +406,10 @@ def _refuse_unsupported(model, heads: Mapping, path: Path) -> None:
 
 def _notes(model, heads: Mapping, path: Path) -> list[str]:
     out = []
-    counts = {c: n for c, n in model.card_count.items() if c in IGNORED}
     by_reason: dict[str, list[str]] = {}
-    for card, n in sorted(counts.items()):
-        by_reason.setdefault(IGNORED[card], []).append(f"{n} {card}")
+    for card, reason in IGNORED.items():  # boundary conditions first
+        if card in model.card_count:
+            by_reason.setdefault(reason, []).append(f"{model.card_count[card]} {card}")
     for reason, what in by_reason.items():
         out.append(f"{path.name}: {', '.join(what)} ignored: {reason}")
     ps = [nid for nid, node in sorted(model.nodes.items()) if node.ps not in ("", None, 0)]
@@ -639,7 +639,9 @@ def _mass(model, m, grid, where, basic: np.ndarray, units: UnitSystem, wtmass: f
     else:
         if cid == -1:
             raise DeckError(where(card, eid), f"{card} {eid}", "CID >= 0", cid)
-        M6 = np.asarray(m.mass_matrix, dtype=float)
+        # pyNastran keeps the card's lower triangle (Mij, j <= i) only: mirror it.
+        low = np.tril(np.asarray(m.mass_matrix, dtype=float))
+        M6 = low + low.T - np.diag(np.diag(low))
         Rb = np.kron(np.eye(2), R)
         M6 = Rb @ M6 @ Rb.T
         mass, offset, Ic = _rigid_form(M6, card, eid, where)

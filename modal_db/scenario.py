@@ -154,6 +154,12 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
     return scen
 
 
+def scenario_notes(scen: Scenario) -> tuple[str, ...]:
+    """What the scenario's files held and the model ignores (a deck's SPCs, loads and
+    parameters), one line each, for the commands to report."""
+    return tuple(note for b in scen.bodies if isinstance(b, NastranSpec) for note in b.notes)
+
+
 def _named_tables(rd: Reader, tbl: Mapping, path: str):
     for name, sub in tbl.items():
         if not isinstance(sub, Mapping):

@@ -167,7 +167,7 @@ def _condensed(scen: Scenario, spec, mesh: BodyMesh, keep: set[int]) -> BodyMesh
                                 "is a dependent grid of a rigid link, or has DOFs the body "
                                 "does not have)")
     try:
-        out = condensed(con, K, M, keep)
+        out = condensed(con, K, M, keep, planar=scen.planar)
     except ConstraintError as exc:
         where = mesh.node_name(exc.node) + ": " if exc.node >= 0 else ""
         raise ScenarioError(_source(spec), f"bodies.{spec.name}",

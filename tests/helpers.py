@@ -101,3 +101,33 @@ def run_edited(source, old: str, new: str, command: str, tmp, prepare=None):
     status = main(argv)
     assert time.perf_counter() - t0 < 60
     return status, sorted(p.name for p in tmp.iterdir()) == before
+
+
+def nastran_card(name: str, *fields) -> str:
+    """One bulk data card in free-field format, continuation lines of eight fields after
+    the first line's eight: None is a blank field, an int an integer, a float a real with
+    every digit of its repr (Nastran reals need a decimal point: 1e-05 is written 1.e-05)."""
+    def field(v) -> str:
+        if v is None:
+            return ""
+        if isinstance(v, bool):
+            raise TypeError("a bulk data field is not a bool")
+        if isinstance(v, (int, np.integer)):
+            return str(int(v))
+        if isinstance(v, (float, np.floating)):
+            s = repr(float(v))
+            return s if "." in s else s.replace("e", ".e")
+        return str(v)
+
+    items = [field(v) for v in fields]
+    lines = [",".join([name] + items[:8])]
+    for k in range(8, len(items), 8):
+        lines.append("," + ",".join(items[k:k + 8]))
+    return "\n".join(lines) + "\n"
+
+
+def write_deck(path, cards, head: str = "") -> None:
+    """A bulk data file of ``cards`` (strings of :func:`nastran_card`), ``head`` first."""
+    from pathlib import Path
+
+    Path(path).write_text(head + "".join(cards))

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from modal_db.scenario import BeamSpec, LatticeSpec, RigidSpec
+from modal_db.specs import MatricesSpec, NastranSpec
 
 #: Default display frame rate, frames per second.
 DEFAULT_FPS = 30.0
@@ -41,6 +42,11 @@ MAX_RADIUS_FRACTION = 0.012
 #: Okabe and Ito, "Color Universal Design", 2008).
 PALETTE = (0xE69F00, 0x0072B2, 0x009E73, 0xD55E00, 0xCC79A7, 0x56B4E9, 0xF0E442)
 
+#: Body kinds of the frames format (what the scene draws differently).
+KINDS = ("beam", "rigid", "lattice", "nastran", "matrices")
+#: Kinds drawn with a ball at every node.
+NODE_KINDS = ("beam", "nastran", "matrices")
+
 FORMAT = "flexslew-viewer-frames"
 FORMAT_VERSION = 1
 
@@ -52,9 +58,11 @@ class BodyFrames:
     Attributes
     ----------
     kind : str
-        ``"beam"``, ``"rigid"`` or ``"lattice"``.
+        ``"beam"``, ``"rigid"``, ``"lattice"``, ``"nastran"`` (a deck) or ``"matrices"``
+        (exported matrices: drawn as their nodes and edges).
     elements : ndarray of int, shape (e, 2)
-        Node indices of each element (empty for a rigid body).
+        Node pairs drawn as lines: each element, a deck's rigid links, the stiffness
+        couplings of exported matrices (empty for a rigid body).
     nodes : ndarray of float32, shape (nf, n, 3)
         Total (rigid + elastic, unscaled) node positions, base frame, m.
     rigid_nodes : ndarray of float32, shape (nf, n, 3)
@@ -202,6 +210,10 @@ def _kind(spec) -> str:
         return "rigid"
     if isinstance(spec, LatticeSpec):
         return "lattice"
+    if isinstance(spec, NastranSpec):
+        return "nastran"
+    if isinstance(spec, MatricesSpec):
+        return "matrices"
     raise TypeError(f"unknown body spec {type(spec).__name__}")
 
 
@@ -272,14 +284,14 @@ def frames_from_motion(st, t: np.ndarray, q, u, *, fps: float | None = DEFAULT_F
             b["nodes"][i] = pl.nodes[n] + uk[off:off + m, :3]
             b["rot"][i] = pl.rotation[n]
             b["org"][i] = pl.origin[n]
-            if st.meshes[n].elements.shape[0] == 0:  # rigid body: its node's rotation
+            if not st.meshes[n].flexible:  # rigid body: its node's rotation
                 b["erot"][i] = uk[off, 3:]
     size = _rigid_size(st, q_arr if const_q else q_arr[keep[0]])
     bodies = {}
     for j, n in enumerate(names):
         spec, b = scen.body(n), buf[n]
         bodies[n] = BodyFrames(
-            kind=_kind(spec), elements=np.asarray(st.meshes[n].elements, dtype=np.int32),
+            kind=_kind(spec), elements=np.asarray(st.meshes[n].edges, dtype=np.int32),
             nodes=b["nodes"].astype(np.float32), rigid_nodes=b["rigid"].astype(np.float32),
             rotation=b["rot"].astype(np.float32), origin=b["org"].astype(np.float32),
             elastic_rotation=b["erot"].astype(np.float32),
@@ -444,8 +456,8 @@ def read_frames(group) -> Frames:
     for name in order:
         g, item = bodies_g[name], f"/bodies/{name}"
         kind = attr(g, "kind", str, item)
-        if kind not in ("beam", "rigid", "lattice"):
-            raise bad(f"{item} attribute kind", "beam, rigid or lattice", kind)
+        if kind not in KINDS:
+            raise bad(f"{item} attribute kind", ", ".join(KINDS), kind)
         radius = attr(g, "radius", float, item)
         if not (np.isfinite(radius) and radius >= 0):
             raise bad(f"{item} attribute radius", "a finite radius >= 0 (m)", radius)

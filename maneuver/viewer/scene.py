@@ -34,7 +34,7 @@ import numpy as np
 import umsgpack
 from scipy.spatial.transform import Rotation
 
-from .frames import Frames, draw_scale, structure_size
+from .frames import NODE_KINDS, Frames, draw_scale, structure_size
 
 ROOT = "/meshcat/flexslew"
 GHOST_OPACITY = 0.22
@@ -100,7 +100,7 @@ def tracks(frames: Frames, s: float | None = None) -> list[Track]:
                 sc = np.ones((x.shape[0], 3))
                 sc[:, 1] = L[:, k]
                 out.append(Track(f"{base}/e{k}", 0.5 * (a[:, k] + c[:, k]), quat[:, k], sc))
-            if b.kind == "beam":
+            if b.kind in NODE_KINDS:
                 for i in range(b.n_nodes):
                     out.append(Track(f"{base}/n{i}", x[:, i]))
         if b.kind == "rigid":
@@ -206,7 +206,7 @@ def static_commands(frames: Frames, s: float | None = None) -> list[dict]:
                 cmds.append(_set_object(f"{ghost}/e{k}", g.Cylinder(1.0, 0.6 * r), gmat))
                 cmds.append(_set_transform(f"{ghost}/e{k}", _matrix(
                     0.5 * (local[i] + local[j]), _y_to(d / max(L, 1e-12)), (1.0, L, 1.0))))
-            if b.kind == "beam":
+            if b.kind in NODE_KINDS:
                 ball = g.Sphere(r)
                 for i in range(b.n_nodes):
                     cmds.append(_set_object(f"{base}/n{i}", ball, mat))

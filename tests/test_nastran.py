@@ -1,0 +1,500 @@
+"""Nastran decks as bodies (issue 14, item 1), against models that do not read decks:
+
+* the same structure as TOML bodies (the deck with PARAM,COUPMASS,1 has the frame elements'
+  consistent mass, so the same elements give the same matrices): CBAR/PBAR, CBEAM/PBEAM,
+  PBARL and PBEAML tubes, CONM2 and CONM1 at offsets, an RBE2 spider, an RBE2 + CELAS2 hinge
+  (an elastic revolute joint in TOML), grids named by joints and points;
+* Nastran's default lumped mass: an axial chain against its closed form, a bending chain
+  with a tip mass against a hand-assembled lumped-mass model solved by scipy.linalg.eigh;
+* a CROD truss against a hand-assembled truss;
+* the same deck in in-lbf-s (with and without PARAM,WTMASS), mm-t-s and explicit factors,
+  mixed with SI bodies, against the deck in SI.
+
+The decks are written by each test (``tests/helpers.py``: ``nastran_card``), so that the test
+states its structure.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from helpers import nastran_card as card
+from helpers import write_deck
+
+from modal_db.assembly import assemble
+from modal_db.cli import main as modal_db
+from modal_db.loads import point_map
+from modal_db.modes import system_modes
+from modal_db.scenario import load_scenario
+from modal_db.structure import build_structure
+
+pytest.importorskip("pyNastran")
+
+# Aluminium-like tube and rectangle sections, SI.
+E, NU, RHO = 7.0e10, 0.3, 2700.0
+A, IZ, IY, J = 4e-4, 3.0e-8, 5.0e-8, 6.0e-8
+
+
+def modes(path: Path, count: int, q=None):
+    st = build_structure(load_scenario(path))
+    asm = assemble(st, st.scenario.q0 if q is None else np.radians(q))
+    return st, asm, system_modes(asm, count)
+
+
+def rel(a, b) -> float:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return float(np.max(np.abs(a - b) / np.abs(b)))
+
+
+def chain_cards(first: int, x0: float, x1: float, n: int, elem: str = "CBAR", pid: int = 1,
+                first_eid: int = 1, v=(0.0, 1.0, 0.0)) -> list[str]:
+    """GRIDs first..first+n along x from x0 to x1 and n elements between them."""
+    out = [card("GRID", first + i, None, x0 + (x1 - x0) * i / n, 0.0, 0.0) for i in range(n + 1)]
+    out += [card(elem, first_eid + i, pid, first + i, first + i + 1, *v) for i in range(n)]
+    return out
+
+
+TOML_HEAD = f"""
+[base]
+type = "clamped"
+
+[analysis]
+modes = 10
+
+[bodies.B1]
+type = "beam"
+length = 2.0
+elements = 6
+area = {A}
+iy = {IY}
+iz = {IZ}
+torsion_constant = {J}
+youngs_modulus = {E}
+poisson_ratio = {NU}
+density = {RHO}
+
+[joints.root]
+type = "fixed"
+parent = "base"
+child = "B1"
+
+[joints.elbow]
+type = "revolute"
+parent = "B1"
+child = "B2"
+at = [2.0, 0.0, 0.0]
+axis = [0.0, 0.0, 1.0]
+angle_deg = 30.0
+"""
+
+B2_BEAM = f"""
+[bodies.B2]
+type = "beam"
+length = 1.5
+elements = 5
+area = {A}
+iy = {IY}
+iz = {IZ}
+torsion_constant = {J}
+youngs_modulus = {E}
+poisson_ratio = {NU}
+density = {RHO}
+"""
+
+B2_DECK = """
+[bodies.B2]
+type = "nastran"
+file = "b2.bdf"
+units = "SI"
+root_grid = 1
+"""
+
+WRIST_TOML = """
+[bodies.B3]
+type = "rigid"
+mass = 2.0
+center_of_mass = [0.1, 0.0, 0.0]
+inertia = [0.01, 0.02, 0.03]
+
+[joints.wrist]
+type = "revolute"
+parent = "B2"
+child = "B3"
+{at}
+axis = [0.0, 1.0, 0.0]
+angle_deg = 20.0
+
+[points.tip]
+body = "B2"
+{at}
+"""
+
+PAYLOAD = """
+[point_masses.payload]
+body = "B2"
+at = [1.5, 0.1, 0.05]
+mass = 3.0
+inertia = [0.02, 0.03, 0.04, 0.001, 0.002, 0.003]
+"""
+
+
+def bar_deck(path: Path, coupled: bool = True, extra=()) -> None:
+    cards = ([card("PARAM", "COUPMASS", 1)] if coupled else []) + chain_cards(1, 0.0, 1.5, 5)
+    cards += [card("PBAR", 1, 1, A, IZ, IY, J), card("MAT1", 1, E, None, NU, RHO)]
+    write_deck(path, cards + list(extra))
+
+
+def compare(tmp_path: Path, toml_text: str, deck_text: str, count: int = 10,
+            angles=((30.0, 20.0), (90.0, -45.0)), shapes: bool = True) -> float:
+    """Largest relative frequency difference (and, with ``shapes``, the largest difference of
+    the sign-aligned, mass-normalised shapes relative to their largest entry) between the
+    TOML model and the deck model, at several configurations."""
+    a, b = tmp_path / "toml.toml", tmp_path / "deck.toml"
+    a.write_text(toml_text)
+    b.write_text(deck_text)
+    worst = 0.0
+    for q in angles:
+        _, _, ma = modes(a, count, q)
+        _, _, mb = modes(b, count, q)
+        worst = max(worst, rel(mb.frequencies_hz, ma.frequencies_hz))
+        if shapes:
+            Va, Vb = ma.shapes, mb.shapes
+            assert Va.shape == Vb.shape
+            s = np.sign(np.sum(Va * Vb, axis=0))
+            worst = max(worst, float(np.abs(Vb * s - Va).max() / np.abs(Va).max()))
+    return worst
+
+
+def test_cbar_deck_equals_toml_beams(tmp_path):
+    """CBAR/PBAR with PARAM,COUPMASS,1 and the TOML beam of the same section and mesh: the
+    same matrices (to 4e-16 of their largest entry), so the same modes, with an offset
+    payload (CONM2 against a TOML point mass) and a child joint at a named grid. Bound 1e-9
+    (the issue asks 1e-6): the lowest eigenvalues are 1e-11 of the stiffness' norm, which
+    turns the matrices' round-off into 1e-10 of a frequency or a shape."""
+    bar_deck(tmp_path / "b2.bdf", extra=[
+        card("CONM2", 90, 6, None, 3.0, 0.0, 0.1, 0.05, None, 0.02, -0.001, 0.03, -0.002,
+             -0.003, 0.04)])
+    toml = TOML_HEAD + B2_BEAM + WRIST_TOML.format(at="at = [1.5, 0.0, 0.0]") + PAYLOAD
+    deck = TOML_HEAD + B2_DECK + WRIST_TOML.format(at="grid = 6")
+    d = compare(tmp_path, toml, deck)
+    print(f"CBAR deck against TOML beams: {d:.2e}")
+    assert d < 1e-9
+
+
+def test_cbeam_pbarl_pbeaml_deck_equals_toml_tube(tmp_path):
+    """A tube of CBEAM/PBEAM (K1 = K2 = 0: no shear flexibility), CBEAM/PBEAML TUBE and
+    CBAR/PBARL TUBE segments against the TOML tube (A = pi (ro^2 - ri^2), I = pi (ro^4 -
+    ri^4) / 4, J = 2 I); CONM1 of a rigid body's form against a point mass."""
+    ro, ri = 0.02, 0.016
+    At, It = math.pi * (ro**2 - ri**2), math.pi * (ro**4 - ri**4) / 4.0
+    cards = [card("PARAM", "COUPMASS", 1)]
+    cards += [card("GRID", 1 + i, None, 0.3 * i, 0.0, 0.0) for i in range(6)]
+    cards += [card("CBEAM", 1, 1, 1, 2, 0.0, 1.0, 0.0), card("CBEAM", 2, 1, 2, 3, 0.0, 1.0, 0.0),
+              card("CBEAM", 3, 2, 3, 4, 0.0, 1.0, 0.0), card("CBAR", 4, 3, 4, 5, 0.0, 1.0, 0.0),
+              card("CBAR", 5, 3, 5, 6, 0.0, 1.0, 0.0)]
+    # PBEAM: station A, a blank line of stress points, then K1 = K2 = 0 (no shear
+    # flexibility; the default 1.0 would make it a Timoshenko beam).
+    cards += [card("PBEAM", 1, 1, At, It, It, 0.0, 2 * It, 0.0, *([None] * 8), 0.0, 0.0),
+              card("PBEAML", 2, 1, None, "TUBE", None, None, None, None, ro, ri),
+              card("PBARL", 3, 1, None, "TUBE", None, None, None, None, ro, ri),
+              card("MAT1", 1, E, None, NU, RHO)]
+    # CONM1 at GRID 3: m = 1.5 at c = (0, 0.05, 0) from the grid, I_c = diag(0.01, 0.02, 0.03):
+    # M21 = m [c]x, M22 = I_c - m [c]x [c]x (lower triangle, Nastran's CONM1 order).
+    m, c = 1.5, np.array([0.0, 0.05, 0.0])
+    S = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+    M6 = np.zeros((6, 6))
+    M6[:3, :3] = m * np.eye(3)
+    M6[3:, :3] = m * S
+    M6[:3, 3:] = -m * S
+    M6[3:, 3:] = np.diag([0.01, 0.02, 0.03]) - m * S @ S
+    lower = [M6[i, j] for i in range(6) for j in range(i + 1)]
+    cards.append(card("CONM1", 91, 3, None, *lower))
+    write_deck(tmp_path / "b2.bdf", cards)
+    tube = B2_BEAM.replace(f"area = {A}", f"area = {At}").replace(
+        f"iy = {IY}", f"iy = {It}").replace(f"iz = {IZ}", f"iz = {It}").replace(
+        f"torsion_constant = {J}", f"torsion_constant = {2 * It}")
+    pm = ('\n[point_masses.conm1]\nbody = "B2"\nat = [0.6, 0.05, 0.0]\nmass = 1.5\n'
+          'inertia = [0.01, 0.02, 0.03]\n')
+    toml = TOML_HEAD + tube + WRIST_TOML.format(at="at = [1.5, 0.0, 0.0]") + pm
+    deck = TOML_HEAD + B2_DECK + WRIST_TOML.format(at="grid = 6")
+    d = compare(tmp_path, toml, deck)
+    print(f"CBEAM/PBEAM/PBEAML/PBARL deck against the TOML tube: {d:.2e}")
+    assert d < 1e-9
+
+
+def test_rbe2_spider_and_offset_mass_equal_a_point_mass(tmp_path):
+    """An RBE2 (CM 123456) from the tip grid to a grid 0.2 m off the axis carrying a CONM2
+    offset a further 0.05 m: a rigid payload at [1.5, 0.2, 0.05], as the TOML point mass
+    there (its node the tip, the lever the link). The dependent grid is not a node of the
+    TOML model, so shapes are compared at the reduced DOFs, which coincide."""
+    bar_deck(tmp_path / "b2.bdf", extra=[
+        card("GRID", 7, None, 1.5, 0.2, 0.0), card("RBE2", 80, 6, 123456, 7),
+        card("CONM2", 90, 7, None, 3.0, 0.0, 0.0, 0.05, None, 0.02, -0.001, 0.03, -0.002,
+             -0.003, 0.04)])
+    pm = PAYLOAD.replace("at = [1.5, 0.1, 0.05]", "at = [1.5, 0.2, 0.05]")
+    toml = TOML_HEAD + B2_BEAM + WRIST_TOML.format(at="at = [1.5, 0.0, 0.0]") + pm
+    deck = TOML_HEAD + B2_DECK + WRIST_TOML.format(at="grid = 6")
+    d = compare(tmp_path, toml, deck)
+    print(f"RBE2 spider with a CONM2 against a TOML point mass: {d:.2e}")
+    assert d < 1e-9
+
+
+def test_rbe2_celas_hinge_equals_an_elastic_joint(tmp_path):
+    """Two bar chains in one deck meeting at coincident grids 4 and 40, an RBE2 (CM 12345)
+    and a CELAS2 of k = 40 N m/rad on component 6: the hinge of a TOML elastic revolute
+    joint about z (stiffness 40) between two beams. The reduced DOFs are ordered
+    differently (the deck's hinge rotation comes after its nodes), so the modes are compared
+    by their frequencies and by each mode's displacement of the tip point."""
+    k = 40.0
+    cards = [card("PARAM", "COUPMASS", 1)] + chain_cards(1, 0.0, 0.75, 3)
+    cards += chain_cards(40, 0.75, 1.5, 2, first_eid=10)
+    cards += [card("PBAR", 1, 1, A, IZ, IY, J), card("MAT1", 1, E, None, NU, RHO),
+              card("RBE2", 80, 4, 12345, 40), card("CELAS2", 81, k, 4, 6, 40, 6)]
+    write_deck(tmp_path / "b2.bdf", cards)
+    half = lambda name, elements: B2_BEAM.replace("[bodies.B2]", f"[bodies.{name}]").replace(  # noqa: E731
+        "length = 1.5", "length = 0.75").replace("elements = 5", f"elements = {elements}")
+    hinge = ('\n[joints.hinge]\ntype = "revolute"\nparent = "B2"\nchild = "B2b"\n'
+             f'at = [0.75, 0.0, 0.0]\naxis = [0.0, 0.0, 1.0]\nstiffness = {k}\n')
+    toml = (TOML_HEAD + half("B2", 3) + half("B2b", 2) + hinge
+            + '\n[points.tip]\nbody = "B2b"\nat = [0.75, 0.0, 0.0]\n')
+    deck = TOML_HEAD + B2_DECK + '\n[points.tip]\nbody = "B2"\ngrid = 42\n'
+    (tmp_path / "toml.toml").write_text(toml)
+    (tmp_path / "deck.toml").write_text(deck)
+    worst = 0.0
+    for q in ((30.0,), (75.0,)):
+        sa, asma, ma = modes(tmp_path / "toml.toml", 10, q + (0.0,))  # the hinge straight
+        sb, asmb, mb = modes(tmp_path / "deck.toml", 10, q)
+        worst = max(worst, rel(mb.frequencies_hz, ma.frequencies_hz))
+        ua = point_map(sa, asma, "tip")[:3] @ ma.shapes
+        ub = point_map(sb, asmb, "tip")[:3] @ mb.shapes
+        s = np.sign(np.sum(ua * ub, axis=0))
+        worst = max(worst, float(np.abs(ub * s - ua).max() / np.abs(ua).max()))
+    print(f"RBE2 + CELAS2 hinge against a TOML elastic joint: {worst:.2e}")
+    assert worst < 1e-9
+
+
+# ---------------------------------------------------------------------------------------------
+# Nastran's lumped mass
+
+
+def clamped_deck_scenario(path: Path, planar: bool = False, root: int = 1) -> Path:
+    s = path / "deck.toml"
+    s.write_text(f"""
+[base]
+type = "clamped"
+planar = {str(planar).lower()}
+
+[bodies.B]
+type = "nastran"
+file = "b.bdf"
+units = "SI"
+root_grid = {root}
+
+[joints.root]
+type = "fixed"
+parent = "base"
+child = "B"
+""")
+    return s
+
+
+def test_lumped_axial_chain_closed_form(tmp_path):
+    """Nastran's default lumped mass on a clamped chain of n CBARs (bending and twist made
+    stiff, so the lowest modes are axial): n springs EA/h and masses rho A h, half at the tip,
+    whose modes are omega_j = 2 sqrt(k/m) sin((2j - 1) pi / (4 n)) (the symmetric modes of
+    the fixed-fixed chain of 2n springs). Bound 1e-13: the axial DOFs are apart from the
+    condensed rotations, what remains is the eigen-solver's round-off (1.5e-15 seen)."""
+    n, h, Ab, I = 10, 0.1, 1e-4, 1e-2
+    cards = chain_cards(1, 0.0, n * h, n) + [card("PBAR", 1, 1, Ab, I, I, 2 * I),
+                                             card("MAT1", 1, E, None, NU, RHO)]
+    write_deck(tmp_path / "b.bdf", cards)
+    st, asm, m = modes(clamped_deck_scenario(tmp_path), 3)
+    k, mass = E * Ab / h, RHO * Ab * h
+    closed = [2 * math.sqrt(k / mass) * math.sin((2 * j - 1) * math.pi / (4 * n))
+              for j in (1, 2, 3)]
+    d = rel(m.omega, closed)
+    print(f"lumped axial chain against its closed form: {d:.2e}")
+    assert d < 1e-13
+    # The rotations have no mass: they are condensed, translations alone remain.
+    assert asm.n == 3 * n
+
+
+def hand_lumped_planar_chain(n: int, h: float, EI: float, EA: float, m_node: float,
+                             tip_mass: float, tip_inertia: float) -> np.ndarray:
+    """Circular frequencies of a clamped planar chain of Euler-Bernoulli elements with lumped
+    translational masses, the tip carrying a point mass with rotary inertia, assembled here
+    from the textbook element (Przemieniecki, Eq. 5.116 with phi = 0; Cook et al., Sec. 2.4):
+    DOFs (u, v, theta) per free node, the massless rotations condensed statically."""
+    kb = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                               [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+    N = 3 * (n + 1)
+    K = np.zeros((N, N))
+    Mv = np.zeros(N)
+    for e in range(n):
+        a, b = 3 * e, 3 * (e + 1)
+        K[np.ix_([a, b], [a, b])] += EA / h * np.array([[1, -1], [-1, 1]])
+        idx = [a + 1, a + 2, b + 1, b + 2]
+        K[np.ix_(idx, idx)] += kb
+        for d in (a, a + 1, b, b + 1):
+            Mv[d] += m_node / 2.0
+    Mv[3 * n] += tip_mass
+    Mv[3 * n + 1] += tip_mass
+    Mv[3 * n + 2] += tip_inertia
+    free = np.arange(3, N)
+    K, Mv = K[np.ix_(free, free)], Mv[free]
+    a = np.flatnonzero(Mv > 0)
+    b = np.flatnonzero(Mv == 0)
+    Kc = K[np.ix_(a, a)] - K[np.ix_(a, b)] @ np.linalg.solve(K[np.ix_(b, b)], K[np.ix_(b, a)])
+    return np.sqrt(sla.eigh(Kc, np.diag(Mv[a]), eigvals_only=True))
+
+
+def test_lumped_bending_chain_with_tip_mass_matches_a_hand_model(tmp_path):
+    """A planar CBAR chain, lumped mass, a CONM2 with rotary inertia at the tip: the tip's
+    rotation has mass and stays, the other rotations are condensed. Against the hand-built
+    lumped model of :func:`hand_lumped_planar_chain` (every mode of the planar model, axial
+    and bending). Bound 1e-11: both condense in double precision, the rotation stiffness
+    4EI/h against the translations' 12EI/h^3 costs a few digits (8e-13 seen)."""
+    n, L = 8, 1.2
+    h = L / n
+    cards = chain_cards(1, 0.0, L, n) + [card("PBAR", 1, 1, A, IZ, IY, J),
+                                         card("MAT1", 1, E, None, NU, RHO),
+                                         card("CONM2", 50, n + 1, None, 0.8, 0.0, 0.0, 0.0,
+                                              None, 0.0, 0.0, 0.0, 0.0, 0.0, 0.004)]
+    write_deck(tmp_path / "b.bdf", cards)
+    count = 12
+    st, asm, m = modes(clamped_deck_scenario(tmp_path, planar=True), count)
+    hand = hand_lumped_planar_chain(n, h, E * IZ, E * A, RHO * A * h, 0.8, 0.004)
+    d = rel(m.omega, hand[:count])
+    print(f"lumped bending chain with a tip mass against the hand model: {d:.2e}")
+    assert d < 1e-11
+    assert asm.n == 2 * n + 1  # u and v of every free node, and the tip's rotation
+
+
+@pytest.mark.parametrize("coupled", [False, True])
+def test_crod_truss_matches_a_hand_assembled_truss(tmp_path, coupled):
+    """A CROD truss tower (a triangular prism braced on its faces, an apex above) held by an
+    RBE2 (CM 123) from the root grid to its base triangle: the truss nodes have no rotations
+    (none stiff, none with mass: eliminated), the base nodes' free rotations are relative
+    scalars without stiffness (eliminated too). Against the truss assembled here: k = EA/L
+    n n^T per rod, mass rho A L / 2 per end (lumped) or rho A L / 6 [[2, 1], [1, 2]] in each
+    direction (coupled; Cook et al., Sec. 11.3). Bound 1e-13: the same matrices, summed in
+    another order (9e-15 seen)."""
+    r, H = 0.5, 0.8
+    ang = 2 * np.pi * np.arange(3) / 3
+    base = np.stack([r * np.cos(ang), r * np.sin(ang), np.zeros(3)], axis=1)
+    xyz = np.concatenate([base, base + [0.0, 0.0, H], [[0.0, 0.0, 1.8 * H]]])
+    rods = [(i, i + 3) for i in range(3)] + [((i + 1) % 3, i + 3) for i in range(3)]
+    rods += [(3 + i, 3 + (i + 1) % 3) for i in range(3)] + [(3 + i, 6) for i in range(3)]
+    Ar = 2e-4
+    cards = ([card("PARAM", "COUPMASS", 1)] if coupled else [])
+    cards += [card("GRID", 100, None, 0.0, 0.0, 0.0)]
+    cards += [card("GRID", i + 1, None, *map(float, x)) for i, x in enumerate(xyz)]
+    cards += [card("CROD", 10 + k, 1, a + 1, b + 1) for k, (a, b) in enumerate(rods)]
+    cards += [card("PROD", 1, 1, Ar), card("MAT1", 1, E, None, NU, RHO),
+              card("RBE2", 200, 100, 123, 1, 2, 3)]
+    write_deck(tmp_path / "b.bdf", cards)
+    count = 6
+    st, asm, m = modes(clamped_deck_scenario(tmp_path, root=100), count)
+    K = np.zeros((21, 21))
+    M = np.zeros((21, 21))
+    for a, b in rods:
+        d = xyz[b] - xyz[a]
+        Lr = np.linalg.norm(d)
+        nn = np.outer(d, d) / Lr**2
+        ia, ib = slice(3 * a, 3 * a + 3), slice(3 * b, 3 * b + 3)
+        for (i, j), s in (((ia, ia), 1), ((ib, ib), 1), ((ia, ib), -1), ((ib, ia), -1)):
+            K[i, j] += s * E * Ar / Lr * nn
+        mr = RHO * Ar * Lr
+        if coupled:
+            for (i, j), s in (((ia, ia), 2), ((ib, ib), 2), ((ia, ib), 1), ((ib, ia), 1)):
+                M[i, j] += s * mr / 6 * np.eye(3)
+        else:
+            M[ia, ia] += mr / 2 * np.eye(3)
+            M[ib, ib] += mr / 2 * np.eye(3)
+    free = np.arange(9, 21)
+    hand = np.sqrt(sla.eigh(K[np.ix_(free, free)], M[np.ix_(free, free)], eigvals_only=True))
+    d = rel(m.omega, hand[:count])
+    print(f"CROD truss ({'coupled' if coupled else 'lumped'}) against the hand truss: {d:.2e}")
+    assert d < 1e-13
+    assert asm.n == 12  # the free nodes' translations only
+
+
+# ---------------------------------------------------------------------------------------------
+# Units
+
+
+def unit_deck(path: Path, L: float, F: float, T: float, wtmass: float = 1.0) -> None:
+    """The deck of :func:`test_cbar_deck_equals_toml_beams` (bars, a payload CONM2, a hinge
+    RBE2 + CELAS2) with every number in the unit system of length L m, force F N and time T s;
+    with ``wtmass``, the mass numbers are divided by it (PARAM,WTMASS multiplies them back)."""
+    mu = F * T**2 / L * wtmass  # kg per deck mass unit (a pound-mass: 0.45359237 kg)
+    stress, dens = F / L**2, mu / L**3
+    cards = [card("PARAM", "COUPMASS", 1)]
+    if wtmass != 1.0:
+        cards.append(card("PARAM", "WTMASS", wtmass))
+    cards += [card("GRID", 1 + i, None, 0.3 * i / L, 0.0, 0.0) for i in range(4)]
+    cards += [card("GRID", 40 + i, None, (0.9 + 0.3 * i) / L, 0.0, 0.0) for i in range(3)]
+    cards += [card("CBAR", 1 + i, 1, 1 + i, 2 + i, 0.0, 1.0, 0.0) for i in range(3)]
+    cards += [card("CBAR", 10 + i, 1, 40 + i, 41 + i, 0.0, 1.0, 0.0) for i in range(2)]
+    cards += [card("PBAR", 1, 1, A / L**2, IZ / L**4, IY / L**4, J / L**4),
+              card("MAT1", 1, E / stress, None, NU, RHO / dens),
+              card("CONM2", 90, 42, None, 3.0 / mu, 0.0, 0.1 / L, 0.05 / L, None,
+                   0.02 / (mu * L**2), 0.0, 0.03 / (mu * L**2), 0.0, 0.0, 0.04 / (mu * L**2)),
+              card("RBE2", 80, 4, 12345, 40), card("CELAS2", 81, 40.0 / (F * L), 4, 6, 40, 6),
+              card("CELAS2", 82, 2e5 / (F / L), 4, 1, 40, 1)]
+    # (CELAS2 82 is a translational spring in parallel with the RBE2's component 1: it is
+    # constrained away, but its units are converted all the same.)
+    write_deck(path, cards)
+
+
+@pytest.mark.parametrize("system", ["in-lbf-s", "in-lbm-s WTMASS", "mm-t-s", "factors",
+                                    "factors with mass"])
+def test_deck_units_mixed_with_si_bodies(tmp_path, system):
+    """The same deck in in-lbf-s (and in pound-mass with PARAM,WTMASS = 1/386.0886), mm-t-s
+    and explicit factors, behind an SI TOML beam, against the deck in SI. Bound 1e-10: the
+    converted numbers carry every digit; what differs is round-off, amplified as in
+    :func:`test_cbar_deck_equals_toml_beams` (2e-11 seen)."""
+    inch, lbf = 0.0254, 4.4482216152605
+    units = {"in-lbf-s": ('"in-lbf-s"', inch, lbf, 1.0, 1.0),
+             "in-lbm-s WTMASS": ('"in-lbf-s"', inch, lbf, 1.0, 0.45359237 / (lbf / inch)),
+             "mm-t-s": ('"mm-t-s"', 1e-3, 1.0, 1.0, 1.0),
+             "factors": ("{ length = 0.0254, force = 4.4482216152605, time = 1.0 }", inch, lbf,
+                         1.0, 1.0),
+             "factors with mass": ("{ length = 1e-3, mass = 1e3, time = 1.0 }", 1e-3, 1.0, 1.0,
+                                   1.0)}[system]
+    text, L, F, T, wt = units
+    unit_deck(tmp_path / "si.bdf", 1.0, 1.0, 1.0)
+    unit_deck(tmp_path / "b2.bdf", L, F, T, wt)
+    wrist = WRIST_TOML.format(at="grid = 42")
+    (tmp_path / "si.toml").write_text(TOML_HEAD + B2_DECK.replace('"b2.bdf"', '"si.bdf"')
+                                      + wrist)
+    (tmp_path / "u.toml").write_text(TOML_HEAD + B2_DECK.replace('"SI"', text) + wrist)
+    worst = 0.0
+    for q in ((30.0, 20.0), (80.0, -40.0)):
+        _, _, ma = modes(tmp_path / "si.toml", 10, q)
+        _, _, mb = modes(tmp_path / "u.toml", 10, q)
+        worst = max(worst, rel(mb.frequencies_hz, ma.frequencies_hz))
+    print(f"deck in {system} against the deck in SI: {worst:.2e}")
+    assert worst < 1e-10
+
+
+def test_ignored_cards_are_reported(tmp_path, capsys):
+    """SPCs, loads, eigen-method cards and other parameters are read, ignored and reported,
+    one note each, before the mode table."""
+    bar_deck(tmp_path / "b.bdf", extra=[card("SPC1", 1, 123456, 1), card("SPC1", 1, 3, 2),
+                                        card("EIGRL", 7, None, None, 6),
+                                        card("FORCE", 9, 6, None, 1.0, 0.0, 0.0, 1.0),
+                                        card("PARAM", "POST", -1)])
+    assert modal_db(["modes", str(clamped_deck_scenario(tmp_path))]) == 0
+    out = capsys.readouterr().out.splitlines()
+    notes = [ln for ln in out if ln.startswith("note:")]
+    assert notes == [
+        "note: b.bdf: 2 SPC1 ignored: boundary conditions come from the scenario's joints",
+        "note: b.bdf: 1 EIGRL ignored: the scenario's [analysis] and [database] say how many "
+        "modes",
+        "note: b.bdf: 1 FORCE ignored: loads come from the scenario's [loads]",
+        "note: b.bdf: PARAM POST ignored"], notes
