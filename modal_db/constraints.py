@@ -54,12 +54,13 @@ MAX_CONDENSED = 3000
 
 
 class ConstraintError(ValueError):
-    """A constraint that cannot be built; ``node`` is the node (index in the body) it is about,
-    -1 if none, ``what`` the reason (one phrase). The caller names the file and card."""
+    """A constraint that cannot be built: ``node`` is the node (index in the body) it is
+    about, -1 if none; ``expected`` what a valid body has there, ``got`` what it has (one
+    phrase each). The caller names the file and the node."""
 
-    def __init__(self, node: int, what: str):
-        self.node, self.what = node, what
-        super().__init__(what)
+    def __init__(self, node: int, expected: str, got: str):
+        self.node, self.expected, self.got = node, expected, got
+        super().__init__(f"expected {expected}, got {got}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,9 +126,10 @@ def rigid_links(positions: np.ndarray, links: Iterable[tuple[int, int, Sequence[
     pending = []
     for dep, ind, comps in links:
         if dependent[dep].any():
-            raise ConstraintError(dep, "a grid that is dependent in two rigid links")
+            raise ConstraintError(dep, "a grid dependent in one rigid link at most",
+                                  "dependent in two")
         if dep == ind:
-            raise ConstraintError(dep, "a rigid link from a grid to itself")
+            raise ConstraintError(dep, "a rigid link between two grids", "one to itself")
         dependent[dep] = True
         direct[dep] = ind
         pending.append((dep, ind, tuple(comps)))
@@ -161,7 +163,7 @@ def rigid_links(positions: np.ndarray, links: Iterable[tuple[int, int, Sequence[
         C = (C @ P).tocsr()
     else:
         node = int(dep_cols[0] // 6)
-        raise ConstraintError(node, "rigid links that form a cycle")
+        raise ConstraintError(node, "rigid links without a cycle", "a cycle through it")
     C.eliminate_zeros()
     return BodyConstraint(C, dependent, np.array(scalars, dtype=np.int64),
                           _rigid_masters(C, dependent, n))
@@ -221,6 +223,7 @@ def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
     active = np.concatenate([~constraint.dependent.reshape(-1), np.ones(s, dtype=bool)])
     keep = set(int(k) for k in keep)
     massless = np.zeros(6 * n + s, dtype=bool)
+    what = {0: "translations", 3: "rotations"}
     for node in range(n):
         for t in (0, 3):
             idx = 6 * node + t + np.arange(3)
@@ -230,23 +233,23 @@ def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
             m = has_mass[idx[counted]]
             if node in keep:
                 if not m.any() and not has_stiffness[idx[counted]].any():
-                    raise ConstraintError(node, "an attachment grid whose "
-                                          + ("translations" if t == 0 else "rotations")
-                                          + " have neither stiffness nor mass")
+                    raise ConstraintError(node, "an attachment with stiffness or mass in "
+                                          "its " + what[t], "neither (only rods or "
+                                          "springs reach it?)")
                 continue
             if m.any() and not m.all():
-                raise ConstraintError(node, ("translations" if t == 0 else "rotations")
-                                      + " with mass in some directions only (a lumped "
-                                      "mass without rotary inertia meets a CONM of "
-                                      "another form)")
+                raise ConstraintError(node, f"mass in all directions of its {what[t]} or "
+                                      "in none (a lumped bar mass has no rotary inertia: "
+                                      "give a CONM all three moments, or use "
+                                      "PARAM,COUPMASS,1)", "some directions only")
             massless[idx] = not m.any()
     massless[6 * n:] = ~has_mass[6 * n:]
     c = np.flatnonzero(massless & active)
     if len(c) == 0:
         return constraint
     if len(c) > MAX_CONDENSED:
-        raise ConstraintError(-1, f"{len(c)} massless DOFs to condense, more than "
-                              f"{MAX_CONDENSED:,} (give the rotations mass: PARAM,COUPMASS,1)")
+        raise ConstraintError(-1, f"at most {MAX_CONDENSED:,} massless DOFs to condense "
+                              "(give the rotations mass: PARAM,COUPMASS,1)", str(len(c)))
     r = np.flatnonzero(active & ~massless)
     Kcc = Kx[c][:, c].toarray()
     Kcr = Kx[c][:, r].toarray()

@@ -66,6 +66,8 @@ class BodyMesh:
         The body's DOFs from its coordinates (rigid links, missing or massless DOFs).
     node_ids : tuple of int or None
         The file's ids of the nodes (GRID ids), for messages; None for TOML bodies.
+    id_label : str
+        What messages call a node of the file: ``"GRID"`` (a deck) or ``"node"``.
     links : ndarray of int, shape (l, 2), or None
         Node pairs drawn as lines besides the elements: a deck's rigid links, the stiffness
         couplings of exported matrices.
@@ -84,6 +86,7 @@ class BodyMesh:
     constraint: object | None = None
     node_ids: tuple[int, ...] | None = None
     links: np.ndarray | None = None
+    id_label: str = "node"
 
     @property
     def n_nodes(self) -> int:
@@ -102,8 +105,10 @@ class BodyMesh:
         return np.concatenate([self.elements.reshape(-1, 2), self.links]).astype(int)
 
     def node_name(self, i: int) -> str:
-        """How a message names node i: ``GRID 12`` for a file's node, ``node 3`` otherwise."""
-        return f"GRID {self.node_ids[i]}" if self.node_ids is not None else f"node {i}"
+        """How a message names node i: ``GRID 12`` or ``node 12`` for a file's node (its id),
+        ``node 3`` (its index) for a TOML body's."""
+        return (f"{self.id_label} {self.node_ids[i]}" if self.node_ids is not None
+                else f"node {i}")
 
     def nearest_node(self, point: np.ndarray) -> int:
         """Index of the node nearest ``point`` (body frame, m)."""

@@ -128,7 +128,7 @@ def read_deck_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path) -> N
                       "'.[nastran]')", "nastran") from None
     text, origin = deck_text(path)
     heads = card_heads(text, origin, path)
-    model = _parse(text, heads, path)
+    model = _parse(text, heads, path, origin)
     return _body(name, path, units, root, model, heads, rd, p)
 
 
@@ -259,18 +259,44 @@ def _silent_log() -> logging.Logger:
     return log
 
 
-def _parse(text: str, heads: Mapping, path: Path):
-    """pyNastran's model of the bulk data ``text`` (no cross-references), or one line."""
+def _read(text: str):
+    """pyNastran's model of bulk data ``text``, its output swallowed (it may raise)."""
     from pyNastran.bdf.bdf import BDF
 
     model = BDF(log=_silent_log(), mode="msc")
     sink = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-            model.read_bdf(io.StringIO(text), xref=False, punch=True)
-    except Exception as exc:  # noqa: BLE001 - the card code raises any type; one line
-        raise _pynastran_error(exc, heads, path) from None
+    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        model.read_bdf(io.StringIO(text), xref=False, punch=True)
     return model
+
+
+def _parse(text: str, heads: Mapping, path: Path, origin: list[Path]):
+    """pyNastran's model of the bulk data ``text`` (no cross-references), or one line."""
+    try:
+        return _read(text)
+    except Exception as exc:  # noqa: BLE001 - the card code raises any type; one line
+        err = _pynastran_error(exc, heads, path)
+        if err.field == "(bulk data)":  # no card named: find it, reading card by card
+            err = _failing_card(text, origin) or err
+        raise err from None
+
+
+def _failing_card(text: str, origin: list[Path]) -> DeckError | None:
+    """The first card that pyNastran cannot read on its own, as a one-line error."""
+    lines = text.splitlines(keepends=True)
+    starts = [i for i, ln in enumerate(lines) if ln[:1].isalpha()]
+    for k, i in enumerate(starts):
+        j = starts[k + 1] if k + 1 < len(starts) else len(lines)
+        chunk = "".join(ln for ln in lines[i:j] if not ln.startswith("$"))
+        try:
+            _read(chunk)
+        except Exception as exc:  # noqa: BLE001 - as in _parse
+            head = card_heads(lines[i], [origin[i]], origin[i])
+            name, cid = next(iter(head), (lines[i].split(",")[0].strip().upper(), None))
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:120]
+            field = f"{name} {cid}" if cid is not None else name
+            return DeckError(origin[i], field, f"fields pyNastran can read ({first})")
+    return None
 
 
 def _pynastran_error(exc: Exception, heads: Mapping, path: Path) -> DeckError:

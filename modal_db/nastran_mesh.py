@@ -143,9 +143,8 @@ def deck_mesh(spec: NastranSpec) -> BodyMesh:
             constraint = rigid_links(nodes, pairs)
         except ConstraintError as exc:
             raise ScenarioError(spec.file, f"GRID {spec.grid_ids[exc.node]}",
-                                "RBE2s that make a grid dependent once, without a cycle",
-                                exc.what) from None
+                                f"{exc.expected} (RBE2)", exc.got) from None
         links = np.array([(i, dep) for dep, i, _ in pairs], dtype=int).reshape(-1, 2)
     return BodyMesh(spec.name, nodes, elements, sections, axes, np.array([0]), inertias,
                     element_matrices=matrices, direct_stiffness=stiffness, constraint=constraint,
-                    node_ids=tuple(spec.grid_ids), links=links)
+                    node_ids=tuple(spec.grid_ids), links=links, id_label="GRID")

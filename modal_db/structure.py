@@ -150,9 +150,9 @@ def _attachment_node(scen: Scenario, joint, mesh: BodyMesh) -> int:
         return i
     if con.follows[i] >= 0:
         return int(con.follows[i])
-    raise ScenarioError(_source(scen.body(joint.parent)), f"joints.{joint.name}",
-                        f"an attachment at a grid with all six DOFs ({mesh.node_name(i)} is "
-                        "partly free of its rigid link, or has DOFs the body does not have)")
+    raise ScenarioError(scen.path, f"joints.{joint.name}", "an attachment at a grid "
+                        f"with all six DOFs of its own; {mesh.node_name(i)} is partly free "
+                        "of a rigid link, or lacks some of them", list(joint.at))
 
 
 def _condensed(scen: Scenario, spec, mesh: BodyMesh, keep: set[int]) -> BodyMesh:
@@ -162,17 +162,14 @@ def _condensed(scen: Scenario, spec, mesh: BodyMesh, keep: set[int]) -> BodyMesh
     con = mesh.constraint if mesh.constraint is not None else identity(mesh.n_nodes)
     for k in keep:
         if con.dependent[k].any():
-            raise ScenarioError(_source(spec), f"bodies.{spec.name}",
-                                f"a root at a grid with all six DOFs ({mesh.node_name(k)} "
-                                "is a dependent grid of a rigid link, or has DOFs the body "
-                                "does not have)")
+            raise ScenarioError(_source(spec), mesh.node_name(k), "an attachment (a root or "
+                                "a child joint's grid) with all six DOFs of its own",
+                                "a dependent grid of a rigid link, or one lacking DOFs")
     try:
         out = condensed(con, K, M, keep, planar=scen.planar)
     except ConstraintError as exc:
-        where = mesh.node_name(exc.node) + ": " if exc.node >= 0 else ""
-        raise ScenarioError(_source(spec), f"bodies.{spec.name}",
-                            f"a body whose DOFs can be condensed ({where}{exc.what})"
-                            ) from None
+        where = mesh.node_name(exc.node) if exc.node >= 0 else f"bodies.{spec.name}"
+        raise ScenarioError(_source(spec), where, exc.expected, exc.got) from None
     if out is con and mesh.constraint is None:
         return mesh
     return replace(mesh, constraint=out)

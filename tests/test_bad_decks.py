@@ -1,0 +1,392 @@
+"""Bad Nastran decks and bad exported matrices (issue 14): each gives one line of at most 300
+characters naming the file (the deck, the include file that holds the card, the matrix file
+or the scenario), the card and id or the field, and what was expected; exit status 2, no
+traceback, nothing left behind (pyNastran writes ``pyNastran_crash.bdf`` into the working
+directory on a missing INCLUDE when it is let open files itself: it is not).
+
+Families: the issue's five (an unsupported card, a missing GRID, a missing INCLUDE, a
+property without a material, a unit system not given) and the rest of what the readers
+refuse; for matrices bodies: a missing file, a wrong shape, a non-symmetric matrix, a DOF map
+that does not match, and the rest.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import scipy.io
+import scipy.sparse as sp
+from helpers import nastran_card as card
+
+from modal_db.cli import main
+
+pytest.importorskip("pyNastran")
+
+SCENARIO = """
+[base]
+type = "clamped"
+
+[bodies.B1]
+type = "beam"
+length = 1.0
+elements = 4
+area = 4e-4
+iy = 5e-8
+iz = 3e-8
+youngs_modulus = 7e10
+density = 2700.0
+
+[bodies.B2]
+type = "nastran"
+file = "b2.bdf"
+units = "in-lbf-s"
+root_grid = 1
+
+[bodies.tool]
+type = "rigid"
+mass = 0.002
+inertia = [1e-5, 1e-5, 1e-5]
+
+[joints.root]
+type = "fixed"
+parent = "base"
+child = "B1"
+
+[joints.elbow]
+type = "revolute"
+parent = "B1"
+child = "B2"
+at = [1.0, 0.0, 0.0]
+axis = [0.0, 0.0, 1.0]
+angle_deg = 30.0
+
+[joints.wrist]
+type = "fixed"
+parent = "B2"
+child = "tool"
+grid = 6
+
+[points.tip]
+body = "B2"
+grid = 7
+"""
+
+
+def good_deck() -> tuple[str, str]:
+    """The deck (in inches, pound-force, seconds) and its include file: a chain of CBARs, a
+    hinge (RBE2 + CELAS2), a CONM2."""
+    main_ = "SOL 103\nCEND\nBEGIN BULK\nPARAM,COUPMASS,1\nINCLUDE 'props.bdf'\n"
+    main_ += "".join(card("GRID", i + 1, None, 8.0 * i, 0.0, 0.0) for i in range(4))
+    main_ += "".join(card("GRID", 5 + i, None, 24.0 + 8.0 * i, 0.0, 0.0) for i in range(3))
+    main_ += "".join(card("CBAR", 1 + i, 1, 1 + i, 2 + i, 0.0, 1.0, 0.0) for i in range(3))
+    main_ += "".join(card("CBAR", 4 + i, 1, 5 + i, 6 + i, 0.0, 1.0, 0.0) for i in range(2))
+    main_ += card("RBE2", 80, 4, 12345, 5) + card("CELAS2", 81, 500.0, 4, 6, 5, 6)
+    main_ += card("CONM2", 90, 7, None, 0.01, 0.0, 0.5, 0.0)
+    main_ += "ENDDATA\n"
+    props = card("PBAR", 1, 1, 0.6, 0.07, 0.12, 0.15) + card("MAT1", 1, 1.0e7, None, 0.33,
+                                                              2.5e-4)
+    return main_, props
+
+
+def edit(text: str, old: str, new: str) -> str:
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def before_enddata(text: str, extra: str) -> str:
+    return edit(text, "ENDDATA\n", extra + "ENDDATA\n")
+
+
+# id: (edit of (scenario, deck, include) -> the same, file the message names, field text)
+DECK_CASES = {
+    # The issue's five.
+    "unsupported card": (lambda s, d, i: (s, before_enddata(d, card("CQUAD4", 77, 1, 1, 2, 3,
+                                                                    4)), i),
+                         "b2.bdf", "CQUAD4 77"),
+    "missing GRID": (lambda s, d, i: (s, before_enddata(d, card("CBAR", 9, 1, 3, 99, 0.0,
+                                                                1.0, 0.0)), i),
+                     "b2.bdf", "CBAR 9"),
+    "missing INCLUDE": (lambda s, d, i: (s, edit(d, "'props.bdf'", "'nothere.bdf'"), i),
+                        "b2.bdf", "INCLUDE nothere.bdf"),
+    "property without material": (lambda s, d, i: (s, d, edit(i, "PBAR,1,1,", "PBAR,1,7,")),
+                                  "props.bdf", "PBAR 1"),
+    "unit system not given": (lambda s, d, i: (edit(s, 'units = "in-lbf-s"\n', ""), d, i),
+                              "s.toml", "bodies.B2.units"),
+    # The rest of the deck reader's refusals.
+    "unknown card": (lambda s, d, i: (s, before_enddata(d, "FOOBAR,5,1\n"), i), "b2.bdf",
+                     "FOOBAR 5"),
+    "unsupported card in an include": (lambda s, d, i: (s, d, i + card("CTRIA3", 78, 1, 1, 2,
+                                                                       3)),
+                                       "props.bdf", "CTRIA3 78"),
+    "unknown unit system": (lambda s, d, i: (edit(s, '"in-lbf-s"', '"furlong-firkin"'), d, i),
+                            "s.toml", "bodies.B2.units"),
+    "factors without a force or mass": (lambda s, d, i: (edit(
+        s, '"in-lbf-s"', "{ length = 0.0254, time = 1.0 }"), d, i), "s.toml", "bodies.B2.units"),
+    "element without its property": (lambda s, d, i: (s, edit(d, "CBAR,2,1,", "CBAR,2,5,"), i),
+                                     "b2.bdf", "CBAR 2"),
+    "a GRID twice": (lambda s, d, i: (s, before_enddata(d, card("GRID", 3, None, 1.0, 2.0,
+                                                                3.0)), i),
+                     "b2.bdf", "GRID 3"),
+    "a field pyNastran refuses": (lambda s, d, i: (s, edit(d, "CBAR,2,1,", "CBAR,2,abc,"), i),
+                                  "b2.bdf", "CBAR 2"),
+    "displacements in another system": (lambda s, d, i: (s, before_enddata(edit(
+        d, "GRID,2,,8.0,0.0,0.0", "GRID,2,,8.0,0.0,0.0,5"), card("CORD2R", 5, None, 0.0, 0.0,
+                                                                  0.0, 0.0, 0.0, 1.0, 1.0, 0.0,
+                                                                  0.0)), i),
+        "b2.bdf", "GRID 2"),
+    "a missing coordinate system": (lambda s, d, i: (s, edit(d, "GRID,2,,8.0", "GRID,2,4,8.0"),
+                                                     i),
+                                    "b2.bdf", "GRID 2"),
+    "pin flags": (lambda s, d, i: (s, edit(d, "CBAR,2,1,2,3,0.0,1.0,0.0\n",
+                                           "CBAR,2,1,2,3,0.0,1.0,0.0\n,456\n"), i),
+                  "b2.bdf", "CBAR 2"),
+    "offsets": (lambda s, d, i: (s, edit(d, "CBAR,2,1,2,3,0.0,1.0,0.0\n",
+                                         "CBAR,2,1,2,3,0.0,1.0,0.0\n,,,0.0,0.5,0.0\n"), i),
+                "b2.bdf", "CBAR 2"),
+    "orientation along the bar": (lambda s, d, i: (s, edit(d, "CBAR,2,1,2,3,0.0,1.0,0.0",
+                                                           "CBAR,2,1,2,3,1.0,0.0,0.0"), i),
+                                  "b2.bdf", "CBAR 2"),
+    "a spring to ground": (lambda s, d, i: (s, edit(d, "CELAS2,81,500.0,4,6,5,6",
+                                                    "CELAS2,81,500.0,4,6"), i),
+                           "b2.bdf", "CELAS2 81"),
+    "a spring between distinct points": (lambda s, d, i: (s, edit(
+        d, "CELAS2,81,500.0,4,6,5,6", "CELAS2,81,500.0,3,6,5,6"), i), "b2.bdf", "CELAS2 81"),
+    "a grid dependent twice": (lambda s, d, i: (s, before_enddata(d, card("RBE2", 82, 3, 123,
+                                                                          5)), i),
+                               "b2.bdf", "GRID 5"),
+    "RBE2 components": (lambda s, d, i: (s, edit(d, "RBE2,80,4,12345,5", "RBE2,80,4,12375,5"),
+                                         i),
+                        "b2.bdf", "RBE2 80"),
+    "rotary inertia about one axis with lumped mass": (lambda s, d, i: (s, before_enddata(
+        edit(d, "PARAM,COUPMASS,1\n", ""), card("CONM2", 91, 2, None, 0.01, 0.0, 0.0, 0.0,
+                                                 None, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3)), i),
+        "b2.bdf", "GRID 2"),
+    "a root grid the deck lacks": (lambda s, d, i: (edit(s, "root_grid = 1", "root_grid = 999"),
+                                                    d, i),
+                                   "s.toml", "bodies.B2.root_grid"),
+    "a joint at a grid the deck lacks": (lambda s, d, i: (edit(s, "grid = 6", "grid = 66"), d,
+                                                          i),
+                                         "s.toml", "joints.wrist.grid"),
+    "a grid on a beam body": (lambda s, d, i: (edit(s, 'body = "B2"\ngrid = 7',
+                                                    'body = "B1"\ngrid = 7'), d, i),
+                              "s.toml", "points.tip.grid"),
+    "both at and grid": (lambda s, d, i: (edit(s, "grid = 6", "grid = 6\nat = [1.0, 0, 0]"), d,
+                                          i),
+                         "s.toml", "joints.wrist.grid"),
+    "PBARL of a type not computed": (lambda s, d, i: (s, d, edit(
+        i, card("PBAR", 1, 1, 0.6, 0.07, 0.12, 0.15),
+        card("PBARL", 1, 1, None, "BAR", None, None, None, None, 1.0, 0.5))), "props.bdf",
+        "PBARL 1"),
+    "a bar without a torsion constant": (lambda s, d, i: (s, d, edit(
+        i, card("PBAR", 1, 1, 0.6, 0.07, 0.12, 0.15), card("PBAR", 1, 1, 0.6, 0.07, 0.12))),
+        "props.bdf", "PBAR 1"),
+    "MAT1 without E": (lambda s, d, i: (s, d, edit(i, "MAT1,1,10000000.0,,0.33",
+                                                   "MAT1,1,,,0.33")),
+                       "props.bdf", "MAT1 1"),
+    "a tapered PBEAM": (lambda s, d, i: (s, edit(d, "CBAR,2,1,", "CBEAM,2,6,"), i + card(
+        "PBEAM", 6, 1, 0.6, 0.07, 0.12, 0.0, 0.15, 0.0, *([None] * 8), "YES", 1.0, 0.3, 0.07,
+        0.12, 0.0, 0.15)), "props.bdf", "PBEAM 6"),
+    "executive control without BEGIN BULK": (lambda s, d, i: (s, edit(d, "BEGIN BULK\n", ""),
+                                                              i),
+                                             "b2.bdf", "BEGIN BULK"),
+    "the deck file missing": (lambda s, d, i: (edit(s, '"b2.bdf"', '"b3.bdf"'), d, i), "s.toml",
+                              "bodies.B2.file"),
+}
+
+
+def run_case(tmp_path, monkeypatch, capsys, files: dict, argv_extra=()):
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    monkeypatch.chdir(tmp_path)  # where pyNastran would drop its crash file
+    before = sorted(p.name for p in tmp_path.iterdir())
+    status = main(["modes", str(tmp_path / "s.toml"), *argv_extra])
+    out = capsys.readouterr()
+    return status, out, sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def check_one_line(status, out, same, file: str, field: str):
+    lines = out.err.strip().splitlines()
+    assert status == 2, out.err
+    assert len(lines) == 1 and len(lines[0]) <= 300, out.err
+    assert file in lines[0] and field in lines[0] and "expected" in lines[0], lines[0]
+    assert "Traceback" not in out.err and out.out == "", out
+    assert same
+
+
+def test_good_deck_passes(tmp_path, monkeypatch, capsys):
+    d, i = good_deck()
+    status, out, _ = run_case(tmp_path, monkeypatch, capsys,
+                              {"s.toml": SCENARIO, "b2.bdf": d, "props.bdf": i})
+    assert status == 0, out.err
+    assert "system modes at elbow=30 deg" in out.out
+
+
+@pytest.mark.parametrize("name", list(DECK_CASES))
+def test_bad_deck_is_one_line(tmp_path, monkeypatch, capsys, name):
+    change, file, field = DECK_CASES[name]
+    s, d, i = change(SCENARIO, *good_deck())
+    status, out, same = run_case(tmp_path, monkeypatch, capsys,
+                                 {"s.toml": s, "b2.bdf": d, "props.bdf": i})
+    print(out.err.strip())
+    check_one_line(status, out, same, file, field)
+
+
+def test_bad_deck_real_process(tmp_path):
+    """The installed entry point on a missing INCLUDE: one line, no traceback, no library
+    output, no crash file in the working directory."""
+    d, i = good_deck()
+    (tmp_path / "s.toml").write_text(SCENARIO)
+    (tmp_path / "b2.bdf").write_text(edit(d, "'props.bdf'", "'nothere.bdf'"))
+    r = subprocess.run([sys.executable, "-m", "modal_db.cli", "modes", "s.toml"],
+                       capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "b2.bdf: INCLUDE nothere.bdf: expected an existing file" in r.stderr, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b2.bdf", "s.toml"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Matrices bodies
+
+MATRICES = """
+[base]
+type = "clamped"
+
+[bodies.P]
+type = "matrices"
+stiffness = "k.mtx"
+mass = "m.mtx"
+nodes = "nodes.txt"
+dof_map = "dofs.txt"
+root_node = 1
+units = "SI"
+
+[bodies.tool]
+type = "rigid"
+mass = 0.1
+inertia = [1e-4, 1e-4, 1e-4]
+
+[joints.root]
+type = "fixed"
+parent = "base"
+child = "P"
+
+[joints.wrist]
+type = "fixed"
+parent = "P"
+child = "tool"
+grid = 3
+"""
+
+
+def good_matrices() -> dict:
+    """Three nodes along x: 1 (root) and 3 with six DOFs, 2 with translations only; K of
+    springs between neighbours on every DOF they share and M diagonal."""
+    rows = [(1, c) for c in range(1, 7)] + [(2, c) for c in range(1, 4)] + \
+        [(3, c) for c in range(1, 7)]
+    m = len(rows)
+    K = np.zeros((m, m))
+    idx = {r: i for i, r in enumerate(rows)}
+    for a, b in ((1, 2), (2, 3), (1, 3)):
+        for c in range(1, 7):
+            if (a, c) in idx and (b, c) in idx:
+                i, j = idx[(a, c)], idx[(b, c)]
+                K[i, i] += 1e4
+                K[j, j] += 1e4
+                K[i, j] -= 1e4
+                K[j, i] -= 1e4
+    M = np.diag([1.0 if c <= 3 else 0.01 for _, c in rows])
+    out = {}
+    for name, A in (("k.mtx", K), ("m.mtx", M)):
+        buf = __import__("io").BytesIO()
+        scipy.io.mmwrite(buf, sp.coo_matrix(A), symmetry="symmetric")
+        out[name] = buf.getvalue().decode()
+    out["nodes.txt"] = "1 0.0 0.0 0.0\n2 0.5 0.0 0.0\n3 1.0 0.0 0.0\n"
+    out["dofs.txt"] = "".join(f"{n} {c}\n" for n, c in rows)
+    return out
+
+
+def mm(A) -> str:
+    buf = __import__("io").BytesIO()
+    scipy.io.mmwrite(buf, sp.coo_matrix(A))
+    return buf.getvalue().decode()
+
+
+def matrix_of(files: dict, name: str) -> np.ndarray:
+    return scipy.io.mmread(__import__("io").StringIO(files[name])).toarray()
+
+
+def asymmetric(f):
+    K = matrix_of(f, "k.mtx")
+    K[0, 6] += 1.0
+    return {**f, "k.mtx": mm(K)}
+
+
+def bigger(f):
+    K = matrix_of(f, "k.mtx")
+    return {**f, "k.mtx": mm(np.pad(K, ((0, 1), (0, 1))))}
+
+
+def partial_triple(f):
+    # Node 3 without its rotation about z (component 6): drop the last row and column.
+    K, M = matrix_of(f, "k.mtx"), matrix_of(f, "m.mtx")
+    return {**f, "k.mtx": mm(K[:-1, :-1]), "m.mtx": mm(M[:-1, :-1]),
+            "dofs.txt": "".join(f.get("dofs.txt").splitlines(keepends=True)[:-1])}
+
+
+MATRIX_CASES = {
+    # The issue's four.
+    "missing file": (lambda s, f: (edit(s, '"k.mtx"', '"absent.mtx"'), f), "s.toml",
+                     "bodies.P.stiffness"),
+    "wrong shape": (lambda s, f: (s, bigger(f)), "k.mtx", "16 x 16"),
+    "non-symmetric": (lambda s, f: (s, asymmetric(f)), "k.mtx", "row 1"),
+    "DOF map of another node": (lambda s, f: (s, {**f, "dofs.txt": edit(
+        f["dofs.txt"], "2 1\n", "9 1\n")}), "dofs.txt", "node 9"),
+    # The rest.
+    "DOF map of another length": (lambda s, f: (s, {**f, "dofs.txt": f["dofs.txt"]
+                                                    + "2 4\n"}), "k.mtx", "square matrix"),
+    "a DOF on two rows": (lambda s, f: (s, {**f, "dofs.txt": edit(f["dofs.txt"], "2 2\n",
+                                                                  "2 1\n")}),
+                          "dofs.txt", "node 2"),
+    "a split rotation triple": (lambda s, f: (s, partial_triple(f)), "dofs.txt", "node 3"),
+    "a root node without rotations": (lambda s, f: (edit(s, "root_node = 1", "root_node = 2"),
+                                                    f), "s.toml", "bodies.P.root_node"),
+    "a joint at a node without rotations": (lambda s, f: (edit(s, "grid = 3", "grid = 2"), f),
+                                            "s.toml", "joints.wrist"),
+    "a unit system not given": (lambda s, f: (edit(s, 'units = "SI"\n', ""), f), "s.toml",
+                                "bodies.P.units"),
+    "a bad line of coordinates": (lambda s, f: (s, {**f, "nodes.txt": edit(
+        f["nodes.txt"], "2 0.5 0.0 0.0", "2 0.5 zero 0.0")}), "nodes.txt", "line 2"),
+    "a bad component": (lambda s, f: (s, {**f, "dofs.txt": edit(f["dofs.txt"], "2 3\n",
+                                                                "2 7\n")}),
+                        "dofs.txt", "line 9"),
+    "not a Matrix Market file": (lambda s, f: (s, {**f, "m.mtx": "1 2 3\n"}), "m.mtx",
+                                 "(file)"),
+    "an unknown file kind": (lambda s, f: (edit(s, '"k.mtx"', '"k.txt"'), {**f, "k.txt":
+                                                                             f["k.mtx"]}),
+                             "s.toml", "bodies.P.stiffness"),
+    "an OP4 file without the matrix's name": (lambda s, f: (edit(s, '"k.mtx"', '"k.op4"'),
+                                                            {**f, "k.op4": "x\n"}),
+                                              "s.toml", "bodies.P.stiffness_matrix"),
+    "a node twice in the table": (lambda s, f: (s, {**f, "nodes.txt": f["nodes.txt"]
+                                                    + "2 0.5 0.0 0.0\n"}),
+                                  "nodes.txt", "node 2"),
+}
+
+
+def test_good_matrices_pass(tmp_path, monkeypatch, capsys):
+    status, out, _ = run_case(tmp_path, monkeypatch, capsys, {"s.toml": MATRICES,
+                                                              **good_matrices()})
+    assert status == 0, out.err
+
+
+@pytest.mark.parametrize("name", list(MATRIX_CASES))
+def test_bad_matrices_are_one_line(tmp_path, monkeypatch, capsys, name):
+    change, file, field = MATRIX_CASES[name]
+    s, f = change(MATRICES, good_matrices())
+    status, out, same = run_case(tmp_path, monkeypatch, capsys, {"s.toml": s, **f})
+    print(out.err.strip())
+    check_one_line(status, out, same, file, field)
