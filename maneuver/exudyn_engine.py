@@ -149,10 +149,12 @@ def check_representable(structure: Structure, source, loads=()) -> None:
         raise ScenarioError(source, "base.type", "a clamped base for a 3D scenario with "
                             "--method exudyn (the free-floating base is built for planar "
                             "scenarios only)", "free")
+    kinds = {"LatticeSpec": "lattice", "NastranSpec": "nastran", "MatricesSpec": "matrices"}
     for b in scen.bodies:
         if not isinstance(b, (BeamSpec, RigidSpec)):
             raise ScenarioError(source, f"bodies.{b.name}.type", "beam or rigid bodies for "
-                                "--method exudyn", type(b).__name__)
+                                "--method exudyn", kinds.get(type(b).__name__,
+                                                             type(b).__name__))
     for att in structure.attachments:
         if att.parent == BASE:
             continue

@@ -268,3 +268,65 @@ def test_truss_panel_without_rotations(tmp_path, units, text):
     print(f"truss panel ({text}) against eigh of its files: {d:.2e}")
     assert d < 1e-12
     assert asm.n == int(free.sum())  # the panel nodes' translations, nothing more
+
+
+# ---------------------------------------------------------------------------------------------
+# The shipped panel (scenarios/matrices_panel_drive.toml)
+
+PANEL_FILES = SCENARIOS / "matrices"
+
+
+def test_shipped_panel_against_its_files(tmp_path):
+    """The shipped panel clamped at its hub: its modes against scipy.linalg.eigh of the
+    files (read with scipy.io.mmread) without the hub's rows. Bound 1e-11: round-off, as in
+    :func:`test_truss_panel_without_rotations`, on stiffer members (2e-12 seen)."""
+    path = tmp_path / "panel.toml"
+    path.write_text(PANEL.replace('"panel_k.mtx"', f'"{PANEL_FILES / "panel_k.mtx"}"')
+                    .replace('"panel_m.mtx"', f'"{PANEL_FILES / "panel_m.mtx"}"')
+                    .replace('"panel_nodes.csv"', f'"{PANEL_FILES / "panel_nodes.csv"}"')
+                    .replace('"panel_dofs.csv"', f'"{PANEL_FILES / "panel_dofs.csv"}"')
+                    .replace("root_node = 100", "root_node = 1").format(units='"SI"'))
+    st = build_structure(load_scenario(path))
+    m = system_modes(assemble(st, st.scenario.q0), 8)
+    K = scipy.io.mmread(PANEL_FILES / "panel_k.mtx").toarray()
+    M = scipy.io.mmread(PANEL_FILES / "panel_m.mtx").toarray()
+    rows = np.loadtxt(PANEL_FILES / "panel_dofs.csv", delimiter=",", dtype=int)
+    free = rows[:, 0] != 1
+    ref = np.sqrt(sla.eigh(K[np.ix_(free, free)], M[np.ix_(free, free)], eigvals_only=True,
+                           subset_by_index=[0, 7]))
+    d = float(np.max(np.abs(m.omega / ref - 1)))
+    print(f"shipped panel against eigh of its files: {d:.2e}")
+    assert d < 1e-11
+
+
+def test_viewer_draws_a_matrices_body_as_nodes_and_edges(tmp_path):
+    """``maneuver run --html`` of the shipped panel: the results' frames hold the panel as a
+    ``matrices`` body whose edges are the node pairs its stiffness couples (found here from the
+    files), drawn as tubes between the drawn nodes, with a ball at every node."""
+    import shutil
+
+    from maneuver.viewer.frames import read_frames
+    from maneuver.viewer.scene import drawn_nodes, static_commands, tracks
+    shutil.copytree(PANEL_FILES, tmp_path / "matrices")
+    scen = tmp_path / "panel.toml"
+    scen.write_text((SCENARIOS / "matrices_panel_drive.toml").read_text())
+    assert maneuver(["run", str(scen), "-o", str(tmp_path / "r.h5"), "--fps", "2",
+                     "--html", str(tmp_path / "a.html")]) == 0
+    with h5py.File(tmp_path / "r.h5") as f:
+        frames = read_frames(f["viewer"])
+    b = frames.bodies["panel"]
+    assert b.kind == "matrices"
+    K = scipy.io.mmread(PANEL_FILES / "panel_k.mtx").tocoo()
+    rows = np.loadtxt(PANEL_FILES / "panel_dofs.csv", delimiter=",", dtype=int)
+    node = rows[:, 0] - 1  # node ids 1.. in table order: node index = id - 1
+    pairs = {tuple(sorted((int(node[i]), int(node[j])))) for i, j in zip(K.row, K.col)
+             if node[i] != node[j]}
+    assert {tuple(sorted(map(int, e))) for e in b.elements} == pairs
+    s = 10.0
+    by_path = {tr.path: tr for tr in tracks(frames, s)}
+    x = drawn_nodes(b, s)
+    for k, (i, j) in enumerate(b.elements):
+        tr = by_path[f"/meshcat/flexslew/structure/panel/e{k}"]
+        np.testing.assert_allclose(tr.position[-1], 0.5 * (x[-1, i] + x[-1, j]), atol=1e-9)
+    objects = {c["path"] for c in static_commands(frames, s) if c.get("type") == "set_object"}
+    assert all(f"/meshcat/flexslew/structure/panel/n{i}" in objects for i in range(b.n_nodes))

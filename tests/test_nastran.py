@@ -498,3 +498,98 @@ def test_ignored_cards_are_reported(tmp_path, capsys):
         "modes",
         "note: b.bdf: 1 FORCE ignored: loads come from the scenario's [loads]",
         "note: b.bdf: PARAM POST ignored"], notes
+
+
+# ---------------------------------------------------------------------------------------------
+# The shipped boom deck (scenarios/nastran_boom_unfold.toml)
+
+INCH, LBF = 0.0254, 4.4482216152605
+MASS_UNIT = LBF / INCH  # kg per lbf s^2 / in
+BOOM = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def shipped_boom(tmp_path: Path, coupled: bool) -> Path:
+    import shutil
+    shutil.copytree(BOOM / "nastran", tmp_path / "nastran")
+    scen = tmp_path / "boom.toml"
+    scen.write_text((BOOM / "nastran_boom_unfold.toml").read_text())
+    if coupled:
+        deck = tmp_path / "nastran" / "boom.bdf"
+        deck.write_text(deck.read_text().replace("BEGIN BULK\n", "BEGIN BULK\nPARAM,COUPMASS,1\n"))
+    return scen
+
+
+def test_shipped_boom_deck_equals_toml_with_coupled_mass(tmp_path):
+    """The shipped deck with PARAM,COUPMASS,1 against the boom written as a TOML beam with
+    its numbers converted by hand (inch, lbf s^2/in, psi to SI; the box section of
+    boom_properties.bdf) and point masses for the two CONM2s (the sensor at the RBE2's plate
+    plus its own offset). Bound 1e-9 as in :func:`test_cbar_deck_equals_toml_beams`."""
+    deck_scen = shipped_boom(tmp_path, coupled=True)
+    text = (BOOM / "nastran_boom_unfold.toml").read_text()
+    psi, dens = LBF / INCH**2, MASS_UNIT / INCH**3
+    beam = f"""[bodies.boom]
+type = "beam"
+length = {120 * INCH}
+elements = 12
+area = {0.66 * INCH**2}
+iz = {0.3682 * INCH**4}
+iy = {0.23295 * INCH**4}
+torsion_constant = {0.4288 * INCH**4}
+youngs_modulus = {1.0e7 * psi}
+poisson_ratio = 0.33
+density = {2.54e-4 * dens}
+
+[point_masses.box]
+body = "boom"
+at = [{60 * INCH}, 0.0, {3 * INCH}]
+mass = {0.05 * MASS_UNIT}
+inertia = [{0.12 * MASS_UNIT * INCH**2}, {0.2 * MASS_UNIT * INCH**2}, {0.15 * MASS_UNIT * INCH**2}]
+
+[point_masses.sensor]
+body = "boom"
+at = [{124 * INCH}, 0.0, {4.5 * INCH}]
+mass = {0.02 * MASS_UNIT}
+inertia = [{0.03 * MASS_UNIT * INCH**2}, {0.03 * MASS_UNIT * INCH**2}, {0.04 * MASS_UNIT * INCH**2}]
+
+"""
+    i, j = text.index("[bodies.boom]"), text.index("[joints.root]")
+    toml = text[:i] + beam + text[j:]
+    toml = toml.replace("grid = 101", f"at = [{124 * INCH}, 0.0, {4 * INCH}]").replace(
+        "grid = 7", f"at = [{60 * INCH}, 0.0, 0.0]")
+    toml_scen = tmp_path / "toml.toml"
+    toml_scen.write_text(toml)
+    worst = 0.0
+    for q in ((90.0,), (45.0,), (0.0,)):
+        _, _, ma = modes(toml_scen, 6, q)
+        _, _, mb = modes(deck_scen, 6, q)
+        worst = max(worst, rel(mb.frequencies_hz, ma.frequencies_hz))
+    print(f"shipped boom deck (coupled mass) against its TOML rewrite: {worst:.2e}")
+    assert worst < 1e-9
+
+
+def test_shipped_boom_mass_properties(tmp_path):
+    """The shipped deck as it is (lumped mass): its mass, centre of mass and inertia about it
+    (the rigid body Pinocchio carries) against the cards summed by hand: half of each bar's
+    rho A L at its two grids, the two CONM2s at their grid plus offset with their own inertia.
+    Bound 1e-12: the same sums in another order."""
+    from modal_db.bodies import rigid_inertia
+    st = build_structure(load_scenario(shipped_boom(tmp_path, coupled=False)))
+    m, c, Ic = rigid_inertia(st.meshes["boom"])
+    rhoA = 2.54e-4 * 0.66  # lbf s^2/in per in
+    pts = [(10.0 * k, 0.0, 0.0) for k in range(13)]
+    masses = [rhoA * 10.0 * (0.5 if k in (0, 12) else 1.0) for k in range(13)]
+    inert = [np.zeros((3, 3))] * 13
+    pts += [(60.0, 0.0, 3.0), (124.0, 0.0, 4.5)]
+    masses += [0.05, 0.02]
+    inert += [np.diag([0.12, 0.2, 0.15]), np.diag([0.03, 0.03, 0.04])]
+    x = np.array(pts)
+    mk = np.array(masses)
+    M = mk.sum()
+    cg = (mk[:, None] * x).sum(axis=0) / M
+    r = x - cg
+    I = sum(Ik + mi * (np.dot(ri, ri) * np.eye(3) - np.outer(ri, ri))
+            for Ik, mi, ri in zip(inert, mk, r))
+    assert abs(m / (M * MASS_UNIT) - 1) < 1e-12
+    np.testing.assert_allclose(c, cg * INCH, rtol=0, atol=1e-12 * 120 * INCH)
+    np.testing.assert_allclose(Ic, I * MASS_UNIT * INCH**2, rtol=0,
+                               atol=1e-12 * np.abs(I).max() * MASS_UNIT * INCH**2)

@@ -218,11 +218,16 @@ def _kind(spec) -> str:
 
 
 def drawing_radius(spec, size: float) -> float:
-    """Tube radius for a body: sqrt(A / pi) of its section, capped at
-    :data:`MAX_RADIUS_FRACTION` of the structure's size (m)."""
+    """Tube radius for a body: sqrt(A / pi) of its section (a deck's largest element area),
+    capped at :data:`MAX_RADIUS_FRACTION` of the structure's size (m); exported matrices,
+    which have no sections, a quarter of the cap (their edges are many)."""
     cap = MAX_RADIUS_FRACTION * size
+    if isinstance(spec, MatricesSpec):
+        return 0.25 * cap
     section = getattr(spec, "section", None)
     area = getattr(section, "A", None)
+    if isinstance(spec, NastranSpec) and spec.elements:
+        area = max(e.A for e in spec.elements)
     if area is None or area <= 0:
         return cap
     return float(min(np.sqrt(area / np.pi), cap))
