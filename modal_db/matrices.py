@@ -38,9 +38,9 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from .bodymesh import BodyMesh
 from .errors import ScenarioError
 from .fields import MAX_ELEMENTS, Reader
-from .mesh import BodyMesh
 from .specs import MatricesSpec
 from .units import read_units
 
@@ -184,11 +184,11 @@ def _matrix(rd: Reader, t: Mapping, p: str, key: str, path: Path) -> sp.csr_matr
         want = rd.string(t, named, p)
         from pyNastran.op4.op4 import OP4
 
-        from .nastran import _silent_log
+        from .nastran import quiet_log
         sink = io.StringIO()
         try:
             with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
-                found = OP4(log=_silent_log()).read_op4(str(path), matrix_names=None)
+                found = OP4(log=quiet_log()).read_op4(str(path), matrix_names=None)
         except Exception as exc:  # noqa: BLE001 - the OP4 reader raises any type
             raise ScenarioError(path, "(file)", "an OUTPUT4 file pyNastran can read",
                                 (str(exc).splitlines() or [type(exc).__name__])[0][:80]

@@ -251,7 +251,9 @@ def _where(heads: Mapping, card: str, cid: int, main: Path) -> Path:
 # pyNastran
 
 
-def _silent_log() -> logging.Logger:
+def quiet_log() -> logging.Logger:
+    """A logger for pyNastran that writes nothing (it logs errors of its own while it
+    reads, which the messages here replace)."""
     log = logging.getLogger("modal_db.nastran.pyNastran")
     if not log.handlers:
         log.addHandler(logging.NullHandler())
@@ -263,7 +265,7 @@ def _read(text: str):
     """pyNastran's model of bulk data ``text``, its output swallowed (it may raise)."""
     from pyNastran.bdf.bdf import BDF
 
-    model = BDF(log=_silent_log(), mode="msc")
+    model = BDF(log=quiet_log(), mode="msc")
     sink = io.StringIO()
     with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
         model.read_bdf(io.StringIO(text), xref=False, punch=True)

@@ -36,9 +36,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from .beams import Section, frame_element_matrices, geometric_stiffness
+from .bodymesh import BodyMesh, Inertia, element_axes
 from .constraints import ConstraintError, rigid_links
 from .errors import ScenarioError
-from .mesh import BodyMesh, Inertia, element_axes
 from .specs import NastranSpec
 
 _TRANS = (0, 1, 2, 6, 7, 8)
