@@ -40,7 +40,7 @@ This module knows nothing of files, joints or Pinocchio.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -197,7 +197,8 @@ def without(constraint: BodyConstraint, absent: np.ndarray) -> BodyConstraint:
 
 
 def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
-              keep: Iterable[int], planar: bool = False) -> BodyConstraint:
+              keep: Iterable[int], planar: bool = False,
+              fed: Mapping[int, tuple[bool, bool]] | None = None) -> BodyConstraint:
     """``constraint`` with the body's massless coordinates condensed statically.
 
     Parameters
@@ -206,13 +207,20 @@ def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
     keep : nodes whose DOFs stay coordinates whatever their mass (the attachments)
     planar : only the in-plane components (u_x, u_y, theta_z) decide whether a triple has
         mass (the others are held at zero by the planar restriction)
+    fed : for the kept nodes whose DOFs are the structure's own (a child joint's grid, the
+        root of a free base), whether something outside the body gives their translations
+        and their rotations mass (a child's root); the others (a root that follows its
+        parent) are not checked. A kept triple without mass of its own or from outside
+        would leave the structure's mass matrix singular.
 
     Raises
     ------
     ConstraintError
         A triple with mass in some directions only, a kept triple with neither mass nor
-        stiffness, or more than :data:`MAX_CONDENSED` massless coordinates.
+        stiffness, or without mass from anywhere, or more than :data:`MAX_CONDENSED`
+        massless coordinates.
     """
+    fed = fed or {}
     C = constraint.matrix
     n = constraint.dependent.shape[0]
     s = constraint.n_scalars
@@ -236,6 +244,12 @@ def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
                     raise ConstraintError(node, "an attachment with stiffness or mass in "
                                           "its " + what[t], "neither (only rods or "
                                           "springs reach it?)")
+                if node in fed and not m.any() and not fed[node][t // 3]:
+                    raise ConstraintError(node, f"an attachment whose {what[t]} have mass "
+                                          "(a lumped bar mass has none on rotations: a "
+                                          "CONM2 with inertia at the grid, or "
+                                          "PARAM,COUPMASS,1)", "none, nor from the body "
+                                          "attached there")
                 continue
             if m.any() and not m.all():
                 raise ConstraintError(node, f"mass in all directions of its {what[t]} or "

@@ -128,9 +128,20 @@ def build_structure(scen: Scenario) -> Structure:
     for b in scen.bodies:
         if isinstance(b, (NastranSpec, MatricesSpec)):
             keep = set(int(r) for r in meshes[b.name].root_nodes)
-            keep |= {a.parent_node - offsets[b.name] for a in attachments
-                     if a.parent == b.name}
-            meshes[b.name] = _condensed(scen, b, meshes[b.name], keep)
+            # The DOFs of these nodes are the structure's own (not a parent's): each needs
+            # mass, of its own or from the root of the body attached there.
+            fed: dict[int, tuple[bool, bool]] = {}
+            if scen.base == "free" and next(a for a in attachments
+                                            if a.child == b.name).parent == BASE:
+                fed.update({k: (False, False) for k in keep})
+            for a in attachments:
+                if a.parent == b.name:
+                    k = a.parent_node - offsets[b.name]
+                    keep.add(k)
+                    t, r = _root_mass(meshes[a.child])
+                    old = fed.get(k, (False, False))
+                    fed[k] = (old[0] or t, old[1] or r)
+            meshes[b.name] = _condensed(scen, b, meshes[b.name], keep, fed)
     model = build_model(scen, meshes, offsets, attachments)
     return Structure(scen, meshes, offsets, tuple(attachments), tree, model)
 
@@ -155,9 +166,19 @@ def _attachment_node(scen: Scenario, joint, mesh: BodyMesh) -> int:
                         "of a rigid link, or lacks some of them", list(joint.at))
 
 
-def _condensed(scen: Scenario, spec, mesh: BodyMesh, keep: set[int]) -> BodyMesh:
+def _root_mass(mesh: BodyMesh) -> tuple[bool, bool]:
+    """Whether a body's root nodes carry mass on their translations and on their rotations
+    (their own mass matrix, before any condensation)."""
+    _, M = body_matrices(mesh, np.eye(3))
+    rows = np.asarray(abs(M).sum(axis=1)).ravel().reshape(-1, 6)[np.asarray(mesh.root_nodes)]
+    return bool(rows[:, :3].any()), bool(rows[:, 3:].any())
+
+
+def _condensed(scen: Scenario, spec, mesh: BodyMesh, keep: set[int],
+               fed: dict[int, tuple[bool, bool]]) -> BodyMesh:
     """The mesh of a body from another tool with its massless coordinates condensed
-    (:func:`modal_db.constraints.condensed`), ``keep`` the attachment nodes."""
+    (:func:`modal_db.constraints.condensed`), ``keep`` the attachment nodes, ``fed`` those
+    whose DOFs are the structure's and whether an attached body gives them mass."""
     K, M = body_matrices(mesh, np.eye(3))
     con = mesh.constraint if mesh.constraint is not None else identity(mesh.n_nodes)
     for k in keep:
@@ -166,7 +187,7 @@ def _condensed(scen: Scenario, spec, mesh: BodyMesh, keep: set[int]) -> BodyMesh
                                 "a child joint's grid) with all six DOFs of its own",
                                 "a dependent grid of a rigid link, or one lacking DOFs")
     try:
-        out = condensed(con, K, M, keep, planar=scen.planar)
+        out = condensed(con, K, M, keep, planar=scen.planar, fed=fed)
     except ConstraintError as exc:
         where = mesh.node_name(exc.node) if exc.node >= 0 else f"bodies.{spec.name}"
         raise ScenarioError(_source(spec), where, exc.expected, exc.got) from None

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -194,7 +195,19 @@ DECK_CASES = {
                                              "b2.bdf", "BEGIN BULK"),
     "the deck file missing": (lambda s, d, i: (edit(s, '"b2.bdf"', '"b3.bdf"'), d, i), "s.toml",
                               "bodies.B2.file"),
+    "a massless root of a free base": (lambda s, d, i: (free_deck(s), edit(
+        d, "PARAM,COUPMASS,1\n", ""), i), "b2.bdf", "GRID 1"),
 }
+
+
+def free_deck(s: str) -> str:
+    """The scenario with the deck alone on a free base (its root grid then carries the
+    structure's own DOFs)."""
+    s = edit(s, 'type = "clamped"', 'type = "free"')
+    i, j = s.index("[bodies.B1]"), s.index("[bodies.B2]")
+    s = s[:i] + s[j:]
+    i, j = s.index("[joints.root]"), s.index("[joints.wrist]")
+    return s[:i] + '[joints.root]\ntype = "fixed"\nparent = "base"\nchild = "B2"\n\n' + s[j:]
 
 
 def run_case(tmp_path, monkeypatch, capsys, files: dict, argv_extra=()):
@@ -390,3 +403,39 @@ def test_bad_matrices_are_one_line(tmp_path, monkeypatch, capsys, name):
     status, out, same = run_case(tmp_path, monkeypatch, capsys, {"s.toml": s, **f})
     print(out.err.strip())
     check_one_line(status, out, same, file, field)
+
+
+# ---------------------------------------------------------------------------------------------
+# What the other commands do not build for these bodies: refused in one line
+
+SHIPPED = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+@pytest.mark.parametrize("scenario, argv, field", [
+    ("nastran_boom_unfold.toml", ["modal-db", "modes", "--component", "boom"], "boom"),
+    ("matrices_panel_drive.toml", ["maneuver", "run", "--method", "floating-frame"],
+     "bodies.panel.type"),
+    ("nastran_boom_unfold.toml", ["maneuver", "run", "--method", "exudyn"],
+     "bodies.boom.type"),
+])
+def test_methods_not_built_for_these_bodies(tmp_path, capsys, scenario, argv, field):
+    """Component modes of a deck with condensed DOFs, the floating-frame reference with
+    exported matrices (no geometric stiffness from K and M) and the Exudyn engine with either:
+    one line naming the feature, exit 2, no results file."""
+    import shutil
+
+    from maneuver.cli import main as maneuver
+    shutil.copytree(SHIPPED / "nastran", tmp_path / "nastran")
+    shutil.copytree(SHIPPED / "matrices", tmp_path / "matrices")
+    path = tmp_path / scenario
+    path.write_text((SHIPPED / scenario).read_text())
+    before = sorted(p.name for p in tmp_path.iterdir())
+    if argv[0] == "modal-db":
+        status = main([argv[1], str(path), *argv[2:]])
+    else:
+        status = maneuver([argv[1], str(path), "-o", str(tmp_path / "r.h5"), *argv[2:]])
+    out = capsys.readouterr()
+    lines = out.err.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and field in lines[0], out.err
+    assert "Traceback" not in out.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

@@ -593,3 +593,17 @@ def test_shipped_boom_mass_properties(tmp_path):
     np.testing.assert_allclose(c, cg * INCH, rtol=0, atol=1e-12 * 120 * INCH)
     np.testing.assert_allclose(Ic, I * MASS_UNIT * INCH**2, rtol=0,
                                atol=1e-12 * np.abs(I).max() * MASS_UNIT * INCH**2)
+
+
+def test_free_floating_deck_equals_toml_beams(tmp_path):
+    """A free-floating structure whose root body is a deck (PARAM,COUPMASS,1) against the
+    TOML beam: the six rigid-body modes are kept apart and the elastic ones agree. Bound
+    1e-12: one body, no configuration, the matrices' round-off only (7e-14 seen)."""
+    bar_deck(tmp_path / "b2.bdf")
+    free = '[base]\ntype = "free"\n\n[analysis]\nmodes = 8\n'
+    joint = '\n[joints.root]\ntype = "fixed"\nparent = "base"\nchild = "B2"\n'
+    toml = free + B2_BEAM + joint
+    deck = free + B2_DECK + joint
+    d = compare(tmp_path, toml, deck, count=8, angles=((),))
+    print(f"free-floating deck against the TOML beam: {d:.2e}")
+    assert d < 1e-12
