@@ -4,8 +4,9 @@ of node coordinates and the map of every matrix row to a node and a component.
 A shell or solid model that the structural model here cannot mesh (a solar-array panel) comes
 in as its stiffness and mass, in body axes, on the DOFs its tool exported: what ANSYS writes
 with ``*SMAT`` / ``*EXPORT,,MMF`` and many codes as Matrix Market (read with
-``scipy.io.mmread``), or a Nastran OUTPUT4 file (pyNastran's ``read_op4``, ASCII or binary),
-with the names of the two matrices in it. Inside the structure such a body is a
+``scipy.io.mmread``), or a Nastran OUTPUT4 file (pyNastran's ``read_op4``; tested on ASCII
+files, as pyNastran 1.3.4 cannot write a binary one to test with), with the names of the two
+matrices in it. Inside the structure such a body is a
 superelement: its K and M are added to the body-frame matrices as they are
 (:mod:`modal_db.topology`), and
 
