@@ -225,8 +225,9 @@ def card_heads(text: str, origin: list[Path], main: Path) -> dict[tuple[str, int
     id (free field: comma separated; small field: columns 9-16; large field: 9-24)."""
     out: dict[tuple[str, int], Path] = {}
     for ln, where in zip(text.splitlines(), origin):
-        if not ln or ln[0] in "+*, $\t" or not ln[0].isalpha():
+        if not ln or not ln[0].isalpha():  # blank, comment or continuation
             continue
+        ln = ln.expandtabs(8)  # a tab ends a small field, as pyNastran reads it
         if "," in ln[:10]:
             fields = [f.strip() for f in ln.split("$")[0].split(",")]
             name, first = fields[0], fields[1] if len(fields) > 1 else ""

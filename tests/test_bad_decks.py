@@ -197,7 +197,22 @@ DECK_CASES = {
                               "bodies.B2.file"),
     "a massless root of a free base": (lambda s, d, i: (free_deck(s), edit(
         d, "PARAM,COUPMASS,1\n", ""), i), "b2.bdf", "GRID 1"),
+    "more massless DOFs than can be condensed": (lambda s, d, i: (s, long_lumped(d), i),
+                                                 "b2.bdf", "bodies.B2"),
 }
+
+
+def long_lumped(d: str) -> str:
+    """The deck with lumped mass, without its CONM2, and a chain of 1,001 more bars from its
+    last grid: 3,000 and more massless rotations, more than
+    modal_db.constraints.MAX_CONDENSED."""
+    d = edit(edit(d, "PARAM,COUPMASS,1\n", ""), card("CONM2", 90, 7, None, 0.01, 0.0, 0.5,
+                                                       0.0), "")
+    extra = "".join(card("GRID", 1000 + k, None, 40.1 + 0.1 * k, 0.0, 0.0) for k in range(1001))
+    extra += card("CBAR", 999, 1, 7, 1000, 0.0, 1.0, 0.0)
+    extra += "".join(card("CBAR", 1000 + k, 1, 1000 + k, 1001 + k, 0.0, 1.0, 0.0)
+                     for k in range(1000))
+    return before_enddata(d, extra)
 
 
 def free_deck(s: str) -> str:
