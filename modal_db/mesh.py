@@ -1,86 +1,32 @@
 """Finite-element meshes of single bodies, in the body frame.
 
-A :class:`BodyMesh` is the geometry of one body's nodes and elements, independent of the
-configuration: node positions in the body frame, element connectivity, sections and element
-axes. Beams get a uniform mesh with extra nodes where points or attachments fall between
-nodes; lattices are generated from their parameters; a rigid body is a single node at its
-frame origin carrying its inertia. Nothing here knows about joints or Pinocchio.
+A :class:`BodyMesh` (:mod:`modal_db.bodymesh`, re-exported here) is the geometry of one body's
+nodes and elements, independent of the configuration: node positions in the body frame,
+element connectivity, sections and element axes. Beams get a uniform mesh with extra nodes
+where points or attachments fall between nodes; lattices are generated from their parameters;
+a rigid body is a single node at its frame origin carrying its inertia. Nothing here knows
+about joints or Pinocchio.
+
+Bodies read from other tools carry more than sections: a Nastran deck's elements bring their
+own element matrices (Nastran's mass conventions, :mod:`modal_db.nastran_mesh`), its springs
+and exported matrices a stiffness and mass given directly in body axes (a superelement,
+:mod:`modal_db.matrices`), and its rigid links or a matrix file's missing DOFs a constraint
+(:mod:`modal_db.constraints`). These fields are None for the bodies of a TOML scenario.
+:func:`body_mesh` meshes any body spec, handing decks and matrices to their modules.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 
 import numpy as np
 
-from .beams import Section
+from .bodymesh import BodyMesh, Inertia, element_axes
 from .scenario import BeamSpec, LatticeSpec, RigidSpec
+from .specs import MatricesSpec, NastranSpec
 
-
-@dataclass(frozen=True)
-class Inertia:
-    """A rigid inertia carried by a node: mass (kg), offset of its centre of mass from the node
-    (m, body frame) and inertia about its centre of mass (kg m^2, body axes)."""
-
-    node: int
-    mass: float
-    offset: np.ndarray
-    inertia: np.ndarray
-
-
-@dataclass(frozen=True)
-class BodyMesh:
-    """Nodes and elements of one body.
-
-    Attributes
-    ----------
-    name : str
-    nodes : ndarray, shape (n, 3)
-        Node positions in the body frame, m.
-    elements : ndarray of int, shape (e, 2)
-        Node indices of each two-node element.
-    sections : tuple of Section, length e
-    axes : ndarray, shape (e, 3, 3)
-        Columns are the element's local x (node 1 to node 2), y and z axes in the body frame.
-    root_nodes : ndarray of int
-        Nodes tied to the body's parent joint: the frame origin for beams and rigid bodies, the
-        whole root face for a lattice.
-    inertias : tuple of Inertia
-        Rigid inertias (the rigid body itself, point masses) carried by nodes.
-    """
-
-    name: str
-    nodes: np.ndarray
-    elements: np.ndarray
-    sections: tuple[Section, ...]
-    axes: np.ndarray
-    root_nodes: np.ndarray
-    inertias: tuple[Inertia, ...]
-
-    @property
-    def n_nodes(self) -> int:
-        return self.nodes.shape[0]
-
-    def nearest_node(self, point: np.ndarray) -> int:
-        """Index of the node nearest ``point`` (body frame, m)."""
-        return int(np.argmin(np.linalg.norm(self.nodes - np.asarray(point), axis=1)))
-
-    def mass(self) -> float:
-        """Total mass, kg: rho A L of every element plus the rigid inertias."""
-        lengths = np.linalg.norm(self.nodes[self.elements[:, 1]] - self.nodes[self.elements[:, 0]],
-                                 axis=1) if len(self.elements) else np.zeros(0)
-        return float(sum(s.rho * s.A * L for s, L in zip(self.sections, lengths))
-                     + sum(i.mass for i in self.inertias))
-
-
-def element_axes(d: np.ndarray, y_hint: np.ndarray) -> np.ndarray:
-    """Orthonormal element frame, columns (x, y, z): x along ``d``, y from ``y_hint`` made normal
-    to x. Shapes (e, 3) in, (e, 3, 3) out."""
-    x = d / np.linalg.norm(d, axis=1, keepdims=True)
-    y = y_hint - np.sum(y_hint * x, axis=1, keepdims=True) * x
-    y /= np.linalg.norm(y, axis=1, keepdims=True)
-    z = np.cross(x, y)
-    return np.stack([x, y, z], axis=2)
+__all__ = ["BodyMesh", "Inertia", "element_axes", "beam_mesh", "rigid_mesh", "lattice_mesh",
+           "body_mesh", "with_inertias"]
 
 
 def beam_mesh(spec: BeamSpec, stations: list[float]) -> BodyMesh:
@@ -158,10 +104,15 @@ def body_mesh(spec, stations: list[float]) -> BodyMesh:
         return rigid_mesh(spec)
     if isinstance(spec, LatticeSpec):
         return lattice_mesh(spec)
+    if isinstance(spec, NastranSpec):
+        from .nastran_mesh import deck_mesh
+        return deck_mesh(spec)
+    if isinstance(spec, MatricesSpec):
+        from .matrices import matrices_mesh
+        return matrices_mesh(spec)
     raise TypeError(f"unknown body spec {type(spec).__name__}")
 
 
 def with_inertias(mesh: BodyMesh, extra: list[Inertia]) -> BodyMesh:
     """The same mesh carrying more rigid inertias."""
-    return BodyMesh(mesh.name, mesh.nodes, mesh.elements, mesh.sections, mesh.axes,
-                    mesh.root_nodes, mesh.inertias + tuple(extra))
+    return replace(mesh, inertias=mesh.inertias + tuple(extra))
