@@ -114,14 +114,19 @@ def _path(db: Database, a: int, b: int) -> list[tuple[int, int]]:
 
 
 def _forcing(data: dict, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
-             ab: np.ndarray | None = None) -> np.ndarray:
+             ab: np.ndarray | None = None, wb: np.ndarray | None = None) -> np.ndarray:
     """Right-hand side of the modal equations at n instants, (n, k), from modal data with a
     leading axis n (:func:`modal_db.database.interpolate_many`), load values (n, L), rates
-    and accelerations (n, nq) and the base's acceleration (n, 6) or None."""
+    and accelerations (n, nq), the base's acceleration (n, 6) or None and its angular
+    velocity (n, 3) or None (a free base: the products of nu = [omega_b, q'],
+    ``base_rate_influence``)."""
     p = np.einsum("tl,tlk->tk", load_values, data["load_maps"])
     p = p - np.einsum("tkj,tj->tk", data["rigid_influence"], a)
     if ab is not None:
         p = p - np.einsum("tkj,tj->tk", data["base_influence"], ab)
+    if wb is not None and data["base_rate_influence"].size:
+        nu = np.concatenate([wb, v], axis=1)
+        p = p - np.einsum("tkij,ti,tj->tk", data["base_rate_influence"], nu, nu)
     if v.shape[1]:
         p = p - np.einsum("tkij,ti,tj->tk", data["velocity_influence"], v, v)
     return p
@@ -199,7 +204,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            frames: tuple | None = None,
                            a_left: np.ndarray | None = None,
                            load_left: np.ndarray | None = None,
-                           orthonormal: bool = False, complete: bool = False) -> ModalRun:
+                           orthonormal: bool = False, complete: bool = False,
+                           base_rate: np.ndarray | None = None) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -223,13 +229,18 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         where they jump on a sample (:meth:`maneuver.slew.Slew.left_accelerations`, the
         profiles' ``value(left=True)``): each step then ends on the value it reaches, not on
         the next step's (default: a, load_values)
+    base_rate : (nt, 3) free base: its angular velocity, base axes
+        (:func:`maneuver.rigid.base_angular_velocity`): the forcing of its products with
+        itself and the joint rates (``base_rate_influence``)
     orthonormal : the interpolated basis made mass-orthonormal (``[slew] basis``,
         :func:`modal_db.database.gram_correction`)
     complete : the complete linear model (``[slew] model = "complete"``): the gyroscopic,
         centrifugal, Euler and geometric-stiffness maps of :mod:`modal_db.inertial` couple
         the modes, and each step is the exact update of the coupled equations with their
         coefficients at the step's midpoint (:func:`maneuver.integrators.coupled_step`);
-        with ``transfer = "interpolate"`` and a clamped base only
+        with ``transfer = "interpolate"`` only; for a free base over the rates
+        [omega_b, q'] and the accelerations [a_b, alpha_b, q''] (needs base_acc and
+        base_rate)
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -272,14 +283,16 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
             here["point_maps"] = body_axes_maps(
                 body_axes_maps(here["point_maps"], frames[0][refs]), frames[1], True)
         ahead = {f: x[:-1] for f, x in here.items()}
-        p_rec = _forcing(here, load_values, v, a, ab)
+        wb = base_rate
+        p_rec = _forcing(here, load_values, v, a, ab, wb)
         p_end = _forcing(ahead, load_left[1:], v[1:], a_left[1:],
-                         None if ab is None else ab[1:])
+                         None if ab is None else ab[1:], None if wb is None else wb[1:])
         w_end = ahead["omega"]
     else:
         here = interpolate_many(db, q, frames, orthonormal)
-        p_rec = _forcing(here, load_values, v, a, ab)
-        p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab)[1:]
+        p_rec = _forcing(here, load_values, v, a, ab, base_rate)
+        p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab,
+                                                     base_rate)[1:]
         w_end = here["omega"][1:]
     omega[:] = here["omega"]
     # omega at each step's midpoint: omega^2 is interpolated linearly, so within a cell its
@@ -290,8 +303,13 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     if nt > 1:
         f, fp = _forced(c, p_start, p_end)
     if complete:
-        D, K = _coupling(here, zeta_v, v, a, load_values)
-        K_end = _coupling(here, zeta_v, v, a_left, load_left)[1]
+        vx, ax, ax_left = v, a, a_left
+        if base_rate is not None:  # a free base: nu = [omega_b, q'], [a_b, alpha_b, q'']
+            vx = np.concatenate([base_rate, v], axis=1)
+            ax = np.concatenate([base_acc, a], axis=1)
+            ax_left = np.concatenate([base_acc, a_left], axis=1)
+        D, K = _coupling(here, zeta_v, vx, ax, load_values)
+        K_end = _coupling(here, zeta_v, vx, ax_left, load_left)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
         K_mid = 0.5 * (K[:-1] + K_end[1:])
         h = np.diff(t)

@@ -135,6 +135,14 @@ def rigid_torques_many(structure: Structure, q: np.ndarray, v: np.ndarray, a: np
 def base_acceleration(structure: Structure, q: np.ndarray, base: tuple) -> np.ndarray:
     """Classical acceleration of the FE base frame's origin and its angular acceleration, in
     its own axes, shape (6,): what the database's ``base_influence`` multiplies."""
+    return base_frame_motion(structure, q, base)[0]
+
+
+def base_frame_motion(structure: Structure, q: np.ndarray, base: tuple
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`base_acceleration` (6,) and the FE base frame's angular velocity in its own
+    axes (3,), rad/s: what ``base_rate_influence`` and the complete model's maps of a free
+    base multiply."""
     tree = structure.tree
     model = tree.model
     data = model.createData()
@@ -143,4 +151,5 @@ def base_acceleration(structure: Structure, q: np.ndarray, base: tuple) -> np.nd
                                                                          bv),
                           _pin_rates(tree, np.zeros_like(q), ba))
     acc = pin.getFrameClassicalAcceleration(model, data, tree.base_frame, pin.LOCAL)
-    return np.concatenate([acc.linear, acc.angular])
+    vel = pin.getFrameVelocity(model, data, tree.base_frame, pin.LOCAL)
+    return np.concatenate([acc.linear, acc.angular]), np.array(vel.angular)

@@ -236,6 +236,7 @@ class _Plan:
     engine: object = None
     bm: object = None
     base_acc: np.ndarray | None = None
+    base_rate: np.ndarray | None = None  # the base frame's angular velocity (nt, 3), own axes
 
     def resample(self, t: np.ndarray) -> None:
         """Move everything sampled on the grid to new samples t."""
@@ -358,10 +359,11 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
     plan = _Plan(scen, method, slew, loads, st, attrs, t, q, v, a, keep, db, engine)
     if scen.base == "free":
         from .base import free_base_motion
-        from .rigid import base_acceleration
+        from .rigid import base_frame_motion
         plan.bm = bm = free_base_motion(st, t, q, v, a)
-        plan.base_acc = np.array([base_acceleration(st, q[i], (bm.q[i], bm.v[i], bm.a[i]))
-                                  for i in range(len(t))])
+        terms = [base_frame_motion(st, q[i], (bm.q[i], bm.v[i], bm.a[i])) for i in range(len(t))]
+        plan.base_acc = np.array([x[0] for x in terms])
+        plan.base_rate = np.array([x[1] for x in terms])
     return plan
 
 
@@ -400,7 +402,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                    frame_placements(p.st.tree, q, fids)[1])
     run = integrate_system_modes(db, t, q, p.v, p.a, values, p.slew.damping_ratio, points,
                                  transfer=p.slew.transfer, on_step=stream,
-                                 base_acc=p.base_acc, frames=body_frames,
+                                 base_acc=p.base_acc, base_rate=p.base_rate,
+                                 frames=body_frames,
                                  a_left=p.slew.left_accelerations(t, p.a), load_left=left,
                                  orthonormal=ortho, complete=p.slew.model == "complete")
     frames = None

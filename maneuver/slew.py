@@ -395,9 +395,6 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
                          choices=("interpolate", "project"))
     basis = rd.string(t, "basis", "slew", default="blended", choices=BASES)
     model = rd.string(t, "model", "slew", default="quasistatic", choices=MODELS)
-    if model == "complete" and scen.base == "free":
-        raise rd.fail("slew.model", "\"quasistatic\" for a free base (the maps of the base's "
-                      "angular velocity are not built)", model)
     if model == "complete" and transfer == "project":
         raise rd.fail("slew.transfer", "\"interpolate\" with model = \"complete\"", transfer)
     joints_t = rd.table(t, "joints", "slew")

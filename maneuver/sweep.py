@@ -441,12 +441,16 @@ def _rigid_terms(scen, st, table, Q, Qu, Quu):
     if scen.base != "free":
         return quad, rigid_torques_many(st, Q, Qu, Quu)
     from .base import base_rates
-    from .rigid import base_acceleration
+    from .rigid import base_frame_motion
     vb, ab = base_rates(st, Q, Qu, Quu)
     pose = np.tile(pin_neutral_base(st), (len(Q), 1))
-    acc_b = np.array([base_acceleration(st, Q[i], (pose[i], vb[i], ab[i]))
-                      for i in range(len(Q))])
+    terms = [base_frame_motion(st, Q[i], (pose[i], vb[i], ab[i])) for i in range(len(Q))]
+    acc_b = np.array([x[0] for x in terms])
+    # The base's angular velocity scales as the joint rates: its products with itself and
+    # with them as the rates' products, 1 / f^2.
+    nu = np.concatenate([np.array([x[1] for x in terms]), Qu], axis=1)
     quad = quad + np.einsum("ukj,uj->uk", table["base_influence"], acc_b)
+    quad = quad + np.einsum("ukij,ui,uj->uk", table["base_rate_influence"], nu, nu)
     return quad, rigid_torques_many(st, Q, Qu, Quu, (pose, vb, ab))
 
 

@@ -138,7 +138,8 @@ def solve_chain(job: dict) -> list[dict]:
                   "point_maps": pdata.point_maps, "load_maps": pdata.load_maps,
                   "rigid_influence": pdata.rigid_influence,
                   "velocity_influence": pdata.velocity_influence,
-                  "base_influence": pdata.base_influence, "warm": np.uint8(warm)}
+                  "base_influence": pdata.base_influence,
+                  "base_rate_influence": pdata.base_rate_influence, "warm": np.uint8(warm)}
         maps = inertial_maps(st, asm, V)
         values.update(gyro=maps.gyro, accel_stiffness=maps.accel_stiffness,
                       rate_stiffness=maps.rate_stiffness, load_stiffness=maps.load_stiffness)
@@ -357,6 +358,8 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
             "provenance": _provenance(scenario_path, workers, scheduler),
             "base_spec": spec_to_json(spec)},
             lay={"count": spec.count, "nq": len(scen.movable), "n_dof": asm0.n,
+                 "n_rates": len(scen.movable) + 3 * (scen.base == "free"),
+                 "n_accels": len(scen.movable) + 6 * (scen.base == "free"),
                  "n_nodes": st.n_nodes, "points": tuple(p.name for p in scen.points),
                  "loads": tuple(ld.name for ld in loads)}, progress=progress)
         if not out.exists():

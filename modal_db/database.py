@@ -49,6 +49,7 @@ class ModalPoint:
     point_maps : (npts, 6, k), per named point (``point_names``)
     load_maps : (L, k), per load (``load_names``)
     rigid_influence : (k, nq); velocity_influence : (k, nq, nq); base_influence : (k, 6)
+    base_rate_influence : (k, 3 + nq, 3 + nq) for a free base, (k, 0, 0) otherwise
     """
 
     q: np.ndarray
@@ -58,6 +59,7 @@ class ModalPoint:
     rigid_influence: np.ndarray
     velocity_influence: np.ndarray
     base_influence: np.ndarray
+    base_rate_influence: np.ndarray
     point_names: tuple[str, ...]
     load_names: tuple[str, ...]
 
@@ -252,7 +254,7 @@ def align_degenerate(shape: tuple[int, ...], data: dict, edges: np.ndarray,
         return rot
     for name in ("point_maps", "load_maps"):
         data[name] = np.einsum("p...k,pkj->p...j", data[name], rot)
-    for name in ("rigid_influence", "base_influence"):
+    for name in ("rigid_influence", "base_influence", "base_rate_influence"):
         data[name] = np.einsum("pki,pk...->pi...", rot, data[name])
     data["velocity_influence"] = np.einsum("pki,pkab->piab", rot, data["velocity_influence"])
     for name in PAIR_AXES:  # R^T X R on the two mode axes (the last two)
@@ -439,7 +441,8 @@ def _orthonormalised(out: dict, S: np.ndarray) -> dict:
     and load maps are Phi-linear on the right (X S), the forcing maps on the left (S X)."""
     out["point_maps"] = out["point_maps"] @ S[:, None]
     out["load_maps"] = out["load_maps"] @ S
-    for name in ("rigid_influence", "velocity_influence", "base_influence"):
+    for name in ("rigid_influence", "velocity_influence", "base_influence",
+                 "base_rate_influence"):
         x = out[name]
         out[name] = np.einsum("nij,nj...->ni...", S, x)
     for name in PAIR_AXES:  # S X S on the last two axes

@@ -31,9 +31,13 @@ stored modes (k of them):
 
 K_G(f) is linear in f (K u_s = f, the axial forces of u_s, their geometric matrix), so these
 few matrices give the complete linear model at any rates. They are cheap: one factorization
-of K per point and one solve per rate product, acceleration and load. A free base's angular
-velocity would add maps of its own; they are not built (the complete model is refused for a
-free base).
+of K per point and one solve per rate product, acceleration and load.
+
+For a free base the rates are nu = [omega_b, q'] and the accelerations [a_b, alpha_b, q'']
+(the base's angular velocity, the classical acceleration of its origin and its angular
+acceleration, base axes; :func:`modal_db.reduced.free_base_jacobians`): the same formulas
+over 3 + nq rates and 6 + nq accelerations, the stress states those of inertia relief
+(:func:`modal_db.modes.stiffness_solver` with the rigid modes).
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ from .assembly import Assembly, axial_forces, modal_geometric_stiffness, node_op
 from .frames import skew
 from .loads import load_vector, parse_loads
 from .modes import stiffness_solver
-from .reduced import inertia_rate_load, jacobians
+from .reduced import free_base_jacobians, jacobians, rate_product_loads
 from .structure import Structure
 
 
@@ -69,22 +73,23 @@ def _body_operator(structure: Structure, field: np.ndarray):
 
 
 def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray) -> InertialMaps:
-    """The maps of the module docstring in the modes ``shapes`` (n, k) at ``asm``."""
-    q = asm.q
-    nq, k = q.size, shapes.shape[1]
-    J, dJ = jacobians(structure, q)
+    """The maps of the module docstring in the modes ``shapes`` (n, k) at ``asm``: over the
+    joints' rates and accelerations, or for a free base over [omega_b, q'] and
+    [a_b, alpha_b, q'']."""
+    k = shapes.shape[1]
+    J, dJ = jacobians(structure, asm.q)
+    J_acc, J_rate = J, J
+    if structure.scenario.base == "free":
+        J_acc, J_rate, dJ = free_base_jacobians(structure, asm, J, dJ)
+    nr, na = J_rate.shape[1], J_acc.shape[1]
     M = asm.M
-    W = [_body_operator(structure, J[:, i]) for i in range(nq)]
+    W = [_body_operator(structure, J_rate[:, i]) for i in range(nr)]
     WP = [w @ shapes for w in W]
-    gyro = np.array([2.0 * (shapes.T @ (M @ wp)) for wp in WP]).reshape(nq, k, k)
+    gyro = np.array([2.0 * (shapes.T @ (M @ wp)) for wp in WP]).reshape(nr, k, k)
     # The stress states: every unit acceleration, rate product and load at once.
-    w = J.reshape(structure.n_nodes, 6, nq)[:, 3:, :]
-    pairs = [(i, j) for i in range(nq) for j in range(nq)]
-    f_acc = -(asm.T.T @ (asm.M_full @ J))
-    f_rate = -(asm.T.T @ (asm.M_full @ dJ.reshape(J.shape[0], nq * nq)
-                         + inertia_rate_load(structure, asm,
-                                             w[:, :, [i for i, _ in pairs]],
-                                             w[:, :, [j for _, j in pairs]])))
+    pairs = [(i, j) for i in range(nr) for j in range(nr)]
+    f_acc = -(asm.T.T @ (asm.M_full @ J_acc))
+    f_rate = -(asm.T.T @ rate_product_loads(structure, asm, J_rate, dJ).reshape(-1, nr * nr))
     loads = parse_loads(structure.scenario)
     f_load = np.array([load_vector(structure, asm, ld) for ld in loads]).T \
         if loads else np.zeros((asm.n, 0))
@@ -99,12 +104,12 @@ def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray) -> In
     def kg(c: int) -> np.ndarray:
         return KG[c]
 
-    acc = np.array([shapes.T @ (M @ (_body_operator(structure, J[:, i]) @ shapes)) + kg(i)
-                    for i in range(nq)]).reshape(nq, k, k)
-    rate = np.zeros((nq, nq, k, k))
+    acc = np.array([shapes.T @ (M @ (_body_operator(structure, J_acc[:, i]) @ shapes)) + kg(i)
+                    for i in range(na)]).reshape(na, k, k)
+    rate = np.zeros((nr, nr, k, k))
     for c, (i, j) in enumerate(pairs):
         A = _body_operator(structure, dJ[:, i, j])
-        rate[i, j] = shapes.T @ (M @ (A @ shapes + W[i] @ WP[j])) + kg(nq + c)
+        rate[i, j] = shapes.T @ (M @ (A @ shapes + W[i] @ WP[j])) + kg(na + c)
     rate = 0.5 * (rate + np.swapaxes(rate, 0, 1))
-    lk = np.array([kg(nq + nq * nq + l) for l in range(len(loads))]).reshape(len(loads), k, k)
+    lk = np.array([kg(na + nr * nr + l) for l in range(len(loads))]).reshape(len(loads), k, k)
     return InertialMaps(gyro, acc, rate, lk)

@@ -18,7 +18,11 @@ projected here once per grid point, so that the integrator's cost does not depen
   velocity-product load that ``M_full J' q'`` leaves out (:func:`inertia_rate_load`);
 * ``base_influence``  Phi^T T^T M_full R, (k, 6): R the six unit rigid motions about the
   base origin, for base accelerations;
-* ``point_maps``  P Phi for every named point, (npts, 6, k) (``loads.point_map``).
+* ``point_maps``  P Phi for every named point, (npts, 6, k) (``loads.point_map``);
+* ``base_rate_influence``  for a free base, the velocity-product load of the base's own
+  angular velocity omega_b (base axes) with itself and with the joint rates,
+  (k, 3 + nq, 3 + nq) over the rates nu = [omega_b, q'] (:func:`free_base_jacobians`; the
+  joint-joint block is ``velocity_influence``, zero here); (k, 0, 0) for a clamped base.
 
 The inertial maps use ``T^T M_full`` on full-DOF fields, not ``M`` on reduced ones, because a
 joint's motion rotates the child's root nodes relative to the parent node they are slaved to:
@@ -58,6 +62,7 @@ class PointData:
     rigid_influence : (k, nq) kg m / rad (generalized modal mass units)
     velocity_influence : (k, nq, nq)
     base_influence : (k, 6)
+    base_rate_influence : (k, 3 + nq, 3 + nq) for a free base, (k, 0, 0) otherwise
     shapes : (n, k) or None, reduced mode shapes
     node_shapes : (N, 6, k) or None, every node's displacement and rotation
     """
@@ -70,6 +75,7 @@ class PointData:
     rigid_influence: np.ndarray
     velocity_influence: np.ndarray
     base_influence: np.ndarray
+    base_rate_influence: np.ndarray
     shapes: np.ndarray | None
     node_shapes: np.ndarray | None
 
@@ -166,6 +172,56 @@ def jacobians(structure: Structure, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return J, dJ
 
 
+def free_base_jacobians(structure: Structure, asm: Assembly, J: np.ndarray, dJ: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rigid-motion fields of a free base's own motion beside the joints', base axes.
+
+    A node at x (base axes) of a tree whose base turns at omega_b and accelerates (classical
+    a_b of its origin, alpha_b) moves, with the joints, as (e.g. Shabana, Sec. 2.7)
+
+        a = a_b + alpha_b x x + omega_b x (omega_b x x) + 2 omega_b x (J_t q')
+            + J_t q'' + J_t' q',
+        alpha = alpha_b + J_r q'' + J_r' q' + omega_b x (J_r q').
+
+    Returns
+    -------
+    J_acc : (6 N, 6 + nq), the field per unit [a_b, alpha_b, q'']
+    J_rate : (6 N, 3 + nq), per unit rate nu = [omega_b, q']
+    dJ_rate : (6 N, 3 + nq, 3 + nq), a's and alpha's velocity products,
+        ``sum_ij dJ_rate[:, i, j] nu_i nu_j``: the joints' dJ, omega_b x (e_b x x) between
+        base rates, and the cross terms split evenly between (a, j) and (j, a)
+    """
+    R6 = rigid_field(asm.positions, np.zeros(3))
+    N, nq = structure.n_nodes, J.shape[1]
+    nr = 3 + nq
+    x = asm.positions
+    Jn = J.reshape(N, 6, nq)
+    d = np.zeros((N, 6, nr, nr))
+    d[:, :, 3:, 3:] = dJ.reshape(N, 6, nq, nq)
+    E = np.eye(3)
+    for a in range(3):
+        for b in range(3):
+            d[:, :3, a, b] = np.cross(E[a], np.cross(E[b], x))
+        for j in range(nq):
+            t = np.cross(E[a], Jn[:, :3, j])  # half of 2 omega_b x J_t q'
+            r = 0.5 * np.cross(E[a], Jn[:, 3:, j])  # half of omega_b x J_r q'
+            d[:, :3, a, 3 + j] = d[:, :3, 3 + j, a] = t
+            d[:, 3:, a, 3 + j] = d[:, 3:, 3 + j, a] = r
+    return (np.column_stack([R6, J]), np.column_stack([R6[:, 3:], J]),
+            d.reshape(6 * N, nr, nr))
+
+
+def rate_product_loads(structure: Structure, asm: Assembly, J_rate: np.ndarray,
+                       dJ_rate: np.ndarray) -> np.ndarray:
+    """``M_full dJ_rate + g`` (6 N, nr, nr): the full-DOF load of every rate product, the
+    rigid inertias' own velocity-product load included (:func:`inertia_rate_load`)."""
+    nr = J_rate.shape[1]
+    w = J_rate.reshape(structure.n_nodes, 6, nr)[:, 3:, :]
+    loads = asm.M_full @ dJ_rate.reshape(-1, nr * nr)
+    loads += inertia_rate_load(structure, asm, np.repeat(w, nr, axis=2), np.tile(w, (1, 1, nr)))
+    return loads.reshape(-1, nr, nr)
+
+
 def jacobian_field(structure: Structure, asm: Assembly) -> np.ndarray:
     """``T^T M_full J``, shape (n, nq): the reduced inertial load per unit joint acceleration
     (the first block of :func:`inertial_fields`, without the finite differences)."""
@@ -182,14 +238,9 @@ def inertial_fields(structure: Structure, asm: Assembly) -> np.ndarray:
     nq = q.size
     J, dJ = jacobians(structure, q)
     R = rigid_field(asm.positions, np.zeros(3))
-    fields = np.column_stack([J, dJ.reshape(J.shape[0], nq * nq), R])
-    loads = asm.M_full @ fields
-    # Column nq + i nq + j weighs q'_i q'_j: the pair (w_i, w_j) of unit-rate angular
-    # velocities of every node.
-    w = J.reshape(structure.n_nodes, 6, nq)[:, 3:, :]
-    loads[:, nq:nq + nq * nq] += inertia_rate_load(structure, asm, np.repeat(w, nq, axis=2),
-                                                   np.tile(w, (1, 1, nq)))
-    return asm.T.T @ loads
+    # Column nq + i nq + j weighs q'_i q'_j.
+    vel = rate_product_loads(structure, asm, J, dJ).reshape(-1, nq * nq)
+    return asm.T.T @ np.column_stack([asm.M_full @ J, vel, asm.M_full @ R])
 
 
 def point_data(structure: Structure, asm: Assembly, omega: np.ndarray, shapes: np.ndarray,
@@ -208,11 +259,20 @@ def point_data(structure: Structure, asm: Assembly, omega: np.ndarray, shapes: n
     ns = None
     if node_shapes:
         ns = (asm.T @ shapes).reshape(-1, 6, k)
+    br = np.zeros((k, 0, 0))
+    if structure.scenario.base == "free":
+        J, dJ = jacobians(structure, asm.q)
+        _, J_rate, dJ_rate = free_base_jacobians(structure, asm, J, dJ)
+        loads_r = rate_product_loads(structure, asm, J_rate, dJ_rate)
+        loads_r[:, 3:, 3:] = 0.0  # the joints' own products: velocity_influence
+        nr = J_rate.shape[1]
+        br = (shapes.T @ (asm.T.T @ loads_r.reshape(-1, nr * nr))).reshape(k, nr, nr)
     return PointData(
         omega=np.asarray(omega, float), residual=np.asarray(residual, float), warm=warm,
         point_maps=pts, load_maps=lm, rigid_influence=G[:, :nq],
         velocity_influence=G[:, nq:nq + nq * nq].reshape(k, nq, nq),
-        base_influence=G[:, nq + nq * nq:], shapes=shapes if full_shapes else None,
+        base_influence=G[:, nq + nq * nq:], base_rate_influence=br,
+        shapes=shapes if full_shapes else None,
         node_shapes=ns)
 
 

@@ -54,6 +54,7 @@ UNITS = {
     "rigid_influence": "kg^0.5 m/rad (Phi^T T^T M_full J)",
     "velocity_influence": "kg^0.5 m/rad^2 (Phi^T T^T M_full dJ_i/dq_j)",
     "base_influence": "kg^0.5 (translations), kg^0.5 m (rotations)",
+    "base_rate_influence": "kg^0.5 m/rad^2 (free base: the products of [omega_b, q'])",
     "shapes": "kg^-0.5 (mass-normalised)", "node_shapes": "m or rad per unit modal coordinate",
     "overlap": "1 (Phi_a^T M_a Phi_b)",
     "gyro": "1/rad (2 Phi^T M W_i Phi per unit joint rate)",
@@ -149,6 +150,8 @@ class Layout:
     n_edges: int
     count: int  # modes per point, tracked + guard
     nq: int
+    n_rates: int  # rates of the inertial maps: nq, or 3 + nq for a free base
+    n_accels: int  # their accelerations: nq, or 6 + nq for a free base
     n_dof: int  # reduced DOFs
     n_nodes: int
     points: tuple[str, ...]
@@ -164,8 +167,9 @@ def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], 
         "rigid_influence": ((m, lay.nq), "f8"),
         "velocity_influence": ((m, lay.nq, lay.nq), "f8"),
         "base_influence": ((m, 6), "f8"), "warm": ((), "u1"),
-        "gyro": ((lay.nq, m, m), "f8"), "accel_stiffness": ((lay.nq, m, m), "f8"),
-        "rate_stiffness": ((lay.nq, lay.nq, m, m), "f8"),
+        "base_rate_influence": ((m,) + (lay.n_rates if lay.n_rates > lay.nq else 0,) * 2, "f8"),
+        "gyro": ((lay.n_rates, m, m), "f8"), "accel_stiffness": ((lay.n_accels, m, m), "f8"),
+        "rate_stiffness": ((lay.n_rates, lay.n_rates, m, m), "f8"),
         "load_stiffness": ((len(lay.loads), m, m), "f8"),
     }
     if spec.full_shapes:
@@ -268,7 +272,8 @@ def open_file(path: Path, mode: str = "r") -> h5py.File:
 
 #: Per-point datasets and the axis (after the point axis) that indexes modes.
 MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
-             "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0}
+             "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0,
+             "base_rate_influence": 0}
 
 #: Per-point k x k maps (:mod:`modal_db.inertial`) and the first of their two mode axes
 #: (after the point axis; the second follows it).

@@ -422,15 +422,18 @@ def test_spatial_arm_choice_is_converged(arm3d_runs):
 def test_spacecraft_free_base_against_exudyn(tmp_path):
     # A free-floating hub: nothing holds the Exudyn model, so its momentum stays zero by
     # itself; the base frame of the elastic outputs is the mean-axis frame. System modes
-    # against it: achieved 2.8 % (antenna) and 1.5 % (array tip) of the peak, torques 0.26 %
-    # and 0.36 %; bounds 3.5 %, 2 %, 0.5 %, 0.5 %. The fitted base pose equals the rigid
+    # against it: achieved 0.33 % (antenna) and 0.31 % (array tip) of the peak, torques
+    # 0.18 % and 0.23 %; bounds about 1.3x. It was 2.9 % and 1.5 % before the database held
+    # the base's angular velocity products with itself and the joint rates (issue 12,
+    # ``base_rate_influence``). The complete model gives the same figures (the slew is slow). The fitted base pose equals the rigid
     # tree's momentum-conserving pose to 8e-5 of its motion at most (1e-6 m / 6e-6 rad of
     # 0.07 m / 0.08 rad): the elastic motion carries no momentum in either model. Bound 1.5e-4.
     sm, ex = _shipped(tmp_path, "spacecraft_array_slew.toml")
-    assert _diff(sm, ex, "antenna") <= 0.035
-    assert _diff(sm, ex, "array_tip") <= 0.02
-    assert _torque_diff(sm, ex, 0) <= 5e-3
-    assert _torque_diff(sm, ex, 1) <= 5e-3
+    assert _diff(sm, ex, "antenna") <= 0.0043
+    assert _diff(sm, ex, "array_tip") <= 0.0041
+    assert _torque_diff(sm, ex, 0) <= 2.4e-3
+    assert _torque_diff(sm, ex, 1) <= 3e-3
+    assert _diff(_complete(tmp_path, "spacecraft_array_slew.toml"), ex, "antenna") <= 0.0043
     bs, bx = sm.monitor["base_pose"], ex.monitor["base_pose"]
     for k in (0, 1, 5):
         moved = np.abs(bs[:, k]).max()

@@ -55,6 +55,44 @@ def test_maps_are_the_floating_frame_matrices_in_the_modes(name, q):
         1e-12 * max(np.abs(G_ref).max(), np.abs(modes.omega).max())
 
 
+def test_free_base_maps_and_forcing_are_the_floating_frame_ones():
+    # A free-floating spacecraft with its base turning and accelerating: the maps over
+    # nu = [omega_b, q'] and [a_b, alpha_b, q''] and the base-rate forcing against the
+    # floating-frame reference's matrices and load with the same base motion (Pinocchio's
+    # frame velocity and classical acceleration of the FE base frame). Achieved 4.6e-8 (K,
+    # the central differences), round-off (G) and 1.7e-12 (the forcing); bounds 1e-6, 1e-12,
+    # 1e-10.
+    import pinocchio as pin
+
+    from maneuver.rigid import base_frame_motion
+    from modal_db.reduced import point_data
+    st = build_structure(load_scenario(SCENARIOS / "spacecraft_array_slew.toml"))
+    q = np.array([0.3, -0.4])
+    asm = assemble(st, q)
+    modes = system_modes(asm, 8)
+    P = modes.shapes
+    maps = inertial_maps(st, asm, P)
+    rng = np.random.default_rng(3)
+    v, a = 0.1 * rng.normal(size=2), 0.1 * rng.normal(size=2)
+    base = (pin.neutral(st.tree.model)[:7], 0.1 * rng.normal(size=6), 0.1 * rng.normal(size=6))
+    acc_b, w_b = base_frame_motion(st, q, base)
+    _, R, _, Kw, G, f = _state_matrices(st, q, v, a, [], True, base, True)
+    Pw = R.T @ P
+    K_ref = Pw.T @ (Kw @ Pw) - np.diag(modes.omega**2)
+    nu, acc = np.concatenate([w_b, v]), np.concatenate([acc_b, a])
+    K = (np.einsum("i,ikl->kl", acc, maps.accel_stiffness)
+         + np.einsum("i,j,ijkl->kl", nu, nu, maps.rate_stiffness))
+    assert np.abs(K - K_ref).max() <= 1e-6 * np.abs(K_ref).max()
+    G_ref = Pw.T @ (G @ Pw)
+    assert np.abs(np.einsum("i,ikl->kl", nu, maps.gyro) - G_ref).max() <= \
+        1e-12 * np.abs(G_ref).max()
+    pd = point_data(st, asm, modes.omega, P, np.zeros(8), False)
+    p = -(pd.rigid_influence @ a + np.einsum("kij,i,j->k", pd.velocity_influence, v, v)
+          + pd.base_influence @ acc_b + np.einsum("kij,i,j->k", pd.base_rate_influence, nu, nu))
+    p_ref = Pw.T @ f
+    assert np.abs(p - p_ref).max() <= 1e-10 * np.abs(p_ref).max()
+
+
 def test_lead_lag_frequency_of_a_spinning_cantilever_from_the_maps():
     # At the dimensionless rate 1, Wright et al.'s 3.6817 with Southwell's -1 in the plane of
     # rotation: sqrt(3.6817^2 - 1) = 3.5433. 48 elements and six modes: the maps' eigenvalue
@@ -104,7 +142,6 @@ def test_coupled_step_against_runge_kutta_for_a_gyroscopic_pair():
 
 
 @pytest.mark.parametrize("scenario,edit,command,field", [
-    ("spacecraft_array_slew", 'model = "complete"', "run", "slew.model"),
     ("l_beam_unfold", 'model = "complete"\ntransfer = "project"', "run", "slew.transfer"),
     ("l_beam_unfold", 'model = "complete"', "sweep", "slew.model"),
     ("l_beam_unfold", 'model = "full"', "run", "slew.model"),
