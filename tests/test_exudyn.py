@@ -426,8 +426,9 @@ def test_spacecraft_free_base_against_exudyn(tmp_path):
     # 0.18 % and 0.23 %; bounds about 1.3x. It was 2.9 % and 1.5 % before the database held
     # the base's angular velocity products with itself and the joint rates (issue 12,
     # ``base_rate_influence``). The complete model gives the same figures (the slew is
-    # slow). The fitted base pose equals the rigid tree's momentum-conserving pose to 8e-5 of its motion at most (1e-6 m / 6e-6 rad of
-    # 0.07 m / 0.08 rad): the elastic motion carries no momentum in either model. Bound 1.5e-4.
+    # slow). The fitted base pose equals the rigid tree's momentum-conserving pose to 8e-5
+    # of its motion at most (1e-6 m / 6e-6 rad of 0.07 m / 0.08 rad): the elastic motion
+    # carries no momentum in either model. Bound 1.5e-4.
     sm, ex = _shipped(tmp_path, "spacecraft_array_slew.toml")
     assert _diff(sm, ex, "antenna") <= 0.0043
     assert _diff(sm, ex, "array_tip") <= 0.0041
