@@ -395,6 +395,14 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
                          choices=("interpolate", "project"))
     basis = rd.string(t, "basis", "slew", default="blended", choices=BASES)
     model = rd.string(t, "model", "slew", default="quasistatic", choices=MODELS)
+    if model == "complete":
+        from modal_db.specs import MatricesSpec
+        for b in scen.bodies:
+            if isinstance(b, MatricesSpec):
+                # Its geometric stiffness is not known from K and M (as for floating-frame).
+                raise rd.fail("slew.model", "\"quasistatic\" with exported matrices (the "
+                              f"geometric stiffness of bodies.{b.name} is not known from its "
+                              "K and M)", model)
     if model == "complete" and transfer == "project":
         raise rd.fail("slew.transfer", "\"interpolate\" with model = \"complete\"", transfer)
     joints_t = rd.table(t, "joints", "slew")

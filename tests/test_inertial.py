@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 from conftest import RHO, SCENARIOS, A, E, I, beam_table, structure_of
@@ -145,6 +147,7 @@ def test_coupled_step_against_runge_kutta_for_a_gyroscopic_pair():
     ("l_beam_unfold", 'model = "complete"\ntransfer = "project"', "run", "slew.transfer"),
     ("l_beam_unfold", 'model = "complete"', "sweep", "slew.model"),
     ("l_beam_unfold", 'model = "full"', "run", "slew.model"),
+    ("matrices_panel_drive", 'model = "complete"', "run", "slew.model"),
 ])
 def test_complete_model_where_it_is_not_built_one_line_exit_2(tmp_path, capsys, scenario, edit,
                                                                command, field):
@@ -153,9 +156,12 @@ def test_complete_model_where_it_is_not_built_one_line_exit_2(tmp_path, capsys, 
                                                                 1)
     path = tmp_path / f"{scenario}.toml"
     path.write_text(text)
+    if (SCENARIOS / "matrices").is_dir():  # the files a matrices body reads
+        shutil.copytree(SCENARIOS / "matrices", tmp_path / "matrices")
+    before = sorted(p.name for p in tmp_path.iterdir())
     out = tmp_path / "out"
     assert maneuver_main([command, str(path), "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and len(err) <= 300 and "Traceback" not in err, err
     assert field in err, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -29,7 +30,7 @@ from modal_db.structure import build_structure
 
 #: Every shipped scenario with a grid of more than one point.
 SHIPPED = ["l_beam_unfold", "two_link_arm", "arm_3d_slew", "spacecraft_array_slew",
-           "lattice_boom_slew"]
+           "lattice_boom_slew", "nastran_boom_unfold", "matrices_panel_drive"]
 
 #: The issue's bound. Achieved: 4e-15 on grids of one axis and where one axis only turns
 #: the structure rigidly (the corners' overlaps give the Gram matrix exactly); 5.1e-4 on the
@@ -55,6 +56,9 @@ def test_interpolated_modes_are_mass_orthonormal_at_every_mid_cell(tmp_path, nam
     text = re.sub(r"\[database\]\n", "[database]\nfull_shapes = true\n", text, count=1)
     path = tmp_path / f"{name}.toml"
     path.write_text(text.replace("node_shapes = true\n", ""))
+    for files in ("nastran", "matrices"):  # what a deck or a matrices body reads
+        if (SCENARIOS / files).is_dir():
+            shutil.copytree(SCENARIOS / files, tmp_path / files)
     build_database(path, tmp_path / "db.h5", progress=False)
     scen = load_scenario(path)
     st = build_structure(scen)
