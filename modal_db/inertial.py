@@ -89,7 +89,8 @@ def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray) -> In
     # The stress states: every unit acceleration, rate product and load at once.
     pairs = [(i, j) for i in range(nr) for j in range(nr)]
     f_acc = -(asm.T.T @ (asm.M_full @ J_acc))
-    f_rate = -(asm.T.T @ rate_product_loads(structure, asm, J_rate, dJ).reshape(-1, nr * nr))
+    f_rate = -(asm.T.T @ rate_product_loads(structure, asm, J_rate, dJ).reshape(J.shape[0],
+                                                                                nr * nr))
     loads = parse_loads(structure.scenario)
     f_load = np.array([load_vector(structure, asm, ld) for ld in loads]).T \
         if loads else np.zeros((asm.n, 0))

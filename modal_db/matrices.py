@@ -117,15 +117,20 @@ def read_matrices_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path
                         K=K, M=M, digest=digest.hexdigest())
 
 
+def _rows(path: Path):
+    """(line number, text, fields) of every line of a table that is not blank or a comment
+    (``#``, ``!`` or ``$`` to the end of the line)."""
+    for no, line in enumerate(_lines(path), start=1):
+        text = re.split(r"[#!$]", line, maxsplit=1)[0].strip()
+        if text:
+            yield no, text, [f for f in _SPLIT.split(text) if f]
+
+
 def read_table(path: Path, what: str, columns: int) -> tuple[np.ndarray, np.ndarray]:
     """The first column (ids) and the rest (numbers) of a text table of ``columns`` fields a
     line; ``what`` names the fields in messages."""
     ids, rest = [], []
-    for no, line in enumerate(_lines(path), start=1):
-        text = re.split(r"[#!$]", line, maxsplit=1)[0].strip()
-        if not text:
-            continue
-        fields = [f for f in _SPLIT.split(text) if f]
+    for no, text, fields in _rows(path):
         try:
             if len(fields) != columns:
                 raise ValueError
@@ -145,11 +150,7 @@ def read_table(path: Path, what: str, columns: int) -> tuple[np.ndarray, np.ndar
 def read_dof_map(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Node ids and components (1-6) of every matrix row, in row order."""
     ids, comp = [], []
-    for no, line in enumerate(_lines(path), start=1):
-        text = re.split(r"[#!$]", line, maxsplit=1)[0].strip()
-        if not text:
-            continue
-        fields = [f for f in _SPLIT.split(text) if f]
+    for no, text, fields in _rows(path):
         try:
             if len(fields) != 2:
                 raise ValueError

@@ -217,9 +217,10 @@ def rate_product_loads(structure: Structure, asm: Assembly, J_rate: np.ndarray,
     rigid inertias' own velocity-product load included (:func:`inertia_rate_load`)."""
     nr = J_rate.shape[1]
     w = J_rate.reshape(structure.n_nodes, 6, nr)[:, 3:, :]
-    loads = asm.M_full @ dJ_rate.reshape(-1, nr * nr)
+    rows = dJ_rate.shape[0]  # explicit: -1 cannot be inferred when there are no rates
+    loads = asm.M_full @ dJ_rate.reshape(rows, nr * nr)
     loads += inertia_rate_load(structure, asm, np.repeat(w, nr, axis=2), np.tile(w, (1, 1, nr)))
-    return loads.reshape(-1, nr, nr)
+    return loads.reshape(rows, nr, nr)
 
 
 def jacobian_field(structure: Structure, asm: Assembly) -> np.ndarray:
@@ -239,7 +240,7 @@ def inertial_fields(structure: Structure, asm: Assembly) -> np.ndarray:
     J, dJ = jacobians(structure, q)
     R = rigid_field(asm.positions, np.zeros(3))
     # Column nq + i nq + j weighs q'_i q'_j.
-    vel = rate_product_loads(structure, asm, J, dJ).reshape(-1, nq * nq)
+    vel = rate_product_loads(structure, asm, J, dJ).reshape(J.shape[0], nq * nq)
     return asm.T.T @ np.column_stack([asm.M_full @ J, vel, asm.M_full @ R])
 
 
