@@ -62,7 +62,7 @@ from modal_db.database import (
 )
 from modal_db.modes import DEGENERATE_GAP
 
-from .integrators import ModalStep, modal_step
+from .integrators import ModalStep, coupled_step, modal_step
 
 #: Warning thresholds of the validity monitor (documented in docs/results-format.md).
 THRESHOLDS = {"rate_ratio": 0.1, "basis_change_rate": 0.1, "transfer_loss": 0.05}
@@ -114,14 +114,19 @@ def _path(db: Database, a: int, b: int) -> list[tuple[int, int]]:
 
 
 def _forcing(data: dict, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
-             ab: np.ndarray | None = None) -> np.ndarray:
+             ab: np.ndarray | None = None, wb: np.ndarray | None = None) -> np.ndarray:
     """Right-hand side of the modal equations at n instants, (n, k), from modal data with a
     leading axis n (:func:`modal_db.database.interpolate_many`), load values (n, L), rates
-    and accelerations (n, nq) and the base's acceleration (n, 6) or None."""
+    and accelerations (n, nq), the base's acceleration (n, 6) or None and its angular
+    velocity (n, 3) or None (a free base: the products of nu = [omega_b, q'],
+    ``base_rate_influence``)."""
     p = np.einsum("tl,tlk->tk", load_values, data["load_maps"])
     p = p - np.einsum("tkj,tj->tk", data["rigid_influence"], a)
     if ab is not None:
         p = p - np.einsum("tkj,tj->tk", data["base_influence"], ab)
+    if wb is not None and data["base_rate_influence"].size:
+        nu = np.concatenate([wb, v], axis=1)
+        p = p - np.einsum("tkij,ti,tj->tk", data["base_rate_influence"], nu, nu)
     if v.shape[1]:
         p = p - np.einsum("tkij,ti,tj->tk", data["velocity_influence"], v, v)
     return p
@@ -198,7 +203,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            base_acc: np.ndarray | None = None,
                            frames: tuple | None = None,
                            a_left: np.ndarray | None = None,
-                           load_left: np.ndarray | None = None) -> ModalRun:
+                           load_left: np.ndarray | None = None,
+                           orthonormal: bool = False, complete: bool = False,
+                           base_rate: np.ndarray | None = None) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -222,6 +229,18 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         where they jump on a sample (:meth:`maneuver.slew.Slew.left_accelerations`, the
         profiles' ``value(left=True)``): each step then ends on the value it reaches, not on
         the next step's (default: a, load_values)
+    base_rate : (nt, 3) free base: its angular velocity, base axes
+        (:func:`maneuver.rigid.base_angular_velocity`): the forcing of its products with
+        itself and the joint rates (``base_rate_influence``)
+    orthonormal : the interpolated basis made mass-orthonormal (``[slew] basis``,
+        :func:`modal_db.database.gram_correction`)
+    complete : the complete linear model (``[slew] model = "complete"``): the gyroscopic,
+        centrifugal, Euler and geometric-stiffness maps of :mod:`modal_db.inertial` couple
+        the modes, and each step is the exact update of the coupled equations with their
+        coefficients at the step's midpoint (:func:`maneuver.integrators.coupled_step`);
+        with ``transfer = "interpolate"`` only; for a free base over the rates
+        [omega_b, q'] and the accelerations [a_b, alpha_b, q''] (needs base_acc and
+        base_rate)
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -264,14 +283,16 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
             here["point_maps"] = body_axes_maps(
                 body_axes_maps(here["point_maps"], frames[0][refs]), frames[1], True)
         ahead = {f: x[:-1] for f, x in here.items()}
-        p_rec = _forcing(here, load_values, v, a, ab)
+        wb = base_rate
+        p_rec = _forcing(here, load_values, v, a, ab, wb)
         p_end = _forcing(ahead, load_left[1:], v[1:], a_left[1:],
-                         None if ab is None else ab[1:])
+                         None if ab is None else ab[1:], None if wb is None else wb[1:])
         w_end = ahead["omega"]
     else:
-        here = interpolate_many(db, q, frames)
-        p_rec = _forcing(here, load_values, v, a, ab)
-        p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab)[1:]
+        here = interpolate_many(db, q, frames, orthonormal)
+        p_rec = _forcing(here, load_values, v, a, ab, base_rate)
+        p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab,
+                                                     base_rate)[1:]
         w_end = here["omega"][1:]
     omega[:] = here["omega"]
     # omega at each step's midpoint: omega^2 is interpolated linearly, so within a cell its
@@ -281,11 +302,26 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     p_start = p_rec[:-1]
     if nt > 1:
         f, fp = _forced(c, p_start, p_end)
+    if complete:
+        vx, ax, ax_left = v, a, a_left
+        if base_rate is not None:  # a free base: nu = [omega_b, q'], [a_b, alpha_b, q'']
+            vx = np.concatenate([base_rate, v], axis=1)
+            ax = np.concatenate([base_acc, a], axis=1)
+            ax_left = np.concatenate([base_acc, a_left], axis=1)
+        D, K = _coupling(here, zeta_v, vx, ax, load_values)
+        K_end = _coupling(here, zeta_v, vx, ax_left, load_left)[1]
+        D_mid = 0.5 * (D[:-1] + D[1:])
+        K_mid = 0.5 * (K[:-1] + K_end[1:])
+        h = np.diff(t)
     n_max = 0.0
     if on_step is not None:
         on_step(0, eta[0])
     for i in range(nt - 1):
-        eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], f[i], fp[i])
+        if complete:
+            eta[i + 1], deta[i + 1] = coupled_step(D_mid[i], K_mid[i], p_start[i], p_end[i],
+                                                   h[i], eta[i], deta[i])
+        else:
+            eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], f[i], fp[i])
         if refs[i + 1] != refs[i]:
             for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
                 ep, dep, lost, n0, n_max = _transfer(db, table[(x, y)], x, y, eta[i + 1],
@@ -301,7 +337,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         n_max = max(n_max, deta[i + 1] @ deta[i + 1]
                     + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
 
-    eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
+    if complete:
+        eta_dd[:] = p_rec - np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
+    else:
+        eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
     for name, j in zip(points, pidx):
         elastic[name][:] = np.einsum("tck,tk->tc", here["point_maps"][:, j, :3], eta)
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
@@ -312,6 +351,23 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
 
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
                     _warnings(mon, t))
+
+
+def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
+              load_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The complete model's damping and stiffness matrices at n instants, (n, k, k) each
+    (:mod:`modal_db.inertial`): D = 2 Z Omega + sum_i q'_i G_i and
+    K = Omega^2 + sum_i q''_i A_i + sum_ij q'_i q'_j V_ij + sum_l s_l L_l."""
+    w = data["omega"]
+    D = np.einsum("tk,kl->tkl", 2 * zeta * w, np.eye(w.shape[1]))
+    K = np.einsum("tk,kl->tkl", w * w, np.eye(w.shape[1]))
+    if v.shape[1]:
+        D = D + np.einsum("ti,tikl->tkl", v, data["gyro"])
+        K = K + np.einsum("ti,tikl->tkl", a, data["accel_stiffness"])
+        K = K + np.einsum("ti,tj,tijkl->tkl", v, v, data["rate_stiffness"])
+    if load_values.shape[1]:
+        K = K + np.einsum("tl,tlkm->tkm", load_values, data["load_stiffness"])
+    return D, K
 
 
 def _transfer(db: Database, C: np.ndarray, x: int, y: int, e: np.ndarray, de: np.ndarray,

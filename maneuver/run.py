@@ -158,8 +158,12 @@ def _stale_cache(path) -> bool:
 
 
 def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
-    """Stop before integrating if the slew leaves the database grid (joint, time, limit)."""
+    """Stop before integrating if the slew leaves the database grid (joint, time, limit).
+    A joint that turns the structure rigidly and has no grid axis (``db.turns``) may move
+    anywhere (:func:`check_turned_loads`)."""
     for c, name, axis in zip(db.joint_index, db.joints, db.axes):
+        if len(axis) == 1 and name in db.turns:  # turns the structure rigidly: any angle
+            continue
         lo, hi = axis.min(), axis.max()
         bad = np.flatnonzero((q[:, c] < lo - 1e-9) | (q[:, c] > hi + 1e-9))
         if len(bad):
@@ -168,7 +172,8 @@ def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
                                 f"angles within the database grid [{math.degrees(lo):g}, "
                                 f"{math.degrees(hi):g}] deg of {db.path}",
                                 f"{math.degrees(q[i, c]):.4g} deg at t = {t[i]:.4g} s")
-    fixed = [j for j in range(q.shape[1]) if j not in db.joint_index]
+    fixed = [j for j in range(q.shape[1]) if j not in db.joint_index
+             and scen.movable[j].name not in db.turns]
     for j in fixed:
         q0 = db.q[0, j]
         if np.abs(q[:, j] - q0).max() > 1e-9:
@@ -176,6 +181,26 @@ def check_within_grid(scen: Scenario, db, t: np.ndarray, q: np.ndarray) -> None:
             raise ScenarioError(scen.path, f"slew.joints.{name}",
                                 f"no motion: the database holds {name} at "
                                 f"{math.degrees(q0):g} deg", "a moving joint")
+
+
+def check_turned_loads(scen: Scenario, turns: tuple[str, ...], slew: Slew, loads) -> None:
+    """Refuse a load of the slew (``loads``: (LoadSpec, profile) pairs) that acts in the base
+    frame on a body that a joint without a grid axis turns (``turns``,
+    :attr:`modal_db.grid.DatabaseSpec.turns`): that load's modal map changes with the
+    angle, and the database holds it at one."""
+    from modal_db.grid import subtree
+
+    points = {p.name: p.body for p in scen.points}
+    for joint, script in zip(scen.movable, slew.scripts):
+        if joint.name not in turns or all(s.law is None for s in script.segments):
+            continue
+        inside = subtree(scen, joint.child)
+        for spec, _ in loads:
+            if spec.frame == "base" and points.get(spec.point) in inside:
+                raise ScenarioError(scen.path, f"loads.{spec.name}.frame", "\"body\" for a "
+                                    f"load on a body that {joint.name} turns (it has no grid "
+                                    "axis, and a base-frame load's modal forcing changes with "
+                                    f"its angle; or give {joint.name} a grid axis)", spec.frame)
 
 
 def _world_point(st, q, base_q, fid, u_base_axes):
@@ -211,6 +236,7 @@ class _Plan:
     engine: object = None
     bm: object = None
     base_acc: np.ndarray | None = None
+    base_rate: np.ndarray | None = None  # the base frame's angular velocity (nt, 3), own axes
 
     def resample(self, t: np.ndarray) -> None:
         """Move everything sampled on the grid to new samples t."""
@@ -292,10 +318,12 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
         # is built for it (a refused slew must not cost a build, nor leave a file).
         from modal_db.grid import parse_database
         try:
-            spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in parse_database(scen).axes
-                          if len(a) > 1]
+            spec = parse_database(scen)
+            spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in spec.axes if len(a) > 1]
         except ScenarioError:
-            spec_steps = []  # resolve_database says what is wrong with [database]
+            spec, spec_steps = None, []  # resolve_database says what is wrong with [database]
+        if spec is not None:
+            check_turned_loads(scen, spec.turns, slew, loads)
         time_grid(slew, load_breaks, min(spec_steps) if spec_steps else None, None,
                   scen.path, count_only=True)
         db, how = resolve_database(scen, db_path, log, st_hash)
@@ -312,6 +340,16 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
             from .exudyn_engine import check_representable, exudyn_version
             attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
             check_representable(st, scen.path, loads)
+        if method == "floating-frame":
+            from modal_db.specs import MatricesSpec
+            for b in scen.bodies:
+                if isinstance(b, MatricesSpec):
+                    # Its geometric stiffness (the stiffening of the inertial loads' stress)
+                    # is not known from K and M; without it the reference would be the
+                    # biased one issue 12 removed.
+                    raise rd.fail(f"bodies.{b.name}.type", "bodies other than exported "
+                                  "matrices for --method floating-frame (their geometric "
+                                  "stiffness is not known from K and M)", "matrices")
         asm0 = assemble(st, scen.q0)
         with asking(scen.path, "analysis.modes"):
             f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
@@ -331,10 +369,11 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
     plan = _Plan(scen, method, slew, loads, st, attrs, t, q, v, a, keep, db, engine)
     if scen.base == "free":
         from .base import free_base_motion
-        from .rigid import base_acceleration
+        from .rigid import base_frame_motion
         plan.bm = bm = free_base_motion(st, t, q, v, a)
-        plan.base_acc = np.array([base_acceleration(st, q[i], (bm.q[i], bm.v[i], bm.a[i]))
-                                  for i in range(len(t))])
+        terms = [base_frame_motion(st, q[i], (bm.q[i], bm.v[i], bm.a[i])) for i in range(len(t))]
+        plan.base_acc = np.array([x[0] for x in terms])
+        plan.base_rate = np.array([x[1] for x in terms])
     return plan
 
 
@@ -345,6 +384,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     from .quasistatic import integrate_system_modes
 
     db, t, q = p.db, p.t, p.q
+    ortho = p.slew.basis == "orthonormal"
     names = db.load_names
     values = np.zeros((len(t), len(names)))
     left = np.zeros((len(t), len(names)))
@@ -361,7 +401,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
 
         def stream(i, eta_i):
             if i in keep_set and live_shapes is not None:
-                u_i = (interpolate_node_shapes(db, live_shapes, q[i]) @ eta_i).reshape(-1)
+                u_i = (interpolate_node_shapes(db, live_shapes, q[i], ortho)
+                       @ eta_i).reshape(-1)
                 live.show(q[i], u_i, float(t[i]))
     points = tuple(pt.name for pt in p.scen.points)
     # The stored points' body rotations at the grid points and along the slew: the point
@@ -371,8 +412,10 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                    frame_placements(p.st.tree, q, fids)[1])
     run = integrate_system_modes(db, t, q, p.v, p.a, values, p.slew.damping_ratio, points,
                                  transfer=p.slew.transfer, on_step=stream,
-                                 base_acc=p.base_acc, frames=body_frames,
-                                 a_left=p.slew.left_accelerations(t, p.a), load_left=left)
+                                 base_acc=p.base_acc, base_rate=p.base_rate,
+                                 frames=body_frames,
+                                 a_left=p.slew.left_accelerations(t, p.a), load_left=left,
+                                 orthonormal=ortho, complete=p.slew.model == "complete")
     frames = None
     if len(p.keep):
         try:
@@ -380,7 +423,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
         except DatabaseError:
             log(f"no animation: {db.path} keeps no node shapes ([database] node_shapes)")
         else:
-            rows = np.array([(interpolate_node_shapes(db, shapes, q[k]) @ run.eta[k]).reshape(-1)
+            rows = np.array([(interpolate_node_shapes(db, shapes, q[k], ortho)
+                              @ run.eta[k]).reshape(-1)
                              for k in p.keep])
             frames = _frames(p.scen, p.st, t, q, rows, p.keep, p.method, fps, scale)
     return _Motion(run.elastic, run.elastic_torque, run.eta, run.monitor,

@@ -44,7 +44,7 @@ from modal_db.scenario import Scenario
 from .quasistatic import advance_batch
 from .rigid import rigid_torques_many
 from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
-from .slew import LAWS, MAX_DURATION, PathSegment, Segment, Slew, motion_law
+from .slew import LAWS, MAX_DURATION, Segment, Slew, motion_law
 
 PROFILES = ("scripted",) + LAWS + tuple(f"{law}+{s}" for law in LAWS for s in SHAPERS)
 MAX_SLEWS = 10_000
@@ -167,7 +167,7 @@ def stretched(slew: Slew, duration: float, profile: str, settle: float,
     for script in slew.scripts:
         segs = []
         for seg in script.segments:
-            if isinstance(seg, PathSegment):
+            if hasattr(seg, "stretched"):  # a path or a rate change: its own time scaled
                 segs.append(seg.stretched(f))
                 continue
             new = seg.law if seg.law is None or law is None else law
@@ -220,11 +220,14 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     from modal_db.grid import parse_database
     from modal_db.structure import build_structure
 
-    from .run import grid_plan, resolve_database, slew_loads
+    from .run import check_turned_loads, grid_plan, resolve_database, slew_loads
     from .slew import parse_slew
 
     st = build_structure(scen)
     slew = parse_slew(scen, st)
+    if slew.model != "quasistatic":
+        raise ScenarioError(scen.path, "slew.model", "'quasistatic' for a sweep (the complete "
+                            "model is not built for batches)", slew.model)
     if slew.transfer != "interpolate":
         raise ScenarioError(scen.path, "slew.transfer", "'interpolate' for a sweep",
                             slew.transfer)
@@ -239,9 +242,12 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     # grid, before a database is opened or built.
     family = sw.family()
     try:
-        steps = [float(np.min(np.abs(np.diff(a)))) for a in parse_database(scen).axes
-                 if len(a) > 1]
-    except ScenarioError:
+        dspec = parse_database(scen)
+        steps = [float(np.min(np.abs(np.diff(a)))) for a in dspec.axes if len(a) > 1]
+        check_turned_loads(scen, dspec.turns, slew, loads)
+    except ScenarioError as exc:
+        if "loads." in exc.field:
+            raise
         steps = []  # resolve_database says what is wrong with [database]
     breaks = [b for _, prof in loads for b in prof.breakpoints]
     total = sum(grid_plan(s, breaks, min(steps) if steps else None, None)[2]
@@ -339,7 +345,7 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
         check_within_grid(scen, db, t[r, :count[r]], Q[index[r, :count[r]]])
     fids = [st.tree.point_frames[name] for name in db.point_names]
     frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
-    table = interpolate_many(db, Q, frames)
+    table = interpolate_many(db, Q, frames, family[0][2].basis == "orthonormal")
     quad, tau0 = _rigid_terms(scen, st, table, Q, Qu, Quu)
     f2 = (f * f)[:, None, None]
     p, p_left = (-(np.einsum("ukj,uj->uk", table["rigid_influence"], acc) + quad)[index] / f2
@@ -435,12 +441,16 @@ def _rigid_terms(scen, st, table, Q, Qu, Quu):
     if scen.base != "free":
         return quad, rigid_torques_many(st, Q, Qu, Quu)
     from .base import base_rates
-    from .rigid import base_acceleration
+    from .rigid import base_frame_motion
     vb, ab = base_rates(st, Q, Qu, Quu)
     pose = np.tile(pin_neutral_base(st), (len(Q), 1))
-    acc_b = np.array([base_acceleration(st, Q[i], (pose[i], vb[i], ab[i]))
-                      for i in range(len(Q))])
+    terms = [base_frame_motion(st, Q[i], (pose[i], vb[i], ab[i])) for i in range(len(Q))]
+    acc_b = np.array([x[0] for x in terms])
+    # The base's angular velocity scales as the joint rates: its products with itself and
+    # with them as the rates' products, 1 / f^2.
+    nu = np.concatenate([np.array([x[1] for x in terms]), Qu], axis=1)
     quad = quad + np.einsum("ukj,uj->uk", table["base_influence"], acc_b)
+    quad = quad + np.einsum("ukij,ui,uj->uk", table["base_rate_influence"], nu, nu)
     return quad, rigid_torques_many(st, Q, Qu, Quu, (pose, vb, ab))
 
 

@@ -50,6 +50,7 @@ from . import __version__
 from .assembly import assemble
 from .errors import DatabaseError, ScenarioError
 from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
+from .inertial import inertial_maps
 from .loads import parse_loads
 from .reduced import body_frame_shapes, point_data
 from .refine import Interval, flagged_intervals, level_maps, refine_axes
@@ -140,7 +141,11 @@ def solve_chain(job: dict) -> list[dict]:
                   "point_maps": pdata.point_maps, "load_maps": pdata.load_maps,
                   "rigid_influence": pdata.rigid_influence,
                   "velocity_influence": pdata.velocity_influence,
-                  "base_influence": pdata.base_influence, "warm": np.uint8(warm)}
+                  "base_influence": pdata.base_influence,
+                  "base_rate_influence": pdata.base_rate_influence, "warm": np.uint8(warm)}
+        maps = inertial_maps(st, asm, V)
+        values.update(gyro=maps.gyro, accel_stiffness=maps.accel_stiffness,
+                      rate_stiffness=maps.rate_stiffness, load_stiffness=maps.load_stiffness)
         if pdata.shapes is not None:
             values["shapes"] = pdata.shapes
         if pdata.node_shapes is not None:
@@ -252,14 +257,18 @@ IN_PROCESS_WORK = 5000
 
 
 def _small(scen, spec) -> bool:
-    """Beams and rigid bodies only, and few nodes times grid points (IN_PROCESS_WORK)."""
+    """Beams, rigid bodies, decks and matrices only (not lattices), and few nodes times grid
+    points (IN_PROCESS_WORK)."""
     from .scenario import BeamSpec, RigidSpec
+    from .specs import MatricesSpec, NastranSpec
     nodes = 0
     for b in scen.bodies:
         if isinstance(b, BeamSpec):
             nodes += b.elements + 1
         elif isinstance(b, RigidSpec):
             nodes += 1
+        elif isinstance(b, (NastranSpec, MatricesSpec)):
+            nodes += len(b.grid_ids if isinstance(b, NastranSpec) else b.node_ids)
         else:
             return False
     return nodes * int(np.prod(spec.shape)) <= IN_PROCESS_WORK
@@ -307,7 +316,7 @@ class _Context:
 
 def build_database(scenario_path: str | Path, out: str | Path | None = None,
                    workers: int | None = None, scheduler: str | None = None,
-                   progress: bool = True) -> BuildReport:
+                   progress: bool = True, notes=None) -> BuildReport:
     """Compute (or complete) the modal database of a scenario's ``[database]`` grid.
 
     With ``[database.refine]``, each complete level is checked (:mod:`modal_db.refine`) and,
@@ -328,9 +337,16 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
         Address of a Dask distributed scheduler, ``tcp://HOST:PORT``.
     progress
         Show a progress bar with ETA on stderr.
+    notes
+        Called with each line of :func:`modal_db.scenario.scenario_notes` (what a deck held
+        and the model ignores), if given.
     """
     t_start = time.perf_counter()
     scen = load_scenario(scenario_path)
+    if notes is not None:
+        from .scenario import scenario_notes
+        for note in scenario_notes(scen):
+            notes(note)
     spec = parse_database(scen)
     out = Path(out) if out else default_output(scenario_path)
     executor = _Executor(workers, scheduler, in_process=_small(scen, spec))
@@ -356,6 +372,8 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
             "provenance": _provenance(scenario_path, workers, scheduler),
             "base_spec": spec_to_json(spec)},
             lay={"count": spec.count, "nq": len(scen.movable), "n_dof": asm0.n,
+                 "n_rates": len(scen.movable) + 3 * (scen.base == "free"),
+                 "n_accels": len(scen.movable) + 6 * (scen.base == "free"),
                  "n_nodes": st.n_nodes, "points": tuple(p.name for p in scen.points),
                  "loads": tuple(ld.name for ld in loads)}, progress=progress)
         if not out.exists():

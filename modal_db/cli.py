@@ -87,7 +87,7 @@ def parse_at(items: list[str], source: str) -> dict[str, float]:
 
 def _cmd_modes(args) -> int:
     from .report import component_table, system_table
-    from .scenario import load_scenario
+    from .scenario import load_scenario, scenario_notes
     from .structure import build_structure
 
     scen = load_scenario(args.scenario)
@@ -104,10 +104,14 @@ def _cmd_modes(args) -> int:
     else:
         with asking(args.scenario, "--count" if args.count else "analysis.modes"):
             table = system_table(st, q, args.count or scen.mode_count)
+    notes = scenario_notes(scen)
     if args.json:
-        json.dump({"scenario": str(args.scenario), **table.to_json()}, sys.stdout, indent=1)
+        json.dump({"scenario": str(args.scenario), **table.to_json(), "notes": list(notes)},
+                  sys.stdout, indent=1)
         sys.stdout.write("\n")
     else:
+        for note in notes:
+            print(f"note: {note}")
         print(table.to_text())
     return 0
 
@@ -128,7 +132,8 @@ def _cmd_build(args) -> int:
     if args.output is not None:
         output_path(args.output, "-o", args.scenario)
     r = build_database(args.scenario, args.output, workers=args.workers,
-                       scheduler=args.scheduler, progress=not args.quiet)
+                       scheduler=args.scheduler, progress=not args.quiet,
+                       notes=lambda note: print(f"note: {note}"))
     state = "complete" if r.complete else "incomplete"
     print(f"{r.path}: {r.computed} points computed, {r.already} already there, "
           f"warm starts {r.warm_accepted}/{r.warm_tried}, {r.seconds:.1f} s, {state}")
@@ -209,8 +214,9 @@ def _cmd_info(args) -> int:
     if mm:
         where = " .. ".join("(" + ", ".join(f"{x:g}" for x in q) + ")"
                             for q in mm["between_deg"])
-        print(f"interpolation: the worst mid-edge modal mass is {mm['worst']:.4f} (mode "
-              f"{mm['mode']}, between {where} deg); 1 where the modes do not change")
+        print(f"interpolation: the worst mid-edge modal mass of the blended modes is "
+              f"{mm['worst']:.4f} (mode {mm['mode']}, between {where} deg; 1 where the modes "
+              "do not change; [slew] basis = \"orthonormal\" restores it)")
     for e in info["events"]:
         print(f"{e['kind']}: modes {', '.join(map(str, e['modes']))} between "
               f"{e['between_deg'][0]} and {e['between_deg'][1]} deg")

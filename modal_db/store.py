@@ -47,12 +47,14 @@ SCHEMA_VERSION = 1
 #: the per-mode relative residual test (:func:`modal_db.modes.pair_residuals`), which
 #: ``/points/residual`` now holds, with its round-off floor in ``/points/residual_floor``
 #: (version 2 held the normwise backward error, and its warm starts could keep pairs a
-#: cold solve does not give). A file of another model version is refused by
-#: :func:`modal_db.database.open_database`, and a cached one is rebuilt.
+#: cold solve does not give); and the points hold the inertial coupling maps (``PAIR_AXES``,
+#: :mod:`.inertial`) and a free base's ``base_rate_influence``. A file of another model
+#: version is refused by :func:`modal_db.database.open_database`, and a cached one is
+#: rebuilt.
 MODEL_VERSION = 3
 #: Why a file of an older model version must be rebuilt, in a phrase.
-MODEL_CHANGE = ("version 3 checks every eigenpair by its per-mode relative residual; older "
-                "warm-started points can hold inaccurate pairs")
+MODEL_CHANGE = ("version 3 checks every eigenpair by its per-mode relative residual and "
+                "holds the inertial coupling maps")
 
 UNITS = {
     "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",
@@ -62,8 +64,13 @@ UNITS = {
     "rigid_influence": "kg^0.5 m/rad (Phi^T T^T M_full J)",
     "velocity_influence": "kg^0.5 m/rad^2 (Phi^T T^T M_full dJ_i/dq_j)",
     "base_influence": "kg^0.5 (translations), kg^0.5 m (rotations)",
+    "base_rate_influence": "kg^0.5 m/rad^2 (free base: the products of [omega_b, q'])",
     "shapes": "kg^-0.5 (mass-normalised)", "node_shapes": "m or rad per unit modal coordinate",
     "overlap": "1 (Phi_a^T M_a Phi_b)",
+    "gyro": "1/rad (2 Phi^T M W_i Phi per unit joint rate)",
+    "accel_stiffness": "1/rad (per unit joint acceleration, s^-2 per rad/s^2)",
+    "rate_stiffness": "1/rad^2 (per unit product of joint rates)",
+    "load_stiffness": "s^-2 per unit load magnitude",
 }
 
 
@@ -80,6 +87,8 @@ def _canon(obj):
         return _canon(obj.tolist())
     if isinstance(obj, float):
         return repr(obj)  # exact, platform independent
+    if hasattr(obj, "canonical"):  # a body that says what identifies it (a file's digest)
+        return _canon(obj.canonical())
     if hasattr(obj, "__dataclass_fields__"):
         return {k: _canon(getattr(obj, k)) for k in obj.__dataclass_fields__}
     return obj
@@ -124,6 +133,8 @@ def spec_to_json(spec: DatabaseSpec) -> str:
                       "veering_mac": spec.tracking.veering_mac}}
     if spec.refine is not None:  # absent otherwise: files built before refinement still match
         d["refine"] = {k: getattr(spec.refine, k) for k in RefineSpec.__dataclass_fields__}
+    if spec.turns:  # the same
+        d["turns"] = list(spec.turns)
     return json.dumps(d, sort_keys=True)
 
 
@@ -135,7 +146,8 @@ def spec_from_json(text: str) -> DatabaseSpec:
         full_shapes=d["full_shapes"], precision=d["precision"], compression=d["compression"],
         node_shapes=d["node_shapes"], warm_start=d["warm_start"], warm_chain=d["warm_chain"],
         tracking=TrackingSpec(**d["tracking"]),
-        refine=RefineSpec(**d["refine"]) if "refine" in d else None)
+        refine=RefineSpec(**d["refine"]) if "refine" in d else None,
+        turns=tuple(d.get("turns", ())))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -150,6 +162,8 @@ class Layout:
     n_edges: int
     count: int  # modes per point, tracked + guard
     nq: int
+    n_rates: int  # rates of the inertial maps: nq, or 3 + nq for a free base
+    n_accels: int  # their accelerations: nq, or 6 + nq for a free base
     n_dof: int  # reduced DOFs
     n_nodes: int
     points: tuple[str, ...]
@@ -166,6 +180,10 @@ def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], 
         "rigid_influence": ((m, lay.nq), "f8"),
         "velocity_influence": ((m, lay.nq, lay.nq), "f8"),
         "base_influence": ((m, 6), "f8"), "warm": ((), "u1"),
+        "base_rate_influence": ((m,) + (lay.n_rates if lay.n_rates > lay.nq else 0,) * 2, "f8"),
+        "gyro": ((lay.n_rates, m, m), "f8"), "accel_stiffness": ((lay.n_accels, m, m), "f8"),
+        "rate_stiffness": ((lay.n_rates, lay.n_rates, m, m), "f8"),
+        "load_stiffness": ((len(lay.loads), m, m), "f8"),
     }
     if spec.full_shapes:
         out["shapes"] = ((lay.n_dof, m), "f4" if spec.precision == "float32" else "f8")
@@ -267,7 +285,12 @@ def open_file(path: Path, mode: str = "r") -> h5py.File:
 
 #: Per-point datasets and the axis (after the point axis) that indexes modes.
 MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
-             "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0}
+             "rigid_influence": 0, "velocity_influence": 0, "base_influence": 0,
+             "base_rate_influence": 0}
+
+#: Per-point k x k maps (:mod:`modal_db.inertial`) and the first of their two mode axes
+#: (after the point axis; the second follows it).
+PAIR_AXES = {"gyro": 1, "accel_stiffness": 1, "rate_stiffness": 2, "load_stiffness": 1}
 
 
 def check_layout(f: h5py.File, path: Path) -> None:
