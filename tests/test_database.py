@@ -298,7 +298,43 @@ def test_info_lists_tracked_modes_and_provenance(unfold_db, capsys):
     assert ends[1] == pytest.approx(0.67, abs=0.005)
     assert info["provenance"]["host"]
     assert main(["info", str(unfold_db)]) == 0
-    assert "veering" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "veering" in out
+
+
+def test_info_reports_the_stored_residuals(unfold_db, tmp_path, capsys):
+    # The worst per-mode residual, where it is and how it stands to its threshold, read
+    # back as stored (h5py, not the package's reader). The unfold (48 DOF) is solved dense,
+    # so every point is cold.
+    import shutil
+
+    import h5py
+
+    from modal_db.modes import RESIDUAL_TOL
+
+    with h5py.File(unfold_db) as f:
+        res = f["points/residual"][()]
+        q = np.degrees(f["grid/q"][()][:, 0])
+    p, k = np.unravel_index(np.argmax(res), res.shape)
+    assert main(["info", str(unfold_db), "--json"]) == 0
+    r = __import__("json").loads(capsys.readouterr().out)["residuals"]
+    assert r["per_mode"] and r["pairs"] == res.size
+    assert r["worst"] == res.max() and r["pair"] == k + 1 and r["at_deg"] == [q[p]]
+    assert r["cold_worst"] == res.max() and r["warm_worst"] is None
+    assert r["worst"] <= RESIDUAL_TOL and r["worst_of_threshold"] == res.max() / RESIDUAL_TOL
+    assert r["floor_limited"] == 0
+    assert main(["info", str(unfold_db)]) == 0
+    assert f"per-mode relative residuals: worst {res.max():.1e}" in capsys.readouterr().out
+    # A model-version-2 file holds the normwise backward error only: said so (`info` of a
+    # complete one stops at the model version, which open_database refuses).
+    from modal_db.store import residual_summary
+
+    old = tmp_path / "old.db.h5"
+    shutil.copy(unfold_db, old)
+    with h5py.File(old, "a") as f:
+        f.attrs["model_version"] = 2
+        del f["points/residual_floor"]
+    assert residual_summary(old) == {"per_mode": False, "normwise_worst": res.max()}
 
 
 def test_plot(unfold_db, tmp_path):
