@@ -208,7 +208,9 @@ def test_refined_build_keeps_the_unrefined_points_bit_for_bit(tmp_path):
         pb = b["grid/q"][()][:, 0]
         rows = [int(np.nonzero(pb == v)[0][0]) for v in pa]
         for name in a["points"]:
-            assert np.array_equal(a["points"][name][()], b["points"][name][()][rows]), name
+            # equal_nan: /points/residual_floor is NaN where the floor was not needed
+            assert np.array_equal(a["points"][name][()], b["points"][name][()][rows],
+                                  equal_nan=True), name
 
 
 def test_refinement_killed_at_random_moments_then_resumed_is_bitwise_equal(tmp_path):
