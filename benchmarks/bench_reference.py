@@ -46,8 +46,10 @@ SPIN_RATES = (0.4, 1.0, 2.0, 6.0)
 
 
 def complete(scen):
-    """The scenario with ``[slew] model = "complete"``, or None where it is not built."""
-    if scen.base == "free":
+    """The scenario with ``[slew] model = "complete"``, or None where it is not built (a
+    structure with an exported-matrices body)."""
+    from modal_db.specs import MatricesSpec
+    if any(isinstance(b, MatricesSpec) for b in scen.bodies):
         return None
     text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
     path = scen.path.with_name(scen.path.stem + "_complete.toml")
