@@ -21,14 +21,15 @@ in-process times likewise; the machine is shared, so the minimum is the least di
 Targets (issue 10): (c) / (b) >= 100 from ~500 DOF up, >= 1000 at 5,000 DOF and more, at
 <= 1 % of the peak; (a) no slower than (c) at the paper's mesh (8 elements per beam).
 
-The same for the shipped 3D arm (``scenarios/arm_3d_slew.toml``, 16 and 420 elements per
-link: 192 and 5,052 DOF), against its own finest Exudyn run, on the scenario's whole slew (4 s
-of motion, 2 s of free vibration) for both engines and both meshes: the per-slew ratio of
-the target is then measured on the very slew the 16-element row and the tests use, not on a
-shortened one (a shorter slew would also lower the ratio, our per-slew time being mostly
-fixed costs). There Exudyn runs once, as a whole process, and its in-process time is the
-model build and solve it records (``engine_wall_s``): at 5,052 DOF one run is ~28,000 steps.
-(Before ``maneuver.exudyn_engine.newton_abs_tol`` the 5,052-DOF run never finished: Newton's
+The same for the shipped 3D arm (``scenarios/arm_3d_slew.toml`` with ``[slew] model =
+"complete"``, 16 and 420 elements per link: 192 and 5,052 DOF), against its own finest
+Exudyn run, on the scenario's whole slew (4 s of motion, 2 s of free vibration) for both
+engines and both meshes: the per-slew ratio of the target is then measured on the very slew
+the 16-element row and the tests use, not on a shortened one (a shorter slew would also
+lower the ratio, our per-slew time being mostly fixed costs). There Exudyn runs once, as a
+whole process, and its in-process time is the model build and solve it records
+(``engine_wall_s``): at 5,052 DOF one run is ~28,000 steps. (Before
+``maneuver.exudyn_engine.newton_abs_tol`` the 5,052-DOF run never finished: Newton's
 absolute tolerance was below the round-off of the residual from ~300 elements per link on,
 and Exudyn kept reducing its step; stopped after 44 CPU minutes.)
 
@@ -71,6 +72,12 @@ def variant(folder: Path, n: int, name: str = "l_beam_unfold") -> Path:
     text = (ROOT / "scenarios" / f"{name}.toml").read_text()
     text, k = re.subn(r"^elements = 8$", f"elements = {n}", text, flags=re.M)
     assert k == 2
+    if name == "arm_3d_slew":
+        # The 3D arm with the complete model (``[slew] model = "complete"``): the setting a
+        # user would choose for it, 0.70 % of the peak from Exudyn against the quasistatic
+        # model's 1.13 % (README, "The complete model"; tests/test_exudyn.py).
+        text, k = re.subn(r"^\[slew\]$", '[slew]\nmodel = "complete"', text, flags=re.M)
+        assert k == 1
     p = folder / f"{name}_{n}.toml"
     p.write_text(text)
     return p

@@ -84,6 +84,14 @@ def _canon(obj):
     if isinstance(obj, (list, tuple)):
         return [_canon(v) for v in obj]
     if isinstance(obj, np.ndarray):
+        # The same nested lists as _canon(obj.tolist()), without a call per element: a
+        # mesh has thousands of coordinates and this hash is taken on every run.
+        if obj.dtype.kind == "f":
+            flat = np.empty(obj.size, dtype=object)
+            flat[:] = list(map(repr, obj.ravel().tolist()))
+            return flat.reshape(obj.shape).tolist()
+        if obj.dtype.kind in "biu":
+            return obj.tolist()
         return _canon(obj.tolist())
     if isinstance(obj, float):
         return repr(obj)  # exact, platform independent

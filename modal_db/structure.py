@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -54,7 +55,9 @@ class Structure:
     tree : Tree
     model : AssemblyModel
         The DOF maps, local matrices and sparsity patterns (:mod:`modal_db.topology`),
-        filled at a configuration by :func:`modal_db.assembly.assemble`.
+        filled at a configuration by :func:`modal_db.assembly.assemble`. Built on first
+        use: a slew on an existing database never assembles, and building it was a fifth
+        of such a run's time at 768 DOF (benchmarks/bench_peers.py).
     """
 
     scenario: Scenario
@@ -62,7 +65,13 @@ class Structure:
     node_offset: Mapping[str, int]
     attachments: tuple[Attachment, ...]
     tree: Tree
-    model: AssemblyModel
+
+    @cached_property
+    def model(self) -> AssemblyModel:
+        # cached_property writes the instance's __dict__ directly, which a frozen
+        # dataclass allows: the structure stays immutable to its users.
+        return build_model(self.scenario, self.meshes, self.node_offset,
+                           list(self.attachments))
 
     @property
     def n_nodes(self) -> int:
@@ -142,8 +151,7 @@ def build_structure(scen: Scenario) -> Structure:
                     old = fed.get(k, (False, False))
                     fed[k] = (old[0] or t, old[1] or r)
             meshes[b.name] = _condensed(scen, b, meshes[b.name], keep, fed)
-    model = build_model(scen, meshes, offsets, attachments)
-    return Structure(scen, meshes, offsets, tuple(attachments), tree, model)
+    return Structure(scen, meshes, offsets, tuple(attachments), tree)
 
 
 def _source(spec) -> str:
