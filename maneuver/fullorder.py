@@ -52,6 +52,7 @@ from modal_db.frames import skew
 from modal_db.loads import LoadSpec, load_vector, point_map
 from modal_db.modes import stiffness_solver
 from modal_db.reduced import inertia_rate_load, jacobian_field
+from modal_db.second_order import path_elements, second_order_displacement
 from modal_db.structure import Structure
 
 from .integrators import hht_matrix, hht_step
@@ -105,8 +106,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
                          torques: bool = True, record: np.ndarray | None = None,
-                         on_record=None, base=None, geometric: bool | None = None
-                         ) -> FullRun:
+                         on_record=None, base=None, geometric: bool | None = None,
+                         second_order: bool = True) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -122,6 +123,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         the moving base frame's axes, with the bodies' absolute angular velocities)
     geometric : include K_G (default: with floating-frame only); False measures what the
         stiffening contributes
+    second_order : the points' displacement with the beams' second-order kinematics
+        (``[slew] kinematics``, :func:`modal_db.second_order.second_order_displacement`)
     """
     floating = method == "floating-frame"
     geometric = floating if geometric is None else geometric
@@ -139,6 +142,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         return _state_matrices(structure, q[i], v[i], a[i],
                                [(s, vals[i]) for s, vals in loads], floating, b, geometric)
 
+    path = path_elements(structure)
+    index = [[pt.name for pt in structure.scenario.points].index(p) for p in points]
     asm, R, Mw, Kw, G, F = at(0)
     w = np.zeros(asm.n)
     wd = np.zeros(asm.n)
@@ -146,8 +151,11 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
 
     def record(i, asm, R, Mw, Kw):
         u = R @ w
-        for p in points:
+        u2 = second_order_displacement(structure, asm, u, path) if second_order else None
+        for p, j in zip(points, index):
             elastic[p][i] = point_map(structure, asm, p)[:3] @ u
+            if u2 is not None:
+                elastic[p][i] += u2[j]
         if nq and torques:
             L = jacobian_field(structure, asm)  # T^T M_full J, (n, nq)
             torque[i] = L.T @ (R @ wdd)

@@ -10,7 +10,9 @@ with, from the database at q (tracked, sign-aligned, multilinear in the grid cel
 g_l = Phi^T f_l (``load_maps``), L = Phi^T T^T M_full J (``rigid_influence``) and
 H = Phi^T T^T M_full dJ/dq (``velocity_influence``), so that the right-hand side is
 Phi^T (f_ext - M a_r) with a_r = J q'' + J' q'. The elastic displacement of a named point is
-u_P = P(q) Phi(q) eta (``point_maps``): the elastic field moves with its bodies.
+u_P = P(q) Phi(q) eta + eta^T S_P(q) eta (``point_maps``; ``second_order``, the beams'
+foreshortening, :mod:`modal_db.second_order`, unless ``[slew] kinematics = "linear"``): the
+elastic field moves with its bodies.
 
 Each step [t_i, t_{i+1}] takes omega at the step's midpoint configuration and the exact update
 for a right-hand side linear over the step (:func:`maneuver.integrators.modal_step`), so the
@@ -57,6 +59,7 @@ from modal_db.database import (
     MODE_AXIS,
     Database,
     body_axes_maps,
+    body_axes_pairs,
     interpolate_many,
     locate_many,
 )
@@ -205,7 +208,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            a_left: np.ndarray | None = None,
                            load_left: np.ndarray | None = None,
                            orthonormal: bool = False, complete: bool = False,
-                           base_rate: np.ndarray | None = None) -> ModalRun:
+                           base_rate: np.ndarray | None = None,
+                           second_order: bool = True) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -241,6 +245,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         with ``transfer = "interpolate"`` only; for a free base over the rates
         [omega_b, q'] and the accelerations [a_b, alpha_b, q''] (needs base_acc and
         base_rate)
+    second_order : the points' displacement with the second-order kinematics of the beams
+        (``[slew] kinematics``, :func:`point_displacement`)
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -279,9 +285,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     if project:
         # The data of the reference set, as stored, at both ends of each step.
         here = {f: db.data[f][refs] for f in MODE_AXIS if f != "residual"}
+        here["second_order"] = db.data["second_order"][refs]
         if frames is not None:  # the reference set's maps, turned to each q(t)
-            here["point_maps"] = body_axes_maps(
-                body_axes_maps(here["point_maps"], frames[0][refs]), frames[1], True)
+            for f, turn in (("point_maps", body_axes_maps), ("second_order", body_axes_pairs)):
+                here[f] = turn(turn(here[f], frames[0][refs]), frames[1], True)
         ahead = {f: x[:-1] for f, x in here.items()}
         wb = base_rate
         p_rec = _forcing(here, load_values, v, a, ab, wb)
@@ -342,7 +349,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     else:
         eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
     for name, j in zip(points, pidx):
-        elastic[name][:] = np.einsum("tck,tk->tc", here["point_maps"][:, j, :3], eta)
+        elastic[name][:] = point_displacement(
+            here["point_maps"][:, j], here["second_order"][:, j] if second_order else None,
+            eta)
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
     rate = np.max(np.abs(v), axis=1) if nq else np.zeros(nt)
     mon["rate_ratio"][:] = rate / omega[:, 0]
@@ -351,6 +360,18 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
 
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
                     _warnings(mon, t))
+
+
+def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndarray
+                       ) -> np.ndarray:
+    """A named point's elastic displacement at n instants, (n, 3), m, base frame:
+    u = P Phi eta + eta^T S eta, from its point maps (n, 6, k), its second-order maps
+    (n, 3, k, k) (:mod:`modal_db.second_order`) or None (linear) and eta (n, k). The one
+    output map of the single run and the batch."""
+    u = np.einsum("tck,tk->tc", maps[:, :3], eta)
+    if second is not None:
+        u = u + np.einsum("tckl,tk,tl->tc", second, eta, eta, optimize=True)
+    return u
 
 
 def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
@@ -424,7 +445,7 @@ class BatchRun:
 def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                     a: np.ndarray, load_values: np.ndarray, count: np.ndarray,
                     zeta: float = 0.0, points: tuple[str, ...] | None = None,
-                    frames: tuple | None = None) -> BatchRun:
+                    frames: tuple | None = None, second_order: bool = True) -> BatchRun:
     """Many slews of one database advanced together, vectorised over the slews: the same
     model, data and update as :func:`integrate_system_modes` with ``transfer =
     "interpolate"`` and a clamped base, from rest.
@@ -448,21 +469,23 @@ def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                                                                         flat(frames[1])))
     p = _forcing(here, flat(load_values), flat(v), flat(a)).reshape(S, n, k)
     rate = np.max(np.abs(v), axis=2) if q.shape[2] else np.zeros((S, n))
-    return advance_batch(db, t, here, None, p, count, zeta, points, rate)
+    return advance_batch(db, t, here, None, p, count, zeta, points, rate,
+                         second_order=second_order)
 
 
 def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | None,
                   p: np.ndarray, count, zeta: float = 0.0,
                   points: tuple[str, ...] | None = None,
                   rate: np.ndarray | None = None,
-                  p_left: np.ndarray | None = None) -> BatchRun:
+                  p_left: np.ndarray | None = None,
+                  second_order: bool = True) -> BatchRun:
     """The recurrence and the outputs of :func:`integrate_batch`, from the modal data of
     each sample and its forcing: ``table`` holds the interpolated data of U configurations
     (name -> (U, ...)), ``index`` (S, n) the row of each sample (None: U = S n, in order),
     ``p`` (S, n, k) the forcing, ``rate`` (S, n) max_j |q'_j| for the monitor. A family whose
     slews pass through the same configurations (a sweep) interpolates each once.
     ``p_left`` (S, n, k): the forcing's left limits where it jumps on a sample (default p),
-    as in :func:`integrate_system_modes`."""
+    as in :func:`integrate_system_modes`; ``second_order``: its ``second_order``."""
     S, n = t.shape
     k = db.modes
     points = db.point_names if points is None else points
@@ -500,9 +523,11 @@ def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | 
     elastic = {}
     for name in points:
         j = db.point_names.index(name)
-        maps = table["point_maps"][:, j, :3]
-        elastic[name] = np.einsum("tck,tk->tc", maps if index is None else maps[rows],
-                                  flat_eta).reshape(S, n, 3)
+        maps = table["point_maps"][:, j]
+        second = table["second_order"][:, j] if second_order else None
+        if index is not None:
+            maps, second = maps[rows], None if second is None else second[rows]
+        elastic[name] = point_displacement(maps, second, flat_eta).reshape(S, n, 3)
     L = at("rigid_influence")
     torque = np.einsum("tkj,tk->tj", L, eta_dd.reshape(S * n, k)).reshape(S, n, L.shape[-1])
     rate = np.zeros((S, n)) if rate is None else rate

@@ -415,7 +415,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                  base_acc=p.base_acc, base_rate=p.base_rate,
                                  frames=body_frames,
                                  a_left=p.slew.left_accelerations(t, p.a), load_left=left,
-                                 orthonormal=ortho, complete=p.slew.model == "complete")
+                                 orthonormal=ortho, complete=p.slew.model == "complete",
+                                 second_order=p.slew.kinematics == "second-order")
     frames = None
     if len(p.keep):
         try:
@@ -462,7 +463,8 @@ def _full_order(p: _Plan, fps, scale, live) -> _Motion:
     points = tuple(pt.name for pt in p.scen.points)
     run = integrate_full_order(p.st, p.t, p.q, p.v, p.a,
                                [(s, pr.value(p.t)) for s, pr in p.loads], p.method, points,
-                               record=p.keep, on_record=on_record, base=p.bm)
+                               record=p.keep, on_record=on_record, base=p.bm,
+                               second_order=p.slew.kinematics == "second-order")
     frames = _frames(p.scen, p.st, p.t, p.q, run.u_record, p.keep, p.method, fps, scale) \
         if len(p.keep) else None
     return _Motion(run.elastic, run.elastic_torque, np.zeros((len(p.t), 0)),

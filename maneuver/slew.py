@@ -62,6 +62,10 @@ BASES = ("blended", "orthonormal")
 #: with the inertial coupling maps of :mod:`modal_db.inertial` (issue 12).
 MODELS = ("quasistatic", "complete")
 
+#: ``[slew] kinematics``: the named points' displacement with the beams' second-order
+#: kinematics (their foreshortening, :mod:`modal_db.second_order`) or linear in the modes.
+KINEMATICS = ("second-order", "linear")
+
 
 @dataclass(frozen=True)
 class PiecewiseLinearAccel:
@@ -291,6 +295,7 @@ class Slew:
     transfer: str = "interpolate"
     basis: str = "blended"
     model: str = "quasistatic"
+    kinematics: str = "second-order"
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -383,7 +388,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
     rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits",
-                         "basis", "model"))
+                         "basis", "model", "kinematics"))
     duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
@@ -395,6 +400,8 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
                          choices=("interpolate", "project"))
     basis = rd.string(t, "basis", "slew", default="blended", choices=BASES)
     model = rd.string(t, "model", "slew", default="quasistatic", choices=MODELS)
+    kinematics = rd.string(t, "kinematics", "slew", default="second-order",
+                           choices=KINEMATICS)
     if model == "complete":
         from modal_db.specs import MatricesSpec
         for b in scen.bodies:
@@ -424,7 +431,8 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             q, t0 = new[-1].q1, new[-1].t0 + new[-1].T
             w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
-    slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis, model)
+    slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis, model,
+                kinematics)
     if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
         if structure is None:
             from modal_db.structure import build_structure

@@ -356,7 +356,8 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
         p_left = p_left + np.einsum("snl,snlk->snk", left, maps)
     rate = np.abs(Qu[index]).max(axis=2) / f[:, None] if nq else np.zeros((S, n))
     run = advance_batch(db, t, table, index, p, count,
-                        family[members[0]][2].damping_ratio, spec.points, rate, p_left)
+                        family[members[0]][2].damping_ratio, spec.points, rate, p_left,
+                        family[members[0]][2].kinematics == "second-order")
     out = []
     for r, i in enumerate(members):
         m = count[r]

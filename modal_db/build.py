@@ -55,6 +55,7 @@ from .loads import parse_loads
 from .reduced import body_frame_shapes, point_data
 from .refine import Interval, flagged_intervals, level_maps, refine_axes
 from .scenario import load_scenario, parse_scenario
+from .second_order import path_elements, second_order_maps
 from .store import (
     MODEL_VERSION,
     Layout,
@@ -128,6 +129,7 @@ def solve_chain(job: dict) -> list[dict]:
     keep = job["count"]
     out = []
     link = None
+    path = path_elements(st)
     for p, q in job["points"]:
         t0 = time.perf_counter()
         asm = assemble(st, np.asarray(q))
@@ -145,7 +147,8 @@ def solve_chain(job: dict) -> list[dict]:
                   "base_rate_influence": pdata.base_rate_influence, "warm": np.uint8(warm)}
         maps = inertial_maps(st, asm, V)
         values.update(gyro=maps.gyro, accel_stiffness=maps.accel_stiffness,
-                      rate_stiffness=maps.rate_stiffness, load_stiffness=maps.load_stiffness)
+                      rate_stiffness=maps.rate_stiffness, load_stiffness=maps.load_stiffness,
+                      second_order=second_order_maps(st, asm, V, path))
         if pdata.shapes is not None:
             values["shapes"] = pdata.shapes
         if pdata.node_shapes is not None:

@@ -356,6 +356,15 @@ def body_axes_maps(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> np
     return np.matmul(Rm[..., None, :, :], rows).reshape(maps.shape)
 
 
+def body_axes_pairs(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> np.ndarray:
+    """Second-order maps (..., npts, 3, k, k) (:mod:`modal_db.second_order`) turned into the
+    axes of rotations R (..., npts, 3, 3) like :func:`body_axes_maps`: R^T x on the
+    component axis; ``inverse``: R x, back."""
+    Rm = R if inverse else np.swapaxes(R, -1, -2)
+    flat = maps.reshape(maps.shape[:-2] + (-1,))
+    return np.matmul(Rm, flat).reshape(maps.shape)
+
+
 def _corner_steps(db: Database) -> np.ndarray:
     """Edge of each grid point to its upper neighbour on each axis, (P, G), -1 where there is
     none: the stored overlap C = Phi_a^T M Phi_b of that edge has a the lower point."""
@@ -450,6 +459,10 @@ def _orthonormalised(out: dict, S: np.ndarray) -> dict:
     return out
 
 
+#: The maps of the named points, blended in their bodies' axes with ``frames``.
+_TURNED = {"point_maps": body_axes_maps, "second_order": body_axes_pairs}
+
+
 def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
            orthonormal: bool = False) -> dict:
     """sum_j w[:, j] data[corners[:, j]] for every mode-indexed field (omega squared first;
@@ -463,9 +476,8 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
         arr = db.data[k]
         # Corner by corner, in a fixed order: one multiply-add per corner and element.
         sq = k == "omega"
-        turn = frames is not None and k == "point_maps"
-        if turn:  # in body axes once per grid point, not once per instant and corner
-            arr = body_axes_maps(arr, frames[0])
+        if frames is not None and k in _TURNED:  # in body axes once per grid point, not
+            arr = _TURNED[k](arr, frames[0])        # once per instant and corner
         acc = None
         for j in range(corners.shape[1]):
             x = arr[corners[:, j]]
@@ -476,7 +488,9 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
     if orthonormal:
         out = _orthonormalised(out, gram_correction(db, corners, w))
     if frames is not None:
-        out["point_maps"] = body_axes_maps(out["point_maps"], frames[1], True)
+        for k, turn in _TURNED.items():
+            if k in out:
+                out[k] = turn(out[k], frames[1], True)
     return out
 
 

@@ -50,11 +50,12 @@ SCHEMA_VERSION = 1
 #: cold solve does not give); and the points hold the inertial coupling maps (``PAIR_AXES``,
 #: :mod:`.inertial`) and a free base's ``base_rate_influence``. A file of another model
 #: version is refused by :func:`modal_db.database.open_database`, and a cached one is
-#: rebuilt.
-MODEL_VERSION = 3
+#: rebuilt. 4: the points hold the second-order kinematics of the named points
+#: (``second_order``, :mod:`.second_order`).
+MODEL_VERSION = 4
 #: Why a file of an older model version must be rebuilt, in a phrase.
-MODEL_CHANGE = ("version 3 checks every eigenpair by its per-mode relative residual and "
-                "holds the inertial coupling maps")
+MODEL_CHANGE = ("version 4 holds the second-order kinematics (the beams' foreshortening) of "
+                "the named points")
 
 UNITS = {
     "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",
@@ -71,6 +72,7 @@ UNITS = {
     "accel_stiffness": "1/rad (per unit joint acceleration, s^-2 per rad/s^2)",
     "rate_stiffness": "1/rad^2 (per unit product of joint rates)",
     "load_stiffness": "s^-2 per unit load magnitude",
+    "second_order": "m per unit modal coordinate squared (base frame)",
 }
 
 
@@ -192,6 +194,7 @@ def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], 
         "gyro": ((lay.n_rates, m, m), "f8"), "accel_stiffness": ((lay.n_accels, m, m), "f8"),
         "rate_stiffness": ((lay.n_rates, lay.n_rates, m, m), "f8"),
         "load_stiffness": ((len(lay.loads), m, m), "f8"),
+        "second_order": ((len(lay.points), 3, m, m), "f8"),
     }
     if spec.full_shapes:
         out["shapes"] = ((lay.n_dof, m), "f4" if spec.precision == "float32" else "f8")
@@ -298,7 +301,8 @@ MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
 
 #: Per-point k x k maps (:mod:`modal_db.inertial`) and the first of their two mode axes
 #: (after the point axis; the second follows it).
-PAIR_AXES = {"gyro": 1, "accel_stiffness": 1, "rate_stiffness": 2, "load_stiffness": 1}
+PAIR_AXES = {"gyro": 1, "accel_stiffness": 1, "rate_stiffness": 2, "load_stiffness": 1,
+             "second_order": 2}
 
 
 def check_layout(f: h5py.File, path: Path) -> None:
