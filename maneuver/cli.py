@@ -139,6 +139,10 @@ def run_command(args) -> int:
     for name, w, dw in zip(r.joints, np.degrees(rate), np.degrees(acc)):
         if w > 0:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")
+    if "error_estimate" in r.monitor:
+        est = r.monitor["error_estimate"]
+        print(f"  error estimate: {100 * est.max():.3g} % of the peak at most (tolerance "
+              f"{100 * r.slew.tolerance:g} %; /monitor/error_estimate)")
     for w in filter(None, r.attrs["warnings"].split("\n")):
         print(f"  warning: {w}")
     print(f"results: {out}")

@@ -36,7 +36,13 @@ in the new set, eta_b = C_ab^T eta_a, eta'_b = C_ab^T eta'_a. Two ways to use it
 In both, the modal energy change E = 1/2 (|eta'|^2 + |omega eta|^2) across the transfer is
 recorded for every switch.
 
-Validity monitor, at every step:
+Error estimate (``/monitor/error_estimate``, a fraction of each point's peak elastic
+displacement, the largest over the points), from the size of what the model leaves out
+(:func:`error_estimate`): the inertial coupling of :mod:`modal_db.inertial` for the
+quasistatic model (its first-order response), and the kinematics beyond what the outputs
+hold. ``[slew] tolerance`` (default 1 %) decides the warning.
+
+Validity monitor, at every step (recorded; the warning is the estimate's):
 
 * rate ratio: max_j |q'_j| / omega_1(q) (the paper's condition, measured);
 * basis-change rate: max over mode pairs of |A_ij q'| / |omega_i - omega_j|, with A the basis
@@ -57,6 +63,7 @@ import numpy as np
 
 from modal_db.database import (
     MODE_AXIS,
+    PAIR_AXES,
     Database,
     body_axes_maps,
     body_axes_pairs,
@@ -67,8 +74,13 @@ from modal_db.modes import DEGENERATE_GAP
 
 from .integrators import ModalStep, coupled_step, modal_step
 
-#: Warning thresholds of the validity monitor (documented in docs/results-format.md).
+#: Reference levels of the validity monitor's indicators (documented in
+#: docs/results-format.md): drawn in monitor.png; the warning is the error estimate's.
 THRESHOLDS = {"rate_ratio": 0.1, "basis_change_rate": 0.1, "transfer_loss": 0.05}
+
+#: ``[slew] tolerance``: the estimated error, as a fraction of the peak, above which a run
+#: warns (:func:`error_estimate`).
+TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -209,7 +221,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            load_left: np.ndarray | None = None,
                            orthonormal: bool = False, complete: bool = False,
                            base_rate: np.ndarray | None = None,
-                           second_order: bool = True) -> ModalRun:
+                           second_order: bool = True,
+                           tolerance: float = TOLERANCE) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -247,6 +260,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         base_rate)
     second_order : the points' displacement with the second-order kinematics of the beams
         (``[slew] kinematics``, :func:`point_displacement`)
+    tolerance : the error estimate's warning level, a fraction of the peak
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -285,7 +299,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     if project:
         # The data of the reference set, as stored, at both ends of each step.
         here = {f: db.data[f][refs] for f in MODE_AXIS if f != "residual"}
-        here["second_order"] = db.data["second_order"][refs]
+        for f in PAIR_AXES:  # the coupling maps (the error estimate) and the second order
+            here[f] = db.data[f][refs]
         if frames is not None:  # the reference set's maps, turned to each q(t)
             for f, turn in (("point_maps", body_axes_maps), ("second_order", body_axes_pairs)):
                 here[f] = turn(turn(here[f], frames[0][refs]), frames[1], True)
@@ -309,12 +324,12 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     p_start = p_rec[:-1]
     if nt > 1:
         f, fp = _forced(c, p_start, p_end)
+    vx, ax, ax_left = v, a, a_left
+    if base_rate is not None:  # a free base: nu = [omega_b, q'], [a_b, alpha_b, q'']
+        vx = np.concatenate([base_rate, v], axis=1)
+        ax = np.concatenate([base_acc, a], axis=1)
+        ax_left = np.concatenate([base_acc, a_left], axis=1)
     if complete:
-        vx, ax, ax_left = v, a, a_left
-        if base_rate is not None:  # a free base: nu = [omega_b, q'], [a_b, alpha_b, q'']
-            vx = np.concatenate([base_rate, v], axis=1)
-            ax = np.concatenate([base_acc, a], axis=1)
-            ax_left = np.concatenate([base_acc, a_left], axis=1)
         D, K = _coupling(here, zeta_v, vx, ax, load_values)
         K_end = _coupling(here, zeta_v, vx, ax_left, load_left)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
@@ -352,6 +367,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         elastic[name][:] = point_displacement(
             here["point_maps"][:, j], here["second_order"][:, j] if second_order else None,
             eta)
+    if nt > 1:
+        missed = None if complete else _omitted_response(here, c, zeta_v, vx, ax, load_values,
+                                                         eta, deta)
+        mon.update(error_estimate(here, pidx, eta, missed, second_order))
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
     rate = np.max(np.abs(v), axis=1) if nq else np.zeros(nt)
     mon["rate_ratio"][:] = rate / omega[:, 0]
@@ -359,7 +378,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     mon["reference_point"][:] = refs
 
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
-                    _warnings(mon, t))
+                    _warnings(mon, t, tolerance))
 
 
 def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndarray
@@ -407,15 +426,83 @@ def _transfer(db: Database, C: np.ndarray, x: int, y: int, e: np.ndarray, de: np
     return ep, dep, float(e0 - e1), n0, max(n_max, n0)
 
 
-def _warnings(mon: dict, t: np.ndarray) -> list[str]:
-    """One line per monitor indicator past its threshold (THRESHOLDS)."""
-    out = []
-    for name, thr in THRESHOLDS.items():
-        over = np.flatnonzero(mon[name] > thr)
-        if len(over):
-            out.append(f"{name.replace('_', ' ')} {mon[name].max():.3g} exceeds {thr:g} "
-                       f"from t = {t[over[0]]:.3g} s: the quasistatic system modes may not "
-                       "hold")
+def _warnings(mon: dict, t: np.ndarray, tolerance: float) -> list[str]:
+    """One line if the error estimate passes the tolerance: how large, from when, and
+    which of its parts dominates."""
+    est = mon.get("error_estimate")
+    if est is None:
+        return []
+    over = np.flatnonzero(est > tolerance)
+    if not len(over):
+        return []
+    part = max(("the inertial coupling the quasistatic model leaves out", "estimate_inertial"),
+               ("the geometric nonlinearity beyond the outputs' kinematics",
+                "estimate_kinematics"), key=lambda p: mon[p[1]].max())[0]
+    return [f"estimated error {100 * est.max():.3g} % of the peak exceeds the tolerance "
+            f"{100 * tolerance:g} % from t = {t[over[0]]:.3g} s (mostly {part})"]
+
+
+def _omitted_response(here: dict, c, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
+                      load_values: np.ndarray, eta: np.ndarray, deta: np.ndarray
+                      ) -> np.ndarray:
+    """The first-order response (nt, k) of the coupling the quasistatic model leaves out:
+    the complete model's D and K (:func:`_coupling`) less the quasistatic diagonal, as a
+    load on the run's own state,
+
+        d'' + 2 Z Omega d' + Omega^2 d = -(D - 2 Z Omega) eta' - (K - Omega^2) eta,
+
+    integrated with the run's own steps (``c``, the exact modal update), from rest. One
+    term of the Born series of the complete model: its size is what the quasistatic model
+    misses, to first order in the coupling."""
+    D, K = _coupling(here, zeta, v, a, load_values)
+    w = here["omega"]
+    idx = np.arange(w.shape[1])
+    D[:, idx, idx] -= 2 * zeta * w
+    K[:, idx, idx] -= w * w
+    dp = -np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
+    f, fp = _forced(c, dp[:-1], dp[1:])
+    d, dd = np.zeros_like(eta), np.zeros_like(eta)
+    for i in range(len(eta) - 1):
+        d[i + 1], dd[i + 1] = _advance(c, i, d[i], dd[i], f[i], fp[i])
+    return d
+
+
+def error_estimate(here: dict, pidx: list[int], eta: np.ndarray, missed: np.ndarray | None,
+                   second_order: bool) -> dict:
+    """The monitor's error estimate and its two parts, (nt,) each, fractions of each
+    point's peak elastic displacement (the largest over the points):
+
+    * ``estimate_inertial``: |P Phi d| of the omitted coupling's response d
+      (:func:`_omitted_response`; zero for the complete model, ``missed`` None);
+    * ``estimate_kinematics``: with linear outputs, the second-order term they leave out,
+      |eta^T S eta| (:mod:`modal_db.second_order`); with second-order outputs, the next
+      term of the same expansion, |u2| r with r = max |u2| / max |u1| the expansion's
+      ratio on this run (the error of a truncated series taken as its last kept term times
+      the ratio of its terms; at 2.6 m of deflection on 10 m, r = 0.14);
+    * ``error_estimate``: their sum (point by point, then the largest).
+
+    Not in it: the interpolation between grid points (measured on the shipped unfold,
+    <= 0.03 % of the peak between a 2.5 and a 10 deg grid), the basis-motion terms
+    Phi^T M dPhi/dq q' that both models leave out, and what separates the FE model from
+    the structure (beam theory, mesh): README, "The error estimate".
+    """
+    nt = eta.shape[0]
+    out = {"estimate_inertial": np.zeros(nt), "estimate_kinematics": np.zeros(nt),
+           "error_estimate": np.zeros(nt)}
+    for j in pidx:
+        P, S = here["point_maps"][:, j, :3], here["second_order"][:, j]
+        u1 = np.einsum("tck,tk->tc", P, eta)
+        u2 = np.einsum("tckl,tk,tl->tc", S, eta, eta, optimize=True)
+        n1, n2 = np.linalg.norm(u1, axis=1), np.linalg.norm(u2, axis=1)
+        peak = np.linalg.norm(u1 + u2 if second_order else u1, axis=1).max()
+        if peak <= 0.0:
+            continue
+        kin = n2 * (n2.max() / n1.max()) if second_order else n2
+        inert = np.linalg.norm(np.einsum("tck,tk->tc", P, missed), axis=1) \
+            if missed is not None else np.zeros(nt)
+        out["estimate_inertial"] = np.maximum(out["estimate_inertial"], inert / peak)
+        out["estimate_kinematics"] = np.maximum(out["estimate_kinematics"], kin / peak)
+        out["error_estimate"] = np.maximum(out["error_estimate"], (inert + kin) / peak)
     return out
 
 

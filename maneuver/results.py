@@ -222,13 +222,15 @@ def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
     fig.savefig(paths[-1], dpi=100)
     plt.close(fig)
 
-    names = [k for k in THRESHOLDS if k in r.monitor]
+    names = [k for k in ("error_estimate",) + tuple(THRESHOLDS) if k in r.monitor]
+    levels = dict(THRESHOLDS, error_estimate=float(r.attrs.get("tolerance", 0.01)))
     if names:
         fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.4 * len(names)), sharex=True,
                                  squeeze=False)
         for ax, k in zip(axes[:, 0], names):
             ax.plot(r.t, r.monitor[k])
-            ax.axhline(THRESHOLDS[k], color="r", ls="--", label="warning threshold")
+            ax.axhline(levels[k], color="r", ls="--",
+                       label="tolerance" if k == "error_estimate" else "reference level")
             ax.set_ylabel(k.replace("_", " "))
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)

@@ -416,7 +416,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                  frames=body_frames,
                                  a_left=p.slew.left_accelerations(t, p.a), load_left=left,
                                  orthonormal=ortho, complete=p.slew.model == "complete",
-                                 second_order=p.slew.kinematics == "second-order")
+                                 second_order=p.slew.kinematics == "second-order",
+                                 tolerance=p.slew.tolerance)
     frames = None
     if len(p.keep):
         try:
@@ -494,6 +495,7 @@ def _results(p: _Plan, m: _Motion) -> SlewResults:
     elif bm is not None:
         monitor["base_pose"] = bm.q
     p.attrs["warnings"] = "\n".join(m.warnings)
+    p.attrs["tolerance"] = p.slew.tolerance
     return SlewResults(t=t, joints=tuple(j.name for j in p.scen.movable), q=q, qd=p.v,
                        qdd=p.a, eta=m.eta, elastic=m.elastic, total=total,
                        torque=tau_rigid + tau_el, torque_rigid=tau_rigid, monitor=monitor,

@@ -296,6 +296,7 @@ class Slew:
     basis: str = "blended"
     model: str = "quasistatic"
     kinematics: str = "second-order"
+    tolerance: float = 0.01
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -388,7 +389,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
     rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits",
-                         "basis", "model", "kinematics"))
+                         "basis", "model", "kinematics", "tolerance"))
     duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
@@ -402,6 +403,10 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
     model = rd.string(t, "model", "slew", default="quasistatic", choices=MODELS)
     kinematics = rd.string(t, "kinematics", "slew", default="second-order",
                            choices=KINEMATICS)
+    tolerance = rd.number(t, "tolerance", "slew", default=0.01, positive=True)
+    if tolerance >= 1:
+        raise rd.fail("slew.tolerance", "a fraction of the peak in (0, 1), e.g. 0.01",
+                      tolerance)
     if model == "complete":
         from modal_db.specs import MatricesSpec
         for b in scen.bodies:
@@ -432,7 +437,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
     slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis, model,
-                kinematics)
+                kinematics, tolerance)
     if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
         if structure is None:
             from modal_db.structure import build_structure
