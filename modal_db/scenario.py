@@ -156,8 +156,13 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
 
 def scenario_notes(scen: Scenario) -> tuple[str, ...]:
     """What the scenario's files held and the model ignores (a deck's SPCs, loads and
-    parameters), one line each, for the commands to report."""
-    return tuple(note for b in scen.bodies if isinstance(b, NastranSpec) for note in b.notes)
+    parameters; an exported-matrices body's second-order kinematics), one line each, for
+    the commands to report."""
+    out = [note for b in scen.bodies if isinstance(b, NastranSpec) for note in b.notes]
+    out += [f"bodies.{b.name}: exported matrices hold no elements, so the outputs' "
+            "second-order kinematics (foreshortening) leave this body out"
+            for b in scen.bodies if isinstance(b, MatricesSpec)]
+    return tuple(out)
 
 
 def _named_tables(rd: Reader, tbl: Mapping, path: str):

@@ -356,14 +356,18 @@ def _complete(tmp_path: Path, name: str):
     return run_slew(load_scenario(p), "system-modes", str(tmp_path / "db.h5"), **QUIET)
 
 
-def test_fast_unfold_shows_what_the_quasistatic_model_misses(tmp_path):
-    # Rate ratio 0.3: system modes (quasistatic) are 12.5 % of the peak from the engine
-    # (issue 10 measured 14 % at 2.5 s); the torque 2.0 %. A band, not a bound: the test
-    # fails if the engine stopped seeing the inertial coupling (error too small) or if the
-    # system-modes model got worse. Issue 12 is to bring it under 3 %.
+def test_fast_unfold_shows_what_the_linear_models_miss(tmp_path):
+    # Rate ratio 0.3, 2.4 m of tip deflection on 10 m: system modes were 12.5 % of the peak
+    # from the engine with linear outputs (issue 10 measured 14 % at 2.5 s), the beams'
+    # foreshortening; with the second-order kinematics (the default) 1.86 %, the torque
+    # 1.98 %. A band, not a bound: the test fails if the engine stopped seeing the
+    # nonlinear dynamics left (error too small) or if the system-modes model got worse.
+    # The error estimate says 1.77 % (a warning at the 1 % tolerance).
     sm, ex = _shipped(tmp_path, "l_beam_unfold_fast.toml")
-    assert 0.10 <= _diff(sm, ex) <= 0.15
+    err = _diff(sm, ex)
+    assert 0.014 <= err <= 0.024
     assert _torque_diff(sm, ex) <= 0.025
+    _estimate_holds(sm, err, factor=True)
 
 
 def test_two_link_arm_against_exudyn(tmp_path):
@@ -446,27 +450,49 @@ def test_spacecraft_free_base_against_exudyn(tmp_path):
 
 # System modes against the engine, max |diff| / peak of the tip: what was achieved (README,
 # "The independent reference: Exudyn") and the bound each test holds, about 1.3x above it.
-# The quasistatic model is within 0.5 % up to rate ratio 0.075 (T = 10 s), then degrades for
-# the soft case 2 (its first mode is slower than case 3's, so the same T is a higher rate
-# ratio; README table).
+# With the beams' second-order kinematics in the outputs (the default, modal_db/
+# second_order.py) the quasistatic model is within 0.7 % down to T = 5 s (rate ratio 0.15)
+# in both cases; at T = 2.5 s the soft case 2 (2.6 m of deflection on 10 m) is 3.4 %, the
+# phase of its large free vibration drifting from the engine's (an amplitude-dependent
+# frequency: nonlinear dynamics, which no linear model has). With linear outputs case 2 was
+# 2.06 % at 5 s and 13.9 % at 2.5 s: the foreshortening the engine sees (LINEAR below).
 SWEEP = {  # (case, T): (achieved, bound)
-    (2, 40.0): (0.0018, 0.0025), (2, 20.0): (0.0016, 0.0025), (2, 10.0): (0.0041, 0.0055),
-    (2, 5.0): (0.0205, 0.026), (2, 2.5): (0.139, 0.17),
-    (3, 40.0): (0.0034, 0.0045), (3, 20.0): (0.0044, 0.0057), (3, 10.0): (0.0024, 0.0032),
-    (3, 5.0): (0.0028, 0.0037), (3, 2.5): (0.0047, 0.0062),
+    (2, 40.0): (0.00165, 0.0022), (2, 20.0): (0.00129, 0.0017), (2, 10.0): (0.00314, 0.0041),
+    (2, 5.0): (0.00676, 0.0088), (2, 2.5): (0.0336, 0.044),
+    (3, 40.0): (0.00316, 0.0041), (3, 20.0): (0.00407, 0.0053), (3, 10.0): (0.00218, 0.0028),
+    (3, 5.0): (0.00279, 0.0036), (3, 2.5): (0.00474, 0.0062),
 }
 
+# The same quasistatic runs with ``[slew] kinematics = "linear"`` where the deflection is
+# large: achieved 2.06 % and 13.9 %; each at least 3x the second-order figure.
+LINEAR = {(2, 5.0): 0.0206, (2, 2.5): 0.139}
 
 # The complete model (``[slew] model = "complete"``, issue 12) on the same sweep: achieved
-# (tip, max |diff| / peak) and bounds about 1.3x. Equal to the quasistatic figures where the
-# deflection is large (case 2 at 5 and 2.5 s: geometric nonlinearity, which neither linear
-# model has), better at case 3, T = 5 s, and worse at T = 2.5 s (0.79 % against 0.47 %).
+# (tip, max |diff| / peak) and bounds about 1.3x. Equal to the quasistatic figures within
+# 0.1 point where the deflection is large, better at case 3, T = 5 s, and worse at T =
+# 2.5 s (0.85 % against 0.47 %). Without its centrifugal maps V that case is 0.46 %, and
+# floating-frame (the same physics on every DOF) 0.51 %: the likely cause is a basis-motion
+# term the modal model lacks (docs/slews-and-sweeps.md, "The complete model").
 COMPLETE_SWEEP = {
-    (2, 40.0): (0.00165, 0.0022), (2, 20.0): (0.00129, 0.0017), (2, 10.0): (0.00405, 0.0053),
-    (2, 5.0): (0.0200, 0.026), (2, 2.5): (0.1383, 0.17),
-    (3, 40.0): (0.00315, 0.0041), (3, 20.0): (0.00402, 0.0053), (3, 10.0): (0.00215, 0.0028),
-    (3, 5.0): (0.00227, 0.003), (3, 2.5): (0.00792, 0.0103),
+    (2, 40.0): (0.00165, 0.0022), (2, 20.0): (0.00129, 0.0017), (2, 10.0): (0.00318, 0.0041),
+    (2, 5.0): (0.00615, 0.008), (2, 2.5): (0.0345, 0.045),
+    (3, 40.0): (0.00315, 0.0041), (3, 20.0): (0.00402, 0.0053), (3, 10.0): (0.00212, 0.0028),
+    (3, 5.0): (0.00227, 0.003), (3, 2.5): (0.0085, 0.011),
 }
+
+
+def _estimate_holds(run, err: float, factor: bool) -> None:
+    """The error estimate's acceptance rules (issue 12): within a factor 2 of the measured
+    error wherever that is >= 0.5 % (``factor``), no warning below half the tolerance (1 %),
+    a warning above it."""
+    est = float(run.monitor["error_estimate"].max())
+    warned = bool(run.attrs["warnings"])
+    if factor and err >= 0.005:
+        assert 0.5 <= est / err <= 2.0, (est, err)
+    if err < 0.005:
+        assert not warned, (est, err)
+    if err > 0.01:
+        assert warned and "estimated error" in run.attrs["warnings"], (est, err)
 
 
 @pytest.fixture(scope="module")
@@ -490,13 +516,29 @@ def test_unfold_rate_sweep(sweep_dbs, case, T):
     err = _diff(sm, ex)
     assert err <= bound, err
     if case == 2 and T <= 5.0:
-        # The engine sees what the quasistatic model leaves out: the error is real, not noise.
+        # The engine sees what the linear dynamics leave out: the error is real, not noise.
         assert err >= 0.7 * achieved
-    text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
-    path = d / f"complete_{case}_{T:g}.toml"
-    path.write_text(text)
-    cm = run_slew(load_scenario(path), "system-modes", str(dbs[case]), **QUIET)
-    assert _diff(cm, ex) <= COMPLETE_SWEEP[(case, T)][1]
+    # The error estimate (issue 12): within a factor 2 (achieved 0.51 at case 2, 5 s, and
+    # 0.62 at 2.5 s), and it warns exactly where the error passes 1 %.
+    _estimate_holds(sm, err, factor=True)
+
+    def variant(line: str, tag: str):
+        text = scen.path.read_text().replace("[slew]\n", f"[slew]\n{line}\n", 1)
+        path = d / f"{tag}_{case}_{T:g}.toml"
+        path.write_text(text)
+        return run_slew(load_scenario(path), "system-modes", str(dbs[case]), **QUIET)
+    cm = variant('model = "complete"', "complete")
+    cerr = _diff(cm, ex)
+    assert cerr <= COMPLETE_SWEEP[(case, T)][1]
+    # The complete model's estimate lacks what it leaves out (the basis-motion terms): its
+    # warnings hold, its factor does not (0.04 % against 0.62 % at case 2, 5 s).
+    _estimate_holds(cm, cerr, factor=False)
+    if (case, T) in LINEAR:
+        lm = variant('kinematics = "linear"', "linear")
+        lerr = _diff(lm, ex)
+        assert 0.8 * LINEAR[(case, T)] <= lerr <= 1.3 * LINEAR[(case, T)]
+        assert lerr >= 3 * err
+        _estimate_holds(lm, lerr, factor=True)  # achieved 1.00 and 1.01
 
 
 assert set(DURATIONS) == {T for _, T in SWEEP}

@@ -89,7 +89,7 @@ def test_slow_unfold_system_modes_against_floating_frame(unfold):
     assert 0.040 < err_p < 0.050, err_p
     assert err_p > 10 * err
     assert peak > 5e-3  # 10 mm: the slew does deflect the tip
-    assert not sm.warnings  # rate ratio 0.03: the monitor stays quiet
+    assert not sm.warnings  # rate ratio 0.03: the error estimate stays below 1 %
     assert sm.monitor["rate_ratio"].max() == pytest.approx(0.03, abs=0.003)
 
 
@@ -100,9 +100,11 @@ def test_fast_unfold_the_complete_linear_reference_stays_close(unfold, tmp_path)
     # stiffening nearly cancel (w^2 = w0^2 + (K - 1) W^2, K near 1.19), and the Coriolis
     # force of an in-plane bending velocity is axial, where the beam is stiff. (Without the
     # stiffening the reference was 13.6 % away: the classic failure of linear floating-frame
-    # models.) Against the geometrically exact Exudyn run both are ~14 % off: at 2.3 m of
-    # deflection on a 10 m beam, linear elasticity itself (tests/test_exudyn.py). The monitor
-    # still warns on the rate ratio. Against direct (the same quasistatic physics), 0.11 %.
+    # models.) Against the geometrically exact Exudyn run both were ~14 % off with linear
+    # outputs at 2.3 m of deflection on a 10 m beam, 1.9 % with the beams' second-order
+    # kinematics, which both carry here (tests/test_exudyn.py). The error estimate warns (its
+    # kinematic part, the next term after the second order). Against direct (the same
+    # quasistatic physics), 0.11 %.
     path, dbp = unfold
     fast = load_scenario(_with(SCENARIOS / "l_beam_unfold_fast.toml",
                                tmp_path / "fast.toml"))

@@ -116,6 +116,13 @@ def test_single_rigid_body_torque_is_inertia_times_acceleration():
     (lambda d: d["slew"]["joints"].update(wrist=[]), "slew.joints.wrist"),
     (lambda d: d["slew"]["joints"]["shoulder"][0].update(profile="sinusoid"),
      "slew.joints.shoulder[0].profile"),
+    (lambda d: d["slew"].update(kinematics="quadratic"), "slew.kinematics"),
+    (lambda d: d["slew"].update(kinematics=2), "slew.kinematics"),
+    (lambda d: d["slew"].update(tolerance=0.0), "slew.tolerance"),
+    (lambda d: d["slew"].update(tolerance=-0.01), "slew.tolerance"),
+    (lambda d: d["slew"].update(tolerance=1.5), "slew.tolerance"),
+    (lambda d: d["slew"].update(tolerance="1 %"), "slew.tolerance"),
+    (lambda d: d["slew"].update(tolerance=float("nan")), "slew.tolerance"),
 ])
 def test_bad_slew_input(edit, field):
     from modal_db.errors import ScenarioError
