@@ -90,6 +90,35 @@ def _undamped_step(w: np.ndarray, k: np.ndarray, dt) -> ModalStep:
                      (-1.0 + wdt * sn + cs) / (k * dt), (1.0 - cs) / (k * dt))
 
 
+def response_from_rest(c: ModalStep, f: np.ndarray, fp: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The exact modal update over every step at once, from rest: x_{i+1} = A_i x_i +
+    B_i x'_i + f_i, x'_{i+1} = A'_i x_i + B'_i x'_i + f'_i (coefficients ``c`` with a
+    leading step axis, (n - 1, k), and the forcing's shares f, f' of the same shape), as
+    the prefix products of the steps' affine maps [[A, B, f], [A', B', f'], [0, 0, 1]]
+    (Hillis and Steele's doubling: log2(n) batched products instead of n sequential
+    steps). Returns x, x' (n, k), zero at the first instant. The same update as stepping,
+    to round-off grown ~ log2(n) times (the error estimate uses it; the integrator itself
+    steps, because it switches sets and streams states along the way)."""
+    m, k = f.shape
+    # The six entries of each map, elementwise over (steps, modes): a batched 3 x 3 matmul
+    # of numpy is several times slower on such small blocks.
+    a, b, g = (np.broadcast_to(v, (m, k)).copy() for v in (c.A, c.B, f))
+    ap, bp, gp = (np.broadcast_to(v, (m, k)).copy() for v in (c.Ap, c.Bp, fp))
+    s = 1
+    while s < m:  # map_i <- map_i o map_{i-s}: after the round, i composes i-2s+1 .. i
+        A, B, G, Ap, Bp, Gp = a[s:], b[s:], g[s:], ap[s:], bp[s:], gp[s:]
+        x0, y0, z0, x1, y1, z1 = a[:-s], b[:-s], g[:-s], ap[:-s], bp[:-s], gp[:-s]
+        a[s:], b[s:], g[s:], ap[s:], bp[s:], gp[s:] = (
+            A * x0 + B * x1, A * y0 + B * y1, A * z0 + B * z1 + G,
+            Ap * x0 + Bp * x1, Ap * y0 + Bp * y1, Ap * z0 + Bp * z1 + Gp)
+        s *= 2
+    x = np.zeros((m + 1, k))
+    xd = np.zeros((m + 1, k))
+    x[1:], xd[1:] = g, gp
+    return x, xd
+
+
 def coupled_step(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray, dt: float,
                  eta: np.ndarray, deta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One step of ``eta'' + D eta' + K eta = p(s)``, p linear from p0 to p1 over dt, D and

@@ -72,7 +72,7 @@ from modal_db.database import (
 )
 from modal_db.modes import DEGENERATE_GAP
 
-from .integrators import ModalStep, coupled_step, modal_step
+from .integrators import ModalStep, coupled_step, modal_step, response_from_rest
 
 #: Reference levels of the validity monitor's indicators (documented in
 #: docs/results-format.md): drawn in monitor.png; the warning is the error estimate's.
@@ -461,10 +461,7 @@ def _omitted_response(here: dict, c, zeta: np.ndarray, v: np.ndarray, a: np.ndar
     K[:, idx, idx] -= w * w
     dp = -np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
     f, fp = _forced(c, dp[:-1], dp[1:])
-    d, dd = np.zeros_like(eta), np.zeros_like(eta)
-    for i in range(len(eta) - 1):
-        d[i + 1], dd[i + 1] = _advance(c, i, d[i], dd[i], f[i], fp[i])
-    return d
+    return response_from_rest(c, f, fp)[0]
 
 
 def error_estimate(here: dict, pidx: list[int], eta: np.ndarray, missed: np.ndarray | None,

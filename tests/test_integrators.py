@@ -131,3 +131,26 @@ def test_direct_newmark_converges_to_exact_modal_at_second_order():
         errs.append(np.abs(y - exact).max())
     rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((rates > 1.8) & (rates < 2.2)), rates
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.03])
+def test_response_from_rest_is_the_stepped_update(zeta):
+    # The prefix-product form of the exact modal update (the error estimate's) against
+    # stepping it one step at a time, on 3001 uneven steps with frequencies varying along
+    # them and a forcing that is not smooth: the same arithmetic reordered, so round-off,
+    # grown with log2(n) products; bound 1e-11 of the response's peak (achieved ~1e-14).
+    from maneuver.integrators import response_from_rest
+    rng = np.random.default_rng(7)
+    n, k = 3001, 4
+    t = np.cumsum(rng.uniform(0.5e-3, 2e-3, n))
+    w = np.linspace(3.0, 60.0, k)[None, :] * (1 + 0.3 * np.sin(t[:-1, None]))
+    c = modal_step(w, np.full(k, zeta), np.diff(t)[:, None])
+    p = np.sign(np.sin(3 * t))[:, None] * rng.uniform(0.5, 1.5, (n, k))
+    f, fp = c.C * p[:-1] + c.D * p[1:], c.Cp * p[:-1] + c.Dp * p[1:]
+    x, xd = np.zeros((n, k)), np.zeros((n, k))
+    for i in range(n - 1):
+        x[i + 1] = c.A[i] * x[i] + c.B[i] * xd[i] + f[i]
+        xd[i + 1] = c.Ap[i] * x[i] + c.Bp[i] * xd[i] + fp[i]
+    y, yd = response_from_rest(c, f, fp)
+    assert np.abs(y - x).max() <= 1e-11 * np.abs(x).max()
+    assert np.abs(yd - xd).max() <= 1e-11 * np.abs(xd).max()
