@@ -28,6 +28,26 @@ axis: Kane, Ryan & Banerjee, J. Guid. Control Dyn. 10, 1987).
 * ``floating-frame``: with G, K_inertial and K_G, the Coriolis, centrifugal and Euler coupling
   of the elastic DOFs and their stiffening: it measures the quasistatic assumption itself.
 
+On a free base the rigid-body directions of w are not held by K, and with the base's motion
+prescribed from the rigid tree's momentum (:mod:`maneuver.base`) nothing in these linearised
+equations determines them correctly: whatever part of the load on them is left unbalanced
+(``direct`` has none of the elastic field's inertial coupling, ``floating-frame`` not all of
+its first-order share of the momentum balance) accumulates as a rigid drift of the whole
+elastic field against the base frame, and keeps drifting after the slew. On a free hub turning
+one beam (tests/test_exudyn.py) it was 8.8 % (direct) and 6.8 % (floating-frame) of the
+peak tip response, and it follows neither the other nor the base pose that the Exudyn run's
+fit gives. That rigid part is not elastic displacement: the outputs, the drawn field, the
+energy and the elastic joint reaction are taken in the mean-axis frame,
+
+    u_e = P u,   P = I - Phi_r (Phi_r^T M Phi_r)^-1 Phi_r^T M,
+
+(Phi_r the rigid-body modes at q, M the mass at q), the frame in which the system modes hold
+the elastic field (they are mass-orthogonal to Phi_r) and in which the Exudyn run's outputs
+are fitted (:mod:`maneuver.exudyn_engine`). With it both references are 0.43 % from Exudyn on
+that case. The integration itself is unchanged: the rigid part (a few microradians there)
+feeds back into the elastic one only through its products with the rates; direct and
+floating-frame, whose rigid parts differ, agree to 2e-5 of the peak after the projection.
+
 Both are integrated by Newmark's average-acceleration rule (the HHT step of
 :func:`maneuver.integrators.hht_step` at alpha = 0) with the matrices of the new time level,
 re-assembled and re-factored at every step.
@@ -50,7 +70,7 @@ from modal_db.assembly import (
 )
 from modal_db.frames import skew
 from modal_db.loads import LoadSpec, load_vector, point_map
-from modal_db.modes import stiffness_solver
+from modal_db.modes import rigid_projector, stiffness_solver
 from modal_db.reduced import inertia_rate_load, jacobian_field
 from modal_db.structure import Structure
 
@@ -101,6 +121,15 @@ def _state_matrices(structure, q, v, a, loads, floating, base=None, geometric=Fa
     return asm, R, Mw, Kw, G, R.T @ f
 
 
+def mean_axis_projector(asm):
+    """x -> P x, the reduced base-frame field x (n,) without its rigid-body part,
+    ``P = I - Phi_r (Phi_r^T M Phi_r)^-1 Phi_r^T M`` (module docstring): P x is
+    mass-orthogonal to the rigid-body modes at ``asm.q``. The identity on a clamped base."""
+    if not asm.free:
+        return lambda x: x
+    return rigid_projector(asm.M, asm.rigid[:, list(asm.rigid_dirs)])[1]
+
+
 def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
@@ -136,36 +165,40 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
 
     def at(i):
         b = None if base is None else (base.q[i], base.v[i], base.a[i])
-        return _state_matrices(structure, q[i], v[i], a[i],
-                               [(s, vals[i]) for s, vals in loads], floating, b, geometric)
+        out = _state_matrices(structure, q[i], v[i], a[i],
+                              [(s, vals[i]) for s, vals in loads], floating, b, geometric)
+        return (*out, mean_axis_projector(out[0]))
 
-    asm, R, Mw, Kw, G, F = at(0)
+    asm, R, Mw, Kw, G, F, P = at(0)
     w = np.zeros(asm.n)
     wd = np.zeros(asm.n)
     wdd = spla.splu(Mw).solve(F)
 
-    def record(i, asm, R, Mw, Kw):
-        u = R @ w
+    def record(i, asm, R, Mw, Kw, P):
+        # The mean-axis elastic field (identity on a clamped base); R is orthogonal, so
+        # R^T P R w is the same field in body axes.
+        u = P(R @ w)
         for p in points:
             elastic[p][i] = point_map(structure, asm, p)[:3] @ u
         if nq and torques:
             L = jacobian_field(structure, asm)  # T^T M_full J, (n, nq)
-            torque[i] = L.T @ (R @ wdd)
-        energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
+            torque[i] = L.T @ P(R @ wdd)
+        we, wde = R.T @ u, R.T @ P(R @ wd)
+        energy[i] = 0.5 * wde @ (Mw @ wde) + 0.5 * we @ (Kw @ we)
         if i in slot:
             u_rec[slot[i]] = asm.T @ u
             if on_record is not None:
                 on_record(i, u_rec[slot[i]])
 
-    record(0, asm, R, Mw, Kw)
+    record(0, asm, R, Mw, Kw, P)
     restoring = Kw @ w if G is None else G @ wd + Kw @ w
     for i in range(nt - 1):
         dt = t[i + 1] - t[i]
-        asm, R, Mw, Kw, G, F1 = at(i + 1)
+        asm, R, Mw, Kw, G, F1, P = at(i + 1)
         # Trapezoidal rule (HHT, alpha = 0) with the matrices of the new time level; the
         # restoring force of the old level does not enter at alpha = 0.
         solve = spla.splu(sp.csc_matrix(hht_matrix(Mw, G, Kw, dt))).solve
         w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, G, Kw, F1, F, restoring)
         F = F1
-        record(i + 1, asm, R, Mw, Kw)
+        record(i + 1, asm, R, Mw, Kw, P)
     return FullRun(t, elastic, torque, energy, u_rec)

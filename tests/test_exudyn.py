@@ -419,6 +419,32 @@ def test_spatial_arm_choice_is_converged(arm3d_runs):
     assert _diff(ex, fine) < 3e-3
 
 
+def test_free_hub_references_against_exudyn(tmp_path):
+    # The smallest free-floating case (tests/data/free_hub_beam.toml: a free hub turning one
+    # beam 60 deg; the hub turns 40 deg back), all four methods on the same time grid. Our
+    # full-order references were 8.8 % (direct) and 6.8 % (floating-frame) of the peak tip
+    # response from the engine, drifting after the slew, while system modes were 0.4 %: the
+    # references reported the elastic field with the rigid-body part that their w picks up
+    # on a free base. In the mean-axis frame that system modes and the engine's fit use
+    # (maneuver/fullorder.py): direct 0.424 %, floating-frame FF_EX %, system modes against
+    # floating-frame SM_FF %, against the engine 0.107 %; the torque 0.54 % (direct) and
+    # 0.13 % (system modes). What remains is both integrators' 4 ms step (on a 0.8 ms grid:
+    # direct 0.43 %, system modes against direct 0.034 %). Deterministic; bounds about 1.3x.
+    p = Path(shutil.copy(Path(__file__).parent / "data" / "free_hub_beam.toml",
+                         tmp_path / "free_hub_beam.toml"))
+    build_database(p, tmp_path / "db.h5", progress=False)
+    scen = load_scenario(p)
+    r = {m: run_slew(scen, m, str(tmp_path / "db.h5"), **QUIET)
+         for m in ("system-modes", "direct", "floating-frame", "exudyn")}
+    ex = r["exudyn"]
+    assert _diff(r["direct"], ex) <= 0.0055
+    assert _diff(r["floating-frame"], ex) <= 0.0055
+    assert _diff(r["system-modes"], r["floating-frame"]) <= 0.0046
+    assert _diff(r["system-modes"], ex) <= 0.0014
+    assert _torque_diff(r["direct"], ex) <= 0.007
+    assert _torque_diff(r["system-modes"], ex) <= 0.0018
+
+
 def test_spacecraft_free_base_against_exudyn(tmp_path):
     # A free-floating hub: nothing holds the Exudyn model, so its momentum stays zero by
     # itself; the base frame of the elastic outputs is the mean-axis frame. System modes

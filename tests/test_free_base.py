@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from conftest import SCENARIOS
 
@@ -92,3 +94,30 @@ def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     assert 0.034 < min(sm_di) and max(sm_di) < 0.0422, sm_di
     assert di_ff[0] < 0.0236 and di_ff[1] < 0.0157, di_ff
     assert tq[0] < 0.0018 and tq[1] < 0.0025, tq
+
+
+def test_full_order_field_of_a_free_base_is_in_the_mean_axis_frame():
+    # The references' outputs on a free base are the mean-axis elastic field (issue 12,
+    # maneuver/fullorder.py): mass-orthogonal to the rigid-body motions, the condition the
+    # system modes meet and the Exudyn run's base frame is fitted to. Checked on the full
+    # nodal field with the FE model's own full mass and rigid motions (not the reduced
+    # projector the code uses), at every recorded step of a coarse run of the free hub.
+    from maneuver.fullorder import integrate_full_order
+
+    scen = load_scenario(Path(__file__).parent / "data" / "free_hub_beam.toml")
+    st = build_structure(scen)
+    slew = parse_slew(scen)
+    t = np.linspace(0.0, 15.0, 301)
+    q, v, a = slew(t)
+    bm = free_base_motion(st, t, q, v, a)
+    run = integrate_full_order(st, t, q, v, a, [], "direct", ("tip",), torques=False,
+                               record=np.arange(0, 301, 30), base=bm)
+    for j, i in enumerate(range(0, 301, 30)):
+        asm = assemble(st, q[i])
+        Phi = rigid_field(asm.positions, np.zeros(3))[:, [0, 1, 5]]
+        u = run.u_record[j]
+        d = np.linalg.solve(Phi.T @ asm.M_full @ Phi, Phi.T @ (asm.M_full @ u))
+        # Round-off of the projection: 1e-12 of the field (its largest component, m or rad,
+        # against the rigid coordinates, m and rad about the base origin, lever ~4 m).
+        assert np.abs(d).max() <= 1e-12 * max(np.abs(u).max(), 1e-30), (i, d)
+    assert np.abs(run.elastic["tip"]).max() > 1e-5  # the beam did deflect
