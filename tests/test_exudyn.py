@@ -421,15 +421,17 @@ def test_spatial_arm_choice_is_converged(arm3d_runs):
 
 def test_free_hub_references_against_exudyn(tmp_path):
     # The smallest free-floating case (tests/data/free_hub_beam.toml: a free hub turning one
-    # beam 60 deg; the hub turns 40 deg back), all four methods on the same time grid. Our
+    # beam 60 deg; the hub turns 40 deg back), all four methods on the same 4 ms grid. Our
     # full-order references were 8.8 % (direct) and 6.8 % (floating-frame) of the peak tip
     # response from the engine, drifting after the slew, while system modes were 0.4 %: the
     # references reported the elastic field with the rigid-body part that their w picks up
     # on a free base. In the mean-axis frame that system modes and the engine's fit use
-    # (maneuver/fullorder.py): direct 0.424 %, floating-frame FF_EX %, system modes against
-    # floating-frame SM_FF %, against the engine 0.107 %; the torque 0.54 % (direct) and
-    # 0.13 % (system modes). What remains is both integrators' 4 ms step (on a 0.8 ms grid:
-    # direct 0.43 %, system modes against direct 0.034 %). Deterministic; bounds about 1.3x.
+    # (maneuver/fullorder.py): direct and floating-frame 0.424 % from the engine and 2e-5
+    # from each other, system modes 0.353 % from floating-frame and 0.107 % from the engine;
+    # torques 0.54 % (references) and 0.13 % (system modes). Part of this is direct's
+    # Newmark step: on a 0.8 ms grid system modes are 0.034 % from direct, and both 0.41-0.43 %
+    # from the engine, a difference our linear models share. Deterministic; bounds about
+    # 1.3x (the references' mutual agreement: 1.5x).
     p = Path(shutil.copy(Path(__file__).parent / "data" / "free_hub_beam.toml",
                          tmp_path / "free_hub_beam.toml"))
     build_database(p, tmp_path / "db.h5", progress=False)
@@ -439,6 +441,7 @@ def test_free_hub_references_against_exudyn(tmp_path):
     ex = r["exudyn"]
     assert _diff(r["direct"], ex) <= 0.0055
     assert _diff(r["floating-frame"], ex) <= 0.0055
+    assert _diff(r["direct"], r["floating-frame"]) <= 3e-5
     assert _diff(r["system-modes"], r["floating-frame"]) <= 0.0046
     assert _diff(r["system-modes"], ex) <= 0.0014
     assert _torque_diff(r["direct"], ex) <= 0.007
