@@ -63,13 +63,14 @@ def test_free_base_pose_integration_is_second_order():
 
 def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     # The README's free-base figures (Slew simulation): the spacecraft slew shortened to 20 s
-    # (moves and record; rate ratio 0.03), system modes against floating-frame 1.69 % of the
-    # peak at the antenna and 2.48 % at the array tip (2.6 % and 2.5 % before the database
-    # held the base-rate products, issue 12); system modes against direct 3.8 % at both;
-    # joint torques of system modes against direct 0.16 % and 0.23 %. What the figures hold
-    # is deterministic, so each bound sits 1.1x above its figure. Both full-order references
-    # are farther from Exudyn than system modes on the shipped slew (tests/test_exudyn.py:
-    # 0.33 % and 0.31 %), so these are differences between our methods, not errors.
+    # (moves and record; rate ratio 0.03), system modes against floating-frame 0.288 % of
+    # the peak at the antenna and 0.289 % at the array tip, against direct 0.288 % at both;
+    # direct against floating-frame 6.6e-5 and 1.1e-4; joint torques of system modes
+    # against direct 0.16 % and 0.23 %. Before the references reported the mean-axis
+    # elastic field (issue 12, maneuver/fullorder.py) these were 1.69 % / 2.48 % against
+    # floating-frame and 3.8 % against direct: the rigid drift of the references' w.
+    # What the figures hold is deterministic, so each bound sits 1.1x above its figure
+    # (the references' mutual agreement: 1.5x, the order of their Newmark differences).
     from maneuver.results import elastic_difference, torque_difference
     from maneuver.run import run_slew
     from modal_db.build import build_database
@@ -90,9 +91,9 @@ def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     tq = [torque_difference(r["system-modes"], r["direct"], j) for j in range(2)]
     sm_di = [elastic_difference(r["system-modes"], r["direct"], pt)
              for pt in ("antenna", "array_tip")]
-    assert 0.015 < sm_ff[0] < 0.0186 and 0.022 < sm_ff[1] < 0.0273, sm_ff
-    assert 0.034 < min(sm_di) and max(sm_di) < 0.0422, sm_di
-    assert di_ff[0] < 0.0236 and di_ff[1] < 0.0157, di_ff
+    assert max(sm_ff) < 0.0032, sm_ff
+    assert max(sm_di) < 0.0032, sm_di
+    assert di_ff[0] < 1e-4 and di_ff[1] < 1.7e-4, di_ff
     assert tq[0] < 0.0018 and tq[1] < 0.0025, tq
 
 
