@@ -303,6 +303,9 @@ MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
 #: (after the point axis; the second follows it).
 PAIR_AXES = {"gyro": 1, "accel_stiffness": 1, "rate_stiffness": 2, "load_stiffness": 1,
              "second_order": 2}
+#: The model version that brought each of them.
+PAIR_SINCE = {"gyro": 3, "accel_stiffness": 3, "rate_stiffness": 3, "load_stiffness": 3,
+              "second_order": 4}
 
 
 def check_layout(f: h5py.File, path: Path) -> None:
@@ -350,10 +353,17 @@ def check_layout(f: h5py.File, path: Path) -> None:
         shape = dataset(f"points/{name}", (P,))
         if len(shape) <= ax + 1 or shape[ax + 1] != m:
             raise bad(f"/points/{name} of shape {shape}, without {m} modes on axis {ax + 1}")
-    if _model_version(f) >= 3:
+    version = _model_version(f)
+    if version >= 3:
         shape = dataset("points/residual_floor", (P,))
         if shape[1:] != (m,):
             raise bad(f"/points/residual_floor of shape {shape}, where {(P, m)} was expected")
+    for name, ax in PAIR_AXES.items():  # the k x k maps, of the version that brought each
+        if version >= PAIR_SINCE[name]:
+            shape = dataset(f"points/{name}", (P,))
+            if len(shape) <= ax + 2 or shape[ax + 1:ax + 3] != (m, m):
+                raise bad(f"/points/{name} of shape {shape}, without {m} x {m} modes on "
+                          f"axes {ax + 1} and {ax + 2}")
     if E:
         dataset("edges/overlap", (E, m, m))
     if int(f.attrs["tracking_complete"]):

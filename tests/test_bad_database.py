@@ -55,6 +55,10 @@ DAMAGE = {
     "point maps of one point less": _reshape("points/point_maps", lambda d: d[:-1]),
     "no tracking": _del("tracking"),
     "no overlaps": _del("edges/overlap"),
+    "no gyroscopic maps": _del("points/gyro"),
+    "no second-order maps": _del("points/second_order"),
+    "second-order maps with too few modes": _reshape("points/second_order",
+                                                     lambda d: d[..., :2, :2]),
 }
 
 
