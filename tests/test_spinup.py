@@ -264,10 +264,16 @@ def test_spinup_against_exudyn(tmp_path, kane_db, W):
     cm = run_slew(load_scenario(complete_path), "system-modes", str(kane_db), **QUIET)
     assert _error(cm, ex, slew) <= COMPLETE[W]
     if W == 6.0:
-        # The radial foreshortening, -1/2 int w'^2, is geometric nonlinearity: 3.3 % of the
-        # peak at W = 6 in the engine, none in the linear models (Exudyn: 0.0188 m).
+        # The radial foreshortening, -1/2 int w'^2: 3.3 % of the peak at W = 6 in the engine
+        # (0.0188 m). The linear dynamics have none; the second-order kinematics of the
+        # outputs (modal_db/second_order.py) hold it: 0.01891 m against 0.01883 m (0.4 %),
+        # the radial history within 0.09 % of the transverse peak. Bounds 1 % and 0.15 %.
         _, radial = _transverse(ex, slew)
         assert 0.015 <= np.abs(radial).max() <= 0.022
+        _, radial_cm = _transverse(cm, slew)
+        assert abs(np.abs(radial_cm).max() / np.abs(radial).max() - 1) <= 0.01
+        transverse_peak = np.abs(_transverse(ex, slew)[0]).max()
+        assert np.abs(np.interp(ex.t, cm.t, radial_cm) - radial).max() <= 0.0015 * transverse_peak
         assert _error(sm, ex, slew) >= 0.5 * sm_achieved  # the quasistatic model's failure
 
 
