@@ -29,33 +29,53 @@ axis: Kane, Ryan & Banerjee, J. Guid. Control Dyn. 10, 1987).
   of the elastic DOFs and their stiffening: it measures the quasistatic assumption itself.
 
 Both are integrated by Newmark's average-acceleration rule (the HHT step of
-:func:`maneuver.integrators.hht_step` at alpha = 0) with the matrices of the new time level,
-re-assembled and re-factored at every step.
-"""
+:func:`maneuver.integrators.hht_step` at alpha = 0) with the matrices of the new time level.
+A level costs little more than its loads:
 
+* M_w, K_w and K_G are the constant body-axes matrices plus the joints' small block at q
+  (:mod:`modal_db.bodyaxes`), filled into one fixed sparsity pattern;
+* G and K_inertial are never assembled: R is orthogonal, so ``R^T M W R = M_w W_b`` with
+  W_b = R^T W R the node operator of the body-axes rates [R_b^T omega_b]x, and they are
+  applied as ``2 M_w (W_b x)`` and ``M_w ((A_b + W_b^2) x)``;
+* the loads, the rigid motion's accelerations and the reactions are taken in body axes,
+  where the nodes' positions and the element matrices do not move;
+* each step's linear systems (the Newmark matrix, and K for the stress state of K_G) are
+  solved with a factorization kept from an earlier level and refined to round-off against
+  the exact matrices of this one (:mod:`maneuver.keptlu`); the matrix is factored afresh
+  when that stops paying.
+
+The results are those of re-assembling and re-factoring at every step, to round-off
+(tests/test_fullorder.py checks them against that straightforward computation).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from modal_db.assembly import (
-    assemble,
-    axial_forces,
-    body_rotations,
-    geometric_stiffness_matrix,
-    node_operator,
+from modal_db.assembly import body_axial_forces, node_operator_values
+from modal_db.bodies import rigid_field
+from modal_db.bodyaxes import (
+    BodyAxesModel,
+    body_axes_model,
+    from_full,
+    geometric_data,
+    joint_block,
+    mass_data,
+    stiffness_data,
+    times_node_operator,
+    to_full,
 )
 from modal_db.frames import skew
-from modal_db.loads import LoadSpec, load_vector, point_map
-from modal_db.modes import stiffness_solver
-from modal_db.reduced import inertia_rate_load, jacobian_field
+from modal_db.loads import LoadSpec
+from modal_db.modes import rigid_projector, stiffness_factor
+from modal_db.reduced import inertia_rate_load_in, node_jacobian
 from modal_db.structure import Structure
 
 from .integrators import hht_matrix, hht_step
-from .rigid import rigid_motion
+from .keptlu import KeptLU, factorize, kept_solve
+from .rigid import body_motion
 
 
 @dataclass(frozen=True)
@@ -71,34 +91,281 @@ class FullRun:
     u_record: np.ndarray | None = None
 
 
-def _state_matrices(structure, q, v, a, loads, floating, base=None, geometric=False):
-    asm = assemble(structure, q)
-    rm = rigid_motion(structure, asm, q, v, a, base)
-    names = structure.model.body_names
-    R = node_operator(structure, body_rotations(structure, asm))
-    M, K = asm.M, asm.K
-    Mw = (R.T @ M @ R).tocsc()
-    Kw = (R.T @ K @ R).tocsc()
-    G = None
-    if floating:
-        W = node_operator(structure, [skew(rm.omega[b]) for b in names])
-        A = node_operator(structure, [skew(rm.alpha[b]) for b in names])
-        G = (2.0 * (R.T @ M @ W @ R)).tocsc()
-        Kw = (Kw + R.T @ M @ (A + W @ W) @ R).tocsc()
-    w = np.array([rm.omega[names[b]] for b in asm.node_body])[:, :, None]  # (N, 3, 1)
-    f = -(asm.T.T @ (asm.M_full @ rm.acceleration_full
-                     + inertia_rate_load(structure, asm, w, w)[:, 0]))
-    for spec, value in loads:
+@dataclass(frozen=True)
+class Gyroscopic:
+    """G = 2 R^T M W R = 2 M_w W_b (n, n), applied without forming it; W_b the node operator
+    of the body-axes angular velocities (csr)."""
+
+    M: sp.csc_matrix
+    W: sp.csr_matrix
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return 2.0 * (self.M @ (self.W @ x))
+
+
+@dataclass(frozen=True)
+class Stiffness:
+    """K_w + K_G + R^T M (A + W^2) R = K + M_w X_b (n, n), applied without forming the last
+    term; X_b the node operator of the body-axes [alpha]x + [omega]x^2, or None (direct)."""
+
+    K: sp.csc_matrix
+    M: sp.csc_matrix
+    X: sp.csr_matrix | None
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        return self.K @ x if self.X is None else self.K @ x + self.M @ (self.X @ x)
+
+
+@dataclass(frozen=True)
+class Level:
+    """One time level of the full-order equations, body axes.
+
+    Attributes
+    ----------
+    S : (|V|, |I|) the joint block of :func:`modal_db.bodyaxes.joint_block`
+    rotation : (B, 3, 3) body axes in the base frame
+    m, k : (nnz,) data of M_w and of K_w + K_G in the pattern of the BodyAxesModel
+    w_values, x_values : entries of the node operators W_b and X_b
+        (:func:`modal_db.assembly.node_operator_values`), or None (direct)
+    Mw : csc M_w (n, n); G : Gyroscopic or None; K : Stiffness
+    F : (n,) R^T f, the generalised load, N and N m
+    """
+
+    S: np.ndarray
+    rotation: np.ndarray
+    m: np.ndarray
+    k: np.ndarray
+    w_values: np.ndarray | None
+    x_values: np.ndarray | None
+    Mw: sp.csc_matrix
+    G: Gyroscopic | None
+    K: Stiffness
+    F: np.ndarray
+
+
+@dataclass(frozen=True)
+class _PointRows:
+    """Where a named point reads the nodal field: its node, body index and offset (body
+    axes, m)."""
+
+    node: int
+    body: int
+    offset: np.ndarray
+
+
+def _point_rows(structure: Structure, point: str) -> _PointRows:
+    spec = next(p for p in structure.scenario.points if p.name == point)
+    node, off = structure.node_index(spec.body, np.array(spec.at))
+    return _PointRows(node, structure.model.body_names.index(spec.body), off)
+
+
+def _point_operator(pr: _PointRows, rotation: np.ndarray) -> np.ndarray:
+    """(6, 6): the point's displacement and rotation (base frame) from its node's six DOFs
+    in body axes, ``G_r L_n`` with G_r = [[I, -[r]x], [0, I]], r = R_b offset (as
+    :func:`modal_db.loads.point_map`)."""
+    R = rotation[pr.body]
+    G = np.eye(6)
+    G[:3, 3:] = -skew(R @ pr.offset)
+    L = np.zeros((6, 6))
+    L[:3, :3] = L[3:, 3:] = R
+    return G @ L
+
+
+def _load_field(structure: Structure, pr: _PointRows, spec: LoadSpec, rotation: np.ndarray
+                ) -> np.ndarray:
+    """The full body-axes nodal load (6 N,) of a unit load ``spec`` at its point:
+    ``(G_r L_n)^T [F; C]`` on the node's six DOFs (virtual work, :func:`modal_db.loads.
+    load_vector`)."""
+    d = np.array(spec.direction)
+    if spec.frame == "body":
+        d = rotation[pr.body] @ d
+    w = np.zeros(6)
+    if spec.type == "force":
+        w[:3] = d
+    else:
+        w[3:] = d
+    out = np.zeros(6 * structure.n_nodes)
+    out[6 * pr.node:6 * pr.node + 6] = _point_operator(pr, rotation).T @ w
+    return out
+
+
+def _body_axes(rotation: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """R_b^T x_b for (B, 3, 3) rotations and (B, 3) vectors."""
+    return np.einsum("bji,bj->bi", rotation, vectors)
+
+
+def _rigid_load(structure: Structure, bm, identity: dict) -> np.ndarray:
+    """``-(M_body a_b + g_b)`` (6 N,): the rigid motion's inertial load in body axes, a_b
+    every node's acceleration ``R_b^T a_O + alpha_b x x + omega_b x (omega_b x x)`` (x the
+    node in its body frame, fixed) and angular acceleration alpha_b (body axes), g_b the
+    rigid inertias' velocity-product load (:func:`modal_db.reduced.inertia_rate_load`)."""
+    model = structure.model
+    nb = model.node_body
+    w = _body_axes(bm.rotation, bm.omega)
+    al = _body_axes(bm.rotation, bm.alpha)
+    ww = skew(w)
+    lever = skew(al) + ww @ ww  # x -> alpha x x + omega x (omega x x), per body
+    acc = np.empty((len(nb), 6))
+    acc[:, :3] = _body_axes(bm.rotation, bm.acceleration)[nb] \
+        + np.einsum("nij,nj->ni", lever[nb], model.nodes_body)
+    acc[:, 3:] = al[nb]
+    y = model.M_body @ acc.ravel()
+    if len(model.inert_node):
+        wn = w[nb][:, :, None]
+        y += inertia_rate_load_in(structure, identity, wn, wn)[:, 0]
+    return -y
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What every level of one run shares: the body-axes model, the points and loads' rows,
+    identity rotations (for loads computed in body axes), the free base's held DOFs
+    (reduced, or None), the identity's entries as a node operator, and each node-operator
+    entry's position in a raveled dense (n, n) matrix."""
+
+    bam: BodyAxesModel
+    points: dict
+    load_rows: tuple
+    identity: dict
+    keep: np.ndarray | None
+    unit: np.ndarray
+    rotation_slot: np.ndarray
+
+
+def _setup(structure: Structure, points, loads) -> _Setup:
+    model = structure.model
+    keep = np.setdiff1d(np.arange(model.n), model.reference_dofs) if model.free else None
+    rp = model.rotation
+    return _Setup(body_axes_model(structure), {p: _point_rows(structure, p) for p in points},
+                  tuple(_point_rows(structure, s.point) for s, _ in loads),
+                  {b: np.eye(3) for b in structure.meshes}, keep,
+                  node_operator_values(structure, np.tile(np.eye(3), (len(structure.meshes),
+                                                                       1, 1))),
+                  np.repeat(np.arange(model.n), np.diff(rp.indptr)) * model.n + rp.indices)
+
+
+def _static_response(structure: Structure, su: _Setup, bm, S: np.ndarray, Mw, Kw,
+                     F: np.ndarray, kept: KeptLU | None) -> tuple[np.ndarray, KeptLU]:
+    """The quasi-static response ``K_w w_s = F`` in body axes, rigid-deflated for a free base
+    (inertia relief: :func:`modal_db.modes.stiffness_solver` in body axes, where the held
+    reference node's DOFs are the same), K's factorization kept across levels."""
+    if su.keep is None:
+        return kept_solve(kept, lambda x: Kw @ x, F,
+                          lambda: (factorize(Kw, _symmetric("the stiffness matrix")),
+                                   float(abs(Kw).sum(axis=1).max())))
+    model = structure.model
+    nb = model.node_body
+    x = bm.origin[nb] + np.einsum("nij,nj->ni", bm.rotation[nb], model.nodes_body)
+    rf = np.einsum("nji,ntjc->ntic", bm.rotation[nb],
+                   rigid_field(x, np.zeros(3)).reshape(-1, 2, 3, 6)).reshape(-1, 6)
+    rigid = np.zeros((model.n, 6))
+    is_node = model.master_rows >= 0
+    rigid[is_node] = rf[model.master_rows[is_node]]
+    rm, project = rigid_projector(Mw, rigid[:, list(model.rigid_dirs)])
+    b = F - (Mw @ rm) @ (rm.T @ F)
+    keep = su.keep
+    full = np.zeros(model.n)
+
+    def matvec(y):
+        full[keep] = y
+        return (Kw @ full)[keep]
+
+    out = np.zeros(model.n)
+    def factor():
+        Kc = Kw[keep][:, keep]
+        return (factorize(Kc, _symmetric("the stiffness with the reference node held")),
+                float(abs(Kc).sum(axis=1).max()))
+
+    out[keep], kept = kept_solve(kept, matvec, b[keep], factor)
+    return project(out), kept
+
+
+def level(structure: Structure, su: _Setup, q, v, a, loads, floating: bool, base=None,
+          geometric: bool = False, kept: KeptLU | None = None) -> tuple[Level, KeptLU | None]:
+    """The matrices and load of one time level (body axes), ``kept`` the factor of K for
+    K_G's stress state from an earlier level (returned, possibly renewed)."""
+    bam = su.bam
+    bm = body_motion(structure, q, v, a, base)
+    S = joint_block(structure, bam, bm.rotation, bm.origin)
+    m = mass_data(bam, S)
+    k = stiffness_data(bam, S)
+    y = _rigid_load(structure, bm, su.identity)
+    for pr, (spec, value) in zip(su.load_rows, loads):
         if value != 0.0:
-            f = f + value * load_vector(structure, asm, spec)
+            y += value * _load_field(structure, pr, spec, bm.rotation)
+    F = from_full(bam, S, y)
+    Mw = bam.matrix(m)
     if geometric:
         # The stress state of the rigid-motion inertial loads and the external loads (their
         # quasi-static response), and the geometric stiffness of its axial forces.
-        rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
-        u_s = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)(f)
-        KG = geometric_stiffness_matrix(structure, asm, axial_forces(structure, asm, u_s))
-        Kw = (Kw + R.T @ KG @ R).tocsc()
-    return asm, R, Mw, Kw, G, R.T @ f
+        ws, kept = _static_response(structure, su, bm, S, Mw, bam.matrix(k), F, kept)
+        N = body_axial_forces(structure.model, to_full(bam, S, ws))
+        k = k + geometric_data(bam, S, N)
+    G = X = wv = xv = None
+    if floating:
+        ww = skew(_body_axes(bm.rotation, bm.omega))
+        wv = node_operator_values(structure, ww)
+        # A + W W of the base-frame operators, turned: node operators of [alpha_b]x and
+        # [omega_b]x^2, each 1 on an elastic joint's rotation as node_operator makes them.
+        xv = (node_operator_values(structure, skew(_body_axes(bm.rotation, bm.alpha)))
+              + node_operator_values(structure, ww @ ww))
+        G = Gyroscopic(Mw, _node_matrix(su, structure, wv))
+        X = _node_matrix(su, structure, xv)
+    return Level(S, bm.rotation, m, k, wv, xv, Mw, G, Stiffness(bam.matrix(k), Mw, X), F), kept
+
+
+def _symmetric(what: str):
+    """K's sparse factorization, symmetric ordering (:func:`modal_db.modes.stiffness_factor`)."""
+    return lambda K: stiffness_factor(K, what)
+
+
+def _node_matrix(su: _Setup, structure: Structure, values: np.ndarray
+                 ) -> sp.csr_matrix | np.ndarray:
+    """The node operator with entries ``values`` (:func:`modal_db.assembly.node_operator`),
+    dense where the body-axes matrices are."""
+    rp = structure.model.rotation
+    if su.bam.dense_slot is not None:
+        out = np.zeros(su.bam.n * su.bam.n)
+        out[su.rotation_slot] = values
+        return out.reshape(su.bam.n, su.bam.n)
+    return sp.csr_matrix((values, rp.indices.astype(np.int32), rp.indptr.astype(np.int32)),
+                         shape=rp.shape)
+
+
+def _newmark(structure: Structure, su: _Setup, lv: Level, dt: float):
+    """The Newmark matrix of a level, ``M_w + gamma dt G + beta dt^2 K = M_w Y + beta dt^2
+    (K_w + K_G)`` with the node operator ``Y = I + gamma dt 2 W_b + beta dt^2 X_b``
+    (:func:`hht_matrix` on the operators' entries): (x -> A x, () -> (LU, norm))."""
+    bam = su.bam
+    Kel = lv.K.K
+    if lv.G is None:
+        def matvec(x):
+            return hht_matrix(lv.Mw @ x, None, Kel @ x, dt)
+
+        def data():
+            return hht_matrix(lv.m, None, lv.k, dt)
+    else:
+        yv = hht_matrix(su.unit, 2.0 * lv.w_values, lv.x_values, dt)
+        Y = _node_matrix(su, structure, yv)
+
+        def matvec(x):
+            return hht_matrix(lv.Mw @ (Y @ x), None, Kel @ x, dt)
+
+        def data():
+            return hht_matrix(times_node_operator(bam, lv.m, yv), None, lv.k, dt)
+
+    def factor():
+        d = data()
+        return factorize(bam.matrix(d)), _norm(bam, d)
+
+    return matvec, factor
+
+
+def _norm(bam: BodyAxesModel, data: np.ndarray) -> float:
+    """The infinity norm (largest absolute row sum) of the matrix with ``data`` in the
+    pattern of ``bam``."""
+    return float(np.bincount(bam.indices, weights=np.abs(data), minlength=bam.n).max()) \
+        if bam.n else 0.0
 
 
 def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
@@ -127,45 +394,68 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     geometric = floating if geometric is None else geometric
     nt = len(t)
     nq = q.shape[1]
+    su = _setup(structure, points, loads)
+    bam = su.bam
+    if floating and not bam.orthogonal:
+        raise ValueError("the floating-frame reference needs every node's translation and "
+                         "rotation triples complete (R orthogonal)")
+    model = structure.model
     elastic = {p: np.zeros((nt, 3)) for p in points}
     torque = np.zeros((nt, nq))
     energy = np.zeros(nt)
     record = np.zeros(0, dtype=int) if record is None else np.asarray(record, dtype=int)
     slot = {int(k): j for j, k in enumerate(record)}
     u_rec = np.zeros((len(record), 6 * structure.n_nodes))
+    kept_k: KeptLU | None = None
+    kept_a: KeptLU | None = None
 
     def at(i):
+        nonlocal kept_k
         b = None if base is None else (base.q[i], base.v[i], base.a[i])
-        return _state_matrices(structure, q[i], v[i], a[i],
-                               [(s, vals[i]) for s, vals in loads], floating, b, geometric)
+        lv, kept_k = level(structure, su, q[i], v[i], a[i], [(s, vals[i]) for s, vals in loads],
+                           floating, b, geometric, kept_k)
+        return lv
 
-    asm, R, Mw, Kw, G, F = at(0)
-    w = np.zeros(asm.n)
-    wd = np.zeros(asm.n)
-    wdd = spla.splu(Mw).solve(F)
+    lv = at(0)
+    w = np.zeros(bam.n)
+    wd = np.zeros(bam.n)
+    wdd = factorize(lv.Mw).solve(lv.F)
 
-    def record(i, asm, R, Mw, Kw):
-        u = R @ w
+    def record_level(i, lv):
+        ub = to_full(bam, lv.S, w)
         for p in points:
-            elastic[p][i] = point_map(structure, asm, p)[:3] @ u
+            elastic[p][i] = _point_operator(su.points[p], lv.rotation)[:3] \
+                @ ub[6 * su.points[p].node:6 * su.points[p].node + 6]
         if nq and torques:
-            L = jacobian_field(structure, asm)  # T^T M_full J, (n, nq)
-            torque[i] = L.T @ (R @ wdd)
-        energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
+            # J^T M_full T R w'' = (L^T J)^T M_body (C Z w''), L^T J the node Jacobian
+            # in its body's axes.
+            J = node_jacobian(structure, q[i]).reshape(-1, 2, 3, nq)
+            Jb = np.einsum("nji,ntjc->ntic", lv.rotation[model.node_body], J)
+            torque[i] = Jb.reshape(-1, nq).T @ (model.M_body @ to_full(bam, lv.S, wdd))
+        energy[i] = 0.5 * wd @ (lv.Mw @ wd) + 0.5 * w @ (lv.K @ w)
         if i in slot:
-            u_rec[slot[i]] = asm.T @ u
+            u_rec[slot[i]] = np.einsum("nij,ntj->nti", lv.rotation[model.node_body],
+                                       ub.reshape(-1, 2, 3)).ravel()
             if on_record is not None:
                 on_record(i, u_rec[slot[i]])
 
-    record(0, asm, R, Mw, Kw)
-    restoring = Kw @ w if G is None else G @ wd + Kw @ w
+    record_level(0, lv)
+    F = lv.F
+    restoring = lv.K @ w if lv.G is None else lv.G @ wd + lv.K @ w
     for i in range(nt - 1):
         dt = t[i + 1] - t[i]
-        asm, R, Mw, Kw, G, F1 = at(i + 1)
-        # Trapezoidal rule (HHT, alpha = 0) with the matrices of the new time level; the
-        # restoring force of the old level does not enter at alpha = 0.
-        solve = spla.splu(sp.csc_matrix(hht_matrix(Mw, G, Kw, dt))).solve
-        w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, G, Kw, F1, F, restoring)
-        F = F1
-        record(i + 1, asm, R, Mw, Kw)
+        lv = at(i + 1)
+
+        matvec, factor = _newmark(structure, su, lv, dt)
+
+        def solve(rhs, matvec=matvec, factor=factor):
+            # Trapezoidal rule (HHT, alpha = 0) with the matrices of the new time level;
+            # the restoring force of the old level does not enter at alpha = 0.
+            nonlocal kept_a
+            x, kept_a = kept_solve(kept_a, matvec, rhs, factor)
+            return x
+
+        w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, lv.G, lv.K, lv.F, F, restoring)
+        F = lv.F
+        record_level(i + 1, lv)
     return FullRun(t, elastic, torque, energy, u_rec)

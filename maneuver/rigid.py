@@ -59,6 +59,51 @@ class RigidMotion:
     alpha: dict
 
 
+@dataclass(frozen=True)
+class BodyMotion:
+    """Every body frame's motion at one instant, base-frame axes, scenario body order.
+
+    ``rotation`` (B, 3, 3): the body axes; ``origin`` (B, 3) m; ``velocity``,
+    ``acceleration`` (B, 3): the origin's velocity (m/s) and classical acceleration (m/s^2);
+    ``omega``, ``alpha`` (B, 3): angular velocity (rad/s) and acceleration (rad/s^2)."""
+
+    rotation: np.ndarray
+    origin: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    omega: np.ndarray
+    alpha: np.ndarray
+
+
+def body_motion(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                base: tuple | None = None) -> BodyMotion:
+    """One forward-kinematics pass of Pinocchio for the bodies' frames (LOCAL_WORLD_ALIGNED),
+    expressed in the FE base frame: ``R_base^T (.)``, positions relative to the base origin
+    (identity for a clamped base). ``base`` as in :func:`rigid_motion`."""
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    bq, bv, ba = base if base is not None else (None, None, None)
+    pin.forwardKinematics(model, data, _pin_q(tree, q, bq), _pin_rates(tree, v, bv),
+                          _pin_rates(tree, a, ba))
+    pin.updateFramePlacements(model, data)
+    Rb = data.oMf[tree.base_frame].rotation.copy()
+    pb = data.oMf[tree.base_frame].translation.copy()
+    B = len(tree.body_frame)
+    out = np.zeros((6, B, 3))
+    rot = np.zeros((B, 3, 3))
+    frame = pin.LOCAL_WORLD_ALIGNED
+    for k, fid in enumerate(tree.body_frame.values()):
+        vO = pin.getFrameVelocity(model, data, fid, frame)
+        aO = pin.getFrameClassicalAcceleration(model, data, fid, frame)
+        out[:, k] = (data.oMf[fid].translation - pb, vO.linear, aO.linear, vO.angular,
+                     aO.angular, np.zeros(3))
+        rot[k] = data.oMf[fid].rotation
+    # R_base^T x for every body vector at once: x @ R_base.
+    o, vel, acc, w, al = (out[i] @ Rb for i in range(5))
+    return BodyMotion(np.einsum("ji,bjk->bik", Rb, rot), o, vel, acc, w, al)
+
+
 def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarray,
                  a: np.ndarray, base: tuple | None = None) -> RigidMotion:
     """Velocities and accelerations of every reduced DOF for joint angles, rates and
@@ -68,34 +113,19 @@ def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarr
     Pinocchio's free-flyer convention (:mod:`maneuver.base`). Everything is then returned in
     the axes of the moving base frame of the FE model (``Tree.base_frame``), in which the
     assembly is written; quasistatically, the elastic field is carried by that frame."""
-    tree = structure.tree
-    model = tree.model
-    data = model.createData()
-    bq, bv, ba = base if base is not None else (None, None, None)
-    pin.forwardKinematics(model, data, _pin_q(tree, q, bq), _pin_rates(tree, v, bv),
-                          _pin_rates(tree, a, ba))
-    pin.updateFramePlacements(model, data)
-    # World quantities are expressed in the FE base frame: R_b^T (.), positions relative to
-    # the base origin (identity for a clamped base).
-    Rb = data.oMf[tree.base_frame].rotation.copy()
-    pb = data.oMf[tree.base_frame].translation.copy()
+    bm = body_motion(structure, q, v, a, base)
     n_nodes = structure.n_nodes
     vel = np.zeros((n_nodes, 6))
     acc = np.zeros((n_nodes, 6))
     omegas, alphas = {}, {}
-    for body, fid in tree.body_frame.items():
-        frame = pin.LOCAL_WORLD_ALIGNED
-        vO = pin.getFrameVelocity(model, data, fid, frame)
-        aO = pin.getFrameClassicalAcceleration(model, data, fid, frame)
-        w, al = Rb.T @ vO.angular, Rb.T @ aO.angular
-        vlin, alin = Rb.T @ vO.linear, Rb.T @ aO.linear
-        O = Rb.T @ (data.oMf[fid].translation - pb)
+    for k, body in enumerate(structure.tree.body_frame):
+        w, al = bm.omega[k], bm.alpha[k]
         off = structure.node_offset[body]
         n = structure.meshes[body].n_nodes
-        r = asm.positions[off:off + n] - O
-        vel[off:off + n, :3] = vlin + np.cross(w, r)
+        r = asm.positions[off:off + n] - bm.origin[k]
+        vel[off:off + n, :3] = bm.velocity[k] + np.cross(w, r)
         vel[off:off + n, 3:] = w
-        acc[off:off + n, :3] = (alin + np.cross(al, r)
+        acc[off:off + n, :3] = (bm.acceleration[k] + np.cross(al, r)
                                 + np.cross(w, np.cross(w, r)))
         acc[off:off + n, 3:] = al
         omegas[body], alphas[body] = w, al

@@ -133,11 +133,19 @@ def node_operator(structure: Structure, blocks: np.ndarray) -> sp.csr_matrix:
     csr_matrix, shape (n, n)
     """
     rp = structure.model.rotation
+    return sp.csr_matrix((node_operator_values(structure, blocks), rp.indices, rp.indptr),
+                         shape=rp.shape)
+
+
+def node_operator_values(structure: Structure, blocks: np.ndarray) -> np.ndarray:
+    """The stored entries of :func:`node_operator` (in the order of
+    ``structure.model.rotation``), without making the matrix."""
+    rp = structure.model.rotation
     blocks = np.asarray(blocks, dtype=float)
     v = np.ones(len(rp.body))
     m = rp.body >= 0
     v[m] = blocks[rp.body[m], rp.i[m], rp.j[m]]
-    return sp.csr_matrix((v, rp.indices, rp.indptr), shape=rp.shape)
+    return v
 
 
 def body_rotations(structure: Structure, asm: Assembly) -> np.ndarray:
@@ -225,8 +233,13 @@ def axial_forces(structure: Structure, asm: Assembly, u: np.ndarray) -> np.ndarr
     (n,) at ``asm``: ``N = EA / L e_x . (u_2 - u_1)`` with e_x the element axis (the
     displacements read in body axes, where the element axes are stored). For u (n, c),
     c displacement fields at once, (E, c)."""
-    model = structure.model
-    ub = (asm.L.T @ (asm.T @ u)).reshape(-1, 6, *np.shape(u)[1:])
+    return body_axial_forces(structure.model, asm.L.T @ (asm.T @ u))
+
+
+def body_axial_forces(model: AssemblyModel, ub: np.ndarray) -> np.ndarray:
+    """:func:`axial_forces` from the full nodal displacements in body axes, ub (6 N,) or
+    (6 N, c): (E,) or (E, c), N."""
+    ub = ub.reshape(-1, 6, *np.shape(ub)[1:])
     n1, n2 = model.elem_dofs[:, 0] // 6, model.elem_dofs[:, 6] // 6
     ex = model.elem_axes[:, :, 0]
     stiff = model.axial_stiffness.reshape(-1, *([1] * (ub.ndim - 2)))

@@ -15,8 +15,14 @@ BASE = "base"
 
 
 def skew(v: np.ndarray) -> np.ndarray:
-    """[v]x such that [v]x w = v x w; v shape (3,), result (3, 3)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    """[v]x such that [v]x w = v x w; v shape (3,), result (3, 3); for v (..., 3), one
+    matrix per vector, (..., 3, 3)."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros((*v.shape, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
 
 
 def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:

@@ -454,6 +454,18 @@ def rigid_projector(M: sp.csr_matrix, rigid: np.ndarray | None):
     return rm, lambda x: x - rm @ (Mrm.T @ x)
 
 
+def stiffness_factor(K: sp.spmatrix, what: str) -> spla.SuperLU:
+    """The LU of a symmetric positive definite K that :func:`stiffness_solver` uses:
+    symmetric minimum-degree ordering, diagonal pivots; SuperLU's default with partial
+    pivoting should a diagonal pivot fail (``what`` names K in the message of a singular
+    one)."""
+    try:
+        return spla.splu(sp.csc_matrix(K), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                         options={"SymmetricMode": True})
+    except RuntimeError:  # a zero pivot on the diagonal: partial pivoting, or a mechanism
+        return _factor(K, what)
+
+
 def stiffness_solver(K: sp.spmatrix, M: sp.spmatrix, rigid: np.ndarray | None = None,
                      reference_dofs: np.ndarray | None = None):
     """``x = K^+ b`` for a block of right-hand sides, rigid-deflated for a free structure.
@@ -476,12 +488,8 @@ def stiffness_solver(K: sp.spmatrix, M: sp.spmatrix, rigid: np.ndarray | None = 
     rm, project = rigid_projector(M, rigid)
     keep = np.arange(n) if project is None else np.setdiff1d(np.arange(n), reference_dofs)
     Kc = K if project is None else K[keep][:, keep]
-    try:
-        lu = spla.splu(sp.csc_matrix(Kc), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True})
-    except RuntimeError:  # a zero pivot on the diagonal: partial pivoting, or a mechanism
-        lu = _factor(Kc, "the stiffness matrix" if project is None else
-                     "the stiffness with the reference node held")
+    lu = stiffness_factor(Kc, "the stiffness matrix" if project is None else
+                          "the stiffness with the reference node held")
     if project is None:
         return lu.solve
     Mrm = M @ rm

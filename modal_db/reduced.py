@@ -39,6 +39,7 @@ import pinocchio as pin
 
 from .assembly import Assembly
 from .bodies import rigid_field
+from .frames import skew
 from .kinematics import pin_configuration
 from .loads import load_vector, parse_loads, point_map
 from .structure import Structure
@@ -107,7 +108,7 @@ def node_jacobian(structure: Structure, q: np.ndarray) -> np.ndarray:
         sl = slice(structure.node_offset[body], structure.node_offset[body] + len(x))
         # v_x = v_O - [x]x omega, for all nodes of this body at once.
         w = Jw[3:]
-        out[sl, :3, :] = Jw[:3][None] - np.cross(x[:, :, None], w[None], axis=1)
+        out[sl, :3, :] = Jw[:3][None] - skew(x) @ w
         out[sl, 3:, :] = w[None]
     return out.reshape(6 * structure.n_nodes, -1)
 
@@ -143,10 +144,19 @@ def inertia_rate_load(structure: Structure, asm: Assembly, w_a: np.ndarray,
     -------
     (6 N, m) N and N m on the full nodal DOFs, base axes
     """
+    return inertia_rate_load_in(structure, asm.body_rotation, w_a, w_b)
+
+
+def inertia_rate_load_in(structure: Structure, rotation, w_a: np.ndarray, w_b: np.ndarray
+                         ) -> np.ndarray:
+    """:func:`inertia_rate_load` with the body rotations given: ``rotation`` maps body ->
+    (3, 3), the body's axes in the axes of w_a, w_b and the result. With identity rotations
+    and body-axes rates it is the load in every node's own body axes (the load is a vector
+    function of vectors, so turning the inputs turns it)."""
     m = w_a.shape[2]
     out = np.zeros((structure.n_nodes, 6, m))
     for body, mesh in structure.meshes.items():
-        R = asm.body_rotation[body]
+        R = rotation[body]
         for ine in mesh.inertias:
             g = structure.node_offset[body] + ine.node
             c = R @ ine.offset

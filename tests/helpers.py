@@ -131,3 +131,96 @@ def write_deck(path, cards, head: str = "") -> None:
     from pathlib import Path
 
     Path(path).write_text(head + "".join(cards))
+
+
+def fresh_state_matrices(structure, q, v, a, loads, floating, base=None, geometric=False):
+    """The full-order references' matrices at one time level computed the straightforward
+    way, re-assembled from nothing in the base frame and turned into body axes with sparse
+    products (what ``maneuver.fullorder`` did before it kept a model across steps):
+    (asm, R, M_w, K_w (+ K_inertial + K_G), G or None, R^T f), see that module's docstring."""
+    from maneuver.rigid import rigid_motion
+    from modal_db.assembly import (
+        assemble,
+        axial_forces,
+        body_rotations,
+        geometric_stiffness_matrix,
+        node_operator,
+    )
+    from modal_db.frames import skew
+    from modal_db.loads import load_vector
+    from modal_db.modes import stiffness_solver
+    from modal_db.reduced import inertia_rate_load
+
+    asm = assemble(structure, q)
+    rm = rigid_motion(structure, asm, q, v, a, base)
+    names = structure.model.body_names
+    R = node_operator(structure, body_rotations(structure, asm))
+    M, K = asm.M, asm.K
+    Mw = (R.T @ M @ R).tocsc()
+    Kw = (R.T @ K @ R).tocsc()
+    G = None
+    if floating:
+        W = node_operator(structure, [skew(rm.omega[b]) for b in names])
+        A = node_operator(structure, [skew(rm.alpha[b]) for b in names])
+        G = (2.0 * (R.T @ M @ W @ R)).tocsc()
+        Kw = (Kw + R.T @ M @ (A + W @ W) @ R).tocsc()
+    w = np.array([rm.omega[names[b]] for b in asm.node_body])[:, :, None]  # (N, 3, 1)
+    f = -(asm.T.T @ (asm.M_full @ rm.acceleration_full
+                     + inertia_rate_load(structure, asm, w, w)[:, 0]))
+    for spec, value in loads:
+        if value != 0.0:
+            f = f + value * load_vector(structure, asm, spec)
+    if geometric:
+        rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
+        u_s = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)(f)
+        KG = geometric_stiffness_matrix(structure, asm, axial_forces(structure, asm, u_s))
+        Kw = (Kw + R.T @ KG @ R).tocsc()
+    return asm, R, Mw, Kw, G, R.T @ f
+
+
+def fresh_full_order(structure, t, q, v, a, loads, method="direct", points=(), base=None,
+                     geometric=None):
+    """The full-order reference integrated the straightforward way: every level's matrices
+    from :func:`fresh_state_matrices`, the Newmark matrix factored afresh at every step.
+    Returns (elastic: point -> (nt, 3), torque (nt, nq), energy (nt,))."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from maneuver.integrators import hht_matrix, hht_step
+    from modal_db.loads import point_map
+    from modal_db.reduced import jacobian_field
+
+    floating = method == "floating-frame"
+    geometric = floating if geometric is None else geometric
+    nt, nq = len(t), q.shape[1]
+    elastic = {p: np.zeros((nt, 3)) for p in points}
+    torque, energy = np.zeros((nt, nq)), np.zeros(nt)
+
+    def at(i):
+        b = None if base is None else (base.q[i], base.v[i], base.a[i])
+        return fresh_state_matrices(structure, q[i], v[i], a[i],
+                                    [(s, vals[i]) for s, vals in loads], floating, b,
+                                    geometric)
+
+    asm, R, Mw, Kw, G, F = at(0)
+    w, wd = np.zeros(asm.n), np.zeros(asm.n)
+    wdd = spla.splu(Mw).solve(F)
+
+    def record(i, asm, R, Mw, Kw):
+        u = R @ w
+        for p in points:
+            elastic[p][i] = point_map(structure, asm, p)[:3] @ u
+        if nq:
+            torque[i] = jacobian_field(structure, asm).T @ (R @ wdd)
+        energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
+
+    record(0, asm, R, Mw, Kw)
+    restoring = Kw @ w if G is None else G @ wd + Kw @ w
+    for i in range(nt - 1):
+        dt = t[i + 1] - t[i]
+        asm, R, Mw, Kw, G, F1 = at(i + 1)
+        solve = spla.splu(sp.csc_matrix(hht_matrix(Mw, G, Kw, dt))).solve
+        w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, G, Kw, F1, F, restoring)
+        F = F1
+        record(i + 1, asm, R, Mw, Kw)
+    return elastic, torque, energy

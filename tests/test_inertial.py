@@ -1,7 +1,7 @@
 """The complete model's inertial coupling maps (modal_db.inertial) and its time step
 (maneuver.integrators.coupled_step), against what does not come from them:
 
-* the floating-frame reference's own matrices (maneuver.fullorder._state_matrices: Pinocchio's
+* the floating-frame reference's own matrices (tests/helpers.fresh_state_matrices: Pinocchio's
   frame accelerations, the operator products assembled in all DOFs), projected on the same
   modes at random rates, accelerations and load values;
 * the spinning cantilever's lead-lag frequency, Southwell's relation on Wright et al.'s
@@ -17,9 +17,9 @@ import shutil
 import numpy as np
 import pytest
 from conftest import RHO, SCENARIOS, A, E, I, beam_table, structure_of
+from helpers import fresh_state_matrices as _state_matrices
 from scipy.integrate import solve_ivp
 
-from maneuver.fullorder import _state_matrices
 from maneuver.integrators import coupled_step, modal_step
 from modal_db import assemble, build_structure, load_scenario, system_modes
 from modal_db.inertial import inertial_maps
