@@ -244,15 +244,17 @@ def _setup(structure: Structure, points, loads) -> _Setup:
                   np.repeat(np.arange(model.n), np.diff(rp.indptr)) * model.n + rp.indices)
 
 
-def _static_response(structure: Structure, su: _Setup, bm, S: np.ndarray, Mw, Kw,
+def _static_response(structure: Structure, su: _Setup, bm, Mw, k: np.ndarray,
                      F: np.ndarray, kept: KeptLU | None) -> tuple[np.ndarray, KeptLU]:
     """The quasi-static response ``K_w w_s = F`` in body axes, rigid-deflated for a free base
     (inertia relief: :func:`modal_db.modes.stiffness_solver` in body axes, where the held
-    reference node's DOFs are the same), K's factorization kept across levels."""
+    reference node's DOFs are the same), K's factorization kept across levels; k the data
+    of K_w."""
+    Kw = su.bam.matrix(k)
     if su.keep is None:
         return kept_solve(kept, lambda x: Kw @ x, F,
                           lambda: (factorize(Kw, _symmetric("the stiffness matrix")),
-                                   float(abs(Kw).sum(axis=1).max())))
+                                   abs(Kw)), su.bam.cols_i, k[su.bam.slot_ii])
     model = structure.model
     nb = model.node_body
     x = bm.origin[nb] + np.einsum("nij,nj->ni", bm.rotation[nb], model.nodes_body)
@@ -264,19 +266,21 @@ def _static_response(structure: Structure, su: _Setup, bm, S: np.ndarray, Mw, Kw
     rm, project = rigid_projector(Mw, rigid[:, list(model.rigid_dirs)])
     b = F - (Mw @ rm) @ (rm.T @ F)
     keep = su.keep
-    full = np.zeros(model.n)
 
     def matvec(y):
+        full = np.zeros((model.n, *y.shape[1:]))
         full[keep] = y
         return (Kw @ full)[keep]
 
     out = np.zeros(model.n)
     def factor():
         Kc = Kw[keep][:, keep]
-        return (factorize(Kc, _symmetric("the stiffness with the reference node held")),
-                float(abs(Kc).sum(axis=1).max()))
+        return factorize(Kc, _symmetric("the stiffness with the reference node held")), abs(Kc)
 
-    out[keep], kept = kept_solve(kept, matvec, b[keep], factor)
+    held = np.isin(su.bam.cols_i, keep)
+    out[keep], kept = kept_solve(kept, matvec, b[keep], factor,
+                                 np.searchsorted(keep, su.bam.cols_i[held]),
+                                 k[su.bam.slot_ii][np.ix_(held, held)])
     return project(out), kept
 
 
@@ -298,7 +302,7 @@ def level(structure: Structure, su: _Setup, q, v, a, loads, floating: bool, base
     if geometric:
         # The stress state of the rigid-motion inertial loads and the external loads (their
         # quasi-static response), and the geometric stiffness of its axial forces.
-        ws, kept = _static_response(structure, su, bm, S, Mw, bam.matrix(k), F, kept)
+        ws, kept = _static_response(structure, su, bm, Mw, k, F, kept)
         N = body_axial_forces(structure.model, to_full(bam, S, ws))
         k = k + geometric_data(bam, S, N)
     G = X = wv = xv = None
@@ -335,15 +339,20 @@ def _node_matrix(su: _Setup, structure: Structure, values: np.ndarray
 def _newmark(structure: Structure, su: _Setup, lv: Level, dt: float):
     """The Newmark matrix of a level, ``M_w + gamma dt G + beta dt^2 K = M_w Y + beta dt^2
     (K_w + K_G)`` with the node operator ``Y = I + gamma dt 2 W_b + beta dt^2 X_b``
-    (:func:`hht_matrix` on the operators' entries): (x -> A x, () -> (LU, norm))."""
+    (:func:`hht_matrix` on the operators' entries): (x -> A x, () -> (LU, |A|), its joint
+    block A[I, I]; Y keeps I's node triples together, so that (M_w Y)[I, I] = M_w[I, I]
+    Y[I, I])."""
     bam = su.bam
     Kel = lv.K.K
+    ii = bam.slot_ii
     if lv.G is None:
         def matvec(x):
             return hht_matrix(lv.Mw @ x, None, Kel @ x, dt)
 
         def data():
             return hht_matrix(lv.m, None, lv.k, dt)
+
+        block = hht_matrix(lv.m[ii], None, lv.k[ii], dt)
     else:
         yv = hht_matrix(su.unit, 2.0 * lv.w_values, lv.x_values, dt)
         Y = _node_matrix(su, structure, yv)
@@ -354,18 +363,16 @@ def _newmark(structure: Structure, su: _Setup, lv: Level, dt: float):
         def data():
             return hht_matrix(times_node_operator(bam, lv.m, yv), None, lv.k, dt)
 
+        Yii = np.zeros(ii.size)
+        Yii[bam.r_flat] = yv[bam.r_entries]
+        block = hht_matrix(lv.m[ii] @ Yii.reshape(ii.shape), None, lv.k[ii], dt)
+
     def factor():
         d = data()
-        return factorize(bam.matrix(d)), _norm(bam, d)
+        return (factorize(bam.matrix(d), _symmetric("the Newmark matrix")),
+                bam.matrix(np.abs(d)))
 
-    return matvec, factor
-
-
-def _norm(bam: BodyAxesModel, data: np.ndarray) -> float:
-    """The infinity norm (largest absolute row sum) of the matrix with ``data`` in the
-    pattern of ``bam``."""
-    return float(np.bincount(bam.indices, weights=np.abs(data), minlength=bam.n).max()) \
-        if bam.n else 0.0
+    return matvec, factor, block
 
 
 def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
@@ -446,13 +453,13 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         dt = t[i + 1] - t[i]
         lv = at(i + 1)
 
-        matvec, factor = _newmark(structure, su, lv, dt)
+        matvec, factor, block = _newmark(structure, su, lv, dt)
 
-        def solve(rhs, matvec=matvec, factor=factor):
+        def solve(rhs, matvec=matvec, factor=factor, block=block):
             # Trapezoidal rule (HHT, alpha = 0) with the matrices of the new time level;
             # the restoring force of the old level does not enter at alpha = 0.
             nonlocal kept_a
-            x, kept_a = kept_solve(kept_a, matvec, rhs, factor)
+            x, kept_a = kept_solve(kept_a, matvec, rhs, factor, bam.cols_i, block)
             return x
 
         w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, lv.G, lv.K, lv.F, F, restoring)

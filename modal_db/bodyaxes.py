@@ -67,8 +67,9 @@ class BodyAxesModel:
     t_flat : (entries,) int, each entry's position in the raveled dense (|V|, |I|) block
     ref_nodes, ref_body : (r,) int, the nodes the recipe reads positions of, their bodies
     v_body : (|V| / 6,) int, the body of each varying node
-    r_flat, r_body, r_i, r_j : the rotation operator's entries on cols_i x cols_i (position
-        in the raveled (|I|, |I|) block; ``block[r_body][r_i, r_j]``, or 1 where r_body is -1)
+    r_flat, r_entries, r_body, r_i, r_j : the rotation operator's entries on cols_i x cols_i
+        (position in the raveled (|I|, |I|) block, index in ``structure.model.rotation``;
+        ``block[r_body][r_i, r_j]``, or 1 where r_body is -1)
     y_out, y_m, y_rot : terms of the product of M_w with a node operator (the gyroscopic
         and inertial matrices ``M_w Y``): ``(M_w Y)[y_out] += M_w[y_m] Y[y_rot]``, y_rot an
         entry of ``structure.model.rotation``
@@ -104,6 +105,7 @@ class BodyAxesModel:
     v_body: np.ndarray
     t_flat: np.ndarray
     r_flat: np.ndarray
+    r_entries: np.ndarray
     r_body: np.ndarray
     r_i: np.ndarray
     r_j: np.ndarray
@@ -240,14 +242,16 @@ def body_axes_model(structure: Structure) -> BodyAxesModel:
     terms = {key: tuple(_congruence_terms(A, B, r, c) for A, B in ((QP, QP), (QV, QP), (QV, QV)))
              for key, (r, c, _) in xs.items()}
 
-    # The columns of S: T's on the varying rows, closed over each node triple (the rotation
-    # operator's entries from them), and those the H blocks reach.
+    # The columns of S: T's on the varying rows and those the H blocks reach, closed over
+    # each node triple (the rotation operator's entries from them): then a node operator
+    # keeps the joint block's changes on I x I (M_w Y changes there only), which lets a
+    # kept factorization take them exactly (maneuver.keptlu).
     T, rp = model.T, model.rotation
     t_rows = np.repeat(np.arange(T.shape[0]), np.diff(T.indptr))
-    j_s = np.unique(T.indices[np.isin(t_rows, rows_v)])
     rp_rows = np.repeat(np.arange(n), np.diff(rp.indptr))
-    cols_i = np.unique(np.concatenate([j_s, rp.indices[np.isin(rp_rows, j_s)]]
+    cols_i = np.unique(np.concatenate([T.indices[np.isin(t_rows, rows_v)]]
                                       + [terms[x][1][1] for x in terms]))
+    cols_i = np.unique(np.concatenate([cols_i, rp.indices[np.isin(rp_rows, cols_i)]]))
     ii_r, ii_c = np.repeat(cols_i, len(cols_i)), np.tile(cols_i, len(cols_i))
 
     # Pattern: the constant parts, the joint springs, the joint block, and M_w Y.
@@ -297,7 +301,7 @@ def body_axes_model(structure: Structure) -> BodyAxesModel:
         t_flat=np.repeat(np.arange(nv), np.diff(t_v.indptr)) * ni + t_v.indices,
         r_flat=np.searchsorted(cols_i, rp_rows[r_m]) * ni + np.searchsorted(cols_i,
                                                                            rp.indices[r_m]),
-        r_body=rp.body[r_m], r_i=rp.i[r_m], r_j=rp.j[r_m],
+        r_entries=np.flatnonzero(r_m), r_body=rp.body[r_m], r_i=rp.i[r_m], r_j=rp.j[r_m],
         y_out=slot(y_i, y_j), y_m=slot(mi[which], mk[which]), y_rot=y_rot,
         constraint=C, orthogonal=bool(orthogonal),
         dense_slot=(indices * n + np.repeat(np.arange(n), np.diff(indptr))
