@@ -71,6 +71,7 @@ from modal_db.frames import skew
 from modal_db.loads import LoadSpec
 from modal_db.modes import rigid_projector, stiffness_factor
 from modal_db.reduced import inertia_rate_load_in, node_jacobian
+from modal_db.second_order import bending_kg, body_second_order_maps, path_elements
 from modal_db.structure import Structure
 
 from .integrators import hht_matrix, hht_step
@@ -220,8 +221,9 @@ def _rigid_load(structure: Structure, bm, identity: dict) -> np.ndarray:
 class _Setup:
     """What every level of one run shares: the body-axes model, the points and loads' rows,
     identity rotations (for loads computed in body axes), the free base's held DOFs
-    (reduced, or None), the identity's entries as a node operator, and each node-operator
-    entry's position in a raveled dense (n, n) matrix."""
+    (reduced, or None), the identity's entries as a node operator, each node-operator
+    entry's position in a raveled dense (n, n) matrix, and for the points' second-order
+    kinematics the elements on their paths and the bending k_G (or None)."""
 
     bam: BodyAxesModel
     points: dict
@@ -230,9 +232,11 @@ class _Setup:
     keep: np.ndarray | None
     unit: np.ndarray
     rotation_slot: np.ndarray
+    path: np.ndarray | None = None
+    kg: np.ndarray | None = None
 
 
-def _setup(structure: Structure, points, loads) -> _Setup:
+def _setup(structure: Structure, points, loads, second_order: bool = False) -> _Setup:
     model = structure.model
     keep = np.setdiff1d(np.arange(model.n), model.reference_dofs) if model.free else None
     rp = model.rotation
@@ -241,7 +245,9 @@ def _setup(structure: Structure, points, loads) -> _Setup:
                   {b: np.eye(3) for b in structure.meshes}, keep,
                   node_operator_values(structure, np.tile(np.eye(3), (len(structure.meshes),
                                                                        1, 1))),
-                  np.repeat(np.arange(model.n), np.diff(rp.indptr)) * model.n + rp.indices)
+                  np.repeat(np.arange(model.n), np.diff(rp.indptr)) * model.n + rp.indices,
+                  path_elements(structure) if second_order else None,
+                  bending_kg(structure) if second_order else None)
 
 
 def _static_response(structure: Structure, su: _Setup, bm, Mw, k: np.ndarray,
@@ -379,8 +385,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
                          torques: bool = True, record: np.ndarray | None = None,
-                         on_record=None, base=None, geometric: bool | None = None
-                         ) -> FullRun:
+                         on_record=None, base=None, geometric: bool | None = None,
+                         second_order: bool = True) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -396,12 +402,16 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         the moving base frame's axes, with the bodies' absolute angular velocities)
     geometric : include K_G (default: with floating-frame only); False measures what the
         stiffening contributes
+    second_order : the points' displacement with the beams' second-order kinematics
+        (``[slew] kinematics``, :func:`modal_db.second_order.second_order_displacement`,
+        here from the body-axes field)
     """
     floating = method == "floating-frame"
     geometric = floating if geometric is None else geometric
     nt = len(t)
     nq = q.shape[1]
-    su = _setup(structure, points, loads)
+    su = _setup(structure, points, loads, second_order and bool(points))
+    index = [[pt.name for pt in structure.scenario.points].index(p) for p in points]
     bam = su.bam
     if floating and not bam.orthogonal:
         raise ValueError("the floating-frame reference needs every node's translation and "
@@ -430,9 +440,14 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
 
     def record_level(i, lv):
         ub = to_full(bam, lv.S, w)
-        for p in points:
+        u2 = None if su.path is None else body_second_order_maps(
+            structure, ub[:, None], lv.rotation, su.path, su.kg)[:, :, 0, 0]
+        for p, j in zip(points, index):
+            node = su.points[p].node
             elastic[p][i] = _point_operator(su.points[p], lv.rotation)[:3] \
-                @ ub[6 * su.points[p].node:6 * su.points[p].node + 6]
+                @ ub[6 * node:6 * node + 6]
+            if u2 is not None:
+                elastic[p][i] += u2[j]
         if nq and torques:
             # J^T M_full T R w'' = (L^T J)^T M_body (C Z w''), L^T J the node Jacobian
             # in its body's axes.

@@ -10,7 +10,9 @@ with, from the database at q (tracked, sign-aligned, multilinear in the grid cel
 g_l = Phi^T f_l (``load_maps``), L = Phi^T T^T M_full J (``rigid_influence``) and
 H = Phi^T T^T M_full dJ/dq (``velocity_influence``), so that the right-hand side is
 Phi^T (f_ext - M a_r) with a_r = J q'' + J' q'. The elastic displacement of a named point is
-u_P = P(q) Phi(q) eta (``point_maps``): the elastic field moves with its bodies.
+u_P = P(q) Phi(q) eta + eta^T S_P(q) eta (``point_maps``; ``second_order``, the beams'
+foreshortening, :mod:`modal_db.second_order`, unless ``[slew] kinematics = "linear"``): the
+elastic field moves with its bodies.
 
 Each step [t_i, t_{i+1}] takes omega at the step's midpoint configuration and the exact update
 for a right-hand side linear over the step (:func:`maneuver.integrators.modal_step`), so the
@@ -34,7 +36,13 @@ in the new set, eta_b = C_ab^T eta_a, eta'_b = C_ab^T eta'_a. Two ways to use it
 In both, the modal energy change E = 1/2 (|eta'|^2 + |omega eta|^2) across the transfer is
 recorded for every switch.
 
-Validity monitor, at every step:
+Error estimate (``/monitor/error_estimate``, a fraction of each point's peak elastic
+displacement, the largest over the points), from the size of what the model leaves out
+(:func:`error_estimate`): the inertial coupling of :mod:`modal_db.inertial` for the
+quasistatic model (its first-order response), and the kinematics beyond what the outputs
+hold. ``[slew] tolerance`` (default 1 %) decides the warning.
+
+Validity monitor, at every step (recorded; the warning is the estimate's):
 
 * rate ratio: max_j |q'_j| / omega_1(q) (the paper's condition, measured);
 * basis-change rate: max over mode pairs of |A_ij q'| / |omega_i - omega_j|, with A the basis
@@ -55,8 +63,10 @@ import numpy as np
 
 from modal_db.database import (
     MODE_AXIS,
+    PAIR_AXES,
     Database,
     body_axes_maps,
+    body_axes_pairs,
     interpolate_many,
     locate_many,
 )
@@ -64,8 +74,13 @@ from modal_db.modes import DEGENERATE_GAP
 
 from .integrators import ModalStep, coupled_step, modal_step
 
-#: Warning thresholds of the validity monitor (documented in docs/results-format.md).
+#: Reference levels of the validity monitor's indicators (documented in
+#: docs/results-format.md): drawn in monitor.png; the warning is the error estimate's.
 THRESHOLDS = {"rate_ratio": 0.1, "basis_change_rate": 0.1, "transfer_loss": 0.05}
+
+#: ``[slew] tolerance``: the estimated error, as a fraction of the peak, above which a run
+#: warns (:func:`error_estimate`).
+TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -205,7 +220,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            a_left: np.ndarray | None = None,
                            load_left: np.ndarray | None = None,
                            orthonormal: bool = False, complete: bool = False,
-                           base_rate: np.ndarray | None = None) -> ModalRun:
+                           base_rate: np.ndarray | None = None,
+                           second_order: bool = True,
+                           tolerance: float = TOLERANCE) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -241,6 +258,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         with ``transfer = "interpolate"`` only; for a free base over the rates
         [omega_b, q'] and the accelerations [a_b, alpha_b, q''] (needs base_acc and
         base_rate)
+    second_order : the points' displacement with the second-order kinematics of the beams
+        (``[slew] kinematics``, :func:`point_displacement`)
+    tolerance : the error estimate's warning level, a fraction of the peak
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -279,9 +299,11 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     if project:
         # The data of the reference set, as stored, at both ends of each step.
         here = {f: db.data[f][refs] for f in MODE_AXIS if f != "residual"}
+        for f in PAIR_AXES:  # the coupling maps (the error estimate) and the second order
+            here[f] = db.data[f][refs]
         if frames is not None:  # the reference set's maps, turned to each q(t)
-            here["point_maps"] = body_axes_maps(
-                body_axes_maps(here["point_maps"], frames[0][refs]), frames[1], True)
+            for f, turn in (("point_maps", body_axes_maps), ("second_order", body_axes_pairs)):
+                here[f] = turn(turn(here[f], frames[0][refs]), frames[1], True)
         ahead = {f: x[:-1] for f, x in here.items()}
         wb = base_rate
         p_rec = _forcing(here, load_values, v, a, ab, wb)
@@ -302,12 +324,12 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     p_start = p_rec[:-1]
     if nt > 1:
         f, fp = _forced(c, p_start, p_end)
+    vx, ax, ax_left = v, a, a_left
+    if base_rate is not None:  # a free base: nu = [omega_b, q'], [a_b, alpha_b, q'']
+        vx = np.concatenate([base_rate, v], axis=1)
+        ax = np.concatenate([base_acc, a], axis=1)
+        ax_left = np.concatenate([base_acc, a_left], axis=1)
     if complete:
-        vx, ax, ax_left = v, a, a_left
-        if base_rate is not None:  # a free base: nu = [omega_b, q'], [a_b, alpha_b, q'']
-            vx = np.concatenate([base_rate, v], axis=1)
-            ax = np.concatenate([base_acc, a], axis=1)
-            ax_left = np.concatenate([base_acc, a_left], axis=1)
         D, K = _coupling(here, zeta_v, vx, ax, load_values)
         K_end = _coupling(here, zeta_v, vx, ax_left, load_left)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
@@ -342,7 +364,13 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     else:
         eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
     for name, j in zip(points, pidx):
-        elastic[name][:] = np.einsum("tck,tk->tc", here["point_maps"][:, j, :3], eta)
+        elastic[name][:] = point_displacement(
+            here["point_maps"][:, j], here["second_order"][:, j] if second_order else None,
+            eta)
+    if nt > 1:
+        missed = None if complete else _omitted_response(here, c, zeta_v, vx, ax, load_values,
+                                                         eta, deta)
+        mon.update(error_estimate(here, pidx, eta, missed, second_order))
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
     rate = np.max(np.abs(v), axis=1) if nq else np.zeros(nt)
     mon["rate_ratio"][:] = rate / omega[:, 0]
@@ -350,7 +378,19 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     mon["reference_point"][:] = refs
 
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
-                    _warnings(mon, t))
+                    _warnings(mon, t, tolerance))
+
+
+def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndarray
+                       ) -> np.ndarray:
+    """A named point's elastic displacement at n instants, (n, 3), m, base frame:
+    u = P Phi eta + eta^T S eta, from its point maps (n, 6, k), its second-order maps
+    (n, 3, k, k) (:mod:`modal_db.second_order`) or None (linear) and eta (n, k). The one
+    output map of the single run and the batch."""
+    u = np.einsum("tck,tk->tc", maps[:, :3], eta)
+    if second is not None:
+        u = u + np.einsum("tckl,tk,tl->tc", second, eta, eta, optimize=True)
+    return u
 
 
 def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
@@ -386,15 +426,83 @@ def _transfer(db: Database, C: np.ndarray, x: int, y: int, e: np.ndarray, de: np
     return ep, dep, float(e0 - e1), n0, max(n_max, n0)
 
 
-def _warnings(mon: dict, t: np.ndarray) -> list[str]:
-    """One line per monitor indicator past its threshold (THRESHOLDS)."""
-    out = []
-    for name, thr in THRESHOLDS.items():
-        over = np.flatnonzero(mon[name] > thr)
-        if len(over):
-            out.append(f"{name.replace('_', ' ')} {mon[name].max():.3g} exceeds {thr:g} "
-                       f"from t = {t[over[0]]:.3g} s: the quasistatic system modes may not "
-                       "hold")
+def _warnings(mon: dict, t: np.ndarray, tolerance: float) -> list[str]:
+    """One line if the error estimate passes the tolerance: how large, from when, and
+    which of its parts dominates."""
+    est = mon.get("error_estimate")
+    if est is None:
+        return []
+    over = np.flatnonzero(est > tolerance)
+    if not len(over):
+        return []
+    part = max(("the inertial coupling the quasistatic model leaves out", "estimate_inertial"),
+               ("the geometric nonlinearity beyond the outputs' kinematics",
+                "estimate_kinematics"), key=lambda p: mon[p[1]].max())[0]
+    return [f"estimated error {100 * est.max():.3g} % of the peak exceeds the tolerance "
+            f"{100 * tolerance:g} % from t = {t[over[0]]:.3g} s (mostly {part})"]
+
+
+def _omitted_response(here: dict, c, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
+                      load_values: np.ndarray, eta: np.ndarray, deta: np.ndarray
+                      ) -> np.ndarray:
+    """The first-order response (nt, k) of the coupling the quasistatic model leaves out:
+    the complete model's D and K (:func:`_coupling`) less the quasistatic diagonal, as a
+    load on the run's own state,
+
+        d'' + 2 Z Omega d' + Omega^2 d = -(D - 2 Z Omega) eta' - (K - Omega^2) eta,
+
+    integrated with the run's own steps (``c``, the exact modal update), from rest. One
+    term of the Born series of the complete model: its size is what the quasistatic model
+    misses, to first order in the coupling."""
+    D, K = _coupling(here, zeta, v, a, load_values)
+    w = here["omega"]
+    idx = np.arange(w.shape[1])
+    D[:, idx, idx] -= 2 * zeta * w
+    K[:, idx, idx] -= w * w
+    dp = -np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
+    f, fp = _forced(c, dp[:-1], dp[1:])
+    d, dd = np.zeros_like(eta), np.zeros_like(eta)
+    for i in range(len(eta) - 1):
+        d[i + 1], dd[i + 1] = _advance(c, i, d[i], dd[i], f[i], fp[i])
+    return d
+
+
+def error_estimate(here: dict, pidx: list[int], eta: np.ndarray, missed: np.ndarray | None,
+                   second_order: bool) -> dict:
+    """The monitor's error estimate and its two parts, (nt,) each, fractions of each
+    point's peak elastic displacement (the largest over the points):
+
+    * ``estimate_inertial``: |P Phi d| of the omitted coupling's response d
+      (:func:`_omitted_response`; zero for the complete model, ``missed`` None);
+    * ``estimate_kinematics``: with linear outputs, the second-order term they leave out,
+      |eta^T S eta| (:mod:`modal_db.second_order`); with second-order outputs, the next
+      term of the same expansion, |u2| r with r = max |u2| / max |u1| the expansion's
+      ratio on this run (the error of a truncated series taken as its last kept term times
+      the ratio of its terms; at 2.6 m of deflection on 10 m, r = 0.14);
+    * ``error_estimate``: their sum (point by point, then the largest).
+
+    Not in it: the interpolation between grid points (measured on the shipped unfold,
+    <= 0.03 % of the peak between a 2.5 and a 10 deg grid), the basis-motion terms
+    Phi^T M dPhi/dq q' that both models leave out, and what separates the FE model from
+    the structure (beam theory, mesh): README, "The error estimate".
+    """
+    nt = eta.shape[0]
+    out = {"estimate_inertial": np.zeros(nt), "estimate_kinematics": np.zeros(nt),
+           "error_estimate": np.zeros(nt)}
+    for j in pidx:
+        P, S = here["point_maps"][:, j, :3], here["second_order"][:, j]
+        u1 = np.einsum("tck,tk->tc", P, eta)
+        u2 = np.einsum("tckl,tk,tl->tc", S, eta, eta, optimize=True)
+        n1, n2 = np.linalg.norm(u1, axis=1), np.linalg.norm(u2, axis=1)
+        peak = np.linalg.norm(u1 + u2 if second_order else u1, axis=1).max()
+        if peak <= 0.0:
+            continue
+        kin = n2 * (n2.max() / n1.max()) if second_order else n2
+        inert = np.linalg.norm(np.einsum("tck,tk->tc", P, missed), axis=1) \
+            if missed is not None else np.zeros(nt)
+        out["estimate_inertial"] = np.maximum(out["estimate_inertial"], inert / peak)
+        out["estimate_kinematics"] = np.maximum(out["estimate_kinematics"], kin / peak)
+        out["error_estimate"] = np.maximum(out["error_estimate"], (inert + kin) / peak)
     return out
 
 
@@ -424,7 +532,7 @@ class BatchRun:
 def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                     a: np.ndarray, load_values: np.ndarray, count: np.ndarray,
                     zeta: float = 0.0, points: tuple[str, ...] | None = None,
-                    frames: tuple | None = None) -> BatchRun:
+                    frames: tuple | None = None, second_order: bool = True) -> BatchRun:
     """Many slews of one database advanced together, vectorised over the slews: the same
     model, data and update as :func:`integrate_system_modes` with ``transfer =
     "interpolate"`` and a clamped base, from rest.
@@ -448,21 +556,23 @@ def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                                                                         flat(frames[1])))
     p = _forcing(here, flat(load_values), flat(v), flat(a)).reshape(S, n, k)
     rate = np.max(np.abs(v), axis=2) if q.shape[2] else np.zeros((S, n))
-    return advance_batch(db, t, here, None, p, count, zeta, points, rate)
+    return advance_batch(db, t, here, None, p, count, zeta, points, rate,
+                         second_order=second_order)
 
 
 def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | None,
                   p: np.ndarray, count, zeta: float = 0.0,
                   points: tuple[str, ...] | None = None,
                   rate: np.ndarray | None = None,
-                  p_left: np.ndarray | None = None) -> BatchRun:
+                  p_left: np.ndarray | None = None,
+                  second_order: bool = True) -> BatchRun:
     """The recurrence and the outputs of :func:`integrate_batch`, from the modal data of
     each sample and its forcing: ``table`` holds the interpolated data of U configurations
     (name -> (U, ...)), ``index`` (S, n) the row of each sample (None: U = S n, in order),
     ``p`` (S, n, k) the forcing, ``rate`` (S, n) max_j |q'_j| for the monitor. A family whose
     slews pass through the same configurations (a sweep) interpolates each once.
     ``p_left`` (S, n, k): the forcing's left limits where it jumps on a sample (default p),
-    as in :func:`integrate_system_modes`."""
+    as in :func:`integrate_system_modes`; ``second_order``: its ``second_order``."""
     S, n = t.shape
     k = db.modes
     points = db.point_names if points is None else points
@@ -500,9 +610,11 @@ def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | 
     elastic = {}
     for name in points:
         j = db.point_names.index(name)
-        maps = table["point_maps"][:, j, :3]
-        elastic[name] = np.einsum("tck,tk->tc", maps if index is None else maps[rows],
-                                  flat_eta).reshape(S, n, 3)
+        maps = table["point_maps"][:, j]
+        second = table["second_order"][:, j] if second_order else None
+        if index is not None:
+            maps, second = maps[rows], None if second is None else second[rows]
+        elastic[name] = point_displacement(maps, second, flat_eta).reshape(S, n, 3)
     L = at("rigid_influence")
     torque = np.einsum("tkj,tk->tj", L, eta_dd.reshape(S * n, k)).reshape(S, n, L.shape[-1])
     rate = np.zeros((S, n)) if rate is None else rate

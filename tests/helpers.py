@@ -179,7 +179,7 @@ def fresh_state_matrices(structure, q, v, a, loads, floating, base=None, geometr
 
 
 def fresh_full_order(structure, t, q, v, a, loads, method="direct", points=(), base=None,
-                     geometric=None):
+                     geometric=None, second_order=True):
     """The full-order reference integrated the straightforward way: every level's matrices
     from :func:`fresh_state_matrices`, the Newmark matrix factored afresh at every step.
     Returns (elastic: point -> (nt, 3), torque (nt, nq), energy (nt,))."""
@@ -189,8 +189,11 @@ def fresh_full_order(structure, t, q, v, a, loads, method="direct", points=(), b
     from maneuver.integrators import hht_matrix, hht_step
     from modal_db.loads import point_map
     from modal_db.reduced import jacobian_field
+    from modal_db.second_order import path_elements, second_order_displacement
 
     floating = method == "floating-frame"
+    path = path_elements(structure)
+    index = [[pt.name for pt in structure.scenario.points].index(p) for p in points]
     geometric = floating if geometric is None else geometric
     nt, nq = len(t), q.shape[1]
     elastic = {p: np.zeros((nt, 3)) for p in points}
@@ -208,8 +211,11 @@ def fresh_full_order(structure, t, q, v, a, loads, method="direct", points=(), b
 
     def record(i, asm, R, Mw, Kw):
         u = R @ w
-        for p in points:
+        u2 = second_order_displacement(structure, asm, u, path) if second_order else None
+        for p, j in zip(points, index):
             elastic[p][i] = point_map(structure, asm, p)[:3] @ u
+            if u2 is not None:
+                elastic[p][i] += u2[j]
         if nq:
             torque[i] = jacobian_field(structure, asm).T @ (R @ wdd)
         energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
