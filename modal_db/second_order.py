@@ -129,17 +129,19 @@ def second_order_maps(structure: Structure, asm: Assembly, shapes: np.ndarray,
 def body_second_order_maps(structure: Structure, xb: np.ndarray, rotation: np.ndarray,
                            path: np.ndarray, kg: np.ndarray | None = None) -> np.ndarray:
     """:func:`second_order_maps` from the shapes' full nodal DOFs in body axes, xb (6 N, k),
-    and the bodies' rotations (B, 3, 3) (what the full-order references hold); ``kg``:
-    :func:`bending_kg`, if already at hand."""
+    and the bodies' rotations (B, 3, 3) (what the full-order references hold at every
+    step); ``kg``: :func:`bending_kg`, if already at hand."""
     model = structure.model
     k = xb.shape[1]
     if path.shape[0] == 0 or path.shape[1] == 0:
         return np.zeros((path.shape[0], 3, k, k))
     xe = xb[model.elem_dofs]  # (E, 12, k)
-    B = np.einsum("eak,eab,ebl->ekl", xe, bending_kg(structure) if kg is None else kg, xe,
-                  optimize=True)
+    # X_e^T k_G,e X_e by batched products: einsum's contraction search cost more than the
+    # sums for one shape (300 us against 20 us on the 48-DOF unfold).
+    B = np.matmul(xe.transpose(0, 2, 1),
+                  np.matmul(bending_kg(structure) if kg is None else kg, xe))  # (E, k, k)
     axis = np.einsum("eij,ej->ei", rotation[model.elem_body], model.elem_axes[:, :, 0])
-    S = -0.5 * np.einsum("pe,ec,ekl->pckl", path, axis, B, optimize=True)
+    S = -0.5 * np.tensordot(path[:, :, None] * axis[None], B, axes=([1], [0]))
     return 0.5 * (S + np.swapaxes(S, -1, -2))
 
 
