@@ -43,8 +43,8 @@ from benchmarks.readme_block import write_block  # noqa: E402
 
 #: (label, scenario, elements per beam or None for the shipped mesh, steps timed)
 CASES = (("L-beam unfold", "scenarios/l_beam_unfold.toml", None, 40),
-         ("L-beam unfold, 3,372 elements per beam", "scenarios/l_beam_unfold.toml", 3372, 10),
-         ("lattice boom slew", "scenarios/lattice_boom_slew.toml", None, 10))
+         ("L-beam unfold, 3,372 elements per beam", "scenarios/l_beam_unfold.toml", 3372, 20),
+         ("lattice boom slew", "scenarios/lattice_boom_slew.toml", None, 20))
 REPEAT = 5
 
 # Runs in a subprocess against the tree given by PYTHONPATH; prints one JSON line.

@@ -19,10 +19,10 @@ in every entry, as LAPACK's refined solves (``dgerfs``) make it and at least as 
 direct LU solve of the current matrix. (A normwise test would not do: on a fine mesh ||A|| is
 the stiffness of the shortest elements, and a residual of eps ||A|| ||x|| leaves errors of
 ~kappa eps in the slow modes that the outputs are made of.) When the sweeps stop halving
-it, x is accepted if it is below ``STAGNANT`` (the residual's own round-off is reached),
-else the current matrix is factored and solved directly, as a fresh solve would be; so is it
-after ``MAX_SWEEPS``. A solve that needed more than ``CHEAP_SWEEPS`` leaves the factor stale,
-so that the next one factors afresh.
+it, the best iterate is accepted if it is below ``STAGNANT``, else the current matrix is
+factored and solved directly, as a fresh solve would be; so is it after ``MAX_SWEEPS``. A
+solve that needed more than ``CHEAP_SWEEPS`` leaves the factor stale, so that the next one
+factors afresh.
 """
 
 from __future__ import annotations
@@ -38,8 +38,11 @@ import scipy.sparse.linalg as spla
 #: Accepted componentwise backward error (2 units of round-off, LAPACK dgerfs' eps with a
 #: little room for the drift of |A|).
 BACKWARD = 2 * np.finfo(float).eps
-#: Accepted when the sweeps stop halving it (the residual's own round-off is reached).
-STAGNANT = 64 * np.finfo(float).eps
+#: Accepted, the best iterate, when the sweeps stop halving it: the Woodbury step is not
+#: backward stable on a stiff matrix, so the sweeps can level off above BACKWARD. A direct
+#: solve with SuperLU's default ordering (what the full-order step did before) reaches only
+#: 3.5e-11 on the Newmark matrix of the 20,232-DOF unfold, the symmetric ordering 4e-16.
+STAGNANT = 1e-12
 #: At most this many sweeps before the current matrix is factored.
 MAX_SWEEPS = 8
 #: A solve that needed more sweeps than this factors afresh next time.
@@ -139,14 +142,16 @@ def kept_solve(kept: KeptLU | None, matvec: Callable[[np.ndarray], np.ndarray],
         solve = _block_solver(kept, block)
         x = solve(b)
         ab = np.abs(b)
-        previous = np.inf
+        previous, best = np.inf, (np.inf, x)
         for sweep in range(MAX_SWEEPS + 1):
             r = b - matvec(x)
             berr = _backward_error(r, kept.scale @ np.abs(x) + ab)
-            stagnant = berr > 0.5 * previous
-            if berr <= BACKWARD or (stagnant and berr <= STAGNANT):
+            best = min(best, (berr, x), key=lambda p: p[0])
+            if berr <= BACKWARD:
                 return x, replace(kept, stale=sweep > CHEAP_SWEEPS)
-            if stagnant or sweep == MAX_SWEEPS:
+            if berr > 0.5 * previous or sweep == MAX_SWEEPS:  # stagnant: keep the best
+                if best[0] <= STAGNANT:
+                    return best[1], replace(kept, stale=sweep > CHEAP_SWEEPS)
                 break
             previous = berr
             x = x + solve(r)

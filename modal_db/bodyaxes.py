@@ -193,10 +193,17 @@ def _pattern(n: int, *parts: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray,
     transposes, with the CSC indptr and indices."""
     i = np.concatenate([p[0] for p in parts] + [p[1] for p in parts]).astype(np.int64)
     j = np.concatenate([p[1] for p in parts] + [p[0] for p in parts]).astype(np.int64)
-    keys = np.unique(j * n + i)
+    keys = _unique(j * n + i)
     col, row = np.divmod(keys, n)
     indptr = np.searchsorted(col, np.arange(n + 1))
     return keys, indptr, row
+
+
+def _unique(keys: np.ndarray) -> np.ndarray:
+    """The sorted distinct values of an int64 array (a sort and a mask: numpy's hashing
+    unique took seconds on the millions of keys of the 20,000-DOF lattice)."""
+    keys = np.sort(keys.astype(np.int64))
+    return keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys
 
 
 def _map(keys: np.ndarray, n: int, terms, width: int) -> sp.csr_matrix:
@@ -259,8 +266,9 @@ def body_axes_model(structure: Structure) -> BodyAxesModel:
     keys, _, _ = _pattern(n, *((t[0][0], t[0][1]) for t in terms.values()), (jc, jc),
                           (ii_r, ii_c))
     col, row = np.divmod(keys, n)
-    m_struct = np.isin(keys, np.unique(np.concatenate([terms["m"][0][1] * n + terms["m"][0][0],
-                                                       ii_c * n + ii_r])))
+    m_keys = _unique(np.concatenate([terms["m"][0][1] * n + terms["m"][0][0], ii_c * n + ii_r]))
+    m_struct = np.zeros(len(keys), dtype=bool)
+    m_struct[np.searchsorted(keys, m_keys)] = True
     mi, mk = row[m_struct], col[m_struct]
     cnt = np.diff(rp.indptr)[mk]
     which = np.repeat(np.arange(len(mi)), cnt)
