@@ -381,6 +381,39 @@ def _newmark(structure: Structure, su: _Setup, lv: Level, dt: float):
     return matvec, factor, block
 
 
+def _outputs(structure: Structure, su: _Setup, lv: Level, q: np.ndarray, state, points,
+             index, torques: bool, full: bool):
+    """What a level records for the state (w, w', w'') (body axes): the points' elastic
+    displacement (len(points), 3) m, base frame, with the second-order part if ``su`` has
+    it; the elastic joint torque (nq,) N m, ``J^T M_full T R w'' = (L^T J)^T M_body C Z w''``
+    with L^T J the node Jacobian in its body's axes (zeros without ``torques``); the energy
+    ``1/2 w'^T M_w w' + 1/2 w^T K w`` J; and, with ``full``, the full nodal field
+    ``T R w = L C Z w`` (6 N,) in the base frame (else None)."""
+    w, wd, wdd = state
+    model, bam = structure.model, su.bam
+    nq = len(q)
+    ub = to_full(bam, lv.S, w)
+    u2 = None if su.path is None else body_second_order_maps(
+        structure, ub[:, None], lv.rotation, su.path, su.kg)[:, :, 0, 0]
+    disp = np.zeros((len(points), 3))
+    for k, (p, j) in enumerate(zip(points, index)):
+        node = su.points[p].node
+        disp[k] = _point_operator(su.points[p], lv.rotation)[:3] @ ub[6 * node:6 * node + 6]
+        if u2 is not None:
+            disp[k] += u2[j]
+    torque = np.zeros(nq)
+    if nq and torques:
+        J = node_jacobian(structure, q).reshape(-1, 2, 3, nq)
+        Jb = np.einsum("nji,ntjc->ntic", lv.rotation[model.node_body], J)
+        torque = Jb.reshape(-1, nq).T @ (model.M_body @ to_full(bam, lv.S, wdd))
+    energy = 0.5 * wd @ (lv.Mw @ wd) + 0.5 * w @ (lv.K @ w)
+    u = None
+    if full:
+        u = np.einsum("nij,ntj->nti", lv.rotation[model.node_body],
+                      ub.reshape(-1, 2, 3)).ravel()
+    return disp, torque, energy, u
+
+
 def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                          a: np.ndarray, loads: list[tuple[LoadSpec, np.ndarray]],
                          method: str = "direct", points: tuple[str, ...] = (),
@@ -416,7 +449,6 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     if floating and not bam.orthogonal:
         raise ValueError("the floating-frame reference needs every node's translation and "
                          "rotation triples complete (R orthogonal)")
-    model = structure.model
     elastic = {p: np.zeros((nt, 3)) for p in points}
     torque = np.zeros((nt, nq))
     energy = np.zeros(nt)
@@ -439,25 +471,13 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     wdd = factorize(lv.Mw).solve(lv.F)
 
     def record_level(i, lv):
-        ub = to_full(bam, lv.S, w)
-        u2 = None if su.path is None else body_second_order_maps(
-            structure, ub[:, None], lv.rotation, su.path, su.kg)[:, :, 0, 0]
-        for p, j in zip(points, index):
-            node = su.points[p].node
-            elastic[p][i] = _point_operator(su.points[p], lv.rotation)[:3] \
-                @ ub[6 * node:6 * node + 6]
-            if u2 is not None:
-                elastic[p][i] += u2[j]
-        if nq and torques:
-            # J^T M_full T R w'' = (L^T J)^T M_body (C Z w''), L^T J the node Jacobian
-            # in its body's axes.
-            J = node_jacobian(structure, q[i]).reshape(-1, 2, 3, nq)
-            Jb = np.einsum("nji,ntjc->ntic", lv.rotation[model.node_body], J)
-            torque[i] = Jb.reshape(-1, nq).T @ (model.M_body @ to_full(bam, lv.S, wdd))
-        energy[i] = 0.5 * wd @ (lv.Mw @ wd) + 0.5 * w @ (lv.K @ w)
-        if i in slot:
-            u_rec[slot[i]] = np.einsum("nij,ntj->nti", lv.rotation[model.node_body],
-                                       ub.reshape(-1, 2, 3)).ravel()
+        full = i in slot
+        disp, torque[i], energy[i], u = _outputs(structure, su, lv, q[i], (w, wd, wdd),
+                                                 points, index, torques, full)
+        for p, d in zip(points, disp):
+            elastic[p][i] = d
+        if full:
+            u_rec[slot[i]] = u
             if on_record is not None:
                 on_record(i, u_rec[slot[i]])
 

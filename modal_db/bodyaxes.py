@@ -35,7 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .structure import Structure
-from .topology import _AXIS_LEVER, _LEVER, _ONE, TRecipe
+from .topology import KIND_AXIS_LEVER, KIND_LEVER, KIND_ONE, TRecipe
 
 #: Up to this many DOFs the matrices are held dense: a scipy.sparse product's fixed cost
 #: (~5-10 us, plus ~15 us to make the matrix) is then more than the dense arithmetic
@@ -155,7 +155,7 @@ def _varying_nodes(model) -> tuple[np.ndarray, np.ndarray]:
     node_col[model.master_rows[is_node]] = np.flatnonzero(is_node)
     T = model.T
     t_rows = np.repeat(np.arange(T.shape[0]), np.diff(T.indptr))
-    own = (T.kind == _ONE) & (node_col[t_rows] == T.indices)
+    own = (T.kind == KIND_ONE) & (node_col[t_rows] == T.indices)
     varying = np.zeros(N, dtype=bool)
     varying[t_rows[~own] // 6] = True
     present = (node_col >= 0).reshape(N, 2, 3)
@@ -176,8 +176,8 @@ def _t_rows_recipe(T: TRecipe, rows: np.ndarray, cols_i: np.ndarray
     e = np.concatenate([np.arange(T.indptr[r], T.indptr[r + 1]) for r in rows]) \
         if len(rows) else np.zeros(0, dtype=np.int64)
     kind = T.kind[e]
-    uses_a = np.isin(kind, (_LEVER, _AXIS_LEVER))
-    uses_b = kind == _LEVER
+    uses_a = np.isin(kind, (KIND_LEVER, KIND_AXIS_LEVER))
+    uses_b = kind == KIND_LEVER
     ref = np.unique(np.concatenate([T.a[e][uses_a], T.b[e][uses_b]]))
     a = np.where(uses_a, np.searchsorted(ref, T.a[e]), T.a[e])
     b = np.where(uses_b, np.searchsorted(ref, T.b[e]), T.b[e])
@@ -218,6 +218,26 @@ def _dense_map(terms, rows_v: np.ndarray, cols: np.ndarray, width: int) -> sp.cs
     i, j, k, c = terms
     pos = i * len(cols) + np.searchsorted(cols, j)
     return sp.csr_matrix((c, (pos, k)), shape=(len(rows_v) * len(cols), width))
+
+
+def _full_pattern(n: int, terms: dict, joints, block, rp):
+    """The pattern of every matrix here: the constant parts' entries, the joint springs,
+    the joint block I x I, and the entries of M_w Y for a node operator Y; with the terms of
+    that product: for each, the row i and column k of its M_w entry and its entry of Y
+    (index in ``rp``). Returns (keys, indptr, indices, (i, k, y_rot))."""
+    parts = [(t[0][0], t[0][1]) for t in terms.values()] + [joints, block]
+    keys, _, _ = _pattern(n, *parts)
+    col, row = np.divmod(keys, n)
+    m_keys = _unique(np.concatenate([terms["m"][0][1] * n + terms["m"][0][0],
+                                     block[1] * n + block[0]]))
+    m_struct = np.zeros(len(keys), dtype=bool)
+    m_struct[np.searchsorted(keys, m_keys)] = True
+    mi, mk = row[m_struct], col[m_struct]
+    cnt = np.diff(rp.indptr)[mk]
+    which = np.repeat(np.arange(len(mi)), cnt)
+    y_rot = rp.indptr[mk[which]] + np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    keys, indptr, indices = _pattern(n, *parts, (mi[which], rp.indices[y_rot]))
+    return keys, indptr, indices, (mi[which], mk[which], y_rot)
 
 
 def body_axes_model(structure: Structure) -> BodyAxesModel:
@@ -261,21 +281,9 @@ def body_axes_model(structure: Structure) -> BodyAxesModel:
     cols_i = np.unique(np.concatenate([cols_i, rp.indices[np.isin(rp_rows, cols_i)]]))
     ii_r, ii_c = np.repeat(cols_i, len(cols_i)), np.tile(cols_i, len(cols_i))
 
-    # Pattern: the constant parts, the joint springs, the joint block, and M_w Y.
     jc = model.joint_cols
-    keys, _, _ = _pattern(n, *((t[0][0], t[0][1]) for t in terms.values()), (jc, jc),
-                          (ii_r, ii_c))
-    col, row = np.divmod(keys, n)
-    m_keys = _unique(np.concatenate([terms["m"][0][1] * n + terms["m"][0][0], ii_c * n + ii_r]))
-    m_struct = np.zeros(len(keys), dtype=bool)
-    m_struct[np.searchsorted(keys, m_keys)] = True
-    mi, mk = row[m_struct], col[m_struct]
-    cnt = np.diff(rp.indptr)[mk]
-    which = np.repeat(np.arange(len(mi)), cnt)
-    y_rot = rp.indptr[mk[which]] + np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    y_i, y_j = mi[which], rp.indices[y_rot]
-    keys, indptr, indices = _pattern(n, *((t[0][0], t[0][1]) for t in terms.values()),
-                                     (jc, jc), (ii_r, ii_c), (y_i, y_j))
+    keys, indptr, indices, (mi, mk, y_rot) = _full_pattern(n, terms, (jc, jc), (ii_r, ii_c),
+                                                           rp)
     slot = lambda i, j: np.searchsorted(keys, j * n + i)  # noqa: E731
     transpose = slot(indices, np.repeat(np.arange(n), np.diff(indptr)))
 
@@ -310,7 +318,7 @@ def body_axes_model(structure: Structure) -> BodyAxesModel:
         r_flat=np.searchsorted(cols_i, rp_rows[r_m]) * ni + np.searchsorted(cols_i,
                                                                            rp.indices[r_m]),
         r_entries=np.flatnonzero(r_m), r_body=rp.body[r_m], r_i=rp.i[r_m], r_j=rp.j[r_m],
-        y_out=slot(y_i, y_j), y_m=slot(mi[which], mk[which]), y_rot=y_rot,
+        y_out=slot(mi, rp.indices[y_rot]), y_m=slot(mi, mk), y_rot=y_rot,
         constraint=C, orthogonal=bool(orthogonal),
         dense_slot=(indices * n + np.repeat(np.arange(n), np.diff(indptr))
                     if n <= DENSE_MAX else None))

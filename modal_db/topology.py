@@ -55,7 +55,7 @@ PLANAR_DOFS = (0, 1, 5)
 OUT_OF_PLANE_DOFS = (2, 3, 4)
 
 # Kinds of entries of T and what their value is (see TRecipe).
-_ONE, _LEVER, _AXIS, _AXIS_LEVER = 0, 1, 2, 3
+KIND_ONE, KIND_LEVER, KIND_AXIS, KIND_AXIS_LEVER = 0, 1, 2, 3
 # -[l]x[i, k] = sign * l[comp] for the off-diagonal (i, k) of the skew matrix.
 _SKEW = {(0, 1): (1.0, 2), (0, 2): (-1.0, 1), (1, 0): (-1.0, 2), (1, 2): (1.0, 0),
          (2, 0): (1.0, 1), (2, 1): (-1.0, 0)}
@@ -106,11 +106,11 @@ class TRecipe:
 
     Entry e has value, by ``kind[e]``:
 
-    * ``_ONE``: 1;
-    * ``_LEVER``: ``sign[e] (x[a[e], comp[e]] - x[b[e], comp[e]])``, an entry of
+    * ``KIND_ONE``: 1;
+    * ``KIND_LEVER``: ``sign[e] (x[a[e], comp[e]] - x[b[e], comp[e]])``, an entry of
       ``-[x_s - x_m]x`` (a = s, b = m);
-    * ``_AXIS``: ``axis[b[e], comp[e]]``, the elastic joint b's axis;
-    * ``_AXIS_LEVER``: ``(axis_b x (x_a - origin_b))[comp]``, with x the node positions
+    * ``KIND_AXIS``: ``axis[b[e], comp[e]]``, the elastic joint b's axis;
+    * ``KIND_AXIS_LEVER``: ``(axis_b x (x_a - origin_b))[comp]``, with x the node positions
       and origin_b the joint's point, all in the base frame at the configuration.
     """
 
@@ -127,11 +127,11 @@ class TRecipe:
         """The entries' values, CSR order, at node positions x (N, 3) m, elastic joint
         axes (J, 3) and joint points (J, 3) m, all in the base frame."""
         v = np.ones(len(self.kind))
-        m = self.kind == _LEVER
+        m = self.kind == KIND_LEVER
         v[m] = self.sign[m] * (x[self.a[m], self.comp[m]] - x[self.b[m], self.comp[m]])
-        m = self.kind == _AXIS
+        m = self.kind == KIND_AXIS
         v[m] = axis[self.b[m], self.comp[m]]
-        m = self.kind == _AXIS_LEVER
+        m = self.kind == KIND_AXIS_LEVER
         if m.any():
             i1, i2 = (self.comp[m] + 1) % 3, (self.comp[m] + 2) % 3
             aj, lv = axis[self.b[m]], x[self.a[m]] - origin[self.b[m]]
@@ -460,24 +460,24 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
     for node in range(n_nodes):
         for d in range(6):
             if node_col[node, d] >= 0:
-                entry(6 * node + d, node_col[node, d], _ONE)
+                entry(6 * node + d, node_col[node, d], KIND_ONE)
     in_plane = PLANAR_DOFS if planar else tuple(range(6))
     for s, (m, chain) in follows.items():
         for i in (d for d in in_plane if d < 3):  # translations
             if m >= 0:
                 if node_col[m, i] >= 0:
-                    entry(6 * s + i, node_col[m, i], _ONE)
+                    entry(6 * s + i, node_col[m, i], KIND_ONE)
                 for k in range(3):
                     if k != i and node_col[m, 3 + k] >= 0:
                         sg, c = _SKEW[(i, k)]
-                        entry(6 * s + i, node_col[m, 3 + k], _LEVER, s, m, c, sg)
+                        entry(6 * s + i, node_col[m, 3 + k], KIND_LEVER, s, m, c, sg)
             for j in chain:
-                entry(6 * s + i, jcols[j], _AXIS_LEVER, s, j, i)
+                entry(6 * s + i, jcols[j], KIND_AXIS_LEVER, s, j, i)
         for k in (d - 3 for d in in_plane if d >= 3):  # rotations
             if m >= 0 and node_col[m, 3 + k] >= 0:
-                entry(6 * s + 3 + k, node_col[m, 3 + k], _ONE)
+                entry(6 * s + 3 + k, node_col[m, 3 + k], KIND_ONE)
             for j in chain:
-                entry(6 * s + 3 + k, jcols[j], _AXIS, 0, j, k)
+                entry(6 * s + 3 + k, jcols[j], KIND_AXIS, 0, j, k)
     rows_a = np.array(rows, dtype=np.int64)
     cols_a = np.array(cols, dtype=np.int64)
     order = np.lexsort((cols_a, rows_a))
