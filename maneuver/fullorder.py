@@ -28,6 +28,26 @@ axis: Kane, Ryan & Banerjee, J. Guid. Control Dyn. 10, 1987).
 * ``floating-frame``: with G, K_inertial and K_G, the Coriolis, centrifugal and Euler coupling
   of the elastic DOFs and their stiffening: it measures the quasistatic assumption itself.
 
+On a free base the rigid-body directions of w are not held by K, and with the base's motion
+prescribed from the rigid tree's momentum (:mod:`maneuver.base`) nothing in these linearised
+equations determines them correctly: whatever part of the load on them is left unbalanced
+(``direct`` has none of the elastic field's inertial coupling, ``floating-frame`` not all of
+its first-order share of the momentum balance) accumulates as a rigid drift of the whole
+elastic field against the base frame, and keeps drifting after the slew. On a free hub turning
+one beam (tests/test_exudyn.py) it was 8.8 % (direct) and 6.8 % (floating-frame) of the
+peak tip response, and it follows neither the other nor the base pose that the Exudyn run's
+fit gives. That rigid part is not elastic displacement: the outputs, the drawn field, the
+energy and the elastic joint reaction are taken in the mean-axis frame,
+
+    u_e = P u,   P = I - Phi_r (Phi_r^T M Phi_r)^-1 Phi_r^T M,
+
+(Phi_r the rigid-body modes at q, M the mass at q), the frame in which the system modes hold
+the elastic field (they are mass-orthogonal to Phi_r) and in which the Exudyn run's outputs
+are fitted (:mod:`maneuver.exudyn_engine`). With it both references are 0.43 % from Exudyn on
+that case. The integration itself is unchanged: the rigid part (a few microradians there)
+feeds back into the elastic one only through its products with the rates; direct and
+floating-frame, whose rigid parts differ, agree to 2e-5 of the peak after the projection.
+
 Both are integrated by Newmark's average-acceleration rule (the HHT step of
 :func:`maneuver.integrators.hht_step` at alpha = 0) with the matrices of the new time level.
 A level costs little more than its loads:
@@ -130,6 +150,8 @@ class Level:
         (:func:`modal_db.assembly.node_operator_values`), or None (direct)
     Mw : csc M_w (n, n); G : Gyroscopic or None; K : Stiffness
     F : (n,) R^T f, the generalised load, N and N m
+    project : x -> R^T P R x, the mean-axis projector in body axes (module docstring; R is
+        orthogonal), or None on a clamped base
     """
 
     S: np.ndarray
@@ -142,6 +164,7 @@ class Level:
     G: Gyroscopic | None
     K: Stiffness
     F: np.ndarray
+    project: object = None
 
 
 @dataclass(frozen=True)
@@ -250,17 +273,10 @@ def _setup(structure: Structure, points, loads, second_order: bool = False) -> _
                   bending_kg(structure) if second_order else None)
 
 
-def _static_response(structure: Structure, su: _Setup, bm, Mw, k: np.ndarray,
-                     F: np.ndarray, kept: KeptLU | None) -> tuple[np.ndarray, KeptLU]:
-    """The quasi-static response ``K_w w_s = F`` in body axes, rigid-deflated for a free base
-    (inertia relief: :func:`modal_db.modes.stiffness_solver` in body axes, where the held
-    reference node's DOFs are the same), K's factorization kept across levels; k the data
-    of K_w."""
-    Kw = su.bam.matrix(k)
-    if su.keep is None:
-        return kept_solve(kept, lambda x: Kw @ x, F,
-                          lambda: (factorize(Kw, _symmetric("the stiffness matrix")),
-                                   abs(Kw)), su.bam.cols_i, k[su.bam.slot_ii])
+def _rigid_modes(structure: Structure, bm) -> np.ndarray:
+    """The unit rigid motions about the base origin on the reduced DOFs, body axes, (n, r)
+    (r the rigid directions): ``R^T`` of the assembly's ``rigid``, each node's field turned
+    into its body's axes."""
     model = structure.model
     nb = model.node_body
     x = bm.origin[nb] + np.einsum("nij,nj->ni", bm.rotation[nb], model.nodes_body)
@@ -269,7 +285,22 @@ def _static_response(structure: Structure, su: _Setup, bm, Mw, k: np.ndarray,
     rigid = np.zeros((model.n, 6))
     is_node = model.master_rows >= 0
     rigid[is_node] = rf[model.master_rows[is_node]]
-    rm, project = rigid_projector(Mw, rigid[:, list(model.rigid_dirs)])
+    return rigid[:, list(model.rigid_dirs)]
+
+
+def _static_response(structure: Structure, su: _Setup, rigid, Mw, k: np.ndarray,
+                     F: np.ndarray, kept: KeptLU | None) -> tuple[np.ndarray, KeptLU]:
+    """The quasi-static response ``K_w w_s = F`` in body axes, rigid-deflated for a free base
+    (inertia relief: :func:`modal_db.modes.stiffness_solver` in body axes, where the held
+    reference node's DOFs are the same; ``rigid`` its (mass-orthonormal modes, projector)),
+    K's factorization kept across levels; k the data of K_w."""
+    Kw = su.bam.matrix(k)
+    if su.keep is None:
+        return kept_solve(kept, lambda x: Kw @ x, F,
+                          lambda: (factorize(Kw, _symmetric("the stiffness matrix")),
+                                   abs(Kw)), su.bam.cols_i, k[su.bam.slot_ii])
+    model = structure.model
+    rm, project = rigid
     b = F - (Mw @ rm) @ (rm.T @ F)
     keep = su.keep
 
@@ -278,11 +309,11 @@ def _static_response(structure: Structure, su: _Setup, bm, Mw, k: np.ndarray,
         full[keep] = y
         return (Kw @ full)[keep]
 
-    out = np.zeros(model.n)
     def factor():
         Kc = Kw[keep][:, keep]
         return factorize(Kc, _symmetric("the stiffness with the reference node held")), abs(Kc)
 
+    out = np.zeros(model.n)
     held = np.isin(su.bam.cols_i, keep)
     out[keep], kept = kept_solve(kept, matvec, b[keep], factor,
                                  np.searchsorted(keep, su.bam.cols_i[held]),
@@ -305,10 +336,11 @@ def level(structure: Structure, su: _Setup, q, v, a, loads, floating: bool, base
             y += value * _load_field(structure, pr, spec, bm.rotation)
     F = from_full(bam, S, y)
     Mw = bam.matrix(m)
+    rigid = rigid_projector(Mw, _rigid_modes(structure, bm)) if su.keep is not None else None
     if geometric:
         # The stress state of the rigid-motion inertial loads and the external loads (their
         # quasi-static response), and the geometric stiffness of its axial forces.
-        ws, kept = _static_response(structure, su, bm, Mw, k, F, kept)
+        ws, kept = _static_response(structure, su, rigid, Mw, k, F, kept)
         N = body_axial_forces(structure.model, to_full(bam, S, ws))
         k = k + geometric_data(bam, S, N)
     G = X = wv = xv = None
@@ -321,7 +353,8 @@ def level(structure: Structure, su: _Setup, q, v, a, loads, floating: bool, base
               + node_operator_values(structure, ww @ ww))
         G = Gyroscopic(Mw, _node_matrix(su, structure, wv))
         X = _node_matrix(su, structure, xv)
-    return Level(S, bm.rotation, m, k, wv, xv, Mw, G, Stiffness(bam.matrix(k), Mw, X), F), kept
+    return Level(S, bm.rotation, m, k, wv, xv, Mw, G, Stiffness(bam.matrix(k), Mw, X), F,
+                 None if rigid is None else rigid[1]), kept
 
 
 def _symmetric(what: str):
@@ -383,12 +416,15 @@ def _newmark(structure: Structure, su: _Setup, lv: Level, dt: float):
 
 def _outputs(structure: Structure, su: _Setup, lv: Level, q: np.ndarray, state, points,
              index, torques: bool, full: bool):
-    """What a level records for the state (w, w', w'') (body axes): the points' elastic
+    """What a level records for the state (w, w', w'') (body axes, on a free base its
+    mean-axis part): the points' elastic
     displacement (len(points), 3) m, base frame, with the second-order part if ``su`` has
     it; the elastic joint torque (nq,) N m, ``J^T M_full T R w'' = (L^T J)^T M_body C Z w''``
     with L^T J the node Jacobian in its body's axes (zeros without ``torques``); the energy
     ``1/2 w'^T M_w w' + 1/2 w^T K w`` J; and, with ``full``, the full nodal field
     ``T R w = L C Z w`` (6 N,) in the base frame (else None)."""
+    if lv.project is not None:  # the mean-axis elastic field of a free base
+        state = tuple(lv.project(x) for x in state)
     w, wd, wdd = state
     model, bam = structure.model, su.bam
     nq = len(q)

@@ -188,6 +188,7 @@ def fresh_full_order(structure, t, q, v, a, loads, method="direct", points=(), b
 
     from maneuver.integrators import hht_matrix, hht_step
     from modal_db.loads import point_map
+    from modal_db.modes import rigid_projector
     from modal_db.reduced import jacobian_field
     from modal_db.second_order import path_elements, second_order_displacement
 
@@ -201,32 +202,37 @@ def fresh_full_order(structure, t, q, v, a, loads, method="direct", points=(), b
 
     def at(i):
         b = None if base is None else (base.q[i], base.v[i], base.a[i])
-        return fresh_state_matrices(structure, q[i], v[i], a[i],
-                                    [(s, vals[i]) for s, vals in loads], floating, b,
-                                    geometric)
+        out = fresh_state_matrices(structure, q[i], v[i], a[i],
+                                   [(s, vals[i]) for s, vals in loads], floating, b, geometric)
+        asm = out[0]
+        # The mean-axis elastic field of a free base (maneuver.fullorder's docstring).
+        P = (rigid_projector(asm.M, asm.rigid[:, list(asm.rigid_dirs)])[1] if asm.free
+             else (lambda x: x))
+        return (*out, P)
 
-    asm, R, Mw, Kw, G, F = at(0)
+    asm, R, Mw, Kw, G, F, P = at(0)
     w, wd = np.zeros(asm.n), np.zeros(asm.n)
     wdd = spla.splu(Mw).solve(F)
 
-    def record(i, asm, R, Mw, Kw):
-        u = R @ w
+    def record(i, asm, R, Mw, Kw, P):
+        u = P(R @ w)
         u2 = second_order_displacement(structure, asm, u, path) if second_order else None
         for p, j in zip(points, index):
             elastic[p][i] = point_map(structure, asm, p)[:3] @ u
             if u2 is not None:
                 elastic[p][i] += u2[j]
         if nq:
-            torque[i] = jacobian_field(structure, asm).T @ (R @ wdd)
-        energy[i] = 0.5 * wd @ (Mw @ wd) + 0.5 * w @ (Kw @ w)
+            torque[i] = jacobian_field(structure, asm).T @ P(R @ wdd)
+        we, wde = R.T @ u, R.T @ P(R @ wd)
+        energy[i] = 0.5 * wde @ (Mw @ wde) + 0.5 * we @ (Kw @ we)
 
-    record(0, asm, R, Mw, Kw)
+    record(0, asm, R, Mw, Kw, P)
     restoring = Kw @ w if G is None else G @ wd + Kw @ w
     for i in range(nt - 1):
         dt = t[i + 1] - t[i]
-        asm, R, Mw, Kw, G, F1 = at(i + 1)
+        asm, R, Mw, Kw, G, F1, P = at(i + 1)
         solve = spla.splu(sp.csc_matrix(hht_matrix(Mw, G, Kw, dt))).solve
         w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, G, Kw, F1, F, restoring)
         F = F1
-        record(i + 1, asm, R, Mw, Kw)
+        record(i + 1, asm, R, Mw, Kw, P)
     return elastic, torque, energy

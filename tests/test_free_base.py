@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from conftest import SCENARIOS
 
@@ -61,13 +63,14 @@ def test_free_base_pose_integration_is_second_order():
 
 def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     # The README's free-base figures (Slew simulation): the spacecraft slew shortened to 20 s
-    # (moves and record; rate ratio 0.03), system modes against floating-frame 1.69 % of the
-    # peak at the antenna and 2.48 % at the array tip (2.6 % and 2.5 % before the database
-    # held the base-rate products, issue 12); system modes against direct 3.8 % at both;
-    # joint torques of system modes against direct 0.16 % and 0.23 %. What the figures hold
-    # is deterministic, so each bound sits 1.1x above its figure. Both full-order references
-    # are farther from Exudyn than system modes on the shipped slew (tests/test_exudyn.py:
-    # 0.33 % and 0.31 %), so these are differences between our methods, not errors.
+    # (moves and record; rate ratio 0.03), system modes against floating-frame 0.288 % of
+    # the peak at the antenna and 0.289 % at the array tip, against direct 0.288 % at both;
+    # direct against floating-frame 6.6e-5 and 1.1e-4; joint torques of system modes
+    # against direct 0.16 % and 0.23 %. Before the references reported the mean-axis
+    # elastic field (issue 12, maneuver/fullorder.py) these were 1.69 % / 2.48 % against
+    # floating-frame and 3.8 % against direct: the rigid drift of the references' w.
+    # What the figures hold is deterministic, so each bound sits 1.1x above its figure
+    # (the references' mutual agreement: 1.5x, the order of their Newmark differences).
     from maneuver.results import elastic_difference, torque_difference
     from maneuver.run import run_slew
     from modal_db.build import build_database
@@ -88,7 +91,34 @@ def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     tq = [torque_difference(r["system-modes"], r["direct"], j) for j in range(2)]
     sm_di = [elastic_difference(r["system-modes"], r["direct"], pt)
              for pt in ("antenna", "array_tip")]
-    assert 0.015 < sm_ff[0] < 0.0186 and 0.022 < sm_ff[1] < 0.0273, sm_ff
-    assert 0.034 < min(sm_di) and max(sm_di) < 0.0422, sm_di
-    assert di_ff[0] < 0.0236 and di_ff[1] < 0.0157, di_ff
+    assert max(sm_ff) < 0.0032, sm_ff
+    assert max(sm_di) < 0.0032, sm_di
+    assert di_ff[0] < 1e-4 and di_ff[1] < 1.7e-4, di_ff
     assert tq[0] < 0.0018 and tq[1] < 0.0025, tq
+
+
+def test_full_order_field_of_a_free_base_is_in_the_mean_axis_frame():
+    # The references' outputs on a free base are the mean-axis elastic field (issue 12,
+    # maneuver/fullorder.py): mass-orthogonal to the rigid-body motions, the condition the
+    # system modes meet and the Exudyn run's base frame is fitted to. Checked on the full
+    # nodal field with the FE model's own full mass and rigid motions (not the reduced
+    # projector the code uses), at every recorded step of a coarse run of the free hub.
+    from maneuver.fullorder import integrate_full_order
+
+    scen = load_scenario(Path(__file__).parent / "data" / "free_hub_beam.toml")
+    st = build_structure(scen)
+    slew = parse_slew(scen)
+    t = np.linspace(0.0, 15.0, 301)
+    q, v, a = slew(t)
+    bm = free_base_motion(st, t, q, v, a)
+    run = integrate_full_order(st, t, q, v, a, [], "direct", ("tip",), torques=False,
+                               record=np.arange(0, 301, 30), base=bm)
+    for j, i in enumerate(range(0, 301, 30)):
+        asm = assemble(st, q[i])
+        Phi = rigid_field(asm.positions, np.zeros(3))[:, [0, 1, 5]]
+        u = run.u_record[j]
+        d = np.linalg.solve(Phi.T @ asm.M_full @ Phi, Phi.T @ (asm.M_full @ u))
+        # Round-off of the projection: 1e-12 of the field (its largest component, m or rad,
+        # against the rigid coordinates, m and rad about the base origin, lever ~4 m).
+        assert np.abs(d).max() <= 1e-12 * max(np.abs(u).max(), 1e-30), (i, d)
+    assert np.abs(run.elastic["tip"]).max() > 1e-5  # the beam did deflect
