@@ -100,7 +100,7 @@ def _chain(enodes: np.ndarray, sl: slice, roots: list[int], target: int) -> list
     return out
 
 
-def _bending_kg(structure: Structure) -> np.ndarray:
+def bending_kg(structure: Structure) -> np.ndarray:
     """Each element's k_G per unit axial force without its torsion part, body axes, (E, 12,
     12). The Wagner term is rt [[1, -1], [-1, 1]] on the rotations about the element's axis
     a (body frame): rt = a^T k_G[3:6, 3:6] a, since the bending rows add nothing there."""
@@ -122,15 +122,26 @@ def second_order_maps(structure: Structure, asm: Assembly, shapes: np.ndarray,
     model = structure.model
     W = path_elements(structure) if path is None else path
     shapes = np.asarray(shapes, dtype=float).reshape(asm.n, -1)
-    k = shapes.shape[1]
-    if W.shape[0] == 0 or W.shape[1] == 0:
-        return np.zeros((W.shape[0], 3, k, k))
-    xb = asm.L.T @ (asm.T @ shapes)  # (6 N, k), body axes
-    xe = xb[model.elem_dofs]  # (E, 12, k)
-    B = np.einsum("eak,eab,ebl->ekl", xe, _bending_kg(structure), xe, optimize=True)
     rot = np.stack([asm.body_rotation[b] for b in model.body_names])  # (B, 3, 3)
-    axis = np.einsum("eij,ej->ei", rot[model.elem_body], model.elem_axes[:, :, 0])
-    S = -0.5 * np.einsum("pe,ec,ekl->pckl", W, axis, B, optimize=True)
+    return body_second_order_maps(structure, asm.L.T @ (asm.T @ shapes), rot, W)
+
+
+def body_second_order_maps(structure: Structure, xb: np.ndarray, rotation: np.ndarray,
+                           path: np.ndarray, kg: np.ndarray | None = None) -> np.ndarray:
+    """:func:`second_order_maps` from the shapes' full nodal DOFs in body axes, xb (6 N, k),
+    and the bodies' rotations (B, 3, 3) (what the full-order references hold at every
+    step); ``kg``: :func:`bending_kg`, if already at hand."""
+    model = structure.model
+    k = xb.shape[1]
+    if path.shape[0] == 0 or path.shape[1] == 0:
+        return np.zeros((path.shape[0], 3, k, k))
+    xe = xb[model.elem_dofs]  # (E, 12, k)
+    # X_e^T k_G,e X_e by batched products: einsum's contraction search cost more than the
+    # sums for one shape (300 us against 20 us on the 48-DOF unfold).
+    B = np.matmul(xe.transpose(0, 2, 1),
+                  np.matmul(bending_kg(structure) if kg is None else kg, xe))  # (E, k, k)
+    axis = np.einsum("eij,ej->ei", rotation[model.elem_body], model.elem_axes[:, :, 0])
+    S = -0.5 * np.tensordot(path[:, :, None] * axis[None], B, axes=([1], [0]))
     return 0.5 * (S + np.swapaxes(S, -1, -2))
 
 
