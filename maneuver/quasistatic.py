@@ -278,44 +278,20 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     torque = np.zeros((nt, nq))
     mon = {"rate_ratio": np.zeros(nt), "basis_change_rate": np.zeros(nt),
            "transfer_loss": np.zeros(nt), "reference_point": np.zeros(nt, dtype=int)}
-    switches = []
     zeta_v = np.full(k, zeta)
     if eta0 is not None:
         eta[0] = eta0
     if deta0 is not None:
         deta[0] = deta0
 
-    # Every instant's modal data and forcing at once; only the recurrence and the switching
-    # are sequential. The reference set of step i is the grid point nearest q_i.
-    # Left limits where the forcing jumps on a sample (a trapezoid's acceleration, a
-    # rectangular load): each step ends on the value it reaches.
+    # Left limits where the forcing jumps on a sample: each step ends on the value it
+    # reaches (_step_data). The reference set of step i is the grid point nearest q_i.
     a_left = a if a_left is None else a_left
     load_left = load_values if load_left is None else load_left
-    jumps = not (a_left is a or np.array_equal(a_left, a)) or not (
-        load_left is load_values or np.array_equal(load_left, load_values))
     refs = _nearest(db, q)
     table = _overlap_table(db)
-    ab = base_acc
-    if project:
-        # The data of the reference set, as stored, at both ends of each step.
-        here = {f: db.data[f][refs] for f in MODE_AXIS if f != "residual"}
-        for f in PAIR_AXES:  # the coupling maps (the error estimate) and the second order
-            here[f] = db.data[f][refs]
-        if frames is not None:  # the reference set's maps, turned to each q(t)
-            for f, turn in (("point_maps", body_axes_maps), ("second_order", body_axes_pairs)):
-                here[f] = turn(turn(here[f], frames[0][refs]), frames[1], True)
-        ahead = {f: x[:-1] for f, x in here.items()}
-        wb = base_rate
-        p_rec = _forcing(here, load_values, v, a, ab, wb)
-        p_end = _forcing(ahead, load_left[1:], v[1:], a_left[1:],
-                         None if ab is None else ab[1:], None if wb is None else wb[1:])
-        w_end = ahead["omega"]
-    else:
-        here = interpolate_many(db, q, frames, orthonormal)
-        p_rec = _forcing(here, load_values, v, a, ab, base_rate)
-        p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab,
-                                                     base_rate)[1:]
-        w_end = here["omega"][1:]
+    here, p_rec, p_end, w_end = _step_data(db, q, v, a, load_values, a_left, load_left, refs,
+                                           frames, orthonormal, project, base_acc, base_rate)
     omega[:] = here["omega"]
     # omega at each step's midpoint: omega^2 is interpolated linearly, so within a cell its
     # midpoint value is the mean of the ends'.
@@ -335,29 +311,14 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         D_mid = 0.5 * (D[:-1] + D[1:])
         K_mid = 0.5 * (K[:-1] + K_end[1:])
         h = np.diff(t)
-    n_max = 0.0
-    if on_step is not None:
-        on_step(0, eta[0])
-    for i in range(nt - 1):
+
+    def step(i: int) -> tuple[np.ndarray, np.ndarray]:
         if complete:
-            eta[i + 1], deta[i + 1] = coupled_step(D_mid[i], K_mid[i], p_start[i], p_end[i],
-                                                   h[i], eta[i], deta[i])
-        else:
-            eta[i + 1], deta[i + 1] = _advance(c, i, eta[i], deta[i], f[i], fp[i])
-        if refs[i + 1] != refs[i]:
-            for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
-                ep, dep, lost, n0, n_max = _transfer(db, table[(x, y)], x, y, eta[i + 1],
-                                                     deta[i + 1], n_max)
-                frac = (n0 - (dep @ dep + db.data["omega"][x][0] ** 2 * (ep @ ep))) / n_max \
-                    if n_max > 0 else 0.0
-                if project:
-                    eta[i + 1], deta[i + 1] = ep, dep
-                switches.append((float(t[i + 1]), x, y, lost, float(frac)))
-                mon["transfer_loss"][i + 1] = max(mon["transfer_loss"][i + 1], frac)
-        if on_step is not None:
-            on_step(i + 1, eta[i + 1])
-        n_max = max(n_max, deta[i + 1] @ deta[i + 1]
-                    + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
+            return coupled_step(D_mid[i], K_mid[i], p_start[i], p_end[i], h[i], eta[i],
+                                deta[i])
+        return _advance(c, i, eta[i], deta[i], f[i], fp[i])
+
+    switches = _march(db, t, step, eta, deta, omega, refs, table, project, on_step, mon)
 
     if complete:
         eta_dd[:] = p_rec - np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
@@ -372,13 +333,81 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                                                          eta, deta)
         mon.update(error_estimate(here, pidx, eta, missed, second_order))
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
-    rate = np.max(np.abs(v), axis=1) if nq else np.zeros(nt)
+    _indicators(mon, db, q, v, omega, table, refs)
+    return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
+                    _warnings(mon, t, tolerance))
+
+
+def _march(db: Database, t: np.ndarray, step, eta: np.ndarray, deta: np.ndarray,
+           omega: np.ndarray, refs: np.ndarray, table: dict, project: bool, on_step,
+           mon: dict) -> list:
+    """The sequential part: ``eta[i + 1], deta[i + 1] = step(i)`` for every step, and at
+    each crossing of a cell midpoint the transfer to the new reference set (recorded, and
+    applied with ``project``; module docstring), the monitor's transfer loss, and
+    ``on_step``. Returns the switches (time, from, to, modal energy lost J, loss)."""
+    switches = []
+    n_max = 0.0
+    if on_step is not None:
+        on_step(0, eta[0])
+    for i in range(len(t) - 1):
+        eta[i + 1], deta[i + 1] = step(i)
+        if refs[i + 1] != refs[i]:
+            for x, y in _path(db, int(refs[i]), int(refs[i + 1])):
+                ep, dep, lost, n0, n_max = _transfer(db, table[(x, y)], x, y, eta[i + 1],
+                                                     deta[i + 1], n_max)
+                frac = (n0 - (dep @ dep + db.data["omega"][x][0] ** 2 * (ep @ ep))) / n_max \
+                    if n_max > 0 else 0.0
+                if project:
+                    eta[i + 1], deta[i + 1] = ep, dep
+                switches.append((float(t[i + 1]), x, y, lost, float(frac)))
+                mon["transfer_loss"][i + 1] = max(mon["transfer_loss"][i + 1], frac)
+        if on_step is not None:
+            on_step(i + 1, eta[i + 1])
+        n_max = max(n_max, deta[i + 1] @ deta[i + 1]
+                    + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
+    return switches
+
+
+def _indicators(mon: dict, db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray,
+                table: dict, refs: np.ndarray) -> None:
+    """The validity monitor's rate ratio, basis-change rate and reference point, into
+    ``mon`` (the transfer loss is recorded while stepping)."""
+    rate = np.max(np.abs(v), axis=1) if q.shape[1] else np.zeros(len(q))
     mon["rate_ratio"][:] = rate / omega[:, 0]
     mon["basis_change_rate"][:] = _basis_rate(db, q, v, omega, table)
     mon["reference_point"][:] = refs
 
-    return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
-                    _warnings(mon, t, tolerance))
+
+def _step_data(db: Database, q, v, a, load_values, a_left, load_left, refs: np.ndarray,
+               frames, orthonormal: bool, project: bool, base_acc, base_rate
+               ) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
+    """Every instant's modal data and forcing at once (only the recurrence and the
+    switching are sequential): the data (name -> (nt, ...)), the forcing at each instant
+    (nt, k), the forcing each step ends on (nt - 1, k; the left limit where a trapezoid's
+    acceleration or a rectangular load jumps on a sample) and omega there (nt - 1, k).
+    ``project``: the data of the reference set ``refs`` (the grid point nearest each q), as
+    stored, at both ends of each step; otherwise interpolated at each q."""
+    ab = base_acc
+    if project:
+        here = {f: db.data[f][refs] for f in MODE_AXIS if f != "residual"}
+        for f in PAIR_AXES:  # the coupling maps (the error estimate) and the second order
+            here[f] = db.data[f][refs]
+        if frames is not None:  # the reference set's maps, turned to each q(t)
+            for f, turn in (("point_maps", body_axes_maps), ("second_order", body_axes_pairs)):
+                here[f] = turn(turn(here[f], frames[0][refs]), frames[1], True)
+        ahead = {f: x[:-1] for f, x in here.items()}
+        wb = base_rate
+        p_rec = _forcing(here, load_values, v, a, ab, wb)
+        p_end = _forcing(ahead, load_left[1:], v[1:], a_left[1:],
+                         None if ab is None else ab[1:], None if wb is None else wb[1:])
+        return here, p_rec, p_end, ahead["omega"]
+    jumps = not (a_left is a or np.array_equal(a_left, a)) or not (
+        load_left is load_values or np.array_equal(load_left, load_values))
+    here = interpolate_many(db, q, frames, orthonormal)
+    p_rec = _forcing(here, load_values, v, a, ab, base_rate)
+    p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab,
+                                                 base_rate)[1:]
+    return here, p_rec, p_end, here["omega"][1:]
 
 
 def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndarray
