@@ -305,9 +305,13 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         vx = np.concatenate([base_rate, v], axis=1)
         ax = np.concatenate([base_acc, a], axis=1)
         ax_left = np.concatenate([base_acc, a_left], axis=1)
+    # The grid axes whose joints move the basis, and their columns among the rates.
+    grid_rates = tuple((d, c + vx.shape[1] - v.shape[1])
+                       for d, (c, axis) in enumerate(zip(db.joint_index, db.axes))
+                       if len(axis) > 1)
     if complete:
-        D, K = _coupling(here, zeta_v, vx, ax, load_values)
-        K_end = _coupling(here, zeta_v, vx, ax_left, load_left)[1]
+        D, K = _coupling(here, zeta_v, vx, ax, load_values, grid_rates)
+        K_end = _coupling(here, zeta_v, vx, ax_left, load_left, grid_rates)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
         K_mid = 0.5 * (K[:-1] + K_end[1:])
         h = np.diff(t)
@@ -330,7 +334,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
             eta)
     if nt > 1:
         missed = None if complete else _omitted_response(here, c, zeta_v, vx, ax, load_values,
-                                                         eta, deta)
+                                                         eta, deta, grid_rates)
         mon.update(error_estimate(here, pidx, eta, missed, second_order))
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
     _indicators(mon, db, q, v, omega, table, refs)
@@ -423,10 +427,21 @@ def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndar
 
 
 def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
-              load_values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              load_values: np.ndarray, grid_rates: tuple = ()
+              ) -> tuple[np.ndarray, np.ndarray]:
     """The complete model's damping and stiffness matrices at n instants, (n, k, k) each
     (:mod:`modal_db.inertial`): D = 2 Z Omega + sum_i q'_i G_i and
-    K = Omega^2 + sum_i q''_i A_i + sum_ij q'_i q'_j V_ij + sum_l s_l L_l."""
+    K = Omega^2 + sum_i q''_i A_i + sum_ij q'_i q'_j V_ij + sum_l s_l L_l, and the motion of
+    the basis itself along each grid axis d (``grid_rates``: (d, its column of v and a)),
+    from the Galerkin projection of the body-axes field w = Psi(q) eta
+    (docs/slews-and-sweeps.md, "The complete model"):
+
+        D += 2 q'_d Gamma_d,   K += q''_d Gamma_d + q'_d^2 (Gamma2_d + G_d Gamma_d),
+
+    Gamma_d = Psi^T M dPsi/dq_d and Gamma2_d = Psi^T M d2Psi/dq_d^2 from the stored
+    overlaps (:func:`modal_db.database.basis_rates`), G_d Gamma_d the gyroscopic operator on
+    the basis' change within the tracked modes. (The products of two different grid
+    rates are not held.)"""
     w = data["omega"]
     D = np.einsum("tk,kl->tkl", 2 * zeta * w, np.eye(w.shape[1]))
     K = np.einsum("tk,kl->tkl", w * w, np.eye(w.shape[1]))
@@ -436,6 +451,12 @@ def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
         K = K + np.einsum("ti,tj,tijkl->tkl", v, v, data["rate_stiffness"])
     if load_values.shape[1]:
         K = K + np.einsum("tl,tlkm->tkm", load_values, data["load_stiffness"])
+    if "basis_rate" in data:
+        for d, col in grid_rates:
+            g1, g2 = data["basis_rate"][:, d], data["basis_rate2"][:, d]
+            rate, acc = v[:, col, None, None], a[:, col, None, None]
+            D = D + 2 * rate * g1
+            K = K + acc * g1 + rate * rate * (g2 + data["gyro"][:, col] @ g1)
     return D, K
 
 
@@ -472,8 +493,8 @@ def _warnings(mon: dict, t: np.ndarray, tolerance: float) -> list[str]:
 
 
 def _omitted_response(here: dict, c, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
-                      load_values: np.ndarray, eta: np.ndarray, deta: np.ndarray
-                      ) -> np.ndarray:
+                      load_values: np.ndarray, eta: np.ndarray, deta: np.ndarray,
+                      grid_rates: tuple = ()) -> np.ndarray:
     """The first-order response (nt, k) of the coupling the quasistatic model leaves out:
     the complete model's D and K (:func:`_coupling`) less the quasistatic diagonal, as a
     load on the run's own state,
@@ -483,7 +504,7 @@ def _omitted_response(here: dict, c, zeta: np.ndarray, v: np.ndarray, a: np.ndar
     integrated with the run's own steps (``c``, the exact modal update), from rest. One
     term of the Born series of the complete model: its size is what the quasistatic model
     misses, to first order in the coupling."""
-    D, K = _coupling(here, zeta, v, a, load_values)
+    D, K = _coupling(here, zeta, v, a, load_values, grid_rates)
     w = here["omega"]
     idx = np.arange(w.shape[1])
     D[:, idx, idx] -= 2 * zeta * w

@@ -191,6 +191,8 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
         for e, (a, b) in enumerate(edges):  # the same alignment, guard modes untouched
             tracked_all[e, :k, :] = rotation[a].T @ tracked_all[e, :k, :]
             tracked_all[e, :, :k] = tracked_all[e, :, :k] @ rotation[b]
+        data["basis_rate"], data["basis_rate2"] = basis_rates(
+            tracked, corner_steps(edges, spec.shape), spec.axes)
         return Database(
             rotation=rotation, steps=corner_steps(edges, spec.shape), path=path,
             joints=spec.joints, turns=spec.turns,
@@ -365,6 +367,49 @@ def body_axes_pairs(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> n
     return np.matmul(Rm, flat).reshape(maps.shape)
 
 
+def basis_rates(overlaps: np.ndarray, steps: np.ndarray, axes) -> tuple[np.ndarray, np.ndarray]:
+    """The modes' change along each grid axis, from the stored overlaps C_ab = Phi_a^T M Phi_b
+    (body axes, tracked), per grid point: Gamma_d = Phi^T M dPhi/dq_d and Gamma2_d =
+    Phi^T M d2Phi/dq_d^2, (P, G, k, k) each (G grid axes; zero along an axis of one point).
+
+    Central differences of the overlaps with both neighbours (second order on an uneven
+    grid), one-sided Gamma at the grid's ends with the neighbour's Gamma2: C_a,a+1 is exact,
+    not truncated to the stored modes, so Gamma2 is Phi^T M Phi'' itself to O(dq^2). The
+    complete model's basis-motion terms (:func:`maneuver.quasistatic._coupling`)."""
+    shape = tuple(len(a) for a in axes)
+    P, G = int(np.prod(shape)), len(shape)
+    k = overlaps.shape[1] if len(overlaps) else 0
+    g1, g2 = np.zeros((P, G, k, k)), np.zeros((P, G, k, k))
+    eye = np.eye(k)
+    for d, axis in enumerate(axes):
+        if len(axis) < 2:
+            continue
+        for p in range(P):
+            idx = list(np.unravel_index(p, shape))
+            i = idx[d]
+            up = steps[p, d]
+            lo = -1
+            if i > 0:
+                idx[d] = i - 1
+                lo = steps[int(np.ravel_multi_index(idx, shape)), d]
+            if up >= 0 and lo >= 0:
+                hp, hm = axis[i + 1] - axis[i], axis[i] - axis[i - 1]
+                cp, cm = overlaps[up] - eye, overlaps[lo].T - eye
+                g1[p, d] = (hm * hm * cp - hp * hp * cm) / (hp * hm * (hp + hm))
+                g2[p, d] = 2 * (hm * cp + hp * cm) / (hp * hm * (hp + hm))
+            elif up >= 0:
+                g1[p, d] = (overlaps[up] - eye) / (axis[i + 1] - axis[i])
+            else:
+                g1[p, d] = (eye - overlaps[lo].T) / (axis[i] - axis[i - 1])
+        if len(axis) >= 3:  # the ends take their neighbour's curvature
+            for p in range(P):
+                idx = list(np.unravel_index(p, shape))
+                if idx[d] in (0, len(axis) - 1):
+                    idx[d] = 1 if idx[d] == 0 else len(axis) - 2
+                    g2[p, d] = g2[int(np.ravel_multi_index(idx, shape)), d]
+    return g1, g2
+
+
 def _corner_steps(db: Database) -> np.ndarray:
     """Edge of each grid point to its upper neighbour on each axis, (P, G), -1 where there is
     none: the stored overlap C = Phi_a^T M Phi_b of that edge has a the lower point."""
@@ -459,6 +504,9 @@ def _orthonormalised(out: dict, S: np.ndarray) -> dict:
     return out
 
 
+#: Per-point data computed on opening (:func:`basis_rates`), blended like the stored maps.
+DERIVED = ("basis_rate", "basis_rate2")
+
 #: The maps of the named points, blended in their bodies' axes with ``frames``.
 _TURNED = {"point_maps": body_axes_maps, "second_order": body_axes_pairs}
 
@@ -470,7 +518,7 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
     ``orthonormal``, the maps then made those of a mass-orthonormal basis
     (:func:`gram_correction`)."""
     out = {}
-    for k in tuple(MODE_AXIS) + tuple(PAIR_AXES):
+    for k in tuple(MODE_AXIS) + tuple(PAIR_AXES) + DERIVED:
         if k == "residual" or k not in db.data:
             continue
         arr = db.data[k]

@@ -497,16 +497,16 @@ SWEEP = {  # (case, T): (achieved, bound)
 LINEAR = {(2, 5.0): 0.0206, (2, 2.5): 0.139}
 
 # The complete model (``[slew] model = "complete"``, issue 12) on the same sweep: achieved
-# (tip, max |diff| / peak) and bounds about 1.3x. Equal to the quasistatic figures within
-# 0.1 point where the deflection is large, better at case 3, T = 5 s, and worse at T =
-# 2.5 s (0.85 % against 0.47 %). Without its centrifugal maps V that case is 0.46 %, and
-# floating-frame (the same physics on every DOF) 0.51 %: the likely cause is a basis-motion
-# term the modal model lacks (docs/slews-and-sweeps.md, "The complete model").
+# (tip, max |diff| / peak) and bounds about 1.3x. With the basis-motion terms along the
+# elbow's grid axis (modal_db.database.basis_rates) it is within 0.4 % down to T = 5 s and
+# 2.76 % at 2.5 s (the issue's 3 %), and within 0.005 points of the quasistatic model or
+# better everywhere. (Without them case 3 at 2.5 s was 0.85 %: the centrifugal softening of
+# the motion beam 2 is carried in, which those terms cancel.)
 COMPLETE_SWEEP = {
-    (2, 40.0): (0.00165, 0.0022), (2, 20.0): (0.00129, 0.0017), (2, 10.0): (0.00318, 0.0041),
-    (2, 5.0): (0.00615, 0.008), (2, 2.5): (0.0345, 0.045),
-    (3, 40.0): (0.00315, 0.0041), (3, 20.0): (0.00402, 0.0053), (3, 10.0): (0.00212, 0.0028),
-    (3, 5.0): (0.00227, 0.003), (3, 2.5): (0.0085, 0.011),
+    (2, 40.0): (0.00164, 0.0022), (2, 20.0): (0.00125, 0.0017), (2, 10.0): (0.00297, 0.0039),
+    (2, 5.0): (0.00388, 0.0051), (2, 2.5): (0.0276, 0.030),
+    (3, 40.0): (0.00317, 0.0042), (3, 20.0): (0.00407, 0.0053), (3, 10.0): (0.00223, 0.0029),
+    (3, 5.0): (0.00265, 0.0035), (3, 2.5): (0.00443, 0.0058),
 }
 
 
@@ -547,8 +547,8 @@ def test_unfold_rate_sweep(sweep_dbs, case, T):
     if case == 2 and T <= 5.0:
         # The engine sees what the linear dynamics leave out: the error is real, not noise.
         assert err >= 0.7 * achieved
-    # The error estimate (issue 12): within a factor 2 (achieved 0.51 at case 2, 5 s, and
-    # 0.62 at 2.5 s), and it warns exactly where the error passes 1 %.
+    # The error estimate (issue 12): within a factor 2 (achieved 0.79 at case 2, 5 s, and
+    # 0.74 at 2.5 s), and it warns exactly where the error passes 1 %.
     _estimate_holds(sm, err, factor=True)
 
     def variant(line: str, tag: str):
@@ -559,15 +559,14 @@ def test_unfold_rate_sweep(sweep_dbs, case, T):
     cm = variant('model = "complete"', "complete")
     cerr = _diff(cm, ex)
     assert cerr <= COMPLETE_SWEEP[(case, T)][1]
-    # The complete model's estimate lacks what it leaves out (the basis-motion terms): its
-    # warnings hold, its factor does not (0.04 % against 0.62 % at case 2, 5 s).
-    _estimate_holds(cm, cerr, factor=False)
+    # The complete model's estimate (its kinematic part alone): 1.90 % for 2.76 % at 2.5 s.
+    _estimate_holds(cm, cerr, factor=True)
     if (case, T) in LINEAR:
         lm = variant('kinematics = "linear"', "linear")
         lerr = _diff(lm, ex)
         assert 0.8 * LINEAR[(case, T)] <= lerr <= 1.3 * LINEAR[(case, T)]
         assert lerr >= 3 * err
-        _estimate_holds(lm, lerr, factor=True)  # achieved 1.00 and 1.01
+        _estimate_holds(lm, lerr, factor=True)  # achieved 1.12 and 1.03
 
 
 assert set(DURATIONS) == {T for _, T in SWEEP}
