@@ -328,14 +328,16 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         eta_dd[:] = p_rec - np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
     else:
         eta_dd[:] = p_rec - 2 * zeta_v * omega * deta - omega**2 * eta
+    # Each point's linear and second-order parts once: the outputs and the estimate use both.
+    parts = {j: point_parts(here["point_maps"][:, j], here["second_order"][:, j], eta)
+             for j in pidx}
     for name, j in zip(points, pidx):
-        elastic[name][:] = point_displacement(
-            here["point_maps"][:, j], here["second_order"][:, j] if second_order else None,
-            eta)
+        u1, u2 = parts[j]
+        elastic[name][:] = u1 + u2 if second_order else u1
     if nt > 1:
         missed = None if complete else _omitted_response(here, c, zeta_v, vx, ax, load_values,
                                                          eta, deta, grid_rates)
-        mon.update(error_estimate(here, pidx, eta, missed, second_order))
+        mon.update(error_estimate(here, parts, missed, second_order))
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
     _indicators(mon, db, q, v, omega, table, refs)
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
@@ -414,16 +416,25 @@ def _step_data(db: Database, q, v, a, load_values, a_left, load_left, refs: np.n
     return here, p_rec, p_end, here["omega"][1:]
 
 
+def point_parts(maps: np.ndarray, second: np.ndarray, eta: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """A named point's elastic displacement at n instants in its two parts, (n, 3) each, m,
+    base frame: the linear u1 = P Phi eta and the second-order u2 = eta^T S eta, from its
+    point maps (n, 6, k), its second-order maps (n, 3, k, k) (:mod:`modal_db.second_order`)
+    and eta (n, k)."""
+    return (np.einsum("tck,tk->tc", maps[:, :3], eta),
+            np.einsum("tckl,tk,tl->tc", second, eta, eta, optimize=True))
+
+
 def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndarray
                        ) -> np.ndarray:
-    """A named point's elastic displacement at n instants, (n, 3), m, base frame:
-    u = P Phi eta + eta^T S eta, from its point maps (n, 6, k), its second-order maps
-    (n, 3, k, k) (:mod:`modal_db.second_order`) or None (linear) and eta (n, k). The one
-    output map of the single run and the batch."""
-    u = np.einsum("tck,tk->tc", maps[:, :3], eta)
-    if second is not None:
-        u = u + np.einsum("tckl,tk,tl->tc", second, eta, eta, optimize=True)
-    return u
+    """A named point's elastic displacement, u1 + u2 of :func:`point_parts`, or u1 alone
+    with ``second`` None (linear outputs): the output map of the batch, the same sums as
+    the single run's."""
+    if second is None:
+        return np.einsum("tck,tk->tc", maps[:, :3], eta)
+    u1, u2 = point_parts(maps, second, eta)
+    return u1 + u2
 
 
 def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
@@ -514,7 +525,7 @@ def _omitted_response(here: dict, c, zeta: np.ndarray, v: np.ndarray, a: np.ndar
     return response_from_rest(c, f, fp)[0]
 
 
-def error_estimate(here: dict, pidx: list[int], eta: np.ndarray, missed: np.ndarray | None,
+def error_estimate(here: dict, parts: dict, missed: np.ndarray | None,
                    second_order: bool) -> dict:
     """The monitor's error estimate and its two parts, (nt,) each, fractions of each
     point's peak elastic displacement (the largest over the points):
@@ -528,18 +539,17 @@ def error_estimate(here: dict, pidx: list[int], eta: np.ndarray, missed: np.ndar
       the ratio of its terms; at 2.6 m of deflection on 10 m, r = 0.14);
     * ``error_estimate``: their sum (point by point, then the largest).
 
-    Not in it: the interpolation between grid points (measured on the shipped unfold,
-    <= 0.03 % of the peak between a 2.5 and a 10 deg grid), the basis-motion terms
-    Phi^T M dPhi/dq q' that both models leave out, and what separates the FE model from
-    the structure (beam theory, mesh): README, "The error estimate".
+    ``parts``: point index -> (u1, u2) of :func:`point_parts`. Not in it: the
+    interpolation between grid points (measured on the shipped unfold, <= 0.1 points
+    between a 2.5 and a 10 deg grid), the basis-motion products of two different grid
+    rates, and what separates the FE model from the structure (beam theory, mesh):
+    docs/slews-and-sweeps.md, "The error estimate".
     """
-    nt = eta.shape[0]
+    nt = next(iter(parts.values()))[0].shape[0] if parts else 0
     out = {"estimate_inertial": np.zeros(nt), "estimate_kinematics": np.zeros(nt),
            "error_estimate": np.zeros(nt)}
-    for j in pidx:
-        P, S = here["point_maps"][:, j, :3], here["second_order"][:, j]
-        u1 = np.einsum("tck,tk->tc", P, eta)
-        u2 = np.einsum("tckl,tk,tl->tc", S, eta, eta, optimize=True)
+    for j, (u1, u2) in parts.items():
+        P = here["point_maps"][:, j, :3]
         n1, n2 = np.linalg.norm(u1, axis=1), np.linalg.norm(u2, axis=1)
         peak = np.linalg.norm(u1 + u2 if second_order else u1, axis=1).max()
         if peak <= 0.0:

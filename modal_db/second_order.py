@@ -147,11 +147,7 @@ def body_second_order_maps(structure: Structure, xb: np.ndarray, rotation: np.nd
 
 def second_order_displacement(structure: Structure, asm: Assembly, u: np.ndarray,
                               path: np.ndarray | None = None) -> np.ndarray:
-    """u2 of every named point (P, 3), m, base frame, for reduced displacements u (n,) or
-    (nt, n) (then (nt, P, 3)): the quadratic forms of :func:`second_order_maps` with the
-    field itself as its one shape."""
-    u = np.asarray(u, dtype=float)
-    if u.ndim == 1:
-        return second_order_maps(structure, asm, u[:, None], path)[:, :, 0, 0]
-    return np.stack([second_order_maps(structure, asm, x[:, None], path)[:, :, 0, 0]
-                     for x in u])
+    """u2 of every named point (P, 3), m, base frame, for reduced displacements u (n,): the
+    quadratic forms of :func:`second_order_maps` with the field itself as its one shape."""
+    u = np.asarray(u, dtype=float).reshape(-1)
+    return second_order_maps(structure, asm, u[:, None], path)[:, :, 0, 0]
