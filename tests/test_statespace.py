@@ -26,7 +26,7 @@ from modal_db.statespace import lpv, plant_at, to_control
 ZETA = 0.02
 # The unfold held at its L (90 deg, a grid point) for 12 s while the paper's ramp (50 N in
 # 2 s, then held) acts at the tip, with 2 % modal damping. Linear outputs: the plant is the
-# linear model (its C holds the point maps; the beams' second-order kinematics, 0.4 % of the
+# linear model (its C holds the point maps; the beams' second-order kinematics, 0.6 % of the
 # peak here, are a quadratic output no state-space model has).
 HELD = """
 [slew]
