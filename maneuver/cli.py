@@ -130,7 +130,8 @@ def run_command(args) -> int:
     write_results(out, r)
     for note in scenario_notes(scen):
         print(f"note: {note}")
-    print(f"{scen.name}: {args.method}, {len(r.t)} steps over {r.t[-1]:g} s")
+    model = f" ({r.attrs['model']} model)" if "model" in r.attrs else ""
+    print(f"{scen.name}: {args.method}{model}, {len(r.t)} steps over {r.t[-1]:g} s")
     for p, u in r.elastic.items():
         mag = np.linalg.norm(u, axis=1)
         i = int(np.argmax(mag))

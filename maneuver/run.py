@@ -496,6 +496,8 @@ def _results(p: _Plan, m: _Motion) -> SlewResults:
         monitor["base_pose"] = bm.q
     p.attrs["warnings"] = "\n".join(m.warnings)
     p.attrs["tolerance"] = p.slew.tolerance
+    p.attrs["model"] = p.slew.model
+    p.attrs["kinematics"] = p.slew.kinematics
     return SlewResults(t=t, joints=tuple(j.name for j in p.scen.movable), q=q, qd=p.v,
                        qdd=p.a, eta=m.eta, elastic=m.elastic, total=total,
                        torque=tau_rigid + tau_el, torque_rigid=tau_rigid, monitor=monitor,

@@ -294,7 +294,7 @@ class Slew:
     damping_ratio: float = 0.0
     transfer: str = "interpolate"
     basis: str = "blended"
-    model: str = "quasistatic"
+    model: str = "complete"
     kinematics: str = "second-order"
     tolerance: float = 0.01
 
@@ -377,6 +377,19 @@ def _duration(rd: Reader, tbl, path: str) -> float:
     return T
 
 
+def default_model(scen: Scenario, transfer: str = "interpolate") -> str:
+    """``[slew] model`` when the scenario does not set it: "complete" (issue 12: on every
+    measured slew at least as accurate as "quasistatic" at the outputs, see the README's
+    reference table), except where the complete model is not available: a body given as
+    exported matrices (its geometric stiffness is not known from K and M) or
+    ``transfer = "project"``; there the paper's quasistatic model."""
+    from modal_db.specs import MatricesSpec
+
+    if transfer == "project" or any(isinstance(b, MatricesSpec) for b in scen.bodies):
+        return "quasistatic"
+    return "complete"
+
+
 def parse_slew(scen: Scenario, structure=None) -> Slew:
     """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables.
     Shaped moves are tuned to the structure's modes (:func:`maneuver.shaping.tune`; the
@@ -400,7 +413,8 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
     transfer = rd.string(t, "transfer", "slew", default="interpolate",
                          choices=("interpolate", "project"))
     basis = rd.string(t, "basis", "slew", default="blended", choices=BASES)
-    model = rd.string(t, "model", "slew", default="quasistatic", choices=MODELS)
+    model = rd.string(t, "model", "slew", default=default_model(scen, transfer),
+                      choices=MODELS)
     kinematics = rd.string(t, "kinematics", "slew", default="second-order",
                            choices=KINEMATICS)
     tolerance = rd.number(t, "tolerance", "slew", default=0.01, positive=True)

@@ -225,6 +225,9 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
 
     st = build_structure(scen)
     slew = parse_slew(scen, st)
+    if "model" not in scen.extra["slew"]:
+        # The batch integrator carries the quasistatic model only: a sweep's default.
+        slew = replace(slew, model="quasistatic")
     if slew.model != "quasistatic":
         raise ScenarioError(scen.path, "slew.model", "'quasistatic' for a sweep (the complete "
                             "model is not built for batches)", slew.model)

@@ -339,19 +339,22 @@ def test_exudyn_results_have_the_common_layout(unfold_runs, tmp_path, capsys):
 
 
 def _shipped(tmp_path: Path, name: str):
-    """System modes (on a database built here) and Exudyn on a shipped scenario."""
+    """System modes (on a database built here; the default, complete model) and Exudyn on a
+    shipped scenario."""
     p = Path(shutil.copy(SCENARIOS / name, tmp_path / name))
     build_database(p, tmp_path / "db.h5", workers=2, progress=False)
     scen = load_scenario(p)
-    return (run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET),
-            run_slew(scen, "exudyn", **QUIET))
+    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
+    assert sm.attrs["model"] == "complete"
+    return sm, run_slew(scen, "exudyn", **QUIET)
 
 
-def _complete(tmp_path: Path, name: str):
-    """The same system-modes run with ``[slew] model = "complete"`` (after :func:`_shipped`,
-    on its database)."""
-    text = (tmp_path / name).read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
-    p = tmp_path / f"complete_{name}"
+def _quasistatic(tmp_path: Path, name: str):
+    """The same system-modes run with ``[slew] model = "quasistatic"``, the paper's model
+    (after :func:`_shipped`, on its database)."""
+    text = (tmp_path / name).read_text().replace("[slew]\n", "[slew]\nmodel = \"quasistatic\"\n",
+                                                 1)
+    p = tmp_path / f"quasistatic_{name}"
     p.write_text(text)
     return run_slew(load_scenario(p), "system-modes", str(tmp_path / "db.h5"), **QUIET)
 
@@ -359,56 +362,78 @@ def _complete(tmp_path: Path, name: str):
 def test_fast_unfold_shows_what_the_linear_models_miss(tmp_path):
     # Rate ratio 0.3, 2.4 m of tip deflection on 10 m: system modes were 12.5 % of the peak
     # from the engine with linear outputs (issue 10 measured 14 % at 2.5 s), the beams'
-    # foreshortening; with the second-order kinematics (the default) 1.86 %, the torque
-    # 1.98 %. A band, not a bound: the test fails if the engine stopped seeing the
-    # nonlinear dynamics left (error too small) or if the system-modes model got worse.
-    # The error estimate says 1.77 % (a warning at the 1 % tolerance).
-    sm, ex = _shipped(tmp_path, "l_beam_unfold_fast.toml")
-    err = _diff(sm, ex)
+    # foreshortening; with the second-order kinematics (the default) the quasistatic model
+    # is 1.86 % (torque 1.98 %), the complete model (the default) 1.45 % (torque 2.23 %).
+    # A band for the quasistatic model, not a bound: the test fails if the engine stopped
+    # seeing the nonlinear dynamics left (error too small) or if the model got worse.
+    # Bounds about 1.3x for the complete model. The error estimates: 2.2 % (quasistatic)
+    # and 1.56 % (complete), both a warning at the 1 % tolerance.
+    cm, ex = _shipped(tmp_path, "l_beam_unfold_fast.toml")
+    sm = _quasistatic(tmp_path, "l_beam_unfold_fast.toml")
+    err, cerr = _diff(sm, ex), _diff(cm, ex)
+    print(f"fast unfold: quasistatic {err:.4%} / {_torque_diff(sm, ex):.4%}, complete "
+          f"{cerr:.4%} / {_torque_diff(cm, ex):.4%}, estimates "
+          f"{sm.monitor['error_estimate'].max():.4%} {cm.monitor['error_estimate'].max():.4%}")
     assert 0.014 <= err <= 0.024
     assert _torque_diff(sm, ex) <= 0.025
     _estimate_holds(sm, err, factor=True)
+    assert cerr <= 0.019
+    assert _torque_diff(cm, ex) <= 0.029
+    _estimate_holds(cm, cerr, factor=True)
 
 
 def test_two_link_arm_against_exudyn(tmp_path):
-    # Rate ratio 0.02: system modes 1.01 % of the peak from the engine. It was 3.35 % while
-    # the point maps were blended in the base frame across the 30 deg shoulder grid that
-    # turns them (a rotating vector blended linearly shrinks by cos(15 deg) at mid-cell);
-    # they are now blended in body axes (issue 12). The torques (achieved 3.6 % and 6.15 %)
-    # are the elbow grid's interpolation of changing shapes. Bounds 1.3 %, 4.5 % and 7 %.
-    sm, ex = _shipped(tmp_path, "two_link_arm.toml")
+    # Rate ratio 0.02: system modes 0.96 % of the peak from the engine (complete model, the
+    # default), 1.01 % with the quasistatic model. It was 3.35 % while the point maps were
+    # blended in the base frame across the 30 deg shoulder grid that turns them (a rotating
+    # vector blended linearly shrinks by cos(15 deg) at mid-cell); they are now blended in
+    # body axes (issue 12). The torques (achieved 3.6 % and 6.15 % quasistatic, 3.6 % and
+    # 6.3 % complete) are the elbow grid's interpolation of changing shapes. Bounds about
+    # 1.2-1.3x.
+    cm, ex = _shipped(tmp_path, "two_link_arm.toml")
+    sm = _quasistatic(tmp_path, "two_link_arm.toml")
+    print(f"two-link arm: quasistatic {_diff(sm, ex):.4%} / {_torque_diff(sm, ex, 0):.4%} / "
+          f"{_torque_diff(sm, ex, 1):.4%}, complete {_diff(cm, ex):.4%} / "
+          f"{_torque_diff(cm, ex, 0):.4%} / {_torque_diff(cm, ex, 1):.4%}")
     assert _diff(sm, ex) <= 0.013
     assert _torque_diff(sm, ex, 0) <= 0.045
-    assert _torque_diff(sm, ex, 1) <= 0.07
-    # The complete model (issue 12): 0.93 % of the peak; bound 1.2 %.
-    assert _diff(_complete(tmp_path, "two_link_arm.toml"), ex) <= 0.012
+    assert _torque_diff(sm, ex, 1) <= 0.075
+    assert _diff(cm, ex) <= 0.012
+    assert _torque_diff(cm, ex, 0) <= 0.045
+    assert _torque_diff(cm, ex, 1) <= 0.075
 
 
 @pytest.fixture(scope="module")
 def arm3d_runs(tmp_path_factory):
     d = tmp_path_factory.mktemp("arm3d")
-    return _shipped(d, "arm_3d_slew.toml") + (_complete(d, "arm_3d_slew.toml"),)
+    cm, ex = _shipped(d, "arm_3d_slew.toml")
+    return _quasistatic(d, "arm_3d_slew.toml"), ex, cm
 
 
 def test_spatial_arm_against_exudyn(arm3d_runs):
     # The shipped 3D slew (yaw shoulder, pitch elbow, payload off the link's axis; rate
-    # ratio 0.014): system modes against the 3D engine. Achieved 1.13 % (tip) and 1.91 %
-    # (elbow point) of the peak, torques 0.82 % (shoulder) and 5.7 % (elbow, whose peak is a
-    # third of the shoulder's). Most of it is the database's 10 deg elbow grid: the elbow
-    # changes the shapes, and linear interpolation of them costs 0.68 % of the tip and 4.4 %
-    # of the elbow torque against a 2.5 deg grid (the shoulder grid costs nothing: it only
-    # turns the arm, test_maneuver.py). Bounds about 1.25x the achieved.
+    # ratio 0.014): system modes against the 3D engine. Quasistatic model: achieved 1.13 %
+    # (tip) and 1.91 % (elbow point) of the peak, torques 0.82 % (shoulder) and 5.7 % (elbow,
+    # whose peak is a third of the shoulder's). Most of it is the database's 10 deg elbow
+    # grid: the elbow changes the shapes, and linear interpolation of them costs 0.68 % of
+    # the tip and 4.4 % of the elbow torque against a 2.5 deg grid (the shoulder grid costs
+    # nothing: it only turns the arm, test_maneuver.py). Bounds about 1.25x the achieved.
     sm, ex, cm = arm3d_runs
+    print(f"3D arm: quasistatic {_diff(sm, ex, 'tip'):.4%} {_diff(sm, ex, 'elbow'):.4%} "
+          f"{_torque_diff(sm, ex, 0):.4%} {_torque_diff(sm, ex, 1):.4%}; complete "
+          f"{_diff(cm, ex, 'tip'):.4%} {_diff(cm, ex, 'elbow'):.4%} "
+          f"{_torque_diff(cm, ex, 0):.4%} {_torque_diff(cm, ex, 1):.4%}")
     assert np.abs(ex.elastic["tip"][:, 2]).max() > 0.2 * _peak(ex)  # it leaves the plane
     assert _diff(sm, ex, "tip") <= 0.014
     assert _diff(sm, ex, "elbow") <= 0.024
     assert _torque_diff(sm, ex, 0) <= 0.010
     assert _torque_diff(sm, ex, 1) <= 0.07
-    # The complete model (issue 12): achieved 0.70 % (tip) and 0.95 % (elbow), the elbow
-    # torque 4.6 %; bounds 1.25x.
+    # The complete model (issue 12, the default): achieved 0.69 % (tip) and 1.09 % (elbow),
+    # the elbow torque 4.7 %; bounds 1.25x.
     assert _diff(cm, ex, "tip") <= 0.0088
-    assert _diff(cm, ex, "elbow") <= 0.012
-    assert _torque_diff(cm, ex, 1) <= 0.058
+    assert _diff(cm, ex, "elbow") <= 0.014
+    assert _torque_diff(cm, ex, 0) <= 0.010
+    assert _torque_diff(cm, ex, 1) <= 0.059
 
 
 def test_spatial_arm_choice_is_converged(arm3d_runs):
@@ -458,16 +483,20 @@ def test_spacecraft_free_base_against_exudyn(tmp_path):
     # against it: achieved 0.33 % (antenna) and 0.31 % (array tip) of the peak, torques
     # 0.18 % and 0.23 %; bounds about 1.3x. It was 2.9 % and 1.5 % before the database held
     # the base's angular velocity products with itself and the joint rates (issue 12,
-    # ``base_rate_influence``). The complete model gives the same figures (the slew is
+    # ``base_rate_influence``). The quasistatic model gives the same figures (the slew is
     # slow). The fitted base pose equals the rigid tree's momentum-conserving pose to 8e-5
     # of its motion at most (1e-6 m / 6e-6 rad of 0.07 m / 0.08 rad): the elastic motion
     # carries no momentum in either model. Bound 1.5e-4.
     sm, ex = _shipped(tmp_path, "spacecraft_array_slew.toml")
+    qs = _quasistatic(tmp_path, "spacecraft_array_slew.toml")
+    print(f"spacecraft: complete {_diff(sm, ex, 'antenna'):.4%} {_diff(sm, ex, 'array_tip'):.4%}"
+          f", quasistatic {_diff(qs, ex, 'antenna'):.4%} {_diff(qs, ex, 'array_tip'):.4%}")
     assert _diff(sm, ex, "antenna") <= 0.0043
     assert _diff(sm, ex, "array_tip") <= 0.0041
     assert _torque_diff(sm, ex, 0) <= 2.4e-3
     assert _torque_diff(sm, ex, 1) <= 3e-3
-    assert _diff(_complete(tmp_path, "spacecraft_array_slew.toml"), ex, "antenna") <= 0.0043
+    assert _diff(qs, ex, "antenna") <= 0.0043
+    assert _diff(qs, ex, "array_tip") <= 0.0041
     bs, bx = sm.monitor["base_pose"], ex.monitor["base_pose"]
     for k in (0, 1, 5):
         moved = np.abs(bs[:, k]).max()
@@ -539,8 +568,22 @@ def sweep_dbs(tmp_path_factory):
 def test_unfold_rate_sweep(sweep_dbs, case, T):
     d, dbs = sweep_dbs
     scen = load_scenario(unfold_variant(d, T, case))
-    sm = run_slew(scen, "system-modes", str(dbs[case]), **QUIET)
     ex = run_slew(scen, "exudyn", **QUIET)
+
+    def variant(line: str, tag: str):
+        text = scen.path.read_text().replace("[slew]\n", f"[slew]\n{line}\n", 1)
+        path = d / f"{tag}_{case}_{T:g}.toml"
+        path.write_text(text)
+        return run_slew(load_scenario(path), "system-modes", str(dbs[case]), **QUIET)
+    # The default, complete model.
+    cm = run_slew(scen, "system-modes", str(dbs[case]), **QUIET)
+    assert cm.attrs["model"] == "complete"
+    cerr = _diff(cm, ex)
+    assert cerr <= COMPLETE_SWEEP[(case, T)][1], cerr
+    # Its estimate (the kinematic part alone): 1.90 % for 2.76 % at 2.5 s.
+    _estimate_holds(cm, cerr, factor=True)
+    # The paper's quasistatic model.
+    sm = variant('model = "quasistatic"', "quasistatic")
     achieved, bound = SWEEP[(case, T)]
     err = _diff(sm, ex)
     assert err <= bound, err
@@ -550,19 +593,8 @@ def test_unfold_rate_sweep(sweep_dbs, case, T):
     # The error estimate (issue 12): within a factor 2 (achieved 0.79 at case 2, 5 s, and
     # 0.74 at 2.5 s), and it warns exactly where the error passes 1 %.
     _estimate_holds(sm, err, factor=True)
-
-    def variant(line: str, tag: str):
-        text = scen.path.read_text().replace("[slew]\n", f"[slew]\n{line}\n", 1)
-        path = d / f"{tag}_{case}_{T:g}.toml"
-        path.write_text(text)
-        return run_slew(load_scenario(path), "system-modes", str(dbs[case]), **QUIET)
-    cm = variant('model = "complete"', "complete")
-    cerr = _diff(cm, ex)
-    assert cerr <= COMPLETE_SWEEP[(case, T)][1]
-    # The complete model's estimate (its kinematic part alone): 1.90 % for 2.76 % at 2.5 s.
-    _estimate_holds(cm, cerr, factor=True)
     if (case, T) in LINEAR:
-        lm = variant('kinematics = "linear"', "linear")
+        lm = variant('model = "quasistatic"\nkinematics = "linear"', "linear")
         lerr = _diff(lm, ex)
         assert 0.8 * LINEAR[(case, T)] <= lerr <= 1.3 * LINEAR[(case, T)]
         assert lerr >= 3 * err

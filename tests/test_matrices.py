@@ -127,12 +127,14 @@ def test_own_matrices_reproduce_the_slew(tmp_path):
     unfold itself: every output point's elastic displacement and the joint torque, max
     |difference| / peak. Bound 1e-10: each builds its own database from the same matrix
     entries, summed in the same order (0 seen; the issue asks that the slew be reproduced).
-    Linear outputs in both: exported matrices hold no elements, so B2's foreshortening is
-    not in the matrices run's second-order outputs (README)."""
+    Linear outputs and the quasistatic model in both: exported matrices hold no elements, so
+    B2's foreshortening and geometric stiffness are not known to the matrices run (README;
+    its default model is the quasistatic one)."""
     orig, new = scenario_with_matrices(tmp_path, "l_beam_unfold.toml", "B2")
     for scen in (orig, new):
         text = Path(scen).read_text()
-        Path(scen).write_text(text.replace("[slew]\n", "[slew]\nkinematics = \"linear\"\n", 1))
+        Path(scen).write_text(text.replace("[slew]\n", "[slew]\nkinematics = \"linear\"\n"
+                                           "model = \"quasistatic\"\n", 1))
     for scen, out in ((orig, "a.h5"), (new, "b.h5")):
         assert maneuver(["run", str(scen), "-o", str(tmp_path / out), "--fps", "0"]) == 0
     worst = 0.0

@@ -254,14 +254,16 @@ def test_spinup_against_exudyn(tmp_path, kane_db, W):
     # Exudyn's step: 2.5 ms (its Newton iteration does not follow the 13 ms grid at W = 2).
     ex = run_slew(scen, "exudyn", **QUIET, engine_options={"step": 0.0025})
     ff = run_slew(scen, "floating-frame", **QUIET)
-    sm = run_slew(scen, "system-modes", str(kane_db), **QUIET)
+    # The complete model is the default; the quasistatic one is asked for.
+    cm = run_slew(scen, "system-modes", str(kane_db), **QUIET)
+    text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"quasistatic\"\n", 1)
+    quasi_path = tmp_path / "quasistatic.toml"
+    quasi_path.write_text(text)
+    sm = run_slew(load_scenario(quasi_path), "system-modes", str(kane_db), **QUIET)
+    assert cm.attrs["model"] == "complete" and sm.attrs["model"] == "quasistatic"
     _, ff_bound, sm_achieved, sm_bound = SPIN[W]
     assert _error(ff, ex, slew) <= ff_bound
     assert _error(sm, ex, slew) <= sm_bound
-    text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
-    complete_path = tmp_path / "complete.toml"
-    complete_path.write_text(text)
-    cm = run_slew(load_scenario(complete_path), "system-modes", str(kane_db), **QUIET)
     assert _error(cm, ex, slew) <= COMPLETE[W]
     if W == 6.0:
         # The radial foreshortening, -1/2 int w'^2: 3.3 % of the peak at W = 6 in the engine

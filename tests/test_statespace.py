@@ -27,13 +27,16 @@ ZETA = 0.02
 # The unfold held at its L (90 deg, a grid point) for 12 s while the paper's ramp (50 N in
 # 2 s, then held) acts at the tip, with 2 % modal damping. Linear outputs: the plant is the
 # linear model (its C holds the point maps; the beams' second-order kinematics, 0.6 % of the
-# peak here, are a quadratic output no state-space model has).
+# peak here, are a quadratic output no state-space model has). The quasistatic model: the
+# complete one (the default) adds the load's geometric stiffness, a product of input and
+# state (bilinear, 7e-6 of the peak here) that no LTI plant holds.
 HELD = """
 [slew]
 duration = 12.0
 damping_ratio = 0.02
 loads = ["ramp"]
 kinematics = "linear"
+model = "quasistatic"
 
 [[slew.joints.elbow]]
 type = "hold"

@@ -43,7 +43,10 @@ def _single(scenario_path, tmp_path, T, profile, method="system-modes"):
     T = float(T)
     text = scenario_path.read_text()
     text = text[:text.index("[slew]")] + (
-        f'[slew]\nduration = {T + SETTLE!r}\n\n[[slew.joints.elbow]]\ntype = "move"\n'
+        # The batch carries the quasistatic model (a sweep's default); a run's default is
+        # the complete one.
+        f'[slew]\nduration = {T + SETTLE!r}\nmodel = "quasistatic"\n\n'
+        f'[[slew.joints.elbow]]\ntype = "move"\n'
         f'to_deg = 0.0\nduration = {T!r}\nprofile = "{profile}"\n')
     path = tmp_path / f"single_{profile}_{T:.6g}.toml"
     path.write_text(text)
