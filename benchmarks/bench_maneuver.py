@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from maneuver.fullorder import integrate_full_order  # noqa: E402
 from maneuver.quasistatic import integrate_system_modes  # noqa: E402
-from maneuver.run import time_grid  # noqa: E402
+from maneuver.run import time_grid, top_frequency  # noqa: E402
 from maneuver.slew import parse_slew  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
@@ -53,7 +53,7 @@ def setup(name: str, tmp: Path):
     slew = parse_slew(scen)
     f_max = system_modes(assemble(st, scen.q0), db.modes).frequencies_hz.max()
     steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
-    t_s = time_grid(slew, [], min(steps), None)
+    t_s = time_grid(slew, [], min(steps), None, f_top=top_frequency(db))
     t_f = time_grid(slew, [], None, f_max)
     return scen, st, db, slew, t_s, t_f, t_db
 

@@ -222,7 +222,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            orthonormal: bool = False, complete: bool = False,
                            base_rate: np.ndarray | None = None,
                            second_order: bool = True,
-                           tolerance: float = TOLERANCE) -> ModalRun:
+                           tolerance: float = TOLERANCE, cubic: bool = False) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -261,6 +261,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     second_order : the points' displacement with the second-order kinematics of the beams
         (``[slew] kinematics``, :func:`point_displacement`)
     tolerance : the error estimate's warning level, a fraction of the peak
+    cubic : the data interpolated by the cubic Hermite stencil of the grid
+        (:func:`modal_db.database.stencil_many`, ``[slew] interpolation = "cubic"``) instead
+        of multilinearly in the cell; with ``transfer = "interpolate"`` only
     """
     if transfer not in ("interpolate", "project"):
         raise ValueError("transfer must be 'interpolate' or 'project'")
@@ -291,10 +294,12 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     refs = _nearest(db, q)
     table = _overlap_table(db)
     here, p_rec, p_end, w_end = _step_data(db, q, v, a, load_values, a_left, load_left, refs,
-                                           frames, orthonormal, project, base_acc, base_rate)
+                                           frames, orthonormal, project, base_acc, base_rate,
+                                           cubic)
     omega[:] = here["omega"]
-    # omega at each step's midpoint: omega^2 is interpolated linearly, so within a cell its
-    # midpoint value is the mean of the ends'.
+    # omega at each step's midpoint: the mean of the ends' omega^2 (exact within a cell
+    # where omega^2 is interpolated linearly; second order in the step, as the update
+    # itself, with the cubic stencil).
     w_mid = np.sqrt(0.5 * (omega[:-1] ** 2 + w_end**2))
     c = modal_step(w_mid, zeta_v, np.diff(t)[:, None]) if nt > 1 else None
     p_start = p_rec[:-1]
@@ -385,8 +390,8 @@ def _indicators(mon: dict, db: Database, q: np.ndarray, v: np.ndarray, omega: np
 
 
 def _step_data(db: Database, q, v, a, load_values, a_left, load_left, refs: np.ndarray,
-               frames, orthonormal: bool, project: bool, base_acc, base_rate
-               ) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
+               frames, orthonormal: bool, project: bool, base_acc, base_rate,
+               cubic: bool = False) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
     """Every instant's modal data and forcing at once (only the recurrence and the
     switching are sequential): the data (name -> (nt, ...)), the forcing at each instant
     (nt, k), the forcing each step ends on (nt - 1, k; the left limit where a trapezoid's
@@ -409,7 +414,7 @@ def _step_data(db: Database, q, v, a, load_values, a_left, load_left, refs: np.n
         return here, p_rec, p_end, ahead["omega"]
     jumps = not (a_left is a or np.array_equal(a_left, a)) or not (
         load_left is load_values or np.array_equal(load_left, load_values))
-    here = interpolate_many(db, q, frames, orthonormal)
+    here = interpolate_many(db, q, frames, orthonormal, cubic)
     p_rec = _forcing(here, load_values, v, a, ab, base_rate)
     p_end = p_rec[1:] if not jumps else _forcing(here, load_left, v, a_left, ab,
                                                  base_rate)[1:]

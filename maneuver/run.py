@@ -6,9 +6,13 @@ Choices written down:
   define loads for the transient study; a slew does not apply them unless asked).
 * The time step: every slew and load breakpoint on the grid; at least 200 steps per move; the
   joint angle changes by at most a tenth of the database's grid step per step (so the
-  switching and interpolation see every cell); 10 steps per shortest load feature. The
-  full-order references also put 20 steps in the period of the highest mode the database
-  retains, because Newmark, unlike the exact modal update, needs them.
+  switching and interpolation see every cell); 10 steps per shortest load feature; system
+  modes 2 steps per period of the highest tracked mode (Nyquist: the exact update takes
+  the forcing linear between samples, and the error of that, periodic in the step, is
+  resonant with a mode whose period is the step: 0.62 % of the peak on the shipped
+  two-link arm, whose second mode passes 1/dt = 56 Hz, 0.0003 % at 2 steps per period of
+  its fourth). The full-order references put 20 steps in the period of the highest mode
+  the database retains, because Newmark, unlike the exact modal update, needs them.
 * Without ``--db``, the database is ``<scenario>.db.h5`` next to the scenario
   (:func:`modal_db.build.default_output`): reused when it was built for this structure and
   complete, completed when it is partial, and refused (with a message) when it belongs to
@@ -52,11 +56,12 @@ def slew_loads(scen: Scenario, slew: Slew):
 
 
 def grid_plan(slew: Slew, load_breaks: list[float], grid_step: float | None,
-              f_max: float | None, rate: float | None = None
+              f_max: float | None, rate: float | None = None, f_top: float | None = None
               ) -> tuple[float, list[float], int]:
     """The time grid's step dt (s), the gaps between breakpoints (s) and the number of
     samples, by the rules in the module docstring, without building it. ``rate``: the
-    slew's peak joint rate (rad/s) if known."""
+    slew's peak joint rate (rad/s) if known; ``f_max`` (Hz): 20 steps per its period (the
+    full-order references); ``f_top`` (Hz, the highest tracked mode): 2 (system modes)."""
     moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
     dt = slew.duration / 200.0
     if moves:
@@ -75,16 +80,25 @@ def grid_plan(slew: Slew, load_breaks: list[float], grid_step: float | None,
             dt = min(dt, min(lgaps) / 10.0)
     if f_max:
         dt = min(dt, 1.0 / (20.0 * f_max))
+    if f_top:
+        dt = min(dt, 1.0 / (2.0 * f_top))
     return dt, gaps, sum(max(1, math.ceil(g / dt - 1e-9)) for g in gaps) + 1
+
+
+def top_frequency(db) -> float | None:
+    """The highest tracked frequency anywhere on the database's grid (Hz), None if it holds
+    no modes: the system-modes time step's Nyquist bound (module docstring)."""
+    w = db.data["omega"]
+    return float(w.max()) / (2 * math.pi) if w.size else None
 
 
 def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
               f_max: float | None, source=None, count_only: bool = False,
-              rate: float | None = None) -> np.ndarray:
+              rate: float | None = None, f_top: float | None = None) -> np.ndarray:
     """Time samples (s) of :func:`grid_plan`; more than ``MAX_TIME_SAMPLES`` is a
     ScenarioError naming ``source`` (checked before allocating; ``count_only``: only that
     check, returning an empty array)."""
-    dt, gaps, count = grid_plan(slew, load_breaks, grid_step, f_max, rate)
+    dt, gaps, count = grid_plan(slew, load_breaks, grid_step, f_max, rate, f_top)
     if count > MAX_TIME_SAMPLES:
         moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
         shortest = min(moves) if moves else slew.duration
@@ -331,7 +345,8 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
         attrs["database"] = str(db.path)
         attrs["database_hash"] = db.structure_hash
         steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
-        t = time_grid(slew, load_breaks, min(steps) if steps else None, None, scen.path)
+        t = time_grid(slew, load_breaks, min(steps) if steps else None, None, scen.path,
+                      f_top=top_frequency(db))
     else:
         if slew.damping_ratio:
             raise rd.fail("slew.damping_ratio", f"0 for --method {method} (modal damping is "
@@ -417,7 +432,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                  a_left=p.slew.left_accelerations(t, p.a), load_left=left,
                                  orthonormal=ortho, complete=p.slew.model == "complete",
                                  second_order=p.slew.kinematics == "second-order",
-                                 tolerance=p.slew.tolerance)
+                                 tolerance=p.slew.tolerance,
+                                 cubic=p.slew.interpolation == "cubic")
     frames = None
     if len(p.keep):
         try:

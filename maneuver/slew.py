@@ -62,6 +62,10 @@ BASES = ("blended", "orthonormal")
 #: with the inertial coupling maps of :mod:`modal_db.inertial` (issue 12).
 MODELS = ("quasistatic", "complete")
 
+#: ``[slew] interpolation``: the database's data between grid points, multilinear in the
+#: cell or by the grid's cubic Hermite stencil (:func:`modal_db.database.stencil_many`).
+INTERPOLATIONS = ("linear", "cubic")
+
 #: ``[slew] kinematics``: the named points' displacement with the beams' second-order
 #: kinematics (their foreshortening, :mod:`modal_db.second_order`) or linear in the modes.
 KINEMATICS = ("second-order", "linear")
@@ -297,6 +301,7 @@ class Slew:
     model: str = "complete"
     kinematics: str = "second-order"
     tolerance: float = 0.01
+    interpolation: str = "linear"
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -402,7 +407,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
     rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits",
-                         "basis", "model", "kinematics", "tolerance"))
+                         "basis", "model", "kinematics", "tolerance", "interpolation"))
     duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
@@ -431,6 +436,11 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
                               "K and M)", model)
     if model == "complete" and transfer == "project":
         raise rd.fail("slew.transfer", "\"interpolate\" with model = \"complete\"", transfer)
+    interpolation = rd.string(t, "interpolation", "slew", default="linear",
+                              choices=INTERPOLATIONS)
+    if interpolation == "cubic" and (transfer == "project" or basis == "orthonormal"):
+        raise rd.fail("slew.interpolation", "\"linear\" with transfer = \"project\" or basis "
+                      "= \"orthonormal\" (both work on the cell's corners)", interpolation)
     joints_t = rd.table(t, "joints", "slew")
     names = [j.name for j in scen.movable]
     for name in joints_t:
@@ -451,7 +461,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
     slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis, model,
-                kinematics, tolerance)
+                kinematics, tolerance, interpolation)
     if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
         if structure is None:
             from modal_db.structure import build_structure

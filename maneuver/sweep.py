@@ -268,7 +268,7 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
                family: list[tuple[str, float, Slew]]) -> SweepResult:
     """Integrate a family of slews (:meth:`Sweep.family`) on database ``db`` in batches and
     measure each (module docstring)."""
-    from .run import check_within_grid, time_grid
+    from .run import check_within_grid, time_grid, top_frequency
 
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     steps = [float(np.min(np.abs(np.diff(ax)))) for ax in db.axes if len(ax) > 1]
@@ -277,8 +277,9 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
     rates = {g: float(np.max(base.max_rate())) if base.scripts else 0.0
              for g, (base, _, _) in enumerate(groups)}
     member_group = {i: g for g, (_, _, members) in enumerate(groups) for i in members}
+    f_top = top_frequency(db)
     grids = [time_grid(s, load_breaks, min(steps) if steps else None, None, scen.path,
-                       rate=rates[member_group[i]] / f[i])
+                       rate=rates[member_group[i]] / f[i], f_top=f_top)
              for i, (_, _, s) in enumerate(family)]
     grouping = (groups, f, member_group)
     rows = []

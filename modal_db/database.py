@@ -319,6 +319,75 @@ def locate_many(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return lo, frac, corners, weights
 
 
+def _node_slopes(axis: np.ndarray) -> np.ndarray:
+    """The derivative at each node of the function sampled on ``axis`` (n,) as weights on
+    the samples, (n, n): three-point, second order on an uneven grid (centred inside,
+    one-sided at the ends; the secant for two nodes)."""
+    n = len(axis)
+    S = np.zeros((n, n))
+    if n == 2:
+        S[:, 0], S[:, 1] = -1.0 / (axis[1] - axis[0]), 1.0 / (axis[1] - axis[0])
+        return S
+    h = np.diff(axis)
+    for j in range(1, n - 1):
+        hm, hp = h[j - 1], h[j]
+        S[j, j - 1:j + 2] = (-hp / (hm * (hm + hp)), (hp - hm) / (hm * hp),
+                             hm / (hp * (hm + hp)))
+    h1, h2 = h[0], h[1]
+    S[0, :3] = (-(2 * h1 + h2) / (h1 * (h1 + h2)), (h1 + h2) / (h1 * h2),
+                -h1 / (h2 * (h1 + h2)))
+    h1, h2 = h[-1], h[-2]
+    S[-1, -3:] = (h1 / (h2 * (h1 + h2)), -(h1 + h2) / (h1 * h2),
+                  (2 * h1 + h2) / (h1 * (h1 + h2)))
+    return S
+
+
+def stencil_many(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Grid points (flat indices, (n, 4^G)) and weights (n, 4^G) of the cubic Hermite
+    interpolation at q (n, nq) rad: on each axis, in the cell [x_i, x_i+1] of width h at
+    fraction s, the cubic through f_i and f_i+1 with the slopes m of the three-point
+    differences at the two nodes (:func:`_node_slopes`),
+
+        f(s) = h00 f_i + h01 f_i+1 + h (h10 m_i + h11 m_i+1),
+        h00 = 2s^3 - 3s^2 + 1, h01 = -2s^3 + 3s^2, h10 = s^3 - 2s^2 + s, h11 = s^3 - s^2,
+
+    (Catmull-Rom on an even grid: third order in h, C1 across the nodes), a tensor product
+    over the axes. The weights sum to 1 and are those of the samples i-1 ... i+2 (fewer on
+    axes of two or three points, where the unused slots get weight 0). An axis of one point
+    takes it whole. Out-of-grid q raises as in :func:`locate_many`."""
+    lo, frac, _, _ = locate_many(db, q)
+    n, G = lo.shape
+    slots, weights = [], []
+    for d, axis in enumerate(db.axes):
+        m = len(axis)
+        if m == 1:
+            slots.append(np.zeros((n, 1), dtype=int))
+            weights.append(np.ones((n, 1)))
+            continue
+        S = _node_slopes(np.asarray(axis, float))
+        i, s = lo[:, d], frac[:, d]
+        h = axis[i + 1] - axis[i]
+        W = np.zeros((n, m))
+        rows = np.arange(n)
+        W[rows, i] += 2 * s**3 - 3 * s**2 + 1
+        W[rows, i + 1] += -2 * s**3 + 3 * s**2
+        W += (h * (s**3 - 2 * s**2 + s))[:, None] * S[i]
+        W += (h * (s**3 - s**2))[:, None] * S[i + 1]
+        width = min(4, m)
+        start = np.clip(i - 1, 0, m - width)
+        idx = start[:, None] + np.arange(width)
+        slots.append(idx)
+        weights.append(W[rows[:, None], idx])
+    corners = np.zeros((n, 1), dtype=int)
+    w = np.ones((n, 1))
+    stride = 1
+    for d in reversed(range(G)):  # C order: the last axis varies fastest
+        corners = (slots[d][:, :, None] * stride + corners[:, None, :]).reshape(n, -1)
+        w = (weights[d][:, :, None] * w[:, None, :]).reshape(n, -1)
+        stride *= len(db.axes[d])
+    return corners, w
+
+
 def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Corner points (flat indices) and multilinear weights of the cell holding q (nq,),
     the corners of zero weight left out; see :func:`locate_many`."""
@@ -328,7 +397,7 @@ def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
-                     orthonormal: bool = False) -> dict:
+                     orthonormal: bool = False, cubic: bool = False) -> dict:
     """The tracked modal data at many q (n, nq) inside the grid, multilinear in the cell (see
     the module docstring; omega^2 is interpolated, not omega): name -> array with a leading
     axis of length n, one entry per field of :class:`ModalPoint` but ``q``.
@@ -344,7 +413,12 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
     ``orthonormal``: the maps of the blended basis made mass-orthonormal
     (:func:`gram_correction`), ``[slew] basis = "orthonormal"``.
     """
-    _, _, corners, w = locate_many(db, q)
+    if cubic:
+        if orthonormal:
+            raise ValueError("the Gram correction needs the cell's corners: linear only")
+        corners, w = stencil_many(db, q)
+    else:
+        _, _, corners, w = locate_many(db, q)
     return _blend(db, corners, w, frames, orthonormal)
 
 
