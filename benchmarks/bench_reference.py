@@ -1,6 +1,6 @@
-"""Slew accuracy against the independent engine: system modes (quasistatic and complete)
-and floating-frame, all measured against Exudyn, on the unfold rate sweep, every shipped
-slew and Kane's spin-up at four rates.
+"""Slew accuracy against the independent engine: system modes (quasistatic and complete, both
+with the default cubic interpolation) and floating-frame, all measured against Exudyn, on the
+unfold rate sweep, every shipped slew and Kane's spin-up at four rates.
 
     .venv/bin/python benchmarks/bench_reference.py [--no-floating] [--update-readme]
 
@@ -45,14 +45,11 @@ SHIPPED = ("l_beam_unfold.toml", "l_beam_unfold_fast.toml", "two_link_arm.toml",
 SPIN_RATES = (0.4, 1.0, 2.0, 6.0)
 
 
-def complete(scen):
-    """The scenario with ``[slew] model = "complete"``, or None where it is not built (a
-    structure with an exported-matrices body)."""
-    from modal_db.specs import MatricesSpec
-    if any(isinstance(b, MatricesSpec) for b in scen.bodies):
-        return None
-    text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"complete\"\n", 1)
-    path = scen.path.with_name(scen.path.stem + "_complete.toml")
+def quasistatic(scen):
+    """The scenario with ``[slew] model = "quasistatic"`` (the paper's model; the default is
+    the complete one where it is available)."""
+    text = scen.path.read_text().replace("[slew]\n", "[slew]\nmodel = \"quasistatic\"\n", 1)
+    path = scen.path.with_name(scen.path.stem + "_quasistatic.toml")
     path.write_text(text)
     return load_scenario(path)
 
@@ -65,9 +62,10 @@ def torque_diff(a, ref) -> float:
 
 def compare(scen, db: Path, floating: bool, engine=None, diff=None) -> dict:
     ex = run_slew(scen, "exudyn", **QUIET, engine_options=engine)
-    sm = run_slew(scen, "system-modes", str(db), **QUIET)
-    cs = complete(scen)
-    cm = run_slew(cs, "system-modes", str(db), **QUIET) if cs is not None else None
+    sm = run_slew(quasistatic(scen), "system-modes", str(db), **QUIET)
+    cm = run_slew(scen, "system-modes", str(db), **QUIET)
+    if cm.attrs["model"] != "complete":  # not available (an exported-matrices body)
+        cm = None
     diff = diff or elastic_difference
     ff = None
     if floating:

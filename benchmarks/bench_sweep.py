@@ -42,10 +42,12 @@ UNFOLD = ROOT / "scenarios" / "l_beam_unfold.toml"
 
 
 def _scenario_of(base: Path, folder: Path, T: float, profile: str, settle: float) -> Path:
-    """The unfold with one slew of the family as its [slew] (what a user loops over)."""
+    """The unfold with one slew of the family as its [slew] (what a user loops over), with
+    the sweep's model (the quasistatic one; a run's default is the complete model)."""
     text = base.read_text()
     text = text[:text.index("[slew]")] + (
-        f'[slew]\nduration = {T + settle!r}\n\n[[slew.joints.elbow]]\ntype = "move"\n'
+        f'[slew]\nduration = {T + settle!r}\nmodel = "quasistatic"\n\n'
+        f'[[slew.joints.elbow]]\ntype = "move"\n'
         f'to_deg = 0.0\nduration = {T!r}\nprofile = "{profile}"\n')
     path = folder / f"slew_{profile}_{T:.6g}.toml"
     path.write_text(text)

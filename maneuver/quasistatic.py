@@ -594,7 +594,8 @@ class BatchRun:
 def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
                     a: np.ndarray, load_values: np.ndarray, count: np.ndarray,
                     zeta: float = 0.0, points: tuple[str, ...] | None = None,
-                    frames: tuple | None = None, second_order: bool = True) -> BatchRun:
+                    frames: tuple | None = None, second_order: bool = True,
+                    cubic: bool = False) -> BatchRun:
     """Many slews of one database advanced together, vectorised over the slews: the same
     model, data and update as :func:`integrate_system_modes` with ``transfer =
     "interpolate"`` and a clamped base, from rest.
@@ -615,7 +616,8 @@ def integrate_batch(db: Database, t: np.ndarray, q: np.ndarray, v: np.ndarray,
         return x.reshape((S * n,) + x.shape[2:])
 
     here = interpolate_many(db, flat(q), None if frames is None else (frames[0],
-                                                                        flat(frames[1])))
+                                                                        flat(frames[1])),
+                            cubic=cubic)
     p = _forcing(here, flat(load_values), flat(v), flat(a)).reshape(S, n, k)
     rate = np.max(np.abs(v), axis=2) if q.shape[2] else np.zeros((S, n))
     return advance_batch(db, t, here, None, p, count, zeta, points, rate,

@@ -400,6 +400,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
 
     db, t, q = p.db, p.t, p.q
     ortho = p.slew.basis == "orthonormal"
+    cubic = p.slew.interpolation == "cubic"
     names = db.load_names
     values = np.zeros((len(t), len(names)))
     left = np.zeros((len(t), len(names)))
@@ -416,7 +417,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
 
         def stream(i, eta_i):
             if i in keep_set and live_shapes is not None:
-                u_i = (interpolate_node_shapes(db, live_shapes, q[i], ortho)
+                u_i = (interpolate_node_shapes(db, live_shapes, q[i], ortho, cubic)
                        @ eta_i).reshape(-1)
                 live.show(q[i], u_i, float(t[i]))
     points = tuple(pt.name for pt in p.scen.points)
@@ -433,7 +434,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                  orthonormal=ortho, complete=p.slew.model == "complete",
                                  second_order=p.slew.kinematics == "second-order",
                                  tolerance=p.slew.tolerance,
-                                 cubic=p.slew.interpolation == "cubic")
+                                 cubic=cubic)
     frames = None
     if len(p.keep):
         try:
@@ -441,7 +442,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
         except DatabaseError:
             log(f"no animation: {db.path} keeps no node shapes ([database] node_shapes)")
         else:
-            rows = np.array([(interpolate_node_shapes(db, shapes, q[k], ortho)
+            rows = np.array([(interpolate_node_shapes(db, shapes, q[k], ortho, cubic)
                               @ run.eta[k]).reshape(-1)
                              for k in p.keep])
             frames = _frames(p.scen, p.st, t, q, rows, p.keep, p.method, fps, scale)

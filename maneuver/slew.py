@@ -301,7 +301,7 @@ class Slew:
     model: str = "complete"
     kinematics: str = "second-order"
     tolerance: float = 0.01
-    interpolation: str = "linear"
+    interpolation: str = "cubic"
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -436,9 +436,13 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
                               "K and M)", model)
     if model == "complete" and transfer == "project":
         raise rd.fail("slew.transfer", "\"interpolate\" with model = \"complete\"", transfer)
-    interpolation = rd.string(t, "interpolation", "slew", default="linear",
-                              choices=INTERPOLATIONS)
-    if interpolation == "cubic" and (transfer == "project" or basis == "orthonormal"):
+    # Cubic by default (issue 12's two-link arm: 0.16 % of the peak from Exudyn against
+    # 0.81 % multilinear on the shipped 10 deg elbow grid); the two options that work on the
+    # cell's corners keep the multilinear blend.
+    cells = transfer == "project" or basis == "orthonormal"
+    interpolation = rd.string(t, "interpolation", "slew",
+                              default="linear" if cells else "cubic", choices=INTERPOLATIONS)
+    if interpolation == "cubic" and cells:
         raise rd.fail("slew.interpolation", "\"linear\" with transfer = \"project\" or basis "
                       "= \"orthonormal\" (both work on the cell's corners)", interpolation)
     joints_t = rd.table(t, "joints", "slew")

@@ -349,7 +349,8 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
         check_within_grid(scen, db, t[r, :count[r]], Q[index[r, :count[r]]])
     fids = [st.tree.point_frames[name] for name in db.point_names]
     frames = (frame_placements(st.tree, db.q, fids)[1], frame_placements(st.tree, Q, fids)[1])
-    table = interpolate_many(db, Q, frames, family[0][2].basis == "orthonormal")
+    table = interpolate_many(db, Q, frames, family[0][2].basis == "orthonormal",
+                             family[0][2].interpolation == "cubic")
     quad, tau0 = _rigid_terms(scen, st, table, Q, Qu, Quu)
     f2 = (f * f)[:, None, None]
     p, p_left = (-(np.einsum("ukj,uj->uk", table["rigid_influence"], acc) + quad)[index] / f2

@@ -671,11 +671,16 @@ def node_shapes(db: Database) -> np.ndarray:
 
 
 def interpolate_node_shapes(db: Database, shapes: np.ndarray, q: np.ndarray,
-                            orthonormal: bool = False) -> np.ndarray:
+                            orthonormal: bool = False, cubic: bool = False) -> np.ndarray:
     """Node shapes (N, 6, k) at q, multilinear in the grid cell like :func:`interpolate`
-    (and, with ``orthonormal``, made mass-orthonormal like its maps), so that drawing
-    ``shapes @ eta`` shows the displacement the integrator's eta stands for."""
-    _, _, corners, w = locate_many(db, np.asarray(q, float).reshape(1, -1))
+    (and, with ``orthonormal``, made mass-orthonormal like its maps; with ``cubic``, by the
+    stencil of :func:`stencil_many`), so that drawing ``shapes @ eta`` shows the
+    displacement the integrator's eta stands for."""
+    q = np.asarray(q, float).reshape(1, -1)
+    if cubic:
+        corners, w = stencil_many(db, q)
+        return np.tensordot(w[0], shapes[corners[0]], axes=1)
+    _, _, corners, w = locate_many(db, q)
     out = np.tensordot(w[0], shapes[corners[0]], axes=1)
     return out @ gram_correction(db, corners, w)[0] if orthonormal else out
 

@@ -53,12 +53,12 @@ def unfold(tmp_path_factory):
     return Path(p), d / "db.h5"
 
 
-def _run(scen, db, dt, transfer="interpolate", methods=("floating-frame",)):
+def _run(scen, db, dt, transfer="interpolate", methods=("floating-frame",), cubic=False):
     slew = parse_slew(scen)
     t = np.arange(0.0, slew.duration + dt / 2, dt)
     q, v, a = slew(t)
     sm = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), len(db.load_names))),
-                                transfer=transfer)
+                                transfer=transfer, cubic=cubic)
     st = build_structure(scen)
     full = {m: integrate_full_order(st, t, q, v, a, [], m, ("tip",), torques=False)
             for m in methods}
@@ -130,8 +130,11 @@ def test_grid_refinement_converges_to_direct(unfold, tmp_path):
     # order comes from the three grids themselves (Roache's observed order,
     # p = log2 |y10 - y5| / |y5 - y2.5|); against direct integration the differences level off
     # at what grid refinement cannot remove: 6-mode truncation and the reference's own step.
+    # The cubic stencil ([slew] interpolation = "cubic", modal_db.database.stencil_many) on
+    # the same grids: third order in h on an even grid (Catmull-Rom). Achieved: observed
+    # order 3.13, |y10 - y5| 3.3e-4 of the peak against 4.3e-3 multilinear; asserted > 2.5.
     path, _ = unfold
-    ys = []
+    ys, yc = [], []
     for h in (10.0, 5.0, 2.5):
         p = _with(path, tmp_path / f"g{h}.toml", grid_step=h)
         build_database(p, tmp_path / f"g{h}.h5", workers=2, progress=False)
@@ -141,6 +144,7 @@ def test_grid_refinement_converges_to_direct(unfold, tmp_path):
         if not ys:
             ref = full["direct"].elastic["tip"]
         ys.append(sm.elastic["tip"])
+        yc.append(_run(scen, db, 0.02, methods=(), cubic=True)[1].elastic["tip"])
     peak = np.abs(ref).max()
     to_direct = [np.abs(y - ref).max() / peak for y in ys]
     d1 = np.abs(ys[0] - ys[1]).max() / peak
@@ -150,8 +154,46 @@ def test_grid_refinement_converges_to_direct(unfold, tmp_path):
           f"{np.round(to_direct, 5)}; |y10 - y5| = {d1:.2e}, |y5 - y2.5| = {d2:.2e}, "
           f"observed order {order:.2f}")
     assert 1.5 < order < 2.5, order
+    c1 = np.abs(yc[0] - yc[1]).max() / peak
+    c2 = np.abs(yc[1] - yc[2]).max() / peak
+    print(f"[grid refinement, cubic] |y10 - y5| = {c1:.2e}, |y5 - y2.5| = {c2:.2e}, observed "
+          f"order {np.log2(c1 / c2):.2f}")
+    assert np.log2(c1 / c2) > 2.5 and c1 < d1
     # README: 0.66, 0.35, 0.34 %; the finest grid sits at what truncation leaves.
     assert to_direct[2] <= to_direct[0] and to_direct[2] < 0.004
+
+
+def test_two_link_arm_grid_converged(tmp_path):
+    # Issue 12: the shipped two-link arm (30 deg shoulder x 10 deg elbow) against the same
+    # slew on a grid four times finer on both axes (7.5 x 2.5 deg), max |diff| / peak of the
+    # tip; the issue asks <= 0.3 %. Multilinear it was 0.95 % (one-off, before the time
+    # step's Nyquist bound; 0.86 % at a converged step): the elbow changes the shapes, and
+    # a rotating shoulder costs nothing since the maps are blended in body axes. With the
+    # cubic stencil (the default) achieved 0.037 %, multilinear 0.77 % (both at the default
+    # step, the fine run interpolated to the shipped run's samples); bounds 0.05 % and 1 %
+    # (deterministic), and multilinear at least half its figure: the stencil is what
+    # makes the difference.
+    from maneuver.results import elastic_difference
+    from maneuver.run import run_slew
+    text = (SCENARIOS / "two_link_arm.toml").read_text()
+    assert "step_deg = 30.0" in text and "step_deg = 10.0" in text
+    runs = {}
+    for tag, edit in (("shipped", text), ("fine", text.replace("step_deg = 30.0", "step_deg "
+                      "= 7.5").replace("step_deg = 10.0", "step_deg = 2.5"))):
+        for interp in ("cubic", "linear"):
+            p = tmp_path / f"{tag}_{interp}.toml"
+            p.write_text(edit.replace("[slew]\n", f"[slew]\ninterpolation = \"{interp}\"\n", 1))
+            db = tmp_path / f"{tag}.h5"
+            if not db.exists():
+                build_database(p, db, workers=2, progress=False)
+            runs[tag, interp] = run_slew(load_scenario(p), "system-modes", str(db), fps=None,
+                                         log=lambda m: None)
+    cubic = elastic_difference(runs["shipped", "cubic"], runs["fine", "cubic"], "tip")
+    linear = elastic_difference(runs["shipped", "linear"], runs["fine", "linear"], "tip")
+    print(f"two-link arm, shipped grid against 4x finer: cubic {cubic:.4%}, "
+          f"multilinear {linear:.4%}")
+    assert cubic <= 5e-4
+    assert 0.5 * 0.0077 <= linear <= 0.010
 
 
 def test_adiabatic_invariant_of_a_free_vibration(tmp_path):

@@ -221,10 +221,10 @@ def test_a_base_frame_load_on_a_turning_subtree_needs_a_grid_axis(tmp_path, caps
 # 1.3x above what is achieved (the issue's: 2 % and 3 %).
 SPIN = {0.4: (0.0003, 0.001, 0.0010, 0.0015), 1.0: (0.0003, 0.001, 0.0070, 0.009),
         2.0: (0.0003, 0.001, 0.0278, 0.03), 6.0: (0.0008, 0.0015, 0.199, 0.25)}
-# System modes with the complete model (``[slew] model = "complete"``, the maps of
-# modal_db.inertial): achieved 0.05, 0.04, 0.04 and 0.12 %; bounds about 1.5x (the issue's:
-# 3 % up to 2 rad/s).
-COMPLETE = {0.4: 0.0008, 1.0: 0.0007, 2.0: 0.0007, 6.0: 0.0018}
+# System modes with the complete model (the default; the maps of modal_db.inertial):
+# achieved 0.03, 0.03, 0.03 and 0.12 % (0.05, 0.04, 0.04, 0.12 % before the time step's
+# Nyquist bound); bounds about 1.5x (the issue's: 3 % up to 2 rad/s).
+COMPLETE = {0.4: 0.0005, 1.0: 0.0005, 2.0: 0.0005, 6.0: 0.0018}
 
 
 def _transverse(r, slew) -> tuple[np.ndarray, np.ndarray]:
