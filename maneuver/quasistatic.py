@@ -421,24 +421,38 @@ def _step_data(db: Database, q, v, a, load_values, a_left, load_left, refs: np.n
     return here, p_rec, p_end, here["omega"][1:]
 
 
-def point_parts(maps: np.ndarray, second: np.ndarray, eta: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
+#: Instants per piece of the second-order output: a gathered (n, 3, k, k) copy of all of them
+#: at once was most of a sweep's cost (11x slower than in pieces this size).
+CHUNK = 8192
+
+
+def point_parts(maps: np.ndarray, second: np.ndarray, eta: np.ndarray,
+                rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A named point's elastic displacement at n instants in its two parts, (n, 3) each, m,
     base frame: the linear u1 = P Phi eta and the second-order u2 = eta^T S eta, from its
     point maps (n, 6, k), its second-order maps (n, 3, k, k) (:mod:`modal_db.second_order`)
-    and eta (n, k)."""
-    return (np.einsum("tck,tk->tc", maps[:, :3], eta),
-            np.einsum("tckl,tk,tl->tc", second, eta, eta, optimize=True))
+    and eta (n, k). ``rows`` (n,): instant i takes row rows[i] of ``maps`` and ``second``
+    (a sweep's shared configurations); None: row i."""
+    n, k = eta.shape
+    u1 = np.einsum("tck,tk->tc", maps[:, :3] if rows is None else maps[rows, :3], eta)
+    X = (eta[:, :, None] * eta[:, None, :]).reshape(n, k * k)
+    S = second.reshape(second.shape[0], 3, k * k)
+    u2 = np.empty((n, 3))
+    for a in range(0, n, CHUNK):
+        part = slice(a, a + CHUNK)
+        u2[part] = np.einsum("tcj,tj->tc", S[part] if rows is None else S[rows[part]],
+                             X[part])
+    return u1, u2
 
 
-def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndarray
-                       ) -> np.ndarray:
+def point_displacement(maps: np.ndarray, second: np.ndarray | None, eta: np.ndarray,
+                       rows: np.ndarray | None = None) -> np.ndarray:
     """A named point's elastic displacement, u1 + u2 of :func:`point_parts`, or u1 alone
     with ``second`` None (linear outputs): the output map of the batch, the same sums as
     the single run's."""
     if second is None:
-        return np.einsum("tck,tk->tc", maps[:, :3], eta)
-    u1, u2 = point_parts(maps, second, eta)
+        return np.einsum("tck,tk->tc", maps[:, :3] if rows is None else maps[rows, :3], eta)
+    u1, u2 = point_parts(maps, second, eta, rows)
     return u1 + u2
 
 
@@ -676,9 +690,8 @@ def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | 
         j = db.point_names.index(name)
         maps = table["point_maps"][:, j]
         second = table["second_order"][:, j] if second_order else None
-        if index is not None:
-            maps, second = maps[rows], None if second is None else second[rows]
-        elastic[name] = point_displacement(maps, second, flat_eta).reshape(S, n, 3)
+        elastic[name] = point_displacement(maps, second, flat_eta,
+                                           None if index is None else rows).reshape(S, n, 3)
     L = at("rigid_influence")
     torque = np.einsum("tkj,tk->tj", L, eta_dd.reshape(S * n, k)).reshape(S, n, L.shape[-1])
     rate = np.zeros((S, n)) if rate is None else rate

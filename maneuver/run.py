@@ -7,7 +7,8 @@ Choices written down:
 * The time step: every slew and load breakpoint on the grid; at least 200 steps per move; the
   joint angle changes by at most a tenth of the database's grid step per step (so the
   switching and interpolation see every cell); 10 steps per shortest load feature; system
-  modes 2 steps per period of the highest tracked mode (Nyquist: the exact update takes
+  modes at least 2 steps per period of the highest tracked mode wherever the forcing varies
+  (Nyquist; the step is halved until it holds, see grid_plan: the exact update takes
   the forcing linear between samples, and the error of that, periodic in the step, is
   resonant with a mode whose period is the step: 0.62 % of the peak on the shipped
   two-link arm, whose second mode passes 1/dt = 56 Hz, 0.0003 % at 2 steps per period of
@@ -57,11 +58,12 @@ def slew_loads(scen: Scenario, slew: Slew):
 
 def grid_plan(slew: Slew, load_breaks: list[float], grid_step: float | None,
               f_max: float | None, rate: float | None = None, f_top: float | None = None
-              ) -> tuple[float, list[float], int]:
-    """The time grid's step dt (s), the gaps between breakpoints (s) and the number of
-    samples, by the rules in the module docstring, without building it. ``rate``: the
-    slew's peak joint rate (rad/s) if known; ``f_max`` (Hz): 20 steps per its period (the
-    full-order references); ``f_top`` (Hz, the highest tracked mode): 2 (system modes)."""
+              ) -> tuple[float, list[float], int, list[float]]:
+    """The time grid's step dt (s), the gaps between breakpoints (s), the number of samples
+    and the step of each gap (s), by the rules in the module docstring, without building
+    it. ``rate``: the slew's peak joint rate (rad/s) if known; ``f_max`` (Hz): 20 steps per
+    its period (the full-order references); ``f_top`` (Hz, the highest tracked mode): 2
+    (system modes), in the gaps where the forcing varies."""
     moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
     dt = slew.duration / 200.0
     if moves:
@@ -72,7 +74,8 @@ def grid_plan(slew: Slew, load_breaks: list[float], grid_step: float | None,
         dt = min(dt, grid_step / (10.0 * rate))
     bps = sorted({b for b in list(slew.breakpoints) + list(load_breaks)
                   if 0.0 < b < slew.duration})
-    gaps = [b - a for a, b in zip([0.0] + bps, bps + [slew.duration]) if b - a > 1e-12]
+    edges = [(a, b) for a, b in zip([0.0] + bps, bps + [slew.duration]) if b - a > 1e-12]
+    gaps = [b - a for a, b in edges]
     if load_breaks:
         lb = sorted(set(load_breaks))
         lgaps = [b - a for a, b in zip(lb, lb[1:]) if b - a > 1e-12]
@@ -80,9 +83,27 @@ def grid_plan(slew: Slew, load_breaks: list[float], grid_step: float | None,
             dt = min(dt, min(lgaps) / 10.0)
     if f_max:
         dt = min(dt, 1.0 / (20.0 * f_max))
-    if f_top:
-        dt = min(dt, 1.0 / (2.0 * f_top))
-    return dt, gaps, sum(max(1, math.ceil(g / dt - 1e-9)) for g in gaps) + 1
+    dts = [dt] * len(gaps)
+    if f_top and dt > 0.5 / f_top:
+        # Halved until Nyquist holds, not set to it: the step stays the slew's own step over
+        # a power of 2, so that the stretched copies of one path in a sweep still sample
+        # common points of it (maneuver.sweep, their data interpolated once). Only where
+        # the forcing varies: over a hold without loads it is constant, and the update is
+        # exact at any step.
+        fine = dt / 2.0 ** math.ceil(math.log2(dt * 2.0 * f_top))
+        dts = [dt if not slew.loads and _still(slew, a, b) else fine for a, b in edges]
+        dt = fine
+    count = sum(max(1, math.ceil(g / h - 1e-9)) for g, h in zip(gaps, dts)) + 1
+    return dt, gaps, count, dts
+
+
+def _still(slew: Slew, a: float, b: float) -> bool:
+    """No joint moves over [a, b] (s): rate and acceleration zero at its quarter points
+    (a gap lies between breakpoints, so one segment or hold per joint covers it)."""
+    if not slew.scripts:
+        return True
+    _, v, acc = slew(a + (b - a) * np.array([0.25, 0.5, 0.75]))
+    return not (np.any(v) or np.any(acc))
 
 
 def top_frequency(db) -> float | None:
@@ -98,7 +119,7 @@ def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
     """Time samples (s) of :func:`grid_plan`; more than ``MAX_TIME_SAMPLES`` is a
     ScenarioError naming ``source`` (checked before allocating; ``count_only``: only that
     check, returning an empty array)."""
-    dt, gaps, count = grid_plan(slew, load_breaks, grid_step, f_max, rate, f_top)
+    dt, gaps, count, dts = grid_plan(slew, load_breaks, grid_step, f_max, rate, f_top)
     if count > MAX_TIME_SAMPLES:
         moves = [seg.T for s in slew.scripts for seg in s.segments if seg.law is not None]
         shortest = min(moves) if moves else slew.duration
@@ -111,8 +132,8 @@ def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
     # Piecewise uniform between breakpoints, so every breakpoint is a sample.
     t = [0.0]
     start = 0.0
-    for g in gaps:
-        n = max(1, math.ceil(g / dt - 1e-9))
+    for g, h in zip(gaps, dts):
+        n = max(1, math.ceil(g / h - 1e-9))
         t.extend(start + g * np.arange(1, n + 1) / n)
         start += g
     return np.array(t)

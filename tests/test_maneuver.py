@@ -169,12 +169,18 @@ def test_two_link_arm_grid_converged(tmp_path):
     # tip; the issue asks <= 0.3 %. Multilinear it was 0.95 % (one-off, before the time
     # step's Nyquist bound; 0.86 % at a converged step): the elbow changes the shapes, and
     # a rotating shoulder costs nothing since the maps are blended in body axes. With the
-    # cubic stencil (the default) achieved 0.037 %, multilinear 0.77 % (both at the default
-    # step, the fine run interpolated to the shipped run's samples); bounds 0.05 % and 1 %
-    # (deterministic), and multilinear at least half its figure: the stencil is what
-    # makes the difference.
-    from maneuver.results import elastic_difference
+    # cubic stencil (the default) achieved 0.037 %, multilinear 0.77 %, over the samples
+    # the two runs share: during the move both take the Nyquist step (1.1 ms), and over the
+    # hold after it, where each run's own (longer) step is exact, their common samples;
+    # bounds 0.05 % and 1 % (deterministic), and multilinear at least half its figure:
+    # the stencil is what makes the difference.
     from maneuver.run import run_slew
+
+    def difference(a, b) -> tuple[float, int]:
+        ta, tb = np.round(a.t, 9), np.round(b.t, 9)
+        common, ia, ib = np.intersect1d(ta, tb, return_indices=True)
+        d = np.abs(a.elastic["tip"][ia] - b.elastic["tip"][ib]).max()
+        return float(d / np.linalg.norm(b.elastic["tip"], axis=1).max()), len(common)
     text = (SCENARIOS / "two_link_arm.toml").read_text()
     assert "step_deg = 30.0" in text and "step_deg = 10.0" in text
     runs = {}
@@ -188,10 +194,11 @@ def test_two_link_arm_grid_converged(tmp_path):
                 build_database(p, db, workers=2, progress=False)
             runs[tag, interp] = run_slew(load_scenario(p), "system-modes", str(db), fps=None,
                                          log=lambda m: None)
-    cubic = elastic_difference(runs["shipped", "cubic"], runs["fine", "cubic"], "tip")
-    linear = elastic_difference(runs["shipped", "linear"], runs["fine", "linear"], "tip")
+    cubic, n = difference(runs["shipped", "cubic"], runs["fine", "cubic"])
+    linear, _ = difference(runs["shipped", "linear"], runs["fine", "linear"])
     print(f"two-link arm, shipped grid against 4x finer: cubic {cubic:.4%}, "
-          f"multilinear {linear:.4%}")
+          f"multilinear {linear:.4%}, over {n} common samples")
+    assert n > 3000  # the whole move (4 s at 1.1 ms) and more
     assert cubic <= 5e-4
     assert 0.5 * 0.0077 <= linear <= 0.010
 
