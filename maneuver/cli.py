@@ -142,8 +142,11 @@ def run_command(args) -> int:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")
     if "error_estimate" in r.monitor:
         est = r.monitor["error_estimate"]
-        print(f"  error estimate: {100 * est.max():.3g} % of the peak at most (tolerance "
-              f"{100 * r.slew.tolerance:g} %; /monitor/error_estimate)")
+        # What the estimate covers, said where it is read: the model's omissions, not the
+        # grid, the modes kept or the FE mesh (README, "The error estimate").
+        print(f"  error estimate of what the model leaves out: {100 * est.max():.3g} % of the "
+              f"peak at most (tolerance {100 * r.slew.tolerance:g} %; not the grid, the modes "
+              "kept or the mesh; /monitor/error_estimate)")
     for w in filter(None, r.attrs["warnings"].split("\n")):
         print(f"  warning: {w}")
     print(f"results: {out}")
