@@ -277,15 +277,12 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     eta_dd = np.zeros((nt, k))
     omega = np.zeros((nt, k))
     elastic = {p: np.zeros((nt, 3)) for p in points}
-    nq = q.shape[1]
-    torque = np.zeros((nt, nq))
+    torque = np.zeros((nt, q.shape[1]))
     mon = {"rate_ratio": np.zeros(nt), "basis_change_rate": np.zeros(nt),
            "transfer_loss": np.zeros(nt), "reference_point": np.zeros(nt, dtype=int)}
     zeta_v = np.full(k, zeta)
-    if eta0 is not None:
-        eta[0] = eta0
-    if deta0 is not None:
-        deta[0] = deta0
+    eta[0] = 0.0 if eta0 is None else eta0
+    deta[0] = 0.0 if deta0 is None else deta0
 
     # Left limits where the forcing jumps on a sample: each step ends on the value it
     # reaches (_step_data). The reference set of step i is the grid point nearest q_i.
@@ -305,15 +302,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     p_start = p_rec[:-1]
     if nt > 1:
         f, fp = _forced(c, p_start, p_end)
-    vx, ax, ax_left = v, a, a_left
-    if base_rate is not None:  # a free base: nu = [omega_b, q'], [a_b, alpha_b, q'']
-        vx = np.concatenate([base_rate, v], axis=1)
-        ax = np.concatenate([base_acc, a], axis=1)
-        ax_left = np.concatenate([base_acc, a_left], axis=1)
-    # The grid axes whose joints move the basis, and their columns among the rates.
-    grid_rates = tuple((d, c + vx.shape[1] - v.shape[1])
-                       for d, (c, axis) in enumerate(zip(db.joint_index, db.axes))
-                       if len(axis) > 1)
+    vx, ax, ax_left, grid_rates = _rates(db, v, a, a_left, base_rate, base_acc)
     if complete:
         D, K = _coupling(here, zeta_v, vx, ax, load_values, grid_rates)
         K_end = _coupling(here, zeta_v, vx, ax_left, load_left, grid_rates)[1]
@@ -377,6 +366,21 @@ def _march(db: Database, t: np.ndarray, step, eta: np.ndarray, deta: np.ndarray,
         n_max = max(n_max, deta[i + 1] @ deta[i + 1]
                     + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
     return switches
+
+
+def _rates(db: Database, v, a, a_left, base_rate, base_acc) -> tuple:
+    """The rates and accelerations the coupling maps take, (n, r) each: the joints', and for
+    a free base nu = [omega_b, q'] and [a_b, alpha_b, q''] (accelerations and their left
+    limits); and the grid axes whose joints move the basis, with their columns among them."""
+    vx, ax, ax_left = v, a, a_left
+    if base_rate is not None:
+        vx = np.concatenate([base_rate, v], axis=1)
+        ax = np.concatenate([base_acc, a], axis=1)
+        ax_left = np.concatenate([base_acc, a_left], axis=1)
+    grid_rates = tuple((d, c + vx.shape[1] - v.shape[1])
+                       for d, (c, axis) in enumerate(zip(db.joint_index, db.axes))
+                       if len(axis) > 1)
+    return vx, ax, ax_left, grid_rates
 
 
 def _indicators(mon: dict, db: Database, q: np.ndarray, v: np.ndarray, omega: np.ndarray,
