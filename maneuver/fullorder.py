@@ -346,11 +346,11 @@ def level(structure: Structure, su: _Setup, q, v, a, loads, floating: bool, base
     G = X = wv = xv = None
     if floating:
         ww = skew(_body_axes(bm.rotation, bm.omega))
-        wv = node_operator_values(structure, ww)
+        wv = node_operator_values(structure, ww, joint=0.0)
         # A + W W of the base-frame operators, turned: node operators of [alpha_b]x and
-        # [omega_b]x^2, each 1 on an elastic joint's rotation as node_operator makes them.
-        xv = (node_operator_values(structure, skew(_body_axes(bm.rotation, bm.alpha)))
-              + node_operator_values(structure, ww @ ww))
+        # [omega_b]x^2, 0 on an elastic joint's rotation (a scalar angle).
+        xv = (node_operator_values(structure, skew(_body_axes(bm.rotation, bm.alpha)), 0.0)
+              + node_operator_values(structure, ww @ ww, 0.0))
         G = Gyroscopic(Mw, _node_matrix(su, structure, wv))
         X = _node_matrix(su, structure, xv)
     return Level(S, bm.rotation, m, k, wv, xv, Mw, G, Stiffness(bam.matrix(k), Mw, X), F,

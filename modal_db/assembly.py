@@ -114,9 +114,13 @@ class Assembly:
         return out
 
 
-def node_operator(structure: Structure, blocks: np.ndarray) -> sp.csr_matrix:
+def node_operator(structure: Structure, blocks: np.ndarray, joint: float = 1.0
+                  ) -> sp.csr_matrix:
     """The reduced-DOF operator applying a 3x3 block per body to every node's translation and
-    rotation triples, identity on elastic joint rotations (the one rotation operator).
+    rotation triples, ``joint`` times identity on elastic joint rotations (the one rotation
+    operator): 1 for a rotation (a relative angle about the joint's axis keeps its value in
+    any axes), 0 for an operator built of [omega]x (the angle is a scalar, with no cross
+    product: a 1 there put 2 M[:, j] omega into the gyroscopic and centrifugal operators).
 
     With ``blocks`` the body rotations R_b (``body_rotations``), it is the rotation G from
     body-attached to base-frame components, ``u_base = G u_body``; with ``[omega_b]x`` it is
@@ -133,16 +137,17 @@ def node_operator(structure: Structure, blocks: np.ndarray) -> sp.csr_matrix:
     csr_matrix, shape (n, n)
     """
     rp = structure.model.rotation
-    return sp.csr_matrix((node_operator_values(structure, blocks), rp.indices, rp.indptr),
-                         shape=rp.shape)
+    return sp.csr_matrix((node_operator_values(structure, blocks, joint), rp.indices,
+                          rp.indptr), shape=rp.shape)
 
 
-def node_operator_values(structure: Structure, blocks: np.ndarray) -> np.ndarray:
+def node_operator_values(structure: Structure, blocks: np.ndarray, joint: float = 1.0
+                         ) -> np.ndarray:
     """The stored entries of :func:`node_operator` (in the order of
     ``structure.model.rotation``), without making the matrix."""
     rp = structure.model.rotation
     blocks = np.asarray(blocks, dtype=float)
-    v = np.ones(len(rp.body))
+    v = np.full(len(rp.body), float(joint))
     m = rp.body >= 0
     v[m] = blocks[rp.body[m], rp.i[m], rp.j[m]]
     return v

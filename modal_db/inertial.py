@@ -69,7 +69,7 @@ def _body_operator(structure: Structure, field: np.ndarray):
     body's first node (every node of a body turns with it)."""
     rows = field.reshape(-1, 6)[:, 3:]
     blocks = [skew(rows[structure.node_offset[b]]) for b in structure.model.body_names]
-    return node_operator(structure, np.array(blocks))
+    return node_operator(structure, np.array(blocks), joint=0.0)
 
 
 def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray) -> InertialMaps:

@@ -52,10 +52,10 @@ SCHEMA_VERSION = 1
 #: version is refused by :func:`modal_db.database.open_database`, and a cached one is
 #: rebuilt. 4: the points hold the second-order kinematics of the named points
 #: (``second_order``, :mod:`.second_order`).
-MODEL_VERSION = 4
+MODEL_VERSION = 5
 #: Why a file of an older model version must be rebuilt, in a phrase.
-MODEL_CHANGE = ("version 4 holds the second-order kinematics (the beams' foreshortening) of "
-                "the named points")
+MODEL_CHANGE = ("version 5 corrects the complete model's maps on elastic joint rotations "
+                "(version 4 added the second-order kinematics of the named points)")
 
 UNITS = {
     "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",

@@ -160,8 +160,8 @@ def fresh_state_matrices(structure, q, v, a, loads, floating, base=None, geometr
     Kw = (R.T @ K @ R).tocsc()
     G = None
     if floating:
-        W = node_operator(structure, [skew(rm.omega[b]) for b in names])
-        A = node_operator(structure, [skew(rm.alpha[b]) for b in names])
+        W = node_operator(structure, [skew(rm.omega[b]) for b in names], joint=0.0)
+        A = node_operator(structure, [skew(rm.alpha[b]) for b in names], joint=0.0)
         G = (2.0 * (R.T @ M @ W @ R)).tocsc()
         Kw = (Kw + R.T @ M @ (A + W @ W) @ R).tocsc()
     w = np.array([rm.omega[names[b]] for b in asm.node_body])[:, :, None]  # (N, 3, 1)

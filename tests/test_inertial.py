@@ -57,6 +57,45 @@ def test_maps_are_the_floating_frame_matrices_in_the_modes(name, q):
         1e-12 * max(np.abs(G_ref).max(), np.abs(modes.omega).max())
 
 
+def test_an_elastic_joints_angle_has_no_cross_product(tmp_path):
+    # The unfold with an elastic elbow (2e5 N m/rad): its relative angle is one scalar DOF.
+    # The rotation operator keeps it (a 1 on it), the [omega]x operators of the gyroscopic
+    # and centrifugal terms have no entry on it (a 1 there was 2 M[:, j] omega in G; seen
+    # by issue 11's helper). Then the maps in the modes are the floating-frame matrices as
+    # above (achieved 1e-9 of the coupling's size; bound 1e-6).
+    from modal_db.assembly import body_rotations, node_operator
+    from modal_db.frames import skew
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    old = "limits_deg = [-5.0, 95.0]\n"
+    assert old in text
+    p = tmp_path / "elastic.toml"
+    p.write_text(text.replace(old, old + "stiffness = 2.0e5\n", 1))
+    scen = load_scenario(p)
+    st = build_structure(scen)
+    rp = st.model.rotation
+    joint_dofs = np.unique(np.repeat(np.arange(rp.shape[0]), np.diff(rp.indptr))[rp.body < 0])
+    assert len(joint_dofs) == 1
+    j = int(joint_dofs[0])
+    q = np.array([0.7])
+    asm = assemble(st, q)
+    W = node_operator(st, [skew([0.1, -0.2, 0.3])] * len(st.model.body_names), joint=0.0)
+    Wd = W.toarray()
+    assert not Wd[:, j].any() and not Wd[j, :].any() and Wd.any()
+    assert node_operator(st, body_rotations(st, asm))[j, j] == 1.0
+    modes = system_modes(asm, 6)
+    P = modes.shapes
+    maps = inertial_maps(st, asm, P)
+    v, a = np.array([0.8]), np.array([-0.6])
+    _, R, _, Kw, G, _ = _state_matrices(st, q, v, a, [], True, None, True)
+    Pw = R.T @ P
+    K_ref = Pw.T @ (Kw @ Pw) - np.diag(modes.omega**2)
+    K = a[0] * maps.accel_stiffness[0] + v[0] ** 2 * maps.rate_stiffness[0, 0]
+    assert np.abs(K - K_ref).max() <= 1e-6 * np.abs(K_ref).max() + 1e-12 * modes.omega[-1]**2
+    G_ref = Pw.T @ (G @ Pw)
+    assert np.abs(v[0] * maps.gyro[0] - G_ref).max() <= 1e-12 * max(np.abs(G_ref).max(),
+                                                                     modes.omega.max())
+
+
 def test_free_base_maps_and_forcing_are_the_floating_frame_ones():
     # A free-floating spacecraft with its base turning and accelerating: the maps over
     # nu = [omega_b, q'] and [a_b, alpha_b, q''] and the base-rate forcing against the

@@ -72,7 +72,7 @@ def _rotating_frequencies(planar: bool, elements: int = 24) -> np.ndarray:
     assert np.abs(N - ref).max() < 1e-9 * ref.max()
     KG = geometric_stiffness_matrix(st, asm, N)
     Wsq = node_operator(st, [skew(rm.omega[b]) @ skew(rm.omega[b])
-                             for b in st.model.body_names])
+                             for b in st.model.body_names], joint=0.0)
     R = node_operator(st, body_rotations(st, asm))
     K = R.T @ (asm.K + KG) @ R + R.T @ asm.M @ Wsq @ R
     M = R.T @ asm.M @ R
