@@ -378,28 +378,28 @@ def _block_entries(dofs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.repeat(dofs, d, axis=1).ravel(), np.tile(dofs, (1, d)).ravel()
 
 
-def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int],
-                attachments) -> AssemblyModel:
-    """Record the DOF maps, local matrices and patterns of a structure (see module doc).
+@dataclass(frozen=True)
+class _Columns:
+    """The reduced DOFs of :func:`build_model`: the full-DOF row of each column (-1 for an
+    elastic joint's or a body's relative scalar), each node DOF's column (-1: none), the
+    nodes that follow a master through joints (slave -> (master, elastic joints on the
+    way)), the scalars' columns, and the elastic joints' names, columns, stiffnesses,
+    bodies and axes."""
 
-    Parameters
-    ----------
-    scen : modal_db.scenario.Scenario
-    meshes, node_offset, attachments
-        As in :class:`modal_db.structure.Structure`.
-    """
+    col_row: list
+    node_col: np.ndarray
+    follows: dict
+    scalar_col: dict
+    joints: tuple
+
+
+def _reduced_columns(scen, meshes, node_offset, attachments, names, scalar_dofs,
+                     n_nodes: int) -> _Columns:
+    """Reduced columns in topological order; a node is a master or follows (master,
+    joints)."""
     planar = scen.planar
     free = scen.base == "free"
-    (names, kl, ml, axes, gl, ea, edofs, ebody, slices, ibody, inode, iblk) = \
-        _element_data(meshes, node_offset)
-    n_nodes = sum(m.n_nodes for m in meshes.values())
-    n_full = 6 * n_nodes
-    node_body = np.concatenate([np.full(m.n_nodes, i) for i, m in enumerate(meshes.values())])
-    nodes_body = np.concatenate([m.nodes for m in meshes.values()]).reshape(-1, 3)
-
-    constraint, scalar_dofs = _body_constraints(meshes, node_offset, n_full)
     scalar_col: dict[int, int] = {}  # global scalar index -> its reduced column
-    # Reduced columns, topological order; a node is a master or follows (master, joints).
     col_row: list[int] = []
     node_col = np.full((n_nodes, 6), -1, dtype=np.int64)
     follows: dict[int, tuple[int, tuple[int, ...]]] = {}  # slave node -> (master, joints)
@@ -443,9 +443,14 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
                     continue
                 scalar_col[k] = len(col_row)
                 col_row.append(-1)
-    n = len(col_row)
+    return _Columns(col_row, node_col, follows, scalar_col, (jnames, jcols, jk, jbody, jaxis))
 
-    # T's entries, with the recipe of their values.
+
+def _t_recipe(node_col: np.ndarray, follows: dict, jcols: list, planar: bool, n_nodes: int,
+              n: int) -> TRecipe:
+    """T's entries (full rows, reduced columns), with the recipe of their values: one, a
+    master's rotation times the lever arm, an elastic joint's axis (times the lever arm)."""
+    n_full = 6 * n_nodes
     rows, cols, kind, a, b, comp, sign = [], [], [], [], [], [], []
 
     def entry(r, c, k, aa=0, bb=0, cc=0, s=1.0):
@@ -483,9 +488,37 @@ def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, 
     order = np.lexsort((cols_a, rows_a))
     indptr = np.zeros(n_full + 1, dtype=np.int64)
     np.add.at(indptr, rows_a + 1, 1)
-    T = TRecipe(np.cumsum(indptr), cols_a[order], np.array(kind, dtype=np.int8)[order],
-                np.array(a, dtype=np.int64)[order], np.array(b, dtype=np.int64)[order],
-                np.array(comp, dtype=np.int64)[order], np.array(sign)[order], (n_full, n))
+    return TRecipe(np.cumsum(indptr), cols_a[order], np.array(kind, dtype=np.int8)[order],
+                   np.array(a, dtype=np.int64)[order], np.array(b, dtype=np.int64)[order],
+                   np.array(comp, dtype=np.int64)[order], np.array(sign)[order], (n_full, n))
+
+
+def build_model(scen, meshes: Mapping[str, BodyMesh], node_offset: Mapping[str, int],
+                attachments) -> AssemblyModel:
+    """Record the DOF maps, local matrices and patterns of a structure (see module doc).
+
+    Parameters
+    ----------
+    scen : modal_db.scenario.Scenario
+    meshes, node_offset, attachments
+        As in :class:`modal_db.structure.Structure`.
+    """
+    planar = scen.planar
+    free = scen.base == "free"
+    (names, kl, ml, axes, gl, ea, edofs, ebody, slices, ibody, inode, iblk) = \
+        _element_data(meshes, node_offset)
+    n_nodes = sum(m.n_nodes for m in meshes.values())
+    n_full = 6 * n_nodes
+    node_body = np.concatenate([np.full(m.n_nodes, i) for i, m in enumerate(meshes.values())])
+    nodes_body = np.concatenate([m.nodes for m in meshes.values()]).reshape(-1, 3)
+
+    constraint, scalar_dofs = _body_constraints(meshes, node_offset, n_full)
+    cols = _reduced_columns(scen, meshes, node_offset, attachments, names, scalar_dofs,
+                            n_nodes)
+    col_row, node_col, scalar_col = cols.col_row, cols.node_col, cols.scalar_col
+    jnames, jcols, jk, jbody, jaxis = cols.joints
+    n = len(col_row)
+    T = _t_recipe(node_col, cols.follows, jcols, planar, n_nodes, n)
 
     er, ec = _block_entries(edofs)
     idofs = (6 * inode[:, None] + np.arange(6)).reshape(-1, 6)
