@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from unfold_sweep import CASES, DURATIONS, rate_ratio, unfold_variant  # noqa: E402
+from unfold_sweep import CASES, DURATIONS, SWEEP_ENGINE, rate_ratio, unfold_variant  # noqa: E402
 
 from maneuver.results import elastic_difference, torque_difference  # noqa: E402
 from maneuver.run import run_slew  # noqa: E402
@@ -110,7 +110,8 @@ def main() -> int:
             build_database(unfold_variant(d, DURATIONS[0], case), db, progress=False)
             f1 = float(open_database(db).data["omega"][:, 0].min() / (2 * np.pi))
             for T in DURATIONS:
-                r = compare(load_scenario(unfold_variant(d, T, case)), db, floating)
+                r = compare(load_scenario(unfold_variant(d, T, case)), db, floating,
+                            SWEEP_ENGINE)
                 vals, = r["points"].values()
                 rows.append(row(f"unfold, case {case}, T = {T:g} s", f"{rate_ratio(T, f1):.3g}",
                                 "tip", r, vals))
@@ -138,7 +139,10 @@ def main() -> int:
                 print(rows[-1], flush=True)
     text = ("Command: `.venv/bin/python benchmarks/bench_reference.py`"
             + (" --no-floating" if not floating else "") + ". Max |diff| / peak of the "
-            "Exudyn run; torque: the worst joint.\n\n" + "\n".join(rows) + "\n")
+            "Exudyn run; torque: the worst joint. The unfold sweep's engine runs at "
+            f"{SWEEP_ENGINE['split']} elements per FE element of ours (its default, 2, is "
+            "not converged there: tests/unfold_sweep.py); the other rows at its default."
+            "\n\n" + "\n".join(rows) + "\n")
     (ROOT / "benchmarks" / "results_reference.md").write_text(
         "# Slew accuracy against Exudyn (benchmarks/bench_reference.py)\n\n" + text)
     if args.update_readme:

@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 import pytest
 from conftest import SCENARIOS, beam_table
-from unfold_sweep import DURATIONS, unfold_variant
+from unfold_sweep import DURATIONS, SWEEP_ENGINE, unfold_variant
 
 from maneuver.cli import main as maneuver_main
 from maneuver.exudyn_engine import choose_settings
@@ -511,39 +511,42 @@ def test_spacecraft_free_base_against_exudyn(tmp_path):
 
 # -- the unfold rate sweep --------------------------------------------------------------------
 
+# The engine at SWEEP_ENGINE (tests/unfold_sweep.py): before its default mesh was found not
+# converged here, the sweep's figures carried that error (case 3 at 2.5 s read 0.50 %,
+# case 2 at 2.5 s 2.78 %, against 0.27 % and 1.57 % now).
+
 # System modes against the engine, max |diff| / peak of the tip: what was achieved (README,
 # "The independent reference: Exudyn") and the bound each test holds, about 1.3x above it.
 # With the beams' second-order kinematics in the outputs (the default, modal_db/
-# second_order.py) the quasistatic model is within 0.7 % down to T = 5 s (rate ratio 0.15)
-# in both cases; at T = 2.5 s the soft case 2 (2.6 m of deflection on 10 m) is 3.4 %, the
-# phase of its large free vibration drifting from the engine's (an amplitude-dependent
-# frequency: nonlinear dynamics, which no linear model has). With linear outputs case 2 was
-# 2.06 % at 5 s and 13.9 % at 2.5 s: the foreshortening the engine sees (LINEAR below).
-# Case 3 at slow rates was 0.32-0.41 % before the time step's Nyquist bound (maneuver/
-# run.py): 0.05-0.16 % now. All with the cubic stencil (the default; within 0.05 points of
-# the multilinear figures on this 5 deg grid).
+# second_order.py) the quasistatic model is within 0.35 % down to T = 5 s (rate ratio
+# 0.15) in both cases; at T = 2.5 s the soft case 2 (2.6 m of deflection on 10 m) is
+# 2.15 %, the phase of its large free vibration drifting from the engine's (an
+# amplitude-dependent frequency: nonlinear dynamics, which no linear model has). With
+# linear outputs case 2 is 2.06 % at 5 s and 13.9 % at 2.5 s: the foreshortening the engine
+# sees (LINEAR below). All with the cubic stencil (the default) and the time step's Nyquist
+# bound (maneuver/run.py).
 SWEEP = {  # (case, T): (achieved, bound)
-    (2, 40.0): (0.00149, 0.0020), (2, 20.0): (0.00145, 0.0019), (2, 10.0): (0.00317, 0.0041),
-    (2, 5.0): (0.00678, 0.0088), (2, 2.5): (0.0337, 0.044),
-    (3, 40.0): (0.00053, 0.0007), (3, 20.0): (0.00086, 0.0011), (3, 10.0): (0.00160, 0.0021),
-    (3, 5.0): (0.00308, 0.0040), (3, 2.5): (0.00514, 0.0067),
+    (2, 40.0): (0.00150, 0.0020), (2, 20.0): (0.00131, 0.0017), (2, 10.0): (0.00269, 0.0035),
+    (2, 5.0): (0.00326, 0.0043), (2, 2.5): (0.0215, 0.028),
+    (3, 40.0): (0.00030, 0.0004), (3, 20.0): (0.00038, 0.0005), (3, 10.0): (0.00084, 0.0011),
+    (3, 5.0): (0.00125, 0.0017), (3, 2.5): (0.00249, 0.0033),
 }
 
 # The same quasistatic runs with ``[slew] kinematics = "linear"`` where the deflection is
 # large: achieved 2.06 % and 13.9 %; each at least 3x the second-order figure.
 LINEAR = {(2, 5.0): 0.0206, (2, 2.5): 0.139}
 
-# The complete model (``[slew] model = "complete"``, issue 12) on the same sweep: achieved
-# (tip, max |diff| / peak) and bounds about 1.3x. With the basis-motion terms along the
-# elbow's grid axis (modal_db.database.basis_rates) it is within 0.4 % down to T = 5 s and
-# 2.78 % at 2.5 s (the issue's 3 %, held as the bound), and within 0.012 points of the
-# quasistatic model or better everywhere. (Without them case 3 at 2.5 s was 0.85 %: the
+# The complete model (the default, issue 12) on the same sweep: achieved (tip, max |diff| /
+# peak) and bounds about 1.3x. With the basis-motion terms along the elbow's grid axis
+# (modal_db.database.basis_rates) it is within 0.35 % down to T = 5 s and 1.57 % at 2.5 s
+# (the issue's 3 %), and within 0.025 points of the quasistatic model or better
+# everywhere. (Without them case 3 at 2.5 s was 0.85 % against the default engine: the
 # centrifugal softening of the motion beam 2 is carried in, which those terms cancel.)
 COMPLETE_SWEEP = {
-    (2, 40.0): (0.00147, 0.0019), (2, 20.0): (0.00141, 0.0018), (2, 10.0): (0.00300, 0.0039),
-    (2, 5.0): (0.00390, 0.0051), (2, 2.5): (0.0278, 0.030),
-    (3, 40.0): (0.00054, 0.0007), (3, 20.0): (0.00087, 0.0011), (3, 10.0): (0.00164, 0.0021),
-    (3, 5.0): (0.00319, 0.0041), (3, 2.5): (0.00500, 0.0065),
+    (2, 40.0): (0.00151, 0.0020), (2, 20.0): (0.00135, 0.0018), (2, 10.0): (0.00287, 0.0037),
+    (2, 5.0): (0.00332, 0.0043), (2, 2.5): (0.0157, 0.021),
+    (3, 40.0): (0.00030, 0.0004), (3, 20.0): (0.00038, 0.0005), (3, 10.0): (0.00081, 0.0011),
+    (3, 5.0): (0.00117, 0.0016), (3, 2.5): (0.00272, 0.0036),
 }
 
 
@@ -576,7 +579,7 @@ def sweep_dbs(tmp_path_factory):
 def test_unfold_rate_sweep(sweep_dbs, case, T):
     d, dbs = sweep_dbs
     scen = load_scenario(unfold_variant(d, T, case))
-    ex = run_slew(scen, "exudyn", **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET, engine_options=SWEEP_ENGINE)
 
     def variant(line: str, tag: str):
         text = scen.path.read_text().replace("[slew]\n", f"[slew]\n{line}\n", 1)
@@ -601,18 +604,10 @@ def test_unfold_rate_sweep(sweep_dbs, case, T):
     if case == 2 and T <= 5.0:
         # The engine sees what the linear dynamics leave out: the error is real, not noise.
         assert err >= 0.7 * achieved
-    # The error estimate (issue 12): within a factor 2 (achieved 0.79 at case 2, 5 s, and
-    # 0.74 at 2.5 s), and it warns exactly where the error passes 1 %. Not at case 3,
-    # 2.5 s, where the issue's check fails: 0.51 % measured, 0.22 % estimated (0.43). That
-    # 0.5 % is shared by the complete model (0.50 %) and the floating-frame reference
-    # (0.51 %): a difference between all our linear models and the engine, which an
-    # estimate of what the quasistatic model leaves out cannot see. Held here as it is.
-    if (case, T) == (3, 2.5):
-        est = float(sm.monitor["error_estimate"].max())
-        assert 0.35 <= est / err <= 2.0 and cerr >= 0.9 * err, (est, err, cerr)
-        _estimate_holds(sm, err, factor=False)
-    else:
-        _estimate_holds(sm, err, factor=True)
+    # The error estimate (issue 12): within a factor 2 wherever the error is >= 0.5 %
+    # (achieved 1.15 at case 2, 2.5 s; 1.21 for the complete model), and it warns exactly
+    # where the error passes 1 %.
+    _estimate_holds(sm, err, factor=True)
     if (case, T) in LINEAR:
         lm = variant('model = "quasistatic"\nkinematics = "linear"', "linear")
         lerr = _diff(lm, ex)
@@ -622,6 +617,23 @@ def test_unfold_rate_sweep(sweep_dbs, case, T):
 
 
 assert set(DURATIONS) == {T for _, T in SWEEP}
+
+
+def test_sweep_engine_mesh_is_converged(tmp_path):
+    # The sweep's hardest case for the engine's mesh (case 3, T = 2.5 s: stiff beams, the
+    # fastest unfold): 8 elements per FE element of ours against 16, at the same step, and
+    # the default 2 against 16. Achieved 0.006 % (8 against 16 at a quarter of the step;
+    # 0.03 % between the two steps at 16) and 0.68 %; bounds 0.1 % and at least 0.4 %: the
+    # default is not converged here, which is why the sweep runs the engine at 8.
+    scen = load_scenario(unfold_variant(tmp_path, 2.5, 3))
+    runs = {s: run_slew(scen, "exudyn", **QUIET, engine_options={"split": s})
+            for s in (2, SWEEP_ENGINE["split"], 16)}
+    fine, default = _diff(runs[SWEEP_ENGINE["split"]], runs[16]), _diff(runs[2], runs[16])
+    print(f"engine mesh at case 3, T = 2.5 s: 8 against 16 {fine:.4%}, 2 against 16 "
+          f"{default:.4%}")
+    assert fine <= 1e-3
+    assert default >= 4e-3
+
 
 
 # -- bad input ----------------------------------------------------------------------------

@@ -17,6 +17,11 @@ DURATIONS = (40.0, 20.0, 10.0, 5.0, 2.5)
 CASES = (2, 3)
 FREE = 10.0
 E2 = {2: "2.0e5", 3: "2.0e7"}
+#: The engine's mesh for the sweep: 8 elements per FE element of ours. Its default, 2, is
+#: not converged on these fast slews: at case 3, T = 2.5 s it is 0.70 % of the peak from a
+#: run with 16, where 8 is within 0.04 % (tests/test_exudyn.py,
+#: test_sweep_engine_mesh_is_converged).
+SWEEP_ENGINE = {"split": 8}
 
 
 def _sub(pattern: str, repl: str, text: str) -> str:
