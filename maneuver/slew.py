@@ -383,11 +383,12 @@ def _duration(rd: Reader, tbl, path: str) -> float:
 
 
 def default_model(scen: Scenario, transfer: str = "interpolate") -> str:
-    """``[slew] model`` when the scenario does not set it: "complete" (issue 12: on every
-    measured slew at least as accurate as "quasistatic" at the outputs, see the README's
-    reference table), except where the complete model is not available: a body given as
-    exported matrices (its geometric stiffness is not known from K and M) or
-    ``transfer = "project"``; there the paper's quasistatic model."""
+    """``[slew] model`` when the scenario does not set it: "complete" (issue 12: much more
+    accurate where the rates or the motion call for it, at most 0.1 point of the peak less
+    elsewhere, where it agrees with floating-frame; the README's reference table), except
+    where the complete model is not available: a body given as exported matrices (its
+    geometric stiffness is not known from K and M) or ``transfer = "project"``; there the
+    paper's quasistatic model."""
     from modal_db.specs import MatricesSpec
 
     if transfer == "project" or any(isinstance(b, MatricesSpec) for b in scen.bodies):
