@@ -367,17 +367,17 @@ def stencil_many(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         S = _node_slopes(np.asarray(axis, float))
         i, s = lo[:, d], frac[:, d]
         h = axis[i + 1] - axis[i]
-        W = np.zeros((n, m))
-        rows = np.arange(n)
-        W[rows, i] += 2 * s**3 - 3 * s**2 + 1
-        W[rows, i + 1] += -2 * s**3 + 3 * s**2
-        W += (h * (s**3 - 2 * s**2 + s))[:, None] * S[i]
-        W += (h * (s**3 - s**2))[:, None] * S[i + 1]
         width = min(4, m)
-        start = np.clip(i - 1, 0, m - width)
-        idx = start[:, None] + np.arange(width)
+        idx = np.clip(i - 1, 0, m - width)[:, None] + np.arange(width)
+        # Each instant's weights on its own slots only (no (n, m) array: a long slew on a
+        # fine axis would make it hundreds of MB).
+        lo_i, hi_i = i[:, None], i[:, None] + 1
+        w = ((idx == lo_i) * (2 * s**3 - 3 * s**2 + 1)[:, None]
+             + (idx == hi_i) * (-2 * s**3 + 3 * s**2)[:, None]
+             + (h * (s**3 - 2 * s**2 + s))[:, None] * S[lo_i, idx]
+             + (h * (s**3 - s**2))[:, None] * S[hi_i, idx])
         slots.append(idx)
-        weights.append(W[rows[:, None], idx])
+        weights.append(w)
     corners = np.zeros((n, 1), dtype=int)
     w = np.ones((n, 1))
     stride = 1

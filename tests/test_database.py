@@ -520,3 +520,41 @@ def test_midedge_modal_mass_against_the_interpolated_shapes(tmp_path, capsys):
     assert predicted.min() < 0.95  # the veering is there to be seen
     assert main(["info", str(tmp_path / "unfold.db.h5")]) == 0
     assert f"{predicted.min():.4f} (mode 6" in capsys.readouterr().out
+
+
+def _grid(*axes):
+    """The part of a Database that the cell and stencil locators read."""
+    from types import SimpleNamespace
+    axes = tuple(np.asarray(a, float) for a in axes)
+    return SimpleNamespace(axes=axes, joints=tuple(f"j{d}" for d in range(len(axes))),
+                           joint_index=tuple(range(len(axes))), turns=(), path=Path("grid"),
+                           shape=tuple(len(a) for a in axes))
+
+
+def test_cubic_stencil_closed_forms():
+    # modal_db.database.stencil_many: the three-point slopes are exact for a quadratic and
+    # the Hermite cubic with exact slopes reproduces it, so on uneven axes of 5 and 3 points
+    # every quadratic of the two angles (cross term included) is reproduced to round-off;
+    # on an axis of 2 points a linear function is. On an even grid, mid-cell inside, the
+    # weights are Catmull-Rom's (-1, 9, 9, -1) / 16. The weights always sum to 1.
+    from modal_db.database import stencil_many
+    rng = np.random.default_rng(3)
+    g = _grid([0.0, 0.1, 0.35, 0.4, 0.9], [-0.2, 0.3, 0.45])
+    q = np.column_stack([rng.uniform(0.0, 0.9, 300), rng.uniform(-0.2, 0.45, 300)])
+    corners, w = stencil_many(g, q)
+    P = np.array(np.meshgrid(*g.axes, indexing="ij")).reshape(2, -1).T  # grid points, C order
+
+    def f(x):
+        return 1.0 + 2.0 * x[:, 0] - 3.0 * x[:, 1] + 0.7 * x[:, 0] ** 2 - x[:, 1] ** 2 \
+            + 1.3 * x[:, 0] * x[:, 1]
+    assert np.abs((w * f(P)[corners]).sum(axis=1) - f(q)).max() < 1e-13
+    assert np.abs(w.sum(axis=1) - 1.0).max() < 1e-14
+    g2 = _grid([0.0, 1.0])
+    x = rng.uniform(0.0, 1.0, (50, 1))
+    c2, w2 = stencil_many(g2, x)
+    assert np.abs((w2 * (4.0 - 2.5 * g2.axes[0])[c2]).sum(axis=1) - (4.0 - 2.5 * x[:, 0])).max() \
+        < 1e-14
+    even = _grid(np.arange(6.0))
+    c3, w3 = stencil_many(even, np.array([[2.5]]))
+    assert list(c3[0]) == [1, 2, 3, 4]
+    assert np.abs(w3[0] - np.array([-1.0, 9.0, 9.0, -1.0]) / 16).max() < 1e-15
