@@ -11,7 +11,7 @@ It is unconditionally stable and its step is limited only by how well a piecewis
 describes the load, not by omega. Coupled modal equations ``eta'' + D eta' + K eta = p`` with
 full D and K (the complete model of :mod:`modal_db.inertial`) take the same update for D, K
 frozen over the step: the exponential of the augmented first-order system
-(:func:`coupled_step`; Van Loan, IEEE Trans. Autom. Control 23, 1978), which is the formula
+(:func:`coupled_maps`; Van Loan, IEEE Trans. Autom. Control 23, 1978), which is the formula
 above when D and K are diagonal.
 
 The full model ``M u'' + C u' + K u = f(t)`` is advanced by the HHT-alpha method (Hilber,
@@ -119,25 +119,51 @@ def response_from_rest(c: ModalStep, f: np.ndarray, fp: np.ndarray
     return x, xd
 
 
+def coupled_maps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
+                 h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The exact steps of ``eta'' + D eta' + K eta = p(s)`` for many steps at once, as affine
+    maps of the state x = [eta; eta']: ``x_{i+1} = Phi_i x_i + g_i``.
+
+    Over step i, D_i and K_i are constant and p is linear from p0_i to p1_i over h_i. With
+    x' = A x + B p and y = [x; s; 1], y' = Z y with
+    ``Z = [[A, B (p1 - p0) / h, B p0], [0, 0, 1], [0, 0, 0]]``, so y(h) = expm(Z h) y(0)
+    (Van Loan, IEEE Trans. Autom. Control 23, 1978): Phi is the leading 2k x 2k block of
+    expm(Z h) and g its last column's (y(0) = [x; 0; 1]). One batched ``expm`` for all
+    steps: the coefficients of every step are known before the march, and scipy's batched
+    call costs less than one call a step (1,641 14 x 14 matrices: ~25 against ~45 ms).
+
+    Parameters
+    ----------
+    D, K : (m, k, k) damping and stiffness of each step (1/s, 1/s^2)
+    p0, p1 : (m, k) forcing at each step's start and end
+    h : (m,) step lengths, s
+
+    Returns
+    -------
+    Phi : (m, 2k, 2k); g : (m, 2k)
+    """
+    from scipy.linalg import expm
+
+    m, k = p0.shape
+    Z = np.zeros((m, 2 * k + 2, 2 * k + 2))
+    Z[:, :k, k:2 * k] = np.eye(k)
+    Z[:, k:2 * k, :k] = -K
+    Z[:, k:2 * k, k:2 * k] = -D
+    Z[:, k:2 * k, 2 * k] = (p1 - p0) / h[:, None]
+    Z[:, k:2 * k, 2 * k + 1] = p0
+    Z[:, 2 * k, 2 * k + 1] = 1.0
+    E = expm(Z * h[:, None, None])
+    return E[:, :2 * k, :2 * k], E[:, :2 * k, 2 * k + 1]
+
+
 def coupled_step(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray, dt: float,
                  eta: np.ndarray, deta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One step of ``eta'' + D eta' + K eta = p(s)``, p linear from p0 to p1 over dt, D and
-    K (k, k) constant over it: exact. With x = [eta; eta'], x' = A x + B p, and
-    y = [x; s; 1], y' = Z y with Z = [[A, B (p1 - p0) / dt, B p0], [0, 0, 1], [0, 0, 0]], so
-    y(dt) = expm(Z dt) y(0) (Van Loan 1978)."""
-    from scipy.linalg import expm
-
+    K (k, k) constant over it: exact (:func:`coupled_maps` for a single step)."""
+    Phi, g = coupled_maps(D[None], K[None], p0[None], p1[None], np.array([dt]))
+    x = Phi[0] @ np.concatenate([eta, deta]) + g[0]
     k = len(eta)
-    Z = np.zeros((2 * k + 2, 2 * k + 2))
-    Z[:k, k:2 * k] = np.eye(k)
-    Z[k:2 * k, :k] = -K
-    Z[k:2 * k, k:2 * k] = -D
-    Z[k:2 * k, 2 * k] = (p1 - p0) / dt
-    Z[k:2 * k, 2 * k + 1] = p0
-    Z[2 * k, 2 * k + 1] = 1.0
-    y0 = np.concatenate([eta, deta, [0.0, 1.0]])
-    y = expm(Z * dt) @ y0
-    return y[:k], y[k:2 * k]
+    return x[:k], x[k:]
 
 
 def integrate_modal(omega: np.ndarray, zeta: np.ndarray, dt: float, p: np.ndarray,

@@ -72,7 +72,7 @@ from modal_db.database import (
 )
 from modal_db.modes import DEGENERATE_GAP
 
-from .integrators import ModalStep, coupled_step, modal_step, response_from_rest
+from .integrators import ModalStep, coupled_maps, modal_step, response_from_rest
 
 #: Reference levels of the validity monitor's indicators (documented in
 #: docs/results-format.md): drawn in monitor.png; the warning is the error estimate's.
@@ -308,12 +308,12 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         K_end = _coupling(here, zeta_v, vx, ax_left, load_left, grid_rates)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
         K_mid = 0.5 * (K[:-1] + K_end[1:])
-        h = np.diff(t)
+
+        coupled = _coupled_steps(D_mid, K_mid, p_start, p_end, np.diff(t))
 
     def step(i: int) -> tuple[np.ndarray, np.ndarray]:
         if complete:
-            return coupled_step(D_mid[i], K_mid[i], p_start[i], p_end[i], h[i], eta[i],
-                                deta[i])
+            return coupled(i, eta[i], deta[i])
         return _advance(c, i, eta[i], deta[i], f[i], fp[i])
 
     switches = _march(db, t, step, eta, deta, omega, refs, table, project, on_step, mon)
@@ -366,6 +366,29 @@ def _march(db: Database, t: np.ndarray, step, eta: np.ndarray, deta: np.ndarray,
         n_max = max(n_max, deta[i + 1] @ deta[i + 1]
                     + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
     return switches
+
+
+def _coupled_steps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
+                   h: np.ndarray):
+    """``step(i, eta, deta) -> (eta, deta)`` at t_{i+1}: the exact coupled update of
+    :func:`maneuver.integrators.coupled_maps` with step i's midpoint coefficients D, K
+    (n - 1, k, k) and forcing p0 -> p1 (n - 1, k) over h (n - 1,). The maps are computed a
+    block of steps at a time, each block in one batched call, so that memory stays bounded
+    (~4M entries of 2k + 2 square matrices a block) on long slews with many modes."""
+    k = p0.shape[1]
+    size = max(1, 2**22 // (2 * k + 2) ** 2)
+    block: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def step(i: int, eta: np.ndarray, deta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        b, j = divmod(i, size)
+        if b not in block:
+            block.clear()
+            s = slice(b * size, (b + 1) * size)
+            block[b] = coupled_maps(D[s], K[s], p0[s], p1[s], h[s])
+        Phi, g = block[b]
+        x = Phi[j] @ np.concatenate([eta, deta]) + g[j]
+        return x[:k], x[k:]
+    return step
 
 
 def _rates(db: Database, v, a, a_left, base_rate, base_acc) -> tuple:
