@@ -331,8 +331,6 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
     """Validate, build the structure, choose the time grid (and open the database or set up
     the engine), and sample the rigid motion on it."""
     from modal_db import __version__
-    from modal_db.assembly import assemble
-    from modal_db.modes import system_modes
 
     from .viewer.frames import decimate
 
@@ -349,55 +347,11 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     db = engine = None
     if method == "system-modes":
-        # The slew's time samples are counted on the scenario's own grid before a database
-        # is built for it (a refused slew must not cost a build, nor leave a file).
-        from modal_db.grid import parse_database
-        try:
-            spec = parse_database(scen)
-            spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in spec.axes if len(a) > 1]
-        except ScenarioError:
-            spec, spec_steps = None, []  # resolve_database says what is wrong with [database]
-        if spec is not None:
-            check_turned_loads(scen, spec.turns, slew, loads)
-        time_grid(slew, load_breaks, min(spec_steps) if spec_steps else None, None,
-                  scen.path, count_only=True)
-        db, how = resolve_database(scen, db_path, log, st_hash)
-        log(how)
-        attrs["database"] = str(db.path)
-        attrs["database_hash"] = db.structure_hash
-        steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
-        t = time_grid(slew, load_breaks, min(steps) if steps else None, None, scen.path,
-                      f_top=top_frequency(db))
+        db, t = _database_grid(scen, slew, loads, load_breaks, db_path, log, st_hash, attrs)
     else:
-        if slew.damping_ratio:
-            raise rd.fail("slew.damping_ratio", f"0 for --method {method} (modal damping is "
-                          "a system-modes option)", slew.damping_ratio)
-        if method == "exudyn":
-            from .exudyn_engine import check_representable, exudyn_version
-            attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
-            check_representable(st, scen.path, loads)
-        if method == "floating-frame":
-            from modal_db.specs import MatricesSpec
-            for b in scen.bodies:
-                if isinstance(b, MatricesSpec):
-                    # Its geometric stiffness (the stiffening of the inertial loads' stress)
-                    # is not known from K and M; without it the reference would be the
-                    # biased one issue 12 removed.
-                    raise rd.fail(f"bodies.{b.name}.type", "bodies other than exported "
-                                  "matrices for --method floating-frame (their geometric "
-                                  "stiffness is not known from K and M)", "matrices")
-        asm0 = assemble(st, scen.q0)
-        with asking(scen.path, "analysis.modes"):
-            f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
-        t = time_grid(slew, load_breaks, None, f_max, scen.path)
-        attrs["database_hash"] = ""
+        t = _reference_grid(scen, st, method, slew, loads, load_breaks, rd, attrs)
     if method == "exudyn":
-        from .exudyn_engine import choose_settings
-        engine = choose_settings(st, float(np.min(np.diff(t))), **(engine_options or {}))
-        n = max(1, math.ceil(slew.duration / engine.step - 1e-9))
-        t = np.linspace(0.0, slew.duration, n + 1)
-        log(f"exudyn {attrs['engine'].split()[-1]}: {engine.describe(st)}, {n} steps")
-        attrs["engine_settings"] = engine.describe(st)
+        engine, t = _engine_grid(st, slew, t, engine_options, log, attrs)
     q, v, a = slew(t)
     if db is not None:
         check_within_grid(scen, db, t, q)
@@ -411,6 +365,74 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
         plan.base_acc = np.array([x[0] for x in terms])
         plan.base_rate = np.array([x[1] for x in terms])
     return plan
+
+
+def _database_grid(scen: Scenario, slew: Slew, loads, load_breaks, db_path, log, st_hash,
+                   attrs: dict) -> tuple[object, np.ndarray]:
+    """System modes: the database (opened, completed or built) and the slew's time grid on
+    it (its grid steps and top frequency bound the time step; :func:`time_grid`)."""
+    # The slew's time samples are counted on the scenario's own grid before a database
+    # is built for it (a refused slew must not cost a build, nor leave a file).
+    from modal_db.grid import parse_database
+    try:
+        spec = parse_database(scen)
+        spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in spec.axes if len(a) > 1]
+    except ScenarioError:
+        spec, spec_steps = None, []  # resolve_database says what is wrong with [database]
+    if spec is not None:
+        check_turned_loads(scen, spec.turns, slew, loads)
+    time_grid(slew, load_breaks, min(spec_steps) if spec_steps else None, None,
+              scen.path, count_only=True)
+    db, how = resolve_database(scen, db_path, log, st_hash)
+    log(how)
+    attrs["database"] = str(db.path)
+    attrs["database_hash"] = db.structure_hash
+    steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
+    t = time_grid(slew, load_breaks, min(steps) if steps else None, None, scen.path,
+                  f_top=top_frequency(db))
+    return db, t
+
+
+def _reference_grid(scen: Scenario, st, method: str, slew: Slew, loads, load_breaks,
+                    rd: Reader, attrs: dict) -> np.ndarray:
+    """The full-order references and the engine: what they refuse, and the time grid from
+    the highest of the scenario's system modes at q0 (:func:`time_grid`)."""
+    from modal_db.assembly import assemble
+    from modal_db.modes import system_modes
+
+    if slew.damping_ratio:
+        raise rd.fail("slew.damping_ratio", f"0 for --method {method} (modal damping is "
+                      "a system-modes option)", slew.damping_ratio)
+    if method == "exudyn":
+        from .exudyn_engine import check_representable, exudyn_version
+        attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
+        check_representable(st, scen.path, loads)
+    if method == "floating-frame":
+        from modal_db.specs import MatricesSpec
+        for b in scen.bodies:
+            if isinstance(b, MatricesSpec):
+                # Its geometric stiffness (the stiffening of the inertial loads' stress)
+                # is not known from K and M; without it the reference would be the
+                # biased one issue 12 removed.
+                raise rd.fail(f"bodies.{b.name}.type", "bodies other than exported "
+                              "matrices for --method floating-frame (their geometric "
+                              "stiffness is not known from K and M)", "matrices")
+    asm0 = assemble(st, scen.q0)
+    with asking(scen.path, "analysis.modes"):
+        f_max = system_modes(asm0, scen.mode_count).frequencies_hz.max()
+    attrs["database_hash"] = ""
+    return time_grid(slew, load_breaks, None, f_max, scen.path)
+
+
+def _engine_grid(st, slew: Slew, t: np.ndarray, engine_options, log, attrs: dict):
+    """Exudyn's settings (:func:`maneuver.exudyn_engine.choose_settings`, the step from the
+    references' grid t unless given) and its uniform time grid."""
+    from .exudyn_engine import choose_settings
+    engine = choose_settings(st, float(np.min(np.diff(t))), **(engine_options or {}))
+    n = max(1, math.ceil(slew.duration / engine.step - 1e-9))
+    log(f"exudyn {attrs['engine'].split()[-1]}: {engine.describe(st)}, {n} steps")
+    attrs["engine_settings"] = engine.describe(st)
+    return engine, np.linspace(0.0, slew.duration, n + 1)
 
 
 def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
