@@ -69,6 +69,7 @@ from modal_db.database import (
     body_axes_pairs,
     interpolate_many,
     locate_many,
+    nearest_points,
 )
 from modal_db.modes import DEGENERATE_GAP
 
@@ -107,13 +108,6 @@ class ModalRun:
     monitor: dict
     switches: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
-
-
-def _nearest(db: Database, q: np.ndarray) -> np.ndarray:
-    """Flat index of the grid point nearest each q (n, nq): per axis, the nearest value."""
-    idx = [np.argmin(np.abs(axis[None, :] - q[:, c, None]), axis=1)
-           for c, axis in zip(db.joint_index, db.axes)]
-    return np.ravel_multi_index(idx, db.shape)
 
 
 def _path(db: Database, a: int, b: int) -> list[tuple[int, int]]:
@@ -288,7 +282,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     # reaches (_step_data). The reference set of step i is the grid point nearest q_i.
     a_left = a if a_left is None else a_left
     load_left = load_values if load_left is None else load_left
-    refs = _nearest(db, q)
+    refs = nearest_points(db, q)
     table = _overlap_table(db)
     here, p_rec, p_end, w_end = _step_data(db, q, v, a, load_values, a_left, load_left, refs,
                                            frames, orthonormal, project, base_acc, base_rate,

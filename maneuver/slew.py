@@ -413,9 +413,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
         raise rd.fail("slew.loads", "a list of load names", loads)
-    zeta = rd.number(t, "damping_ratio", "slew", default=0.0, nonnegative=True)
-    if zeta >= 1:
-        raise rd.fail("slew.damping_ratio", "a ratio in [0, 1)", zeta)
+    zeta = rd.ratio(t, "damping_ratio", "slew", default=0.0)
     transfer = rd.string(t, "transfer", "slew", default="interpolate",
                          choices=("interpolate", "project"))
     basis = rd.string(t, "basis", "slew", default="blended", choices=BASES)

@@ -82,9 +82,7 @@ def parse_study(scen: Scenario) -> StudySpec:
         raise rd.fail(f"{p}.output", "the name of a point in [points]: " + ", ".join(points),
                       output)
     d = np.array(rd.vector(t, "output_direction", p, nonzero=True))
-    zeta = rd.number(t, "damping_ratio", p, default=0.0, nonnegative=True)
-    if zeta >= 1.0:
-        raise rd.fail(f"{p}.damping_ratio", "a ratio in [0, 1)", zeta)
+    zeta = rd.ratio(t, "damping_ratio", p, default=0.0)
     conv = t.get("convergence", [3, 6, 12])
     if (not isinstance(conv, list) or not conv or len(conv) > 20
             or any(isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_MODES

@@ -262,10 +262,8 @@ def _cmd_export(args) -> int:
             raise ScenarioError(args.scenario, "--damping", "a ratio in [0, 1)", zeta)
     else:
         slew = scen.extra.get("slew")
-        zeta = Reader(scen.path).number(slew, "damping_ratio", "slew", default=0.0,
-                                        nonnegative=True) if isinstance(slew, dict) else 0.0
-        if zeta >= 1.0:
-            raise ScenarioError(args.scenario, "slew.damping_ratio", "a ratio in [0, 1)", zeta)
+        zeta = Reader(scen.path).ratio(slew, "damping_ratio", "slew", default=0.0) \
+            if isinstance(slew, dict) else 0.0
     db = open_database(args.file, scen)
     joints = tuple(j.name for j in scen.movable)
     free = scen.base == "free"

@@ -101,6 +101,14 @@ class Reader:
             raise self.fail(field, what, value)
         return value
 
+    def ratio(self, tbl: Mapping, key: str, path: str, default: Any = _MISSING) -> float:
+        """A number in [0, 1), such as a damping ratio (negative: "a non-negative number";
+        1 or more: "a ratio in [0, 1)")."""
+        value = self.number(tbl, key, path, default=default, nonnegative=True)
+        if value >= 1.0:
+            raise self.fail(self.join(path, key), "a ratio in [0, 1)", value)
+        return value
+
     def integer(self, tbl: Mapping, key: str, path: str, default: Any = _MISSING,
                 minimum: int | None = None, maximum: int | None = None) -> int:
         field = self.join(path, key)
