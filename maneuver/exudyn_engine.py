@@ -445,16 +445,12 @@ class EngineMotion:
 def _body_mass(structure: Structure, q0: np.ndarray):
     """In-plane DOFs (u_x, u_y, theta_z of every node) of the full nodal mass matrix in body
     axes, which does not depend on q: M_body = Rot^T M_full(q) Rot."""
-    import scipy.sparse as sp
-
     from modal_db.assembly import assemble
+    from modal_db.frames import nodal_rotation
 
     asm = assemble(structure, q0)
-    blocks = []
-    for body, mesh in structure.meshes.items():
-        R = asm.body_rotation[body]
-        blocks.extend([sp.block_diag([R, R])] * mesh.n_nodes)
-    Rot = sp.block_diag(blocks, format="csr")
+    Rot = nodal_rotation([asm.body_rotation[body] for body, mesh in structure.meshes.items()
+                          for _ in range(mesh.n_nodes)])
     M = (Rot.T @ asm.M_full @ Rot).tocsr()
     keep = (np.arange(structure.n_full_dofs) % 6)
     keep = np.flatnonzero((keep == 0) | (keep == 1) | (keep == 5))

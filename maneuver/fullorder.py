@@ -87,7 +87,7 @@ from modal_db.bodyaxes import (
     times_node_operator,
     to_full,
 )
-from modal_db.frames import skew
+from modal_db.frames import skew, turn_nodal
 from modal_db.loads import LoadSpec
 from modal_db.modes import rigid_projector, stiffness_factor
 from modal_db.reduced import inertia_rate_load_in, node_jacobian
@@ -280,8 +280,7 @@ def _rigid_modes(structure: Structure, bm) -> np.ndarray:
     model = structure.model
     nb = model.node_body
     x = bm.origin[nb] + np.einsum("nij,nj->ni", bm.rotation[nb], model.nodes_body)
-    rf = np.einsum("nji,ntjc->ntic", bm.rotation[nb],
-                   rigid_field(x, np.zeros(3)).reshape(-1, 2, 3, 6)).reshape(-1, 6)
+    rf = turn_nodal(bm.rotation[nb], rigid_field(x, np.zeros(3)).reshape(-1, 6), True)
     rigid = np.zeros((model.n, 6))
     is_node = model.master_rows >= 0
     rigid[is_node] = rf[model.master_rows[is_node]]
@@ -439,9 +438,9 @@ def _outputs(structure: Structure, su: _Setup, lv: Level, q: np.ndarray, state, 
             disp[k] += u2[j]
     torque = np.zeros(nq)
     if nq and torques:
-        J = node_jacobian(structure, q).reshape(-1, 2, 3, nq)
-        Jb = np.einsum("nji,ntjc->ntic", lv.rotation[model.node_body], J)
-        torque = Jb.reshape(-1, nq).T @ (model.M_body @ to_full(bam, lv.S, wdd))
+        Jb = turn_nodal(lv.rotation[model.node_body], node_jacobian(structure, q).reshape(-1, nq),
+                        True)
+        torque = Jb.T @ (model.M_body @ to_full(bam, lv.S, wdd))
     energy = 0.5 * wd @ (lv.Mw @ wd) + 0.5 * w @ (lv.K @ w)
     u = None
     if full:

@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .bodies import rigid_field
+from .frames import nodal_rotation
 from .kinematics import place
 from .structure import Structure
 from .topology import AssemblyModel
@@ -190,11 +191,8 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     Rb = np.array([pl.rotation[b] for b in names]).reshape(-1, 3, 3)
     nodes_world = np.concatenate([pl.nodes[b] for b in names]).reshape(-1, 3)
 
-    # Every node's triples turned with its body: 3x3 blocks along the diagonal, in CSR order.
-    n_full = model.n_full
-    L = sp.csr_matrix((np.repeat(Rb[model.node_body], 2, axis=0).ravel(),
-                       np.repeat(np.arange(n_full).reshape(-1, 3), 3, axis=0).ravel(),
-                       np.arange(0, 3 * n_full + 1, 3)), shape=(n_full, n_full))
+    # Every node's triples turned with its body.
+    L = nodal_rotation(Rb[model.node_body])
 
     # The constraint map at q, in base-frame and in body axes, and the reduced matrices:
     # K = T^T K_full T = (L^T T)^T K_body (L^T T), the element matrices never rotated.

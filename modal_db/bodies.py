@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .beams import frame_element_matrices, section_arrays
-from .frames import skew
+from .frames import nodal_rotation, skew
 from .mesh import BodyMesh
 
 
@@ -89,7 +89,7 @@ def body_matrices(mesh: BodyMesh, R: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_
                       shape=(n, n))
     K, M = K.tocsr(), M.tocsr()
     if mesh.direct_stiffness is not None or mesh.direct_mass is not None:
-        Lb = sp.block_diag([R] * (2 * mesh.n_nodes), format="csr")
+        Lb = nodal_rotation(np.broadcast_to(R, (mesh.n_nodes, 3, 3)))
         if mesh.direct_stiffness is not None:
             K = (K + Lb @ mesh.direct_stiffness @ Lb.T).tocsr()
         if mesh.direct_mass is not None:

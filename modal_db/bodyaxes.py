@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .frames import turn_nodal
 from .structure import Structure
 from .topology import KIND_AXIS_LEVER, KIND_LEVER, KIND_ONE, TRecipe
 
@@ -346,8 +347,7 @@ def joint_block(structure: Structure, bam: BodyAxesModel, rotation: np.ndarray,
     nv, ni = t.shape
     tv = np.bincount(bam.t_flat, weights=t.values(x, axis, origin[model.joint_body]),
                      minlength=nv * ni)
-    zv = np.einsum("nji,ntjc->ntic", rotation[bam.v_body],
-                   tv.reshape(len(bam.v_body), 2, 3, ni)).reshape(nv, ni)
+    zv = turn_nodal(rotation[bam.v_body], tv.reshape(nv, ni), True)
     g = np.ones(len(bam.r_body))
     m = bam.r_body >= 0
     g[m] = rotation[bam.r_body[m], bam.r_i[m], bam.r_j[m]]

@@ -1,6 +1,7 @@
 """Frames and angles: the base frame's name, the URDF roll-pitch-yaw convention, the skew
-operator and Rodrigues' rotation. A leaf module: it imports nothing from the package, so that
-the scenario reader, the URDF reader, the kinematics and the assembly can all use it.
+operator, Rodrigues' rotation and the rotation of full nodal DOF vectors. A leaf module: it
+imports nothing from the package, so that the scenario reader, the URDF reader, the
+kinematics, the bodies and the assembly can all use it.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ import math
 from collections.abc import Mapping
 
 import numpy as np
+import scipy.sparse as sp
 
 #: Name of the base frame, the parent of a structure's root joints.
 BASE = "base"
@@ -23,6 +25,45 @@ def skew(v: np.ndarray) -> np.ndarray:
     out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
     out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
     return out
+
+
+def nodal_rotation(R: np.ndarray) -> sp.csr_matrix:
+    """The rotation of full nodal DOF vectors (a translation and a rotation triple per node,
+    in node order): node n's two triples turned by its own R[n], ``u_base = L u_local``.
+
+    Parameters
+    ----------
+    R : (N, 3, 3) one rotation per node
+
+    Returns
+    -------
+    csr_matrix, shape (6 N, 6 N): 3 x 3 blocks along the diagonal, every entry stored (zeros
+    too), so that the pattern does not depend on the angles.
+    """
+    R = np.asarray(R, dtype=float)
+    n = 6 * R.shape[0]
+    return sp.csr_matrix((np.repeat(R, 2, axis=0).ravel(),
+                          np.repeat(np.arange(n).reshape(-1, 3), 3, axis=0).ravel(),
+                          np.arange(0, 3 * n + 1, 3)), shape=(n, n))
+
+
+def turn_nodal(R: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """``L v`` (``L^T v`` with ``transpose``) of :func:`nodal_rotation`, without making the
+    matrix: node n's translation and rotation triples of v turned by R[n] (or R[n]^T).
+
+    Parameters
+    ----------
+    R : (N, 3, 3) one rotation per node
+    v : (6 N,) or (6 N, c) full nodal DOF vectors
+
+    Returns
+    -------
+    ndarray, the shape of v
+    """
+    R = np.asarray(R, dtype=float)
+    w = np.asarray(v).reshape(R.shape[0], 2, 3, -1)
+    return np.einsum("nji,nsjc->nsic" if transpose else "nij,nsjc->nsic", R, w
+                     ).reshape(np.shape(v))
 
 
 def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:

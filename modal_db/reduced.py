@@ -39,7 +39,7 @@ import pinocchio as pin
 
 from .assembly import Assembly
 from .bodies import rigid_field
-from .frames import skew
+from .frames import skew, turn_nodal
 from .kinematics import pin_configuration
 from .loads import load_vector, parse_loads, point_map
 from .structure import Structure
@@ -303,14 +303,8 @@ def body_frame_shapes(structure: Structure, asm: Assembly, shapes: np.ndarray
     X : (6 N, k) body-frame nodal shapes, ``L^T T Phi``
     MX : (6 N, k) ``M_body X = L^T M_full T Phi``
     """
-    k = shapes.shape[1]
     full = asm.T @ shapes
     mfull = asm.M_full @ full
     names = list(structure.meshes)
     Rn = np.array([asm.body_rotation[names[b]] for b in asm.node_body])  # (N, 3, 3)
-
-    def to_body(v: np.ndarray) -> np.ndarray:
-        v = v.reshape(-1, 2, 3, k)
-        return np.einsum("nji,nsjk->nsik", Rn, v).reshape(-1, k)
-
-    return to_body(full), to_body(mfull)
+    return turn_nodal(Rn, full, True), turn_nodal(Rn, mfull, True)
