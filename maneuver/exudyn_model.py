@@ -12,6 +12,7 @@ engine's extra nodes lie between them), so that outputs need no interpolation, a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -91,6 +92,129 @@ def _chains(structure: Structure, pos0: np.ndarray, split: int, add_node):
             yield body, mesh.sections[e], chain, float(np.linalg.norm(pos0[gb] - pos0[ga]))
 
 
+def _pieces(node: np.ndarray, chain: list) -> list:
+    """The Exudyn node pairs (n1, n2) of the beam pieces along ``chain`` (from
+    :func:`_chains`): its two ends, nodes of ours, mapped through ``node`` (N,); the nodes
+    between are Exudyn's already."""
+    nodes = [node[c] if i in (0, len(chain) - 1) else c for i, c in enumerate(chain)]
+    return list(zip(nodes[:-1], nodes[1:]))
+
+
+def _add_inertias(structure: Structure, pl, rot0: np.ndarray, add_body) -> dict:
+    """Add every rigid inertia of ours on its node; ``add_body(g, R, ine, c)`` adds one (g: our
+    node, R (3, 3): its body's world rotation, c (3,): m, its centre of mass in the node
+    frame ``rot0[g]``) and returns the Exudyn object. Returns node of ours -> the first
+    object on it (``Model.body_obj``)."""
+    body_obj = {}
+    for body, mesh in structure.meshes.items():
+        R = pl.rotation[body]
+        for ine in mesh.inertias:
+            g = structure.node_offset[body] + ine.node
+            c = rot0[g].T @ (R @ ine.offset)
+            body_obj.setdefault(g, add_body(g, R, ine, c))
+    return body_obj
+
+
+def _add_joints(structure: Structure, connect) -> list:
+    """Connect every attachment; ``connect(att, spec, root)`` adds one (spec: its joint, root:
+    the child's root node of ours) and returns its drive's (sensor, factor, component), or
+    None for a joint without one. Returns those per movable joint (``Model.torque``)."""
+    scen = structure.scenario
+    movable = [j.name for j in scen.movable]
+    torque = [None] * len(movable)
+    for att in structure.attachments:
+        spec = next(j for j in scen.joints if j.name == att.joint)
+        root = structure.node_offset[att.child] + int(structure.meshes[att.child].root_nodes[0])
+        handle = connect(att, spec, root)
+        if handle is not None:
+            torque[movable.index(spec.name)] = handle
+    return torque
+
+
+def _object_sensor(mbs, ei, obj: int, kind) -> int:
+    """A sensor storing output ``kind`` of object ``obj`` at every step."""
+    return mbs.AddSensor(ei.SensorObject(objectNumber=obj, storeInternal=True,
+                                         outputVariableType=kind))
+
+
+def _coordinate(mbs, ei, n: int, c: int) -> int:
+    """A marker on coordinate c (0: x, 1: y, 2: rotation) of the Exudyn 2D node n."""
+    return mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=n, coordinate=c))
+
+
+def _planar_beams(mbs, ei, structure: Structure, pos0: np.ndarray, frames: np.ndarray,
+                  split: int, node: np.ndarray, add_node) -> float:
+    """Add the 2D beams of every FE element of ours, ``split`` pieces each (pos0 (N, 3) m and
+    frames (N, 3, 3) of our nodes, ``node`` (N,) their Exudyn nodes, ``add_node`` as in
+    :func:`_chains`). Returns the largest axial or shear stiffness (N), at least 1."""
+    max_k = 1.0
+    for body, s, chain, L in _chains(structure, pos0, split, add_node):
+        # Bending in the plane: about the element axis that is normal to the plane.
+        inertia = s.Iz if abs(frames[chain[0]][2, 2]) > 0.5 else s.Iy
+        EI = s.E * inertia
+        shear = _shear(s, EI, structure.scenario.body(body).length)
+        max_k = max(max_k, s.E * s.A, shear)
+        for n1, n2 in _pieces(node, chain):
+            mbs.AddObject(ei.ObjectBeamGeometricallyExact2D(
+                nodeNumbers=[n1, n2], length=L / split, massPerLength=s.rho * s.A,
+                crossSectionInertia=s.rho * inertia, bendingStiffness=EI,
+                axialStiffness=s.E * s.A, shearStiffness=shear))
+    return max_k
+
+
+def _planar_body(mbs, ei, node: np.ndarray, g: int, R: np.ndarray, ine, c: np.ndarray) -> int:
+    """The 2D rigid body of inertia ``ine`` on our node g (arguments as ``add_body`` of
+    :func:`_add_inertias`): its inertia about z through the node, kg m^2."""
+    Izz = float((R @ ine.inertia @ R.T)[2, 2]) + ine.mass * float(c[:2] @ c[:2])
+    return mbs.AddObject(ei.ObjectRigidBody2D(nodeNumber=node[g], mass=ine.mass,
+                                              inertia=Izz, centerOfMass=list(c[:2])))
+
+
+def _planar_pin(mbs, ei, pl, node: np.ndarray, rot0: np.ndarray, body_obj: dict, ground: int,
+                att, root: int) -> int:
+    """Hold the child's root node (ours) at its attachment point: both coordinates on the
+    ground for the base, else a 2D revolute joint at the parent's point. Returns the marker
+    of the parent's rotation (the ground marker for the base)."""
+    if att.parent == BASE:
+        for c in range(2):
+            mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[
+                ground, _coordinate(mbs, ei, node[root], c)]))
+        return ground
+    pn = att.parent_node
+    if np.linalg.norm(att.parent_offset) > 1e-9:
+        r = rot0[pn].T @ (pl.rotation[att.parent] @ att.parent_offset)
+        m_parent = mbs.AddMarker(ei.MarkerBodyPosition(
+            bodyNumber=body_obj[pn], localPosition=[r[0], r[1], 0.0]))
+    else:
+        m_parent = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[pn]))
+    m_child = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[root]))
+    mbs.AddObject(ei.ObjectJointRevolute2D(markerNumbers=[m_parent, m_child]))
+    return _coordinate(mbs, ei, node[pn], 2)
+
+
+def _planar_drive(mbs, exu, ei, spec, R_child: np.ndarray, drives: dict, rot_parent: int,
+                  rot_child: int) -> tuple:
+    """Drive a revolute joint's relative rotation (markers ``rot_parent``, ``rot_child``) by
+    its scripted angle: prescribed, or through a torsional spring of the joint's stiffness
+    (R_child (3, 3): the child body's world rotation). Returns (sensor, factor, component)
+    of the drive's torque, as ``Model.torque``."""
+    sign = 1.0 if (R_child @ np.array(spec.axis))[2] > 0 else -1.0
+    drive = drives[spec.name]
+    if spec.stiffness is None:
+        obj = mbs.AddObject(ei.ObjectConnectorCoordinate(
+            markerNumbers=[rot_parent, rot_child],
+            offsetUserFunction=lambda mbs_, t, item, off, d=drive, s=sign: s * d(t)))
+    else:
+        def spring(mbs_, t, item, dl, dl_t, kk, dd, off, d=drive, s=sign):
+            return kk * (dl - s * d(t))
+        obj = mbs.AddObject(ei.ObjectConnectorCoordinateSpringDamper(
+            markerNumbers=[rot_parent, rot_child], stiffness=spec.stiffness,
+            springForceUserFunction=spring))
+    # The multiplier (spring force) acts on the child against the positive coordinate:
+    # the drive's torque about the joint axis is -sign times it.
+    return _object_sensor(mbs, ei, obj, exu.OutputVariableType.Force), -sign, 0
+
+
 def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dict) -> Model:
     """The planar system. ``drives``: joint -> t -> q(t) - q(0) (rad) of each movable joint."""
     scen = structure.scenario
@@ -105,80 +229,23 @@ def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dic
     def add_node(p, g):
         return mbs.AddNode(ei.NodeRigidBody2D(referenceCoordinates=[p[0], p[1], phi0[g]]))
 
-    max_k = 1.0
-    for body, s, chain, L in _chains(structure, pos0, split, add_node):
-        # Bending in the plane: about the element axis that is normal to the plane.
-        inertia = s.Iz if abs(frames[chain[0]][2, 2]) > 0.5 else s.Iy
-        EI = s.E * inertia
-        shear = _shear(s, EI, scen.body(body).length)
-        max_k = max(max_k, s.E * s.A, shear)
-        nodes = [node[c] if i in (0, len(chain) - 1) else c for i, c in enumerate(chain)]
-        for n1, n2 in zip(nodes[:-1], nodes[1:]):
-            mbs.AddObject(ei.ObjectBeamGeometricallyExact2D(
-                nodeNumbers=[n1, n2], length=L / split, massPerLength=s.rho * s.A,
-                crossSectionInertia=s.rho * inertia, bendingStiffness=EI,
-                axialStiffness=s.E * s.A, shearStiffness=shear))
-
-    body_obj = {}
-    for body, mesh in structure.meshes.items():
-        R = pl.rotation[body]
-        for ine in mesh.inertias:
-            g = structure.node_offset[body] + ine.node
-            c = rot0[g].T @ (R @ ine.offset)
-            Izz = float((R @ ine.inertia @ R.T)[2, 2]) + ine.mass * float(c[:2] @ c[:2])
-            o = mbs.AddObject(ei.ObjectRigidBody2D(nodeNumber=node[g], mass=ine.mass,
-                                                   inertia=Izz, centerOfMass=list(c[:2])))
-            body_obj.setdefault(g, o)
-
-    def coordinate(g, c):
-        return mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=node[g], coordinate=c))
-
+    max_k = _planar_beams(mbs, ei, structure, pos0, frames, split, node, add_node)
+    body_obj = _add_inertias(structure, pl, rot0, partial(_planar_body, mbs, ei, node))
     ground = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=mbs.AddNode(
         ei.NodePointGround()), coordinate=0))
-    movable = [j.name for j in scen.movable]
-    torque = [None] * len(movable)
-    for att in structure.attachments:
-        spec = next(j for j in scen.joints if j.name == att.joint)
-        root = structure.node_offset[att.child] + int(structure.meshes[att.child].root_nodes[0])
+
+    def connect(att, spec, root):
         if att.parent == BASE and scen.base == "free":
-            continue
-        if att.parent == BASE:
-            for c in range(2):
-                mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[ground,
-                                                                          coordinate(root, c)]))
-            rot_parent = ground
-        else:
-            pn = att.parent_node
-            if np.linalg.norm(att.parent_offset) > 1e-9:
-                r = rot0[pn].T @ (pl.rotation[att.parent] @ att.parent_offset)
-                m_parent = mbs.AddMarker(ei.MarkerBodyPosition(
-                    bodyNumber=body_obj[pn], localPosition=[r[0], r[1], 0.0]))
-            else:
-                m_parent = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[pn]))
-            m_child = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[root]))
-            mbs.AddObject(ei.ObjectJointRevolute2D(markerNumbers=[m_parent, m_child]))
-            rot_parent = coordinate(pn, 2)
-        rot_child = coordinate(root, 2)
+            return None
+        rot_parent = _planar_pin(mbs, ei, pl, node, rot0, body_obj, ground, att, root)
+        rot_child = _coordinate(mbs, ei, node[root], 2)
         if spec.type != "revolute":
             mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[rot_parent, rot_child]))
-            continue
-        sign = 1.0 if (pl.rotation[att.child] @ np.array(spec.axis))[2] > 0 else -1.0
-        drive = drives[spec.name]
-        if spec.stiffness is None:
-            obj = mbs.AddObject(ei.ObjectConnectorCoordinate(
-                markerNumbers=[rot_parent, rot_child],
-                offsetUserFunction=lambda mbs_, t, item, off, d=drive, s=sign: s * d(t)))
-        else:
-            def spring(mbs_, t, item, dl, dl_t, kk, dd, off, d=drive, s=sign):
-                return kk * (dl - s * d(t))
-            obj = mbs.AddObject(ei.ObjectConnectorCoordinateSpringDamper(
-                markerNumbers=[rot_parent, rot_child], stiffness=spec.stiffness,
-                springForceUserFunction=spring))
-        # The multiplier (spring force) acts on the child against the positive coordinate:
-        # the drive's torque about the joint axis is -sign times it.
-        torque[movable.index(spec.name)] = (mbs.AddSensor(ei.SensorObject(
-            objectNumber=obj, storeInternal=True,
-            outputVariableType=exu.OutputVariableType.Force)), -sign, 0)
+            return None
+        return _planar_drive(mbs, exu, ei, spec, pl.rotation[att.child], drives, rot_parent,
+                             rot_child)
+
+    torque = _add_joints(structure, connect)
     return Model(node, pos0, rot0, body_obj, torque, max_k)
 
 
@@ -195,6 +262,84 @@ def _inertia6(I: np.ndarray) -> list:
     return [I[0, 0], I[1, 1], I[2, 2], I[1, 2], I[0, 2], I[0, 1]]
 
 
+def _spatial_beams(mbs, exu, ei, structure: Structure, pos0: np.ndarray, split: int,
+                   node: np.ndarray, add_node) -> float:
+    """Add the 3D beams of every FE element of ours, ``split`` pieces each (pos0 (N, 3) m of
+    our nodes, ``node`` (N,) their Exudyn nodes, ``add_node`` as in :func:`_chains`). Returns
+    the largest axial or shear stiffness (N), at least 1."""
+    max_k = 1.0
+    for body, s, chain, L in _chains(structure, pos0, split, add_node):
+        L_b = structure.scenario.body(body).length
+        # Shear along y goes with bending about z, along z with bending about y.
+        shear_y, shear_z = _shear(s, s.E * s.Iz, L_b), _shear(s, s.E * s.Iy, L_b)
+        sec = exu.BeamSection()
+        sec.stiffnessMatrix = np.diag([s.E * s.A, shear_y, shear_z, s.G * s.J, s.E * s.Iy,
+                                       s.E * s.Iz])
+        sec.inertia = s.rho * np.diag([s.Iy + s.Iz, s.Iy, s.Iz])
+        sec.massPerLength = s.rho * s.A
+        max_k = max(max_k, s.E * s.A, shear_y, shear_z)
+        for n1, n2 in _pieces(node, chain):
+            mbs.AddObject(ei.ObjectBeamGeometricallyExact(nodeNumbers=[n1, n2],
+                                                          length=L / split, sectionData=sec))
+    return max_k
+
+
+def _spatial_body(mbs, ei, node: np.ndarray, rot0: np.ndarray, g: int, R: np.ndarray, ine,
+                  c: np.ndarray) -> int:
+    """The 3D rigid body of inertia ``ine`` on our node g (arguments as ``add_body`` of
+    :func:`_add_inertias`, rot0 (N, 3, 3) our node frames)."""
+    Rn = rot0[g]
+    # About the node, in node axes (parallel axis theorem).
+    J = Rn.T @ R @ ine.inertia @ R.T @ Rn + ine.mass * (c @ c * np.eye(3)
+                                                         - np.outer(c, c))
+    return mbs.AddObject(ei.ObjectRigidBody(nodeNumber=int(node[g]), mass=ine.mass,
+                                            inertia=_inertia6(J), centerOfMass=list(c)))
+
+
+def _spatial_parent_marker(mbs, exu, ei, pl, node: np.ndarray, rot0: np.ndarray,
+                           body_obj: dict, att, J: np.ndarray) -> int:
+    """The marker, carrying the joint frame J (3, 3, world axes), of a non-base parent at the
+    attachment point: on its node, or on its node's rigid body at the parent's offset."""
+    pn = att.parent_node
+    R_parent = rot0[pn]
+    at = exu.HT(rotation=R_parent.T @ J, translation=np.zeros(3))
+    if np.linalg.norm(att.parent_offset) > 1e-9:
+        r = R_parent.T @ (pl.rotation[att.parent] @ att.parent_offset)
+        return mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=body_obj[pn],
+                                                localHT=exu.HT(rotation=R_parent.T @ J,
+                                                               translation=r)))
+    return mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[pn]), localHT=at))
+
+
+def _spatial_drive(mbs, exu, ei, spec, drives: dict, m_parent: int, m_child: int) -> tuple:
+    """Join the markers of a revolute joint, its rotation about the joint frame's z driven by
+    the scripted angle: prescribed, or through a torsional spring of the joint's stiffness.
+    Returns (sensor, factor, component) of the drive's torque, as ``Model.torque``."""
+    drive = drives[spec.name]
+    if spec.stiffness is None:
+        obj = mbs.AddObject(ei.ObjectJointGeneric(
+            markerNumbers=[m_parent, m_child],
+            offsetUserFunction=lambda mbs_, t, item, par, d=drive: [0, 0, 0, 0, 0, d(t)]))
+        # The joint's constraint torque about z of its frame (checked against the 2D
+        # model and the rigid I_O alpha).
+        sensor_kind = exu.OutputVariableType.TorqueLocal
+        comp, factor = 2, 1.0
+    else:
+        mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child],
+                                            constrainedAxes=[1, 1, 1, 1, 1, 0]))
+
+        def spring(mbs_, t, item, rot, vel, kk, dd, off, d=drive):
+            return kk * (rot - d(t))
+        obj = mbs.AddObject(ei.ObjectConnectorTorsionalSpringDamper(
+            markerNumbers=[m_parent, m_child], stiffness=spec.stiffness,
+            springTorqueUserFunction=spring))
+        # Its TorqueLocal is the scalar spring torque about the joint axis, the reaction
+        # on the child: the drive's torque is minus it (checked against the 2D model).
+        sensor_kind = exu.OutputVariableType.TorqueLocal
+        comp, factor = 0, -1.0
+    return _object_sensor(mbs, ei, obj, sensor_kind), factor, comp
+
+
 def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: dict) -> Model:
     """The spatial system (clamped base): every node a 3D rigid-body node with Euler
     parameters (``NodeRigidBodyEP``, singularity-free, for the implicit solver), beams
@@ -207,7 +352,6 @@ def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: di
     torsional spring about the scripted angle. ``drives`` as in :func:`build_planar`."""
     from exudyn.rigidBodyUtilities import RotationMatrix2EulerParameters
 
-    scen = structure.scenario
     pos0, rot0 = _node_frames(structure, pl)
 
     def add_node(p, g):
@@ -215,42 +359,11 @@ def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: di
             RotationMatrix2EulerParameters(rot0[g]))))
     node = np.array([add_node(pos0[g], g) for g in range(len(pos0))], dtype=int)
 
-    max_k = 1.0
-    for body, s, chain, L in _chains(structure, pos0, split, add_node):
-        L_b = scen.body(body).length
-        # Shear along y goes with bending about z, along z with bending about y.
-        shear_y, shear_z = _shear(s, s.E * s.Iz, L_b), _shear(s, s.E * s.Iy, L_b)
-        sec = exu.BeamSection()
-        sec.stiffnessMatrix = np.diag([s.E * s.A, shear_y, shear_z, s.G * s.J, s.E * s.Iy,
-                                       s.E * s.Iz])
-        sec.inertia = s.rho * np.diag([s.Iy + s.Iz, s.Iy, s.Iz])
-        sec.massPerLength = s.rho * s.A
-        max_k = max(max_k, s.E * s.A, shear_y, shear_z)
-        nodes = [node[c] if i in (0, len(chain) - 1) else c for i, c in enumerate(chain)]
-        for n1, n2 in zip(nodes[:-1], nodes[1:]):
-            mbs.AddObject(ei.ObjectBeamGeometricallyExact(nodeNumbers=[n1, n2],
-                                                          length=L / split, sectionData=sec))
-
-    body_obj = {}
-    for body, mesh in structure.meshes.items():
-        R = pl.rotation[body]
-        for ine in mesh.inertias:
-            g = structure.node_offset[body] + ine.node
-            Rn = rot0[g]
-            c = Rn.T @ (R @ ine.offset)
-            # About the node, in node axes (parallel axis theorem).
-            J = Rn.T @ R @ ine.inertia @ R.T @ Rn + ine.mass * (c @ c * np.eye(3)
-                                                                 - np.outer(c, c))
-            o = mbs.AddObject(ei.ObjectRigidBody(nodeNumber=int(node[g]), mass=ine.mass,
-                                                 inertia=_inertia6(J), centerOfMass=list(c)))
-            body_obj.setdefault(g, o)
-
+    max_k = _spatial_beams(mbs, exu, ei, structure, pos0, split, node, add_node)
+    body_obj = _add_inertias(structure, pl, rot0, partial(_spatial_body, mbs, ei, node, rot0))
     ground = mbs.AddObject(ei.ObjectGround())
-    movable = [j.name for j in scen.movable]
-    torque = [None] * len(movable)
-    for att in structure.attachments:
-        spec = next(j for j in scen.joints if j.name == att.joint)
-        root = structure.node_offset[att.child] + int(structure.meshes[att.child].root_nodes[0])
+
+    def connect(att, spec, root):
         revolute = spec.type == "revolute"
         J = _axis_frame(pl.rotation[att.child] @ np.array(spec.axis, float)) if revolute \
             else np.eye(3)
@@ -260,45 +373,13 @@ def build_spatial(mbs, exu, ei, structure: Structure, pl, split: int, drives: di
             m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=ground, localHT=exu.HT(
                 rotation=J, translation=pos0[root])))
         else:
-            pn = att.parent_node
-            R_parent = rot0[pn]
-            at = exu.HT(rotation=R_parent.T @ J, translation=np.zeros(3))
-            if np.linalg.norm(att.parent_offset) > 1e-9:
-                r = R_parent.T @ (pl.rotation[att.parent] @ att.parent_offset)
-                m_parent = mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=body_obj[pn],
-                                                            localHT=exu.HT(
-                                                                rotation=R_parent.T @ J,
-                                                                translation=r)))
-            else:
-                m_parent = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[pn]),
-                                                            localHT=at))
+            m_parent = _spatial_parent_marker(mbs, exu, ei, pl, node, rot0, body_obj, att, J)
         m_child = mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[root]), localHT=exu.HT(
             rotation=rot0[root].T @ J, translation=np.zeros(3))))
         if not revolute:
             mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child]))
-            continue
-        drive = drives[spec.name]
-        if spec.stiffness is None:
-            obj = mbs.AddObject(ei.ObjectJointGeneric(
-                markerNumbers=[m_parent, m_child],
-                offsetUserFunction=lambda mbs_, t, item, par, d=drive: [0, 0, 0, 0, 0, d(t)]))
-            # The joint's constraint torque about z of its frame (checked against the 2D
-            # model and the rigid I_O alpha).
-            sensor_kind = exu.OutputVariableType.TorqueLocal
-            comp, factor = 2, 1.0
-        else:
-            mbs.AddObject(ei.ObjectJointGeneric(markerNumbers=[m_parent, m_child],
-                                                constrainedAxes=[1, 1, 1, 1, 1, 0]))
+            return None
+        return _spatial_drive(mbs, exu, ei, spec, drives, m_parent, m_child)
 
-            def spring(mbs_, t, item, rot, vel, kk, dd, off, d=drive):
-                return kk * (rot - d(t))
-            obj = mbs.AddObject(ei.ObjectConnectorTorsionalSpringDamper(
-                markerNumbers=[m_parent, m_child], stiffness=spec.stiffness,
-                springTorqueUserFunction=spring))
-            # Its TorqueLocal is the scalar spring torque about the joint axis, the reaction
-            # on the child: the drive's torque is minus it (checked against the 2D model).
-            sensor_kind = exu.OutputVariableType.TorqueLocal
-            comp, factor = 0, -1.0
-        torque[movable.index(spec.name)] = (mbs.AddSensor(ei.SensorObject(
-            objectNumber=obj, storeInternal=True, outputVariableType=sensor_kind)), factor, comp)
+    torque = _add_joints(structure, connect)
     return Model(node, pos0, rot0, body_obj, torque, max_k, spatial=True)

@@ -113,6 +113,96 @@ def outboard_inertia(structure: Structure, asm: Assembly, joint: str) -> np.ndar
     return Rp.T @ (Msub @ Rp)
 
 
+def _outboard_at_node(structure: Structure, asm: Assembly, body: str, att,
+                      interface: str) -> np.ndarray:
+    """The rigid 6x6 inertia (base frame) of everything outboard of ``body``'s child
+    attachment ``att``, moved from the attachment point onto the node ``att.parent_node``:
+    mass (kg), static moment (kg m) and inertia (kg m^2); without the static moment for
+    ``clamped-outboard-inertia``."""
+    Mo = outboard_inertia(structure, asm, att.joint)
+    if interface == "clamped-outboard-inertia":
+        # The paper's reading: the mass and the inertia about the point, without the
+        # static moment m [c]x that couples translation and rotation.
+        Mo[:3, 3:] = 0.0
+        Mo[3:, :3] = 0.0
+    r = asm.body_rotation[body] @ att.parent_offset
+    # The inertia sits at the point, at offset r from the node: point motion
+    # = G [u_n; theta_n], G = [[I, -[r]x], [0, I]].
+    G = np.eye(6)
+    G[:3, 3:] = -skew(r)
+    return G.T @ Mo @ G
+
+
+def _add_outboard(M: sp.lil_matrix, local: dict, structure: Structure, asm: Assembly,
+                  body: str, children: list, interface: str) -> None:
+    """Add to the component's mass M (m, m), in place, the outboard inertia at each child
+    attachment (``local``: full-model DOF -> row of M)."""
+    planar = asm.planar
+    for att in children:
+        Mn = _outboard_at_node(structure, asm, body, att, interface)
+        nd = _node_dofs(np.array([att.parent_node]), planar)
+        sel = np.array(PLANAR_DOFS if planar else range(6))
+        idx = [local[int(d)] for d in nd]
+        M[np.ix_(idx, idx)] = M[np.ix_(idx, idx)].toarray() + Mn[np.ix_(sel, sel)]
+
+
+def _interface_nodes(structure: Structure, body: str, children: list,
+                     root: set[int]) -> set[int]:
+    """Craig-Bampton interface nodes of ``body`` (full-model node indices; ``root``: its root
+    nodes, ``children``: its child attachments)."""
+    # Constraint modes at every connection to another body; a root clamped to the base is
+    # a support, not an interface, and stays held without one.
+    interface_nodes = set(int(a.parent_node) for a in children)
+    parent = next(a for a in structure.attachments if a.child == body).parent
+    if parent != "base":
+        interface_nodes |= root
+    return interface_nodes
+
+
+def _dof_mask(n_dofs: int, local: dict, nodes: set[int], planar: bool) -> np.ndarray:
+    """Boolean mask (n_dofs,) of the component's DOFs at ``nodes`` (full-model node indices;
+    ``local``: full-model DOF -> component DOF)."""
+    m = np.zeros(n_dofs, dtype=bool)
+    for n in nodes:
+        for d in _node_dofs(np.array([n]), planar):
+            m[local[int(d)]] = True
+    return m
+
+
+def _free_rigid_modes(asm: Assembly, all_nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid-body motions (m, r) of a free component about its first node, on its DOFs
+    (r = 3 planar, 6 spatial), and the indices (r,) of that node's retained DOFs."""
+    planar = asm.planar
+    dirs = list(PLANAR_DOFS if planar else range(6))
+    Rfull = rigid_field(asm.positions[all_nodes], asm.positions[all_nodes[0]])
+    rigid = Rfull[[6 * i + d for i in range(len(all_nodes)) for d in range(6)
+                   if not (planar and d in OUT_OF_PLANE_DOFS)]][:, dirs]
+    ref = np.arange(len(dirs))  # the first node's retained DOFs
+    return rigid, ref
+
+
+def _constraint_modes(K: sp.csr_matrix, Kk: sp.csr_matrix, keep: np.ndarray,
+                      bnd: np.ndarray) -> np.ndarray:
+    """Craig-Bampton static constraint modes (m, b): ``Psi = -K_ii^-1 K_ib`` on the kept DOFs
+    (Kk = K_ii, their block of K (m, m)), the identity on the b interface DOFs ``bnd``."""
+    n = K.shape[0]
+    psi = np.zeros((n, 0))
+    if len(bnd):
+        Kib = K[keep][:, bnd]
+        lu = spla.splu(sp.csc_matrix(Kk))
+        psi = np.zeros((n, len(bnd)))
+        psi[keep] = -lu.solve(Kib.toarray())
+        psi[bnd] = np.eye(len(bnd))
+    return psi
+
+
+def _on_dofs(X: np.ndarray, keep: np.ndarray, n_dofs: int) -> np.ndarray:
+    """Columns X (len(keep), k) on the kept DOFs, extended by zeros to all n_dofs."""
+    out = np.zeros((n_dofs, X.shape[1]))
+    out[keep] = X
+    return out
+
+
 def component_modes(structure: Structure, asm: Assembly, body: str, interface: str,
                     count: int) -> ComponentModes:
     """Modes of ``body`` alone at the configuration of ``asm``.
@@ -147,64 +237,23 @@ def component_modes(structure: Structure, asm: Assembly, body: str, interface: s
     if interface != "free":
         held |= root
     if interface in ("clamped-outboard-inertia", "clamped-outboard-rigid"):
-        for att in children:
-            Mo = outboard_inertia(structure, asm, att.joint)
-            if interface == "clamped-outboard-inertia":
-                # The paper's reading: the mass and the inertia about the point, without the
-                # static moment m [c]x that couples translation and rotation.
-                Mo[:3, 3:] = 0.0
-                Mo[3:, :3] = 0.0
-            r = asm.body_rotation[body] @ att.parent_offset
-            # The inertia sits at the point, at offset r from the node: point motion
-            # = G [u_n; theta_n], G = [[I, -[r]x], [0, I]].
-            G = np.eye(6)
-            G[:3, 3:] = -skew(r)
-            Mn = G.T @ Mo @ G
-            nd = _node_dofs(np.array([att.parent_node]), planar)
-            sel = np.array(PLANAR_DOFS if planar else range(6))
-            idx = [local[int(d)] for d in nd]
-            M[np.ix_(idx, idx)] = M[np.ix_(idx, idx)].toarray() + Mn[np.ix_(sel, sel)]
+        _add_outboard(M, local, structure, asm, body, children, interface)
     interface_nodes: set[int] = set()
     if interface == "craig-bampton":
-        # Constraint modes at every connection to another body; a root clamped to the base is
-        # a support, not an interface, and stays held without one.
-        interface_nodes = set(int(a.parent_node) for a in children)
-        parent = next(a for a in structure.attachments if a.child == body).parent
-        if parent != "base":
-            interface_nodes |= root
+        interface_nodes = _interface_nodes(structure, body, children, root)
         held |= interface_nodes
     K, M = K.tocsr(), M.tocsr()
-
-    def mask(nodes: set[int]) -> np.ndarray:
-        m = np.zeros(len(dofs), dtype=bool)
-        for n in nodes:
-            for d in _node_dofs(np.array([n]), planar):
-                m[local[int(d)]] = True
-        return m
-
-    keep = np.flatnonzero(~mask(held))
-    bnd = np.flatnonzero(mask(interface_nodes))
+    keep = np.flatnonzero(~_dof_mask(len(dofs), local, held, planar))
+    bnd = np.flatnonzero(_dof_mask(len(dofs), local, interface_nodes, planar))
 
     Kk, Mk = K[keep][:, keep], M[keep][:, keep]
     rigid = None
     ref = None
     if interface == "free":
-        dirs = list(PLANAR_DOFS if planar else range(6))
-        Rfull = rigid_field(asm.positions[all_nodes], asm.positions[all_nodes[0]])
-        rigid = Rfull[[6 * i + d for i in range(mesh.n_nodes) for d in range(6)
-                       if not (planar and d in OUT_OF_PLANE_DOFS)]][:, dirs]
-        ref = np.arange(len(dirs))  # the first node's retained DOFs
+        rigid, ref = _free_rigid_modes(asm, all_nodes)
     lam, V, _, Rm = eigen_pairs(Kk, Mk, count, rigid, ref)
-    shapes = np.zeros((len(dofs), V.shape[1]))
-    shapes[keep] = V
-    rigid_shapes = np.zeros((len(dofs), Rm.shape[1]))
-    rigid_shapes[keep] = Rm
-    psi = np.zeros((len(dofs), 0))
-    if len(bnd):
-        Kib = K[keep][:, bnd]
-        lu = spla.splu(sp.csc_matrix(Kk))
-        psi = np.zeros((len(dofs), len(bnd)))
-        psi[keep] = -lu.solve(Kib.toarray())
-        psi[bnd] = np.eye(len(bnd))
+    shapes = _on_dofs(V, keep, len(dofs))
+    rigid_shapes = _on_dofs(Rm, keep, len(dofs))
+    psi = _constraint_modes(K, Kk, keep, bnd)
     return ComponentModes(body, interface, np.sqrt(np.maximum(lam, 0.0)), dofs, shapes,
                           rigid_shapes, psi, K, M)

@@ -61,7 +61,8 @@ def turn_nodal(R: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndar
     ndarray, the shape of v
     """
     R = np.asarray(R, dtype=float)
-    w = np.asarray(v).reshape(R.shape[0], 2, 3, -1)
+    v = np.asarray(v)
+    w = v.reshape(R.shape[0], 2, 3, v.shape[1] if v.ndim == 2 else 1)  # no -1: N may be 0
     return np.einsum("nji,nsjc->nsic" if transpose else "nij,nsjc->nsic", R, w
                      ).reshape(np.shape(v))
 

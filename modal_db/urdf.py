@@ -159,6 +159,120 @@ def _axis(jm, name: str, rd: Reader) -> tuple[float, float, float]:
                   "prismatic and floating joints are not supported)", short)
 
 
+def _check_link_names(path: Path, links: Mapping, bodies_t: Mapping, rd: Reader) -> None:
+    """No URDF link takes the base's name, and every ``[bodies.<name>]`` names a link."""
+    if BASE in links:
+        raise rd.fail("tree.urdf", f"no link named {BASE!r} (the name is reserved for the "
+                      "scenario's base)", str(path))
+    for name in bodies_t:
+        if name not in links:
+            raise rd.fail(f"bodies.{name}", "the name of a link of the URDF: "
+                          + ", ".join(links), name)
+
+
+def _check_joint_tables(frames: list, joints_t: Mapping, rd: Reader) -> None:
+    """Every ``[joints.<name>]`` is a table naming a joint of the URDF (``frames``: the
+    Pinocchio model's frames)."""
+    import pinocchio as pin
+
+    joint_names = [f.name for f in frames if f.type in (pin.FrameType.JOINT,
+                                                        pin.FrameType.FIXED_JOINT)][1:]
+    for name, t in joints_t.items():
+        if not isinstance(t, Mapping):
+            raise rd.fail(f"joints.{name}", "a table (angle_deg, stiffness)", t)
+        if name not in joint_names:
+            raise rd.fail(f"joints.{name}", "the name of a joint of the URDF: "
+                          + ", ".join(joint_names), name)
+
+
+def _relative(frames: list, parent_link: int, placement) -> tuple[tuple, tuple]:
+    """``placement`` (a Pinocchio SE3 in the model's frame) in frame ``parent_link``: its
+    translation (3,) m and roll-pitch-yaw (3,) rad."""
+    import pinocchio as pin
+
+    X = frames[parent_link].placement.inverse() * placement
+    return (tuple(X.translation), tuple(pin.rpy.matrixToRpy(X.rotation)))
+
+
+def _revolute_joint(model, frames: list, i: int, child_of: dict, t: Mapping,
+                    rd: Reader) -> JointSpec:
+    """The spec of the revolute joint of frame i of the Pinocchio model, with its scenario
+    table t (angle, checked against the URDF limits, and stiffness)."""
+    f = frames[i]
+    parent_link = f.parentFrame
+    p = f"joints.{f.name}"
+    jid = f.parentJoint
+    at, rpy = _relative(frames, parent_link, model.jointPlacements[jid])
+    rd.known(t, p, ("angle_deg", "stiffness"))
+    jm = model.joints[jid]
+    lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
+    angle = np.radians(rd.number(t, "angle_deg", p, default=0.0, unit="deg"))
+    if not lo - 1e-12 <= angle <= hi + 1e-12:
+        raise rd.fail(f"{p}.angle_deg", f"an angle within the URDF limits "
+                      f"[{np.degrees(lo):g}, {np.degrees(hi):g}] deg",
+                      float(np.degrees(angle)))
+    return JointSpec(
+        f.name, "revolute", frames[parent_link].name, child_of[i], at, rpy,
+        _axis(jm, f.name, rd), float(angle),
+        rd.number(t, "stiffness", p, positive=True, unit="N m/rad")
+        if "stiffness" in t else None, (float(lo), float(hi)))
+
+
+def _tree_joints(model, frames: list, links: Mapping, joints_t: Mapping,
+                 rd: Reader) -> list[JointSpec]:
+    """The specs of the URDF's joints in frame order, after a fixed mount to the base for
+    each root link (``links``: link name -> frame index)."""
+    import pinocchio as pin
+
+    child_of: dict[int, str] = {}  # joint-ish frame id -> child link name
+    for name, i in links.items():
+        child_of[frames[i].parentFrame] = name
+    joints = []
+    for i, f in enumerate(frames):
+        if i == 0 or f.type not in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT):
+            continue
+        parent_link = f.parentFrame
+        if frames[parent_link].type != pin.FrameType.BODY:
+            raise rd.fail("tree.urdf", f"joint {f.name!r} with a link as parent")
+        t = joints_t.get(f.name, {})
+        p = f"joints.{f.name}"
+        if f.type == pin.FrameType.JOINT:
+            joints.append(_revolute_joint(model, frames, i, child_of, t, rd))
+        else:
+            if t:
+                raise rd.fail(f"{p}.{next(iter(t))}", "no field: a fixed URDF joint has no "
+                              "angle or stiffness", next(iter(t)))
+            at, rpy = _relative(frames, parent_link, f.placement)
+            joints.append(JointSpec(f.name, "fixed", frames[parent_link].name, child_of[i], at,
+                                    rpy, (0.0, 0.0, 1.0), 0.0, None, (-np.pi, np.pi)))
+    root = [n for n, i in links.items() if frames[i].parentFrame == 0]
+    for r in root:
+        at, rpy = _relative(frames, 0, frames[links[r]].placement)
+        joints.insert(0, JointSpec(f"{r}_mount", "fixed", BASE, r, at, rpy, (0.0, 0.0, 1.0),
+                                   0.0, None, (-np.pi, np.pi)))
+    return joints
+
+
+def _tree_bodies(links: Mapping, bodies_t: Mapping, inertias: Mapping, rd: Reader,
+                 read_beam: Callable) -> tuple:
+    """The body specs, in link order: a beam for each link with a ``[bodies.<link>]`` table,
+    else a rigid body with the link's URDF inertia (``inertias`` as :func:`_link_inertias`)."""
+    bodies = []
+    for name in links:
+        if name in bodies_t:
+            t = bodies_t[name]
+            if not isinstance(t, Mapping):
+                raise rd.fail(f"bodies.{name}", "a table", t)
+            if t.get("type", "beam") != "beam":
+                raise rd.fail(f"bodies.{name}.type", "'beam' (other links are rigid bodies "
+                              "with their URDF inertia)", t.get("type"))
+            bodies.append(read_beam(rd, name, t, f"bodies.{name}"))
+        else:
+            m, com, Ic = inertias.get(name, (0.0, (0.0, 0.0, 0.0), ((0.0,) * 3,) * 3))
+            bodies.append(RigidSpec(name, m, com, Ic, {}))
+    return tuple(bodies)
+
+
 def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
                    read_beam: Callable):
     """Body and joint specs of the tree in ``path``; see the module docstring.
@@ -179,79 +293,7 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
                       str(path)) from None
     frames = list(model.frames)
     links = {f.name: i for i, f in enumerate(frames) if f.type == pin.FrameType.BODY}
-    if BASE in links:
-        raise rd.fail("tree.urdf", f"no link named {BASE!r} (the name is reserved for the "
-                      "scenario's base)", str(path))
-    for name in bodies_t:
-        if name not in links:
-            raise rd.fail(f"bodies.{name}", "the name of a link of the URDF: "
-                          + ", ".join(links), name)
-
-    def rel(parent_link: int, placement) -> tuple[tuple, tuple]:
-        X = frames[parent_link].placement.inverse() * placement
-        return (tuple(X.translation), tuple(pin.rpy.matrixToRpy(X.rotation)))
-
-    child_of: dict[int, str] = {}  # joint-ish frame id -> child link name
-    for name, i in links.items():
-        child_of[frames[i].parentFrame] = name
-    joint_names = [f.name for f in frames if f.type in (pin.FrameType.JOINT,
-                                                        pin.FrameType.FIXED_JOINT)][1:]
-    for name, t in joints_t.items():
-        if not isinstance(t, Mapping):
-            raise rd.fail(f"joints.{name}", "a table (angle_deg, stiffness)", t)
-        if name not in joint_names:
-            raise rd.fail(f"joints.{name}", "the name of a joint of the URDF: "
-                          + ", ".join(joint_names), name)
-
-    joints = []
-    for i, f in enumerate(frames):
-        if i == 0 or f.type not in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT):
-            continue
-        parent_link = f.parentFrame
-        if frames[parent_link].type != pin.FrameType.BODY:
-            raise rd.fail("tree.urdf", f"joint {f.name!r} with a link as parent")
-        t = joints_t.get(f.name, {})
-        p = f"joints.{f.name}"
-        if f.type == pin.FrameType.JOINT:
-            jid = f.parentJoint
-            at, rpy = rel(parent_link, model.jointPlacements[jid])
-            rd.known(t, p, ("angle_deg", "stiffness"))
-            jm = model.joints[jid]
-            lo, hi = model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q]
-            angle = np.radians(rd.number(t, "angle_deg", p, default=0.0, unit="deg"))
-            if not lo - 1e-12 <= angle <= hi + 1e-12:
-                raise rd.fail(f"{p}.angle_deg", f"an angle within the URDF limits "
-                              f"[{np.degrees(lo):g}, {np.degrees(hi):g}] deg",
-                              float(np.degrees(angle)))
-            joints.append(JointSpec(
-                f.name, "revolute", frames[parent_link].name, child_of[i], at, rpy,
-                _axis(jm, f.name, rd), float(angle),
-                rd.number(t, "stiffness", p, positive=True, unit="N m/rad")
-                if "stiffness" in t else None, (float(lo), float(hi))))
-        else:
-            if t:
-                raise rd.fail(f"{p}.{next(iter(t))}", "no field: a fixed URDF joint has no "
-                              "angle or stiffness", next(iter(t)))
-            at, rpy = rel(parent_link, f.placement)
-            joints.append(JointSpec(f.name, "fixed", frames[parent_link].name, child_of[i], at,
-                                    rpy, (0.0, 0.0, 1.0), 0.0, None, (-np.pi, np.pi)))
-    root = [n for n, i in links.items() if frames[i].parentFrame == 0]
-    for r in root:
-        at, rpy = rel(0, frames[links[r]].placement)
-        joints.insert(0, JointSpec(f"{r}_mount", "fixed", BASE, r, at, rpy, (0.0, 0.0, 1.0),
-                                   0.0, None, (-np.pi, np.pi)))
-
-    bodies = []
-    for name in links:
-        if name in bodies_t:
-            t = bodies_t[name]
-            if not isinstance(t, Mapping):
-                raise rd.fail(f"bodies.{name}", "a table", t)
-            if t.get("type", "beam") != "beam":
-                raise rd.fail(f"bodies.{name}.type", "'beam' (other links are rigid bodies "
-                              "with their URDF inertia)", t.get("type"))
-            bodies.append(read_beam(rd, name, t, f"bodies.{name}"))
-        else:
-            m, com, Ic = inertias.get(name, (0.0, (0.0, 0.0, 0.0), ((0.0,) * 3,) * 3))
-            bodies.append(RigidSpec(name, m, com, Ic, {}))
-    return tuple(bodies), tuple(joints)
+    _check_link_names(path, links, bodies_t, rd)
+    _check_joint_tables(frames, joints_t, rd)
+    joints = _tree_joints(model, frames, links, joints_t, rd)
+    return _tree_bodies(links, bodies_t, inertias, rd, read_beam), tuple(joints)

@@ -7,6 +7,8 @@
   the MeshCat bridge's own process entry (``maneuver/viewer/server.py``, ``_serve`` and its
   ``__main__`` block, and its parent watch), which speaks a line protocol to its parent on stdout.
 * No module imports a private (underscore) name from another module.
+* No function is longer than ``MAX_BODY`` lines, docstring excluded (issue 11: "functions stay
+  short enough to read"): 80 lines is what fits a screen beside its docstring.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("modal_db", "maneuver")
 COMMAND_LAYER = {"modal_db/cli.py", "maneuver/cli.py"}
+MAX_BODY = 80
 PROCESS_ENTRY = {("maneuver/viewer/server.py", f) for f in ("_serve", "_watch_parent", None)}
 
 
@@ -153,3 +156,27 @@ def test_only_the_command_layer_prints_or_exits():
     assert offenders == []
     # The check sees what it looks for.
     assert printing_or_exiting(ROOT / "maneuver" / "cli.py")
+
+
+def long_functions(path: Path, limit: int = MAX_BODY) -> list[tuple[str, int]]:
+    """(name, body lines) of each function in ``path`` whose body, from the line after its
+    docstring (or its ``def`` line if none) to its last line, is longer than ``limit``."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        first = node.body[0]
+        doc = isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+            and isinstance(first.value.value, str)
+        start = first.end_lineno + 1 if doc else node.lineno
+        if node.end_lineno - start + 1 > limit:
+            out.append((node.name, node.end_lineno - start + 1))
+    return out
+
+
+def test_no_function_is_longer_than_a_screen():
+    offenders = [f"{p.relative_to(ROOT).as_posix()}: {name} ({n} lines)"
+                 for p in modules().values() for name, n in long_functions(p)]
+    assert offenders == []
+    # The check sees what it looks for: with a limit of 5 lines, this module's functions.
+    assert long_functions(Path(__file__), 5)

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from modal_db.errors import ModalDbError
 from modal_db.scenario import BeamSpec, LatticeSpec, RigidSpec
 from modal_db.specs import MatricesSpec, NastranSpec
 
@@ -393,57 +394,57 @@ def write_frames(group, frames: Frames) -> None:
             _write(g, key, getattr(b, key), np.float32)
 
 
-def read_frames(group) -> Frames:
-    """The :class:`Frames` stored by :func:`write_frames` in the h5py group ``group``; a group
-    that is not that, or is damaged (a missing or misshapen dataset, an attribute of the
-    wrong type, non-finite positions, times out of order), is a one-line ModalDbError naming
-    the file, the item and what was expected."""
-    from modal_db.errors import ModalDbError
+def _bad(where: str, item: str, expected: str, got: object) -> ModalDbError:
+    """The one-line error for ``item`` of the group at ``where`` (file: group), ``got``
+    shown shortened to 60 characters."""
+    shown = repr(got)
+    shown = shown if len(shown) <= 60 else shown[:57] + "..."
+    return ModalDbError(f"{where}{item}: expected {expected}, got {shown}")
 
-    where = f"{group.file.filename}: {group.name}"
 
-    def bad(item: str, expected: str, got: object) -> ModalDbError:
-        shown = repr(got)
-        shown = shown if len(shown) <= 60 else shown[:57] + "..."
-        return ModalDbError(f"{where}{item}: expected {expected}, got {shown}")
+def _attr(where: str, g, key: str, kind, item: str):
+    """Attribute ``key`` of the h5py object g converted by ``kind`` (int, float or str)."""
+    raw = g.attrs.get(key)
+    if isinstance(raw, bytes):
+        raw = raw.decode(errors="replace")
+    try:
+        return kind(raw)
+    except (TypeError, ValueError):
+        what = {int: "an integer", float: "a number", str: "a string"}[kind]
+        raise _bad(where, f"{item} attribute {key}", what, raw) from None
 
-    def attr(g, key: str, kind, item: str):
-        raw = g.attrs.get(key)
-        if isinstance(raw, bytes):
-            raw = raw.decode(errors="replace")
-        try:
-            return kind(raw)
-        except (TypeError, ValueError):
-            what = {int: "an integer", float: "a number", str: "a string"}[kind]
-            raise bad(f"{item} attribute {key}", what, raw) from None
 
-    def data(g, key: str, shape: tuple, item: str, finite: bool = True) -> np.ndarray:
-        """Dataset ``key`` of g with the given shape (None: any length)."""
-        if key not in g or not hasattr(g[key], "shape"):
-            raise bad(f"{item}/{key}", "a dataset", "nothing")
-        x = g[key]
-        if len(x.shape) != len(shape) or any(n is not None and m != n
-                                             for m, n in zip(x.shape, shape)):
-            raise bad(f"{item}/{key}", "shape " + str(tuple("n" if n is None else n
-                                                             for n in shape)), x.shape)
-        x = x[()]
-        if not np.issubdtype(x.dtype, np.number):
-            raise bad(f"{item}/{key}", "numbers", str(x.dtype))
-        if finite and not np.all(np.isfinite(x)):
-            raise bad(f"{item}/{key}", "finite values", "NaN or inf")
-        return x
+def _data(where: str, g, key: str, shape: tuple, item: str, finite: bool = True) -> np.ndarray:
+    """Dataset ``key`` of g with the given shape (None: any length)."""
+    if key not in g or not hasattr(g[key], "shape"):
+        raise _bad(where, f"{item}/{key}", "a dataset", "nothing")
+    x = g[key]
+    if len(x.shape) != len(shape) or any(n is not None and m != n
+                                         for m, n in zip(x.shape, shape)):
+        raise _bad(where, f"{item}/{key}", "shape " + str(tuple("n" if n is None else n
+                                                                for n in shape)), x.shape)
+    x = x[()]
+    if not np.issubdtype(x.dtype, np.number):
+        raise _bad(where, f"{item}/{key}", "numbers", str(x.dtype))
+    if finite and not np.all(np.isfinite(x)):
+        raise _bad(where, f"{item}/{key}", "finite values", "NaN or inf")
+    return x
 
+
+def _read_header(group, where: str) -> tuple[float, list, object]:
+    """The group's stored scale (NaN: automatic), body order and ``bodies`` subgroup (holding
+    every body of the order), after checking its format and version."""
     fmt = group.attrs.get("format")
     if isinstance(fmt, bytes):
         fmt = fmt.decode()
     if fmt != FORMAT:
         raise ModalDbError(f"{where}: not viewer frames "
                            f"(format attribute {fmt!r}, expected {FORMAT!r})")
-    version = attr(group, "version", int, "")
+    version = _attr(where, group, "version", int, "")
     if version > FORMAT_VERSION:
         raise ModalDbError(f"{where}: viewer frames version "
                            f"{version}; this program reads up to {FORMAT_VERSION}")
-    scale = attr(group, "scale", float, "")
+    scale = _attr(where, group, "scale", float, "")
     try:
         order = json.loads(group.attrs.get("body_order", ""))
     except (TypeError, ValueError):
@@ -451,39 +452,52 @@ def read_frames(group) -> Frames:
     bodies_g = group.get("bodies")
     if (not isinstance(order, list) or not order or bodies_g is None
             or any(not isinstance(n, str) or n not in bodies_g for n in order)):
-        raise bad(" attribute body_order", "a JSON list of the bodies under bodies/",
-                  group.attrs.get("body_order"))
-    t = data(group, "t", (None,), "")
+        raise _bad(where, " attribute body_order", "a JSON list of the bodies under bodies/",
+                   group.attrs.get("body_order"))
+    return scale, order, bodies_g
+
+
+def _read_body(g, where: str, item: str, nf: int) -> BodyFrames:
+    """The :class:`BodyFrames` stored in the h5py group g (``item``: its path in the frames
+    group, for messages; nf: the number of frames)."""
+    kind = _attr(where, g, "kind", str, item)
+    if kind not in KINDS:
+        raise _bad(where, f"{item} attribute kind", ", ".join(KINDS), kind)
+    radius = _attr(where, g, "radius", float, item)
+    if not (np.isfinite(radius) and radius >= 0):
+        raise _bad(where, f"{item} attribute radius", "a finite radius >= 0 (m)", radius)
+    try:
+        shape = json.loads(g.attrs.get("shape", "{}"))
+    except (TypeError, ValueError):
+        shape = None
+    if not isinstance(shape, dict):
+        raise _bad(where, f"{item} attribute shape", "a JSON table", g.attrs.get("shape"))
+    nodes = _data(where, g, "nodes", (nf, None, 3), item)
+    n = nodes.shape[1]
+    elements = _data(where, g, "elements", (None, 2), item).astype(int)
+    if elements.size and (elements.min() < 0 or elements.max() >= n):
+        raise _bad(where, f"{item}/elements", f"node indices from 0 to {n - 1}",
+                   [int(elements.min()), int(elements.max())])
+    return BodyFrames(
+        kind=kind, elements=elements, nodes=nodes,
+        rigid_nodes=_data(where, g, "rigid_nodes", (nf, n, 3), item),
+        rotation=_data(where, g, "rotation", (nf, 3, 3), item),
+        origin=_data(where, g, "origin", (nf, 3), item),
+        elastic_rotation=_data(where, g, "elastic_rotation", (nf, 3), item),
+        color=_attr(where, g, "color", int, item), radius=radius, shape=shape)
+
+
+def read_frames(group) -> Frames:
+    """The :class:`Frames` stored by :func:`write_frames` in the h5py group ``group``; a group
+    that is not that, or is damaged (a missing or misshapen dataset, an attribute of the
+    wrong type, non-finite positions, times out of order), is a one-line ModalDbError naming
+    the file, the item and what was expected."""
+    where = f"{group.file.filename}: {group.name}"
+    scale, order, bodies_g = _read_header(group, where)
+    t = _data(where, group, "t", (None,), "")
     if len(t) == 0 or np.any(np.diff(t) < 0):
-        raise bad("/t", "one or more times in increasing order", t[:4].tolist())
+        raise _bad(where, "/t", "one or more times in increasing order", t[:4].tolist())
     nf = len(t)
-    bodies = {}
-    for name in order:
-        g, item = bodies_g[name], f"/bodies/{name}"
-        kind = attr(g, "kind", str, item)
-        if kind not in KINDS:
-            raise bad(f"{item} attribute kind", ", ".join(KINDS), kind)
-        radius = attr(g, "radius", float, item)
-        if not (np.isfinite(radius) and radius >= 0):
-            raise bad(f"{item} attribute radius", "a finite radius >= 0 (m)", radius)
-        try:
-            shape = json.loads(g.attrs.get("shape", "{}"))
-        except (TypeError, ValueError):
-            shape = None
-        if not isinstance(shape, dict):
-            raise bad(f"{item} attribute shape", "a JSON table", g.attrs.get("shape"))
-        nodes = data(g, "nodes", (nf, None, 3), item)
-        n = nodes.shape[1]
-        elements = data(g, "elements", (None, 2), item).astype(int)
-        if elements.size and (elements.min() < 0 or elements.max() >= n):
-            raise bad(f"{item}/elements", f"node indices from 0 to {n - 1}",
-                      [int(elements.min()), int(elements.max())])
-        bodies[name] = BodyFrames(
-            kind=kind, elements=elements, nodes=nodes,
-            rigid_nodes=data(g, "rigid_nodes", (nf, n, 3), item),
-            rotation=data(g, "rotation", (nf, 3, 3), item),
-            origin=data(g, "origin", (nf, 3), item),
-            elastic_rotation=data(g, "elastic_rotation", (nf, 3), item),
-            color=attr(g, "color", int, item), radius=radius, shape=shape)
+    bodies = {name: _read_body(bodies_g[name], where, f"/bodies/{name}", nf) for name in order}
     return Frames(t, bodies, None if np.isnan(scale) else scale,
                   str(group.attrs.get("title", "")))
