@@ -24,10 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from modal_db.assembly import Assembly
-from modal_db.components import component_modes
+from modal_db.components import component_modes, constraint_modes
 from modal_db.errors import ModeCountError, ModelError
 from modal_db.frames import skew
 from modal_db.modes import eigen_pairs, system_modes
@@ -141,11 +140,7 @@ def craig_bampton_model(structure: Structure, asm: Assembly, per_body: int) -> R
     b = interface_dofs(structure, asm)
     i = np.setdiff1d(np.arange(asm.n), b)
     K, M = sp.csr_matrix(asm.K), sp.csr_matrix(asm.M)
-    Kii = K[i][:, i]
-    lu = spla.splu(sp.csc_matrix(Kii))
-    psi = np.zeros((asm.n, len(b)))
-    psi[b] = np.eye(len(b))
-    psi[i] = -lu.solve(K[i][:, b].toarray())
+    psi = constraint_modes(K, i, b)
     body_of = np.where(asm.master_rows >= 0, asm.node_body[asm.master_rows // 6], -1)
     vectors = []
     for ib in range(len(structure.meshes)):

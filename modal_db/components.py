@@ -181,18 +181,27 @@ def _free_rigid_modes(asm: Assembly, all_nodes: np.ndarray) -> tuple[np.ndarray,
     return rigid, ref
 
 
-def _constraint_modes(K: sp.csr_matrix, Kk: sp.csr_matrix, keep: np.ndarray,
-                      bnd: np.ndarray) -> np.ndarray:
-    """Craig-Bampton static constraint modes (m, b): ``Psi = -K_ii^-1 K_ib`` on the kept DOFs
-    (Kk = K_ii, their block of K (m, m)), the identity on the b interface DOFs ``bnd``."""
-    n = K.shape[0]
-    psi = np.zeros((n, 0))
-    if len(bnd):
-        Kib = K[keep][:, bnd]
-        lu = spla.splu(sp.csc_matrix(Kk))
-        psi = np.zeros((n, len(bnd)))
-        psi[keep] = -lu.solve(Kib.toarray())
-        psi[bnd] = np.eye(len(bnd))
+def constraint_modes(K: sp.spmatrix, interior: np.ndarray, boundary: np.ndarray
+                     ) -> np.ndarray:
+    """Craig-Bampton's static constraint modes (Craig & Bampton, AIAA J. 6, 1968): the
+    deflection of each unit interface DOF with the others held, ``Psi_i = -K_ii^-1 K_ib``
+    on the interior DOFs and the identity on the interface.
+
+    Parameters
+    ----------
+    K : (n, n) stiffness
+    interior, boundary : DOF indices (m,) and (b,); DOFs in neither stay zero
+
+    Returns
+    -------
+    ndarray, shape (n, b)
+    """
+    K = sp.csr_matrix(K)
+    psi = np.zeros((K.shape[0], len(boundary)))
+    if len(boundary):
+        lu = spla.splu(sp.csc_matrix(K[interior][:, interior]))
+        psi[interior] = -lu.solve(K[interior][:, boundary].toarray())
+        psi[boundary] = np.eye(len(boundary))
     return psi
 
 
@@ -254,6 +263,6 @@ def component_modes(structure: Structure, asm: Assembly, body: str, interface: s
     lam, V, _, Rm = eigen_pairs(Kk, Mk, count, rigid, ref)
     shapes = _on_dofs(V, keep, len(dofs))
     rigid_shapes = _on_dofs(Rm, keep, len(dofs))
-    psi = _constraint_modes(K, Kk, keep, bnd)
+    psi = constraint_modes(K, keep, bnd)
     return ComponentModes(body, interface, np.sqrt(np.maximum(lam, 0.0)), dofs, shapes,
                           rigid_shapes, psi, K, M)
