@@ -156,16 +156,6 @@ def coupled_maps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
     return E[:, :2 * k, :2 * k], E[:, :2 * k, 2 * k + 1]
 
 
-def coupled_step(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray, dt: float,
-                 eta: np.ndarray, deta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One step of ``eta'' + D eta' + K eta = p(s)``, p linear from p0 to p1 over dt, D and
-    K (k, k) constant over it: exact (:func:`coupled_maps` for a single step)."""
-    Phi, g = coupled_maps(D[None], K[None], p0[None], p1[None], np.array([dt]))
-    x = Phi[0] @ np.concatenate([eta, deta]) + g[0]
-    k = len(eta)
-    return x[:k], x[k:]
-
-
 def integrate_modal(omega: np.ndarray, zeta: np.ndarray, dt: float, p: np.ndarray,
                     p_left: np.ndarray | None = None, eta0: np.ndarray | None = None,
                     deta0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -229,7 +229,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     transfer : ``"interpolate"`` or ``"project"`` (module docstring)
     on_step : called as ``on_step(i, eta_i)`` after each step (e.g. to stream to a viewer)
     base_acc : (nt, 6) free base: classical acceleration of the base origin and angular
-        acceleration, base axes (:func:`maneuver.rigid.base_acceleration`); its modal forcing
+        acceleration, base axes (:func:`maneuver.rigid.base_frame_motion`); its modal forcing
         is -Phi^T M R a_b (``base_influence``). Terms in the base's angular velocity are
         neglected with the other Coriolis and centrifugal terms (quasistatic).
     frames : (R_grid (P, npts, 3, 3), R_t (nt, npts, 3, 3)), the stored points' body
@@ -248,7 +248,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     complete : the complete linear model (``[slew] model = "complete"``): the gyroscopic,
         centrifugal, Euler and geometric-stiffness maps of :mod:`modal_db.inertial` couple
         the modes, and each step is the exact update of the coupled equations with their
-        coefficients at the step's midpoint (:func:`maneuver.integrators.coupled_step`);
+        coefficients at the step's midpoint (:func:`maneuver.integrators.coupled_maps`);
         with ``transfer = "interpolate"`` only; for a free base over the rates
         [omega_b, q'] and the accelerations [a_b, alpha_b, q''] (needs base_acc and
         base_rate)

@@ -162,17 +162,12 @@ def rigid_torques_many(structure: Structure, q: np.ndarray, v: np.ndarray, a: np
     return out
 
 
-def base_acceleration(structure: Structure, q: np.ndarray, base: tuple) -> np.ndarray:
-    """Classical acceleration of the FE base frame's origin and its angular acceleration, in
-    its own axes, shape (6,): what the database's ``base_influence`` multiplies."""
-    return base_frame_motion(structure, q, base)[0]
-
-
 def base_frame_motion(structure: Structure, q: np.ndarray, base: tuple
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`base_acceleration` (6,) and the FE base frame's angular velocity in its own
-    axes (3,), rad/s: what ``base_rate_influence`` and the complete model's maps of a free
-    base multiply."""
+    """The classical acceleration of the FE base frame's origin and its angular acceleration,
+    in its own axes (6,), m/s^2 and rad/s^2: what the database's ``base_influence``
+    multiplies; and the frame's angular velocity in its own axes (3,), rad/s: what
+    ``base_rate_influence`` and the complete model's maps of a free base multiply."""
     tree = structure.tree
     model = tree.model
     data = model.createData()

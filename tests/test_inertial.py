@@ -1,5 +1,5 @@
 """The complete model's inertial coupling maps (modal_db.inertial) and its time step
-(maneuver.integrators.coupled_step), against what does not come from them:
+(maneuver.integrators.coupled_maps), against what does not come from them:
 
 * the floating-frame reference's own matrices (tests/helpers.fresh_state_matrices: Pinocchio's
   frame accelerations, the operator products assembled in all DOFs), projected on the same
@@ -20,7 +20,7 @@ from conftest import RHO, SCENARIOS, A, E, I, beam_table, structure_of
 from helpers import fresh_state_matrices as _state_matrices
 from scipy.integrate import solve_ivp
 
-from maneuver.integrators import coupled_step, modal_step
+from maneuver.integrators import coupled_maps, modal_step
 from modal_db import assemble, build_structure, load_scenario, system_modes
 from modal_db.inertial import inertial_maps
 from modal_db.loads import parse_loads
@@ -152,6 +152,13 @@ def test_lead_lag_frequency_of_a_spinning_cantilever_from_the_maps():
     K = np.diag(modes.omega**2) + w0**2 * maps.rate_stiffness[0, 0]
     lam = np.linalg.eigvalsh(0.5 * (K + K.T))
     assert abs(np.sqrt(lam[0]) / w0 / np.sqrt(3.6817**2 - 1.0) - 1) <= 1e-4
+
+
+def coupled_step(D, K, p0, p1, h, eta, deta):
+    """One step of :func:`coupled_maps` from (eta, deta): the state at its end."""
+    Phi, g = coupled_maps(D[None], K[None], p0[None], p1[None], np.array([h]))
+    x = Phi[0] @ np.concatenate([eta, deta]) + g[0]
+    return x[:len(eta)], x[len(eta):]
 
 
 def test_coupled_step_is_the_exact_modal_update_when_uncoupled():
