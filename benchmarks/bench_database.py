@@ -1,6 +1,6 @@
 """Modal database performance, every ratio measured side by side in one run.
 
-    .venv/bin/python benchmarks/bench_database.py [--points 50] [--out FILE.md]
+    .venv/bin/python benchmarks/bench_database.py [--points 50] [--out FILE.md] [--update-readme]
 
 1. Warm against cold solves on the lattice boom (20,000 DOF) with a lattice arm on a revolute
    `deploy` joint at its tip, along a grid of --points angles: per point, the existing cold
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -157,12 +158,45 @@ def bench_query(tmp: Path, rounds: int = 7, queries: int = 300) -> list[dict]:
     return [{"bays": bays, "n": n, "us": best[bays] * 1e6} for bays, n, _ in models]
 
 
+#: "Flat" query time: the largest model's query at most this many times the smallest's.
+FLAT = 1.5
+
+
+def summary(w: dict, k: dict, s: dict, qrows: list[dict]) -> list[str]:
+    """The README's table (targets of issue 4), from this run's figures."""
+    warm = w["cold"] / w["chain"]
+    workers = k["t1"] / k["t2"]
+    size = s["size"] / s["naive"]
+    flat = qrows[-1]["us"] / qrows[0]["us"]
+
+    def verdict(ok: bool) -> str:
+        return "pass" if ok else "fail"
+    return [
+        "| quantity | ours | baseline | ratio | target | result |",
+        "|---|---:|---:|---:|---|---|",
+        f"| warm-started solves (the build's chains of {w['length']}, {w['n']:,} DOF, 24 "
+        f"modes, {w['points']} points) vs the cold solve, both with the per-mode residual test "
+        f"and the Sturm check | {w['chain']:.3f} s/point | {w['cold']:.3f} s/point | "
+        f"{warm:.2f}x | >= 2x faster | {verdict(warm >= 2)} |",
+        f"| whole {k['n_points']}-point build, 2 workers vs 1 | {k['t2']:.2f} s | "
+        f"{k['t1']:.2f} s | {workers:.2f}x | >= 1.7x | {verdict(workers >= 1.7)} |",
+        f"| file size, full shapes not kept, vs naive float64 full shapes | "
+        f"{s['size'] / 1e3:,.0f} kB | {s['naive'] / 1e6:.1f} MB | {100 * size:.2f} % | <= 5 % | "
+        f"{verdict(size <= 0.05)} |",
+        f"| interpolation query, {qrows[-1]['n']:,} vs {qrows[0]['n']:,} DOF (interleaved, "
+        f"best of 7) | {qrows[-1]['us']:.1f} us | {qrows[0]['us']:.1f} us | {flat:.2f} | "
+        f"flat (<= {FLAT:g}) | {verdict(flat <= FLAT)} |",
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=50)
     ap.add_argument("--chain", type=int, default=None,
                     help="points per chain (default: the build's warm_chain default)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "database-results.md"))
+    ap.add_argument("--update-readme", action="store_true",
+                    help="write the summary table into README.md between its markers")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -176,7 +210,10 @@ def main() -> None:
         "",
         f"Measured by `benchmarks/bench_database.py` on {os.cpu_count()} cores, "
         f"{time.strftime('%Y-%m-%d')}; all ratios from the same run. Load average at the "
-        f"end: {os.getloadavg()[0]:.1f} (the machine is shared; timings are noisy).",
+        f"end: {os.getloadavg()[0]:.1f} (the machine is shared; timings are noisy). Command: "
+        f"`.venv/bin/python benchmarks/bench_database.py`.",
+        "",
+        *summary(w, k, s, qrows),
         "",
         f"## Warm against cold solves ({w['n']:,} DOF, {w['points']} grid points, 24 modes, "
         "the per-mode residual test of modal_db.modes)",
@@ -216,6 +253,10 @@ def main() -> None:
         ""]
     Path(args.out).write_text("\n".join(lines))
     print("\n".join(lines))
+    if args.update_readme:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from readme_block import write_block
+        write_block("bench_database", "\n".join(lines[2:4] + summary(w, k, s, qrows)) + "\n")
 
 
 if __name__ == "__main__":

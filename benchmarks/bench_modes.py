@@ -336,7 +336,8 @@ def system_modes_copy(asm, count, **kw) -> np.ndarray:
 
 
 EXPERIMENTS = (
-    ("A", "copy of `system_modes` as is (COLAMD, random start, ncv = 2k+1, tol 1e-12)", {}),
+    ("A", "copy of the solver before issue 11 chose its factorization (COLAMD, random start, "
+          "ncv = 2k+1, tol 1e-12)", {}),
     ("B", "A with ncv = 60", dict(ncv=60)),
     ("C", "A with tol = 0 (machine precision)", dict(tol=0.0)),
     ("D", "A with the symmetric LU: `splu(K, permc_spec=\"MMD_AT_PLUS_A\", "
@@ -433,6 +434,8 @@ def run(args) -> dict:
         "ours": lambda: system_modes(asm, MODES).frequencies_hz,
         "floor": lambda: floor_once(Kc, B),
         "floor_sym": lambda: floor_once(Kc, B, SYM_SPLU),
+        "eigsh": lambda: spla.eigsh(K, k=MODES, M=M, sigma=0, which="LM",
+                                    return_eigenvectors=False),
     }
     for key, _, kw in EXPERIMENTS:
         contenders[key] = lambda kw=kw: system_modes_copy(asm, MODES, **kw)
@@ -558,8 +561,9 @@ def render(v: dict) -> str:
     L.append("")
     L.append("| quantity | DOF | ours | baseline | ratio | target | result |")
     L.append("|---|---:|---:|---:|---:|---|---|")
-    L.append(f"| `system_modes(asm, 20)` vs the shift-invert floor: `splu(K)` (default "
-             f"ordering, as `system_modes` factors) + {FLOOR_SOLVES} solves | {n_full:,} | "
+    L.append(f"| `system_modes(asm, 20)` vs the shift-invert floor: `splu(K)` (SuperLU's "
+             f"default ordering, what `eigsh(sigma=0)` factors) + {FLOOR_SOLVES} solves | "
+             f"{n_full:,} | "
              f"{fmt_t(ours)} | {fmt_t(floor)} | {r_floor:.2f}x | <= {FLOOR_TARGET:g}x | "
              f"{verdict(r_floor <= FLOOR_TARGET)} |")
     L.append(f"| `system_modes(asm, 20)` vs dense `eigh(K, M, subset_by_index=[0, 19])` "
@@ -582,7 +586,11 @@ def render(v: dict) -> str:
         L.append(f"| ours vs dense subset, **measured** once (overwrite_a/b; max freq. diff "
                  f"{d:.1e}) | {n_full:,} | {fmt_t(ours)} | {fmt_t(t)} | {t / ours:,.0f}x "
                  "faster | info | |")
-    L.append(f"| ours vs a lower floor: symmetric LU (`MMD_AT_PLUS_A`, `SymmetricMode`) + "
+    L.append(f"| `system_modes(asm, 20)` (with its per-mode residual test and Sturm count) vs "
+             f"`scipy.sparse.linalg.eigsh(K, 20, M, sigma=0)` (neither) | {n_full:,} | "
+             f"{fmt_t(ours)} | {fmt_t(best['eigsh'])} | {ours / best['eigsh']:.2f}x | info | |")
+    L.append(f"| ours vs a lower floor: the symmetric LU `system_modes` itself factors with "
+             f"(`MMD_AT_PLUS_A`, `SymmetricMode`) + "
              f"{FLOOR_SOLVES} solves | {n_full:,} | {fmt_t(ours)} | {fmt_t(floor_sym)} | "
              f"{ours / floor_sym:.2f}x | info | |")
     L.append(f"| first (cold) call of `system_modes`, not in the best-of | {n_full:,} | "
