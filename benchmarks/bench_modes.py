@@ -251,7 +251,8 @@ def eigen_pairs_copy(K, M, count, rigid=None, reference_dofs=None, *, splu_kw=No
     """Copy of modal_db.modes.eigen_pairs (sparse path), with switches:
 
     splu_kw : options of spla.splu (None: the default COLAMD ordering, as modal_db's _factor)
-    lean    : _normalise_lean instead of the copy of modal_db's normalise_pairs
+    lean    : _normalise_lean (the normwise backward error of the solver before issue 11)
+              instead of modal_db's normalise_pairs (the per-mode residual in the energy norm)
     v0_seed : seeded ARPACK start vector (None: ARPACK's random one, as system_modes)
     ncv, tol: Lanczos basis size (None: modal_db's 2k+1) and ARPACK tolerance
     timers  : a dict; if given, filled with the time of each phase and the number of solves
@@ -315,10 +316,15 @@ def eigen_pairs_copy(K, M, count, rigid=None, reference_dofs=None, *, splu_kw=No
     if r:
         V = np.column_stack([project(V[:, i]) for i in range(V.shape[1])])
     t2 = clock()
-    norm = _normalise_lean if lean else _normalise_copy
-    lam, V, res = norm(K, M, np.asarray(lam, float), np.asarray(V, float))
-    if np.any(res > mm.RESIDUAL_TOL):
-        raise SolverError(f"eigenpair residual {res.max():.1e} above {mm.RESIDUAL_TOL:.0e}")
+    lam, V = np.asarray(lam, float), np.asarray(V, float)
+    if lean:  # the pre-issue-11 test: the normwise backward error, at most 1e-8
+        lam, V, res = _normalise_lean(K, M, lam, V)
+        if np.any(res > 1e-8):
+            raise SolverError(f"eigenpair backward error {res.max():.1e} above 1e-8")
+    else:  # modal_db's own: the per-mode relative residual in the energy norm
+        lam, V, pairs = _normalise_copy(K, M, lam, V, pinv)
+        mm.check_residuals(pairs)
+        res = pairs.relative
     t3 = clock()
     if timers is not None:
         timers.update(factor=t1 - t0, solves=acc[0], solve_time=acc[1],
@@ -343,7 +349,8 @@ EXPERIMENTS = (
     ("D", "A with the symmetric LU: `splu(K, permc_spec=\"MMD_AT_PLUS_A\", "
           "diag_pivot_thresh=0, options={\"SymmetricMode\": True})`", dict(splu_kw=SYM_SPLU)),
     ("E", "D with a seeded start vector `v0`", dict(splu_kw=SYM_SPLU, v0_seed=0)),
-    ("F", "E with a lean `normalise_pairs` (K V, M V once each, no einsum)",
+    ("F", "E with a lean normalisation (K V, M V once each, no einsum) and the pre-issue-11 "
+          "normwise backward error instead of the per-mode residual",
      dict(splu_kw=SYM_SPLU, v0_seed=0, lean=True)),
 )
 
