@@ -51,14 +51,26 @@ def _warn(msg: str) -> None:
 
 
 def _cmd_study(args) -> int:
-    from .study import METHODS, study_command
+    import json
+
+    from modal_db.scenario import load_scenario
+
+    from .study import METHODS, run_study, summary, write_plot, write_report
 
     if args.output:
         output_path(args.output, "-o", args.scenario, folder=True)
     if args.json:
         output_path(args.json, "--json", args.scenario)
-    res = study_command(args.scenario, args.output, args.json)
-    data, out = res["summary"], res["dir"]
+    scen = load_scenario(args.scenario)
+    out = Path(args.output) if args.output else Path("out") / "study" / scen.path.stem
+    spec, results = run_study(scen)
+    out.mkdir(parents=True, exist_ok=True)
+    write_plot(scen, spec, results, out / "responses.png")
+    (out / "report.md").write_text(write_report(scen, spec, results, "responses.png"))
+    data = summary(scen, spec, results)
+    (out / "summary.json").write_text(json.dumps(data, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps(data, indent=1))
     for case, methods in data["loads"].items():
         print(f"{case}: peak of {data['output']['point']} [m]")
         for m in METHODS:

@@ -18,7 +18,6 @@ every load breakpoint on the grid. Errors are measured against ``direct``.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Mapping
@@ -386,20 +385,3 @@ def write_report(scen: Scenario, spec: StudySpec, results: list[CaseResult], plo
                          f"| {100 * c['rms_error_vs_direct']:.2f} % |")
         lines.append("")
     return "\n".join(lines)
-
-
-def study_command(path: str, outdir: str | None, json_path: str | None) -> dict:
-    """``maneuver study``: run, write the plot, the report and the JSON; return the summary."""
-    from modal_db.scenario import load_scenario
-
-    scen = load_scenario(path)
-    out = Path(outdir) if outdir else Path("out") / "study" / scen.path.stem
-    spec, results = run_study(scen)
-    out.mkdir(parents=True, exist_ok=True)
-    write_plot(scen, spec, results, out / "responses.png")
-    (out / "report.md").write_text(write_report(scen, spec, results, "responses.png"))
-    data = summary(scen, spec, results)
-    (out / "summary.json").write_text(json.dumps(data, indent=1))
-    if json_path:
-        Path(json_path).write_text(json.dumps(data, indent=1))
-    return {"summary": data, "dir": out}
