@@ -36,7 +36,9 @@ from .topology import AssemblyModel
 
 @dataclass(frozen=True)
 class Assembly:
-    """K(q), M(q) and the bookkeeping needed to read the DOFs.
+    """K(q), M(q) at one configuration: the data filled by :func:`assemble` from the model
+    built once (:class:`modal_db.topology.AssemblyModel`, Pinocchio's model/data split). What
+    does not depend on q is read from the model (the properties below), not copied.
 
     Attributes
     ----------
@@ -54,21 +56,17 @@ class Assembly:
         computed from it on first use).
     positions : ndarray, shape (N, 3)
         Node positions in the base frame, m.
-    node_body : ndarray of int, shape (N,)
-        Index of each node's body in the scenario's body order.
     body_rotation : dict body -> (3, 3)
     rigid : ndarray, shape (n, 6)
         Reduced DOFs of the unit rigid motions about the base origin (base-excitation
         influence vectors; exact rigid-body modes for a free base).
-    rigid_dirs : tuple of int
-        The rigid directions that exist: all six in 3D, (0, 1, 5) if planar.
-    joint_dof : dict joint -> reduced index of its elastic rotation
-    joint_stiffness : dict joint -> N m/rad
-    reference_dofs : ndarray of int
-        For a free base: reduced DOFs of one node whose removal makes K regular.
-    master_rows : ndarray of int, shape (n,)
-        The full DOF each reduced DOF is (u_full[master_rows[c]] = u[c]); -1 for a joint's
-        elastic rotation.
+
+    From the model: ``node_body`` (N,) each node's body index in scenario order;
+    ``rigid_dirs`` the rigid directions that exist (all six in 3D, (0, 1, 5) if planar);
+    ``free``, ``planar``; ``joint_dof`` joint -> reduced index of its elastic rotation;
+    ``joint_stiffness`` joint -> N m/rad; ``reference_dofs`` for a free base, the reduced
+    DOFs of one node whose removal makes K regular; ``master_rows`` (n,) the full DOF each
+    reduced DOF is (-1 for a joint's elastic rotation).
     """
 
     q: np.ndarray
@@ -78,20 +76,44 @@ class Assembly:
     L: sp.csr_matrix
     model: AssemblyModel
     positions: np.ndarray
-    node_body: np.ndarray
     body_rotation: dict
     rigid: np.ndarray
-    rigid_dirs: tuple[int, ...]
-    free: bool
-    planar: bool
-    joint_dof: dict
-    joint_stiffness: dict
-    reference_dofs: np.ndarray
-    master_rows: np.ndarray
 
     @property
     def n(self) -> int:
         return self.K.shape[0]
+
+    @property
+    def node_body(self) -> np.ndarray:
+        return self.model.node_body
+
+    @property
+    def rigid_dirs(self) -> tuple[int, ...]:
+        return self.model.rigid_dirs
+
+    @property
+    def free(self) -> bool:
+        return self.model.free
+
+    @property
+    def planar(self) -> bool:
+        return self.model.planar
+
+    @property
+    def reference_dofs(self) -> np.ndarray:
+        return self.model.reference_dofs
+
+    @property
+    def master_rows(self) -> np.ndarray:
+        return self.model.master_rows
+
+    @cached_property
+    def joint_dof(self) -> dict:
+        return dict(zip(self.model.joint_names, self.model.joint_cols.tolist()))
+
+    @cached_property
+    def joint_stiffness(self) -> dict:
+        return dict(zip(self.model.joint_names, self.model.joint_stiffness.tolist()))
 
     @cached_property
     def K_full(self) -> sp.csr_matrix:
@@ -222,13 +244,7 @@ def assemble(structure: Structure, q: np.ndarray) -> Assembly:
     rigid[is_node] = R_full[model.master_rows[is_node]]
 
     return Assembly(q=q, K=K.tocsr(), M=M.tocsr(), T=T, L=L, model=model,
-                    positions=nodes_world, node_body=model.node_body,
-                    body_rotation=dict(pl.rotation), rigid=rigid, rigid_dirs=model.rigid_dirs,
-                    free=model.free, planar=model.planar,
-                    joint_dof=dict(zip(model.joint_names, model.joint_cols.tolist())),
-                    joint_stiffness=dict(zip(model.joint_names,
-                                             model.joint_stiffness.tolist())),
-                    reference_dofs=model.reference_dofs, master_rows=model.master_rows)
+                    positions=nodes_world, body_rotation=dict(pl.rotation), rigid=rigid)
 
 
 def axial_forces(structure: Structure, asm: Assembly, u: np.ndarray) -> np.ndarray:
