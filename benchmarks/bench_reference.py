@@ -1,6 +1,7 @@
 """Slew accuracy against the independent engine: system modes (quasistatic and complete, both
 with the default cubic interpolation) and floating-frame, all measured against Exudyn, on the
-unfold rate sweep, every shipped slew and Kane's spin-up at four rates.
+unfold rate sweep, every shipped slew and Kane's spin-up at four rates, the engine at its
+converged mesh (``SWEEP_ENGINE`` of tests/unfold_sweep.py: 8 elements per FE element of ours).
 
     .venv/bin/python benchmarks/bench_reference.py [--no-floating] [--update-readme]
 
@@ -119,7 +120,7 @@ def main() -> int:
         for name in SHIPPED:
             p = Path(shutil.copy(ROOT / "scenarios" / name, d / name))
             build_database(p, d / (name + ".h5"), progress=False)
-            r = compare(load_scenario(p), d / (name + ".h5"), floating)
+            r = compare(load_scenario(p), d / (name + ".h5"), floating, SWEEP_ENGINE)
             for point, vals in r["points"].items():
                 rows.append(row(f"`{name}`", "", point, r, vals))
                 print(rows[-1], flush=True)
@@ -131,7 +132,7 @@ def main() -> int:
         for W in SPIN_RATES:
             scen = load_scenario(variant(d, W))
             slew = parse_slew(scen)
-            r = compare(scen, db, floating, {"step": 0.0025},
+            r = compare(scen, db, floating, {"step": 0.0025, **SWEEP_ENGINE},
                         lambda a, b, p, slew=slew: _error(a, b, slew))
             for vals in r["points"].values():
                 rows.append(row(f"Kane spin-up, W = {W:g} rad/s", f"{W / 3.798:.3g}",
@@ -139,9 +140,11 @@ def main() -> int:
                 print(rows[-1], flush=True)
     text = ("Command: `.venv/bin/python benchmarks/bench_reference.py`"
             + (" --no-floating" if not floating else "") + ". Max |diff| / peak of the "
-            "Exudyn run; torque: the worst joint. The unfold sweep's engine runs at "
-            f"{SWEEP_ENGINE['split']} elements per FE element of ours (its default, 2, is "
-            "not converged there: tests/unfold_sweep.py); the other rows at its default."
+            "Exudyn run; torque: the worst joint. The engine runs at "
+            f"{SWEEP_ENGINE['split']} elements per FE element of ours on every row, its "
+            "converged mesh (its default, 2, is 0.70 % off at case 3, T = 2.5 s, and 0.14-0.50 % "
+            "of the history moves when it is halved on the shipped slews: tests/test_exudyn.py); "
+            "the tests run it at its default."
             "\n\n" + "\n".join(rows) + "\n")
     (ROOT / "benchmarks" / "results_reference.md").write_text(
         "# Slew accuracy against Exudyn (benchmarks/bench_reference.py)\n\n" + text)
