@@ -130,7 +130,7 @@ def coupled_maps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
     (Van Loan, IEEE Trans. Autom. Control 23, 1978): Phi is the leading 2k x 2k block of
     expm(Z h) and g its last column's (y(0) = [x; 0; 1]). One batched ``expm`` for all
     steps: the coefficients of every step are known before the march, and scipy's batched
-    call costs less than one call a step (1,641 14 x 14 matrices: ~25 against ~45 ms).
+    call costs less than one call a step (about 1.5x less on 14 x 14 matrices, measured).
 
     Parameters
     ----------

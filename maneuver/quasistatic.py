@@ -302,7 +302,6 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         K_end = _coupling(here, zeta_v, vx, ax_left, load_left, grid_rates)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
         K_mid = 0.5 * (K[:-1] + K_end[1:])
-
         coupled = _coupled_steps(D_mid, K_mid, p_start, p_end, np.diff(t))
 
     def step(i: int) -> tuple[np.ndarray, np.ndarray]:

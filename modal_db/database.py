@@ -319,12 +319,12 @@ def locate_many(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return lo, frac, corners, weights
 
 
-
 def nearest_points(db: Database, q: np.ndarray) -> np.ndarray:
     """Flat index of the grid point nearest each q (n, nq) rad, shape (n,): on each axis the
     nearer end of the cell of :func:`locate_many` (a tie takes the lower one)."""
     lo, frac, _, _ = locate_many(db, q)
     return np.ravel_multi_index(tuple((lo + (frac > 0.5)).T), db.shape)
+
 
 def _node_slopes(axis: np.ndarray) -> np.ndarray:
     """The derivative at each node of the function sampled on ``axis`` (n,) as weights on
