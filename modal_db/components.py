@@ -38,7 +38,7 @@ import scipy.sparse.linalg as spla
 from .assembly import Assembly
 from .bodies import rigid_field
 from .errors import ModelError
-from .frames import skew
+from .frames import BASE, skew
 from .modes import eigen_pairs
 from .structure import Structure
 from .topology import OUT_OF_PLANE_DOFS, PLANAR_DOFS
@@ -154,7 +154,7 @@ def _interface_nodes(structure: Structure, body: str, children: list,
     # a support, not an interface, and stays held without one.
     interface_nodes = set(int(a.parent_node) for a in children)
     parent = next(a for a in structure.attachments if a.child == body).parent
-    if parent != "base":
+    if parent != BASE:
         interface_nodes |= root
     return interface_nodes
 
