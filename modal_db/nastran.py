@@ -43,12 +43,12 @@ SPC, SPC1, SPCADD, ...    reported and ignored: the boundary conditions are the 
                           joints (also loads and eigen-method cards: the scenario has its own)
 ========================  ====================================================================
 
-Sections from dimensions (PBARL, PBEAML) are computed here for the axisymmetric types ROD
-and TUBE only (A = pi r^2, I = pi r^4 / 4, J = pi r^4 / 2 and their differences; Young &
-Budynas, Roark's Formulas, 7th ed., Table A.1 and Table 10.7): pyNastran 1.3.4 gives no
-torsion constant for the other types, and their orientation convention is not checked here.
-Nastran also derives shear-flexibility factors for PBARL and PBEAML sections; these are not
-applied (the members are shear-rigid), a difference of the order of (r / L)^2.
+Sections from dimensions (PBARL, PBEAML) are computed by :mod:`modal_db.nastran_sections`
+for the axisymmetric types ROD and TUBE only, with the transverse shear factors of Nastran's
+beam library (ROD 0.9, TUBE 0.5; QRG, PBARL, Remark 8); other types are refused. Shear
+flexibility is Nastran's: a PBAR's K1, K2 when given (blank or 0: none; QRG, PBAR, Remark 4),
+a PBEAM's K1, K2 (blank: 1.0, 0: none; QRG, PBEAM, Remarks 8 and 12), the library's factors
+for PBARL and PBEAML; the element is then a Timoshenko beam (:mod:`modal_db.nastran_mesh`).
 
 Anything else is refused in one line naming the card and its id. This module does not build
 matrices (:mod:`modal_db.nastran_mesh` does).
@@ -68,6 +68,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .fields import Reader
+from .nastran_sections import SHEAR_FACTORS, LibrarySection, SectionError, library_section
 from .specs import DeckElement, DeckLink, DeckMass, DeckSpring, NastranSpec
 from .units import UnitSystem, read_units
 
@@ -85,7 +86,7 @@ IGNORED = {
        for c in ("FORCE", "MOMENT", "LOAD", "GRAV")},
 }
 #: PBARL and PBEAML section types computed here (axisymmetric: no orientation convention).
-SECTION_TYPES = ("ROD", "TUBE")
+SECTION_TYPES = tuple(SHEAR_FACTORS)
 #: Deepest nesting of INCLUDE files (a cycle is caught before).
 MAX_INCLUDE_DEPTH = 20
 #: A shear area factor at or above this is pyNastran's reading of a blank PBAR K1, K2:
@@ -492,22 +493,12 @@ def _material(model, where, card: str, pid: int, mid, bending: bool):
     return float(mat.e), float(g), float(rho)
 
 
-def _section_from_dims(card: str, pid: int, beam_type: str, dims, where
-                       ) -> tuple[float, float, float, float]:
-    """A, I1, I2, J (file units) of a ROD or TUBE section (module docstring)."""
-    d = [float(x) for x in dims]
-    if beam_type not in SECTION_TYPES:
-        raise DeckError(where(card, pid), f"{card} {pid}", "TYPE ROD or TUBE (the sections "
-                        "computed here; give a PBAR or PBEAM for others)", beam_type)
-    if beam_type == "ROD" and (len(d) < 1 or not d[0] > 0):
-        raise DeckError(where(card, pid), f"{card} {pid}", "DIM1: a positive radius", d)
-    if beam_type == "TUBE" and (len(d) < 2 or not d[0] > d[1] >= 0):
-        raise DeckError(where(card, pid), f"{card} {pid}", "DIM1 > DIM2 >= 0: outer and "
-                        "inner radius", d)
-    ro, ri = d[0], (d[1] if beam_type == "TUBE" else 0.0)
-    A = math.pi * (ro**2 - ri**2)
-    inertia = math.pi * (ro**4 - ri**4) / 4.0
-    return A, inertia, inertia, 2.0 * inertia
+def _section_from_dims(card: str, pid: int, beam_type: str, dims, where) -> LibrarySection:
+    """The beam library section of a PBARL or PBEAML (:mod:`modal_db.nastran_sections`)."""
+    try:
+        return library_section(beam_type, dims)
+    except SectionError as exc:
+        raise DeckError(where(card, pid), f"{card} {pid}", exc.expected, exc.got) from None
 
 
 def _stations_equal(card: str, pid: int, where, *arrays) -> None:
@@ -532,6 +523,8 @@ def _property(model, card: str, eid: int, pid, where):
             raise DeckError(where(ptype, pid), f"{ptype} {pid}", "I12 = 0 (the element axes "
                             "principal)", prop.i12)
         A, I1, I2, J, nsm = prop.A, prop.i1, prop.i2, prop.j, prop.nsm
+        # Shear area K A in each plane; blank or 0.0: infinite, no shear flexibility
+        # (Nastran QRG, PBAR, Remark 4).
         k1, k2 = (None if (k == 0 or k >= RIGID_SHEAR) else float(k)
                   for k in (prop.k1, prop.k2))
     elif ptype == "PBEAM":
@@ -550,11 +543,14 @@ def _property(model, card: str, eid: int, pid, where):
                                 "the mass and neutral axes are not supported)", v)
         A, I1, I2, J, nsm = (float(np.atleast_1d(v)[0]) for v in
                              (prop.A, prop.i1, prop.i2, prop.j, prop.nsm))
+        # Blank K1, K2: 1.0, a Timoshenko beam; 0.0: no shear flexibility (Nastran QRG,
+        # PBEAM, Remarks 8 and 12).
         k1, k2 = (None if k in (None, 0.0) else float(k) for k in (prop.k1, prop.k2))
     elif ptype in ("PBARL", "PBEAML"):
         dims = np.atleast_2d(np.asarray(prop.dim, dtype=float))
         _stations_equal(ptype, pid, where, *dims.T, prop.nsm if ptype == "PBEAML" else 0.0)
-        A, I1, I2, J = _section_from_dims(ptype, pid, prop.beam_type, dims[0], where)
+        sec = _section_from_dims(ptype, pid, prop.beam_type, dims[0], where)
+        A, I1, I2, J, k1, k2 = sec.A, sec.I1, sec.I2, sec.J, sec.K1, sec.K2
         nsm = float(np.atleast_1d(prop.nsm)[0]) if prop.nsm is not None else 0.0
     else:  # PROD
         A, I1, I2, J, nsm = prop.A, 0.0, 0.0, prop.j or 0.0, prop.nsm or 0.0

@@ -185,10 +185,11 @@ def test_cbar_deck_equals_toml_beams(tmp_path):
     assert d < 1e-9
 
 
-def test_cbeam_pbarl_pbeaml_deck_equals_toml_tube(tmp_path):
-    """A tube of CBEAM/PBEAM (K1 = K2 = 0: no shear flexibility), CBEAM/PBEAML TUBE and
-    CBAR/PBARL TUBE segments against the TOML tube (A = pi (ro^2 - ri^2), I = pi (ro^4 -
-    ri^4) / 4, J = 2 I); CONM1 of a rigid body's form against a point mass."""
+def test_cbeam_pbeam_deck_equals_toml_tube(tmp_path):
+    """A tube of CBEAM/PBEAM (K1 = K2 = 0: no shear flexibility) and CBAR/PBAR (K1, K2
+    blank: none either) segments against the TOML tube (A = pi (ro^2 - ri^2), I = pi (ro^4 -
+    ri^4) / 4, J = 2 I); CONM1 of a rigid body's form against a point mass. (The PBARL and
+    PBEAML tubes have Nastran's shear factor: test_library_sections_equal_their_pbar.)"""
     ro, ri = 0.02, 0.016
     At, It = math.pi * (ro**2 - ri**2), math.pi * (ro**4 - ri**4) / 4.0
     cards = [card("PARAM", "COUPMASS", 1)]
@@ -199,8 +200,8 @@ def test_cbeam_pbarl_pbeaml_deck_equals_toml_tube(tmp_path):
     # PBEAM: station A, a blank line of stress points, then K1 = K2 = 0 (no shear
     # flexibility; the default 1.0 would make it a Timoshenko beam).
     cards += [card("PBEAM", 1, 1, At, It, It, 0.0, 2 * It, 0.0, *([None] * 8), 0.0, 0.0),
-              card("PBEAML", 2, 1, None, "TUBE", None, None, None, None, ro, ri),
-              card("PBARL", 3, 1, None, "TUBE", None, None, None, None, ro, ri),
+              card("PBEAM", 2, 1, At, It, It, 0.0, 2 * It, 0.0, *([None] * 8), 0.0, 0.0),
+              card("PBAR", 3, 1, At, It, It, 2 * It),
               card("MAT1", 1, E, None, NU, RHO)]
     # CONM1 at GRID 3: m = 1.5 at c = (0, 0.05, 0) from the grid, I_c = diag(0.01, 0.02, 0.03):
     # M21 = m [c]x, M22 = I_c - m [c]x [c]x (lower triangle, Nastran's CONM1 order).
@@ -222,7 +223,7 @@ def test_cbeam_pbarl_pbeaml_deck_equals_toml_tube(tmp_path):
     toml = TOML_HEAD + tube + WRIST_TOML.format(at="at = [1.5, 0.0, 0.0]") + pm
     deck = TOML_HEAD + B2_DECK + WRIST_TOML.format(at="grid = 6")
     d = compare(tmp_path, toml, deck)
-    print(f"CBEAM/PBEAM/PBEAML/PBARL deck against the TOML tube: {d:.2e}")
+    print(f"CBEAM/PBEAM/PBAR deck against the TOML tube: {d:.2e}")
     assert d < 1e-9
 
 
@@ -324,13 +325,17 @@ def test_lumped_axial_chain_closed_form(tmp_path):
 
 
 def hand_lumped_planar_chain(n: int, h: float, EI: float, EA: float, m_node: float,
-                             tip_mass: float, tip_inertia: float) -> np.ndarray:
-    """Circular frequencies of a clamped planar chain of Euler-Bernoulli elements with lumped
-    translational masses, the tip carrying a point mass with rotary inertia, assembled here
-    from the textbook element (Przemieniecki, Eq. 5.116 with phi = 0; Cook et al., Sec. 2.4):
-    DOFs (u, v, theta) per free node, the massless rotations condensed statically."""
-    kb = EI / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-                               [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+                             tip_mass: float, tip_inertia: float, phi: float = 0.0
+                             ) -> np.ndarray:
+    """Circular frequencies of a clamped planar chain of Euler-Bernoulli (phi = 0) or
+    Timoshenko (phi = 12 EI / (k G A h^2)) elements with lumped translational masses, the tip
+    carrying a point mass with rotary inertia, assembled here from the textbook element
+    (Przemieniecki, Theory of Matrix Structural Analysis, Eq. 5.116; Cook et al., Sec. 2.4
+    for phi = 0): DOFs (u, v, theta) per free node, the massless rotations condensed
+    statically."""
+    kb = EI / ((1 + phi) * h**3) * np.array(
+        [[12, 6 * h, -12, 6 * h], [6 * h, (4 + phi) * h * h, -6 * h, (2 - phi) * h * h],
+         [-12, -6 * h, 12, -6 * h], [6 * h, (2 - phi) * h * h, -6 * h, (4 + phi) * h * h]])
     N = 3 * (n + 1)
     K = np.zeros((N, N))
     Mv = np.zeros(N)
@@ -372,6 +377,81 @@ def test_lumped_bending_chain_with_tip_mass_matches_a_hand_model(tmp_path):
     print(f"lumped bending chain with a tip mass against the hand model: {d:.2e}")
     assert d < 1e-11
     assert asm.n == 2 * n + 1  # u and v of every free node, and the tip's rotation
+
+
+# Nastran's shear factors: PBAR K1 K2 (blank: none), PBEAM K1 K2 (blank: 1.0), and the beam
+# library's for PBARL / PBEAML sections (ROD 0.9, TUBE 0.5; modal_db/nastran_sections.py).
+STUBBY_PROPS = {
+    "PBARL ROD": ("CBAR", lambda r: card("PBARL", 1, 1, None, "ROD", None, None, None, None,
+                                         r), 0.9),
+    "PBEAML ROD": ("CBEAM", lambda r: card("PBEAML", 1, 1, None, "ROD", None, None, None,
+                                           None, r), 0.9),
+    "PBAR K1 K2": ("CBAR", lambda r: card("PBAR", 1, 1, math.pi * r**2, math.pi * r**4 / 4,
+                                          math.pi * r**4 / 4, math.pi * r**4 / 2, None, None,
+                                          *([None] * 8), 0.75, 0.75), 0.75),
+    "PBEAM default": ("CBEAM", lambda r: card("PBEAM", 1, 1, math.pi * r**2,
+                                              math.pi * r**4 / 4, math.pi * r**4 / 4, 0.0,
+                                              math.pi * r**4 / 2), 1.0),
+}
+
+
+@pytest.mark.parametrize("prop", list(STUBBY_PROPS))
+def test_stubby_bar_is_nastrans_timoshenko_beam(tmp_path, prop):
+    """A stubby clamped round bar (L / r = 10) of six elements, lumped mass, planar: every
+    in-plane mode (bending and axial) against the hand-built lumped Timoshenko chain of
+    :func:`hand_lumped_planar_chain` with the property's shear factor k (phi = 12 E I /
+    (k G A h^2)). Shear matters here: the Euler-Bernoulli chain is more than 5 % stiffer in
+    its second mode. Bound 5e-13: both condense the massless rotations in double
+    precision (6e-14 seen)."""
+    elem, prop_card, k = STUBBY_PROPS[prop]
+    r, n = 0.05, 6
+    L = 10 * r
+    h = L / n
+    cards = chain_cards(1, 0.0, L, n, elem=elem) + [prop_card(r),
+                                                    card("MAT1", 1, E, None, NU, RHO)]
+    write_deck(tmp_path / "b.bdf", cards)
+    count = 2 * n
+    st, asm, m = modes(clamped_deck_scenario(tmp_path, planar=True), count)
+    Ar, Ir, G = math.pi * r**2, math.pi * r**4 / 4, E / (2 * (1 + NU))
+    phi = 12 * E * Ir / (k * G * Ar * h * h)
+    hand = hand_lumped_planar_chain(n, h, E * Ir, E * Ar, RHO * Ar * h, 0.0, 0.0, phi)
+    d = rel(m.omega, hand[:count])
+    print(f"stubby {prop} bar against the hand-built Timoshenko chain (k = {k}): {d:.2e}")
+    assert d < 5e-13
+    rigid = hand_lumped_planar_chain(n, h, E * Ir, E * Ar, RHO * Ar * h, 0.0, 0.0)
+    assert rigid[1] / hand[1] > 1.05
+
+
+@pytest.mark.parametrize("section, dims, A_, I_, k", [
+    ("ROD", (0.02,), math.pi * 0.02**2, math.pi * 0.02**4 / 4, 0.9),
+    ("TUBE", (0.02, 0.016), math.pi * (0.02**2 - 0.016**2), math.pi * (0.02**4 - 0.016**4) / 4,
+     0.5)])
+def test_library_sections_equal_their_pbar(tmp_path, section, dims, A_, I_, k):
+    """A PBARL (CBAR) and a PBEAML (CBEAM) section of the library against the PBAR and PBEAM
+    of its area, second moments (I1 = I2 = I, J = 2 I; Roark's Formulas, 7th ed., Table A.1)
+    and the beam library's shear factor K1 = K2 = k, coupled mass: every mode of the 3D
+    clamped chain. Bound 1e-14: the same element matrices from the same numbers, up to the
+    round-off of the section's formulas (0 seen)."""
+    def run(folder: Path, elem: str, prop: str) -> np.ndarray:
+        folder.mkdir()
+        cards = [card("PARAM", "COUPMASS", 1)] + chain_cards(1, 0.0, 0.6, 4, elem=elem)
+        write_deck(folder / "b.bdf", cards + [prop, card("MAT1", 1, E, None, NU, RHO)])
+        return modes(clamped_deck_scenario(folder), 12)[2].omega
+
+    pad = [None] * 4
+    by_dims = {"CBAR": card("PBARL", 1, 1, None, section, *pad, *dims),
+               "CBEAM": card("PBEAML", 1, 1, None, section, *pad, *dims)}
+    by_values = {"CBAR": card("PBAR", 1, 1, A_, I_, I_, 2 * I_, None, None, *([None] * 8), k,
+                              k),
+                 "CBEAM": card("PBEAM", 1, 1, A_, I_, I_, 0.0, 2 * I_, 0.0, *([None] * 8),
+                               k, k)}
+    worst = 0.0
+    for elem in ("CBAR", "CBEAM"):
+        a = run(tmp_path / f"{elem}-dims", elem, by_dims[elem])
+        b = run(tmp_path / f"{elem}-values", elem, by_values[elem])
+        worst = max(worst, rel(a, b))
+    print(f"{section} sections against their PBAR / PBEAM (k = {k}): {worst:.2e}")
+    assert worst < 1e-14
 
 
 @pytest.mark.parametrize("coupled", [False, True])
