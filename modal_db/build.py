@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, faults
 from .assembly import assemble
 from .errors import DatabaseError, ScenarioError
 from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
@@ -379,6 +379,7 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
                  "n_accels": len(scen.movable) + 6 * (scen.base == "free"),
                  "n_nodes": st.n_nodes, "points": tuple(p.name for p in scen.points),
                  "loads": tuple(ld.name for ld in loads)}, progress=progress)
+        faults.set_level(0)
         if not out.exists():
             _create(out, ctx, spec, [])
         level, totals = _build_level(out, ctx, executor)
@@ -392,8 +393,10 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
             # Points "already there" are those found at the start; copies do not count.
             totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
                       totals[3] + counts[3], counts[4]]
-    except BaseException:
-        if created:
+    except BaseException as exc:
+        # Not after a failure inside HDF5: the library still holds the file it could not
+        # close, and must not open it again.
+        if created and not getattr(exc, "unclean", False):
             _discard_if_empty(out)
         raise
     finally:
@@ -499,6 +502,7 @@ def _build_round(out: Path, ctx: _Context, level: DatabaseSpec, new: DatabaseSpe
     """Build level ``new`` beside ``out`` (``FILE.refining``), then let it replace ``out``.
     Returns its spec and counts as :func:`_build_level`."""
     tmp = out.with_name(out.name + ".refining")
+    faults.set_level(rnd.level)
     if tmp.exists() and not _same_build(tmp, ctx, new):
         tmp.unlink()  # a leftover of another scenario, section or version: start afresh
     if not tmp.exists():

@@ -462,6 +462,12 @@ def dispatch(prog: str, args) -> int:
             return args.func(args)
     except ModalDbError as exc:
         print(f"{prog}: {_message(exc, args)}", file=sys.stderr)
+        if getattr(exc, "unclean", False):
+            # A write failed inside HDF5, which can then neither close the file nor exit
+            # without crashing (modal_db.store): end here, the message out, status 2.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(2)
         return 2
     except (FloatingPointError, OverflowError) as exc:  # (OverflowError: Python floats)
         err = ModelError(f"the computation overflowed ({exc}): some number of the input is "

@@ -144,3 +144,35 @@ class DatabaseError(ModalDbError):
         if got is not None:
             text += f", got {got}"
         super().__init__(text)
+
+
+class StorageError(ModalDbError, OSError):
+    """Writing a file failed: the disk is full, the device failed, the folder vanished.
+
+    Raised before anything further is written: what the file held before the failed write
+    (every point or output already flagged as there) is intact.
+
+    Parameters
+    ----------
+    source
+        The file being written.
+    operation
+        What was being written, e.g. ``"writing point 12"``.
+    reason
+        What went wrong, e.g. ``"no space left on device (needs about 41 kB, 12 kB free)"``.
+    code
+        The ``errno`` of the failure (``errno.ENOSPC``, ``errno.EIO``), if known.
+    unclean
+        True when the failure happened inside the HDF5 library, whose state is then
+        unreliable: the command line ends the process without its exit handlers (HDF5's
+        own crashes on a file it could not close).
+    """
+
+    def __init__(self, source: str | Path, operation: str, reason: str,
+                 code: int | None = None, unclean: bool = False):
+        self.source = str(source)
+        self.operation = operation
+        self.reason = reason
+        self.unclean = unclean
+        super().__init__(f"{_short_path(self.source)}: {operation}: {reason}")
+        self.errno = code

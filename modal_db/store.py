@@ -22,21 +22,35 @@ leaves a partly filled compressed chunk. The file is created under a temporary n
 renamed once its layout is flushed, so a kill during creation leaves no half-made file. The
 tracking, the only later step that creates objects, is written on a copy that then replaces
 the file (:func:`finalize`). Every dataset has fletcher32 checksums.
+
+Failed writes (a full disk, an I/O error): every write reserves its room on the file system
+first (``posix_fallocate`` of the bytes it writes and :data:`WRITE_SLACK` for HDF5's
+metadata), so a full disk is met before HDF5 starts writing, and raises
+:class:`~modal_db.errors.StorageError` with the file and the room it needed; the point is then
+not flagged, and what the file held is intact. h5py reports a write that fails inside HDF5
+only when a dataset is closed, into ``Exception ignored`` lines, so the datasets of a point
+stay open until the flush has succeeded; such a failure leaves HDF5 unable to close the file
+(a second try, or HDF5's exit handler, crashes the process), so the file is abandoned, not
+closed, and the error is marked ``unclean`` for the command line.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
+import re
 import shutil
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from .errors import DatabaseError
+from . import faults
+from .errors import DatabaseError, StorageError
 from .grid import DatabaseSpec, RefineSpec, TrackingSpec
 
 FORMAT = "flexslew-modal-db"
@@ -161,6 +175,100 @@ def spec_from_json(text: str) -> DatabaseSpec:
 
 
 # ---------------------------------------------------------------------------------------------
+# Writing: room first, every failure raised
+
+
+#: Room reserved beyond a write's own bytes, for the HDF5 metadata it allocates with them
+#: (chunk index nodes and the metadata cache's flush: a few kB per point; 64 kB is a margin).
+WRITE_SLACK = 64 * 1024
+#: What a failed database write leaves, said after its reason.
+KEPT = "; the points already complete are intact: free space and rerun to resume"
+#: Failures of a reservation that mean the write would fail too; others (a file system
+#: without fallocate) only mean nothing was reserved, and the write itself will tell.
+_NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
+
+
+class _File(h5py.File):
+    """An h5py file that is not closed again once a write inside HDF5 failed on it: HDF5
+    cannot close such a file, and a second try crashes the process (seen with HDF5 2.0)."""
+
+    abandoned = False
+
+    def close(self):
+        if not self.abandoned:
+            super().close()
+
+
+def _size(n: int) -> str:
+    return f"{n / 1024:.0f} kB" if n < 10 * 1024 ** 2 else f"{n / 1024 ** 2:.0f} MB"
+
+
+def _free(path: Path) -> int | None:
+    try:
+        st = os.statvfs(Path(path).parent)
+    except OSError:
+        return None
+    return st.f_bavail * st.f_frsize
+
+
+def storage_error(path, operation: str, exc: BaseException, need: int | None = None,
+                  unclean: bool = False, kept: str = KEPT) -> StorageError:
+    """The :class:`StorageError` of a failed write: the file, the operation, the reason
+    (``errno`` from an ``OSError``, or from the text of an HDF5 error), the room it needed
+    if the disk is full, and ``kept``, what the failure leaves."""
+    code = exc.errno if isinstance(exc, OSError) and exc.errno else None
+    if code is None:
+        found = re.search(r"errno = (\d+)", str(exc))
+        code = int(found.group(1)) if found else None
+    if code is None:
+        reason = (str(exc).split("(")[0].strip() or type(exc).__name__)[:80]
+    else:
+        reason = os.strerror(code)[0].lower() + os.strerror(code)[1:]
+    if code in (errno.ENOSPC, errno.EDQUOT) and need:
+        free = _free(path)
+        reason += f" (needs about {_size(need)}" + (
+            f", {_size(free)} free)" if free is not None else ")")
+    return StorageError(path, operation, reason + kept, code, unclean)
+
+
+def reserve(fd: int, path, start: int, need: int, operation: str, kept: str = KEPT) -> None:
+    """Allocate the bytes of the open file ``fd`` up to ``start + need`` on its file system
+    (what it holds, and ``need`` more), or raise :class:`StorageError` (no space) before
+    anything is written."""
+    try:
+        os.posix_fallocate(fd, 0, start + need)
+    except OSError as exc:
+        if exc.errno in _NO_ROOM:
+            raise storage_error(path, operation, exc, need, kept=kept) from None
+
+
+@contextmanager
+def _writing(f: h5py.File, operation: str, need: int, kept: str = KEPT):
+    """Around a write of about ``need`` bytes to the open database ``f``: reserve the room,
+    let the block write, flush, give back the room not used; a failure raises
+    :class:`StorageError` (an HDF5 one abandons the file, see :class:`_File`)."""
+    path = f.filename
+    fd = f.id.get_vfd_handle()
+    try:
+        faults.hit("write", path)
+    except OSError as exc:  # an injected failure, before HDF5 writes anything
+        raise storage_error(path, operation, exc, need + WRITE_SLACK, kept=kept) from None
+    reserve(fd, path, f.id.get_filesize(), need + WRITE_SLACK, operation, kept)
+    try:
+        yield
+        f.flush()
+    except (OSError, RuntimeError) as exc:
+        if isinstance(f, _File):
+            f.abandoned = True
+        raise storage_error(path, operation, exc, need + WRITE_SLACK, unclean=True,
+                            kept=kept) from None
+    try:  # HDF5 ignores bytes past its end of file; trimming keeps the file its own size
+        os.ftruncate(fd, f.id.get_filesize())
+    except OSError:
+        pass
+
+
+# ---------------------------------------------------------------------------------------------
 # Opening
 
 
@@ -212,52 +320,76 @@ def _filters(spec: DatabaseSpec) -> dict:
 
 def create(path: Path, spec: DatabaseSpec, lay: Layout, q: np.ndarray, edges: np.ndarray,
            edge_axis: np.ndarray, attrs: dict) -> None:
-    """Create an empty database (every dataset shaped, nothing complete), atomically."""
+    """Create an empty database (every dataset shaped, nothing complete), atomically: a
+    failed write leaves no file (:class:`StorageError`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)  # the command layer checked the path
     tmp = path.with_name(path.name + ".partial")
-    with h5py.File(tmp, "w") as f:
-        for k, v in attrs.items():
-            f.attrs[k] = v
-        f.attrs["format"] = FORMAT
-        f.attrs["schema_version"] = SCHEMA_VERSION
-        f.attrs["spec"] = spec_to_json(spec)
-        f.attrs["units"] = json.dumps(UNITS)
-        f.attrs["tracking_complete"] = 0
-        g = f.create_group("grid")
-        g.create_dataset("joints", data=np.array(spec.joints, dtype=h5py.string_dtype()))
-        for d, a in enumerate(spec.axes):
-            g.create_dataset(f"axis{d}", data=a, dtype="f8", fletcher32=True).attrs["units"] \
-                = "rad"
-        g.create_dataset("q", data=q, dtype="f8", fletcher32=True).attrs["units"] = "rad"
-        g.create_dataset("edges", data=edges.reshape(-1, 2), dtype="i8", fletcher32=True)
-        g.create_dataset("edge_axis", data=edge_axis, dtype="i8", fletcher32=True)
-        g.create_dataset("point_names", data=np.array(lay.points, dtype=h5py.string_dtype()))
-        g.create_dataset("load_names", data=np.array(lay.loads, dtype=h5py.string_dtype()))
-        pg = f.create_group("points")
-        for name, (shape, dt) in _dsets(spec, lay).items():
-            if 0 in shape:  # e.g. no loads: nothing to chunk or checksum
-                opts = {}
-            elif shape:
-                opts = {"chunks": (1, *shape), **_filters(spec)}
-            else:
-                opts = {"fletcher32": True}
-            ds = pg.create_dataset(name, shape=(lay.n_points, *shape), dtype=dt, **opts)
-            ds.attrs["units"] = UNITS.get(name, "1")
-        pg.create_dataset("complete", shape=(lay.n_points,), dtype="u1", fletcher32=True)
-        eg = f.create_group("edges")
-        m = lay.count
-        ne = lay.n_edges
-        eg.create_dataset("overlap", shape=(ne, m, m), dtype="f8",
-                          **({"chunks": (1, m, m), **_filters(spec)} if ne else {})
-                          ).attrs["units"] = UNITS["overlap"]
-        eg.create_dataset("complete", shape=(ne,), dtype="u1",
-                          **({"fletcher32": True} if ne else {}))
-        prov = f.create_group("provenance")
-        prov.create_dataset("solve_time", shape=(lay.n_points,), dtype="f8").attrs["units"] \
-            = "s"
-        f.flush()
+    try:
+        try:
+            f = _File(tmp, "w")
+        except OSError as exc:
+            raise storage_error(tmp, "creating the database", exc, _LAYOUT_ROOM,
+                                kept=_NOTHING) from None
+        try:
+            with _writing(f, "creating the database", _LAYOUT_ROOM + q.nbytes + edges.nbytes,
+                          _NOTHING):
+                _layout(f, spec, lay, q, edges, edge_axis, attrs)
+        finally:
+            f.close()
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
+
+
+#: Room for an empty database's metadata (about 40 datasets with their attributes).
+_LAYOUT_ROOM = 128 * 1024
+_NOTHING = "; no file was left: free space and rerun"
+
+
+def _layout(f: h5py.File, spec: DatabaseSpec, lay: Layout, q: np.ndarray, edges: np.ndarray,
+            edge_axis: np.ndarray, attrs: dict) -> None:
+    """Write the attributes and create every dataset of an empty database."""
+    for k, v in attrs.items():
+        f.attrs[k] = v
+    f.attrs["format"] = FORMAT
+    f.attrs["schema_version"] = SCHEMA_VERSION
+    f.attrs["spec"] = spec_to_json(spec)
+    f.attrs["units"] = json.dumps(UNITS)
+    f.attrs["tracking_complete"] = 0
+    g = f.create_group("grid")
+    g.create_dataset("joints", data=np.array(spec.joints, dtype=h5py.string_dtype()))
+    for d, a in enumerate(spec.axes):
+        g.create_dataset(f"axis{d}", data=a, dtype="f8", fletcher32=True).attrs["units"] \
+            = "rad"
+    g.create_dataset("q", data=q, dtype="f8", fletcher32=True).attrs["units"] = "rad"
+    g.create_dataset("edges", data=edges.reshape(-1, 2), dtype="i8", fletcher32=True)
+    g.create_dataset("edge_axis", data=edge_axis, dtype="i8", fletcher32=True)
+    g.create_dataset("point_names", data=np.array(lay.points, dtype=h5py.string_dtype()))
+    g.create_dataset("load_names", data=np.array(lay.loads, dtype=h5py.string_dtype()))
+    pg = f.create_group("points")
+    for name, (shape, dt) in _dsets(spec, lay).items():
+        if 0 in shape:  # e.g. no loads: nothing to chunk or checksum
+            opts = {}
+        elif shape:
+            opts = {"chunks": (1, *shape), **_filters(spec)}
+        else:
+            opts = {"fletcher32": True}
+        ds = pg.create_dataset(name, shape=(lay.n_points, *shape), dtype=dt, **opts)
+        ds.attrs["units"] = UNITS.get(name, "1")
+    pg.create_dataset("complete", shape=(lay.n_points,), dtype="u1", fletcher32=True)
+    eg = f.create_group("edges")
+    m = lay.count
+    ne = lay.n_edges
+    eg.create_dataset("overlap", shape=(ne, m, m), dtype="f8",
+                      **({"chunks": (1, m, m), **_filters(spec)} if ne else {})
+                      ).attrs["units"] = UNITS["overlap"]
+    eg.create_dataset("complete", shape=(ne,), dtype="u1",
+                      **({"fletcher32": True} if ne else {}))
+    prov = f.create_group("provenance")
+    prov.create_dataset("solve_time", shape=(lay.n_points,), dtype="f8").attrs["units"] \
+        = "s"
 
 
 def open_file(path: Path, mode: str = "r") -> h5py.File:
@@ -266,7 +398,7 @@ def open_file(path: Path, mode: str = "r") -> h5py.File:
     if not path.is_file():
         raise DatabaseError(path, "an existing modal database file")
     try:
-        f = h5py.File(path, mode)
+        f = _File(path, mode)
     except OSError as exc:
         raise DatabaseError(path, "an HDF5 modal database file",
                             f"a file h5py cannot open ({str(exc).split(';')[0]})") from None
@@ -428,11 +560,22 @@ def rewrite(path: Path) -> None:
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".resume.partial")
-    with h5py.File(path, "r") as src, h5py.File(tmp, "w") as dst:
-        for k in src.attrs:
-            dst.attrs.create(k, src.attrs[k], dtype=src.attrs.get_id(k).dtype)
-        for name in src:
-            src.copy(src[name], dst, name=name)
+    kept = f"; {path.name} is as it was: free space and rerun to resume"
+    try:
+        with _File(path, "r") as src:
+            dst = _File(tmp, "w")
+            try:
+                with _writing(dst, "copying the database to resume it",
+                              path.stat().st_size, kept):
+                    for k in src.attrs:
+                        dst.attrs.create(k, src.attrs[k], dtype=src.attrs.get_id(k).dtype)
+                    for name in src:
+                        src.copy(src[name], dst, name=name)
+            finally:
+                dst.close()
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     tmp.replace(path)
 
 
@@ -446,21 +589,36 @@ def check_structure(f: h5py.File, path: Path, st_hash: str, scenario_path) -> No
 
 
 def write_point(f: h5py.File, p: int, values: dict[str, np.ndarray], solve_time: float) -> None:
-    """Write one point's datasets, flush, then mark it complete and flush again."""
+    """Write one point's datasets and flush them, then mark it complete and flush again;
+    each write checked (:class:`StorageError`), so that a flag on disk implies the data."""
     pg = f["points"]
-    for name, v in values.items():
-        pg[name][p] = v
-    f["provenance/solve_time"][p] = solve_time
-    f.flush()
-    pg["complete"][p] = 1
-    f.flush()
+    need = sum(np.asarray(v).nbytes for v in values.values()) + 8
+    with _writing(f, f"writing point {p}", need):
+        # Held open until flushed: a dataset closed with unwritten chunks reports a failed
+        # write only as an "Exception ignored" line.
+        held = [pg[name] for name in values]
+        for ds, v in zip(held, values.values()):
+            ds[p] = v
+        times = f["provenance/solve_time"]
+        times[p] = solve_time
+    del held, times
+    faults.hit("before-flag", f.filename)
+    with _writing(f, f"writing the completion flag of point {p}", 1):
+        flags = pg["complete"]
+        flags[p] = 1
+    faults.hit("after-point", f.filename)
 
 
 def write_edge(f: h5py.File, e: int, overlap: np.ndarray) -> None:
-    f["edges/overlap"][e] = overlap
-    f.flush()
-    f["edges/complete"][e] = 1
-    f.flush()
+    """Write one edge's overlap and flush, then its flag, as :func:`write_point`."""
+    with _writing(f, f"writing the overlap of edge {e}", overlap.nbytes):
+        data = f["edges/overlap"]
+        data[e] = overlap
+    del data
+    with _writing(f, f"writing the completion flag of edge {e}", 1):
+        flags = f["edges/complete"]
+        flags[e] = 1
+    faults.hit("after-edge", f.filename)
 
 
 def write_tracking(f: h5py.File, tr, modes: int) -> None:
@@ -497,13 +655,34 @@ def finalize(path: Path, tr, modes: int, attrs: dict) -> None:
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tracking")
-    shutil.copyfile(path, tmp)
-    with h5py.File(tmp, "r+") as f:
-        write_tracking(f, tr, modes)
-        for k, v in attrs.items():
-            f.attrs[k] = v
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
+    kept = f"; {path.name} is as it was, untracked: free space and rerun to track it"
+    operation = "writing the tracking"
+    try:
+        try:
+            faults.hit("write", tmp)
+            with open(path, "rb") as src, open(tmp, "wb") as dst:
+                reserve(dst.fileno(), tmp, 0, path.stat().st_size + WRITE_SLACK, operation, kept)
+                shutil.copyfileobj(src, dst)
+                dst.truncate()  # the room reserved and not used
+        except OSError as exc:
+            raise storage_error(tmp, operation, exc, path.stat().st_size + WRITE_SLACK,
+                                kept=kept) from None
+        f = _File(tmp, "r+")
+        try:
+            with _writing(f, operation, tr.order.nbytes * 3 + tr.edge_mac.nbytes, kept):
+                write_tracking(f, tr, modes)
+                for k, v in attrs.items():
+                    f.attrs[k] = v
+        finally:
+            f.close()
+        try:
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            raise storage_error(tmp, "syncing the tracked database", exc, kept=kept) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
 
 
