@@ -96,14 +96,16 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
 
     tree = rd.table(data, "tree", "")
     rd.known(tree, "tree", ("urdf",))
-    urdf = None
+    urdf, notes = None, ()
     bodies_t = rd.table(data, "bodies", "", required="urdf" not in tree)
     joints_t = rd.table(data, "joints", "")
     if "urdf" in tree:
         urdf = path.parent / rd.string(tree, "urdf", "tree")
         from .urdf import tree_from_urdf  # only URDF scenarios need the parser
 
-        bodies, joints = tree_from_urdf(urdf, bodies_t, joints_t, rd, read_beam)
+        urdf_tree = tree_from_urdf(urdf, bodies_t, joints_t, rd, read_beam)
+        bodies, joints, notes = urdf_tree.bodies, urdf_tree.joints, urdf_tree.notes
+        data = urdf_tree.references(data)  # a renamed link by its URDF name too
     else:
         bodies = tuple(_body(rd, n, t, path.parent)
                        for n, t in _named_tables(rd, bodies_t, "bodies"))
@@ -148,7 +150,7 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
         bodies=tuple(bodies), joints=tuple(joints[i] for i in order), points=points,
         point_masses=point_masses, components=tuple(components), reference_system=ref_system,
         reference_components=ref_comp, mode_count=mode_count, urdf=urdf,
-        extra={k: data[k] for k in _LATER_SECTIONS if k in data})
+        extra={k: data[k] for k in _LATER_SECTIONS if k in data}, notes=notes)
     if planar:
         _check_planar(rd, scen)
     return scen
@@ -156,9 +158,11 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
 
 def scenario_notes(scen: Scenario) -> tuple[str, ...]:
     """What the scenario's files held and the model ignores (a deck's SPCs, loads and
-    parameters; an exported-matrices body's second-order kinematics), one line each, for
-    the commands to report."""
-    out = [note for b in scen.bodies if isinstance(b, NastranSpec) for note in b.notes]
+    parameters; an exported-matrices body's second-order kinematics; a URDF's
+    non-kinematic elements, locked joints, renamed links and doubtful inertias or beam
+    directions), one line each, for the commands to report."""
+    out = list(scen.notes)
+    out += [note for b in scen.bodies if isinstance(b, NastranSpec) for note in b.notes]
     out += [f"bodies.{b.name}: exported matrices hold no elements, so the outputs' "
             "second-order kinematics (foreshortening) leave this body out"
             for b in scen.bodies if isinstance(b, MatricesSpec)]

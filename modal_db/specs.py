@@ -310,6 +310,9 @@ class Scenario:
     mode_count: int
     urdf: Path | None
     extra: Mapping
+    #: What the tree's source file held that the model reads past, locks or renames, one
+    #: line each (:func:`modal_db.scenario.scenario_notes` reports them).
+    notes: tuple[str, ...] = ()
 
     @property
     def body_names(self) -> tuple[str, ...]:

@@ -13,7 +13,7 @@ from modal_db.assembly import assemble
 from modal_db.cli import main
 from modal_db.kinematics import frame_position, place
 from modal_db.modes import system_modes
-from modal_db.scenario import load_scenario
+from modal_db.scenario import load_scenario, scenario_notes
 from modal_db.structure import build_structure
 
 CASE2 = SCENARIOS / "paper" / "l_beam_case2.toml"
@@ -91,14 +91,14 @@ def test_urdf_errors_are_one_line(write_toml, tmp_path, capsys):
     assert main(["modes", str(p)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "tree.urdf" in err and str(p) in err
-    cont = tmp_path / "cont.urdf"
-    cont.write_text("<robot name='x'><link name='a'/><link name='b'/>"
-                    "<joint name='j' type='continuous'><parent link='a'/><child link='b'/>"
-                    "<axis xyz='0 0 1'/></joint></robot>")
-    p = write_toml(f'[tree]\nurdf = "{cont.name}"\n', name="c.toml")
+    flo = tmp_path / "flo.urdf"
+    flo.write_text("<robot name='x'><link name='a'/><link name='b'/>"
+                   "<joint name='j' type='floating'><parent link='a'/><child link='b'/>"
+                   "</joint></robot>")
+    p = write_toml(f'[tree]\nurdf = "{flo.name}"\n', name="c.toml")
     assert main(["modes", str(p)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "a revolute or fixed joint" in err and "not supported" in err
+    assert err.count("\n") == 1 and "prismatic or fixed joint" in err and "not supported" in err
 
 
 def test_lattice_boom_default_size_is_large():
@@ -115,3 +115,159 @@ def test_every_shipped_scenario_runs(path, capsys):
         args = []
     assert main(["modes", str(path), *args]) == 0
     assert "system modes" in capsys.readouterr().out
+
+
+# The URDF as robotics packages ship it: the shipped arm edited the way real descriptions
+# differ from it, every figure checked against Pinocchio's own model of the edited file or
+# against the URDF's own numbers.
+
+ARM_URDF = (SCENARIOS / "urdf" / "flexible_arm.urdf").read_text()
+PRISMATIC_MOUNT = ('<joint name="wrist_mount" type="prismatic"><axis xyz="0.6 0.8 0"/>'
+                   '<limit lower="0" upper="0.3" effort="1" velocity="1"/>')
+
+
+def _arm(tmp_path, urdf_edits=(), toml_extra="", toml_edits=()):
+    """The shipped URDF arm in tmp_path with its URDF and scenario edited; the scenario's
+    path and the edited URDF's."""
+    text = ARM_URDF
+    for old, new in urdf_edits:
+        assert old in text
+        text = text.replace(old, new, 1)
+    (tmp_path / "urdf").mkdir(exist_ok=True)
+    (tmp_path / "urdf" / "flexible_arm.urdf").write_text(text)
+    toml = ARM.read_text()
+    for old, new in toml_edits:
+        assert old in toml
+        toml = toml.replace(old, new, 1)
+    p = tmp_path / "arm.toml"
+    p.write_text(toml + "\n" + toml_extra)
+    return p, tmp_path / "urdf" / "flexible_arm.urdf"
+
+
+def _pin_payload(urdf, q):
+    """The payload frame's position in Pinocchio's own model of ``urdf`` at q (Pinocchio's
+    configuration vector)."""
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, np.asarray(q, float))
+    return data.oMf[model.getFrameId("payload")].translation.copy()
+
+
+def test_prismatic_and_mimic_joints_are_locked_at_their_scenario_value(tmp_path):
+    p, urdf = _arm(tmp_path, [('<joint name="wrist_mount" type="fixed">', PRISMATIC_MOUNT)],
+                   "[joints.wrist_mount]\nposition = 0.25\n")
+    s = load_scenario(p)
+    assert [j.name for j in s.movable] == ["shoulder", "elbow"]
+    q = np.radians([30.0, 60.0])
+    # Independent: Pinocchio's model of the same file, the prismatic joint at 0.25 m.
+    ref = _pin_payload(urdf, [*q, 0.25])
+    # Round-off of two placements composed (lever ~2 m).
+    assert np.allclose(place(build_structure(s).tree, q).origin["payload"], ref, atol=1e-14)
+    assert any("wrist_mount (prismatic) at 0.25 m" in n for n in scenario_notes(s))
+    # A mimic of the elbow (0.1 m per rad, offset 0.05 m) follows the elbow's scenario value.
+    p, urdf = _arm(tmp_path, [('<joint name="wrist_mount" type="fixed">', PRISMATIC_MOUNT
+                               + '<mimic joint="elbow" multiplier="0.1" offset="0.05"/>')])
+    s = load_scenario(p)
+    ref = _pin_payload(urdf, [*q, 0.1 * q[1] + 0.05])
+    assert np.allclose(place(build_structure(s).tree, q).origin["payload"], ref, atol=1e-14)
+    assert any("wrist_mount (prismatic, mimics elbow)" in n for n in scenario_notes(s))
+
+
+def test_a_continuous_joint_moves_like_a_revolute_one_without_limits(tmp_path):
+    p, urdf = _arm(tmp_path, [('name="elbow" type="revolute"', 'name="elbow" type="continuous"')],
+                   toml_edits=[("angle_deg = 60.0", "angle_deg = 200.0")])
+    s = load_scenario(p)
+    assert [j.name for j in s.movable] == ["shoulder", "elbow"]
+    q = s.q_from_degrees({"elbow": 400.0})  # past the URDF's revolute limits, +-143 deg
+    # Independent: Pinocchio's continuous joint takes (cos, sin) of the angle.
+    ref = _pin_payload(urdf, [q[0], np.cos(q[1]), np.sin(q[1])])
+    assert np.allclose(place(build_structure(s).tree, q).origin["payload"], ref, atol=1e-14)
+    assert np.isclose(s.q0[1], np.radians(200.0), rtol=1e-15)
+
+
+def test_non_kinematic_elements_are_noted_once_per_kind(tmp_path, capsys):
+    # A ROS description's extras: <transmission> blocks hold <joint> elements without a type.
+    extras = ("".join(f'<transmission name="t{k}"><type>SimpleTransmission</type>'
+                      f'<joint name="{j}"><hardwareInterface>x</hardwareInterface></joint>'
+                      "</transmission>" for k, j in enumerate(("shoulder", "elbow")))
+              + '<gazebo reference="link1"><selfCollide>true</selfCollide></gazebo>'
+              + '<material name="grey"><color rgba="0.5 0.5 0.5 1"/></material></robot>')
+    p, _ = _arm(tmp_path, [("</robot>", extras)])
+    assert main(["modes", str(p)]) == 0
+    notes = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("note:")]
+    assert notes == ["note: tree.urdf: 2 <transmission> elements ignored (actuators and gear "
+                     "ratios, not kinematics)",
+                     "note: tree.urdf: 1 <gazebo> element ignored (simulator settings)",
+                     "note: tree.urdf: 1 <material> element ignored (colours of the visual "
+                     "geometry)"]
+
+
+def test_a_link_named_base_is_renamed_and_answers_to_both_names(tmp_path, capsys):
+    p, urdf = _arm(tmp_path, [('"payload"', '"base"'), ('"payload"', '"base"')],
+                   '[points.mass]\nbody = "base"\nat = [0.0, 0.0, 0.0]\n'
+                   '[point_masses.extra]\nbody = "base"\nmass = 1.5\n')
+    s = load_scenario(p)
+    assert "urdf_base" in s.body_names and "base" not in s.body_names
+    assert [pt.body for pt in s.points if pt.name == "mass"] == ["urdf_base"]
+    assert [pm.body for pm in s.point_masses] == ["urdf_base"]
+    st = build_structure(s)
+    q = s.q0
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    ref = data.oMf[model.getFrameId("base")].translation
+    assert np.allclose(frame_position(st.tree, q, st.tree.point_frames["mass"]), ref,
+                       atol=1e-14)
+    # The URDF's 2 kg and the point mass's 1.5 kg, on the renamed body.
+    assert st.meshes["urdf_base"].mass() == pytest.approx(3.5, rel=1e-14)
+    assert main(["modes", str(p)]) == 0
+    assert ("note: tree.urdf: link 'base' is body 'urdf_base' here ('base' names the "
+            "ground); the scenario may call it either") in capsys.readouterr().out
+
+
+def test_to_child_runs_the_beam_to_its_child_joint(tmp_path):
+    # The elbow moved to (0.6, 0.8, 0) of link1: a beam of 1 m along (0.6, 0.8, 0).
+    p, urdf = _arm(tmp_path, [('xyz="1.0 0 0"', 'xyz="0.6 0.8 0"')],
+                   toml_edits=[("length = 1.0\n", 'direction = "to-child"\n')])
+    s = load_scenario(p)
+    b = s.body("link1")
+    assert np.allclose(b.direction, [0.6, 0.8, 0.0], atol=1e-15)
+    assert b.length == pytest.approx(1.0, rel=1e-15)
+    assert not any("link1" in n for n in scenario_notes(s))
+    st = build_structure(s)
+    q = s.q0
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    elbow = data.oMf[model.getFrameId("elbow")].translation
+    # The beam's last node is the elbow, as Pinocchio's model places it.
+    assert np.allclose(place(st.tree, q).nodes["link1"][-1], elbow, atol=1e-14)
+
+
+def test_a_child_joint_off_the_beam_is_noted_with_its_distance(tmp_path):
+    # The same elbow at (0.6, 0.8, 0) with link1's beam left on +x: 0.8 m from the nearest
+    # beam point (0.6, 0, 0), 80 % of the 1 m length.
+    p, _ = _arm(tmp_path, [('xyz="1.0 0 0"', 'xyz="0.6 0.8 0"')])
+    notes = scenario_notes(load_scenario(p))
+    assert [n for n in notes if n.startswith("bodies.link1")] == [
+        "bodies.link1: child joint 'elbow' is 0.8 m from the beam (80% of its 1 m length "
+        "along [1.0, 0.0, 0.0]); it hangs on a rigid arm from the nearest node "
+        '(direction = "to-child" runs the beam to it)']
+    # 4 cm off a 1 m beam (4 %) is below the 5 % the note waits for.
+    p, _ = _arm(tmp_path, [('xyz="1.0 0 0"', 'xyz="1.0 0.04 0"')])
+    assert not any(n.startswith("bodies.link1") for n in scenario_notes(load_scenario(p)))
+
+
+def test_massless_moving_links_are_noted_by_name(tmp_path):
+    p, _ = _arm(tmp_path, [('<mass value="2.0"/>', '<mass value="0"/>')])
+    assert "tree.urdf: moving links of zero mass, massless rigid bodies: payload" in \
+        scenario_notes(load_scenario(p))
+    start = ARM_URDF.index('<link name="payload">')
+    block = ARM_URDF[start:ARM_URDF.index("</link>", start) + len("</link>")]
+    p, _ = _arm(tmp_path, [(block, '<link name="payload"/>')])
+    s = load_scenario(p)
+    assert "tree.urdf: moving links without <inertial>, massless rigid bodies: payload" in \
+        scenario_notes(s)
+    # The base link does not move: no note for it, massless or not.
+    p, _ = _arm(tmp_path, [('<mass value="20.0"/>', '<mass value="0"/>')])
+    assert not any("base_link" in n for n in scenario_notes(load_scenario(p)))
