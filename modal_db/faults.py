@@ -60,22 +60,25 @@ class FaultSpecError(ValueError):
     """``FLEXSLEW_FAULT`` is malformed (a test's mistake, never a user's)."""
 
 
-@dataclass
-class _Fault:
+@dataclass(frozen=True)
+class Fault:
+    """One fault: ``action`` at the ``at``-th ``event`` (of refinement level ``level``, or
+    of any level if None)."""
+
     action: str
     event: str
     at: int
     level: int | None
-    seen: int = field(default=0)
 
 
 @dataclass
 class _State:
-    faults: list = field(default_factory=list)
+    faults: list
     level: int = 0
+    counts: dict = field(default_factory=dict)  # (event, level or None) -> calls so far
 
 
-def parse(text: str) -> list[_Fault]:
+def parse(text: str) -> list[Fault]:
     """The faults of a ``FLEXSLEW_FAULT`` value (see the module docstring)."""
     out = []
     for item in filter(None, (s.strip() for s in text.split(";"))):
@@ -94,7 +97,7 @@ def parse(text: str) -> list[_Fault]:
             raise FaultSpecError(f"{ENV}: {item!r}: expected one event of "
                                  f"{', '.join(EVENTS)}")
         (event, at), = keys.items()
-        out.append(_Fault(action, event, at, level))
+        out.append(Fault(action, event, at, level))
     return out
 
 
@@ -106,6 +109,20 @@ def _state() -> _State:
     if _STATE is None:
         _STATE = _State(parse(os.environ.get(ENV, "")))
     return _STATE
+
+
+def reset() -> None:
+    """Read ``FLEXSLEW_FAULT`` again and start counting afresh (a test that sets it within
+    one process)."""
+    global _STATE
+    _STATE = None
+
+
+def seen(event: str, level: int | None = None) -> int:
+    """Calls of ``hit(event)`` so far (within refinement ``level`` if given), counted only
+    while a fault is set: a test runs once with a fault that never fires to learn how many
+    moments a run has, then places its faults among them."""
+    return _state().counts.get((event, level), 0)
 
 
 def set_level(level: int) -> None:
@@ -120,11 +137,11 @@ def hit(event: str, path: str | Path | None = None) -> None:
     st = _state()
     if not st.faults:
         return
+    for key in ((event, None), (event, st.level)):
+        st.counts[key] = st.counts.get(key, 0) + 1
     for fault in st.faults:
-        if fault.event != event or (fault.level is not None and fault.level != st.level):
-            continue
-        fault.seen += 1
-        if fault.seen == fault.at:
+        if fault.event == event and fault.level in (None, st.level) \
+                and st.counts[(event, fault.level)] == fault.at:
             _act(fault.action, path)
 
 

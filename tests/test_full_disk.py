@@ -1,0 +1,212 @@
+"""Full disks and failed writes, placed at chosen moments (modal_db.faults, FLEXSLEW_FAULT).
+
+Specification (docs/database-format.md, "Failed writes"): a write that fails stops the
+build with one line naming the file, the operation and, for a full disk, the room it needed;
+exit status 2; every point flagged complete in the file holds its data (compared bit for bit
+with an uninterrupted build at the same configuration); ``verify`` reports what is missing;
+and a rerun once space is free is bitwise equal to an uninterrupted build. The moments are
+the N-th write of a run, for a seeded set of N spread over the base grid and the refinement
+levels, so each case tests what it names whatever the machine's load. A real full disk is
+a small tmpfs (where the tests may mount one), filled at chosen writes.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import subprocess
+import uuid
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import SCENARIOS
+from test_database import PY, ROOT, assert_bitwise_equal
+
+from modal_db import faults
+from modal_db.cli import main
+from modal_db.database import verify_database
+from modal_db.faults import FaultSpecError, parse
+
+LEFTOVERS = (".partial", ".tracking", ".resume.partial")
+
+
+def test_fault_specs_are_parsed_as_written_and_malformed_ones_refused():
+    got = parse("kill:after-point=5; interrupt:refine-level=1,before-flag=2;enospc:write=12")
+    assert [(f.action, f.event, f.at, f.level) for f in got] == [
+        ("kill", "after-point", 5, None), ("interrupt", "before-flag", 2, 1),
+        ("enospc", "write", 12, None)]
+    for bad in ("kill", "explode:write=1", "kill:write", "kill:write=x", "kill:nowhere=1",
+                "kill:write=1,after-point=2"):
+        with pytest.raises(FaultSpecError):
+            parse(bad)
+
+
+def test_a_fault_fires_at_its_count_and_only_in_its_level(monkeypatch):
+    monkeypatch.setenv(faults.ENV, "enospc:refine-level=1,write=2")
+    faults.reset()
+    try:
+        for _ in range(5):  # level 0: counted, never fired
+            faults.hit("write", "x")
+        faults.set_level(1)
+        faults.hit("write", "x")
+        with pytest.raises(OSError) as exc:
+            faults.hit("write", "x")
+        assert exc.value.errno == 28
+        faults.hit("write", "x")  # fired once only
+        assert (faults.seen("write"), faults.seen("write", 0), faults.seen("write", 1)) \
+            == (8, 5, 3)
+    finally:
+        monkeypatch.delenv(faults.ENV)
+        faults.reset()
+
+
+def _refined_unfold(folder: Path) -> Path:
+    # The unfold on a 10 deg grid, refined where a frequency jumps by 5 % (two levels): a
+    # base grid, then copies and new points in FILE.refining.
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    text = text.replace("step_deg = 5.0", "step_deg = 10.0").replace(
+        "[database.joints.elbow]",
+        "[database.refine]\nmin_mac = 0.01\nmax_frequency_jump = 0.05\nlevels = 2\n"
+        "min_step_deg = 1.0\n\n[database.joints.elbow]")
+    path = folder / "unfold.toml"
+    path.write_text(text)
+    return path
+
+
+def _build(path: Path, out: Path, fault: str | None, monkeypatch) -> int:
+    if fault is None:
+        monkeypatch.delenv(faults.ENV, raising=False)
+    else:
+        monkeypatch.setenv(faults.ENV, fault)
+    faults.reset()
+    try:
+        return main(["build", str(path), "-o", str(out), "-q"])
+    finally:
+        monkeypatch.delenv(faults.ENV, raising=False)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The scenario, its uninterrupted build, and its writes: (all, in the base level)."""
+    folder = tmp_path_factory.mktemp("disk")
+    path = _refined_unfold(folder)
+    ref = folder / "ref.h5"
+    mp = pytest.MonkeyPatch()
+    try:
+        assert _build(path, ref, "enospc:write=1000000000", mp) == 0  # armed, never fires
+        writes = (faults.seen("write"), faults.seen("write", 0))
+    finally:
+        mp.undo()
+        faults.reset()
+    with h5py.File(ref) as f:
+        assert f.attrs["refinement"] and len(f["grid/q"]) > 10, "the test needs refinement"
+    return path, ref, writes
+
+
+def _moments(writes, count, seed) -> list[int]:
+    total, base = writes
+    rng = random.Random(seed)
+    return sorted(rng.sample(range(1, base + 1), count) +
+                  rng.sample(range(base + 1, total + 1), count))
+
+
+def _complete_points_match(ref: Path, folder: Path) -> int:
+    """Every point flagged complete in any database file left in ``folder`` equals the
+    reference's point at the same configuration; returns how many were compared."""
+    with h5py.File(ref) as f:
+        q_ref = f["grid/q"][()]
+        data = {k: v[()] for k, v in f["points"].items() if k != "complete"}
+    n = 0
+    for name in ("db.h5", "db.h5.refining"):
+        if not (folder / name).exists():
+            continue
+        with h5py.File(folder / name) as g:
+            done = np.nonzero(g["points/complete"][()])[0]
+            q = g["grid/q"][()]
+            for p in done:
+                r = int(np.nonzero((q_ref == q[p]).all(axis=1))[0][0])
+                for k, v in data.items():
+                    assert g["points"][k][p].tobytes() == v[r].tobytes(), (name, p, k)
+                n += 1
+    return n
+
+
+@pytest.mark.parametrize("k", range(8))
+def test_enospc_at_the_nth_write_is_one_line_leaves_the_file_intact_and_resumes(
+        k, reference, tmp_path, monkeypatch, capsys):
+    path, ref, writes = reference
+    n = _moments(writes, 4, seed=31)[k]
+    out = tmp_path / "db.h5"
+    capsys.readouterr()
+    assert _build(path, out, f"enospc:write={n}", monkeypatch) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no space left on device" in err[0] and "db.h5" in err[0], err
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(LEFTOVERS)]
+    _complete_points_match(ref, tmp_path)
+    # verify tells the truth: FILE is a complete database of a coarser level while a finer
+    # one is being built beside it, else it is the one with something missing.
+    refining = tmp_path / "db.h5.refining"
+    if refining.exists():
+        assert verify_database(out, path).problems == ()
+        assert verify_database(refining, path).problems != ()
+    elif out.exists():
+        assert verify_database(out, path).problems != ()
+    assert _build(path, out, None, monkeypatch) == 0
+    assert verify_database(out, path).problems == ()
+    assert_bitwise_equal(ref, out)
+    assert not (tmp_path / "db.h5.refining").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# A real full disk: a small tmpfs
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 2 MB tmpfs, mounted for the test (root only), or a skip with the reason."""
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a small tmpfs needs root and mount(8)")
+    where = tmp_path / f"disk-{uuid.uuid4().hex[:6]}"
+    where.mkdir()
+    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(where)],
+                          capture_output=True, text=True)
+    if proc.returncode:
+        pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()[:80]}")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], capture_output=True)
+
+
+def _cli_build(path: Path, out: Path, fault: str | None = None):
+    env = dict(os.environ)
+    env.pop(faults.ENV, None)
+    if fault:
+        env[faults.ENV] = fault
+    return subprocess.run([PY, "-m", "modal_db.cli", "build", str(path), "-o", str(out), "-q"],
+                          cwd=ROOT, capture_output=True, text=True, env=env)
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_a_real_full_disk_at_chosen_writes_stops_cleanly_and_resumes(k, reference,
+                                                                     small_disk):
+    path, ref, writes = reference
+    n = _moments(writes, 2, seed=32)[k]
+    out = small_disk / "db.h5"
+    # "fill": the disk is filled just before the N-th write, which then meets it for real.
+    proc = _cli_build(path, out, f"fill:write={n}")
+    assert proc.returncode == 2, proc.stderr
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and "no space left on device (needs about" in err[0], err
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr
+    _complete_points_match(ref, small_disk)
+    for ballast in small_disk.glob("*.ballast"):
+        ballast.unlink()  # space freed
+    proc = _cli_build(path, out)
+    assert proc.returncode == 0, proc.stderr
+    assert verify_database(out, path).problems == ()
+    assert_bitwise_equal(ref, out)
+    assert sorted(p.name for p in small_disk.iterdir()) == ["db.h5"]
