@@ -33,7 +33,10 @@ the body and multiplies (``T_body = C [L^T T; S]``), so everything that reads th
 
 A node keeps or loses its translations and its rotations as whole triples, so that the
 coordinates that remain turn with the body as vectors; a map that splits a triple is refused
-by the callers (which know the file and card to name).
+by the callers (which know the file and card to name). One exception, inside a body: a node
+whose rotary inertia is singular but not zero (a lumped CBEAM's, about the beam's own axis
+only) has its rotations replaced by relative scalars along the principal axes of that
+inertia, and the massless ones are condensed (:func:`_rotation_scalars`).
 
 This module knows nothing of files, joints or Pinocchio.
 """
@@ -196,6 +199,67 @@ def without(constraint: BodyConstraint, absent: np.ndarray) -> BodyConstraint:
                           np.where(absent.any(axis=1), -1, constraint.follows))
 
 
+def _rotation_scalars(constraint: BodyConstraint, M: sp.spmatrix, keep: set
+                      ) -> tuple[BodyConstraint, np.ndarray]:
+    """``constraint`` with the rotations of every node whose rotary inertia is singular but
+    not zero (a lumped CBEAM's torsional inertia about its own axis only) made relative
+    scalars along the principal axes of that inertia, and which of the scalars are massless.
+
+    A node's rotation triple with rotary inertia I (3x3, body axes) of rank 1 or 2 is
+    ``theta = V s``, V the eigenvectors of I: the scalars along its null directions carry no
+    mass and are condensed with the other massless coordinates, the others stay. Exact for
+    the eigenproblem, as the condensation of whole triples is (module docstring); the body's
+    coordinates are body-axis quantities either way. The kept nodes (attachments) keep their
+    triples: their rotations are the structure's own.
+
+    Returns
+    -------
+    constraint, forced : the new constraint and a bool mask over its scalars (True:
+        massless by construction, whatever round-off leaves in V^T I V)
+    """
+    C = constraint.matrix
+    n = constraint.dependent.shape[0]
+    s = constraint.n_scalars
+    Mx = (C.T @ M @ C).tocsr()
+    dependent = constraint.dependent.copy()
+    extra_cols, extra_dofs, forced = [], [], []
+    for node in range(n):
+        idx = 6 * node + 3 + np.arange(3)
+        if node in keep or dependent[node, 3:].any():
+            continue
+        block = Mx[idx][:, idx].toarray()
+        w, V = np.linalg.eigh(0.5 * (block + block.T))
+        scale = np.abs(w).max()
+        heavy = w > 1e-12 * scale
+        if scale == 0.0 or heavy.all():
+            continue
+        dependent[node, 3:] = True
+        for j in range(3):
+            extra_cols.append((idx, V[:, j]))
+            extra_dofs.append(6 * node + 3 + int(np.argmax(np.abs(V[:, j]))))
+            forced.append(not heavy[j])
+    if not extra_cols:
+        return constraint, np.zeros(s, dtype=bool)
+    # P: old coordinates -> new (the triples' columns dropped, their scalars appended).
+    k = len(extra_cols)
+    rows, cols, vals = [], [], []
+    gone = np.concatenate([c[0] for c in extra_cols])
+    for c in np.setdiff1d(np.arange(6 * n + s), gone):
+        rows.append(c)
+        cols.append(c)
+        vals.append(1.0)
+    for j, (idx, v) in enumerate(extra_cols):
+        rows += idx.tolist()
+        cols += [6 * n + s + j] * 3
+        vals += v.tolist()
+    P = sp.csr_matrix((vals, (rows, cols)), shape=(6 * n + s, 6 * n + s + k))
+    follows = np.where(dependent.any(axis=1), -1, constraint.follows)
+    new = BodyConstraint((C @ P).tocsr(), dependent,
+                         np.concatenate([constraint.scalar_dofs,
+                                         np.asarray(extra_dofs, dtype=np.int64)]), follows)
+    return new, np.concatenate([np.zeros(s, dtype=bool), np.asarray(forced, dtype=bool)])
+
+
 def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
               keep: Iterable[int], planar: bool = False,
               fed: Mapping[int, tuple[bool, bool]] | None = None) -> BodyConstraint:
@@ -221,15 +285,19 @@ def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
         massless coordinates.
     """
     fed = fed or {}
+    keep = set(int(k) for k in keep)
+    forced = np.zeros(constraint.n_scalars, dtype=bool)
+    if not planar:
+        constraint, forced = _rotation_scalars(constraint, M, keep)
     C = constraint.matrix
     n = constraint.dependent.shape[0]
     s = constraint.n_scalars
     Kx = (C.T @ K @ C).tocsr()
     Mx = (C.T @ M @ C).tocsr()
     has_mass = np.asarray(abs(Mx).sum(axis=1)).ravel() > 0.0
+    has_mass[6 * n:][forced] = False
     has_stiffness = np.asarray(abs(Kx).sum(axis=1)).ravel() > 0.0
     active = np.concatenate([~constraint.dependent.reshape(-1), np.ones(s, dtype=bool)])
-    keep = set(int(k) for k in keep)
     massless = np.zeros(6 * n + s, dtype=bool)
     what = {0: "translations", 3: "rotations"}
     for node in range(n):
@@ -244,11 +312,13 @@ def condensed(constraint: BodyConstraint, K: sp.spmatrix, M: sp.spmatrix,
                     raise ConstraintError(node, "an attachment with stiffness or mass in "
                                           "its " + what[t], "neither (only rods or "
                                           "springs reach it?)")
-                if node in fed and not m.any() and not fed[node][t // 3]:
+                if node in fed and not m.all() and not fed[node][t // 3]:
                     raise ConstraintError(node, f"an attachment whose {what[t]} have mass "
-                                          "(a lumped bar mass has none on rotations: a "
-                                          "CONM2 with inertia at the grid, or "
-                                          "PARAM,COUPMASS,1)", "none, nor from the body "
+                                          "about every axis (a lumped bar mass has none on "
+                                          "rotations: a CONM2 with inertia at the grid, or "
+                                          "PARAM,COUPMASS,1)", ("none" if not m.any() else
+                                                                "about some axes only")
+                                          + ", nor from the body "
                                           "attached there")
                 continue
             if m.any() and not m.all():

@@ -9,9 +9,13 @@ Element matrices, element axes (x from GA to GB, y from the orientation vector):
   K A G; no factor: no shear flexibility); of CROD and CONROD: EA / L and GJ / L only;
 * **mass**, with m' = rho A + NSM per length, following Nastran (QRG, PARAM,COUPMASS):
 
-  - lumped (Nastran's default): m' L / 2 on the three translations of each end, nothing on
-    the rotations. A deck's torsion and bending rotations are then massless, and
-    :func:`modal_db.constraints.condensed` condenses them statically;
+  - lumped (Nastran's default): m' L / 2 on the three translations of each end; a CBEAM's
+    also the torsional inertia rho (I1 + I2) L / 2 on the twist of each end, a CBAR's and a
+    rod's nothing on the rotations (as a real MSC Nastran SOL 103 run of CBARs and a CBEAM
+    shows: its torsion mode is the CBEAM's lumped torsional inertia). The polar moment I1 +
+    I2, not J, is the section's rotary inertia about its axis (they are equal on the round
+    sections of that run). The massless rotations (all of a CBAR grid's, a CBEAM's bending
+    rotations) are condensed statically (:func:`modal_db.constraints.condensed`);
   - coupled (PARAM,COUPMASS > 0): bars and beams take the consistent mass of the cubic
     bending and linear axial shapes (:func:`modal_db.beams.frame_element_matrices` without
     rotary inertia), with the torsional inertia rho (I1 + I2) L / 6 [[2, 1], [1, 2]] of the
@@ -98,6 +102,11 @@ def deck_element_matrices(spec: NastranSpec, lengths: np.ndarray
         half = mprime * L / 2.0
         for d in _TRANS:
             m[:, d, d] = half
+        # A CBEAM's lumped mass carries its torsional inertia, half at each end; a CBAR's
+        # does not (see the module docstring).
+        beam = np.array([x.card == "CBEAM" for x in els])
+        rt = get["rho"] * (get["I1"] + get["I2"]) * L / 2.0
+        m[beam, 3, 3] = m[beam, 9, 9] = rt[beam]
 
     # Geometric stiffness per unit tension.
     kg[bar] = geometric_stiffness(L, get["A"], get["I2"], get["I1"])[bar]

@@ -161,10 +161,12 @@ DECK_CASES = {
     "RBE2 components": (lambda s, d, i: (s, edit(d, "RBE2,80,4,12345,5", "RBE2,80,4,12375,5"),
                                          i),
                         "b2.bdf", "RBE2 80"),
-    "rotary inertia about one axis with lumped mass": (lambda s, d, i: (s, before_enddata(
-        edit(d, "PARAM,COUPMASS,1\n", ""), card("CONM2", 91, 2, None, 0.01, 0.0, 0.0, 0.0,
-                                                 None, 0.0, 0.0, 0.0, 0.0, 0.0, 0.3)), i),
-        "b2.bdf", "GRID 2"),
+    "a free root with rotary inertia about one axis only": (lambda s, d, i: (
+        free_deck(s), before_enddata(
+            edit(d, "PARAM,COUPMASS,1\n", ""), card("CONM2", 91, 1, None, 0.01, 0.0, 0.0,
+                                                     0.0, None, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                                     0.3)), i),
+        "b2.bdf", "GRID 1"),
     "a root grid the deck lacks": (lambda s, d, i: (edit(s, "root_grid = 1", "root_grid = 999"),
                                                     d, i),
                                    "s.toml", "bodies.B2.root_grid"),

@@ -324,6 +324,32 @@ def test_lumped_axial_chain_closed_form(tmp_path):
     assert asm.n == 3 * n
 
 
+@pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (1.0, 1.0, 1.0)])
+def test_lumped_cbeam_torsion_chain_closed_form(tmp_path, direction):
+    """Nastran's lumped CBEAM mass carries the torsional inertia rho (I1 + I2) h / 2 at each
+    end: a clamped chain of n CBEAMs twists as n springs G J / h and inertias rho (I1 + I2) h,
+    half at the tip, omega_j = 2 sqrt(k / m) sin((2j - 1) pi / (4 n)) (as the axial chain).
+    J is made small so that the three lowest modes are torsion. Along x the bending
+    rotations are massless coordinates; along the diagonal every rotation has mass, of rank
+    one, which the condensation takes along its principal axes. Bound 1e-12: the twist is
+    apart from the condensed bending rotations, round-off remains (3e-13 seen)."""
+    n, h, Ab, I, Jt = 8, 0.1, 1e-4, 1e-6, 2e-9
+    d = np.asarray(direction) / np.linalg.norm(direction)
+    cards = [card("GRID", 1 + i, None, *(d * h * i)) for i in range(n + 1)]
+    cards += [card("CBEAM", 1 + i, 1, 1 + i, 2 + i, 0.0, 0.0, 1.0) for i in range(n)]
+    cards += [card("PBEAM", 1, 1, Ab, I, I, 0.0, Jt), card("MAT1", 1, E, None, NU, RHO)]
+    write_deck(tmp_path / "b.bdf", cards)
+    st, asm, m = modes(clamped_deck_scenario(tmp_path), 3)
+    k, inertia = E / (2 * (1 + NU)) * Jt / h, RHO * 2 * I * h
+    closed = [2 * math.sqrt(k / inertia) * math.sin((2 * j - 1) * math.pi / (4 * n))
+              for j in (1, 2, 3)]
+    err = rel(m.omega, closed)
+    print(f"lumped CBEAM torsion chain along {direction} against its closed form: {err:.2e}")
+    assert err < 1e-12
+    # Translations and the twist of every free grid remain; the bending rotations are gone.
+    assert asm.n == 4 * n
+
+
 def hand_lumped_planar_chain(n: int, h: float, EI: float, EA: float, m_node: float,
                              tip_mass: float, tip_inertia: float, phi: float = 0.0
                              ) -> np.ndarray:
