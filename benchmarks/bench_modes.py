@@ -67,7 +67,7 @@ from modal_db.structure import build_structure  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "lattice_boom.toml"
 RESULTS = ROOT / "benchmarks" / "results_modes.md"
-READMES = (ROOT / "README.md", ROOT / "benchmarks" / "README.md")
+README = ROOT / "benchmarks" / "README.md"
 START, END = "<!-- bench:modes:start -->", "<!-- bench:modes:end -->"
 MAKE_CMD = ".venv/bin/python benchmarks/bench_modes.py --update-readme"
 
@@ -539,7 +539,7 @@ def run(args) -> dict:
                 other_all=whole.other_cores)
 
 
-#: Where render() splits the summary (top-level README) from the details.
+#: Where render() splits the summary from the details.
 SPLIT = "<!-- details -->"
 
 
@@ -684,7 +684,7 @@ def update_block(path: Path, block: str) -> bool:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--update-readme", action="store_true",
-                   help="replace the bench:modes block of README.md and benchmarks/README.md "
+                   help="replace the bench:modes block of benchmarks/README.md "
                         "(only where the markers exist)")
     p.add_argument("--repeat", type=int, default=7, help="best of N for the sparse timings")
     p.add_argument("--dense-repeat", type=int, default=2,
@@ -704,10 +704,7 @@ def main(argv=None) -> int:
     RESULTS.write_text("# Benchmark: system modes of the lattice boom\n\n" + out,
                        encoding="utf-8")
     if args.update_readme:
-        # The top-level README gets the summary, benchmarks/README.md everything.
-        update_block(READMES[0], summary + "Details, the dense baseline by size and the "
-                     "solver experiment: [benchmarks/README.md](benchmarks/README.md).\n")
-        update_block(READMES[1], out)
+        update_block(README, out)
     return 0
 
 

@@ -1,11 +1,11 @@
-"""Write a benchmark's figures into the README between its markers, so that each README
-figure has one source: the script that measured it."""
+"""Write a benchmark's figures into benchmarks/README.md between its markers, so that each
+figure there has one source: the script that measured it."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+README = Path(__file__).resolve().parent / "README.md"
 
 
 def write_block(name: str, text: str) -> None:

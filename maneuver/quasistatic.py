@@ -1,7 +1,7 @@
 """The system-modes slew integrator: walk through the modal database, interpolating and
 switching.
 
-Model (README, "Slew simulation"; the paper's quasistatic system-mode solution):
+Model (docs/slew-simulation.md; the paper's quasistatic system-mode solution):
 
     eta'' + 2 zeta omega(q) eta' + omega(q)^2 eta = sum_l g_l(q) p_l(t)
                                                    - L(q) q'' - q'^T H(q) q'

@@ -413,7 +413,7 @@ def _reference_grid(scen: Scenario, st, method: str, slew: Slew, loads, load_bre
             if isinstance(b, MatricesSpec):
                 # Its geometric stiffness (the stiffening of the inertial loads' stress)
                 # is not known from K and M; without it the reference would be the
-                # biased one issue 12 removed.
+                # biased one: centrifugal softening without the stiffening.
                 raise rd.fail(f"bodies.{b.name}.type", "bodies other than exported "
                               "matrices for --method floating-frame (their geometric "
                               "stiffness is not known from K and M)", "matrices")
@@ -494,7 +494,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
 
 
 def _exudyn(p: _Plan, fps, scale) -> _Motion:
-    """The independent engine (issue 10)."""
+    """The independent engine, Exudyn."""
     from .exudyn_engine import engine_motion, simulate
 
     free = p.scen.base == "free"
@@ -514,7 +514,7 @@ def _exudyn(p: _Plan, fps, scale) -> _Motion:
 
 
 def _full_order(p: _Plan, fps, scale, live) -> _Motion:
-    """The full-order references, direct and floating-frame (issue 5)."""
+    """The full-order references, direct and floating-frame."""
     from .fullorder import integrate_full_order
 
     on_record = None

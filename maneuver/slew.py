@@ -59,7 +59,7 @@ LAWS = ("cycloidal", "polynomial-345", "trapezoidal", "jerk-limited")
 BASES = ("blended", "orthonormal")
 
 #: ``[slew] model``: the paper's quasistatic modal equations, or the complete linear model
-#: with the inertial coupling maps of :mod:`modal_db.inertial` (issue 12).
+#: with the inertial coupling maps of :mod:`modal_db.inertial`.
 MODELS = ("quasistatic", "complete")
 
 #: ``[slew] interpolation``: the database's data between grid points, multilinear in the
@@ -383,9 +383,9 @@ def _duration(rd: Reader, tbl, path: str) -> float:
 
 
 def default_model(scen: Scenario, transfer: str = "interpolate") -> str:
-    """``[slew] model`` when the scenario does not set it: "complete" (issue 12: much more
+    """``[slew] model`` when the scenario does not set it: "complete" (much more
     accurate where the rates or the motion call for it, at most 0.1 point of the peak less
-    elsewhere, where it agrees with floating-frame; the README's reference table), except
+    elsewhere, where it agrees with floating-frame; benchmarks/README.md), except
     where the complete model is not available: a body given as exported matrices (its
     geometric stiffness is not known from K and M) or ``transfer = "project"``; there the
     paper's quasistatic model."""
@@ -435,7 +435,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
                               "K and M)", model)
     if model == "complete" and transfer == "project":
         raise rd.fail("slew.transfer", "\"interpolate\" with model = \"complete\"", transfer)
-    # Cubic by default (issue 12's two-link arm: 0.16 % of the peak from Exudyn against
+    # Cubic by default (the two-link arm: 0.16 % of the peak from Exudyn against
     # 0.81 % multilinear on the shipped 10 deg elbow grid); the two options that work on the
     # cell's corners keep the multilinear blend.
     cells = transfer == "project" or basis == "orthonormal"

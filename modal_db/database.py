@@ -414,7 +414,7 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
     blended in body axes, ``R_q sum_c w_c R_c^T P_c``, instead of in the base frame: a joint
     that turns a point's body turns its map exactly, where a base-frame map blended across
     the turn shrinks by cos(d/2) at mid-cell (d the cell's width; 3.4 % on a 30 deg grid;
-    issue 12). The modal forcing maps need no such care: they are scalars, the same in any
+    1 - cos 15 deg). The modal forcing maps need no such care: they are scalars, the same in any
     axes that turn with the structure.
 
     ``orthonormal``: the maps of the blended basis made mass-orthonormal
@@ -544,7 +544,7 @@ def gram_correction(db: Database, corners: np.ndarray, w: np.ndarray) -> np.ndar
     unfold, half of it on the spacecraft's 10 deg cells. Phi S = Phi G^{-1/2} is the
     mass-orthonormal basis nearest Phi in the mass norm (the symmetric, Loewdin
     orthonormalisation; Higham, Functions of Matrices, Sec. 8.1, the polar decomposition), so
-    that a blended map X becomes X S along its mode axis (issue 12, item 3). On a grid point
+    that a blended map X becomes X S along its mode axis (unit modal mass). On a grid point
     S = I exactly. M_body does not depend on q (:func:`modal_db.reduced.body_frame_shapes`),
     so the overlaps give G without the full shapes.
 
@@ -802,5 +802,5 @@ def midedge_modal_mass(db: Database) -> np.ndarray:
     Phi^T M Phi = (2 I + C + C^T) / 4 with C = Phi_a^T M Phi_b the stored overlap, whose
     diagonal is (1 + C_kk) / 2 (M taken as one end's; its change over an edge is of second
     order). Unit where the modes do not change along the edge; it falls where they do
-    (a veering): the interpolated shape is then short by sqrt of it (issue 12, item 3)."""
+    (a veering): the interpolated shape is then short by sqrt of it."""
     return 0.5 * (1.0 + np.einsum("ekk->ek", db.overlaps))

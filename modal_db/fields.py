@@ -16,7 +16,8 @@ from .errors import ScenarioError
 
 _MISSING = object()
 
-# Size limits, checked before anything is allocated (issue 13): far above any model this tool
+# Size limits, checked before anything is allocated (a one-line refusal, not a MemoryError):
+# far above any model this tool
 # can analyse in reasonable time on one machine, far below an allocation that fails.
 #: elements of one beam body, and bays x elements per member of one lattice
 MAX_ELEMENTS = 100_000

@@ -190,7 +190,7 @@ def parse_database(scen) -> DatabaseSpec:
 
 def rigid_turn_joints(scen) -> tuple[str, ...]:
     """The revolute joints whose motion only turns the whole flexible structure rigidly, so
-    that the modes, in body axes, do not change along them (issue 12, item 4).
+    that the modes, in body axes, do not change along them: they need no grid axis.
 
     A joint qualifies when the base is clamped and everything outside its subtree is rigid
     and locked: rigid bodies only, every joint there without stiffness. Turning the joint

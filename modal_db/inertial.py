@@ -1,4 +1,4 @@
-"""The inertial coupling of a moving structure, in the modes of one grid point (issue 12).
+"""The inertial coupling of a moving structure, in the modes of one grid point.
 
 The floating-frame equations of :mod:`maneuver.fullorder` (Shabana, Dynamics of Multibody
 Systems, Ch. 5, linearised in the elastic DOFs w, u = R w) are

@@ -83,7 +83,7 @@ def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
     model.name = scen.name
     # No gravity: Pinocchio's default (0, 0, -9.81) would put the weight into the rigid joint
     # torques (rnea) that the elastic model, which has no weight load, does not carry; a slew
-    # here is in space or on a supporting plane (README, "What the model is").
+    # here is in space or on a supporting plane (docs/model.md).
     model.gravity = pin.Motion.Zero()
     # body -> (pinocchio joint, placement of the body frame in that joint's frame, frame id)
     where: dict[str, tuple[int, pin.SE3, int]] = {BASE: (0, pin.SE3.Identity(), 0)}

@@ -1,7 +1,7 @@
 """What one grid point of the modal database holds: modes and their reduced forcing maps.
 
 At a configuration q the system modes Phi (n x k, mass-normalised, reduced DOFs) give the
-modal equations an integrator needs (README, "Slew simulation")::
+modal equations an integrator needs (docs/slew-simulation.md)::
 
     eta'' + 2 Z Omega eta' + Omega^2 eta = Phi^T (f_ext - T^T M_full a_r)
 

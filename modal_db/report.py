@@ -1,6 +1,6 @@
 """Mode tables for people: computed frequencies beside labels and reference values.
 
-Used by the command line (``modal-db modes``, ``modal-db reference``) and by the README's
+Used by the command line (``modal-db modes``, ``modal-db reference``) and by docs/paper.md's
 table of the paper's values. Computation lives elsewhere; this module only runs it and lays
 the numbers out.
 """

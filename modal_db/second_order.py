@@ -25,8 +25,8 @@ the same sums with k = 1).
 
 On the shipped unfold this is what separates the linear models from the geometrically
 exact engine at large deflection: 13.8 % of the peak at a 2.5 s unfold (2.6 m of tip
-deflection on a 10 m arm), where the term itself is 13.8 % (README, "Second-order
-kinematics"; ``tests/test_second_order.py``).
+deflection on a 10 m arm), where the term itself is 13.8 % (docs/slew-simulation.md,
+"Second-order kinematics"; ``tests/test_second_order.py``).
 
 What it does not hold: the second-order motion through rigid bodies (a rigid offset r
 turned by an elastic rotation theta moves by -|theta|^2 r_perp / 2) and through bodies

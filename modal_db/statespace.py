@@ -2,7 +2,7 @@
 the linear parameter-varying (LPV) family over the grid.
 
 At a configuration q held fixed (the joints locked at q, driven by their accelerations), the
-tracked modal equations of the slew integrator (README, "Slew simulation"; the paper's
+tracked modal equations of the slew integrator (docs/slew-simulation.md; the paper's
 quasistatic system modes) are linear time-invariant:
 
     eta'' + 2 zeta Omega eta' + Omega^2 eta = G w - L q'' - B_b a_b

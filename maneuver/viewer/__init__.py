@@ -1,1 +1,1 @@
-"""MeshCat visualization of flexible structures (issue 6)."""
+"""MeshCat visualization of flexible structures."""
