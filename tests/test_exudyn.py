@@ -4,7 +4,7 @@ First the engine model itself against closed forms (a static tip load on a canti
 rigid torque of a slow slew), then its discretisation against itself refined (convergence),
 then system modes against it on every shipped slew (planar and 3D) and over the unfold rate
 sweep, and bad input. Every figure compared is max |diff| / peak of the Exudyn run, the
-measure the issue and the README use.
+measure the issue, docs/exudyn.md and benchmarks/README.md use.
 """
 
 from __future__ import annotations
@@ -515,8 +515,8 @@ def test_spacecraft_free_base_against_exudyn(tmp_path):
 # converged here, the sweep's figures carried that error (case 3 at 2.5 s read 0.50 %,
 # case 2 at 2.5 s 2.78 %, against 0.27 % and 1.57 % now).
 
-# System modes against the engine, max |diff| / peak of the tip: what was achieved (README,
-# "The independent reference: Exudyn") and the bound each test holds, about 1.3x above it.
+# System modes against the engine, max |diff| / peak of the tip: what was achieved
+# (docs/exudyn.md) and the bound each test holds, about 1.3x above it.
 # With the beams' second-order kinematics in the outputs (the default, modal_db/
 # second_order.py) the quasistatic model is within 0.35 % down to T = 5 s (rate ratio
 # 0.15) in both cases; at T = 2.5 s the soft case 2 (2.6 m of deflection on 10 m) is

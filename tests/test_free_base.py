@@ -62,7 +62,7 @@ def test_free_base_pose_integration_is_second_order():
 
 
 def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
-    # The README's free-base figures (Slew simulation): the spacecraft slew shortened to 20 s
+    # The free-base figures of docs/slew-simulation.md: the spacecraft slew shortened to 20 s
     # (moves and record; rate ratio 0.03), system modes against floating-frame 0.288 % of
     # the peak at the antenna and 0.289 % at the array tip, against direct 0.288 % at both;
     # direct against floating-frame 6.6e-5 and 1.1e-4; joint torques of system modes

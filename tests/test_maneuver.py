@@ -67,12 +67,12 @@ def _run(scen, db, dt, transfer="interpolate", methods=("floating-frame",), cubi
 
 def test_slow_unfold_system_modes_against_floating_frame(unfold):
     # Tip elastic displacement against the floating-frame reference: 0.34 % of the peak
-    # (README, Slew simulation; the bound was 2 %). Deterministic: what the figure
+    # (docs/slew-simulation.md; the bound was 2 %). Deterministic: what the figure
     # holds is the quasistatic assumption, the 5 deg grid and 6 modes, not noise, so the bound
     # sits 1.2x above it. dt = 0.02 s puts 75 steps in the first period, so Newmark's period
     # error in the reference (~(w dt)^2 / 12 per radian) stays near 0.1 % over the record.
-    # The "project" transfer (switch at cell midpoints, eta+ = C^T eta-) is the README's
-    # 4.5 %: thirteen times worse than interpolation.
+    # The "project" transfer (switch at cell midpoints, eta+ = C^T eta-) is
+    # docs/slew-simulation.md's 4.5 %: thirteen times worse than interpolation.
     path, dbp = unfold
     scen = load_scenario(path)
     db = open_database(dbp, scen)
@@ -159,7 +159,7 @@ def test_grid_refinement_converges_to_direct(unfold, tmp_path):
     print(f"[grid refinement, cubic] |y10 - y5| = {c1:.2e}, |y5 - y2.5| = {c2:.2e}, observed "
           f"order {np.log2(c1 / c2):.2f}")
     assert np.log2(c1 / c2) > 2.5 and c1 < d1
-    # README: 0.66, 0.35, 0.34 %; the finest grid sits at what truncation leaves.
+    # docs/slew-simulation.md: 0.66, 0.35, 0.34 %; the finest grid sits at what truncation leaves.
     assert to_direct[2] <= to_direct[0] and to_direct[2] < 0.004
 
 

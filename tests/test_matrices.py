@@ -128,8 +128,8 @@ def test_own_matrices_reproduce_the_slew(tmp_path):
     |difference| / peak. Bound 1e-10: each builds its own database from the same matrix
     entries, summed in the same order (0 seen; the issue asks that the slew be reproduced).
     Linear outputs and the quasistatic model in both: exported matrices hold no elements, so
-    B2's foreshortening and geometric stiffness are not known to the matrices run (README;
-    its default model is the quasistatic one)."""
+    B2's foreshortening and geometric stiffness are not known to the matrices run
+    (docs/slew-simulation.md; its default model is the quasistatic one)."""
     orig, new = scenario_with_matrices(tmp_path, "l_beam_unfold.toml", "B2")
     for scen in (orig, new):
         text = Path(scen).read_text()

@@ -143,7 +143,7 @@ def _impulse_study(c):
 
 
 def test_component_mode_error_across_cases_and_its_convergence():
-    # What the README reports about the paper's claims, held here: with 3 modes per body the
+    # What docs/paper.md reports about the paper's claims, held here: with 3 modes per body the
     # component-mode error is largest in case 3 (close frequencies), at least twice cases 1
     # and 2; and a correct Ritz model converges: 6 and 12 modes per body bring it under 2 %
     # and 1 % RMS, far from the paper's "about 50 % low" with 6.
