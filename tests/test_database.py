@@ -11,7 +11,6 @@ import os
 import random
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import h5py
@@ -399,54 +398,64 @@ def _warm_scenario(tmp_path) -> Path:
         "joints": {"elbow": {"from_deg": 0.0, "to_deg": 120.0, "step_deg": 1.0}}}))
 
 
-def test_kill_at_random_moments_then_resume_is_bitwise_equal(tmp_path):
+#: Kinds of moment a kill is placed at (modal_db.faults): after a point is on disk, between
+#: a point's data and its flag, after an overlap, just before any write.
+KILL_EVENTS = ("after-point", "before-flag", "after-edge", "write")
+
+
+def build_killed_at(scenario: Path, out: Path, fault: str) -> subprocess.CompletedProcess:
+    """``modal-db build --workers 2`` with ``FLEXSLEW_FAULT=fault``, in its own process group
+    (the injected kill takes the writer and its workers at once)."""
+    env = {k: v for k, v in os.environ.items() if k != "FLEXSLEW_FAULT"}
+    env["FLEXSLEW_FAULT"] = fault
+    return subprocess.run([PY, "-m", "modal_db.cli", "build", str(scenario), "-o", str(out),
+                           "--workers", "2", "-q"], cwd=ROOT, capture_output=True, text=True,
+                          env=env, start_new_session=True)
+
+
+def assert_complete_points_equal(ref: Path, files) -> int:
+    """Every point flagged complete in each existing file equals the reference's point at
+    the same configuration, bit for bit (solve times excepted); returns how many."""
+    with h5py.File(ref) as f:
+        q_ref = f["grid/q"][()]
+        data = {k: v[()] for k, v in f["points"].items() if k != "complete"}
+    n = 0
+    for path in files:
+        if not Path(path).exists():
+            continue
+        with h5py.File(path) as g:  # readable, whatever the moment of the kill
+            q = g["grid/q"][()]
+            for p in np.nonzero(g["points/complete"][()])[0]:
+                r = int(np.nonzero((q_ref == q[p]).all(axis=1))[0][0])
+                for k, v in data.items():
+                    assert g["points"][k][p].tobytes() == v[r].tobytes(), (path, p, k)
+                n += 1
+    return n
+
+
+def test_killed_at_chosen_moments_then_resumed_is_bitwise_equal(tmp_path):
     path = _warm_scenario(tmp_path)
     assert assemble(build_structure(load_scenario(path)), np.zeros(1)).n > DENSE_LIMIT
     ref = tmp_path / "ref.h5"
     out = tmp_path / "killed.h5"
-
-    def cmd(target: Path) -> list[str]:
-        return [PY, "-m", "modal_db.cli", "build", str(path), "-o", str(target),
-                "--workers", "2", "-q"]
-
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd(ref), cwd=ROOT, capture_output=True, text=True)
-    duration = time.perf_counter() - t0  # start-up, pool spawn and the points, uninterrupted
+    proc = subprocess.run([PY, "-m", "modal_db.cli", "build", str(path), "-o", str(ref),
+                           "--workers", "2", "-q"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "warm starts 0/" not in proc.stdout, "the test must exercise warm starts"
-    rng = random.Random(4)  # fixed seed: the moments vary between kills, the test repeats
-    partial = []
-    for k in range(4):
-        seen = out.stat().st_size if out.exists() else None
-        proc = subprocess.Popen(cmd(out), cwd=ROOT, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL, start_new_session=True)
-        if k % 2 == 0:
-            # Any moment: points arrive in the last part of a run (start-up and pool spawn
-            # come first).
-            time.sleep(rng.uniform(0.4, 1.0) * duration)
-        else:
-            # While points are being written: the file grows with every point (one chunk
-            # each), so wait for it to grow, then kill a little later. On a loaded machine
-            # the fixed fractions of the first kind can all miss the points phase.
-            t_end = time.perf_counter() + duration
-            while proc.poll() is None and time.perf_counter() < t_end:
-                size = out.stat().st_size if out.exists() else None
-                if seen is None:
-                    seen = size
-                elif size is not None and size > seen:
-                    break
-                time.sleep(0.005)
-            time.sleep(rng.uniform(0.0, 0.3))
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)  # the writer and its workers, at once
-        proc.wait()
-        if out.exists():
-            with h5py.File(out, "r") as f:  # readable, whatever the moment of the kill
-                done = f["points/complete"][()]
-            partial.append(0 < done.sum() < done.size)
-    proc = subprocess.run(cmd(out), cwd=ROOT, capture_output=True, text=True)
+    rng = random.Random(4)  # fixed seed: the moments differ from kill to kill, and repeat
+    for k in range(8):
+        event = KILL_EVENTS[k % len(KILL_EVENTS)]
+        # Each run stops within its first 20 points (40 writes) of 121: always mid-build.
+        n = rng.randint(1, 40 if event == "write" else 20)
+        proc = build_killed_at(path, out, f"kill:{event}={n}")
+        assert proc.returncode == -signal.SIGKILL, (event, n, proc.stderr)
+        with h5py.File(out, "r") as f:
+            done = f["points/complete"][()]
+        assert 0 < done.sum() < done.size, (event, n)
+        assert assert_complete_points_equal(ref, [out]) == done.sum()
+    proc = subprocess.run([PY, "-m", "modal_db.cli", "build", str(path), "-o", str(out),
+                           "--workers", "2", "-q"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    assert any(partial), "at least one kill must land mid-build for the test to mean anything"
     assert verify_database(out, path).problems == ()
     assert_bitwise_equal(ref, out)
 

@@ -10,17 +10,24 @@ build at the points they share.
 from __future__ import annotations
 
 import math
-import os
 import random
 import signal
 import subprocess
-import time
 
 import h5py
 import numpy as np
 import pytest
 from conftest import SCENARIOS
-from test_database import PY, ROOT, assert_bitwise_equal, datasets, l_frame_3d, write
+from test_database import (
+    PY,
+    ROOT,
+    assert_bitwise_equal,
+    assert_complete_points_equal,
+    build_killed_at,
+    datasets,
+    l_frame_3d,
+    write,
+)
 
 from modal_db import assemble, build_structure, load_scenario, system_modes
 from modal_db.build import build_database
@@ -213,40 +220,36 @@ def test_refined_build_keeps_the_unrefined_points_bit_for_bit(tmp_path):
                                   equal_nan=True), name
 
 
-def test_refinement_killed_at_random_moments_then_resumed_is_bitwise_equal(tmp_path):
+#: Where the refinement test's kills land (modal_db.faults): (event, refinement level, or None
+#: for any). The base grid has 16 points; level 1 copies them and computes 15 more (31 point
+#: writes, 30 overlaps): kills at counts of at most 5 each always land with work left.
+REFINE_KILLS = (("after-point", 0), ("write", 0), ("after-point", 1), ("write", 1),
+                ("before-flag", 1), ("after-edge", 1), ("after-point", 1))
+
+
+def test_refinement_killed_at_chosen_moments_then_resumed_is_bitwise_equal(tmp_path):
     path = _sparse(tmp_path, True)
     ref = tmp_path / "ref.h5"
     out = tmp_path / "killed.h5"
-
-    def cmd(target):
-        return [PY, "-m", "modal_db.cli", "build", str(path), "-o", str(target),
-                "--workers", "2", "-q"]
-
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd(ref), cwd=ROOT, capture_output=True, text=True)
-    duration = time.perf_counter() - t0
+    refining = out.with_name(out.name + ".refining")
+    proc = subprocess.run([PY, "-m", "modal_db.cli", "build", str(path), "-o", str(ref),
+                           "--workers", "2", "-q"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0 and "refinement level 1" in proc.stdout, proc.stdout
     rng = random.Random(7)
-    refining = out.with_name(out.name + ".refining")
-    states = set()
-    for k in range(4):
-        p = subprocess.Popen(cmd(out), cwd=ROOT, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL, start_new_session=True)
-        if k % 2 == 0:  # any moment of the run
-            time.sleep(rng.uniform(0.3, 1.0) * duration)
-        else:  # a moment while a refined level is being built
-            t_end = time.perf_counter() + duration
-            while not refining.exists() and p.poll() is None and time.perf_counter() < t_end:
-                time.sleep(0.01)
-            time.sleep(rng.uniform(0.0, 0.2))
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-        p.wait()
-        states.add(refining.exists())
-    proc = subprocess.run(cmd(out), cwd=ROOT, capture_output=True, text=True)
+    for event, level in REFINE_KILLS:
+        n = rng.randint(1, 5)
+        proc = build_killed_at(path, out, f"kill:refine-level={level},{event}={n}")
+        assert proc.returncode == -signal.SIGKILL, (event, level, n, proc.stderr)
+        # Level 0 killed: no refined level yet; level 1 killed: FILE is the complete base
+        # grid and the refined level is in progress beside it.
+        assert refining.exists() == (level == 1), (event, level, n)
+        if level == 1:
+            assert verify_database(out, path).problems == ()
+        assert assert_complete_points_equal(ref, [out, refining]) > 0
+    proc = subprocess.run([PY, "-m", "modal_db.cli", "build", str(path), "-o", str(out),
+                           "--workers", "2", "-q"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    assert True in states, "at least one kill must land while a refined level is built"
-    assert not out.with_name(out.name + ".refining").exists()
+    assert not refining.exists()
     assert verify_database(out, path).problems == ()
     assert_bitwise_equal(ref, out)
     assert sorted(datasets(ref)) == sorted(datasets(out))
@@ -316,17 +319,8 @@ def test_a_stale_refining_file_of_other_loads_is_not_reused(tmp_path):
     path = _sparse(tmp_path, True)
     out = tmp_path / "db.h5"
     refining = out.with_name(out.name + ".refining")
-    cmd = [PY, "-m", "modal_db.cli", "build", str(path), "-o", str(out), "--workers", "2",
-           "-q"]
-    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True)
-    t_end = time.perf_counter() + 60
-    while not refining.exists() and p.poll() is None and time.perf_counter() < t_end:
-        time.sleep(0.01)
-    time.sleep(0.05)
-    if p.poll() is None:
-        os.killpg(p.pid, signal.SIGKILL)
-    p.wait()
+    proc = build_killed_at(path, out, "kill:refine-level=1,after-point=20")
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
     assert refining.exists(), "the kill must leave a refined level behind"
     out.unlink()
     path.write_text(path.read_text().replace("direction = [0.0, 1.0, 1.0]",

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import os
 import re
+import select
 import signal
 import socket
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -47,12 +47,18 @@ def gone(pid: int) -> bool:
 
 
 def wait_gone(pid: int) -> bool:
-    end = time.monotonic() + DEADLINE
-    while time.monotonic() < end:
-        if gone(pid):
-            return True
-        time.sleep(0.05)
-    return False
+    """Wait for process pid to end (its pidfd becomes readable when it does, zombie or
+    reaped: an event, not a polling interval), at most DEADLINE seconds."""
+    try:
+        fd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return True
+    try:
+        poller = select.poll()
+        poller.register(fd, select.POLLIN)
+        return bool(poller.poll(DEADLINE * 1000)) or gone(pid)
+    finally:
+        os.close(fd)
 
 
 def test_the_bound_address_check_sees_a_wildcard_socket():
@@ -101,7 +107,7 @@ def test_port_taken_gives_one_warning_line_and_no_ops(capsys):
 
 
 SCRIPT = textwrap.dedent("""
-    import os, signal, sys, time
+    import os, signal, sys
     # Ctrl-C raises KeyboardInterrupt even when this program inherits SIGINT ignored (a
     # non-interactive shell ignores it in background jobs, and CPython then installs no
     # handler): the test is about the viewer's clean-up, not the caller's shell.
@@ -118,7 +124,7 @@ SCRIPT = textwrap.dedent("""
             raise RuntimeError("boom")
         if how in ("sigint", "sigkill"):
             while True:
-                time.sleep(0.1)
+                signal.pause()  # until the test's signal: Ctrl-C raises here
     print("done", flush=True)
 """)
 
