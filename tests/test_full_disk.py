@@ -20,10 +20,9 @@ import uuid
 from pathlib import Path
 
 import h5py
-import numpy as np
 import pytest
 from conftest import SCENARIOS
-from test_database import PY, ROOT, assert_bitwise_equal
+from test_database import PY, ROOT, assert_bitwise_equal, assert_complete_points_equal
 
 from modal_db import faults
 from modal_db.cli import main
@@ -114,24 +113,7 @@ def _moments(writes, count, seed) -> list[int]:
 
 
 def _complete_points_match(ref: Path, folder: Path) -> int:
-    """Every point flagged complete in any database file left in ``folder`` equals the
-    reference's point at the same configuration; returns how many were compared."""
-    with h5py.File(ref) as f:
-        q_ref = f["grid/q"][()]
-        data = {k: v[()] for k, v in f["points"].items() if k != "complete"}
-    n = 0
-    for name in ("db.h5", "db.h5.refining"):
-        if not (folder / name).exists():
-            continue
-        with h5py.File(folder / name) as g:
-            done = np.nonzero(g["points/complete"][()])[0]
-            q = g["grid/q"][()]
-            for p in done:
-                r = int(np.nonzero((q_ref == q[p]).all(axis=1))[0][0])
-                for k, v in data.items():
-                    assert g["points"][k][p].tobytes() == v[r].tobytes(), (name, p, k)
-                n += 1
-    return n
+    return assert_complete_points_equal(ref, [folder / "db.h5", folder / "db.h5.refining"])
 
 
 @pytest.mark.parametrize("k", range(8))
