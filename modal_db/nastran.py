@@ -28,7 +28,9 @@ GRID                      position in its CP system (basic, CORD2R, CORD1R); CD 
                           basic; PS (permanent SPC) reported and ignored
 CBAR, CBEAM               two-node bar with PBAR, PBARL, PBEAM or PBEAML and MAT1; the
                           orientation vector (X1-X3 or G0) sets the element y axis (Nastran
-                          QRG, CBAR); pin flags, offsets and CBEAM warping points refused
+                          QRG, CBAR); offsets WA, WB in the grids' systems (OFFT GGG) and
+                          pin flags PA, PB on massless rotations (:func:`_bar_ends`); CBEAM
+                          warping points refused
 CROD, CONROD              axial and torsion only, PROD (or the CONROD's own fields) and MAT1
 CONM2                     mass, offset and inertia in its CID system (CID = -1: the centre of
                           mass in basic); the inertia matrix is [[I11, -I21, -I31], ...]
@@ -398,7 +400,7 @@ def _body(name: str, path: Path, units: UnitSystem, root: int, model, heads: Map
                             f"{field}: a GRID of the deck", g)
         return index[g]
 
-    elements = [_element(model, e, grid, where, positions, units, wtmass, extent)
+    elements = [_element(model, e, grid, where, positions, units, wtmass, extent, coupled)
                 for _, e in sorted(model.elements.items())
                 if e.type in ("CBAR", "CBEAM", "CROD", "CONROD")]
     masses = [_mass(model, m, grid, where, basic, units, wtmass)
@@ -569,8 +571,50 @@ def _property(model, card: str, eid: int, pid, where):
     return E, G, float(A), float(I1), float(I2), float(J), rho, float(nsm or 0.0), k1, k2
 
 
+def _bar_ends(e, card: str, eid: int, where, coupled: bool, units: UnitSystem
+              ) -> tuple[np.ndarray, np.ndarray, tuple[tuple[int, ...], tuple[int, ...]]]:
+    """WA, WB (m, body axes) and the pin flags PA, PB (DOFs 0-5, element axes) of a CBAR or
+    CBEAM, checked.
+
+    Offsets are rigid arms from the grids to the bar's ends (Nastran QRG, CBAR, Remark 7),
+    in the grids' displacement systems, which are basic here (OFFT "GGG" or blank, or "BGG":
+    the same; CBAR Remark 8, CBEAM Remark 9); offsets in the element system ("O") are
+    refused. Pin flags release DOFs of the bar's ends in the element system (QRG, CBAR, PA,
+    PB); they are condensed out of the element statically, which is exact only where the
+    element has no mass: rotations with lumped mass, and not a CBEAM's twist.
+    """
+    wa, wb = (np.asarray(getattr(e, k), dtype=float).reshape(3) for k in ("wa", "wb"))
+    offt = str(e.offt or "GGG").upper()
+    if (wa.any() or wb.any()) and offt[1:] != "GG":
+        raise DeckError(where(card, eid), f"{card} {eid}", "OFFT GGG, BGG or blank (offsets "
+                        "in the grids' displacement systems; in the element system they are "
+                        "not supported)", offt)
+    pins = []
+    for key in ("pa", "pb"):
+        raw = getattr(e, key)
+        digits = str(raw).strip() if raw not in (None, 0, "") else ""
+        dofs = sorted(int(ch) - 1 for ch in digits)
+        if any(ch not in "123456" for ch in digits) or len(set(digits)) != len(digits):
+            raise DeckError(where(card, eid), f"{card} {eid}", f"{key.upper()}: unique "
+                            "components 1-6", raw)
+        if dofs and coupled:
+            raise DeckError(where(card, eid), f"{card} {eid}", f"{key.upper()} blank with "
+                            "PARAM,COUPMASS (pin flags are condensed statically, exact only "
+                            "where the element has no mass: lumped mass)", raw)
+        heavy = [d for d in dofs if d < 3 or (d == 3 and card == "CBEAM")]
+        if heavy:
+            raise DeckError(where(card, eid), f"{card} {eid}", f"{key.upper()}: rotations "
+                            "only (4-6; 5-6 on a CBEAM, whose lumped mass has its twist): "
+                            "released DOFs without mass", raw)
+        pins.append(tuple(dofs))
+    if 3 in pins[0] and 3 in pins[1]:
+        raise DeckError(where(card, eid), f"{card} {eid}", "PA and PB not both releasing 4 "
+                        "(the bar would twist freely)", [e.pa, e.pb])
+    return wa * units.length, wb * units.length, (pins[0], pins[1])
+
+
 def _element(model, e, grid, where, positions: np.ndarray, units: UnitSystem, wtmass: float,
-             extent: float) -> DeckElement:
+             extent: float, coupled: bool = False) -> DeckElement:
     card, eid = e.type, e.eid
     if card == "CONROD":
         a, b = (grid(card, eid, f"G{i + 1}", g) for i, g in enumerate(e.nodes))
@@ -584,21 +628,16 @@ def _element(model, e, grid, where, positions: np.ndarray, units: UnitSystem, wt
         b = grid(card, eid, "GB" if card != "CROD" else "G2", nb)
         E, G, A, I1, I2, J, rho, nsm, k1, k2 = _property(model, "CROD" if card == "CROD"
                                                          else card, eid, e.pid, where)
-    d = positions[b] - positions[a]
+    wa = wb = np.zeros(3)
+    pins: tuple[tuple[int, ...], tuple[int, ...]] = ((), ())
+    if card in ("CBAR", "CBEAM"):
+        wa, wb, pins = _bar_ends(e, card, eid, where, coupled, units)
+    d = (positions[b] + wb) - (positions[a] + wa)
     if np.linalg.norm(d) <= 1e-12 * extent:
-        raise DeckError(where(card, eid), f"{card} {eid}", "two grids at distinct points",
-                        "both at one point")
+        raise DeckError(where(card, eid), f"{card} {eid}", "two ends at distinct points "
+                        "(the grids plus their offsets)", "both at one point")
     if card in ("CBAR", "CBEAM"):
         y = _orientation(e, card, eid, grid, where, positions, a, d)
-        for key in ("pa", "pb"):
-            if getattr(e, key) not in (0, None, ""):
-                raise DeckError(where(card, eid), f"{card} {eid}", f"{key.upper()} blank "
-                                "(pin flags are not supported)", getattr(e, key))
-        for key in ("wa", "wb"):
-            if np.any(np.asarray(getattr(e, key), dtype=float) != 0.0):
-                raise DeckError(where(card, eid), f"{card} {eid}", f"{key.upper()} blank or "
-                                "0 (offsets are not supported)",
-                                np.asarray(getattr(e, key), float).tolist())
         if card == "CBEAM" and (e.sa or e.sb or e.bit is not None):
             raise DeckError(where(card, eid), f"{card} {eid}", "SA, SB blank (warping) and "
                             "an orientation vector or G0", "given")
@@ -613,7 +652,8 @@ def _element(model, e, grid, where, positions: np.ndarray, units: UnitSystem, wt
         card=card, eid=int(eid), kind="bar" if card in ("CBAR", "CBEAM") else "rod",
         nodes=(a, b), y_axis=tuple(float(v) for v in y),
         E=E * units.stress, G=G * units.stress, A=A * L**2, I1=I1 * L**4, I2=I2 * L**4,
-        J=J * L**4, rho=rho * units.density * wtmass, nsm=nsm * mass_unit / L, k1=k1, k2=k2)
+        J=J * L**4, rho=rho * units.density * wtmass, nsm=nsm * mass_unit / L, k1=k1, k2=k2,
+        offsets=(tuple(float(v) for v in wa), tuple(float(v) for v in wb)), pins=pins)
 
 
 def _orientation(e, card: str, eid: int, grid, where, positions: np.ndarray, a: int,

@@ -30,6 +30,13 @@ Element matrices, element axes (x from GA to GB, y from the orientation vector):
   :func:`modal_db.beams.geometric_stiffness` for bars, N / L on the transverse translations
   for rods (Cook et al., Sec. 18.2).
 
+Pin flags (PA, PB) release DOFs of a bar's ends, condensed out of the element's stiffness
+(:func:`_released`); offsets (WA, WB) are rigid arms from the grids to the bar's ends, through
+which the element's matrices are moved to the grids (:func:`_offset`). The element's axes and
+length are those of its ends. (The axial force of the second-order terms, EA / L of the
+grids' translations, takes the grids' distance and does not see the offsets; pins release
+rotations only and do not change it.)
+
 CONM2 and rigid CONM1 become rigid inertias at their grid, CELAS springs a stiffness in body
 axes between two coincident grids, RBE2s the body's constraint.
 """
@@ -113,7 +120,45 @@ def deck_element_matrices(spec: NastranSpec, lengths: np.ndarray
     for i, j in ((1, 7), (2, 8)):
         kg[rod, i, i] = kg[rod, j, j] = 1.0 / L[rod]
         kg[rod, i, j] = kg[rod, j, i] = -1.0 / L[rod]
+    for i, x in enumerate(els):
+        if x.pins[0] or x.pins[1]:
+            k[i], kg[i] = _released(k[i], kg[i], list(x.pins[0]) + [6 + d for d in x.pins[1]])
     return k, m, kg
+
+
+def _released(k: np.ndarray, kg: np.ndarray, p: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """k and k_G (12 x 12, element axes) with the DOFs ``p`` released (pin flags): the
+    released end DOFs are the element's own, condensed statically, k' = k_rr - k_rp k_pp^-1
+    k_pr, k_G' = T^T k_G T with T = [I; -k_pp^-1 k_pr] (Guyan), zero on p. Exact where p
+    has no mass (the reader allows no other pins)."""
+    r = np.setdiff1d(np.arange(12), p)
+    G = -np.linalg.solve(k[np.ix_(p, p)], k[np.ix_(p, r)])
+    T = np.zeros((12, 12))
+    T[r, r] = 1.0
+    T[np.ix_(p, r)] = G
+    out = T.T @ k @ T, T.T @ kg @ T
+    for a in out:  # the released DOFs carry nothing: exactly zero, not round-off
+        a[p, :] = 0.0
+        a[:, p] = 0.0
+    return 0.5 * (out[0] + out[0].T), 0.5 * (out[1] + out[1].T)
+
+
+def _offset(matrices, axes: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Element matrices (each (e, 12, 12), element axes, at the bar's ends) moved to the
+    grids through the rigid arms ``offsets`` (e, 2, 3; grid to end, body axes): with w the
+    arm in element axes, an end moves as u_end = u_grid + theta_grid x w, so each matrix
+    becomes T^T k T, T = diag([[I, -[w]x], [0, I]]) at each end (Nastran QRG, CBAR, Remark
+    7: offsets are rigid elements)."""
+    w = np.einsum("eji,ekj->eki", axes, offsets)  # R^T w per end
+    T = np.tile(np.eye(12), (len(axes), 1, 1))
+    for end in (0, 1):
+        x, y, z = (w[:, end, c] for c in range(3))
+        o = 6 * end
+        # -[w]x: rows u, columns theta.
+        T[:, o + 0, o + 4], T[:, o + 0, o + 5] = z, -y
+        T[:, o + 1, o + 3], T[:, o + 1, o + 5] = -z, x
+        T[:, o + 2, o + 3], T[:, o + 2, o + 4] = y, -x
+    return tuple(np.einsum("eji,ejk,ekl->eil", T, a, T) for a in matrices)
 
 
 def deck_mesh(spec: NastranSpec) -> BodyMesh:
@@ -121,7 +166,10 @@ def deck_mesh(spec: NastranSpec) -> BodyMesh:
     nodes = np.array(spec.positions, dtype=float).reshape(-1, 3)
     n = len(nodes)
     elements = np.array([x.nodes for x in spec.elements], dtype=int).reshape(-1, 2)
-    d = nodes[elements[:, 1]] - nodes[elements[:, 0]] if len(elements) else np.zeros((0, 3))
+    offsets = np.array([x.offsets for x in spec.elements], dtype=float).reshape(-1, 2, 3)
+    # The bar runs between its ends, the grids plus their offsets.
+    d = (nodes[elements[:, 1]] + offsets[:, 1] - nodes[elements[:, 0]] - offsets[:, 0]
+         if len(elements) else np.zeros((0, 3)))
     axes = element_axes(d, np.array([x.y_axis for x in spec.elements], dtype=float)
                         .reshape(-1, 3)) if len(elements) else np.zeros((0, 3, 3))
     sections = tuple(
@@ -132,6 +180,8 @@ def deck_mesh(spec: NastranSpec) -> BodyMesh:
         for x in spec.elements)
     lengths = np.linalg.norm(d, axis=1)
     matrices = deck_element_matrices(spec, lengths)
+    if np.any(offsets):
+        matrices = _offset(matrices, axes, offsets)
     inertias = tuple(Inertia(x.node, x.mass, np.array(x.offset), np.array(x.inertia))
                      for x in spec.masses)
     stiffness = None

@@ -70,6 +70,8 @@ class DeckElement:
     element; the v vector of the card made normal). ``I1`` bends in plane 1 (element x-y,
     about element z), ``I2`` in plane 2. ``k1``, ``k2`` are the shear area factors of planes
     1 and 2, None for no shear flexibility. ``nsm`` is the nonstructural mass, kg/m.
+    ``offsets`` are the bar's ends from GA and GB (WA, WB; m, body axes), rigid arms;
+    ``pins`` the DOFs released at each end (PA, PB; 0-5, element axes).
     """
 
     card: str
@@ -87,6 +89,9 @@ class DeckElement:
     nsm: float
     k1: float | None
     k2: float | None
+    offsets: tuple[tuple[float, float, float], tuple[float, float, float]] = (
+        (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    pins: tuple[tuple[int, ...], tuple[int, ...]] = ((), ())
 
 
 @dataclass(frozen=True)

@@ -141,12 +141,25 @@ DECK_CASES = {
     "a missing coordinate system": (lambda s, d, i: (s, edit(d, "GRID,2,,8.0", "GRID,2,4,8.0"),
                                                      i),
                                     "b2.bdf", "GRID 2"),
-    "pin flags": (lambda s, d, i: (s, edit(d, "CBAR,2,1,2,3,0.0,1.0,0.0\n",
-                                           "CBAR,2,1,2,3,0.0,1.0,0.0\n,456\n"), i),
-                  "b2.bdf", "CBAR 2"),
-    "offsets": (lambda s, d, i: (s, edit(d, "CBAR,2,1,2,3,0.0,1.0,0.0\n",
-                                         "CBAR,2,1,2,3,0.0,1.0,0.0\n,,,0.0,0.5,0.0\n"), i),
-                "b2.bdf", "CBAR 2"),
+    "pin flags with coupled mass": (lambda s, d, i: (s, edit(
+        d, "CBAR,2,1,2,3,0.0,1.0,0.0\n", "CBAR,2,1,2,3,0.0,1.0,0.0\n,456\n"), i),
+        "b2.bdf", "CBAR 2"),
+    "a pin flag on a translation": (lambda s, d, i: (s, edit(edit(
+        d, "CBAR,2,1,2,3,0.0,1.0,0.0\n", "CBAR,2,1,2,3,0.0,1.0,0.0\n,2\n"),
+        "PARAM,COUPMASS,1\n", ""), i), "b2.bdf", "CBAR 2"),
+    "a pin flag on a CBEAM's twist": (lambda s, d, i: (s, edit(edit(
+        d, "CBAR,2,1,2,3,0.0,1.0,0.0\n", "CBEAM,2,6,2,3,0.0,1.0,0.0\n,4\n"),
+        "PARAM,COUPMASS,1\n", ""), i + card("PBEAM", 6, 1, 0.6, 0.07, 0.12, 0.0, 0.15)),
+        "b2.bdf", "CBEAM 2"),
+    "pin flags releasing the twist at both ends": (lambda s, d, i: (s, edit(edit(
+        d, "CBAR,2,1,2,3,0.0,1.0,0.0\n", "CBAR,2,1,2,3,0.0,1.0,0.0\n,4,45\n"),
+        "PARAM,COUPMASS,1\n", ""), i), "b2.bdf", "CBAR 2"),
+    "offsets in the element system": (lambda s, d, i: (s, edit(
+        d, "CBAR,2,1,2,3,0.0,1.0,0.0\n", "CBAR,2,1,2,3,0.0,1.0,0.0,GOG\n,,,0.0,0.5,0.0\n"),
+        i), "b2.bdf", "CBAR 2"),
+    "offsets that bring the ends together": (lambda s, d, i: (s, edit(
+        d, "CBAR,2,1,2,3,0.0,1.0,0.0\n", "CBAR,2,1,2,3,0.0,1.0,0.0\n,,,8.0,0.0,0.0\n"),
+        i), "b2.bdf", "CBAR 2"),
     "orientation along the bar": (lambda s, d, i: (s, edit(d, "CBAR,2,1,2,3,0.0,1.0,0.0",
                                                            "CBAR,2,1,2,3,1.0,0.0,0.0"), i),
                                   "b2.bdf", "CBAR 2"),

@@ -713,3 +713,128 @@ def test_free_floating_deck_equals_toml_beams(tmp_path):
     d = compare(tmp_path, toml, deck, count=8, angles=((),))
     print(f"free-floating deck against the TOML beam: {d:.2e}")
     assert d < 1e-12
+
+
+# ---------------------------------------------------------------------------------------------
+# Offsets and pin flags
+
+
+OFFSET_TOML = f"""
+[base]
+type = "clamped"
+
+[analysis]
+modes = 12
+
+[bodies.B1]
+type = "beam"
+length = 2.0
+elements = 6
+area = {A}
+iy = {IY}
+iz = {IZ}
+torsion_constant = {J}
+youngs_modulus = {E}
+poisson_ratio = {NU}
+density = {RHO}
+
+[joints.root]
+type = "fixed"
+parent = "base"
+child = "B1"
+
+[joints.elbow]
+type = "fixed"
+parent = "B1"
+child = "B2"
+at = [2.0, 0.1, 0.0]
+{B2_BEAM}
+[point_masses.payload]
+body = "B2"
+at = [1.5, -0.1, 0.0]
+mass = 3.0
+inertia = [0.02, 0.03, 0.04]
+
+[points.tip]
+body = "B2"
+at = [1.5, -0.1, 0.0]
+"""
+
+
+def test_offsets_equal_toml_rigid_arms(tmp_path):
+    """Bar offsets WA, WB (OFFT blank: the grids' displacement system, basic): a deck of two
+    chains, the second starting 0.1 m off the first's tip grid (WA of its first CBAR) and
+    ending 0.1 m off a tip grid with a CONM2 (WB of its last), coupled mass; against the TOML
+    model of the same structure, a fixed joint 0.1 m off the first beam's tip (a rigid arm
+    to its nearest node) and a point mass 0.1 m off the second's tip (the same). Compared:
+    every frequency and each mode's displacement of the tip grid. Bound 1e-9 (the issue asks
+    1e-8; 1.4e-10 seen), the round-off of the lowest eigenvalues as in
+    test_cbar_deck_equals_toml_beams."""
+    cards = [card("PARAM", "COUPMASS", 1)] + chain_cards(1, 0.0, 2.0, 6)
+    cards += [card("GRID", 20 + i, None, 2.0 + 0.3 * i, 0.1, 0.0) for i in range(1, 5)]
+    cards += [card("GRID", 30, None, 3.5, 0.0, 0.0)]
+    v = (0.0, 1.0, 0.0)
+    cards += [card("CBAR", 20, 1, 7, 21, *v, None, None, None, 0.0, 0.1, 0.0)]
+    cards += [card("CBAR", 20 + i, 1, 20 + i, 21 + i, *v) for i in range(1, 4)]
+    cards += [card("CBAR", 24, 1, 24, 30, *v, None, None, None, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0)]
+    cards += [card("PBAR", 1, 1, A, IZ, IY, J), card("MAT1", 1, E, None, NU, RHO),
+              card("CONM2", 90, 30, None, 3.0, 0.0, 0.0, 0.0, None, 0.02, 0.0, 0.03, 0.0,
+                   0.0, 0.04)]
+    write_deck(tmp_path / "b.bdf", cards)
+    deck = clamped_deck_scenario(tmp_path)
+    deck.write_text(deck.read_text() + '\n[points.tip]\nbody = "B"\ngrid = 30\n')
+    toml = tmp_path / "toml.toml"
+    toml.write_text(OFFSET_TOML)
+    sa, asma, ma = modes(toml, 12, ())
+    sb, asmb, mb = modes(deck, 12, ())
+    worst = rel(mb.frequencies_hz, ma.frequencies_hz)
+    ua = point_map(sa, asma, "tip")[:3] @ ma.shapes
+    ub = point_map(sb, asmb, "tip")[:3] @ mb.shapes
+    s = np.sign(np.sum(ua * ub, axis=0))
+    worst = max(worst, float(np.abs(ub * s - ua).max() / np.abs(ua).max()))
+    print(f"offset deck against the TOML rigid arms: {worst:.2e}")
+    assert worst < 1e-9
+
+
+def pinned_triangle(path: Path, pins: bool) -> Path:
+    """A clamped triangle frame in the x-y plane, lumped mass: a chain 1-2-3 along x, a bar
+    3-6 along y and a diagonal 6 -> 1. With ``pins`` the diagonal's end A (at the clamped
+    grid 1) is released in all rotations (PA = 456) and its end B (at 6) about z (PB = 6);
+    without, the same releases are made by coincident grids 11 and 61 tied to 1 and 6 by
+    RBE2s in CM 123 and 12345 (the diagonal's orientation vector is in the plane, so its
+    element z is the basic z)."""
+    path.mkdir()
+    cards = chain_cards(1, 0.0, 1.0, 2) + [card("GRID", 6, None, 1.0, 0.5, 0.0),
+                                           card("CBAR", 3, 1, 3, 6, 1.0, 0.0, 0.0)]
+    if pins:
+        cards += [card("CBAR", 4, 1, 1, 6, 0.0, 1.0, 0.0, None, 456, 6)]
+    else:
+        cards += [card("GRID", 11, None, 0.0, 0.0, 0.0), card("GRID", 61, None, 1.0, 0.5, 0.0),
+                  card("RBE2", 80, 1, 123, 11), card("RBE2", 81, 6, 12345, 61),
+                  card("CBAR", 4, 1, 11, 61, 0.0, 1.0, 0.0)]
+    cards += [card("PBAR", 1, 1, A, IZ, IY, J), card("MAT1", 1, E, None, NU, RHO),
+              card("CONM2", 90, 6, None, 2.0)]
+    write_deck(path / "b.bdf", cards)
+    return clamped_deck_scenario(path)
+
+
+def test_pin_flags_equal_released_dofs(tmp_path):
+    """Pin flags PA, PB on a lumped triangle frame against the same frame with the releases
+    made by coincident grids and RBE2s (an RBE2 leaves its dependent free in the components
+    it does not list: test_rbe2_celas_hinge_equals_an_elastic_joint holds that against a
+    TOML joint): every frequency (the translations of grids 2, 3 and 6). The pins matter:
+    without them the frame is more than 1 % stiffer. Bound 5e-12: two condensations of the
+    same massless rotations, the element's and the body's (6e-13 seen)."""
+    a = modes(pinned_triangle(tmp_path / "pins", True), 9)[2].omega
+    b = modes(pinned_triangle(tmp_path / "rbe2", False), 9)[2].omega
+    d = rel(a, b)
+    print(f"pinned triangle against RBE2 releases: {d:.2e}")
+    assert d < 5e-12
+    (tmp_path / "plain").mkdir()
+    text = (tmp_path / "pins" / "b.bdf").read_text()
+    assert "\n,456,6\n" in text
+    text = text.replace("\n,456,6\n", "\n")
+    (tmp_path / "plain" / "b.bdf").write_text(text)
+    c = modes(clamped_deck_scenario(tmp_path / "plain"), 9)[2].omega
+    print(f"the same triangle without pins: {rel(c, b):.2e}")
+    assert rel(c, b) > 0.01
