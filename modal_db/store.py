@@ -36,11 +36,9 @@ closed, and the error is marked ``unclean`` for the command line.
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import json
 import os
-import re
 import shutil
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -50,8 +48,9 @@ import h5py
 import numpy as np
 
 from . import faults
-from .errors import DatabaseError, StorageError
+from .errors import DatabaseError
 from .grid import DatabaseSpec, RefineSpec, TrackingSpec
+from .outputs import reserve, storage_error
 
 FORMAT = "flexslew-modal-db"
 SCHEMA_VERSION = 1
@@ -183,9 +182,6 @@ def spec_from_json(text: str) -> DatabaseSpec:
 WRITE_SLACK = 64 * 1024
 #: What a failed database write leaves, said after its reason.
 KEPT = "; the points already complete are intact: free space and rerun to resume"
-#: Failures of a reservation that mean the write would fail too; others (a file system
-#: without fallocate) only mean nothing was reserved, and the write itself will tell.
-_NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
 
 
 class _File(h5py.File):
@@ -197,49 +193,6 @@ class _File(h5py.File):
     def close(self):
         if not self.abandoned:
             super().close()
-
-
-def _size(n: int) -> str:
-    return f"{n / 1024:.0f} kB" if n < 10 * 1024 ** 2 else f"{n / 1024 ** 2:.0f} MB"
-
-
-def _free(path: Path) -> int | None:
-    try:
-        st = os.statvfs(Path(path).parent)
-    except OSError:
-        return None
-    return st.f_bavail * st.f_frsize
-
-
-def storage_error(path, operation: str, exc: BaseException, need: int | None = None,
-                  unclean: bool = False, kept: str = KEPT) -> StorageError:
-    """The :class:`StorageError` of a failed write: the file, the operation, the reason
-    (``errno`` from an ``OSError``, or from the text of an HDF5 error), the room it needed
-    if the disk is full, and ``kept``, what the failure leaves."""
-    code = exc.errno if isinstance(exc, OSError) and exc.errno else None
-    if code is None:
-        found = re.search(r"errno = (\d+)", str(exc))
-        code = int(found.group(1)) if found else None
-    if code is None:
-        reason = (str(exc).split("(")[0].strip() or type(exc).__name__)[:80]
-    else:
-        reason = os.strerror(code)[0].lower() + os.strerror(code)[1:]
-    if code in (errno.ENOSPC, errno.EDQUOT) and need:
-        free = _free(path)
-        reason += f" (needs about {_size(need)}" + (
-            f", {_size(free)} free)" if free is not None else ")")
-    return StorageError(path, operation, reason + kept, code, unclean)
-
-
-def reserve(fd: int, path, start: int, need: int, operation: str, kept: str = KEPT) -> None:
-    """Allocate the bytes of the open file ``fd`` up to ``start + need`` on its file system
-    (what it holds, and ``need`` more), or raise :class:`StorageError` (no space) before
-    anything is written."""
-    try:
-        os.posix_fallocate(fd, 0, start + need)
-    except OSError as exc:
-        if exc.errno in _NO_ROOM:
-            raise storage_error(path, operation, exc, need, kept=kept) from None
 
 
 @contextmanager

@@ -1,0 +1,119 @@
+"""Output files that fail loudly and are put in place together.
+
+What a command writes (results, tables, plots, pages, exports) is first made in memory, then
+written under a temporary name in its own folder (``NAME.partial``), with its room reserved
+on the file system first (``posix_fallocate``), flushed and synced; only when every file of
+the set is written are they renamed to their names (a rename needs no space). A failure
+(ENOSPC, EIO) raises :class:`~modal_db.errors.StorageError` naming the file, the room it
+needed and what was free, removes the temporaries, and leaves every previous output as it
+was: no half-written file under a final name, no leftover ``.partial``.
+
+This module may not touch h5py (an HDF5 file is handed to it as the bytes of its image).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+from pathlib import Path
+
+from . import faults
+from .errors import StorageError
+
+#: Failures of a reservation that mean the write would fail too; others (a file system
+#: without fallocate) only mean nothing was reserved, and the write itself will tell.
+NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO)
+#: What a failed output write leaves, said after its reason.
+KEPT = "; the previous outputs are as they were"
+
+
+def size_text(n: int) -> str:
+    return f"{n / 1024:.0f} kB" if n < 10 * 1024 ** 2 else f"{n / 1024 ** 2:.0f} MB"
+
+
+def free_bytes(path) -> int | None:
+    """Bytes free for this user on the file system of ``path``'s folder, if known."""
+    try:
+        st = os.statvfs(Path(path).parent)
+    except OSError:
+        return None
+    return st.f_bavail * st.f_frsize
+
+
+def storage_error(path, operation: str, exc: BaseException, need: int | None = None,
+                  unclean: bool = False, kept: str = KEPT) -> StorageError:
+    """The :class:`StorageError` of a failed write: the file, the operation, the reason
+    (``errno`` from an ``OSError``, or from the text of an HDF5 error), the room it needed
+    if the disk is full, and ``kept``, what the failure leaves."""
+    code = exc.errno if isinstance(exc, OSError) and exc.errno else None
+    if code is None:
+        found = re.search(r"errno = (\d+)", str(exc))
+        code = int(found.group(1)) if found else None
+    if code is None:
+        reason = (str(exc).split("(")[0].strip() or type(exc).__name__)[:80]
+    else:
+        reason = os.strerror(code)[0].lower() + os.strerror(code)[1:]
+    if code in (errno.ENOSPC, errno.EDQUOT) and need:
+        free = free_bytes(path)
+        reason += f" (needs about {size_text(need)}" + (
+            f", {size_text(free)} free)" if free is not None else ")")
+    return StorageError(path, operation, reason + kept, code, unclean)
+
+
+def reserve(fd: int, path, start: int, need: int, operation: str, kept: str = KEPT) -> None:
+    """Allocate the bytes of the open file ``fd`` up to ``start + need`` on its file system
+    (what it holds, and ``need`` more), or raise :class:`StorageError` (no space) before
+    anything is written."""
+    try:
+        os.posix_fallocate(fd, 0, start + need)
+    except OSError as exc:
+        if exc.errno in NO_ROOM:
+            raise storage_error(path, operation, exc, need, kept=kept) from None
+
+
+class OutputSet:
+    """Files written under temporary names and renamed together when the block ends::
+
+        with OutputSet() as outs:
+            outs.write(folder / "a.csv", text.encode())
+            outs.write(folder / "a.png", png_bytes)
+        # both in place here; on any failure in the block, neither changed
+
+    A failed write raises :class:`StorageError`; any exception in the block removes the
+    temporaries written so far.
+    """
+
+    def __init__(self):
+        self._staged: list[tuple[Path, Path]] = []
+
+    def write(self, path: str | Path, data: bytes, what: str = "writing") -> Path:
+        """Write ``data`` to a temporary beside ``path`` (renamed at the end of the set)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".partial")
+        operation = f"{what} {path.name}"
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            faults.hit("write", path)
+            with open(tmp, "wb") as fh:
+                self._staged.append((tmp, path))
+                reserve(fh.fileno(), path, 0, len(data), operation)
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())  # on disk before the rename that makes it the output
+        except OSError as exc:
+            if isinstance(exc, StorageError):
+                raise
+            raise storage_error(path, operation, exc, len(data)) from None
+        return path
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if kind is not None:
+            for tmp, _ in self._staged:
+                tmp.unlink(missing_ok=True)
+            return
+        for tmp, path in self._staged:
+            os.replace(tmp, path)
