@@ -134,7 +134,8 @@ def run_command(args) -> int:
                           log=_say, warn=_warn).__enter__()
     try:
         r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
-                     live=live, engine_options=engine_options(scen, args))
+                     live=live, engine_options=engine_options(scen, args),
+                     tolerance=args.tolerance)
     except BaseException:
         if live is not None:
             live.close()
@@ -152,13 +153,7 @@ def run_command(args) -> int:
     for name, w, dw in zip(r.joints, np.degrees(rate), np.degrees(acc)):
         if w > 0:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")
-    if "error_estimate" in r.monitor:
-        est = r.monitor["error_estimate"]
-        # What the estimate covers, said where it is read: the model's omissions, not the
-        # grid, the modes kept or the FE mesh (README, "The error estimate").
-        print(f"  error estimate of what the model leaves out: {100 * est.max():.3g} % of the "
-              f"peak at most (tolerance {100 * r.slew.tolerance:g} %; not the grid, the modes "
-              "kept or the mesh; /monitor/error_estimate)")
+    _print_estimate(r)
     for w in filter(None, r.attrs["warnings"].split("\n")):
         print(f"  warning: {w}")
     print(f"results: {out}")
@@ -185,6 +180,22 @@ def run_command(args) -> int:
         finally:
             live.close()
     return 0
+
+
+def _print_estimate(r) -> None:
+    """The error estimate's line, saying what it covers where it is read: the model's
+    omissions and the grid's interpolation, not the modes kept or the FE mesh
+    (docs/slews-and-sweeps.md, "The error estimate"); and what a refinement added."""
+    if "error_estimate" in r.monitor:
+        est = r.monitor["error_estimate"]
+        grid = r.monitor.get("estimate_grid")
+        covers = (f"the grid's interpolation {100 * grid.max():.3g} % of it"
+                  if grid is not None else "not the grid: no grid axis of 3 values moves")
+        print(f"  error estimate: {100 * est.max():.3g} % of the peak at most (tolerance "
+              f"{100 * r.slew.tolerance:g} %; the model's omissions, the outputs' kinematics "
+              f"and {covers}; not the modes kept or the mesh; /monitor/error_estimate)")
+    if "refinement" in r.attrs:
+        print(f"  database refined along the slew: {r.attrs['refinement']}")
 
 
 def _positive(kind, zero: bool = False):
@@ -437,6 +448,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: automatic, stated)")
     r.add_argument("--fps", type=_positive(float, zero=True), default=30.0,
                    help="animation frame rate (default 30; 0: no animation)")
+    r.add_argument("--tolerance", type=float, metavar="T",
+                   help="refine the database along the slew until the grid part of the "
+                        "error estimate is below T (a fraction of the peak, e.g. 0.002); "
+                        "also the warning level ([slew] tolerance with refine = true)")
     r.set_defaults(func=_cmd_run)
     w = sub.add_parser("sweep", help="a trade study: the slew over many durations and "
                        "profiles from one database")

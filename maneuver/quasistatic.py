@@ -328,7 +328,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
     _indicators(mon, db, q, v, omega, table, refs)
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
-                    _warnings(mon, t, tolerance))
+                    estimate_warnings(mon, t, tolerance))
 
 
 def _march(db: Database, t: np.ndarray, step, eta: np.ndarray, deta: np.ndarray,
@@ -489,9 +489,14 @@ def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
         D += 2 q'_d Gamma_d,   K += q''_d Gamma_d + q'_d^2 (Gamma2_d + G_d Gamma_d),
 
     Gamma_d = Psi^T M dPsi/dq_d and Gamma2_d = Psi^T M d2Psi/dq_d^2 from the stored
-    overlaps (:func:`modal_db.database.basis_rates`), G_d Gamma_d the gyroscopic operator on
-    the basis' change within the tracked modes. (The products of two different grid
-    rates are not held.)"""
+    overlaps (:func:`modal_db.database.basis_rates`). The gyroscopic term acts on the whole
+    velocity of the field, Psi eta' + sum_d q'_d dPsi/dq_d eta, so every rate's G_i meets
+    every grid rate's basis motion: K += (sum_i q'_i G_i) q'_d Gamma_d, dPsi/dq_d taken in
+    the tracked span (Psi Gamma_d). That product of two different rates is what a slew
+    moving two joints at once needs (a joint that only turns the structure has Gamma = 0
+    but a gyroscopic G). Not held: Gamma2_de = Psi^T M d2Psi/dq_d dq_e for two different
+    grid axes (the stored overlaps give no cell diagonal), zero wherever one of the two
+    axes turns the structure rigidly."""
     w = data["omega"]
     D = np.einsum("tk,kl->tkl", 2 * zeta * w, np.eye(w.shape[1]))
     K = np.einsum("tk,kl->tkl", w * w, np.eye(w.shape[1]))
@@ -502,11 +507,12 @@ def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
     if load_values.shape[1]:
         K = K + np.einsum("tl,tlkm->tkm", load_values, data["load_stiffness"])
     if "basis_rate" in data:
+        G = np.einsum("ti,tikl->tkl", v, data["gyro"]) if v.shape[1] else 0.0  # sum_i q'_i G_i
         for d, col in grid_rates:
             g1, g2 = data["basis_rate"][:, d], data["basis_rate2"][:, d]
             rate, acc = v[:, col, None, None], a[:, col, None, None]
             D = D + 2 * rate * g1
-            K = K + acc * g1 + rate * rate * (g2 + data["gyro"][:, col] @ g1)
+            K = K + acc * g1 + rate * rate * g2 + rate * (G @ g1)
     return D, K
 
 
@@ -526,7 +532,15 @@ def _transfer(db: Database, C: np.ndarray, x: int, y: int, e: np.ndarray, de: np
     return ep, dep, float(e0 - e1), n0, max(n_max, n0)
 
 
-def _warnings(mon: dict, t: np.ndarray, tolerance: float) -> list[str]:
+#: The parts of the error estimate, with what each says in the warning.
+ESTIMATE_PARTS = (("estimate_inertial", "the inertial coupling the quasistatic model leaves out"),
+                  ("estimate_kinematics", "the geometric nonlinearity beyond the outputs' "
+                   "kinematics"),
+                  ("estimate_grid", "the database grid's interpolation (refine it: "
+                   "maneuver run --tolerance)"))
+
+
+def estimate_warnings(mon: dict, t: np.ndarray, tolerance: float) -> list[str]:
     """One line if the error estimate passes the tolerance: how large, from when, and
     which of its parts dominates."""
     est = mon.get("error_estimate")
@@ -535,9 +549,8 @@ def _warnings(mon: dict, t: np.ndarray, tolerance: float) -> list[str]:
     over = np.flatnonzero(est > tolerance)
     if not len(over):
         return []
-    part = max(("the inertial coupling the quasistatic model leaves out", "estimate_inertial"),
-               ("the geometric nonlinearity beyond the outputs' kinematics",
-                "estimate_kinematics"), key=lambda p: mon[p[1]].max())[0]
+    part = max((p for p in ESTIMATE_PARTS if p[0] in mon),
+               key=lambda p: mon[p[0]].max())[1]
     return [f"estimated error {100 * est.max():.3g} % of the peak exceeds the tolerance "
             f"{100 * tolerance:g} % from t = {t[over[0]]:.3g} s (mostly {part})"]
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -272,6 +272,7 @@ class _Plan:
     bm: object = None
     base_acc: np.ndarray | None = None
     base_rate: np.ndarray | None = None  # the base frame's angular velocity (nt, 3), own axes
+    grid_shares: dict | None = None  # grid axis -> its share of the grid estimate (refine)
 
     def resample(self, t: np.ndarray) -> None:
         """Move everything sampled on the grid to new samples t."""
@@ -304,7 +305,7 @@ class _Motion:
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
              log=None, fps: float | None = 30.0, scale: float | None = None,
              live=None, engine_options: dict | None = None,
-             slew: Slew | None = None) -> SlewResults:
+             slew: Slew | None = None, tolerance: float | None = None) -> SlewResults:
     """Simulate the scenario's slew; see the module docstring. With ``fps``, the results carry
     the viewer's frames of the deforming structure at that rate (system modes need the
     database's node shapes, ``[database] node_shapes = true``; without them, no frames).
@@ -312,13 +313,17 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     integrating. ``engine_options``: ``split`` and ``step`` overrides of the Exudyn model
     (:func:`maneuver.exudyn_engine.choose_settings`). ``log``: where the progress lines go
     (the command layer passes a printer); None: nowhere. ``slew``: run this slew instead of
-    the scenario's ``[slew]`` (a sweep checking one of its family)."""
+    the scenario's ``[slew]`` (a sweep checking one of its family). ``tolerance``: the
+    ``[slew] tolerance`` with ``refine = true`` (the database refined along the slew until
+    the grid part of the estimate meets it), overriding the file's."""
     if log is None:
         def log(msg: str) -> None:
             pass
-    plan = _plan(scen, method, db_path, log, fps, engine_options, slew)
+    plan = _plan(scen, method, db_path, log, fps, engine_options, slew, tolerance)
     if method == "system-modes":
         m = _system_modes(plan, log, fps, scale, live)
+        if plan.slew.refine:
+            plan, m = _refined(plan, m, log, fps, scale, live, engine_options)
     elif method == "exudyn":
         m = _exudyn(plan, fps, scale)
     else:
@@ -327,7 +332,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
 
 
 def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
-          given: Slew | None = None) -> _Plan:
+          given: Slew | None = None, tolerance: float | None = None) -> _Plan:
     """Validate, build the structure, choose the time grid (and open the database or set up
     the engine), and sample the rigid motion on it."""
     from modal_db import __version__
@@ -336,6 +341,15 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
 
     st = build_structure(scen)
     slew = parse_slew(scen, st) if given is None else given
+    if tolerance is not None:
+        if not (math.isfinite(tolerance) and 0.0 < tolerance < 1.0):
+            raise ScenarioError(scen.path, "--tolerance", "a fraction of the peak in (0, 1), "
+                                "e.g. 0.002", tolerance)
+        if method != "system-modes" or slew.transfer == "project":
+            raise ScenarioError(scen.path, "--tolerance", "--method system-modes with "
+                                "transfer = \"interpolate\" (it refines the database)",
+                                method if method != "system-modes" else slew.transfer)
+        slew = replace(slew, tolerance=tolerance, refine=True)
     loads = slew_loads(scen, slew)
     rd = Reader(scen.path)
     st_hash = _structure_hash(st)
@@ -436,7 +450,7 @@ def _engine_grid(st, slew: Slew, t: np.ndarray, engine_options, log, attrs: dict
 
 
 def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
-    """The system-modes integrator on the database (issue 5)."""
+    """The system-modes integrator on the database, with the grid part of its estimate."""
     from modal_db.database import interpolate_node_shapes, node_shapes
 
     from .quasistatic import integrate_system_modes
@@ -465,19 +479,23 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                 live.show(q[i], u_i, float(t[i]))
     points = tuple(pt.name for pt in p.scen.points)
     # The stored points' body rotations at the grid points and along the slew: the point
-    # maps are carried in body axes, so that a joint's rigid rotation is exact (issue 12).
+    # maps are carried in body axes, so that a joint's rigid rotation is exact.
     fids = [p.st.tree.point_frames[name] for name in db.point_names]
-    body_frames = (frame_placements(p.st.tree, db.q, fids)[1],
-                   frame_placements(p.st.tree, q, fids)[1])
-    run = integrate_system_modes(db, t, q, p.v, p.a, values, p.slew.damping_ratio, points,
-                                 transfer=p.slew.transfer, on_step=stream,
-                                 base_acc=p.base_acc, base_rate=p.base_rate,
-                                 frames=body_frames,
-                                 a_left=p.slew.left_accelerations(t, p.a), load_left=left,
-                                 orthonormal=ortho, complete=p.slew.model == "complete",
-                                 second_order=p.slew.kinematics == "second-order",
-                                 tolerance=p.slew.tolerance,
-                                 cubic=cubic)
+    along = frame_placements(p.st.tree, q, fids)[1]
+    a_left = p.slew.left_accelerations(t, p.a)
+
+    def integrate(on, on_step=None):
+        return integrate_system_modes(on, t, q, p.v, p.a, values, p.slew.damping_ratio,
+                                      points, transfer=p.slew.transfer, on_step=on_step,
+                                      base_acc=p.base_acc, base_rate=p.base_rate,
+                                      frames=(frame_placements(p.st.tree, on.q, fids)[1],
+                                              along),
+                                      a_left=a_left, load_left=left, orthonormal=ortho,
+                                      complete=p.slew.model == "complete",
+                                      second_order=p.slew.kinematics == "second-order",
+                                      tolerance=p.slew.tolerance, cubic=cubic)
+    run = integrate(db, stream)
+    run = _with_grid_part(run, db, q, integrate, p)
     frames = None
     if len(p.keep):
         try:
@@ -491,6 +509,83 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
             frames = _frames(p.scen, p.st, t, q, rows, p.keep, p.method, fps, scale)
     return _Motion(run.elastic, run.elastic_torque, run.eta, run.monitor,
                    np.array(run.switches, float).reshape(-1, 5), run.warnings, frames)
+
+
+#: Refinement rounds a slew may add to its database (each halves the intervals it picks).
+REFINE_ROUNDS = 4
+
+
+def _refined(plan: _Plan, m: _Motion, log, fps, scale, live, engine_options
+             ) -> tuple[_Plan, _Motion]:
+    """Refine the database along the slew until the grid part of the estimate meets the
+    tolerance (:mod:`maneuver.grid_error`), at most :data:`REFINE_ROUNDS` rounds: each
+    round bisects, on the axes holding at least a quarter of the largest axis' share, the
+    intervals the slew passes through that :func:`~maneuver.grid_error.intervals_for`
+    picks, by the database builder's own refinement (resumable, bitwise). A database that
+    already meets it is not touched. The run's attrs say what was added."""
+    from modal_db.build import build_database
+
+    from . import grid_error as ge
+
+    added: dict[str, list] = {}
+    n0 = int(np.prod(plan.db.shape))
+    for _ in range(REFINE_ROUNDS):
+        est = m.monitor.get("estimate_grid")
+        if est is None or est.max() <= plan.slew.tolerance or not plan.grid_shares:
+            break
+        shares = plan.grid_shares
+        top = max(shares.values())
+        ivs = [iv for d, x in shares.items() if x >= 0.25 * top
+               for iv in ge.intervals_for(plan.db, plan.q, d)]
+        if not ivs:
+            break
+        log(f"refining {plan.db.path} along the slew: grid estimate "
+            f"{100 * est.max():.3g} % > {100 * plan.slew.tolerance:g} %")
+        report = build_database(plan.scen.path, plan.db.path, progress=False,
+                                bisect=tuple(ivs))
+        if not report.rounds:
+            break  # every picked interval is at the refinement floor
+        for iv in report.rounds[-1].intervals:
+            added.setdefault(iv.joint, []).append((iv.lo, iv.hi))
+        plan = _plan(plan.scen, plan.method, str(plan.db.path), log, fps, engine_options,
+                     plan.slew)
+        m = _system_modes(plan, log, fps, scale, live)
+    n1 = int(np.prod(plan.db.shape))
+    plan.attrs["refinement"] = (f"{n1 - n0} points added ({n0} -> {n1}): "
+                                + ge.describe_points(added)) if added else \
+        "none needed" if m.monitor.get("estimate_grid", np.zeros(1)).max() <= \
+        plan.slew.tolerance else "none possible"
+    return plan, m
+
+
+def _with_grid_part(run, db, q: np.ndarray, integrate, p: _Plan):
+    """The run with the grid part of its error estimate (:mod:`maneuver.grid_error`) in
+    its monitor (``estimate_grid``, added to ``error_estimate``) and warnings; the
+    per-axis shares too when the slew refines (``grid_shares``: axis -> fraction).
+    Without a grid axis the slew moves along (of >= 3 values) there is no grid part."""
+    from . import grid_error as ge
+    from .quasistatic import estimate_warnings
+
+    axes = ge.moving_axes(db, q)
+    if not axes or not run.elastic:
+        p.attrs["grid_estimate"] = "none: the slew moves along no grid axis of 3 values"
+        return run
+    c1 = ge.coarse(db, axes)
+    r1 = integrate(c1).elastic
+    again = ge.moving_axes(c1, q)
+    r2 = integrate(ge.coarse(c1, again)).elastic if again == axes else None
+    est, ratio = ge.grid_estimate(run.elastic, r1, r2)
+    p.attrs["grid_estimate"] = (f"two levels, order 2^p = {ratio:.3g} measured" if r2 is not None
+                                else f"one coarser level, order 2^p = {ratio:g} assumed")
+    mon = dict(run.monitor)
+    mon["estimate_grid"] = est
+    mon["error_estimate"] = mon.get("error_estimate", np.zeros_like(est)) + est
+    if p.slew.refine and len(axes) > 1:
+        per_axis = {d: integrate(ge.coarse(db, (d,))).elastic for d in axes}
+        p.grid_shares = ge.axis_shares(run.elastic, per_axis, ratio)
+    elif p.slew.refine:
+        p.grid_shares = {axes[0]: float(est.max())}
+    return replace(run, monitor=mon, warnings=estimate_warnings(mon, p.t, p.slew.tolerance))
 
 
 def _exudyn(p: _Plan, fps, scale) -> _Motion:

@@ -302,6 +302,8 @@ class Slew:
     kinematics: str = "second-order"
     tolerance: float = 0.01
     interpolation: str = "cubic"
+    refine: bool = False  # refine the database along the slew until its grid part meets
+    #                       the tolerance (maneuver.grid_error)
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -408,7 +410,8 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
     rd.known(t, "slew", ("duration", "joints", "loads", "damping_ratio", "transfer", "limits",
-                         "basis", "model", "kinematics", "tolerance", "interpolation"))
+                         "basis", "model", "kinematics", "tolerance", "interpolation",
+                         "refine"))
     duration = _duration(rd, t, "slew")
     loads = t.get("loads", [])
     if not isinstance(loads, list) or any(not isinstance(n, str) for n in loads):
@@ -463,8 +466,12 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             q, t0 = new[-1].q1, new[-1].t0 + new[-1].T
             w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
+    refine = rd.boolean(t, "refine", "slew", default=False)
+    if refine and transfer == "project":
+        raise rd.fail("slew.refine", "false with transfer = \"project\" (the grid estimate "
+                      "that drives the refinement interpolates)", refine)
     slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis, model,
-                kinematics, tolerance, interpolation)
+                kinematics, tolerance, interpolation, refine)
     if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
         if structure is None:
             from modal_db.structure import build_structure

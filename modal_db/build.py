@@ -319,7 +319,8 @@ class _Context:
 
 def build_database(scenario_path: str | Path, out: str | Path | None = None,
                    workers: int | None = None, scheduler: str | None = None,
-                   progress: bool = True, notes=None) -> BuildReport:
+                   progress: bool = True, notes=None,
+                   bisect: tuple[Interval, ...] = ()) -> BuildReport:
     """Compute (or complete) the modal database of a scenario's ``[database]`` grid.
 
     With ``[database.refine]``, each complete level is checked (:mod:`modal_db.refine`) and,
@@ -343,6 +344,10 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
     notes
         Called with each line of :func:`modal_db.scenario.scenario_notes` (what a deck held
         and the model ignores), if given.
+    bisect
+        Intervals of the grid axes to bisect once the database is complete: one more
+        refinement round, by the same machinery (resumable, bitwise), whatever
+        ``[database.refine]`` says (a slew's refinement, :mod:`maneuver.grid_error`).
     """
     t_start = time.perf_counter()
     scen = load_scenario(scenario_path)
@@ -393,6 +398,15 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
             # Points "already there" are those found at the start; copies do not count.
             totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
                       totals[3] + counts[3], counts[4]]
+        if bisect and totals[4]:
+            new, split, _ = refine_axes(level, list(bisect))
+            if split:
+                with open_file(out) as f:
+                    rnd = RefineRound(len(_rounds(f)) + 1, tuple(split))
+                level, counts = _build_round(out, ctx, level, new, rnd, executor)
+                rounds.append(rnd)
+                totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
+                          totals[3] + counts[3], counts[4]]
     except BaseException as exc:
         # Not after a failure inside HDF5: the library still holds the file it could not
         # close, and must not open it again.

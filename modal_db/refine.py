@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .grid import DatabaseSpec
+from .grid import DatabaseSpec, RefineSpec
 
 
 @dataclass(frozen=True)
@@ -148,7 +148,9 @@ def refine_axes(spec: DatabaseSpec, intervals: list[Interval]
     split : the intervals bisected
     unresolved : the intervals too narrow to bisect (narrower than ``2 min_step_deg``)
     """
-    min_step = math.radians(spec.refine.min_step_deg)
+    # Without [database.refine] (a slew's own refinement), RefineSpec's default floor.
+    min_step = math.radians(spec.refine.min_step_deg if spec.refine is not None
+                            else RefineSpec().min_step_deg)
     axes = [list(a) for a in spec.axes]
     split, unresolved = [], []
     for iv in intervals:
