@@ -512,7 +512,7 @@ def _stations_equal(card: str, pid: int, where, *arrays) -> None:
 
 
 def _property(model, card: str, eid: int, pid, where):
-    """(kind, E, G, A, I1, I2, J, rho, nsm, k1, k2) of an element's property, file units."""
+    """(E, G, A, I1, I2, J, rho, nsm, k1, k2, nsi) of an element's property, file units."""
     kinds = {"CBAR": ("PBAR", "PBARL"), "CBEAM": ("PBEAM", "PBEAML"), "CROD": ("PROD",)}
     if pid not in model.properties or model.properties[pid].type not in kinds[card]:
         raise DeckError(where(card, eid), f"{card} {eid}", "PID: a "
@@ -520,6 +520,7 @@ def _property(model, card: str, eid: int, pid, where):
     prop = model.properties[pid]
     ptype = prop.type
     k1 = k2 = None
+    nsi = 0.0
     if ptype == "PBAR":
         if abs(prop.i12) > 0:
             raise DeckError(where(ptype, pid), f"{ptype} {pid}", "I12 = 0 (the element axes "
@@ -534,15 +535,21 @@ def _property(model, card: str, eid: int, pid, where):
         if np.any(np.abs(prop.i12) > 0):
             raise DeckError(where(ptype, pid), f"{ptype} {pid}", "I12 = 0 (the element axes "
                             "principal)", float(np.max(np.abs(prop.i12))))
-        extra = {"S1": prop.s1, "S2": prop.s2, "NSI(A)": prop.nsia, "NSI(B)": prop.nsib,
-                 "CW(A)": prop.cwa, "CW(B)": prop.cwb, "M1(A)": prop.m1a, "M2(A)": prop.m2a,
+        if prop.nsib != prop.nsia:
+            raise DeckError(where(ptype, pid), f"{ptype} {pid}", "NSI(B) blank or NSI(A) (a "
+                            "prismatic beam)", [prop.nsia, prop.nsib])
+        # NSI: the nonstructural mass moment of inertia per unit length about the NSM's
+        # centre (QRG, PBEAM, NSI), here on the axis (M1, M2 = 0): torsional inertia.
+        nsi = float(prop.nsia or 0.0)
+        extra = {"S1": prop.s1, "S2": prop.s2, "CW(A)": prop.cwa, "CW(B)": prop.cwb,
+                 "M1(A)": prop.m1a, "M2(A)": prop.m2a,
                  "M1(B)": prop.m1b, "M2(B)": prop.m2b, "N1(A)": prop.n1a, "N2(A)": prop.n2a,
                  "N1(B)": prop.n1b, "N2(B)": prop.n2b}
         for key, v in extra.items():
             if v not in (None, 0.0):
                 raise DeckError(where(ptype, pid), f"{ptype} {pid}", f"{key} blank or 0 "
-                                "(shear relief, nonstructural inertia, warping and offsets of "
-                                "the mass and neutral axes are not supported)", v)
+                                "(shear relief, warping and offsets of the nonstructural mass "
+                                "and neutral axes are not supported)", v)
         A, I1, I2, J, nsm = (float(np.atleast_1d(v)[0]) for v in
                              (prop.A, prop.i1, prop.i2, prop.j, prop.nsm))
         # Blank K1, K2: 1.0, a Timoshenko beam; 0.0: no shear flexibility (Nastran QRG,
@@ -568,7 +575,8 @@ def _property(model, card: str, eid: int, pid, where):
     elif J < 0:
         raise DeckError(where(ptype, pid), f"{ptype} {pid}", "J: a non-negative torsion "
                         "constant", J)
-    return E, G, float(A), float(I1), float(I2), float(J), rho, float(nsm or 0.0), k1, k2
+    return (E, G, float(A), float(I1), float(I2), float(J), rho, float(nsm or 0.0), k1, k2,
+            nsi)
 
 
 def _bar_ends(e, card: str, eid: int, where, coupled: bool, units: UnitSystem
@@ -621,12 +629,13 @@ def _element(model, e, grid, where, positions: np.ndarray, units: UnitSystem, wt
         E, G, rho = _material(model, where, card, eid, e.mid, bending=False)
         if not (e.A is not None and e.A > 0):
             raise DeckError(where(card, eid), f"{card} {eid}", "A: a positive area", e.A)
-        A, I1, I2, J, nsm, k1, k2 = e.A, 0.0, 0.0, e.j or 0.0, e.nsm or 0.0, None, None
+        A, I1, I2, J, nsm, k1, k2, nsi = (e.A, 0.0, 0.0, e.j or 0.0, e.nsm or 0.0, None,
+                                          None, 0.0)
     else:
         na, nb = (e.ga, e.gb) if card in ("CBAR", "CBEAM") else tuple(e.nodes)
         a = grid(card, eid, "GA" if card != "CROD" else "G1", na)
         b = grid(card, eid, "GB" if card != "CROD" else "G2", nb)
-        E, G, A, I1, I2, J, rho, nsm, k1, k2 = _property(model, "CROD" if card == "CROD"
+        E, G, A, I1, I2, J, rho, nsm, k1, k2, nsi = _property(model, "CROD" if card == "CROD"
                                                          else card, eid, e.pid, where)
     wa = wb = np.zeros(3)
     pins: tuple[tuple[int, ...], tuple[int, ...]] = ((), ())
@@ -653,7 +662,8 @@ def _element(model, e, grid, where, positions: np.ndarray, units: UnitSystem, wt
         nodes=(a, b), y_axis=tuple(float(v) for v in y),
         E=E * units.stress, G=G * units.stress, A=A * L**2, I1=I1 * L**4, I2=I2 * L**4,
         J=J * L**4, rho=rho * units.density * wtmass, nsm=nsm * mass_unit / L, k1=k1, k2=k2,
-        offsets=(tuple(float(v) for v in wa), tuple(float(v) for v in wb)), pins=pins)
+        offsets=(tuple(float(v) for v in wa), tuple(float(v) for v in wb)), pins=pins,
+        nsi=nsi * mass_unit * L)
 
 
 def _orientation(e, card: str, eid: int, grid, where, positions: np.ndarray, a: int,

@@ -10,16 +10,16 @@ Element matrices, element axes (x from GA to GB, y from the orientation vector):
 * **mass**, with m' = rho A + NSM per length, following Nastran (QRG, PARAM,COUPMASS):
 
   - lumped (Nastran's default): m' L / 2 on the three translations of each end; a CBEAM's
-    also the torsional inertia rho (I1 + I2) L / 2 on the twist of each end, a CBAR's and a
-    rod's nothing on the rotations (as a real MSC Nastran SOL 103 run of CBARs and a CBEAM
-    shows: its torsion mode is the CBEAM's lumped torsional inertia). The polar moment I1 +
-    I2, not J, is the section's rotary inertia about its axis (they are equal on the round
-    sections of that run). The massless rotations (all of a CBAR grid's, a CBEAM's bending
+    also the torsional inertia (rho (I1 + I2) + NSI) L / 2 on the twist of each end, a
+    CBAR's and a rod's nothing on the rotations (as a real MSC Nastran SOL 103 run of CBARs
+    and a CBEAM shows: its torsion mode is the CBEAM's lumped torsional inertia). The polar
+    moment I1 + I2, not J, is the section's rotary inertia about its axis (they are equal on
+    the round sections of that run). The massless rotations (all of a CBAR grid's, a CBEAM's bending
     rotations) are condensed statically (:func:`modal_db.constraints.condensed`);
   - coupled (PARAM,COUPMASS > 0): bars and beams take the consistent mass of the cubic
     bending and linear axial shapes (:func:`modal_db.beams.frame_element_matrices` without
-    rotary inertia), with the torsional inertia rho (I1 + I2) L / 6 [[2, 1], [1, 2]] of the
-    structural mass (NSM adds no inertia about the axis); rods the consistent mass of linear
+    rotary inertia), with the torsional inertia (rho (I1 + I2) + NSI) L / 6 [[2, 1], [1, 2]]
+    (NSM adds no inertia about the axis; a PBEAM's NSI does); rods the consistent mass of linear
     shapes in all three translations, m' L / 6 [[2, 1], [1, 2]] (Cook et al., Concepts and
     Applications of FEA, 4th ed., Sec. 11.3), and no torsional inertia.
 
@@ -68,9 +68,11 @@ def deck_element_matrices(spec: NastranSpec, lengths: np.ndarray
         return k, m, kg
     L = np.asarray(lengths, float)
     get = {f: np.array([getattr(x, f) for x in els], dtype=float)
-           for f in ("E", "G", "A", "I1", "I2", "J", "rho", "nsm")}
+           for f in ("E", "G", "A", "I1", "I2", "J", "rho", "nsm", "nsi")}
     bar = np.array([x.kind == "bar" for x in els])
     mprime = get["rho"] * get["A"] + get["nsm"]
+    # Rotary inertia about the axis per length: the polar moment's and a PBEAM's NSI.
+    torsion = get["rho"] * (get["I1"] + get["I2"]) + get["nsi"]
 
     # Stiffness, bars: plane 1 (Iz of modal_db.beams = I1; DOFs v, theta_z) with K1, plane 2
     # (Iy = I2; w, theta_y) with K2, from two evaluations of the frame element.
@@ -97,7 +99,7 @@ def deck_element_matrices(spec: NastranSpec, lengths: np.ndarray
     # Mass.
     if spec.coupled_mass:
         mb = m_frame.copy()
-        rt = get["rho"] * (get["I1"] + get["I2"]) * L / 6.0
+        rt = torsion * L / 6.0
         mb[:, 3, 3] = mb[:, 9, 9] = 2.0 * rt
         mb[:, 3, 9] = mb[:, 9, 3] = rt
         m[bar] = mb[bar]
@@ -112,7 +114,7 @@ def deck_element_matrices(spec: NastranSpec, lengths: np.ndarray
         # A CBEAM's lumped mass carries its torsional inertia, half at each end; a CBAR's
         # does not (see the module docstring).
         beam = np.array([x.card == "CBEAM" for x in els])
-        rt = get["rho"] * (get["I1"] + get["I2"]) * L / 2.0
+        rt = torsion * L / 2.0
         m[beam, 3, 3] = m[beam, 9, 9] = rt[beam]
 
     # Geometric stiffness per unit tension.

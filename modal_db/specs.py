@@ -71,7 +71,8 @@ class DeckElement:
     about element z), ``I2`` in plane 2. ``k1``, ``k2`` are the shear area factors of planes
     1 and 2, None for no shear flexibility. ``nsm`` is the nonstructural mass, kg/m.
     ``offsets`` are the bar's ends from GA and GB (WA, WB; m, body axes), rigid arms;
-    ``pins`` the DOFs released at each end (PA, PB; 0-5, element axes).
+    ``pins`` the DOFs released at each end (PA, PB; 0-5, element axes). ``nsi`` is the
+    nonstructural mass moment of inertia about the axis, kg m (PBEAM NSI).
     """
 
     card: str
@@ -92,6 +93,7 @@ class DeckElement:
     offsets: tuple[tuple[float, float, float], tuple[float, float, float]] = (
         (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     pins: tuple[tuple[int, ...], tuple[int, ...]] = ((), ())
+    nsi: float = 0.0
 
 
 @dataclass(frozen=True)

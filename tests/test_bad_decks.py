@@ -209,6 +209,13 @@ DECK_CASES = {
     "a tapered PBEAM": (lambda s, d, i: (s, edit(d, "CBAR,2,1,", "CBEAM,2,6,"), i + card(
         "PBEAM", 6, 1, 0.6, 0.07, 0.12, 0.0, 0.15, 0.0, *([None] * 8), "YES", 1.0, 0.3, 0.07,
         0.12, 0.0, 0.15)), "props.bdf", "PBEAM 6"),
+    "a PBEAM whose NSI tapers": (lambda s, d, i: (s, edit(d, "CBAR,2,1,", "CBEAM,2,6,"), i + card(
+        "PBEAM", 6, 1, 0.6, 0.07, 0.12, 0.0, 0.15, 0.0, *([None] * 8), None, None, None, None,
+        0.01, 0.02)), "props.bdf", "PBEAM 6"),
+    "a PBEAM nonstructural mass off the axis": (lambda s, d, i: (s, edit(
+        d, "CBAR,2,1,", "CBEAM,2,6,"), i + card(
+        "PBEAM", 6, 1, 0.6, 0.07, 0.12, 0.0, 0.15, 0.0, *([None] * 8), *([None] * 8), 0.1)),
+        "props.bdf", "PBEAM 6"),
     "executive control without BEGIN BULK": (lambda s, d, i: (s, edit(d, "BEGIN BULK\n", ""),
                                                               i),
                                              "b2.bdf", "BEGIN BULK"),

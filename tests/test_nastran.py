@@ -324,30 +324,43 @@ def test_lumped_axial_chain_closed_form(tmp_path):
     assert asm.n == 3 * n
 
 
-@pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (1.0, 1.0, 1.0)])
-def test_lumped_cbeam_torsion_chain_closed_form(tmp_path, direction):
-    """Nastran's lumped CBEAM mass carries the torsional inertia rho (I1 + I2) h / 2 at each
-    end: a clamped chain of n CBEAMs twists as n springs G J / h and inertias rho (I1 + I2) h,
-    half at the tip, omega_j = 2 sqrt(k / m) sin((2j - 1) pi / (4 n)) (as the axial chain).
-    J is made small so that the three lowest modes are torsion. Along x the bending
-    rotations are massless coordinates; along the diagonal every rotation has mass, of rank
-    one, which the condensation takes along its principal axes. Bound 1e-12: the twist is
-    apart from the condensed bending rotations, round-off remains (3e-13 seen)."""
+@pytest.mark.parametrize("direction, nsi, coupled", [
+    ((1.0, 0.0, 0.0), 0.0, False), ((1.0, 1.0, 1.0), 0.0, False),
+    ((1.0, 0.0, 0.0), 3e-3, False), ((1.0, 1.0, 1.0), 3e-3, True)])
+def test_cbeam_torsion_chain_closed_form(tmp_path, direction, nsi, coupled):
+    """A clamped chain of n CBEAMs twists as n springs k = G J / h with the torsional inertia
+    i h per element, i = rho (I1 + I2) + NSI (the PBEAM's nonstructural inertia). Nastran's
+    lumped mass puts i h / 2 at each end (a CBAR's nothing): omega_j = 2 sqrt(k / (i h))
+    sin((2j - 1) pi / (4 n)), as the axial chain. The coupled mass is i h / 6 [[2, 1], [1,
+    2]]: omega_j^2 = 6 k / (i h) (1 - cos t_j) / (2 + cos t_j), t_j = (2j - 1) pi / (2 n) (the
+    chain's sine modes, the free end the mirror of a chain of 2 n). J is made small so that
+    the three lowest modes are torsion. Along x the lumped bending rotations are massless
+    coordinates; along the diagonal every rotation has mass, of rank one, which the
+    condensation takes along its principal axes. Bound 5e-12: the twist is apart from the
+    bending rotations, round-off remains (1.5e-12 seen, coupled along the diagonal)."""
     n, h, Ab, I, Jt = 8, 0.1, 1e-4, 1e-6, 2e-9
     d = np.asarray(direction) / np.linalg.norm(direction)
-    cards = [card("GRID", 1 + i, None, *(d * h * i)) for i in range(n + 1)]
+    cards = [card("PARAM", "COUPMASS", 1)] if coupled else []
+    cards += [card("GRID", 1 + i, None, *(d * h * i)) for i in range(n + 1)]
     cards += [card("CBEAM", 1 + i, 1, 1 + i, 2 + i, 0.0, 0.0, 1.0) for i in range(n)]
-    cards += [card("PBEAM", 1, 1, Ab, I, I, 0.0, Jt), card("MAT1", 1, E, None, NU, RHO)]
+    cards += [card("PBEAM", 1, 1, Ab, I, I, 0.0, Jt, 0.0, *([None] * 8), None, None, None,
+                   None, nsi), card("MAT1", 1, E, None, NU, RHO)]
     write_deck(tmp_path / "b.bdf", cards)
     st, asm, m = modes(clamped_deck_scenario(tmp_path), 3)
-    k, inertia = E / (2 * (1 + NU)) * Jt / h, RHO * 2 * I * h
-    closed = [2 * math.sqrt(k / inertia) * math.sin((2 * j - 1) * math.pi / (4 * n))
-              for j in (1, 2, 3)]
+    k, inertia = E / (2 * (1 + NU)) * Jt / h, (RHO * 2 * I + nsi) * h
+    if coupled:
+        t = [(2 * j - 1) * math.pi / (2 * n) for j in (1, 2, 3)]
+        closed = [math.sqrt(6 * k / inertia * (1 - math.cos(x)) / (2 + math.cos(x))) for x in t]
+    else:
+        closed = [2 * math.sqrt(k / inertia) * math.sin((2 * j - 1) * math.pi / (4 * n))
+                  for j in (1, 2, 3)]
     err = rel(m.omega, closed)
-    print(f"lumped CBEAM torsion chain along {direction} against its closed form: {err:.2e}")
-    assert err < 1e-12
-    # Translations and the twist of every free grid remain; the bending rotations are gone.
-    assert asm.n == 4 * n
+    print(f"CBEAM torsion chain along {direction}, NSI {nsi}, coupled {coupled}, against "
+          f"its closed form: {err:.2e}")
+    assert err < 5e-12
+    # Lumped: translations and the twist of every free grid remain, the bending rotations
+    # are condensed; coupled: all six.
+    assert asm.n == (6 if coupled else 4) * n
 
 
 def hand_lumped_planar_chain(n: int, h: float, EI: float, EA: float, m_node: float,
