@@ -174,6 +174,15 @@ def test_the_output_check_sees_a_wrong_figure():
     assert said and said != [s.replace("0.672", "0.673") for s in said]
 
 
+def test_the_layout_page_names_every_module():
+    # docs/layout.md is the map of the packages: a module it does not name is one a
+    # newcomer cannot place (the viewer's modules are named as the viewer/ folder).
+    text = (ROOT / "docs" / "layout.md").read_text()
+    modules = [p for pkg in ("modal_db", "maneuver") for p in sorted((ROOT / pkg).glob("*.py"))
+               if p.name != "__init__.py"]
+    assert [p.name for p in modules if not re.search(rf"\b{re.escape(p.name)}\b", text)] == []
+
+
 # --- no issue numbers ---------------------------------------------------------------------
 
 def issue_refs(paths) -> list[str]:
