@@ -111,7 +111,6 @@ def run_command(args) -> int:
     from modal_db.scenario import load_scenario, scenario_notes
     from modal_db.structure import build_structure
 
-    from .results import write_csv, write_plots, write_results
     from .run import engine_options, run_slew
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
@@ -140,7 +139,12 @@ def run_command(args) -> int:
         if live is not None:
             live.close()
         raise
-    write_results(out, r)
+    try:
+        written = _write_outputs(args, out, r, scen.name)
+    except BaseException:
+        if live is not None:
+            live.close()
+        raise
     for note in scenario_notes(scen):
         print(f"note: {note}")
     model = f" ({r.attrs['model']} model)" if "model" in r.attrs else ""
@@ -157,16 +161,13 @@ def run_command(args) -> int:
     for w in filter(None, r.attrs["warnings"].split("\n")):
         print(f"  warning: {w}")
     print(f"results: {out}")
-    if args.csv:
-        paths = write_csv(Path(args.csv), r)
-        print(f"csv:     {', '.join(str(p) for p in paths)}")
-    if args.plot:
-        paths = write_plots(Path(args.plot), r, scen.name)
-        print(f"plots:   {', '.join(str(p) for p in paths)}")
-    if r.frames is not None and args.html:
+    if "csv" in written:
+        print(f"csv:     {', '.join(str(p) for p in written['csv'])}")
+    if "plots" in written:
+        print(f"plots:   {', '.join(str(p) for p in written['plots'])}")
+    if "html" in written:
         from .viewer.frames import draw_scale
-        from .viewer.scene import write_html
-        size = write_html(Path(args.html), r.frames)
+        size = written["html"]
         print(f"html:    {args.html} ({size / 1e6:.2f} MB, {len(r.frames.t)} frames, "
               f"deformation x {draw_scale(r.frames):g}"
               f"{' (automatic)' if args.scale is None else ''}; opens offline in a browser)")
@@ -180,6 +181,26 @@ def run_command(args) -> int:
         finally:
             live.close()
     return 0
+
+
+def _write_outputs(args, out: Path, r, title: str) -> dict:
+    """Write every output the run asked for as one set (:class:`modal_db.outputs.OutputSet`):
+    if one fails (a full disk), none replaces its previous version. Returns what was
+    written (``csv`` and ``plots``: paths, ``html``: bytes), for the summary."""
+    from modal_db.outputs import OutputSet
+
+    from .results import write_csv, write_plots, write_results
+    written = {}
+    with OutputSet() as outs:
+        write_results(out, r, outs)
+        if args.csv:
+            written["csv"] = write_csv(Path(args.csv), r, outs)
+        if args.plot:
+            written["plots"] = write_plots(Path(args.plot), r, title, outs)
+        if r.frames is not None and args.html:
+            from .viewer.scene import write_html
+            written["html"] = write_html(Path(args.html), r.frames, outputs=outs)
+    return written
 
 
 def _print_estimate(r) -> None:

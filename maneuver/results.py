@@ -1,17 +1,23 @@
 """The results of a slew: one HDF5 file (layout in docs/results-format.md), CSV and PNG plots.
 
 This module owns the results layout and nothing else: it writes what a run computed and reads
-it back for ``maneuver view`` and for tests.
+it back for ``maneuver view`` and for tests. Every file is made in memory and written through
+:mod:`modal_db.outputs`: under a temporary name, its room reserved, renamed when complete (with
+the other files of its set, if the caller gives one), so that a full disk is one line
+(:class:`~modal_db.errors.StorageError`) and leaves the previous outputs as they were.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 import numpy as np
+
+from modal_db.outputs import OutputSet, within
 
 RESULTS_SCHEMA = 1
 
@@ -45,14 +51,11 @@ class SlewResults:
     slew: object = None  # the maneuver.slew.Slew run (not written: the scenario holds it)
 
 
-def write_results(path: Path, r: SlewResults) -> None:
-    """Write to ``path`` through a temporary file renamed at the end, so that an interrupted
-    write never leaves a half file under the final name and an existing file is replaced
-    only by a complete one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")
-    with h5py.File(tmp, "w") as f:
+def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) -> None:
+    """Write the results file ``path``, as part of ``outputs`` (or alone): an existing file is
+    replaced only by a complete one, and never a half file under the final name."""
+    image = io.BytesIO()  # made in memory: HDF5 never meets the disk's failures
+    with h5py.File(image, "w") as f:
         f.attrs["schema_version"] = RESULTS_SCHEMA
         for k, v in r.attrs.items():
             f.attrs[k] = v
@@ -76,7 +79,8 @@ def write_results(path: Path, r: SlewResults) -> None:
         if r.frames is not None:
             from .viewer.frames import write_frames
             write_frames(f.create_group("viewer"), r.frames)
-    tmp.replace(path)
+    with within(outputs) as outs:
+        outs.write(path, image.getvalue())
 
 
 def read_results(path: Path) -> SlewResults:
@@ -148,38 +152,47 @@ def _read(path: Path) -> SlewResults:
             attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
 
 
-def write_csv(folder: Path, r: SlewResults) -> list[Path]:
+def _csv_bytes(rows) -> bytes:
+    text = io.StringIO(newline="")
+    csv.writer(text).writerows(rows)
+    return text.getvalue().encode()
+
+
+def write_csv(folder: Path, r: SlewResults, outputs: OutputSet | None = None) -> list[Path]:
     """One CSV per output point (t, joint angles in deg, elastic and total x, y, z) and one of
-    the monitor."""
+    the monitor, as part of ``outputs`` (or a set of their own)."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     written = []
-    for p in r.elastic:
-        path = folder / f"{p}.csv"
-        with path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t_s"] + [f"{j}_deg" for j in r.joints]
-                       + [f"elastic_{c}_m" for c in "xyz"] + [f"total_{c}_m" for c in "xyz"])
-            for i in range(len(r.t)):
-                w.writerow([f"{r.t[i]:.9g}"] + [f"{v:.9g}" for v in np.degrees(r.q[i])]
-                           + [f"{v:.9g}" for v in r.elastic[p][i]]
-                           + [f"{v:.9g}" for v in r.total[p][i]])
-        written.append(path)
-    path = folder / "monitor.csv"
-    keys = [k for k in r.monitor if np.ndim(r.monitor[k]) == 1]
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["t_s"] + keys + [f"torque_{j}_Nm" for j in r.joints])
-        for i in range(len(r.t)):
-            w.writerow([f"{r.t[i]:.9g}"] + [f"{r.monitor[k][i]:.9g}" for k in keys]
-                       + [f"{v:.9g}" for v in r.torque[i]])
-    written.append(path)
+    with within(outputs) as outs:
+        for p in r.elastic:
+            rows = [["t_s"] + [f"{j}_deg" for j in r.joints]
+                    + [f"elastic_{c}_m" for c in "xyz"] + [f"total_{c}_m" for c in "xyz"]]
+            rows += [[f"{r.t[i]:.9g}"] + [f"{v:.9g}" for v in np.degrees(r.q[i])]
+                     + [f"{v:.9g}" for v in r.elastic[p][i]]
+                     + [f"{v:.9g}" for v in r.total[p][i]] for i in range(len(r.t))]
+            written.append(outs.write(folder / f"{p}.csv", _csv_bytes(rows)))
+        keys = [k for k in r.monitor if np.ndim(r.monitor[k]) == 1]
+        rows = [["t_s"] + keys + [f"torque_{j}_Nm" for j in r.joints]]
+        rows += [[f"{r.t[i]:.9g}"] + [f"{r.monitor[k][i]:.9g}" for k in keys]
+                 + [f"{v:.9g}" for v in r.torque[i]] for i in range(len(r.t))]
+        written.append(outs.write(folder / "monitor.csv", _csv_bytes(rows)))
     return written
 
 
-def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
+def _png(fig, dpi: int) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_plots(folder: Path, r: SlewResults, title: str,
+                outputs: OutputSet | None = None) -> list[Path]:
     """outputs.png (elastic displacement of each point), joints.png (angles, rates, torques),
-    monitor.png (the validity monitor against its thresholds)."""
+    monitor.png (the validity monitor against its thresholds), as part of ``outputs`` (or a
+    set of their own)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -187,8 +200,7 @@ def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
     from .quasistatic import THRESHOLDS
 
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
+    images = []
     fig, axes = plt.subplots(len(r.elastic) or 1, 1, figsize=(8, 3 * max(len(r.elastic), 1)),
                              squeeze=False)
     for ax, p in zip(axes[:, 0], r.elastic):
@@ -201,9 +213,7 @@ def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    paths.append(folder / "outputs.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    images.append(("outputs.png", _png(fig, 100)))
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     for j, name in enumerate(r.joints):
@@ -218,9 +228,7 @@ def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
     axes[0].set_title(f"{title}: joints")
     axes[2].set_xlabel("t [s]")
     fig.tight_layout()
-    paths.append(folder / "joints.png")
-    fig.savefig(paths[-1], dpi=100)
-    plt.close(fig)
+    images.append(("joints.png", _png(fig, 100)))
 
     names = [k for k in ("error_estimate",) + tuple(THRESHOLDS) if k in r.monitor]
     levels = dict(THRESHOLDS, error_estimate=float(r.attrs.get("tolerance", 0.01)))
@@ -237,10 +245,9 @@ def write_plots(folder: Path, r: SlewResults, title: str) -> list[Path]:
         axes[0, 0].set_title(f"{title}: validity monitor")
         axes[-1, 0].set_xlabel("t [s]")
         fig.tight_layout()
-        paths.append(folder / "monitor.png")
-        fig.savefig(paths[-1], dpi=100)
-        plt.close(fig)
-    return paths
+        images.append(("monitor.png", _png(fig, 100)))
+    with within(outputs) as outs:
+        return [outs.write(folder / name, data) for name, data in images]
 
 
 def elastic_difference(r: SlewResults, ref: SlewResults, point: str) -> float:
@@ -279,24 +286,18 @@ def _sweep_columns(res) -> list[tuple[str, np.ndarray]]:
 def write_sweep(folder: Path, res, title: str, shortest=()) -> list[Path]:
     """sweep.csv and sweep.h5 (the table, one row per slew; the shortest durations found,
     if any) and sweep.png (peak, residual, settling and torque against duration, one curve
-    per profile), each written through a temporary name."""
+    per profile), replaced as a set (:class:`modal_db.outputs.OutputSet`)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     cols = _sweep_columns(res)
     csv_path, h5_path, png_path = (folder / f"sweep.{x}" for x in ("csv", "h5", "png"))
-    tmp = csv_path.with_name("sweep.csv.partial")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["profile"] + [h for h, _ in cols])
-        for r in range(len(res.duration)):
-            w.writerow([res.profile[r]] + [f"{c[r]:.10g}" for _, c in cols])
-    tmp.replace(csv_path)
-    tmp = h5_path.with_name("sweep.h5.partial")
-    with h5py.File(tmp, "w") as f:
+    table = _csv_bytes([["profile"] + [h for h, _ in cols]] + [
+        [res.profile[r]] + [f"{c[r]:.10g}" for _, c in cols] for r in range(len(res.duration))])
+    image = io.BytesIO()
+    with h5py.File(image, "w") as f:
         f.attrs["scenario"] = res.source
         f.attrs["units"] = "SI"
         f.create_dataset("profile", data=np.array(res.profile, dtype=object),
@@ -307,7 +308,6 @@ def write_sweep(folder: Path, res, title: str, shortest=()) -> list[Path]:
             g = f.create_group("shortest")
             for s in shortest:
                 g.attrs[s.profile] = np.nan if s.duration is None else s.duration
-    tmp.replace(h5_path)
     from .quasistatic import THRESHOLDS
 
     p0 = res.points[0]
@@ -338,8 +338,9 @@ def write_sweep(folder: Path, res, title: str, shortest=()) -> list[Path]:
         ax.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    tmp = png_path.with_name("sweep.partial.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(png_path)
+    png = _png(fig, 110)
+    with OutputSet() as outs:  # the table, its file and its plot: all new, or all as they were
+        outs.write(csv_path, table)
+        outs.write(h5_path, image.getvalue())
+        outs.write(png_path, png)
     return [csv_path, h5_path, png_path]

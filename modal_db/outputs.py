@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import os
 import re
+from contextlib import nullcontext
 from pathlib import Path
 
 from . import faults
@@ -117,3 +118,10 @@ class OutputSet:
             return
         for tmp, path in self._staged:
             os.replace(tmp, path)
+
+
+
+def within(outputs: OutputSet | None):
+    """A writer's set: ``outputs`` (a caller's set, put in place with the caller's other
+    files) or, if None, one of the writer's own, put in place when the writer is done."""
+    return nullcontext(outputs) if outputs is not None else OutputSet()

@@ -34,6 +34,8 @@ import numpy as np
 import umsgpack
 from scipy.spatial.transform import Rotation
 
+from modal_db.outputs import OutputSet, within
+
 from .frames import NODE_KINDS, Frames, draw_scale, structure_size
 
 ROOT = "/meshcat/flexslew"
@@ -329,13 +331,11 @@ def static_html(frames: Frames, s: float | None = None, play: bool = True) -> st
 
 
 def write_html(path: str | Path, frames: Frames, s: float | None = None,
-               play: bool = True) -> int:
-    """Write the offline page; returns its size in bytes."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    n = 0
-    with open(path, "w", encoding="utf-8") as f:
-        for piece in iter_html(frames, s, play):
-            f.write(piece)
-            n += len(piece.encode("utf-8"))
-    return n
+               play: bool = True, outputs: OutputSet | None = None) -> int:
+    """Write the offline page, as part of ``outputs`` (or alone: made in memory, written
+    under a temporary name and renamed when complete, :mod:`modal_db.outputs`); returns its
+    size in bytes."""
+    page = "".join(iter_html(frames, s, play)).encode("utf-8")
+    with within(outputs) as outs:
+        outs.write(path, page)
+    return len(page)
