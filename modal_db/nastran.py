@@ -39,6 +39,9 @@ CONM1                     a 6x6 mass in its CID system, accepted where it is a r
                           (M11 = m I, M21 = m [c]x), which makes it a CONM2
 RBE2                      rigid link, CM 1-6 (:mod:`modal_db.constraints`)
 CELAS1, CELAS2 (PELAS)    spring between two coincident grids on one component: a joint spring
+CBUSH (PBUSH)             springs K1-K6 in the element system between two grids, at S on the
+                          line GA-GB, rigid links to it (Nastran QRG, CBUSH, Remark 11);
+                          PBUSH damping reported and ignored
 PARAM                     COUPMASS (> 0: coupled element mass; else lumped, Nastran's
                           default), WTMASS; others reported and ignored
 SPC, SPC1, SPCADD, ...    reported and ignored: the boundary conditions are the scenario's
@@ -71,13 +74,13 @@ import numpy as np
 from .errors import ScenarioError
 from .fields import Reader
 from .nastran_sections import SHEAR_FACTORS, LibrarySection, SectionError, library_section
-from .specs import DeckElement, DeckLink, DeckMass, DeckSpring, NastranSpec
+from .specs import DeckBush, DeckElement, DeckLink, DeckMass, DeckSpring, NastranSpec
 from .units import UnitSystem, read_units
 
 #: Cards turned into the body.
 SUPPORTED = ("GRID", "CORD2R", "CORD1R", "CBAR", "CBEAM", "CROD", "CONROD", "PBAR",
              "PBARL", "PBEAM", "PBEAML", "PROD", "MAT1", "CONM2", "CONM1", "RBE2", "CELAS1",
-             "CELAS2", "PELAS", "PARAM")
+             "CELAS2", "PELAS", "CBUSH", "PBUSH", "PARAM")
 #: Cards read and ignored, with the reason the note gives.
 IGNORED = {
     **{c: "boundary conditions come from the scenario's joints"
@@ -408,12 +411,14 @@ def _body(name: str, path: Path, units: UnitSystem, root: int, model, heads: Map
     links = [_link(r, grid, where, index) for _, r in sorted(model.rigid_elements.items())]
     springs = [_spring(model, e, grid, where, positions, units, extent)
                for _, e in sorted(model.elements.items()) if e.type in ("CELAS1", "CELAS2")]
+    bushes = [_bush(model, e, grid, where, positions, units)
+              for _, e in sorted(model.elements.items()) if e.type == "CBUSH"]
     return NastranSpec(
         name=name, file=path, units=units, root_grid=root, coupled_mass=coupled,
         wtmass=wtmass, grid_ids=tuple(order),
         positions=tuple(tuple(float(v) for v in x) for x in positions),
         elements=tuple(elements), masses=tuple(masses), links=tuple(links),
-        springs=tuple(springs), notes=tuple(notes))
+        springs=tuple(springs), notes=tuple(notes), bushes=tuple(bushes))
 
 
 def _refuse_unsupported(model, heads: Mapping, path: Path) -> None:
@@ -449,6 +454,11 @@ def _notes(model, heads: Mapping, path: Path) -> list[str]:
         out.append(f"{path.name}: the PS (permanent single-point constraint) of "
                    f"{len(ps)} GRID(s) ignored (GRID {ps[0]}, ...): boundary conditions come "
                    "from the scenario's joints")
+    damped = sorted(pid for pid, prop in model.properties.items() if prop.type == "PBUSH"
+                    and any(v not in (None, 0.0) for v in list(prop.Bi) + list(prop.GEi)))
+    if damped:
+        out.append(f"{path.name}: the damping (B, GE) of {len(damped)} PBUSH(es) ignored "
+                   f"(PBUSH {damped[0]}, ...): the scenario's damping applies")
     others = sorted(k for k in model.params if k not in ("COUPMASS", "WTMASS"))
     if others:
         out.append(f"{path.name}: PARAM {', '.join(others)} ignored")
@@ -794,3 +804,68 @@ def _spring(model, e, grid, where, positions: np.ndarray, units: UnitSystem, ext
         raise DeckError(where(card, eid), f"{card} {eid}", "K: a positive stiffness", k)
     factor = units.force / units.length if c1 <= 3 else units.force * units.length
     return DeckSpring(card, int(eid), (a, b), c1 - 1, float(k) * factor)
+
+
+def _bush(model, e, grid, where, positions: np.ndarray, units: UnitSystem) -> DeckBush:
+    """A CBUSH and its PBUSH: K1-K6 in the element system, at the point S of the line GA-GB
+    (Nastran QRG, CBUSH; rigid links from both grids to that point, Remark 11)."""
+    card, eid = "CBUSH", e.eid
+    ga, gb = (list(e.nodes) + [None])[:2]
+    if gb in (None, 0):
+        raise DeckError(where(card, eid), f"{card} {eid}", "GB: a grid (a bush to ground is "
+                        "a boundary condition; those come from the scenario's joints)", gb)
+    a, b = grid(card, eid, "GA", ga), grid(card, eid, "GB", gb)
+    k = _pbush(model, e.pid, card, eid, where, units)
+    d = positions[b] - positions[a]
+    # GA and GB closer than 0.0001 (deck units) are coincident (QRG, CBUSH, Remark 6).
+    coincident = np.linalg.norm(d) < 1e-4 * units.length
+    if e.cid is not None:  # CID overrides GO and X (Remark 3)
+        if e.cid != 0 and e.cid not in model.coords:
+            raise DeckError(where(card, eid), f"{card} {eid}", "CID: a coordinate system of "
+                            "the deck", e.cid)
+        R = np.eye(3) if e.cid == 0 else _axes(model.coords[e.cid])
+    elif coincident:
+        raise DeckError(where(card, eid), f"{card} {eid}", "CID for coincident grids "
+                        "(Nastran QRG, CBUSH, Remark 6)", "blank")
+    elif e.g0 is None and all(v is None for v in e.x):
+        # No orientation: x along GA-GB, springs K1 and K4 only (Remark 5).
+        if any(k[i] for i in (1, 2, 4, 5)):
+            raise DeckError(where(card, eid), f"{card} {eid}", "an orientation vector, "
+                            "GO or CID for springs K2, K3, K5, K6 (Nastran QRG, CBUSH, "
+                            "Remark 5)", "none")
+        x = d / np.linalg.norm(d)
+        h = np.cross(x, [0.0, 0.0, 1.0] if abs(x[2]) < 0.9 else [1.0, 0.0, 0.0])
+        y = h / np.linalg.norm(h)
+        R = np.column_stack([x, y, np.cross(x, y)])
+    else:
+        y = _orientation(e, card, eid, grid, where, positions, a, d)
+        x = d / np.linalg.norm(d)
+        R = np.column_stack([x, y, np.cross(x, y)])
+    if e.ocid not in (None, -1):
+        raise DeckError(where(card, eid), f"{card} {eid}", "OCID blank or -1 (the bush on "
+                        "the line GA-GB; offset systems are not supported)", e.ocid)
+    s = 0.5 if e.s is None else float(e.s)
+    if not 0.0 <= s <= 1.0:
+        raise DeckError(where(card, eid), f"{card} {eid}", "S: 0 <= S <= 1 (the bush on "
+                        "the line from GA to GB)", s)
+    return DeckBush(card, int(eid), (a, b), tuple(float(v) for v in positions[a] + s * d),
+                    tuple(tuple(float(v) for v in r) for r in R), k)
+
+
+def _pbush(model, pid, card: str, eid: int, where, units: UnitSystem) -> tuple[float, ...]:
+    """K1-K6 of a CBUSH's PBUSH, SI (N/m, N m/rad); blank: 0."""
+    if pid not in model.properties or model.properties[pid].type != "PBUSH":
+        raise DeckError(where(card, eid), f"{card} {eid}", "PID: a PBUSH of the deck", pid)
+    prop = model.properties[pid]
+    if "K" not in prop.vars:
+        raise DeckError(where("PBUSH", pid), f"PBUSH {pid}", "a K line (stiffnesses K1-K6)",
+                        "none")
+    if prop.mass not in (None, 0.0):
+        raise DeckError(where("PBUSH", pid), f"PBUSH {pid}", "M blank (a bush's own mass "
+                        "is not supported: a CONM2 at its grids)", prop.mass)
+    k = [0.0 if v is None else float(v) for v in prop.Ki]
+    if not all(math.isfinite(v) and v >= 0 for v in k) or not any(k):
+        raise DeckError(where("PBUSH", pid), f"PBUSH {pid}", "K1-K6: non-negative "
+                        "stiffnesses, one at least positive", prop.Ki)
+    f, L = units.force, units.length
+    return tuple(v * (f / L if i < 3 else f * L) for i, v in enumerate(k))

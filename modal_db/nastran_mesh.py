@@ -38,7 +38,8 @@ grids' translations, takes the grids' distance and does not see the offsets; pin
 rotations only and do not change it.)
 
 CONM2 and rigid CONM1 become rigid inertias at their grid, CELAS springs a stiffness in body
-axes between two coincident grids, RBE2s the body's constraint.
+axes between two coincident grids, CBUSHes their springs between two grids
+(:func:`bush_stiffness`), RBE2s the body's constraint.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ from .beams import Section, frame_element_matrices, geometric_stiffness
 from .bodymesh import BodyMesh, Inertia, element_axes
 from .constraints import ConstraintError, rigid_links
 from .errors import ScenarioError
+from .frames import skew
 from .specs import NastranSpec
 
 _TRANS = (0, 1, 2, 6, 7, 8)
@@ -163,6 +165,25 @@ def _offset(matrices, axes: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray
     return tuple(np.einsum("eji,ejk,ekl->eil", T, a, T) for a in matrices)
 
 
+def bush_stiffness(ends: np.ndarray, point: np.ndarray, axes: np.ndarray, k: np.ndarray
+                   ) -> np.ndarray:
+    """Stiffness (12 x 12, body axes; DOFs of end A then end B) of a CBUSH with springs k
+    (6,) on the relative motion at ``point`` in the element ``axes`` (3 x 3, columns), its
+    ends at ``ends`` (2, 3): each grid reaches the point by a rigid link, u_p = u + theta x
+    (p - x) (Nastran QRG, CBUSH, Remark 11), and the springs act on R^T (u_p,B - u_p,A)
+    and R^T (theta_B - theta_A)."""
+    D = np.zeros((6, 12))
+    for end, sign in ((0, -1.0), (1, 1.0)):
+        r = point - ends[end]
+        o = 6 * end
+        D[:3, o:o + 3] = sign * np.eye(3)
+        D[:3, o + 3:o + 6] = -sign * skew(r)  # theta x r = -[r]x theta
+        D[3:, o + 3:o + 6] = sign * np.eye(3)
+    R6 = np.kron(np.eye(2), axes.T)
+    E = R6 @ D
+    return E.T @ np.diag(k) @ E
+
+
 def deck_mesh(spec: NastranSpec) -> BodyMesh:
     """The body mesh of a deck (see the module docstring)."""
     nodes = np.array(spec.positions, dtype=float).reshape(-1, 3)
@@ -187,13 +208,20 @@ def deck_mesh(spec: NastranSpec) -> BodyMesh:
     inertias = tuple(Inertia(x.node, x.mass, np.array(x.offset), np.array(x.inertia))
                      for x in spec.masses)
     stiffness = None
-    if spec.springs:
+    if spec.springs or spec.bushes:
         rows, cols, vals = [], [], []
         for s in spec.springs:
             a, b = (6 * i + s.component for i in s.nodes)
             rows += [a, b, a, b]
             cols += [a, b, b, a]
             vals += [s.stiffness, s.stiffness, -s.stiffness, -s.stiffness]
+        for bush in spec.bushes:
+            dofs = np.concatenate([6 * i + np.arange(6) for i in bush.nodes])
+            kb = bush_stiffness(nodes[list(bush.nodes)], np.array(bush.point),
+                                np.array(bush.axes), np.array(bush.stiffness))
+            rows += np.repeat(dofs, 12).tolist()
+            cols += np.tile(dofs, 12).tolist()
+            vals += kb.ravel().tolist()
         stiffness = sp.csr_matrix((vals, (rows, cols)), shape=(6 * n, 6 * n))
     constraint = None
     links = None

@@ -134,6 +134,26 @@ class DeckSpring:
 
 
 @dataclass(frozen=True)
+class DeckBush:
+    """A CBUSH between two nodes: springs ``stiffness`` (K1-K6: N/m on the element's
+    translations, N m/rad on its rotations) on the relative motion of the two nodes at
+    ``point`` (m, body frame), each node reaching it by a rigid link; ``axes`` the element
+    axes (columns x, y, z, body frame)."""
+
+    card: str
+    eid: int
+    nodes: tuple[int, int]
+    point: tuple[float, float, float]
+    axes: tuple[tuple[float, float, float], ...]
+    stiffness: tuple[float, ...]
+
+
+#: The version of the deck conventions the reader and the element matrices follow (the
+#: structure hash takes it, so that a database built under other conventions is refused).
+DECK_CONVENTIONS = 2
+
+
+@dataclass(frozen=True)
 class NastranSpec:
     """A body read from a Nastran bulk data deck (``type = "nastran"``), in SI units.
 
@@ -153,6 +173,7 @@ class NastranSpec:
     elements, masses, links, springs : the cards, as :class:`DeckElement`,
         :class:`DeckMass`, :class:`DeckLink`, :class:`DeckSpring`
     notes : what was read and ignored (SPCs, loads, parameters), one line each
+    bushes : the CBUSHes, as :class:`DeckBush`
     """
 
     name: str
@@ -168,12 +189,16 @@ class NastranSpec:
     links: tuple[DeckLink, ...]
     springs: tuple[DeckSpring, ...]
     notes: tuple[str, ...] = ()
+    bushes: tuple[DeckBush, ...] = ()
 
     def canonical(self) -> dict:
         """What identifies the body for the structure hash: every field but the deck's path
-        and the notes (the same deck elsewhere is the same structure)."""
-        return {k: getattr(self, k) for k in self.__dataclass_fields__
-                if k not in ("file", "notes")}
+        and the notes (the same deck elsewhere is the same structure), and the version of
+        the conventions that turn it into matrices."""
+        out = {k: getattr(self, k) for k in self.__dataclass_fields__
+               if k not in ("file", "notes")}
+        out["conventions"] = DECK_CONVENTIONS
+        return out
 
     def grid_position(self, grid: int) -> tuple[float, float, float] | None:
         """Position (m, body frame) of GRID ``grid``, None if the deck has none."""

@@ -216,6 +216,22 @@ DECK_CASES = {
         d, "CBAR,2,1,", "CBEAM,2,6,"), i + card(
         "PBEAM", 6, 1, 0.6, 0.07, 0.12, 0.0, 0.15, 0.0, *([None] * 8), *([None] * 8), 0.1)),
         "props.bdf", "PBEAM 6"),
+    "a bush to ground": (lambda s, d, i: (s, before_enddata(d, card("CBUSH", 60, 61, 7)), i
+                                                                  + card("PBUSH", 61, "K", 1.0)),
+                         "b2.bdf", "CBUSH 60"),
+    "a bush without its PBUSH": (lambda s, d, i: (s, before_enddata(d, card(
+        "CBUSH", 60, 62, 6, 7, 0.0, 1.0, 0.0)), i), "b2.bdf", "CBUSH 60"),
+    "a bush between coincident grids without CID": (lambda s, d, i: (s, before_enddata(d, card(
+        "CBUSH", 60, 61, 4, 5, 0.0, 1.0, 0.0)), i + card("PBUSH", 61, "K", 1.0)),
+        "b2.bdf", "CBUSH 60"),
+    "a bush with an offset system": (lambda s, d, i: (s, before_enddata(d, card(
+        "CBUSH", 60, 61, 6, 7, 0.0, 1.0, 0.0, None, 0.5, 0, 0.0, 1.0, 0.0)),
+        i + card("PBUSH", 61, "K", 1.0)), "b2.bdf", "CBUSH 60"),
+    "a bush without an orientation for K2": (lambda s, d, i: (s, before_enddata(d, card(
+        "CBUSH", 60, 61, 6, 7)), i + card("PBUSH", 61, "K", 1.0, 2.0)), "b2.bdf", "CBUSH 60"),
+    "a PBUSH with a negative stiffness": (lambda s, d, i: (s, before_enddata(d, card(
+        "CBUSH", 60, 61, 6, 7, 0.0, 1.0, 0.0)), i + card("PBUSH", 61, "K", -1.0)),
+        "props.bdf", "PBUSH 61"),
     "executive control without BEGIN BULK": (lambda s, d, i: (s, edit(d, "BEGIN BULK\n", ""),
                                                               i),
                                              "b2.bdf", "BEGIN BULK"),

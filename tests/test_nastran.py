@@ -602,12 +602,15 @@ def test_deck_units_mixed_with_si_bodies(tmp_path, system):
 
 
 def test_ignored_cards_are_reported(tmp_path, capsys):
-    """SPCs, loads, eigen-method cards and other parameters are read, ignored and reported,
-    one note each, before the mode table."""
+    """SPCs, loads, eigen-method cards, a PBUSH's damping and other parameters are read,
+    ignored and reported, one note each, before the mode table."""
     bar_deck(tmp_path / "b.bdf", extra=[card("SPC1", 1, 123456, 1), card("SPC1", 1, 3, 2),
                                         card("EIGRL", 7, None, None, 6),
                                         card("FORCE", 9, 6, None, 1.0, 0.0, 0.0, 1.0),
-                                        card("PARAM", "POST", -1)])
+                                        card("PARAM", "POST", -1),
+                                        card("CBUSH", 20, 21, 5, 6, 0.0, 1.0, 0.0),
+                                        card("PBUSH", 21, "K", 1.0e3, *([None] * 6), "B",
+                                             0.5)])
     assert modal_db(["modes", str(clamped_deck_scenario(tmp_path))]) == 0
     out = capsys.readouterr().out.splitlines()
     notes = [ln for ln in out if ln.startswith("note:")]
@@ -616,6 +619,8 @@ def test_ignored_cards_are_reported(tmp_path, capsys):
         "note: b.bdf: 1 EIGRL ignored: the scenario's [analysis] and [database] say how many "
         "modes",
         "note: b.bdf: 1 FORCE ignored: loads come from the scenario's [loads]",
+        "note: b.bdf: the damping (B, GE) of 1 PBUSH(es) ignored (PBUSH 21, ...): the "
+        "scenario's damping applies",
         "note: b.bdf: PARAM POST ignored"], notes
 
 
@@ -851,3 +856,64 @@ def test_pin_flags_equal_released_dofs(tmp_path):
     c = modes(clamped_deck_scenario(tmp_path / "plain"), 9)[2].omega
     print(f"the same triangle without pins: {rel(c, b):.2e}")
     assert rel(c, b) > 0.01
+
+
+# ---------------------------------------------------------------------------------------------
+# CBUSH springs
+
+
+def test_cbush_between_distinct_grids_closed_form(tmp_path):
+    """A rigid body (CONM2: m, inertia diag(Ixx, Iyy, Izz) at GRID 2, L from the clamped GRID
+    1) held by one CBUSH, its x axis from GA to GB, the orientation vector along basic z (so
+    the element y is basic z and the element z is -y), the bush at S = 0.25. Each grid
+    reaches the bush by a rigid link (QRG, CBUSH, Remark 11), so with the lever a = (1 - S) L
+    from the bush to GRID 2 the relative motion in element axes is (u, v - a theta_z, w + a
+    theta_y, theta_x, theta_y, theta_z) of the body's element-axis motion, and the
+    frequencies are sqrt(K1 / m), sqrt(K4 / Ixx), and those of the 2 x 2 pencils
+    [[K2, -a K2], [-a K2, a^2 K2 + K6]] with diag(m, Iz_elem) and [[K3, a K3], [a K3, a^2 K3 +
+    K5]] with diag(m, Iy_elem), where the element's z is basic -y (I = Iyy) and its y basic
+    z (I = Izz). Bound 1e-13: six DOFs, round-off only (7e-15 seen)."""
+    L, S, m = 0.4, 0.25, 2.0
+    Ixx, Iyy, Izz = 0.01, 0.02, 0.05
+    K = [1.0e6, 2.0e5, 3.0e5, 400.0, 500.0, 600.0]
+    cards = [card("GRID", 1, None, 0.0, 0.0, 0.0), card("GRID", 2, None, L, 0.0, 0.0),
+             card("CBUSH", 5, 7, 1, 2, 0.0, 0.0, 1.0, None, S),
+             card("PBUSH", 7, "K", *K),
+             card("CONM2", 9, 2, None, m, 0.0, 0.0, 0.0, None, Ixx, 0.0, Iyy, 0.0, 0.0, Izz)]
+    write_deck(tmp_path / "b.bdf", cards)
+    st, asm, md = modes(clamped_deck_scenario(tmp_path), 6)
+    a = (1 - S) * L
+    closed = [math.sqrt(K[0] / m), math.sqrt(K[3] / Ixx)]
+    for kt, kr, sgn, inertia in ((K[1], K[5], -1.0, Iyy), (K[2], K[4], 1.0, Izz)):
+        Kp = np.array([[kt, sgn * a * kt], [sgn * a * kt, a * a * kt + kr]])
+        closed += list(np.sqrt(sla.eigh(Kp, np.diag([m, inertia]), eigvals_only=True)))
+    d = rel(md.omega, sorted(closed))
+    print(f"CBUSH between distinct grids against its closed form: {d:.2e}")
+    assert d < 1e-13
+
+
+def test_cbush_in_its_cid_system_closed_form(tmp_path):
+    """A CBUSH between coincident grids (CID required, QRG CBUSH Remark 6) in a CORD2R turned
+    30 degrees about z and 20 about x, holding a CONM2 whose inertia is diagonal in that
+    same system: each spring then moves one DOF of the body, omega = sqrt(K1..3 / m) and
+    sqrt(K4..6 / I1..3). Springs in the basic axes would couple them. Bound 5e-15 (3e-16
+    seen)."""
+    m, I = 1.5, (0.01, 0.03, 0.07)
+    K = [1.0e5, 2.0e5, 4.0e5, 100.0, 200.0, 300.0]
+    c, s_ = math.cos(math.radians(30)), math.sin(math.radians(30))
+    cx, sx = math.cos(math.radians(20)), math.sin(math.radians(20))
+    Rz = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1]])
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    R = Rz @ Rx
+    z_pt, x_pt = R[:, 2], R[:, 0]
+    cards = [card("GRID", 1, None, 0.0, 0.0, 0.0), card("GRID", 2, None, 0.0, 0.0, 0.0),
+             card("CORD2R", 3, None, 0.0, 0.0, 0.0, *z_pt, *x_pt),
+             card("CBUSH", 5, 7, 1, 2, None, None, None, 3), card("PBUSH", 7, "K", *K),
+             card("CONM2", 9, 2, 3, m, 0.0, 0.0, 0.0, None, I[0], 0.0, I[1], 0.0, 0.0, I[2])]
+    write_deck(tmp_path / "b.bdf", cards)
+    st, asm, md = modes(clamped_deck_scenario(tmp_path), 6)
+    closed = sorted([math.sqrt(k / m) for k in K[:3]]
+                    + [math.sqrt(k / i) for k, i in zip(K[3:], I)])
+    d = rel(md.omega, closed)
+    print(f"CBUSH in its CID system against its closed form: {d:.2e}")
+    assert d < 5e-15
