@@ -7,7 +7,7 @@ the Panda and the SO-100 arm), loaded unmodified.
   locked, so its joint-space inertia is the arm's block of Pinocchio's, the fingers at the
   locked opening.
 * A short slew of the UR5 and of the Panda with two links made flexible agrees with the
-  floating-frame full-order reference at the tool point.
+  floating-frame full-order reference and with Exudyn within 1 % at the tool point.
 
 The scenarios are ``tests/data/robots/*.toml``; their ``robots/`` folder is a link to the
 package's, made here.
@@ -142,7 +142,7 @@ def test_the_shipped_descriptions_load_with_one_note_per_kind(scenario):
 
 
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
-def test_a_short_slew_agrees_with_the_floating_frame_reference(robot, scenario, tmp_path):
+def test_a_short_slew_agrees_with_the_references_and_exudyn(robot, scenario, tmp_path):
     from maneuver.results import elastic_difference
     from maneuver.run import run_slew
     from modal_db.build import build_database
@@ -150,11 +150,18 @@ def test_a_short_slew_agrees_with_the_floating_frame_reference(robot, scenario, 
     p = scenario(f"{robot}_flexible.toml")
     build_database(p, tmp_path / "db.h5", progress=False)
     scen = load_scenario(p)
-    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), fps=None)
-    ff = run_slew(scen, "floating-frame", str(tmp_path / "db.h5"), fps=None)
-    diff = elastic_difference(sm, ff, "tool")
-    # Achieved 0.74 % (UR5) and 0.87 % (Panda) of the peak tool deflection (0.5 and 0.16 mm):
-    # the reference's Newmark step (20 steps in the period of the 4th mode, [analysis]) and
-    # the database's 6 modes; deterministic, so the bound sits 1.3x above the larger.
-    assert diff <= 0.0115, diff
-    assert np.linalg.norm(ff.elastic["tool"], axis=1).max() > 1e-4  # it did deflect
+    r = {m: run_slew(scen, m, str(tmp_path / "db.h5"), fps=None)
+         for m in ("system-modes", "floating-frame", "exudyn")}
+    sm_ff = elastic_difference(r["system-modes"], r["floating-frame"], "tool")
+    sm_ex = elastic_difference(r["system-modes"], r["exudyn"], "tool")
+    ff_ex = elastic_difference(r["floating-frame"], r["exudyn"], "tool")
+    # Of the peak tool deflection (0.5 mm UR5, 0.16 mm Panda), achieved: system modes
+    # against floating-frame 0.74 % / 0.87 %, against Exudyn (geometrically exact beams, its
+    # default 16 elements per beam) 0.78 % / 0.88 %; floating-frame against Exudyn 0.23 % /
+    # 0.08 %. What separates the system modes from both is their 6 modes and the references'
+    # Newmark step (20 steps in the period of the 4th mode, [analysis]); all deterministic,
+    # so each bound sits about 1.15x above the larger figure (1 %: the acceptance bound).
+    assert sm_ff <= 0.01, sm_ff
+    assert sm_ex <= 0.01, sm_ex
+    assert ff_ex <= 0.0027, ff_ex
+    assert np.linalg.norm(r["exudyn"].elastic["tool"], axis=1).max() > 1e-4  # it did deflect
