@@ -566,6 +566,10 @@ def _property(model, card: str, eid: int, pid, where):
         # PBEAM, Remarks 8 and 12).
         k1, k2 = (None if k in (None, 0.0) else float(k) for k in (prop.k1, prop.k2))
     elif ptype in ("PBARL", "PBEAML"):
+        if str(prop.group or "MSCBML0").strip().upper() != "MSCBML0":
+            # Another GROUP is a user's beam library (QRG, PBARL, Remark 6).
+            raise DeckError(where(ptype, pid), f"{ptype} {pid}", "GROUP MSCBML0 or blank "
+                            "(Nastran's own beam library)", prop.group)
         dims = np.atleast_2d(np.asarray(prop.dim, dtype=float))
         _stations_equal(ptype, pid, where, *dims.T, prop.nsm if ptype == "PBEAML" else 0.0)
         sec = _section_from_dims(ptype, pid, prop.beam_type, dims[0], where)

@@ -11,9 +11,10 @@ the beam library equations':
 ========  =========================================  ==========================================
 type      A, I1 = I2, J (DIM1 = r or ro, DIM2 = ri)  K1 = K2
 ========  =========================================  ==========================================
-ROD       pi r^2, pi r^4 / 4, pi r^4 / 2             0.9 (a real MSC Nastran SOL 103 run of
-                                                     PBARL / PBEAML ROD bars is reproduced to
-                                                     0.01 Hz with it)
+ROD       pi r^2, pi r^4 / 4, pi r^4 / 2             0.9 (MSC Nastran 2005 r2 prints it in
+                                                     the PBAR it derives from a PBARL ROD,
+                                                     and its run is reproduced with it:
+                                                     tests/test_nastran.py)
 TUBE      pi (ro^2 - ri^2), pi (ro^4 - ri^4) / 4,    0.5 (the thin-walled rule: the walls that
           pi (ro^4 - ri^4) / 2                       carry the shear, half the area; not
                                                      compared with a Nastran run here)

@@ -196,6 +196,10 @@ DECK_CASES = {
         i, card("PBAR", 1, 1, 0.6, 0.07, 0.12, 0.15),
         card("PBARL", 1, 1, None, "BAR", None, None, None, None, 1.0, 0.5))), "props.bdf",
         "PBARL 1"),
+    "a PBARL of a user's beam library": (lambda s, d, i: (s, d, edit(
+        i, card("PBAR", 1, 1, 0.6, 0.07, 0.12, 0.15),
+        card("PBARL", 1, 1, "MYLIB", "ROD", None, None, None, None, 1.0))), "props.bdf",
+        "PBARL 1"),
     "a TUBE without a hole": (lambda s, d, i: (s, d, edit(
         i, card("PBAR", 1, 1, 0.6, 0.07, 0.12, 0.15),
         card("PBARL", 1, 1, None, "TUBE", None, None, None, None, 1.0, 0.0))), "props.bdf",

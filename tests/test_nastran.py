@@ -26,6 +26,7 @@ from helpers import nastran_card as card
 from helpers import write_deck
 
 from modal_db.assembly import assemble
+from modal_db.bodies import rigid_inertia
 from modal_db.cli import main as modal_db
 from modal_db.loads import point_map
 from modal_db.modes import system_modes
@@ -622,6 +623,50 @@ def test_ignored_cards_are_reported(tmp_path, capsys):
         "note: b.bdf: the damping (B, GE) of 1 PBUSH(es) ignored (PBUSH 21, ...): the "
         "scenario's damping applies",
         "note: b.bdf: PARAM POST ignored"], notes
+
+
+# ---------------------------------------------------------------------------------------------
+# A published MSC Nastran run
+
+# MSC Nastran 2005 r2, SOL 103, of the deck models/beam_modes/cbar_cbeam.blk of pyNastran's
+# repository (github.com/SteveDoyle2/pyNastran, models/beam_modes/beam_modes.f06): the
+# CYCLES column of its real eigenvalue table, Hz, and its grid point weight generator (mass,
+# centre of mass x, inertia about the centre of mass, reference point 0).
+BEAM_MODES_F06_HZ = [4.566603e2, 4.566603e2, 2.674587e3, 2.674587e3, 3.554923e3, 4.507487e3,
+                     6.626104e3, 6.626104e3, 1.111158e4, 1.111158e4]
+BEAM_MODES_F06_GPWG = (2.610514e-2, 5.496071, (3.765757e-3, 2.607946e-1, 2.607946e-1))
+
+
+def test_published_msc_nastran_beam_modes_run(tmp_path):
+    """The beam deck of pyNastran's models/beam_modes (nine CBARs with a PBARL ROD, one
+    CBEAM with a PBEAML ROD, r = 1, 1 long each, MAT1 E = 3e7, G = 1.1628e7, rho =
+    7.4851e-4, a CONM2 at the tip; Nastran's default lumped mass), written here card by card,
+    against the run MSC Nastran 2005 r2 printed for it: its first ten frequencies (the
+    bending pairs need the ROD's shear factor 0.9, which that run's derived PBAR shows, the
+    torsion mode the CBEAM's lumped torsional inertia) and its grid point weight generator
+    (the CBEAM's torsional inertia rho J L in Ixx). The deck's unconnected GRID 12 and unused
+    PROD stay in. Bound 1e-6: the f06 prints seven significant digits, half a unit of the
+    last is up to 5e-7 of the value (4.6e-7 and 2.7e-7 seen)."""
+    cards = [card("GRID", i + 1, None, float(i), 0.0, 0.0) for i in range(11)]
+    cards += [card("GRID", 12, None, 5.49607, 0.0, 0.0)]
+    cards += [card("CBAR", i + 1, 1, i + 1, i + 2, 0.0, 1.0, 0.0) for i in range(9)]
+    cards += [card("CBEAM", 10, 3, 10, 11, 0.0, 1.0, 0.0),
+              card("CONM2", 21, 11, 0, 2.59e-3, 0.0, 0.0, 0.0, None, 2.59e-3, 0.0, 2.59e-3,
+                   0.0, 0.0, 2.59e-3),
+              card("MAT1", 2, 3.0e7, 1.1628e7, 0.29, 7.4851e-4, 0.0, None, 0.0),
+              card("PBARL", 1, 2, "MSCBML0", "ROD", None, None, None, None, 1.0, 0.0),
+              card("PROD", 2, 2, 1.0),
+              card("PBEAML", 3, 2, "MSCBML0", "ROD", None, None, None, None, 1.0, 0.0),
+              card("SPC", 1, 1, 123456, 0.0), card("EIGRL", 1, None, None, 10)]
+    write_deck(tmp_path / "b.bdf", cards)
+    st, asm, m = modes(clamped_deck_scenario(tmp_path), 10)
+    d = rel(m.frequencies_hz, BEAM_MODES_F06_HZ)
+    mass, c, Ic = rigid_inertia(st.meshes["B"])
+    gm, gx, gI = BEAM_MODES_F06_GPWG
+    dm = max(rel([mass, c[0]], [gm, gx]), rel(np.diag(Ic), gI))
+    print(f"the beam_modes deck against its MSC Nastran 2005 run: frequencies {d:.1e}, "
+          f"weight generator {dm:.1e}")
+    assert d < 1e-6 and dm < 1e-6
 
 
 # ---------------------------------------------------------------------------------------------
