@@ -220,19 +220,25 @@ def _rotation_scalars(constraint: BodyConstraint, M: sp.spmatrix, keep: set
     C = constraint.matrix
     n = constraint.dependent.shape[0]
     s = constraint.n_scalars
-    Mx = (C.T @ M @ C).tocsr()
+    Mx = (C.T @ M @ C).tocoo()
     dependent = constraint.dependent.copy()
+    # Every node's 3x3 rotary inertia at once (a loop of sparse slices costs seconds).
+    on = ((Mx.row < 6 * n) & (Mx.col < 6 * n) & (Mx.row // 6 == Mx.col // 6)
+          & (Mx.row % 6 >= 3) & (Mx.col % 6 >= 3))
+    blocks = np.zeros((n, 3, 3))
+    np.add.at(blocks, (Mx.row[on] // 6, Mx.row[on] % 6 - 3, Mx.col[on] % 6 - 3), Mx.data[on])
+    blocks = 0.5 * (blocks + blocks.transpose(0, 2, 1))
+    nonzero = np.flatnonzero(np.abs(blocks).reshape(n, 9).max(axis=1) > 0)
+    candidates = np.array([i for i in nonzero if i not in keep and not dependent[i, 3:].any()],
+                          dtype=np.int64)
     extra_cols, extra_dofs, forced = [], [], []
-    for node in range(n):
+    if len(candidates) == 0:
+        return constraint, np.zeros(s, dtype=bool)
+    w_all, V_all = np.linalg.eigh(blocks[candidates])
+    heavy_all = w_all > 1e-12 * np.abs(w_all).max(axis=1, keepdims=True)
+    singular = ~heavy_all.all(axis=1)  # rank 1 or 2: the ones to turn into scalars
+    for node, V, heavy in zip(candidates[singular], V_all[singular], heavy_all[singular]):
         idx = 6 * node + 3 + np.arange(3)
-        if node in keep or dependent[node, 3:].any():
-            continue
-        block = Mx[idx][:, idx].toarray()
-        w, V = np.linalg.eigh(0.5 * (block + block.T))
-        scale = np.abs(w).max()
-        heavy = w > 1e-12 * scale
-        if scale == 0.0 or heavy.all():
-            continue
         dependent[node, 3:] = True
         for j in range(3):
             extra_cols.append((idx, V[:, j]))
