@@ -192,3 +192,77 @@ def test_a_real_full_disk_at_chosen_writes_stops_cleanly_and_resumes(k, referenc
     assert verify_database(out, path).problems == ()
     assert_bitwise_equal(ref, out)
     assert sorted(p.name for p in small_disk.iterdir()) == ["db.h5"]
+
+
+# ---------------------------------------------------------------------------------------------
+# A run's outputs: results, CSV, plots and page, replaced as a set
+
+
+def _run_argv(scen: Path, folder: Path) -> list[str]:
+    return ["run", str(scen), "-o", str(folder / "run.h5"), "--csv", str(folder / "csv"),
+            "--plot", str(folder / "plots"), "--html", str(folder / "view.html"), "--fps", "10"]
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def unfold_run(tmp_path_factory):
+    """The unfold with its database, run once with every output; (scenario, outputs folder,
+    the run's output writes)."""
+    from maneuver.cli import main as maneuver
+
+    folder = tmp_path_factory.mktemp("outputs")
+    scen = Path(shutil.copy(SCENARIOS / "l_beam_unfold.toml", folder / "unfold.toml"))
+    assert main(["build", str(scen), "-q"]) == 0
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setenv(faults.ENV, "enospc:write=1000000000")  # armed, never fires: counts
+        faults.reset()
+        assert maneuver(_run_argv(scen, folder / "out")) == 0
+        writes = faults.seen("write")
+    finally:
+        mp.undo()
+        faults.reset()
+    return scen, folder / "out", writes
+
+
+@pytest.mark.parametrize("which", ["first", "middle", "last"])
+def test_a_full_disk_at_any_output_keeps_the_previous_set(which, unfold_run, monkeypatch,
+                                                          capsys):
+    from maneuver.cli import main as maneuver
+
+    scen, out, writes = unfold_run
+    # results, two CSVs, three plots, the page: seven files, the results file first
+    assert writes == 7
+    n = {"first": 1, "middle": 4, "last": writes}[which]
+    before = _snapshot(out)
+    assert sorted(before) == ["csv/monitor.csv", "csv/tip.csv", "plots/joints.png",
+                              "plots/monitor.png", "plots/outputs.png", "run.h5", "view.html"]
+    monkeypatch.setenv(faults.ENV, f"enospc:write={n}")
+    faults.reset()
+    capsys.readouterr()
+    try:
+        assert maneuver(_run_argv(scen, out)) == 2
+    finally:
+        monkeypatch.delenv(faults.ENV)
+        faults.reset()
+    err = [x for x in capsys.readouterr().err.strip().splitlines()
+           if not x.startswith("reused cached")]  # the run's log line, before the failure
+    assert len(err) == 1 and "no space left on device" in err[0], err
+    assert "the previous outputs are as they were" in err[0]
+    assert _snapshot(out) == before  # every file as it was, none half written, no .partial
+
+
+def test_a_real_full_disk_leaves_no_output_and_no_partial_file(unfold_run, small_disk):
+    scen, _, _ = unfold_run
+    # 2 MB: the results file (0.46 MB), tables and plots fit, not the page (1.6 MB) besides
+    env = {k: v for k, v in os.environ.items() if k != faults.ENV}
+    proc = subprocess.run([PY, "-m", "maneuver.cli"] + _run_argv(scen, small_disk / "o"),
+                          cwd=ROOT, capture_output=True, text=True, env=env)
+    assert proc.returncode == 2, proc.stderr
+    err = [x for x in proc.stderr.strip().splitlines() if not x.startswith("reused cached")]
+    assert len(err) == 1 and "view.html: no space left on device (needs about" in err[0], err
+    assert not [p for p in small_disk.rglob("*") if p.is_file()]
