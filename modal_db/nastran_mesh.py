@@ -33,7 +33,9 @@ Element matrices, element axes (x from GA to GB, y from the orientation vector):
 Pin flags (PA, PB) release DOFs of a bar's ends, condensed out of the element's stiffness
 (:func:`_released`); offsets (WA, WB) are rigid arms from the grids to the bar's ends, through
 which the element's matrices are moved to the grids (:func:`_offset`). The element's axes and
-length are those of its ends. (The axial force of the second-order terms, EA / L of the
+length are those of its ends. With lumped mass the end masses ride the arms too (the
+element's mass matrix is moved as its stiffness is); offsets and pins have not been compared
+with a Nastran run here. (The axial force of the second-order terms, EA / L of the
 grids' translations, takes the grids' distance and does not see the offsets; pins release
 rotations only and do not change it.)
 
