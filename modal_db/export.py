@@ -5,16 +5,20 @@ Variables: ``A``, ``B``, ``C``, ``D``, ``states``, ``inputs``, ``outputs``, ``q`
 ``omega`` (rad/s), ``zeta``; an LPV family adds ``grid_joints``, ``grid_shape`` and one
 ``axis_<joint>`` (rad) per gridded joint. In ``.npz`` and JSON the family's matrices are
 stacked first, ``A[p]`` the plant of grid point p (``q[p]``); in ``.mat`` last,
-``A(:,:,p)``, as MATLAB users index. Each file is written under a temporary name and renamed
-when complete.
+``A(:,:,p)``, as MATLAB users index. Each file is made in memory and written through
+:class:`modal_db.outputs.OutputSet` (a temporary name, its room reserved, renamed when
+complete; a full disk is one :class:`~modal_db.errors.StorageError` line, no ``.partial`` left).
 """
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import numpy as np
+
+from .outputs import OutputSet
 
 FORMATS = ("npz", "mat", "json")
 
@@ -40,10 +44,9 @@ def lpv_variables(family: dict) -> dict:
 def write(path: Path, variables: dict, fmt: str, stacked: bool) -> Path:
     """Write ``variables`` to ``path`` in ``fmt``; ``stacked``: an LPV family."""
     path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
+    buf = io.BytesIO()
     if fmt == "npz":
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **{k: np.asarray(v) for k, v in variables.items()})
+        np.savez(buf, **{k: np.asarray(v) for k, v in variables.items()})
     elif fmt == "mat":
         from scipy.io import savemat
 
@@ -55,13 +58,13 @@ def write(path: Path, variables: dict, fmt: str, stacked: bool) -> Path:
                 mat[k] = np.moveaxis(np.asarray(v), 0, -1)
             else:
                 mat[k] = np.asarray(v)
-        with open(tmp, "wb") as fh:
-            savemat(fh, mat, long_field_names=True)
+        savemat(buf, mat, long_field_names=True)
     elif fmt == "json":
         text = json.dumps({k: np.asarray(v).tolist() if not isinstance(v, (list, str, float))
                            else v for k, v in variables.items()})
-        tmp.write_text(text)
+        buf.write(text.encode())
     else:
         raise ValueError(f"unknown format {fmt!r}")
-    tmp.replace(path)
+    with OutputSet() as outs:
+        outs.write(path, buf.getvalue())
     return path

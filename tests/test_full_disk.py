@@ -266,3 +266,24 @@ def test_a_real_full_disk_leaves_no_output_and_no_partial_file(unfold_run, small
     err = [x for x in proc.stderr.strip().splitlines() if not x.startswith("reused cached")]
     assert len(err) == 1 and "view.html: no space left on device (needs about" in err[0], err
     assert not [p for p in small_disk.rglob("*") if p.is_file()]
+
+
+@pytest.mark.parametrize("fmt", ["npz", "mat", "json"])
+def test_an_export_on_a_full_disk_keeps_the_previous_file(fmt, reference, tmp_path,
+                                                          monkeypatch, capsys):
+    path, ref, _ = reference
+    out = tmp_path / f"plant.{fmt}"
+    argv = ["export", str(ref), str(path), "--format", fmt, "-o", str(out)]
+    assert main(argv) == 0
+    before = out.read_bytes()
+    monkeypatch.setenv(faults.ENV, "enospc:write=1")
+    faults.reset()
+    capsys.readouterr()
+    try:
+        assert main(argv[:-1] + [str(out)]) == 2
+    finally:
+        monkeypatch.delenv(faults.ENV)
+        faults.reset()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"plant.{fmt}: no space left on device" in err[0], err
+    assert out.read_bytes() == before and sorted(tmp_path.iterdir()) == [out]
