@@ -16,7 +16,9 @@ ROD       pi r^2, pi r^4 / 4, pi r^4 / 2             0.9 (MSC Nastran 2005 r2 pr
                                                      and its run is reproduced with it:
                                                      tests/test_nastran.py)
 TUBE      pi (ro^2 - ri^2), pi (ro^4 - ri^4) / 4,    0.5 (the thin-walled rule: the walls that
-          pi (ro^4 - ri^4) / 2                       carry the shear, half the area; not
+          pi (ro^4 - ri^4) / 2                       carry the shear over the area, as an
+                                                     independent reimplementation of the
+                                                     library states it; not in the QRG, not
                                                      compared with a Nastran run here)
 ========  =========================================  ==========================================
 
