@@ -462,6 +462,57 @@ def test_stubby_bar_is_nastrans_timoshenko_beam(tmp_path, prop):
     assert rigid[1] / hand[1] > 1.05
 
 
+def hand_coupled_planar_chain(n: int, h: float, EI: float, EA: float, rhoA: float,
+                              phi: float = 0.0) -> np.ndarray:
+    """Circular frequencies of a clamped planar chain with Nastran's coupled mass as the
+    reader documents it: the consistent mass of the cubic bending shapes, rhoA h / 420 [[156,
+    22h, 54, -13h], [22h, 4h^2, 13h, -3h^2], ...] (Przemieniecki, Eq. 11.41 with phi = 0;
+    Cook et al., Sec. 11.3) and of the linear axial shapes, rhoA h / 6 [[2, 1], [1, 2]],
+    whatever the stiffness' shear parameter phi (Przemieniecki, Eq. 5.116), assembled here."""
+    kb = EI / ((1 + phi) * h**3) * np.array(
+        [[12, 6 * h, -12, 6 * h], [6 * h, (4 + phi) * h * h, -6 * h, (2 - phi) * h * h],
+         [-12, -6 * h, 12, -6 * h], [6 * h, (2 - phi) * h * h, -6 * h, (4 + phi) * h * h]])
+    mb = rhoA * h / 420 * np.array(
+        [[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+         [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+    N = 3 * (n + 1)
+    K, M = np.zeros((N, N)), np.zeros((N, N))
+    for e in range(n):
+        a, b = 3 * e, 3 * (e + 1)
+        K[np.ix_([a, b], [a, b])] += EA / h * np.array([[1, -1], [-1, 1]])
+        M[np.ix_([a, b], [a, b])] += rhoA * h / 6 * np.array([[2, 1], [1, 2]])
+        idx = [a + 1, a + 2, b + 1, b + 2]
+        K[np.ix_(idx, idx)] += kb
+        M[np.ix_(idx, idx)] += mb
+    free = np.arange(3, N)
+    return np.sqrt(sla.eigh(K[np.ix_(free, free)], M[np.ix_(free, free)], eigvals_only=True))
+
+
+@pytest.mark.parametrize("prop, k", [("PBAR", None), ("PBARL ROD", 0.9)])
+def test_coupled_mass_chain_matches_a_hand_model(tmp_path, prop, k):
+    """PARAM,COUPMASS,1 on a clamped planar CBAR chain, against the hand-built consistent
+    mass chain of :func:`hand_coupled_planar_chain` (independent of modal_db.beams, which the
+    reader uses): a PBAR without shear factors (Euler-Bernoulli) and a stubby PBARL ROD (L / r
+    = 10, shear factor 0.9 in the stiffness, none in the mass). Every in-plane mode. Bound
+    5e-12: no condensation, the eigen-solver's round-off (5e-13 seen)."""
+    r, n = 0.05, 6
+    L = 10 * r
+    h = L / n
+    Ar, Ir = math.pi * r**2, math.pi * r**4 / 4
+    prop_card = (card("PBAR", 1, 1, Ar, Ir, Ir, 2 * Ir) if prop == "PBAR" else
+                 card("PBARL", 1, 1, None, "ROD", None, None, None, None, r))
+    cards = [card("PARAM", "COUPMASS", 1)] + chain_cards(1, 0.0, L, n) + [
+        prop_card, card("MAT1", 1, E, None, NU, RHO)]
+    write_deck(tmp_path / "b.bdf", cards)
+    count = 3 * n
+    st, asm, m = modes(clamped_deck_scenario(tmp_path, planar=True), count)
+    phi = 0.0 if k is None else 12 * E * Ir / (k * E / (2 * (1 + NU)) * Ar * h * h)
+    hand = hand_coupled_planar_chain(n, h, E * Ir, E * Ar, RHO * Ar, phi)
+    d = rel(m.omega, hand[:count])
+    print(f"coupled {prop} chain against the hand-built consistent mass chain: {d:.2e}")
+    assert d < 5e-12
+
+
 @pytest.mark.parametrize("section, dims, A_, I_, k", [
     ("ROD", (0.02,), math.pi * 0.02**2, math.pi * 0.02**4 / 4, 0.9),
     ("TUBE", (0.02, 0.016), math.pi * (0.02**2 - 0.016**2), math.pi * (0.02**4 - 0.016**4) / 4,
