@@ -13,21 +13,21 @@ Element matrices, element axes (x from GA to GB, y from the orientation vector):
     also the torsional inertia (rho (I1 + I2) + NSI) L / 2 on the twist of each end, a
     CBAR's and a rod's nothing on the rotations (as MSC Nastran 2005 r2's run of the CBARs
     and CBEAM of pyNastran's models/beam_modes deck shows, its grid point weight generator
-    and its torsion mode: tests/test_nastran.py). The polar
-    moment I1 + I2, not J, is the section's rotary inertia about its axis (they are equal on
-    the round sections of that run). The massless rotations (all of a CBAR grid's, a
-    CBEAM's bending rotations) are condensed statically
-    (:func:`modal_db.constraints.condensed`);
+    and its torsion mode: tests/test_nastran.py). The polar moment I1 + I2, not J, is the
+    section's rotary inertia about its axis (they are equal on the round sections of that
+    run). The massless rotations (all of a CBAR grid's, a CBEAM's bending rotations) are
+    condensed statically (:func:`modal_db.constraints.condensed`);
   - coupled (PARAM,COUPMASS > 0): bars and beams take the consistent mass of the cubic
     bending and linear axial shapes (:func:`modal_db.beams.frame_element_matrices` without
     rotary inertia), with the torsional inertia (rho (I1 + I2) + NSI) L / 6 [[2, 1], [1, 2]]
     (NSM adds no inertia about the axis; a PBEAM's NSI does); rods the consistent mass of
-    linear shapes in all three translations, m' L / 6 [[2, 1], [1, 2]] (Cook et al., Concepts and
-    Applications of FEA, 4th ed., Sec. 11.3), and no torsional inertia.
+    linear shapes in all three translations, m' L / 6 [[2, 1], [1, 2]] (Cook et al.,
+    Concepts and Applications of FEA, 4th ed., Sec. 11.3), and no torsional inertia.
 
   These are read from Nastran's documentation of the parameter and its element library, and
   agree with CoFE (Ricciardi, a Nastran-compatible MATLAB code checked against MSC Nastran)
-  for bars without NSM; they have not been compared with a Nastran run here.
+  for bars without NSM; the lumped one is compared with a published Nastran run (above),
+  the coupled one with none.
 * **geometric stiffness** per unit axial force: the consistent one of
   :func:`modal_db.beams.geometric_stiffness` for bars, N / L on the transverse translations
   for rods (Cook et al., Sec. 18.2).
