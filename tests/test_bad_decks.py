@@ -236,6 +236,13 @@ DECK_CASES = {
     "a PBUSH with a negative stiffness": (lambda s, d, i: (s, before_enddata(d, card(
         "CBUSH", 60, 61, 6, 7, 0.0, 1.0, 0.0)), i + card("PBUSH", 61, "K", -1.0)),
         "props.bdf", "PBUSH 61"),
+    "a PBUSH without stiffnesses": (lambda s, d, i: (s, before_enddata(d, card(
+        "CBUSH", 60, 61, 6, 7, 0.0, 1.0, 0.0)), i + card("PBUSH", 61, "B", 1.0)),
+        "props.bdf", "PBUSH 61"),
+    "a PBUSH with a mass": (lambda s, d, i: (s, before_enddata(d, card(
+        "CBUSH", 60, 61, 6, 7, 0.0, 1.0, 0.0)), i + card("PBUSH", 61, "K", 1.0, *([None] * 5),
+                                                            None, "M", 0.2)),
+        "props.bdf", "PBUSH 61"),
     "executive control without BEGIN BULK": (lambda s, d, i: (s, edit(d, "BEGIN BULK\n", ""),
                                                               i),
                                              "b2.bdf", "BEGIN BULK"),
