@@ -36,8 +36,10 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import signal
 import socket
 import sys
+import threading
 import time
 import tomllib
 from contextlib import contextmanager
@@ -165,6 +167,26 @@ def solve_chain(job: dict) -> list[dict]:
 
 
 @contextmanager
+def _sigint_blocked():
+    """SIGINT blocked in this thread (held pending, delivered when the block ends), and so
+    in the processes it starts meanwhile, which inherit the mask: Ctrl-C at a terminal
+    reaches the whole process group, and a worker must not die of it with a traceback (or,
+    while Python starts, a fatal error); the caller stops the workers itself."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+#: Seconds a worker is given to end once terminated (SIGTERM), then again once killed.
+JOIN_S = 10.0
+
+
+@contextmanager
 def _single_threaded_env():
     old = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: "1" for k in _THREAD_VARS})
@@ -187,7 +209,7 @@ class _Pool:
     """
 
     def __init__(self, workers: int):
-        with _single_threaded_env():
+        with _single_threaded_env(), _sigint_blocked():
             self.ex = cf.ProcessPoolExecutor(max_workers=workers,
                                              mp_context=mp.get_context("spawn"))
             for _ in range(workers):  # each submit spawns a process while none is idle
@@ -202,8 +224,20 @@ class _Pool:
         done, _ = cf.wait(fs, return_when=cf.FIRST_COMPLETED)
         return done
 
-    def close(self):
-        self.ex.shutdown(cancel_futures=True)
+    def close(self, now: bool = False):
+        """Shut the pool down; ``now`` (an error or Ctrl-C): without waiting for the chains
+        in flight, the workers terminated and joined, killed if still there after JOIN_S."""
+        if now:
+            # No public call stops a running task: the executor's processes are the way.
+            procs = list((getattr(self.ex, "_processes", None) or {}).values())
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                p.join(JOIN_S)
+                if p.is_alive():
+                    p.kill()
+                    p.join(JOIN_S)
+        self.ex.shutdown(wait=not now, cancel_futures=True)
 
 
 class _Dask:
@@ -229,7 +263,7 @@ class _Dask:
         from distributed import wait
         return wait(list(fs), return_when="FIRST_COMPLETED").done
 
-    def close(self):
+    def close(self, now: bool = False):
         self.client.close()
 
 
@@ -249,7 +283,7 @@ class _InProcess:
     def wait(self, fs):
         return set(fs)
 
-    def close(self):
+    def close(self, now: bool = False):
         pass
 
 
@@ -296,9 +330,11 @@ class _Executor:
                             else _Pool(workers or os.cpu_count() or 1))
         return self._ex
 
-    def close(self):
+    def close(self, now: bool = False):
+        """Close the pool or cluster (``now``: without waiting for work in flight); once."""
         if self._ex is not None:
-            self._ex.close()
+            ex, self._ex = self._ex, None
+            ex.close(now)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -408,6 +444,7 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
                 totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
                           totals[3] + counts[3], counts[4]]
     except BaseException as exc:
+        executor.close(now=True)  # Ctrl-C or an error: the chains in flight are not wanted
         # Not after a failure inside HDF5: the library still holds the file it could not
         # close, and must not open it again.
         if created and not getattr(exc, "unclean", False):
