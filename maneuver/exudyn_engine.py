@@ -51,8 +51,12 @@ met on the way (Exudyn 1.13.6): with Newton's relative tolerance at the planar 1
 model drifts and diverges at small steps, hence ``SPATIAL_SETTINGS``; the joint frames are
 the markers' ``localHT`` (the joints' ``rotationMarker0/1`` are deprecated since 1.12).
 
-Not built (refused in one line): a 3D free-floating base, lattice bodies, points and joints
-off a beam's axis, ``[slew] loads`` on a free base, modal damping.
+A joint beside its parent beam's axis (a robot's offset elbow) hangs on a rigid arm from the
+parent's nearest node, as in the FE model: its marker sits on that node's rigid body (a
+massless one if the node has none) at the offset.
+
+Not built (refused in one line): a 3D free-floating base, lattice bodies, points off a beam's
+axis, ``[slew] loads`` on a free base, modal damping.
 
 Outputs, in the layout of the other methods:
 
@@ -74,7 +78,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from modal_db.errors import ScenarioError
-from modal_db.frames import BASE
 from modal_db.scenario import BeamSpec, RigidSpec
 from modal_db.structure import Structure
 
@@ -165,13 +168,6 @@ def check_representable(structure: Structure, source, loads=()) -> None:
             raise ScenarioError(source, f"bodies.{b.name}.type", "beam or rigid bodies for "
                                 "--method exudyn", kinds.get(type(b).__name__,
                                                              type(b).__name__))
-    for att in structure.attachments:
-        if att.parent == BASE:
-            continue
-        if np.linalg.norm(att.parent_offset) > 1e-9 and len(structure.meshes[att.parent]
-                                                             .elements):
-            raise ScenarioError(source, f"joints.{att.joint}.at", "a point on the parent "
-                                "beam's axis for --method exudyn", list(att.parent_offset))
     for p in scen.points:
         node, off = structure.node_index(p.body, np.array(p.at))
         if np.linalg.norm(off) > 1e-9 and len(structure.meshes[p.body].elements):

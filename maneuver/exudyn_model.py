@@ -115,6 +115,18 @@ def _add_inertias(structure: Structure, pl, rot0: np.ndarray, add_body) -> dict:
     return body_obj
 
 
+def _carrier(mbs, ei, node: np.ndarray, body_obj: dict, g: int, spatial: bool) -> int:
+    """The Exudyn rigid body on our node g, for a marker off the node (Exudyn's node markers
+    sit on the node itself): the node's own inertia body, or a massless one added to carry
+    the rigid arm (a child joint or a load beside a beam's axis), the node's mass unchanged."""
+    if g not in body_obj:
+        body_obj[g] = mbs.AddObject(
+            ei.ObjectRigidBody(nodeNumber=int(node[g]), mass=0.0, inertia=[0.0] * 6)
+            if spatial else ei.ObjectRigidBody2D(nodeNumber=int(node[g]), mass=0.0,
+                                                 inertia=0.0))
+    return body_obj[g]
+
+
 def _add_joints(structure: Structure, connect) -> list:
     """Connect every attachment; ``connect(att, spec, root)`` adds one (spec: its joint, root:
     the child's root node of ours) and returns its drive's (sensor, factor, component), or
@@ -184,7 +196,8 @@ def _planar_pin(mbs, ei, pl, node: np.ndarray, rot0: np.ndarray, body_obj: dict,
     if np.linalg.norm(att.parent_offset) > 1e-9:
         r = rot0[pn].T @ (pl.rotation[att.parent] @ att.parent_offset)
         m_parent = mbs.AddMarker(ei.MarkerBodyPosition(
-            bodyNumber=body_obj[pn], localPosition=[r[0], r[1], 0.0]))
+            bodyNumber=_carrier(mbs, ei, node, body_obj, pn, False),
+            localPosition=[r[0], r[1], 0.0]))
     else:
         m_parent = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[pn]))
     m_child = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=node[root]))
@@ -299,13 +312,15 @@ def _spatial_body(mbs, ei, node: np.ndarray, rot0: np.ndarray, g: int, R: np.nda
 def _spatial_parent_marker(mbs, exu, ei, pl, node: np.ndarray, rot0: np.ndarray,
                            body_obj: dict, att, J: np.ndarray) -> int:
     """The marker, carrying the joint frame J (3, 3, world axes), of a non-base parent at the
-    attachment point: on its node, or on its node's rigid body at the parent's offset."""
+    attachment point: on its node, or on its node's rigid body at the parent's offset (a
+    rigid arm from a beam's node to a joint beside its axis)."""
     pn = att.parent_node
     R_parent = rot0[pn]
     at = exu.HT(rotation=R_parent.T @ J, translation=np.zeros(3))
     if np.linalg.norm(att.parent_offset) > 1e-9:
         r = R_parent.T @ (pl.rotation[att.parent] @ att.parent_offset)
-        return mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=body_obj[pn],
+        return mbs.AddMarker(ei.MarkerBodyRigid(bodyNumber=_carrier(mbs, ei, node, body_obj,
+                                                                    pn, True),
                                                 localHT=exu.HT(rotation=R_parent.T @ J,
                                                                translation=r)))
     return mbs.AddMarker(ei.MarkerNodeRigid(nodeNumber=int(node[pn]), localHT=at))

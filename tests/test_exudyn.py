@@ -669,8 +669,6 @@ def test_unrepresentable_scenarios_are_one_line(tmp_path, capsys, scenario, fiel
     (("[slew]\n", "[slew]\ndamping_ratio = 0.02\n"), "slew.damping_ratio"),
     (("[points.tip]\nbody = \"B2\"\nat = [10.0, 0.0, 0.0]",
       "[points.tip]\nbody = \"B2\"\nat = [10.0, 0.5, 0.0]"), "points.tip.at"),
-    (('child = "B2"\nat = [10.0, 0.0, 0.0]', 'child = "B2"\nat = [10.0, 0.4, 0.0]'),
-     "joints.elbow.at"),
 ])
 def test_features_the_engine_does_not_model_are_one_line(tmp_path, capsys, edit, field):
     text = (SCENARIOS / "l_beam_unfold.toml").read_text()
@@ -780,3 +778,71 @@ def test_compare_refuses_what_is_not_a_results_file(tmp_path, capsys, content):
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and str(bad) in err and "Traceback" not in err
 
+
+
+OFFSET_ELBOW = """
+[base]
+planar = true
+[analysis]
+modes = 3
+[bodies.B1]
+type = "beam"
+length = 1.0
+area = 5.372e-4
+iy = 2.199e-7
+iz = 2.199e-7
+youngs_modulus = 70.0e9
+density = 2700.0
+elements = 4
+[bodies.B2]
+type = "beam"
+length = 0.8
+area = 5.372e-4
+iy = 2.199e-7
+iz = 2.199e-7
+youngs_modulus = 70.0e9
+density = 2700.0
+elements = 4
+[joints.shoulder]
+type = "revolute"
+parent = "base"
+child = "B1"
+[joints.elbow]
+type = "fixed"
+parent = "B1"
+child = "B2"
+at = [1.0, 0.3, 0.0]
+rpy_deg = [0.0, 0.0, 60.0]
+[points.tip]
+body = "B2"
+at = [0.8, 0.0, 0.0]
+[database]
+modes = 3
+[database.joints.shoulder]
+from_deg = 0.0
+to_deg = 30.0
+step_deg = 15.0
+[slew]
+duration = 0.6
+[[slew.joints.shoulder]]
+type = "move"
+to_deg = 30.0
+duration = 0.5
+profile = "polynomial-345"
+"""
+
+
+def test_a_joint_beside_the_parent_beam_hangs_on_a_rigid_arm_in_the_engine(tmp_path):
+    # Two aluminium tubes (planar), the second fixed 0.3 m beside the first's tip, at 60 deg:
+    # the engine carries the joint on a massless rigid body on B1's tip node (the FE model's
+    # rigid offset). Achieved: system modes 0.34 % of the peak tip deflection from Exudyn
+    # (floating-frame 0.31 %, slower to run); deterministic, so the bound is 1.2x. (The 3D
+    # case, the UR5's offset elbow, is tests/test_real_robots.py.)
+    p = tmp_path / "offset.toml"
+    p.write_text(OFFSET_ELBOW)
+    build_database(p, tmp_path / "offset.db.h5", progress=False)
+    scen = load_scenario(p)
+    sm = run_slew(scen, "system-modes", str(tmp_path / "offset.db.h5"), fps=None)
+    ex = run_slew(scen, "exudyn", str(tmp_path / "offset.db.h5"), fps=None)
+    assert elastic_difference(sm, ex, "tip") <= 0.0041
+    assert np.linalg.norm(ex.elastic["tip"], axis=1).max() > 1e-4  # it did deflect

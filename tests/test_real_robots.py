@@ -156,12 +156,16 @@ def test_a_short_slew_agrees_with_the_references_and_exudyn(robot, scenario, tmp
     sm_ex = elastic_difference(r["system-modes"], r["exudyn"], "tool")
     ff_ex = elastic_difference(r["floating-frame"], r["exudyn"], "tool")
     # Of the peak tool deflection (0.5 mm UR5, 0.16 mm Panda), achieved: system modes
-    # against floating-frame 0.74 % / 0.87 %, against Exudyn (geometrically exact beams, its
-    # default 16 elements per beam) 0.78 % / 0.88 %; floating-frame against Exudyn 0.23 % /
+    # against floating-frame 0.72 % / 0.87 %, against Exudyn (geometrically exact beams, its
+    # default 16 elements per beam; the UR5's elbow on a rigid arm 0.12 m beside its upper
+    # arm's beam in both models) 0.67 % / 0.88 %; floating-frame against Exudyn 0.20 % /
     # 0.08 %. What separates the system modes from both is their 6 modes and the references'
     # Newmark step (20 steps in the period of the 4th mode, [analysis]); all deterministic,
     # so each bound sits about 1.15x above the larger figure (1 %: the acceptance bound).
     assert sm_ff <= 0.01, sm_ff
     assert sm_ex <= 0.01, sm_ex
-    assert ff_ex <= 0.0027, ff_ex
+    assert ff_ex <= 0.0023, ff_ex
+    if robot == "ur5":
+        assert any(n.startswith("bodies.upper_arm_link: child joint 'elbow_joint' is 0.12 m")
+                   for n in scenario_notes(scen))
     assert np.linalg.norm(r["exudyn"].elastic["tool"], axis=1).max() > 1e-4  # it did deflect
