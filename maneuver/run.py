@@ -154,7 +154,18 @@ def _scenario_hash(scen: Scenario, st_hash: str) -> str:
 def resolve_database(scen: Scenario, db_path: str | None, log,
                      st_hash: str | None = None) -> tuple[object, str]:
     """Open ``db_path``, or reuse / complete / build the cached database. Returns the opened
-    database and a sentence saying which. ``st_hash``: the structure hash, if known."""
+    database and a sentence saying which. ``st_hash``: the structure hash, if known. Two
+    runs of one scenario: one builds the cache while the other waits for it
+    (:func:`modal_db.lock.database_lock`), then reuses it."""
+    from modal_db.build import default_output
+    from modal_db.lock import database_lock
+    if db_path:
+        return _resolve_database(scen, db_path, log, st_hash)
+    with database_lock(default_output(scen.path), log):
+        return _resolve_database(scen, db_path, log, st_hash)
+
+
+def _resolve_database(scen: Scenario, db_path: str | None, log, st_hash: str | None):
     from modal_db.build import build_database, default_output
     from modal_db.database import open_database
     if db_path:

@@ -125,15 +125,19 @@ def _cmd_reference(args) -> int:
 
 
 def _cmd_build(args) -> int:
-    from .build import build_database
+    from .build import build_database, default_output
+    from .lock import database_lock
 
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(args.scenario, "--workers", "an integer >= 1", args.workers)
     if args.output is not None:
         output_path(args.output, "-o", args.scenario)
-    r = build_database(args.scenario, args.output, workers=args.workers,
-                       scheduler=args.scheduler, progress=not args.quiet,
-                       notes=lambda note: print(f"note: {note}"))
+    # One build of a file at a time: a second waits for the first, then finds its points.
+    with database_lock(args.output or default_output(args.scenario),
+                       lambda s: print(f"note: {s}", file=sys.stderr)):
+        r = build_database(args.scenario, args.output, workers=args.workers,
+                           scheduler=args.scheduler, progress=not args.quiet,
+                           notes=lambda note: print(f"note: {note}"))
     state = "complete" if r.complete else "incomplete"
     print(f"{r.path}: {r.computed} points computed, {r.already} already there, "
           f"warm starts {r.warm_accepted}/{r.warm_tried}, {r.seconds:.1f} s, {state}")

@@ -20,7 +20,9 @@ within refinement level K (0: the base grid). Events of the database writer
     an overlap and its flag are flushed;
 ``write``
     just before any write to a database file (a point, an edge, a copied point, the
-    creation, the resume copy, the tracking).
+    creation, the resume copy, the tracking) or to an output file (:mod:`modal_db.outputs`);
+``lock-wait``
+    a command finds the build lock of its database held by another (:mod:`modal_db.lock`).
 
 Actions:
 
@@ -29,6 +31,10 @@ Actions:
     at once, as ``kill -9 -PGID`` would), else to this process alone;
 ``interrupt``
     SIGINT, to the group likewise (what Ctrl-C at a terminal sends);
+``stop``
+    SIGSTOP to this process alone: it stays at that point until the test sends SIGCONT
+    (and can see it stopped with ``waitpid(..., WUNTRACED)``), so a second command can be
+    started at a chosen moment of the first;
 ``enospc``, ``eio``
     raise ``OSError`` (no space left on device, I/O error) at that point, as a failing
     write would;
@@ -52,8 +58,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ENV = "FLEXSLEW_FAULT"
-ACTIONS = ("kill", "interrupt", "enospc", "eio", "fill")
-EVENTS = ("after-point", "before-flag", "after-edge", "write")
+ACTIONS = ("kill", "interrupt", "stop", "enospc", "eio", "fill")
+EVENTS = ("after-point", "before-flag", "after-edge", "write", "lock-wait")
 
 
 class FaultSpecError(ValueError):
@@ -146,6 +152,9 @@ def hit(event: str, path: str | Path | None = None) -> None:
 
 
 def _act(action: str, path) -> None:
+    if action == "stop":
+        os.kill(os.getpid(), signal.SIGSTOP)
+        return
     if action in ("kill", "interrupt"):
         sig = signal.SIGKILL if action == "kill" else signal.SIGINT
         if os.getpgrp() == os.getpid():

@@ -18,7 +18,9 @@ import signal
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import psutil
+import pytest
 from test_database import (
     KILL_EVENTS,
     PY,
@@ -103,3 +105,68 @@ def test_an_interrupted_build_leaves_no_worker_running(tmp_path):
             os.killpg(p.pid, signal.SIGKILL)
     assert p.returncode == 130 and err == "modal-db: interrupted\n", err
     assert _left_in_group(p.pid) == []  # the workers were stopped and joined
+
+
+# ---------------------------------------------------------------------------------------------
+# Two runs of one scenario at once
+
+
+def test_two_runs_of_one_scenario_started_together_both_succeed(tmp_path):
+    """Run B starts while run A is building the cached database (A stopped at its third
+    point, B stopped where it finds the lock held), then both go on: B waits for A's
+    database and reuses it."""
+    import shutil
+
+    from conftest import SCENARIOS
+
+    from maneuver.results import read_results
+
+    scen = Path(shutil.copy(SCENARIOS / "l_beam_unfold.toml", tmp_path / "unfold.toml"))
+
+    def start(fault: str, out: str) -> subprocess.Popen:
+        env = {k: v for k, v in os.environ.items() if k != "FLEXSLEW_FAULT"}
+        env["FLEXSLEW_FAULT"] = fault
+        return subprocess.Popen([PY, "-m", "maneuver.cli", "run", str(scen), "--fps", "0",
+                                 "-o", str(tmp_path / out)], cwd=ROOT, env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+    def stopped(p: subprocess.Popen) -> bool:
+        _, status = os.waitpid(p.pid, os.WUNTRACED)  # returns when it stops (or ends)
+        return os.WIFSTOPPED(status)
+
+    a = start("stop:after-point=3", "a.h5")
+    b = None
+    try:
+        assert stopped(a), a.communicate()[1]
+        b = start("stop:lock-wait=1", "b.h5")
+        assert stopped(b), b.communicate()[1]  # B met A's lock, mid-build
+        for p in (a, b):
+            os.kill(p.pid, signal.SIGCONT)
+        err_a = a.communicate(timeout=BOUND_S)[1]
+        err_b = b.communicate(timeout=BOUND_S)[1]
+    finally:
+        for p in (a, b):
+            if p is not None and p.poll() is None:
+                p.kill()
+    assert a.returncode == 0, err_a
+    assert b.returncode == 0, err_b
+    assert "building the modal database" in err_a
+    assert "waiting for another build" in err_b and "reused cached database" in err_b, err_b
+    ra, rb = read_results(tmp_path / "a.h5"), read_results(tmp_path / "b.h5")
+    assert np.array_equal(ra.elastic["tip"], rb.elastic["tip"])  # one database, one answer
+    assert not (tmp_path / "unfold.db.h5.lock").exists()
+
+
+def test_a_lock_held_too_long_is_one_error_naming_the_file(tmp_path):
+    from modal_db.errors import DatabaseError
+    from modal_db.lock import database_lock
+
+    db = tmp_path / "x.db.h5"
+    said = []
+    with database_lock(db):
+        with pytest.raises(DatabaseError) as exc:
+            with database_lock(db, said.append, timeout=0.3):
+                pass  # pragma: no cover - never entered
+    assert str(exc.value).startswith(f"{db}: expected no other build of it running")
+    assert len(said) == 1 and "waiting for another build" in said[0]
+    assert not (tmp_path / "x.db.h5.lock").exists()  # removed by its holder
