@@ -169,3 +169,41 @@ def test_a_short_slew_agrees_with_the_references_and_exudyn(robot, scenario, tmp
         assert any(n.startswith("bodies.upper_arm_link: child joint 'elbow_joint' is 0.12 m")
                    for n in scenario_notes(scen))
     assert np.linalg.norm(r["exudyn"].elastic["tool"], axis=1).max() > 1e-4  # it did deflect
+
+
+def test_rigid_links_are_drawn_connected_to_their_child_joints(scenario):
+    # Each rigid link without a scenario shape is drawn as tubes from its frame to its child
+    # joints: the UR5's tube ends, as the viewer's commands place them, are where Pinocchio's
+    # own model of the URDF puts the link frame and the child joint.
+    from maneuver.viewer.frames import frames_from_motion
+    from maneuver.viewer.scene import ROOT, frame_transforms, static_commands
+
+    scen = load_scenario(scenario("ur5_rigid.toml"))
+    st = build_structure(scen)
+    q = _configurations(scen)[1]
+    frames = frames_from_motion(st, np.zeros(1), q[None], np.zeros((1, 6 * st.n_nodes)),
+                                fps=None)
+    ref = pin.buildModelFromUrdf(str(_robots_folder() / ROBOTS["ur5"][0]))
+    rdata = ref.createData()
+    qr = pin.neutral(ref)
+    for j, value in zip(scen.movable, q):
+        qr[ref.joints[ref.getJointId(j.name)].idx_q] = value
+    pin.framesForwardKinematics(ref, rdata, qr)
+    local = {c["path"]: np.array(c["matrix"]).reshape(4, 4).T
+             for c in static_commands(frames) if c["type"] == "set_transform"}
+    pose = frame_transforms(frames, 0)
+    drawn = 0
+    for link, child in (("shoulder_link", "shoulder_lift_joint"),
+                        ("wrist_3_link", "ee_fixed_joint"), ("base_link", "shoulder_pan_joint")):
+        assert frames.bodies[link].shape["type"] == "links"
+        k = frames.bodies[link].shape["to"].index(
+            next(list(j.at) for j in scen.joints if j.name == child))
+        T = pose[f"{ROOT}/structure/{link}/pose"] @ local[f"{ROOT}/structure/{link}/pose/l{k}"]
+        ends = T @ np.array([[0.0, -0.5, 0.0, 1.0], [0.0, 0.5, 0.0, 1.0]]).T  # unit tube on y
+        want = [rdata.oMf[ref.getFrameId(link, pin.FrameType.BODY)].translation,
+                rdata.oMf[ref.getFrameId(child)].translation]
+        # The frames are stored in float32 (7 digits of a ~1 m structure).
+        assert np.allclose(ends[:3].T, want, atol=1e-6), link
+        drawn += 1
+    assert drawn == 3
+    assert "type" not in frames.bodies["tool0"].shape  # no child: its marker only

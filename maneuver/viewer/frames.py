@@ -82,7 +82,8 @@ class BodyFrames:
     shape : mapping
         A rigid body's drawing shape, as in the scenario (``type`` box / sphere / cylinder,
         ``size`` / ``radius`` / ``length``, ``center``); empty for none. Cylinders are drawn
-        along the body x axis.
+        along the body x axis. Without a scenario shape, ``type = "links"`` with ``to``, the
+        body-frame points of its child joints, drawn as segments from its origin.
     """
 
     kind: str
@@ -303,8 +304,21 @@ def frames_from_motion(st, t: np.ndarray, q, u, *, fps: float | None = DEFAULT_F
             elastic_rotation=b["erot"].astype(np.float32),
             color=int((colors or {}).get(n, PALETTE[j % len(PALETTE)])),
             radius=drawing_radius(spec, size),
-            shape=dict(getattr(spec, "shape", {}) or {}))
+            shape=_drawing_shape(scen, spec))
     return Frames(t[keep], bodies, scale, title)
+
+
+def _drawing_shape(scen, spec) -> dict:
+    """A body's drawing shape: the scenario's; for a rigid body without one that holds child
+    joints away from its origin (a robot link from a URDF), ``{"type": "links", "to":
+    [[x, y, z], ...]}``, segments from its frame origin to those joints (body frame, m), so
+    that the links of a robot are drawn connected rather than as balls at their origins."""
+    shape = dict(getattr(spec, "shape", {}) or {})
+    if shape or not isinstance(spec, RigidSpec):
+        return shape
+    to = [[float(x) for x in j.at] for j in scen.joints
+          if j.parent == spec.name and np.linalg.norm(j.at) > 1e-9]
+    return {"type": "links", "to": to} if to else {}
 
 
 def frames_from_modes(st, q, modal_set, mode_index: int, amplitude: float | None = None, *,

@@ -182,6 +182,21 @@ def _shape_geometry(shape) -> tuple[object, np.ndarray] | None:
     return None
 
 
+def _link_commands(base: str, ghost: str, b) -> list[dict]:
+    """A rigid body's ``links`` shape: a tube from its origin to each child joint (body
+    frame), under its pose and its ghost."""
+    g = _geometry()
+    cmds = []
+    for k, p in enumerate(np.asarray(b.shape["to"], float).reshape(-1, 3)):
+        L = float(np.linalg.norm(p))
+        T = _matrix(0.5 * p, _y_to(p / L), (1.0, L, 1.0))
+        for path, opacity in ((f"{base}/pose/l{k}", 1.0), (f"{ghost}/l{k}", GHOST_OPACITY)):
+            cmds.append(_set_object(path, g.Cylinder(1.0, 0.5 * b.radius),
+                                    _material(b.color, opacity)))
+            cmds.append(_set_transform(path, T))
+    return cmds
+
+
 def static_commands(frames: Frames, s: float | None = None) -> list[dict]:
     """The scene (objects, camera, background) at frame 0: set_object / set_transform /
     set_property commands."""
@@ -221,6 +236,8 @@ def static_commands(frames: Frames, s: float | None = None) -> list[dict]:
             cmds.append(_set_object(f"{ghost}/shape", geo[0], _material(b.color,
                                                                        GHOST_OPACITY)))
             cmds.append(_set_transform(f"{ghost}/shape", geo[1]))
+            if b.shape.get("type") == "links":
+                cmds += _link_commands(base, ghost, b)
     for path, T in frame_transforms(frames, 0, s).items():
         cmds.append(_set_transform(path, T))
     cmds += camera_commands(frames, size)
