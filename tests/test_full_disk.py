@@ -194,6 +194,41 @@ def test_a_real_full_disk_at_chosen_writes_stops_cleanly_and_resumes(k, referenc
     assert sorted(p.name for p in small_disk.iterdir()) == ["db.h5"]
 
 
+#: A file system that cannot reserve room (fallocate unsupported): HDF5 itself meets the
+#: full disk, inside its flush.
+NO_FALLOCATE = """
+import os, sys
+def unsupported(*args):
+    raise OSError(95, "Operation not supported")
+os.posix_fallocate = unsupported
+from modal_db.cli import main
+sys.exit(main(["build", sys.argv[1], "-o", sys.argv[2], "-q"]))
+"""
+
+
+@pytest.mark.parametrize("k", range(3))
+def test_a_full_disk_met_inside_hdf5_is_one_line_and_the_file_resumes(k, reference,
+                                                                      small_disk):
+    path, ref, writes = reference
+    n = _moments(writes, 2, seed=33)[k]
+    out = small_disk / "db.h5"
+    env = {key: v for key, v in os.environ.items() if key != faults.ENV}
+    env[faults.ENV] = f"fill:write={n}"
+    proc = subprocess.run([PY, "-c", NO_FALLOCATE, str(path), str(out)], cwd=ROOT,
+                          capture_output=True, text=True, env=env)
+    # Not 139: HDF5 cannot close the file, and its exit handler would crash on it.
+    assert proc.returncode == 2, proc.stderr[-300:]
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and "no space left on device" in err[0], err[:3]
+    _complete_points_match(ref, small_disk)
+    for ballast in small_disk.glob("*.ballast"):
+        ballast.unlink()
+    proc = _cli_build(path, out)
+    assert proc.returncode == 0, proc.stderr
+    assert verify_database(out, path).problems == ()
+    assert_bitwise_equal(ref, out)
+
+
 # ---------------------------------------------------------------------------------------------
 # A run's outputs: results, CSV, plots and page, replaced as a set
 
