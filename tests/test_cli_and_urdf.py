@@ -183,6 +183,20 @@ def test_a_continuous_joint_moves_like_a_revolute_one_without_limits(tmp_path):
     ref = _pin_payload(urdf, [q[0], np.cos(q[1]), np.sin(q[1])])
     assert np.allclose(place(build_structure(s).tree, q).origin["payload"], ref, atol=1e-14)
     assert np.isclose(s.q0[1], np.radians(200.0), rtol=1e-15)
+    # The same continuous elbow mimicking the shoulder (twice its angle, offset 0.5 rad): it is
+    # locked there, and the shoulder is the only coordinate.
+    p, urdf = _arm(tmp_path, [('name="elbow" type="revolute"', 'name="elbow" type="continuous"'),
+                              ('<axis xyz="0 0 1"/>\n    <limit lower="-2.5" upper="2.5" '
+                               'effort="50"', '<axis xyz="0 0 1"/><mimic joint="shoulder" '
+                               'multiplier="2" offset="0.5"/>\n    <limit lower="-2.5" '
+                               'upper="2.5" effort="50"')],
+                   toml_edits=[("[joints.elbow]\nangle_deg = 60.0\n", "")])
+    s = load_scenario(p)
+    assert [j.name for j in s.movable] == ["shoulder"]
+    q = np.radians([30.0])
+    e = 2.0 * q[0] + 0.5
+    ref = _pin_payload(urdf, [q[0], np.cos(e), np.sin(e)])
+    assert np.allclose(place(build_structure(s).tree, q).origin["payload"], ref, atol=1e-14)
 
 
 def test_non_kinematic_elements_are_noted_once_per_kind(tmp_path, capsys):
