@@ -20,6 +20,7 @@ import uuid
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 from conftest import SCENARIOS
 from test_database import PY, ROOT, assert_bitwise_equal, assert_complete_points_equal
@@ -322,3 +323,36 @@ def test_an_export_on_a_full_disk_keeps_the_previous_file(fmt, reference, tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"plant.{fmt}: no space left on device" in err[0], err
     assert out.read_bytes() == before and sorted(tmp_path.iterdir()) == [out]
+
+
+def _sweep_table(rows: int):
+    """A sweep's table (the fields maneuver.results.write_sweep reads), made up: the test is
+    about the files, not the numbers."""
+    from types import SimpleNamespace
+
+    d = np.linspace(2.0, 20.0, rows)
+    return SimpleNamespace(duration=d, points=("tip",), joints=("elbow",), source="s.toml",
+                           profile=["cosine"] * rows, peak=1e-3 / d[:, None],
+                           residual=1e-4 / d[:, None], settling=d[:, None] * 0.5,
+                           torque=5.0 / d[:, None], rate_ratio=0.2 / d)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_a_sweep_on_a_full_disk_keeps_its_previous_csv_h5_and_png_together(n, tmp_path,
+                                                                           monkeypatch):
+    from maneuver.results import write_sweep
+    from modal_db.errors import StorageError
+
+    write_sweep(tmp_path, _sweep_table(6), "first")
+    before = _snapshot(tmp_path)
+    assert sorted(before) == ["sweep.csv", "sweep.h5", "sweep.png"]
+    monkeypatch.setenv(faults.ENV, f"enospc:write={n}")  # the csv, the h5 or the png
+    faults.reset()
+    try:
+        with pytest.raises(StorageError) as exc:
+            write_sweep(tmp_path, _sweep_table(9), "second")
+    finally:
+        monkeypatch.delenv(faults.ENV)
+        faults.reset()
+    assert "no space left on device" in str(exc.value)
+    assert _snapshot(tmp_path) == before  # the old set, whole; no new file beside it
