@@ -121,6 +121,7 @@ def _floats(text: str | None, default: str, n: int = 3) -> tuple[float, ...] | N
 
 
 def _mimic(joint, where: str, kind: str, rd: Reader) -> tuple[str, float, float] | None:
+    """A joint's ``<mimic>`` as (leader, multiplier, offset), None without one."""
     el = joint.find("mimic")
     if el is None:
         return None
@@ -326,6 +327,9 @@ def _joint_values(xml: Mapping[str, XmlJoint], joints_t: Mapping,
 
 def _within(xj: XmlJoint, v: float, field: str, rd: Reader, follower: str = "",
             given: bool = True) -> None:
+    """Refuse a joint value ``v`` (rad or m) outside the URDF limits, on ``field``: the
+    value's own, or (``follower``) the leader's that put its mimic there; ``given``: the
+    scenario gave the value (else it is the default, 0)."""
     if xj.limits is None:
         return
     lo, hi = xj.limits
@@ -566,12 +570,14 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
         raise rd.fail("tree.urdf", f"a URDF file Pinocchio can parse ({first})",
                       str(path)) from None
     links = {f.name: i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY}
+    aliases = _aliases(links, set(xml))
+    by_body = {new: old for old, new in aliases.items()}
+    bodies_t = {by_body.get(k, k): t for k, t in bodies_t.items()}  # either name
     _check_link_names(links, bodies_t, rd)
     _check_joint_tables(xml, joints_t, rd)
     values = _joint_values(xml, joints_t, rd)
     joints = _tree_joints(model, xml, values, joints_t, links, rd)
     bodies = _tree_bodies(links, bodies_t, inertias, joints, rd, read_beam)
-    aliases = _aliases(links, set(xml))
     notes = _tree_notes(root, xml, values, bodies, joints, inertias, aliases)
     bodies, joints = _renamed(bodies, joints, aliases, xml)
     return UrdfTree(bodies, joints, tuple(notes), aliases)

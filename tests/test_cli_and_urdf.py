@@ -14,6 +14,7 @@ from modal_db.cli import main
 from modal_db.kinematics import frame_position, place
 from modal_db.modes import system_modes
 from modal_db.scenario import load_scenario, scenario_notes
+from modal_db.specs import BeamSpec
 from modal_db.structure import build_structure
 
 CASE2 = SCENARIOS / "paper" / "l_beam_case2.toml"
@@ -237,6 +238,13 @@ def test_a_link_named_base_is_renamed_and_answers_to_both_names(tmp_path, capsys
     assert main(["modes", str(p)]) == 0
     assert ("note: tree.urdf: link 'base' is body 'urdf_base' here ('base' names the "
             "ground); the scenario may call it either") in capsys.readouterr().out
+    # Made flexible by either name.
+    for key in ("base", "urdf_base"):
+        p, _ = _arm(tmp_path, [('"payload"', '"base"'), ('"payload"', '"base"')],
+                    f"[bodies.{key}]\nlength = 0.1\narea = 5e-4\niy = 2e-7\niz = 2e-7\n"
+                    "youngs_modulus = 70e9\ndensity = 2700.0\n")
+        b = load_scenario(p).body("urdf_base")
+        assert isinstance(b, BeamSpec) and b.length == 0.1, key
 
 
 def test_to_child_runs_the_beam_to_its_child_joint(tmp_path):
