@@ -51,8 +51,10 @@ def _warn(msg: str) -> None:
 
 
 def _cmd_study(args) -> int:
+    import io
     import json
 
+    from modal_db.outputs import OutputSet
     from modal_db.scenario import load_scenario
 
     from .study import METHODS, run_study, summary, write_plot, write_report
@@ -64,13 +66,17 @@ def _cmd_study(args) -> int:
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / "study" / scen.path.stem
     spec, results = run_study(scen)
-    out.mkdir(parents=True, exist_ok=True)
-    write_plot(scen, spec, results, out / "responses.png")
-    (out / "report.md").write_text(write_report(scen, spec, results, "responses.png"))
+    plot = io.BytesIO()
+    write_plot(scen, spec, results, plot)
     data = summary(scen, spec, results)
-    (out / "summary.json").write_text(json.dumps(data, indent=1))
-    if args.json:
-        Path(args.json).write_text(json.dumps(data, indent=1))
+    text = json.dumps(data, indent=1).encode()
+    with OutputSet() as outs:  # a full disk: one line, the previous set as it was
+        outs.write(out / "responses.png", plot.getvalue())
+        outs.write(out / "report.md",
+                   write_report(scen, spec, results, "responses.png").encode())
+        outs.write(out / "summary.json", text)
+        if args.json:
+            outs.write(Path(args.json), text)
     for case, methods in data["loads"].items():
         print(f"{case}: peak of {data['output']['point']} [m]")
         for m in METHODS:
@@ -112,6 +118,7 @@ def run_command(args) -> int:
     from modal_db.structure import build_structure
 
     from .run import engine_options, run_slew
+    from .section_loads import summary_lines
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
         f"{args.method}.h5")
@@ -157,6 +164,8 @@ def run_command(args) -> int:
     for name, w, dw in zip(r.joints, np.degrees(rate), np.degrees(acc)):
         if w > 0:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")
+    for line in summary_lines(r.t, r.sections):
+        print(line)
     _print_estimate(r)
     for w in filter(None, r.attrs["warnings"].split("\n")):
         print(f"  warning: {w}")
@@ -209,12 +218,15 @@ def _print_estimate(r) -> None:
     (docs/slews-and-sweeps.md, "The error estimate"); and what a refinement added."""
     if "error_estimate" in r.monitor:
         est = r.monitor["error_estimate"]
-        grid = r.monitor.get("estimate_grid")
-        covers = (f"the grid's interpolation {100 * grid.max():.3g} % of it"
-                  if grid is not None else "not the grid: no grid axis of 3 values moves")
+        parts = []
+        for key, what in (("estimate_grid", "the grid's interpolation"),
+                          ("estimate_modes", "the next modes")):
+            x = r.monitor.get(key)
+            parts.append(f"{what} {100 * x.max():.3g} %" if x is not None
+                         else f"not {what}")
         print(f"  error estimate: {100 * est.max():.3g} % of the peak at most (tolerance "
-              f"{100 * r.slew.tolerance:g} %; the model's omissions, the outputs' kinematics "
-              f"and {covers}; not the modes kept or the mesh; /monitor/error_estimate)")
+              f"{100 * r.slew.tolerance:g} %): the model's omissions and the outputs' "
+              f"kinematics, {', '.join(parts)}; not the FE mesh (/monitor/error_estimate)")
     if "refinement" in r.attrs:
         print(f"  database refined along the slew: {r.attrs['refinement']}")
 

@@ -307,6 +307,8 @@ def _cmd_export(args) -> int:
 
 def _cmd_plot(args) -> int:
     output_path(args.output, "-o", args.file)
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -314,6 +316,7 @@ def _cmd_plot(args) -> int:
     import numpy as np
 
     from .database import open_database
+    from .outputs import OutputSet
 
     db = open_database(args.file)
     d0 = 0  # the first grid axis; other axes at their first value
@@ -342,8 +345,10 @@ def _cmd_plot(args) -> int:
     a2.set_xlabel(f"{db.joints[d0]} [deg]")
     a2.set_ylim(0, 1.05)
     fig.tight_layout()
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.output, dpi=120)
+    image = io.BytesIO()  # made in memory, then written whole (modal_db.outputs)
+    fig.savefig(image, format=Path(args.output).suffix.lstrip(".").lower() or "png", dpi=120)
+    with OutputSet() as outs:
+        outs.write(args.output, image.getvalue())
     print(f"{args.output}: {db.modes} modes over {len(sel)} points")
     return 0
 
