@@ -63,11 +63,14 @@ def storage_error(path, operation: str, exc: BaseException, need: int | None = N
 
 
 def reserve(fd: int, path, start: int, need: int, operation: str, kept: str = KEPT) -> None:
-    """Allocate the bytes of the open file ``fd`` up to ``start + need`` on its file system
-    (what it holds, and ``need`` more), or raise :class:`StorageError` (no space) before
-    anything is written."""
+    """Allocate ``need`` bytes of the open file ``fd`` from ``start`` (its end) on its file
+    system, or raise :class:`StorageError` (no space) before anything is written.
+
+    Only the new range: where the file system cannot allocate, the C library emulates it by
+    touching every block of the range, which over the whole file at every point of a build
+    would cost the file's size each time."""
     try:
-        os.posix_fallocate(fd, 0, start + need)
+        os.posix_fallocate(fd, start, need)
     except OSError as exc:
         if exc.errno in NO_ROOM:
             raise storage_error(path, operation, exc, need, kept=kept) from None
