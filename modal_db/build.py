@@ -58,6 +58,7 @@ from .reduced import body_frame_shapes, point_data
 from .refine import Interval, flagged_intervals, level_maps, refine_axes
 from .scenario import load_scenario, parse_scenario
 from .second_order import path_elements, second_order_maps
+from .section_forces import modal_section_forces, static_section_forces
 from .store import (
     MODEL_VERSION,
     Layout,
@@ -155,6 +156,9 @@ def solve_chain(job: dict) -> list[dict]:
             values["shapes"] = pdata.shapes
         if pdata.node_shapes is not None:
             values["node_shapes"] = pdata.node_shapes
+        if job.get("section_forces"):
+            values["section_forces"] = modal_section_forces(st, asm, V)
+            values["static_section_forces"] = static_section_forces(st, asm)
         X, MX = body_frame_shapes(st, asm, V)
         out.append({"p": p, "values": values, "phi": X, "mphi": MX,
                     "tried": step.tried,
@@ -419,7 +423,10 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
                  "n_rates": len(scen.movable) + 3 * (scen.base == "free"),
                  "n_accels": len(scen.movable) + 6 * (scen.base == "free"),
                  "n_nodes": st.n_nodes, "points": tuple(p.name for p in scen.points),
-                 "loads": tuple(ld.name for ld in loads)}, progress=progress)
+                 "loads": tuple(ld.name for ld in loads),
+                 "n_elements": int(st.model.elem_dofs.shape[0]),
+                 "n_static": 0 if scen.base == "free" else
+                 len(loads) + len(scen.movable) + len(scen.movable) ** 2}, progress=progress)
         faults.set_level(0)
         if not out.exists():
             _create(out, ctx, spec, [])
@@ -620,7 +627,8 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = 
         jobs.append({"text": text, "path": str(scen.path),
                      "points": [(p, qs[p].tolist()) for p in pts], "count": spec.count,
                      "warm_start": spec.warm_start,
-                     "full_shapes": spec.full_shapes, "node_shapes": spec.node_shapes})
+                     "full_shapes": spec.full_shapes, "node_shapes": spec.node_shapes,
+                     "section_forces": spec.section_forces})
     already = int(done_p.sum())
     to_compute = int((~done_p).sum())
     edges_of: dict[int, list[int]] = {p: [] for p in range(P)}

@@ -24,7 +24,7 @@ PRECISIONS = ("float32", "float64")
 #: throughput against 2.1x for 4 and 2.5x for 12 on the lattice boom (benchmarks/README.md).
 WARM_CHAIN = 8
 _FIELDS = ("modes", "guard", "full_shapes", "precision", "compression", "node_shapes",
-           "warm_start", "warm_chain", "joints", "tracking", "refine")
+           "warm_start", "warm_chain", "joints", "tracking", "refine", "section_forces")
 _AXIS_FIELDS = ("from_deg", "to_deg", "step_deg", "count", "values_deg")
 _TRACKING_FIELDS = ("min_mac", "veering_mac")
 _REFINE_FIELDS = ("min_mac", "max_frequency_jump", "levels", "min_step_deg")
@@ -93,6 +93,9 @@ class DatabaseSpec:
     turns : tuple of str
         Joints that only turn the whole flexible structure (:func:`rigid_turn_joints`) and
         have no grid axis or a one-point one: a slew may turn them to any angle.
+    section_forces : bool
+        Store every element's section forces per mode and the static ones per forcing
+        column (:mod:`modal_db.section_forces`), for the loads along a slew.
     """
 
     joints: tuple[str, ...]
@@ -109,6 +112,7 @@ class DatabaseSpec:
     tracking: TrackingSpec
     refine: RefineSpec | None = None
     turns: tuple[str, ...] = ()
+    section_forces: bool = False
 
     @property
     def count(self) -> int:
@@ -185,7 +189,8 @@ def parse_database(scen) -> DatabaseSpec:
         warm_start=rd.boolean(t, "warm_start", "database", default=True),
         warm_chain=rd.integer(t, "warm_chain", "database", default=WARM_CHAIN, minimum=1),
         tracking=tracking, refine=_refine(rd, t),
-        turns=tuple(j for j in turns if j not in names or len(axes[names.index(j)]) == 1))
+        turns=tuple(j for j in turns if j not in names or len(axes[names.index(j)]) == 1),
+        section_forces=rd.boolean(t, "section_forces", "database", default=False))
 
 
 def rigid_turn_joints(scen) -> tuple[str, ...]:

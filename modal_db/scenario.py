@@ -45,7 +45,8 @@ INTERFACES = ("clamped", "clamped-outboard-inertia", "clamped-outboard-rigid", "
 #: Sections this module validates; everything else at the top level must be a known later one.
 _OWN_SECTIONS = ("scenario", "base", "tree", "bodies", "joints", "points", "point_masses",
                  "components", "reference", "analysis")
-_LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "damping", "sweep")
+_LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "damping", "sweep",
+                   "stresses")
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -64,11 +64,11 @@ SCHEMA_VERSION = 1
 #: :mod:`.inertial`) and a free base's ``base_rate_influence``. A file of another model
 #: version is refused by :func:`modal_db.database.open_database`, and a cached one is
 #: rebuilt. 4: the points hold the second-order kinematics of the named points
-#: (``second_order``, :mod:`.second_order`).
-MODEL_VERSION = 5
+#: (``second_order``, :mod:`.second_order`). 5: the complete model's maps corrected on
+#: elastic joint rotations. 6: ``[database] section_forces`` (:mod:`.section_forces`).
+MODEL_VERSION = 6
 #: Why a file of an older model version must be rebuilt, in a phrase.
-MODEL_CHANGE = ("version 5 corrects the complete model's maps on elastic joint rotations "
-                "(version 4 added the second-order kinematics of the named points)")
+MODEL_CHANGE = "version 6 adds the elements' section forces ([database] section_forces)"
 
 UNITS = {
     "q": "rad", "omega": "rad/s", "frequency_hz": "Hz", "residual": "1",
@@ -86,6 +86,9 @@ UNITS = {
     "rate_stiffness": "1/rad^2 (per unit product of joint rates)",
     "load_stiffness": "s^-2 per unit load magnitude",
     "second_order": "m per unit modal coordinate squared (base frame)",
+    "section_forces": "N or N m per unit modal coordinate (element axes; N Vy Vz T My Mz at "
+                      "each end)",
+    "static_section_forces": "N or N m per unit of each forcing column (element axes)",
 }
 
 
@@ -158,6 +161,8 @@ def spec_to_json(spec: DatabaseSpec) -> str:
         d["refine"] = {k: getattr(spec.refine, k) for k in RefineSpec.__dataclass_fields__}
     if spec.turns:  # the same
         d["turns"] = list(spec.turns)
+    if spec.section_forces:  # the same
+        d["section_forces"] = True
     return json.dumps(d, sort_keys=True)
 
 
@@ -170,7 +175,7 @@ def spec_from_json(text: str) -> DatabaseSpec:
         node_shapes=d["node_shapes"], warm_start=d["warm_start"], warm_chain=d["warm_chain"],
         tracking=TrackingSpec(**d["tracking"]),
         refine=RefineSpec(**d["refine"]) if "refine" in d else None,
-        turns=tuple(d.get("turns", ())))
+        turns=tuple(d.get("turns", ())), section_forces=bool(d.get("section_forces", False)))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -239,6 +244,8 @@ class Layout:
     n_nodes: int
     points: tuple[str, ...]
     loads: tuple[str, ...]
+    n_elements: int = 0  # the model's elements (section forces)
+    n_static: int = 0  # forcing columns of the static section forces: L + nq + nq^2, or 0
 
 
 def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], str]]:
@@ -261,6 +268,9 @@ def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], 
         out["shapes"] = ((lay.n_dof, m), "f4" if spec.precision == "float32" else "f8")
     if spec.node_shapes:
         out["node_shapes"] = ((lay.n_nodes, 6, m), "f8")
+    if spec.section_forces:
+        out["section_forces"] = ((lay.n_elements, 2, 6, m), "f8")
+        out["static_section_forces"] = ((lay.n_elements, 2, 6, lay.n_static), "f8")
     return out
 
 
@@ -388,6 +398,10 @@ MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
 #: (after the point axis; the second follows it).
 PAIR_AXES = {"gyro": 1, "accel_stiffness": 1, "rate_stiffness": 2, "load_stiffness": 1,
              "second_order": 2}
+#: Optional per-point datasets (``[database] section_forces``) and their mode axis, as
+#: MODE_AXIS; ``static_section_forces`` (P, E, 2, 6, C) has none.
+SECTION_AXES = {"section_forces": 3}
+
 #: The model version that brought each of them.
 PAIR_SINCE = {"gyro": 3, "accel_stiffness": 3, "rate_stiffness": 3, "load_stiffness": 3,
               "second_order": 4}
@@ -449,6 +463,15 @@ def check_layout(f: h5py.File, path: Path) -> None:
             if len(shape) <= ax + 2 or shape[ax + 1:ax + 3] != (m, m):
                 raise bad(f"/points/{name} of shape {shape}, without {m} x {m} modes on "
                           f"axes {ax + 1} and {ax + 2}")
+    if spec.section_forces:
+        shape = dataset("points/section_forces", (P,))
+        if len(shape) != 5 or shape[2:] != (2, 6, m):
+            raise bad(f"/points/section_forces of shape {shape}, where (P, E, 2, 6, {m}) was "
+                      "expected")
+        got = dataset("points/static_section_forces", (P,) + shape[1:4])
+        if len(got) != 5:
+            raise bad(f"/points/static_section_forces of shape {got}, where (P, E, 2, 6, C) "
+                      "was expected")
     if E:
         dataset("edges/overlap", (E, m, m))
     if int(f.attrs["tracking_complete"]):
