@@ -19,6 +19,8 @@ import numpy as np
 
 from modal_db.outputs import OutputSet, within
 
+from .section_loads import BodySections
+
 RESULTS_SCHEMA = 1
 
 
@@ -32,6 +34,8 @@ class SlewResults:
     monitor : name -> (nt,);  switches : (s, 5) rows (t, from, to, energy lost J, fraction)
     attrs : file attributes (scenario and database hashes, method, version, warnings ...)
     frames : the viewer's decimated frames of the deforming structure, or None
+    sections : body -> :class:`maneuver.section_loads.BodySections` (system modes on a
+        database with section forces; empty otherwise)
     """
 
     t: np.ndarray
@@ -49,6 +53,7 @@ class SlewResults:
     attrs: dict = field(default_factory=dict)
     frames: object = None  # maneuver.viewer.frames.Frames, written to /viewer
     slew: object = None  # the maneuver.slew.Slew run (not written: the scenario holds it)
+    sections: dict = field(default_factory=dict)
 
 
 def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) -> None:
@@ -71,6 +76,8 @@ def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) 
             g = out.create_group(p)
             g.create_dataset("elastic_displacement", data=r.elastic[p], dtype="f8")
             g.create_dataset("total_position", data=r.total[p], dtype="f8")
+        for body, s in r.sections.items():
+            _write_sections(out.require_group(body), s)
         mon = f.create_group("monitor")
         for k, v in r.monitor.items():
             mon.create_dataset(k, data=v)
@@ -81,6 +88,35 @@ def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) 
             write_frames(f.create_group("viewer"), r.frames)
     with within(outputs) as outs:
         outs.write(path, image.getvalue())
+
+
+def _write_sections(g: h5py.Group, s) -> None:
+    """A body's section forces, stations and stresses (docs/results-format.md)."""
+    ds = g.create_dataset("section_forces", data=s.forces, dtype="f8")
+    ds.attrs["components"] = "N Vy Vz T My Mz"
+    ds.attrs["units"] = "N N N N.m N.m N.m"
+    ds.attrs["recovery"] = s.recovery
+    g.create_dataset("stations", data=s.stations, dtype="f8").attrs["units"] = "m"
+    if s.stress is not None:
+        st = g.create_dataset("stress", data=s.stress, dtype="f8")
+        st.attrs["components"] = "normal torsion von_mises"
+        st.attrs["units"] = "Pa"
+        if s.allowable is not None:
+            st.attrs["allowable_stress"] = s.allowable
+
+
+def _read_sections(f: h5py.File) -> dict:
+    out = {}
+    for name, g in f["outputs"].items():
+        if "section_forces" in g:
+            st = g["stress"] if "stress" in g else None
+            out[name] = BodySections(
+                g["section_forces"][()], g["stations"][()],
+                str(g["section_forces"].attrs["recovery"]),
+                None if st is None else st[()],
+                float(st.attrs["allowable_stress"]) if st is not None
+                and "allowable_stress" in st.attrs else None)
+    return out
 
 
 def read_results(path: Path) -> SlewResults:
@@ -139,8 +175,9 @@ def compare_results(r: SlewResults, ref: SlewResults) -> dict:
 
 def _read(path: Path) -> SlewResults:
     with h5py.File(path, "r") as f:
-        elastic = {p: f["outputs"][p]["elastic_displacement"][()] for p in f["outputs"]}
-        total = {p: f["outputs"][p]["total_position"][()] for p in f["outputs"]}
+        points = [p for p in f["outputs"] if "elastic_displacement" in f["outputs"][p]]
+        elastic = {p: f["outputs"][p]["elastic_displacement"][()] for p in points}
+        total = {p: f["outputs"][p]["total_position"][()] for p in points}
         mon = {k: f["monitor"][k][()] for k in f["monitor"] if k != "switches"}
         return SlewResults(
             t=f["t"][()], joints=tuple(s.decode() if isinstance(s, bytes) else s
@@ -148,7 +185,7 @@ def _read(path: Path) -> SlewResults:
             q=f["q"][()], qd=f["qd"][()], qdd=f["qdd"][()], eta=f["eta"][()],
             elastic=elastic, total=total, torque=f["joint_torque"][()],
             torque_rigid=f["joint_torque_rigid"][()], monitor=mon,
-            switches=f["monitor"]["switches"][()],
+            switches=f["monitor"]["switches"][()], sections=_read_sections(f),
             attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
 
 

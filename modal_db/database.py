@@ -31,6 +31,7 @@ from .store import (  # MODE_AXIS: the mode axis of each per-point dataset
     MODEL_CHANGE,
     MODEL_VERSION,
     PAIR_AXES,
+    SECTION_AXES,
     check_structure,
     loads_hash,
     open_file,
@@ -132,8 +133,8 @@ def model_version(f) -> int:
         return 0
 
 
-def open_database(path: str | Path, scenario=None, structure_hash: str | None = None
-                  ) -> Database:
+def open_database(path: str | Path, scenario=None, structure_hash: str | None = None,
+                  guard: bool = False) -> Database:
     """Open a complete database.
 
     Parameters
@@ -144,6 +145,9 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
     structure_hash
         The scenario's structure hash (:func:`modal_db.store.structure_hash`), if the caller
         has it: hashing a large structure costs more than opening the file.
+    guard
+        Take the guard modes as tracked modes too (``modes + guard`` of them): the modal
+        truncation part of a slew's error estimate runs the slew with them.
     """
     path = Path(path)
     with open_file(path) as f:
@@ -159,22 +163,24 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
         if n_done < P or not int(f.attrs["tracking_complete"]):
             raise DatabaseError(path, "a complete database",
                                 f"{n_done} of {P} points done (resume it with modal-db build)")
-        order = f["tracking/order"][()][:, :spec.modes]
-        sign = f["tracking/sign"][()][:, :spec.modes].astype(float)
+        k = spec.count if guard else spec.modes
+        order = f["tracking/order"][()][:, :k]
+        sign = f["tracking/sign"][()][:, :k].astype(float)
         rows = np.arange(P)[:, None]
         data = {}
         for name, ax in MODE_AXIS.items():
             raw = f["points"][name][()]
             moved = np.moveaxis(raw, ax + 1, 1)[rows, order]  # (P, k, ...)
             if name != "residual" and name != "omega":
-                moved = moved * sign.reshape(P, spec.modes, *([1] * (moved.ndim - 2)))
+                moved = moved * sign.reshape(P, k, *([1] * (moved.ndim - 2)))
             data[name] = np.moveaxis(moved, 1, ax + 1)
         for name, ax in PAIR_AXES.items():  # k x k maps: order and sign on both axes
             raw = np.moveaxis(f["points"][name][()], (ax + 1, ax + 2), (1, 2))
             moved = raw[rows[:, :, None], order[:, :, None], order[:, None, :]]
             moved = moved * (sign[:, :, None] * sign[:, None, :]).reshape(
-                P, spec.modes, spec.modes, *([1] * (moved.ndim - 3)))
+                P, k, k, *([1] * (moved.ndim - 3)))
             data[name] = np.moveaxis(moved, (1, 2), (ax + 1, ax + 2))
+        _read_sections(f, data, order, sign)
         edges = f["grid/edges"][()]
         ov = f["edges/overlap"][()] if len(edges) else np.zeros((0, spec.count, spec.count))
         # With the guard modes: the Gram correction's path products across a cell's
@@ -185,9 +191,8 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
         for e, (a, b) in enumerate(edges):
             tracked_all[e] = (ov[e][order_all[a]][:, order_all[b]] * sign_all[a][:, None]
                               * sign_all[b][None, :])
-        tracked = tracked_all[:, :spec.modes, :spec.modes].copy()
+        tracked = tracked_all[:, :k, :k].copy()
         rotation = align_degenerate(spec.shape, data, edges, tracked)
-        k = spec.modes
         for e, (a, b) in enumerate(edges):  # the same alignment, guard modes untouched
             tracked_all[e, :k, :] = rotation[a].T @ tracked_all[e, :k, :]
             tracked_all[e, :, :k] = tracked_all[e, :, :k] @ rotation[b]
@@ -197,15 +202,29 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
             rotation=rotation, steps=corner_steps(edges, spec.shape), path=path,
             joints=spec.joints, turns=spec.turns,
             joint_index=tuple(json.loads(str(f.attrs["q_columns"]))),
-            axes=spec.axes, q=f["grid/q"][()], modes=spec.modes, data=data, edges=edges,
+            axes=spec.axes, q=f["grid/q"][()], modes=k, data=data, edges=edges,
             overlaps=tracked, overlaps_all=tracked_all,
-            edge_mac=f["tracking/edge_mac"][()][:, :spec.modes],
+            edge_mac=f["tracking/edge_mac"][()][:, :k],
             order=order, sign=sign.astype(np.int8),
             structure_hash=str(f.attrs["structure_hash"]),
             point_names=_strs(f["grid/point_names"]), load_names=_strs(f["grid/load_names"]),
             attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
 
 
+
+
+def _read_sections(f, data: dict, order: np.ndarray, sign: np.ndarray) -> None:
+    """The optional section-force maps (``[database] section_forces``) into ``data``: the
+    modal ones (P, E, 2, 6, k) in tracked order with aligned signs, the static ones
+    (P, E, 2, 6, C) as stored (they belong to no mode)."""
+    if "section_forces" not in f["points"]:
+        return
+    P, k = order.shape
+    for name, ax in SECTION_AXES.items():
+        raw = np.moveaxis(f["points"][name][()], ax + 1, 1)[np.arange(P)[:, None], order]
+        moved = raw * sign.reshape(P, k, *([1] * (raw.ndim - 2)))
+        data[name] = np.moveaxis(moved, 1, ax + 1)
+    data["static_section_forces"] = f["points"]["static_section_forces"][()]
 
 
 def align_degenerate(shape: tuple[int, ...], data: dict, edges: np.ndarray,
@@ -254,8 +273,9 @@ def align_degenerate(shape: tuple[int, ...], data: dict, edges: np.ndarray,
             changed = True
     if not changed:
         return rot
-    for name in ("point_maps", "load_maps"):
-        data[name] = np.einsum("p...k,pkj->p...j", data[name], rot)
+    for name in ("point_maps", "load_maps", "section_forces"):
+        if name in data:
+            data[name] = np.einsum("p...k,pkj->p...j", data[name], rot)
     for name in ("rigid_influence", "base_influence", "base_rate_influence"):
         data[name] = np.einsum("pki,pk...->pi...", rot, data[name])
     data["velocity_influence"] = np.einsum("pki,pkab->piab", rot, data["velocity_influence"])
@@ -429,6 +449,37 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
     return _blend(db, corners, w, frames, orthonormal)
 
 
+#: The section-force maps of :func:`interpolate_sections`, and the forcing maps that mode
+#: acceleration needs beside them.
+SECTION_FIELDS = ("omega", "section_forces", "static_section_forces", "load_maps",
+                  "rigid_influence", "velocity_influence")
+
+
+def interpolate_sections(db: Database, q: np.ndarray, orthonormal: bool = False,
+                         cubic: bool = False, refs: np.ndarray | None = None) -> dict:
+    """The section-force maps (:mod:`modal_db.section_forces`), omega and the forcing maps
+    at many q (n, nq), blended as :func:`interpolate_many` blends the other maps (with ``orthonormal``, those
+    of the mass-orthonormal basis); ``refs`` (n,): the stored data of these grid points
+    instead (``transfer = "project"``). Element axes turn with their bodies, so the maps are
+    blended as they are. Empty if the database holds no section forces."""
+    if "section_forces" not in db.data:
+        return {}
+    if refs is not None:
+        return {k: db.data[k][refs] for k in SECTION_FIELDS}
+    if cubic:
+        corners, w = stencil_many(db, q)
+    else:
+        _, _, corners, w = locate_many(db, q)
+    out = _blend(db, corners, w, None, False, SECTION_FIELDS)
+    if orthonormal and not cubic:  # as _orthonormalised: X S, and S X for the forcing
+        S = gram_correction(db, corners, w)
+        out["section_forces"] = out["section_forces"] @ S[:, None, None]
+        out["load_maps"] = out["load_maps"] @ S
+        for name in ("rigid_influence", "velocity_influence"):
+            out[name] = np.einsum("nij,nj...->ni...", S, out[name])
+    return out
+
+
 def body_axes_maps(maps: np.ndarray, R: np.ndarray, inverse: bool = False) -> np.ndarray:
     """Point maps (..., npts, 6, k) turned into the axes of rotations R (..., npts, 3, 3),
     R^T x for both the translation and the rotation rows; ``inverse``: R x, back."""
@@ -593,13 +644,13 @@ _TURNED = {"point_maps": body_axes_maps, "second_order": body_axes_pairs}
 
 
 def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
-           orthonormal: bool = False) -> dict:
+           orthonormal: bool = False, fields: tuple[str, ...] | None = None) -> dict:
     """sum_j w[:, j] data[corners[:, j]] for every mode-indexed field (omega squared first;
-    point maps in body axes with ``frames``, see :func:`interpolate_many`); with
-    ``orthonormal``, the maps then made those of a mass-orthonormal basis
+    point maps in body axes with ``frames``, see :func:`interpolate_many`), or for
+    ``fields``; with ``orthonormal``, the maps then made those of a mass-orthonormal basis
     (:func:`gram_correction`)."""
     out = {}
-    for k in tuple(MODE_AXIS) + tuple(PAIR_AXES) + DERIVED:
+    for k in fields or tuple(MODE_AXIS) + tuple(PAIR_AXES) + DERIVED:
         if k == "residual" or k not in db.data:
             continue
         arr = db.data[k]
