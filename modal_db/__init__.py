@@ -9,14 +9,27 @@ The public API, in the order a computation uses it::
     cm = component_modes(st, asm, body, interface, count)
 """
 
-from .assembly import Assembly, assemble
-from .components import ComponentModes, component_modes
+import importlib
+
 from .errors import ModalDbError, ModelError, ScenarioError, SolverError
-from .modes import ModalSet, system_modes
-from .scenario import Scenario, load_scenario
-from .structure import Structure, build_structure
 
 __version__ = "0.2.0"
+
+#: The module of each public name, imported on first use (PEP 562): the command lines start
+#: without the solver's imports (a second on two cores), so that a Ctrl-C while they run
+#: is the command's one line ("interrupted", exit 130), not a traceback.
+_LAZY = {"Assembly": "assembly", "assemble": "assembly", "ComponentModes": "components",
+         "component_modes": "components", "ModalSet": "modes", "system_modes": "modes",
+         "Scenario": "scenario", "load_scenario": "scenario", "Structure": "structure",
+         "build_structure": "structure"}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    globals()[name] = value  # once: later lookups find it without this function
+    return value
 
 __all__ = [
     "Assembly", "ComponentModes", "ModalDbError", "ModalSet", "ModelError", "Scenario",

@@ -33,6 +33,7 @@ import os
 import sys
 from pathlib import Path
 
+from . import faults
 from .errors import ModalDbError, ModelError, ScenarioError, asking
 
 
@@ -461,9 +462,10 @@ def dispatch(prog: str, args) -> int:
     """Run a parsed command: a :class:`ModalDbError` becomes one line on stderr and exit
     status 2, Ctrl-C status 130, a closed stdout pipe a quiet 0. Shared by ``modal-db`` and
     ``maneuver``."""
-    import numpy as np
-
     try:
+        faults.hit("start")
+        import numpy as np  # here, not above: a Ctrl-C during the imports is one line too
+
         # An overflow or an invalid operation anywhere means numbers the model cannot carry
         # (a modulus of 1e300, a density of 1e-300): one line instead of stray warnings and
         # a wrong diagnosis further down.

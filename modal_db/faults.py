@@ -22,7 +22,9 @@ within refinement level K (0: the base grid). Events of the database writer
     just before any write to a database file (a point, an edge, a copied point, the
     creation, the resume copy, the tracking) or to an output file (:mod:`modal_db.outputs`);
 ``lock-wait``
-    a command finds the build lock of its database held by another (:mod:`modal_db.lock`).
+    a command finds the build lock of its database held by another (:mod:`modal_db.lock`);
+``start``
+    a command begins, before its imports (:func:`modal_db.cli.dispatch`).
 
 Actions:
 
@@ -59,7 +61,7 @@ from pathlib import Path
 
 ENV = "FLEXSLEW_FAULT"
 ACTIONS = ("kill", "interrupt", "stop", "enospc", "eio", "fill")
-EVENTS = ("after-point", "before-flag", "after-edge", "write", "lock-wait")
+EVENTS = ("after-point", "before-flag", "after-edge", "write", "lock-wait", "start")
 
 
 class FaultSpecError(ValueError):

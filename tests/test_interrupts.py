@@ -170,3 +170,32 @@ def test_a_lock_held_too_long_is_one_error_naming_the_file(tmp_path):
     assert str(exc.value).startswith(f"{db}: expected no other build of it running")
     assert len(said) == 1 and "waiting for another build" in said[0]
     assert not (tmp_path / "x.db.h5.lock").exists()  # removed by its holder
+
+
+# ---------------------------------------------------------------------------------------------
+# Ctrl-C before the work: the imports
+
+
+def test_the_command_lines_import_nothing_heavy_before_their_dispatch():
+    """A Ctrl-C can only be one line if it lands inside ``dispatch``: the command modules
+    load no solver (numpy, scipy, pinocchio, h5py) until a command runs."""
+    code = ("import sys, modal_db.cli, maneuver.cli; "
+            "print(sorted(m for m in ('numpy', 'scipy', 'pinocchio', 'h5py') "
+            "if m in sys.modules))")
+    proc = subprocess.run([PY, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stdout + proc.stderr
+
+
+def test_ctrl_c_before_the_imports_is_one_line_exit_130(tmp_path):
+    from conftest import SCENARIOS
+
+    env = {k: v for k, v in os.environ.items() if k != "FLEXSLEW_FAULT"}
+    env["FLEXSLEW_FAULT"] = "interrupt:start=1"
+    for argv in (["modal_db.cli", "modes", str(SCENARIOS / "l_beam_unfold.toml")],
+                 ["maneuver.cli", "run", str(SCENARIOS / "l_beam_unfold.toml"), "-o",
+                  str(tmp_path / "r.h5")]):
+        proc = subprocess.run([PY, "-m"] + argv, cwd=ROOT, capture_output=True, text=True,
+                              env=env, start_new_session=True, timeout=BOUND_S)
+        prog = "modal-db" if argv[0] == "modal_db.cli" else "maneuver"
+        assert proc.returncode == 130 and proc.stderr == f"{prog}: interrupted\n", proc.stderr
+    assert not list(tmp_path.iterdir())
