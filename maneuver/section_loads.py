@@ -31,6 +31,7 @@ import numpy as np
 
 from modal_db.database import Database, interpolate_sections, nearest_points
 from modal_db.errors import DatabaseError
+from modal_db.section_forces import both_ends, element_lengths
 
 RECOVERIES = ("mode-acceleration", "mode-displacement")
 #: Array entries of the interpolated maps held at once (about 32 MB of float64).
@@ -90,8 +91,8 @@ def section_histories(db: Database, structure, q: np.ndarray, v: np.ndarray, a: 
     nt = len(q)
     E = db.data["section_forces"].shape[1]
     k = db.modes
-    out = np.zeros((nt, E, 2, 6))
-    step = max(1, BUDGET // max(1, E * 12 * (k + db.data["static_section_forces"].shape[-1])))
+    out = np.zeros((nt, E, 6))  # end 1; end 2 by the elements' equilibrium
+    step = max(1, BUDGET // max(1, E * 6 * (k + db.data["static_section_forces"].shape[-1])))
     refs = nearest_points(db, q) if project else None
     ma = recovery == "mode-acceleration"
     w = forcing_weights(load_values, v, a) if ma else None
@@ -105,11 +106,12 @@ def section_histories(db: Database, structure, q: np.ndarray, v: np.ndarray, a: 
                                 maps["velocity_influence"].reshape(n, k, -1)], axis=2)
             p = np.einsum("tkc,tc->tk", G, w[sl])  # Phi^T F, the integrator's forcing
             x = eta[sl] - p / maps["omega"] ** 2
-            out[sl] = np.einsum("teisc,tc->teis", maps["static_section_forces"], w[sl])
-            out[sl] += np.einsum("teisk,tk->teis", maps["section_forces"], x)
+            out[sl] = np.einsum("teic,tc->tei", maps["static_section_forces"], w[sl])
+            out[sl] += np.einsum("teik,tk->tei", maps["section_forces"], x)
         else:
-            out[sl] = np.einsum("teisk,tk->teis", maps["section_forces"], eta[sl])
-    return {b: out[:, s] for b, s in element_slices(structure).items()}
+            out[sl] = np.einsum("teik,tk->tei", maps["section_forces"], eta[sl])
+    full = both_ends(out, element_lengths(structure))
+    return {b: full[:, s] for b, s in element_slices(structure).items()}
 
 
 def peak_bending(forces: np.ndarray, t: np.ndarray) -> tuple[float, int, int, float]:

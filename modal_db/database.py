@@ -215,8 +215,8 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
 
 def _read_sections(f, data: dict, order: np.ndarray, sign: np.ndarray) -> None:
     """The optional section-force maps (``[database] section_forces``) into ``data``: the
-    modal ones (P, E, 2, 6, k) in tracked order with aligned signs, the static ones
-    (P, E, 2, 6, C) as stored (they belong to no mode)."""
+    modal ones (P, E, 6, k) in tracked order with aligned signs, the static ones
+    (P, E, 6, C) as stored (they belong to no mode)."""
     if "section_forces" not in f["points"]:
         return
     P, k = order.shape

@@ -18,8 +18,13 @@ in element axes: N > 0 is tension, M_z bends in the element's x-y plane (a canti
 x loaded by P along y at its tip has M_z = P L at the root, V_y = P). Element axes turn with
 their body, so the maps are body-fixed and are blended along a slew like scalars.
 
-For a unit modal coordinate this is the map S_k (per grid point, ``section_forces``, (E, 2,
-6, m)); the section forces of a field eta are sum_k S_k eta_k (mode displacement). Mode
+The element's stiffness is self-equilibrated (its rigid motions are in its null space), so
+the forces at end 2 follow from those at end 1 and the element's length l (:func:`both_ends`):
+
+    N, V_y, V_z, T equal at both ends,  M_y2 = M_y1 + l V_z,  M_z2 = M_z1 - l V_y,
+
+and the database keeps end 1 only. For a unit modal coordinate this is the map S_k (per grid
+point, ``section_forces``, (E, 6, m)); the section forces of a field eta are sum_k S_k eta_k (mode displacement). Mode
 acceleration (Craig & Kurdila, Sec. 11.5, Eq. 11.67; the static correction of Williams,
 1945) replaces the truncated modal sum by the static response to the forcing F(t) and the
 modes' inertia:
@@ -31,8 +36,8 @@ u = sum_k phi_k eta_k + (K^-1 F - sum_k phi_k phi_k^T F / omega_k^2): the modal 
 the static response of the modes left out. F is the quasistatic model's forcing,
 f_ext - T^T M_full a_r, a sum of known columns times known scalars (the loads' unit vectors
 times their profile values, the rigid accelerations' loads times -q'' and -q'_i q'_j); the
-database stores each column's static section forces (``static_section_forces``, (E, 2, 6,
-C), C = L + nq + nq^2) and the run combines them. A free base has no K^-1 (the rigid
+database stores each column's static section forces (``static_section_forces``, (E, 6, C),
+C = L + nq + nq^2, end 1) and the run combines them. A free base has no K^-1 (the rigid
 modes); it gets mode displacement only (C = 0).
 
 What the end forces are: the element's nodal forces. Where a load is spread along the
@@ -91,11 +96,28 @@ def element_section_forces(structure: Structure, xb: np.ndarray) -> np.ndarray:
     return f
 
 
+def element_lengths(structure: Structure) -> np.ndarray:
+    """Every element's length (E,), m, in the model's element order (bodies in scenario
+    order, each mesh's elements in order)."""
+    out = [np.linalg.norm(m.nodes[m.elements[:, 1]] - m.nodes[m.elements[:, 0]], axis=1)
+           for m in structure.meshes.values() if len(m.elements)]
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def both_ends(end1: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Section forces at both ends, (..., E, 2, 6), from those at end 1 (..., E, 6) and the
+    elements' lengths (E,) m, by the element's equilibrium (module docstring)."""
+    out = np.stack([end1, end1], axis=-2)
+    out[..., 1, 4] += lengths * end1[..., 2]
+    out[..., 1, 5] -= lengths * end1[..., 1]
+    return out
+
+
 def modal_section_forces(structure: Structure, asm: Assembly, shapes: np.ndarray
                          ) -> np.ndarray:
-    """S_k, (E, 2, 6, k): section forces per unit modal coordinate of reduced shapes (n, k)
-    (N or N m per kg^0.5 m)."""
-    return element_section_forces(structure, body_axes_field(structure, asm, shapes))
+    """S_k at end 1, (E, 6, k): section forces per unit modal coordinate of reduced shapes
+    (n, k) (N or N m per kg^0.5 m)."""
+    return element_section_forces(structure, body_axes_field(structure, asm, shapes))[:, 0]
 
 
 def forcing_columns(structure: Structure, asm: Assembly) -> np.ndarray:
@@ -113,13 +135,11 @@ def forcing_columns(structure: Structure, asm: Assembly) -> np.ndarray:
 
 
 def static_section_forces(structure: Structure, asm: Assembly) -> np.ndarray:
-    """Section forces of the static response K^-1 F_c to every forcing column of
-    :func:`forcing_columns`, (E, 2, 6, C), N and N m per unit of each column's scalar; C = 0
+    """Section forces at end 1 of the static response K^-1 F_c to every forcing column of
+    :func:`forcing_columns`, (E, 6, C), N and N m per unit of each column's scalar; C = 0
     for a free base (K is singular)."""
     F = forcing_columns(structure, asm)
-    if asm.free:
-        return np.zeros((structure.model.elem_dofs.shape[0], 2, 6, 0))
-    if F.shape[1] == 0:
-        return np.zeros((structure.model.elem_dofs.shape[0], 2, 6, 0))
+    if asm.free or F.shape[1] == 0:
+        return np.zeros((structure.model.elem_dofs.shape[0], 6, 0))
     u = spla.splu(asm.K.tocsc()).solve(np.asarray(F, float))
-    return element_section_forces(structure, body_axes_field(structure, asm, u))
+    return element_section_forces(structure, body_axes_field(structure, asm, u))[:, 0]

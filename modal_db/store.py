@@ -87,8 +87,8 @@ UNITS = {
     "load_stiffness": "s^-2 per unit load magnitude",
     "second_order": "m per unit modal coordinate squared (base frame)",
     "section_forces": "N or N m per unit modal coordinate (element axes; N Vy Vz T My Mz at "
-                      "each end)",
-    "static_section_forces": "N or N m per unit of each forcing column (element axes)",
+                      "end 1)",
+    "static_section_forces": "N or N m per unit of each forcing column (element axes, end 1)",
 }
 
 
@@ -269,8 +269,8 @@ def _dsets(spec: DatabaseSpec, lay: Layout) -> dict[str, tuple[tuple[int, ...], 
     if spec.node_shapes:
         out["node_shapes"] = ((lay.n_nodes, 6, m), "f8")
     if spec.section_forces:
-        out["section_forces"] = ((lay.n_elements, 2, 6, m), "f8")
-        out["static_section_forces"] = ((lay.n_elements, 2, 6, lay.n_static), "f8")
+        out["section_forces"] = ((lay.n_elements, 6, m), "f8")
+        out["static_section_forces"] = ((lay.n_elements, 6, lay.n_static), "f8")
     return out
 
 
@@ -399,8 +399,8 @@ MODE_AXIS = {"omega": 0, "residual": 0, "point_maps": 2, "load_maps": 1,
 PAIR_AXES = {"gyro": 1, "accel_stiffness": 1, "rate_stiffness": 2, "load_stiffness": 1,
              "second_order": 2}
 #: Optional per-point datasets (``[database] section_forces``) and their mode axis, as
-#: MODE_AXIS; ``static_section_forces`` (P, E, 2, 6, C) has none.
-SECTION_AXES = {"section_forces": 3}
+#: MODE_AXIS; ``static_section_forces`` (P, E, 6, C) has none.
+SECTION_AXES = {"section_forces": 2}
 
 #: The model version that brought each of them.
 PAIR_SINCE = {"gyro": 3, "accel_stiffness": 3, "rate_stiffness": 3, "load_stiffness": 3,
@@ -465,13 +465,13 @@ def check_layout(f: h5py.File, path: Path) -> None:
                           f"axes {ax + 1} and {ax + 2}")
     if spec.section_forces:
         shape = dataset("points/section_forces", (P,))
-        if len(shape) != 5 or shape[2:] != (2, 6, m):
-            raise bad(f"/points/section_forces of shape {shape}, where (P, E, 2, 6, {m}) was "
+        if len(shape) != 4 or shape[2:] != (6, m):
+            raise bad(f"/points/section_forces of shape {shape}, where (P, E, 6, {m}) was "
                       "expected")
-        got = dataset("points/static_section_forces", (P,) + shape[1:4])
-        if len(got) != 5:
-            raise bad(f"/points/static_section_forces of shape {got}, where (P, E, 2, 6, C) "
-                      "was expected")
+        got = dataset("points/static_section_forces", (P,) + shape[1:3])
+        if len(got) != 4:
+            raise bad(f"/points/static_section_forces of shape {got}, where (P, E, 6, C) was "
+                      "expected")
     if E:
         dataset("edges/overlap", (E, m, m))
     if int(f.attrs["tracking_complete"]):
