@@ -38,7 +38,9 @@ from modal_db.structure import build_structure
 from .profiles import parse_profile
 from .results import SlewResults
 from .rigid import rigid_torques_many
+from .section_loads import body_sections, check_sections
 from .slew import Slew, parse_slew
+from .stresses import parse_stresses, with_stresses
 
 METHODS = ("system-modes", "direct", "floating-frame", "exudyn")
 
@@ -311,6 +313,7 @@ class _Motion:
     torque: np.ndarray | None = None
     total: dict | None = None
     base_pose: np.ndarray | None = None
+    sections: dict | None = None  # body -> maneuver.section_loads.BodySections
 
 
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
@@ -330,11 +333,15 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     if log is None:
         def log(msg: str) -> None:
             pass
+    stress_spec = parse_stresses(scen)
     plan = _plan(scen, method, db_path, log, fps, engine_options, slew, tolerance)
     if method == "system-modes":
+        recovery = check_sections(plan.db, stress_spec)
         m = _system_modes(plan, log, fps, scale, live)
         if plan.slew.refine:
             plan, m = _refined(plan, m, log, fps, scale, live, engine_options)
+        if recovery is not None:
+            m = _with_sections(plan, m, stress_spec, recovery)
     elif method == "exudyn":
         m = _exudyn(plan, fps, scale)
     else:
@@ -638,6 +645,14 @@ def _full_order(p: _Plan, fps, scale, live) -> _Motion:
                    {"energy": run.energy}, np.zeros((0, 5)), [], frames)
 
 
+def _with_sections(p: _Plan, m: _Motion, spec, recovery: str) -> _Motion:
+    """The run with its bodies' section forces and stresses (:mod:`maneuver.section_loads`,
+    :mod:`maneuver.stresses`), from the database's maps and the run's modal state."""
+    sections = body_sections(p.db, p.st, p.t, p.q, p.v, p.a, p.loads, m.eta, p.slew,
+                             recovery)
+    return replace(m, sections=with_stresses(sections, spec))
+
+
 def _results(p: _Plan, m: _Motion) -> SlewResults:
     """Rigid torques and total positions added; everything in the results layout."""
     st, t, q, bm = p.st, p.t, p.q, p.bm
@@ -667,7 +682,8 @@ def _results(p: _Plan, m: _Motion) -> SlewResults:
     return SlewResults(t=t, joints=tuple(j.name for j in p.scen.movable), q=q, qd=p.v,
                        qdd=p.a, eta=m.eta, elastic=m.elastic, total=total,
                        torque=tau_rigid + tau_el, torque_rigid=tau_rigid, monitor=monitor,
-                       switches=m.switches, attrs=p.attrs, frames=m.frames, slew=p.slew)
+                       switches=m.switches, attrs=p.attrs, frames=m.frames, slew=p.slew,
+                       sections=m.sections or {})
 
 
 def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):

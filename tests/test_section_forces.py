@@ -1,0 +1,363 @@
+"""Section forces and stresses: the database's maps (``[database] section_forces``), their
+recovery along a slew (mode displacement, mode acceleration) and the stresses of
+``[stresses]``, each against a closed form or the uncut FE solution."""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from conftest import A, E, I, RHO, beam_table, structure_of
+from maneuver.cli import main as maneuver
+from maneuver.results import read_results, write_results
+from maneuver.run import run_slew
+from maneuver.section_loads import element_slices, peak_bending
+from maneuver.stresses import SectionShape, stresses
+from modal_db.assembly import assemble
+from modal_db.build import build_database
+from modal_db.database import open_database
+from modal_db.scenario import load_scenario
+from modal_db.section_forces import body_axes_field, both_ends, element_section_forces
+
+def _toml(data: dict, prefix: str = "") -> str:
+    """A scenario dict as TOML (tables of numbers, strings, booleans and flat lists)."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(float(v)) if isinstance(v, float) else str(v)
+
+    lines = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines += ["", f"[{prefix}{k}]", _toml(v, f"{prefix}{k}.")]
+    return "\n".join(lines)
+
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+L, P = 2.0, 100.0
+
+
+def _cantilever(planar: bool = False, elements: int = 10, zeta: float = 0.0) -> dict:
+    """A clamped steel cantilever along x (conftest's section) with unit tip loads along y
+    and z, ramped to P in 0.01 s and held, and a database of its one configuration."""
+    ramp = {"type": "ramp", "peak": P, "rise_time": 0.01, "after": "hold"}
+    return {
+        "base": {"type": "clamped", "planar": planar},
+        "bodies": {"B": beam_table(length=L, elements=elements)},
+        # Revolute (locked in the modes): a joint that turns the whole structure needs no
+        # grid, and gives the database its one configuration.
+        "joints": {"root": {"type": "revolute", "parent": "base", "child": "B",
+                            "axis": [0.0, 0.0, 1.0]}},
+        "points": {"tip": {"body": "B", "at": [L, 0.0, 0.0]}},
+        "loads": {"Py": {"point": "tip", "direction": [0.0, 1.0, 0.0], "profile": ramp},
+                  "Pz": {"point": "tip", "direction": [0.0, 0.0, 1.0], "profile": ramp}},
+        "database": {"modes": 4, "guard": 2, "section_forces": True},
+        "slew": {"duration": 0.5, "loads": ["Py"], "model": "quasistatic",
+                 "damping_ratio": zeta},
+    }
+
+
+def _build(tmp_path, data: dict, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(_toml(data))
+    return build_database(path, progress=False).path
+
+
+@pytest.fixture(scope="module")
+def cantilever_db(tmp_path_factory):
+    return _build(tmp_path_factory.mktemp("cantilever"), _cantilever())
+
+
+def test_static_tip_load_closed_form(cantilever_db):
+    """K^-1 f of a tip load: M = P (L - x), V = P along the whole beam, both planes
+    (Euler-Bernoulli cubic elements are exact for end loads: Przemieniecki Sec. 5.4), to
+    1e-9 of P L (round-off of one factorization of a 60-DOF stiffness, cond ~1e7)."""
+    db = open_database(cantilever_db)
+    s1 = db.data["static_section_forces"][0]  # (E, 6, C) at end 1; columns Py, Pz, q'', q'q'
+    assert s1.shape == (10, 6, 4)
+    s = np.moveaxis(both_ends(np.moveaxis(s1, -1, 0), np.full(10, L / 10)), 0, -1)
+    x = np.linspace(0.0, L, 11)
+    ends = np.stack([x[:-1], x[1:]], axis=1)  # (E, 2) stations
+    y, z = s[..., 0], s[..., 1]
+    tol = 1e-9 * L
+    np.testing.assert_allclose(y[..., 5], L - ends, atol=tol)  # M_z = P (L - x)
+    np.testing.assert_allclose(y[..., 1], 1.0, atol=1e-9)  # V_y = P
+    np.testing.assert_allclose(z[..., 4], -(L - ends), atol=tol)  # M_y = -P (L - x)
+    np.testing.assert_allclose(z[..., 2], 1.0, atol=1e-9)  # V_z = P
+    for c in (0, 3):  # no axial force, no torsion
+        np.testing.assert_allclose(s[..., c, :2], 0.0, atol=1e-9)
+
+
+def test_tip_load_along_the_run_mode_acceleration(cantilever_db, tmp_path):
+    """A run with a tip load ramped to P and held, heavily damped (zeta = 0.99: the first
+    mode, 128 rad/s, decays by e^-63 in 0.5 s): mode acceleration gives the static root moment
+    P L and shear P to 1e-6 (what is left of the transient, and the step's forcing), and
+    the root stress of a 0.1 m square M c / I (c = 0.05 m) to the same; mode displacement
+    with 4 modes misses the static share of the modes left out."""
+    data = _cantilever(zeta=0.99)
+    data["stresses"] = {"B": {"shape": "rectangle", "width": 0.1, "height": 0.1,
+                              "allowable_stress": 2.5e8}}
+    scen_path = tmp_path / "c.toml"
+    scen_path.write_text(_toml(data))
+    r = run_slew(load_scenario(scen_path), db_path=str(cantilever_db), fps=None)
+    s = r.sections["B"]
+    assert s.recovery == "mode-acceleration"
+    root = s.forces[-1, 0, 0]
+    assert abs(root[5] - P * L) <= 1e-6 * P * L
+    assert abs(root[1] - P) <= 1e-6 * P
+    sigma = P * L * 0.05 / I
+    assert abs(s.stress[-1, 0, 0, 0] - sigma) <= 1e-6 * sigma
+    m, e, end, when = peak_bending(s.forces, r.t)
+    assert (e, end) == (0, 0)
+    # The printed peak: each mode overshoots a step by exp(-pi zeta / sqrt(1 - zeta^2))
+    # = 3e-10 of its share at zeta = 0.99 (a ramp by less), so P L to 1e-6.
+    assert abs(m - P * L) <= 1e-6 * P * L
+    md = run_slew(_edited(scen_path, {"recovery": "mode-displacement"}),
+                  db_path=str(cantilever_db), fps=None).sections["B"]
+    gap = abs(md.forces[-1, 0, 0, 5] - P * L) / (P * L)
+    assert 1e-5 < gap < 0.05, gap  # the 4 modes' truncation of the static root moment
+
+
+def _edited(path: Path, stresses_table: dict):
+    import tomllib
+
+    data = tomllib.loads(path.read_text())
+    data.setdefault("stresses", {}).update(stresses_table)
+    path.write_text(_toml(data))
+    return load_scenario(path)
+
+
+def test_rotating_beam_centrifugal_axial_force(tmp_path):
+    """A uniform beam turning about z at its root at rate W: the static response to the
+    centrifugal load (the velocity-product column, times -W^2) has the axial force
+    N(x) = rho A W^2 (L^2 - x^2) / 2 (e.g. Meirovitch, Principles and Techniques of
+    Vibrations, Sec. 7.x); a rod element's end force is its mean over the element, and
+    linear rod elements with consistent loads are exact at the nodes, so the element mean
+    of the closed form holds to round-off; 1e-8 (the central differences of the Jacobian,
+    step 1e-5 rad, truncate at ~1e-10)."""
+    data = copy.deepcopy(_cantilever(planar=True, elements=6))
+    data["loads"] = {}
+    data["slew"] = {"duration": 1.0}
+    db = open_database(_build(tmp_path, data))
+    s = db.data["static_section_forces"][0]  # (E, 6, C) at end 1; columns q'' , q'q'
+    assert s.shape[-1] == 2
+    W = 3.0
+    N = -W**2 * s[:, 0, 1]  # (E,), both ends alike (both_ends)
+    x = np.linspace(0.0, L, 7)
+    le = np.diff(x)
+    mean = RHO * A * W**2 / 2 * (L**2 - (x[1:] ** 3 - x[:-1] ** 3) / (3 * le))
+    np.testing.assert_allclose(N, mean, rtol=1e-8)
+
+
+def _l_beam(tmp_path, modes: int) -> Path:
+    """The paper's L-beam (case 2, the shipped unfold's bodies and loads) held at 90 deg,
+    its ramp load applied, a database of `modes` modes at that one configuration."""
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text().split("# System modes every")[0]
+    text += f"""
+[database]
+modes = {modes}
+guard = 2
+section_forces = true
+
+[database.joints.elbow]
+values_deg = [90.0]
+
+[slew]
+duration = 6.0
+loads = ["ramp"]
+model = "quasistatic"
+"""
+    path = tmp_path / f"l_{modes}.toml"
+    path.write_text(text)
+    build_database(path, progress=False)
+    return path
+
+
+def _exact_ramp(st, t: np.ndarray, peak: float, rise: float) -> np.ndarray:
+    """The uncut FE solution of the L-beam under the ramp: every mode of K, M (dense
+    eigh), each with the closed-form undamped response to a ramp-and-hold,
+    eta = (p / w^2) g(t), g = t/T - sin(w t)/(w T) (t <= T), g = 1 - (sin(w t) -
+    sin(w (t - T)))/(w T) after; returns the full reduced displacement (nt, n)."""
+    from modal_db.loads import load_vector, parse_loads
+
+    asm = assemble(st, st.scenario.q0)
+    K, M = asm.K.toarray(), asm.M.toarray()
+    lam, phi = sla.eigh(K, M)
+    w = np.sqrt(lam)
+    f = load_vector(st, asm, next(ld for ld in parse_loads(st.scenario) if ld.name == "ramp"))
+    p = peak * (phi.T @ f) / lam
+    tt = t[:, None]
+    g = np.where(tt <= rise, tt / rise - np.sin(w * tt) / (w * rise),
+                 1 - (np.sin(w * tt) - np.sin(w * (tt - rise))) / (w * rise))
+    return (g * p) @ phi.T, asm
+
+
+def test_l_beam_root_moment_mode_acceleration_converges_faster(tmp_path):
+    """The paper's L-beam under its ramp (50 N in 2 s at B2's tip): B1's and B2's root
+    bending moments with 6, 12 and 24 modes, mode displacement and mode acceleration,
+    against the uncut FE solution (every mode, closed-form ramp response). Mode
+    acceleration is the closer at every count and converges faster; the bounds are the
+    measured errors (printed by -s) with a margin of 3."""
+    errors = {}
+    for modes in (6, 12, 24):
+        path = _l_beam(tmp_path, modes)
+        scen = load_scenario(path)
+        runs = {}
+        for rec in ("mode-displacement", "mode-acceleration"):
+            scen = _edited(path, {"recovery": rec})
+            runs[rec] = run_slew(scen, fps=None)
+        r = runs["mode-acceleration"]
+        st = structure_of_file(path)
+        u, asm = _exact_ramp(st, r.t, 50.0, 2.0)
+        exact = element_section_forces(st, body_axes_field(st, asm, u.T))  # (E, 2, 6, nt)
+        sl = element_slices(st)
+        for body in ("B1", "B2"):
+            ref = exact[sl[body].start, 0, 5]
+            for rec, run in runs.items():
+                got = run.sections[body].forces[:, 0, 0, 5]
+                errors[body, rec, modes] = float(np.abs(got - ref).max() / np.abs(ref).max())
+    for k, v in sorted(errors.items()):
+        print(k, f"{v:.3g}")
+    # Measured (max over 6 s / peak): B1 MA 4.2e-4, 2.4e-5, 2.3e-6, MD 5.3e-3, 4.1e-3,
+    # 3.1e-4; B2 MA 1.8e-4, 1.6e-5, 3.2e-7, MD 1.4e-2, 2.1e-3, 1.3e-4.
+    measured = {"B1": (4.2e-4, 2.4e-5, 2.3e-6), "B2": (1.8e-4, 1.6e-5, 3.2e-7)}
+    for body, bound in measured.items():
+        for modes, b in zip((6, 12, 24), bound):
+            assert errors[body, "mode-acceleration", modes] <= 3 * b
+    for body in ("B1", "B2"):
+        for modes in (6, 12, 24):
+            assert errors[body, "mode-acceleration", modes] < errors[body, "mode-displacement",
+                                                                     modes]
+        ma = [errors[body, "mode-acceleration", k] for k in (6, 12, 24)]
+        md = [errors[body, "mode-displacement", k] for k in (6, 12, 24)]
+        assert ma[2] / ma[0] < md[2] / md[0]  # faster
+
+
+def structure_of_file(path: Path):
+    from modal_db.structure import build_structure
+
+    return build_structure(load_scenario(path))
+
+
+def test_results_file_round_trip(cantilever_db, tmp_path):
+    """The section forces, stations and stresses written to /outputs/<body> read back as
+    they were (bitwise: float64 both ways)."""
+    data = _cantilever()
+    data["stresses"] = {"B": {"shape": "round", "diameter": 0.12, "allowable_stress": 1e8}}
+    path = tmp_path / "c.toml"
+    path.write_text(_toml(data))
+    r = run_slew(load_scenario(path), db_path=str(cantilever_db), fps=None)
+    write_results(tmp_path / "r.h5", r)
+    back = read_results(tmp_path / "r.h5")
+    assert set(back.elastic) == {"tip"} and set(back.sections) == {"B"}
+    a, b = r.sections["B"], back.sections["B"]
+    assert np.array_equal(a.forces, b.forces) and np.array_equal(a.stress, b.stress)
+    assert np.array_equal(a.stations, b.stations) and b.allowable == 1e8
+    assert b.recovery == "mode-acceleration"
+    np.testing.assert_allclose(b.stations[:, 0], np.linspace(0, L, 11)[:-1], atol=1e-15)
+
+
+def test_round_and_rectangle_stresses_closed_forms():
+    """sigma = N/A + M c / I and tau = T r / J on a round section; tau_max of a square in
+    torsion T / (0.208 a^3) (Timoshenko & Goodier, Theory of Elasticity, Sec. 109: k1 =
+    0.208 for b/a = 1; Roark's fit agrees to 0.1 %); von Mises sqrt(sigma^2 + 3 tau^2)."""
+    d = 0.1
+    Ar, Ir, Jr = math.pi * d**2 / 4, math.pi * d**4 / 64, math.pi * d**4 / 32
+    rnd = SectionShape("B", "round", {"diameter": d}, Ar, Ir, Ir, Jr)
+    f = np.array([1e3, 0.0, 0.0, 50.0, 30.0, -40.0])  # N, Vy, Vz, T, My, Mz
+    sig, tau, vm = stresses(rnd, f)
+    assert sig == pytest.approx(1e3 / Ar + 50.0 * (d / 2) / Ir, rel=1e-12)
+    assert tau == pytest.approx(50.0 * (d / 2) / Jr, rel=1e-12)
+    assert vm == pytest.approx(math.sqrt(sig**2 + 3 * tau**2), rel=1e-12)
+    sq = SectionShape("B", "rectangle", {"width": d, "height": d}, d * d, d**4 / 12,
+                      d**4 / 12, 0.1406 * d**4)
+    _, tau, _ = stresses(sq, np.array([0.0, 0.0, 0.0, 50.0, 0.0, 0.0]))
+    assert tau == pytest.approx(50.0 / (0.208 * d**3), rel=2e-3)  # the table's 3 digits
+
+
+BAD = {  # [stresses] table -> the field the one line names
+    "allowable zero": ({"B": {"shape": "round", "diameter": 0.1, "allowable_stress": 0.0}},
+                       "stresses.B.allowable_stress"),
+    "allowable negative": ({"B": {"shape": "round", "diameter": 0.1,
+                                  "allowable_stress": -1e8}}, "stresses.B.allowable_stress"),
+    "allowable nan": ({"B": {"shape": "round", "diameter": 0.1,
+                             "allowable_stress": float("nan")}}, "stresses.B.allowable_stress"),
+    "allowable inf": ({"B": {"shape": "round", "diameter": 0.1,
+                             "allowable_stress": float("inf")}}, "stresses.B.allowable_stress"),
+    "no shape": ({"B": {"diameter": 0.1}}, "stresses.B.shape"),
+    "unknown shape": ({"B": {"shape": "hexagon"}}, "stresses.B.shape"),
+    "tube without diameter": ({"B": {"shape": "tube"}}, "stresses.B.outer_diameter"),
+    "rectangle without height": ({"B": {"shape": "rectangle", "width": 0.1}},
+                                 "stresses.B.height"),
+    "rectangle zero width": ({"B": {"shape": "rectangle", "width": 0.0, "height": 0.1}},
+                             "stresses.B.width"),
+    "general without torsion": ({"B": {"shape": "general", "section_modulus_y": 1e-4,
+                                       "section_modulus_z": 1e-4}},
+                                "stresses.B.torsion_modulus"),
+    "a field of another shape": ({"B": {"shape": "round", "diameter": 0.1, "width": 0.1}},
+                                 "stresses.B.width"),
+    "unknown body": ({"C": {"shape": "round", "diameter": 0.1}}, "stresses.C"),
+    "unknown recovery": ({"recovery": "guess"}, "stresses.recovery"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_stresses_is_one_line(case, cantilever_db, tmp_path, capsys):
+    table, field = BAD[case]
+    data = _cantilever()
+    data["stresses"] = table
+    path = tmp_path / "bad.toml"
+    path.write_text(_toml(data))
+    out = tmp_path / "out" / "r.h5"
+    status = maneuver(["run", str(path), "--db", str(cantilever_db), "-o", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and field in err[0] and "bad.toml" in err[0], err
+    assert not out.parent.exists() or not any(out.parent.iterdir())
+
+
+def test_stresses_without_section_forces_in_the_database(tmp_path, capsys):
+    """[stresses] on a database built without section forces: one line naming the
+    database and the switch, exit 2, nothing written."""
+    data = _cantilever()
+    data["database"]["section_forces"] = False
+    db = _build(tmp_path, data)
+    data["stresses"] = {"B": {"shape": "round", "diameter": 0.1}}
+    path = tmp_path / "bad.toml"
+    path.write_text(_toml(data))
+    out = tmp_path / "out" / "r.h5"
+    status = maneuver(["run", str(path), "--db", str(db), "-o", str(out)])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("maneuver:")]
+    assert status == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert db.name in lines[0] and "section_forces = true" in lines[0], err
+    assert not out.exists()
+
+
+def test_unfold_b2_root_moment_against_exudyn(tmp_path):
+    """The shipped unfold (25.7 s, complete model): B2's root bending moment M_z by mode
+    acceleration against Exudyn's geometrically exact beams (the independent engine): the
+    elbow, a hinge at B2's root node with nothing else attached, transmits exactly that
+    moment, and Exudyn reports it as its drive's torque (its Lagrange multiplier). Measured
+    0.13 % of the peak (69.0 N m); 2 % the acceptance bound (Exudyn's linear beams with 4
+    pieces per element and its time step, docs/exudyn.md, are ~0.1 % off the FE model)."""
+    pytest.importorskip("exudyn")
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    path = tmp_path / "unfold.toml"
+    path.write_text(text.replace("[database]\n", "[database]\nsection_forces = true\n", 1))
+    scen = load_scenario(path)
+    sm = run_slew(scen, fps=None)
+    ex = run_slew(scen, method="exudyn", fps=None)
+    m2 = sm.sections["B2"].forces[:, 0, 0, 5]
+    # Our section convention: the part beyond (B2) on the part before, so M_z = -tau.
+    tau = np.interp(sm.t, ex.t, ex.torque[:, 0])
+    err = float(np.abs(m2 + tau).max() / np.abs(m2).max())
+    assert err <= 0.005, err  # 4x the measured 0.13 % (the acceptance asks 2 %)
