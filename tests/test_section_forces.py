@@ -361,3 +361,52 @@ def test_unfold_b2_root_moment_against_exudyn(tmp_path):
     tau = np.interp(sm.t, ex.t, ex.torque[:, 0])
     err = float(np.abs(m2 + tau).max() / np.abs(m2).max())
     assert err <= 0.005, err  # 4x the measured 0.13 % (the acceptance asks 2 %)
+
+
+@pytest.mark.parametrize("rate,bound", [(2.0, 0.01), (6.0, 0.03)])
+def test_kane_spinup_root_loads(tmp_path, rate, bound):
+    """The shipped Kane spin-up (a 10 m beam on a light hub, spun up in 15 s, then held) at
+    2 and 6 rad/s: the root bending moment by mode acceleration against Exudyn's spin-drive
+    torque less the hub's own I alpha (0.01 kg m^2: the drive turns the hub and, through
+    its root, the beam); measured 0.32 % and 2.6 % of the peak (106.6 and 315.9 N m; at 6
+    rad/s, above the beam's first frequency of 3.8 rad/s, Exudyn's geometric exactness
+    counts). The root axial force held at the final rate against the element mean of the
+    centrifugal closed form rho A W^2 (L^2 - x^2) / 2 over the first element, to 1e-8 (the
+    static response is linear in W^2 and exact at the nodes; the axial modes, near 800
+    rad/s, are not excited)."""
+    pytest.importorskip("exudyn")
+    text = (SCENARIOS / "kane_spinup.toml").read_text()
+    text = text.replace("[database]\n", "[database]\nsection_forces = true\n", 1)
+    text = text.replace("rate_deg_s = 114.59155902616465", f"rate_deg_s = {math.degrees(rate)!r}")
+    path = tmp_path / "kane.toml"
+    path.write_text(text)
+    scen = load_scenario(path)
+    sm = run_slew(scen, fps=None)
+    ex = run_slew(scen, method="exudyn", fps=None)
+    f = sm.sections["beam"].forces[:, 0, 0]
+    tau = np.interp(sm.t, ex.t, ex.torque[:, 0]) - 0.01 * sm.qdd[:, 0]
+    err = float(np.abs(f[:, 5] + tau).max() / np.abs(f[:, 5]).max())
+    assert err <= bound, err
+    le, Lb, rhoA = 10.0 / 16, 10.0, 3000.0 * 4.0e-4
+    mean = rhoA * rate**2 / 2 * (Lb**2 - le**2 / 3)
+    assert abs(f[-1, 0] - mean) <= 1e-8 * mean
+
+
+def test_summary_lines_printed(cantilever_db, tmp_path, capsys):
+    """The lines maneuver run prints for a body with [stresses]: the peak bending moment
+    P L at the root (zeta = 0.99, as above), its von Mises stress M c / I of a 0.1 m square
+    (no torsion: sigma itself) and the margin allowable / sigma - 1, to the 4 digits
+    printed."""
+    data = _cantilever(zeta=0.99)
+    data["stresses"] = {"B": {"shape": "rectangle", "width": 0.1, "height": 0.1,
+                              "allowable_stress": 5e6}}
+    path = tmp_path / "c.toml"
+    path.write_text(_toml(data))
+    assert maneuver(["run", str(path), "--db", str(cantilever_db), "-o",
+                     str(tmp_path / "r.h5"), "--fps", "0"]) == 0
+    out = capsys.readouterr().out
+    sigma = P * L * 0.05 / I
+    assert (f"B: peak bending moment {P * L:.4g} N m at element 1 end 1 (0 m)" in out
+            and "(mode-acceleration)" in out), out
+    assert f"B: peak von Mises stress {sigma:.4g} Pa at element 1 end 1 (0 m)" in out, out
+    assert f"margin of safety {5e6 / sigma - 1:.3g}" in out, out
