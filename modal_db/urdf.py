@@ -123,11 +123,8 @@ def _floats(text: str | None, default: str, n: int = 3) -> tuple[float, ...] | N
 def _mimic(joint, where: str, kind: str, rd: Reader) -> tuple[str, float, float] | None:
     """A joint's ``<mimic>`` as (leader, multiplier, offset), None without one."""
     el = joint.find("mimic")
-    if el is None:
+    if el is None or kind == "fixed":  # a fixed joint has no value to follow with (noted)
         return None
-    if kind == "fixed":
-        raise rd.fail(f"{where} mimic", "a mimic on a revolute, continuous or prismatic "
-                      "joint (a fixed joint has no value to follow with)", kind)
     mult = _floats(el.get("multiplier"), "1", 1)
     off = _floats(el.get("offset"), "0", 1)
     if mult is None or off is None:
@@ -504,6 +501,11 @@ def _tree_notes(root, xml: Mapping[str, XmlJoint], values: Mapping, bodies: tupl
                 joints: list[JointSpec], inertias: Mapping, aliases: Mapping) -> list[str]:
     """The notes of :class:`UrdfTree`, by the URDF's names."""
     notes = _ignored_notes(root)
+    still = [j.get("name") for j in root.findall("joint")
+             if j.get("type") == "fixed" and j.find("mimic") is not None]
+    if still:
+        notes.append("tree.urdf: <mimic> of fixed joints ignored (nothing to follow with): "
+                     + ", ".join(still))
     locked = [f"{n} ({xj.kind}{', mimics ' + xj.mimic[0] if xj.mimic else ''}) at "
               + (f"{values[n]:g} m" if xj.kind == "prismatic"
                  else f"{np.degrees(values[n]):g} deg")

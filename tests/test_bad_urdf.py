@@ -18,7 +18,6 @@ from maneuver.cli import main as maneuver
 from modal_db.cli import main as modal_db
 
 LIMIT2 = '<limit lower="-2.5" upper="2.5" effort="50" velocity="1"/>'  # the elbow's
-MOUNT = '<origin xyz="0.8 0 0" rpy="0 0 0"/>'  # the fixed wrist mount's
 
 # (id, old text, new text, what the message must contain)
 CASES = [
@@ -55,8 +54,6 @@ CASES = [
      "joint 'elbow') mimic"),
     ("mimic nan offset", LIMIT2, LIMIT2 + '<mimic joint="shoulder" offset="nan"/>',
      "multiplier and offset"),
-    ("mimic on a fixed joint", MOUNT, MOUNT + '<mimic joint="shoulder"/>',
-     "joint 'wrist_mount') mimic"),
     ("two roots", "</robot>", '<link name="extra"/></robot>', "Two root links"),
     ("not xml", "</robot>", "", "well-formed"),
 ]

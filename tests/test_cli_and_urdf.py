@@ -293,3 +293,16 @@ def test_massless_moving_links_are_noted_by_name(tmp_path):
     # The base link does not move: no note for it, massless or not.
     p, _ = _arm(tmp_path, [('<mass value="20.0"/>', '<mass value="0"/>')])
     assert not any("base_link" in n for n in scenario_notes(load_scenario(p)))
+
+
+def test_a_mimic_on_a_fixed_joint_is_noted_and_ignored(tmp_path):
+    # As the Talos arm of example-robot-data has them (xacro leftovers on its gripper).
+    mount = '<origin xyz="0.8 0 0" rpy="0 0 0"/>'
+    p, urdf = _arm(tmp_path, [(mount, mount + '<mimic joint="shoulder" multiplier="3"/>')])
+    s = load_scenario(p)
+    assert "tree.urdf: <mimic> of fixed joints ignored (nothing to follow with): wrist_mount" \
+        in scenario_notes(s)
+    q = s.q0
+    # Where Pinocchio's own parser (which ignores it too) puts the payload.
+    assert np.allclose(place(build_structure(s).tree, q).origin["payload"],
+                       _pin_payload(urdf, q), atol=1e-14)
