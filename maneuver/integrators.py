@@ -119,6 +119,71 @@ def response_from_rest(c: ModalStep, f: np.ndarray, fp: np.ndarray
     return x, xd
 
 
+#: Degree of the Taylor polynomial of :func:`expm_many` and the 1-norm it is used up to:
+#: for ||X|| <= 0.8 the remainder sum_{j>16} ||X||^j / j! <= 0.8^17 / 17! / (1 - 0.8 / 18)
+#: = 6.6e-17, and relative to ||e^X|| >= e^-0.8, 1.5e-16: the unit round-off of double
+#: precision (Higham, Functions of Matrices, SIAM 2008, Sec. 10.3; Al-Mohy & Higham, SIAM J.
+#: Sci. Comput. 33, 2011, Table 3.1: theta_15 = 0.64, theta_20 = 1.4 for the backward error).
+TAYLOR_DEGREE = 16
+TAYLOR_THETA = 0.8
+
+
+def expm_many(X: np.ndarray) -> np.ndarray:
+    """The exponentials of many small matrices at once, (m, n, n) -> (m, n, n), by scaling
+    and squaring (Moler & Van Loan, SIAM Rev. 45, 2003, method 3; Higham, SIAM J. Matrix
+    Anal. Appl. 26, 2005): each X_i scaled by 2^-s_i to a 1-norm <= ``TAYLOR_THETA``, the
+    Taylor polynomial of degree 16 evaluated by Paterson & Stockmeyer's scheme (SIAM J.
+    Comput. 2, 1973: the powers up to X^4 and Horner's rule in X^4, six matrix products),
+    then squared s_i times. Each product is one batched ``matmul`` over a block of
+    :data:`EXPM_BLOCK` matrices: no Python loop over the matrices (scipy's ``expm`` loops
+    over a batch, ~50 us a 14 x 14 matrix, measured), and blocks small enough to stay in
+    cache (the same work on arrays of all the steps at once was 5-10x slower on a loaded
+    machine: each pass over 10 MB arrays streams memory). No solve: Pade's denominator
+    would be a batched LU, slower here than the extra product of a Taylor polynomial. The
+    matrices should be balanced (their 1-norm near their spectral radius) for the
+    squarings to be few; :func:`coupled_maps` does that."""
+    X = np.asarray(X, dtype=float)
+    out = np.empty_like(X)
+    for a in range(0, len(X), EXPM_BLOCK):
+        out[a:a + EXPM_BLOCK] = _expm_block(X[a:a + EXPM_BLOCK])
+    return out
+
+
+#: Matrices per block of :func:`expm_many` (256 of 14 x 14: 0.4 MB a block).
+EXPM_BLOCK = 256
+
+#: 1 / j! for j = 0 .. TAYLOR_DEGREE, the Taylor coefficients of exp.
+_INV_FACTORIAL = 1.0 / np.cumprod(np.r_[1.0, np.arange(1.0, TAYLOR_DEGREE + 1)])
+
+
+def _expm_block(X: np.ndarray) -> np.ndarray:
+    """:func:`expm_many` on one block (b, n, n)."""
+    n = X.shape[1]
+    norm = np.abs(X).sum(axis=1).max(axis=1)
+    s = np.ceil(np.log2(np.maximum(norm, 1e-300) / TAYLOR_THETA)).clip(0).astype(int)
+    X = X * (0.5 ** s)[:, None, None]
+    X2 = X @ X
+    X3 = X2 @ X
+    X4 = X2 @ X2
+    c = _INV_FACTORIAL
+    diag = np.arange(n)
+
+    def block(j: int) -> np.ndarray:  # C_j = sum_r c_{4j+r} X^r, r = 0 .. 3
+        C = c[4 * j + 1] * X + c[4 * j + 2] * X2 + c[4 * j + 3] * X3
+        C[:, diag, diag] += c[4 * j]
+        return C
+    E = (c[16] * X4 + block(3)) @ X4
+    E = (E + block(2)) @ X4
+    E = (E + block(1)) @ X4 + block(0)
+    for j in range(int(s.max()) if len(s) else 0):
+        more = s > j
+        if more.all():
+            E = E @ E
+        else:
+            E[more] = E[more] @ E[more]
+    return E
+
+
 def coupled_maps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
                  h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The exact steps of ``eta'' + D eta' + K eta = p(s)`` for many steps at once, as affine
@@ -128,9 +193,13 @@ def coupled_maps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
     x' = A x + B p and y = [x; s; 1], y' = Z y with
     ``Z = [[A, B (p1 - p0) / h, B p0], [0, 0, 1], [0, 0, 0]]``, so y(h) = expm(Z h) y(0)
     (Van Loan, IEEE Trans. Autom. Control 23, 1978): Phi is the leading 2k x 2k block of
-    expm(Z h) and g its last column's (y(0) = [x; 0; 1]). One batched ``expm`` for all
-    steps: the coefficients of every step are known before the march, and scipy's batched
-    call costs less than one call a step (about 1.5x less on 14 x 14 matrices, measured).
+    expm(Z h) and g its last column's (y(0) = [x; 0; 1]). The exponential is that of the
+    similar matrix S Z h S^-1, S = diag(w, 1, sigma_1, sigma_2) with w_j = |K_jj|^(1/2):
+    in the coordinates [w eta; eta'] a mode is a rotation of norm omega h rather than
+    omega^2 h, and the forcing's two columns are scaled to the state's norm, so that the
+    squarings of :func:`expm_many` are set by the fastest mode's phase over the step and
+    not by the units (exact: expm(S X S^-1) = S expm(X) S^-1). All the steps in one
+    batched exponential: their coefficients are known before the march.
 
     Parameters
     ----------
@@ -142,18 +211,43 @@ def coupled_maps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
     -------
     Phi : (m, 2k, 2k); g : (m, 2k)
     """
-    from scipy.linalg import expm
+    h = np.asarray(h, dtype=float)
+    parts = [_coupled_block(D[a:a + EXPM_BLOCK], K[a:a + EXPM_BLOCK], p0[a:a + EXPM_BLOCK],
+                            p1[a:a + EXPM_BLOCK], h[a:a + EXPM_BLOCK])
+             for a in range(0, len(h), EXPM_BLOCK)]
+    if not parts:
+        k = p0.shape[1]
+        return np.zeros((0, 2 * k, 2 * k)), np.zeros((0, 2 * k))
+    return np.concatenate([x[0] for x in parts]), np.concatenate([x[1] for x in parts])
 
+
+def _coupled_block(D, K, p0, p1, h) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`coupled_maps` on a block of at most :data:`EXPM_BLOCK` steps (its arrays in
+    cache)."""
     m, k = p0.shape
-    Z = np.zeros((m, 2 * k + 2, 2 * k + 2))
-    Z[:, :k, k:2 * k] = np.eye(k)
-    Z[:, k:2 * k, :k] = -K
-    Z[:, k:2 * k, k:2 * k] = -D
-    Z[:, k:2 * k, 2 * k] = (p1 - p0) / h[:, None]
-    Z[:, k:2 * k, 2 * k + 1] = p0
-    Z[:, 2 * k, 2 * k + 1] = 1.0
-    E = expm(Z * h[:, None, None])
-    return E[:, :2 * k, :2 * k], E[:, :2 * k, 2 * k + 1]
+    hh = h[:, None, None]
+    w = np.sqrt(np.abs(np.diagonal(K, axis1=1, axis2=2)))
+    w = np.where(w > 0.0, w, 1.0)
+    X = np.zeros((m, 2 * k + 2, 2 * k + 2))
+    X[:, :k, k:2 * k] = np.einsum("tk,kl->tkl", w * h[:, None], np.eye(k))
+    X[:, k:2 * k, :k] = -K * hh / w[:, None, :]
+    X[:, k:2 * k, k:2 * k] = -D * hh
+    # The state block's 1-norm, and the forcing's columns scaled to it.
+    c = np.abs(X[:, :2 * k, :2 * k]).sum(axis=1).max(axis=1)
+    c = np.where(c > 0.0, c, 1.0)
+    dp = p1 - p0
+    sigma1 = np.abs(dp).sum(axis=1) / c
+    sigma1 = np.where(sigma1 > 0.0, sigma1, 1.0)
+    sigma2 = (np.abs(p0).sum(axis=1) + sigma1) * h / c
+    sigma2 = np.where(sigma2 > 0.0, sigma2, 1.0)
+    X[:, k:2 * k, 2 * k] = dp / sigma1[:, None]
+    X[:, k:2 * k, 2 * k + 1] = p0 * (h / sigma2)[:, None]
+    X[:, 2 * k, 2 * k + 1] = h * sigma1 / sigma2
+    F = _expm_block(X)
+    scale = np.concatenate([w, np.ones((m, k))], axis=1)  # S on the state's rows, (m, 2k)
+    Phi = F[:, :2 * k, :2 * k] * scale[:, None, :] / scale[:, :, None]
+    g = F[:, :2 * k, 2 * k + 1] * sigma2[:, None] / scale
+    return Phi, g
 
 
 def integrate_modal(omega: np.ndarray, zeta: np.ndarray, dt: float, p: np.ndarray,

@@ -1,0 +1,99 @@
+"""The complete model's step coefficients on every shipped slew and the unfold rate sweep,
+kept in ``tests/data/coupled_steps.npz`` for ``tests/test_coupled_step.py``: that test
+compares :func:`maneuver.integrators.coupled_maps` with scipy's ``expm`` of the same Van
+Loan matrices without building a database.
+
+    .venv/bin/python tests/coupled_steps.py     # rewrites tests/data/coupled_steps.npz
+
+For each slew (``scenarios/*.toml`` with a [slew] the complete model runs, and the variants
+of :mod:`unfold_sweep`), ``maneuver run``'s own coefficients D, K (n - 1, k, k), the forcing
+p0, p1 (n - 1, k) and steps h (n - 1,), as :func:`maneuver.quasistatic.integrate_system_modes`
+hands them to ``coupled_maps`` (its first call: the run itself, not the grid estimate's
+coarsened runs), of which :func:`select` keeps ``STEPS`` steps: half where the coupling
+(the off-diagonal of K and all of D) is largest against the diagonal, half spread evenly
+over the slew (holds and moves, the largest omega h among them).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "tests" / "data" / "coupled_steps.npz"
+#: Steps kept per slew.
+STEPS = 32
+FIELDS = ("D", "K", "p0", "p1", "h")
+
+
+def select(D, K, p0, p1, h, steps: int = STEPS) -> dict:
+    """``steps`` of a slew's steps (module docstring), as float32 (the test takes the
+    rounded values as its coefficients, for both exponentials)."""
+    k = D.shape[1]
+    diag = np.abs(np.diagonal(K, axis1=1, axis2=2)).max(axis=1)
+    off = np.abs(K - np.einsum("tk,kl->tkl", np.diagonal(K, axis1=1, axis2=2), np.eye(k)))
+    coupling = (off.max(axis=(1, 2)) + np.abs(D).max(axis=(1, 2)) ** 2) / np.maximum(diag,
+                                                                                      1e-300)
+    strongest = np.argsort(coupling)[-(steps // 2):]
+    spread = np.linspace(0, len(h) - 1, steps - len(strongest)).round().astype(int)
+    fastest = np.argmax(np.sqrt(diag) * h)
+    keep = np.unique(np.concatenate([strongest, spread, [fastest]]))
+    return {f: np.asarray(x[keep], np.float32) for f, x in zip(FIELDS, (D, K, p0, p1, h))}
+
+
+def capture(scenario: Path, db: Path) -> tuple[np.ndarray, ...] | None:
+    """The coefficients ``coupled_maps`` receives on ``maneuver run`` of ``scenario`` (None
+    if it runs the quasistatic model), its database built at ``db`` if missing."""
+    import maneuver.quasistatic as qs
+    from maneuver.run import run_slew
+    from modal_db.build import build_database
+    from modal_db.scenario import load_scenario
+
+    calls = []
+    maps = qs.coupled_maps
+
+    def record(*args):
+        calls.append(tuple(np.array(x) for x in args))
+        return maps(*args)
+    if not db.exists():
+        build_database(scenario, db, progress=False)
+    qs.coupled_maps = record
+    try:
+        r = run_slew(load_scenario(scenario), "system-modes", str(db), fps=None)
+    finally:
+        qs.coupled_maps = maps
+    if r.attrs.get("model") != "complete":
+        return None
+    first, total = [], 0
+    for c in calls:  # the run's own blocks, up to its n - 1 steps
+        first.append(c)
+        total += len(c[4])
+        if total >= len(r.t) - 1:
+            break
+    return tuple(np.concatenate([c[j] for c in first]) for j in range(5))
+
+
+def main(folder: Path) -> dict:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from unfold_sweep import CASES, DURATIONS, unfold_variant
+
+    jobs = [p for p in sorted((ROOT / "scenarios").glob("*.toml"))
+            if "\n[slew]" in p.read_text()]
+    jobs += [unfold_variant(folder, T, c) for c in CASES for T in DURATIONS]
+    out = {}
+    for p in jobs:
+        # The sweep's variants of one case share a structure, so a database.
+        key = p.stem.split("_T")[0] if p.stem.startswith("unfold_case") else p.stem
+        got = capture(p, folder / f"{key}.db.h5")
+        if got is not None:
+            out.update({f"{p.stem}/{f}": x for f, x in select(*got).items()})
+    np.savez_compressed(DATA, **out)
+    return out
+
+
+if __name__ == "__main__":
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        main(Path(d))
