@@ -180,13 +180,15 @@ def _check_joints(root, rd: Reader) -> dict[str, XmlJoint]:
     links = {link.get("name") for link in root.findall("link")}
     joints = {j.get("name"): _check_joint(j, links, rd) for j in root.findall("joint")}
     for name, xj in joints.items():
-        if xj.mimic is None:
-            continue
-        leader = joints.get(xj.mimic[0])
-        if leader is None or leader.kind == "fixed" or leader.mimic is not None:
-            raise rd.fail(f"tree.urdf (joint {name!r}) mimic joint", "the name of a "
-                          "revolute, continuous or prismatic joint of the URDF that mimics "
-                          "none", xj.mimic[0])
+        seen = [name]
+        while xj.mimic is not None:  # a chain of mimics (a hand's finger joints) ends
+            leader = joints.get(xj.mimic[0])
+            if leader is None or leader.kind == "fixed" or xj.mimic[0] in seen:
+                raise rd.fail(f"tree.urdf (joint {seen[-1]!r}) mimic joint", "the name of a "
+                              "revolute, continuous or prismatic joint of the URDF, the mimics "
+                              "ending at one that mimics none", xj.mimic[0])
+            seen.append(xj.mimic[0])
+            xj = leader
     return joints
 
 
@@ -199,7 +201,9 @@ def _check_inertia(name: str, m: float, Ic: np.ndarray, rd: Reader) -> None:
         raise rd.fail(f"{where} inertial inertia", "finite ixx..izz (kg m^2)",
                       [float(x) for x in np.diag(Ic)])
     ev = np.linalg.eigvalsh(Ic)
-    if ev[0] < -1e-12 * max(abs(ev[-1]), 1e-300):
+    # Round-off of the principal moments, and a floor far below any real link's inertia
+    # (1e-15 kg m^2) for tensors that are zero up to it (the iCub's head: +-2e-35).
+    if ev[0] < -1e-12 * abs(ev[-1]) - 1e-15:
         raise rd.fail(f"{where} inertial inertia", "a positive semi-definite inertia "
                       "(principal moments >= 0)", [float(x) for x in ev])
 
@@ -292,10 +296,12 @@ def _check_link_names(links: Mapping, bodies_t: Mapping, rd: Reader) -> None:
 
 
 def _joint_values(xml: Mapping[str, XmlJoint], joints_t: Mapping,
-                  rd: Reader) -> dict[str, float]:
+                  rd: Reader) -> tuple[dict[str, float], list[str]]:
     """Every movable URDF joint's value from its ``[joints.<name>]`` table (rad or m, checked
-    against the URDF limits); a mimic's, unless the table gives it, from its leader's."""
-    values = {}
+    against the URDF limits); a mimic's, unless the table gives it, from its leader's. Not
+    given: 0, or the middle of the limits if 0 is outside them (a leg's knee, the Panda's
+    elbow), those joints returned too (for a note)."""
+    values, middle = {}, []
     for name, xj in xml.items():
         t = joints_t.get(name, {})
         p = f"joints.{name}"
@@ -311,22 +317,25 @@ def _joint_values(xml: Mapping[str, XmlJoint], joints_t: Mapping,
         rd.known(t, p, (key,) if xj.locked else (key, "stiffness"))
         if key not in t and xj.mimic is not None:
             continue
+        if key not in t and xj.limits is not None and not xj.limits[0] <= 0.0 <= xj.limits[1]:
+            values[name] = 0.5 * (xj.limits[0] + xj.limits[1])
+            middle.append(name)
+            continue
         v = rd.number(t, key, p, default=0.0, unit=unit)
         values[name] = float(np.radians(v) if key == "angle_deg" else v)
-        _within(xj, values[name], f"{p}.{key}", rd, given=key in t)
-    for name, xj in xml.items():
-        if xj.mimic is not None and name not in values:
-            leader, mult, off = xj.mimic
-            values[name] = mult * values[leader] + off
-            _within(xj, values[name], f"joints.{leader}", rd, follower=name)
-    return values
+        _within(xj, values[name], f"{p}.{key}", rd)
+    while len(values) < sum(xj.kind != "fixed" for xj in xml.values()):
+        for name, xj in xml.items():  # leaders first, down each chain (checked to end)
+            if xj.mimic is not None and name not in values and xj.mimic[0] in values:
+                leader, mult, off = xj.mimic
+                values[name] = mult * values[leader] + off
+                _within(xj, values[name], f"joints.{leader}", rd, follower=name)
+    return values, middle
 
 
-def _within(xj: XmlJoint, v: float, field: str, rd: Reader, follower: str = "",
-            given: bool = True) -> None:
+def _within(xj: XmlJoint, v: float, field: str, rd: Reader, follower: str = "") -> None:
     """Refuse a joint value ``v`` (rad or m) outside the URDF limits, on ``field``: the
-    value's own, or (``follower``) the leader's that put its mimic there; ``given``: the
-    scenario gave the value (else it is the default, 0)."""
+    value's own, or (``follower``) the leader's that put its mimic there."""
     if xj.limits is None:
         return
     lo, hi = xj.limits
@@ -337,8 +346,6 @@ def _within(xj: XmlJoint, v: float, field: str, rd: Reader, follower: str = "",
     else:
         shown, span = float(np.degrees(v)), f"[{np.degrees(lo):g}, {np.degrees(hi):g}] deg"
     what = f"a value within the URDF limits {span}"
-    if not given:
-        what += " (the default, 0, is not: give one)"
     if follower:
         what = f"a value that puts its mimic {follower!r} within its URDF limits {span}"
     raise rd.fail(field, what, shown)
@@ -497,6 +504,11 @@ def _tree_bodies(links: Mapping, bodies_t: Mapping, inertias: Mapping,
     return tuple(bodies)
 
 
+def _shown(xj: XmlJoint, v: float) -> str:
+    """A joint value as the scenario gives it: m or deg."""
+    return f"{v:g} m" if xj.kind == "prismatic" else f"{np.degrees(v):g} deg"
+
+
 def _tree_notes(root, xml: Mapping[str, XmlJoint], values: Mapping, bodies: tuple,
                 joints: list[JointSpec], inertias: Mapping, aliases: Mapping) -> list[str]:
     """The notes of :class:`UrdfTree`, by the URDF's names."""
@@ -507,9 +519,7 @@ def _tree_notes(root, xml: Mapping[str, XmlJoint], values: Mapping, bodies: tupl
         notes.append("tree.urdf: <mimic> of fixed joints ignored (nothing to follow with): "
                      + ", ".join(still))
     locked = [f"{n} ({xj.kind}{', mimics ' + xj.mimic[0] if xj.mimic else ''}) at "
-              + (f"{values[n]:g} m" if xj.kind == "prismatic"
-                 else f"{np.degrees(values[n]):g} deg")
-              for n, xj in xml.items() if xj.locked]
+              + _shown(xj, values[n]) for n, xj in xml.items() if xj.locked]
     if locked:
         notes.append("tree.urdf: joints locked at their scenario value (set in "
                      "[joints.<name>]; a mimic follows its joint's value there, not during a "
@@ -577,9 +587,13 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
     bodies_t = {by_body.get(k, k): t for k, t in bodies_t.items()}  # either name
     _check_link_names(links, bodies_t, rd)
     _check_joint_tables(xml, joints_t, rd)
-    values = _joint_values(xml, joints_t, rd)
+    values, middle = _joint_values(xml, joints_t, rd)
     joints = _tree_joints(model, xml, values, joints_t, links, rd)
     bodies = _tree_bodies(links, bodies_t, inertias, joints, rd, read_beam)
     notes = _tree_notes(root, xml, values, bodies, joints, inertias, aliases)
+    if middle:
+        notes.append("tree.urdf: joints whose URDF limits exclude 0 start at their middle "
+                     "(set in [joints.<name>]): " + ", ".join(
+                         f"{n} {_shown(xml[n], values[n])}" for n in middle))
     bodies, joints = _renamed(bodies, joints, aliases, xml)
     return UrdfTree(bodies, joints, tuple(notes), aliases)

@@ -2,7 +2,8 @@
 attribute, exit status 2, no traceback, and nothing from the URDF parser's C++ side on stderr
 (captured at the file-descriptor level, ``capfd``: urdfdom writes there).
 
-Each case of ``CASES`` edits the shipped ``scenarios/urdf/flexible_arm.urdf`` once; each of
+Each case of ``CASES`` edits the shipped ``scenarios/urdf/flexible_arm.urdf`` once (or at
+each of a tuple of places); each of
 ``FIELD_CASES`` the scenario's URDF fields (locked joints' values, a beam's direction), with
 the URDF edited to hold the joint kind the field belongs to.
 """
@@ -17,6 +18,7 @@ from conftest import SCENARIOS
 from maneuver.cli import main as maneuver
 from modal_db.cli import main as modal_db
 
+LIMIT1 = '<limit lower="-2.5" upper="2.5" effort="100" velocity="1"/>'  # the shoulder's
 LIMIT2 = '<limit lower="-2.5" upper="2.5" effort="50" velocity="1"/>'  # the elbow's
 
 # (id, old text, new text, what the message must contain)
@@ -50,6 +52,8 @@ CASES = [
     ("mimic of itself", LIMIT2, LIMIT2 + '<mimic joint="elbow"/>', "mimic joint"),
     ("mimic of a fixed joint", LIMIT2, LIMIT2 + '<mimic joint="wrist_mount"/>',
      "mimic joint"),
+    ("mimic cycle", (LIMIT2, LIMIT1), (LIMIT2 + '<mimic joint="shoulder"/>',
+                                       LIMIT1 + '<mimic joint="elbow"/>'), "mimic joint"),
     ("mimic text multiplier", LIMIT2, LIMIT2 + '<mimic joint="shoulder" multiplier="two"/>',
      "joint 'elbow') mimic"),
     ("mimic nan offset", LIMIT2, LIMIT2 + '<mimic joint="shoulder" offset="nan"/>',
@@ -71,8 +75,10 @@ def arm(tmp_path):
 @pytest.mark.parametrize("command", ["modes", "run"])
 def test_bad_urdf_is_one_line(arm, capfd, command, old, new, want):
     scen, text = arm
-    assert old in text
-    (scen.parent / "urdf" / "flexible_arm.urdf").write_text(text.replace(old, new, 1))
+    for o, n in zip(*((old, new) if isinstance(old, tuple) else ((old,), (new,)))):
+        assert o in text
+        text = text.replace(o, n, 1)
+    (scen.parent / "urdf" / "flexible_arm.urdf").write_text(text)
     before = sorted(p.name for p in scen.parent.iterdir())
     if command == "modes":
         status = modal_db(["modes", str(scen)])

@@ -306,3 +306,30 @@ def test_a_mimic_on_a_fixed_joint_is_noted_and_ignored(tmp_path):
     # Where Pinocchio's own parser (which ignores it too) puts the payload.
     assert np.allclose(place(build_structure(s).tree, q).origin["payload"],
                        _pin_payload(urdf, q), atol=1e-14)
+
+
+def test_a_joint_whose_limits_exclude_zero_starts_at_their_middle(tmp_path):
+    # The elbow limited to [0.5, 2.5] rad and not set by the scenario: 1.5 rad, noted.
+    p, _ = _arm(tmp_path, [('lower="-2.5" upper="2.5" effort="50"',
+                            'lower="0.5" upper="2.5" effort="50"')],
+                toml_edits=[("[joints.elbow]\nangle_deg = 60.0\n", "")])
+    s = load_scenario(p)
+    assert s.q0[1] == pytest.approx(1.5, rel=1e-15)
+    assert ("tree.urdf: joints whose URDF limits exclude 0 start at their middle (set in "
+            f"[joints.<name>]): elbow {np.degrees(1.5):g} deg") in scenario_notes(s)
+
+
+def test_a_chain_of_mimics_follows_its_first_joint(tmp_path):
+    # The wrist mount (prismatic, 0.1 m per rad + 0.02 m) mimics the elbow, which mimics the
+    # shoulder (2x): both locked from the shoulder's 30 deg.
+    p, urdf = _arm(tmp_path, [('<joint name="wrist_mount" type="fixed">', PRISMATIC_MOUNT
+                               + '<mimic joint="elbow" multiplier="0.1" offset="0.02"/>'),
+                              ('effort="50" velocity="1"/>',
+                               'effort="50" velocity="1"/><mimic joint="shoulder" '
+                               'multiplier="2"/>')],
+                   toml_edits=[("[joints.elbow]\nangle_deg = 60.0\n", "")])
+    s = load_scenario(p)
+    assert [j.name for j in s.movable] == ["shoulder"]
+    q = np.radians([30.0])
+    ref = _pin_payload(urdf, [q[0], 2.0 * q[0], 0.1 * 2.0 * q[0] + 0.02])
+    assert np.allclose(place(build_structure(s).tree, q).origin["payload"], ref, atol=1e-14)
