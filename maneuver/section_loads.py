@@ -16,8 +16,11 @@ Two recoveries (:mod:`modal_db.section_forces` for the maps and their sources):
   model = "complete"`` the coupling terms of that model (gyroscopic, centrifugal, geometric
   stiffness) act through eta alone: their static share beyond the modes kept is not in it.
 
-The maps are interpolated along q(t) as the integrator interpolates its own
-(:func:`modal_db.database.interpolate_sections`), in pieces of time that bound the memory.
+The maps are interpolated along q(t) as the integrator interpolates its own, with the same
+grid points and weights (:func:`modal_db.database.section_weights`); being large (E x 6 x k
+per point), each grid point's map is contracted with the modal state of the instants it
+serves, sum_p w_p(t) S_p x(t), one matrix product per grid point, rather than blended
+first.
 
 This module computes; the results layout is :mod:`maneuver.results`' and the stresses are
 :mod:`maneuver.stresses`'.
@@ -29,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from modal_db.database import Database, interpolate_sections, nearest_points
+from modal_db.database import Database, nearest_points, section_weights
 from modal_db.errors import DatabaseError
 from modal_db.section_forces import both_ends, element_lengths
 
@@ -89,29 +92,55 @@ def section_histories(db: Database, structure, q: np.ndarray, v: np.ndarray, a: 
         raise ValueError(f"recovery {recovery!r} needs a database with "
                          f"{'static ' if available(db) else ''}section forces")
     nt = len(q)
-    E = db.data["section_forces"].shape[1]
-    k = db.modes
-    out = np.zeros((nt, E, 6))  # end 1; end 2 by the elements' equilibrium
-    step = max(1, BUDGET // max(1, E * 6 * (k + db.data["static_section_forces"].shape[-1])))
+    S_all, C_all = db.data["section_forces"], db.data["static_section_forces"]
+    E = S_all.shape[1]
+    out = np.zeros((nt, E * 6))  # end 1; end 2 by the elements' equilibrium
+    step = max(1, BUDGET // max(1, E * 6 * 16))
     refs = nearest_points(db, q) if project else None
     ma = recovery == "mode-acceleration"
     w = forcing_weights(load_values, v, a) if ma else None
     for i0 in range(0, nt, step):
         sl = slice(i0, min(nt, i0 + step))
-        maps = interpolate_sections(db, q[sl], orthonormal, cubic,
-                                    None if refs is None else refs[sl])
+        maps = section_weights(db, q[sl], orthonormal, cubic,
+                               None if refs is None else refs[sl])
+        x = eta[sl]
         if ma:
             n = sl.stop - sl.start
             G = np.concatenate([np.swapaxes(maps["load_maps"], 1, 2), maps["rigid_influence"],
-                                maps["velocity_influence"].reshape(n, k, -1)], axis=2)
+                                maps["velocity_influence"].reshape(n, db.modes, -1)], axis=2)
             p = np.einsum("tkc,tc->tk", G, w[sl])  # Phi^T F, the integrator's forcing
-            x = eta[sl] - p / maps["omega"] ** 2
-            out[sl] = np.einsum("teic,tc->tei", maps["static_section_forces"], w[sl])
-            out[sl] += np.einsum("teik,tk->tei", maps["section_forces"], x)
-        else:
-            out[sl] = np.einsum("teik,tk->tei", maps["section_forces"], eta[sl])
-    full = both_ends(out, element_lengths(structure))
+            x = x - p / maps["omega"] ** 2
+        if maps["gram"] is not None:  # the blended map is (sum_c w_c S_c) times G
+            x = np.einsum("tkl,tl->tk", maps["gram"], x)
+        out[sl] = _per_point(S_all, maps["corners"], maps["weights"], x)
+        if ma:
+            out[sl] += _per_point(C_all, maps["corners"], maps["weights"], w[sl])
+    full = both_ends(out.reshape(nt, E, 6), element_lengths(structure))
     return {b: full[:, s] for b, s in element_slices(structure).items()}
+
+
+def _per_point(maps: np.ndarray, corners: np.ndarray, weights: np.ndarray, x: np.ndarray
+               ) -> np.ndarray:
+    """sum_c weights[t, c] maps[corners[t, c]] @ x[t] for every instant t, (n, E * 6):
+    maps (P, E, 6, c'), corners and weights (n, c), x (n, c'); grouped by grid point, one
+    matrix product each."""
+    n = x.shape[0]
+    out = np.zeros((n, maps.shape[1] * maps.shape[2]))
+    if maps.shape[-1] == 0:
+        return out
+    t, c = np.nonzero(weights)
+    pts = corners[t, c]
+    order = np.argsort(pts, kind="stable")
+    t, c, pts = t[order], c[order], pts[order]
+    cuts = np.flatnonzero(np.diff(pts)) + 1
+    for rows, cols in zip(np.split(t, cuts), np.split(c, cuts)):
+        S = maps[corners[rows[0], cols[0]]].reshape(-1, maps.shape[-1])
+        y = weights[rows, cols][:, None] * (x[rows] @ S.T)
+        if len(np.unique(rows)) == len(rows):
+            out[rows] += y
+        else:  # a point twice among an instant's corners: add both
+            np.add.at(out, rows, y)
+    return out
 
 
 def peak_bending(forces: np.ndarray, t: np.ndarray) -> tuple[float, int, int, float]:

@@ -449,34 +449,41 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
     return _blend(db, corners, w, frames, orthonormal)
 
 
-#: The section-force maps of :func:`interpolate_sections`, and the forcing maps that mode
-#: acceleration needs beside them.
-SECTION_FIELDS = ("omega", "section_forces", "static_section_forces", "load_maps",
-                  "rigid_influence", "velocity_influence")
+#: The maps that mode acceleration needs beside the section forces (:func:`section_weights`).
+SECTION_FIELDS = ("omega", "load_maps", "rigid_influence", "velocity_influence")
 
 
-def interpolate_sections(db: Database, q: np.ndarray, orthonormal: bool = False,
-                         cubic: bool = False, refs: np.ndarray | None = None) -> dict:
-    """The section-force maps (:mod:`modal_db.section_forces`), omega and the forcing maps
-    at many q (n, nq), blended as :func:`interpolate_many` blends the other maps (with ``orthonormal``, those
-    of the mass-orthonormal basis); ``refs`` (n,): the stored data of these grid points
-    instead (``transfer = "project"``). Element axes turn with their bodies, so the maps are
-    blended as they are. Empty if the database holds no section forces."""
+def section_weights(db: Database, q: np.ndarray, orthonormal: bool = False,
+                    cubic: bool = False, refs: np.ndarray | None = None) -> dict:
+    """What blending the section-force maps (:mod:`modal_db.section_forces`) at many q
+    (n, nq) takes, as :func:`interpolate_many` blends the other maps: the grid points of
+    each q and their weights (``corners``, ``weights``, (n, c)), the Gram correction
+    (``gram``, (n, k, k), or None) with ``orthonormal``, so that the blended section map is
+    ``sum_c w_c S_c`` times it, and omega and the forcing maps blended (and corrected);
+    ``refs`` (n,): the stored data of these grid points instead (``transfer =
+    "project"``). The section maps themselves are left to the caller, who contracts each
+    grid point's with the modal state first (they are large; element axes turn with their
+    bodies, so they are blended as they are). Empty if the database holds no section
+    forces."""
     if "section_forces" not in db.data:
         return {}
     if refs is not None:
-        return {k: db.data[k][refs] for k in SECTION_FIELDS}
+        out = {k: db.data[k][refs] for k in SECTION_FIELDS}
+        out.update(corners=np.asarray(refs)[:, None], weights=np.ones((len(refs), 1)),
+                   gram=None)
+        return out
     if cubic:
         corners, w = stencil_many(db, q)
     else:
         _, _, corners, w = locate_many(db, q)
     out = _blend(db, corners, w, None, False, SECTION_FIELDS)
-    if orthonormal and not cubic:  # as _orthonormalised: X S, and S X for the forcing
+    S = None
+    if orthonormal and not cubic:  # as _orthonormalised: S X for the forcing maps
         S = gram_correction(db, corners, w)
-        out["section_forces"] = out["section_forces"] @ S[:, None, None]
         out["load_maps"] = out["load_maps"] @ S
         for name in ("rigid_influence", "velocity_influence"):
             out[name] = np.einsum("nij,nj...->ni...", S, out[name])
+    out.update(corners=corners, weights=w, gram=S)
     return out
 
 
