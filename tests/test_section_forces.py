@@ -410,3 +410,34 @@ def test_summary_lines_printed(cantilever_db, tmp_path, capsys):
             and "(mode-acceleration)" in out), out
     assert f"B: peak von Mises stress {sigma:.4g} Pa at element 1 end 1 (0 m)" in out, out
     assert f"margin of safety {5e6 / sigma - 1:.3g}" in out, out
+
+
+def test_nastran_deck_element_forces_equal_the_toml_beams(tmp_path):
+    """A CBAR/PBAR deck (PARAM,COUPMASS,1) and the TOML beam of the same section and mesh
+    (test_nastran's pair, at the elbow's 30 deg and the wrist's 20 deg): the static section
+    forces of a 3D tip load and of the joints' inertial loads agree element by element (in
+    the mesh's element axes): measured 4.6e-11 of their largest, bound 5e-10 (the two
+    models' matrices agree to 4e-16 of their largest entry, and K^-1 amplifies that by the
+    stiffness' conditioning)."""
+    pytest.importorskip("pyNastran")
+    from test_nastran import B2_BEAM, B2_DECK, TOML_HEAD, WRIST_TOML, bar_deck
+
+    from modal_db.section_forces import static_section_forces
+
+    bar_deck(tmp_path / "b2.bdf")
+    load = ('\n[loads.push]\npoint = "tip"\ndirection = [0.3, 0.5, 0.8]\n'
+            '[loads.push.profile]\ntype = "step"\nmagnitude = 1.0\n')
+    toml = TOML_HEAD + B2_BEAM + WRIST_TOML.format(at="at = [1.5, 0.0, 0.0]") + load
+    deck = TOML_HEAD + B2_DECK + WRIST_TOML.format(at="grid = 6") + load
+    got = {}
+    for name, text in (("toml", toml), ("deck", deck)):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text)
+        st = structure_of_file(path)
+        asm = assemble(st, st.scenario.q0)
+        got[name] = static_section_forces(st, asm)[element_slices(st)["B2"]]
+    a, b = got["toml"], got["deck"]
+    assert a.shape == b.shape and a.shape[-1] == 1 + 2 + 4  # the load, q'', q'q'
+    d = float(np.abs(a - b).max() / np.abs(a).max())
+    print(f"deck against TOML beams, static section forces: {d:.2e}")
+    assert d <= 5e-10
