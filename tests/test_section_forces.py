@@ -441,3 +441,66 @@ def test_nastran_deck_element_forces_equal_the_toml_beams(tmp_path):
     d = float(np.abs(a - b).max() / np.abs(a).max())
     print(f"deck against TOML beams, static section forces: {d:.2e}")
     assert d <= 5e-10
+
+
+def test_lattice_cut_carries_the_tip_load(tmp_path):
+    """A 4-bay square lattice boom (frame members, 2 elements each), clamped at its root
+    face, under a unit tip load at a corner: the section forces of the members crossing a
+    cut through bay 2 (four longerons, four diagonals) are in equilibrium with the load
+    beyond the cut, sum F = P and sum (M + (r - c) x F) = (r_P - c) x P about any point c
+    (statics; measured 5e-14 N and N m, bound 5e-13: round-off), and the longerons carry
+    the bending moment mostly as axial forces (N, the truss action), which is what the
+    lattice's members report."""
+    data = {
+        "base": {"type": "clamped", "planar": False},
+        "bodies": {"boom": {"type": "lattice", "bays": 4, "bay_length": 0.5, "width": 0.5,
+                            "elements_per_member": 2, "area": 8.7e-5, "iy": 3.6e-9,
+                            "iz": 3.6e-9, "torsion_constant": 7.2e-9,
+                            "youngs_modulus": 70.0e9, "poisson_ratio": 0.33,
+                            "density": 2700.0}},
+        "joints": {"root": {"type": "fixed", "parent": "base", "child": "boom"}},
+        "points": {"tip": {"body": "boom", "at": [2.0, 0.25, 0.25]}},
+        "loads": {"push": {"point": "tip", "direction": [0.0, 0.6, 0.8],
+                           "profile": {"type": "step", "magnitude": 1.0}}},
+    }
+    path = tmp_path / "lattice.toml"
+    path.write_text(_toml(data))
+    from modal_db.section_forces import static_section_forces
+
+    st = structure_of_file(path)
+    asm = assemble(st, st.scenario.q0)
+    s = both_ends(static_section_forces(st, asm)[:, :, 0], element_lengths_of(st))  # (E,2,6)
+    mesh = st.meshes["boom"]
+    x_cut = 0.7  # in bay 2, off the members' mid nodes: longerons and diagonals, no batten
+    ends = mesh.nodes[mesh.elements]  # (E, 2, 3)
+    crossed = np.flatnonzero((ends[:, :, 0].min(axis=1) < x_cut)
+                             & (ends[:, :, 0].max(axis=1) > x_cut))
+    assert len(crossed) == 8
+    c = np.array([x_cut, 0.1, -0.2])
+    F, M = np.zeros(3), np.zeros(3)
+    for e in crossed:
+        A_e = mesh.axes[e]
+        out = A_e[0, 0] > 0  # end 2 beyond the cut: end 1's resultant is the outer part's
+        end = 0 if out else 1
+        sign = 1.0 if out else -1.0
+        f = sign * (A_e @ s[e, end, :3])
+        m = sign * (A_e @ s[e, end, 3:])
+        F += f
+        M += m + np.cross(ends[e, end] - c, f)
+    P = np.array([0.0, 0.6, 0.8])
+    tip = mesh.nodes[mesh.nearest_node(np.array([2.0, 0.25, 0.25]))]
+    print(f"lattice cut: force {np.abs(F - P).max():.1e} N, moment "
+          f"{np.abs(M - np.cross(tip - c, P)).max():.1e} N m off the load's")
+    np.testing.assert_allclose(F, P, atol=5e-13)
+    np.testing.assert_allclose(M, np.cross(tip - c, P), atol=5e-13)
+    longerons = [e for e in crossed if abs(mesh.axes[e][1, 0]) + abs(mesh.axes[e][2, 0]) < 1e-9]
+    arm = sum(abs(s[e, 0, 0]) * 0.25 for e in longerons)
+    whole = np.linalg.norm(np.cross(tip - np.array([x_cut, 0, 0]), P)[1:])
+    print(f"longerons' axial forces carry {arm / whole:.3f} of the bending moment at the cut")
+    assert arm > 0.9 * whole  # measured 0.981: the members' own bending carries the rest
+
+
+def element_lengths_of(st):
+    from modal_db.section_forces import element_lengths
+
+    return element_lengths(st)
