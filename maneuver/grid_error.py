@@ -9,15 +9,22 @@ u_h - u = c h^p + ..., so
 
     u_2h - u_h = (2^p - 1) (u_h - u),        e_h = |u_2h - u_h| / (2^p - 1).
 
-The order p is measured on the run itself where a third level exists (every axis moved
-keeps >= 3 values after one coarsening): 2^p = max|u_4h - u_2h| / max|u_2h - u_h|, taken
-within [2^1.5, 2^4] (between the linear and the cubic rates, where a ratio outside says the
-coarse levels are not yet in the asymptotic range); without a third level p = 2, the
-conservative end of what the stencils give (the linear blend's order; cubic data converge
-faster and are then overestimated, never under). Refinement for a slew bisects, on each
-axis whose own coarsening moves the outputs by more than the tolerance allows, the
-intervals the slew passes through where the coarse level's data disagree with the stored
-values most (:func:`intervals_for`).
+The order p of the response is not that of one interpolant: the cubic stencil's values
+converge as h^3 (cubic Hermite with second-order slopes), the basis rates it carries
+(second-order differences of the overlaps, :func:`modal_db.database.basis_rates`) as h^2,
+and the response mixes both. Measured on the variant family of the tests (payloads moved
+and made heavier, a softer outer link, elbow grids of 10 to 30 deg, the unfold at 5 to
+15 deg and at two rates), d1 / e = |u_2h - u_h| / |u_h - u_fine| ranged from 3.0 to 10.7
+against a grid four times finer; a three-level estimate of p from the run itself
+(|u_4h - u_2h| / |u_2h - u_h|) predicted it worse (0.39 to 3.9 of the measured error, the
+coarse levels being outside the asymptotic range), so the divisor is fixed:
+2^p - 1 = 5.5 for the cubic stencil (p = 2.7, the middle of that range, within a factor 2
+of every case), 3 for the multilinear blend (p = 2, its order).
+
+Refinement for a slew (:func:`maneuver.run.run_slew` with a tolerance) bisects, on each axis
+holding a large share of the estimate (:func:`axis_shares`), the intervals the slew passes
+through where the coarse level's data disagree with the stored values most
+(:func:`intervals_for`).
 
 Not in this part: the modes kept, the FE mesh, and the model's own omissions (their parts
 are :func:`maneuver.quasistatic.error_estimate`'s).
@@ -33,10 +40,8 @@ from modal_db.database import Database, interpolate_many
 from modal_db.refine import Interval
 from modal_db.subgrid import coarsened, every_other
 
-#: The range of the measured ratio 2^p (module docstring).
-RATIO_RANGE = (2.0**1.5, 16.0)
-#: 2^p without a third level: p = 2.
-DEFAULT_RATIO = 4.0
+#: 2^p - 1 of the two-level estimate, per interpolation (module docstring).
+DIVISOR = {"cubic": 5.5, "linear": 3.0}
 
 
 def moving_axes(db: Database, q: np.ndarray) -> tuple[int, ...]:
@@ -52,6 +57,12 @@ def coarse(db: Database, axes: tuple[int, ...]) -> Database:
                                for d, a in enumerate(db.axes)))
 
 
+def relative_difference(u: dict, v: dict) -> np.ndarray:
+    """|u - v| over time (n,), the largest over the points, as a fraction of each point's
+    peak |u| (point -> (n, 3) each)."""
+    return _difference(u, v)[0]
+
+
 def _difference(u: dict, v: dict) -> tuple[np.ndarray, float]:
     """|u - v| over time (n,), the largest over the points, as a fraction of each point's
     peak |u|, and its maximum."""
@@ -64,28 +75,27 @@ def _difference(u: dict, v: dict) -> tuple[np.ndarray, float]:
     return out, float(out.max()) if n else 0.0
 
 
-def grid_estimate(fine: dict, coarse1: dict, coarse2: dict | None
-                  ) -> tuple[np.ndarray, float]:
-    """The grid part of the estimate, (n,) fractions of each point's peak, and the ratio
-    2^p it used.
+def grid_estimate(fine: dict, coarser: dict, interpolation: str) -> np.ndarray:
+    """The grid part of the estimate, (n,) fractions of each point's peak: |u_2h - u_h|
+    over 2^p - 1 (:data:`DIVISOR`).
 
     Parameters
     ----------
-    fine, coarse1, coarse2
-        point -> (n, 3) m elastic displacement on the database, on it coarsened once and
-        (None: no third level) twice, on the same time samples.
+    fine, coarser
+        point -> (n, 3) m elastic displacement on the database and on it coarsened
+        (:func:`coarse`), on the same time samples.
+    interpolation
+        ``"cubic"`` or ``"linear"``, the run's ``[slew] interpolation``.
     """
-    d1, m1 = _difference(fine, coarse1)
-    ratio = DEFAULT_RATIO
-    if coarse2 is not None and m1 > 0.0:
-        ratio = float(np.clip(_difference(coarse1, coarse2)[1] / m1, *RATIO_RANGE))
-    return d1 / (ratio - 1.0), ratio
+    return _difference(fine, coarser)[0] / DIVISOR[interpolation]
 
 
-def axis_shares(fine: dict, per_axis: dict[int, dict], ratio: float) -> dict[int, float]:
-    """Each moving axis' share of the grid estimate: the outputs' change when only that
-    axis is coarsened, scaled as :func:`grid_estimate` (``per_axis``: axis -> outputs)."""
-    return {d: _difference(fine, u)[1] / (ratio - 1.0) for d, u in per_axis.items()}
+def axis_shares(fine: dict, per_axis: dict[int, dict], interpolation: str
+                ) -> dict[int, float]:
+    """Each moving axis' share of the grid estimate: the largest change of the outputs when
+    only that axis is coarsened, scaled as :func:`grid_estimate` (``per_axis``: axis ->
+    outputs)."""
+    return {d: _difference(fine, u)[1] / DIVISOR[interpolation] for d, u in per_axis.items()}
 
 
 def intervals_for(db: Database, q: np.ndarray, d: int, share: float = 0.25

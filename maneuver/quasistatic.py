@@ -141,6 +141,30 @@ def _forcing(data: dict, load_values: np.ndarray, v: np.ndarray, a: np.ndarray,
     return p
 
 
+def excitation_shares(db: Database, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                      load_values: np.ndarray) -> np.ndarray:
+    """How much the slew's forcing reaches each tracked mode, (k,): the largest over the
+    samples of its quasistatic displacement at a stored point, |P_j p_j| / omega_j^2, as a
+    fraction of that point's peak quasistatic displacement |sum_j P_j p_j / omega_j^2|,
+    the largest over the points (the fraction the error estimate takes, of each point's
+    peak). p is the modal forcing of a clamped base (:func:`_forcing`) at n samples of the
+    slew, q, v, a (n, nq) rad, rad/s, rad/s^2, load values (n, L); the data are those of
+    the nearest grid point (a share, not a response: no interpolation). A mode's dynamic
+    response to a slow forcing is its quasistatic one (1.0-1.05 times it on the shipped
+    unfold, 3D arm and two-link arm). Without a stored point or a forcing, 1 for each."""
+    refs = nearest_points(db, q)
+    data = {f: db.data[f][refs] for f in ("omega", "load_maps", "rigid_influence",
+                                          "velocity_influence", "point_maps")}
+    x = _forcing(data, load_values, v, a) / data["omega"] ** 2  # (n, k)
+    P = data["point_maps"][:, :, :3]  # (n, points, 3, k)
+    parts = np.linalg.norm(P * x[:, None, None, :], axis=2).max(axis=0)  # (points, k)
+    peak = np.linalg.norm(np.einsum("tpck,tk->tpc", P, x), axis=2).max(axis=0)
+    ok = peak > 0.0
+    if not ok.any():  # no point, or no forcing: nothing to measure, every mode counts
+        return np.ones(x.shape[1])
+    return (parts[ok] / peak[ok, None]).max(axis=0)
+
+
 def _forced(c, p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The forcing's share of every step's exact update, C p_i + D p_{i+1} and
     C' p_i + D' p_{i+1}, for all steps at once (it does not depend on the state); the step
@@ -537,7 +561,8 @@ ESTIMATE_PARTS = (("estimate_inertial", "the inertial coupling the quasistatic m
                   ("estimate_kinematics", "the geometric nonlinearity beyond the outputs' "
                    "kinematics"),
                   ("estimate_grid", "the database grid's interpolation (refine it: "
-                   "maneuver run --tolerance)"))
+                   "maneuver run --tolerance)"),
+                  ("estimate_modes", "the modes left out (more [database] modes)"))
 
 
 def estimate_warnings(mon: dict, t: np.ndarray, tolerance: float) -> list[str]:

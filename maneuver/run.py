@@ -7,13 +7,17 @@ Choices written down:
 * The time step: every slew and load breakpoint on the grid; at least 200 steps per move; the
   joint angle changes by at most a tenth of the database's grid step per step (so the
   switching and interpolation see every cell); 10 steps per shortest load feature; system
-  modes at least 2 steps per period of the highest tracked mode wherever the forcing varies
-  (Nyquist; the step is halved until it holds, see grid_plan: the exact update takes
-  the forcing linear between samples, and the error of that, periodic in the step, is
-  resonant with a mode whose period is the step: 0.62 % of the peak on the shipped
+  modes at least 2 steps per period of the highest mode the forcing excites wherever the
+  forcing varies (Nyquist; the step is halved until it holds, see grid_plan: the exact
+  update takes the forcing linear between samples, and the error of that, periodic in the
+  step, is resonant with a mode whose period is the step: 0.62 % of the peak on the shipped
   two-link arm, whose second mode passes 1/dt = 56 Hz, 0.0003 % at 2 steps per period of
-  its fourth). The full-order references put 20 steps in the period of the highest mode
-  the database retains, because Newmark, unlike the exact modal update, needs them.
+  its fourth). A mode the forcing does not reach needs no step of its own: the highest
+  tracked modes whose quasistatic shares of the points' peak (:func:`top_frequency`)
+  together stay below ``UNRESOLVED`` are left out of the bound, an error at most their
+  response; on a free base every tracked mode counts. The full-order references put 20
+  steps in the period of the highest mode the database retains, because Newmark, unlike
+  the exact modal update, needs them.
 * Without ``--db``, the database is ``<scenario>.db.h5`` next to the scenario
   (:func:`modal_db.build.default_output`): reused when it was built for this structure and
   complete, completed when it is partial, and refused (with a message) when it belongs to
@@ -108,11 +112,47 @@ def _still(slew: Slew, a: float, b: float) -> bool:
     return not (np.any(v) or np.any(acc))
 
 
-def top_frequency(db) -> float | None:
-    """The highest tracked frequency anywhere on the database's grid (Hz), None if it holds
-    no modes: the system-modes time step's Nyquist bound (module docstring)."""
+#: The summed share of the points' peak (quasistatic, :func:`top_frequency`) that the
+#: highest tracked modes may carry and still have no step of their own: a tenth of the
+#: default tolerance of 1 %. Their error is at most their response (0.62 % of the peak out
+#: of a 5.7 % share, the two-link arm's second mode passing 1/dt, module docstring).
+UNRESOLVED = 1e-3
+
+
+def top_frequency(db, shares: np.ndarray | None = None) -> float | None:
+    """The system-modes time step's Nyquist bound (Hz; module docstring): the highest
+    frequency anywhere on the database's grid of the modes that count, None if none does.
+    ``shares`` (k,): each tracked mode's share of the slew's peak
+    (:func:`maneuver.quasistatic.excitation_shares`); the modes are taken from the highest
+    (their largest frequency on the grid) down and left out while their shares sum to at
+    most :data:`UNRESOLVED`. None: every tracked mode counts."""
     w = db.data["omega"]
-    return float(w.max()) / (2 * math.pi) if w.size else None
+    if not w.size:
+        return None
+    f = w.reshape(-1, w.shape[-1]).max(axis=0) / (2 * math.pi)
+    if shares is None:
+        return float(f.max())
+    order = np.argsort(f)[::-1]
+    dropped = np.cumsum(np.asarray(shares, dtype=float)[order]) <= UNRESOLVED
+    kept = order[~dropped]
+    return float(f[kept].max()) if len(kept) else None
+
+
+def excited_shares(scen: Scenario, slew: Slew, loads, load_breaks: list[float], db,
+                   grid_step: float | None) -> np.ndarray | None:
+    """Each tracked mode's share of the slew's peak (:func:`top_frequency`), from the slew
+    sampled on its time grid without the Nyquist bound; None on a free base, whose motion
+    (and so its forcing) is known only on the final grid."""
+    from .quasistatic import excitation_shares
+
+    if scen.base == "free":
+        return None
+    t = time_grid(slew, load_breaks, grid_step, None)
+    q, v, a = slew(t)
+    values = np.zeros((len(t), len(db.load_names)))
+    for spec, prof in loads:
+        values[:, db.load_names.index(spec.name)] = prof.value(t)
+    return excitation_shares(db, q, v, a, values)
 
 
 def time_grid(slew: Slew, load_breaks: list[float], grid_step: float | None,
@@ -420,8 +460,10 @@ def _database_grid(scen: Scenario, slew: Slew, loads, load_breaks, db_path, log,
     attrs["database"] = str(db.path)
     attrs["database_hash"] = db.structure_hash
     steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
-    t = time_grid(slew, load_breaks, min(steps) if steps else None, None, scen.path,
-                  f_top=top_frequency(db))
+    grid_step = min(steps) if steps else None
+    shares = excited_shares(scen, slew, loads, load_breaks, db, grid_step)
+    t = time_grid(slew, load_breaks, grid_step, None, scen.path,
+                  f_top=top_frequency(db, shares))
     return db, t
 
 
@@ -513,7 +555,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                       second_order=p.slew.kinematics == "second-order",
                                       tolerance=p.slew.tolerance, cubic=cubic)
     run = integrate(db, stream)
-    run = _with_grid_part(run, db, q, integrate, p)
+    run = _with_estimate_parts(run, db, q, integrate, p)
     frames = None
     if len(p.keep):
         try:
@@ -576,33 +618,52 @@ def _refined(plan: _Plan, m: _Motion, log, fps, scale, live, engine_options
     return plan, m
 
 
-def _with_grid_part(run, db, q: np.ndarray, integrate, p: _Plan):
-    """The run with the grid part of its error estimate (:mod:`maneuver.grid_error`) in
-    its monitor (``estimate_grid``, added to ``error_estimate``) and warnings; the
-    per-axis shares too when the slew refines (``grid_shares``: axis -> fraction).
-    Without a grid axis the slew moves along (of >= 3 values) there is no grid part."""
+def _with_estimate_parts(run, db, q: np.ndarray, integrate, p: _Plan):
+    """The run with the grid and modal-truncation parts of its error estimate in its
+    monitor (``estimate_grid``, ``estimate_modes``, both added to ``error_estimate``) and
+    warnings; the per-axis shares of the grid part too when the slew refines
+    (``p.grid_shares``: axis -> fraction).
+
+    * grid (:mod:`maneuver.grid_error`): none when the slew moves along no grid axis of
+      >= 3 values;
+    * modes kept: the same slew with the database's guard modes tracked too
+      (:func:`modal_db.database.open_database` with ``guard``), |u_(k+g) - u_k|: the
+      response of the next g modes, the leading part of what the k modes leave out (the
+      static remainder of the modes above them is not in it); none without guard modes.
+    """
+    from modal_db.database import open_database
+
     from . import grid_error as ge
     from .quasistatic import estimate_warnings
 
-    axes = ge.moving_axes(db, q)
-    if not axes or not run.elastic:
-        p.attrs["grid_estimate"] = "none: the slew moves along no grid axis of 3 values"
-        return run
-    c1 = ge.coarse(db, axes)
-    r1 = integrate(c1).elastic
-    again = ge.moving_axes(c1, q)
-    r2 = integrate(ge.coarse(c1, again)).elastic if again == axes else None
-    est, ratio = ge.grid_estimate(run.elastic, r1, r2)
-    p.attrs["grid_estimate"] = (f"two levels, order 2^p = {ratio:.3g} measured" if r2 is not None
-                                else f"one coarser level, order 2^p = {ratio:g} assumed")
     mon = dict(run.monitor)
-    mon["estimate_grid"] = est
-    mon["error_estimate"] = mon.get("error_estimate", np.zeros_like(est)) + est
-    if p.slew.refine and len(axes) > 1:
-        per_axis = {d: integrate(ge.coarse(db, (d,))).elastic for d in axes}
-        p.grid_shares = ge.axis_shares(run.elastic, per_axis, ratio)
-    elif p.slew.refine:
-        p.grid_shares = {axes[0]: float(est.max())}
+    total = mon.get("error_estimate")
+    axes = ge.moving_axes(db, q)
+    if not run.elastic:
+        return run
+    if axes:
+        interp = p.slew.interpolation
+        mon["estimate_grid"] = ge.grid_estimate(run.elastic, integrate(ge.coarse(db, axes)
+                                                                       ).elastic, interp)
+        p.attrs["grid_estimate"] = (f"against the grid coarsened along "
+                                    f"{', '.join(db.joints[d] for d in axes)}, divided by "
+                                    f"{ge.DIVISOR[interp]:g}")
+        if p.slew.refine:
+            p.grid_shares = ge.axis_shares(
+                run.elastic, {d: integrate(ge.coarse(db, (d,))).elastic for d in axes},
+                interp) if len(axes) > 1 else {axes[0]: float(mon["estimate_grid"].max())}
+    else:
+        p.attrs["grid_estimate"] = "none: the slew moves along no grid axis of 3 values"
+    if db.path is not None:
+        wide = open_database(db.path, guard=True)
+        if wide.modes > db.modes:
+            mon["estimate_modes"] = ge.relative_difference(run.elastic,
+                                                           integrate(wide).elastic)
+            p.attrs["modes_estimate"] = f"{wide.modes - db.modes} guard modes"
+    for part in ("estimate_grid", "estimate_modes"):
+        if part in mon:
+            total = mon[part] if total is None else total + mon[part]
+    mon["error_estimate"] = total
     return replace(run, monitor=mon, warnings=estimate_warnings(mon, p.t, p.slew.tolerance))
 
 
