@@ -19,7 +19,7 @@ import numpy as np
 
 from modal_db.outputs import OutputSet, within
 
-from .section_loads import BodySections
+from .section_loads import BodySections, envelope
 
 RESULTS_SCHEMA = 1
 
@@ -213,7 +213,28 @@ def write_csv(folder: Path, r: SlewResults, outputs: OutputSet | None = None) ->
         rows += [[f"{r.t[i]:.9g}"] + [f"{r.monitor[k][i]:.9g}" for k in keys]
                  + [f"{v:.9g}" for v in r.torque[i]] for i in range(len(r.t))]
         written.append(outs.write(folder / "monitor.csv", _csv_bytes(rows)))
+        for body, s in r.sections.items():
+            written.append(outs.write(folder / f"{body}_section_envelope.csv",
+                                      _csv_bytes(_envelope_rows(s, r.t))))
     return written
+
+
+#: Units of the envelope's columns (:func:`maneuver.section_loads.envelope`).
+_ENVELOPE_UNITS = {"max_N": "N", "max_Vy": "N", "max_Vz": "N", "max_T": "Nm", "max_My": "Nm",
+                   "max_Mz": "Nm", "bending": "Nm", "bending_t": "s", "von_mises": "Pa",
+                   "von_mises_t": "s"}
+
+
+def _envelope_rows(s: BodySections, t: np.ndarray) -> list:
+    """A body's section-force envelope, one row per element end."""
+    env = envelope(s, t)
+    names = [k for k in _ENVELOPE_UNITS if k in env]
+    rows = [["element", "end", "station_m"] + [f"{k}_{_ENVELOPE_UNITS[k]}" for k in names]]
+    for e in range(s.forces.shape[1]):
+        for end in range(2):
+            rows.append([e + 1, end + 1, f"{s.stations[e, end]:.9g}"]
+                        + [f"{env[k][e, end]:.9g}" for k in names])
+    return rows
 
 
 def _png(fig, dpi: int) -> bytes:
@@ -283,8 +304,28 @@ def write_plots(folder: Path, r: SlewResults, title: str,
         axes[-1, 0].set_xlabel("t [s]")
         fig.tight_layout()
         images.append(("monitor.png", _png(fig, 100)))
+    if r.sections:
+        images.append(("section_envelope.png", _envelope_png(r, title, plt)))
     with within(outputs) as outs:
         return [outs.write(folder / name, data) for name, data in images]
+
+
+def _envelope_png(r: SlewResults, title: str, plt) -> bytes:
+    """The envelope of the resultant bending moment along each body over the run: the
+    largest sqrt(M_y^2 + M_z^2) at every element end against its station."""
+    fig, axes = plt.subplots(len(r.sections), 1, figsize=(8, 3 * len(r.sections)),
+                             squeeze=False)
+    for ax, (body, s) in zip(axes[:, 0], r.sections.items()):
+        env = envelope(s, r.t)["bending"].ravel()
+        x = s.stations.ravel()
+        order = np.argsort(x, kind="stable")
+        ax.plot(x[order], env[order], marker=".")
+        ax.set_title(f"{title}: bending moment envelope of {body} ({s.recovery})")
+        ax.set_xlabel("station [m]")
+        ax.set_ylabel("max |M| [N m]")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _png(fig, 100)
 
 
 def elastic_difference(r: SlewResults, ref: SlewResults, point: str) -> float:

@@ -34,7 +34,7 @@ import numpy as np
 
 from modal_db.database import Database, nearest_points, section_weights
 from modal_db.errors import DatabaseError
-from modal_db.section_forces import both_ends, element_lengths
+from modal_db.section_forces import COMPONENTS, both_ends, element_lengths
 
 RECOVERIES = ("mode-acceleration", "mode-displacement")
 #: Array entries of the interpolated maps held at once (about 32 MB of float64).
@@ -240,3 +240,19 @@ def summary_lines(t: np.ndarray, sections: dict[str, BodySections]) -> list[str]
 def margin(allowable: float, peak: float) -> float:
     """Margin of safety, allowable / peak - 1 (inf for a peak of 0)."""
     return allowable / peak - 1.0 if peak > 0 else float("inf")
+
+
+def envelope(s: BodySections, t: np.ndarray) -> dict[str, np.ndarray]:
+    """The loads report's envelope of a body over a run, per element end (e, 2): the
+    largest |N|, |V_y|, |V_z|, |T|, |M_y|, |M_z| (``max_<c>``), the largest resultant bending
+    moment sqrt(M_y^2 + M_z^2) (``bending``) and its time (``bending_t``, s), and with
+    stresses the largest von Mises stress (``von_mises``, Pa) and its time."""
+    out = {f"max_{c}": np.abs(s.forces[..., i]).max(axis=0) for i, c in enumerate(COMPONENTS)}
+    m = np.hypot(s.forces[..., 4], s.forces[..., 5])
+    out["bending"] = m.max(axis=0)
+    out["bending_t"] = t[m.argmax(axis=0)]
+    if s.stress is not None:
+        vm = s.stress[..., 2]
+        out["von_mises"] = vm.max(axis=0)
+        out["von_mises_t"] = t[vm.argmax(axis=0)]
+    return out

@@ -504,3 +504,35 @@ def element_lengths_of(st):
     from modal_db.section_forces import element_lengths
 
     return element_lengths(st)
+
+
+def test_envelope_csv_and_plot(cantilever_db, tmp_path):
+    """The envelope CSV of the damped cantilever under its held tip load: at every element
+    end but the free one the largest bending moment is the static P (L - x), and the
+    largest shear P everywhere (to
+    1e-6 of P L: the overshoot at zeta = 0.99 is 3e-10 of each mode's share), with the
+    stations 0, 0.2, ... 2 m; the envelope plot is written beside the others."""
+    import csv
+
+    from maneuver.results import write_csv, write_plots
+
+    data = _cantilever(zeta=0.99)
+    path = tmp_path / "c.toml"
+    path.write_text(_toml(data))
+    r = run_slew(load_scenario(path), db_path=str(cantilever_db), fps=None)
+    write_csv(tmp_path / "csv", r)
+    with open(tmp_path / "csv" / "B_section_envelope.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 20
+    x = np.array([float(row["station_m"]) for row in rows])
+    np.testing.assert_allclose(x, np.repeat(np.linspace(0, L, 11), 2)[1:-1], atol=1e-12)
+    bend = np.array([float(row["bending_Nm"]) for row in rows])
+    np.testing.assert_allclose(bend[:-1], P * (L - x[:-1]), atol=1e-6 * P * L)
+    # The free end: 0.67 N m while the 0.01 s ramp shakes the beam, the tip element's
+    # share of its own inertia (end forces are nodal forces, docs/database-format.md),
+    # 0.3 % of P L; under 1 % of it.
+    assert bend[-1] < 0.01 * P * L
+    np.testing.assert_allclose([float(row["max_Vy_N"]) for row in rows], P, atol=1e-6 * P)
+    names = [p.name for p in write_plots(tmp_path / "png", r, "cantilever")]
+    assert "section_envelope.png" in names
+    assert (tmp_path / "png" / "section_envelope.png").stat().st_size > 10_000
