@@ -101,8 +101,9 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
     bodies_t = rd.table(data, "bodies", "", required="urdf" not in tree)
     joints_t = rd.table(data, "joints", "")
     if "urdf" in tree:
-        urdf = path.parent / rd.string(tree, "urdf", "tree")
-        from .urdf import tree_from_urdf  # only URDF scenarios need the parser
+        from .urdf import tree_from_urdf, urdf_path  # only URDF scenarios need the parser
+
+        urdf = urdf_path(rd.string(tree, "urdf", "tree"), path.parent, rd)
 
         urdf_tree = tree_from_urdf(urdf, bodies_t, joints_t, rd, read_beam)
         bodies, joints, notes = urdf_tree.bodies, urdf_tree.joints, urdf_tree.notes

@@ -558,6 +558,30 @@ def _renamed(bodies: tuple, joints: list[JointSpec], aliases: Mapping, xml: Mapp
                           child=ren(j.child)) for j in joints))
 
 
+def urdf_path(text: str, folder: Path, rd: Reader) -> Path:
+    """The URDF file ``[tree] urdf`` names: a path relative to the scenario's ``folder``, or
+    ``package://<package>/<path>`` (how robot descriptions name each other's files), looked
+    up in the folders of ``ROS_PACKAGE_PATH``, then in the share folders of the Python
+    environment (``<site-packages>/cmeel.prefix/share``, where wheels such as
+    example-robot-data install their descriptions, and ``<prefix>/share``)."""
+    import os
+    import sys
+    import sysconfig
+
+    if not text.startswith("package://"):
+        return folder / text
+    package, _, rest = text.removeprefix("package://").partition("/")
+    roots = [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+    roots += [Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share",
+              Path(sys.prefix) / "share"]
+    for root in roots:
+        if (root / package / rest).is_file():
+            return root / package / rest
+    raise rd.fail("tree.urdf", f"a file of package {package!r} under ROS_PACKAGE_PATH or "
+                  "the environment's share folders (<site-packages>/cmeel.prefix/share, "
+                  "<prefix>/share)", text)
+
+
 def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
                    read_beam: Callable) -> UrdfTree:
     """Body and joint specs of the tree in ``path``; see the module docstring.

@@ -333,3 +333,16 @@ def test_a_chain_of_mimics_follows_its_first_joint(tmp_path):
     q = np.radians([30.0])
     ref = _pin_payload(urdf, [q[0], 2.0 * q[0], 0.1 * 2.0 * q[0] + 0.02])
     assert np.allclose(place(build_structure(s).tree, q).origin["payload"], ref, atol=1e-14)
+
+
+def test_a_package_path_is_found_under_ros_package_path(tmp_path, monkeypatch):
+    # package://<package>/<path> as ROS resolves it: <folder of ROS_PACKAGE_PATH>/<package>.
+    (tmp_path / "share" / "arm_description" / "urdf").mkdir(parents=True)
+    (tmp_path / "share" / "arm_description" / "urdf" / "arm.urdf").write_text(ARM_URDF)
+    p, _ = _arm(tmp_path, toml_edits=[('urdf = "urdf/flexible_arm.urdf"',
+                                       'urdf = "package://arm_description/urdf/arm.urdf"')])
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path / "nothing") + ":"
+                       + str(tmp_path / "share"))
+    s = load_scenario(p)
+    assert s.urdf == tmp_path / "share" / "arm_description" / "urdf" / "arm.urdf"
+    assert [j.name for j in s.movable] == ["shoulder", "elbow"]

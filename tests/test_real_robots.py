@@ -9,8 +9,9 @@ the Panda and the SO-100 arm), loaded unmodified.
 * A short slew of the UR5 and of the Panda with two links made flexible agrees with the
   floating-frame full-order reference and with Exudyn within 1 % at the tool point.
 
-The scenarios are ``tests/data/robots/*.toml``; their ``robots/`` folder is a link to the
-package's, made here.
+The scenarios are ``tests/data/robots/*.toml``, naming their URDF by its ``package://`` path;
+Pinocchio's reference models read the same files from the installed package's folder, found
+here independently (``importlib.metadata``).
 """
 
 from __future__ import annotations
@@ -47,10 +48,8 @@ def _robots_folder() -> Path:
 
 @pytest.fixture
 def scenario(tmp_path):
-    """A scenario of tests/data/robots copied to tmp_path beside a link to the package's
-    robots folder; returns its path."""
-    (tmp_path / "robots").symlink_to(_robots_folder(), target_is_directory=True)
-
+    """A scenario of tests/data/robots copied to tmp_path (its URDF a ``package://`` path,
+    found in the installed package); returns its path."""
     def _copy(name: str) -> Path:
         return Path(shutil.copy(DATA / name, tmp_path / name))
     return _copy
