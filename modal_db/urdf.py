@@ -20,6 +20,8 @@ joint puts its child); continuous joints are revolute joints without limits. A l
 flexslew names something of its own (``base``, the ground; or a joint's name) is renamed with
 the prefix ``urdf_``; the scenario may name it either way.
 
+``[tree] urdf`` may name the file by its ``package://`` path (:func:`urdf_path`).
+
 This module may read the URDF file and build specs; it does not mesh, assemble or touch the
 scenario's other sections beyond renaming body references.
 """
