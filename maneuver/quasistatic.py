@@ -165,6 +165,30 @@ def excitation_shares(db: Database, q: np.ndarray, v: np.ndarray, a: np.ndarray,
     return (parts[ok] / peak[ok, None]).max(axis=0)
 
 
+def guard_response(wide: Database, k: int, t: np.ndarray, q: np.ndarray, v: np.ndarray,
+                   a: np.ndarray, load_values: np.ndarray, zeta: float,
+                   points: tuple[str, ...], frames: tuple | None = None,
+                   cubic: bool = False, base_acc: np.ndarray | None = None,
+                   base_rate: np.ndarray | None = None) -> dict:
+    """The response of the modes beyond the k kept ones, point -> (n, 3) m: the modes
+    k .. m - 1 of ``wide`` (a database opened with its guard modes tracked), each driven by
+    its own modal forcing (:func:`_forcing`, the same loads and rigid motion as the run) and
+    integrated alone from rest by the exact modal update (:func:`response_from_rest`), then
+    seen at the points through their linear maps. Their coupling with the kept modes and
+    among themselves is left out: a first-order measure of what truncating at k drops (the
+    modal truncation part of the error estimate). Arguments as
+    :func:`integrate_system_modes`."""
+    here = interpolate_many(wide, q, frames, cubic=cubic)
+    p = _forcing(here, load_values, v, a, base_acc, base_rate)[:, k:]
+    w = here["omega"][:, k:]
+    c = modal_step(np.sqrt(0.5 * (w[:-1] ** 2 + w[1:] ** 2)), np.full(w.shape[1], zeta),
+                   np.diff(t)[:, None])
+    x = response_from_rest(c, *_forced(c, p[:-1], p[1:]))[0]
+    return {name: np.einsum("tck,tk->tc",
+                            here["point_maps"][:, wide.point_names.index(name), :3, k:], x)
+            for name in points}
+
+
 def _forced(c, p0: np.ndarray, p1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The forcing's share of every step's exact update, C p_i + D p_{i+1} and
     C' p_i + D' p_{i+1}, for all steps at once (it does not depend on the state); the step

@@ -325,7 +325,7 @@ class _Plan:
     bm: object = None
     base_acc: np.ndarray | None = None
     base_rate: np.ndarray | None = None  # the base frame's angular velocity (nt, 3), own axes
-    grid_shares: dict | None = None  # grid axis -> its share of the grid estimate (refine)
+    grid_shares: object = None  # () -> {grid axis: its share of the grid estimate} (refine)
 
     def resample(self, t: np.ndarray) -> None:
         """Move everything sampled on the grid to new samples t."""
@@ -513,7 +513,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     """The system-modes integrator on the database, with the grid part of its estimate."""
     from modal_db.database import interpolate_node_shapes, node_shapes
 
-    from .quasistatic import integrate_system_modes
+    from .quasistatic import guard_response, integrate_system_modes
 
     db, t, q = p.db, p.t, p.q
     ortho = p.slew.basis == "orthonormal"
@@ -554,8 +554,12 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                       complete=p.slew.model == "complete",
                                       second_order=p.slew.kinematics == "second-order",
                                       tolerance=p.slew.tolerance, cubic=cubic)
+    def beyond(wide):
+        return guard_response(wide, db.modes, t, q, p.v, p.a, values, p.slew.damping_ratio,
+                              points, (frame_placements(p.st.tree, wide.q, fids)[1], along),
+                              cubic, p.base_acc, p.base_rate)
     run = integrate(db, stream)
-    run = _with_estimate_parts(run, db, q, integrate, p)
+    run = _with_estimate_parts(run, db, q, integrate, beyond, p)
     frames = None
     if len(p.keep):
         try:
@@ -593,7 +597,7 @@ def _refined(plan: _Plan, m: _Motion, log, fps, scale, live, engine_options
         est = m.monitor.get("estimate_grid")
         if est is None or est.max() <= plan.slew.tolerance or not plan.grid_shares:
             break
-        shares = plan.grid_shares
+        shares = plan.grid_shares()
         top = max(shares.values())
         ivs = [iv for d, x in shares.items() if x >= 0.25 * top
                for iv in ge.intervals_for(plan.db, plan.q, d)]
@@ -618,18 +622,20 @@ def _refined(plan: _Plan, m: _Motion, log, fps, scale, live, engine_options
     return plan, m
 
 
-def _with_estimate_parts(run, db, q: np.ndarray, integrate, p: _Plan):
+def _with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: _Plan):
     """The run with the grid and modal-truncation parts of its error estimate in its
     monitor (``estimate_grid``, ``estimate_modes``, both added to ``error_estimate``) and
-    warnings; the per-axis shares of the grid part too when the slew refines
-    (``p.grid_shares``: axis -> fraction).
+    warnings; when the slew refines, ``p.grid_shares`` returns the per-axis shares of the
+    grid part (axis -> fraction), computed on first call.
 
     * grid (:mod:`maneuver.grid_error`): none when the slew moves along no grid axis of
       >= 3 values;
-    * modes kept: the same slew with the database's guard modes tracked too
-      (:func:`modal_db.database.open_database` with ``guard``), |u_(k+g) - u_k|: the
-      response of the next g modes, the leading part of what the k modes leave out (the
-      static remainder of the modes above them is not in it); none without guard modes.
+    * modes kept: the response of the database's guard modes to the same slew, each alone
+      (:func:`maneuver.quasistatic.guard_response` on the database opened with them,
+      ``beyond``), the leading part of what the k modes leave out (the static remainder of
+      the modes above them is not in it); none without guard modes.
+
+    ``integrate(db)`` runs the slew on a database, ``beyond(wide)`` the guard response.
     """
     from modal_db.database import open_database
 
@@ -648,18 +654,21 @@ def _with_estimate_parts(run, db, q: np.ndarray, integrate, p: _Plan):
         p.attrs["grid_estimate"] = (f"against the grid coarsened along "
                                     f"{', '.join(db.joints[d] for d in axes)}, divided by "
                                     f"{ge.DIVISOR[interp]:g}")
-        if p.slew.refine:
-            p.grid_shares = ge.axis_shares(
+        if p.slew.refine:  # computed only if a refinement needs them
+            one = {axes[0]: float(mon["estimate_grid"].max())}
+            p.grid_shares = (lambda: ge.axis_shares(
                 run.elastic, {d: integrate(ge.coarse(db, (d,))).elastic for d in axes},
-                interp) if len(axes) > 1 else {axes[0]: float(mon["estimate_grid"].max())}
+                interp)) if len(axes) > 1 else (lambda: one)
     else:
         p.attrs["grid_estimate"] = "none: the slew moves along no grid axis of 3 values"
     if db.path is not None:
         wide = open_database(db.path, guard=True)
         if wide.modes > db.modes:
-            mon["estimate_modes"] = ge.relative_difference(run.elastic,
-                                                           integrate(wide).elastic)
-            p.attrs["modes_estimate"] = f"{wide.modes - db.modes} guard modes"
+            extra = beyond(wide)  # the run with the next modes' response added, against it
+            mon["estimate_modes"] = ge.relative_difference(
+                run.elastic, {n: u + extra[n] for n, u in run.elastic.items()})
+            p.attrs["modes_estimate"] = (f"the response of {wide.modes - db.modes} guard "
+                                         "modes, each alone")
     for part in ("estimate_grid", "estimate_modes"):
         if part in mon:
             total = mon[part] if total is None else total + mon[part]

@@ -846,3 +846,56 @@ def test_a_joint_beside_the_parent_beam_hangs_on_a_rigid_arm_in_the_engine(tmp_p
     ex = run_slew(scen, "exudyn", str(tmp_path / "offset.db.h5"), fps=None)
     assert elastic_difference(sm, ex, "tip") <= 0.0041
     assert np.linalg.norm(ex.elastic["tip"], axis=1).max() > 1e-4  # it did deflect
+
+
+def _arm_variant(tmp_path: Path, name: str, subs) -> Path:
+    text = (SCENARIOS / "two_link_arm.toml").read_text()
+    for a, b in subs:
+        assert a in text, a
+        text = text.replace(a, b)
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_arm_payload_at_the_tip_refined_for_the_slew_against_exudyn(tmp_path):
+    # The two-link arm with its payload's centre moved 5 cm onto the tip, a variant the
+    # shipped files do not hold. On a 30 deg elbow grid the run is 1.4 % from a grid eight
+    # times finer (tests/test_grid_estimate.py); --tolerance 0.001 refines the elbow along
+    # the slew, and the run lands within 0.15 % of the engine at its converged mesh (8
+    # elements per FE element): 0.065 % achieved (0.042 % separates even a 2.5 deg grid from
+    # the engine: the beams and the mesh). Its estimate stays below the tolerance.
+    p = _arm_variant(tmp_path, "arm.toml", [("center_of_mass = [0.05", "center_of_mass = [0.0"),
+                                            ("step_deg = 10.0", "step_deg = 30.0")])
+    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), tolerance=0.001, **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET, engine_options={"split": 8})
+    err = _diff(sm, ex)
+    print(f"refined ({sm.attrs['refinement']}): {err:.4%} from the engine, estimate "
+          f"{sm.monitor['error_estimate'].max():.4%}")
+    assert "points added" in sm.attrs["refinement"]
+    assert err <= 0.0015
+    assert sm.monitor["estimate_grid"].max() <= 0.001
+
+
+def test_two_joints_at_once_complete_model_beside_floating_frame(tmp_path):
+    # The two-link arm moved in 0.5 s, both joints at once (rate ratio 0.15): every rate's
+    # gyroscopic term acting on every grid rate's basis motion (the shoulder turns the
+    # structure, so its own basis does not move, but its gyroscopic term meets the elbow's).
+    # Without that product the complete model was 1.0 point further from the engine than
+    # floating-frame (2.99 % against 1.96 %); with it 2.14 %, 0.18 points from
+    # floating-frame's own error (bound 0.3 points), and 0.39 % from floating-frame itself
+    # (bound 0.5 %). What both linear models still miss, ~2 %, is not in the estimate.
+    p = _arm_variant(tmp_path, "fast.toml", [("duration = 4.0", "duration = 0.5"),
+                                             ("duration = 6.0", "duration = 2.0")])
+    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    scen = load_scenario(p)
+    cm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
+    ff = run_slew(scen, "floating-frame", **QUIET)
+    ex = run_slew(scen, "exudyn", **QUIET, engine_options={"split": 8})
+    cerr, ferr = _diff(cm, ex), _diff(ff, ex)
+    print(f"two joints in 0.5 s: complete {cerr:.4%}, floating-frame {ferr:.4%} from the "
+          f"engine; complete from floating-frame {_diff(cm, ff):.4%}")
+    assert abs(cerr - ferr) <= 0.003
+    assert _diff(cm, ff) <= 0.005

@@ -189,3 +189,36 @@ def test_tolerance_option_refused_where_it_cannot_refine(tmp_path):
             run_module.run_slew(scen, method, str(tmp_path / "none.db.h5"), tolerance=tol,
                                 **QUIET)
     assert not (tmp_path / "none.db.h5").exists()
+
+
+# Variant -> (base, the [database] modes line it keeps, the one of its wide reference).
+TRUNCATED = {
+    "unfold-2-modes": ("l_beam_unfold.toml", "modes = 6\nguard = 2", "modes = 2\nguard = 2",
+                       "modes = 14\nguard = 2"),
+    "unfold-fast-2-modes": ("l_beam_unfold_fast.toml", "modes = 6\nguard = 2",
+                            "modes = 2\nguard = 2", "modes = 14\nguard = 2"),
+    "arm-1-mode": ("two_link_arm.toml", "modes = 4\nguard = 2", "modes = 1\nguard = 2",
+                   "modes = 12\nguard = 2"),
+}
+
+
+@pytest.mark.parametrize("tag", sorted(TRUNCATED))
+def test_modes_part_within_a_factor_two_of_the_truncation_error(tmp_path, tag):
+    # The modes part (the guard modes' response, each alone) against what truncating costs,
+    # measured without it: the same slew on the same samples with 8 or more modes more.
+    # Achieved when written: 0.96 (unfold, 2 modes: 1.06 % measured), 1.00 (arm, 1 mode:
+    # 5.4 %), 0.57 (fast unfold, 2 modes: 0.79 %; the guard modes' coupling, left out, is
+    # larger at the higher rate).
+    base, shipped, kept, wide = TRUNCATED[tag]
+    text = (SCENARIOS / base).read_text()
+    assert shipped in text
+    p, pw = tmp_path / f"{tag}.toml", tmp_path / f"{tag}_wide.toml"
+    p.write_text(text.replace(shipped, kept))
+    pw.write_text(text.replace(shipped, wide))
+    for q in (p, pw):
+        build_database(q, q.with_suffix(".db.h5"), workers=2, progress=False)
+    run, err = _measured(p, pw)
+    est = float(run.monitor["estimate_modes"].max())
+    print(f"{tag}: truncation error {err:.4%}, estimate {est:.4%} ({est / err:.2f})")
+    assert err >= 0.002  # a case where truncation matters
+    assert 0.5 <= est / err <= 2.0, (est, err)
