@@ -15,9 +15,14 @@ Choices written down:
   its fourth). A mode the forcing does not reach needs no step of its own: the highest
   tracked modes whose quasistatic shares of the points' peak (:func:`top_frequency`)
   together stay below ``UNRESOLVED`` are left out of the bound, an error at most their
-  response; on a free base every tracked mode counts. The full-order references put 20
-  steps in the period of the highest mode the database retains, because Newmark, unlike
-  the exact modal update, needs them.
+  response; on a free base every tracked mode counts. The modes that remain get
+  ``EXCITED_STEPS`` = 4 steps per period, not 2: the record is read between its samples
+  by linear interpolation (``maneuver compare``, a plot), and at 2 the spin-up's tip
+  against the engine on the engine's own samples went from 0.03 % to 0.052 % of the peak
+  (Kane's, W = 0.4 rad/s) where the integration itself moved by 8e-5 of it. The shipped
+  3D arm then takes 1,701 samples instead of 3,301, the same to 3e-6 of the peak at the
+  common samples. The full-order references put 20 steps in the period of the highest
+  mode the database retains, because Newmark, unlike the exact modal update, needs them.
 * Without ``--db``, the database is ``<scenario>.db.h5`` next to the scenario
   (:func:`modal_db.build.default_output`): reused when it was built for this structure and
   complete, completed when it is partial, and refused (with a message) when it belongs to
@@ -117,6 +122,9 @@ def _still(slew: Slew, a: float, b: float) -> bool:
 #: default tolerance of 1 %. Their error is at most their response (0.62 % of the peak out
 #: of a 5.7 % share, the two-link arm's second mode passing 1/dt, module docstring).
 UNRESOLVED = 1e-3
+
+#: Steps per period of the highest mode the forcing excites (module docstring).
+EXCITED_STEPS = 4
 
 
 def top_frequency(db, shares: np.ndarray | None = None) -> float | None:
@@ -462,8 +470,10 @@ def _database_grid(scen: Scenario, slew: Slew, loads, load_breaks, db_path, log,
     steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
     grid_step = min(steps) if steps else None
     shares = excited_shares(scen, slew, loads, load_breaks, db, grid_step)
-    t = time_grid(slew, load_breaks, grid_step, None, scen.path,
-                  f_top=top_frequency(db, shares))
+    f_top = top_frequency(db, shares)
+    if shares is not None and f_top is not None:  # 2 steps per period of f_top in grid_plan
+        f_top *= EXCITED_STEPS / 2
+    t = time_grid(slew, load_breaks, grid_step, None, scen.path, f_top=f_top)
     return db, t
 
 
