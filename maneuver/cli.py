@@ -362,14 +362,18 @@ def _cmd_sweep(args) -> int:
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / "sweep"
     output_path(out, "-o", scen.path, folder=True)
     limits = None
-    given = {"residual": args.max_residual, "peak": args.max_peak, "torque": args.max_torque}
+    given = {"residual": args.max_residual, "peak": args.max_peak, "torque": args.max_torque,
+             "stress": args.max_stress}
     if args.find_shortest and not any(v is not None for v in given.values()):
         raise ScenarioError(scen.path, "--find-shortest", "at least one of --max-residual, "
-                            "--max-peak, --max-torque", "none")
+                            "--max-peak, --max-torque, --max-stress", "none")
     if not args.find_shortest and (args.point or any(v is not None for v in given.values())):
         raise ScenarioError(scen.path, "--max-*", "--find-shortest with the limits", "no "
                             "--find-shortest")
     sw = prepare(scen, args.db, lambda m: print(m, file=sys.stderr))
+    if args.max_stress is not None and sw.recovery is None:
+        raise ScenarioError(scen.path, "--max-stress", "a [stresses.<body>] section (and a "
+                            "database with section forces) to limit", "none")
     if args.find_shortest:
         point = args.point or sw.spec.points[0]
         if point not in sw.spec.points:
@@ -502,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="peak elastic displacement limit, m")
     w.add_argument("--max-torque", type=_positive(float), metavar="NM",
                    help="peak joint torque limit, N m")
+    w.add_argument("--max-stress", type=_positive(float), metavar="PA",
+                   help="peak von Mises stress limit of the [stresses] bodies, Pa")
     w.add_argument("--check", choices=("auto", "exudyn", "floating-frame", "direct", "none"),
                    default="auto", help="run each shortest duration once more with this "
                    "full-order method (default auto: Exudyn if installed, else none)")

@@ -358,6 +358,8 @@ def _sweep_columns(res) -> list[tuple[str, np.ndarray]]:
     for j, name in enumerate(res.joints):
         cols.append((f"{name}_peak_torque_Nm", res.torque[:, j]))
     cols.append(("rate_ratio", res.rate_ratio))
+    for body, x in res.peak_stress.items():
+        cols.append((f"{body}_peak_stress_Pa", x))
     return cols
 
 

@@ -17,7 +17,10 @@ u_P(t) its elastic displacement (base frame, m) and T the end of the motion:
 * ``settling``: the time after T at which |u_P| last exceeds ``band`` (0 if it never does
   after T; NaN if it still does at the end of the window: not settled);
 * ``torque``: max |tau_j(t)| of each joint's total torque (rigid and elastic);
-* ``rate_ratio``: the largest rate ratio of the validity monitor, max_j |q'_j| / omega_1.
+* ``rate_ratio``: the largest rate ratio of the validity monitor, max_j |q'_j| / omega_1;
+* ``peak_stress``: with ``[stresses]`` and a database with section forces, the largest von
+  Mises stress of each body of ``[stresses]`` over the run (:mod:`maneuver.section_loads`,
+  :mod:`maneuver.stresses`; Pa).
 
 The shortest slew that meets limits (:func:`find_shortest`): the durations of the sweep are
 scanned from the shortest; the first that meets every limit, and the one before it, bracket
@@ -43,8 +46,11 @@ from modal_db.scenario import Scenario
 
 from .quasistatic import advance_batch
 from .rigid import rigid_torques_many
+from .section_loads import check_sections, section_histories
 from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
 from .slew import LAWS, MAX_DURATION, Segment, Slew, motion_law
+from .stresses import parse_stresses
+from .stresses import stresses as stress_of
 
 PROFILES = ("scripted",) + LAWS + tuple(f"{law}+{s}" for law in LAWS for s in SHAPERS)
 MAX_SLEWS = 10_000
@@ -71,7 +77,8 @@ class SweepSpec:
 class SweepResult:
     """One row per slew (m rows): ``profile`` (m,) and ``duration`` (m,) s; ``peak``,
     ``residual``, ``settling`` (m, npts) m, m, s; ``torque`` (m, nq) N m; ``rate_ratio``
-    (m,); the names of ``points`` and ``joints``; the scenario's file."""
+    (m,); the names of ``points`` and ``joints``; the scenario's file; ``peak_stress``:
+    body -> (m,) Pa, the bodies of ``[stresses]`` (empty without)."""
 
     profile: tuple[str, ...]
     duration: np.ndarray
@@ -83,6 +90,7 @@ class SweepResult:
     points: tuple[str, ...]
     joints: tuple[str, ...]
     source: str
+    peak_stress: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 def motion_end(slew: Slew) -> float:
@@ -194,6 +202,8 @@ class Sweep:
     loads: list
     spec: SweepSpec
     tuned: dict = field(default_factory=dict)  # shaped profile -> its tuned slew
+    stresses: object = None  # maneuver.stresses.StressSpec, with bodies, or None
+    recovery: str | None = None  # of the section forces, when stresses are measured
 
     def family(self, durations=None, profile=None) -> list[tuple[str, float, Slew]]:
         """(profile, duration, slew) of the sweep, or of given durations of one profile."""
@@ -211,7 +221,8 @@ class Sweep:
     def run(self, family: list[tuple[str, float, Slew]] | None = None) -> SweepResult:
         """The sweep's own family (default) or another one, integrated."""
         fam = self.family() if family is None else family
-        return run_family(self.scen, self.st, self.db, self.slew, self.loads, self.spec, fam)
+        return run_family(self.scen, self.st, self.db, self.slew, self.loads, self.spec, fam,
+                          None if self.recovery is None else (self.stresses, self.recovery))
 
 
 def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
@@ -223,6 +234,7 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     from .run import check_turned_loads, grid_plan, resolve_database, slew_loads
     from .slew import parse_slew
 
+    stress_spec = parse_stresses(scen)
     st = build_structure(scen)
     slew = parse_slew(scen, st)
     if "model" not in scen.extra["slew"]:
@@ -261,13 +273,16 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     db, how = resolve_database(scen, db_path, log or (lambda m: None))
     if log:
         log(how)
-    return replace(sw, db=db)
+    recovery = check_sections(db, stress_spec)
+    return replace(sw, db=db, stresses=stress_spec,
+                   recovery=recovery if stress_spec.bodies else None)
 
 
 def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
-               family: list[tuple[str, float, Slew]]) -> SweepResult:
+               family: list[tuple[str, float, Slew]], stresses=None) -> SweepResult:
     """Integrate a family of slews (:meth:`Sweep.family`) on database ``db`` in batches and
-    measure each (module docstring)."""
+    measure each (module docstring); ``stresses``: (StressSpec, recovery) to measure the
+    peak stresses too, or None."""
     from .run import check_within_grid, time_grid, top_frequency
 
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
@@ -281,7 +296,7 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
     grids = [time_grid(s, load_breaks, min(steps) if steps else None, None, scen.path,
                        rate=rates[member_group[i]] / f[i], f_top=f_top)
              for i, (_, _, s) in enumerate(family)]
-    grouping = (groups, f, member_group)
+    grouping = (groups, f, member_group, stresses)
     rows = []
     order = np.argsort([len(g) for g in grids])  # batches of similar lengths pad little
     batch: list[int] = []
@@ -298,9 +313,10 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
     rows.sort(key=lambda r: r[0])
     peak, residual, settling, torque, ratio = (np.array([r[k] for r in rows])
                                                for k in range(1, 6))
+    stress = {b: np.array([r[6][b] for r in rows]) for b in (rows[0][6] if rows else {})}
     return SweepResult(tuple(p for p, _, _ in family), np.array([T for _, T, _ in family]),
                        peak, residual, settling, torque, ratio, spec.points,
-                       tuple(j.name for j in scen.movable), str(scen.path))
+                       tuple(j.name for j in scen.movable), str(scen.path), stress)
 
 
 def _groups(family) -> tuple[list[tuple[Slew, float, list[int]]], np.ndarray]:
@@ -338,7 +354,7 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
     t, values, left, count = _padded(db, loads, spec, grids, members)
     S, n = t.shape
     nq = len(scen.movable)
-    all_groups, f_all, member_group = grouping
+    all_groups, f_all, member_group, stresses = grouping
     f = f_all[members]
     local: dict[int, list[int]] = {}
     for r, i in enumerate(members):
@@ -367,10 +383,24 @@ def _batch(scen, st, db, loads, spec, family, grids, members, check_within_grid,
     for r, i in enumerate(members):
         m = count[r]
         tau = tau0[index[r, :m]] / f[r] ** 2 + run.elastic_torque[r, :m]
+        idx = index[r, :m]
+        peaks = {} if stresses is None else _peak_stresses(
+            db, st, stresses, family[i][2], Q[idx], Qu[idx] / f[r], Quu[idx] / f[r] ** 2,
+            values[r, :m], run.eta[r, :m])
         out.append((i, *measure(t[r, :m], {p: run.elastic[p][r, :m] for p in spec.points},
                                 tau, family[i][1], spec.band),
-                    float(run.rate_ratio[r, :m].max())))
+                    float(run.rate_ratio[r, :m].max()), peaks))
     return out
+
+
+def _peak_stresses(db, st, stresses, slew: Slew, q, v, a, values, eta) -> dict[str, float]:
+    """The largest von Mises stress (Pa) of each body of ``stresses`` (StressSpec,
+    recovery) over one slew of a batch, from its samples' q, q', q'' (n, nq), load values
+    (n, L) and modal coordinates (n, k)."""
+    spec, recovery = stresses
+    forces = section_histories(db, st, q, v, a, values, eta, recovery,
+                               slew.basis == "orthonormal", slew.interpolation == "cubic")
+    return {b: float(stress_of(sec, forces[b])[..., 2].max()) for b, sec in spec.bodies.items()}
 
 
 def _padded(db, loads, spec, grids, members):
@@ -512,18 +542,22 @@ def measure(t: np.ndarray, elastic: dict, torque: np.ndarray, motion_end_s: floa
 @dataclass(frozen=True)
 class Limits:
     """Limits a slew must meet (None: not limited): residual and peak elastic displacement
-    (m) at ``point``, peak torque of any joint (N m)."""
+    (m) at ``point``, peak torque of any joint (N m), peak von Mises stress of any body of
+    ``[stresses]`` (Pa)."""
 
     point: str
     residual: float | None = None
     peak: float | None = None
     torque: float | None = None
+    stress: float | None = None
 
     def met(self, res: SweepResult, row: int) -> bool:
         j = res.points.index(self.point)
+        stress = max((float(x[row]) for x in res.peak_stress.values()), default=0.0)
         return all(lim is None or float(x) <= lim for lim, x in (
             (self.residual, res.residual[row, j]), (self.peak, res.peak[row, j]),
-            (self.torque, res.torque[row].max() if res.torque.size else 0.0)))
+            (self.torque, res.torque[row].max() if res.torque.size else 0.0),
+            (self.stress, stress)))
 
 
 @dataclass(frozen=True)

@@ -536,3 +536,71 @@ def test_envelope_csv_and_plot(cantilever_db, tmp_path):
     names = [p.name for p in write_plots(tmp_path / "png", r, "cantilever")]
     assert "section_envelope.png" in names
     assert (tmp_path / "png" / "section_envelope.png").stat().st_size > 10_000
+
+
+def _unfold_sweep(tmp_path, stresses: bool = True) -> Path:
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    text = text.replace("[database]\n", "[database]\nsection_forces = true\n", 1)
+    text = text.split("[sweep]")[0] + (
+        '[sweep]\ndurations = [4.0, 8.0, 16.0]\nprofiles = ["cycloidal"]\n')
+    if stresses:
+        text += '\n[stresses.B2]\nshape = "round"\ndiameter = 2.0\n'
+    path = tmp_path / "unfold.toml"
+    path.write_text(text)
+    return path
+
+
+def test_sweep_peak_stress_and_max_stress(tmp_path, capsys):
+    """maneuver sweep with [stresses]: each slew's B2_peak_stress_Pa column equals the peak
+    von Mises stress of maneuver run on the same slew (the batch and the single
+    integrator take the same steps: to 1e-9, their rounding), and --find-shortest
+    --max-stress returns a duration whose run meets the limit while the bracket's failing
+    end exceeds it."""
+    import csv
+
+    from maneuver.sweep import prepare
+
+    path = _unfold_sweep(tmp_path)
+    sw = prepare(load_scenario(path))
+    res = sw.run()
+    assert set(res.peak_stress) == {"B2"}
+    for (prof, T, slew), got in zip(sw.family(), res.peak_stress["B2"]):
+        r = run_slew(sw.scen, fps=None, slew=replace_model(slew))
+        want = float(r.sections["B2"].stress[..., 2].max())
+        assert abs(got - want) <= 1e-9 * want, (T, got, want)
+    limit = float(np.sort(res.peak_stress["B2"])[1]) * 1.01  # met at 8 s, not at 4 s
+    out = tmp_path / "sw"
+    assert maneuver(["sweep", str(path), "-o", str(out), "--find-shortest", "--max-stress",
+                     f"{limit!r}", "--check", "none"]) == 0
+    text = capsys.readouterr().out
+    with open(out / "sweep.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["B2_peak_stress_Pa"]) for r in rows] == pytest.approx(
+        list(res.peak_stress["B2"]), rel=1e-9)
+    line = next(ln for ln in text.splitlines() if "meeting the limits" in ln)
+    T = float(line.split("meeting the limits")[1].split()[0])
+    lo = float(line.split("(")[1].split()[0])
+    assert 4.0 < lo < T <= 8.0, line
+    for dur, ok in ((T, True), (lo, False)):
+        (_, _, slew), = sw.family([dur], "cycloidal")
+        peak = float(run_slew(sw.scen, fps=None, slew=replace_model(slew))
+                     .sections["B2"].stress[..., 2].max())
+        assert (peak <= limit) == ok, (dur, peak, limit)
+
+
+def replace_model(slew):
+    """The sweep's quasistatic model, for a single run of one of its slews."""
+    from dataclasses import replace
+
+    return replace(slew, model="quasistatic")
+
+
+def test_max_stress_without_stresses_is_one_line(tmp_path, capsys):
+    path = _unfold_sweep(tmp_path, stresses=False)
+    status = maneuver(["sweep", str(path), "-o", str(tmp_path / "sw"), "--find-shortest",
+                       "--max-stress", "1e5", "--check", "none"])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("maneuver:")]
+    assert status == 2 and len(lines) == 1 and "--max-stress" in lines[0], err
+    assert "unfold.toml" in lines[0] and "Traceback" not in err
+    assert not (tmp_path / "sw").exists() or not any((tmp_path / "sw").iterdir())
