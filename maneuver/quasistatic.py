@@ -150,8 +150,9 @@ def excitation_shares(db: Database, q: np.ndarray, v: np.ndarray, a: np.ndarray,
     peak). p is the modal forcing of a clamped base (:func:`_forcing`) at n samples of the
     slew, q, v, a (n, nq) rad, rad/s, rad/s^2, load values (n, L); the data are those of
     the nearest grid point (a share, not a response: no interpolation). A mode's dynamic
-    response to a slow forcing is its quasistatic one (1.0-1.05 times it on the shipped
-    unfold, 3D arm and two-link arm). Without a stored point or a forcing, 1 for each."""
+    response to a slow forcing is its quasistatic one: on the shipped two-link arm the
+    run's own per-mode peaks are 0.82-1.0 times these shares (tests/test_time_step.py).
+    Without a stored point or a forcing, 1 for each."""
     refs = nearest_points(db, q)
     data = {f: db.data[f][refs] for f in ("omega", "load_maps", "rigid_influence",
                                           "velocity_influence", "point_maps")}
