@@ -122,8 +122,9 @@ def response_from_rest(c: ModalStep, f: np.ndarray, fp: np.ndarray
 #: Degree of the Taylor polynomial of :func:`expm_many` and the 1-norm it is used up to:
 #: for ||X|| <= 0.8 the remainder sum_{j>16} ||X||^j / j! <= 0.8^17 / 17! / (1 - 0.8 / 18)
 #: = 6.6e-17, and relative to ||e^X|| >= e^-0.8, 1.5e-16: the unit round-off of double
-#: precision (Higham, Functions of Matrices, SIAM 2008, Sec. 10.3; Al-Mohy & Higham, SIAM J.
-#: Sci. Comput. 33, 2011, Table 3.1: theta_15 = 0.64, theta_20 = 1.4 for the backward error).
+#: precision (the truncated Taylor series' bound, Higham, Functions of Matrices, SIAM 2008,
+#: Sec. 10.3). Degree 16 at 0.8 takes the fewest products for a phase omega h ~ pi: degree
+#: 12 would hold to 0.32 only (one squaring more), degree 20 to 1.4 at one product more.
 TAYLOR_DEGREE = 16
 TAYLOR_THETA = 0.8
 
