@@ -521,7 +521,7 @@ def _engine_grid(st, slew: Slew, t: np.ndarray, engine_options, log, attrs: dict
 
 def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     """The system-modes integrator on the database, with the grid part of its estimate."""
-    from modal_db.database import interpolate_node_shapes, node_shapes
+    from modal_db.database import interpolate_node_shapes, node_displacements, node_shapes
 
     from .quasistatic import guard_response, integrate_system_modes
 
@@ -577,9 +577,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
         except DatabaseError:
             log(f"no animation: {db.path} keeps no node shapes ([database] node_shapes)")
         else:
-            rows = np.array([(interpolate_node_shapes(db, shapes, q[k], ortho, cubic)
-                              @ run.eta[k]).reshape(-1)
-                             for k in p.keep])
+            rows = node_displacements(db, shapes, q[p.keep], run.eta[p.keep], ortho,
+                                      cubic).reshape(len(p.keep), -1)
             frames = _frames(p.scen, p.st, t, q, rows, p.keep, p.method, fps, scale)
     return _Motion(run.elastic, run.elastic_torque, run.eta, run.monitor,
                    np.array(run.switches, float).reshape(-1, 5), run.warnings, frames)

@@ -750,6 +750,34 @@ def interpolate_node_shapes(db: Database, shapes: np.ndarray, q: np.ndarray,
     return out @ gram_correction(db, corners, w)[0] if orthonormal else out
 
 
+def node_displacements(db: Database, shapes: np.ndarray, q: np.ndarray, eta: np.ndarray,
+                       orthonormal: bool = False, cubic: bool = False) -> np.ndarray:
+    """The nodes' elastic displacement at n instants, (n, N, 6): ``interpolate_node_shapes(db,
+    shapes, q[i], ...) @ eta[i]`` for every i at once. The blend is linear in the corners'
+    shapes, so it is summed per grid point p over the instants that use it,
+    u = sum_p (a_p eta) shapes_p^T with a_p (n,) the weights on p (zero elsewhere): one
+    product per grid point in use, not one interpolation per instant (the viewer frames of
+    a slew were half of a warm ``maneuver run``, ~0.35 ms a frame on the unfold's grid).
+    ``orthonormal``: eta[i] becomes S_i eta[i] (:func:`gram_correction`) first, as the
+    single-instant blend applies S to the blended shapes. q (n, nq) rad; eta (n, k);
+    shapes (P, N, 6, k)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    eta = np.atleast_2d(np.asarray(eta, float))
+    if cubic:
+        corners, w = stencil_many(db, q)
+    else:
+        _, _, corners, w = locate_many(db, q)
+        if orthonormal:
+            eta = np.einsum("tkl,tl->tk", gram_correction(db, corners, w), eta)
+    P, N, _, k = shapes.shape
+    out = np.zeros((len(q), N * 6))
+    for p in np.unique(corners[w != 0.0]):
+        a = np.where(corners == p, w, 0.0).sum(axis=1)  # (n,)
+        rows = np.flatnonzero(a)
+        out[rows] += (a[rows, None] * eta[rows]) @ shapes[p].reshape(N * 6, k).T
+    return out.reshape(len(q), N, 6)
+
+
 @dataclass(frozen=True)
 class VerifyReport:
     """Outcome of :func:`verify_database`: ``problems`` is empty when the file is sound."""
