@@ -92,6 +92,7 @@ from modal_db.loads import LoadSpec
 from modal_db.modes import rigid_projector, stiffness_factor
 from modal_db.reduced import inertia_rate_load_in, node_jacobian
 from modal_db.second_order import bending_kg, body_second_order_maps, path_elements
+from modal_db.section_forces import element_section_forces
 from modal_db.structure import Structure
 
 from .integrators import hht_matrix, hht_step
@@ -103,13 +104,16 @@ from .rigid import body_motion
 class FullRun:
     """elastic: point -> (nt, 3) m, base frame; elastic_torque: (nt, nq) N m; energy: (nt,)
     J, 1/2 w'^T M_w w' + 1/2 w^T K_w w; u_record: (len(record), 6 N) full nodal elastic DOFs
-    (base frame) at the requested steps, for drawing."""
+    (base frame) at the requested steps, for drawing; sections: (nt, E, 2, 6) N, N m, every
+    element's section forces (:func:`modal_db.section_forces.element_section_forces` of the
+    full field), if asked for."""
 
     t: np.ndarray
     elastic: dict
     elastic_torque: np.ndarray
     energy: np.ndarray
     u_record: np.ndarray | None = None
+    sections: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -454,7 +458,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                          method: str = "direct", points: tuple[str, ...] = (),
                          torques: bool = True, record: np.ndarray | None = None,
                          on_record=None, base=None, geometric: bool | None = None,
-                         second_order: bool = True) -> FullRun:
+                         second_order: bool = True, sections: bool = False) -> FullRun:
     """Newmark average acceleration with the matrices at each new time level.
 
     Parameters
@@ -473,6 +477,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     second_order : the points' displacement with the beams' second-order kinematics
         (``[slew] kinematics``, :func:`modal_db.second_order.second_order_displacement`,
         here from the body-axes field)
+    sections : also every element's section forces at every step, from the whole field
+        (no modal truncation: the yardstick of the modal recoveries)
     """
     floating = method == "floating-frame"
     geometric = floating if geometric is None else geometric
@@ -490,6 +496,7 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
     record = np.zeros(0, dtype=int) if record is None else np.asarray(record, dtype=int)
     slot = {int(k): j for j, k in enumerate(record)}
     u_rec = np.zeros((len(record), 6 * structure.n_nodes))
+    sec = np.zeros((nt, structure.model.elem_dofs.shape[0], 2, 6)) if sections else None
     kept_k: KeptLU | None = None
     kept_a: KeptLU | None = None
 
@@ -511,6 +518,8 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
                                                  points, index, torques, full)
         for p, d in zip(points, disp):
             elastic[p][i] = d
+        if sec is not None:
+            sec[i] = element_section_forces(structure, to_full(bam, lv.S, w)[:, None])[..., 0]
         if full:
             u_rec[slot[i]] = u
             if on_record is not None:
@@ -535,4 +544,4 @@ def integrate_full_order(structure: Structure, t: np.ndarray, q: np.ndarray, v: 
         w, wd, wdd, restoring = hht_step(w, wd, wdd, dt, solve, lv.G, lv.K, lv.F, F, restoring)
         F = lv.F
         record_level(i + 1, lv)
-    return FullRun(t, elastic, torque, energy, u_rec)
+    return FullRun(t, elastic, torque, energy, u_rec, sec)

@@ -47,7 +47,7 @@ from modal_db.structure import build_structure
 from .profiles import parse_profile
 from .results import SlewResults
 from .rigid import rigid_torques_many
-from .section_loads import body_sections, check_sections
+from .section_loads import bodies_of, body_sections, check_sections
 from .slew import Slew, parse_slew
 from .stresses import parse_stresses, with_stresses
 
@@ -393,7 +393,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     elif method == "exudyn":
         m = _exudyn(plan, fps, scale)
     else:
-        m = _full_order(plan, fps, scale, live)
+        m = _full_order(plan, fps, scale, live, stress_spec)
     return _results(plan, m)
 
 
@@ -705,8 +705,10 @@ def _exudyn(p: _Plan, fps, scale) -> _Motion:
                    base_pose=motion.base_pose if free else None)
 
 
-def _full_order(p: _Plan, fps, scale, live) -> _Motion:
-    """The full-order references, direct and floating-frame."""
+def _full_order(p: _Plan, fps, scale, live, stresses=None) -> _Motion:
+    """The full-order references, direct and floating-frame; with a ``[stresses]`` section
+    (``stresses``, :class:`maneuver.stresses.StressSpec`), every element's section forces
+    from the whole field, and the stresses."""
     from .fullorder import integrate_full_order
 
     on_record = None
@@ -717,11 +719,14 @@ def _full_order(p: _Plan, fps, scale, live) -> _Motion:
     run = integrate_full_order(p.st, p.t, p.q, p.v, p.a,
                                [(s, pr.value(p.t)) for s, pr in p.loads], p.method, points,
                                record=p.keep, on_record=on_record, base=p.bm,
-                               second_order=p.slew.kinematics == "second-order")
+                               second_order=p.slew.kinematics == "second-order",
+                               sections=stresses is not None and stresses.given)
     frames = _frames(p.scen, p.st, p.t, p.q, run.u_record, p.keep, p.method, fps, scale) \
         if len(p.keep) else None
+    sections = None if run.sections is None else with_stresses(
+        bodies_of(p.st, run.sections, p.method), stresses)
     return _Motion(run.elastic, run.elastic_torque, np.zeros((len(p.t), 0)),
-                   {"energy": run.energy}, np.zeros((0, 5)), [], frames)
+                   {"energy": run.energy}, np.zeros((0, 5)), [], frames, sections=sections)
 
 
 def _with_sections(p: _Plan, m: _Motion, spec, recovery: str) -> _Motion:

@@ -208,6 +208,16 @@ def body_sections(db: Database, structure, t: np.ndarray, q, v, a, loads, eta,
     forces = section_histories(db, structure, q, v, a, values, eta, recovery,
                                slew.basis == "orthonormal", slew.interpolation == "cubic",
                                slew.transfer == "project")
+    return bodies_of(structure, forces, recovery)
+
+
+def bodies_of(structure, forces: dict[str, np.ndarray] | np.ndarray, recovery: str
+              ) -> dict[str, BodySections]:
+    """:class:`BodySections` of every body with elements, from its forces (body -> (nt,
+    e, 2, 6), or all elements' (nt, E, 2, 6) in the model's order); ``recovery`` says how
+    they were found (one of :data:`RECOVERIES`, or a full-order method's name)."""
+    if not isinstance(forces, dict):
+        forces = {b: forces[:, s] for b, s in element_slices(structure).items()}
     out = {}
     for body, f in forces.items():
         mesh = structure.meshes[body]

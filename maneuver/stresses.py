@@ -67,11 +67,13 @@ class SectionShape:
 
 @dataclass(frozen=True)
 class StressSpec:
-    """``[stresses]``: the recovery (None: the best the database allows) and the bodies'
-    sections."""
+    """``[stresses]``: the recovery (None: the best the database allows), the bodies'
+    sections, and whether the section is there at all (the full-order references then
+    write section forces too)."""
 
     recovery: str | None
     bodies: Mapping[str, SectionShape]
+    given: bool = False
 
 
 def parse_stresses(scen) -> StressSpec:
@@ -108,7 +110,7 @@ def parse_stresses(scen) -> StressSpec:
             if "allowable_stress" in sub else None
         s = b.section
         bodies[b.name] = SectionShape(b.name, shape, dims, s.A, s.Iy, s.Iz, s.J, allowable)
-    return StressSpec(recovery, bodies)
+    return StressSpec(recovery, bodies, "stresses" in scen.extra)
 
 
 def _roark_rectangle(b: float, h: float) -> float:

@@ -604,3 +604,27 @@ def test_max_stress_without_stresses_is_one_line(tmp_path, capsys):
     assert status == 2 and len(lines) == 1 and "--max-stress" in lines[0], err
     assert "unfold.toml" in lines[0] and "Traceback" not in err
     assert not (tmp_path / "sw").exists() or not any((tmp_path / "sw").iterdir())
+
+
+def test_l_beam_direct_reference_section_forces(tmp_path):
+    """--method direct with a [stresses] section writes every element's section forces
+    from its whole field (no modes): on the L-beam under the ramp they match the uncut FE
+    solution's (closed-form ramp response of every mode), at both ends of every element of
+    both beams, to the trapezoidal rule's error: measured 1.4e-3 (B1) and 5.8e-4 (B2) of the
+    peak, bound 5e-3. The reference's step (20 per period of the database's highest mode)
+    does not follow the FE model's higher modes' transient, so mode acceleration with 6
+    modes (4.2e-4, 1.8e-4) is the closer of the two here."""
+    path = _l_beam(tmp_path, 6)
+    scen = _edited(path, {})
+    r = run_slew(scen, method="direct", fps=None)
+    st = structure_of_file(path)
+    u, asm = _exact_ramp(st, r.t, 50.0, 2.0)
+    exact = np.moveaxis(element_section_forces(st, body_axes_field(st, asm, u.T)), -1, 0)
+    sl = element_slices(st)
+    for body in ("B1", "B2"):
+        s = r.sections[body]
+        assert s.recovery == "direct" and s.forces.shape == (len(r.t), 8, 2, 6)
+        ref = exact[:, sl[body]]
+        err = float(np.abs(s.forces[..., 5] - ref[..., 5]).max() / np.abs(ref[..., 5]).max())
+        print(body, f"direct against the uncut solution: {err:.2e}")
+        assert err <= 5e-3
