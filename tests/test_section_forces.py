@@ -628,3 +628,31 @@ def test_l_beam_direct_reference_section_forces(tmp_path):
         err = float(np.abs(s.forces[..., 5] - ref[..., 5]).max() / np.abs(ref[..., 5]).max())
         print(body, f"direct against the uncut solution: {err:.2e}")
         assert err <= 5e-3
+
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def test_free_base_mode_displacement(tmp_path, capsys):
+    """A free hub turning one beam (tests/data/free_hub_beam.toml): no K^-1, so no static
+    maps and mode displacement only. The beam's root bending moment against the shoulder's
+    torque (Pinocchio's rigid torque with the base's motion, plus the modes' reaction), the
+    moment the hinge transmits: measured 0.13 % of the peak (0.88 N m), bound 0.5 % (mode
+    displacement with 4 modes, and the first element's own inertia). Asking for mode
+    acceleration is one line, exit 2, nothing written."""
+    text = (DATA / "free_hub_beam.toml").read_text()
+    path = tmp_path / "free.toml"
+    path.write_text(text.replace("[database]\n", "[database]\nsection_forces = true\n", 1))
+    r = run_slew(load_scenario(path), fps=None)
+    s = r.sections["beam"]
+    assert s.recovery == "mode-displacement"
+    m = s.forces[:, 0, 0, 5]
+    err = float(np.abs(m + r.torque[:, 0]).max() / np.abs(m).max())
+    assert err <= 5e-3, err
+    path.write_text(path.read_text() + '\n[stresses]\nrecovery = "mode-acceleration"\n')
+    out = tmp_path / "out" / "r.h5"
+    assert maneuver(["run", str(path), "-o", str(out)]) == 2
+    err_text = capsys.readouterr().err
+    lines = [ln for ln in err_text.splitlines() if ln.startswith("maneuver:")]
+    assert len(lines) == 1 and "mode-acceleration" in lines[0] and "free base" in lines[0]
+    assert not out.exists()
