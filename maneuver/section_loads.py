@@ -6,7 +6,7 @@ Two recoveries (:mod:`modal_db.section_forces` for the maps and their sources):
 * ``"mode-acceleration"`` (default where the database holds the static maps, i.e. a clamped
   base): s(t) = sum_c S_c(q) w_c(t) + sum_k S_k(q) (eta_k(t) - p_k(t) / omega_k(q)^2), the
   static response to the forcing F with its modal part replaced by the modes' own response
-  (Craig & Kurdila, Fundamentals of Structural Dynamics, 2nd ed., Sec. 11.5: u = K^-1 F -
+  (Craig & Kurdila, Fundamentals of Structural Dynamics, 2nd ed., Ch. 11: u = K^-1 F -
   sum_k phi_k (eta''_k + 2 zeta_k omega_k eta'_k) / omega_k^2, which the modal equations
   make u = sum_k phi_k eta_k + (K^-1 - sum_k phi_k phi_k^T / omega_k^2) F). F is the
   quasistatic forcing f_ext - M a_r, sum_c F_c w_c with w = [the loads' profile values,

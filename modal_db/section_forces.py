@@ -1,9 +1,9 @@
 """Section forces of the beam elements: what the modes and the static loads do inside a beam.
 
 Mode-displacement recovery (Craig & Kurdila, Fundamentals of Structural Dynamics, 2nd ed.,
-2006, Sec. 11.5; the element forces of matrix structural analysis, Przemieniecki, Theory of
-Matrix Structural Analysis, 1968, Sec. 6.4): an element's end forces are its stiffness applied
-to its end displacements in element axes,
+2006, Ch. 11, the mode-displacement and mode-acceleration methods; the element forces of the
+displacement method, Przemieniecki, Theory of Matrix Structural Analysis, 1968, Ch. 6): an
+element's end forces are its stiffness applied to its end displacements in element axes,
 
     f_e = k_e Lambda_e^T u_e    (12,),  Lambda_e = diag(A_e, A_e, A_e, A_e),
 
@@ -24,10 +24,10 @@ the forces at end 2 follow from those at end 1 and the element's length l (:func
     N, V_y, V_z, T equal at both ends,  M_y2 = M_y1 + l V_z,  M_z2 = M_z1 - l V_y,
 
 and the database keeps end 1 only. For a unit modal coordinate this is the map S_k (per grid
-point, ``section_forces``, (E, 6, m)); the section forces of a field eta are sum_k S_k eta_k (mode displacement). Mode
-acceleration (Craig & Kurdila, Sec. 11.5, Eq. 11.67; the static correction of Williams,
-1945) replaces the truncated modal sum by the static response to the forcing F(t) and the
-modes' inertia:
+point, ``section_forces``, (E, 6, m)); the section forces of a field eta are
+sum_k S_k eta_k (mode displacement). Mode acceleration (Craig & Kurdila, Ch. 11) replaces
+the truncated modal sum by the static response to the forcing F(t) and the modes'
+inertia:
 
     u = K^-1 F(t) - sum_k phi_k eta''_k / omega_k^2,
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg as sla
+from conftest import RHO, A, I, beam_table
 
-from conftest import A, E, I, RHO, beam_table, structure_of
 from maneuver.cli import main as maneuver
 from maneuver.results import read_results, write_results
 from maneuver.run import run_slew
@@ -23,6 +23,7 @@ from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.scenario import load_scenario
 from modal_db.section_forces import body_axes_field, both_ends, element_section_forces
+
 
 def _toml(data: dict, prefix: str = "") -> str:
     """A scenario dict as TOML (tables of numbers, strings, booleans and flat lists)."""
@@ -79,7 +80,7 @@ def cantilever_db(tmp_path_factory):
 
 def test_static_tip_load_closed_form(cantilever_db):
     """K^-1 f of a tip load: M = P (L - x), V = P along the whole beam, both planes
-    (Euler-Bernoulli cubic elements are exact for end loads: Przemieniecki Sec. 5.4), to
+    (the cubic shapes hold an end-loaded beam's exact deflection, its moment being linear), to
     1e-9 of P L (round-off of one factorization of a 60-DOF stiffness, cond ~1e7)."""
     db = open_database(cantilever_db)
     s1 = db.data["static_section_forces"][0]  # (E, 6, C) at end 1; columns Py, Pz, q'', q'q'
@@ -139,10 +140,10 @@ def _edited(path: Path, stresses_table: dict):
 def test_rotating_beam_centrifugal_axial_force(tmp_path):
     """A uniform beam turning about z at its root at rate W: the static response to the
     centrifugal load (the velocity-product column, times -W^2) has the axial force
-    N(x) = rho A W^2 (L^2 - x^2) / 2 (e.g. Meirovitch, Principles and Techniques of
-    Vibrations, Sec. 7.x); a rod element's end force is its mean over the element, and
-    linear rod elements with consistent loads are exact at the nodes, so the element mean
-    of the closed form holds to round-off; 1e-8 (the central differences of the Jacobian,
+    N(x) = rho A W^2 (L^2 - x^2) / 2 (the part beyond x, of mass rho A per length, turning
+    about the root: N(x) = int_x^L rho A W^2 s ds); a rod element's end force is its mean
+    over the element, and linear rod elements with consistent loads are exact at the
+    nodes, so the element mean of the closed form holds to round-off; 1e-8 (the central differences of the Jacobian,
     step 1e-5 rad, truncate at ~1e-10)."""
     data = copy.deepcopy(_cantilever(planar=True, elements=6))
     data["loads"] = {}
@@ -268,8 +269,9 @@ def test_results_file_round_trip(cantilever_db, tmp_path):
 
 def test_round_and_rectangle_stresses_closed_forms():
     """sigma = N/A + M c / I and tau = T r / J on a round section; tau_max of a square in
-    torsion T / (0.208 a^3) (Timoshenko & Goodier, Theory of Elasticity, Sec. 109: k1 =
-    0.208 for b/a = 1; Roark's fit agrees to 0.1 %); von Mises sqrt(sigma^2 + 3 tau^2)."""
+    torsion T / (0.208 a^3) (Timoshenko & Goodier, Theory of Elasticity, torsion of
+    rectangular bars: k1 = 0.208 for b/a = 1; Roark's fit agrees to 0.1 %); von Mises
+    sqrt(sigma^2 + 3 tau^2)."""
     d = 0.1
     Ar, Ir, Jr = math.pi * d**2 / 4, math.pi * d**4 / 64, math.pi * d**4 / 32
     rnd = SectionShape("B", "round", {"diameter": d}, Ar, Ir, Ir, Jr)
@@ -564,7 +566,7 @@ def test_sweep_peak_stress_and_max_stress(tmp_path, capsys):
     sw = prepare(load_scenario(path))
     res = sw.run()
     assert set(res.peak_stress) == {"B2"}
-    for (prof, T, slew), got in zip(sw.family(), res.peak_stress["B2"]):
+    for (_, T, slew), got in zip(sw.family(), res.peak_stress["B2"]):
         r = run_slew(sw.scen, fps=None, slew=replace_model(slew))
         want = float(r.sections["B2"].stress[..., 2].max())
         assert abs(got - want) <= 1e-9 * want, (T, got, want)
@@ -656,3 +658,28 @@ def test_free_base_mode_displacement(tmp_path, capsys):
     lines = [ln for ln in err_text.splitlines() if ln.startswith("maneuver:")]
     assert len(lines) == 1 and "mode-acceleration" in lines[0] and "free base" in lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("slew_fields,bound", [
+    ("", 1e-3),  # cubic, blended (measured 2.4e-4)
+    ('interpolation = "linear"', 1e-3),  # 2.3e-4
+    ('basis = "orthonormal"', 1e-3),  # the Gram correction on the modal state, 2.4e-4
+    ('transfer = "project"\nmodel = "quasistatic"', 1e-2),  # the stored sets, 2.0e-3
+])
+def test_unfold_root_moment_is_the_elbow_torque(tmp_path, slew_fields, bound):
+    """Every way a run blends its database, on the shipped unfold: B2's root bending moment
+    (the stiffness route: mode acceleration on the blended section maps) against the elbow
+    torque of the same run (the inertia route: Pinocchio's rigid torque plus L^T eta''),
+    the moment the hinge transmits into B2; bounds 4-5x the measured."""
+    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
+    text = text.replace("[database]\n", "[database]\nsection_forces = true\n", 1)
+    assert text.count("[slew]\nduration = 40.0\n") == 1
+    text = text.replace("[slew]\nduration = 40.0\n", f"[slew]\nduration = 40.0\n{slew_fields}\n")
+    path = tmp_path / "unfold.toml"
+    path.write_text(text)
+    r = run_slew(load_scenario(path), fps=None)
+    if slew_fields:
+        assert r.slew.transfer == "project" or r.slew.interpolation == "linear"
+    m = r.sections["B2"].forces[:, 0, 0, 5]
+    err = float(np.abs(m + r.torque[:, 0]).max() / np.abs(m).max())
+    assert err <= bound, err
