@@ -143,8 +143,8 @@ def test_rotating_beam_centrifugal_axial_force(tmp_path):
     N(x) = rho A W^2 (L^2 - x^2) / 2 (the part beyond x, of mass rho A per length, turning
     about the root: N(x) = int_x^L rho A W^2 s ds); a rod element's end force is its mean
     over the element, and linear rod elements with consistent loads are exact at the
-    nodes, so the element mean of the closed form holds to round-off; 1e-8 (the central differences of the Jacobian,
-    step 1e-5 rad, truncate at ~1e-10)."""
+    nodes, so the element mean of the closed form holds to round-off; 1e-8 (the central
+    differences of the Jacobian, step 1e-5 rad, truncate at ~1e-10)."""
     data = copy.deepcopy(_cantilever(planar=True, elements=6))
     data["loads"] = {}
     data["slew"] = {"duration": 1.0}
