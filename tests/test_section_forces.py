@@ -80,8 +80,9 @@ def cantilever_db(tmp_path_factory):
 
 def test_static_tip_load_closed_form(cantilever_db):
     """K^-1 f of a tip load: M = P (L - x), V = P along the whole beam, both planes
-    (the cubic shapes hold an end-loaded beam's exact deflection, its moment being linear), to
-    1e-9 of P L (round-off of one factorization of a 60-DOF stiffness, cond ~1e7)."""
+    (the cubic shapes hold an end-loaded beam's exact deflection, its moment being linear):
+    measured 2e-13 of P L and 8e-13 of P, bounds 2e-12 and 5e-12 (round-off of one
+    factorization of a 60-DOF stiffness)."""
     db = open_database(cantilever_db)
     s1 = db.data["static_section_forces"][0]  # (E, 6, C) at end 1; columns Py, Pz, q'', q'q'
     assert s1.shape == (10, 6, 4)
@@ -89,21 +90,21 @@ def test_static_tip_load_closed_form(cantilever_db):
     x = np.linspace(0.0, L, 11)
     ends = np.stack([x[:-1], x[1:]], axis=1)  # (E, 2) stations
     y, z = s[..., 0], s[..., 1]
-    tol = 1e-9 * L
+    tol = 1e-12 * L
     np.testing.assert_allclose(y[..., 5], L - ends, atol=tol)  # M_z = P (L - x)
-    np.testing.assert_allclose(y[..., 1], 1.0, atol=1e-9)  # V_y = P
+    np.testing.assert_allclose(y[..., 1], 1.0, atol=5e-12)  # V_y = P
     np.testing.assert_allclose(z[..., 4], -(L - ends), atol=tol)  # M_y = -P (L - x)
-    np.testing.assert_allclose(z[..., 2], 1.0, atol=1e-9)  # V_z = P
+    np.testing.assert_allclose(z[..., 2], 1.0, atol=5e-12)  # V_z = P
     for c in (0, 3):  # no axial force, no torsion
-        np.testing.assert_allclose(s[..., c, :2], 0.0, atol=1e-9)
+        np.testing.assert_allclose(s[..., c, :2], 0.0, atol=5e-12)
 
 
 def test_tip_load_along_the_run_mode_acceleration(cantilever_db, tmp_path):
     """A run with a tip load ramped to P and held, heavily damped (zeta = 0.99: the first
     mode, 128 rad/s, decays by e^-63 in 0.5 s): mode acceleration gives the static root moment
-    P L and shear P to 1e-6 (what is left of the transient, and the step's forcing), and
-    the root stress of a 0.1 m square M c / I (c = 0.05 m) to the same; mode displacement
-    with 4 modes misses the static share of the modes left out."""
+    P L and shear P (measured 5e-14 and 7e-13, bound 1e-11: round-off; the issue asks
+    1e-6), and the root stress of a 0.1 m square M c / I (c = 0.05 m) to the same; mode
+    displacement with 4 modes misses the static share of the modes left out."""
     data = _cantilever(zeta=0.99)
     data["stresses"] = {"B": {"shape": "rectangle", "width": 0.1, "height": 0.1,
                               "allowable_stress": 2.5e8}}
@@ -113,15 +114,15 @@ def test_tip_load_along_the_run_mode_acceleration(cantilever_db, tmp_path):
     s = r.sections["B"]
     assert s.recovery == "mode-acceleration"
     root = s.forces[-1, 0, 0]
-    assert abs(root[5] - P * L) <= 1e-6 * P * L
-    assert abs(root[1] - P) <= 1e-6 * P
+    assert abs(root[5] - P * L) <= 1e-11 * P * L
+    assert abs(root[1] - P) <= 1e-11 * P
     sigma = P * L * 0.05 / I
-    assert abs(s.stress[-1, 0, 0, 0] - sigma) <= 1e-6 * sigma
+    assert abs(s.stress[-1, 0, 0, 0] - sigma) <= 1e-11 * sigma
     m, e, end, when = peak_bending(s.forces, r.t)
     assert (e, end) == (0, 0)
     # The printed peak: each mode overshoots a step by exp(-pi zeta / sqrt(1 - zeta^2))
-    # = 3e-10 of its share at zeta = 0.99 (a ramp by less), so P L to 1e-6.
-    assert abs(m - P * L) <= 1e-6 * P * L
+    # = 2.7e-10 of its share at zeta = 0.99 (a ramp by less); measured 2.8e-10 of P L.
+    assert abs(m - P * L) <= 3e-9 * P * L
     md = run_slew(_edited(scen_path, {"recovery": "mode-displacement"}),
                   db_path=str(cantilever_db), fps=None).sections["B"]
     gap = abs(md.forces[-1, 0, 0, 5] - P * L) / (P * L)
@@ -143,8 +144,8 @@ def test_rotating_beam_centrifugal_axial_force(tmp_path):
     N(x) = rho A W^2 (L^2 - x^2) / 2 (the part beyond x, of mass rho A per length, turning
     about the root: N(x) = int_x^L rho A W^2 s ds); a rod element's end force is its mean
     over the element, and linear rod elements with consistent loads are exact at the
-    nodes, so the element mean of the closed form holds to round-off; 1e-8 (the central
-    differences of the Jacobian, step 1e-5 rad, truncate at ~1e-10)."""
+    nodes, so the element mean of the closed form holds: measured 1.7e-11, bound 2e-10
+    (the central differences of the Jacobian, step 1e-5 rad, truncate at ~1e-10)."""
     data = copy.deepcopy(_cantilever(planar=True, elements=6))
     data["loads"] = {}
     data["slew"] = {"duration": 1.0}
@@ -156,7 +157,7 @@ def test_rotating_beam_centrifugal_axial_force(tmp_path):
     x = np.linspace(0.0, L, 7)
     le = np.diff(x)
     mean = RHO * A * W**2 / 2 * (L**2 - (x[1:] ** 3 - x[:-1] ** 3) / (3 * le))
-    np.testing.assert_allclose(N, mean, rtol=1e-8)
+    np.testing.assert_allclose(N, mean, rtol=2e-10)
 
 
 def _l_beam(tmp_path, modes: int) -> Path:
@@ -511,8 +512,8 @@ def element_lengths_of(st):
 def test_envelope_csv_and_plot(cantilever_db, tmp_path):
     """The envelope CSV of the damped cantilever under its held tip load: at every element
     end but the free one the largest bending moment is the static P (L - x), and the
-    largest shear P everywhere (to
-    1e-6 of P L: the overshoot at zeta = 0.99 is 3e-10 of each mode's share), with the
+    largest shear P everywhere (to 3e-9 of P L and P: the CSV's 9 digits round by up to
+    2.5e-9, the overshoot at zeta = 0.99 is 2.7e-10 of each mode's share), with the
     stations 0, 0.2, ... 2 m; the envelope plot is written beside the others."""
     import csv
 
@@ -529,12 +530,12 @@ def test_envelope_csv_and_plot(cantilever_db, tmp_path):
     x = np.array([float(row["station_m"]) for row in rows])
     np.testing.assert_allclose(x, np.repeat(np.linspace(0, L, 11), 2)[1:-1], atol=1e-12)
     bend = np.array([float(row["bending_Nm"]) for row in rows])
-    np.testing.assert_allclose(bend[:-1], P * (L - x[:-1]), atol=1e-6 * P * L)
+    np.testing.assert_allclose(bend[:-1], P * (L - x[:-1]), atol=3e-9 * P * L)
     # The free end: 0.67 N m while the 0.01 s ramp shakes the beam, the tip element's
     # share of its own inertia (end forces are nodal forces, docs/database-format.md),
     # 0.3 % of P L; under 1 % of it.
     assert bend[-1] < 0.01 * P * L
-    np.testing.assert_allclose([float(row["max_Vy_N"]) for row in rows], P, atol=1e-6 * P)
+    np.testing.assert_allclose([float(row["max_Vy_N"]) for row in rows], P, atol=3e-9 * P)
     names = [p.name for p in write_plots(tmp_path / "png", r, "cantilever")]
     assert "section_envelope.png" in names
     assert (tmp_path / "png" / "section_envelope.png").stat().st_size > 10_000
