@@ -374,9 +374,9 @@ def test_kane_spinup_root_loads(tmp_path, rate, bound):
     its root, the beam); measured 0.32 % and 2.6 % of the peak (106.6 and 315.9 N m; at 6
     rad/s, above the beam's first frequency of 3.8 rad/s, Exudyn's geometric exactness
     counts). The root axial force held at the final rate against the element mean of the
-    centrifugal closed form rho A W^2 (L^2 - x^2) / 2 over the first element, to 1e-8 (the
-    static response is linear in W^2 and exact at the nodes; the axial modes, near 800
-    rad/s, are not excited)."""
+    centrifugal closed form rho A W^2 (L^2 - x^2) / 2 over the first element: measured
+    1.7e-11, bound 2e-10 (the static response is linear in W^2 and exact at the nodes, the
+    Jacobian's central differences truncate at ~1e-10; the axial modes are not excited)."""
     pytest.importorskip("exudyn")
     text = (SCENARIOS / "kane_spinup.toml").read_text()
     text = text.replace("[database]\n", "[database]\nsection_forces = true\n", 1)
@@ -392,7 +392,7 @@ def test_kane_spinup_root_loads(tmp_path, rate, bound):
     assert err <= bound, err
     le, Lb, rhoA = 10.0 / 16, 10.0, 3000.0 * 4.0e-4
     mean = rhoA * rate**2 / 2 * (Lb**2 - le**2 / 3)
-    assert abs(f[-1, 0] - mean) <= 1e-8 * mean
+    assert abs(f[-1, 0] - mean) <= 2e-10 * mean
 
 
 def test_summary_lines_printed(cantilever_db, tmp_path, capsys):
@@ -556,7 +556,8 @@ def _unfold_sweep(tmp_path, stresses: bool = True) -> Path:
 def test_sweep_peak_stress_and_max_stress(tmp_path, capsys):
     """maneuver sweep with [stresses]: each slew's B2_peak_stress_Pa column equals the peak
     von Mises stress of maneuver run on the same slew (the batch and the single
-    integrator take the same steps: to 1e-9, their rounding), and --find-shortest
+    integrator take the same steps: measured 5e-15, bound 5e-14, their rounding), and
+    --find-shortest
     --max-stress returns a duration whose run meets the limit while the bracket's failing
     end exceeds it."""
     import csv
@@ -570,7 +571,7 @@ def test_sweep_peak_stress_and_max_stress(tmp_path, capsys):
     for (_, T, slew), got in zip(sw.family(), res.peak_stress["B2"]):
         r = run_slew(sw.scen, fps=None, slew=replace_model(slew))
         want = float(r.sections["B2"].stress[..., 2].max())
-        assert abs(got - want) <= 1e-9 * want, (T, got, want)
+        assert abs(got - want) <= 5e-14 * want, (T, got, want)
     limit = float(np.sort(res.peak_stress["B2"])[1]) * 1.01  # met at 8 s, not at 4 s
     out = tmp_path / "sw"
     assert maneuver(["sweep", str(path), "-o", str(out), "--find-shortest", "--max-stress",
@@ -579,7 +580,7 @@ def test_sweep_peak_stress_and_max_stress(tmp_path, capsys):
     with open(out / "sweep.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [float(r["B2_peak_stress_Pa"]) for r in rows] == pytest.approx(
-        list(res.peak_stress["B2"]), rel=1e-9)
+        list(res.peak_stress["B2"]), rel=1e-9)  # the CSV's 10 digits round by 5e-10
     line = next(ln for ln in text.splitlines() if "meeting the limits" in ln)
     T = float(line.split("meeting the limits")[1].split()[0])
     lo = float(line.split("(")[1].split()[0])
