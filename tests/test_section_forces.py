@@ -685,3 +685,16 @@ def test_unfold_root_moment_is_the_elbow_torque(tmp_path, slew_fields, bound):
     m = r.sections["B2"].forces[:, 0, 0, 5]
     err = float(np.abs(m + r.torque[:, 0]).max() / np.abs(m).max())
     assert err <= bound, err
+
+
+def test_stresses_of_a_rigid_body_is_one_line(tmp_path, capsys):
+    """[stresses.<body>] of a rigid body (no section, no elements): one line naming the
+    field, exit 2, before any database is built."""
+    text = (DATA / "free_hub_beam.toml").read_text()
+    path = tmp_path / "free.toml"
+    path.write_text(text + '\n[stresses.hub]\nshape = "round"\ndiameter = 1.0\n')
+    out = tmp_path / "out" / "r.h5"
+    assert maneuver(["run", str(path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "stresses.hub" in err[0] and "beam or lattice" in err[0], err
+    assert not out.exists() and not (tmp_path / "free.db.h5").exists()
