@@ -464,6 +464,10 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             new = _segment(rd, j, st, f"{p}[{k}]", t0, q, w)
             segments += new
             q, t0 = new[-1].q1, new[-1].t0 + new[-1].T
+            if t0 > duration * (1 + 1e-12):  # it would be cut at the duration, unseen
+                raise rd.fail(f"{p}[{k}]", f"segments that end by [slew] duration = "
+                              f"{duration:g} s (this one ends at {t0:g} s; lengthen the "
+                              "duration or shorten the segments)", st.get("type"))
             w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
     refine = rd.boolean(t, "refine", "slew", default=False)

@@ -123,6 +123,14 @@ def test_single_rigid_body_torque_is_inertia_times_acceleration():
     (lambda d: d["slew"].update(tolerance=1.5), "slew.tolerance"),
     (lambda d: d["slew"].update(tolerance="1 %"), "slew.tolerance"),
     (lambda d: d["slew"].update(tolerance=float("nan")), "slew.tolerance"),
+    (lambda d: d["slew"].update(refine="yes"), "slew.refine"),
+    (lambda d: d["slew"].update(refine=1), "slew.refine"),
+    (lambda d: d["slew"].update(refine=True, transfer="project", interpolation="linear"),
+     "slew.refine"),
+    # A move that runs past the slew's duration was cut there without a word.
+    (lambda d: d["slew"].update(duration=1.0), "slew.joints.shoulder[0]"),
+    (lambda d: d["slew"]["joints"]["elbow"].append({"type": "hold", "duration": 10.0}),
+     "slew.joints.elbow[2]"),
 ])
 def test_bad_slew_input(edit, field):
     from modal_db.errors import ScenarioError
