@@ -453,6 +453,8 @@ def add_view_commands(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog="maneuver", description="Transient and slew simulation of flexible "
                 "structures.")
+    from modal_db import __version__
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     s = sub.add_parser("study", help="the paper's four-method transient comparison")
     s.add_argument("scenario", help="scenario TOML file with [loads] and [study]")

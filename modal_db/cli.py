@@ -396,6 +396,8 @@ def add_database_commands(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog="modal-db", description="System and component modes of articulated "
                 "flexible structures.")
+    from modal_db import __version__
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     m = sub.add_parser("modes", help="modes at one configuration")
     m.add_argument("scenario", help="scenario TOML file")
