@@ -464,10 +464,7 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
             new = _segment(rd, j, st, f"{p}[{k}]", t0, q, w)
             segments += new
             q, t0 = new[-1].q1, new[-1].t0 + new[-1].T
-            if t0 > duration * (1 + 1e-12):  # it would be cut at the duration, unseen
-                raise rd.fail(f"{p}[{k}]", f"segments that end by [slew] duration = "
-                              f"{duration:g} s (this one ends at {t0:g} s; lengthen the "
-                              "duration or shorten the segments)", st.get("type"))
+            _ends_by(rd, f"{p}[{k}]", st, t0, duration)
             w = getattr(new[-1], "end_rate", 0.0)
         scripts.append(JointScript(j.name, j.angle, tuple(segments)))
     refine = rd.boolean(t, "refine", "slew", default=False)
@@ -483,6 +480,15 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         slew = tune(slew, structure, scen.path)
     _check_limits(rd, scen, slew, rd.table(t, "limits", "slew"))
     return slew
+
+
+def _ends_by(rd: Reader, sp: str, st, t1: float, duration: float) -> None:
+    """Refuse segment ``sp`` (table ``st``) ending at t1 (s) after the slew's duration: it
+    would be cut there, unseen."""
+    if t1 > duration * (1 + 1e-12):
+        raise rd.fail(sp, f"segments that end by [slew] duration = {duration:g} s (this one "
+                      f"ends at {t1:g} s; lengthen the duration or shorten the segments)",
+                      st.get("type"))
 
 
 def _segment(rd: Reader, joint, st, sp: str, t0: float, q: float, w: float = 0.0) -> list:
