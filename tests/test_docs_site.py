@@ -25,7 +25,7 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
     site = tmp_path / "site"
     assert 'href="docs/tutorial.html"' in (site / "index.html").read_text()  # the README
     api = (site / "docs" / "api.html").read_text()
-    assert 'id="modal_db.system_modes"' in api and 'id="modal_db.load_scenario"' in api
+    assert 'id="modal_db.modes.system_modes"' in api and 'id="maneuver.run.run_slew"' in api
     assert (site / "benchmarks" / "index.html").is_file()  # benchmarks/README.md
     assert (site / "docs" / "img" / "unfold.png").is_file()
 
