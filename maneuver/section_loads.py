@@ -130,16 +130,20 @@ def _per_point(maps: np.ndarray, corners: np.ndarray, weights: np.ndarray, x: np
         return out
     t, c = np.nonzero(weights)
     pts = corners[t, c]
+    # A point twice among one instant's corners (not seen: a cell's corners are distinct)
+    # would need an unbuffered sum.
+    used = np.where(weights != 0, corners, -1 - np.arange(corners.shape[1]))
+    twice = bool(np.any(np.diff(np.sort(used, axis=1), axis=1) == 0))
     order = np.argsort(pts, kind="stable")
     t, c, pts = t[order], c[order], pts[order]
     cuts = np.flatnonzero(np.diff(pts)) + 1
     for rows, cols in zip(np.split(t, cuts), np.split(c, cuts)):
         S = maps[corners[rows[0], cols[0]]].reshape(-1, maps.shape[-1])
         y = weights[rows, cols][:, None] * (x[rows] @ S.T)
-        if len(np.unique(rows)) == len(rows):
-            out[rows] += y
-        else:  # a point twice among an instant's corners: add both
+        if twice:
             np.add.at(out, rows, y)
+        else:
+            out[rows] += y
     return out
 
 
