@@ -50,6 +50,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_peers.py --update-readme
 	$(BIN)/python benchmarks/bench_assembly.py --update-readme
 	$(BIN)/python benchmarks/bench_sweep.py --update-readme
+	$(BIN)/python benchmarks/bench_estimate.py --repeats 5 --update-readme
 	$(BIN)/python benchmarks/bench_reference.py --update-readme  # ~40 min: floating-frame is slow
 
 lint: $(STAMP)

@@ -38,6 +38,7 @@ RESULTS = {
     "bench_sweep": "results_sweep.md",
     "bench_shapers": "results_sweep.md",
     "bench_database": "database-results.md",
+    "bench_estimate": "results_estimate.md",
 }
 MAX_README_LINES = 300
 ISSUE_REF = re.compile(r"\bissues? #?[0-9]+\b", re.I)
