@@ -57,7 +57,7 @@ def measure(name: str, folder: Path) -> dict:
         out[f"bytes_{key}"] = rep.path.stat().st_size / len(db.q)
         scen = load_scenario(path)
         run_slew(scen, fps=None)  # warm
-        out[f"run_{key}"] = _best(lambda: run_slew(scen, fps=None))
+        out[f"run_{key}"] = _best(lambda scen=scen: run_slew(scen, fps=None))
     scen = load_scenario(paths["with"])
     db = open_database(paths["with"].with_name(paths["with"].stem + ".db.h5"))
     st = build_structure(scen)
