@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import DatabaseError
 from .modes import DEGENERATE_GAP
@@ -655,22 +656,28 @@ def _blend(db: Database, corners: np.ndarray, w: np.ndarray, frames=None,
     """sum_j w[:, j] data[corners[:, j]] for every mode-indexed field (omega squared first;
     point maps in body axes with ``frames``, see :func:`interpolate_many`), or for
     ``fields``; with ``orthonormal``, the maps then made those of a mass-orthonormal basis
-    (:func:`gram_correction`)."""
+    (:func:`gram_correction`).
+
+    The weights as a sparse (n, P) matrix over the P grid points, each field one product
+    with it (its stored (P, ...) array flattened): one pass over the output, where a
+    gather and a multiply-add per corner made 3 x 16 passes on a 2D cubic stencil (the 3D
+    arm's run spent 0.7 s of its 1.7 s there). Each row sums its corners in the order of
+    their grid points, whatever the other rows: a batch of slews blends each of its
+    instants to the same bits as the single run."""
+    n, C = corners.shape
+    P = int(np.prod(db.shape))
+    W = sp.csr_matrix((w.ravel(), (np.repeat(np.arange(n), C), corners.ravel())),
+                      shape=(n, P))
     out = {}
     for k in fields or tuple(MODE_AXIS) + tuple(PAIR_AXES) + DERIVED:
         if k == "residual" or k not in db.data:
             continue
         arr = db.data[k]
-        # Corner by corner, in a fixed order: one multiply-add per corner and element.
         sq = k == "omega"
         if frames is not None and k in _TURNED:  # in body axes once per grid point, not
             arr = _TURNED[k](arr, frames[0])        # once per instant and corner
-        acc = None
-        for j in range(corners.shape[1]):
-            x = arr[corners[:, j]]
-            x = x * x if sq else x
-            term = w[:, j].reshape((-1,) + (1,) * (x.ndim - 1)) * x
-            acc = term if acc is None else acc + term
+        x = arr * arr if sq else np.asarray(arr)
+        acc = np.asarray(W @ x.reshape(P, -1)).reshape((n,) + x.shape[1:])
         out[k] = np.sqrt(acc) if sq else acc
     if orthonormal:
         out = _orthonormalised(out, gram_correction(db, corners, w))
