@@ -37,7 +37,8 @@ from modal_db.errors import DatabaseError
 from modal_db.section_forces import COMPONENTS, both_ends, element_lengths
 
 RECOVERIES = ("mode-acceleration", "mode-displacement")
-#: Array entries of the interpolated maps held at once (about 32 MB of float64).
+#: Entries of a piece's work arrays (instants x E x 6 x 16 corners at most): the instants
+#: are taken in pieces of this size over E x 6 x 16 (about 32 MB of float64).
 BUDGET = 4_000_000
 
 
