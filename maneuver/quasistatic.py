@@ -543,9 +543,10 @@ def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
     every grid rate's basis motion: K += (sum_i q'_i G_i) q'_d Gamma_d, dPsi/dq_d taken in
     the tracked span (Psi Gamma_d). That product of two different rates is what a slew
     moving two joints at once needs (a joint that only turns the structure has Gamma = 0
-    but a gyroscopic G). Not held: Gamma2_de = Psi^T M d2Psi/dq_d dq_e for two different
-    grid axes (the stored overlaps give no cell diagonal), zero wherever one of the two
-    axes turns the structure rigidly."""
+    but a gyroscopic G). Two different grid rates also meet in the acceleration of the
+    field, K += sum_(d != e) q'_d q'_e Gamma2_de with Gamma2_de = Psi^T M d2Psi/dq_d dq_e
+    (:func:`modal_db.database.cross_rates`, from the Gamma_d along the other axis: the
+    stored overlaps give no cell diagonal)."""
     w = data["omega"]
     D = np.einsum("tk,kl->tkl", 2 * zeta * w, np.eye(w.shape[1]))
     K = np.einsum("tk,kl->tkl", w * w, np.eye(w.shape[1]))
@@ -562,6 +563,12 @@ def _coupling(data: dict, zeta: np.ndarray, v: np.ndarray, a: np.ndarray,
             rate, acc = v[:, col, None, None], a[:, col, None, None]
             D = D + 2 * rate * g1
             K = K + acc * g1 + rate * rate * g2 + rate * (G @ g1)
+        if "basis_cross" in data:  # two different grid rates: sum_(d != e) q'_d q'_e Gamma2_de
+            for d, col in grid_rates:
+                for e, cole in grid_rates:
+                    if d != e:
+                        K = K + (v[:, col] * v[:, cole])[:, None, None] * \
+                            data["basis_cross"][:, d, e]
     return D, K
 
 

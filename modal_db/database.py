@@ -199,6 +199,7 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
             tracked_all[e, :, :k] = tracked_all[e, :, :k] @ rotation[b]
         data["basis_rate"], data["basis_rate2"] = basis_rates(
             tracked, corner_steps(edges, spec.shape), spec.axes)
+        data["basis_cross"] = cross_rates(data["basis_rate"], spec.axes)
         return Database(
             rotation=rotation, steps=corner_steps(edges, spec.shape), path=path,
             joints=spec.joints, turns=spec.turns,
@@ -550,6 +551,35 @@ def basis_rates(overlaps: np.ndarray, steps: np.ndarray, axes) -> tuple[np.ndarr
     return g1, g2
 
 
+def cross_rates(g1: np.ndarray, axes) -> np.ndarray:
+    """The modes' mixed second derivative along two different grid axes, Gamma2_de =
+    Psi^T M d2Psi/dq_d dq_e (d != e), per grid point, (P, G, G, k, k) (zero on the diagonal
+    and along an axis of one point), from the first derivatives Gamma_d of
+    :func:`basis_rates` (P, G, k, k). The stored overlaps join neighbours along one axis
+    only (no cell diagonal), so it is taken from d Gamma_d / dq_e = dPsi/dq_e^T M dPsi/dq_d
+    + Gamma2_de with dPsi/dq_e in the tracked span (Psi Gamma_e):
+
+        Gamma2_de = d Gamma_d / dq_e - Gamma_e^T Gamma_d,
+
+    averaged with the same expression in (e, d) (the two are one quantity; their mean halves
+    the differencing error), the derivative along the grid by second-order differences on
+    the uneven axis (numpy.gradient with the axis' values). The complete model's
+    basis-motion term of two grid rates (:func:`maneuver.quasistatic._coupling`)."""
+    shape = tuple(len(a) for a in axes)
+    P, G = g1.shape[:2]
+    k = g1.shape[-1]
+    out = np.zeros((P, G, G, k, k))
+    grid = g1.reshape(shape + (G, k, k))
+    for d in range(G):
+        for e in range(G):
+            if d == e or shape[d] < 2 or shape[e] < 2:
+                continue
+            de = np.gradient(grid[..., d, :, :], axes[e], axis=e).reshape(P, k, k)
+            out[:, d, e] += 0.5 * (de - np.swapaxes(g1[:, e], 1, 2) @ g1[:, d])
+            out[:, e, d] += 0.5 * (de - np.swapaxes(g1[:, e], 1, 2) @ g1[:, d])
+    return out
+
+
 def _corner_steps(db: Database) -> np.ndarray:
     """Edge of each grid point to its upper neighbour on each axis, (P, G), -1 where there is
     none: the stored overlap C = Phi_a^T M Phi_b of that edge has a the lower point."""
@@ -645,7 +675,7 @@ def _orthonormalised(out: dict, S: np.ndarray) -> dict:
 
 
 #: Per-point data computed on opening (:func:`basis_rates`), blended like the stored maps.
-DERIVED = ("basis_rate", "basis_rate2")
+DERIVED = ("basis_rate", "basis_rate2", "basis_cross")
 
 #: The maps of the named points, blended in their bodies' axes with ``frames``.
 _TURNED = {"point_maps": body_axes_maps, "second_order": body_axes_pairs}

@@ -17,7 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from .database import DERIVED, Database, basis_rates, corner_steps
+from .database import DERIVED, Database, basis_rates, corner_steps, cross_rates
 from .grid import grid_edges
 
 
@@ -72,6 +72,7 @@ def coarsened(db: Database, keep: tuple[np.ndarray, ...]) -> Database:
     data = {name: x[sel] for name, x in db.data.items() if name not in DERIVED}
     steps = corner_steps(edges, shape)
     data["basis_rate"], data["basis_rate2"] = basis_rates(tracked, steps, axes)
+    data["basis_cross"] = cross_rates(data["basis_rate"], axes)
     return replace(db, axes=axes, q=db.q[sel], data=data, edges=edges, overlaps=tracked,
                    overlaps_all=chained,
                    edge_mac=np.einsum("eii->ei", tracked) ** 2,
