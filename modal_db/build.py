@@ -172,18 +172,25 @@ def solve_chain(job: dict) -> list[dict]:
 
 @contextmanager
 def _sigint_blocked():
-    """SIGINT blocked in this thread (held pending, delivered when the block ends), and so
-    in the processes it starts meanwhile, which inherit the mask: Ctrl-C at a terminal
-    reaches the whole process group, and a worker must not die of it with a traceback (or,
-    while Python starts, a fatal error); the caller stops the workers itself."""
+    """Processes started within ignore SIGINT for their whole life; this one gets a SIGINT
+    that arrives meanwhile when the block ends.
+
+    Ctrl-C at a terminal reaches the whole process group, and a worker must not die of it
+    with a traceback (or, while Python starts, a fatal error): the caller stops the
+    workers itself. An ignored signal stays ignored across ``exec`` (the spawned worker's
+    Python then installs no handler), whereas the signal mask does not reach the worker's
+    Python (measured: a mask blocked here shows unblocked in the worker). SIGINT is blocked
+    here meanwhile, so a Ctrl-C in the window waits, pending, instead of being lost."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 #: Seconds a worker is given to end once terminated (SIGTERM), then again once killed.
@@ -241,6 +248,14 @@ class _Pool:
                 if p.is_alive():
                     p.kill()
                     p.join(JOIN_S)
+            # A worker ended while sending a chain's result (larger than a pipe) leaves the
+            # executor's thread waiting for the rest of the message; this process holds the
+            # pipe's writing end too, so no end of file would come, and the exit, which joins
+            # that thread, would hang (seen under load). Closing it gives the thread its
+            # end of file.
+            writer = getattr(getattr(self.ex, "_result_queue", None), "_writer", None)
+            if writer is not None:
+                writer.close()
         self.ex.shutdown(wait=not now, cancel_futures=True)
 
 

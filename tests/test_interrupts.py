@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import random
+import select
 import signal
 import subprocess
 from pathlib import Path
@@ -65,6 +66,21 @@ def _left_in_group(pgid: int) -> list[int]:
     return out
 
 
+def _wait_end(pid: int, bound: float) -> None:
+    """Until process pid ends (its pidfd turns readable: an event, not a poll), at most
+    ``bound`` seconds."""
+    try:
+        fd = os.pidfd_open(pid)
+    except ProcessLookupError:
+        return
+    try:
+        poller = select.poll()
+        poller.register(fd, select.POLLIN)
+        poller.poll(bound * 1000)
+    finally:
+        os.close(fd)
+
+
 def test_ctrl_c_at_20_chosen_moments_is_one_line_exit_130_and_resumes_bitwise(tmp_path):
     path = _scenario(tmp_path)
     ref = tmp_path / "ref.h5"
@@ -104,6 +120,8 @@ def test_an_interrupted_build_leaves_no_worker_running(tmp_path):
         if p.poll() is None:  # a hang: fail below, leave nothing running
             os.killpg(p.pid, signal.SIGKILL)
     assert p.returncode == 130 and err == "modal-db: interrupted\n", err
+    for pid in _left_in_group(p.pid):  # e.g. multiprocessing's resource tracker, finishing
+        _wait_end(pid, 20.0)
     assert _left_in_group(p.pid) == []  # the workers were stopped and joined
 
 
