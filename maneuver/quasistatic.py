@@ -351,11 +351,14 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
         K_end = _coupling(here, zeta_v, vx, ax_left, load_left, grid_rates)[1]
         D_mid = 0.5 * (D[:-1] + D[1:])
         K_mid = 0.5 * (K[:-1] + K_end[1:])
-        coupled = _coupled_steps(D_mid, K_mid, p_start, p_end, np.diff(t))
+        # The transfer interpolates (no projection changes the state at a switch), so
+        # every state follows from the first: marched once, then handed to _march.
+        x = _coupled_states(D_mid, K_mid, p_start, p_end, np.diff(t),
+                            np.concatenate([eta[0], deta[0]]))
 
     def step(i: int) -> tuple[np.ndarray, np.ndarray]:
         if complete:
-            return coupled(i, eta[i], deta[i])
+            return x[i + 1, :k], x[i + 1, k:]
         return _advance(c, i, eta[i], deta[i], f[i], fp[i])
 
     switches = _march(db, t, step, eta, deta, omega, refs, table, project, on_step, mon)
@@ -410,27 +413,25 @@ def _march(db: Database, t: np.ndarray, step, eta: np.ndarray, deta: np.ndarray,
     return switches
 
 
-def _coupled_steps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
-                   h: np.ndarray):
-    """``step(i, eta, deta) -> (eta, deta)`` at t_{i+1}: the exact coupled update of
-    :func:`maneuver.integrators.coupled_maps` with step i's midpoint coefficients D, K
-    (n - 1, k, k) and forcing p0 -> p1 (n - 1, k) over h (n - 1,). The maps are computed a
-    block of steps at a time, each block in one batched call, so that memory stays bounded
-    (~4M entries of 2k + 2 square matrices a block) on long slews with many modes."""
+def _coupled_states(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
+                    h: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """The states [eta; eta'] (n, 2k) from x0 (2k,) by the exact coupled update of
+    :func:`maneuver.integrators.coupled_maps`, x_{i+1} = Phi_i x_i + g_i, with step i's
+    midpoint coefficients D, K (n - 1, k, k) and forcing p0 -> p1 (n - 1, k) over h
+    (n - 1,). The maps are computed a block of steps at a time, each block in one batched
+    call, so that memory stays bounded (~4M entries of 2k + 2 square matrices a block) on
+    long slews with many modes; the recurrence is one product a step and nothing else
+    (a step through _march's closure cost ~4x more, measured)."""
     k = p0.shape[1]
     size = max(1, 2**22 // (2 * k + 2) ** 2)
-    block: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-    def step(i: int, eta: np.ndarray, deta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        b, j = divmod(i, size)
-        if b not in block:
-            block.clear()
-            s = slice(b * size, (b + 1) * size)
-            block[b] = coupled_maps(D[s], K[s], p0[s], p1[s], h[s])
-        Phi, g = block[b]
-        x = Phi[j] @ np.concatenate([eta, deta]) + g[j]
-        return x[:k], x[k:]
-    return step
+    x = np.empty((len(h) + 1, 2 * k))
+    x[0] = x0
+    for b in range(0, len(h), size):
+        s = slice(b, b + size)
+        Phi, g = coupled_maps(D[s], K[s], p0[s], p1[s], h[s])
+        for j in range(len(g)):
+            x[b + j + 1] = Phi[j] @ x[b + j] + g[j]
+    return x
 
 
 def _rates(db: Database, v, a, a_left, base_rate, base_acc) -> tuple:
