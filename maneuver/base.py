@@ -47,6 +47,21 @@ def free_base_motion(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.n
     return BaseMotion(qb, vb, ab)
 
 
+def attitude_change(t: np.ndarray, pose: np.ndarray) -> tuple[float, np.ndarray, float, float]:
+    """How far a free base turned from its first pose: (the angle at the end, rad; its unit
+    axis (3,) in the first pose's frame, zero if it did not turn; the largest angle along
+    the run, rad; its time, s), from the poses (nt, 7) (xyz, quaternion xyzw) at t (nt,)
+    (``/monitor/base_pose``)."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_quat(pose[:, 3:7])  # scalar last, as stored
+    turn = (R[0].inv() * R).as_rotvec()
+    angle = np.linalg.norm(turn, axis=1)
+    i = int(np.argmax(angle))
+    axis = turn[-1] / angle[-1] if angle[-1] > 0 else np.zeros(3)
+    return float(angle[-1]), axis, float(angle[i]), float(t[i])
+
+
 def base_rates(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """The base's twist and spatial acceleration (n, 6) each, its own frame, at n joint

@@ -166,6 +166,7 @@ def run_command(args) -> int:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")
     for line in summary_lines(r.t, r.sections):
         print(line)
+    _print_base(r)
     _print_estimate(r)
     for w in filter(None, r.attrs["warnings"].split("\n")):
         print(f"  warning: {w}")
@@ -210,6 +211,18 @@ def _write_outputs(args, out: Path, r, title: str) -> dict:
             from .viewer.scene import write_html
             written["html"] = write_html(Path(args.html), r.frames, outputs=outs)
     return written
+
+
+def _print_base(r) -> None:
+    """A free base's turn from its first pose (axis-angle, degrees), if it has one."""
+    if "base_pose" in r.monitor:
+        import numpy as np
+
+        from .base import attitude_change
+        end, axis, peak, when = attitude_change(r.t, r.monitor["base_pose"])
+        print(f"  base: turned {np.degrees(end):.4g} deg about "
+              f"[{', '.join(f'{x:.3g}' for x in axis)}] (its first axes) by the end, "
+              f"{np.degrees(peak):.4g} deg at most (t = {when:.4g} s)")
 
 
 def _print_estimate(r) -> None:
