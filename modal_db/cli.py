@@ -225,6 +225,9 @@ def _cmd_info(args) -> int:
     for e in info["events"]:
         print(f"{e['kind']}: modes {', '.join(map(str, e['modes']))} between "
               f"{e['between_deg'][0]} and {e['between_deg'][1]} deg")
+    from .tracking import EVENT_MEANING
+    for kind in sorted({e["kind"] for e in info["events"]}):
+        print(f"  ({kind}: {EVENT_MEANING[kind]})")
     if not info["events"]:
         print("no crossings or veerings")
     return 0

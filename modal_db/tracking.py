@@ -44,6 +44,23 @@ MIX_MAC = 0.1
 VEERING_GAP = 0.25
 
 
+#: What each kind of event means for a user of the database (``modal-db info`` prints the
+#: line of each kind it lists; docs/modal-database.md holds the same).
+EVENT_MEANING = {
+    "crossing": "two modes pass each other in frequency with their shapes intact; tracking "
+                "follows each shape, so the interpolation is smooth",
+    "veering": "two modes exchange shapes while their frequencies repel; they are tracked as "
+               "one subspace along the frequency branches",
+    "weak": "a mode's best match across the edge is below min_mac: it entered or left the "
+            "computed band, or the grid step is too coarse for how fast it changes there "
+            "(add guard modes or refine the grid; the interpolation there is not to be "
+            "trusted)",
+    "inconsistent": "on a 2-D grid, an edge off the tracking tree disagrees with the tree's "
+                    "identities (a loop around a veering): the modes' identity there is "
+                    "ambiguous",
+}
+
+
 @dataclass(frozen=True)
 class Event:
     """A tracking event on edge ``edge`` involving identities ``modes``.
