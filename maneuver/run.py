@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from modal_db.errors import DatabaseError, ScenarioError, asking
+from modal_db.errors import DatabaseError, DatabaseIncomplete, ScenarioError, asking
 from modal_db.fields import MAX_TIME_SAMPLES, Reader
 from modal_db.kinematics import frame_placements, frame_positions
 from modal_db.loads import parse_loads
@@ -227,13 +227,13 @@ def _resolve_database(scen: Scenario, db_path: str | None, log, st_hash: str | N
     if path.exists():
         try:
             return open_database(path, scen, st_hash), f"reused cached database {path}"
-        except DatabaseError as exc:
-            if "points done" not in str(exc):
-                raise DatabaseError(path, "a cached database of this structure (delete it, or "
-                                    "pass --db)", str(exc).split(": ", 1)[-1]) from None
+        except DatabaseIncomplete:
             log(f"completing the cached database {path} ...")
             build_database(scen.path, path, progress=True)
             return open_database(path, scen), f"completed cached database {path}"
+        except DatabaseError as exc:
+            raise DatabaseError(path, "a cached database of this structure (delete it, or "
+                                "pass --db)", str(exc).split(": ", 1)[-1]) from None
     log(f"building the modal database {path} ...")
     build_database(scen.path, path, progress=True)
     return open_database(path, scen), f"built database {path}"

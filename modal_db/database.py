@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import DatabaseError
+from .errors import DatabaseError, DatabaseIncomplete
 from .modes import DEGENERATE_GAP
 from .store import (  # MODE_AXIS: the mode axis of each per-point dataset
     MODE_AXIS,
@@ -162,8 +162,7 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
         n_done = int(f["points/complete"][()].sum())
         P = f["points/complete"].shape[0]
         if n_done < P or not int(f.attrs["tracking_complete"]):
-            raise DatabaseError(path, "a complete database",
-                                f"{n_done} of {P} points done (resume it with modal-db build)")
+            raise DatabaseIncomplete(path, n_done, P)
         k = spec.count if guard else spec.modes
         order = f["tracking/order"][()][:, :k]
         sign = f["tracking/sign"][()][:, :k].astype(float)

@@ -146,6 +146,16 @@ class DatabaseError(ModalDbError):
         super().__init__(text)
 
 
+class DatabaseIncomplete(DatabaseError):
+    """A database file of this structure whose build has not finished (points or tracking
+    missing): ``modal-db build`` resumes it. ``done`` and ``total`` count its points."""
+
+    def __init__(self, source: str | Path, done: int, total: int):
+        self.done, self.total = done, total
+        super().__init__(source, "a complete database",
+                         f"{done} of {total} points done (resume it with modal-db build)")
+
+
 class StorageError(ModalDbError, OSError):
     """Writing a file failed: the disk is full, the device failed, the folder vanished.
 
