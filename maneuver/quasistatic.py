@@ -265,7 +265,8 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
                            orthonormal: bool = False, complete: bool = False,
                            base_rate: np.ndarray | None = None,
                            second_order: bool = True,
-                           tolerance: float = TOLERANCE, cubic: bool = False) -> ModalRun:
+                           tolerance: float = TOLERANCE, cubic: bool = False,
+                           monitor: bool = True) -> ModalRun:
     """Integrate the tracked modal equations along a slew sampled on t.
 
     Parameters
@@ -304,6 +305,9 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     second_order : the points' displacement with the second-order kinematics of the beams
         (``[slew] kinematics``, :func:`point_displacement`)
     tolerance : the error estimate's warning level, a fraction of the peak
+    monitor : False: the outputs alone (displacements, torques, modal states), without the
+        validity monitor's indicators, the error estimate or warnings: a run whose outputs
+        only are compared (the grid part of the estimate, :mod:`maneuver.grid_error`)
     cubic : the data interpolated by the cubic Hermite stencil of the grid
         (:func:`modal_db.database.stencil_many`, ``[slew] interpolation = "cubic"``) instead
         of multilinearly in the cell; with ``transfer = "interpolate"`` only
@@ -373,11 +377,13 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     for name, j in zip(points, pidx):
         u1, u2 = parts[j]
         elastic[name][:] = u1 + u2 if second_order else u1
+    torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
+    if not monitor:
+        return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches, [])
     if nt > 1:
         missed = None if complete else _omitted_response(here, c, zeta_v, vx, ax, load_values,
                                                          eta, deta, grid_rates)
         mon.update(error_estimate(here, parts, missed, second_order))
-    torque[:] = np.einsum("tkj,tk->tj", here["rigid_influence"], eta_dd)
     _indicators(mon, db, q, v, omega, table, refs)
     return ModalRun(t, eta, deta, eta_dd, omega, elastic, torque, mon, switches,
                     estimate_warnings(mon, t, tolerance))

@@ -554,7 +554,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     along = frame_placements(p.st.tree, q, fids)[1]
     a_left = p.slew.left_accelerations(t, p.a)
 
-    def integrate(on, on_step=None):
+    def integrate(on, on_step=None, monitor=False):
         return integrate_system_modes(on, t, q, p.v, p.a, values, p.slew.damping_ratio,
                                       points, transfer=p.slew.transfer, on_step=on_step,
                                       base_acc=p.base_acc, base_rate=p.base_rate,
@@ -563,12 +563,13 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                       a_left=a_left, load_left=left, orthonormal=ortho,
                                       complete=p.slew.model == "complete",
                                       second_order=p.slew.kinematics == "second-order",
-                                      tolerance=p.slew.tolerance, cubic=cubic)
+                                      tolerance=p.slew.tolerance, cubic=cubic,
+                                      monitor=monitor)
     def beyond(wide):
         return guard_response(wide, db.modes, t, q, p.v, p.a, values, p.slew.damping_ratio,
                               points, (frame_placements(p.st.tree, wide.q, fids)[1], along),
                               cubic, p.base_acc, p.base_rate)
-    run = integrate(db, stream)
+    run = integrate(db, stream, monitor=True)
     run = _with_estimate_parts(run, db, q, integrate, beyond, p)
     frames = None
     if len(p.keep):
