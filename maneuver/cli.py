@@ -142,11 +142,6 @@ def run_command(args) -> int:
         r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
                      live=live, engine_options=engine_options(scen, args),
                      tolerance=args.tolerance)
-    except BaseException:
-        if live is not None:
-            live.close()
-        raise
-    try:
         written = _write_outputs(args, out, r, scen.name)
     except BaseException:
         if live is not None:

@@ -326,15 +326,14 @@ def test_an_export_on_a_full_disk_keeps_the_previous_file(fmt, reference, tmp_pa
 
 
 def _sweep_table(rows: int):
-    """A sweep's table (the fields maneuver.results.write_sweep reads), made up: the test is
-    about the files, not the numbers."""
-    from types import SimpleNamespace
+    """A sweep's table, made up: the test is about the files, not the numbers."""
+    from maneuver.sweep import SweepResult
 
     d = np.linspace(2.0, 20.0, rows)
-    return SimpleNamespace(duration=d, points=("tip",), joints=("elbow",), source="s.toml",
-                           profile=["cosine"] * rows, peak=1e-3 / d[:, None],
-                           residual=1e-4 / d[:, None], settling=d[:, None] * 0.5,
-                           torque=5.0 / d[:, None], rate_ratio=0.2 / d)
+    return SweepResult(profile=("cosine",) * rows, duration=d, peak=1e-3 / d[:, None],
+                       residual=1e-4 / d[:, None], settling=d[:, None] * 0.5,
+                       torque=5.0 / d[:, None], rate_ratio=0.2 / d, points=("tip",),
+                       joints=("elbow",), source="s.toml")
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])
