@@ -120,7 +120,14 @@ def _read_sections(f: h5py.File) -> dict:
 
 
 def read_results(path: Path) -> SlewResults:
-    """Read a results file; a file that is not one raises :class:`ModalDbError` naming it."""
+    """Read a results file.
+
+    Parameters
+    ----------
+    path
+        A file written by :func:`write_results` (``maneuver run -o``); one that is not
+        raises :class:`~modal_db.errors.ModalDbError` naming it.
+    """
     from modal_db.errors import ModalDbError
 
     path = Path(path)
@@ -161,8 +168,19 @@ def _check_shapes(path: Path, r: SlewResults) -> None:
 
 def compare_results(r: SlewResults, ref: SlewResults) -> dict:
     """Each shared point's max |diff| / peak of the elastic displacement and each joint's of
-    the torque, r against ref (:func:`elastic_difference`), with the peaks of ref:
-    ``{"points": {name: (difference, peak m)}, "torques": {joint: (difference, peak N m)}}``.
+    the torque, r against ref (:func:`elastic_difference`), with the peaks of ref.
+
+    Parameters
+    ----------
+    r
+        The run compared.
+    ref
+        The reference it is compared with (its samples are interpolated at r's).
+
+    Returns
+    -------
+    dict
+        ``{"points": {name: (difference, peak m)}, "torques": {joint: (difference, peak N m)}}``
     """
     points = {p: (elastic_difference(r, ref, p),
                   float(np.linalg.norm(ref.elastic[p], axis=1).max()))

@@ -368,16 +368,45 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
              log=None, fps: float | None = 30.0, scale: float | None = None,
              live=None, engine_options: dict | None = None,
              slew: Slew | None = None, tolerance: float | None = None) -> SlewResults:
-    """Simulate the scenario's slew; see the module docstring. With ``fps``, the results carry
-    the viewer's frames of the deforming structure at that rate (system modes need the
-    database's node shapes, ``[database] node_shapes = true``; without them, no frames).
-    ``live``: a :class:`~maneuver.viewer.live.LiveViewer` to stream those frames to while
-    integrating. ``engine_options``: ``split`` and ``step`` overrides of the Exudyn model
-    (:func:`maneuver.exudyn_engine.choose_settings`). ``log``: where the progress lines go
-    (the command layer passes a printer); None: nowhere. ``slew``: run this slew instead of
-    the scenario's ``[slew]`` (a sweep checking one of its family). ``tolerance``: the
-    ``[slew] tolerance`` with ``refine = true`` (the database refined along the slew until
-    the grid part of the estimate meets it), overriding the file's."""
+    """Simulate the scenario's slew (module docstring: the choices of time grid and cache).
+
+    Parameters
+    ----------
+    scen
+        The scenario, with its ``[slew]`` (:func:`modal_db.scenario.load_scenario`).
+    method
+        ``"system-modes"`` (on the modal database), ``"direct"`` or ``"floating-frame"``
+        (full-order references), ``"exudyn"`` (the independent engine).
+    db_path
+        The database for system modes; None: the cache ``<scenario>.db.h5`` beside the
+        scenario, reused, completed or built.
+    log
+        Called with each progress line (the command layer passes a printer); None: nowhere.
+    fps
+        With a rate (frames/s), the results carry the viewer's frames of the deforming
+        structure (system modes need the database's node shapes, ``[database] node_shapes
+        = true``); None or 0: no frames.
+    scale
+        The frames' deformation scale; None: chosen and stated.
+    live
+        A :class:`~maneuver.viewer.live.LiveViewer` to stream the frames to while
+        integrating, or None.
+    engine_options
+        ``split`` and ``step`` overrides of the Exudyn model
+        (:func:`maneuver.exudyn_engine.choose_settings`).
+    slew
+        This slew instead of the scenario's ``[slew]`` (a sweep checking one of its family).
+    tolerance
+        The ``[slew] tolerance`` with ``refine = true`` (the database refined along the slew
+        until the grid part of the estimate meets it), overriding the file's; a fraction of
+        the peak in (0, 1).
+
+    Returns
+    -------
+    SlewResults
+        Times, joint motion, elastic and total point positions, torques, the monitor and
+        the error estimate (docs/results-format.md).
+    """
     if log is None:
         def log(msg: str) -> None:
             pass
@@ -598,6 +627,7 @@ def _refined(plan: _Plan, m: _Motion, log, fps, scale, live, engine_options
     picks, by the database builder's own refinement (resumable, bitwise). A database that
     already meets it is not touched. The run's attrs say what was added."""
     from modal_db.build import build_database
+    from modal_db.lock import database_lock
 
     from . import grid_error as ge
 
@@ -615,8 +645,9 @@ def _refined(plan: _Plan, m: _Motion, log, fps, scale, live, engine_options
             break
         log(f"refining {plan.db.path} along the slew: grid estimate "
             f"{100 * est.max():.3g} % > {100 * plan.slew.tolerance:g} %")
-        report = build_database(plan.scen.path, plan.db.path, progress=False,
-                                bisect=tuple(ivs))
+        with database_lock(plan.db.path, log):  # one build of a file at a time
+            report = build_database(plan.scen.path, plan.db.path, progress=False,
+                                    bisect=tuple(ivs))
         if not report.rounds:
             break  # every picked interval is at the refinement floor
         for iv in report.rounds[-1].intervals:

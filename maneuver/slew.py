@@ -400,8 +400,15 @@ def default_model(scen: Scenario, transfer: str = "interpolate") -> str:
 
 def parse_slew(scen: Scenario, structure=None) -> Slew:
     """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables.
-    Shaped moves are tuned to the structure's modes (:func:`maneuver.shaping.tune`; the
-    structure is built here if not given)."""
+
+    Parameters
+    ----------
+    scen
+        The scenario with its ``[slew]`` section.
+    structure
+        Its structure, if built already: shaped moves are tuned to its modes
+        (:func:`maneuver.shaping.tune`); built here if needed and not given.
+    """
     from .shaping import PendingShaper, tune
 
     rd = Reader(scen.path)

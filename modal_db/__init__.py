@@ -7,6 +7,8 @@ The public API, in the order a computation uses it::
     asm = assemble(st, q)                 # sparse K(q), M(q), base frame, q in rad
     ms = system_modes(asm, count)         # elastic modes, rigid-body modes kept apart
     cm = component_modes(st, asm, body, interface, count)
+    build_database(path, "x.db.h5")       # the modes on the [database] grid, to a file
+    db = open_database("x.db.h5", scen)   # a Database: interpolate, export, run slews on it
 """
 
 import importlib
@@ -21,7 +23,8 @@ __version__ = "0.2.0"
 _LAZY = {"Assembly": "assembly", "assemble": "assembly", "ComponentModes": "components",
          "component_modes": "components", "ModalSet": "modes", "system_modes": "modes",
          "Scenario": "scenario", "load_scenario": "scenario", "Structure": "structure",
-         "build_structure": "structure"}
+         "build_structure": "structure", "parse_scenario": "scenario",
+         "build_database": "build", "open_database": "database", "Database": "database"}
 
 
 def __getattr__(name: str):
@@ -32,7 +35,8 @@ def __getattr__(name: str):
     return value
 
 __all__ = [
-    "Assembly", "ComponentModes", "ModalDbError", "ModalSet", "ModelError", "Scenario",
-    "ScenarioError", "SolverError", "Structure", "assemble", "build_structure",
-    "component_modes", "load_scenario", "system_modes", "__version__",
+    "Assembly", "ComponentModes", "Database", "ModalDbError", "ModalSet", "ModelError",
+    "Scenario", "ScenarioError", "SolverError", "Structure", "assemble", "build_database",
+    "build_structure", "component_modes", "load_scenario", "open_database", "parse_scenario",
+    "system_modes", "__version__",
 ]

@@ -457,7 +457,10 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
             totals = [totals[0] + counts[0], totals[1], totals[2] + counts[2],
                       totals[3] + counts[3], counts[4]]
         if bisect and totals[4]:
-            new, split, _ = refine_axes(level, list(bisect))
+            # Only intervals that are still cells of this level (another run may have
+            # bisected them since they were chosen).
+            new, split, _ = refine_axes(level, [iv for iv in bisect
+                                                if _is_cell(level.axes[iv.axis], iv)])
             if split:
                 with open_file(out) as f:
                     rnd = RefineRound(len(_rounds(f)) + 1, tuple(split))
@@ -478,6 +481,12 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
     return BuildReport(out, computed, already, warm_ok, warm_tried,
                        time.perf_counter() - t_start, complete, tuple(rounds),
                        tuple(unresolved))
+
+
+def _is_cell(axis: np.ndarray, iv: Interval) -> bool:
+    """Whether the interval's ends are neighbouring values of the axis (rad)."""
+    i = np.flatnonzero(np.isclose(axis, iv.lo, rtol=0.0, atol=1e-12))
+    return len(i) == 1 and i[0] + 1 < len(axis) and abs(axis[i[0] + 1] - iv.hi) <= 1e-12
 
 
 def _discard_if_empty(path: Path) -> None:

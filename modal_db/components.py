@@ -218,6 +218,12 @@ def component_modes(structure: Structure, asm: Assembly, body: str, interface: s
 
     Parameters
     ----------
+    structure
+        The structure (:func:`modal_db.structure.build_structure`).
+    asm
+        Its assembly at the configuration (:func:`modal_db.assembly.assemble`).
+    body
+        The body's name in the scenario.
     interface
         One of ``clamped``, ``clamped-outboard-inertia``, ``clamped-outboard-rigid``, ``free``,
         ``craig-bampton``.

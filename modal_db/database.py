@@ -140,6 +140,8 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
 
     Parameters
     ----------
+    path
+        The database file (:func:`modal_db.build.build_database`).
     scenario
         A scenario (path or :class:`~modal_db.scenario.Scenario`): the file must have been
         built for its structure and loads, else :class:`DatabaseError`.

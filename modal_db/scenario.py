@@ -52,6 +52,11 @@ _LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "d
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file.
 
+    Parameters
+    ----------
+    path
+        The scenario's TOML file; files it names (decks, matrices, URDFs) are found beside it.
+
     Raises
     ------
     ScenarioError
@@ -77,7 +82,16 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def parse_scenario(data: Mapping, path: Path) -> Scenario:
-    """Validate the tables of a scenario already read from ``path`` (see :func:`load_scenario`)."""
+    """Validate the tables of a scenario already read, or built in code for a parameter study.
+
+    Parameters
+    ----------
+    data
+        The scenario's tables, as ``tomllib`` reads a file (dicts, lists, numbers, strings).
+    path
+        The file it stands for: named in every error, and the folder that the files it names
+        are found in (it need not exist when it names none).
+    """
     rd = Reader(path)
     rd.known(data, "", _OWN_SECTIONS + _LATER_SECTIONS)
     meta = rd.table(data, "scenario", "")

@@ -90,7 +90,19 @@ class Structure:
 
 
 def build_structure(scen: Scenario) -> Structure:
-    """Mesh every body, attach point masses, and build the kinematic tree."""
+    """Mesh every body, attach point masses, and build the kinematic tree.
+
+    Parameters
+    ----------
+    scen
+        A validated scenario (:func:`modal_db.scenario.load_scenario`).
+
+    Returns
+    -------
+    Structure
+        Built once per scenario; :func:`modal_db.assembly.assemble` fills its matrices at
+        any configuration.
+    """
     stations: dict[str, list[float]] = {b.name: [] for b in scen.bodies}
 
     def station(body: str, at) -> None:

@@ -222,3 +222,19 @@ def test_modes_part_within_a_factor_two_of_the_truncation_error(tmp_path, tag):
     print(f"{tag}: truncation error {err:.4%}, estimate {est:.4%} ({est / err:.2f})")
     assert err >= 0.002  # a case where truncation matters
     assert 0.5 <= est / err <= 2.0, (est, err)
+
+
+def test_a_bisection_chosen_before_another_run_refined_is_not_applied_twice(tmp_path):
+    # Two runs that chose the same intervals: the second, finding them bisected already,
+    # adds nothing (the grid keeps distinct values) and leaves the file as it was.
+    from modal_db.refine import Interval
+    p = Path(shutil.copy(SCENARIOS / "l_beam_unfold.toml", tmp_path / "u.toml"))
+    db = tmp_path / "u.db.h5"
+    build_database(p, db, workers=1, progress=False)
+    axis = open_database(db).axes[0]
+    ivs = (Interval("elbow", 0, float(axis[2]), float(axis[3]), 1.0, 0.0, ()),)
+    first = build_database(p, db, workers=1, progress=False, bisect=ivs)
+    assert len(first.rounds) == 1 and len(open_database(db).axes[0]) == len(axis) + 1
+    data = db.read_bytes()
+    second = build_database(p, db, workers=1, progress=False, bisect=ivs)
+    assert second.rounds == () and db.read_bytes() == data
