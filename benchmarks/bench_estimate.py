@@ -33,10 +33,11 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from readme_block import write_block  # noqa: E402
+
 import maneuver.run as run_module  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
 from modal_db.scenario import load_scenario  # noqa: E402
-from readme_block import write_block  # noqa: E402
 
 SLEWS = ("l_beam_unfold.toml", "two_link_arm.toml", "arm_3d_slew.toml")
 QUIET = dict(log=None, fps=0)

@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT, SCENARIOS
 
 from modal_db.build import build_database
 from modal_db.database import (
@@ -18,8 +19,6 @@ from modal_db.database import (
     open_database,
 )
 from modal_db.scenario import load_scenario
-
-from conftest import ROOT, SCENARIOS
 
 
 @pytest.fixture(scope="module")

@@ -9,14 +9,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import SCENARIOS
 
 from maneuver.quasistatic import excitation_shares
 from maneuver.run import EXCITED_STEPS, UNRESOLVED, run_slew, top_frequency
 from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.scenario import load_scenario
-
-from conftest import SCENARIOS
 
 
 def _db(f_hz: np.ndarray) -> SimpleNamespace:
