@@ -157,6 +157,7 @@ def excited_shares(scen: Scenario, slew: Slew, loads, load_breaks: list[float], 
         return None
     t = time_grid(slew, load_breaks, grid_step, None)
     q, v, a = slew(t)
+    check_within_grid(scen, db, t, q)  # before interpolating there: the slew's own message
     values = np.zeros((len(t), len(db.load_names)))
     for spec, prof in loads:
         values[:, db.load_names.index(spec.name)] = prof.value(t)

@@ -183,3 +183,14 @@ class Reader:
         if positive and any(v <= 0 for v in value):
             raise self.fail(field, what, value)
         return tuple(float(v) for v in value)
+
+
+def check_name(rd: Reader, path: str, name: str) -> None:
+    """A body, joint, point, mass or load name: it names HDF5 groups and files (a point's
+    CSV), so it is non-empty, has no path separator, no control character (NUL included)
+    and is not ``.`` or ``..``. The error names the table ``path`` and shows the name by its
+    repr, so that nothing unprintable reaches the terminal."""
+    if (not name or name in (".", "..") or "/" in name or "\\" in name
+            or any(ord(c) < 32 or ord(c) == 127 for c in name)):
+        raise rd.fail(path, "names that are not empty, '.' or '..', with no '/' or '\\' "
+                      "and no control characters (they name files and HDF5 groups)", name)

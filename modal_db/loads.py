@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .assembly import Assembly
-from .fields import Reader
+from .fields import Reader, check_name
 from .frames import skew
 from .structure import Structure
 
@@ -54,6 +54,7 @@ def parse_loads(scenario) -> tuple[LoadSpec, ...]:
     points = {p.name for p in scenario.points}
     out = []
     for name, t in tables.items():
+        check_name(rd, "loads", name)
         p = f"loads.{name}"
         if not isinstance(t, Mapping):
             raise rd.fail(p, "a table", t)

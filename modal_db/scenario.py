@@ -20,7 +20,7 @@ import numpy as np
 
 from .beams import BENDING_THEORIES, Section
 from .errors import ScenarioError
-from .fields import MAX_ELEMENTS, MAX_MODES, Reader
+from .fields import MAX_ELEMENTS, MAX_MODES, Reader, check_name
 from .frames import BASE, joint_world_frames
 from .specs import (
     BeamSpec,
@@ -185,8 +185,16 @@ def scenario_notes(scen: Scenario) -> tuple[str, ...]:
     return tuple(out)
 
 
+#: Names the program gives its own files beside the points' CSV files (maneuver --csv).
+RESERVED_POINT_NAMES = ("monitor",)
+
+
 def _named_tables(rd: Reader, tbl: Mapping, path: str):
     for name, sub in tbl.items():
+        check_name(rd, path, name)
+        if path == "points" and name in RESERVED_POINT_NAMES:
+            raise rd.fail(path, "a point name other than 'monitor' (the monitor's CSV file "
+                          "has that name)", name)
         if not isinstance(sub, Mapping):
             raise rd.fail(f"{path}.{name}", "a table", sub)
         if name == BASE:
