@@ -98,15 +98,17 @@ def _cmd_compare(args) -> int:
     from .results import compare_results, read_results
 
     ref, other = read_results(args.reference), read_results(args.results)
-    c = compare_results(other, ref)
+    c = compare_results(other, ref, (str(args.results), str(args.reference)))
     print(f"{args.results} ({other.attrs.get('method', '?')}) against {args.reference} "
           f"({ref.attrs.get('method', '?')}): max |diff| / peak of the reference")
+    t0, t1 = c["span"]
+    print(f"  compared: t = {t0:.6g} to {t1:.6g} s ({len(other.t)} samples, the reference "
+          f"interpolated there); points: {', '.join(c['points']) or 'none'}; joints: "
+          f"{', '.join(c['torques']) or 'none'}")
     for name, (d, peak) in c["points"].items():
         print(f"  {name}: elastic displacement {100 * d:.3f} % (peak {peak:.4g} m)")
     for name, (d, peak) in c["torques"].items():
         print(f"  {name}: joint torque {100 * d:.3f} % (peak {peak:.4g} N m)")
-    if not c["points"] and not c["torques"]:
-        print("  nothing in common to compare")
     return 0
 
 

@@ -166,7 +166,8 @@ def _check_shapes(path: Path, r: SlewResults) -> None:
             raise bad(name, "numbers", str(x.dtype))
 
 
-def compare_results(r: SlewResults, ref: SlewResults) -> dict:
+def compare_results(r: SlewResults, ref: SlewResults,
+                    names: tuple[str, str] = ("the results", "the reference")) -> dict:
     """Each shared point's max |diff| / peak of the elastic displacement and each joint's of
     the torque, r against ref (:func:`elastic_difference`), with the peaks of ref.
 
@@ -175,20 +176,53 @@ def compare_results(r: SlewResults, ref: SlewResults) -> dict:
     r
         The run compared.
     ref
-        The reference it is compared with (its samples are interpolated at r's).
+        The reference it is compared with (its samples are interpolated at r's, so its time
+        span must cover r's).
+    names
+        What r and ref are called in an error's message (their files, on the command line).
 
     Returns
     -------
     dict
-        ``{"points": {name: (difference, peak m)}, "torques": {joint: (difference, peak N m)}}``
+        ``{"points": {name: (difference, peak m)}, "torques": {joint: (difference, peak N m)},
+        "span": (first, last time compared, s)}``
+
+    Raises
+    ------
+    ModalDbError
+        If ref's time span does not cover r's samples (the interpolation would hold ref's
+        end values there, and the difference would mean nothing), or if the two share no
+        output point and no joint.
     """
+    from modal_db.errors import ModalDbError
+
+    (t0, t1), (f0, f1) = (float(r.t[0]), float(r.t[-1])), (float(ref.t[0]), float(ref.t[-1]))
+    # Endpoints of equal spans may differ by the rounding of the time grids (~1e-15 of the
+    # span); 1e-9 of it is far above that and far below a sample of any run.
+    slack = 1e-9 * max(f1 - f0, t1 - t0, 1.0)
+    if t0 < f0 - slack or t1 > f1 + slack:
+        raise ModalDbError(
+            f"{names[0]} against {names[1]}: expected the reference's time span to cover the "
+            f"samples compared, got t = {t0:.6g} to {t1:.6g} s against t = {f0:.6g} to "
+            f"{f1:.6g} s")
     points = {p: (elastic_difference(r, ref, p),
                   float(np.linalg.norm(ref.elastic[p], axis=1).max()))
               for p in ref.elastic if p in r.elastic}
     torques = {name: (torque_difference(r, ref, r.joints.index(name), j),
                       float(np.abs(ref.torque[:, j]).max()))
                for j, name in enumerate(ref.joints) if name in r.joints}
-    return {"points": points, "torques": torques}
+    if not points and not torques:
+        raise ModalDbError(
+            f"{names[0]} against {names[1]}: expected an output point or a joint in common, "
+            f"got points {_listed(r.elastic)} and joints {_listed(r.joints)} against points "
+            f"{_listed(ref.elastic)} and joints {_listed(ref.joints)}")
+    return {"points": points, "torques": torques, "span": (t0, t1)}
+
+
+def _listed(names, limit: int = 60) -> str:
+    """Names as one short list for a message."""
+    text = ", ".join(map(repr, names)) or "none"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _read(path: Path) -> SlewResults:
