@@ -34,6 +34,8 @@ from .store import (  # MODE_AXIS: the mode axis of each per-point dataset
     PAIR_AXES,
     SECTION_AXES,
     check_structure,
+    check_values,
+    finite_rows,
     loads_hash,
     open_file,
     read_all,
@@ -165,6 +167,7 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
         P = f["points/complete"].shape[0]
         if n_done < P or not int(f.attrs["tracking_complete"]):
             raise DatabaseIncomplete(path, n_done, P)
+        check_values(f, path)  # before the indices of edges and tracking index anything
         k = spec.count if guard else spec.modes
         order = f["tracking/order"][()][:, :k]
         sign = f["tracking/sign"][()][:, :k].astype(float)
@@ -183,6 +186,9 @@ def open_database(path: str | Path, scenario=None, structure_hash: str | None = 
                 P, k, k, *([1] * (moved.ndim - 3)))
             data[name] = np.moveaxis(moved, (1, 2), (ax + 1, ax + 2))
         _read_sections(f, data, order, sign)
+        for name, x in data.items():  # read whole anyway: a NaN would reach every slew
+            if name != "residual":
+                finite_rows(path, f"points/{name}", x)
         edges = f["grid/edges"][()]
         ov = f["edges/overlap"][()] if len(edges) else np.zeros((0, spec.count, spec.count))
         # With the guard modes: the Gram correction's path products across a cell's
@@ -830,13 +836,24 @@ class VerifyReport:
 
 
 def verify_database(path: str | Path, scenario=None) -> VerifyReport:
-    """Read every dataset (fletcher32 checksums), check completeness and, with a scenario,
-    that the file belongs to its structure and loads.
+    """Read every dataset (fletcher32 checksums), check their values against the layout
+    (:func:`modal_db.store.check_values`: dtypes, shapes, index ranges, finite numbers at the
+    complete points), check completeness and, with a scenario, that the file belongs to its
+    structure and loads.
+
+    Parameters
+    ----------
+    path
+        The database file.
+    scenario
+        A scenario (path or :class:`~modal_db.scenario.Scenario`) the file must belong to,
+        or None.
 
     Raises
     ------
     DatabaseError
-        For a file that is not a database of this schema, or of another structure.
+        For a file that is not a database of this schema, of another structure, or whose
+        datasets hold values the readers cannot use (the first one named).
     """
     path = Path(path)
     problems = []
@@ -847,6 +864,8 @@ def verify_database(path: str | Path, scenario=None) -> VerifyReport:
         f.visititems(lambda _, o: n.__setitem__(0, n[0] + isinstance(o, type(f["grid/q"]))))
         bad = read_all(f)
         problems += [f"checksum failure in /{b}" for b in bad]
+        if not bad:  # (a failed checksum would fail the reading of the values again)
+            check_values(f, path, full=True)
         try:
             pc = f["points/complete"][()]
             ec = f["edges/complete"][()]

@@ -480,6 +480,120 @@ def check_layout(f: h5py.File, path: Path) -> None:
         dataset("tracking/edge_mac", (E,))
 
 
+#: Per-point datasets of real floating-point numbers (the rest are the u1 flags).
+_REAL_POINT_DATA = tuple(MODE_AXIS) + tuple(PAIR_AXES) + tuple(SECTION_AXES) + (
+    "frequency_hz", "residual_floor", "static_section_forces", "node_shapes", "shapes")
+
+
+def _first(mask: np.ndarray) -> str:
+    """The first index where ``mask`` holds, as text for a message."""
+    return ", ".join(str(int(i)) for i in np.argwhere(mask)[0])
+
+
+def _array(f: h5py.File, path: Path, name: str, kinds: str, shape: tuple) -> np.ndarray:
+    """Dataset ``name`` read whole, after its dtype kind (numpy's ``f``, ``i``, ``u``, ``b``)
+    and its shape (``None`` for any length on that axis) are checked."""
+    ds = f[name]
+    if ds.dtype.kind not in kinds:
+        what = {"f": "real floating-point numbers", "iu": "integers", "uib": "0/1 flags"}
+        raise DatabaseError(path, f"/{name} of {what.get(kinds, kinds)}", f"dtype {ds.dtype}")
+    if len(ds.shape) != len(shape) or any(w is not None and g != w
+                                          for g, w in zip(ds.shape, shape)):
+        want = "(" + ", ".join("any" if w is None else str(w) for w in shape) + ")"
+        raise DatabaseError(path, f"/{name} of shape {want}", f"shape {ds.shape}")
+    return ds[()]
+
+
+def finite_rows(path: Path, name: str, x: np.ndarray, rows: np.ndarray | None = None) -> None:
+    """Refuse non-finite values of ``x`` (rows ``rows`` only, a boolean mask of axis 0)."""
+    part = x if rows is None else x[rows]
+    bad = ~np.isfinite(part)
+    if bad.any():
+        at = np.argwhere(bad)[0]
+        if rows is not None:
+            at[0] = np.flatnonzero(rows)[at[0]]
+        raise DatabaseError(path, f"finite values in /{name}",
+                            f"{part[bad][0]} at [{', '.join(map(str, at))}]")
+
+
+def check_values(f: h5py.File, path: Path, full: bool = False) -> None:
+    """Refuse a database whose datasets, though laid out as :func:`check_layout` wants, hold
+    values the readers cannot use: the wrong dtype (complex, text, integers for numbers),
+    misshapen grid, edge and tracking arrays, indices out of range, a tracking order that is
+    not a permutation, non-finite or non-positive frequencies of complete points, non-finite
+    overlaps of complete edges. The first problem raises :class:`DatabaseError` naming the
+    dataset. Reads only the small arrays (grid, flags, frequencies, overlaps, tracking) and
+    the dtypes of the rest; with ``full``, also every per-point map, checked finite at the
+    complete points (what ``modal-db verify`` reads anyway).
+    """
+    spec = spec_from_json(str(f.attrs["spec"]))
+    P, m = f["grid/q"].shape[0], spec.count
+    if P != int(np.prod(spec.shape)):
+        raise DatabaseError(path, f"/grid/q of {int(np.prod(spec.shape))} points (the grid of "
+                            "the spec attribute)", f"{P} points")
+    finite_rows(path, "grid/q", _array(f, path, "grid/q", "f", (P, None)))
+    done = _array(f, path, "points/complete", "uib", (P,))
+    if np.any((done != 0) & (done != 1)):
+        raise DatabaseError(path, "/points/complete of 0/1 flags", f"{done.max()}")
+    done = done.astype(bool)
+    for name in _REAL_POINT_DATA:
+        if name in f["points"] and f["points"][name].dtype.kind != "f":
+            raise DatabaseError(path, f"/points/{name} of real floating-point numbers",
+                                f"dtype {f['points'][name].dtype}")
+    omega = _array(f, path, "points/omega", "f", (P, m))
+    finite_rows(path, "points/omega", omega, done)
+    low = (omega <= 0) & done[:, None]
+    if low.any():
+        raise DatabaseError(path, "/points/omega > 0 (elastic modes) at complete points",
+                            f"{omega[low][0]} at [{_first(low)}]")
+    finite_rows(path, "points/frequency_hz",
+                _array(f, path, "points/frequency_hz", "f", (P, m)), done)
+    edges = _check_edges(f, path, P, len(spec.shape), m)
+    if int(f.attrs["tracking_complete"]):
+        _check_tracking(f, path, P, m, len(edges))
+    if full:
+        for name in tuple(MODE_AXIS) + tuple(PAIR_AXES) + tuple(SECTION_AXES):
+            if name in f["points"] and name != "residual":
+                finite_rows(path, f"points/{name}", f["points"][name][()], done)
+
+
+def _check_edges(f: h5py.File, path: Path, P: int, G: int, m: int) -> np.ndarray:
+    """The grid's edges: index pairs a < b of points, an axis each, finite overlaps where
+    complete."""
+    edges = _array(f, path, "grid/edges", "iu", (None, 2))
+    E = len(edges)
+    if E and (edges.min() < 0 or edges.max() >= P or np.any(edges[:, 0] >= edges[:, 1])):
+        bad = (edges < 0).any(axis=1) | (edges >= P).any(axis=1) | (edges[:, 0] >= edges[:, 1])
+        e = int(np.flatnonzero(bad)[0])
+        raise DatabaseError(path, f"/grid/edges of point pairs a < b within 0..{P - 1}",
+                            f"{edges[e].tolist()} at edge {e}")
+    axis = _array(f, path, "grid/edge_axis", "iu", (E,))
+    if E and (axis.min() < 0 or axis.max() >= G):
+        raise DatabaseError(path, f"/grid/edge_axis within 0..{G - 1}",
+                            f"{axis[(axis < 0) | (axis >= G)][0]}")
+    done = _array(f, path, "edges/complete", "uib", (E,)).astype(bool)
+    if E:
+        finite_rows(path, "edges/overlap", _array(f, path, "edges/overlap", "f", (E, m, m)),
+                    done)
+    return edges
+
+
+def _check_tracking(f: h5py.File, path: Path, P: int, m: int, E: int) -> None:
+    """The tracked view: a permutation of the m stored modes and a sign +-1 per point, a
+    finite MAC per edge."""
+    order = _array(f, path, "tracking/order", "iu", (P, m))
+    perm = np.sort(order, axis=1) == np.arange(m)
+    if not perm.all():
+        p = int(np.flatnonzero(~perm.all(axis=1))[0])
+        raise DatabaseError(path, f"/tracking/order a permutation of 0..{m - 1} at each point",
+                            f"{order[p].tolist()} at point {p}")
+    sign = _array(f, path, "tracking/sign", "iu", (P, m))
+    if np.any(np.abs(sign) != 1):
+        raise DatabaseError(path, "/tracking/sign of +1 and -1",
+                            f"{sign[np.abs(sign) != 1][0]} at [{_first(np.abs(sign) != 1)}]")
+    finite_rows(path, "tracking/edge_mac", _array(f, path, "tracking/edge_mac", "f", (E, m)))
+
+
 def _model_version(f: h5py.File) -> int:
     try:
         return int(f.attrs.get("model_version", 1))
