@@ -170,7 +170,8 @@ def test_two_link_arm_grid_converged(tmp_path):
     # step's Nyquist bound; 0.86 % at a converged step): the elbow changes the shapes, and
     # a rotating shoulder costs nothing since the maps are blended in body axes. With the
     # cubic stencil (the default) achieved 0.037 %, multilinear 0.77 %, over the samples
-    # the two runs share: during the move both take the Nyquist step (1.1 ms), and over the
+    # the two runs share: during the move both take the step of the modes the slew excites
+    # (2.2 ms, 1,802 common samples), and over the
     # hold after it, where each run's own (longer) step is exact, their common samples;
     # bounds 0.05 % and 1 % (deterministic), and multilinear at least half its figure:
     # the stencil is what makes the difference.
@@ -198,7 +199,7 @@ def test_two_link_arm_grid_converged(tmp_path):
     linear, _ = difference(runs["shipped", "linear"], runs["fine", "linear"])
     print(f"two-link arm, shipped grid against 4x finer: cubic {cubic:.4%}, "
           f"multilinear {linear:.4%}, over {n} common samples")
-    assert n > 3000  # the whole move (4 s at 1.1 ms) and more
+    assert n > 1700  # the whole move (4 s at 2.2 ms, the step of the modes it excites)
     assert cubic <= 5e-4
     assert 0.5 * 0.0077 <= linear <= 0.010
 
@@ -238,7 +239,7 @@ def test_beam_on_a_hub_under_constant_angular_acceleration(tmp_path):
     # (Roark, Table 8.1), w(L) = rho A alpha (r L^4 / 8 + 11 L^5 / 120) / (E I).
     L, r, E, rho, A, I = 2.0, 0.5, 7e10, 2700.0, 1e-3, 2e-7
     alpha = 0.05
-    T = 200.0  # accelerate for T/2 at alpha (trapezoidal law with accel_fraction 0.5)
+    T = 200.0  # accelerate for T/2 at alpha (a rate ramped linearly from rest)
     turn = np.degrees(alpha * (T / 2) ** 2)  # angle covered: alpha (T/2)^2
     text = f"""
 [base]
@@ -279,11 +280,10 @@ count = 5
 [slew]
 duration = {T / 2}
 [[slew.joints.spin]]
-type = "move"
-to_deg = {turn}
-duration = {T}
-profile = "trapezoidal"
-accel_fraction = 0.5
+type = "rate"
+rate_deg_s = {np.degrees(alpha * T / 2)}
+duration = {T / 2}
+profile = "linear"
 """
     p = tmp_path / "hub.toml"
     p.write_text(text)
