@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -37,10 +38,14 @@ class Reader:
     ----------
     source
         The file the tables come from; quoted in every error.
+    allow_outside
+        Whether files it names may lie outside its folder (a scenario's ``[files]
+        allow_outside = true``); see :meth:`local_file`.
     """
 
-    def __init__(self, source: str | Path):
+    def __init__(self, source: str | Path, allow_outside: bool = False):
         self.source = str(source)
+        self.allow_outside = allow_outside
 
     def fail(self, field: str, expected: str,
              got: object = ScenarioError._MISSING) -> ScenarioError:
@@ -147,6 +152,19 @@ class Reader:
             raise self.fail(self.join(path, key), "true or false", value)
         return value
 
+    def local_file(self, tbl: Mapping, key: str, path: str, folder: Path) -> Path:
+        """The file ``tbl[key]`` names, relative to ``folder``, refused unless it lies inside
+        ``folder`` after symlinks are followed (or :attr:`allow_outside` is set).
+
+        A scenario handed over by someone else must not make the program read, and quote in
+        its messages, a file such as ``/etc/passwd`` or ``/proc/self/environ``.
+        """
+        name = self.string(tbl, key, path)
+        target = folder / name
+        if not self.allow_outside and not inside(target, folder):
+            raise self.fail(self.join(path, key), OUTSIDE, shown_path(target))
+        return target
+
     def vector(self, tbl: Mapping, key: str, path: str, n: int = 3, default: Any = _MISSING,
                nonzero: bool = False, unit: str = "") -> tuple[float, ...]:
         field = self.join(path, key)
@@ -183,6 +201,36 @@ class Reader:
         if positive and any(v <= 0 for v in value):
             raise self.fail(field, what, value)
         return tuple(float(v) for v in value)
+
+
+#: What a refused path was expected to be (a scenario's and a deck's messages alike).
+OUTSIDE = ("a file inside the scenario's folder, symlinks followed (or [files] "
+           "allow_outside = true)")
+
+
+def inside(path: Path, folder: Path) -> bool:
+    """Whether ``path`` lies in ``folder`` once both are resolved (symlinks followed)."""
+    try:
+        return path.resolve().is_relative_to(folder.resolve())
+    except (OSError, RuntimeError):  # a symlink loop: not a file we can vouch for
+        return False
+
+
+def shown_path(path: Path, limit: int = 55) -> str:
+    """``path`` for a message, its start cut so that the file's own name stays visible."""
+    text = str(path)
+    return text if len(text) <= limit else "..." + text[-(limit - 3):]
+
+
+def excerpt(text: str, limit: int = 80, quoted: bool = True) -> str:
+    """The first line of a library's message about a file, cut to ``limit`` characters, its
+    control characters shown as ``?`` (a terminal must not obey them); with ``quoted=False``
+    the quoted literals (where a parser repeats the file's own text) become ``'...'``."""
+    first = (text.strip().splitlines() or [""])[0]
+    if not quoted:
+        first = re.sub(r"'[^']*'|\"[^\"]*\"", "'...'", first)
+    first = "".join(c if c.isprintable() else "?" for c in first)
+    return first if len(first) <= limit else first[:limit - 3] + "..."
 
 
 def check_name(rd: Reader, path: str, name: str) -> None:

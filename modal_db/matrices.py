@@ -41,7 +41,7 @@ import scipy.sparse as sp
 
 from .bodymesh import BodyMesh
 from .errors import ScenarioError
-from .fields import MAX_ELEMENTS, Reader
+from .fields import MAX_ELEMENTS, Reader, excerpt
 from .specs import MatricesSpec
 from .units import read_units
 
@@ -64,7 +64,7 @@ def read_matrices_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path
     units = read_units(rd, t, p)
     files = {}
     for key in ("stiffness", "mass", "nodes", "dof_map"):
-        f = folder / rd.string(t, key, p)
+        f = rd.local_file(t, key, p, folder)
         if not f.is_file():
             raise rd.fail(f"{p}.{key}", "an existing file", str(f))
         files[key] = f
@@ -130,7 +130,7 @@ def read_table(path: Path, what: str, columns: int) -> tuple[np.ndarray, np.ndar
     """The first column (ids) and the rest (numbers) of a text table of ``columns`` fields a
     line; ``what`` names the fields in messages."""
     ids, rest = [], []
-    for no, text, fields in _rows(path):
+    for no, _, fields in _rows(path):
         try:
             if len(fields) != columns:
                 raise ValueError
@@ -139,7 +139,7 @@ def read_table(path: Path, what: str, columns: int) -> tuple[np.ndarray, np.ndar
                 raise ValueError
         except ValueError:
             raise ScenarioError(path, f"line {no}", f"{what} ({columns} numbers, the first an "
-                                "integer id)", text[:60]) from None
+                                "integer id)", _described(fields)) from None
         ids.append(int(vals[0]))
         rest.append(vals[1:])
     if not ids:
@@ -150,7 +150,7 @@ def read_table(path: Path, what: str, columns: int) -> tuple[np.ndarray, np.ndar
 def read_dof_map(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Node ids and components (1-6) of every matrix row, in row order."""
     ids, comp = [], []
-    for no, text, fields in _rows(path):
+    for no, _, fields in _rows(path):
         try:
             if len(fields) != 2:
                 raise ValueError
@@ -161,12 +161,18 @@ def read_dof_map(path: Path) -> tuple[np.ndarray, np.ndarray]:
                 raise ValueError
         except ValueError:
             raise ScenarioError(path, f"line {no}", "node component (component 1-6 or UX, "
-                                "UY, UZ, ROTX, ROTY, ROTZ)", text[:60]) from None
+                                "UY, UZ, ROTX, ROTY, ROTZ)", _described(fields)) from None
         ids.append(node)
         comp.append(c)
     if not ids:
         raise ScenarioError(path, "(file)", "lines of node component, one per matrix row")
     return np.array(ids, dtype=np.int64), np.array(comp, dtype=np.int64)
+
+
+def _described(fields: list[str]) -> str:
+    """A bad line by its shape, not its text: the file may be one the scenario was allowed to
+    name outside its folder, and its content is nobody's business in a message."""
+    return f"{len(fields)} field{'s' if len(fields) != 1 else ''} (content not shown)"
 
 
 def _lines(path: Path) -> list[str]:
@@ -193,7 +199,7 @@ def _matrix(rd: Reader, t: Mapping, p: str, key: str, path: Path) -> sp.csr_matr
                 found = OP4(log=quiet_log()).read_op4(str(path), matrix_names=None)
         except Exception as exc:  # noqa: BLE001 - the OP4 reader raises any type
             raise ScenarioError(path, "(file)", "an OUTPUT4 file pyNastran can read",
-                                (str(exc).splitlines() or [type(exc).__name__])[0][:80]
+                                excerpt(str(exc), quoted=False) or type(exc).__name__
                                 ) from None
         names = {str(k).strip().upper(): v for k, v in found.items()}
         if want.upper() not in names:
@@ -209,7 +215,7 @@ def _matrix(rd: Reader, t: Mapping, p: str, key: str, path: Path) -> sp.csr_matr
             A = scipy.io.mmread(str(path))
         except Exception as exc:  # noqa: BLE001 - mmread raises ValueError, OSError, ...
             raise ScenarioError(path, "(file)", "a Matrix Market file scipy.io.mmread reads",
-                                (str(exc).splitlines() or [type(exc).__name__])[0][:80]
+                                excerpt(str(exc), quoted=False) or type(exc).__name__
                                 ) from None
     else:
         raise rd.fail(f"{p}.{key}", "a Matrix Market file (.mtx, .mm) or an OP4 file (.op4)",

@@ -72,7 +72,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ScenarioError
-from .fields import Reader
+from .fields import OUTSIDE, Reader, excerpt, inside, shown_path
 from .nastran_sections import SHEAR_FACTORS, LibrarySection, SectionError, library_section
 from .specs import DeckBush, DeckElement, DeckLink, DeckMass, DeckSpring, NastranSpec
 from .units import UnitSystem, read_units
@@ -119,10 +119,11 @@ def read_deck_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path) -> N
     ----------
     rd : the scenario's reader (errors in the table name the scenario)
     t, p : the body's table and its field path
-    folder : the scenario's folder (``file`` is relative to it)
+    folder : the scenario's folder (``file`` is relative to it; it and the deck's INCLUDEs
+        must stay inside it unless ``rd.allow_outside``)
     """
     rd.known(t, p, ("type", "file", "units", "root_grid"))
-    path = folder / rd.string(t, "file", p)
+    path = rd.local_file(t, "file", p, folder)
     units = read_units(rd, t, p)
     root = rd.integer(t, "root_grid", p, minimum=1)
     if not path.is_file():
@@ -132,7 +133,7 @@ def read_deck_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path) -> N
     except ImportError:
         raise rd.fail(f"{p}.type", "pyNastran installed for a Nastran body (pip install "
                       "'.[nastran]')", "nastran") from None
-    text, origin = deck_text(path)
+    text, origin = deck_text(path, None if rd.allow_outside else folder)
     heads = card_heads(text, origin, path)
     model = _parse(text, heads, path, origin)
     return _body(name, path, units, root, model, heads, rd, p)
@@ -142,14 +143,19 @@ def read_deck_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path) -> N
 # Files
 
 
-def deck_text(path: Path) -> tuple[str, list[Path]]:
+def deck_text(path: Path, folder: Path | None = None) -> tuple[str, list[Path]]:
     """The bulk data of a deck and its INCLUDEs as one text, and the file of every line.
+
+    Parameters
+    ----------
+    path : the deck
+    folder : the folder every INCLUDE must resolve into (symlinks followed); None for any
 
     Raises
     ------
     DeckError
-        A missing or unreadable file, an INCLUDE cycle, superelements, executive control
-        without ``BEGIN BULK``.
+        A missing or unreadable file, an INCLUDE outside ``folder`` or in a cycle,
+        superelements, executive control without ``BEGIN BULK``.
     """
     lines = _read_lines(path, path, "(file)")
     start = 0
@@ -165,7 +171,7 @@ def deck_text(path: Path) -> tuple[str, list[Path]]:
                         "a file of bulk data only)")
     out: list[str] = []
     origin: list[Path] = []
-    _expand(lines[start:], path, out, origin, [path.resolve()])
+    _expand(lines[start:], path, out, origin, [path.resolve()], folder)
     return "".join(out), origin
 
 
@@ -182,7 +188,7 @@ def _read_lines(path: Path, source: Path, field: str) -> list[str]:
 
 
 def _expand(lines: list[str], path: Path, out: list[str], origin: list[Path],
-            stack: list[Path]) -> bool:
+            stack: list[Path], folder: Path | None) -> bool:
     """Append ``lines`` of ``path`` to ``out``, INCLUDEs expanded; False at ENDDATA."""
     i = 0
     while i < len(lines):
@@ -193,6 +199,8 @@ def _expand(lines: list[str], path: Path, out: list[str], origin: list[Path],
             name, i = _include_name(lines, i)
             target = (path.parent / name)
             field = f"INCLUDE {name}"
+            if folder is not None and not inside(target, folder):
+                raise DeckError(path, field, OUTSIDE, shown_path(target))
             if not target.is_file():
                 raise DeckError(path, field, "an existing file (relative to the including "
                                 "file's folder)", str(target))
@@ -203,7 +211,7 @@ def _expand(lines: list[str], path: Path, out: list[str], origin: list[Path],
                 raise DeckError(path, field, f"INCLUDE files nested at most "
                                 f"{MAX_INCLUDE_DEPTH} deep")
             sub = _read_lines(target, path, field)
-            if not _expand(sub, target, out, origin, stack + [target.resolve()]):
+            if not _expand(sub, target, out, origin, stack + [target.resolve()], folder):
                 return False
             continue
         out.append(ln if ln.endswith("\n") else ln + "\n")
@@ -302,7 +310,7 @@ def _failing_card(text: str, origin: list[Path]) -> DeckError | None:
         except Exception as exc:  # noqa: BLE001 - as in _parse
             head = card_heads(lines[i], [origin[i]], origin[i])
             name, cid = next(iter(head), (lines[i].split(",")[0].strip().upper(), None))
-            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:120]
+            first = excerpt(str(exc)) or type(exc).__name__
             field = f"{name} {cid}" if cid is not None else name
             return DeckError(origin[i], field, f"fields pyNastran can read ({first})")
     return None
@@ -316,7 +324,7 @@ def _pynastran_error(exc: Exception, heads: Mapping, path: Path) -> DeckError:
         nid = int(node.group(1))
         return DeckError(_where(heads, "GRID", nid, path), f"GRID {nid}",
                          "one GRID card per id", "a second one")
-    first = (msg.splitlines()[0] if msg else type(exc).__name__)[:120]
+    first = excerpt(msg) or type(exc).__name__
     if card:
         name = card.group(1).upper()
         try:

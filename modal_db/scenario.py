@@ -44,7 +44,7 @@ INTERFACES = ("clamped", "clamped-outboard-inertia", "clamped-outboard-rigid", "
 
 #: Sections this module validates; everything else at the top level must be a known later one.
 _OWN_SECTIONS = ("scenario", "base", "tree", "bodies", "joints", "points", "point_masses",
-                 "components", "reference", "analysis")
+                 "components", "reference", "analysis", "files")
 _LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "damping", "sweep",
                    "stresses")
 
@@ -90,10 +90,12 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
         The scenario's tables, as ``tomllib`` reads a file (dicts, lists, numbers, strings).
     path
         The file it stands for: named in every error, and the folder that the files it names
-        are found in (it need not exist when it names none).
+        are found in, and must stay in unless ``[files] allow_outside = true`` (it need not
+        exist when it names none).
     """
     rd = Reader(path)
     rd.known(data, "", _OWN_SECTIONS + _LATER_SECTIONS)
+    rd.allow_outside = _allow_outside(rd, data)
     meta = rd.table(data, "scenario", "")
     rd.known(meta, "scenario", ("name", "description"))
     name = rd.string(meta, "name", "scenario", default=path.stem)
@@ -170,6 +172,14 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
     if planar:
         _check_planar(rd, scen)
     return scen
+
+
+def _allow_outside(rd: Reader, data: Mapping) -> bool:
+    """``[files] allow_outside``: whether the files the scenario names may lie outside its
+    folder (off unless the user says so, as a scenario may come from someone else)."""
+    files = rd.table(data, "files", "")
+    rd.known(files, "files", ("allow_outside",))
+    return rd.boolean(files, "allow_outside", "files", default=False)
 
 
 def scenario_notes(scen: Scenario) -> tuple[str, ...]:

@@ -565,13 +565,16 @@ def urdf_path(text: str, folder: Path, rd: Reader) -> Path:
     ``package://<package>/<path>`` (how robot descriptions name each other's files), looked
     up in the folders of ``ROS_PACKAGE_PATH``, then in the share folders of the Python
     environment (``<site-packages>/cmeel.prefix/share``, where wheels such as
-    example-robot-data install their descriptions, and ``<prefix>/share``)."""
+    example-robot-data install their descriptions, and ``<prefix>/share``). A relative path
+    must stay inside ``folder`` (see :meth:`modal_db.fields.Reader.local_file`)."""
     import os
     import sys
     import sysconfig
 
     if not text.startswith("package://"):
-        return folder / text
+        return rd.local_file({"urdf": text}, "urdf", "tree", folder)
+    # A package path is looked up where installed robot descriptions live, not beside the
+    # scenario: those folders are the environment's own, so they are allowed as they are.
     package, _, rest = text.removeprefix("package://").partition("/")
     roots = [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
     roots += [Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share",

@@ -292,7 +292,9 @@ def test_shipped_panel_against_its_files(tmp_path):
                     .replace('"panel_m.mtx"', f'"{PANEL_FILES / "panel_m.mtx"}"')
                     .replace('"panel_nodes.csv"', f'"{PANEL_FILES / "panel_nodes.csv"}"')
                     .replace('"panel_dofs.csv"', f'"{PANEL_FILES / "panel_dofs.csv"}"')
-                    .replace("root_node = 100", "root_node = 1").format(units='"SI"'))
+                    .replace("root_node = 100", "root_node = 1").format(units='"SI"')
+                    # the shipped files, read where they are: outside this scenario's folder
+                    + "\n[files]\nallow_outside = true\n")
     st = build_structure(load_scenario(path))
     m = system_modes(assemble(st, st.scenario.q0), 8)
     K = scipy.io.mmread(PANEL_FILES / "panel_k.mtx").toarray()
