@@ -104,6 +104,10 @@ _BEGIN_SUPER = re.compile(r"^\s*begin\s*[, ]\s*(super|bulk\s*=|bulk\s+super)",
                           re.IGNORECASE)
 _CEND = re.compile(r"^\s*cend\b", re.IGNORECASE)
 _ENDDATA = re.compile(r"^\s*enddata\b", re.IGNORECASE)
+#: What a card's name and id look like; anything else on a card's first line is shown as
+#: "a line" so that a file that is no deck at all (a password file) is not repeated.
+_CARD_NAME = re.compile(r"[A-Z][A-Z0-9]{0,7}")
+_CARD_ID = re.compile(r"\d{1,10}")
 
 
 class DeckError(ScenarioError):
@@ -310,8 +314,8 @@ def _failing_card(text: str, origin: list[Path]) -> DeckError | None:
         except Exception as exc:  # noqa: BLE001 - as in _parse
             head = card_heads(lines[i], [origin[i]], origin[i])
             name, cid = next(iter(head), (lines[i].split(",")[0].strip().upper(), None))
-            first = excerpt(str(exc)) or type(exc).__name__
-            field = f"{name} {cid}" if cid is not None else name
+            first = excerpt(str(exc), quoted=False) or type(exc).__name__
+            field = _card_label(name, "" if cid is None else str(cid))
             return DeckError(origin[i], field, f"fields pyNastran can read ({first})")
     return None
 
@@ -324,7 +328,7 @@ def _pynastran_error(exc: Exception, heads: Mapping, path: Path) -> DeckError:
         nid = int(node.group(1))
         return DeckError(_where(heads, "GRID", nid, path), f"GRID {nid}",
                          "one GRID card per id", "a second one")
-    first = excerpt(msg) or type(exc).__name__
+    first = excerpt(msg, quoted=False) or type(exc).__name__
     if card:
         name = card.group(1).upper()
         try:
@@ -429,16 +433,26 @@ def _body(name: str, path: Path, units: UnitSystem, root: int, model, heads: Map
         springs=tuple(springs), notes=tuple(notes), bushes=tuple(bushes))
 
 
+def _card_label(card: str, cid: str) -> str:
+    """``"CARD id"`` for a message, or a placeholder when the line holds no card name (and
+    possibly a secret)."""
+    if not _CARD_NAME.fullmatch(card):
+        return "(a line that is not a card)"
+    return f"{card} {cid}" if _CARD_ID.fullmatch(cid) else card
+
+
 def _refuse_unsupported(model, heads: Mapping, path: Path) -> None:
     for _, line in model.reject_lines:
         fields = re.split(r"[,\s]+", line.strip(), maxsplit=2)
         card = fields[0].rstrip("*").upper()
         cid = fields[1] if len(fields) > 1 else ""
-        field = f"{card} {cid}".strip()
+        field = _card_label(card, cid)
         try:
             src = heads.get((card, int(cid)), path)
         except ValueError:
             src = path
+        if not _CARD_NAME.fullmatch(card):
+            raise DeckError(src, field, "a supported card (" + ", ".join(SUPPORTED) + ")")
         raise DeckError(src, field, "a supported card (" + ", ".join(SUPPORTED) + ")", card)
     for card in model.card_count:
         if card in SUPPORTED or card in IGNORED or card == "ENDDATA":

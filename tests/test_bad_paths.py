@@ -186,3 +186,33 @@ def test_an_opted_in_system_file_is_not_quoted(folders, capsys, monkeypatch):
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and Path(target).name in err, err
         assert SECRET not in err, err
+
+
+@pytest.mark.parametrize("target", ["/etc/passwd", "/proc/self/environ", "secret.env"])
+def test_an_opted_in_file_that_is_no_deck_is_not_quoted(folders, capsys, monkeypatch, target):
+    """A deck named outside with the opt-in that is no deck at all (a password file, the
+    environment, ``KEY=value`` lines): one line naming the file, none of its text."""
+    pytest.importorskip("pyNastran")
+    scen, other = folders
+    monkeypatch.setenv("SOME_TOKEN", SECRET)
+    (other / "secret.env").write_text(f"TOKEN={SECRET}\nOTHER={SECRET},1,2\n")
+    named = target if target.startswith("/") else str(other / target)
+    path = boom(scen, ALLOW)
+    path.write_text(path.read_text().replace('"nastran/boom.bdf"', f'"{named}"'))
+    assert modal_db(["modes", str(path)]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and Path(named).name in lines[0], err
+    assert SECRET not in err and "root:" not in err.lower() and "/bin/" not in err.lower(), err
+
+
+def test_maneuver_run_refuses_the_same_and_writes_nothing(folders, capsys):
+    from maneuver.cli import main as maneuver
+
+    scen, _ = folders
+    path = panel(scen, "nodes", "/etc/passwd")
+    status = maneuver(["run", str(path), "-o", str(scen / "r.h5")])
+    err = capsys.readouterr().err
+    assert status == 2 and len(err.strip().splitlines()) == 1, err
+    assert "/etc/passwd" in err and "root:" not in err and "Traceback" not in err, err
+    assert not (scen / "r.h5").exists()
