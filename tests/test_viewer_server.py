@@ -123,8 +123,13 @@ SCRIPT = textwrap.dedent("""
         if how == "raise":
             raise RuntimeError("boom")
         if how in ("sigint", "sigkill"):
+            # Until the test's signal. Not signal.pause(): the signal may land in one of the
+            # viewer's threads, and pause() waits for one delivered to this thread; a
+            # timed wait returns, and the main thread then runs the Ctrl-C handler.
+            import threading
+            tick = threading.Event()
             while True:
-                signal.pause()  # until the test's signal: Ctrl-C raises here
+                tick.wait(0.05)
     print("done", flush=True)
 """)
 
