@@ -9,20 +9,13 @@ The public API, in the order a run uses it::
     compare_results(res, ref)                    # max |diff| / peak, per output
 """
 
-import importlib
+from modal_db.lazy import lazy_getattr
 
-#: The module of each public name, imported on first use (PEP 562), as in modal_db: the
-#: command line starts without the integrators' imports.
+#: The module of each public name, imported on first use (:mod:`modal_db.lazy`).
 _LAZY = {"run_slew": "run", "SlewResults": "results", "read_results": "results",
          "compare_results": "results", "Slew": "slew", "parse_slew": "slew"}
 
 
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    globals()[name] = value  # once: later lookups find it without this function
-    return value
-
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 __all__ = ["Slew", "SlewResults", "compare_results", "parse_slew", "read_results", "run_slew"]

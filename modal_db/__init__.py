@@ -11,9 +11,8 @@ The public API, in the order a computation uses it::
     db = open_database("x.db.h5", scen)   # a Database: interpolate, export, run slews on it
 """
 
-import importlib
-
 from .errors import ModalDbError, ModelError, ScenarioError, SolverError
+from .lazy import lazy_getattr
 
 __version__ = "0.2.0"
 
@@ -27,12 +26,7 @@ _LAZY = {"Assembly": "assembly", "assemble": "assembly", "ComponentModes": "comp
          "build_database": "build", "open_database": "database", "Database": "database"}
 
 
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-    globals()[name] = value  # once: later lookups find it without this function
-    return value
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 __all__ = [
     "Assembly", "ComponentModes", "Database", "ModalDbError", "ModalSet", "ModelError",
