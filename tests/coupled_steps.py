@@ -52,18 +52,18 @@ def capture(scenario: Path, db: Path) -> tuple[np.ndarray, ...] | None:
     from modal_db.scenario import load_scenario
 
     calls = []
-    maps = qs.coupled_maps
+    maps = qs.coupled_step_maps
 
     def record(*args):
         calls.append(tuple(np.array(x) for x in args))
         return maps(*args)
     if not db.exists():
         build_database(scenario, db, progress=False)
-    qs.coupled_maps = record
+    qs.coupled_step_maps = record
     try:
         r = run_slew(load_scenario(scenario), "system-modes", str(db), fps=None)
     finally:
-        qs.coupled_maps = maps
+        qs.coupled_step_maps = maps
     if r.attrs.get("model") != "complete":
         return None
     first, total = [], 0
