@@ -29,6 +29,18 @@ MAX_AXIS_POINTS = 100_000
 MAX_GRID_POINTS = 1_000_000
 #: time samples of one slew or study case
 MAX_TIME_SAMPLES = 20_000_000
+#: MB (10^6 bytes) of one file a body reads (a matrix file, a node table, a DOF map; a deck
+#: with its INCLUDEs counted together), checked on the file's size before it is opened;
+#: ``[files] max_mb`` raises it. A Matrix Market stiffness of a shell model at the node
+#: limit (100,000 nodes, some 16 million stored entries of about 45 characters) is about
+#: 700 MB, and scipy reads 300 MB a second (measured here); a deck at the card limit is
+#: some 30 MB (two 81-character lines a card) plus its comments. A larger file is a wrong
+#: one (a results file, a log, a disk image).
+MAX_FILE_MB = 1000.0
+#: Cards of one deck, counted on their first lines before pyNastran parses any (its parse is
+#: the slow part: 40,000 GRIDs and CBARs read in 3.2 s here); ``[files] max_cards`` raises
+#: it. A beam body's element limit plus a grid for each element, about 16 s of reading.
+MAX_DECK_CARDS = 2 * MAX_ELEMENTS
 
 
 class Reader:
@@ -46,6 +58,8 @@ class Reader:
     def __init__(self, source: str | Path, allow_outside: bool = False):
         self.source = str(source)
         self.allow_outside = allow_outside
+        self.max_mb = MAX_FILE_MB
+        self.max_cards = MAX_DECK_CARDS
 
     def fail(self, field: str, expected: str,
              got: object = ScenarioError._MISSING) -> ScenarioError:
@@ -165,6 +179,15 @@ class Reader:
             raise self.fail(self.join(path, key), OUTSIDE, shown_path(target))
         return target
 
+    def sized(self, target: Path, field: str) -> None:
+        """``target`` (the file of ``field``) refused above :attr:`max_mb` from its size on
+        disk, before it is opened: the cost of reading a file grows with its size, and a
+        file far past any model is the wrong file."""
+        size = target.stat().st_size
+        if size > self.max_mb * 1e6:
+            raise self.fail(field, f"at most {self.max_mb:,g} MB to read ([files] max_mb "
+                            "raises the limit)", f"{shown_size(size)} ({target.name})")
+
     def vector(self, tbl: Mapping, key: str, path: str, n: int = 3, default: Any = _MISSING,
                nonzero: bool = False, unit: str = "") -> tuple[float, ...]:
         field = self.join(path, key)
@@ -214,6 +237,11 @@ def inside(path: Path, folder: Path) -> bool:
         return path.resolve().is_relative_to(folder.resolve())
     except (OSError, RuntimeError):  # a symlink loop: not a file we can vouch for
         return False
+
+
+def shown_size(size: float) -> str:
+    """A file size for a message: MB (10^6 bytes) to one decimal, bytes below 1 MB."""
+    return f"{size / 1e6:,.1f} MB" if size >= 1e6 else f"{int(size):,} bytes"
 
 
 def shown_path(path: Path, limit: int = 55) -> str:

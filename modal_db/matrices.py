@@ -42,6 +42,7 @@ import scipy.sparse as sp
 from .bodymesh import BodyMesh
 from .errors import ScenarioError
 from .fields import MAX_ELEMENTS, Reader, excerpt
+from .matrix_checks import check_mass, check_stiffness
 from .specs import MatricesSpec
 from .units import read_units
 
@@ -68,6 +69,8 @@ def read_matrices_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path
         if not f.is_file():
             raise rd.fail(f"{p}.{key}", "an existing file", str(f))
         files[key] = f
+    for key, f in files.items():  # all four before any is read
+        rd.sized(f, f"{p}.{key}")
     root = rd.integer(t, "root_node", p, minimum=0)
     ids, xyz = read_table(files["nodes"], "node x y z", 4)
     ids = ids.astype(np.int64)
@@ -80,14 +83,13 @@ def read_matrices_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path
     if root not in set(ids.tolist()):
         raise rd.fail(f"{p}.root_node", f"a node of {files['nodes'].name}", root)
     dof_ids, comp = read_dof_map(files["dof_map"])
-    K = _matrix(rd, t, p, "stiffness", files["stiffness"])
-    M = _matrix(rd, t, p, "mass", files["mass"])
     m = len(dof_ids)
+    square = f"a square matrix of {m} rows, one per line of {files['dof_map'].name}"
+    K = _matrix(rd, t, p, "stiffness", files["stiffness"], (m, square))
+    M = _matrix(rd, t, p, "mass", files["mass"], (m, square))
     for key, A in (("stiffness", K), ("mass", M)):
         if A.shape != (m, m):
-            raise ScenarioError(files[key], "(matrix)", f"a square matrix of {m} rows, one per "
-                                f"line of {files['dof_map'].name}",
-                                f"{A.shape[0]} x {A.shape[1]}")
+            raise ScenarioError(files[key], "(matrix)", square, f"{A.shape[0]} x {A.shape[1]}")
         _check_symmetric(A, files[key])
     order = [root] + [int(i) for i in ids if i != root]
     index = {g: i for i, g in enumerate(order)}
@@ -107,14 +109,21 @@ def read_matrices_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path
     rotation = (dofs % 6) >= 3
     K, M = units.scale_matrices(K, M, rotation)
     pos = xyz[[list(ids).index(g) for g in order]] * units.length
+    pos = pos - pos[0]
+    check_stiffness(K, M, dofs, pos, order, files["stiffness"])
+    massless = check_mass(M, dofs, order, files["mass"])
+    notes = () if not massless else (
+        f"bodies.{name}: {massless} row(s) of {files['mass'].name} without mass, condensed "
+        "statically where no joint holds them (exact for the modes; rows without stiffness "
+        "either are left out)",)
     digest = hashlib.sha256()
     for key in ("stiffness", "mass", "nodes", "dof_map"):
         digest.update(files[key].read_bytes())
     for key in ("stiffness_matrix", "mass_matrix"):
         digest.update(str(t.get(key, "")).encode())
     return MatricesSpec(name=name, files=files, units=units, root_node=int(root),
-                        node_ids=tuple(order), positions=pos - pos[0], dofs=dofs,
-                        K=K, M=M, digest=digest.hexdigest())
+                        node_ids=tuple(order), positions=pos, dofs=dofs,
+                        K=K, M=M, digest=digest.hexdigest(), notes=notes)
 
 
 def _rows(path: Path):
@@ -184,8 +193,11 @@ def _lines(path: Path) -> list[str]:
         raise ScenarioError(path, "(file)", "a readable file", str(exc)[:60]) from None
 
 
-def _matrix(rd: Reader, t: Mapping, p: str, key: str, path: Path) -> sp.csr_matrix:
-    """A matrix file: Matrix Market (.mtx, .mm) or OP4 (.op4, with its matrix's name)."""
+def _matrix(rd: Reader, t: Mapping, p: str, key: str, path: Path, shape: tuple[int, str]
+            ) -> sp.csr_matrix:
+    """A matrix file: Matrix Market (.mtx, .mm) or OP4 (.op4, with its matrix's name).
+    ``shape`` is (rows expected, how to say so): a Matrix Market header is checked against
+    it, and for real values, before the entries are read."""
     suffix = path.suffix.lower()
     named = f"{key}_matrix"
     if suffix == ".op4":
@@ -211,6 +223,7 @@ def _matrix(rd: Reader, t: Mapping, p: str, key: str, path: Path) -> sp.csr_matr
             raise rd.fail(f"{p}.{named}", f"no matrix name for a Matrix Market file ({key} "
                           "holds one matrix)", t[named])
         import scipy.io
+        _check_header(path, shape)
         try:
             A = scipy.io.mmread(str(path))
         except Exception as exc:  # noqa: BLE001 - mmread raises ValueError, OSError, ...
@@ -226,6 +239,27 @@ def _matrix(rd: Reader, t: Mapping, p: str, key: str, path: Path) -> sp.csr_matr
     if A.nnz and not np.all(np.isfinite(A.data)):
         raise ScenarioError(path, "(matrix)", "finite entries", "inf or nan")
     return A
+
+
+def _check_header(path: Path, shape: tuple[int, str]) -> None:
+    """A Matrix Market header (``scipy.io.mminfo``, which reads no entry): real or integer
+    values (a ``pattern`` file holds positions only, which mmread would read as ones), and
+    the size the DOF map expects (a header may promise any size: checked before memory is
+    allocated for it)."""
+    import scipy.io
+    try:
+        rows, cols, _, _, field, symmetry = scipy.io.mminfo(str(path))
+    except Exception as exc:  # noqa: BLE001 - mminfo raises ValueError, OSError, ...
+        raise ScenarioError(path, "(file)", "a Matrix Market file scipy.io.mmread reads",
+                            excerpt(str(exc), quoted=False) or type(exc).__name__) from None
+    if field == "pattern":
+        raise ScenarioError(path, "(matrix)", "a real matrix (Matrix Market field 'real' or "
+                            "'integer')", "'pattern' (positions without values)")
+    if field == "complex" or symmetry == "hermitian":
+        raise ScenarioError(path, "(matrix)", "a real matrix (Matrix Market field 'real' or "
+                            "'integer')", f"'{field}' ({symmetry})")
+    if (rows, cols) != (shape[0], shape[0]):
+        raise ScenarioError(path, "(matrix)", shape[1], f"{rows} x {cols}")
 
 
 def _check_symmetric(A: sp.csr_matrix, path: Path) -> None:

@@ -72,7 +72,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ScenarioError
-from .fields import OUTSIDE, Reader, excerpt, inside, shown_path
+from .fields import OUTSIDE, Reader, excerpt, inside, shown_path, shown_size
 from .nastran_sections import SHEAR_FACTORS, LibrarySection, SectionError, library_section
 from .specs import DeckBush, DeckElement, DeckLink, DeckMass, DeckSpring, NastranSpec
 from .units import UnitSystem, read_units
@@ -132,12 +132,17 @@ def read_deck_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path) -> N
     root = rd.integer(t, "root_grid", p, minimum=1)
     if not path.is_file():
         raise rd.fail(f"{p}.file", "an existing Nastran bulk data file", str(path))
+    rd.sized(path, f"{p}.file")
     try:
         from pyNastran.bdf.bdf import BDF  # noqa: F401  (the optional extra)
     except ImportError:
         raise rd.fail(f"{p}.type", "pyNastran installed for a Nastran body (pip install "
                       "'.[nastran]')", "nastran") from None
-    text, origin = deck_text(path, None if rd.allow_outside else folder)
+    text, origin = deck_text(path, None if rd.allow_outside else folder, rd.max_mb)
+    cards = count_cards(text)
+    if cards > rd.max_cards:
+        raise rd.fail(f"{p}.file", f"a deck of at most {rd.max_cards:,} cards, its INCLUDEs "
+                      "counted ([files] max_cards raises the limit)", f"{cards:,} cards")
     heads = card_heads(text, origin, path)
     model = _parse(text, heads, path, origin)
     return _body(name, path, units, root, model, heads, rd, p)
@@ -147,20 +152,24 @@ def read_deck_body(rd: Reader, name: str, t: Mapping, p: str, folder: Path) -> N
 # Files
 
 
-def deck_text(path: Path, folder: Path | None = None) -> tuple[str, list[Path]]:
+def deck_text(path: Path, folder: Path | None = None, max_mb: float | None = None
+              ) -> tuple[str, list[Path]]:
     """The bulk data of a deck and its INCLUDEs as one text, and the file of every line.
 
     Parameters
     ----------
     path : the deck
     folder : the folder every INCLUDE must resolve into (symlinks followed); None for any
+    max_mb : MB (10^6 bytes) the deck and its INCLUDEs may hold together, each INCLUDE's
+        size checked before it is read; None for no limit
 
     Raises
     ------
     DeckError
-        A missing or unreadable file, an INCLUDE outside ``folder`` or in a cycle,
-        superelements, executive control without ``BEGIN BULK``.
+        A missing or unreadable file, an INCLUDE outside ``folder`` or in a cycle or past
+        ``max_mb``, superelements, executive control without ``BEGIN BULK``.
     """
+    budget = [path.stat().st_size, math.inf if max_mb is None else max_mb * 1e6]
     lines = _read_lines(path, path, "(file)")
     start = 0
     bulk = [i for i, ln in enumerate(lines) if _BEGIN_BULK.match(ln)]
@@ -175,8 +184,14 @@ def deck_text(path: Path, folder: Path | None = None) -> tuple[str, list[Path]]:
                         "a file of bulk data only)")
     out: list[str] = []
     origin: list[Path] = []
-    _expand(lines[start:], path, out, origin, [path.resolve()], folder)
+    _expand(lines[start:], path, out, origin, [path.resolve()], folder, budget)
     return "".join(out), origin
+
+
+def count_cards(text: str) -> int:
+    """Cards in bulk data ``text``: lines that start with a letter (not blank, a comment
+    or a continuation), counted before pyNastran parses them."""
+    return sum(1 for ln in text.splitlines() if ln[:1].isalpha())
 
 
 def _read_lines(path: Path, source: Path, field: str) -> list[str]:
@@ -192,8 +207,9 @@ def _read_lines(path: Path, source: Path, field: str) -> list[str]:
 
 
 def _expand(lines: list[str], path: Path, out: list[str], origin: list[Path],
-            stack: list[Path], folder: Path | None) -> bool:
-    """Append ``lines`` of ``path`` to ``out``, INCLUDEs expanded; False at ENDDATA."""
+            stack: list[Path], folder: Path | None, budget: list[float]) -> bool:
+    """Append ``lines`` of ``path`` to ``out``, INCLUDEs expanded; False at ENDDATA.
+    ``budget`` is [bytes read so far, bytes allowed], updated before each INCLUDE is read."""
     i = 0
     while i < len(lines):
         ln = lines[i]
@@ -214,8 +230,14 @@ def _expand(lines: list[str], path: Path, out: list[str], origin: list[Path],
             if len(stack) >= MAX_INCLUDE_DEPTH:
                 raise DeckError(path, field, f"INCLUDE files nested at most "
                                 f"{MAX_INCLUDE_DEPTH} deep")
+            budget[0] += target.stat().st_size
+            if budget[0] > budget[1]:
+                raise DeckError(path, field, f"a deck of at most {budget[1] / 1e6:,g} MB with "
+                                "its INCLUDEs ([files] max_mb raises the limit)",
+                                shown_size(budget[0]))
             sub = _read_lines(target, path, field)
-            if not _expand(sub, target, out, origin, stack + [target.resolve()], folder):
+            if not _expand(sub, target, out, origin, stack + [target.resolve()], folder,
+                           budget):
                 return False
             continue
         out.append(ln if ln.endswith("\n") else ln + "\n")

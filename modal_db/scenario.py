@@ -20,7 +20,7 @@ import numpy as np
 
 from .beams import BENDING_THEORIES, Section
 from .errors import ScenarioError
-from .fields import MAX_ELEMENTS, MAX_MODES, Reader, check_name
+from .fields import MAX_DECK_CARDS, MAX_ELEMENTS, MAX_FILE_MB, MAX_MODES, Reader, check_name
 from .frames import BASE, joint_world_frames
 from .specs import (
     BeamSpec,
@@ -96,6 +96,7 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
     rd = Reader(path)
     rd.known(data, "", _OWN_SECTIONS + _LATER_SECTIONS)
     rd.allow_outside = _allow_outside(rd, data)
+    rd.max_mb, rd.max_cards = _file_limits(rd, data)
     meta = rd.table(data, "scenario", "")
     rd.known(meta, "scenario", ("name", "description"))
     name = rd.string(meta, "name", "scenario", default=path.stem)
@@ -178,8 +179,18 @@ def _allow_outside(rd: Reader, data: Mapping) -> bool:
     """``[files] allow_outside``: whether the files the scenario names may lie outside its
     folder (off unless the user says so, as a scenario may come from someone else)."""
     files = rd.table(data, "files", "")
-    rd.known(files, "files", ("allow_outside",))
+    rd.known(files, "files", ("allow_outside", "max_mb", "max_cards"))
     return rd.boolean(files, "allow_outside", "files", default=False)
+
+
+def _file_limits(rd: Reader, data: Mapping) -> tuple[float, int]:
+    """``[files] max_mb`` and ``max_cards``: the size limits of the files bodies read
+    (:data:`modal_db.fields.MAX_FILE_MB`, :data:`modal_db.fields.MAX_DECK_CARDS`), for a
+    scenario whose models are larger than they allow."""
+    files = rd.table(data, "files", "")
+    return (rd.number(files, "max_mb", "files", default=MAX_FILE_MB, positive=True,
+                      unit="MB"),
+            rd.integer(files, "max_cards", "files", default=MAX_DECK_CARDS, minimum=1))
 
 
 def scenario_notes(scen: Scenario) -> tuple[str, ...]:
@@ -188,7 +199,8 @@ def scenario_notes(scen: Scenario) -> tuple[str, ...]:
     non-kinematic elements, locked joints, renamed links and doubtful inertias or beam
     directions), one line each, for the commands to report."""
     out = list(scen.notes)
-    out += [note for b in scen.bodies if isinstance(b, NastranSpec) for note in b.notes]
+    out += [note for b in scen.bodies if isinstance(b, (NastranSpec, MatricesSpec))
+            for note in b.notes]
     out += [f"bodies.{b.name}: exported matrices hold no elements, so the outputs' "
             "second-order kinematics (foreshortening) leave this body out"
             for b in scen.bodies if isinstance(b, MatricesSpec)]

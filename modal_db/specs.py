@@ -228,6 +228,8 @@ class MatricesSpec:
     K, M : csr_matrix (m, m), N/m ... and kg ..., the rows in ``dofs`` order
     digest : SHA-256 of the files' content, what the structure hash uses instead of the
         matrices
+    notes : what the reader did that the user should know (massless rows condensed), one
+        line each (not part of the structure hash)
     """
 
     name: str
@@ -240,6 +242,7 @@ class MatricesSpec:
     K: object
     M: object
     digest: str
+    notes: tuple[str, ...] = ()
 
     def grid_position(self, grid: int) -> tuple[float, float, float] | None:
         """Position (m, body frame) of node ``grid``, None if the table has none."""

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fields import Reader
+from .fields import Reader, check_name
 from .frames import BASE, rpy_matrix
 from .specs import BeamSpec, JointSpec, RigidSpec
 
@@ -173,6 +173,15 @@ def _check_joint(joint, links: set, rd: Reader) -> XmlJoint:
         limits = (lo[0], hi[0])
     axis = tuple(float(x) for x in np.array(a) / np.linalg.norm(a))
     return XmlJoint(kind, axis, limits, _mimic(joint, where, kind, rd))
+
+
+def _check_names(root, rd: Reader) -> None:
+    """Every link and joint of the robot has a name that can name a file and an HDF5 group
+    (links become bodies, joints the structure's joints: :func:`modal_db.fields.check_name`),
+    checked before Pinocchio reads the file."""
+    for tag in ("link", "joint"):
+        for el in root.findall(tag):
+            check_name(rd, f"tree.urdf ({tag} name)", el.get("name") or "")
 
 
 def _check_joints(root, rd: Reader) -> dict[str, XmlJoint]:
@@ -603,6 +612,7 @@ def tree_from_urdf(path: Path, bodies_t: Mapping, joints_t: Mapping, rd: Reader,
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise rd.fail("tree.urdf", f"a well-formed URDF file ({path}: {exc})") from None
+    _check_names(root, rd)
     xml = _check_joints(root, rd)
     inertias = _link_inertias(root, path, rd)
     model, exc, said = _quiet_parse(pin.buildModelFromUrdf, path)

@@ -365,20 +365,32 @@ grid = 3
 
 def good_matrices() -> dict:
     """Three nodes along x: 1 (root) and 3 with six DOFs, 2 with translations only; K of
-    springs between neighbours on every DOF they share and M diagonal."""
+    springs (1e4 N/m, N m/rad) from each of nodes 2 and 3 to a point at it carried rigidly
+    by node 1 (u - u_1 - theta_1 x d, and theta_3 - theta_1), so that the rigid motions
+    strain nothing and the rest of K is positive definite, as a free-free stiffness must
+    be (``modal_db.matrix_checks``); M diagonal."""
     rows = [(1, c) for c in range(1, 7)] + [(2, c) for c in range(1, 4)] + \
         [(3, c) for c in range(1, 7)]
     m = len(rows)
-    K = np.zeros((m, m))
     idx = {r: i for i, r in enumerate(rows)}
-    for a, b in ((1, 2), (2, 3), (1, 3)):
-        for c in range(1, 7):
-            if (a, c) in idx and (b, c) in idx:
-                i, j = idx[(a, c)], idx[(b, c)]
-                K[i, i] += 1e4
-                K[j, j] += 1e4
-                K[i, j] -= 1e4
-                K[j, i] -= 1e4
+    x = {1: np.zeros(3), 2: np.array([0.5, 0.0, 0.0]), 3: np.array([1.0, 0.0, 0.0])}
+    B = []  # one strain a row: e = u_b - u_1 + skew(d) theta_1 (theta_1 x d = -skew(d) theta_1)
+    for b in (2, 3):
+        d = x[b] - x[1]
+        skew = np.array([[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]])
+        for c in range(3):
+            e = np.zeros(m)
+            e[idx[(b, c + 1)]] = 1.0
+            e[idx[(1, c + 1)]] = -1.0
+            for r in range(3):
+                e[idx[(1, r + 4)]] += skew[c, r]
+            B.append(e)
+    for c in range(4, 7):
+        e = np.zeros(m)
+        e[idx[(3, c)]], e[idx[(1, c)]] = 1.0, -1.0
+        B.append(e)
+    B = np.array(B)
+    K = 1e4 * B.T @ B
     M = np.diag([1.0 if c <= 3 else 0.01 for _, c in rows])
     out = {}
     for name, A in (("k.mtx", K), ("m.mtx", M)):
