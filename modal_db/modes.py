@@ -23,7 +23,9 @@
   ones was skipped: by Sylvester's law of inertia, the number of negative pivots of
   ``K - sigma M = L D L^T`` is the number of eigenvalues below sigma (Bathe, Finite Element
   Procedures, 2nd ed., Sec. 11.4.3). A residual test cannot see a missed mode, since the
-  pairs returned are then true eigenpairs, only not the lowest ones.
+  pairs returned are then true eigenpairs, only not the lowest ones. A cold solve factors
+  K (operator and residual norm) and ``K - sigma M`` (count); a warm start, which knows its
+  Ritz values before it factors, needs only the second (:mod:`modal_db.shifted`).
 """
 
 from __future__ import annotations
@@ -192,15 +194,23 @@ def pair_residuals(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarra
     floor = np.full(rel.shape, np.nan)
     need = np.ones(rel.shape, bool) if all_floors else ~(rel <= RESIDUAL_TOL)
     if need.any():  # the floor only decides pairs above RESIDUAL_TOL
-        absV = np.abs(V[:, need])
-        G = (abs(K) @ absV + (abs(M) @ absV) * np.abs(lam[need])) * _signs(V.shape[0])
+        G = rounding_pattern(K, M, lam[need], V[:, need])
         with np.errstate(divide="ignore", invalid="ignore"):
-            floor[need] = _U * np.sqrt(np.abs(dot(G, solve(G)))) / den[need]
+            floor[need] = UNIT_ROUNDOFF * np.sqrt(np.abs(dot(G, solve(G)))) / den[need]
     return PairResiduals(rel, floor)
 
 
 #: Unit round-off of float64.
-_U = np.finfo(float).eps / 2
+UNIT_ROUNDOFF = np.finfo(float).eps / 2
+
+
+def rounding_pattern(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
+                     ) -> np.ndarray:
+    """``(|K| + |lam| |M|) |V|`` with a fixed pattern of random signs per row, (n, p): times
+    UNIT_ROUNDOFF, the rounding error of evaluating ``K V - M V lam`` whose norm is a pair's
+    floor (:attr:`PairResiduals.floor`)."""
+    absV = np.abs(V)
+    return (abs(K) @ absV + (abs(M) @ absV) * np.abs(lam)) * _signs(V.shape[0])
 
 
 def _signs(n: int) -> np.ndarray:
@@ -212,12 +222,26 @@ def normalise_pairs(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarr
                     checked: int | None = None
                     ) -> tuple[np.ndarray, np.ndarray, PairResiduals]:
     """Pairs sorted by eigenvalue, mass-normalised with each shape's largest component
-    positive, eigenvalues replaced by Rayleigh quotients, and the residuals of the first
-    ``checked`` of them (default all).
+    positive, eigenvalues replaced by Rayleigh quotients (:func:`normalised`), and the
+    residuals of the first ``checked`` of them (default all).
 
     Returns
     -------
     lam : (p,) rad^2/s^2;  V : (n, p);  residuals : :class:`PairResiduals` (checked,)
+    """
+    lam, V, KV, MV = normalised(K, M, lam, V)
+    c = slice(0, V.shape[1] if checked is None else checked)
+    return lam, V, pair_residuals(K, M, lam[c], V[:, c], solve, KV[:, c], MV[:, c])
+
+
+def normalised(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs sorted by eigenvalue, mass-normalised with each shape's largest component
+    positive, eigenvalues replaced by Rayleigh quotients.
+
+    Returns
+    -------
+    lam : (p,) rad^2/s^2;  V, KV, MV : (n, p) the vectors and their products with K and M
     """
     order = np.argsort(lam)
     lam, V = lam[order], V[:, order]
@@ -230,8 +254,7 @@ def normalise_pairs(K: sp.spmatrix, M: sp.spmatrix, lam: np.ndarray, V: np.ndarr
     # Rayleigh quotients: the eigenvalue error becomes quadratic in the vector error, which
     # matters for the soft modes of a badly conditioned K (ARPACK's Ritz value is only linear).
     lam = np.einsum("ij,ij->j", V, KV)
-    c = slice(0, V.shape[1] if checked is None else checked)
-    return lam, V, pair_residuals(K, M, lam[c], V[:, c], solve, KV[:, c], MV[:, c])
+    return lam, V, KV, MV
 
 
 def check_residuals(res: PairResiduals, what: str = "eigenpair") -> None:
@@ -258,19 +281,25 @@ def _factor(A: sp.spmatrix, what: str):
     return lu
 
 
-def count_below(K: sp.spmatrix, M: sp.spmatrix, sigma: float) -> int:
-    """Number of eigenvalues of (K, M) below ``sigma`` (rad^2/s^2), rigid modes included.
+def shifted_factor(K: sp.spmatrix, M: sp.spmatrix, sigma: float
+                   ) -> tuple[spla.SuperLU, int | None]:
+    """The symmetric ``L D L^T`` of ``K - sigma M`` and its number of negative pivots.
 
-    The negative pivots of a symmetric ``L D L^T`` of ``K - sigma M``: SuperLU with a
-    symmetric minimum-degree ordering and diagonal pivots (``P A P^T = L U``, U = D L^T).
-    Should SuperLU pivot off the diagonal (the permutations then differ), the count comes
-    from a dense Bunch-Kaufman ``L D L^T`` (``scipy.linalg.ldl``) instead.
+    SuperLU with a symmetric minimum-degree ordering and diagonal pivots
+    (``P A P^T = L U``, U = D L^T): the factorization of :func:`stiffness_solver`, at a
+    shift. By Sylvester's law of inertia the negative pivots are the eigenvalues of (K, M)
+    below sigma, rigid modes included (Bathe, Finite Element Procedures, 2nd ed.,
+    Sec. 11.4.3).
+
+    Returns
+    -------
+    lu : the factors (``lu.solve(b) = (K - sigma M)^-1 b`` for b of shape (n,) or (n, p))
+    negatives : int, or None if SuperLU pivoted off the diagonal (no count then)
 
     Raises
     ------
     SolverError
-        If ``K - sigma M`` is singular (sigma is an eigenvalue) or too large for the dense
-        fallback.
+        If ``K - sigma M`` is singular (sigma is an eigenvalue).
     """
     A = sp.csc_matrix(sp.csr_matrix(K) - sigma * sp.csr_matrix(M))
     try:
@@ -281,12 +310,32 @@ def count_below(K: sp.spmatrix, M: sp.spmatrix, sigma: float) -> int:
                 "the spring stiffnesses and their units)" if sigma < 1e-6 else "")
         raise SolverError(f"K - sigma M is singular at sigma = {sigma:.6g} rad^2/s^2: an "
                           f"eigenvalue sits on the Sturm shift{hint}", "scale") from None
-    if np.array_equal(lu.perm_r, lu.perm_c):
-        return int(np.count_nonzero(lu.U.diagonal() < 0))
-    if A.shape[0] > 5000:
+    if not np.array_equal(lu.perm_r, lu.perm_c):
+        return lu, None
+    return lu, int(np.count_nonzero(lu.U.diagonal() < 0))
+
+
+def count_below(K: sp.spmatrix, M: sp.spmatrix, sigma: float) -> int:
+    """Number of eigenvalues of (K, M) below ``sigma`` (rad^2/s^2), rigid modes included.
+
+    The negative pivots of :func:`shifted_factor`. Should SuperLU pivot off the diagonal
+    (the permutations then differ), the count comes from a dense Bunch-Kaufman ``L D L^T``
+    (``scipy.linalg.ldl``) instead.
+
+    Raises
+    ------
+    SolverError
+        If ``K - sigma M`` is singular (sigma is an eigenvalue) or too large for the dense
+        fallback.
+    """
+    _, negatives = shifted_factor(K, M, sigma)
+    if negatives is not None:
+        return negatives
+    if K.shape[0] > 5000:
         raise SolverError("the Sturm count needed off-diagonal pivots on a model of "
-                          f"{A.shape[0]} DOFs")
-    _, D, _ = sla.ldl(A.toarray())
+                          f"{K.shape[0]} DOFs")
+    A = (sp.csr_matrix(K) - sigma * sp.csr_matrix(M)).toarray()
+    _, D, _ = sla.ldl(A)
     return int(np.count_nonzero(np.linalg.eigvalsh(D) < 0))  # D: 1x1 and 2x2 blocks
 
 

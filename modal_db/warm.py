@@ -12,22 +12,29 @@ before it:
    extrapolation ``2 X_k - X_k-1``, so its Ritz pairs are O(h^2) off where one point's modes
    are O(h) off (``tests/test_warm.py`` measures the order). On the 21,024-DOF lattice boom
    with 1.84 deg steps its normwise backward errors are ~6e-10 with the transfer and ~8e-7
-   without; its per-mode relative residuals (the test of step 4) are 1e-5 to 5e-3, so a
+   without; its per-mode relative residuals (the test of step 5) are 1e-5 to 5e-3, so a
    Krylov block is still needed (benchmarks/README.md).
-3. **Block Krylov Rayleigh-Ritz** of (K, M) on ``span[X, A V_1, A V_2, ...]`` with
-   ``A = K^+ M``, where each new block is A applied only to the Ritz vectors that have not
-   yet converged (plus the oversampled ones that shield the top wanted pair): converged
-   pairs are not expanded again (deflation, as in thick-restart Lanczos; Stewart, Matrix
-   Algorithms II, Sec. 5.1). Blocks are orthogonalised twice against the basis
-   (CGS2, "twice is enough", Giraud et al., Numer. Math. 101, 2005) and made orthonormal by
-   SVQB (Stathopoulos & Wu, SIAM J. Sci. Comput. 23, 2002), which drops dependent
-   directions instead of amplifying them.
-4. **The cold solve's acceptance test**, from :mod:`modal_db.modes`: the per-mode relative
-   residual of every wanted pair (:func:`modal_db.modes.pair_residuals` against
-   :attr:`~modal_db.modes.PairResiduals.threshold`), used to decide which pairs a block
-   expands and recomputed from the final vectors, and the Sturm count
-   (:func:`modal_db.modes.missed_modes`), which proves that no mode below the wanted ones
-   was skipped. Failing either, the caller falls back to a cold solve.
+3. **One factorization.** The Ritz values of the start space place a shift sigma in the
+   gap after the last wanted one, and ``K - sigma M`` is factored once
+   (:mod:`modal_db.shifted`): its inertia is the Sturm count, its inverse the residuals'
+   norm and the Krylov operator. (Without such a gap, K^+ takes those two roles and the
+   Sturm count factors ``K - sigma M`` under the top cluster, as in a cold solve.)
+4. **Block Krylov Rayleigh-Ritz** of (K, M) on ``span[X, A V_1, A V_2, ...]`` with
+   ``A = (K - sigma M)^-1 M`` (shift-invert about sigma, so the modes next to the cut, the
+   slowest to converge, come first), where each new block is A applied only to the Ritz
+   vectors that have not yet converged (plus the oversampled ones that shield the top wanted
+   pair): converged pairs are not expanded again (deflation, as in thick-restart Lanczos;
+   Stewart, Matrix Algorithms II, Sec. 5.1). Blocks are orthogonalised twice against the
+   basis (CGS2, "twice is enough", Giraud et al., Numer. Math. 101, 2005) and made
+   orthonormal by SVQB (Stathopoulos & Wu, SIAM J. Sci. Comput. 23, 2002), which drops
+   dependent directions instead of amplifying them.
+5. **The cold solve's acceptance test**: the per-mode relative residual of every wanted
+   pair against :attr:`~modal_db.modes.PairResiduals.threshold`, in the norm of
+   ``K - sigma M`` (:func:`modal_db.shifted.shifted_residuals`, an upper bound on the
+   energy-norm residual of :func:`modal_db.modes.pair_residuals` once the count holds),
+   used to decide which pairs a block expands and recomputed from the final vectors, and
+   the Sturm count (:func:`modal_db.shifted.shifted_missed`), which proves that no mode
+   below the shift was skipped. Failing either, the caller falls back to a cold solve.
 
 The projected matrices are grown block by block (never recomputed) and the residuals of the
 Ritz pairs are formed from the stored products ``K Q`` and ``M Q``. Everything is
@@ -48,10 +55,12 @@ from .modes import (
     PairResiduals,
     eigen_pairs,
     missed_modes,
-    normalise_pairs,
+    normalised,
+    pair_residuals,
     rigid_projector,
     stiffness_solver,
 )
+from .shifted import gap_shift, shifted_missed, shifted_pencil, shifted_residuals
 
 #: Krylov blocks a warm start may add before it gives up and falls back to the cold solve.
 #: A start space that misses the test by a little passes after one block; one that misses by
@@ -108,6 +117,12 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
     guard modes beyond those they track and track across neighbours, which shows such a gap
     as a lost match.
 
+    One factorization: with oversampling (width > count) and a gap after the count-th Ritz
+    value of the start space, ``K - sigma M`` with sigma in that gap gives the Sturm count,
+    the residuals' norm and the Krylov blocks (:mod:`modal_db.shifted`). Otherwise, or if
+    ``solve`` is given, K^+ gives the norm and the blocks and the Sturm count factors
+    ``K - sigma M`` under the top cluster (:func:`modal_db.modes.missed_modes`).
+
     Parameters
     ----------
     K, M
@@ -118,8 +133,8 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
         Approximate eigenvectors, or a basis of a space close to the wanted eigenvectors,
         shape (n, s), s >= count.
     solve
-        ``b -> K^+ b`` from :func:`modal_db.modes.stiffness_solver`; built if not given.
-        The residuals' norm needs it, so a warm start always factors K (once).
+        ``b -> K^+ b`` from :func:`modal_db.modes.stiffness_solver`: use K^+ (the two
+        factorizations) even where a shift could be placed.
     rigid, reference_dofs
         As :func:`modal_db.modes.eigen_pairs`, for a free structure.
     blocks
@@ -134,17 +149,15 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
     V : (n, p) mass-normalised vectors, largest entry positive
     residuals : PairResiduals of the first ``count`` pairs
     status : str
-        ``"warm"`` if the first ``count`` pairs passed the residual test and the Sturm check
-        (:func:`modal_db.modes.missed_modes`); ``"missed"`` if they passed the residual test
-        but the Sturm count shows a mode below them that they skip; ``"failed"`` otherwise.
-        The arrays are not to be used unless ``"warm"``.
+        ``"warm"`` if the first ``count`` pairs passed the residual test and the Sturm check;
+        ``"missed"`` if they passed the residual test but the Sturm count shows a mode below
+        them that they skip; ``"failed"`` otherwise. The arrays are not to be used unless
+        ``"warm"``.
     """
     K = sp.csr_matrix(K)
     M = sp.csr_matrix(M)
     p = start.shape[1] if width is None else width
-    if solve is None:
-        solve = stiffness_solver(K, M, rigid, reference_dofs)
-    _, project = rigid_projector(M, rigid)
+    rm, project = rigid_projector(M, rigid)
     if project is None:
         def project(x: np.ndarray) -> np.ndarray:
             return x
@@ -154,25 +167,26 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
                 PairResiduals(np.full(count, np.inf), np.zeros(count)), "failed")
     KQ, MQ = [K @ Q[0]], [M @ Q[0]]
     A, B = Q[0].T @ KQ[0], Q[0].T @ MQ[0]
+    lam, W = _ritz(A, B, p)
+    pencil = None
+    if solve is None:
+        sigma = gap_shift(lam, count)
+        pencil = None if sigma is None else shifted_pencil(K, M, sigma)
+        if pencil is None:
+            solve = stiffness_solver(K, M, rigid, reference_dofs)
+    measure = _measure(K, M, count, solve, pencil, rm)
+    op = solve if pencil is None else pencil.solve
     for _ in range(blocks + 1):
-        lam, W = sla.eigh(0.5 * (A + A.T), 0.5 * (B + B.T), subset_by_index=[0, p - 1])
-        # The cold solve's acceptance test on the wanted Ritz pairs, as they would be stored.
-        lam, V, res = normalise_pairs(K, M, lam, _combine(Q, W), solve, checked=count)
+        lam, V, res = measure(lam, _combine(Q, W))
         open_ = np.flatnonzero(~res.accepted)
         if open_.size == 0 or len(Q) > blocks:
             break
         grow = np.concatenate([open_, np.arange(count, p)])
-        # A v = K^+ M v for the Ritz vectors to expand: M v from the stored M Q (the Ritz
-        # vectors' scaling does not matter here).
-        Y = project(solve(_combine(MQ, W[:, grow])))
-        before = _col_norms(Y)
-        for _ in range(2):
-            for q in Q:
-                Y -= q @ (q.T @ Y)
-        Y = Y[:, _col_norms(Y) > _DROP * before]
-        if Y.shape[1] == 0:
+        # A v = op M v for the Ritz vectors to expand (K^+ M or (K - sigma M)^-1 M): M v
+        # from the stored M Q (the Ritz vectors' scaling does not matter here).
+        Y = _new_block(project(op(_combine(MQ, W[:, grow]))), Q)
+        if Y is None:
             break
-        Y = _orthonormal(Y)
         KY, MY = K @ Y, M @ Y
         # Grow the projected pencil by one block row and column.
         QKY, QMY = _stack_t(Q, KY), _stack_t(Q, MY)
@@ -181,13 +195,57 @@ def warm_eigen_pairs(K: sp.spmatrix, M: sp.spmatrix, count: int, start: np.ndarr
         Q.append(Y)
         KQ.append(KY)
         MQ.append(MY)
+        lam, W = _ritz(A, B, p)
+    r = rm.shape[1]
+    if pencil is not None and shifted_missed(pencil, lam, count, r):
+        # The count does not hold, so neither does the shifted norm's bound (it needs the
+        # count): the residuals again in the energy norm, which says "failed" or "missed".
+        # Only a start that is refused pays this second factorization.
+        solve = stiffness_solver(K, M, rigid, reference_dofs)
+        res = _measure(K, M, count, solve, None, rm)(lam, V)[2]
+        return lam, V, res, "missed" if np.all(res.accepted) else "failed"
     status = "warm" if np.all(res.accepted) else "failed"
     # Pairs that pass the residual test are eigenpairs, but a mode far from the start space
     # can be missing: the Sturm count proves none below the wanted ones is.
-    if status == "warm" and missed_modes(K, M, lam[:count],
-                                         0 if rigid is None else rigid.shape[1]):
+    if status == "warm" and pencil is None and missed_modes(K, M, lam[:count], r):
         status = "missed"
     return lam, V, res, status
+
+
+def _ritz(A: np.ndarray, B: np.ndarray, p: int) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest p Ritz pairs of the projected pencil (A, B): values (p,), vectors (s, p)."""
+    return sla.eigh(0.5 * (A + A.T), 0.5 * (B + B.T), subset_by_index=[0, p - 1])
+
+
+def _measure(K, M, count: int, solve, pencil, rm: np.ndarray):
+    """``(lam, V) -> (lam, V, residuals)``: the cold solve's normalisation, and the
+    residuals of the first ``count`` pairs in the energy norm (``solve`` = K^+) or in the
+    shifted pencil's norm (:func:`modal_db.shifted.shifted_residuals`)."""
+    Mrm = M @ rm
+
+    def measure(lam: np.ndarray, V: np.ndarray):
+        lam, V, KV, MV = normalised(K, M, lam, V)
+        if pencil is None:
+            c = slice(0, count)
+            return lam, V, pair_residuals(K, M, lam[c], V[:, c], solve, KV[:, c], MV[:, c])
+        res = shifted_residuals(pencil, K, M, lam, V, KV, MV, np.hstack([rm, V]),
+                                np.hstack([Mrm, MV]), count)
+        return lam, V, res
+
+    return measure
+
+
+def _new_block(Y: np.ndarray, Q: list[np.ndarray]) -> np.ndarray | None:
+    """Y orthogonalised twice against the basis blocks Q (CGS2), directions already in it
+    dropped, orthonormal; None if nothing is left."""
+    before = _col_norms(Y)
+    for _ in range(2):
+        for q in Q:
+            Y -= q @ (q.T @ Y)
+    Y = Y[:, _col_norms(Y) > _DROP * before]
+    if Y.shape[1] == 0:
+        return None
+    return _orthonormal(Y)
 
 
 def _col_norms(X: np.ndarray) -> np.ndarray:
@@ -282,18 +340,18 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
     want = min(want, asm.n - (0 if rigid is None else rigid.shape[1]))
     # The body axes are only needed to carry modes to the next point.
     G = body_axes(structure, asm) if warm_start and sparse else None
-    # One factorization of K per point, warm or cold: the residuals' norm needs it.
-    solve = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)
     tried = warm = False
     # Warm from the third point of a chain on: from one predecessor only, the start space is
     # O(h) off and needs several Krylov blocks, which cost more than the cold solve.
     if prev is not None and prev.previous is not None and warm_start and sparse \
             and prev.shapes.shape[1] == want:
         tried = True
-        lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, prev.start(G), solve,
+        # One factorization, K - sigma M (modal_db.shifted); the cold solve factors K and
+        # K - sigma M.
+        lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, prev.start(G), None,
                                                rigid, asm.reference_dofs, width=want)
         warm = status == "warm"
     if not warm:
-        lam, V, res, _ = eigen_pairs(asm.K, asm.M, want, rigid, asm.reference_dofs, solve=solve)
+        lam, V, res, _ = eigen_pairs(asm.K, asm.M, want, rigid, asm.reference_dofs)
     link = ChainLink(G, V, None if prev is None else ChainLink(prev.axes, prev.shapes))
     return ChainStep(lam[:keep], V[:, :keep], res[:keep], warm, tried, link)
