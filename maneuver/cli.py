@@ -119,6 +119,7 @@ def run_command(args) -> int:
     from modal_db.scenario import load_scenario, scenario_notes
     from modal_db.structure import build_structure
 
+    from .joint_reactions import summary_lines as reaction_lines
     from .run import engine_options, run_slew
     from .section_loads import summary_lines
     scen = load_scenario(args.scenario)
@@ -161,7 +162,7 @@ def run_command(args) -> int:
     for name, w, dw in zip(r.joints, np.degrees(rate), np.degrees(acc)):
         if w > 0:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")
-    for line in summary_lines(r.t, r.sections):
+    for line in summary_lines(r.t, r.sections) + reaction_lines(r.t, r.reactions):
         print(line)
     _print_base(r)
     _print_estimate(r)

@@ -73,7 +73,7 @@ Outputs, in the layout of the other methods:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -197,6 +197,8 @@ class EngineRun:
     node_steps : the steps at which our mesh nodes were kept; node_position (ns, N, 3) m and
         node_rotation (ns, N, 3, 3) there (world), node_rotation0 (N, 3, 3) at t = 0
     wall : s, Exudyn's model build and solve
+    reaction : joint -> (nt, 6), the parent's wrench on the child about the joint point,
+        world axes (N, N m; planar models, from the joints' constraint forces)
     """
 
     t: np.ndarray
@@ -208,6 +210,7 @@ class EngineRun:
     node_rotation0: np.ndarray
     settings: EngineSettings
     wall: float = 0.0
+    reaction: dict = field(default_factory=dict)
 
 
 def _angle(R: np.ndarray) -> float:
@@ -306,7 +309,18 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
             node_position[:, g] = pos[steps]
             node_rotation[:, g] = R[steps]
     return EngineRun(t, point_position, torque, steps, node_position, node_rotation,
-                     model.rot0.copy(), settings, wall)
+                     model.rot0.copy(), settings, wall, _reactions(mbs, model, len(t)))
+
+
+def _reactions(mbs, model, nt: int) -> dict:
+    """joint -> (nt, 6) the parent's wrench on the child, world axes, from the sensors of
+    ``model.reaction`` (:class:`maneuver.exudyn_model.Model`)."""
+    out = {}
+    for joint, parts in model.reaction.items():
+        out[joint] = np.zeros((nt, 6))
+        for sid, factor, comp, axis in parts:
+            out[joint][:, axis] += factor * mbs.GetSensorStoredData(sid)[:, 1 + comp]
+    return out
 
 
 def newton_abs_tol(structure: Structure, model, split: int) -> float:

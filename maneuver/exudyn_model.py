@@ -11,7 +11,7 @@ engine's extra nodes lie between them), so that outputs need no interpolation, a
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
@@ -34,6 +34,9 @@ class Model:
         the child is factor times the component of the sensor's value
     max_stiffness : N, the largest axial or shear stiffness (Newton's tolerance scale)
     spatial : 3D nodes (position and rotation matrix sensors) rather than planar ones
+    reaction : joint -> ((sensor, factor, component, axis), ...): the parent's wrench on
+        the child, world axes, about the joint point (force x, y, z, moment x, y, z), has
+        ``axis`` equal to the sum of factor times the sensors' components; planar only
     """
 
     node: np.ndarray
@@ -43,6 +46,7 @@ class Model:
     torque: list
     max_stiffness: float
     spatial: bool = False
+    reaction: dict = field(default_factory=dict)
 
 
 def rotz(phi) -> np.ndarray:
@@ -247,19 +251,45 @@ def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dic
     ground = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=mbs.AddNode(
         ei.NodePointGround()), coordinate=0))
 
+    reaction = {}
+
     def connect(att, spec, root):
         if att.parent == BASE and scen.base == "free":
             return None
+        first = mbs.systemData.NumberOfObjects()
         rot_parent = _planar_pin(mbs, ei, pl, node, rot0, body_obj, ground, att, root)
         rot_child = _coordinate(mbs, ei, node[root], 2)
         if spec.type != "revolute":
             mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[rot_parent, rot_child]))
-            return None
-        return _planar_drive(mbs, exu, ei, spec, pl.rotation[att.child], drives, rot_parent,
-                             rot_child)
+            handle = None
+        else:
+            handle = _planar_drive(mbs, exu, ei, spec, pl.rotation[att.child], drives,
+                                   rot_parent, rot_child)
+        reaction[att.joint] = _planar_reaction(mbs, exu, ei, first)
+        return handle
 
     torque = _add_joints(structure, connect)
-    return Model(node, pos0, rot0, body_obj, torque, max_k)
+    return Model(node, pos0, rot0, body_obj, torque, max_k, reaction=reaction)
+
+
+def _planar_reaction(mbs, exu, ei, first: int) -> tuple:
+    """Sensors of the constraints a joint added (objects from ``first`` on), as
+    ``Model.reaction``: the joint's force (``ObjectJointRevolute2D``) and each coordinate
+    constraint's multiplier (a spring's force for an elastic joint), x, y or the rotation.
+    Each acts on the child (the second marker) with the sign reversed, as the drive's
+    multiplier does (:func:`_planar_drive`): a force F on a pinned body reads F in the
+    joint's ``Force``, which holds it with -F."""
+    out = []
+    kind = exu.OutputVariableType.Force
+    for obj in range(first, mbs.systemData.NumberOfObjects()):
+        item = mbs.GetObject(obj)
+        if item["objectType"] == "JointRevolute2D":
+            sid = _object_sensor(mbs, ei, obj, kind)
+            out += [(sid, -1.0, 0, 0), (sid, -1.0, 1, 1)]
+        elif item["objectType"].startswith("ConnectorCoordinate"):
+            c = mbs.GetMarker(item["markerNumbers"][1])["coordinate"]
+            out.append((_object_sensor(mbs, ei, obj, kind), -1.0, 0, (0, 1, 5)[c]))
+    return tuple(out)
 
 
 def _axis_frame(z: np.ndarray) -> np.ndarray:

@@ -19,9 +19,12 @@ import numpy as np
 
 from modal_db.outputs import OutputSet, within
 
+from .joint_reactions import JointReactions
 from .section_loads import BodySections, envelope
 
 RESULTS_SCHEMA = 1
+#: The components of a joint reaction (``/outputs/joints/<joint>/reaction``).
+REACTION_COMPONENTS = "Fx Fy Fz Mx My Mz"
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,8 @@ class SlewResults:
     frames : the viewer's decimated frames of the deforming structure, or None
     sections : body -> :class:`maneuver.section_loads.BodySections` (system modes on a
         database with section forces; empty otherwise)
+    reactions : :class:`maneuver.joint_reactions.JointReactions`, every joint's six-
+        component reaction in its joint frame, or None
     """
 
     t: np.ndarray
@@ -54,6 +59,7 @@ class SlewResults:
     frames: object = None  # maneuver.viewer.frames.Frames, written to /viewer
     slew: object = None  # the maneuver.slew.Slew run (not written: the scenario holds it)
     sections: dict = field(default_factory=dict)
+    reactions: JointReactions | None = None
 
 
 def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) -> None:
@@ -78,6 +84,8 @@ def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) 
             g.create_dataset("total_position", data=r.total[p], dtype="f8")
         for body, s in r.sections.items():
             _write_sections(out.require_group(body), s)
+        if r.reactions is not None and r.reactions.wrench:
+            _write_reactions(out.require_group("joints"), r.reactions)
         mon = f.create_group("monitor")
         for k, v in r.monitor.items():
             mon.create_dataset(k, data=v)
@@ -103,6 +111,25 @@ def _write_sections(g: h5py.Group, s) -> None:
         st.attrs["units"] = "Pa"
         if s.allowable is not None:
             st.attrs["allowable_stress"] = s.allowable
+
+
+def _write_reactions(g: h5py.Group, rs: JointReactions) -> None:
+    """Every joint's reaction (docs/results-format.md)."""
+    g.attrs["elastic"] = rs.elastic
+    for joint, w in rs.wrench.items():
+        ds = g.require_group(joint).create_dataset("reaction", data=w, dtype="f8")
+        ds.attrs["components"] = REACTION_COMPONENTS
+        ds.attrs["units"] = "N N N N.m N.m N.m"
+        ds.attrs["frame"] = "joint (the child body's frame; moments about the joint point)"
+
+
+def _read_reactions(f: h5py.File) -> JointReactions | None:
+    g = f["outputs"].get("joints")
+    if not isinstance(g, h5py.Group) or "elastic" not in g.attrs:
+        return None
+    return JointReactions({j: x["reaction"][()] for j, x in g.items()
+                           if isinstance(x, h5py.Group) and "reaction" in x},
+                          str(g.attrs["elastic"]))
 
 
 def _read_sections(f: h5py.File) -> dict:
@@ -159,7 +186,9 @@ def _check_shapes(path: Path, r: SlewResults) -> None:
                            ("/qdd", r.qdd, (nt, nq)), ("/joint_torque", r.torque, (nt, nq)),
                            ("/joint_torque_rigid", r.torque_rigid, (nt, nq))] + [
             (f"/outputs/{p}/elastic_displacement", x, (nt, 3)) for p, x in r.elastic.items()] + [
-            (f"/outputs/{p}/total_position", x, (nt, 3)) for p, x in r.total.items()]:
+            (f"/outputs/{p}/total_position", x, (nt, 3)) for p, x in r.total.items()] + [
+            (f"/outputs/joints/{j}/reaction", x, (nt, 6))
+            for j, x in (r.reactions.wrench.items() if r.reactions is not None else ())]:
         if x.shape != shape:
             raise bad(name, f"shape {shape} (samples, joints or xyz)", f"shape {x.shape}")
         if not np.issubdtype(x.dtype, np.number):
@@ -238,6 +267,7 @@ def _read(path: Path) -> SlewResults:
             elastic=elastic, total=total, torque=f["joint_torque"][()],
             torque_rigid=f["joint_torque_rigid"][()], monitor=mon,
             switches=f["monitor"]["switches"][()], sections=_read_sections(f),
+            reactions=_read_reactions(f),
             attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
 
 
@@ -248,8 +278,10 @@ def _csv_bytes(rows) -> bytes:
 
 
 def write_csv(folder: Path, r: SlewResults, outputs: OutputSet | None = None) -> list[Path]:
-    """One CSV per output point (t, joint angles in deg, elastic and total x, y, z) and one of
-    the monitor, as part of ``outputs`` (or a set of their own)."""
+    """One CSV per output point (t, joint angles in deg, elastic and total x, y, z), one of
+    the monitor, each body's section envelope and each joint's reaction (``<joint>_reaction
+    .csv``: t and the six components, joint frame), as part of ``outputs`` (or a set of
+    their own)."""
     folder = Path(folder)
     written = []
     with within(outputs) as outs:
@@ -268,6 +300,11 @@ def write_csv(folder: Path, r: SlewResults, outputs: OutputSet | None = None) ->
         for body, s in r.sections.items():
             written.append(outs.write(folder / f"{body}_section_envelope.csv",
                                       _csv_bytes(_envelope_rows(s, r.t))))
+        for joint, w in (r.reactions.wrench.items() if r.reactions is not None else ()):
+            rows = [["t_s"] + [f"{c}_{u}" for c, u in zip(REACTION_COMPONENTS.split(),
+                                                          ("N",) * 3 + ("Nm",) * 3)]]
+            rows += [[f"{r.t[i]:.9g}"] + [f"{x:.9g}" for x in w[i]] for i in range(len(r.t))]
+            written.append(outs.write(folder / f"{joint}_reaction.csv", _csv_bytes(rows)))
     return written
 
 

@@ -80,28 +80,61 @@ def body_motion(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarra
     """One forward-kinematics pass of Pinocchio for the bodies' frames (LOCAL_WORLD_ALIGNED),
     expressed in the FE base frame: ``R_base^T (.)``, positions relative to the base origin
     (identity for a clamped base). ``base`` as in :func:`rigid_motion`."""
+    b = None if base is None else tuple(np.asarray(x)[None] for x in base)
+    many = body_motions(structure, np.asarray(q)[None], np.asarray(v)[None],
+                        np.asarray(a)[None], b)
+    return BodyMotion(*(x[0] for x in (many.rotation, many.origin, many.velocity,
+                                       many.acceleration, many.omega, many.alpha)))
+
+
+def body_motions(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+                 base: tuple | None = None) -> BodyMotion:
+    """:func:`body_motion` along a slew, q, v, a (nt, nq) (``base`` as in
+    :func:`rigid_torques_many`): a :class:`BodyMotion` whose arrays have a leading (nt,)
+    axis. One forward-kinematics pass per instant reads the joints' placements and motions
+    (local: velocity v_O, omega, spatial acceleration a_s, alpha); a frame fixed at p in its
+    joint then moves with the classical acceleration a_O + alpha x p + omega x (omega x p),
+    a_O = a_s + omega x v_O (Featherstone, Rigid Body Dynamics Algorithms, Sec. 2.11), for
+    all instants at once."""
     tree = structure.tree
     model = tree.model
     data = model.createData()
-    bq, bv, ba = base if base is not None else (None, None, None)
-    pin.forwardKinematics(model, data, _pin_q(tree, q, bq), _pin_rates(tree, v, bv),
-                          _pin_rates(tree, a, ba))
-    pin.updateFramePlacements(model, data)
-    Rb = data.oMf[tree.base_frame].rotation.copy()
-    pb = data.oMf[tree.base_frame].translation.copy()
-    B = len(tree.body_frame)
-    out = np.zeros((6, B, 3))
-    rot = np.zeros((B, 3, 3))
-    frame = pin.LOCAL_WORLD_ALIGNED
-    for k, fid in enumerate(tree.body_frame.values()):
-        vO = pin.getFrameVelocity(model, data, fid, frame)
-        aO = pin.getFrameClassicalAcceleration(model, data, fid, frame)
-        out[:, k] = (data.oMf[fid].translation - pb, vO.linear, aO.linear, vO.angular,
-                     aO.angular, np.zeros(3))
-        rot[k] = data.oMf[fid].rotation
-    # R_base^T x for every body vector at once: x @ R_base.
-    o, vel, acc, w, al = (out[i] @ Rb for i in range(5))
-    return BodyMotion(np.einsum("ji,bjk->bik", Rb, rot), o, vel, acc, w, al)
+    fids = [tree.base_frame, *tree.body_frame.values()]
+    parent = [int(model.frames[f].parentJoint) for f in fids]
+    jids = sorted(set(parent))
+    nt, J = len(q), len(jids)
+    Rj = np.zeros((nt, J, 3, 3))
+    x = np.zeros((5, nt, J, 3))  # origin, v_O, omega, a_s, alpha; joint axes but the first
+    for i in range(nt):
+        bq, bv, ba = (None, None, None) if base is None else (base[0][i], base[1][i],
+                                                              base[2][i])
+        pin.forwardKinematics(model, data, _pin_q(tree, q[i], bq), _pin_rates(tree, v[i], bv),
+                              _pin_rates(tree, a[i], ba))
+        for k, jid in enumerate(jids):
+            oMi, vi, ai = data.oMi[jid], data.v[jid], data.a[jid]
+            Rj[i, k] = oMi.rotation
+            x[:, i, k] = oMi.translation, vi.linear, vi.angular, ai.linear, ai.angular
+    k = [jids.index(j) for j in parent]
+    Rf = np.array([model.frames[f].placement.rotation for f in fids])
+    pf = np.array([model.frames[f].placement.translation for f in fids])
+    o, vO, w, a_s, al = x[:, :, k]
+    R = Rj[:, k]
+    aO = a_s + np.cross(w, vO)
+    vel = vO + np.cross(w, pf)
+    acc = aO + np.cross(al, pf) + np.cross(w, np.cross(w, pf))
+
+    def world(u):
+        return np.einsum("tfij,tfj->tfi", R, u)
+    rot = np.einsum("tfij,fjk->tfik", R, Rf)
+    org = o + world(np.broadcast_to(pf, o.shape))
+    # In the FE base frame: R_base^T (.) for every body vector, positions from its origin.
+    Rb = rot[:, 0]
+
+    def base_axes(u):
+        return np.einsum("tji,tfj->tfi", Rb, u)[:, 1:]
+    return BodyMotion(np.einsum("tji,tfjk->tfik", Rb, rot)[:, 1:],
+                      base_axes(org - org[:, :1]), base_axes(world(vel)),
+                      base_axes(world(acc)), base_axes(world(w)), base_axes(world(al)))
 
 
 def rigid_motion(structure: Structure, asm: Assembly, q: np.ndarray, v: np.ndarray,

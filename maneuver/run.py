@@ -44,6 +44,7 @@ from modal_db.loads import parse_loads
 from modal_db.scenario import Scenario
 from modal_db.structure import build_structure
 
+from .joint_reactions import JointReactions, joint_reactions
 from .profiles import parse_profile
 from .results import SlewResults
 from .rigid import rigid_torques_many
@@ -363,6 +364,8 @@ class _Motion:
     total: dict | None = None
     base_pose: np.ndarray | None = None
     sections: dict | None = None  # body -> maneuver.section_loads.BodySections
+    eta_dd: np.ndarray | None = None  # (nt, k) modal accelerations (system modes)
+    reactions: object = None  # maneuver.joint_reactions.JointReactions, from an engine
 
 
 def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
@@ -612,7 +615,8 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
                                       cubic).reshape(len(p.keep), -1)
             frames = _frames(p.scen, p.st, t, q, rows, p.keep, p.method, fps, scale)
     return _Motion(run.elastic, run.elastic_torque, run.eta, run.monitor,
-                   np.array(run.switches, float).reshape(-1, 5), run.warnings, frames)
+                   np.array(run.switches, float).reshape(-1, 5), run.warnings, frames,
+                   eta_dd=run.eta_dd)
 
 
 #: Refinement rounds a slew may add to its database (each halves the intervals it picks).
@@ -735,7 +739,24 @@ def _exudyn(p: _Plan, fps, scale) -> _Motion:
         if len(p.keep) else None
     return _Motion(motion.elastic, None, np.zeros((len(p.t), 0)), {}, np.zeros((0, 5)), [],
                    frames, torque=run.torque, total=motion.total,
-                   base_pose=motion.base_pose if free else None)
+                   base_pose=motion.base_pose if free else None,
+                   reactions=_engine_reactions(p, run.reaction))
+
+
+def _engine_reactions(p: _Plan, world: dict):
+    """The engine's joint reactions (world axes) in the joint frames of the rigid slew
+    (the child body's frame at q(t)), or None if it gives none (a 3D model)."""
+    if not world:
+        return None
+    tree = p.st.tree
+    child = {j.name: j.child for j in p.scen.joints}
+    rot = frame_placements(tree, p.q, [tree.body_frame[child[j]] for j in world])[1]
+    out = {}
+    for k, (joint, w) in enumerate(world.items()):
+        Rt = rot[:, k]
+        out[joint] = np.concatenate([np.einsum("tji,tj->ti", Rt, w[:, :3]),
+                                     np.einsum("tji,tj->ti", Rt, w[:, 3:])], axis=1)
+    return JointReactions(out, "engine")
 
 
 def _full_order(p: _Plan, fps, scale, live, stresses=None) -> _Motion:
@@ -793,6 +814,7 @@ def _results(p: _Plan, m: _Motion) -> SlewResults:
     elif bm is not None:
         monitor["base_pose"] = bm.q
     p.attrs["warnings"] = "\n".join(m.warnings)
+    reactions = m.reactions if m.reactions is not None else _reactions(p, m, tau_el)
     p.attrs["tolerance"] = p.slew.tolerance
     p.attrs["model"] = p.slew.model
     p.attrs["kinematics"] = p.slew.kinematics
@@ -800,7 +822,28 @@ def _results(p: _Plan, m: _Motion) -> SlewResults:
                        qdd=p.a, eta=m.eta, elastic=m.elastic, total=total,
                        torque=tau_rigid + tau_el, torque_rigid=tau_rigid, monitor=monitor,
                        switches=m.switches, attrs=p.attrs, frames=m.frames, slew=p.slew,
-                       sections=m.sections or {})
+                       sections=m.sections or {}, reactions=reactions)
+
+
+def _reactions(p: _Plan, m: _Motion, tau_el: np.ndarray):
+    """Every joint's six-component reaction (:mod:`maneuver.joint_reactions`): the elastic
+    part from the run's modal accelerations on the database's node shapes where it keeps
+    them, else about the joint axes alone (the torques' elastic part)."""
+    from modal_db.database import node_displacements, node_shapes
+
+    u_dd = None
+    if m.eta_dd is not None and m.eta_dd.shape[1]:
+        try:
+            shapes = node_shapes(p.db)
+        except DatabaseError:
+            shapes = None
+        if shapes is not None:
+            u_dd = node_displacements(p.db, shapes, p.q, m.eta_dd,
+                                      p.slew.basis == "orthonormal",
+                                      p.slew.interpolation == "cubic")
+    bm = p.bm
+    return joint_reactions(p.st, p.t, p.q, p.v, p.a, p.loads, u_dd, tau_el,
+                           None if bm is None else (bm.q, bm.v, bm.a))
 
 
 def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):
