@@ -355,7 +355,7 @@ def test_a_deck_of_too_many_cards_is_refused_before_parsing(boom, capsys):
     k = text.index("BEGIN BULK\n") + len("BEGIN BULK\n")
     deck.write_text(text[:k] + "".join(f"GRID,{1000 + i},,0.,0.,{i}.\n"
                                        for i in range(200_001)) + text[k:])
-    refused(capsys, boom, "bodies.boom.file", "expected a deck of at most 200,000 cards")
+    print(refused(capsys, boom, "bodies.boom.file", "expected a deck of at most 200,000 cards"))
 
 
 def test_max_cards_lowers_and_raises_the_card_limit(boom, capsys):
