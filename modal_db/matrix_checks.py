@@ -54,12 +54,13 @@ from .modes import count_below
 RIGID_TOL = 1e-8
 #: An eigenvalue of K_ff scaled by its diagonal (D^-1/2 K_ff D^-1/2, unit diagonal) within
 #: this of zero is zero: a mechanism. An exact mechanism in full-precision data leaves
-#: round-off, 3e-16 for the one of the tests; the softest physical body is a slender chain,
-#: whose smallest scaled eigenvalue is about 0.5 n^-4 for n beam elements in one line
-#: (measured: 5e-9 at 100, 5e-13 at 1,000), so chains of up to some 1,500 elements pass.
-#: A mechanism in a file of 9 digits leaves 1e-9 and passes: it shows as a mode of nearly
-#: 0 Hz.
-STIFFNESS_TOL = 1e-13
+#: round-off: 3e-16 for the panel's of the tests, 2e-17 in a line of 1,000 beam elements;
+#: the softest physical body is such a slender line, whose smallest scaled eigenvalue is
+#: about 0.5 n^-4 for n elements (measured: 5e-9 at 100, 5e-13 at 1,000), so lines of up
+#: to some 2,700 elements pass (a longer one is refused as a mechanism: its softest motion
+#: is within 30 times of round-off). A mechanism in a file of 9 digits leaves 1e-9 and
+#: passes: it shows as a mode of nearly 0 Hz.
+STIFFNESS_TOL = 1e-14
 #: An eigenvalue of the mass on its massive directions, scaled by its diagonal, within this
 #: of zero is zero. A finite-element mass matrix scaled by its diagonal has eigenvalues
 #: bounded below independently of the mesh (Wathen, IMA J. Numer. Anal. 7, 1987: 1/2 for
@@ -195,20 +196,26 @@ def mass_directions(M: sp.csr_matrix, dofs: np.ndarray) -> tuple[sp.csr_matrix, 
     """
     m = len(dofs)
     has_m = np.asarray(abs(M).sum(axis=1)).ravel() > 0
-    pos = {int(d): i for i, d in enumerate(dofs)}
+    # The rows of every non-root node's rotation triple that the map lists whole, and its
+    # 3 x 3 rotary inertia, all at once (a loop of sparse slices costs seconds).
+    where = np.full(6 * (int(dofs.max()) // 6 + 1), -1, dtype=np.int64)
+    where[dofs] = np.arange(m)
+    tri = where.reshape(-1, 6)[1:, 3:]
+    tri = tri[(tri >= 0).all(axis=1)]
+    tri = tri[has_m[tri].any(axis=1)]
     cols, null = [], []
     taken = np.zeros(m, dtype=bool)
-    for node in np.unique(dofs[dofs >= 6] // 6):
-        rows = [pos.get(6 * int(node) + c) for c in (3, 4, 5)]
-        if None in rows or not has_m[rows].any():
-            continue
-        w, V = np.linalg.eigh(M[rows][:, rows].toarray())
-        heavy = w > 1e-12 * max(np.abs(w).max(), 1e-300)
-        if heavy.all():
-            continue
-        taken[rows] = True
-        for j in range(3):
-            (cols if heavy[j] else null).append((rows, V[:, j]))
+    if len(tri):
+        C = M.tocsr()
+        blocks = np.stack([np.asarray(C[tri[:, a]][:, tri[:, b]].diagonal()) for a in range(3)
+                           for b in range(3)], axis=1).reshape(-1, 3, 3)
+        w, V = np.linalg.eigh(blocks)
+        heavy = w > 1e-12 * np.maximum(np.abs(w).max(axis=1, keepdims=True), 1e-300)
+        for k in np.flatnonzero(~heavy.all(axis=1)):  # singular, not zero: principal axes
+            rows = [int(r) for r in tri[k]]
+            taken[rows] = True
+            for j in range(3):
+                (cols if heavy[k, j] else null).append((rows, V[k, :, j]))
     for i in np.flatnonzero(has_m & ~taken):
         cols.append(([int(i)], np.ones(1)))
 

@@ -268,14 +268,14 @@ def scaled_eigenvalues(K: np.ndarray, held: np.ndarray) -> np.ndarray:
 
 
 def test_the_two_sides_of_the_stiffness_tolerance(tmp_path):
-    """STIFFNESS_TOL (1e-13 of the unit diagonal) between what a mechanism leaves and what a
+    """STIFFNESS_TOL (1e-14 of the unit diagonal) between what a mechanism leaves and what a
     slender body has: the mechanism of the family above has a scaled eigenvalue at
-    round-off (below 1e-14; 3e-16 seen), the panel's smallest is 2e-4, and a beam of 1,000
+    round-off (below 1e-15; 3e-16 seen), the panel's smallest is 2e-4, and a beam of 1,000
     elements in one line (the arm's link2, exported as in test_matrices) has 5e-13, which
     the check accepts."""
     from test_matrices import export_body, replace_body
 
-    assert abs(scaled_eigenvalues(mechanism(K0), HELD)[0]) < 1e-14
+    assert abs(scaled_eigenvalues(mechanism(K0), HELD)[0]) < 1e-15
     assert scaled_eigenvalues(K0, HELD)[0] > 1e-4
     src = (SCENARIOS / "arm_3d_slew.toml").read_text()
     i = src.index("elements =", src.index("[bodies.link2]"))
