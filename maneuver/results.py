@@ -18,6 +18,7 @@ import h5py
 import numpy as np
 
 from modal_db.outputs import OutputSet, within
+from modal_db.section_forces import NASTRAN_COMPONENTS, nastran_element_forces
 
 from .joint_reactions import JointReactions
 from .section_loads import BodySections, envelope
@@ -105,6 +106,12 @@ def _write_sections(g: h5py.Group, s) -> None:
     ds.attrs["units"] = "N N N N.m N.m N.m"
     ds.attrs["recovery"] = s.recovery
     g.create_dataset("stations", data=s.stations, dtype="f8").attrs["units"] = "m"
+    if s.nastran:
+        nf = g.create_dataset("nastran_element_forces", data=nastran_element_forces(s.forces),
+                              dtype="f8")
+        nf.attrs["components"] = " ".join(NASTRAN_COMPONENTS)
+        nf.attrs["units"] = "N.m N.m N N N N.m"
+        nf.attrs["ends"] = "A (GA) B (GB)"
     if s.stress is not None:
         st = g.create_dataset("stress", data=s.stress, dtype="f8")
         st.attrs["components"] = "normal torsion von_mises"
@@ -142,7 +149,8 @@ def _read_sections(f: h5py.File) -> dict:
                 str(g["section_forces"].attrs["recovery"]),
                 None if st is None else st[()],
                 float(st.attrs["allowable_stress"]) if st is not None
-                and "allowable_stress" in st.attrs else None)
+                and "allowable_stress" in st.attrs else None,
+                "nastran_element_forces" in g)
     return out
 
 

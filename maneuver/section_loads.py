@@ -35,6 +35,7 @@ import numpy as np
 from modal_db.database import Database, nearest_points, section_weights
 from modal_db.errors import DatabaseError
 from modal_db.section_forces import COMPONENTS, both_ends, element_lengths
+from modal_db.specs import NastranSpec
 
 RECOVERIES = ("mode-acceleration", "mode-displacement")
 #: Entries of a piece's work arrays (instants x E x 6 x 16 corners at most): the instants
@@ -167,6 +168,9 @@ class BodySections:
     stress : (nt, e, 2, 3) Pa, normal, torsional shear and von Mises
         (:func:`maneuver.stresses.stresses`), or None without ``[stresses.<body>]``
     allowable : Pa, or None
+    nastran : a deck's body (``type = "nastran"``), whose forces the results also give in
+        Nastran's element force convention
+        (:func:`modal_db.section_forces.nastran_element_forces`)
     """
 
     forces: np.ndarray
@@ -174,6 +178,7 @@ class BodySections:
     recovery: str
     stress: np.ndarray | None = None
     allowable: float | None = None
+    nastran: bool = False
 
 
 def check_sections(db: Database, spec) -> str | None:
@@ -227,7 +232,8 @@ def bodies_of(structure, forces: dict[str, np.ndarray] | np.ndarray, recovery: s
     for body, f in forces.items():
         mesh = structure.meshes[body]
         out[body] = BodySections(f, np.linalg.norm(mesh.nodes[mesh.elements], axis=2),
-                                 recovery)
+                                 recovery, nastran=isinstance(structure.scenario.body(body),
+                                                              NastranSpec))
     return out
 
 

@@ -96,6 +96,33 @@ def element_section_forces(structure: Structure, xb: np.ndarray) -> np.ndarray:
     return f
 
 
+#: Nastran's element force components at each end of a CBAR, CBEAM or CROD (the f06's
+#: FORCES IN BAR / BEAM ELEMENTS columns, per end): bending moments in plane 1 and plane 2,
+#: shears in plane 1 and plane 2, axial force, torque.
+NASTRAN_COMPONENTS = ("M1", "M2", "V1", "V2", "F", "T")
+
+
+def nastran_element_forces(s: np.ndarray) -> np.ndarray:
+    """Section forces (..., 2, 6) (N, V_y, V_z, T, M_y, M_z at end 1 and end 2, element
+    axes, as :func:`element_section_forces`) in Nastran's CBAR / CBEAM convention,
+    (..., 2, 6): M1, M2, V1, V2, axial force, torque at end A (end 1, GA) and end B.
+
+    Nastran's element axes are ours for a deck's element (x from GA to GB, y from the
+    orientation vector, z = x cross y; :mod:`modal_db.nastran_mesh`), plane 1 being x-y and
+    plane 2 x-z. Its signs, derived by hand from a published MSC Nastran 2005 f06 (a CBAR
+    clamped at end B: K_e of the f06's own displacements at end A against its FORCES IN BAR
+    ELEMENTS row and its SPC forces; ``tests/test_joint_reactions.py``), are
+
+        M1 = M_z,  M2 = -M_y,  V1 = V_y,  V2 = V_z,  F = N (tension),  T = T,
+
+    our resultants being those the part beyond the section applies to the part before it.
+    The same holds for a CBEAM's end stations in that f06 (its SPC forces). A CROD carries
+    F and T alone. The f06 prints a CBAR's shears and axial force once: those at end A."""
+    s = np.asarray(s, float)
+    return np.stack([s[..., 5], -s[..., 4], s[..., 1], s[..., 2], s[..., 0], s[..., 3]],
+                    axis=-1)
+
+
 def element_lengths(structure: Structure) -> np.ndarray:
     """Every element's length (E,), m, in the model's element order (bodies in scenario
     order, each mesh's elements in order)."""
