@@ -73,8 +73,8 @@ from modal_db.database import (
 )
 from modal_db.modes import DEGENERATE_GAP
 
+from .coupled_step import affine_states, coupled_step_maps
 from .integrators import ModalStep, modal_step, response_from_rest
-from .interaction import coupled_step_maps
 
 #: Reference levels of the validity monitor's indicators (documented in
 #: docs/results-format.md): drawn in monitor.png; the warning is the error estimate's.
@@ -299,7 +299,7 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
     complete : the complete linear model (``[slew] model = "complete"``): the gyroscopic,
         centrifugal, Euler and geometric-stiffness maps of :mod:`modal_db.inertial` couple
         the modes, and each step is the exact update of the coupled equations with their
-        coefficients at the step's midpoint (:func:`maneuver.interaction.coupled_step_maps`);
+        coefficients at the step's midpoint (:func:`maneuver.coupled_step.coupled_step_maps`);
         with ``transfer = "interpolate"`` only; for a free base over the rates
         [omega_b, q'] and the accelerations [a_b, alpha_b, q''] (needs base_acc and
         base_rate)
@@ -423,14 +423,16 @@ def _march(db: Database, t: np.ndarray, step, eta: np.ndarray, deta: np.ndarray,
 def _coupled_states(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray,
                     h: np.ndarray, x0: np.ndarray) -> np.ndarray:
     """The states [eta; eta'] (n, 2k) from x0 (2k,) by the coupled update
-    x_{i+1} = Phi_i x_i + g_i of :func:`maneuver.interaction.coupled_step_maps` (the
-    uncoupled exact update with the coupling to second order in the interaction picture,
-    the exact exponential of :func:`maneuver.integrators.coupled_maps` where that is not
-    small), with step i's midpoint coefficients D, K (n - 1, k, k) and forcing p0 -> p1
+    x_{i+1} = Phi_i x_i + g_i of :func:`maneuver.coupled_step.coupled_step_maps` (the
+    uncoupled exact update times the coupling's correction, exact at every 16th step and
+    interpolated between; the exact exponential of
+    :func:`maneuver.integrators.coupled_maps` where the interpolation's estimate does not
+    hold), with step i's midpoint coefficients D, K (n - 1, k, k) and forcing p0 -> p1
     (n - 1, k) over h (n - 1,). The maps are computed a block of steps at a time, each
     block in one batched call, so that memory stays bounded (~4M entries of 2k + 2 square
-    matrices a block) on long slews with many modes; the recurrence is one product a step
-    and nothing else (a step through _march's closure cost ~4x more, measured)."""
+    matrices a block) on long slews with many modes; the recurrence is
+    :func:`maneuver.coupled_step.affine_states`, batched over blocks of steps (a Python
+    loop of one product a step cost ~3 us a step, more than the maps)."""
     k = p0.shape[1]
     size = max(1, 2**22 // (2 * k + 2) ** 2)
     x = np.empty((len(h) + 1, 2 * k))
@@ -438,8 +440,7 @@ def _coupled_states(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarray
     for b in range(0, len(h), size):
         s = slice(b, b + size)
         Phi, g = coupled_step_maps(D[s], K[s], p0[s], p1[s], h[s])
-        for j in range(len(g)):
-            x[b + j + 1] = Phi[j] @ x[b + j] + g[j]
+        x[b:b + len(g) + 1] = affine_states(Phi, g, x[b])
     return x
 
 
