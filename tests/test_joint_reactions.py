@@ -13,12 +13,23 @@ import pinocchio as pin
 import pytest
 from conftest import RHO, SCENARIOS, A, I, beam_table, structure_of
 
-from maneuver.joint_reactions import joint_reactions, summary_lines
+from maneuver.base import free_base_motion
+from maneuver.joint_reactions import (
+    Frames,
+    elastic_wrenches,
+    joint_reactions,
+    reaction_joints,
+    rigid_wrenches,
+    summary_lines,
+)
 from maneuver.results import read_results
 from maneuver.run import run_slew
+from modal_db.assembly import assemble
 from modal_db.build import build_database
 from modal_db.kinematics import pin_configuration
+from modal_db.modes import system_modes
 from modal_db.scenario import load_scenario
+from modal_db.structure import build_structure
 
 QUIET = dict(log=lambda m: None, fps=None)
 
@@ -145,6 +156,48 @@ def test_steady_spin_is_the_integral_of_the_centrifugal_load():
     m = RHO * A * 2.0
     want = np.array([-m * w**2 * 1.0, 0, 0, 0, 0, 0])
     assert np.abs(r.wrench["hub"] - want).max() <= 1e-12 * abs(want[0])
+
+
+def test_free_base_inertial_wrenches_balance():
+    """A free-floating spacecraft (hub, two arrays, a two-joint boom, a reflector) moving
+    its joints while the base turns and drifts with zero momentum (maneuver.base, from
+    Pinocchio's centroidal momentum): no joint acts from outside, so the bodies' rigid
+    inertial wrenches, summed about one point, vanish, dh/dt = 0; and any elastic field of
+    the system modes is mass-orthogonal to the rigid motions, so their inertial wrenches
+    sum to zero too (the modes' mean-axis condition). Achieved 9e-16 and 2e-16 of the
+    largest body's; bound 1e-12 (round-off)."""
+    scen = load_scenario(SCENARIOS / "spacecraft_array_slew.toml")
+    st = build_structure(scen)
+    assert reaction_joints(scen) == ("left_mount", "right_mount", "shoulder", "elbow", "feed")
+    t = np.linspace(0.0, 2.0, 9)
+    nq = len(scen.movable)
+    q = 0.3 * np.outer(np.sin(t), np.ones(nq))
+    v, a = 0.3 * np.outer(np.cos(t), np.ones(nq)), -q
+    bm = free_base_motion(st, t, q, v, a)
+    W, frames = rigid_wrenches(st, q, v, a, (bm.q, bm.v, bm.a))
+    assert np.abs(_about_base(W, frames.origin)).max() <= 1e-12 * np.abs(W).max()
+    # The elastic part at one configuration, in the FE base frame the assembly is written
+    # in: three modes at arbitrary accelerations.
+    asm = assemble(st, q[3])
+    u_dd = (asm.T @ system_modes(asm, 3).shapes @ np.array([1.0, -0.5, 0.25]))
+    R = np.array([[asm.body_rotation[b] for b in scen.body_names]])
+    o = np.array([[_origin(st, asm, b) for b in scen.body_names]])
+    We = elastic_wrenches(st, Frames(R, o), u_dd.reshape(1, -1, 6))
+    assert np.abs(_about_base(We, o)).max() <= 1e-12 * np.abs(We).max()
+
+
+def _about_base(W, origin):
+    """Bodies' wrenches (nt, B, 6) about their origins (nt, B, 3) summed about the base
+    frame's origin, (nt, 6)."""
+    return np.concatenate([W[..., :3].sum(axis=1),
+                           (W[..., 3:] + np.cross(origin, W[..., :3])).sum(axis=1)], axis=1)
+
+
+def _origin(st, asm, body):
+    """A body frame's origin at the assembly's configuration, base frame: its first node
+    less that node's position in the body frame, turned."""
+    mesh = st.meshes[body]
+    return asm.positions[st.node_offset[body]] - asm.body_rotation[body] @ mesh.nodes[0]
 
 
 # -- the elastic part: the inertial and the stiffness routes at a clamp -------------------
