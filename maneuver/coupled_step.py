@@ -44,13 +44,18 @@ import numpy as np
 
 from .integrators import coupled_maps
 
-#: Steps between two nodes of the interpolation.
+#: Steps between two nodes of the interpolation: at 16 the cubic missed up to 3.6e-6 of the
+#: fast unfold's peak; at 8, 1.2e-7 on every shipped slew, for an exponential at one step in
+#: eight.
 NODE_SPACING = 8
 
 #: The largest estimated error (module docstring) of an interpolated step, relative to the
-#: state's energy norm. Measured: at 1e-8 every shipped slew and the unfold rate sweep stay
-#: within 1e-7 of the peak of the exact step's response (tests/test_fast_step.py): the
-#: estimates are bounds per step, and the errors of neighbouring steps mostly cancel.
+#: state's energy norm. Measured, not derived: at 1e-6 every shipped slew and the unfold rate
+#: sweep, run whole, stay within 1.2e-7 of each point's peak of the exact step's response
+#: (the lattice boom, whose two bending planes beat: its errors add up), and their most
+#: coupled 96 steps within 2.4e-7 (tests/test_fast_step.py); the estimates bound each step,
+#: and the errors of neighbouring steps mostly cancel. At 1e-5 the fast unfold (rate ratio
+#: 0.1) read 4.7e-7.
 TOLERANCE = 1e-6
 
 #: Fixed weights in [1, 2) of the entries of [D h, K h / omega] for the coefficient check

@@ -1,9 +1,12 @@
 """The complete model's step coefficients on every shipped slew and the unfold rate sweep,
 kept in ``tests/data/coupled_steps.npz`` for ``tests/test_coupled_step.py``: that test
 compares :func:`maneuver.integrators.coupled_maps` with scipy's ``expm`` of the same Van
-Loan matrices without building a database.
+Loan matrices without building a database. And ``WINDOW`` consecutive steps of each
+(:func:`window`) in ``tests/data/coupled_windows.npz`` for ``tests/test_fast_step.py``,
+which marches them with the interpolated step of :mod:`maneuver.coupled_step` and with the
+exact one.
 
-    .venv/bin/python tests/coupled_steps.py     # rewrites tests/data/coupled_steps.npz
+    .venv/bin/python tests/coupled_steps.py     # rewrites both files
 
 For each slew (``scenarios/*.toml`` with a [slew] the complete model runs, and the variants
 of :mod:`unfold_sweep`), ``maneuver run``'s own coefficients D, K (n - 1, k, k), the forcing
@@ -23,8 +26,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data" / "coupled_steps.npz"
+WINDOWS = ROOT / "tests" / "data" / "coupled_windows.npz"
 #: Steps kept per slew.
 STEPS = 32
+#: Consecutive steps kept per slew for the interpolated step: 12 node spacings of
+#: :data:`maneuver.coupled_step.NODE_SPACING`.
+WINDOW = 96
 FIELDS = ("D", "K", "p0", "p1", "h")
 
 
@@ -41,6 +48,21 @@ def select(D, K, p0, p1, h, steps: int = STEPS) -> dict:
     fastest = np.argmax(np.sqrt(diag) * h)
     keep = np.unique(np.concatenate([strongest, spread, [fastest]]))
     return {f: np.asarray(x[keep], np.float32) for f, x in zip(FIELDS, (D, K, p0, p1, h))}
+
+
+def window(D, K, p0, p1, h, steps: int = WINDOW) -> dict:
+    """``steps`` consecutive steps of a slew centred on the step where the coupling is
+    strongest (as :func:`select` measures it), as float32 like :func:`select` (rounding
+    the coefficients blurs their smoothness at 6e-8 of each, well below the 1e-6 that the
+    interpolated step's checks allow)."""
+    k = D.shape[1]
+    diag = np.abs(np.diagonal(K, axis1=1, axis2=2)).max(axis=1)
+    off = np.abs(K - np.einsum("tk,kl->tkl", np.diagonal(K, axis1=1, axis2=2), np.eye(k)))
+    coupling = (off.max(axis=(1, 2)) + np.abs(D).max(axis=(1, 2)) ** 2) / np.maximum(diag,
+                                                                                      1e-300)
+    first = int(np.clip(np.argmax(coupling) - steps // 2, 0, max(len(h) - steps, 0)))
+    part = slice(first, first + steps)
+    return {f: np.asarray(x[part], np.float32) for f, x in zip(FIELDS, (D, K, p0, p1, h))}
 
 
 def capture(scenario: Path, db: Path) -> tuple[np.ndarray, ...] | None:
@@ -82,14 +104,16 @@ def main(folder: Path) -> dict:
     jobs = [p for p in sorted((ROOT / "scenarios").glob("*.toml"))
             if "\n[slew]" in p.read_text()]
     jobs += [unfold_variant(folder, T, c) for c in CASES for T in DURATIONS]
-    out = {}
+    out, windows = {}, {}
     for p in jobs:
         # The sweep's variants of one case share a structure, so a database.
         key = p.stem.split("_T")[0] if p.stem.startswith("unfold_case") else p.stem
         got = capture(p, folder / f"{key}.db.h5")
         if got is not None:
             out.update({f"{p.stem}/{f}": x for f, x in select(*got).items()})
+            windows.update({f"{p.stem}/{f}": x for f, x in window(*got).items()})
     np.savez_compressed(DATA, **out)
+    np.savez_compressed(WINDOWS, **windows)
     return out
 
 
