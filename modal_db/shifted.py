@@ -122,7 +122,7 @@ def shifted_pencil(K: sp.spmatrix, M: sp.spmatrix, sigma: float) -> ShiftedPenci
 
 def shifted_residuals(pencil: ShiftedPencil, K: sp.spmatrix, M: sp.spmatrix,
                       lam: np.ndarray, V: np.ndarray, KV: np.ndarray, MV: np.ndarray,
-                      Y: np.ndarray, MY: np.ndarray, checked: int,
+                      Y: tuple[np.ndarray, ...], MY: tuple[np.ndarray, ...], checked: int,
                       all_floors: bool = False) -> PairResiduals:
     """Per-mode relative residuals of the first ``checked`` Ritz pairs in the norm of A,
     each an upper bound on rho / 2 (module docstring) provided the count holds.
@@ -133,15 +133,16 @@ def shifted_residuals(pencil: ShiftedPencil, K: sp.spmatrix, M: sp.spmatrix,
     K, M : (n, n) sparse
     lam : (p,) Ritz values, rad^2/s^2, ascending;  V, KV, MV : (n, p) the M-orthonormal
         Ritz vectors and their products
-    Y, MY : (n, r + p) the rigid modes and all p Ritz vectors, M-orthonormal, and M Y:
-        residuals and floors are projected off them (the Galerkin condition, to round-off)
+    Y, MY : blocks of the M-orthonormal rigid modes and all p Ritz vectors, (n, r) and
+        (n, p), and their products with M: residuals and floors are projected off them (the
+        Galerkin condition, to round-off)
     checked : pairs measured, all with lam below sigma
     all_floors : the floor of every pair, not only of those above RESIDUAL_TOL
     """
     c = slice(0, checked)
     lam_c, V_c = lam[c], V[:, c]
     R = KV[:, c] - MV[:, c] * lam_c
-    R -= MY @ (Y.T @ R)
+    _project_off(R, Y, MY)
     dot = functools.partial(np.einsum, "ij,ij->j")
     rr = np.abs(dot(R, pencil.solve(R)))
     sigma = pencil.sigma
@@ -157,11 +158,19 @@ def shifted_residuals(pencil: ShiftedPencil, K: sp.spmatrix, M: sp.spmatrix,
     need = np.ones(rel.shape, bool) if all_floors else ~(rel <= RESIDUAL_TOL)
     if need.any():
         G = rounding_pattern(K, M, lam_c[need], V_c[:, need])
-        G -= MY @ (Y.T @ G)
+        _project_off(G, Y, MY)
         with np.errstate(divide="ignore", invalid="ignore"):
             floor[need] = (UNIT_ROUNDOFF * np.sqrt(np.abs(dot(G, pencil.solve(G))) * grow)
                            / den[need])
     return PairResiduals(rel, floor)
+
+
+def _project_off(X: np.ndarray, Y: tuple[np.ndarray, ...], MY: tuple[np.ndarray, ...]
+                 ) -> None:
+    """``X -= M Y (Y^T X)`` in place, block by block (no copy of the blocks)."""
+    for y, my in zip(Y, MY):
+        if y.shape[1]:
+            X -= my @ (y.T @ X)
 
 
 def shifted_missed(pencil: ShiftedPencil, lam: np.ndarray, count: int, rigid_count: int

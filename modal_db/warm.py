@@ -228,8 +228,7 @@ def _measure(K, M, count: int, solve, pencil, rm: np.ndarray):
         if pencil is None:
             c = slice(0, count)
             return lam, V, pair_residuals(K, M, lam[c], V[:, c], solve, KV[:, c], MV[:, c])
-        res = shifted_residuals(pencil, K, M, lam, V, KV, MV, np.hstack([rm, V]),
-                                np.hstack([Mrm, MV]), count)
+        res = shifted_residuals(pencil, K, M, lam, V, KV, MV, (rm, V), (Mrm, MV), count)
         return lam, V, res
 
     return measure
