@@ -166,3 +166,21 @@ def test_a_corrupted_pair_is_refined_by_a_shift_invert_block(model):
                                            reference_dofs=asm.reference_dofs)
     assert status == "warm" and res.accepted.all()
     assert np.abs(lam[:KEEP] / lam_c[:KEEP] - 1).max() < 1e-9
+
+
+def test_without_a_gap_the_energy_norm_and_the_cold_sturm_check_decide(model, monkeypatch):
+    # No Ritz value past the checked ones (width = count): no shift can be placed, and the
+    # warm start falls back to K^+ (norm and blocks) and the Sturm count under the top
+    # (two factorizations), which still catches the hole and agrees with the dense solve.
+    _, asm, rigid, lam_c, V_c = model
+    calls = []
+    real = spla.splu
+    monkeypatch.setattr(spla, "splu", lambda *a, **k: calls.append(1) or real(*a, **k))
+    lam, _, res, status = warm_eigen_pairs(asm.K, asm.M, KEEP, V_c[:, :KEEP], rigid=rigid,
+                                           reference_dofs=asm.reference_dofs, blocks=0)
+    assert status == "warm" and res.accepted.all() and len(calls) == 2
+    assert np.abs(lam / lam_c[:KEEP] - 1).max() < 1e-9  # the dense solve's round-off
+    holed = np.delete(V_c[:, :KEEP + 1], 2, axis=1)
+    *_, status = warm_eigen_pairs(asm.K, asm.M, KEEP, holed, rigid=rigid,
+                                  reference_dofs=asm.reference_dofs, blocks=0)
+    assert status == "missed"
