@@ -271,11 +271,13 @@ def test_a_full_disk_at_any_output_keeps_the_previous_set(which, unfold_run, mon
     from maneuver.cli import main as maneuver
 
     scen, out, writes = unfold_run
-    # results, two CSVs, three plots, the page: seven files, the results file first
-    assert writes == 7
-    n = {"first": 1, "middle": 4, "last": writes}[which]
+    # results, four CSVs (the point, the monitor, the two joints' reactions), three plots,
+    # the page: nine files, the results file first
+    assert writes == 9
+    n = {"first": 1, "middle": 5, "last": writes}[which]
     before = _snapshot(out)
-    assert sorted(before) == ["csv/monitor.csv", "csv/tip.csv", "plots/joints.png",
+    assert sorted(before) == ["csv/elbow_reaction.csv", "csv/monitor.csv",
+                              "csv/root_reaction.csv", "csv/tip.csv", "plots/joints.png",
                               "plots/monitor.png", "plots/outputs.png", "run.h5", "view.html"]
     monkeypatch.setenv(faults.ENV, f"enospc:write={n}")
     faults.reset()
