@@ -91,7 +91,7 @@ def test_spin_up_at_constant_acceleration_closed_form():
     thin rod of m = rho A L along x, I_O = m L^2 / 3 (1 - e e^T) + rho (I_y + I_z) L e e^T
     (Euler-Bernoulli: no rotary inertia in bending; the polar moment carries torsion); the
     payload: its mass at the tip plus its own inertia. The wrist (a fixed joint) carries the
-    payload alone, from the wrist point moving on its circle. Achieved 1.3e-15 of the peak
+    payload alone, from the wrist point moving on its circle. Achieved 3.3e-16 of the peak
     (round-off); bound 1e-12. Only the rigid part: the elastic part is zero at rest and is
     tested below."""
     st = _arm()
@@ -123,7 +123,7 @@ def test_rigid_part_is_pinocchios_rnea_joint_force():
     """At random states the shoulder's reaction is ``data.f`` of ``pinocchio.rnea``, the
     spatial force transmitted through the joint in its own frame (an independent
     algorithm: recursive, with spatial inertias merged per joint), and its component about
-    the axis the RNEA torque. Achieved 3e-16; bound 1e-12 (round-off)."""
+    the axis the RNEA torque. Achieved 2.4e-15; bound 1e-12 (round-off)."""
     st = _arm()
     tree, rng = st.tree, np.random.default_rng(7)
     q, v, a = rng.normal(size=(3, 5, 1))
@@ -144,7 +144,7 @@ def test_rigid_part_is_pinocchios_rnea_joint_force():
 def test_steady_spin_is_the_integral_of_the_centrifugal_load():
     """A beam spinning steadily at omega about z at its root (no payload): the reaction
     is the integral of its centrifugal load, F = -int rho A omega^2 x dx = -m omega^2 L / 2
-    along the beam (the parent pulls the beam in), and no moment. Achieved 2e-16; bound
+    along the beam (the parent pulls the beam in), and no moment. Achieved 3.2e-16; bound
     1e-12 (round-off)."""
     st = structure_of({"base": {"type": "clamped", "planar": True},
                        "bodies": {"B": beam_table(length=2.0, elements=6)},
