@@ -89,7 +89,7 @@ def coupled_step_maps(D: np.ndarray, K: np.ndarray, p0: np.ndarray, p1: np.ndarr
     Phi, g = np.zeros((m, 2 * k, 2 * k)), np.zeros((m, 2 * k))
     exact = np.ones(m, dtype=bool)
     ok, a, b = _diagonal(D, K)
-    if tolerance >= 0.0:
+    if tolerance >= 0.0 and m:
         for first, last in _runs(h, ok):
             done = _interpolated(D, K, p0, p1, h, a, b, first, last, tolerance, Phi, g)
             exact[first:first + len(done)] = ~done

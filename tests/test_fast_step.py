@@ -80,6 +80,16 @@ def test_a_negative_tolerance_is_the_exact_step():
         assert np.array_equal(got, want)
 
 
+def test_no_step_and_a_run_too_short_for_nodes():
+    D, K, p0, p1, h = (STORED[f"l_beam_unfold/{f}"] for f in FIELDS)
+    Phi, g = coupled_step_maps(D[:0], K[:0], p0[:0], p1[:0], h[:0])
+    assert Phi.shape == (0, 12, 12) and g.shape == (0, 12)
+    n = 4 * NODE_SPACING  # fewer than five nodes: every step exact
+    for got, want in zip(coupled_step_maps(D[:n], K[:n], p0[:n], p1[:n], h[:n]),
+                         coupled_maps(D[:n], K[:n], p0[:n], p1[:n], h[:n])):
+        assert np.array_equal(got, want)
+
+
 def test_a_pulse_between_two_nodes_is_stepped_exactly():
     # One step's coupling doubled (a load or an acceleration held for one step): no node
     # sees it, the check on the step's own coefficients does, and that step takes the
