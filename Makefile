@@ -40,8 +40,11 @@ demo: $(STAMP)
 	@echo "l_beam_unfold.html (animation: open it in a browser, it plays offline), study/report.md,"
 	@echo "sweep/sweep.{csv,h5,png} (the trade study) and plant_elbow45.mat (the state-space plant)."
 
+# Two test processes for the two cores (pytest-xdist; tests/conftest.py keeps the tests that
+# share a module's fixtures on one worker). More options: make test TEST_ARGS=--durations=30
+TEST_ARGS ?=
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup $(TEST_ARGS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_modes.py --update-readme

@@ -3,7 +3,19 @@
 from __future__ import annotations
 
 import copy
+import os
 from pathlib import Path
+
+# One BLAS thread per test process, set before NumPy loads its BLAS (and inherited by the
+# CLI subprocesses the tests start): the tests' matrices are small (48 to a few thousand
+# DOF), where OpenBLAS's second thread costs more in hand-offs than it computes, and
+# `make test` runs two test processes on the two cores (pytest-xdist). Measured
+# 2026-12-22 on this 2-core machine: the spacecraft's mid-cell orthonormality test 7.9 s
+# of CPU with two threads, 2.5 s with one. Set only where not set: a run that exports its
+# own value keeps it. (The database's worker processes are single-threaded already,
+# modal_db/build.py.)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import numpy as np
 import pytest
@@ -33,6 +45,41 @@ def _refused_promptly(request):
     yield
     spent = time.perf_counter() - t0
     assert spent < HANG_GUARD_S, f"{request.node.name} took {spent:.0f} s (a hang?)"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (`make test`: ``-n 2 --dist loadgroup``), keep what a module
+    builds once on one worker, and start the longest tests first.
+
+    Tests that share a module- or class-scoped fixture (a database built once, an engine
+    run once) form one ``xdist_group``, so the fixture is built once and not once per
+    worker. Tests marked ``slow`` move to the front, so that neither worker is left with
+    a minute of work while the other has finished. (xdist sends the groups first, largest
+    first, then the other tests in this order.) Without xdist nothing changes: moving a
+    test out of its module would rebuild the module's fixtures."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    parent: dict[str, str] = {}
+
+    def root(key: str) -> str:
+        while parent.setdefault(key, key) != key:
+            key = parent[key]
+        return key
+
+    shared = {}
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)  # pytest's, stable since pytest 3
+        if info is None:
+            continue
+        keys = [f"{item.module.__name__}::{name}" for name, defs in info.name2fixturedefs.items()
+                if defs and defs[-1].scope in ("module", "class")]
+        for key in keys[1:]:
+            parent[root(key)] = root(keys[0])
+        if keys:
+            shared[item] = keys[0]
+    for item, key in shared.items():
+        item.add_marker(pytest.mark.xdist_group(root(key)))
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable
 
 
 # A steel-like square section, 0.1 m side: E, rho, A, I.
