@@ -879,6 +879,7 @@ def test_arm_payload_at_the_tip_refined_for_the_slew_against_exudyn(tmp_path):
     assert sm.monitor["estimate_grid"].max() <= 0.001
 
 
+@pytest.mark.slow
 def test_two_joints_at_once_complete_model_beside_floating_frame(tmp_path):
     # The two-link arm moved in 0.5 s, both joints at once (rate ratio 0.15): every rate's
     # gyroscopic term acting on every grid rate's basis motion (the shoulder turns the

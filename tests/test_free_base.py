@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import SCENARIOS
 
 from maneuver.base import free_base_motion
@@ -61,6 +62,7 @@ def test_free_base_pose_integration_is_second_order():
     assert 3.0 < d1 / d2 < 5.0  # midpoint rule: error ratio 4 per halving
 
 
+@pytest.mark.slow
 def test_free_base_slew_of_20_s_against_the_full_order_references(tmp_path):
     # The free-base figures of docs/slew-simulation.md: the spacecraft slew shortened to 20 s
     # (moves and record; rate ratio 0.03), system modes against floating-frame 0.288 % of

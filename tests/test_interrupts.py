@@ -81,6 +81,7 @@ def _wait_end(pid: int, bound: float) -> None:
         os.close(fd)
 
 
+@pytest.mark.slow
 def test_ctrl_c_at_20_chosen_moments_is_one_line_exit_130_and_resumes_bitwise(tmp_path):
     path = _scenario(tmp_path)
     ref = tmp_path / "ref.h5"

@@ -163,6 +163,7 @@ def test_grid_refinement_converges_to_direct(unfold, tmp_path):
     assert to_direct[2] <= to_direct[0] and to_direct[2] < 0.004
 
 
+@pytest.mark.slow
 def test_two_link_arm_grid_converged(tmp_path):
     # Issue 12: the shipped two-link arm (30 deg shoulder x 10 deg elbow) against the same
     # slew on a grid four times finer on both axes (7.5 x 2.5 deg), max |diff| / peak of the
@@ -348,6 +349,7 @@ def test_database_of_another_structure_is_refused(unfold, tmp_path, capsys):
     assert err.count("\n") == 0 and "another structure" in err
 
 
+@pytest.mark.slow
 def test_a_rigid_turn_is_exact_on_any_grid(tmp_path):
     # Issue 12: a joint that only turns the flexible structure rigidly (nothing flexible on
     # its parent side) must give the same response on a coarse grid as on a fine one. The

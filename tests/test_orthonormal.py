@@ -84,6 +84,7 @@ def test_interpolated_modes_are_mass_orthonormal_at_every_mid_cell(tmp_path, nam
         assert before > 0.05
 
 
+@pytest.mark.slow
 def test_orthonormal_basis_against_direct_on_the_stiff_unfold(tmp_path):
     """The measurement behind the default (docs/slews-and-sweeps.md, "The interpolated
     basis"): on the case-3 unfold in 10 s, whose modes 3 and 4 veer next to the straight

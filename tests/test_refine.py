@@ -227,6 +227,7 @@ REFINE_KILLS = (("after-point", 0), ("write", 0), ("after-point", 1), ("write", 
                 ("before-flag", 1), ("after-edge", 1), ("after-point", 1))
 
 
+@pytest.mark.slow
 def test_refinement_killed_at_chosen_moments_then_resumed_is_bitwise_equal(tmp_path):
     path = _sparse(tmp_path, True)
     ref = tmp_path / "ref.h5"

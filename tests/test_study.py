@@ -142,6 +142,7 @@ def _impulse_study(c):
     return run_case(st, asm, spec, load, prof, models, convergence=(6, 12))
 
 
+@pytest.mark.slow
 def test_component_mode_error_across_cases_and_its_convergence():
     # What docs/paper.md reports about the paper's claims, held here: with 3 modes per body the
     # component-mode error is largest in case 3 (close frequencies), at least twice cases 1
