@@ -67,29 +67,41 @@ def test_superposition_of_all_modes_equals_direct_integration():
     assert np.abs(ym - yd).max() <= 1e-6 * np.abs(yd).max()
 
 
+@pytest.fixture(scope="module")
+def six_mode_cases():
+    """``get(c)``: load name -> the study of case c with six system modes against direct
+    integration (:func:`maneuver.study.run_case`) over 12, 4 or 2 s, computed once for the
+    tests that read it (case 2's serves the paper's peaks too)."""
+    runs = {}
+
+    def get(c):
+        if c not in runs:
+            scen, st, asm = _setup(c, duration={1: 12.0, 2: 4.0, 3: 2.0}[c])
+            spec = parse_study(scen)
+            models = {"system_modes": (system_mode_model(asm, 6), 0.0)}
+            runs[c] = {load.name: run_case(st, asm, spec, load, prof, models, convergence=())
+                       for load, prof in load_cases(scen)}
+        return runs[c]
+    return get
+
+
 @pytest.mark.parametrize("c", [1, 2, 3])
-def test_six_system_modes_against_direct_integration(c):
+def test_six_system_modes_against_direct_integration(c, six_mode_cases):
     # Issue bounds: peak within 2 %, RMS error at most 3 % of the peak. The direct step puts
     # 20 steps in the 6th mode's period (period error of Newmark there ~0.8 %, far less on
     # the modes that carry the tip response).
-    scen, st, asm = _setup(c, duration={1: 12.0, 2: 4.0, 3: 2.0}[c])
-    spec = parse_study(scen)
-    models = {"system_modes": (system_mode_model(asm, 6), 0.0)}
-    for load, prof in load_cases(scen):
-        r = run_case(st, asm, spec, load, prof, models, convergence=())
+    for name, r in six_mode_cases(c).items():
         m = r.metrics["system_modes"]
-        assert abs(m["peak_error_vs_direct"]) <= 0.02, (c, load.name, m)
-        assert m["rms_error_vs_direct"] <= 0.03, (c, load.name, m)
+        assert abs(m["peak_error_vs_direct"]) <= 0.02, (c, name, m)
+        assert m["rms_error_vs_direct"] <= 0.03, (c, name, m)
 
 
-def test_case2_peaks_against_the_paper():
+def test_case2_peaks_against_the_paper(six_mode_cases):
     # Paper, Sec. III: 0.04 m (impulse) and 0.12 m (ramp), read off Fig. 3; issue bounds 20 %
-    # and 25 % under the shipped reading of the ramp (held after 2 s).
-    scen, st, asm = _setup(2, duration=4.0)
-    spec = parse_study(scen)
-    models = {"system_modes": (system_mode_model(asm, 6), 0.0)}
-    peaks = {ld.name: run_case(st, asm, spec, ld, pr, models, convergence=()).metrics[
-        "direct"]["peak_m"] for ld, pr in load_cases(scen)}
+    # and 25 % under the shipped reading of the ramp (held after 2 s). Direct integration
+    # over 4 s, the run of test_six_system_modes_against_direct_integration[2].
+    peaks = {name: r.metrics["direct"]["peak_m"] for name, r in six_mode_cases(2).items()}
+    assert set(peaks) == {"impulse", "ramp"}
     assert peaks["impulse"] == pytest.approx(0.04, rel=0.20)
     assert peaks["ramp"] == pytest.approx(0.12, rel=0.25)
 
@@ -130,7 +142,7 @@ def test_bad_study_input_one_line(tmp_path, capsys, edit, field):
     assert not (tmp_path / "summary.json").exists()
 
 
-def _impulse_study(c):
+def _impulse_study(c, convergence=()):
     scen, st, asm = _setup(c)
     spec = parse_study(scen)
     # The study's own models, so that the shared time grid (and the direct reference's
@@ -139,7 +151,9 @@ def _impulse_study(c):
               "component_modes": (component_mode_model(st, asm, 3), 0.0),
               "craig_bampton": (craig_bampton_model(st, asm, 3), 0.0)}
     (load, prof), _ = load_cases(scen)
-    return run_case(st, asm, spec, load, prof, models, convergence=(6, 12))
+    # The convergence models do not enter the time step (only ``models`` do), so a case run
+    # without them has the same component-mode error.
+    return run_case(st, asm, spec, load, prof, models, convergence=convergence)
 
 
 @pytest.mark.slow
@@ -148,7 +162,7 @@ def test_component_mode_error_across_cases_and_its_convergence():
     # component-mode error is largest in case 3 (close frequencies), at least twice cases 1
     # and 2; and a correct Ritz model converges: 6 and 12 modes per body bring it under 2 %
     # and 1 % RMS, far from the paper's "about 50 % low" with 6.
-    r = {c: _impulse_study(c) for c in (1, 2, 3)}
+    r = {c: _impulse_study(c, (6, 12) if c == 3 else ()) for c in (1, 2, 3)}
     rms = {c: r[c].metrics["component_modes"]["rms_error_vs_direct"] for c in r}
     assert rms[3] > 2 * max(rms[1], rms[2]), rms
     conv = r[3].convergence
