@@ -301,10 +301,7 @@ def shifted_factor(K: sp.spmatrix, M: sp.spmatrix, sigma: float
     SolverError
         If ``K - sigma M`` is singular (sigma is an eigenvalue).
     """
-    A = sp.csr_matrix(K) - sigma * sp.csr_matrix(M)
-    # K and M are symmetric, so the CSR arrays of A are those of A^T = A in CSC: no
-    # conversion (about a tenth of the factorization's time on the lattice boom).
-    A = sp.csc_matrix((A.data, A.indices, A.indptr), shape=A.shape)
+    A = sp.csc_matrix(sp.csr_matrix(K) - sigma * sp.csr_matrix(M))
     try:
         lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
