@@ -366,7 +366,10 @@ def integrate_system_modes(db: Database, t: np.ndarray, q: np.ndarray, v: np.nda
             return x[i + 1, :k], x[i + 1, k:]
         return _advance(c, i, eta[i], deta[i], f[i], fp[i])
 
-    switches = _march(db, t, step, eta, deta, omega, refs, table, project, on_step, mon)
+    if complete:
+        switches = _march_known(db, t, x, eta, deta, omega, refs, table, on_step, mon)
+    else:
+        switches = _march(db, t, step, eta, deta, omega, refs, table, project, on_step, mon)
 
     if complete:
         eta_dd[:] = p_rec - np.einsum("tkl,tl->tk", D, deta) - np.einsum("tkl,tl->tk", K, eta)
@@ -417,6 +420,38 @@ def _march(db: Database, t: np.ndarray, step, eta: np.ndarray, deta: np.ndarray,
             on_step(i + 1, eta[i + 1])
         n_max = max(n_max, deta[i + 1] @ deta[i + 1]
                     + omega[i + 1, 0] ** 2 * (eta[i + 1] @ eta[i + 1]))
+    return switches
+
+
+def _march_known(db: Database, t: np.ndarray, x: np.ndarray, eta: np.ndarray,
+                 deta: np.ndarray, omega: np.ndarray, refs: np.ndarray, table: dict, on_step,
+                 mon: dict) -> list:
+    """:func:`_march` when every state is known beforehand, x (nt, 2k) = [eta, eta'] (the
+    complete model, which interpolates: no switch changes the state), without a Python turn
+    a step: the states are copied at once, the largest state norm so far is a running
+    maximum, and only the switches are visited, in order, each with the largest norm of the
+    states before it and of the transfers before it, as :func:`_march` has it then (the same
+    records, to round-off: the norms are summed in another order). ``on_step`` is still
+    called for every instant, in order."""
+    k = eta.shape[1]
+    eta[1:], deta[1:] = x[1:, :k], x[1:, k:]
+    norm = np.einsum("tk,tk->t", deta, deta) + omega[:, 0] ** 2 * np.einsum("tk,tk->t", eta, eta)
+    norm[0] = 0.0  # _march starts its maximum at 0 and adds each state after its step
+    before = np.maximum.accumulate(norm)  # before[i]: the largest norm of states 1 .. i
+    switches, carried = [], 0.0
+    for j in np.flatnonzero(refs[1:] != refs[:-1]) + 1:
+        n_max = max(before[j - 1], carried)
+        for a, b in _path(db, int(refs[j - 1]), int(refs[j])):
+            ep, dep, lost, n0, n_max = _transfer(db, table[(a, b)], a, b, eta[j], deta[j],
+                                                 n_max)
+            frac = (n0 - (dep @ dep + db.data["omega"][a][0] ** 2 * (ep @ ep))) / n_max \
+                if n_max > 0 else 0.0
+            switches.append((float(t[j]), a, b, lost, float(frac)))
+            mon["transfer_loss"][j] = max(mon["transfer_loss"][j], frac)
+        carried = max(carried, n_max)
+    if on_step is not None:
+        for i in range(len(t)):
+            on_step(i, eta[i])
     return switches
 
 

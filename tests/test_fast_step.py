@@ -141,24 +141,46 @@ def test_blocked_march_is_stepping_one_by_one():
         assert np.abs(got - x).max() <= 1e-12 * np.abs(x).max()
 
 
+def _stepwise(db, t, x, eta, deta, omega, refs, table, on_step, mon):
+    """quasistatic._march_known as quasistatic._march does it, a step at a time."""
+    k = eta.shape[1]
+    return qs._march(db, t, lambda i: (x[i + 1, :k], x[i + 1, k:]), eta, deta, omega, refs,
+                     table, False, on_step, mon)
+
+
 @pytest.fixture(scope="module")
 def unfold_runs(tmp_path_factory):
-    """The shipped unfold, one run with the interpolated step and one with the exact."""
+    """The shipped unfold: with the interpolated step, with the exact one, and with the
+    interpolated step marched a step at a time."""
     scen = load_scenario(ROOT / "scenarios" / "l_beam_unfold.toml")
     db = tmp_path_factory.mktemp("fast") / "unfold.h5"
     build_database(scen.path, db, progress=False)
-    fast = run_slew(scen, "system-modes", str(db), fps=None, log=lambda m: None)
-    step = qs.coupled_step_maps
-    qs.coupled_step_maps = coupled_maps
-    try:
-        exact = run_slew(scen, "system-modes", str(db), fps=None, log=lambda m: None)
-    finally:
-        qs.coupled_step_maps = step
-    return fast, exact
+
+    def run(**swap):
+        saved = {name: getattr(qs, name) for name in swap}
+        for name, f in swap.items():
+            setattr(qs, name, f)
+        try:
+            return run_slew(scen, "system-modes", str(db), fps=None, log=lambda m: None)
+        finally:
+            for name, f in saved.items():
+                setattr(qs, name, f)
+    return run(), run(coupled_step_maps=coupled_maps), run(_march_known=_stepwise)
+
+
+def test_the_march_of_known_states_records_what_stepping_does(unfold_runs):
+    fast, _, stepped = unfold_runs
+    assert np.array_equal(fast.eta, stepped.eta)
+    assert len(fast.switches) == len(stepped.switches) > 0
+    # The transfer records take the largest state norm so far, summed in another order:
+    # round-off (achieved 4e-22 on transfer losses of up to 2.7e-6: 2e-16 of them).
+    assert np.allclose(fast.switches, stepped.switches, rtol=1e-12, atol=0.0)
+    assert np.allclose(fast.monitor["transfer_loss"], stepped.monitor["transfer_loss"],
+                       rtol=1e-12, atol=1e-300)
 
 
 def test_shipped_unfold_tip_is_the_exact_steps(unfold_runs):
-    fast, exact = unfold_runs
+    fast, exact, _ = unfold_runs
     assert fast.attrs["model"] == "complete"
     y, y_ref = np.asarray(fast.elastic["tip"]), np.asarray(exact.elastic["tip"])
     # Achieved 1.2e-9 of the peak (the acceptance is 1e-6 of it).
