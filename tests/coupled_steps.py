@@ -7,6 +7,11 @@ which marches them with the interpolated step of :mod:`maneuver.coupled_step` an
 exact one.
 
     .venv/bin/python tests/coupled_steps.py     # rewrites both files
+    .venv/bin/python tests/coupled_steps.py --compare   # whole runs, interpolated vs exact
+
+``--compare`` runs each slew whole twice, with the interpolated step and with the exact
+exponential at every step, and prints max |diff| / peak of each point's elastic
+displacement (the largest over the points): the figure docs/slews-and-sweeps.md quotes.
 
 For each slew (``scenarios/*.toml`` with a [slew] the complete model runs, and the variants
 of :mod:`unfold_sweep`), ``maneuver run``'s own coefficients D, K (n - 1, k, k), the forcing
@@ -97,18 +102,59 @@ def capture(scenario: Path, db: Path) -> tuple[np.ndarray, ...] | None:
     return tuple(np.concatenate([c[j] for c in first]) for j in range(5))
 
 
-def main(folder: Path) -> dict:
+def jobs(folder: Path) -> list[Path]:
+    """The shipped scenarios with a [slew] and the sweep's variants (written in folder)."""
     sys.path.insert(0, str(ROOT / "tests"))
     from unfold_sweep import CASES, DURATIONS, unfold_variant
 
-    jobs = [p for p in sorted((ROOT / "scenarios").glob("*.toml"))
-            if "\n[slew]" in p.read_text()]
-    jobs += [unfold_variant(folder, T, c) for c in CASES for T in DURATIONS]
+    out = [p for p in sorted((ROOT / "scenarios").glob("*.toml"))
+           if "\n[slew]" in p.read_text()]
+    return out + [unfold_variant(folder, T, c) for c in CASES for T in DURATIONS]
+
+
+def database(p: Path, folder: Path) -> Path:
+    """Where the slew p's database is kept (the sweep's variants of one case share a
+    structure, so a database)."""
+    key = p.stem.split("_T")[0] if p.stem.startswith("unfold_case") else p.stem
+    return folder / f"{key}.db.h5"
+
+
+def compare(folder: Path) -> float:
+    """Each slew run whole with the interpolated step and with the exact one (module
+    docstring); prints one line a slew and returns the largest difference."""
+    import maneuver.quasistatic as qs
+    from maneuver.integrators import coupled_maps
+    from maneuver.run import run_slew
+    from modal_db.build import build_database
+    from modal_db.scenario import load_scenario
+
+    step, worst = qs.coupled_step_maps, 0.0
+    for p in jobs(folder):
+        db = database(p, folder)
+        if not db.exists():
+            build_database(p, db, progress=False)
+        runs = []
+        for f in (step, coupled_maps):
+            qs.coupled_step_maps = f
+            try:
+                runs.append(run_slew(load_scenario(p), "system-modes", str(db), fps=None,
+                                     log=lambda m: None))
+            finally:
+                qs.coupled_step_maps = step
+        if runs[0].attrs.get("model") != "complete":
+            continue
+        e = max(float(np.abs(np.asarray(runs[0].elastic[n]) - np.asarray(y)).max()
+                      / np.abs(np.asarray(y)).max()) for n, y in runs[1].elastic.items())
+        worst = max(worst, e)
+        print(f"{p.stem}: {e:.2e} of the peak", flush=True)
+    print(f"largest: {worst:.2e}")
+    return worst
+
+
+def main(folder: Path) -> dict:
     out, windows = {}, {}
-    for p in jobs:
-        # The sweep's variants of one case share a structure, so a database.
-        key = p.stem.split("_T")[0] if p.stem.startswith("unfold_case") else p.stem
-        got = capture(p, folder / f"{key}.db.h5")
+    for p in jobs(folder):
+        got = capture(p, database(p, folder))
         if got is not None:
             out.update({f"{p.stem}/{f}": x for f, x in select(*got).items()})
             windows.update({f"{p.stem}/{f}": x for f, x in window(*got).items()})
@@ -120,4 +166,4 @@ def main(folder: Path) -> dict:
 if __name__ == "__main__":
     import tempfile
     with tempfile.TemporaryDirectory() as d:
-        main(Path(d))
+        compare(Path(d)) if "--compare" in sys.argv[1:] else main(Path(d))
