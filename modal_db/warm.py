@@ -317,10 +317,12 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
                prev: ChainLink | None = None) -> ChainStep:
     """Modes of one chain point: warm-started from the two points before it, else cold.
 
-    The same pencil, rigid deflation and acceptance test as :func:`modal_db.modes.eigen_pairs`;
-    a chain's first two points, a small model (dense solve) or a rejected warm start is
-    solved cold with :func:`modal_db.modes.eigen_pairs`. ``keep + OVERSAMPLE`` pairs are
-    computed (fewer if the model has fewer elastic DOFs) and the extra ones carried forward.
+    The same pencil, rigid deflation and acceptance test as :func:`modal_db.modes.eigen_pairs`
+    (at a warm point in the norm of its one factorization, which bounds the energy norm:
+    :mod:`modal_db.shifted`); a chain's first two points, a small model (dense solve) or a
+    rejected warm start is solved cold with :func:`modal_db.modes.eigen_pairs`.
+    ``keep + OVERSAMPLE`` pairs are computed (fewer if the model has fewer elastic DOFs) and
+    the extra ones carried forward.
 
     Parameters
     ----------
