@@ -6,8 +6,9 @@
    `deploy` joint at its tip, along a grid of --points angles: per point, the existing cold
    solve (`eigen_pairs`, shift-invert ARPACK on the symmetric factorization, the build's own
    cold solve) and the chain warm start, both with the same per-mode residual test and Sturm
-   check (modal_db.modes).
-   Interleaved point by point, so that machine load hits both alike.
+   check (modal_db.modes), and the floor of a point that proves its count: `splu` of
+   K - sigma M and one solve with a block of 28 vectors.
+   Interleaved point by point, so that machine load hits all three alike.
 2. Speed-up of a whole build with 2 workers against 1 (the same structure and grid).
 3. File size against naive float64 full shapes (P x n x m x 8 bytes).
 4. Interpolation query time against model size (3-point databases of 5, 20 and 84 bays),
@@ -69,18 +70,20 @@ guard = 4
 
 def bench_warm(tmp: Path, points: int, chain: int) -> dict:
     from modal_db import assemble, build_structure, load_scenario
-    from modal_db.modes import eigen_pairs
-    from modal_db.warm import chain_step
+    from modal_db.modes import eigen_pairs, shifted_factor
+    from modal_db.warm import OVERSAMPLE, chain_step
 
     p = tmp / "boom.toml"
     p.write_text(boom_arm(84, "values_deg = [0.0]"))
     st = build_structure(load_scenario(p))
     m = 24
     angles = np.linspace(0.0, 90.0, points)
-    t_cold = t_chain = 0.0
+    t_cold = t_chain = t_floor = 0.0
+    t_warm = []  # the chain's accepted warm points
     accepted = tried = 0
     link = None
     worst = worst_res = 0.0
+    X = None
     for i, a in enumerate(angles):
         asm = assemble(st, np.radians([a]))
         t0 = time.perf_counter()
@@ -89,7 +92,19 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
         t0 = time.perf_counter()
         # The build's own step (modal_db.build.solve_chain): cold at a chain's first point.
         step = chain_step(st, asm, m, True, None if i % chain == 0 else link)
-        t_chain += time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        t_chain += dt
+        if step.warm:
+            t_warm.append(dt)
+        # The floor of a shift-invert point: factor K - sigma M (the warm point's one
+        # factorization, sigma inside the wanted spectrum) and one solve with a block of as
+        # many vectors as the point carries.
+        if X is None:
+            X = np.random.default_rng(0).standard_normal((asm.n, m + OVERSAMPLE))
+        t0 = time.perf_counter()
+        lu, _ = shifted_factor(asm.K, asm.M, 0.5 * (lam_c[-2] + lam_c[-1]))
+        lu.solve(X)
+        t_floor += time.perf_counter() - t0
         lam, res, link = step.lam, step.residuals, step.link
         tried += step.tried
         accepted += step.warm
@@ -97,7 +112,8 @@ def bench_warm(tmp: Path, points: int, chain: int) -> dict:
         worst_res = max(worst_res, float(res.relative.max()))
     return {"n": asm.n, "points": points, "cold": t_cold / points,
             "chain": t_chain / points, "accepted": accepted, "tried": tried, "dev": worst,
-            "res": worst_res, "length": chain}
+            "res": worst_res, "length": chain, "floor": t_floor / points,
+            "warm": float(np.mean(t_warm)) if t_warm else float("nan")}
 
 
 def bench_workers(tmp: Path, points: int) -> dict:
@@ -178,6 +194,12 @@ def summary(w: dict, k: dict, s: dict, qrows: list[dict]) -> list[str]:
         f"modes, {w['points']} points) vs the cold solve, both with the per-mode residual test "
         f"and the Sturm check | {w['chain']:.3f} s/point | {w['cold']:.3f} s/point | "
         f"{warm:.2f}x | >= 2x faster | {verdict(warm >= 2)} |",
+        f"| the build's accepted warm points ({w['accepted']}/{w['points']}) vs one shift-invert "
+        f"factorization and solve (`splu` of K - sigma M and a 28-vector block solve, "
+        f"the same points) | {w['warm']:.3f} s/point | {w['floor']:.3f} s/point | "
+        f"{w['warm'] / w['floor']:.2f}x | <= 1.3x | {verdict(w['warm'] <= 1.3 * w['floor'])} |",
+        f"| the build's chains, every point, vs the same floor | {w['chain']:.3f} s/point | "
+        f"{w['floor']:.3f} s/point | {w['chain'] / w['floor']:.2f}x | info | |",
         f"| whole {k['n_points']}-point build, 2 workers vs 1 | {k['t2']:.2f} s | "
         f"{k['t1']:.2f} s | {workers:.2f}x | >= 1.7x | {verdict(workers >= 1.7)} |",
         f"| file size, full shapes not kept, vs naive float64 full shapes | "
@@ -222,10 +244,14 @@ def main() -> None:
         "|---|---|---|",
         f"| cold `eigen_pairs` (ARPACK shift-invert) | {w['cold']:.3f} | 1.00 |",
         f"| the build's chains of {w['length']} (`modal_db.warm.chain_step`): "
-        f"{w['accepted']}/{w['tried']} warm starts accepted (each point factors K once, for "
-        f"the residuals' energy norm and any Krylov block, and K - sigma M once, for the "
-        f"Sturm check) "
+        f"{w['accepted']}/{w['tried']} warm starts accepted (a warm point factors K - sigma M "
+        f"once, for the Sturm count, the residuals' norm and any Krylov block; a cold point "
+        f"factors K and K - sigma M) "
         f"| {w['chain']:.3f} | {w['cold'] / w['chain']:.2f}x faster |",
+        f"| the chains' accepted warm points alone | {w['warm']:.3f} | "
+        f"{w['cold'] / w['warm']:.2f}x faster |",
+        f"| floor: `splu` of K - sigma M and one solve with a block of 28 vectors | "
+        f"{w['floor']:.3f} | {w['cold'] / w['floor']:.2f}x faster |",
         "",
         f"Largest eigenvalue deviation of the chain from the cold solve: {w['dev']:.1e} "
         f"(relative); largest per-mode relative residual of the chain's pairs: "
