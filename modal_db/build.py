@@ -148,7 +148,7 @@ def solve_chain(job: dict) -> list[dict]:
                   "velocity_influence": pdata.velocity_influence,
                   "base_influence": pdata.base_influence,
                   "base_rate_influence": pdata.base_rate_influence, "warm": np.uint8(warm)}
-        maps = inertial_maps(st, asm, V)
+        maps = inertial_maps(st, asm, V, step.stiffness)
         values.update(gyro=maps.gyro, accel_stiffness=maps.accel_stiffness,
                       rate_stiffness=maps.rate_stiffness, load_stiffness=maps.load_stiffness,
                       second_order=second_order_maps(st, asm, V, path))

@@ -72,10 +72,13 @@ def _body_operator(structure: Structure, field: np.ndarray):
     return node_operator(structure, np.array(blocks), joint=0.0)
 
 
-def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray) -> InertialMaps:
+def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray,
+                  solve=None) -> InertialMaps:
     """The maps of the module docstring in the modes ``shapes`` (n, k) at ``asm``: over the
     joints' rates and accelerations, or for a free base over [omega_b, q'] and
-    [a_b, alpha_b, q'']."""
+    [a_b, alpha_b, q'']. ``solve``: the ``b -> K^+ b`` of
+    :func:`modal_db.modes.stiffness_solver` at ``asm`` if the caller has factored K
+    already (a cold eigen-solve), else K is factored here."""
     k = shapes.shape[1]
     J, dJ = jacobians(structure, asm.q)
     J_acc, J_rate = J, J
@@ -96,7 +99,9 @@ def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray) -> In
         if loads else np.zeros((asm.n, 0))
     f_all = np.column_stack([f_acc, f_rate, f_load]).reshape(asm.n, -1)
     rigid = asm.rigid[:, list(asm.rigid_dirs)] if asm.free else None
-    u_s = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)(f_all)
+    if solve is None:
+        solve = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)
+    u_s = solve(f_all)
     u_s = u_s.reshape(asm.n, -1)
     # Phi^T K_G(N) Phi = sum_e N_e B_e for all the stress states at once.
     KG = np.einsum("ec,ekl->ckl", axial_forces(structure, asm, u_s),

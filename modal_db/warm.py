@@ -303,6 +303,10 @@ class ChainStep:
     warm : bool, the pairs come from an accepted warm start
     tried : bool, a warm start was attempted
     link : ChainLink for the next point
+    stiffness : callable or None
+        ``b -> K^+ b`` (:func:`modal_db.modes.stiffness_solver`) where the point factored K
+        (a cold solve), for the point's static solves (:func:`modal_db.inertial.inertial_maps`);
+        None at a warm point, which factored only K - sigma M.
     """
 
     lam: np.ndarray
@@ -311,6 +315,7 @@ class ChainStep:
     warm: bool
     tried: bool
     link: ChainLink
+    stiffness: object = None
 
 
 def chain_step(structure, asm, keep: int, warm_start: bool = True,
@@ -352,7 +357,11 @@ def chain_step(structure, asm, keep: int, warm_start: bool = True,
         lam, V, res, status = warm_eigen_pairs(asm.K, asm.M, keep, prev.start(G), None,
                                                rigid, asm.reference_dofs, width=want)
         warm = status == "warm"
+    solve = None
     if not warm:
-        lam, V, res, _ = eigen_pairs(asm.K, asm.M, want, rigid, asm.reference_dofs)
+        # The cold solve's K^+ (ARPACK's operator, the residuals' norm) serves the point's
+        # static solves too.
+        solve = stiffness_solver(asm.K, asm.M, rigid, asm.reference_dofs)
+        lam, V, res, _ = eigen_pairs(asm.K, asm.M, want, rigid, asm.reference_dofs, solve=solve)
     link = ChainLink(G, V, None if prev is None else ChainLink(prev.axes, prev.shapes))
-    return ChainStep(lam[:keep], V[:, :keep], res[:keep], warm, tried, link)
+    return ChainStep(lam[:keep], V[:, :keep], res[:keep], warm, tried, link, solve)

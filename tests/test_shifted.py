@@ -184,3 +184,31 @@ def test_without_a_gap_the_energy_norm_and_the_cold_sturm_check_decide(model, mo
     *_, status = warm_eigen_pairs(asm.K, asm.M, KEEP, holed, rigid=rigid,
                                   reference_dofs=asm.reference_dofs, blocks=0)
     assert status == "missed"
+
+
+def test_a_build_point_factors_twice_warm_or_cold(model, monkeypatch):
+    # What a point of modal_db.build.solve_chain factors: the modes (a warm start K - sigma
+    # M; a cold solve K and K - sigma M) and the inertial maps' static deflections (K^+):
+    # a cold point hands its K^+ to the maps, a warm one has none and the maps factor K.
+    # Two factorizations either way (three before, warm or cold). The maps are the same
+    # numbers with the handed-over K^+ (the same factorization of the same K).
+    from modal_db.inertial import inertial_maps
+
+    st, asm, _, _, V_c = model
+    calls = []
+    real = spla.splu
+    monkeypatch.setattr(spla, "splu", lambda *a, **k: calls.append(1) or real(*a, **k))
+    G = body_axes(st, asm)
+    shapes = V_c[:, :KEEP + OVERSAMPLE]
+    for link, warm in ((None, False), (ChainLink(G, shapes, ChainLink(G, shapes)), True)):
+        calls.clear()
+        step = chain_step(st, asm, KEEP, True, link)
+        maps = inertial_maps(st, asm, step.shapes, step.stiffness)
+        assert step.warm == warm and len(calls) == 2
+        assert (step.stiffness is None) == warm
+    step = chain_step(st, asm, KEEP, True, None)
+    handed = inertial_maps(st, asm, step.shapes, step.stiffness)
+    own = inertial_maps(st, asm, step.shapes)
+    for name in ("gyro", "accel_stiffness", "rate_stiffness"):
+        assert np.array_equal(getattr(handed, name), getattr(own, name))
+    assert maps.gyro.shape[1] == KEEP
