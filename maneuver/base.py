@@ -1,15 +1,31 @@
-"""The motion of a free-floating base during a slew: the rigid tree's momentum is conserved.
+"""The motion of a free-floating base during a slew: the rigid tree's momentum balance.
 
-A spacecraft's hub is not driven: when its appendages slew, it moves so that the total linear
-and angular momentum of the rigid tree stays what it was, here zero (starting at rest). With
-Pinocchio's centroidal momentum matrix A_g(q) (Orin, Goswami & Lee, Auton. Robots 35, 2013),
-h = A_g [v_b; q'] = 0 splits as
+A spacecraft's hub is not driven by a script: when its appendages slew, it moves so that the
+linear and angular momentum of the rigid tree stays what it was, here zero (starting at
+rest), unless external loads (``[slew] loads``) change it. With Pinocchio's centroidal
+momentum matrix A_g(q) (Orin, Goswami & Lee, Auton. Robots 35, 2013), the momentum about the
+centre of mass is h = A_g [v_b; q'], which splits with A_b, the base's six columns, as
 
-    v_b = -A_b^-1 A_q q',        a_b = -A_b^-1 (A_q q'' + A_g' [v_b; q']),
+    v_b = A_b^-1 (h - A_q q'),        a_b = A_b^-1 (w - A_q q'' - A_g' [v_b; q']),
 
-with A_b the base's six columns. v_b is the free flyer's twist in its own frame, which does not
-depend on where the base is, so it follows from the joint motion alone; the base pose is then
-integrated on SE(3) with the midpoint twist of each step (second order).
+with w the loads' wrench about the centre of mass (Newton-Euler: dh/dt = w in fixed axes,
+the centre of mass being the one moving point about which this holds with no correction).
+Without loads h = 0 and w = 0. v_b is the free flyer's twist in its own frame, which does not
+depend on where the base is, and A_g, w and h are read in the FE base frame's axes (the
+configuration with the base at rest is one where they coincide with the world's), so that in
+those turning axes the balance reads
+
+    dh/dt = w(t, q) - [omega_b x h_F; omega_b x h_M],
+
+omega_b the base's angular velocity (base axes): an ODE in h alone, since w depends only on
+the joints (a ``frame = "base"`` load turns with the base, a ``frame = "body"`` load with its
+body, and the point it acts at is its rigid position: on an elastic body the load's
+rigid-body effect, its wrench about the centre of mass, drives the base, and the modes take
+the rest). Without loads the base pose is integrated on SE(3) with the midpoint twist of each
+step (second order); with loads h is integrated by the classical Runge-Kutta rule on the
+time grid (the grid holds every load and slew breakpoint) and the pose by the fourth-order
+Magnus rule on the step's end and midpoint twists (Blanes, Casas, Oteo & Ros, Phys. Rep. 470,
+2009, Sec. 5.3).
 """
 
 from __future__ import annotations
@@ -26,25 +42,40 @@ from modal_db.structure import Structure
 @dataclass(frozen=True)
 class BaseMotion:
     """Free-flyer configuration (nt, 7) (xyz, quaternion xyzw), twist (nt, 6) and spatial
-    acceleration (nt, 6), both in the free flyer's own frame (linear first), at times t."""
+    acceleration (nt, 6), both in the free flyer's own frame (linear first), at times t;
+    and the rigid tree's momentum about its centre of mass (nt, 6) (N s, N m s; linear
+    first, FE base axes)."""
 
     q: np.ndarray
     v: np.ndarray
     a: np.ndarray
+    momentum: np.ndarray | None = None
 
 
 def free_base_motion(structure: Structure, t: np.ndarray, q: np.ndarray, v: np.ndarray,
-                     a: np.ndarray) -> BaseMotion:
-    """Base motion conserving zero momentum, along a joint slew sampled at t."""
+                     a: np.ndarray, loads=(), motion=None) -> BaseMotion:
+    """Base motion along a joint slew sampled at t (q, v, a: (nt, nq)), conserving zero
+    momentum or, with ``loads`` ((LoadSpec, profile) pairs), changed by their wrench
+    (module docstring). ``motion``: t (m,) -> q, q', q'' (m, nq) each, the slew itself
+    (a :class:`maneuver.slew.Slew`), needed with loads (their steps' midpoints)."""
+    if loads:
+        if motion is None:
+            raise ValueError("free_base_motion: loads need the slew (motion) itself")
+        return _loaded_motion(structure, t, q, v, a, loads, motion)
     vb, ab = base_rates(structure, q, v, a)
     qb = np.zeros((len(t), 7))
     qb[0] = pin.neutral(structure.tree.model)[:7]
-    ff = pin.Model()
-    ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    ff = _free_flyer()
     for i in range(len(t) - 1):
         dt = t[i + 1] - t[i]
         qb[i + 1] = pin.integrate(ff, qb[i], 0.5 * (vb[i] + vb[i + 1]) * dt)
-    return BaseMotion(qb, vb, ab)
+    return BaseMotion(qb, vb, ab, np.zeros((len(t), 6)))
+
+
+def _free_flyer() -> pin.Model:
+    ff = pin.Model()
+    ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    return ff
 
 
 def attitude_change(t: np.ndarray, pose: np.ndarray) -> tuple[float, np.ndarray, float, float]:
@@ -65,8 +96,8 @@ def attitude_change(t: np.ndarray, pose: np.ndarray) -> tuple[float, np.ndarray,
 def base_rates(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """The base's twist and spatial acceleration (n, 6) each, its own frame, at n joint
-    states (module docstring): algebraic in (q, q', q''), so a slew run f times slower has
-    them 1 / f and 1 / f^2 times as large."""
+    states with zero momentum (module docstring): algebraic in (q, q', q''), so a slew run
+    f times slower has them 1 / f and 1 / f^2 times as large."""
     tree = structure.tree
     model = tree.model
     data = model.createData()
@@ -83,3 +114,128 @@ def base_rates(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarray
         dAg = pin.computeCentroidalMapTimeVariation(model, data, qp, vp)
         ab[i] = -np.linalg.solve(Ag[:, :6], Ag[:, tree.v_index] @ a[i] + dAg @ vp)
     return vb, ab
+
+
+def load_wrench(structure: Structure, q: np.ndarray, loads, values: np.ndarray) -> np.ndarray:
+    """The loads' wrench about the rigid tree's centre of mass, FE base axes, (6,) (N, N m;
+    force first), at joint angles q (nq,) and profile values (L,) (N or N m): a force F at
+    the point x adds (x - c) x F to the moment, c the centre of mass; a ``frame = "body"``
+    direction is turned by its body's rotation at q."""
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    qp = pin_configuration(tree, q)
+    pin.framesForwardKinematics(model, data, qp)
+    c = pin.centerOfMass(model, data, qp)
+    w = np.zeros(6)
+    for (spec, _), f in zip(loads, values):
+        x = data.oMf[tree.point_frames[spec.point]]
+        d = np.asarray(spec.direction, float)
+        if spec.frame == "body":  # a point frame has its body's axes
+            d = x.rotation @ d
+        if spec.type == "force":
+            w[:3] += f * d
+            w[3:] += np.cross(x.translation - c, f * d)
+        else:
+            w[3:] += f * d
+    return w
+
+
+@dataclass(frozen=True)
+class _Stage:
+    """The momentum balance's pieces at m instants: v_b = B h - c (B (m, 6, 6), c (m, 6)),
+    the base frame's angular velocity from v_b (R (3, 3) times its angular part) and the
+    loads' wrench w (m, 6)."""
+
+    B: np.ndarray
+    c: np.ndarray
+    w: np.ndarray
+    R: np.ndarray
+
+    def twist(self, h: np.ndarray) -> np.ndarray:
+        return np.einsum("mij,mj->mi", self.B, h) - self.c
+
+    def rate(self, h: np.ndarray) -> np.ndarray:
+        """dh/dt (m, 6) at momenta h (m, 6) (module docstring)."""
+        om = self.twist(h)[:, 3:] @ self.R.T
+        return self.w - np.concatenate([np.cross(om, h[:, :3]), np.cross(om, h[:, 3:])], 1)
+
+
+def _stage(structure: Structure, q, v, loads, values) -> _Stage:
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    m = len(q)
+    B = np.zeros((m, 6, 6))
+    c = np.zeros((m, 6))
+    for i in range(m):
+        Ag = pin.computeCentroidalMap(model, data, pin_configuration(tree, q[i]))
+        B[i] = np.linalg.inv(Ag[:, :6])
+        c[i] = B[i] @ (Ag[:, tree.v_index] @ v[i])
+    w = np.array([load_wrench(structure, q[i], loads, values[i]) for i in range(m)])
+    # The free flyer's axes against the FE base frame's (the root joint's placement).
+    R = model.frames[tree.base_frame].placement.rotation.T
+    return _Stage(B, c, w.reshape(m, 6), R)
+
+
+def _loaded_motion(structure: Structure, t, q, v, a, loads, motion) -> BaseMotion:
+    """The momentum balance with loads (module docstring), on the samples t."""
+    nt = len(t)
+    dt = np.diff(t)
+    tm = 0.5 * (t[:-1] + t[1:])
+    qm, vm, _ = motion(tm)
+
+    def values(times, left=False):
+        return np.stack([prof.value(times, left=left) for _, prof in loads], axis=1)
+
+    here = _stage(structure, q, v, loads, values(t))  # right limits at the samples
+    ends = _stage(structure, q[1:], v[1:], loads, values(t[1:], left=True))
+    mid = _stage(structure, qm, vm, loads, values(tm))
+    h = np.zeros((nt, 6))
+    for i in range(nt - 1):  # classical Runge-Kutta, one step at a time
+        s0, sm, s1 = (_pick(x, i) for x in (here, mid, ends))
+        h0 = h[i:i + 1]
+        k1 = s0.rate(h0)
+        k2 = sm.rate(h0 + 0.5 * dt[i] * k1)
+        k3 = sm.rate(h0 + 0.5 * dt[i] * k2)
+        k4 = s1.rate(h0 + dt[i] * k3)
+        h[i + 1] = h0 + dt[i] / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    vb = here.twist(h)
+    # Cubic Hermite midpoint of h from the ends' rates: fourth order, as the steps.
+    f0, f1 = here.rate(h)[:-1], ends.rate(h[1:])
+    hm = 0.5 * (h[:-1] + h[1:]) + dt[:, None] / 8.0 * (f0 - f1)
+    qb = _magnus_poses(dt, vb, mid.twist(hm))
+    ab = np.zeros((nt, 6))
+    tree = structure.tree
+    model = tree.model
+    data = model.createData()
+    for i in range(nt):
+        qp = pin_configuration(tree, q[i])
+        vp = np.zeros(model.nv)
+        vp[tree.v_index] = v[i]
+        vp[:6] = vb[i]
+        pin.computeCentroidalMap(model, data, qp)
+        dAg = pin.computeCentroidalMapTimeVariation(model, data, qp, vp)
+        Ag = data.Ag
+        ab[i] = np.linalg.solve(Ag[:, :6], here.w[i] - Ag[:, tree.v_index] @ a[i] - dAg @ vp)
+    return BaseMotion(qb, vb, ab, h)
+
+
+def _pick(s: _Stage, i: int) -> _Stage:
+    return _Stage(s.B[i:i + 1], s.c[i:i + 1], s.w[i:i + 1], s.R)
+
+
+def _magnus_poses(dt: np.ndarray, v: np.ndarray, vm: np.ndarray) -> np.ndarray:
+    """Free-flyer poses (nt, 7) from rest at the neutral pose, X' = X v^ with the twists v
+    (nt, 6) at the samples and vm (nt - 1, 6) at the steps' midpoints: the fourth-order
+    Magnus step Omega = dt / 6 (v_0 + 4 v_m + v_1) + dt^2 / 12 [v_0, v_1] (Simpson's rule
+    and the first commutator, for the right-multiplied form)."""
+    ff = _free_flyer()
+    qb = np.zeros((len(v), 7))
+    qb[0] = pin.neutral(ff)
+    for i in range(len(dt)):
+        v0, v1 = pin.Motion(v[i]), pin.Motion(v[i + 1])
+        om = dt[i] / 6.0 * (v[i] + 4.0 * vm[i] + v[i + 1]) + dt[i] ** 2 / 12.0 * (
+            v0.cross(v1).vector)
+        qb[i + 1] = pin.integrate(ff, qb[i], om)
+    return qb

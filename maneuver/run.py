@@ -343,7 +343,8 @@ class _Plan:
         self.q, self.v, self.a = self.slew(t)
         if self.bm is not None:
             from .base import free_base_motion
-            self.bm = free_base_motion(self.st, t, self.q, self.v, self.a)
+            self.bm = free_base_motion(self.st, t, self.q, self.v, self.a, self.loads,
+                                       self.slew)
 
 
 @dataclass
@@ -473,7 +474,7 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
     if scen.base == "free":
         from .base import free_base_motion
         from .rigid import base_frame_motion
-        plan.bm = bm = free_base_motion(st, t, q, v, a)
+        plan.bm = bm = free_base_motion(st, t, q, v, a, loads, slew)
         terms = [base_frame_motion(st, q[i], (bm.q[i], bm.v[i], bm.a[i])) for i in range(len(t))]
         plan.base_acc = np.array([x[0] for x in terms])
         plan.base_rate = np.array([x[1] for x in terms])
