@@ -199,6 +199,7 @@ class EngineRun:
     wall : s, Exudyn's model build and solve
     reaction : joint -> (nt, 6), the parent's wrench on the child about the joint point,
         world axes (N, N m; planar models, from the joints' constraint forces)
+    driven : :class:`maneuver.exudyn_drive.EngineControl` of torque-driven joints, or None
     """
 
     t: np.ndarray
@@ -211,6 +212,7 @@ class EngineRun:
     settings: EngineSettings
     wall: float = 0.0
     reaction: dict = field(default_factory=dict)
+    driven: object = None
 
 
 def _angle(R: np.ndarray) -> float:
@@ -220,7 +222,7 @@ def _angle(R: np.ndarray) -> float:
 
 def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: EngineSettings,
              duration: float, node_steps: np.ndarray | None = None,
-             source=None) -> EngineRun:
+             source=None, control=None) -> EngineRun:
     """Build the Exudyn model at q0 and integrate the slew over ``duration``.
 
     Parameters
@@ -230,6 +232,10 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     loads : (LoadSpec, Profile) pairs of ``[slew] loads``
     node_steps : step indices at which to keep every mesh node of ours (for the viewer and the
         free base's frame), None for every step
+    control : :class:`maneuver.control.Control` of torque-driven joints (planar), or None:
+        those joints are free, driven by the law's torque (:mod:`maneuver.exudyn_drive`);
+        ``slew`` gives their references (``settings.step`` must divide the shortest sample
+        period, :func:`maneuver.exudyn_drive.engine_step`)
     """
     import time
 
@@ -250,6 +256,12 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     n_steps = max(1, math.ceil(duration / settings.step - 1e-9))
     drives = {j.name: _script_offset(slew.scripts[k], float(q0[k]), duration / n_steps, n_steps)
               for k, j in enumerate(scen.movable)}
+    drive = None
+    if control is not None:
+        from . import exudyn_drive as xd
+        xd.check_drivable(structure, control, source)
+        drive = xd.Drive(structure, slew, control, q0)
+        drives.update({j: drive.joint_drive(i) for i, j in enumerate(control.joints)})
     build = build_planar if scen.planar else build_spatial
     model = build(mbs, exu, ei, structure, pl, settings.split, drives)
     for spec, prof in loads:
@@ -274,6 +286,9 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     else:
         sensors = {g: sensor(g, out.Coordinates) for g in sorted(wanted)}
 
+    if drive is not None:
+        drive_sensors = xd.sensors(drive, mbs, ei, exu)
+        mbs.SetPreStepUserFunction(xd.pre_step(drive, exu))
     mbs.Assemble()
     _solve(mbs, exu, settings, duration, n_steps, newton_abs_tol(structure, model,
                                                                  settings.split), source)
@@ -299,6 +314,14 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
         if ts is not None:
             sid, factor, comp = ts
             torque[:, k] = factor * mbs.GetSensorStoredData(sid)[:, 1 + comp]
+    driven = None
+    if drive is not None:
+        driven = xd.record(drive, mbs, drive_sensors, t)
+        names = [m.name for m in scen.movable]
+        for i, j in enumerate(control.joints):
+            # The torque into the links (what the other methods report, from the links'
+            # inertia): the motor's applied torque less J_r q'' that turns its rotor.
+            torque[:, names.index(j)] -= control.laws[i].rotor_inertia * driven.a[:, i]
     steps = np.arange(len(t)) if node_steps is None else np.asarray(node_steps, dtype=int)
     n = structure.n_nodes
     node_position = np.zeros((len(steps), n, 3))
@@ -309,7 +332,8 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
             node_position[:, g] = pos[steps]
             node_rotation[:, g] = R[steps]
     return EngineRun(t, point_position, torque, steps, node_position, node_rotation,
-                     model.rot0.copy(), settings, wall, _reactions(mbs, model, len(t)))
+                     model.rot0.copy(), settings, wall, _reactions(mbs, model, len(t)),
+                     driven)
 
 
 def _reactions(mbs, model, nt: int) -> dict:

@@ -233,7 +233,9 @@ def _planar_drive(mbs, exu, ei, spec, R_child: np.ndarray, drives: dict, rot_par
 
 
 def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dict) -> Model:
-    """The planar system. ``drives``: joint -> t -> q(t) - q(0) (rad) of each movable joint."""
+    """The planar system. ``drives``: joint -> t -> q(t) - q(0) (rad) of each movable joint,
+    or for a torque-driven joint its :class:`maneuver.exudyn_drive.JointDrive` (a free
+    revolute joint with the law's torque and the motor's rotor)."""
     scen = structure.scenario
     pos0, frames = _node_frames(structure, pl)
     # The 2D node frame turns about z only: x along the beam (or the body's x), y in-plane.
@@ -262,6 +264,10 @@ def build_planar(mbs, exu, ei, structure: Structure, pl, split: int, drives: dic
         if spec.type != "revolute":
             mbs.AddObject(ei.ObjectConnectorCoordinate(markerNumbers=[rot_parent, rot_child]))
             handle = None
+        elif hasattr(drives[spec.name], "attach_planar"):  # torque-driven: exudyn_drive
+            sign = 1.0 if (pl.rotation[att.child] @ np.array(spec.axis))[2] > 0 else -1.0
+            handle = drives[spec.name].attach_planar(mbs, exu, ei, sign, rot_parent,
+                                                     rot_child)
         else:
             handle = _planar_drive(mbs, exu, ei, spec, pl.rotation[att.child], drives,
                                    rot_parent, rot_child)

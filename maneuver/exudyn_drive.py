@@ -1,0 +1,291 @@
+"""Torque-driven joints in the Exudyn model: a free revolute joint with our control law's
+torque applied, computed from Exudyn's own states (planar models).
+
+Called by :mod:`maneuver.exudyn_engine` (which owns the solve) and :mod:`maneuver.exudyn_model`
+(which adds the items); the laws are :mod:`maneuver.control`'s, unchanged. Nothing of our
+modes, database or integrators is used: the joint angle and rate the law sees are the
+relative rotation coordinate of the child's root node against the parent's node (the angle
+the prescribed drive of a scripted joint constrains) and its rate, as Exudyn integrates them.
+
+Per driven joint, instead of the scripted rotation constraint:
+
+* the torque: an ``ObjectConnectorCoordinateSpringDamper`` between the two rotation
+  coordinates with zero stiffness and damping, whose ``springForceUserFunction`` returns the
+  law's torque (the connector applies it to the child and its reaction to the parent, so
+  that its virtual work is tau dq, as in Lagrange's equations of the system-modes model);
+  continuous laws are evaluated at Newton's iterate (implicit, as the system-modes
+  integrator's are), a sampled law at the step that starts on its sample (a zero-order
+  hold; the engine's step divides the shortest sample period, :func:`engine_step`);
+* the motor's rotor: kinetic energy 1/2 J_r (theta_c' - theta_p')^2, exactly the J_r added to
+  the joint's diagonal of M_DD in the system-modes model, as an ``ObjectGenericODE2`` whose
+  constant mass matrix J_r [[1, -1], [-1, 1]] sits on the two rotation coordinates (on the
+  child's alone for a joint on the ground). A rigid inertia on the child's side would add
+  1/2 J_r (theta_p' + q')^2 instead, which couples the rotor to the parent's rotation and is
+  not the model the system-modes run integrates;
+* the feed-forward: Pinocchio's RNEA of the rigid tree on the reference (q_r, q_r', q_r''),
+  plus J_r q_r'', as :func:`maneuver.driven.integrate_driven` uses.
+
+The PID law's error integral is kept at the step starts by the trapezoidal rule, and within a
+step the trapezoid to the iterate (second order in the step, as the integrator).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from modal_db.errors import ScenarioError
+
+from .control import Control, Sensors, law_torques, limited
+
+
+@dataclass(frozen=True)
+class EngineControl:
+    """The driven joints of an Exudyn run on its steps t (nt,) s: angles q, rates v and
+    accelerations a (nt, nd) (rad, rad/s, rad/s^2, Exudyn's), commanded and applied torques
+    (nt, nd) N m (the applied one as it acts from each step on: a sampled law's new sample
+    at its sample), the references q_ref, v_ref (nt, nd), and the torques' work (nt,) J
+    (trapezoidal rule on the steps; exact for a torque held over the step)."""
+
+    joints: tuple[str, ...]
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    commanded: np.ndarray
+    applied: np.ndarray
+    q_ref: np.ndarray
+    v_ref: np.ndarray
+    work: np.ndarray
+
+
+def check_drivable(structure, control: Control, source) -> None:
+    """Refuse, in one line, torque-driven joints the Exudyn model does not build: a 3D
+    scenario, an elastic joint."""
+    scen = structure.scenario
+    if not scen.planar:
+        raise ScenarioError(source, "control", "a planar scenario for torque-driven joints "
+                            "with --method exudyn (the 3D model follows scripts only)",
+                            "planar = false")
+    for j in scen.joints:
+        if j.name in control.joints and j.stiffness is not None:
+            raise ScenarioError(source, f"control.joints.{j.name}", "a rigid revolute joint "
+                                "(no stiffness) for a torque-driven joint with --method "
+                                "exudyn", j.stiffness)
+
+
+def engine_step(control: Control, step: float) -> float:
+    """The engine's step: ``step`` or less, so that it divides the shortest sample period
+    (each sample then falls on a step start; longer periods fall on the first step at or
+    after their sample, within one step)."""
+    T = control.sample_period
+    if T is None:
+        return step
+    return T / math.ceil(T / step - 1e-9)
+
+
+class Drive:
+    """The laws' workspace during one Exudyn solve: the held torques of the sampled laws
+    and the error integral at the last step start (mutable: it is the controller's memory,
+    as a flight computer's). ``joint_drive(i)`` is what :mod:`maneuver.exudyn_model` adds
+    for driven joint i."""
+
+    def __init__(self, structure, slew, control: Control, q0: np.ndarray):
+        self.st, self.slew, self.control = structure, slew, control
+        names = [s.joint for s in slew.scripts]
+        self.D = np.array([names.index(j) for j in control.joints], dtype=int)
+        self.q0 = np.asarray(q0, float)[self.D]
+        self.rotor = np.array([w.rotor_inertia for w in control.laws])
+        self.sampled = np.array([w.sample_period is not None for w in control.laws])
+        self.periods = [w.sample_period for w in control.laws]
+        nd = len(self.D)
+        self.coords = [None] * nd  # per joint: (parent node or None, child node, sign)
+        self.held = (np.zeros(nd), np.zeros(nd))
+        self.next_sample = np.zeros(nd)  # the time of each sampled law's next sample
+        self.t_n, self.e_n, self.I_n = None, np.zeros(nd), np.zeros(nd)
+        self.model = structure.tree.model
+        self.pdata = self.model.createData()
+
+    def joint_drive(self, i: int) -> JointDrive:
+        return JointDrive(self, i)
+
+    # -- the references and the feed-forward --------------------------------------------
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q, v, a = (x[0] for x in self.slew(np.array([t])))
+        return q, v, a
+
+    def feedforward(self, t: float, ref) -> np.ndarray | None:
+        """RNEA(q_r, q_r', q_r'') of the rigid tree (driven rows) plus J_r q_r''."""
+        import pinocchio as pin
+
+        from modal_db.kinematics import pin_configuration
+
+        if not self.control.feedforward:
+            return None
+        q, v, a = ref
+        tree = self.st.tree
+        vp, ap = np.zeros(self.model.nv), np.zeros(self.model.nv)
+        vp[tree.v_index], ap[tree.v_index] = v, a
+        tau = pin.rnea(self.model, self.pdata, pin_configuration(tree, q), vp, ap)
+        return tau[tree.v_index[self.D]] + self.rotor * a[self.D]
+
+    # -- the states ---------------------------------------------------------------------
+    def states(self, mbs, exu) -> tuple[np.ndarray, np.ndarray]:
+        """The driven joints' angles and rates (nd,) in Exudyn's current state."""
+        kind = exu.OutputVariableType
+        q, v = self.q0.copy(), np.zeros(len(self.D))
+        for i, (np_, nc, sign) in enumerate(self.coords):
+            for node, f in ((nc, 1.0), (np_, -1.0)):
+                if node is None:
+                    continue
+                q[i] += sign * f * mbs.GetNodeOutput(node, kind.Coordinates)[2]
+                v[i] += sign * f * mbs.GetNodeOutput(node, kind.Coordinates_t)[2]
+        return q, v
+
+    def torques(self, t: float, q: np.ndarray, v: np.ndarray, integral: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """(commanded, applied) torques (nd,) of the laws at t from the state (q, v)."""
+        ref = self.reference(t)
+        s = Sensors(q, v, ref[0][self.D], ref[1][self.D], integral)
+        cmd = law_torques(self.control, t, s, self.feedforward(t, ref))
+        return cmd, limited(self.control, cmd)
+
+    def integral(self, t: float, q: np.ndarray) -> np.ndarray:
+        """int (q_ref - q) dt to t: the last step start's plus the trapezoid since."""
+        e = self.reference(t)[0][self.D] - q
+        if self.t_n is None:
+            return np.zeros(len(self.D))
+        return self.I_n + 0.5 * (t - self.t_n) * (self.e_n + e)
+
+    def start_step(self, t: float, q: np.ndarray, v: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """At a step start (converged state at t): the error integral advanced to t, the
+        sampled laws due take their sample. Returns the (commanded, applied) torques that
+        act from t on. Idempotent at the same t (a step Exudyn retries)."""
+        if self.t_n is not None and abs(t - self.t_n) <= 1e-12 * max(1.0, t):
+            return self._acting
+        self.I_n = self.integral(t, q)
+        self.t_n, self.e_n = t, self.reference(t)[0][self.D] - q
+        cmd, app = self.torques(t, q, v, self.I_n)
+        eps = 1e-9 * max(1.0, t)
+        due = self.sampled & (t >= self.next_sample - eps)
+        held_c = np.where(due, cmd, self.held[0])
+        held_a = np.where(due, app, self.held[1])
+        self.held = (held_c, held_a)
+        for i in np.flatnonzero(due):
+            n = math.floor((t + eps) / self.periods[i]) + 1
+            self.next_sample[i] = n * self.periods[i]
+        self._acting = (np.where(self.sampled, held_c, cmd), np.where(self.sampled, held_a,
+                                                                       app))
+        return self._acting
+
+    def applied(self, mbs, exu, t: float, i: int) -> float:
+        """Driven joint i's applied torque at t during Newton (N m)."""
+        if self.sampled[i]:
+            return float(self.held[1][i])
+        q, v = self.states(mbs, exu)
+        return float(self.torques(t, q, v, self.integral(t, q))[1][i])
+
+
+class JointDrive:
+    """One driven joint of a :class:`Drive`: the items its free revolute joint needs."""
+
+    def __init__(self, drive: Drive, i: int):
+        self.drive, self.i = drive, i
+
+    def attach_planar(self, mbs, exu, ei, sign: float, rot_parent: int, rot_child: int
+                      ) -> tuple:
+        """Add the torque and the rotor between the rotation-coordinate markers
+        ``rot_parent`` (a ground marker for the base) and ``rot_child``; ``sign`` the joint
+        axis along +z (1) or -z (-1). Returns the torque's (sensor, factor, component) as
+        ``Model.torque``: the applied torque on the child (the engine takes the
+        rotor's J_r q'' off it)."""
+        d, i = self.drive, self.i
+        mp, mc = mbs.GetMarker(rot_parent), mbs.GetMarker(rot_child)
+        nc = int(mc["nodeNumber"])
+        np_ = int(mp["nodeNumber"])
+        if mbs.GetNode(np_)["nodeType"] == "PointGround":
+            np_ = None
+        d.coords[i] = (np_, nc, sign)
+
+        def force(mbs_, t, item, dl, dl_t, k, c, off):
+            # The connector's force F pushes the child's coordinate by -F: tau = -sign F.
+            return -sign * d.applied(mbs_, exu, t, i)
+        obj = mbs.AddObject(ei.ObjectConnectorCoordinateSpringDamper(
+            markerNumbers=[rot_parent, rot_child], stiffness=0.0, damping=0.0,
+            springForceUserFunction=force))
+        if d.rotor[i] > 0:
+            J = d.rotor[i]
+            if np_ is None:
+                nodes, M = [nc], np.diag([0.0, 0.0, J])
+            else:
+                nodes, M = [np_, nc], np.zeros((6, 6))
+                M[np.ix_([2, 5], [2, 5])] = J * np.array([[1.0, -1.0], [-1.0, 1.0]])
+            mbs.AddObject(ei.ObjectGenericODE2(nodeNumbers=nodes, massMatrix=M,
+                                               stiffnessMatrix=np.zeros_like(M)))
+        sid = mbs.AddSensor(ei.SensorObject(objectNumber=obj, storeInternal=True,
+                                            outputVariableType=exu.OutputVariableType.Force))
+        return sid, -sign, 0
+
+
+def pre_step(drive: Drive, exu):
+    """Exudyn's preStepUserFunction: the laws' step start (:meth:`Drive.start_step`)."""
+    def f(mbs, t):
+        drive.start_step(t, *drive.states(mbs, exu))
+        return True
+    return f
+
+
+def sensors(drive: Drive, mbs, ei, exu) -> list:
+    """Per driven joint, the sensors of its two rotation coordinates' value, rate and
+    acceleration: ((parent sensors or None), child sensors), each (q, q', q'')."""
+    kind = exu.OutputVariableType
+    out = []
+    for np_, nc, _ in drive.coords:
+        def three(n):
+            return tuple(mbs.AddSensor(ei.SensorNode(nodeNumber=n, storeInternal=True,
+                                                     outputVariableType=k))
+                         for k in (kind.Coordinates, kind.Coordinates_t, kind.Coordinates_tt))
+        out.append((None if np_ is None else three(np_), three(nc)))
+    return out
+
+
+def record(drive: Drive, mbs, sensor_ids: list, t: np.ndarray) -> EngineControl:
+    """The driven joints' motion from the sensors on Exudyn's steps t (nt,), and the laws
+    replayed on it from a fresh workspace (the same step starts the solve saw)."""
+    nd = len(drive.D)
+    q, v, a = (np.zeros((len(t), nd)) for _ in range(3))
+    for i, (par, chi) in enumerate(sensor_ids):
+        sign = drive.coords[i][2]
+        for ids, f in ((chi, 1.0), (par, -1.0)):
+            if ids is None:
+                continue
+            for out, sid in zip((q, v, a), ids):
+                out[:, i] += sign * f * mbs.GetSensorStoredData(sid)[:, 3]
+    q += drive.q0
+    fresh = _fresh(drive)
+    cmd, app = np.zeros((len(t), nd)), np.zeros((len(t), nd))
+    q_ref, v_ref = np.zeros((len(t), nd)), np.zeros((len(t), nd))
+    for k, tk in enumerate(t):
+        cmd[k], app[k] = fresh.start_step(float(tk), q[k], v[k])
+        ref = fresh.reference(float(tk))
+        q_ref[k], v_ref[k] = ref[0][drive.D], ref[1][drive.D]
+    # Work: a torque held over a step does tau (q_{n+1} - q_n) exactly; a continuous one is
+    # integrated by the trapezoid.
+    held = np.where(drive.sampled, app[:-1], 0.5 * (app[:-1] + app[1:]))
+    work = np.concatenate([[0.0], np.cumsum((held * np.diff(q, axis=0)).sum(axis=1))])
+    return EngineControl(drive.control.joints, t, q, v, a, cmd, app, q_ref, v_ref, work)
+
+
+def _fresh(drive: Drive) -> Drive:
+    out = Drive.__new__(Drive)
+    out.__dict__.update(drive.__dict__)
+    nd = len(drive.D)
+    out.held = (np.zeros(nd), np.zeros(nd))
+    out.next_sample = np.zeros(nd)
+    out.t_n, out.e_n, out.I_n = None, np.zeros(nd), np.zeros(nd)
+    out.pdata = drive.model.createData()
+    return out
+

@@ -1,0 +1,108 @@
+"""Torque-driven joints against Exudyn (``--method exudyn`` with ``[control]``): the same law,
+applied by the engine to its own states (its joints free, the torque from its joint angles and
+rates), against the system-modes run of maneuver.driven, on the small arm of
+tests/data/arm_torque.toml under the PD law with feed-forward and under an open-loop
+bang-bang torque of tests/test_driven.py. Figures: max |diff| over the run, joint angles
+against the slew angle, the tip's elastic displacement against its peak in Exudyn.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_driven import ARM, GRID, OPEN_LOOP, PD
+
+from maneuver.results import elastic_difference
+from maneuver.run import run_slew
+from modal_db.build import build_database
+from modal_db.scenario import load_scenario
+
+pytest.importorskip("exudyn")
+
+QUIET = dict(log=lambda m: None, fps=None)
+
+
+def _runs(folder, tail: str, engine: dict | None = None):
+    path = folder / "arm.toml"
+    path.write_text(ARM.read_text() + GRID.format(modes=2) + tail)
+    build_database(path, folder / "arm.db.h5", workers=None, progress=False)
+    scen = load_scenario(path)
+    ours = run_slew(scen, "system-modes", **QUIET)
+    engine_run = run_slew(scen, "exudyn", engine_options=engine, **QUIET)
+    return ours, engine_run
+
+
+@pytest.fixture(scope="module")
+def pd(tmp_path_factory):
+    return _runs(tmp_path_factory.mktemp("pd"), PD)
+
+
+@pytest.fixture(scope="module")
+def open_loop(tmp_path_factory):
+    # The bang-bang's 20 ms ramps excite the links' upper bending: the engine's default
+    # step (0.63 ms) is 2.5 % of the tip's peak from a run at 0.3 ms; 0.15 ms is within
+    # 0.6 % of one at 0.15 ms with twice the elements.
+    return _runs(tmp_path_factory.mktemp("ol"), OPEN_LOOP.format(model="complete"),
+                 {"step": 1.5e-4})
+
+
+def _joint_error(ours, engine, j: int) -> float:
+    """max |q - q_engine| (rad), ours at the engine's samples."""
+    return float(np.abs(np.interp(engine.t, ours.t, ours.q[:, j]) - engine.q[:, j]).max())
+
+
+def test_pd_joint_angles_match_exudyn(pd):
+    # Bound 0.1 % of each joint's slew (20 and 30 deg), the issue's; measured 0.053 % and
+    # 0.065 %: what is left is the elastic lag of the tip's 35 mm deflection, which the two
+    # models carry to ~1 %.
+    ours, engine = pd
+    for j, slew_deg in enumerate((20.0, 30.0)):
+        err = _joint_error(ours, engine, j) / math.radians(slew_deg)
+        assert err < 1e-3, (j, err)
+
+
+def test_pd_tip_deflection_matches_exudyn(pd):
+    # Bound 1 % of the peak, the issue's; measured 0.95 %, of which Exudyn's own step and
+    # mesh are 0.02 % (a run at half the step): the rest is the system-modes model's (two
+    # modes of a four-element mesh; its error estimate says 0.06 % for the grid and the
+    # kinematics, not the mesh).
+    ours, engine = pd
+    assert elastic_difference(ours, engine, "tip") < 1e-2
+
+
+def test_pd_law_outputs_match(pd):
+    # The engine's law is ours on its states: the applied torques (which include the
+    # feed-forward and the PD of the tracking error) agree to the joints' agreement.
+    # Bound 1 % of the peak torque: measured 0.22 % (shoulder) and 0.34 % (elbow).
+    ours, engine = pd
+    for name in ("shoulder", "elbow"):
+        c = engine.control[name]
+        y = ours.control[name]["applied_torque"]
+        x = np.interp(ours.t, engine.t, c["applied_torque"])
+        assert np.abs(x - y).max() < 1e-2 * np.abs(y).max(), name
+        # The tracking error is the reference less the engine's joint angle, to round-off.
+        j = engine.joints.index(name)
+        assert np.abs(c["tracking_error"] - (c["reference"] - engine.q[:, j])).max() < 1e-14
+    # The work of the torques (the engine's, by the trapezoid on its steps) against ours.
+    # Bound 2 % of the largest work along the run: measured below 1 %.
+    w_ours, w_eng = ours.control[""]["work"], engine.control[""]["work"]
+    assert np.abs(np.interp(ours.t, engine.t, w_eng) - w_ours).max() \
+        < 2e-2 * np.abs(w_ours).max()
+
+
+def test_open_loop_joint_angles_match_exudyn(open_loop):
+    # No script: the slew angle is the joint's largest excursion (12 and 22 deg). Bound
+    # 0.1 % of it, the issue's; measured 0.01 % and 0.03 %.
+    ours, engine = open_loop
+    for j in range(2):
+        slew = np.abs(engine.q[:, j] - engine.q[0, j]).max()
+        err = _joint_error(ours, engine, j) / slew
+        assert err < 1e-3, (j, err)
+    # The open-loop torque is a function of time alone: the same in both runs, exactly at
+    # the engine's samples.
+    for name in ("shoulder", "elbow"):
+        x = engine.control[name]["applied_torque"]
+        assert np.allclose(x, np.interp(engine.t, ours.t, ours.control[name]["applied_torque"]),
+                           atol=2.0)  # N m: ours interpolated across the ramps' kinks
