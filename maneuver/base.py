@@ -205,6 +205,10 @@ def _loaded_motion(structure: Structure, t, q, v, a, loads, motion) -> BaseMotio
     f0, f1 = here.rate(h)[:-1], ends.rate(h[1:])
     hm = 0.5 * (h[:-1] + h[1:]) + dt[:, None] / 8.0 * (f0 - f1)
     qb = _magnus_poses(dt, vb, mid.twist(hm))
+    # The acceleration at a sample is its right limit, as the joints' q'' (a load may jump
+    # there). Its forcing of the system modes, Phi^T M R a_b, vanishes (they are
+    # mass-orthogonal to the rigid-body motions); they take it through the complete
+    # model's coupling maps, and omega_b through its rate products.
     ab = np.zeros((nt, 6))
     tree = structure.tree
     model = tree.model
