@@ -248,6 +248,12 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
                             slew.transfer)
     spec = parse_sweep(scen, slew)
     loads = slew_loads(scen, slew)
+    if loads and scen.base == "free":
+        # A free base's motion is stretched with the joints' (zero momentum scales as
+        # 1 / f); a load changes the momentum by its own, unstretched impulse.
+        raise ScenarioError(scen.path, "slew.loads", "no loads on a free base in a sweep "
+                            "(they drive the base, whose stretched motion does not hold "
+                            "them; `maneuver run` applies them)", list(slew.loads))
     # Each shaped profile tuned once: stretching keeps the path and the base law, so the
     # tuned frequency is the same at every duration.
     tuned = {p: tune(stretched(slew, motion_end(slew), p, spec.settle), st, scen.path)

@@ -313,3 +313,19 @@ def test_bang_bang_moment_turns_the_bus_and_the_summary_says_so(tmp_path, capsys
               f"deg, off {abs(end - exact) / exact:.2g}; the summary: "
               + next(ln for ln in out.splitlines() if "base:" in ln).strip())
     assert f"base: turned {math.degrees(end):.4g} deg about [0, 0, 1]" in out, out
+
+
+@pytest.mark.parametrize("loads", [["spin_up"], ["spin_up", "spin_down"]])
+def test_sweep_refuses_loads_on_a_free_base(tmp_path, capsys, loads):
+    # A sweep stretches the base's zero-momentum motion with the joints'; a load's impulse
+    # is not stretched: one line naming the file and field, exit 2, nothing written.
+    from maneuver.cli import main as maneuver_main
+
+    slew = SLEW.replace("duration = 12.0", f"duration = 12.0\nloads = {loads!r}".replace(
+        "'", '"')) + "\n[sweep]\ndurations = [6.0, 8.0]\nprofiles = [\"cycloidal\"]\n"
+    p = _scenario(tmp_path, extra=BANG_BANG, slew=slew)
+    out = tmp_path / "sw"
+    assert maneuver_main(["sweep", str(p), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{p}: slew.loads: expected no loads on a free base" in err[0], err
+    assert not out.exists() and not (tmp_path / "hub.db.h5").exists()
