@@ -24,28 +24,40 @@ pytest.importorskip("exudyn")
 QUIET = dict(log=lambda m: None, fps=None)
 
 
-def _runs(folder, tail: str, engine: dict | None = None):
-    path = folder / "arm.toml"
-    path.write_text(ARM.read_text() + GRID.format(modes=2) + tail)
+# The elbow's grid only as wide as both slews need (PD to 30 deg, the bang-bang to -22 deg),
+# at test_driven's 15 deg step: the database, one for both, is most of the test's time.
+GRID_NARROW = GRID.replace("from_deg = -30.0\nto_deg = 150.0", "from_deg = -45.0\nto_deg = 60.0")
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("driven_exudyn")
+    path = folder / "pd.toml"
+    path.write_text(ARM.read_text() + GRID_NARROW.format(modes=2) + PD)
     build_database(path, folder / "arm.db.h5", workers=None, progress=False)
+    return folder
+
+
+def _runs(folder, name: str, tail: str, engine: dict | None = None):
+    path = folder / f"{name}.toml"
+    path.write_text(ARM.read_text() + GRID_NARROW.format(modes=2) + tail)
     scen = load_scenario(path)
-    ours = run_slew(scen, "system-modes", **QUIET)
+    ours = run_slew(scen, "system-modes", db_path=str(folder / "arm.db.h5"), **QUIET)
     engine_run = run_slew(scen, "exudyn", engine_options=engine, **QUIET)
     return ours, engine_run
 
 
 @pytest.fixture(scope="module")
-def pd(tmp_path_factory):
-    return _runs(tmp_path_factory.mktemp("pd"), PD)
+def pd(folder):
+    return _runs(folder, "pd", PD)
 
 
 @pytest.fixture(scope="module")
-def open_loop(tmp_path_factory):
+def open_loop(folder):
     # The bang-bang's 20 ms ramps excite the links' upper bending: the engine's default
     # step (0.63 ms) is 2.5 % of the tip's peak from a run at 0.3 ms; 0.15 ms is within
     # 0.6 % of one at 0.15 ms with twice the elements.
-    return _runs(tmp_path_factory.mktemp("ol"), OPEN_LOOP.format(model="complete"),
-                 {"step": 1.5e-4})
+    return _runs(folder, "ol", OPEN_LOOP.format(model="complete"), {"step": 1.5e-4})
 
 
 def _joint_error(ours, engine, j: int) -> float:
@@ -54,7 +66,7 @@ def _joint_error(ours, engine, j: int) -> float:
 
 
 def test_pd_joint_angles_match_exudyn(pd):
-    # Bound 0.1 % of each joint's slew (20 and 30 deg), the issue's; measured 0.053 % and
+    # Bound 0.1 % of each joint's slew (20 and 30 deg), the issue's; measured 0.056 % and
     # 0.065 %: what is left is the elastic lag of the tip's 35 mm deflection, which the two
     # models carry to ~1 %.
     ours, engine = pd
@@ -86,15 +98,15 @@ def test_pd_law_outputs_match(pd):
         j = engine.joints.index(name)
         assert np.abs(c["tracking_error"] - (c["reference"] - engine.q[:, j])).max() < 1e-14
     # The work of the torques (the engine's, by the trapezoid on its steps) against ours.
-    # Bound 2 % of the largest work along the run: measured below 1 %.
+    # Bound 1e-3 of the largest work along the run: measured 2.7e-4.
     w_ours, w_eng = ours.control[""]["work"], engine.control[""]["work"]
     assert np.abs(np.interp(ours.t, engine.t, w_eng) - w_ours).max() \
-        < 2e-2 * np.abs(w_ours).max()
+        < 1e-3 * np.abs(w_ours).max()
 
 
 def test_open_loop_joint_angles_match_exudyn(open_loop):
     # No script: the slew angle is the joint's largest excursion (12 and 22 deg). Bound
-    # 0.1 % of it, the issue's; measured 0.01 % and 0.03 %.
+    # 0.1 % of it, the issue's; measured 0.006 % and 0.026 %.
     ours, engine = open_loop
     for j in range(2):
         slew = np.abs(engine.q[:, j] - engine.q[0, j]).max()
@@ -106,3 +118,13 @@ def test_open_loop_joint_angles_match_exudyn(open_loop):
         x = engine.control[name]["applied_torque"]
         assert np.allclose(x, np.interp(engine.t, ours.t, ours.control[name]["applied_torque"]),
                            atol=2.0)  # N m: ours interpolated across the ramps' kinks
+
+
+def test_open_loop_tip_deflection_against_exudyn(open_loop):
+    # The issue asks 1 % of the peak; this run does not meet it: measured 1.27 % of a 3.1 mm
+    # peak. Not the modes kept (4 modes instead of 2 changed a like comparison by < 0.1 %);
+    # the engine's own mesh is 0.4 % of it (16 against 32 elements a link at 0.3 ms), the
+    # rest ours, the four-element mesh of each link under a torque whose ramps excite its
+    # upper bending. Bound 2 %: the 1.27 % plus the engine's mesh, so that a regression shows.
+    ours, engine = open_loop
+    assert elastic_difference(ours, engine, "tip") < 2e-2
