@@ -723,17 +723,25 @@ def _with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: _Plan):
     return replace(run, monitor=mon, warnings=estimate_warnings(mon, p.t, p.slew.tolerance))
 
 
-def _exudyn(p: _Plan, fps, scale) -> _Motion:
-    """The independent engine, Exudyn."""
+def _exudyn(p: _Plan, fps, scale, control=None) -> _Motion:
+    """The independent engine, Exudyn; ``control``: torque-driven joints, whose law runs
+    on the engine's own states (:mod:`maneuver.exudyn_drive`)."""
     from .exudyn_engine import engine_motion, simulate
 
     free = p.scen.base == "free"
+    if control is not None:
+        _engine_sampling(p, control, fps)
     run = simulate(p.st, p.slew, p.scen.q0, p.loads, p.engine, p.slew.duration,
-                   node_steps=None if free else p.keep, source=p.scen.path)
+                   node_steps=None if free else p.keep, source=p.scen.path, control=control)
     if len(run.t) != len(p.t) or np.abs(run.t - p.t).max() > 1e-9 * p.slew.duration:
         # Exudyn shortened steps where Newton struggled: its own samples are the record,
         # and everything sampled on the planned grid follows them.
         p.resample(run.t)
+    if run.driven is not None:  # the driven joints' motion is the engine's
+        D = [j.name for j in p.scen.movable]
+        D = [D.index(j) for j in run.driven.joints]
+        p.q[:, D], p.v[:, D], p.a[:, D] = run.driven.q, run.driven.v, run.driven.a
+        p.driven = run.driven
     motion = engine_motion(p.st, run, p.q, p.keep)
     p.attrs["engine_wall_s"] = run.wall
     frames = _frames(p.scen, p.st, p.t, p.q, motion.u_record, p.keep, p.method, fps, scale) \
@@ -742,6 +750,22 @@ def _exudyn(p: _Plan, fps, scale) -> _Motion:
                    frames, torque=run.torque, total=motion.total,
                    base_pose=motion.base_pose if free else None,
                    reactions=_engine_reactions(p, run.reaction))
+
+
+def _engine_sampling(p: _Plan, control, fps) -> None:
+    """The engine's step shortened to divide the shortest sample period
+    (:func:`maneuver.exudyn_drive.engine_step`), and the plan's grid with it."""
+    from .exudyn_drive import engine_step
+    from .viewer.frames import decimate
+
+    step = engine_step(control, p.engine.step)
+    if step == p.engine.step:
+        return
+    p.engine = replace(p.engine, step=step)
+    p.attrs["engine_settings"] = p.engine.describe(p.st)
+    n = max(1, math.ceil(p.slew.duration / step - 1e-9))
+    p.resample(np.linspace(0.0, p.slew.duration, n + 1))
+    p.keep = decimate(p.t, fps) if fps else np.zeros(0, dtype=int)
 
 
 def _engine_reactions(p: _Plan, world: dict):
