@@ -329,3 +329,28 @@ def test_sweep_refuses_loads_on_a_free_base(tmp_path, capsys, loads):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{p}: slew.loads: expected no loads on a free base" in err[0], err
     assert not out.exists() and not (tmp_path / "hub.db.h5").exists()
+
+
+def test_inertial_wrenches_balance_the_loads_at_every_sample(spatial):
+    # Newton-Euler for the whole tree, by the joint reactions' own sums (the bodies' rigid
+    # inertial wrenches from their FE mass and the loads' wrenches, maneuver.joint_reactions):
+    # at every sample, their sums about the base origin are equal: the base's acceleration
+    # a_b, which the other checks see only integrated.
+    from maneuver.joint_reactions import load_wrenches, rigid_wrenches
+
+    scen, st, slew = spatial
+    loads = _spatial_loads()
+    t = _grid(list(slew.breakpoints) + [0.5, 1.0, 3.0, 5.0, 6.0], 9.0, 0.05)
+    q, v, a = slew(t)
+    bm = free_base_motion(st, t, q, v, a, loads, slew)
+    W, frames = rigid_wrenches(st, q, v, a, (bm.q, bm.v, bm.a))
+    L = load_wrenches(st, frames, t, loads)
+
+    def about_base(X):
+        return np.concatenate([X[..., :3].sum(1),
+                               (X[..., 3:] + np.cross(frames.origin, X[..., :3])).sum(1)], 1)
+
+    off = np.abs(about_base(W) - about_base(L)).max() / np.abs(about_base(L)).max()
+    print(f"inertial against load wrenches: {off:.2g} of the loads'")
+    # Algebraic at each sample (no integration): round-off, achieved 1.3e-15, bound 1e-12.
+    assert off <= 1e-12
