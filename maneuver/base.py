@@ -121,24 +121,31 @@ def load_wrench(structure: Structure, q: np.ndarray, loads, values: np.ndarray) 
     force first), at joint angles q (nq,) and profile values (L,) (N or N m): a force F at
     the point x adds (x - c) x F to the moment, c the centre of mass; a ``frame = "body"``
     direction is turned by its body's rotation at q."""
-    tree = structure.tree
-    model = tree.model
+    model = structure.tree.model
     data = model.createData()
-    qp = pin_configuration(tree, q)
-    pin.framesForwardKinematics(model, data, qp)
-    c = pin.centerOfMass(model, data, qp)
-    w = np.zeros(6)
-    for (spec, _), f in zip(loads, values):
+    pin.computeCentroidalMap(model, data, pin_configuration(structure.tree, q))
+    return _unit_wrenches(structure, data, loads) @ np.asarray(values, float)
+
+
+def _unit_wrenches(structure: Structure, data: pin.Data, loads) -> np.ndarray:
+    """:func:`load_wrench` of each load at unit value, (6, L), from a workspace whose joint
+    placements and centre of mass (``data.com[0]``) are those of the configuration (with
+    the base at rest: FE base axes), as :func:`pinocchio.computeCentroidalMap` leaves them."""
+    tree = structure.tree
+    pin.updateFramePlacements(tree.model, data)
+    c = data.com[0]
+    U = np.zeros((6, len(loads)))
+    for k, (spec, _) in enumerate(loads):
         x = data.oMf[tree.point_frames[spec.point]]
         d = np.asarray(spec.direction, float)
         if spec.frame == "body":  # a point frame has its body's axes
             d = x.rotation @ d
         if spec.type == "force":
-            w[:3] += f * d
-            w[3:] += np.cross(x.translation - c, f * d)
+            U[:3, k] = d
+            U[3:, k] = np.cross(x.translation - c, d)
         else:
-            w[3:] += f * d
-    return w
+            U[3:, k] = d
+    return U
 
 
 @dataclass(frozen=True)
@@ -160,22 +167,47 @@ class _Stage:
         om = self.twist(h)[:, 3:] @ self.R.T
         return self.w - np.concatenate([np.cross(om, h[:, :3]), np.cross(om, h[:, 3:])], 1)
 
+    def rate_at(self, i: int, h: np.ndarray, Bw: np.ndarray, cw: np.ndarray) -> np.ndarray:
+        """:meth:`rate` at instant i alone, h (6,), with omega_b = Bw[i] h - cw[i]
+        (:meth:`omega_maps`): the sequential steps' one evaluation, its small products
+        written out (numpy's per-call cost is the step's)."""
+        x, y, z = (Bw[i] @ h - cw[i]).tolist()
+        p0, p1, p2, k0, k1, k2 = h.tolist()
+        return self.w[i] - np.array([y * p2 - z * p1, z * p0 - x * p2, x * p1 - y * p0,
+                                     y * k2 - z * k1, z * k0 - x * k2, x * k1 - y * k0])
 
-def _stage(structure: Structure, q, v, loads, values) -> _Stage:
+    def omega_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """omega_b = Bw h - cw at each instant: Bw (m, 3, 6), cw (m, 3)."""
+        return np.einsum("ij,mjk->mik", self.R, self.B[:, 3:]), self.c[:, 3:] @ self.R.T
+
+
+@dataclass(frozen=True)
+class _Tree:
+    """The rigid tree at m configurations: A_b^-1 (m, 6, 6), A_b^-1 A_q q' (m, 6) and the
+    loads' unit wrenches (m, 6, L) (:func:`_unit_wrenches`)."""
+
+    B: np.ndarray
+    c: np.ndarray
+    U: np.ndarray
+
+    def stage(self, values: np.ndarray, R: np.ndarray, rows=slice(None)) -> _Stage:
+        """The balance with the loads at ``values`` (m', L), at the instants ``rows``."""
+        return _Stage(self.B[rows], self.c[rows],
+                      np.einsum("mil,ml->mi", self.U[rows], values), R)
+
+
+def _tree(structure: Structure, q, v, loads) -> _Tree:
     tree = structure.tree
     model = tree.model
     data = model.createData()
     m = len(q)
-    B = np.zeros((m, 6, 6))
-    c = np.zeros((m, 6))
+    B, c, U = np.zeros((m, 6, 6)), np.zeros((m, 6)), np.zeros((m, 6, len(loads)))
     for i in range(m):
         Ag = pin.computeCentroidalMap(model, data, pin_configuration(tree, q[i]))
         B[i] = np.linalg.inv(Ag[:, :6])
         c[i] = B[i] @ (Ag[:, tree.v_index] @ v[i])
-    w = np.array([load_wrench(structure, q[i], loads, values[i]) for i in range(m)])
-    # The free flyer's axes against the FE base frame's (the root joint's placement).
-    R = model.frames[tree.base_frame].placement.rotation.T
-    return _Stage(B, c, w.reshape(m, 6), R)
+        U[i] = _unit_wrenches(structure, data, loads)
+    return _Tree(B, c, U)
 
 
 def _loaded_motion(structure: Structure, t, q, v, a, loads, motion) -> BaseMotion:
@@ -188,18 +220,23 @@ def _loaded_motion(structure: Structure, t, q, v, a, loads, motion) -> BaseMotio
     def values(times, left=False):
         return np.stack([prof.value(times, left=left) for _, prof in loads], axis=1)
 
-    here = _stage(structure, q, v, loads, values(t))  # right limits at the samples
-    ends = _stage(structure, q[1:], v[1:], loads, values(t[1:], left=True))
-    mid = _stage(structure, qm, vm, loads, values(tm))
+    tree = structure.tree
+    model = tree.model
+    # The free flyer's axes against the FE base frame's (the root joint's placement).
+    R = model.frames[tree.base_frame].placement.rotation.T
+    at = _tree(structure, q, v, loads)
+    here = at.stage(values(t), R)  # right limits at the samples
+    ends = at.stage(values(t[1:], left=True), R, slice(1, None))  # left limits
+    mid = _tree(structure, qm, vm, loads).stage(values(tm), R)
     h = np.zeros((nt, 6))
+    m0, mm, m1 = here.omega_maps(), mid.omega_maps(), ends.omega_maps()
     for i in range(nt - 1):  # classical Runge-Kutta, one step at a time
-        s0, sm, s1 = (_pick(x, i) for x in (here, mid, ends))
-        h0 = h[i:i + 1]
-        k1 = s0.rate(h0)
-        k2 = sm.rate(h0 + 0.5 * dt[i] * k1)
-        k3 = sm.rate(h0 + 0.5 * dt[i] * k2)
-        k4 = s1.rate(h0 + dt[i] * k3)
-        h[i + 1] = h0 + dt[i] / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        h0, d = h[i], dt[i]
+        k1 = here.rate_at(i, h0, *m0)
+        k2 = mid.rate_at(i, h0 + 0.5 * d * k1, *mm)
+        k3 = mid.rate_at(i, h0 + 0.5 * d * k2, *mm)
+        k4 = ends.rate_at(i, h0 + d * k3, *m1)
+        h[i + 1] = h0 + d / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
     vb = here.twist(h)
     # Cubic Hermite midpoint of h from the ends' rates: fourth order, as the steps.
     f0, f1 = here.rate(h)[:-1], ends.rate(h[1:])
@@ -210,23 +247,15 @@ def _loaded_motion(structure: Structure, t, q, v, a, loads, motion) -> BaseMotio
     # mass-orthogonal to the rigid-body motions); they take it through the complete
     # model's coupling maps, and omega_b through its rate products.
     ab = np.zeros((nt, 6))
-    tree = structure.tree
-    model = tree.model
     data = model.createData()
+    vp = np.zeros(model.nv)
     for i in range(nt):
         qp = pin_configuration(tree, q[i])
-        vp = np.zeros(model.nv)
         vp[tree.v_index] = v[i]
         vp[:6] = vb[i]
-        pin.computeCentroidalMap(model, data, qp)
         dAg = pin.computeCentroidalMapTimeVariation(model, data, qp, vp)
-        Ag = data.Ag
-        ab[i] = np.linalg.solve(Ag[:, :6], here.w[i] - Ag[:, tree.v_index] @ a[i] - dAg @ vp)
+        ab[i] = at.B[i] @ (here.w[i] - data.Ag[:, tree.v_index] @ a[i] - dAg @ vp)
     return BaseMotion(qb, vb, ab, h)
-
-
-def _pick(s: _Stage, i: int) -> _Stage:
-    return _Stage(s.B[i:i + 1], s.c[i:i + 1], s.w[i:i + 1], s.R)
 
 
 def _magnus_poses(dt: np.ndarray, v: np.ndarray, vm: np.ndarray) -> np.ndarray:
