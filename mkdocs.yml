@@ -22,6 +22,7 @@ nav:
   - Database format: docs/database-format.md
   - Slew simulation: docs/slew-simulation.md
   - Slews and sweeps: docs/slews-and-sweeps.md
+  - Torque-driven joints: docs/torque-driven.md
   - Results format: docs/results-format.md
   - Exudyn reference: docs/exudyn.md
   - The model: docs/model.md

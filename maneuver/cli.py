@@ -159,9 +159,12 @@ def run_command(args) -> int:
         i = int(np.argmax(mag))
         print(f"  {p}: peak elastic displacement {mag[i]:.4g} m at t = {r.t[i]:.4g} s")
     rate, acc = r.slew.peaks()
-    for name, w, dw in zip(r.joints, np.degrees(rate), np.degrees(acc)):
+    for j, (name, w, dw) in enumerate(zip(r.joints, np.degrees(rate), np.degrees(acc))):
+        if name in r.control:  # torque-driven: the motion the torques made, not the script
+            w, dw = np.degrees(np.abs(r.qd[:, j]).max()), np.degrees(np.abs(r.qdd[:, j]).max())
         if w > 0:
             print(f"  {name}: peak rate {w:.4g} deg/s, peak acceleration {dw:.4g} deg/s^2")
+    _print_control(r)
     for line in summary_lines(r.t, r.sections) + reaction_lines(r.t, r.reactions):
         print(line)
     _print_base(r)
@@ -209,6 +212,34 @@ def _write_outputs(args, out: Path, r, title: str) -> dict:
             from .viewer.scene import write_html
             written["html"] = write_html(Path(args.html), r.frames, outputs=outs)
     return written
+
+
+def _print_control(r) -> None:
+    """Each torque-driven joint's peak applied torque and tracking error (when), and the
+    energy balance: the torques' work against the change of kinetic plus elastic energy."""
+    if not r.control:
+        return
+    import numpy as np
+
+    for name, c in r.control.items():
+        if not name:
+            continue
+        tau, err = np.abs(c["applied_torque"]), np.degrees(np.abs(c["tracking_error"]))
+        i, j = int(np.argmax(tau)), int(np.argmax(err))
+        clipped = np.abs(c["commanded_torque"]) > tau * (1 + 1e-12) + 1e-300
+        sat = f", limited {100 * clipped.mean():.3g} % of the samples" if clipped.any() else ""
+        print(f"  {name}: torque-driven, peak torque {tau[i]:.4g} N m at t = {r.t[i]:.4g} s"
+              f"{sat}; off its reference by {err[j]:.3g} deg at most (t = {r.t[j]:.4g} s), "
+              f"{np.degrees(c['tracking_error'][-1]):.3g} deg at the end")
+    e = r.control[""]
+    if "energy" not in e:  # an engine's run: its energy is not computed
+        print(f"  energy: the torques did {e['work'][-1]:.6g} J")
+        return
+    work, de = e["work"][-1], e["energy"][-1] - e["energy"][0]
+    scale = max(np.abs(e["work"]).max(), 1e-300)
+    print(f"  energy: the torques did {work:.6g} J, kinetic + elastic energy changed by "
+          f"{de:.6g} J (difference {abs(work - de) / scale:.2g} of the work: damping, loads "
+          "and scripted joints account for it)")
 
 
 def _print_base(r) -> None:

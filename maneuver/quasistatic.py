@@ -833,3 +833,9 @@ def advance_batch(db: Database, t: np.ndarray, table: dict, index: np.ndarray | 
     rate = np.zeros((S, n)) if rate is None else rate
     return BatchRun(t, np.asarray(count), eta, deta, omega, elastic, torque,
                     rate / omega[..., 0])
+
+
+#: The system-modes right-hand side (:func:`_forcing`), the complete model's matrices
+#: (:func:`_coupling`) and the rates they take (:func:`_rates`), under the names the
+#: torque-driven integrator imports them by (:mod:`maneuver.driven`).
+modal_forcing, coupling_matrices, coupling_rates = _forcing, _coupling, _rates

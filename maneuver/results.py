@@ -61,6 +61,7 @@ class SlewResults:
     slew: object = None  # the maneuver.slew.Slew run (not written: the scenario holds it)
     sections: dict = field(default_factory=dict)
     reactions: JointReactions | None = None
+    control: dict = field(default_factory=dict)  # torque-driven joints: joint -> {name: (nt,)}
 
 
 def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) -> None:
@@ -87,6 +88,12 @@ def write_results(path: Path, r: SlewResults, outputs: OutputSet | None = None) 
             _write_sections(out.require_group(body), s)
         if r.reactions is not None and r.reactions.wrench:
             _write_reactions(out.require_group("joints"), r.reactions)
+        if r.control:
+            ctl = f.create_group("control")
+            for joint, series in r.control.items():
+                g = ctl.require_group(joint) if joint else ctl
+                for k, v in series.items():
+                    g.create_dataset(k, data=v, dtype="f8")
         mon = f.create_group("monitor")
         for k, v in r.monitor.items():
             mon.create_dataset(k, data=v)
@@ -275,8 +282,18 @@ def _read(path: Path) -> SlewResults:
             elastic=elastic, total=total, torque=f["joint_torque"][()],
             torque_rigid=f["joint_torque_rigid"][()], monitor=mon,
             switches=f["monitor"]["switches"][()], sections=_read_sections(f),
-            reactions=_read_reactions(f),
+            reactions=_read_reactions(f), control=_read_control(f),
             attrs={k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()})
+
+
+def _read_control(f: h5py.File) -> dict:
+    """``/control`` as :attr:`SlewResults.control` (empty without torque-driven joints)."""
+    if "control" not in f:
+        return {}
+    g = f["control"]
+    out = {j: {k: g[j][k][()] for k in g[j]} for j in g if isinstance(g[j], h5py.Group)}
+    out[""] = {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
+    return out
 
 
 def _csv_bytes(rows) -> bytes:

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -44,6 +45,7 @@ from modal_db.loads import parse_loads
 from modal_db.scenario import Scenario
 from modal_db.structure import build_structure
 
+from .control import parse_control
 from .joint_reactions import JointReactions, joint_reactions
 from .profiles import parse_profile
 from .results import SlewResults
@@ -336,6 +338,8 @@ class _Plan:
     base_acc: np.ndarray | None = None
     base_rate: np.ndarray | None = None  # the base frame's angular velocity (nt, 3), own axes
     grid_shares: object = None  # () -> {grid axis: its share of the grid estimate} (refine)
+    a_left: np.ndarray | None = None  # left limits of a (None: the slew's)
+    driven: object = None  # maneuver.driven.DrivenRun of torque-driven joints, or None
 
     def resample(self, t: np.ndarray) -> None:
         """Move everything sampled on the grid to new samples t."""
@@ -416,7 +420,18 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         def log(msg: str) -> None:
             pass
     stress_spec = parse_stresses(scen)
+    control = parse_control(scen)
+    if control is not None and method not in ("system-modes", "exudyn"):
+        raise ScenarioError(scen.path, "control", "--method system-modes or exudyn with "
+                            "torque-driven joints (the full-order references follow scripts "
+                            "only, for now)", method)
+    if control is not None and (tolerance is not None or _refines(scen)):
+        raise ScenarioError(scen.path, "control", "no database refinement with torque-driven "
+                            "joints ([slew] refine, --tolerance): not implemented yet",
+                            "refine")
     plan = _plan(scen, method, db_path, log, fps, engine_options, slew, tolerance)
+    if control is not None and method == "system-modes":
+        _drive(plan, control, fps, log)
     if method == "system-modes":
         recovery = check_sections(plan.db, stress_spec)
         m = _system_modes(plan, log, fps, scale, live)
@@ -425,10 +440,33 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         if recovery is not None:
             m = _with_sections(plan, m, stress_spec, recovery)
     elif method == "exudyn":
-        m = _exudyn(plan, fps, scale)
+        m = _exudyn(plan, fps, scale, control)
     else:
         m = _full_order(plan, fps, scale, live, stress_spec)
     return _results(plan, m)
+
+
+def _refines(scen: Scenario) -> bool:
+    t = scen.extra.get("slew")
+    return isinstance(t, Mapping) and t.get("refine") is True
+
+
+def _drive(p: _Plan, control, fps, log) -> None:
+    """Torque-driven joints (:mod:`maneuver.driven`): their motion integrated with the
+    modes, then the plan's joint motion replaced by it, so that the system-modes run
+    that follows (outputs, monitor, estimate) is that of the motion the torques made."""
+    from .control import breakpoints
+    from .driven import integrate_driven
+    from .viewer.frames import decimate
+
+    log(f"torque-driven: {', '.join(control.joints)} ({', '.join(w.law for w in control.laws)})")
+    run = integrate_driven(p.db, p.st, p.slew, control, p.t, p.loads, p.slew.damping_ratio,
+                           p.slew.model == "complete", p.slew.interpolation == "cubic",
+                           breakpoints(control), p.scen.path)
+    p.t, p.q, p.v, p.a, p.a_left = run.t, run.q, run.v, run.a, run.a_left
+    p.keep = decimate(run.t, fps) if fps else np.zeros(0, dtype=int)
+    p.driven = run
+    check_within_grid(p.scen, p.db, p.t, p.q)
 
 
 def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
@@ -586,7 +624,7 @@ def _system_modes(p: _Plan, log, fps, scale, live) -> _Motion:
     # maps are carried in body axes, so that a joint's rigid rotation is exact.
     fids = [p.st.tree.point_frames[name] for name in db.point_names]
     along = frame_placements(p.st.tree, q, fids)[1]
-    a_left = p.slew.left_accelerations(t, p.a)
+    a_left = p.slew.left_accelerations(t, p.a) if p.a_left is None else p.a_left
 
     def integrate(on, on_step=None, monitor=False):
         return integrate_system_modes(on, t, q, p.v, p.a, values, p.slew.damping_ratio,
@@ -847,7 +885,38 @@ def _results(p: _Plan, m: _Motion) -> SlewResults:
                        qdd=p.a, eta=m.eta, elastic=m.elastic, total=total,
                        torque=tau_rigid + tau_el, torque_rigid=tau_rigid, monitor=monitor,
                        switches=m.switches, attrs=p.attrs, frames=m.frames, slew=p.slew,
-                       sections=m.sections or {}, reactions=reactions)
+                       sections=m.sections or {}, reactions=reactions,
+                       control=_control_outputs(p))
+
+
+def _control_outputs(p: _Plan) -> dict:
+    """joint -> {name: (nt,)} for the torque-driven joints (docs/results-format.md), and
+    the energy balance (``work``, ``energy``, J) under ``""``; empty for a scripted slew."""
+    r = p.driven
+    if r is None:
+        return {}
+    if not hasattr(r, "eta"):  # the engine's (maneuver.exudyn_drive.EngineControl)
+        return _engine_control_outputs(r)
+    names = [s.joint for s in p.slew.scripts]
+    out = {}
+    for i, j in enumerate(r.joints):
+        out[j] = {"commanded_torque": r.commanded[:, i], "applied_torque": r.applied[:, i],
+                  "reference": r.reference[:, i], "rate_reference": r.rate_reference[:, i],
+                  "tracking_error": r.reference[:, i] - r.q[:, names.index(j)]}
+    out[""] = {"work": r.work, "energy": r.energy}
+    return out
+
+
+def _engine_control_outputs(r) -> dict:
+    """As :func:`_control_outputs` from Exudyn's run: the engine's kinetic and elastic
+    energy are not computed, so ``""`` holds the torques' work alone."""
+    out = {}
+    for i, j in enumerate(r.joints):
+        out[j] = {"commanded_torque": r.commanded[:, i], "applied_torque": r.applied[:, i],
+                  "reference": r.q_ref[:, i], "rate_reference": r.v_ref[:, i],
+                  "tracking_error": r.q_ref[:, i] - r.q[:, i]}
+    out[""] = {"work": r.work}
+    return out
 
 
 def _reactions(p: _Plan, m: _Motion, tau_el: np.ndarray):

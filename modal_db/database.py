@@ -433,7 +433,8 @@ def locate(db: Database, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
-                     orthonormal: bool = False, cubic: bool = False) -> dict:
+                     orthonormal: bool = False, cubic: bool = False,
+                     fields: tuple[str, ...] | None = None) -> dict:
     """The tracked modal data at many q (n, nq) inside the grid, multilinear in the cell (see
     the module docstring; omega^2 is interpolated, not omega): name -> array with a leading
     axis of length n, one entry per field of :class:`ModalPoint` but ``q``.
@@ -447,7 +448,8 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
     axes that turn with the structure.
 
     ``orthonormal``: the maps of the blended basis made mass-orthonormal
-    (:func:`gram_correction`), ``[slew] basis = "orthonormal"``.
+    (:func:`gram_correction`), ``[slew] basis = "orthonormal"``. ``fields``: only these
+    (an integrator that needs the forcing maps, not the large point maps, at every step).
     """
     if cubic:
         if orthonormal:
@@ -455,7 +457,7 @@ def interpolate_many(db: Database, q: np.ndarray, frames: tuple | None = None,
         corners, w = stencil_many(db, q)
     else:
         _, _, corners, w = locate_many(db, q)
-    return _blend(db, corners, w, frames, orthonormal)
+    return _blend(db, corners, w, frames, orthonormal, fields)
 
 
 #: The maps that mode acceleration needs beside the section forces (:func:`section_weights`).

@@ -46,7 +46,7 @@ INTERFACES = ("clamped", "clamped-outboard-inertia", "clamped-outboard-rigid", "
 _OWN_SECTIONS = ("scenario", "base", "tree", "bodies", "joints", "points", "point_masses",
                  "components", "reference", "analysis", "files")
 _LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "damping", "sweep",
-                   "stresses")
+                   "stresses", "control")
 
 
 def load_scenario(path: str | Path) -> Scenario:

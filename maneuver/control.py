@@ -1,0 +1,223 @@
+"""Torque-driven joints: the ``[control]`` section and the laws that give each joint's torque.
+
+A joint listed under ``[control.joints.<joint>]`` is driven by a torque instead of following
+its script: its angle becomes a state of the coupled rigid-elastic equations
+(:mod:`maneuver.driven`). Its law is one of
+
+* ``"torque"``: an open-loop torque profile, tau(t) (N m): any load profile
+  (:mod:`maneuver.profiles`: step, ramp, impulse, harmonic, table) or ``"bang-bang"``, a
+  rest-to-rest +T / -T pair with linear ramps of ``smoothing`` s at each switch;
+* ``"pd"`` / ``"pid"``: tracking of the joint's ``[slew]`` script, which becomes the
+  reference q_r(t), q_r'(t):
+
+      tau = kp (q_r - q) + kd (q_r' - q') + ki int (q_r - q) dt  [+ tau_ff(t)],
+
+  with ``feedforward = true`` adding the rigid inverse-dynamics torque of the reference,
+  tau_ff = RNEA(q_r, q_r', q_r'') (Pinocchio), the rigid structure following the script.
+
+Either law may be sampled (``sample_period``, s): the torque is computed at t = n T from the
+sensors then and held until the next sample (a zero-order hold, as flight software at 10-100
+Hz does), and limited (``limit``, N m: |tau| <= limit, a motor's or a reaction wheel's torque
+saturation). The commanded torque is the law's, the applied one the limited one.
+
+A Python law ``law(t, sensors) -> torques`` can be given through the API
+(:func:`maneuver.driven.integrate_driven`), ``sensors`` a :class:`Sensors`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from modal_db.fields import Reader
+
+from .profiles import Profile, Table, parse_profile
+
+LAWS = ("torque", "pd", "pid")
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """What a law sees at time t, over the driven joints (scenario order of
+    :attr:`Control.joints`): angles q (nd,) rad, rates v (nd,) rad/s, the reference angles
+    and rates q_ref, v_ref (nd,) (the joints' scripts; the initial angle and 0 where a joint
+    has none), and the integral of the tracking error, int (q_ref - q) dt (nd,) rad s."""
+
+    q: np.ndarray
+    v: np.ndarray
+    q_ref: np.ndarray
+    v_ref: np.ndarray
+    error_integral: np.ndarray
+
+
+@dataclass(frozen=True)
+class JointLaw:
+    """One torque-driven joint's law (module docstring). Gains in N m / rad, N m s / rad and
+    N m / (rad s); ``torque`` the open-loop profile (law ``"torque"``); ``limit`` N m or
+    None; ``sample_period`` s or None (continuous); ``rotor_inertia`` kg m^2, the motor's
+    rotor inertia reflected through its gear (n^2 J_rotor), added to the joint's own."""
+
+    joint: str
+    law: str
+    kp: float = 0.0
+    kd: float = 0.0
+    ki: float = 0.0
+    feedforward: bool = False
+    torque: Profile | None = None
+    limit: float | None = None
+    sample_period: float | None = None
+    rotor_inertia: float = 0.0
+
+
+@dataclass(frozen=True)
+class Control:
+    """The ``[control]`` section: the driven joints (scenario order) and their laws, or a
+    Python ``law`` (API only) for all of them at once, ``law(t, Sensors) -> (nd,)`` N m."""
+
+    joints: tuple[str, ...]
+    laws: tuple[JointLaw, ...]
+    law: Callable | None = None
+
+    @property
+    def sample_period(self) -> float | None:
+        """The shortest sample period of the sampled laws, s (None: all continuous). Every
+        sampled law holds its torque between its own samples; the integration stops at
+        the samples of each."""
+        periods = [w.sample_period for w in self.laws if w.sample_period]
+        return min(periods) if periods else None
+
+    @property
+    def feedforward(self) -> bool:
+        return any(w.feedforward for w in self.laws)
+
+
+def bang_bang(magnitude: float, duration: float, start: float = 0.0,
+              smoothing: float = 0.0) -> Table:
+    """A rest-to-rest bang-bang torque: +magnitude over the first half of ``duration`` from
+    ``start``, -magnitude over the second, each switch (start, middle, end) a linear ramp
+    of ``smoothing`` s centred on it (start >= smoothing / 2). The profile is odd about the
+    middle, so its net impulse is zero; each half's is magnitude (duration / 2 -
+    smoothing / 4). Without smoothing the ramps are 1e-9 of the duration wide: a table
+    needs increasing times."""
+    s = max(smoothing, 1e-9 * duration)
+    h = 0.5 * duration
+    t = [start - 0.5 * s, start + 0.5 * s, start + h - 0.5 * s, start + h + 0.5 * s,
+         start + duration - 0.5 * s, start + duration + 0.5 * s]
+    v = [0.0, magnitude, magnitude, -magnitude, -magnitude, 0.0]
+    return Table(tuple(t), tuple(v))
+
+
+def parse_control(scen, structure=None) -> Control | None:
+    """Validate ``[control]`` (None: no joint is torque-driven). Every field error names the
+    file and the field (:class:`~modal_db.errors.ScenarioError`)."""
+    t = scen.extra.get("control")
+    if t is None:
+        return None
+    rd = Reader(scen.path)
+    if not isinstance(t, Mapping):
+        raise rd.fail("control", "a [control] table with [control.joints.<joint>] tables", t)
+    rd.known(t, "control", ("joints",))
+    joints_t = rd.table(t, "joints", "control", required=True)
+    if not joints_t:
+        raise rd.fail("control.joints", "at least one [control.joints.<joint>] table", {})
+    names = [j.name for j in scen.movable]
+    if scen.base != "clamped":
+        raise rd.fail("control", "a clamped [base] (torque-driven joints on a free base are "
+                      "not implemented yet)", scen.base)
+    slew_t = scen.extra.get("slew") if isinstance(scen.extra.get("slew"), Mapping) else {}
+    scripted = slew_t.get("joints", {}) if isinstance(slew_t.get("joints", {}), Mapping) else {}
+    laws = []
+    for name in names:  # scenario order
+        if name not in joints_t:
+            continue
+        p = f"control.joints.{name}"
+        jt = joints_t[name]
+        if not isinstance(jt, Mapping):
+            raise rd.fail(p, "a table with law = \"torque\", \"pd\" or \"pid\"", jt)
+        law = rd.string(jt, "law", p, choices=LAWS)
+        common = ("law", "limit", "sample_period", "rotor_inertia")
+        allowed = {"torque": common + ("torque",), "pd": common + ("kp", "kd", "feedforward"),
+                   "pid": common + ("kp", "kd", "ki", "feedforward")}[law]
+        rd.known(jt, p, allowed)
+        limit = rd.number(jt, "limit", p, default=None, positive=True, unit="N m")
+        period = rd.number(jt, "sample_period", p, default=None, positive=True, unit="s")
+        rotor = rd.number(jt, "rotor_inertia", p, default=0.0, nonnegative=True,
+                          unit="kg m^2")
+        if law == "torque":
+            if scripted.get(name):
+                raise rd.fail(f"slew.joints.{name}", f"no script for a joint driven by an "
+                              f"open-loop torque ({p} law = \"torque\"; a script is the "
+                              f"reference of law = \"pd\" or \"pid\")", "a script")
+            pt = rd.table(jt, "torque", p, required=True)
+            laws.append(JointLaw(name, law, torque=_torque_profile(rd, pt, f"{p}.torque"),
+                                 limit=limit, sample_period=period, rotor_inertia=rotor))
+            continue
+        kp = rd.number(jt, "kp", p, positive=True, unit="N m/rad")
+        kd = rd.number(jt, "kd", p, default=0.0, nonnegative=True, unit="N m s/rad")
+        ki = rd.number(jt, "ki", p, default=0.0, nonnegative=True, unit="N m/(rad s)") \
+            if law == "pid" else 0.0
+        ff = rd.boolean(jt, "feedforward", p, default=False)
+        laws.append(JointLaw(name, law, kp, kd, ki, ff, limit=limit, sample_period=period,
+                             rotor_inertia=rotor))
+    for name in joints_t:
+        if name not in names:
+            raise rd.fail(f"control.joints.{name}", "the name of a revolute joint: "
+                          + ", ".join(names), name)
+    return Control(tuple(w.joint for w in laws), tuple(laws))
+
+
+def _torque_profile(rd: Reader, t: Mapping, p: str) -> Profile:
+    """An open-loop torque: a load profile (:func:`maneuver.profiles.parse_profile`) or
+    ``type = "bang-bang"`` (:func:`bang_bang`)."""
+    if t.get("type") != "bang-bang":
+        return parse_profile(rd, t, p)
+    rd.known(t, p, ("type", "magnitude", "duration", "start", "smoothing"))
+    duration = rd.number(t, "duration", p, positive=True, unit="s")
+    smoothing = rd.number(t, "smoothing", p, default=0.0, nonnegative=True, unit="s")
+    if smoothing >= 0.5 * duration:
+        raise rd.fail(f"{p}.smoothing", f"a ramp shorter than half the duration "
+                      f"({0.5 * duration:g} s)", smoothing)
+    start = rd.number(t, "start", p, default=0.5 * smoothing, nonnegative=True, unit="s")
+    if start < 0.5 * smoothing:
+        raise rd.fail(f"{p}.start", f"at least half the smoothing ({0.5 * smoothing:g} s): "
+                      "the first ramp is centred on the start", start)
+    return bang_bang(rd.number(t, "magnitude", p, unit="N m"), duration, start, smoothing)
+
+
+def law_torques(control: Control, t: float, s: Sensors, feedforward: np.ndarray | None,
+                left: bool = False) -> np.ndarray:
+    """The commanded torques of every driven joint at time t (nd,), N m, before limits:
+    the laws of the module docstring, or ``control.law(t, s)``. ``feedforward`` (nd,): the
+    rigid inverse-dynamics torque of the reference at t (laws with feedforward = true);
+    ``left``: an open-loop profile's left limit at t (where it jumps)."""
+    if control.law is not None:
+        out = np.asarray(control.law(t, s), dtype=float).reshape(-1)
+        if out.shape != (len(control.joints),) or not np.all(np.isfinite(out)):
+            raise ValueError(f"the control law returned {out!r} at t = {t:g} s: expected "
+                             f"{len(control.joints)} finite torques (N m)")
+        return out
+    tau = np.zeros(len(control.laws))
+    for i, w in enumerate(control.laws):
+        if w.law == "torque":
+            tau[i] = float(w.torque.value(np.array([t]), left=left)[0])
+            continue
+        tau[i] = (w.kp * (s.q_ref[i] - s.q[i]) + w.kd * (s.v_ref[i] - s.v[i])
+                  + w.ki * s.error_integral[i])
+        if w.feedforward and feedforward is not None:
+            tau[i] += feedforward[i]
+    return tau
+
+
+def limited(control: Control, tau: np.ndarray) -> np.ndarray:
+    """The applied torques: each law's commanded torque clipped to +-limit (N m)."""
+    lim = np.array([w.limit if w.limit is not None else math.inf for w in control.laws])
+    return np.clip(tau, -lim, lim) if len(lim) else tau
+
+
+def breakpoints(control: Control) -> tuple[float, ...]:
+    """Where an open-loop torque profile jumps or kinks, s: integration boundaries."""
+    return tuple(sorted({b for w in control.laws if w.torque is not None
+                         for b in w.torque.breakpoints}))

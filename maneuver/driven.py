@@ -1,0 +1,499 @@
+"""Torque-driven slews: the driven joints' angles and the locked-joint system modes integrated
+together (docs/torque-driven.md has the derivation and what it neglects).
+
+With q_D the driven joints' angles, q_S the scripted ones (known), eta the tracked system
+modes of the database at q, the equations are (Lagrange's, with the rigid inertia from
+Pinocchio and the coupling from the database):
+
+    [ M_DD(q)   B(q, eta)^T ] [ q_D'' ]   [ tau - h_D(q, q', q_S'') + r ]
+    [ B(q, eta)      I      ] [ eta'' ] = [ f_e(q, q', q_S'', eta, eta') ]
+
+* M_DD, h_D: the rows and columns of the driven joints of Pinocchio's joint-space inertia
+  (CRBA; plus each motor's reflected rotor inertia) and of its inverse dynamics at
+  q_D'' = 0 (RNEA: Coriolis, centrifugal, gravity and the scripted joints' accelerations
+  M_DS q_S'');
+* f_e = p - D eta' - K eta: the system-modes right-hand side of
+  :mod:`maneuver.quasistatic` with the driven accelerations set to zero (the loads, the
+  scripted accelerations, the rate products; with the complete model its gyroscopic,
+  centrifugal and geometric-stiffness matrices D, K);
+* B = L_D + sum (A_i eta) + Gamma_d eta: what the modal equations take from each driven
+  acceleration, the database's rigid influence L = Phi^T M J and, with the complete model, the
+  acceleration stiffness A_i and the basis motion Gamma_d of a driven grid joint; the rigid
+  rows take the elastic reaction B^T eta'' (the virtual work of the elastic inertia on each
+  joint's motion field), so that the mass matrix is symmetric;
+* r: the reaction of the rate-dependent elastic terms on the driven joints, chosen so that
+  the power they put into the modes is taken from the joints (module function
+  :func:`_reaction`): with everything driven, no damping and no loads, the kinetic plus
+  elastic energy E = 1/2 q_D'^T M_DD q_D' + q_D'^T B^T eta' + 1/2 |eta'|^2
+  + 1/2 eta^T Omega^2(q) eta changes by exactly the work of the torques.
+
+Elimination of eta'' gives (M_DD - B^T B) q_D'' = tau + r - h_D - B^T f_e (M_DD - B^T B is
+the joints' inertia less what the tracked modes carry, positive definite), then
+eta'' = f_e - B q_D''. The state [q_D, q_D', eta, eta'] (and the tracking error's
+integral and the torques' work) is integrated by scipy's DOP853 or Radau (:data:`STIFF`)
+between the instants where
+a torque or a script jumps (a sampled law's samples, the profiles' and scripts'
+breakpoints).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.integrate import solve_ivp
+
+from modal_db.database import Database, locate_many, stencil_many
+from modal_db.errors import ScenarioError
+from modal_db.kinematics import pin_configuration
+
+from .control import Control, Sensors, law_torques, limited
+from .quasistatic import coupling_matrices as _coupling
+from .quasistatic import coupling_rates as _rates
+from .quasistatic import modal_forcing as _forcing
+
+#: The fields the dynamics take at every evaluation (not the large point maps).
+FIELDS = ("omega", "load_maps", "rigid_influence", "velocity_influence")
+COMPLETE_FIELDS = FIELDS + ("gyro", "accel_stiffness", "rate_stiffness", "load_stiffness",
+                            "basis_rate", "basis_rate2", "basis_cross")
+
+#: Central-difference step of the data's derivatives along a grid axis, rad: the cubic
+#: Hermite blend is C1, so the difference is second order (error ~1e-12 of the data
+#: relative to their variation over a 10 deg cell); roundoff ~1e-16 / 1e-6 = 1e-10.
+FD_STEP = 1e-6
+
+#: The integrators and their tolerances. With the joints free, the coupled system's top
+#: frequencies are those of the pinned structure, set by the inertia a joint keeps once its
+#: modes carry theirs, M_DD - B^T B (0.2 % of M_DD on the two-link arm, whose pinned top
+#: frequency is then 1,005 Hz against 386 Hz locked): stiff for an explicit method. A
+#: motor's reflected rotor inertia adds to it. Where that inertia is below STIFF of the
+#: joint's own, Radau (implicit, order 5, the Jacobian taken once per interval between
+#: jumps) steps by accuracy; elsewhere DOP853 (explicit, order 8) is cheaper (on the arm's
+#: PD slew with a rotor of 5 % of the shoulder's inertia: 2,800 evaluations against
+#: Radau's 14,900). Either's error stays ~1e-9 of the motion, far below the model's (the
+#: grid, the modes kept: ~1e-3).
+STIFF = 0.02
+RTOL = 1e-9
+ATOL = 1e-12
+
+
+@dataclass(frozen=True)
+class DrivenRun:
+    """A torque-driven slew on the output samples t (nt,); ``joints`` the driven ones.
+
+    q, v, a : (nt, nq) every joint's angle, rate and acceleration (rad, rad/s, rad/s^2),
+        the driven ones integrated, the scripted ones their scripts
+    a_left : (nt, nq) the accelerations as left limits where a torque or a script jumps
+    eta, deta : (nt, k) the tracked modal state
+    commanded, applied : (nt, nd) the laws' torques and the limited ones, N m
+    reference, rate_reference : (nt, nd) the driven joints' references, rad and rad/s
+    work : (nt,) J, the work of the applied torques since t = 0
+    energy : (nt,) J, the kinetic plus elastic energy of the model (module docstring)
+    """
+
+    joints: tuple[str, ...]
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    a_left: np.ndarray
+    eta: np.ndarray
+    deta: np.ndarray
+    commanded: np.ndarray
+    applied: np.ndarray
+    reference: np.ndarray
+    rate_reference: np.ndarray
+    work: np.ndarray
+    energy: np.ndarray
+
+
+class Diverged(Exception):
+    """The closed loop left the database grid or its state stopped being finite."""
+
+
+class _System:
+    """What one evaluation of the equations needs, set up once per run."""
+
+    def __init__(self, db: Database, structure, slew, control: Control, loads, zeta: float,
+                 complete: bool, cubic: bool, source):
+        self.db, self.st, self.slew, self.control = db, structure, slew, control
+        self.loads, self.zeta, self.complete, self.cubic = loads, zeta, complete, cubic
+        self.source = source
+        names = [s.joint for s in slew.scripts]
+        self.D = np.array([names.index(j) for j in control.joints], dtype=int)
+        self.nq, self.nd, self.k = len(names), len(self.D), db.modes
+        self.names = names
+        self.fields = COMPLETE_FIELDS if complete else FIELDS
+        tree = structure.tree
+        self.model, self.pdata, self.vi = tree.model, tree.model.createData(), tree.v_index
+        self.tree = tree
+        # The grid axes the data vary along (columns of q) and their ranges.
+        self.grid = [(c, ax.min(), ax.max()) for c, ax in zip(db.joint_index, db.axes)
+                     if len(ax) > 1]
+        self.zeta_v = np.full(self.k, zeta)
+        self._last = None  # (t, left) -> the script there (:meth:`script`)
+        # Every field the dynamics take, one flat row per grid point (omega squared).
+        parts, self.layout, at = [], {}, 0
+        P = int(np.prod(db.shape))
+        for f in self.fields:
+            if f not in db.data:
+                continue
+            x = np.asarray(db.data[f], dtype=float)
+            x = x * x if f == "omega" else x
+            parts.append(x.reshape(P, -1))
+            self.layout[f] = (slice(at, at + parts[-1].shape[1]), x.shape[1:])
+            at += parts[-1].shape[1]
+        self.flat = np.concatenate(parts, axis=1)
+        # The motors' reflected rotor inertias: with the joints free, the inertia left to a
+        # joint once its modes carry theirs (M_DD - B^T B) is small (0.2 % of M_DD on the
+        # two-link arm), which sets the pinned structure's top frequencies; a rotor's adds
+        # to it (a real servo's, n^2 J_rotor, is often larger than the link's own).
+        self.rotor = np.array([w.rotor_inertia for w in control.laws])
+
+    # -- the scripted part and the loads --------------------------------------------------
+    def script(self, t: float, left: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every joint's scripted q, q', q'' at t (copies: the caller overwrites the driven
+        ones). The last instant's are kept: the laws, the feed-forward and the equations
+        ask for the same t in turn."""
+        key = (t, left)
+        if self._last is None or self._last[0] != key:
+            q, v, a = (x[0] for x in self.slew(np.array([t])))
+            if left:
+                a = self.slew.left_accelerations(np.array([t]), a[None])[0]
+            self._last = (key, (q, v, a))
+        return tuple(x.copy() for x in self._last[1])
+
+    def load_values(self, t: float, left: bool) -> np.ndarray:
+        out = np.zeros((1, len(self.db.load_names)))
+        for spec, prof in self.loads:
+            out[0, self.db.load_names.index(spec.name)] = prof.value(np.array([t]),
+                                                                     left=left)[0]
+        return out
+
+    # -- the data at q and its derivatives along the grid axes ----------------------------
+    def check(self, t: float, q: np.ndarray) -> None:
+        """Raise :class:`Diverged` where q has left the grid (checked on the samples the
+        integrator accepted, not on its trial stages, which may overshoot)."""
+        for c, lo, hi in self.grid:
+            if not (lo - 1e-9 <= q[c] <= hi + 1e-9):
+                raise Diverged(f"joint {self.names[c]} left the database grid "
+                               f"[{math.degrees(lo):g}, {math.degrees(hi):g}] deg at "
+                               f"t = {t:.4g} s ({math.degrees(q[c]):.4g} deg)")
+
+    def data(self, t: float, q: np.ndarray) -> tuple[dict, list]:
+        """The fields at q, held at the grid's edge beyond it (a trial stage of the
+        integrator may step outside; :meth:`check` refuses accepted samples there), and
+        their derivatives along the grid axes."""
+        q = q.copy()
+        for c, lo, hi in self.grid:
+            q[c] = min(max(q[c], lo), hi)
+        Q = [q]
+        steps = []
+        for c, lo, hi in self.grid:
+            up, dn = q.copy(), q.copy()
+            up[c] = min(q[c] + FD_STEP, hi)
+            dn[c] = max(q[c] - FD_STEP, lo)
+            Q += [up, dn]
+            steps.append((c, up[c] - dn[c]))
+        return self.blend(np.array(Q)), steps
+
+    def blend(self, Q: np.ndarray) -> dict:
+        """The fields at the configurations Q (n, nq): the weights of the database's
+        stencil (:func:`modal_db.database.stencil_many`, or the cell's corners) on one
+        flat table of every field, omega^2 blended as
+        :func:`~modal_db.database.interpolate_many` blends it
+        (to roundoff; one product instead of a sparse matrix and a pass per field, the
+        most of an evaluation's cost)."""
+        if self.cubic:
+            corners, w = stencil_many(self.db, Q)
+        else:
+            corners, w = locate_many(self.db, Q)[2:]
+        acc = np.einsum("nc,ncf->nf", w, self.flat[corners])
+        n = len(Q)
+        return {f: (np.sqrt(acc[:, sl]) if f == "omega" else acc[:, sl]).reshape((n,) + shape)
+                for f, (sl, shape) in self.layout.items()}
+
+    def pinocchio(self, q, v, a) -> tuple[np.ndarray, np.ndarray]:
+        """The driven rows of the joint-space inertia and of RNEA(q, v, a)."""
+        qp = pin_configuration(self.tree, q)
+        vp = np.zeros(self.model.nv)
+        ap = np.zeros(self.model.nv)
+        vp[self.vi], ap[self.vi] = v, a
+        M = pin.crba(self.model, self.pdata, qp)
+        M = np.triu(M) + np.triu(M, 1).T  # CRBA fills the upper triangle
+        h = pin.rnea(self.model, self.pdata, qp, vp, ap)
+        idx = self.vi[self.D]
+        return M[np.ix_(idx, idx)] + np.diag(self.rotor), h[idx]
+
+
+def _at(here: dict, j: int) -> dict:
+    return {f: x[j:j + 1] for f, x in here.items()}
+
+
+def _coupling_matrix(s: _System, d: dict, eta: np.ndarray, grid_rates) -> np.ndarray:
+    """B (k, nd): the modal equations' dependence on the driven accelerations."""
+    B = d["rigid_influence"][0][:, s.D].copy()
+    if s.complete:
+        B += (d["accel_stiffness"][0][s.D] @ eta).T
+        if "basis_rate" in d:
+            for g, col in grid_rates:
+                where = np.flatnonzero(s.D == col)
+                if len(where):
+                    B[:, where[0]] += d["basis_rate"][0, g] @ eta
+    return B
+
+
+def _reaction(s: _System, d: dict, v: np.ndarray, eta, deta, grid_rates, Bdot, dW2
+              ) -> np.ndarray:
+    """r (nq,) of the module docstring: for every rate-dependent term c of the modal
+    equations (c in eta'' = ... - c), a joint-space force whose power q'^T r equals the
+    power eta'^T c it puts into the modes, so that the energy exchange between the joints
+    and the modes balances; and - B'^T eta' - 1/2 eta^T dOmega^2/dq eta, the parts of
+    dE/dt that the coupling and the stiffness's change with q bring. Only the driven rows
+    are used (a scripted joint's actuator supplies its own power)."""
+    r = np.einsum("k,kij,j->i", deta, d["velocity_influence"][0], v)
+    if s.complete:
+        r += np.einsum("k,ikl,l->i", deta, d["gyro"][0], deta)
+        r += np.einsum("k,ijkl,l,j->i", deta, d["rate_stiffness"][0], eta, v)
+        if "basis_rate" in d:
+            G = np.einsum("i,ikl->kl", v, d["gyro"][0])
+            for g, col in grid_rates:
+                g1, g2 = d["basis_rate"][0, g], d["basis_rate2"][0, g]
+                r[col] += 2 * deta @ g1 @ deta + v[col] * (deta @ g2 @ eta) \
+                    + deta @ G @ g1 @ eta
+                if "basis_cross" in d:
+                    for e, cole in grid_rates:
+                        if e != g:
+                            r[col] += v[cole] * (deta @ d["basis_cross"][0, g, e] @ eta)
+    r = r[s.D] - Bdot.T @ deta
+    for c, dw2 in dW2:
+        where = np.flatnonzero(s.D == c)
+        if len(where):
+            r[where[0]] -= 0.5 * eta @ (dw2 * eta)
+    return r
+
+
+def _evaluate(s: _System, t: float, y: np.ndarray, tau: np.ndarray, left: bool = False):
+    """q_D'', eta'' and what the outputs need, at time t and state y, torques tau (nd,)."""
+    nd, k = s.nd, s.k
+    qD, vD, eta, deta = y[:nd], y[nd:2 * nd], y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
+    q, v, a = s.script(t, left)
+    q[s.D], v[s.D], a[s.D] = qD, vD, 0.0
+    here, steps = s.data(t, q)
+    d = _at(here, 0)
+    loads = s.load_values(t, left)
+    p = _forcing(d, loads, v[None], a[None])[0]
+    vx, ax, _, grid_rates = _rates(s.db, v[None], a[None], a[None], None, None)
+    if s.complete:
+        Dm, K = (x[0] for x in _coupling(d, s.zeta_v, vx, ax, loads, grid_rates))
+    else:
+        w = d["omega"][0]
+        Dm, K = np.diag(2 * s.zeta * w), np.diag(w * w)
+    f_e = p - Dm @ deta - K @ eta
+    B = _coupling_matrix(s, d, eta, grid_rates)
+    # B' = sum_c dB/dq_c q'_c + dB/deta eta' (B is affine in eta); dOmega^2/dq_c.
+    Bdot = _coupling_matrix(s, d, deta, grid_rates) - d["rigid_influence"][0][:, s.D]
+    dW2 = []
+    for j, (c, h) in enumerate(steps):
+        up, dn = _at(here, 1 + 2 * j), _at(here, 2 + 2 * j)
+        if h > 0:
+            Bdot = Bdot + (_coupling_matrix(s, up, eta, grid_rates)
+                           - _coupling_matrix(s, dn, eta, grid_rates)) * (v[c] / h)
+            dW2.append((c, (up["omega"][0] ** 2 - dn["omega"][0] ** 2) / h))
+    r = _reaction(s, d, v, eta, deta, grid_rates, Bdot, dW2)
+    M, h_D = s.pinocchio(q, v, a)
+    S = M - B.T @ B
+    aD = np.linalg.solve(S, tau + r - h_D - B.T @ f_e)
+    eta_dd = f_e - B @ aD
+    energy = 0.5 * vD @ M @ vD + vD @ B.T @ deta + 0.5 * deta @ deta \
+        + 0.5 * eta @ (d["omega"][0] ** 2 * eta)
+    q_full_a = a.copy()
+    q_full_a[s.D] = aD
+    return aD, eta_dd, q, v, q_full_a, energy
+
+
+def _sensors(s: _System, t: float, y: np.ndarray) -> Sensors:
+    nd = s.nd
+    q, v, _ = s.script(t, False)
+    return Sensors(y[:nd].copy(), y[nd:2 * nd].copy(), q[s.D], v[s.D],
+                   y[2 * nd + 2 * s.k:3 * nd + 2 * s.k].copy())
+
+
+def _feedforward(s: _System, t: float) -> np.ndarray | None:
+    """The rigid inverse-dynamics torque of the reference at t (driven rows; the rotors'
+    inertia included)."""
+    if not s.control.feedforward:
+        return None
+    q, v, a = s.script(t, False)
+    qp = pin_configuration(s.tree, q)
+    vp, ap = np.zeros(s.model.nv), np.zeros(s.model.nv)
+    vp[s.vi], ap[s.vi] = v, a
+    return pin.rnea(s.model, s.pdata, qp, vp, ap)[s.vi[s.D]] + s.rotor * a[s.D]
+
+
+def _torques(s: _System, t: float, y: np.ndarray, left: bool = False
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """(commanded, applied) torques at t from the state y (``left``: an open-loop profile's
+    left limit)."""
+    cmd = law_torques(s.control, t, _sensors(s, t, y), _feedforward(s, t), left)
+    return cmd, limited(s.control, cmd)
+
+
+def _boundaries(s: _System, t_out: np.ndarray, extra: tuple[float, ...]) -> np.ndarray:
+    """The instants the integration stops at: the ends, the scripts' and profiles'
+    breakpoints, and every sampled law's samples (each law holds its torque between its own
+    samples)."""
+    t0, t1 = float(t_out[0]), float(t_out[-1])
+    b = {t0, t1} | {x for x in s.slew.breakpoints if t0 < x < t1} | \
+        {x for x in extra if t0 < x < t1}
+    for w in s.control.laws:
+        if w.sample_period:
+            n = int(math.floor((t1 - t0) / w.sample_period + 1e-9))
+            b |= {t0 + i * w.sample_period for i in range(1, n + 1)
+                  if t0 + i * w.sample_period < t1}
+    return np.array(sorted(b))
+
+
+def _jacobian(rhs, t: float, y: np.ndarray, active: int, nd: int) -> np.ndarray:
+    """The right-hand side's Jacobian at (t, y) by forward differences over the ``active``
+    states it depends on (Radau takes it once per interval). The work (and an unused error
+    integral) drive nothing, and scipy's own difference Jacobian grows its step without
+    bound on such a column (to inf, then NaN)."""
+    f0 = rhs(t, y)
+    J = np.zeros((len(y), len(y)))
+    for c in range(active):
+        h = 1e-7 * max(abs(y[c]), 1e-3 if c < 2 * nd else 1e-6)
+        y1 = y.copy()
+        y1[c] += h
+        J[:, c] = (rhs(t, y1) - f0) / h
+    return J
+
+
+def _kept_inertia(s: _System, t: float, y: np.ndarray) -> float:
+    """The smallest eigenvalue of M_DD^-1/2 (M_DD - B^T B) M_DD^-1/2 at t: the share of
+    its inertia a driven joint keeps once the tracked modes carry theirs (1: none carried)."""
+    nd = s.nd
+    q, v, a = s.script(t, False)
+    q[s.D] = y[:nd]
+    here, _ = s.data(t, q)
+    B = _coupling_matrix(s, _at(here, 0), y[2 * nd:2 * nd + s.k], ())
+    M = s.pinocchio(q, v, a)[0]
+    L = np.linalg.cholesky(M)
+    X = np.linalg.solve(L, np.linalg.solve(L, (M - B.T @ B).T).T)
+    return float(np.linalg.eigvalsh(0.5 * (X + X.T)).min())
+
+
+def _due(s: _System, t0: float, t: float) -> np.ndarray:
+    """Which sampled laws take a sample at t (nd,) bool."""
+    out = np.zeros(s.nd, dtype=bool)
+    for i, w in enumerate(s.control.laws):
+        if w.sample_period:
+            n = round((t - t0) / w.sample_period)
+            out[i] = abs(t0 + n * w.sample_period - t) <= 1e-9 * max(1.0, abs(t))
+    return out
+
+
+def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndarray,
+                     loads=(), zeta: float = 0.0, complete: bool = True, cubic: bool = True,
+                     extra_breaks: tuple[float, ...] = (), source=None,
+                     rtol: float = RTOL, atol: float = ATOL,
+                     method: str | None = None) -> DrivenRun:
+    """Integrate a slew whose ``control.joints`` are torque-driven (module docstring).
+
+    Parameters
+    ----------
+    db : the modal database (its grid must hold the driven motion)
+    structure : the scenario's :class:`~modal_db.structure.Structure` (Pinocchio's tree)
+    slew : the :class:`~maneuver.slew.Slew`: the scripted joints' motion and the driven
+        joints' references
+    control : the laws (:func:`maneuver.control.parse_control`, or built in code)
+    t : (nt,) s, the output samples (increasing); the run's samples are these and the
+        instants the integration stops at (:func:`_boundaries`: where a torque or a script
+        jumps, and every sampled law's samples), so that the outputs see each jump
+    loads : (LoadSpec, profile) pairs of the database's loads
+    zeta : modal damping ratio; complete : the complete model's couplings
+    cubic : the database's cubic stencil (else multilinear)
+    extra_breaks : further instants where a torque jumps (open-loop profiles)
+    rtol, atol, method : the integrator (scipy.integrate.solve_ivp) and its tolerances;
+        method None: Radau or DOP853 as the system's stiffness asks (:data:`STIFF`)
+
+    Raises
+    ------
+    ScenarioError
+        (naming ``source``, field ``control``) where the loop leaves the grid or diverges.
+    """
+    s = _System(db, structure, slew, control, loads, zeta, complete, cubic, source)
+    nd, k, nq = s.nd, s.k, s.nq
+    bounds = _boundaries(s, t, extra_breaks)
+    t = np.union1d(np.asarray(t, dtype=float), bounds)
+    t0 = float(t[0])
+    q0, v0, _ = s.script(t0, False)
+    y = np.concatenate([q0[s.D], v0[s.D], np.zeros(2 * k + nd + 1)])
+    sampled = np.array([w.sample_period is not None for w in control.laws], dtype=bool)
+    nt = len(t)
+    out = {n: np.zeros((nt, nq)) for n in ("q", "v", "a", "a_left")}
+    eta, deta = np.zeros((nt, k)), np.zeros((nt, k))
+    cmd_o, app_o, ref_o, vref_o = (np.zeros((nt, nd)) for _ in range(4))
+    work, energy = np.zeros(nt), np.zeros(nt)
+    held = list(_torques(s, t0, y))  # the sampled laws' held (commanded, applied)
+
+    def torques_at(tt, yy, left=False):
+        if control.law is None and sampled.all():
+            return held[0], held[1]
+        cmd, app = _torques(s, tt, yy, left)
+        return np.where(sampled, held[0], cmd), np.where(sampled, held[1], app)
+
+    def rhs(tt, yy):
+        tau = torques_at(tt, yy)[1]
+        aD, eta_dd = _evaluate(s, tt, yy, tau)[:2]
+        sen = _sensors(s, tt, yy)
+        return np.concatenate([yy[nd:2 * nd], aD, yy[2 * nd + k:2 * nd + 2 * k], eta_dd,
+                               sen.q_ref - sen.q, [tau @ yy[nd:2 * nd]]])
+
+    active = 2 * nd + 2 * k + (nd if any(w.ki for w in control.laws) else 0)
+    if method is None:
+        method = "Radau" if _kept_inertia(s, t0, y) < STIFF else "DOP853"
+
+    def record(i, tt, yy, left=None):
+        if not np.all(np.isfinite(yy)):
+            raise Diverged(f"the state stopped being finite at t = {tt:.4g} s")
+        cmd, tau = torques_at(tt, yy)
+        _, _, q, v, a, e = _evaluate(s, tt, yy, tau)
+        s.check(tt, q)
+        out["q"][i], out["v"][i], out["a"][i] = q, v, a
+        out["a_left"][i] = a if left is None else _evaluate(s, tt, yy, left, True)[4]
+        eta[i], deta[i] = yy[2 * nd:2 * nd + k], yy[2 * nd + k:2 * nd + 2 * k]
+        sen = _sensors(s, tt, yy)
+        cmd_o[i], app_o[i], ref_o[i], vref_o[i] = cmd, tau, sen.q_ref, sen.v_ref
+        work[i], energy[i] = yy[-1], e
+
+    try:
+        record(0, t0, y)
+        j = 1
+        for b0, b1 in zip(bounds[:-1], bounds[1:]):
+            inner = t[(t > b0) & (t <= b1)]  # ends on b1 (t holds every boundary)
+            sol = solve_ivp(rhs, (b0, b1), y, method=method, t_eval=inner, rtol=rtol,
+                            atol=atol, **({"jac": _jacobian(rhs, b0, y, active, nd)}
+                                          if method in ("Radau", "BDF") else {}))
+            if sol.status != 0:
+                raise Diverged(f"the integration failed at t = {sol.t[-1]:.4g} s: "
+                               f"{sol.message}")
+            for m in range(len(inner) - 1):
+                record(j, float(inner[m]), sol.y[:, m])
+                j += 1
+            y = sol.y[:, -1]
+            before = torques_at(b1, y, left=True)[1]  # what the step ended on
+            due = _due(s, t0, float(b1)) & sampled
+            if due.any():  # the sampled laws due here take their new sample
+                cmd, app = _torques(s, float(b1), y)
+                held = [np.where(due, cmd, held[0]), np.where(due, app, held[1])]
+            record(j, float(b1), y, before)
+            j += 1
+    except Diverged as exc:
+        raise ScenarioError(source, "control", "a closed loop that stays within the database "
+                            "grid and finite (lower the gains or widen the grid)",
+                            str(exc)) from None
+    return DrivenRun(control.joints, t, out["q"], out["v"], out["a"], out["a_left"], eta,
+                     deta, cmd_o, app_o, ref_o, vref_o, work, energy)

@@ -1,0 +1,295 @@
+"""Torque-driven joints (maneuver.control, maneuver.driven): the energy balance, the rigid
+limit against Pinocchio's own dynamics, the command's outputs and its bad-input families.
+
+The small arm of tests/data/arm_torque.toml (two flexible links, 2 modes, a 13-point elbow
+grid) keeps every integration to seconds."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import solve_ivp
+
+from maneuver.cli import main as maneuver
+from maneuver.control import Control, JointLaw, bang_bang, parse_control
+from maneuver.driven import integrate_driven
+from maneuver.slew import parse_slew
+from modal_db.build import build_database
+from modal_db.database import open_database
+from modal_db.kinematics import pin_configuration
+from modal_db.scenario import load_scenario
+from modal_db.structure import build_structure
+
+ARM = Path(__file__).parent / "data" / "arm_torque.toml"
+
+GRID = """
+[database]
+modes = {modes}
+guard = 0
+[database.joints.elbow]
+from_deg = -30.0
+to_deg = 150.0
+step_deg = 15.0
+"""
+
+OPEN_LOOP = """
+[slew]
+duration = 0.3
+model = "{model}"
+[control.joints.shoulder]
+law = "torque"
+rotor_inertia = 0.5
+[control.joints.shoulder.torque]
+type = "bang-bang"
+magnitude = 40.0
+duration = 0.25
+smoothing = 0.02
+start = 0.01
+[control.joints.elbow]
+law = "torque"
+rotor_inertia = 0.5
+[control.joints.elbow.torque]
+type = "bang-bang"
+magnitude = -4.0
+duration = 0.2
+smoothing = 0.02
+start = 0.03
+"""
+
+PD = """
+[slew]
+duration = 0.3
+[[slew.joints.shoulder]]
+type = "move"
+to_deg = 20.0
+duration = 0.25
+profile = "polynomial-345"
+[[slew.joints.elbow]]
+type = "move"
+to_deg = 30.0
+duration = 0.25
+profile = "polynomial-345"
+[control.joints.shoulder]
+law = "pd"
+kp = 2000.0
+kd = 200.0
+feedforward = true
+rotor_inertia = 0.5
+[control.joints.elbow]
+law = "pd"
+kp = 800.0
+kd = 80.0
+feedforward = true
+rotor_inertia = 0.5
+"""
+
+
+def _scenario(folder: Path, tail: str, modes: int = 2, stiffness: float = 1.0) -> Path:
+    text = ARM.read_text().replace("youngs_modulus = 70.0e9",
+                                   f"youngs_modulus = {70.0e9 * stiffness:.6g}")
+    path = folder / "arm.toml"
+    path.write_text(text + GRID.format(modes=modes) + tail)
+    build_database(path, folder / "arm.db.h5", workers=None, progress=False)
+    return path
+
+
+def _driven(path: Path, **kw):
+    scen = load_scenario(path)
+    st = build_structure(scen)
+    slew = parse_slew(scen, st)
+    ctl = parse_control(scen)
+    db = open_database(path.with_suffix(".db.h5"), scen)
+    from maneuver.control import breakpoints
+    t = np.linspace(0.0, slew.duration, 61)
+    return integrate_driven(db, st, slew, ctl, t, complete=slew.model == "complete",
+                            extra_breaks=breakpoints(ctl), **kw), scen, st, slew, ctl
+
+
+@pytest.mark.parametrize("model", ["complete", "quasistatic"])
+def test_open_loop_work_equals_the_energy_change(tmp_path, model):
+    # A conservation law: undamped, no loads, every joint driven by an open-loop torque, so
+    # the torques' work must equal the change in kinetic plus elastic energy of the model.
+    # Bound 1e-9 of the work: the integrator's relative tolerance (1e-9) sets it; measured
+    # 1e-13 to 1e-12.
+    r = _driven(_scenario(tmp_path, OPEN_LOOP.format(model=model)))[0]
+    W = r.work
+    assert np.abs(W).max() > 1.0  # the torques did work (J)
+    assert np.abs(r.eta).max() > 1e-4  # and the modes took part
+    balance = np.abs(r.energy - r.energy[0] - W).max() / np.abs(W).max()
+    assert balance < 1e-9, balance
+
+
+def _pinocchio_run(st, ctl, slew, t):
+    """The same PD law on the rigid tree alone: q'' = M^-1 (tau - h), M with the rotor
+    inertias (Pinocchio's CRBA and RNEA), integrated by scipy's DOP853 at 1e-11."""
+    model, data, vi = st.tree.model, st.tree.model.createData(), st.tree.v_index
+    kp = np.array([w.kp for w in ctl.laws])
+    kd = np.array([w.kd for w in ctl.laws])
+    rotor = np.diag([w.rotor_inertia for w in ctl.laws])
+
+    def rigid(q, v, a):
+        qp = pin_configuration(st.tree, q)
+        vp, ap = np.zeros(model.nv), np.zeros(model.nv)
+        vp[vi], ap[vi] = v, a
+        return qp, vp, ap
+
+    def f(tt, y):
+        q, v = y[:2], y[2:]
+        qr, vr, ar = (x[0] for x in slew(np.array([tt])))
+        tau = kp * (qr - q) + kd * (vr - v) + pin.rnea(model, data, *rigid(qr, vr, ar))[vi] \
+            + rotor @ ar
+        qp, vp, _ = rigid(q, v, np.zeros(2))
+        M = pin.crba(model, data, qp)
+        M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(vi, vi)] + rotor
+        h = pin.nonLinearEffects(model, data, qp, vp)[vi]
+        return np.concatenate([v, np.linalg.solve(M, tau - h)])
+
+    sol = solve_ivp(f, (t[0], t[-1]), np.zeros(4), method="DOP853", t_eval=t, rtol=1e-11,
+                    atol=1e-13)
+    return sol.y[:2].T
+
+
+#: The rigid-limit slew: shorter than PD's (each stiffer arm's modes set the step).
+SHORT_PD = PD.replace("duration = 0.3", "duration = 0.15").replace(
+    "duration = 0.25", "duration = 0.12").replace("to_deg = 20.0", "to_deg = 10.0").replace(
+    "to_deg = 30.0", "to_deg = 15.0")
+
+
+@pytest.mark.slow
+def test_a_stiffer_arm_converges_on_the_rigid_dynamics(tmp_path):
+    # The rigid limit: the same PD slew on the arm made 30x and 300x stiffer against an
+    # integration of Pinocchio's rigid dynamics under the same law. The elastic part of the
+    # joint motion scales as (omega_c / omega_1)^2 (the modes' quasi-static lag behind the
+    # accelerations, omega_c the loop's ~14 rad/s): 10x stiffer must bring the difference
+    # down 10x (measured 10.0 at 100x and 1,000x; 1e-6 of the slew is then reached at
+    # ~100,000x, too stiff to integrate in a test). One mode: the test is about the limit,
+    # not the modes; rtol 1e-7: the integration's error stays 1e-3 of the difference.
+    errors = []
+    for stiffness in (30.0, 300.0):
+        folder = tmp_path / f"k{stiffness:g}"
+        folder.mkdir()
+        path = _scenario(folder, SHORT_PD, modes=1, stiffness=stiffness)
+        r, scen, st, slew, ctl = _driven(path, rtol=1e-7)
+        ref = _pinocchio_run(st, ctl, slew, r.t)
+        errors.append(np.abs(r.q - ref).max() / math.radians(15.0))
+    ratio = errors[0] / errors[1]
+    assert 8.5 < ratio < 11.5, errors
+    assert errors[1] < 1e-3, errors
+
+
+@pytest.fixture(scope="module")
+def pd_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("pd")
+    tail = PD.replace("feedforward = true\nrotor_inertia = 0.5\n[control.joints.elbow]",
+                      "feedforward = true\nrotor_inertia = 0.5\nsample_period = 0.01\n"
+                      "limit = 30.0\n[control.joints.elbow]")
+    path = _scenario(folder, tail)
+    return folder, path
+
+
+def test_the_command_writes_the_control_outputs(pd_run, capsys):
+    folder, path = pd_run
+    out = folder / "r.h5"
+    assert maneuver(["run", str(path), "-o", str(out), "--fps", "0"]) == 0
+    printed = capsys.readouterr().out
+    assert "shoulder: torque-driven, peak torque" in printed
+    assert "limited" in printed  # the 30 N m limit clips the sampled shoulder law
+    with h5py.File(out) as f:
+        t = f["t"][()]
+        c = f["control/shoulder"]
+        cmd, app = c["commanded_torque"][()], c["applied_torque"][()]
+        ref, err = c["reference"][()], c["tracking_error"][()]
+        q = f["q"][()]
+    # The sampled law holds its torque between its samples (every 10 ms) and is clipped.
+    assert np.all(np.abs(app) <= 30.0 + 1e-12) and np.abs(cmd).max() > 30.0
+    on = np.isclose(t / 0.01, np.round(t / 0.01), atol=1e-6)
+    held = [app[(t >= a - 1e-12) & (t < a + 0.01 - 1e-9)] for a in t[on][:-1]]
+    assert all(np.ptp(h) == 0.0 for h in held if len(h))
+    assert np.allclose(err, ref - q[:, 0], atol=0.0, rtol=0.0)
+
+
+def _line(capsys) -> list[str]:
+    return [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+
+
+BAD = [
+    ('law = "pd"\nkp = 2000.0', 'law = "fast"\nkp = 2000.0', "control.joints.shoulder.law"),
+    ("kp = 2000.0", "kp = -1.0", "control.joints.shoulder.kp"),
+    ("kp = 2000.0", "kp = nan", "control.joints.shoulder.kp"),
+    ("kd = 200.0", "kd = -3.0", "control.joints.shoulder.kd"),
+    ("kp = 2000.0", "kp = 2000.0\nsample_period = 0.0", "control.joints.shoulder.sample_period"),
+    ("kp = 2000.0", "kp = 2000.0\nsample_period = -0.01",
+     "control.joints.shoulder.sample_period"),
+    ("kp = 2000.0", "kp = 2000.0\nlimit = 0.0", "control.joints.shoulder.limit"),
+    ("kp = 2000.0", "kp = 2000.0\nlimit = -5.0", "control.joints.shoulder.limit"),
+    ("rotor_inertia = 0.5", "rotor_inertia = -1.0", "control.joints.shoulder.rotor_inertia"),
+    ("kp = 2000.0", "kp = 2000.0\nki = 3.0", "control.joints.shoulder"),  # ki needs pid
+    ("kp = 2000.0", "kp = 2000.0\ntorque = 3.0", "control.joints.shoulder"),
+    ('law = "pd"\nkp = 2000.0\nkd = 200.0\nfeedforward = true\nrotor_inertia = 0.5\n',
+     'law = "torque"\ntorque = {type = "step", magnitude = 1.0}\n',
+     "slew.joints.shoulder"),  # an open-loop joint with a script too
+    ("[control.joints.elbow]", "[control.joints.wrist]", "control.joints.wrist"),
+    ("[control.joints.elbow]", "[control.joints.nothere]", "control.joints.nothere"),
+    ("[control.joints.shoulder]\nlaw", "[control.other]\nx = 1\n[control.joints.shoulder]\nlaw",
+     "control"),
+    ('law = "pd"\nkp = 2000.0', "kp = 2000.0", "control.joints.shoulder.law"),
+]
+
+
+@pytest.mark.parametrize("old,new,field", BAD, ids=[b[2] + ":" + b[1][:14] for b in BAD])
+def test_bad_control_is_one_line(tmp_path, capsys, old, new, field):
+    # Refused before any database is built: one line naming the file and the field, exit 2,
+    # nothing written.
+    text = ARM.read_text() + GRID.format(modes=2) + PD
+    assert old in text, old
+    path = tmp_path / "s.toml"
+    path.write_text(text.replace(old, new, 1))
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert maneuver(["run", str(path), "-o", str(tmp_path / "r.h5"), "--fps", "0"]) == 2
+    lines = _line(capsys)
+    assert len(lines) == 1 and str(path.name) in lines[0] and field in lines[0], lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+# Exudyn takes torque-driven joints (tests/test_driven_exudyn.py); the full-order
+# references do not yet.
+@pytest.mark.parametrize("method", ["direct", "floating-frame"])
+def test_other_methods_refuse_torque_driven_joints(tmp_path, capsys, method):
+    path = tmp_path / "s.toml"
+    path.write_text(ARM.read_text() + GRID.format(modes=2) + PD)
+    assert maneuver(["run", str(path), "-o", str(tmp_path / "r.h5"), "--method",
+                     method]) == 2
+    lines = _line(capsys)
+    assert len(lines) == 1 and "control" in lines[0] and "system-modes" in lines[0]
+
+
+def test_bang_bang_keeps_its_impulse():
+    # Odd about the middle: no net impulse; each half's is magnitude (T / 2 - s / 4) (the
+    # ramps centred on the switches). Integrated exactly: the table is piecewise linear.
+    p = bang_bang(20.0, 2.0, start=0.1, smoothing=0.2)
+    t = np.union1d(p.t, [1.1])  # the switch at mid-slew, where the torque crosses zero
+    v = np.interp(t, p.t, p.values)
+    half = t <= 1.1 + 1e-12
+    first = np.trapezoid(v[half], t[half])
+    assert abs(first - 20.0 * (1.0 - 0.05)) < 1e-12 and abs(np.trapezoid(v, t)) < 1e-12
+
+
+def test_a_python_law_drives_the_joints(tmp_path):
+    # The API's callable law, here the PD of the scenario written by hand: the same motion.
+    path = _scenario(tmp_path, SHORT_PD)
+    r, scen, st, slew, ctl = _driven(path)
+    kp = np.array([w.kp for w in ctl.laws])
+    kd = np.array([w.kd for w in ctl.laws])
+    plain = Control(ctl.joints, tuple(JointLaw(w.joint, "pd", w.kp, w.kd, rotor_inertia=0.5)
+                                      for w in ctl.laws))
+    ff = Control(ctl.joints, plain.laws,
+                 law=lambda t, s: kp * (s.q_ref - s.q) + kd * (s.v_ref - s.v))
+    db = open_database(path.with_suffix(".db.h5"), scen)
+    a = integrate_driven(db, st, slew, plain, r.t)
+    b = integrate_driven(db, st, slew, ff, r.t)
+    assert np.abs(a.q - b.q).max() < 1e-12
