@@ -132,16 +132,18 @@ class Drive:
         return tau[tree.v_index[self.D]] + self.rotor * a[self.D]
 
     # -- the states ---------------------------------------------------------------------
-    def states(self, mbs, exu) -> tuple[np.ndarray, np.ndarray]:
-        """The driven joints' angles and rates (nd,) in Exudyn's current state."""
+    def states(self, mbs, exu, start: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The driven joints' angles and rates (nd,) in Exudyn's current state (Newton's
+        iterate), or with ``start`` at the start of the step."""
         kind = exu.OutputVariableType
+        conf = exu.ConfigurationType.StartOfStep if start else exu.ConfigurationType.Current
         q, v = self.q0.copy(), np.zeros(len(self.D))
         for i, (np_, nc, sign) in enumerate(self.coords):
             for node, f in ((nc, 1.0), (np_, -1.0)):
                 if node is None:
                     continue
-                q[i] += sign * f * mbs.GetNodeOutput(node, kind.Coordinates)[2]
-                v[i] += sign * f * mbs.GetNodeOutput(node, kind.Coordinates_t)[2]
+                q[i] += sign * f * mbs.GetNodeOutput(node, kind.Coordinates, conf)[2]
+                v[i] += sign * f * mbs.GetNodeOutput(node, kind.Coordinates_t, conf)[2]
         return q, v
 
     def torques(self, t: float, q: np.ndarray, v: np.ndarray, integral: np.ndarray
@@ -231,9 +233,12 @@ class JointDrive:
 
 
 def pre_step(drive: Drive, exu):
-    """Exudyn's preStepUserFunction: the laws' step start (:meth:`Drive.start_step`)."""
+    """Exudyn's preStepUserFunction: the laws' step start (:meth:`Drive.start_step`), at
+    the step's start time and state (Exudyn calls it with the step's end time t)."""
     def f(mbs, t):
-        drive.start_step(t, *drive.states(mbs, exu))
+        # Exudyn passes the step's end time, the state being the step start's.
+        t0 = mbs.systemData.GetTime(exu.ConfigurationType.StartOfStep)
+        drive.start_step(t0, *drive.states(mbs, exu, start=True))
         return True
     return f
 
