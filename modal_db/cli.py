@@ -18,9 +18,10 @@ Subcommands:
     scenario's structure. Exit status 1 if a problem is found.
 ``modal-db plot FILE -o PNG``
     Frequencies against joint angle by tracked identity, and the neighbour MAC.
-``modal-db export FILE SCENARIO [--at JOINT=DEG ...] [--damping Z] [--format npz|mat|json]``
+``modal-db export FILE SCENARIO [--at JOINT=DEG ...] [--inputs I] [--damping Z] [--format F]``
     The database as a state-space plant at a configuration, or as the LPV family of plants
-    at every grid point (:mod:`modal_db.statespace`, :mod:`modal_db.export`).
+    at every grid point (:mod:`modal_db.statespace`, :mod:`modal_db.export`); ``--inputs
+    torques``: the joints' torques as inputs, their angles as states.
 
 Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit status 2.
 """
@@ -256,10 +257,14 @@ def _cmd_export(args) -> int:
     from .fields import Reader
     from .kinematics import frame_placements
     from .scenario import load_scenario
-    from .statespace import lpv, plant_at
+    from .statespace import lpv, plant_at, torque_plant_at
     from .structure import build_structure
 
     scen = load_scenario(args.scenario)
+    if args.inputs == "torques" and not args.at:
+        raise ScenarioError(args.scenario, "--inputs", "--at with torques as inputs (one plant "
+                            "at a configuration; the LPV family takes accelerations)",
+                            args.inputs)
     stem = Path(args.file).stem + ("_plant" if args.at else "_lpv")
     out = Path(args.output) if args.output else Path(args.file).with_name(
         f"{stem}.{args.format}")
@@ -292,7 +297,14 @@ def _cmd_export(args) -> int:
         fids = [st.tree.point_frames[name] for name in db.point_names]
         frames = (frame_placements(st.tree, db.q, fids)[1],
                   frame_placements(st.tree, q[None], fids)[1])
-        model = plant_at(db, q, zeta, joints, free, frames)
+        if args.inputs == "torques":
+            if free:
+                raise ScenarioError(args.scenario, "--inputs", "a clamped base with torques "
+                                    "as inputs (a free base's plant is not implemented yet)",
+                                    args.inputs)
+            model = torque_plant_at(db, st, q, zeta, frames)
+        else:
+            model = plant_at(db, q, zeta, joints, free, frames)
         write(out, plant_variables(model), args.format, stacked=False)
         where = ", ".join(f"{n}={math.degrees(q[j]):g}" for j, n in enumerate(joints))
         hz = ", ".join(f"{w / (2 * math.pi):.4g}" for w in model.omega)
@@ -389,6 +401,9 @@ def add_database_commands(sub) -> None:
                    "of plants at every grid point)")
     e.add_argument("--damping", type=float, metavar="ZETA", help="modal damping ratio "
                    "(default: the scenario's [slew] damping_ratio, else 0)")
+    e.add_argument("--inputs", choices=("accelerations", "torques"), default="accelerations",
+                   help="the joints' inputs: their accelerations (default; the modes alone "
+                   "are states) or their torques (the joint angles become states too)")
     e.add_argument("--format", choices=("npz", "mat", "json"), default="npz",
                    help="npz (default), mat (MATLAB / Octave) or json")
     e.add_argument("-o", "--output", metavar="FILE", help="output file (default: beside the "

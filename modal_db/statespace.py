@@ -107,6 +107,96 @@ def plant_at(db, q: np.ndarray, zeta: float, joints: tuple[str, ...], free: bool
     return plant(data, zeta, q[0], joints, db.point_names, db.load_names, free)
 
 
+def torque_plant(data: dict, M: np.ndarray, J: np.ndarray, zeta: float, q: np.ndarray,
+                 joints: tuple[str, ...], point_names: tuple[str, ...],
+                 load_names: tuple[str, ...], rotor: np.ndarray | None = None) -> Plant:
+    """The plant with the joint torques as inputs and the joint angles as states: the
+    torque-driven equations of :mod:`maneuver.driven` linearised about rest at q (rates,
+    accelerations and modal state zero, where the rate products and the complete model's
+    couplings vanish), clamped base:
+
+        [M + R   L^T] [q'']   [0   0    ] [q  ]   [0   0      ] [q'  ]   [tau]
+        [L       I  ] [e''] + [0 Omega^2] [eta] + [0 2 Z Omega] [eta'] = [G w],
+
+    M the joints' inertia (Pinocchio's CRBA at q, nq x nq), R the rotors' (``rotor``),
+    L = Phi^T M J the database's rigid influence. States x = (q, eta, q', eta'), inputs
+    u = (tau, w); outputs the joint angles and rates, each named point's total
+    displacement from its place at q, J_P q + P eta (``J`` (npts, 3, nq), the points'
+    translation Jacobians, base frame; P the ``point_maps``), and its elastic part P eta.
+
+    Parameters
+    ----------
+    data : the tracked modal data at q (:func:`plant`)
+    M : (nq, nq) kg m^2, the joints' inertia at q
+    J : (npts, 3, nq) m/rad, the named points' translation Jacobians at q
+    zeta : modal damping ratio, 0 <= zeta < 1
+    q : (nq,) rad
+    joints, point_names, load_names : names of the joints, points and loads
+    rotor : (nq,) kg m^2, motors' reflected rotor inertias (default none)
+    """
+    w = np.asarray(data["omega"], float)
+    k = len(w)
+    L = np.asarray(data["rigid_influence"], float).reshape(k, -1)
+    nq = L.shape[1]
+    G = np.asarray(data["load_maps"], float).reshape(-1, k).T  # (k, loads)
+    Mc = np.block([[M + np.diag(np.zeros(nq) if rotor is None else rotor), L.T],
+                   [L, np.eye(k)]])
+    Kc = np.zeros((nq + k, nq + k))
+    Kc[nq:, nq:] = np.diag(w * w)
+    Cc = np.zeros_like(Kc)
+    Cc[nq:, nq:] = np.diag(2.0 * zeta * w)
+    F = np.zeros((nq + k, nq + G.shape[1]))
+    F[:nq, :nq] = np.eye(nq)
+    F[nq:, nq:] = G
+    n = nq + k
+    Minv = np.linalg.inv(Mc)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Kc, -Minv @ Cc]])
+    B = np.vstack([np.zeros((n, F.shape[1])), Minv @ F])
+    P = np.asarray(data["point_maps"], float)[:, :3, :].reshape(-1, k)  # (3 npts, k)
+    Jp = np.asarray(J, float).reshape(-1, nq)
+    zq, ze = np.zeros((P.shape[0], nq)), np.zeros_like(P)
+    eye, zer = np.eye(nq), np.zeros((nq, nq))
+    C = np.vstack([np.hstack([eye, np.zeros((nq, k)), zer, np.zeros((nq, k))]),
+                   np.hstack([zer, np.zeros((nq, k)), eye, np.zeros((nq, k))]),
+                   np.hstack([Jp, P, zq, ze]), np.hstack([zq, P, zq, ze])])
+    D = np.zeros((C.shape[0], B.shape[1]))
+    inputs = [f"{j}.tau (N m)" for j in joints] + [f"{n} (load profile unit)"
+                                                   for n in load_names]
+    outputs = [f"{j}.q (rad)" for j in joints] + [f"{j}.qd (rad/s)" for j in joints] + \
+        [f"{p}.x_{c} (m)" for p in point_names for c in "xyz"] + \
+        [f"{p}.u_{c} (m)" for p in point_names for c in "xyz"]
+    states = [f"{j}.q" for j in joints] + [f"eta_{i + 1}" for i in range(k)] + \
+        [f"{j}.qd" for j in joints] + [f"eta_{i + 1}.dot" for i in range(k)]
+    return Plant(np.asarray(q, float), A, B, C, D, tuple(states), tuple(inputs),
+                 tuple(outputs), w, float(zeta))
+
+
+def torque_plant_at(db, structure, q: np.ndarray, zeta: float, frames: tuple | None = None,
+                    rotor: np.ndarray | None = None) -> Plant:
+    """:func:`torque_plant` of database ``db`` at configuration q (nq,), the joints'
+    inertia and the points' Jacobians from Pinocchio on ``structure``'s tree (clamped
+    base; ``frames`` as in :func:`plant_at`)."""
+    import pinocchio as pin
+
+    from .database import interpolate_many
+    from .kinematics import pin_configuration
+
+    tree = structure.tree
+    model, pdata = tree.model, tree.model.createData()
+    q = np.asarray(q, float)
+    qp = pin_configuration(tree, q)
+    M = pin.crba(model, pdata, qp)
+    M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(tree.v_index, tree.v_index)]
+    pin.computeJointJacobians(model, pdata, qp)
+    pin.updateFramePlacements(model, pdata)
+    J = np.array([pin.getFrameJacobian(model, pdata, tree.point_frames[p],
+                                       pin.LOCAL_WORLD_ALIGNED)[:3][:, tree.v_index]
+                  for p in db.point_names]).reshape(len(db.point_names), 3, len(q))
+    data = {name: x[0] for name, x in interpolate_many(db, q[None], frames).items()}
+    joints = tuple(j.name for j in structure.scenario.movable)
+    return torque_plant(data, M, J, zeta, q, joints, db.point_names, db.load_names, rotor)
+
+
 def lpv(db, zeta: float, joints: tuple[str, ...], free: bool) -> dict:
     """The plants at every grid point, stacked: ``A`` (P, 2k, 2k), ``B``, ``C``, ``D``,
     ``q`` (P, nq) rad, ``omega`` (P, k), the grid ``axes`` (one array per gridded joint,

@@ -282,7 +282,11 @@ def test_bang_bang_keeps_its_impulse():
 def test_a_python_law_drives_the_joints(tmp_path):
     # The API's callable law, here the PD of the scenario written by hand: the same motion.
     path = _scenario(tmp_path, SHORT_PD)
-    r, scen, st, slew, ctl = _driven(path)
+    scen = load_scenario(path)
+    st = build_structure(scen)
+    slew = parse_slew(scen, st)
+    ctl = parse_control(scen)
+    t = np.linspace(0.0, slew.duration, 31)
     kp = np.array([w.kp for w in ctl.laws])
     kd = np.array([w.kd for w in ctl.laws])
     plain = Control(ctl.joints, tuple(JointLaw(w.joint, "pd", w.kp, w.kd, rotor_inertia=0.5)
@@ -290,6 +294,56 @@ def test_a_python_law_drives_the_joints(tmp_path):
     ff = Control(ctl.joints, plain.laws,
                  law=lambda t, s: kp * (s.q_ref - s.q) + kd * (s.v_ref - s.v))
     db = open_database(path.with_suffix(".db.h5"), scen)
-    a = integrate_driven(db, st, slew, plain, r.t)
-    b = integrate_driven(db, st, slew, ff, r.t)
+    a = integrate_driven(db, st, slew, plain, t)
+    b = integrate_driven(db, st, slew, ff, t)
     assert np.abs(a.q - b.q).max() < 1e-12
+
+
+def test_the_torque_plant_has_the_integrators_closed_loop_poles(tmp_path):
+    # Linearisation: at rest at elbow = 30 deg, the exported torque-input plant closed by a
+    # PD law in python-control has the poles of the torque-driven integrator's equations
+    # under the same law, linearised by finite differences of its right-hand side (the
+    # states q, q', eta, eta'). Bound 1e-5 relative: the forward differences' step (1e-7
+    # of each state's scale) bounds their error; measured ~1e-7.
+    control = pytest.importorskip("control")
+    from maneuver.driven import _evaluate, _jacobian, _sensors, _System, _torques
+    from modal_db.statespace import torque_plant_at
+
+    hold = PD.split("[[slew.joints.shoulder]]")[0] + PD[PD.index("[control.joints.shoulder]"):]
+    text = (ARM.read_text() + GRID.format(modes=2) + hold).replace(
+        "feedforward = true", "feedforward = false")
+    assert text.count("angle_deg = 0.0\n\n[joints.wrist]") + text.count(
+        "angle_deg = 0.0\n[joints.wrist]") == 1
+    text = text.replace("angle_deg = 0.0\n[joints.wrist]", "angle_deg = 30.0\n[joints.wrist]")
+    text = text.replace("angle_deg = 0.0\n\n[joints.wrist]",
+                        "angle_deg = 30.0\n\n[joints.wrist]")
+    path = tmp_path / "arm.toml"
+    path.write_text(text)
+    build_database(path, tmp_path / "arm.db.h5", workers=None, progress=False)
+    scen = load_scenario(path)
+    st = build_structure(scen)
+    slew = parse_slew(scen, st)
+    ctl = parse_control(scen)
+    db = open_database(path.with_suffix(".db.h5"), scen)
+    q0 = slew(np.array([0.0]))[0][0]
+    rotor = np.array([w.rotor_inertia for w in ctl.laws])
+    model = torque_plant_at(db, st, q0, 0.0, rotor=rotor)
+    sys = control.ss(model.A, model.B[:, :2], model.C[:4], model.D[:4, :2])
+    K = np.hstack([np.diag([w.kp for w in ctl.laws]), np.diag([w.kd for w in ctl.laws])])
+    poles = np.sort_complex(control.feedback(sys, K, sign=-1).poles())
+
+    s = _System(db, st, slew, ctl, (), 0.0, True, True, None)
+    nd, k = s.nd, s.k
+    y0 = np.concatenate([q0, np.zeros(nd + 2 * k + nd + 1)])
+
+    def rhs(t, y):
+        tau = _torques(s, t, y)[1]
+        aD, eta_dd = _evaluate(s, t, y, tau)[:2]
+        sen = _sensors(s, t, y)
+        return np.concatenate([y[nd:2 * nd], aD, y[2 * nd + k:2 * nd + 2 * k], eta_dd,
+                               sen.q_ref - sen.q, [0.0]])
+
+    n = 2 * (nd + k)
+    J = _jacobian(rhs, 0.0, y0, n, nd)[:n, :n]
+    ours = np.sort_complex(np.linalg.eigvals(J))
+    assert np.abs(ours - poles).max() / np.abs(poles).max() < 1e-5, (ours, poles)
