@@ -98,15 +98,18 @@ def axis_shares(fine: dict, per_axis: dict[int, dict], interpolation: str
     return {d: _difference(fine, u)[1] / DIVISOR[interpolation] for d, u in per_axis.items()}
 
 
-def intervals_for(db: Database, q: np.ndarray, d: int, share: float = 0.25
-                  ) -> list[Interval]:
+def intervals_for(db: Database, q: np.ndarray, d: int, share: float = 0.25,
+                  cubic: bool = False) -> list[Interval]:
     """The intervals of axis d to bisect for a slew through configurations q (n, nq): those
     the slew passes through whose coarse-level data error is at least ``share`` of the
     largest along the path. The data error of an interval is that of the coarse cell
     holding it, measured at the dropped grid value inside it: the stored frequencies and
-    load and rigid-influence maps against their interpolation on the coarsened axis,
+    load and rigid-influence maps against their interpolation on the coarsened axis
+    (``cubic``: by the cubic stencil the slew interpolates with, else multilinearly),
     relative to their size (the interpolation error the coarse level makes there, which
-    decides how much a bisection gains)."""
+    decides how much a bisection gains). On an axis of an even number of values the last
+    coarse cell is a fine one and holds no dropped value: its interval takes the error of
+    the nearest dropped value (its neighbour's), so that it can be chosen too."""
     axis = db.axes[d]
     c = db.joint_index[d]
     lo, hi = float(q[:, c].min()), float(q[:, c].max())
@@ -118,7 +121,7 @@ def intervals_for(db: Database, q: np.ndarray, d: int, share: float = 0.25
         idx = np.nonzero(np.isclose(db.q[:, c], axis[i], rtol=0, atol=1e-12))[0]
         if not len(idx):
             continue
-        est = interpolate_many(cdb, db.q[idx])
+        est = interpolate_many(cdb, db.q[idx], cubic=cubic and len(cdb.axes[d]) > 1)
         e = 0.0
         for name in ("omega", "rigid_influence", "load_maps"):
             x, y = db.data[name][idx], est[name]
@@ -130,6 +133,8 @@ def intervals_for(db: Database, q: np.ndarray, d: int, share: float = 0.25
     cell = np.zeros(len(axis) - 1)
     for i in range(len(axis) - 1):
         j = i + 1 if i % 2 == 0 else i  # the dropped value beside interval i
+        if not (j < len(axis) and j in dropped) and len(dropped):
+            j = int(dropped[np.argmin(np.abs(dropped - i))])  # a fine last cell
         cell[i] = err[j] if j < len(axis) and j in dropped else 0.0
     passed = [i for i in range(len(axis) - 1)
               if axis[i + 1] > lo + 1e-12 and axis[i] < hi - 1e-12]

@@ -684,7 +684,8 @@ def _refined(plan: _Plan, m: _Motion, log, fps, scale, live, engine_options
         shares = plan.grid_shares()
         top = max(shares.values())
         ivs = [iv for d, x in shares.items() if x >= 0.25 * top
-               for iv in ge.intervals_for(plan.db, plan.q, d)]
+               for iv in ge.intervals_for(plan.db, plan.q, d,
+                                           cubic=plan.slew.interpolation == "cubic")]
         if not ivs:
             break
         log(f"refining {plan.db.path} along the slew: grid estimate "

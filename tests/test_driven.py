@@ -121,6 +121,7 @@ def test_open_loop_work_equals_the_energy_change(tmp_path, model):
     assert np.abs(W).max() > 1.0  # the torques did work (J)
     assert np.abs(r.eta).max() > 1e-4  # and the modes took part
     balance = np.abs(r.energy - r.energy[0] - W).max() / np.abs(W).max()
+    print(f"energy balance: {balance:.2g} of the work")
     assert balance < 1e-9, balance
 
 
@@ -178,6 +179,7 @@ def test_a_stiffer_arm_converges_on_the_rigid_dynamics(tmp_path):
         ref = _pinocchio_run(st, ctl, slew, r.t)
         errors.append(np.abs(r.q - ref).max() / math.radians(15.0))
     ratio = errors[0] / errors[1]
+    print(f"rigid limit: {errors[0]:.3g} and {errors[1]:.3g} of the slew, ratio {ratio:.3g}")
     assert 8.5 < ratio < 11.5, errors
     assert errors[1] < 1e-3, errors
 
@@ -303,8 +305,9 @@ def test_the_torque_plant_has_the_integrators_closed_loop_poles(tmp_path):
     # Linearisation: at rest at elbow = 30 deg, the exported torque-input plant closed by a
     # PD law in python-control has the poles of the torque-driven integrator's equations
     # under the same law, linearised by finite differences of its right-hand side (the
-    # states q, q', eta, eta'). Bound 1e-5 relative: the forward differences' step (1e-7
-    # of each state's scale) bounds their error; measured ~1e-7.
+    # states q, q', eta, eta'). Bound 1e-8 relative: the forward differences (a step of
+    # 1e-7 of each state's scale) carry the equations' curvature about rest times the step;
+    # measured 3.8e-10.
     control = pytest.importorskip("control")
     from maneuver.driven import _evaluate, _jacobian, _sensors, _System, _torques
     from modal_db.statespace import torque_plant_at
@@ -346,4 +349,6 @@ def test_the_torque_plant_has_the_integrators_closed_loop_poles(tmp_path):
     n = 2 * (nd + k)
     J = _jacobian(rhs, 0.0, y0, n, nd)[:n, :n]
     ours = np.sort_complex(np.linalg.eigvals(J))
-    assert np.abs(ours - poles).max() / np.abs(poles).max() < 1e-5, (ours, poles)
+    err = np.abs(ours - poles).max() / np.abs(poles).max()
+    print(f"closed-loop poles: {err:.2g} of the largest")
+    assert err < 1e-8, (ours, poles)
