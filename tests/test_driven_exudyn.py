@@ -128,3 +128,61 @@ def test_open_loop_tip_deflection_against_exudyn(open_loop):
     # upper bending. Bound 2 %: the 1.27 % plus the engine's mesh, so that a regression shows.
     ours, engine = open_loop
     assert elastic_difference(ours, engine, "tip") < 2e-2
+
+
+SAMPLED = PD.replace("feedforward = true\nrotor_inertia = 0.5\n[control.joints.elbow]",
+                     "feedforward = true\nrotor_inertia = 0.5\nsample_period = 0.002\n"
+                     "limit = 400.0\n[control.joints.elbow]")
+
+
+@pytest.fixture(scope="module")
+def sampled(folder):
+    # The shoulder's law sampled at 500 Hz (a zero-order hold) and limited to 400 N m (the
+    # continuous law peaks at 526 N m); the engine at 4 and 8 steps a sample. Its torque
+    # jumps at the samples, where generalized-alpha is first order (its acceleration
+    # variable carries the step before's torque): measured 0.22 % / 0.13 % / 0.08 % of the
+    # shoulder's slew at 0.5 / 0.25 / 0.125 ms, halving as the step does. Richardson's
+    # extrapolation of the two runs, 2 q(h/2) - q(h), takes that error out.
+    ours, coarse = _runs(folder, "sampled", SAMPLED, {"step": 5e-4})
+    fine = run_slew(load_scenario(folder / "sampled.toml"), "exudyn",
+                    engine_options={"step": 2.5e-4}, **QUIET)
+    return ours, coarse, fine
+
+
+def _richardson(coarse, fine, x):
+    """2 x(h/2) - x(h) on the coarse run's samples (a subset of the fine run's), from
+    x(run) (nt, ...)."""
+    a, b = x(coarse), x(fine)
+    on = np.searchsorted(fine.t, coarse.t)
+    assert np.abs(fine.t[on] - coarse.t).max() < 1e-12
+    return 2 * b[on] - a
+
+
+def test_sampled_limited_law_matches_exudyn(sampled):
+    # Bounds the issue's: 0.1 % of each joint's slew, 1 % of the tip's peak. Measured on
+    # the extrapolated engine run: 0.067 % and 0.068 % (the continuous law's 0.056 % and
+    # 0.065 %), the tip 0.86 % (0.95 %); each run alone is 0.22 % / 0.13 % of the shoulder.
+    ours, coarse, fine = sampled
+    q = _richardson(coarse, fine, lambda r: r.q)
+    for j, slew_deg in enumerate((20.0, 30.0)):
+        err = np.abs(np.interp(coarse.t, ours.t, ours.q[:, j]) - q[:, j]).max()
+        assert err < 1e-3 * math.radians(slew_deg), (j, err)
+    u = _richardson(coarse, fine, lambda r: r.elastic["tip"])
+    mine = np.column_stack([np.interp(coarse.t, ours.t, ours.elastic["tip"][:, k])
+                            for k in range(3)])
+    assert np.abs(mine - u).max() < 1e-2 * np.linalg.norm(fine.elastic["tip"], axis=1).max()
+
+
+def test_sampled_law_is_held_and_limited_in_the_engine(sampled):
+    # Between its samples (every 2 ms, each on a step start) the engine's applied torque
+    # does not change, and it never exceeds the limit while the law asks for more.
+    _, _, fine = sampled
+    t, c = fine.t, fine.control["shoulder"]
+    app, cmd = c["applied_torque"], c["commanded_torque"]
+    assert np.abs(app).max() <= 400.0 and np.abs(cmd).max() > 450.0
+    sample = np.round(t / 0.002 + 1e-9).astype(int)
+    starts = np.isclose(t, sample * 0.002, rtol=0, atol=1e-9)
+    for k in range(sample.max()):
+        span = (t >= k * 0.002 - 1e-9) & (t < (k + 1) * 0.002 - 1e-9)
+        assert np.ptp(app[span]) == 0.0, k
+    assert starts.sum() == sample.max() + 1
