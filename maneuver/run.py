@@ -762,14 +762,14 @@ def _with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: _Plan):
     return replace(run, monitor=mon, warnings=estimate_warnings(mon, p.t, p.slew.tolerance))
 
 
-def _exudyn(p: _Plan, fps, scale, control=None) -> _Motion:
+def _exudyn(p: _Plan, fps, scale, control=None, log=None) -> _Motion:
     """The independent engine, Exudyn; ``control``: torque-driven joints, whose law runs
     on the engine's own states (:mod:`maneuver.exudyn_drive`)."""
     from .exudyn_engine import engine_motion, simulate
 
     free = p.scen.base == "free"
     if control is not None:
-        _engine_sampling(p, control, fps)
+        _engine_sampling(p, control, fps, log)
     run = simulate(p.st, p.slew, p.scen.q0, p.loads, p.engine, p.slew.duration,
                    node_steps=None if free else p.keep, source=p.scen.path, control=control)
     if len(run.t) != len(p.t) or np.abs(run.t - p.t).max() > 1e-9 * p.slew.duration:
@@ -791,7 +791,7 @@ def _exudyn(p: _Plan, fps, scale, control=None) -> _Motion:
                    reactions=_engine_reactions(p, run.reaction))
 
 
-def _engine_sampling(p: _Plan, control, fps) -> None:
+def _engine_sampling(p: _Plan, control, fps, log=None) -> None:
     """The engine's step shortened to divide the shortest sample period
     (:func:`maneuver.exudyn_drive.engine_step`), and the plan's grid with it."""
     from .exudyn_drive import engine_step
@@ -803,6 +803,9 @@ def _engine_sampling(p: _Plan, control, fps) -> None:
     p.engine = replace(p.engine, step=step)
     p.attrs["engine_settings"] = p.engine.describe(p.st)
     n = max(1, math.ceil(p.slew.duration / step - 1e-9))
+    if log is not None:
+        log(f"exudyn: step {1e3 * step:.4g} ms, {n} steps (it divides the sample period "
+            f"{1e3 * control.sample_period:.4g} ms)")
     p.resample(np.linspace(0.0, p.slew.duration, n + 1))
     p.keep = decimate(p.t, fps) if fps else np.zeros(0, dtype=int)
 
