@@ -42,8 +42,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
 from modal_db.bodies import rigid_inertia
+from modal_db.database import gram_correction, locate_many, stencil_many
 from modal_db.frames import BASE
 
 from .rigid import body_motions
@@ -142,6 +144,95 @@ def elastic_wrenches(structure, frames: Frames, u_dd: np.ndarray) -> np.ndarray:
     return W
 
 
+@dataclass(frozen=True)
+class ElasticMaps:
+    """The elastic wrenches' maps of every database point, read on a run's instants.
+
+    ``maps`` (P, B, B, 3, 3, 6, k): body b's wrench in its own axes per unit modal
+    acceleration and unit entry R_c[j, i] of body c's rotation, point p's node shapes
+    (:func:`elastic_maps`); ``corners``, ``weights`` (nt, C): each instant's grid points and
+    interpolation weights; ``eta_dd`` (nt, k) the modal accelerations (1/s^2), the mass-
+    orthonormal correction already applied."""
+
+    maps: np.ndarray
+    corners: np.ndarray
+    weights: np.ndarray
+    eta_dd: np.ndarray
+
+
+def elastic_maps(structure, shapes: np.ndarray) -> np.ndarray:
+    """:attr:`ElasticMaps.maps` from the database's node shapes (P, N, 6, k) (base frame).
+
+    :func:`elastic_wrenches` is linear in u'' and in each body's rotation entries: with
+    ub = R_c^T u on body c's nodes, ub_i = sum_j R_c[j, i] u_j, so body b's wrench in its
+    axes is sum_{c, j, i} R_c[j, i] A_b M_body U^{c j i} eta'' with U^{c j i} the shapes'
+    component j put in slot i on body c's nodes and A_b the sums of forces and moments
+    about b's origin. The interpolation over q is linear in the shapes too, so the maps
+    are taken once per database point (9 B^2 k columns of M_body products) and a run
+    blends 6 x k blocks instead of every node's acceleration at every instant."""
+    names = structure.scenario.body_names
+    P, N, _, k = shapes.shape
+    B = len(names)
+    M = structure.model.M_body.tocsc()
+    sl = [_nodes(structure, b) for b in names]
+    x = [structure.meshes[b].nodes for b in names]  # body frame
+    out = np.zeros((P, B, B, 3, 3, 6, k))
+    for c in range(B):
+        nodes = np.arange(sl[c].start, sl[c].stop)
+        # (node, s, j, P, k) -> (2 N_c, 3 P k): all three source components j at once
+        u = shapes[:, sl[c]].reshape(P, -1, 2, 3, k).transpose(1, 2, 3, 0, 4).reshape(
+            2 * len(nodes), -1)
+        for i in range(3):
+            # M_body's columns of slot i of body c's nodes, translation and rotation
+            Mi = M[:, (6 * nodes[:, None] + 3 * np.arange(2)[None] + i).ravel()].tocsr()
+            for b in range(B):
+                Mbi = Mi[6 * sl[b].start:6 * sl[b].stop]
+                if not Mbi.nnz:  # no mass couples the two bodies: their block is zero
+                    continue
+                fb = (Mbi @ u).reshape(-1, 2, 3, 3, P, k)
+                out[:, b, c, :, i, :3] = fb[:, 0].sum(axis=0).transpose(2, 1, 0, 3)
+                Cb = np.cross(x[b][:, :, None, None, None], fb[:, 0], axis=1) + fb[:, 1]
+                out[:, b, c, :, i, 3:] = Cb.sum(axis=0).transpose(2, 1, 0, 3)
+    return out
+
+
+def elastic_on_run(structure, db, shapes: np.ndarray, q: np.ndarray, eta_dd: np.ndarray,
+                   orthonormal: bool = False, cubic: bool = False) -> ElasticMaps:
+    """:class:`ElasticMaps` of a run: the points' maps and each instant's grid points and
+    weights at q (nt, nq) rad, blended as :func:`modal_db.database.node_displacements`
+    blends the node shapes (P, N, 6, k) (``orthonormal``: eta'' becomes S eta''; ``cubic``:
+    the Hermite stencil); eta_dd (nt, k) 1/s^2."""
+    q = np.atleast_2d(np.asarray(q, float))
+    eta_dd = np.atleast_2d(np.asarray(eta_dd, float))
+    if cubic:
+        corners, w = stencil_many(db, q)
+    else:
+        _, _, corners, w = locate_many(db, q)
+        if orthonormal:
+            eta_dd = np.einsum("tkl,tl->tk", gram_correction(db, corners, w), eta_dd)
+    return ElasticMaps(elastic_maps(structure, shapes), corners, w, eta_dd)
+
+
+def elastic_wrenches_modal(frames: Frames, em: ElasticMaps) -> np.ndarray:
+    """:func:`elastic_wrenches` from the modal accelerations and the points' maps (nt, B, 6),
+    base-frame axes: the instants' weighted eta'' on their corners' maps (one sparse
+    product for all), then each instant's rotations and the turn back to base axes."""
+    P, B, _, _, _, _, k = em.maps.shape
+    nt, C = em.weights.shape
+    # X = sum_c w_c (eta'' on corner c's maps): a sparse (nt, P k) of the weighted eta''
+    # times the stacked maps (P k, 9 B^2 6), one product for all instants and corners
+    rows = np.repeat(np.arange(nt), C * k)
+    cols = (em.corners[:, :, None] * k + np.arange(k)).ravel()
+    vals = (em.weights[:, :, None] * em.eta_dd[:, None, :]).ravel()
+    Y = sparse.csr_matrix((vals, (rows, cols)), shape=(nt, P * k))
+    X = Y @ em.maps.reshape(P, -1, k).transpose(0, 2, 1).reshape(P * k, -1)
+    # sum over (c, j, i) of R_c[j, i] X[b, c, j, i, :], one small product per instant
+    Wb = (frames.rotation.reshape(nt, 1, 1, B * 9) @ X.reshape(nt, B, B * 9, 6))[:, :, 0]
+    R = frames.rotation
+    return np.concatenate([np.einsum("tbij,tbj->tbi", R, Wb[..., :3]),
+                           np.einsum("tbij,tbj->tbi", R, Wb[..., 3:])], axis=2)
+
+
 def load_wrenches(structure, frames: Frames, t: np.ndarray, loads) -> np.ndarray:
     """Each body's wrench of the loads acting on it about its own origin (nt, B, 6), base-
     frame axes; ``loads``: the run's (load spec, profile) pairs (:mod:`modal_db.loads`: a
@@ -198,8 +289,8 @@ def axis_moment(scen, joint: str) -> np.ndarray | None:
 
 def joint_reactions(structure, t: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray,
                     loads=(), u_dd: np.ndarray | None = None,
-                    tau_el: np.ndarray | None = None, base: tuple | None = None
-                    ) -> JointReactions:
+                    tau_el: np.ndarray | None = None, base: tuple | None = None,
+                    elastic: ElasticMaps | None = None) -> JointReactions:
     """Every joint's reaction along a run (module docstring).
 
     Parameters
@@ -209,20 +300,26 @@ def joint_reactions(structure, t: np.ndarray, q: np.ndarray, v: np.ndarray, a: n
     u_dd : (nt, N, 6) the nodes' elastic accelerations (base frame), or None
     tau_el : (nt, nq) the torques' elastic part (N m), used about the axis without u_dd
     base : a free base's motion (q, v, a) as in :func:`rigid_wrenches`, or None
+    elastic : the elastic part from the modal accelerations and the points' maps, the same
+        as u_dd = T Phi eta'' to round-off without every node's acceleration (in place of
+        u_dd), or None
     """
     W, frames = rigid_wrenches(structure, q, v, a, base)
     if loads:
         W = W - load_wrenches(structure, frames, t, loads)
     if u_dd is not None:
         W = W + elastic_wrenches(structure, frames, u_dd)
+    elif elastic is not None:
+        W = W + elastic_wrenches_modal(frames, elastic)
+    complete = u_dd is not None or elastic is not None
     out = joint_wrenches(structure, frames, W)
-    if u_dd is None and tau_el is not None:
+    if not complete and tau_el is not None:
         movable = [j.name for j in structure.scenario.movable]
         for joint, w in out.items():
             s = axis_moment(structure.scenario, joint)
             if s is not None:
                 w[:, 3:] += tau_el[:, movable.index(joint), None] * s
-    return JointReactions(out, "complete" if u_dd is not None else "axis")
+    return JointReactions(out, "complete" if complete else "axis")
 
 
 def peaks(t: np.ndarray, wrench: np.ndarray) -> tuple[float, float, float, float]:

@@ -46,7 +46,7 @@ from modal_db.scenario import Scenario
 from modal_db.structure import build_structure
 
 from .control import parse_control
-from .joint_reactions import JointReactions, joint_reactions
+from .joint_reactions import JointReactions, elastic_on_run, joint_reactions
 from .profiles import parse_profile
 from .results import SlewResults
 from .rigid import rigid_torques_many
@@ -927,21 +927,21 @@ def _reactions(p: _Plan, m: _Motion, tau_el: np.ndarray):
     """Every joint's six-component reaction (:mod:`maneuver.joint_reactions`): the elastic
     part from the run's modal accelerations on the database's node shapes where it keeps
     them, else about the joint axes alone (the torques' elastic part)."""
-    from modal_db.database import node_displacements, node_shapes
+    from modal_db.database import node_shapes
 
-    u_dd = None
+    elastic = None
     if m.eta_dd is not None and m.eta_dd.shape[1]:
         try:
             shapes = node_shapes(p.db)
         except DatabaseError:
             shapes = None
-        if shapes is not None:
-            u_dd = node_displacements(p.db, shapes, p.q, m.eta_dd,
-                                      p.slew.basis == "orthonormal",
-                                      p.slew.interpolation == "cubic")
+        if shapes is not None:  # the nodes' u'' = T Phi eta'' never formed: each point's maps
+            elastic = elastic_on_run(p.st, p.db, shapes, p.q, m.eta_dd,
+                                     p.slew.basis == "orthonormal",
+                                     p.slew.interpolation == "cubic")
     bm = p.bm
-    return joint_reactions(p.st, p.t, p.q, p.v, p.a, p.loads, u_dd, tau_el,
-                           None if bm is None else (bm.q, bm.v, bm.a))
+    return joint_reactions(p.st, p.t, p.q, p.v, p.a, p.loads, None, tau_el,
+                           None if bm is None else (bm.q, bm.v, bm.a), elastic)
 
 
 def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):
