@@ -232,6 +232,36 @@ class JointDrive:
         return sid, -sign, 0
 
 
+def prepare(structure, slew, control: Control, q0: np.ndarray, drives: dict, source
+            ) -> Drive:
+    """The laws' workspace for one solve, after :func:`check_drivable`; ``drives`` (joint ->
+    the scripted drive, :func:`maneuver.exudyn_model.build_planar`) takes each driven
+    joint's :class:`JointDrive` instead."""
+    check_drivable(structure, control, source)
+    drive = Drive(structure, slew, control, q0)
+    drives.update({j: drive.joint_drive(i) for i, j in enumerate(control.joints)})
+    return drive
+
+
+def hook(drive: Drive, mbs, ei, exu) -> None:
+    """After the model is built, before ``Assemble``: the driven joints' sensors
+    (:func:`sensors`, kept as ``drive.sensor_ids``) and the pre-step function."""
+    drive.sensor_ids = sensors(drive, mbs, ei, exu)
+    mbs.SetPreStepUserFunction(pre_step(drive, exu))
+
+
+def finish(drive: Drive, mbs, t: np.ndarray, torque: np.ndarray, movable: list
+           ) -> EngineControl:
+    """After the solve: the driven joints' record (:func:`record`) on the steps t, and
+    ``torque`` (nt, nq) N m (columns in ``movable`` order) made the torque into the links,
+    what the other methods report from the links' inertia: the motor's applied torque less
+    the J_r q'' that turns its rotor."""
+    out = record(drive, mbs, drive.sensor_ids, t)
+    for i, j in enumerate(drive.control.joints):
+        torque[:, movable.index(j)] -= drive.rotor[i] * out.a[:, i]
+    return out
+
+
 def pre_step(drive: Drive, exu):
     """Exudyn's preStepUserFunction: the laws' step start (:meth:`Drive.start_step`), at
     the step's start time and state (Exudyn calls it with the step's end time t)."""

@@ -244,6 +244,7 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
 
     from modal_db.kinematics import place
 
+    from . import exudyn_drive as xd
     from .exudyn_model import build_planar, build_spatial, rotz
 
     scen = structure.scenario
@@ -256,39 +257,17 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     n_steps = max(1, math.ceil(duration / settings.step - 1e-9))
     drives = {j.name: _script_offset(slew.scripts[k], float(q0[k]), duration / n_steps, n_steps)
               for k, j in enumerate(scen.movable)}
-    drive = None
-    if control is not None:
-        from . import exudyn_drive as xd
-        xd.check_drivable(structure, control, source)
-        drive = xd.Drive(structure, slew, control, q0)
-        drives.update({j: drive.joint_drive(i) for i, j in enumerate(control.joints)})
+    drive = None if control is None else xd.prepare(structure, slew, control, q0, drives,
+                                                    source)
     build = build_planar if scen.planar else build_spatial
     model = build(mbs, exu, ei, structure, pl, settings.split, drives)
     for spec, prof in loads:
         _add_load(mbs, ei, structure, spec, prof, model, pl, slew)
 
-    out = exu.OutputVariableType
-    point_nodes = {}
-    for p in scen.points:
-        g, off_body = structure.node_index(p.body, np.array(p.at))
-        point_nodes[p.name] = (g, pl.rotation[p.body] @ off_body)
-    wanted = {g for g, _ in point_nodes.values()}
     all_nodes = node_steps is None or len(node_steps) > 0
-    if all_nodes:
-        wanted = set(range(structure.n_nodes))
-
-    def sensor(g, kind):
-        return mbs.AddSensor(ei.SensorNode(nodeNumber=int(model.node[g]), storeInternal=True,
-                                           outputVariableType=kind))
-    if model.spatial:
-        sensors = {g: (sensor(g, out.Position), sensor(g, out.RotationMatrix))
-                   for g in sorted(wanted)}
-    else:
-        sensors = {g: sensor(g, out.Coordinates) for g in sorted(wanted)}
-
+    point_nodes, sensors = _node_sensors(mbs, exu, ei, structure, model, pl, all_nodes)
     if drive is not None:
-        drive_sensors = xd.sensors(drive, mbs, ei, exu)
-        mbs.SetPreStepUserFunction(xd.pre_step(drive, exu))
+        xd.hook(drive, mbs, ei, exu)
     mbs.Assemble()
     _solve(mbs, exu, settings, duration, n_steps, newton_abs_tol(structure, model,
                                                                  settings.split), source)
@@ -314,14 +293,8 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
         if ts is not None:
             sid, factor, comp = ts
             torque[:, k] = factor * mbs.GetSensorStoredData(sid)[:, 1 + comp]
-    driven = None
-    if drive is not None:
-        driven = xd.record(drive, mbs, drive_sensors, t)
-        names = [m.name for m in scen.movable]
-        for i, j in enumerate(control.joints):
-            # The torque into the links (what the other methods report, from the links'
-            # inertia): the motor's applied torque less J_r q'' that turns its rotor.
-            torque[:, names.index(j)] -= control.laws[i].rotor_inertia * driven.a[:, i]
+    driven = None if drive is None else xd.finish(drive, mbs, t, torque,
+                                                  [m.name for m in scen.movable])
     steps = np.arange(len(t)) if node_steps is None else np.asarray(node_steps, dtype=int)
     n = structure.n_nodes
     node_position = np.zeros((len(steps), n, 3))
@@ -334,6 +307,27 @@ def simulate(structure: Structure, slew, q0: np.ndarray, loads: list, settings: 
     return EngineRun(t, point_position, torque, steps, node_position, node_rotation,
                      model.rot0.copy(), settings, wall, _reactions(mbs, model, len(t)),
                      driven)
+
+
+def _node_sensors(mbs, exu, ei, structure: Structure, model, pl, all_nodes: bool):
+    """Sensors of our nodes (every node with ``all_nodes``, else the points' nodes): returns
+    point -> (node of ours, its offset from the node, world) and node -> sensor(s)."""
+    out = exu.OutputVariableType
+    point_nodes = {}
+    for p in structure.scenario.points:
+        g, off_body = structure.node_index(p.body, np.array(p.at))
+        point_nodes[p.name] = (g, pl.rotation[p.body] @ off_body)
+    wanted = {g for g, _ in point_nodes.values()}
+    if all_nodes:
+        wanted = set(range(structure.n_nodes))
+
+    def sensor(g, kind):
+        return mbs.AddSensor(ei.SensorNode(nodeNumber=int(model.node[g]), storeInternal=True,
+                                           outputVariableType=kind))
+    if model.spatial:
+        return point_nodes, {g: (sensor(g, out.Position), sensor(g, out.RotationMatrix))
+                             for g in sorted(wanted)}
+    return point_nodes, {g: sensor(g, out.Coordinates) for g in sorted(wanted)}
 
 
 def _reactions(mbs, model, nt: int) -> dict:
