@@ -101,7 +101,8 @@ def rigid_wrenches(structure, q: np.ndarray, v: np.ndarray, a: np.ndarray,
     q, v, a : (nt, nq) rad, rad/s, rad/s^2; ``base``: a free base's (q (nt, 7), v (nt, 6),
     a (nt, 6)) (:class:`maneuver.base.BaseMotion`) or None."""
     names = structure.scenario.body_names
-    inert = [rigid_inertia(structure.meshes[b]) for b in names]
+    kept = structure.tree.inertias or {}
+    inert = [kept[b] if b in kept else rigid_inertia(structure.meshes[b]) for b in names]
     m = np.array([x[0] for x in inert])
     c = np.array([x[1] for x in inert]).reshape(-1, 3)
     Ic = np.array([x[2] for x in inert]).reshape(-1, 3, 3)

@@ -41,6 +41,104 @@ def _pin_q(tree, q: np.ndarray, base_q: np.ndarray | None) -> np.ndarray:
     return qp
 
 
+def _pin_many(tree, q: np.ndarray, v: np.ndarray, a: np.ndarray, base: tuple | None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pinocchio's q, v, a (nt, nq_pin), (nt, nv) of a slew at once, as :func:`_pin_q` and
+    :func:`_pin_rates` give them one instant at a time (the loops then call Pinocchio
+    alone)."""
+    nt = len(q)
+    qp = np.tile(pin.neutral(tree.model), (nt, 1))
+    qp[:, tree.q_index] = q
+    vp = np.zeros((nt, tree.model.nv))
+    ap = np.zeros((nt, tree.model.nv))
+    vp[:, tree.v_index] = v
+    ap[:, tree.v_index] = a
+    if base is not None:
+        qp[:, :7] = base[0]
+        vp[:, :6] = base[1]
+        ap[:, :6] = base[2]
+    return qp, vp, ap
+
+
+_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
+         "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+def _joint_motions(model, qp: np.ndarray, vp: np.ndarray, ap: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Pinocchio's forward kinematics (``oMi``, local ``v`` and ``a`` of every joint) for all
+    instants at once, in numpy: (nt, J, 3, 3) rotations and (5, nt, J, 3) origin, v_O, omega,
+    a_s, alpha, or None for a joint other than revolute or a free flyer. Per joint, parent
+    first (Featherstone, Rigid Body Dynamics Algorithms, Sec. 4.1.1 and 5.3, in Pinocchio's
+    conventions): ^oM_i = ^oM_l ^lM_i, ^lM_i = placement M_J(q);
+    v_i = ^lM_i^-1 v_l + S qd, a_i = ^lM_i^-1 a_l + S qdd + v_i x S qd (revolute: S = [0; s],
+    c = 0; free flyer: S = 1). Reading them from Pinocchio one instant at a time costs
+    ~20 us a joint, 40x its forward kinematics."""
+    nt, J = len(qp), model.njoints
+    R = np.zeros((nt, J, 3, 3))
+    R[:, 0] = np.eye(3)
+    x = np.zeros((5, nt, J, 3))
+    for i in range(1, J):
+        jm = model.joints[i]
+        name = jm.shortname()
+        iq, iv = jm.idx_q, jm.idx_v
+        if name == "JointModelFreeFlyer":
+            pj = qp[:, iq:iq + 3]
+            qx, qy, qz, qw = qp[:, iq + 3:iq + 7].T
+            Rj = np.stack([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw),
+                           2 * (qx * qz + qy * qw), 2 * (qx * qy + qz * qw),
+                           1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
+                           2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw),
+                           1 - 2 * (qx * qx + qy * qy)], axis=1).reshape(nt, 3, 3)
+            vJ, aJ = vp[:, iv:iv + 6], ap[:, iv:iv + 6]
+        elif name in _AXES or name == "JointModelRevoluteUnaligned":
+            ax = np.array(_AXES[name] if name in _AXES else jm.extract().axis, float)
+            th = qp[:, iq]
+            K = np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]])
+            Rj = (np.eye(3) + np.sin(th)[:, None, None] * K
+                  + (1 - np.cos(th))[:, None, None] * (K @ K))
+            pj = np.zeros((nt, 3))
+            vJ = np.concatenate([np.zeros((nt, 3)), vp[:, iv, None] * ax], axis=1)
+            aJ = np.concatenate([np.zeros((nt, 3)), ap[:, iv, None] * ax], axis=1)
+        else:
+            return None
+        pl = model.jointPlacements[i]
+        Rl = pl.rotation @ Rj  # ^lM_i
+        tl = pl.translation + pj @ pl.rotation.T
+        lam = model.parents[i]
+        R[:, i] = R[:, lam] @ Rl
+        x[0, :, i] = x[0, :, lam] + np.einsum("tij,tj->ti", R[:, lam], tl)
+        lv, wv = _act_inv(Rl, tl, x[1, :, lam], x[2, :, lam])
+        x[1, :, i], x[2, :, i] = lv + vJ[:, :3], wv + vJ[:, 3:]
+        la, wa = _act_inv(Rl, tl, x[3, :, lam], x[4, :, lam])
+        v_i, w_i = x[1, :, i], x[2, :, i]
+        x[3, :, i] = la + aJ[:, :3] + np.cross(w_i, vJ[:, :3]) + np.cross(v_i, vJ[:, 3:])
+        x[4, :, i] = wa + aJ[:, 3:] + np.cross(w_i, vJ[:, 3:])
+    return R, x
+
+
+def _act_inv(R: np.ndarray, p: np.ndarray, lin: np.ndarray, ang: np.ndarray):
+    """M^-1 applied to motions (nt, 3) and (nt, 3), M = (R (nt, 3, 3), p (nt, 3)): R^T
+    (v - p x w), R^T w (Featherstone, Sec. 2.8)."""
+    return (np.einsum("tji,tj->ti", R, lin - np.cross(p, ang)),
+            np.einsum("tji,tj->ti", R, ang))
+
+
+def _read_joints(model, data, qp, vp, ap, jids):
+    """As :func:`_joint_motions`, Pinocchio's forward kinematics one instant at a time, for
+    the joints ``jids`` (any joint type)."""
+    nt, J = len(qp), len(jids)
+    Rj = np.zeros((nt, J, 3, 3))
+    x = np.zeros((5, nt, J, 3))
+    for i in range(nt):
+        pin.forwardKinematics(model, data, qp[i], vp[i], ap[i])
+        for k, jid in enumerate(jids):
+            oMi, vi, ai = data.oMi[jid], data.v[jid], data.a[jid]
+            Rj[i, k] = oMi.rotation
+            x[:, i, k] = oMi.translation, vi.linear, vi.angular, ai.linear, ai.angular
+    return Rj, x
+
+
 @dataclass(frozen=True)
 class RigidMotion:
     """Rigid-motion field of one instant on the reduced DOFs, base frame.
@@ -102,18 +200,13 @@ def body_motions(structure: Structure, q: np.ndarray, v: np.ndarray, a: np.ndarr
     fids = [tree.base_frame, *tree.body_frame.values()]
     parent = [int(model.frames[f].parentJoint) for f in fids]
     jids = sorted(set(parent))
-    nt, J = len(q), len(jids)
-    Rj = np.zeros((nt, J, 3, 3))
-    x = np.zeros((5, nt, J, 3))  # origin, v_O, omega, a_s, alpha; joint axes but the first
-    for i in range(nt):
-        bq, bv, ba = (None, None, None) if base is None else (base[0][i], base[1][i],
-                                                              base[2][i])
-        pin.forwardKinematics(model, data, _pin_q(tree, q[i], bq), _pin_rates(tree, v[i], bv),
-                              _pin_rates(tree, a[i], ba))
-        for k, jid in enumerate(jids):
-            oMi, vi, ai = data.oMi[jid], data.v[jid], data.a[jid]
-            Rj[i, k] = oMi.rotation
-            x[:, i, k] = oMi.translation, vi.linear, vi.angular, ai.linear, ai.angular
+    qp, vp, ap = _pin_many(tree, q, v, a, base)
+    # origin, v_O, omega, a_s, alpha; joint axes but the first
+    fk = _joint_motions(model, qp, vp, ap)
+    if fk is not None:
+        Rj, x = fk[0][:, jids], fk[1][:, :, jids]
+    else:
+        Rj, x = _read_joints(model, data, qp, vp, ap, jids)
     k = [jids.index(j) for j in parent]
     Rf = np.array([model.frames[f].placement.rotation for f in fids])
     pf = np.array([model.frames[f].placement.translation for f in fids])
@@ -186,12 +279,9 @@ def rigid_torques_many(structure: Structure, q: np.ndarray, v: np.ndarray, a: np
     tree = structure.tree
     data = tree.model.createData()
     out = np.zeros((q.shape[0], len(tree.v_index)))
+    qp, vp, ap = _pin_many(tree, q, v, a, base)
     for i in range(q.shape[0]):
-        bq, bv, ba = (None, None, None) if base is None else (base[0][i], base[1][i],
-                                                              base[2][i])
-        tau = pin.rnea(tree.model, data, _pin_q(tree, q[i], bq), _pin_rates(tree, v[i], bv),
-                       _pin_rates(tree, a[i], ba))
-        out[i] = tau[tree.v_index]
+        out[i] = pin.rnea(tree.model, data, qp[i], vp[i], ap[i])[tree.v_index]
     return out
 
 

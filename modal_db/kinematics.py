@@ -54,6 +54,9 @@ class Tree:
         universe) for a clamped base.
     node_positions : mapping body -> (n, 3) m
         The FE nodes in the body frame (what the node frames were placed at).
+    inertias : mapping body -> (mass kg, centre of mass (3,) m, inertia about it (3, 3))
+        What the bodies' Pinocchio inertias were made of (body frame), kept so that the
+        joint reactions need not project each body's FE mass again.
     """
 
     model: pin.Model
@@ -65,6 +68,7 @@ class Tree:
     free: bool
     base_frame: int = 0
     node_positions: Mapping[str, np.ndarray] | None = None
+    inertias: Mapping[str, tuple] | None = None
 
 
 def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
@@ -146,7 +150,8 @@ def build_tree(scen: Scenario, node_positions: Mapping[str, np.ndarray],
     return Tree(model, {b: where[b][2] for b in scen.body_names}, node_frames, point_frames,
                 np.array([q_index[n] for n in names], dtype=int),
                 np.array([v_index[n] for n in names], dtype=int), free, base_frame,
-                {b: np.asarray(x, float) for b, x in node_positions.items()})
+                {b: np.asarray(x, float) for b, x in node_positions.items()},
+                dict(inertias))
 
 
 def pin_configuration(tree: Tree, q: np.ndarray) -> np.ndarray:
