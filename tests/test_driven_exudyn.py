@@ -186,3 +186,39 @@ def test_sampled_law_is_held_and_limited_in_the_engine(sampled):
         span = (t >= k * 0.002 - 1e-9) & (t < (k + 1) * 0.002 - 1e-9)
         assert np.ptp(app[span]) == 0.0, k
     assert starts.sum() == sample.max() + 1
+
+
+def test_pd_joint_torques_match_exudyn(pd):
+    # The joint torque reported is the one into the links: the engine's applied torque less
+    # the rotor's J_r q'' (rotor_inertia = 0.5 kg m^2 here),
+    # against ours from the links' inverse dynamics. Bound 2 % of the peak: measured 0.78 %
+    # (shoulder) and 1.5 % (elbow); with the rotor's share left in, 6.3 % and 14 %.
+    ours, engine = pd
+    for j in range(2):
+        y = ours.torque[:, j]
+        x = np.interp(ours.t, engine.t, engine.torque[:, j])
+        assert np.abs(x - y).max() < 2e-2 * np.abs(y).max(), j
+
+
+REFUSED = [
+    ("planar = true", "planar = false", "control"),  # the 3D model follows scripts only
+    ('[joints.elbow]\ntype = "revolute"', '[joints.elbow]\ntype = "revolute"\nstiffness = 1e4',
+     "control.joints.elbow"),
+]
+
+
+@pytest.mark.parametrize("old,new,field", REFUSED, ids=[r[2] + ":" + r[1][:14] for r in REFUSED])
+def test_what_the_engine_does_not_drive_is_one_line(tmp_path, capsys, old, new, field):
+    # One line naming the file and the field, exit 2, nothing written.
+    from maneuver.cli import main as maneuver
+
+    text = ARM.read_text() + GRID.format(modes=2) + PD
+    assert old in text, old
+    path = tmp_path / "s.toml"
+    path.write_text(text.replace(old, new, 1))
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert maneuver(["run", str(path), "-o", str(tmp_path / "r.h5"), "--method",
+                     "exudyn"]) == 2
+    lines = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
+    assert len(lines) == 1 and path.name in lines[0] and f"{field}:" in lines[0], lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
