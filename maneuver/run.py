@@ -440,7 +440,7 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
         if recovery is not None:
             m = _with_sections(plan, m, stress_spec, recovery)
     elif method == "exudyn":
-        m = _exudyn(plan, fps, scale, control)
+        m = _exudyn(plan, fps, scale, control, log)
     else:
         m = _full_order(plan, fps, scale, live, stress_spec)
     return _results(plan, m)
@@ -563,6 +563,10 @@ def _reference_grid(scen: Scenario, st, method: str, slew: Slew, loads, load_bre
         from .exudyn_engine import check_representable, exudyn_version
         attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
         check_representable(st, scen.path, loads)
+        control = parse_control(scen)
+        if control is not None:  # what the engine cannot drive, before any progress
+            from .exudyn_drive import check_drivable
+            check_drivable(st, control, scen.path)
     if method == "floating-frame":
         from modal_db.specs import MatricesSpec
         for b in scen.bodies:
