@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from modal_db.assembly import Assembly
+from modal_db.kinematics import joint_motions as _joint_motions
 from modal_db.kinematics import pin_configuration
 from modal_db.structure import Structure
 
@@ -58,70 +59,6 @@ def _pin_many(tree, q: np.ndarray, v: np.ndarray, a: np.ndarray, base: tuple | N
         vp[:, :6] = base[1]
         ap[:, :6] = base[2]
     return qp, vp, ap
-
-
-_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
-         "JointModelRZ": (0.0, 0.0, 1.0)}
-
-
-def _joint_motions(model, qp: np.ndarray, vp: np.ndarray, ap: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Pinocchio's forward kinematics (``oMi``, local ``v`` and ``a`` of every joint) for all
-    instants at once, in numpy: (nt, J, 3, 3) rotations and (5, nt, J, 3) origin, v_O, omega,
-    a_s, alpha, or None for a joint other than revolute or a free flyer. Per joint, parent
-    first (Featherstone, Rigid Body Dynamics Algorithms, Sec. 4.1.1 and 5.3, in Pinocchio's
-    conventions): ^oM_i = ^oM_l ^lM_i, ^lM_i = placement M_J(q);
-    v_i = ^lM_i^-1 v_l + S qd, a_i = ^lM_i^-1 a_l + S qdd + v_i x S qd (revolute: S = [0; s],
-    c = 0; free flyer: S = 1). Reading them from Pinocchio one instant at a time costs
-    ~20 us a joint, 40x its forward kinematics."""
-    nt, J = len(qp), model.njoints
-    R = np.zeros((nt, J, 3, 3))
-    R[:, 0] = np.eye(3)
-    x = np.zeros((5, nt, J, 3))
-    for i in range(1, J):
-        jm = model.joints[i]
-        name = jm.shortname()
-        iq, iv = jm.idx_q, jm.idx_v
-        if name == "JointModelFreeFlyer":
-            pj = qp[:, iq:iq + 3]
-            qx, qy, qz, qw = qp[:, iq + 3:iq + 7].T
-            Rj = np.stack([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw),
-                           2 * (qx * qz + qy * qw), 2 * (qx * qy + qz * qw),
-                           1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
-                           2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw),
-                           1 - 2 * (qx * qx + qy * qy)], axis=1).reshape(nt, 3, 3)
-            vJ, aJ = vp[:, iv:iv + 6], ap[:, iv:iv + 6]
-        elif name in _AXES or name == "JointModelRevoluteUnaligned":
-            ax = np.array(_AXES[name] if name in _AXES else jm.extract().axis, float)
-            th = qp[:, iq]
-            K = np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]])
-            Rj = (np.eye(3) + np.sin(th)[:, None, None] * K
-                  + (1 - np.cos(th))[:, None, None] * (K @ K))
-            pj = np.zeros((nt, 3))
-            vJ = np.concatenate([np.zeros((nt, 3)), vp[:, iv, None] * ax], axis=1)
-            aJ = np.concatenate([np.zeros((nt, 3)), ap[:, iv, None] * ax], axis=1)
-        else:
-            return None
-        pl = model.jointPlacements[i]
-        Rl = pl.rotation @ Rj  # ^lM_i
-        tl = pl.translation + pj @ pl.rotation.T
-        lam = model.parents[i]
-        R[:, i] = R[:, lam] @ Rl
-        x[0, :, i] = x[0, :, lam] + np.einsum("tij,tj->ti", R[:, lam], tl)
-        lv, wv = _act_inv(Rl, tl, x[1, :, lam], x[2, :, lam])
-        x[1, :, i], x[2, :, i] = lv + vJ[:, :3], wv + vJ[:, 3:]
-        la, wa = _act_inv(Rl, tl, x[3, :, lam], x[4, :, lam])
-        v_i, w_i = x[1, :, i], x[2, :, i]
-        x[3, :, i] = la + aJ[:, :3] + np.cross(w_i, vJ[:, :3]) + np.cross(v_i, vJ[:, 3:])
-        x[4, :, i] = wa + aJ[:, 3:] + np.cross(w_i, vJ[:, 3:])
-    return R, x
-
-
-def _act_inv(R: np.ndarray, p: np.ndarray, lin: np.ndarray, ang: np.ndarray):
-    """M^-1 applied to motions (nt, 3) and (nt, 3), M = (R (nt, 3, 3), p (nt, 3)): R^T
-    (v - p x w), R^T w (Featherstone, Sec. 2.8)."""
-    return (np.einsum("tji,tj->ti", R, lin - np.cross(p, ang)),
-            np.einsum("tji,tj->ti", R, ang))
 
 
 def _read_joints(model, data, qp, vp, ap, jids):

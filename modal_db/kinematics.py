@@ -199,6 +199,70 @@ def frame_position(tree: Tree, q: np.ndarray, frame: int) -> np.ndarray:
     return frame_positions(tree, np.asarray(q, float).reshape(1, -1), [frame])[0, 0]
 
 
+_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0),
+         "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+def joint_motions(model, qp: np.ndarray, vp: np.ndarray, ap: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Pinocchio's forward kinematics (``oMi``, local ``v`` and ``a`` of every joint) for all
+    instants at once, in numpy: (nt, J, 3, 3) rotations and (5, nt, J, 3) origin, v_O, omega,
+    a_s, alpha, or None for a joint other than revolute or a free flyer. Per joint, parent
+    first (Featherstone, Rigid Body Dynamics Algorithms, Sec. 4.1.1 and 5.3, in Pinocchio's
+    conventions): ^oM_i = ^oM_l ^lM_i, ^lM_i = placement M_J(q);
+    v_i = ^lM_i^-1 v_l + S qd, a_i = ^lM_i^-1 a_l + S qdd + v_i x S qd (revolute: S = [0; s],
+    c = 0; free flyer: S = 1). Reading them from Pinocchio one instant at a time costs
+    ~20 us a joint, 40x its forward kinematics."""
+    nt, J = len(qp), model.njoints
+    R = np.zeros((nt, J, 3, 3))
+    R[:, 0] = np.eye(3)
+    x = np.zeros((5, nt, J, 3))
+    for i in range(1, J):
+        jm = model.joints[i]
+        name = jm.shortname()
+        iq, iv = jm.idx_q, jm.idx_v
+        if name == "JointModelFreeFlyer":
+            pj = qp[:, iq:iq + 3]
+            qx, qy, qz, qw = qp[:, iq + 3:iq + 7].T
+            Rj = np.stack([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw),
+                           2 * (qx * qz + qy * qw), 2 * (qx * qy + qz * qw),
+                           1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw),
+                           2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw),
+                           1 - 2 * (qx * qx + qy * qy)], axis=1).reshape(nt, 3, 3)
+            vJ, aJ = vp[:, iv:iv + 6], ap[:, iv:iv + 6]
+        elif name in _AXES or name == "JointModelRevoluteUnaligned":
+            ax = np.array(_AXES[name] if name in _AXES else jm.extract().axis, float)
+            th = qp[:, iq]
+            K = np.array([[0, -ax[2], ax[1]], [ax[2], 0, -ax[0]], [-ax[1], ax[0], 0]])
+            Rj = (np.eye(3) + np.sin(th)[:, None, None] * K
+                  + (1 - np.cos(th))[:, None, None] * (K @ K))
+            pj = np.zeros((nt, 3))
+            vJ = np.concatenate([np.zeros((nt, 3)), vp[:, iv, None] * ax], axis=1)
+            aJ = np.concatenate([np.zeros((nt, 3)), ap[:, iv, None] * ax], axis=1)
+        else:
+            return None
+        pl = model.jointPlacements[i]
+        Rl = pl.rotation @ Rj  # ^lM_i
+        tl = pl.translation + pj @ pl.rotation.T
+        lam = model.parents[i]
+        R[:, i] = R[:, lam] @ Rl
+        x[0, :, i] = x[0, :, lam] + np.einsum("tij,tj->ti", R[:, lam], tl)
+        lv, wv = _act_inv(Rl, tl, x[1, :, lam], x[2, :, lam])
+        x[1, :, i], x[2, :, i] = lv + vJ[:, :3], wv + vJ[:, 3:]
+        la, wa = _act_inv(Rl, tl, x[3, :, lam], x[4, :, lam])
+        v_i, w_i = x[1, :, i], x[2, :, i]
+        x[3, :, i] = la + aJ[:, :3] + np.cross(w_i, vJ[:, :3]) + np.cross(v_i, vJ[:, 3:])
+        x[4, :, i] = wa + aJ[:, 3:] + np.cross(w_i, vJ[:, 3:])
+    return R, x
+
+
+def _act_inv(R: np.ndarray, p: np.ndarray, lin: np.ndarray, ang: np.ndarray):
+    """M^-1 applied to motions (nt, 3) and (nt, 3), M = (R (nt, 3, 3), p (nt, 3)): R^T
+    (v - p x w), R^T w (Featherstone, Sec. 2.8)."""
+    return (np.einsum("tji,tj->ti", R, lin - np.cross(p, ang)),
+            np.einsum("tji,tj->ti", R, ang))
+
+
 def frame_positions(tree: Tree, q: np.ndarray, frames) -> np.ndarray:
     """Base-frame positions (n, len(frames), 3) m of frames at n configurations q (n, nq):
     one forward-kinematics pass per configuration, only the frames asked for."""
@@ -207,8 +271,22 @@ def frame_positions(tree: Tree, q: np.ndarray, frames) -> np.ndarray:
 
 def frame_placements(tree: Tree, q: np.ndarray, frames) -> tuple[np.ndarray, np.ndarray]:
     """Base-frame positions (n, f, 3) m and rotations (n, f, 3, 3) of f frames at n
-    configurations q (n, nq)."""
+    configurations q (n, nq): ^oM_f = ^oM_i M_f, the frame's placement M_f on its joint i,
+    all configurations at once by :func:`joint_motions` (Pinocchio's updateFramePlacement
+    one configuration at a time where a joint is of another type)."""
     model = tree.model
+    q = np.asarray(q, float).reshape(len(q), -1)
+    qp = np.tile(pin.neutral(model), (len(q), 1))
+    qp[:, tree.q_index] = q
+    zero = np.zeros((len(q), model.nv))
+    fk = joint_motions(model, qp, zero, zero)
+    if fk is not None:
+        fr = [model.frames[int(f)] for f in frames]
+        Ri = fk[0][:, [f.parentJoint for f in fr]]
+        oi = fk[1][0][:, [f.parentJoint for f in fr]]
+        Rf = np.array([f.placement.rotation for f in fr]).reshape(-1, 3, 3)
+        tf = np.array([f.placement.translation for f in fr]).reshape(-1, 3)
+        return oi + np.einsum("tfij,fj->tfi", Ri, tf), Ri @ Rf
     data = model.createData()
     qp = pin.neutral(model)
     pos = np.zeros((q.shape[0], len(frames), 3))
