@@ -73,7 +73,7 @@ def main() -> int:
         subprocess.run(["tar", "-x", "-C", str(before)], input=archive, check=True)
         script = folder / "one.py"
         script.write_text(ONE)
-        env = dict(os.environ, OMP_NUM_THREADS="1")
+        env = dict(os.environ)  # BLAS threads as bench_peers.py leaves them
         for name, n in CASES:
             toml = variant(folder, n, name)
             db = toml.with_suffix(".db.h5")

@@ -174,26 +174,27 @@ def elastic_maps(structure, shapes: np.ndarray) -> np.ndarray:
     names = structure.scenario.body_names
     P, N, _, k = shapes.shape
     B = len(names)
-    M = structure.model.M_body.tocsc()
     sl = [_nodes(structure, b) for b in names]
-    x = [structure.meshes[b].nodes for b in names]  # body frame
+    # G_b (6 N, 6): the sums A_b as a matrix, W_b = G_b^T f (node n of b: F += f_t,
+    # C += x_n x f_t + f_r); G_b^T M_body = (M_body^T G_b)^T, 6 columns a body
+    G = np.zeros((B, N, 2, 3, 6))
+    for b in range(B):
+        x = structure.meshes[names[b]].nodes  # body frame
+        G[b, sl[b], 0, :, :3] = np.eye(3)
+        G[b, sl[b], 0, :, 3:] = -np.cross(x[:, :, None], np.eye(3)[None], axis=1)
+        G[b, sl[b], 1, :, 3:] = np.eye(3)
+    GM = np.asarray(structure.model.M_body.T @ G.transpose(1, 2, 3, 0, 4).reshape(6 * N, -1))
+    GM = GM.reshape(N, 2, 3, B, 6)
     out = np.zeros((P, B, B, 3, 3, 6, k))
     for c in range(B):
-        nodes = np.arange(sl[c].start, sl[c].stop)
-        # (node, s, j, P, k) -> (2 N_c, 3 P k): all three source components j at once
-        u = shapes[:, sl[c]].reshape(P, -1, 2, 3, k).transpose(1, 2, 3, 0, 4).reshape(
-            2 * len(nodes), -1)
-        for i in range(3):
-            # M_body's columns of slot i of body c's nodes, translation and rotation
-            Mi = M[:, (6 * nodes[:, None] + 3 * np.arange(2)[None] + i).ravel()].tocsr()
-            for b in range(B):
-                Mbi = Mi[6 * sl[b].start:6 * sl[b].stop]
-                if not Mbi.nnz:  # no mass couples the two bodies: their block is zero
-                    continue
-                fb = (Mbi @ u).reshape(-1, 2, 3, 3, P, k)
-                out[:, b, c, :, i, :3] = fb[:, 0].sum(axis=0).transpose(2, 1, 0, 3)
-                Cb = np.cross(x[b][:, :, None, None, None], fb[:, 0], axis=1) + fb[:, 1]
-                out[:, b, c, :, i, 3:] = Cb.sum(axis=0).transpose(2, 1, 0, 3)
+        S = shapes[:, sl[c]].reshape(P, -1, 2, 3, k)  # (P, n, s, j, k)
+        # out[p, b, c, j, i] = sum_{n, s} GM[n, s, i, b, :] S[p, n, s, j, :]
+        g = GM[sl[c]].reshape(-1, 3 * B * 6)  # (n s, i b a)
+        # one product per point: each small enough that OpenBLAS keeps to one thread (a
+        # single (n s) x (P 3 k) product took 12 ms with two threads on a loaded 2-core
+        # machine, 0.3 ms idle)
+        y = g.T[None] @ S.reshape(P, len(g), 3 * k)  # (P, i b a, j k)
+        out[:, :, c] = y.reshape(P, 3, B, 6, 3, k).transpose(0, 2, 4, 1, 3, 5)
     return out
 
 
