@@ -75,11 +75,15 @@ class JointLaw:
 @dataclass(frozen=True)
 class Control:
     """The ``[control]`` section: the driven joints (scenario order) and their laws, or a
-    Python ``law`` (API only) for all of them at once, ``law(t, Sensors) -> (nd,)`` N m."""
+    Python ``law`` (API only) for all of them at once, ``law(t, Sensors) -> (nd,)`` N m;
+    ``integrator``: ``"adaptive"`` (DOP853 or Radau at 1e-9) or ``"stepped"`` (the modes'
+    exact update at the output samples, the joints implicit, second order: faster, ~1e-4
+    of the motion; :mod:`maneuver.driven_step`)."""
 
     joints: tuple[str, ...]
     laws: tuple[JointLaw, ...]
     law: Callable | None = None
+    integrator: str = "adaptive"  # or "stepped" (maneuver.driven_step)
 
     @property
     def sample_period(self) -> float | None:
@@ -119,7 +123,9 @@ def parse_control(scen, structure=None) -> Control | None:
     rd = Reader(scen.path)
     if not isinstance(t, Mapping):
         raise rd.fail("control", "a [control] table with [control.joints.<joint>] tables", t)
-    rd.known(t, "control", ("joints",))
+    rd.known(t, "control", ("joints", "integrator"))
+    integrator = rd.string(t, "integrator", "control", default="adaptive",
+                           choices=("adaptive", "stepped"))
     joints_t = rd.table(t, "joints", "control", required=True)
     if not joints_t:
         raise rd.fail("control.joints", "at least one [control.joints.<joint>] table", {})
@@ -166,7 +172,7 @@ def parse_control(scen, structure=None) -> Control | None:
         if name not in names:
             raise rd.fail(f"control.joints.{name}", "the name of a revolute joint: "
                           + ", ".join(names), name)
-    return Control(tuple(w.joint for w in laws), tuple(laws))
+    return Control(tuple(w.joint for w in laws), tuple(laws), integrator=integrator)
 
 
 def _torque_profile(rd: Reader, t: Mapping, p: str) -> Profile:

@@ -113,7 +113,13 @@ class Diverged(Exception):
     """The closed loop left the database grid or its state stopped being finite."""
 
 
-class _System:
+def diverged(source, exc: Diverged) -> ScenarioError:
+    """The one-line error of a run that diverged, naming the scenario ``source``."""
+    return ScenarioError(source, "control", "a closed loop that stays within the database "
+                         "grid and finite (lower the gains or widen the grid)", str(exc))
+
+
+class System:
     """What one evaluation of the equations needs, set up once per run."""
 
     def __init__(self, db: Database, structure, slew, control: Control, loads, zeta: float,
@@ -232,7 +238,7 @@ def _at(here: dict, j: int) -> dict:
     return {f: x[j:j + 1] for f, x in here.items()}
 
 
-def _coupling_matrix(s: _System, d: dict, eta: np.ndarray, grid_rates) -> np.ndarray:
+def _coupling_matrix(s: System, d: dict, eta: np.ndarray, grid_rates) -> np.ndarray:
     """B (k, nd): the modal equations' dependence on the driven accelerations."""
     B = d["rigid_influence"][0][:, s.D].copy()
     if s.complete:
@@ -245,7 +251,7 @@ def _coupling_matrix(s: _System, d: dict, eta: np.ndarray, grid_rates) -> np.nda
     return B
 
 
-def _reaction(s: _System, d: dict, v: np.ndarray, eta, deta, grid_rates, Bdot, dW2
+def _reaction(s: System, d: dict, v: np.ndarray, eta, deta, grid_rates, Bdot, dW2
               ) -> np.ndarray:
     """r (nq,) of the module docstring: for every rate-dependent term c of the modal
     equations (c in eta'' = ... - c), a joint-space force whose power q'^T r equals the
@@ -275,8 +281,30 @@ def _reaction(s: _System, d: dict, v: np.ndarray, eta, deta, grid_rates, Bdot, d
     return r
 
 
-def _evaluate(s: _System, t: float, y: np.ndarray, tau: np.ndarray, left: bool = False):
-    """q_D'', eta'' and what the outputs need, at time t and state y, torques tau (nd,)."""
+@dataclass(frozen=True)
+class Terms:
+    """The equations' coefficients at one instant and state (module docstring): every
+    joint's q, q' and the scripted q'' (driven ones 0) (nq,); the modal right-hand side
+    without the driven accelerations, f_e = p - D eta' - K eta, as p (k,), D, K (k, k);
+    B (k, nd); the driven rows M (nd, nd) and h (nd,) of the rigid equations; the
+    reaction r (nd,); Omega^2 (k,)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    p: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    B: np.ndarray
+    M: np.ndarray
+    h: np.ndarray
+    r: np.ndarray
+    omega2: np.ndarray
+
+
+def terms(s: System, t: float, y: np.ndarray, left: bool = False) -> Terms:
+    """:class:`Terms` at time t and state y (``left``: the scripts' and loads' left
+    limits)."""
     nd, k = s.nd, s.k
     qD, vD, eta, deta = y[:nd], y[nd:2 * nd], y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
     q, v, a = s.script(t, left)
@@ -291,7 +319,6 @@ def _evaluate(s: _System, t: float, y: np.ndarray, tau: np.ndarray, left: bool =
     else:
         w = d["omega"][0]
         Dm, K = np.diag(2 * s.zeta * w), np.diag(w * w)
-    f_e = p - Dm @ deta - K @ eta
     B = _coupling_matrix(s, d, eta, grid_rates)
     # B' = sum_c dB/dq_c q'_c + dB/deta eta' (B is affine in eta); dOmega^2/dq_c.
     Bdot = _coupling_matrix(s, d, deta, grid_rates) - d["rigid_influence"][0][:, s.D]
@@ -304,24 +331,36 @@ def _evaluate(s: _System, t: float, y: np.ndarray, tau: np.ndarray, left: bool =
             dW2.append((c, (up["omega"][0] ** 2 - dn["omega"][0] ** 2) / h))
     r = _reaction(s, d, v, eta, deta, grid_rates, Bdot, dW2)
     M, h_D = s.pinocchio(q, v, a)
-    S = M - B.T @ B
-    aD = np.linalg.solve(S, tau + r - h_D - B.T @ f_e)
-    eta_dd = f_e - B @ aD
-    energy = 0.5 * vD @ M @ vD + vD @ B.T @ deta + 0.5 * deta @ deta \
-        + 0.5 * eta @ (d["omega"][0] ** 2 * eta)
-    q_full_a = a.copy()
-    q_full_a[s.D] = aD
-    return aD, eta_dd, q, v, q_full_a, energy
+    return Terms(q, v, a, p, Dm, K, B, M, h_D, r, d["omega"][0] ** 2)
 
 
-def _sensors(s: _System, t: float, y: np.ndarray) -> Sensors:
+def evaluate(s: System, t: float, y: np.ndarray, tau: np.ndarray, left: bool = False):
+    """q_D'', eta'' and what the outputs need, at time t and state y, torques tau (nd,)."""
+    nd, k = s.nd, s.k
+    vD, eta, deta = y[nd:2 * nd], y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
+    c = terms(s, t, y, left)
+    f_e = c.p - c.D @ deta - c.K @ eta
+    aD = np.linalg.solve(c.M - c.B.T @ c.B, tau + c.r - c.h - c.B.T @ f_e)
+    eta_dd = f_e - c.B @ aD
+    a = c.a.copy()
+    a[s.D] = aD
+    return aD, eta_dd, c.q, c.v, a, energy(c, vD, eta, deta)
+
+
+def energy(c: Terms, vD: np.ndarray, eta: np.ndarray, deta: np.ndarray) -> float:
+    """The model's kinetic plus elastic energy (module docstring), J."""
+    return float(0.5 * vD @ c.M @ vD + vD @ c.B.T @ deta + 0.5 * deta @ deta
+                 + 0.5 * eta @ (c.omega2 * eta))
+
+
+def sensors(s: System, t: float, y: np.ndarray) -> Sensors:
     nd = s.nd
     q, v, _ = s.script(t, False)
     return Sensors(y[:nd].copy(), y[nd:2 * nd].copy(), q[s.D], v[s.D],
                    y[2 * nd + 2 * s.k:3 * nd + 2 * s.k].copy())
 
 
-def _feedforward(s: _System, t: float) -> np.ndarray | None:
+def _feedforward(s: System, t: float) -> np.ndarray | None:
     """The rigid inverse-dynamics torque of the reference at t (driven rows; the rotors'
     inertia included)."""
     if not s.control.feedforward:
@@ -333,15 +372,15 @@ def _feedforward(s: _System, t: float) -> np.ndarray | None:
     return pin.rnea(s.model, s.pdata, qp, vp, ap)[s.vi[s.D]] + s.rotor * a[s.D]
 
 
-def _torques(s: _System, t: float, y: np.ndarray, left: bool = False
+def law_outputs(s: System, t: float, y: np.ndarray, left: bool = False
              ) -> tuple[np.ndarray, np.ndarray]:
     """(commanded, applied) torques at t from the state y (``left``: an open-loop profile's
     left limit)."""
-    cmd = law_torques(s.control, t, _sensors(s, t, y), _feedforward(s, t), left)
+    cmd = law_torques(s.control, t, sensors(s, t, y), _feedforward(s, t), left)
     return cmd, limited(s.control, cmd)
 
 
-def _boundaries(s: _System, t_out: np.ndarray, extra: tuple[float, ...]) -> np.ndarray:
+def boundaries(s: System, t_out: np.ndarray, extra: tuple[float, ...]) -> np.ndarray:
     """The instants the integration stops at: the ends, the scripts' and profiles'
     breakpoints, and every sampled law's samples (each law holds its torque between its own
     samples)."""
@@ -371,7 +410,7 @@ def _jacobian(rhs, t: float, y: np.ndarray, active: int, nd: int) -> np.ndarray:
     return J
 
 
-def _kept_inertia(s: _System, t: float, y: np.ndarray) -> float:
+def _kept_inertia(s: System, t: float, y: np.ndarray) -> float:
     """The smallest eigenvalue of M_DD^-1/2 (M_DD - B^T B) M_DD^-1/2 at t: the share of
     its inertia a driven joint keeps once the tracked modes carry theirs (1: none carried)."""
     nd = s.nd
@@ -385,7 +424,7 @@ def _kept_inertia(s: _System, t: float, y: np.ndarray) -> float:
     return float(np.linalg.eigvalsh(0.5 * (X + X.T)).min())
 
 
-def _due(s: _System, t0: float, t: float) -> np.ndarray:
+def sampled_now(s: System, t0: float, t: float) -> np.ndarray:
     """Which sampled laws take a sample at t (nd,) bool."""
     out = np.zeros(s.nd, dtype=bool)
     for i, w in enumerate(s.control.laws):
@@ -417,16 +456,17 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
     cubic : the database's cubic stencil (else multilinear)
     extra_breaks : further instants where a torque jumps (open-loop profiles)
     rtol, atol, method : the integrator (scipy.integrate.solve_ivp) and its tolerances;
-        method None: Radau or DOP853 as the system's stiffness asks (:data:`STIFF`)
+        method None: Radau or DOP853 as the system's stiffness asks (:data:`STIFF`); the
+        stepped integrator is :func:`maneuver.driven_step.integrate_stepped`
 
     Raises
     ------
     ScenarioError
         (naming ``source``, field ``control``) where the loop leaves the grid or diverges.
     """
-    s = _System(db, structure, slew, control, loads, zeta, complete, cubic, source)
+    s = System(db, structure, slew, control, loads, zeta, complete, cubic, source)
     nd, k, nq = s.nd, s.k, s.nq
-    bounds = _boundaries(s, t, extra_breaks)
+    bounds = boundaries(s, t, extra_breaks)
     t = np.union1d(np.asarray(t, dtype=float), bounds)
     t0 = float(t[0])
     q0, v0, _ = s.script(t0, False)
@@ -437,18 +477,18 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
     eta, deta = np.zeros((nt, k)), np.zeros((nt, k))
     cmd_o, app_o, ref_o, vref_o = (np.zeros((nt, nd)) for _ in range(4))
     work, energy = np.zeros(nt), np.zeros(nt)
-    held = list(_torques(s, t0, y))  # the sampled laws' held (commanded, applied)
+    held = list(law_outputs(s, t0, y))  # the sampled laws' held (commanded, applied)
 
     def torques_at(tt, yy, left=False):
         if control.law is None and sampled.all():
             return held[0], held[1]
-        cmd, app = _torques(s, tt, yy, left)
+        cmd, app = law_outputs(s, tt, yy, left)
         return np.where(sampled, held[0], cmd), np.where(sampled, held[1], app)
 
     def rhs(tt, yy):
         tau = torques_at(tt, yy)[1]
-        aD, eta_dd = _evaluate(s, tt, yy, tau)[:2]
-        sen = _sensors(s, tt, yy)
+        aD, eta_dd = evaluate(s, tt, yy, tau)[:2]
+        sen = sensors(s, tt, yy)
         return np.concatenate([yy[nd:2 * nd], aD, yy[2 * nd + k:2 * nd + 2 * k], eta_dd,
                                sen.q_ref - sen.q, [tau @ yy[nd:2 * nd]]])
 
@@ -460,12 +500,12 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
         if not np.all(np.isfinite(yy)):
             raise Diverged(f"the state stopped being finite at t = {tt:.4g} s")
         cmd, tau = torques_at(tt, yy)
-        _, _, q, v, a, e = _evaluate(s, tt, yy, tau)
+        _, _, q, v, a, e = evaluate(s, tt, yy, tau)
         s.check(tt, q)
         out["q"][i], out["v"][i], out["a"][i] = q, v, a
-        out["a_left"][i] = a if left is None else _evaluate(s, tt, yy, left, True)[4]
+        out["a_left"][i] = a if left is None else evaluate(s, tt, yy, left, True)[4]
         eta[i], deta[i] = yy[2 * nd:2 * nd + k], yy[2 * nd + k:2 * nd + 2 * k]
-        sen = _sensors(s, tt, yy)
+        sen = sensors(s, tt, yy)
         cmd_o[i], app_o[i], ref_o[i], vref_o[i] = cmd, tau, sen.q_ref, sen.v_ref
         work[i], energy[i] = yy[-1], e
 
@@ -485,15 +525,13 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
                 j += 1
             y = sol.y[:, -1]
             before = torques_at(b1, y, left=True)[1]  # what the step ended on
-            due = _due(s, t0, float(b1)) & sampled
+            due = sampled_now(s, t0, float(b1)) & sampled
             if due.any():  # the sampled laws due here take their new sample
-                cmd, app = _torques(s, float(b1), y)
+                cmd, app = law_outputs(s, float(b1), y)
                 held = [np.where(due, cmd, held[0]), np.where(due, app, held[1])]
             record(j, float(b1), y, before)
             j += 1
     except Diverged as exc:
-        raise ScenarioError(source, "control", "a closed loop that stays within the database "
-                            "grid and finite (lower the gains or widen the grid)",
-                            str(exc)) from None
+        raise diverged(source, exc) from None
     return DrivenRun(control.joints, t, out["q"], out["v"], out["a"], out["a_left"], eta,
                      deta, cmd_o, app_o, ref_o, vref_o, work, energy)

@@ -457,12 +457,14 @@ def _drive(p: _Plan, control, fps, log) -> None:
     that follows (outputs, monitor, estimate) is that of the motion the torques made."""
     from .control import breakpoints
     from .driven import integrate_driven
+    from .driven_step import integrate_stepped
     from .viewer.frames import decimate
 
     log(f"torque-driven: {', '.join(control.joints)} ({', '.join(w.law for w in control.laws)})")
-    run = integrate_driven(p.db, p.st, p.slew, control, p.t, p.loads, p.slew.damping_ratio,
-                           p.slew.model == "complete", p.slew.interpolation == "cubic",
-                           breakpoints(control), p.scen.path)
+    integrate = integrate_stepped if control.integrator == "stepped" else integrate_driven
+    run = integrate(p.db, p.st, p.slew, control, p.t, p.loads, p.slew.damping_ratio,
+                    p.slew.model == "complete", p.slew.interpolation == "cubic",
+                    breakpoints(control), p.scen.path)
     p.t, p.q, p.v, p.a, p.a_left = run.t, run.q, run.v, run.a, run.a_left
     p.keep = decimate(run.t, fps) if fps else np.zeros(0, dtype=int)
     p.driven = run

@@ -18,6 +18,7 @@ from scipy.integrate import solve_ivp
 from maneuver.cli import main as maneuver
 from maneuver.control import Control, JointLaw, bang_bang, parse_control
 from maneuver.driven import integrate_driven
+from maneuver.driven_step import integrate_stepped
 from maneuver.slew import parse_slew
 from modal_db.build import build_database
 from modal_db.database import open_database
@@ -240,6 +241,8 @@ BAD = [
     ("[control.joints.shoulder]\nlaw", "[control.other]\nx = 1\n[control.joints.shoulder]\nlaw",
      "control"),
     ('law = "pd"\nkp = 2000.0', "kp = 2000.0", "control.joints.shoulder.law"),
+    ("[control.joints.shoulder]\nlaw", '[control]\nintegrator = "rk4"\n[control.joints.shoulder]'
+     "\nlaw", "control.integrator"),
 ]
 
 
@@ -309,7 +312,7 @@ def test_the_torque_plant_has_the_integrators_closed_loop_poles(tmp_path):
     # 1e-7 of each state's scale) carry the equations' curvature about rest times the step;
     # measured 3.8e-10.
     control = pytest.importorskip("control")
-    from maneuver.driven import _evaluate, _jacobian, _sensors, _System, _torques
+    from maneuver.driven import System, _jacobian, evaluate, law_outputs, sensors
     from modal_db.statespace import torque_plant_at
 
     hold = PD.split("[[slew.joints.shoulder]]")[0] + PD[PD.index("[control.joints.shoulder]"):]
@@ -335,14 +338,14 @@ def test_the_torque_plant_has_the_integrators_closed_loop_poles(tmp_path):
     K = np.hstack([np.diag([w.kp for w in ctl.laws]), np.diag([w.kd for w in ctl.laws])])
     poles = np.sort_complex(control.feedback(sys, K, sign=-1).poles())
 
-    s = _System(db, st, slew, ctl, (), 0.0, True, True, None)
+    s = System(db, st, slew, ctl, (), 0.0, True, True, None)
     nd, k = s.nd, s.k
     y0 = np.concatenate([q0, np.zeros(nd + 2 * k + nd + 1)])
 
     def rhs(t, y):
-        tau = _torques(s, t, y)[1]
-        aD, eta_dd = _evaluate(s, t, y, tau)[:2]
-        sen = _sensors(s, t, y)
+        tau = law_outputs(s, t, y)[1]
+        aD, eta_dd = evaluate(s, t, y, tau)[:2]
+        sen = sensors(s, t, y)
         return np.concatenate([y[nd:2 * nd], aD, y[2 * nd + k:2 * nd + 2 * k], eta_dd,
                                sen.q_ref - sen.q, [0.0]])
 
@@ -352,3 +355,21 @@ def test_the_torque_plant_has_the_integrators_closed_loop_poles(tmp_path):
     err = np.abs(ours - poles).max() / np.abs(poles).max()
     print(f"closed-loop poles: {err:.2g} of the largest")
     assert err < 1e-8, (ours, poles)
+
+
+def test_the_stepped_integrator_converges_at_second_order(tmp_path):
+    # method = "stepped" (maneuver.driven_step) against DOP853 at 1e-9 on the same PD slew:
+    # the joints' rule is second order in the step, so halving the step must divide the
+    # difference by ~4 (measured 4.09), and at 1.25 ms on this 0.12 s move it is 1.6e-4 of
+    # the motion (bound 2.5e-4).
+    path = _scenario(tmp_path, SHORT_PD)
+    ref, scen, st, slew, ctl = _driven(path)
+    db = open_database(path.with_suffix(".db.h5"), scen)
+    errors = []
+    for n in (61, 121):
+        r = integrate_stepped(db, st, slew, ctl, np.linspace(0.0, slew.duration, n))
+        q = np.array([np.interp(ref.t, r.t, r.q[:, j]) for j in range(2)]).T
+        errors.append(np.abs(q - ref.q).max() / math.radians(15.0))
+    ratio = errors[0] / errors[1]
+    print(f"stepped: {errors[0]:.2g} and {errors[1]:.2g} of the slew, ratio {ratio:.3g}")
+    assert 3.5 < ratio < 4.7 and errors[1] < 2.5e-4, errors

@@ -1,0 +1,190 @@
+"""The torque-driven equations stepped at the output samples (``method = "stepped"`` of
+:func:`maneuver.driven.integrate_driven`): the modes by their exact update, the driven
+joints implicitly.
+
+Over a step of length h from t_n, the driven accelerations are taken linear,
+q_D''(s) = a_n + (a - a_n) s / h, so that (the linear-acceleration rule)
+
+    q_D(t_n+1) = q_n + h v_n + h^2 (2 a_n + a) / 6,    q_D'(t_n+1) = v_n + h (a_n + a) / 2,
+
+and the modal forcing p - B q_D'' is linear too, from its value at t_n to its value at
+t_n+1; with D and K the mean of their values at the step's ends, the modes' update is the
+exact one of a linear system under a linear forcing (Van Loan's exponential,
+:func:`forcing_maps`), affine in a. The rigid equations at t_n+1,
+
+    (M - B^T B) a + B^T f_e(eta_n+1(a), eta'_n+1(a)) = tau(a) + r - h,
+
+are then linear in a (a PD law's torque through q_D(t_n+1) and q_D'(t_n+1)): solved, with the
+coefficients at t_n+1 re-evaluated at the new state, ``ITERATIONS`` times. The modes need no
+step of their own (their update is exact whatever the step), and the joints' rule is
+implicit: the pinned structure's top frequencies, which set DOP853's step, do not set this
+one. It is second order in the step for the joints' motion (tests/test_driven.py measures it
+against DOP853 at 1e-9).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+from .driven import (
+    Diverged,
+    DrivenRun,
+    System,
+    boundaries,
+    diverged,
+    evaluate,
+    law_outputs,
+    sampled_now,
+    sensors,
+    terms,
+)
+
+#: Solves of the step's end per step (the first from the step's start coefficients): the
+#: second brings the coefficients' change over the step, the third checks it.
+ITERATIONS = 3
+
+
+def forcing_maps(D: np.ndarray, K: np.ndarray, h: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The exact step of eta'' + D eta' + K eta = p(s), p linear from p0 to p1 over h, as
+    x_1 = Phi x_0 + G0 p0 + G1 p1 (x = [eta; eta'], (2k,); Phi (2k, 2k), G0, G1 (2k, k)).
+
+    With y = [x; p; p'] and y' = Z y, Z = [[A, B, 0], [0, 0, I], [0, 0, 0]] (A = [[0, I],
+    [-K, -D]], B = [0; I]), y(h) = expm(Z h) y(0) (Van Loan, IEEE Trans. Autom. Control 23,
+    1978): x(h) = E11 x0 + E12 p0 + E13 (p1 - p0) / h."""
+    k = len(D)
+    Z = np.zeros((4 * k, 4 * k))
+    Z[:k, k:2 * k] = np.eye(k)
+    Z[k:2 * k, :k] = -K
+    Z[k:2 * k, k:2 * k] = -D
+    Z[k:2 * k, 2 * k:3 * k] = np.eye(k)
+    Z[2 * k:3 * k, 3 * k:] = np.eye(k)
+    E = expm(Z * h)
+    E12, E13 = E[:2 * k, 2 * k:3 * k], E[:2 * k, 3 * k:]
+    return E[:2 * k, :2 * k], E12 - E13 / h, E13 / h
+
+
+def _pd_slope(s: System, h: float, cmd: np.ndarray, app: np.ndarray) -> np.ndarray:
+    """d tau(t_n+1) / d a (nd,): a continuous PD / PID law's torque through the step's end
+    state, -(kp h^2 / 6 + kd h / 2); 0 where the law is sampled, open-loop, a Python law or
+    at its limit (the torque then does not follow a)."""
+    out = np.zeros(s.nd)
+    if s.control.law is not None:
+        return out
+    for i, w in enumerate(s.control.laws):
+        if w.law != "torque" and not w.sample_period and cmd[i] == app[i]:
+            out[i] = -(w.kp * h * h / 6 + w.kd * h / 2)
+    return out
+
+
+def _step(s: System, t0: float, t1: float, y: np.ndarray, a0: np.ndarray, tau_of
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """The state at t1 and the driven accelerations there (left limit) from the state y and
+    accelerations a0 at t0; ``tau_of(t, y) -> (commanded, applied)`` the torques."""
+    nd, k = s.nd, s.k
+    h = t1 - t0
+    c0 = terms(s, t0, y)
+    x0 = y[2 * nd:2 * nd + 2 * k]
+    p0 = c0.p - c0.B @ a0
+    a = a0.copy()
+    y1 = y.copy()
+    y1[2 * nd:2 * nd + k] = x0[:k] + h * x0[k:]  # a first guess of the modes' state
+    for _ in range(ITERATIONS):
+        y1[:nd] = y[:nd] + h * y[nd:2 * nd] + h * h * (2 * a0 + a) / 6
+        y1[nd:2 * nd] = y[nd:2 * nd] + h * (a0 + a) / 2
+        c1 = terms(s, t1, y1, left=True)
+        Phi, G0, G1 = forcing_maps(0.5 * (c0.D + c1.D), 0.5 * (c0.K + c1.K), h)
+        xc = Phi @ x0 + G0 @ p0 + G1 @ c1.p  # the modes at t1 without the driven part
+        X = -G1 @ c1.B  # ... and their dependence on a, (2k, nd)
+        fe = c1.p - c1.D @ xc[k:] - c1.K @ xc[:k]
+        dfe = -(c1.D @ X[k:] + c1.K @ X[:k])
+        cmd, tau = tau_of(t1, y1)
+        g = _pd_slope(s, h, cmd, tau)
+        lhs = c1.M - c1.B.T @ c1.B + c1.B.T @ dfe - np.diag(g)
+        rhs = tau - g * a + c1.r - c1.h - c1.B.T @ fe
+        a = np.linalg.solve(lhs, rhs)
+        x1 = xc + X @ a
+        y1[2 * nd:2 * nd + 2 * k] = x1
+    y1[:nd] = y[:nd] + h * y[nd:2 * nd] + h * h * (2 * a0 + a) / 6
+    y1[nd:2 * nd] = y[nd:2 * nd] + h * (a0 + a) / 2
+    return y1, a
+
+
+def integrate_stepped(db, structure, slew, control, t: np.ndarray, loads=(), zeta: float = 0.0,
+                      complete: bool = True, cubic: bool = True,
+                      extra_breaks: tuple[float, ...] = (), source=None) -> DrivenRun:
+    """:func:`maneuver.driven.integrate_driven` by the step of the module docstring, one
+    step per sample of t and of the instants where a torque or a script jumps (the
+    parameters are integrate_driven's)."""
+    s = System(db, structure, slew, control, loads, zeta, complete, cubic, source)
+    bounds = boundaries(s, t, extra_breaks)
+    t = np.union1d(np.asarray(t, dtype=float), bounds)
+    try:
+        return _march(s, t, bounds)
+    except Diverged as exc:
+        raise diverged(source, exc) from None
+
+
+def _march(s: System, t: np.ndarray, bounds: np.ndarray) -> DrivenRun:
+    """The steps over t (which holds every boundary in ``bounds``)."""
+    control = s.control
+    nd, k, nq = s.nd, s.k, s.nq
+    t0 = float(t[0])
+    q0, v0, _ = s.script(t0, False)
+    y = np.concatenate([q0[s.D], v0[s.D], np.zeros(2 * k + nd + 1)])
+    sampled = np.array([w.sample_period is not None for w in control.laws], dtype=bool)
+    held = list(law_outputs(s, t0, y))
+    bset = set(float(b) for b in bounds)
+
+    def tau_of(tt, yy, left=False):
+        cmd, app = law_outputs(s, tt, yy, left)
+        return np.where(sampled, held[0], cmd), np.where(sampled, held[1], app)
+
+    nt = len(t)
+    out = {n: np.zeros((nt, nq)) for n in ("q", "v", "a", "a_left")}
+    eta, deta = np.zeros((nt, k)), np.zeros((nt, k))
+    cmd_o, app_o, ref_o, vref_o = (np.zeros((nt, nd)) for _ in range(4))
+    work, energy = np.zeros(nt), np.zeros(nt)
+
+    def record(i, tt, yy, a_right, a_left):
+        if not np.all(np.isfinite(yy)):
+            raise Diverged(f"the state stopped being finite at t = {tt:.4g} s")
+        cmd, tau = tau_of(tt, yy)
+        _, _, q, v, a, e = evaluate(s, tt, yy, tau)
+        s.check(tt, q)
+        a[s.D] = a_right
+        aleft = a.copy()
+        aleft[s.D] = a_left
+        out["q"][i], out["v"][i], out["a"][i], out["a_left"][i] = q, v, a, aleft
+        eta[i], deta[i] = yy[2 * nd:2 * nd + k], yy[2 * nd + k:2 * nd + 2 * k]
+        sen = sensors(s, tt, yy)
+        cmd_o[i], app_o[i], ref_o[i], vref_o[i] = cmd, tau, sen.q_ref, sen.v_ref
+        work[i], energy[i] = yy[-1], e
+
+    a0 = evaluate(s, t0, y, held[1])[0]
+    record(0, t0, y, a0, a0)
+    for i in range(nt - 1):
+        ta, tb = float(t[i]), float(t[i + 1])
+        _, tau_a = tau_of(ta, y)
+        y1, a_left = _step(s, ta, tb, y, a0, tau_of)
+        _, tau_b = tau_of(tb, y1, left=True)
+        err0 = sensors(s, ta, y)
+        err1 = sensors(s, tb, y1)
+        h = tb - ta
+        # The error integral and the work by the trapezoid rule over the step.
+        y1[2 * nd + 2 * k:3 * nd + 2 * k] += 0.5 * h * ((err0.q_ref - err0.q)
+                                                         + (err1.q_ref - err1.q))
+        y1[-1] = y[-1] + 0.5 * h * (tau_a @ y[nd:2 * nd] + tau_b @ y1[nd:2 * nd])
+        a_right = a_left
+        if tb in bset:  # a sampled law takes its new sample; a profile may jump
+            due = sampled_now(s, t0, tb) & sampled
+            if due.any():
+                cmd, app = law_outputs(s, tb, y1)
+                held = [np.where(due, cmd, held[0]), np.where(due, app, held[1])]
+            a_right = evaluate(s, tb, y1, tau_of(tb, y1)[1])[0]
+        y = y1
+        record(i + 1, tb, y, a_right, a_left)
+        a0 = a_right
+    return DrivenRun(control.joints, t, out["q"], out["v"], out["a"], out["a_left"], eta,
+                     deta, cmd_o, app_o, ref_o, vref_o, work, energy)
