@@ -10,6 +10,8 @@ exit 2; a comparable pair says what it compared.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -54,10 +56,14 @@ REFUSED = {  # id: (results' times and names, reference's), words the message mu
 
 
 @pytest.mark.parametrize("name", list(REFUSED))
-def test_incomparable_pairs_are_refused(tmp_path, capsys, name):
+def test_incomparable_pairs_are_refused(tmp_path, capsys, monkeypatch, name):
+    # The files named as a user in their folder would: the message is cut at 290 characters
+    # (modal_db.cli), and two long temporary paths (pytest-xdist adds a folder per worker)
+    # left the last names past the cut.
+    monkeypatch.chdir(tmp_path)
     (t, kw), (t_ref, kw_ref), words = REFUSED[name]
-    a = _write(tmp_path / "a.h5", t, **kw)
-    b = _write(tmp_path / "b.h5", t_ref, **kw_ref)
+    a = _write(Path("a.h5"), t, **kw)
+    b = _write(Path("b.h5"), t_ref, **kw_ref)
     assert maneuver(["compare", str(a), str(b)]) == 2
     cap = capsys.readouterr()
     err = cap.err.strip()
