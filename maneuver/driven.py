@@ -69,11 +69,11 @@ FD_STEP = 1e-6
 #: modes carry theirs, M_DD - B^T B (0.2 % of M_DD on the two-link arm, whose pinned top
 #: frequency is then 1,005 Hz against 386 Hz locked): stiff for an explicit method. A
 #: motor's reflected rotor inertia adds to it. Where that inertia is below STIFF of the
-#: joint's own, Radau (implicit, order 5, the Jacobian taken once per interval between
-#: jumps) steps by accuracy; elsewhere DOP853 (explicit, order 8) is cheaper (on the arm's
-#: PD slew with a rotor of 5 % of the shoulder's inertia: 2,800 evaluations against
-#: Radau's 14,900). Either's error stays ~1e-9 of the motion, far below the model's (the
-#: grid, the modes kept: ~1e-3).
+#: joint's own, Radau (implicit, order 5) steps by accuracy (slowly: ~60,000 evaluations
+#: for 0.2 s of the 4-mode arm without rotors); elsewhere DOP853 (explicit, order 8) is
+#: cheaper (on the arm's PD slew with a rotor of 5 % of the shoulder's inertia: 2,800
+#: evaluations against Radau's 14,900). Either's error stays ~1e-9 of the motion, far below
+#: the model's (the grid, the modes kept: ~1e-3).
 STIFF = 0.02
 RTOL = 1e-9
 ATOL = 1e-12
@@ -397,7 +397,8 @@ def boundaries(s: System, t_out: np.ndarray, extra: tuple[float, ...]) -> np.nda
 
 def _jacobian(rhs, t: float, y: np.ndarray, active: int, nd: int) -> np.ndarray:
     """The right-hand side's Jacobian at (t, y) by forward differences over the ``active``
-    states it depends on (Radau takes it once per interval). The work (and an unused error
+    states it depends on (Radau asks for it where its Newton iteration slows: a constant one,
+taken once per interval, failed on the arm without rotors). The work (and an unused error
     integral) drive nothing, and scipy's own difference Jacobian grows its step without
     bound on such a column (to inf, then NaN)."""
     f0 = rhs(t, y)
@@ -410,7 +411,7 @@ def _jacobian(rhs, t: float, y: np.ndarray, active: int, nd: int) -> np.ndarray:
     return J
 
 
-def _kept_inertia(s: System, t: float, y: np.ndarray) -> float:
+def kept_inertia(s: System, t: float, y: np.ndarray) -> float:
     """The smallest eigenvalue of M_DD^-1/2 (M_DD - B^T B) M_DD^-1/2 at t: the share of
     its inertia a driven joint keeps once the tracked modes carry theirs (1: none carried)."""
     nd = s.nd
@@ -494,7 +495,7 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
 
     active = 2 * nd + 2 * k + (nd if any(w.ki for w in control.laws) else 0)
     if method is None:
-        method = "Radau" if _kept_inertia(s, t0, y) < STIFF else "DOP853"
+        method = "Radau" if kept_inertia(s, t0, y) < STIFF else "DOP853"
 
     def record(i, tt, yy, left=None):
         if not np.all(np.isfinite(yy)):
@@ -515,7 +516,7 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
         for b0, b1 in zip(bounds[:-1], bounds[1:]):
             inner = t[(t > b0) & (t <= b1)]  # ends on b1 (t holds every boundary)
             sol = solve_ivp(rhs, (b0, b1), y, method=method, t_eval=inner, rtol=rtol,
-                            atol=atol, **({"jac": _jacobian(rhs, b0, y, active, nd)}
+                            atol=atol, **({"jac": lambda tt, yy: _jacobian(rhs, tt, yy, active, nd)}
                                           if method in ("Radau", "BDF") else {}))
             if sol.status != 0:
                 raise Diverged(f"the integration failed at t = {sol.t[-1]:.4g} s: "

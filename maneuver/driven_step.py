@@ -17,9 +17,11 @@ exact one of a linear system under a linear forcing (Van Loan's exponential,
 are then linear in a (a PD law's torque through q_D(t_n+1) and q_D'(t_n+1)): solved, with the
 coefficients at t_n+1 re-evaluated at the new state, ``ITERATIONS`` times. The modes need no
 step of their own (their update is exact whatever the step), and the joints' rule is
-implicit: the pinned structure's top frequencies, which set DOP853's step, do not set this
-one. It is second order in the step for the joints' motion (tests/test_driven.py measures it
-against DOP853 at 1e-9).
+implicit. It is second order in the step for the joints' motion (tests/test_driven.py
+measures it against DOP853 at 1e-9). It needs each driven joint to keep a share of its inertia
+once the modes carry theirs (a motor's rotor inertia gives it): where one keeps almost none,
+the pinned structure's top frequency sets a step below the samples' and the rule diverges;
+such a slew is refused (the adaptive integrator takes it, with Radau).
 """
 
 from __future__ import annotations
@@ -27,13 +29,17 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from modal_db.errors import ScenarioError
+
 from .driven import (
+    STIFF,
     Diverged,
     DrivenRun,
     System,
     boundaries,
     diverged,
     evaluate,
+    kept_inertia,
     law_outputs,
     sampled_now,
     sensors,
@@ -119,6 +125,17 @@ def integrate_stepped(db, structure, slew, control, t: np.ndarray, loads=(), zet
     parameters are integrate_driven's)."""
     s = System(db, structure, slew, control, loads, zeta, complete, cubic, source)
     bounds = boundaries(s, t, extra_breaks)
+    q0, v0, _ = s.script(float(t[0]), False)
+    y0 = np.concatenate([q0[s.D], v0[s.D], np.zeros(2 * s.k + s.nd + 1)])
+    kept = kept_inertia(s, float(t[0]), y0)
+    if kept < STIFF:
+        # The linear-acceleration rule is stable only below a step set by the pinned
+        # structure's top frequency, which a joint keeping almost none of its inertia makes
+        # far higher than the modes' (measured: the arm without rotors diverges at 2.5 ms).
+        raise ScenarioError(source, "control.integrator", f"\"adaptive\" where a driven joint "
+                            f"keeps {100 * kept:.2g} % of its inertia once the modes carry "
+                            f"theirs (the stepped rule needs {100 * STIFF:g} %: a rotor_inertia)",
+                            "stepped")
     t = np.union1d(np.asarray(t, dtype=float), bounds)
     try:
         return _march(s, t, bounds)

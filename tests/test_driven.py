@@ -373,3 +373,16 @@ def test_the_stepped_integrator_converges_at_second_order(tmp_path):
     ratio = errors[0] / errors[1]
     print(f"stepped: {errors[0]:.2g} and {errors[1]:.2g} of the slew, ratio {ratio:.3g}")
     assert 3.5 < ratio < 4.7 and errors[1] < 2.5e-4, errors
+
+
+def test_the_stepped_integrator_refuses_a_joint_that_keeps_no_inertia(tmp_path, capsys):
+    # Without rotors the arm's joints keep 0.2 % of their inertia once the modes carry
+    # theirs: the stepped rule would diverge (measured at 2.5 ms); one line, exit 2.
+    tail = PD.replace("rotor_inertia = 0.5\n", "").replace(
+        "[control.joints.shoulder]", '[control]\nintegrator = "stepped"\n'
+        "[control.joints.shoulder]", 1)
+    path = _scenario(tmp_path, tail)
+    assert maneuver(["run", str(path), "-o", str(tmp_path / "r.h5"), "--fps", "0"]) == 2
+    errors = [x for x in _line(capsys) if x.startswith("maneuver:")]  # beside the progress
+    assert len(errors) == 1 and "control.integrator" in errors[0] and "rotor_inertia" in errors[0]
+    assert not (tmp_path / "r.h5").exists()
