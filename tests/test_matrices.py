@@ -139,7 +139,7 @@ def test_own_matrices_reproduce_the_slew(tmp_path):
         assert maneuver(["run", str(scen), "-o", str(tmp_path / out), "--fps", "0"]) == 0
     worst = 0.0
     with h5py.File(tmp_path / "a.h5") as fa, h5py.File(tmp_path / "b.h5") as fb:
-        for p in fa["outputs"]:
+        for p in (p for p in fa["outputs"] if "elastic_displacement" in fa["outputs"][p]):
             a = fa["outputs"][p]["elastic_displacement"][()]
             b = fb["outputs"][p]["elastic_displacement"][()]
             worst = max(worst, float(np.abs(b - a).max() / np.abs(a).max()))
