@@ -2,8 +2,9 @@
 applied by the engine to its own states (its joints free, the torque from its joint angles and
 rates), against the system-modes run of maneuver.driven, on the small arm of
 tests/data/arm_torque.toml under the PD law with feed-forward and under an open-loop
-bang-bang torque of tests/test_driven.py, and under a sampled, limited PD. Figures: max |diff| over the run, joint angles
-against the slew angle, the tip's elastic displacement against its peak in Exudyn.
+bang-bang torque of tests/test_driven.py, and under a sampled, limited PD. Figures: max
+|diff| over the run, joint angles against the slew angle, the tip's elastic displacement
+against its peak in Exudyn.
 """
 
 from __future__ import annotations
