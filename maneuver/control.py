@@ -217,6 +217,20 @@ def law_torques(control: Control, t: float, s: Sensors, feedforward: np.ndarray 
     return tau
 
 
+def feedforward_torques(structure, control: Control, driven: np.ndarray, q: np.ndarray,
+                        v: np.ndarray, a: np.ndarray) -> np.ndarray | None:
+    """The rigid inverse-dynamics torque of a reference q, q', q'' (nq,) at the driven
+    joints (columns ``driven`` of q), RNEA of the rigid tree (:func:`maneuver.rigid.
+    rigid_torques`) plus each rotor's J_r q_r''; None where no law asks for it. The one
+    feed-forward of the system-modes integrator and of the Exudyn engine."""
+    if not control.feedforward:
+        return None
+    from .rigid import rigid_torques
+
+    rotor = np.array([w.rotor_inertia for w in control.laws])
+    return rigid_torques(structure, q, v, a)[driven] + rotor * a[driven]
+
+
 def limited(control: Control, tau: np.ndarray) -> np.ndarray:
     """The applied torques: each law's commanded torque clipped to +-limit (N m)."""
     lim = np.array([w.limit if w.limit is not None else math.inf for w in control.laws])

@@ -49,7 +49,7 @@ from modal_db.database import Database, locate_many, stencil_many
 from modal_db.errors import ScenarioError
 from modal_db.kinematics import pin_configuration
 
-from .control import Control, Sensors, law_torques, limited
+from .control import Control, Sensors, feedforward_torques, law_torques, limited
 from .quasistatic import coupling_matrices as _coupling
 from .quasistatic import coupling_rates as _rates
 from .quasistatic import modal_forcing as _forcing
@@ -361,15 +361,11 @@ def sensors(s: System, t: float, y: np.ndarray) -> Sensors:
 
 
 def _feedforward(s: System, t: float) -> np.ndarray | None:
-    """The rigid inverse-dynamics torque of the reference at t (driven rows; the rotors'
-    inertia included)."""
+    """The feed-forward torque of the reference at t (:func:`~maneuver.control.
+    feedforward_torques`)."""
     if not s.control.feedforward:
         return None
-    q, v, a = s.script(t, False)
-    qp = pin_configuration(s.tree, q)
-    vp, ap = np.zeros(s.model.nv), np.zeros(s.model.nv)
-    vp[s.vi], ap[s.vi] = v, a
-    return pin.rnea(s.model, s.pdata, qp, vp, ap)[s.vi[s.D]] + s.rotor * a[s.D]
+    return feedforward_torques(s.st, s.control, s.D, *s.script(t, False))
 
 
 def law_outputs(s: System, t: float, y: np.ndarray, left: bool = False

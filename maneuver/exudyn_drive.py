@@ -38,7 +38,7 @@ import numpy as np
 
 from modal_db.errors import ScenarioError
 
-from .control import Control, Sensors, law_torques, limited
+from .control import Control, Sensors, feedforward_torques, law_torques, limited
 
 
 @dataclass(frozen=True)
@@ -117,19 +117,9 @@ class Drive:
         return q, v, a
 
     def feedforward(self, t: float, ref) -> np.ndarray | None:
-        """RNEA(q_r, q_r', q_r'') of the rigid tree (driven rows) plus J_r q_r''."""
-        import pinocchio as pin
-
-        from modal_db.kinematics import pin_configuration
-
-        if not self.control.feedforward:
-            return None
-        q, v, a = ref
-        tree = self.st.tree
-        vp, ap = np.zeros(self.model.nv), np.zeros(self.model.nv)
-        vp[tree.v_index], ap[tree.v_index] = v, a
-        tau = pin.rnea(self.model, self.pdata, pin_configuration(tree, q), vp, ap)
-        return tau[tree.v_index[self.D]] + self.rotor * a[self.D]
+        """The reference's rigid feed-forward (:func:`maneuver.control.feedforward_torques`,
+        the system-modes run's own)."""
+        return feedforward_torques(self.st, self.control, self.D, *ref)
 
     # -- the states ---------------------------------------------------------------------
     def states(self, mbs, exu, start: bool = False) -> tuple[np.ndarray, np.ndarray]:
