@@ -431,6 +431,78 @@ def sampled_now(s: System, t0: float, t: float) -> np.ndarray:
     return out
 
 
+class Hold:
+    """The laws' torques with the sampled ones held between their samples (a zero-order
+    hold): :meth:`at` the (commanded, applied) torques at (t, y), :meth:`sample` the sampled
+    laws due at t taking their new sample from y."""
+
+    def __init__(self, s: System, t0: float, y0: np.ndarray):
+        self.s, self.t0 = s, t0
+        self.sampled = np.array([w.sample_period is not None for w in s.control.laws],
+                                dtype=bool)
+        self.held = law_outputs(s, t0, y0)
+
+    def at(self, t: float, y: np.ndarray, left: bool = False
+           ) -> tuple[np.ndarray, np.ndarray]:
+        if self.s.control.law is None and self.sampled.all():
+            return self.held
+        cmd, app = law_outputs(self.s, t, y, left)
+        return (np.where(self.sampled, self.held[0], cmd),
+                np.where(self.sampled, self.held[1], app))
+
+    def sample(self, t: float, y: np.ndarray) -> None:
+        due = sampled_now(self.s, self.t0, t) & self.sampled
+        if due.any():
+            cmd, app = law_outputs(self.s, t, y)
+            self.held = (np.where(due, cmd, self.held[0]), np.where(due, app, self.held[1]))
+
+
+class Recorder:
+    """The outputs of a run on its samples t, filled one sample at a time
+    (:meth:`record`), then :meth:`run`."""
+
+    def __init__(self, s: System, t: np.ndarray):
+        self.s, self.t = s, t
+        nt, nd, k, nq = len(t), s.nd, s.k, s.nq
+        self.out = {n: np.zeros((nt, nq)) for n in ("q", "v", "a", "a_left")}
+        self.eta, self.deta = np.zeros((nt, k)), np.zeros((nt, k))
+        self.torque = {n: np.zeros((nt, nd)) for n in ("cmd", "app", "ref", "vref")}
+        self.work, self.energy = np.zeros(nt), np.zeros(nt)
+
+    def record(self, i: int, t: float, y: np.ndarray, hold: Hold,
+               a_right: np.ndarray | None = None, a_left: np.ndarray | None = None,
+               tau_left: np.ndarray | None = None) -> None:
+        """Sample i at (t, y): ``a_right`` the driven accelerations there (None: the
+        equations' with the torques now); their left limit ``a_left``, or the equations'
+        with the torques the step ended on, ``tau_left``, or (both None) no jump."""
+        s, nd, k = self.s, self.s.nd, self.s.k
+        if not np.all(np.isfinite(y)):
+            raise Diverged(f"the state stopped being finite at t = {t:.4g} s")
+        cmd, tau = hold.at(t, y)
+        _, _, q, v, a, e = evaluate(s, t, y, tau)
+        s.check(t, q)
+        if a_right is not None:
+            a[s.D] = a_right
+        left = a.copy()
+        if a_left is not None:
+            left[s.D] = a_left
+        elif tau_left is not None:
+            left = evaluate(s, t, y, tau_left, True)[4]
+        self.out["q"][i], self.out["v"][i] = q, v
+        self.out["a"][i], self.out["a_left"][i] = a, left
+        self.eta[i], self.deta[i] = y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
+        sen = sensors(s, t, y)
+        for name, x in zip(("cmd", "app", "ref", "vref"), (cmd, tau, sen.q_ref, sen.v_ref)):
+            self.torque[name][i] = x
+        self.work[i], self.energy[i] = y[-1], e
+
+    def run(self) -> DrivenRun:
+        o, c = self.out, self.torque
+        return DrivenRun(self.s.control.joints, self.t, o["q"], o["v"], o["a"], o["a_left"],
+                         self.eta, self.deta, c["cmd"], c["app"], c["ref"], c["vref"],
+                         self.work, self.energy)
+
+
 def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndarray,
                      loads=(), zeta: float = 0.0, complete: bool = True, cubic: bool = True,
                      extra_breaks: tuple[float, ...] = (), source=None,
@@ -462,28 +534,16 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
         (naming ``source``, field ``control``) where the loop leaves the grid or diverges.
     """
     s = System(db, structure, slew, control, loads, zeta, complete, cubic, source)
-    nd, k, nq = s.nd, s.k, s.nq
+    nd, k = s.nd, s.k
     bounds = boundaries(s, t, extra_breaks)
     t = np.union1d(np.asarray(t, dtype=float), bounds)
     t0 = float(t[0])
     q0, v0, _ = s.script(t0, False)
     y = np.concatenate([q0[s.D], v0[s.D], np.zeros(2 * k + nd + 1)])
-    sampled = np.array([w.sample_period is not None for w in control.laws], dtype=bool)
-    nt = len(t)
-    out = {n: np.zeros((nt, nq)) for n in ("q", "v", "a", "a_left")}
-    eta, deta = np.zeros((nt, k)), np.zeros((nt, k))
-    cmd_o, app_o, ref_o, vref_o = (np.zeros((nt, nd)) for _ in range(4))
-    work, energy = np.zeros(nt), np.zeros(nt)
-    held = list(law_outputs(s, t0, y))  # the sampled laws' held (commanded, applied)
-
-    def torques_at(tt, yy, left=False):
-        if control.law is None and sampled.all():
-            return held[0], held[1]
-        cmd, app = law_outputs(s, tt, yy, left)
-        return np.where(sampled, held[0], cmd), np.where(sampled, held[1], app)
+    hold, rec = Hold(s, t0, y), Recorder(s, t)
 
     def rhs(tt, yy):
-        tau = torques_at(tt, yy)[1]
+        tau = hold.at(tt, yy)[1]
         aD, eta_dd = evaluate(s, tt, yy, tau)[:2]
         sen = sensors(s, tt, yy)
         return np.concatenate([yy[nd:2 * nd], aD, yy[2 * nd + k:2 * nd + 2 * k], eta_dd,
@@ -492,43 +552,26 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
     active = 2 * nd + 2 * k + (nd if any(w.ki for w in control.laws) else 0)
     if method is None:
         method = "Radau" if kept_inertia(s, t0, y) < STIFF else "DOP853"
-
-    def record(i, tt, yy, left=None):
-        if not np.all(np.isfinite(yy)):
-            raise Diverged(f"the state stopped being finite at t = {tt:.4g} s")
-        cmd, tau = torques_at(tt, yy)
-        _, _, q, v, a, e = evaluate(s, tt, yy, tau)
-        s.check(tt, q)
-        out["q"][i], out["v"][i], out["a"][i] = q, v, a
-        out["a_left"][i] = a if left is None else evaluate(s, tt, yy, left, True)[4]
-        eta[i], deta[i] = yy[2 * nd:2 * nd + k], yy[2 * nd + k:2 * nd + 2 * k]
-        sen = sensors(s, tt, yy)
-        cmd_o[i], app_o[i], ref_o[i], vref_o[i] = cmd, tau, sen.q_ref, sen.v_ref
-        work[i], energy[i] = yy[-1], e
-
+    jac = {"jac": lambda tt, yy: _jacobian(rhs, tt, yy, active, nd)} \
+        if method in ("Radau", "BDF") else {}
     try:
-        record(0, t0, y)
+        rec.record(0, t0, y, hold)
         j = 1
         for b0, b1 in zip(bounds[:-1], bounds[1:]):
             inner = t[(t > b0) & (t <= b1)]  # ends on b1 (t holds every boundary)
             sol = solve_ivp(rhs, (b0, b1), y, method=method, t_eval=inner, rtol=rtol,
-                            atol=atol, **({"jac": lambda tt, yy: _jacobian(rhs, tt, yy, active, nd)}
-                                          if method in ("Radau", "BDF") else {}))
+                            atol=atol, **jac)
             if sol.status != 0:
                 raise Diverged(f"the integration failed at t = {sol.t[-1]:.4g} s: "
                                f"{sol.message}")
             for m in range(len(inner) - 1):
-                record(j, float(inner[m]), sol.y[:, m])
+                rec.record(j, float(inner[m]), sol.y[:, m], hold)
                 j += 1
             y = sol.y[:, -1]
-            before = torques_at(b1, y, left=True)[1]  # what the step ended on
-            due = sampled_now(s, t0, float(b1)) & sampled
-            if due.any():  # the sampled laws due here take their new sample
-                cmd, app = law_outputs(s, float(b1), y)
-                held = [np.where(due, cmd, held[0]), np.where(due, app, held[1])]
-            record(j, float(b1), y, before)
+            before = hold.at(b1, y, left=True)[1]  # the torques the step ended on
+            hold.sample(float(b1), y)  # the sampled laws due here take their new sample
+            rec.record(j, float(b1), y, hold, tau_left=before)
             j += 1
     except Diverged as exc:
         raise diverged(source, exc) from None
-    return DrivenRun(control.joints, t, out["q"], out["v"], out["a"], out["a_left"], eta,
-                     deta, cmd_o, app_o, ref_o, vref_o, work, energy)
+    return rec.run()

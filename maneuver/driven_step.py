@@ -35,13 +35,13 @@ from .driven import (
     STIFF,
     Diverged,
     DrivenRun,
+    Hold,
+    Recorder,
     System,
     boundaries,
     diverged,
     evaluate,
     kept_inertia,
-    law_outputs,
-    sampled_now,
     sensors,
     terms,
 )
@@ -145,49 +145,20 @@ def integrate_stepped(db, structure, slew, control, t: np.ndarray, loads=(), zet
 
 def _march(s: System, t: np.ndarray, bounds: np.ndarray) -> DrivenRun:
     """The steps over t (which holds every boundary in ``bounds``)."""
-    control = s.control
-    nd, k, nq = s.nd, s.k, s.nq
+    nd, k = s.nd, s.k
     t0 = float(t[0])
     q0, v0, _ = s.script(t0, False)
     y = np.concatenate([q0[s.D], v0[s.D], np.zeros(2 * k + nd + 1)])
-    sampled = np.array([w.sample_period is not None for w in control.laws], dtype=bool)
-    held = list(law_outputs(s, t0, y))
+    hold, rec = Hold(s, t0, y), Recorder(s, t)
     bset = set(float(b) for b in bounds)
-
-    def tau_of(tt, yy, left=False):
-        cmd, app = law_outputs(s, tt, yy, left)
-        return np.where(sampled, held[0], cmd), np.where(sampled, held[1], app)
-
-    nt = len(t)
-    out = {n: np.zeros((nt, nq)) for n in ("q", "v", "a", "a_left")}
-    eta, deta = np.zeros((nt, k)), np.zeros((nt, k))
-    cmd_o, app_o, ref_o, vref_o = (np.zeros((nt, nd)) for _ in range(4))
-    work, energy = np.zeros(nt), np.zeros(nt)
-
-    def record(i, tt, yy, a_right, a_left):
-        if not np.all(np.isfinite(yy)):
-            raise Diverged(f"the state stopped being finite at t = {tt:.4g} s")
-        cmd, tau = tau_of(tt, yy)
-        _, _, q, v, a, e = evaluate(s, tt, yy, tau)
-        s.check(tt, q)
-        a[s.D] = a_right
-        aleft = a.copy()
-        aleft[s.D] = a_left
-        out["q"][i], out["v"][i], out["a"][i], out["a_left"][i] = q, v, a, aleft
-        eta[i], deta[i] = yy[2 * nd:2 * nd + k], yy[2 * nd + k:2 * nd + 2 * k]
-        sen = sensors(s, tt, yy)
-        cmd_o[i], app_o[i], ref_o[i], vref_o[i] = cmd, tau, sen.q_ref, sen.v_ref
-        work[i], energy[i] = yy[-1], e
-
-    a0 = evaluate(s, t0, y, held[1])[0]
-    record(0, t0, y, a0, a0)
-    for i in range(nt - 1):
+    a0 = evaluate(s, t0, y, hold.at(t0, y)[1])[0]
+    rec.record(0, t0, y, hold, a0)
+    for i in range(len(t) - 1):
         ta, tb = float(t[i]), float(t[i + 1])
-        _, tau_a = tau_of(ta, y)
-        y1, a_left = _step(s, ta, tb, y, a0, tau_of)
-        _, tau_b = tau_of(tb, y1, left=True)
-        err0 = sensors(s, ta, y)
-        err1 = sensors(s, tb, y1)
+        tau_a = hold.at(ta, y)[1]
+        y1, a_left = _step(s, ta, tb, y, a0, hold.at)
+        tau_b = hold.at(tb, y1, left=True)[1]
+        err0, err1 = sensors(s, ta, y), sensors(s, tb, y1)
         h = tb - ta
         # The error integral and the work by the trapezoid rule over the step.
         y1[2 * nd + 2 * k:3 * nd + 2 * k] += 0.5 * h * ((err0.q_ref - err0.q)
@@ -195,13 +166,9 @@ def _march(s: System, t: np.ndarray, bounds: np.ndarray) -> DrivenRun:
         y1[-1] = y[-1] + 0.5 * h * (tau_a @ y[nd:2 * nd] + tau_b @ y1[nd:2 * nd])
         a_right = a_left
         if tb in bset:  # a sampled law takes its new sample; a profile may jump
-            due = sampled_now(s, t0, tb) & sampled
-            if due.any():
-                cmd, app = law_outputs(s, tb, y1)
-                held = [np.where(due, cmd, held[0]), np.where(due, app, held[1])]
-            a_right = evaluate(s, tb, y1, tau_of(tb, y1)[1])[0]
+            hold.sample(tb, y1)
+            a_right = evaluate(s, tb, y1, hold.at(tb, y1)[1])[0]
         y = y1
-        record(i + 1, tb, y, a_right, a_left)
+        rec.record(i + 1, tb, y, hold, a_right, a_left)
         a0 = a_right
-    return DrivenRun(control.joints, t, out["q"], out["v"], out["a"], out["a_left"], eta,
-                     deta, cmd_o, app_o, ref_o, vref_o, work, energy)
+    return rec.run()
