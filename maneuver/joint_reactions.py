@@ -45,7 +45,7 @@ import numpy as np
 from scipy import sparse
 
 from modal_db.bodies import rigid_inertia
-from modal_db.database import gram_correction, locate_many, stencil_many
+from modal_db.database import state_weights
 from modal_db.frames import BASE
 
 from .rigid import body_motions
@@ -204,14 +204,7 @@ def elastic_on_run(structure, db, shapes: np.ndarray, q: np.ndarray, eta_dd: np.
     weights at q (nt, nq) rad, blended as :func:`modal_db.database.node_displacements`
     blends the node shapes (P, N, 6, k) (``orthonormal``: eta'' becomes S eta''; ``cubic``:
     the Hermite stencil); eta_dd (nt, k) 1/s^2."""
-    q = np.atleast_2d(np.asarray(q, float))
-    eta_dd = np.atleast_2d(np.asarray(eta_dd, float))
-    if cubic:
-        corners, w = stencil_many(db, q)
-    else:
-        _, _, corners, w = locate_many(db, q)
-        if orthonormal:
-            eta_dd = np.einsum("tkl,tl->tk", gram_correction(db, corners, w), eta_dd)
+    corners, w, eta_dd = state_weights(db, q, eta_dd, orthonormal, cubic)
     return ElasticMaps(elastic_maps(structure, shapes), corners, w, eta_dd)
 
 

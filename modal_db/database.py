@@ -796,6 +796,24 @@ def interpolate_node_shapes(db: Database, shapes: np.ndarray, q: np.ndarray,
     return out @ gram_correction(db, corners, w)[0] if orthonormal else out
 
 
+def state_weights(db: Database, q: np.ndarray, eta: np.ndarray, orthonormal: bool = False,
+                  cubic: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid points (n, c) and weights (n, c) at q (n, nq) rad of the blend the per-point
+    data take (``cubic``: the Hermite stencil, else the cell's corners), and the modal
+    quantity eta (n, k) as the blended shapes multiply it (``orthonormal``: S eta,
+    :func:`gram_correction`): what a field built per grid point from the stored shapes is
+    summed with (node displacements, the joint reactions' elastic part)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    eta = np.atleast_2d(np.asarray(eta, float))
+    if cubic:
+        corners, w = stencil_many(db, q)
+    else:
+        _, _, corners, w = locate_many(db, q)
+        if orthonormal:
+            eta = np.einsum("tkl,tl->tk", gram_correction(db, corners, w), eta)
+    return corners, w, eta
+
+
 def node_displacements(db: Database, shapes: np.ndarray, q: np.ndarray, eta: np.ndarray,
                        orthonormal: bool = False, cubic: bool = False) -> np.ndarray:
     """The nodes' elastic displacement at n instants, (n, N, 6): ``interpolate_node_shapes(db,
@@ -807,14 +825,7 @@ def node_displacements(db: Database, shapes: np.ndarray, q: np.ndarray, eta: np.
     ``orthonormal``: eta[i] becomes S_i eta[i] (:func:`gram_correction`) first, as the
     single-instant blend applies S to the blended shapes. q (n, nq) rad; eta (n, k);
     shapes (P, N, 6, k)."""
-    q = np.atleast_2d(np.asarray(q, float))
-    eta = np.atleast_2d(np.asarray(eta, float))
-    if cubic:
-        corners, w = stencil_many(db, q)
-    else:
-        _, _, corners, w = locate_many(db, q)
-        if orthonormal:
-            eta = np.einsum("tkl,tl->tk", gram_correction(db, corners, w), eta)
+    corners, w, eta = state_weights(db, q, eta, orthonormal, cubic)
     P, N, _, k = shapes.shape
     out = np.zeros((len(q), N * 6))
     for p in np.unique(corners[w != 0.0]):

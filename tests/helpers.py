@@ -236,3 +236,21 @@ def fresh_full_order(structure, t, q, v, a, loads, method="direct", points=(), b
         F = F1
         record(i + 1, asm, R, Mw, Kw, P)
     return elastic, torque, energy
+
+
+def scenario_toml(data: dict, prefix: str = "") -> str:
+    """A scenario dict as TOML (tables of numbers, strings, booleans and flat lists)."""
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v + '"'
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(float(v)) if isinstance(v, float) else str(v)
+
+    lines = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines += ["", f"[{prefix}{k}]", scenario_toml(v, f"{prefix}{k}.")]
+    return "\n".join(lines)

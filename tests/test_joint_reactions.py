@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import RHO, SCENARIOS, A, I, beam_table, structure_of
+from helpers import scenario_toml
 
 from maneuver.base import free_base_motion
 from maneuver.joint_reactions import (
@@ -34,22 +35,6 @@ from modal_db.structure import build_structure
 QUIET = dict(log=lambda m: None, fps=None)
 
 
-def _toml(data: dict, prefix: str = "") -> str:
-    """A scenario dict as TOML (tables of numbers, strings, booleans and flat lists)."""
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v + '"'
-        if isinstance(v, list):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(float(v)) if isinstance(v, float) else str(v)
-
-    lines = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, dict)]
-    for k, v in data.items():
-        if isinstance(v, dict):
-            lines += ["", f"[{prefix}{k}]", _toml(v, f"{prefix}{k}.")]
-    return "\n".join(lines)
 
 
 # -- the rigid part: closed forms ----------------------------------------------------------
@@ -227,7 +212,7 @@ def test_clamp_reaction_equals_root_section_force(tmp_path):
         "slew": {"duration": 0.2, "loads": ["Py"], "model": "quasistatic"},
     }
     path = tmp_path / "c.toml"
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     db = build_database(path, progress=False).path
     r = run_slew(load_scenario(path), db_path=str(db), **QUIET)
     assert r.reactions.elastic == "complete"

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 from conftest import RHO, A, I, beam_table
+from helpers import scenario_toml
 
 from maneuver.cli import main as maneuver
 from maneuver.results import read_results, write_results
@@ -23,25 +24,6 @@ from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.scenario import load_scenario
 from modal_db.section_forces import body_axes_field, both_ends, element_section_forces
-
-
-def _toml(data: dict, prefix: str = "") -> str:
-    """A scenario dict as TOML (tables of numbers, strings, booleans and flat lists)."""
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v + '"'
-        if isinstance(v, list):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(float(v)) if isinstance(v, float) else str(v)
-
-    lines = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, dict)]
-    for k, v in data.items():
-        if isinstance(v, dict):
-            lines += ["", f"[{prefix}{k}]", _toml(v, f"{prefix}{k}.")]
-    return "\n".join(lines)
-
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 L, P = 2.0, 100.0
@@ -69,7 +51,7 @@ def _cantilever(planar: bool = False, elements: int = 10, zeta: float = 0.0) -> 
 
 def _build(tmp_path, data: dict, name: str = "s.toml") -> Path:
     path = tmp_path / name
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     return build_database(path, progress=False).path
 
 
@@ -109,7 +91,7 @@ def test_tip_load_along_the_run_mode_acceleration(cantilever_db, tmp_path):
     data["stresses"] = {"B": {"shape": "rectangle", "width": 0.1, "height": 0.1,
                               "allowable_stress": 2.5e8}}
     scen_path = tmp_path / "c.toml"
-    scen_path.write_text(_toml(data))
+    scen_path.write_text(scenario_toml(data))
     r = run_slew(load_scenario(scen_path), db_path=str(cantilever_db), fps=None)
     s = r.sections["B"]
     assert s.recovery == "mode-acceleration"
@@ -134,7 +116,7 @@ def _edited(path: Path, stresses_table: dict):
 
     data = tomllib.loads(path.read_text())
     data.setdefault("stresses", {}).update(stresses_table)
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     return load_scenario(path)
 
 
@@ -256,7 +238,7 @@ def test_results_file_round_trip(cantilever_db, tmp_path):
     data = _cantilever()
     data["stresses"] = {"B": {"shape": "round", "diameter": 0.12, "allowable_stress": 1e8}}
     path = tmp_path / "c.toml"
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     r = run_slew(load_scenario(path), db_path=str(cantilever_db), fps=None)
     write_results(tmp_path / "r.h5", r)
     back = read_results(tmp_path / "r.h5")
@@ -319,7 +301,7 @@ def test_bad_stresses_is_one_line(case, cantilever_db, tmp_path, capsys):
     data = _cantilever()
     data["stresses"] = table
     path = tmp_path / "bad.toml"
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     out = tmp_path / "out" / "r.h5"
     status = maneuver(["run", str(path), "--db", str(cantilever_db), "-o", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
@@ -335,7 +317,7 @@ def test_stresses_without_section_forces_in_the_database(tmp_path, capsys):
     db = _build(tmp_path, data)
     data["stresses"] = {"B": {"shape": "round", "diameter": 0.1}}
     path = tmp_path / "bad.toml"
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     out = tmp_path / "out" / "r.h5"
     status = maneuver(["run", str(path), "--db", str(db), "-o", str(out)])
     err = capsys.readouterr().err
@@ -404,7 +386,7 @@ def test_summary_lines_printed(cantilever_db, tmp_path, capsys):
     data["stresses"] = {"B": {"shape": "rectangle", "width": 0.1, "height": 0.1,
                               "allowable_stress": 5e6}}
     path = tmp_path / "c.toml"
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     assert maneuver(["run", str(path), "--db", str(cantilever_db), "-o",
                      str(tmp_path / "r.h5"), "--fps", "0"]) == 0
     out = capsys.readouterr().out
@@ -467,7 +449,7 @@ def test_lattice_cut_carries_the_tip_load(tmp_path):
                            "profile": {"type": "step", "magnitude": 1.0}}},
     }
     path = tmp_path / "lattice.toml"
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     from modal_db.section_forces import static_section_forces
 
     st = structure_of_file(path)
@@ -521,7 +503,7 @@ def test_envelope_csv_and_plot(cantilever_db, tmp_path):
 
     data = _cantilever(zeta=0.99)
     path = tmp_path / "c.toml"
-    path.write_text(_toml(data))
+    path.write_text(scenario_toml(data))
     r = run_slew(load_scenario(path), db_path=str(cantilever_db), fps=None)
     write_csv(tmp_path / "csv", r)
     with open(tmp_path / "csv" / "B_section_envelope.csv") as fh:
