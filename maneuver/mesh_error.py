@@ -26,11 +26,25 @@ and in the maps the slew is driven and read through. Not the beam theory itself 
 Rayleigh or Timoshenko: a finer mesh of the same theory), and no part for bodies meshed
 elsewhere (exported matrices, Nastran decks), which are named in
 :attr:`MeshEstimate.covers`.
+
+What it costs: the refined mesh's maps at a grid point depend on the structure, the loads and
+that point, not on the slew, so they are solved once and kept beside the database, in
+``FILE.mesh.npz`` (:func:`fine_maps`; ``docs/database-format.md``): a later run of any slew
+on that database reads them instead of meshing and solving again, and solves only the grid
+points no earlier run needed. What is kept are the finer mesh's own maps, in its solver's
+order, and the matching to the database's modes is redone on every run, so a run reading
+them prints the same figures, bit for bit, as one solving them. What remains of the part's
+cost is the second integration of the slew.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
+import os
+import zipfile
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -67,6 +81,11 @@ MAPS = ("omega", "point_maps", "load_maps", "rigid_influence", "velocity_influen
 #: The k x k maps corrected (each with its first mode axis, :data:`modal_db.store.PAIR_AXES`):
 #: the complete model's inertial coupling and the second-order outputs.
 PAIRS = tuple(PAIR_AXES)
+#: The file of refined-mesh maps kept beside a database ``FILE``: ``FILE`` + this.
+CACHE_SUFFIX = ".mesh.npz"
+#: What the kept maps are: raised whenever :func:`solve_maps` or :func:`refined_scenario`
+#: changes what they compute, so that maps kept by an earlier version are solved again.
+CACHE_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -189,17 +208,82 @@ def configurations(db: Database, q: np.ndarray, elastic: dict) -> np.ndarray:
                     dtype=int)[:CONFIGURATIONS]
 
 
+def cache_key(db: Database, fine_scen: Scenario, count: int) -> str:
+    """What the refined mesh's maps of ``count`` modes depend on, as a SHA-256: the
+    database's structure and loads hashes and model version, :data:`CACHE_VERSION`, and
+    the refined scenario's bodies, points and point masses (these last in case the run's
+    scenario is not the database's own: a test running one scenario on another's
+    database)."""
+    content = (db.structure_hash, db.attrs.get("loads_hash"), db.attrs.get("model_version"),
+               CACHE_VERSION, count, fine_scen.base, fine_scen.planar, fine_scen.bodies,
+               fine_scen.points, fine_scen.point_masses)
+    return hashlib.sha256(repr(content).encode()).hexdigest()
+
+
+def read_kept(path: Path, key: str) -> dict[bytes, dict]:
+    """The maps kept in ``path`` under ``key``: configuration (its float64 bytes) -> maps;
+    empty when the file is missing, unreadable (a zip member's CRC fails on a torn file) or
+    kept under another key."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) != key:
+                return {}
+            names = [n for n in f.files if n not in ("key", "q")]
+            q, maps = f["q"], {n: f[n] for n in names}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return {}
+    return {q[i].tobytes(): {n: maps[n][i] for n in names} for i in range(len(q))}
+
+
+def write_kept(path: Path, key: str, kept: dict[bytes, dict]) -> None:
+    """Keep the maps ``kept`` (configuration bytes -> maps) in ``path`` under ``key``: written
+    whole under a name of this process's, then renamed over ``path``, so a reader finds the
+    old file or the new one; two runs writing at once leave the last one's. Nothing is
+    said if it cannot be written (a read-only folder, a full disk): the maps are solved
+    again next time."""
+    q = np.array([np.frombuffer(b, dtype=float) for b in kept])
+    names = list(next(iter(kept.values())))
+    buf = io.BytesIO()
+    np.savez(buf, key=np.array(key), q=q,
+             **{n: np.stack([m[n] for m in kept.values()]) for n in names})
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.partial")
+    try:
+        tmp.write_bytes(buf.getvalue())
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
+def fine_maps(db: Database, fine_scen: Scenario, points: np.ndarray, count: int
+              ) -> list[dict]:
+    """The maps of the refined mesh ``fine_scen`` (:func:`solve_maps`, ``count`` modes, its
+    solver's order) at each of the grid ``points`` (flat indices), read from the file kept
+    beside the database (:data:`CACHE_SUFFIX`) where an earlier run solved them, else
+    solved and kept there. A database without a file (one made in memory) keeps nothing."""
+    path = None if db.path is None else Path(db.path).with_name(Path(db.path).name
+                                                                + CACHE_SUFFIX)
+    key = cache_key(db, fine_scen, count)
+    kept = read_kept(path, key) if path is not None else {}
+    todo = [p for p in points if db.q[p].tobytes() not in kept]
+    if todo:
+        st = build_structure(fine_scen)  # only when a point is missing: 4 ms on the unfold
+        kept.update({db.q[p].tobytes(): solve_maps(st, db.q[p], count) for p in todo})
+        if path is not None:
+            write_kept(path, key, kept)
+    return [kept[db.q[p].tobytes()] for p in points]
+
+
 def corrected(db: Database, fine_scen: Scenario, points: np.ndarray
               ) -> tuple[Database, np.ndarray]:
     """The database with the map differences of the refined mesh ``fine_scen``
-    (:func:`refined_scenario`), solved at the grid ``points``, added at every grid point
-    (the nearest solved one's), and the relative frequency changes (c, k)."""
-    st = build_structure(fine_scen)
+    (:func:`refined_scenario`), solved at the grid ``points`` (or read, :func:`fine_maps`),
+    added at every grid point (the nearest solved one's), and the relative frequency
+    changes (c, k)."""
     k = db.modes
     delta, change = [], []
-    for p in points:
+    for p, solved in zip(points, fine_maps(db, fine_scen, points, k + max(2, k // 2))):
         here = {n: db.data[n][p] for n in MAPS + PAIRS}
-        fine = align(here, solve_maps(st, db.q[p], k + max(2, k // 2)))
+        fine = align(here, solved)
         delta.append({n: fine[n] - here[n] for n in MAPS + PAIRS})
         change.append(fine["omega"] / here["omega"] - 1.0)
     gq = db.q[:, list(db.joint_index)]

@@ -7,6 +7,9 @@ estimates, measured without it.
   (1 - 2^-4) of their error if the mesh converges as h^4.
 * Its propagation to the response: the same slew on the same time samples on a database of
   the same grid meshed eight times finer (its own mesh error ~8^-4 of the coarse one's).
+* The refined mesh's maps kept beside the database (``FILE.mesh.npz``): a run that reads them
+  gives the part bit for bit as one that solves them, and solves nothing; a file torn, of
+  another structure or of another scenario is not read.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import h5py
 import numpy as np
 import pytest
 
+import maneuver.mesh_error as mesh_module
 import maneuver.run as run_module
 from maneuver.cli import main as maneuver_main
 from maneuver.mesh_error import MAPS, PAIRS, align, refined_scenario, solve_maps
@@ -140,3 +144,55 @@ def test_summary_and_results_carry_the_mesh_part(built, tmp_path, capsys):
     assert abs(printed - 100 * mesh.max()) <= 5e-3 * printed  # printed to 3 digits
     assert "not the beam theory" in line and "not the FE mesh" not in line
     assert "B1, B2" in covers
+
+
+def _mesh_part(scenario: Path, db: Path) -> np.ndarray:
+    run = run_module.run_slew(load_scenario(scenario), "system-modes", str(db), log=None, fps=0)
+    return run.monitor["estimate_mesh"]
+
+
+def test_kept_maps_give_the_part_bit_for_bit(built, tmp_path, monkeypatch):
+    # The reference is the part solved with nothing kept (no file yet); a kept file must
+    # change nothing of it, to the last bit (float64 maps written and read back, the
+    # matching redone on them), and a file that is torn or belongs to another database or
+    # scenario must not be read.
+    pc, _ = built["unfold-2-elements"]
+    db = tmp_path / "u.db.h5"
+    db.write_bytes(pc.with_suffix(".db.h5").read_bytes())
+    kept = db.with_name(db.name + mesh_module.CACHE_SUFFIX)
+    real, solves = mesh_module.solve_maps, []
+
+    def counted(*a):
+        solves.append(a[1])
+        return real(*a)
+
+    monkeypatch.setattr(mesh_module, "solve_maps", counted)
+    solved = _mesh_part(pc, db)
+    assert len(solves) == 2 and kept.exists()  # mesh_error.CONFIGURATIONS points, kept
+    assert not list(tmp_path.glob("*.partial"))
+    key = _key(pc, db)
+    maps = mesh_module.read_kept(kept, key)
+    assert len(maps) == 2
+    solves.clear()
+    assert np.array_equal(_mesh_part(pc, db), solved) and not solves  # read, not solved
+    good = kept.read_bytes()
+    # torn (cut anywhere: a zip's directory or a member's CRC fails), or kept under another
+    # key: solved again, the same figures, the file rewritten whole under its own key
+    for bad in (good[: len(good) // 2], good[:-1], b""):
+        kept.write_bytes(bad)
+        assert np.array_equal(_mesh_part(pc, db), solved) and len(solves) == 2
+        assert kept.read_bytes() == good
+        solves.clear()
+    mesh_module.write_kept(kept, "another structure", maps)
+    assert np.array_equal(_mesh_part(pc, db), solved) and len(solves) == 2
+    assert kept.read_bytes() == good
+    # another scenario's mesh run on this database (a test's swap): another key
+    other = tmp_path / "other.toml"
+    other.write_text(_meshed(pc.read_text(), 3))
+    assert _key(other, db) != key
+
+
+def _key(scenario: Path, db: Path) -> str:
+    d = open_database(db)
+    return mesh_module.cache_key(d, refined_scenario(load_scenario(scenario))[0],
+                                 d.modes + max(2, d.modes // 2))
