@@ -26,8 +26,15 @@ within refinement level K (0: the base grid). Events of the database writer
 ``link``
     just before the previous version of an output is kept as a hard link, to be put
     back should the set's renames fail (:mod:`modal_db.outputs`);
+``journal``
+    just before a set's list is written beside one of its outputs, ``commit`` just before
+    its commit record (from which it goes forward), ``clean`` just before the list beside
+    an output is removed once the set is in place (:mod:`modal_db.outputs`);
 ``rename``
     just before an output file of a set is renamed into place (:mod:`modal_db.outputs`);
+``settle``
+    just before a file of a set a killed command left half in place is renamed or removed
+    to finish or undo that set (:func:`modal_db.outputs.settle`);
 ``pool-start``
     a build's worker processes are spawned, SIGINT still blocked (:mod:`modal_db.build`);
 ``lock-wait``
@@ -71,7 +78,8 @@ from pathlib import Path
 ENV = "FLEXSLEW_FAULT"
 ACTIONS = ("kill", "interrupt", "stop", "enospc", "eio", "fill")
 EVENTS = ("after-point", "before-flag", "after-edge", "write", "write-data", "link",
-          "rename", "pool-start", "lock-wait", "start")
+          "journal", "commit", "rename", "clean", "settle", "pool-start", "lock-wait",
+          "start")
 
 
 class FaultSpecError(ValueError):

@@ -323,3 +323,76 @@ def test_a_failed_set_puts_a_symlinked_output_back_as_the_symlink(tmp_path, monk
     assert page.is_symlink() and page.resolve() == target.resolve()
     assert target.read_bytes() == b"the linked page"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["page.html"]
+
+
+# ---------------------------------------------------------------------------------------------
+# A command killed between the renames of its set
+
+
+#: The sets a kill is placed in, at each rename: a sweep's table, file and plot (the
+#: fixture's previous set), and a run's results, CSV tables and page (into ``killed``,
+#: outside the folder the tests above take stock of).
+KILLED = {"sweep": ["out/" + f for f in FILES["sweep"]],
+          "run": ["killed/run.h5", "killed/csv/tip.csv", "killed/csv/monitor.csv",
+                  "killed/csv/root_reaction.csv", "killed/csv/elbow_reaction.csv",
+                  "killed/page.html"]}
+KILLS = [(name, k) for name, files in KILLED.items() for k in range(1, len(files) + 1)]
+
+
+def _status_of_forked(argv: list[str], fault: str) -> int:
+    """The wait status of ``argv`` run in a fork of this process (its imports done: the
+    command alone, a fraction of a second) with ``fault`` set, its output discarded."""
+    import os
+
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child, killed by its fault or ended by _exit
+        code = 70
+        try:
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, 1)
+            os.dup2(null, 2)
+            os.environ[faults.ENV] = fault
+            faults.reset()
+            code = (modal_db if argv[0] == "plot" else maneuver)(argv)
+        finally:
+            os._exit(code)
+    return os.waitpid(pid, 0)[1]
+
+
+@pytest.mark.parametrize("name,k", KILLS, ids=[f"{n}-rename={k}" for n, k in KILLS])
+def test_a_command_killed_at_each_rename_of_its_set_is_settled_all_old_or_all_new(
+        name, k, setup):
+    """SIGKILL before the k-th rename of the set (after its commit record): the names
+    hold the first k - 1 new files and the rest old, each with the set's list beside it;
+    the next command into any of its folders (here the last file's) settles it to the new
+    set, bitwise the files the killed command wrote, nothing left beside."""
+    import os
+    import signal
+
+    from modal_db.outputs import settle
+
+    folder, cmds, _ = setup
+    files = [folder / f for f in KILLED[name]]
+    argv = cmds["sweep"] if name == "sweep" else [
+        "run", str(folder / "unfold.toml"), "-o", str(files[0]), "--csv",
+        str(files[1].parent), "--html", str(files[-1]), "--fps", "5"]
+    old = {f: b"the previous version of " + f.name.encode() for f in files}
+    for f, data in old.items():
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_bytes(data)
+    status = _status_of_forked(argv, f"kill:rename={k}")
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL, status
+    partial = {f: f.with_name(f.name + ".partial") for f in files}
+    new = {f: (partial[f] if partial[f].exists() else f).read_bytes() for f in files}
+    now = {f: f.read_bytes() for f in files}
+    assert [now[f] == new[f] for f in files] == [True] * (k - 1) + [False] * (
+        len(files) - k + 1)  # the first k - 1 renamed, the rest still the previous
+    assert all(now[f] == old[f] for f in files[k - 1:])
+    assert all(f.with_name(f.name + ".set").exists() for f in files)
+    settle(files[-1].parent)
+    assert {f: f.read_bytes() for f in files} == new
+    assert {f: f.read_bytes() for f in files} != old
+    folders = {f.parent for f in files}
+    assert sorted(p for d in folders for p in d.iterdir() if p.is_file()) == sorted(files)
+    for f, data in old.items():  # as the fixture left them, for the tests after this one
+        f.write_bytes(data)
