@@ -222,8 +222,8 @@ def cache_key(db: Database, fine_scen: Scenario, count: int) -> str:
 
 def read_kept(path: Path, key: str) -> dict[bytes, dict]:
     """The maps kept in ``path`` under ``key``: configuration (its float64 bytes) -> maps;
-    empty when the file is missing, unreadable (a zip member's CRC fails on a torn file) or
-    kept under another key."""
+    empty when the file is missing, unreadable (a zip member's CRC fails on a torn file),
+    kept under another key, or short of a map or of a configuration's values."""
     try:
         with np.load(path, allow_pickle=False) as f:
             if str(f["key"]) != key:
@@ -231,6 +231,9 @@ def read_kept(path: Path, key: str) -> dict[bytes, dict]:
             names = [n for n in f.files if n not in ("key", "q")]
             q, maps = f["q"], {n: f[n] for n in names}
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return {}
+    if (q.dtype != float or q.ndim != 2 or not set(MAPS + PAIRS) <= set(names)
+            or any(len(x) != len(q) for x in maps.values())):
         return {}
     return {q[i].tobytes(): {n: maps[n][i] for n in names} for i in range(len(q))}
 

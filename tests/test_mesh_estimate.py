@@ -183,9 +183,13 @@ def test_kept_maps_give_the_part_bit_for_bit(built, tmp_path, monkeypatch):
         assert np.array_equal(_mesh_part(pc, db), solved) and len(solves) == 2
         assert kept.read_bytes() == good
         solves.clear()
-    mesh_module.write_kept(kept, "another structure", maps)
-    assert np.array_equal(_mesh_part(pc, db), solved) and len(solves) == 2
-    assert kept.read_bytes() == good
+    for key_, bad in (("another structure", maps),  # the key of another structure
+                      (key, {q: {n: x for n, x in m.items() if n != "omega"}  # short of a map
+                             for q, m in maps.items()})):
+        mesh_module.write_kept(kept, key_, bad)
+        assert np.array_equal(_mesh_part(pc, db), solved) and len(solves) == 2
+        assert kept.read_bytes() == good
+        solves.clear()
     # another scenario's mesh run on this database (a test's swap): another key
     other = tmp_path / "other.toml"
     other.write_text(_meshed(pc.read_text(), 3))
