@@ -43,14 +43,13 @@ ONE_AXIS = (r"\[database.joints.shoulder\]\nfrom_deg = 0.0\nto_deg = 90.0\nstep_
 # tag -> (shipped scenario, substitutions, the engine's settings, d: the engine's own error
 # at them, a bound on what was measured against the benchmark's converged run).
 VARIANTS = {
-    # Engine: 8 beam elements a link (one per FE element) and a 0.5 ms step, 4 s of CPU;
-    # against 64 elements a link at the default 0.118 ms step (105 s), 0.283 % of the peak
-    # (0.46 % at the default step with this mesh: the step, not the mesh, is what the
-    # cheaper run gains on).
+    # Engine: 8 beam elements a link (one per FE element) and a 0.5 ms step, 4 s (the
+    # engine's wall time, machine loaded); against 64 elements a link at the default 0.118 ms
+    # step (105 s), 0.283 % of the peak (this mesh at the default step: 0.46 %).
     "arm-tip-e30": ("two_link_arm.toml",
                     [TIP, ONE_AXIS, (r"step_deg = 10.0", "step_deg = 30.0")],
                     dict(split=1, step=5e-4), 0.003),
-    # Engine: 32 elements a link (4 per FE element) and a 2 ms step, 5 s of CPU; against 64
+    # Engine: 32 elements a link (4 per FE element) and a 2 ms step, 5 s likewise; against 64
     # elements at 1 ms (15 s), 0.121 % of the peak (16 elements at 1 ms: 0.64 %, too far).
     "unfold-fast-10": ("l_beam_unfold_fast.toml", [(r"step_deg = 5.0", "step_deg = 10.0")],
                        dict(split=4, step=2e-3), 0.0015),
