@@ -390,11 +390,14 @@ def _reaction(s: System, d: dict, v: np.ndarray, eta, deta, grid_rates, Bdot, dW
 
 @dataclass(frozen=True)
 class Terms:
-    """The equations' coefficients at one instant and state (module docstring): every
-    joint's q, q' and the scripted q'' (driven ones 0) (nq,); the modal right-hand side
-    without the driven accelerations, f_e = p - D eta' - K eta, as p (k,), D, K (k, k);
-    B (k, nd); the driven rows M (nd, nd) and h (nd,) of the rigid equations; the
-    reaction r (nd,); Omega^2 (k,)."""
+    """The equations' coefficients at one instant and state (module docstring), of a clamped
+    base's driven joints (n = nd rigid coordinates) or of a free base's flyer and driven
+    joints (n = 6 + nd, :mod:`maneuver.driven_free`): every joint's q, q' and the scripted
+    q'' (driven ones 0) (nq,); the modal right-hand side without the driven accelerations,
+    f_e = p - D eta' - K eta, as p (k,), D, K (k, k); B (k, n); the rigid equations' rows
+    M (n, n) and h (n,); the reaction r (n,); Omega^2 (k,); Ph (3, k) a free base's
+    elastic rotation per unit eta at its law's point, the flyer's axes (zero without one;
+    None on a clamped base)."""
 
     q: np.ndarray
     v: np.ndarray
@@ -407,6 +410,7 @@ class Terms:
     h: np.ndarray
     r: np.ndarray
     omega2: np.ndarray
+    Ph: np.ndarray | None = None
 
 
 def terms(s: System, t: float, y: np.ndarray, left: bool = False) -> Terms:

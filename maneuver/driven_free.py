@@ -52,6 +52,7 @@ from .driven import (
     Diverged,
     DrivenRun,
     System,
+    Terms,
     boundaries,
     diverged,
     merged_samples,
@@ -78,27 +79,6 @@ class FreeRun(DrivenRun):
     base_commanded: np.ndarray | None = None
     base_applied: np.ndarray | None = None
     base_error: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
-class FreeTerms:
-    """The equations' coefficients at one instant and state (module docstring): every joint's
-    q, q', q'' (driven q'' 0) (nq,); f_e = p - D eta' - K eta as p (k,), D, K (k, k); B
-    (k, 6 + nd); M (6 + nd, 6 + nd); h, r (6 + nd,); Omega^2 (k,); Ph (3, k) the elastic
-    rotation per unit eta at the base law's point, the flyer's axes (zero without one)."""
-
-    q: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-    p: np.ndarray
-    D: np.ndarray
-    K: np.ndarray
-    B: np.ndarray
-    M: np.ndarray
-    h: np.ndarray
-    r: np.ndarray
-    omega2: np.ndarray
-    Ph: np.ndarray
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -190,9 +170,10 @@ def _reaction_free(fs: FreeSystem, d: dict, v, nu_r, vF, eta, deta, Bdot, dW2) -
     return r
 
 
-def free_terms(fs: FreeSystem, t: float, y: np.ndarray, left: bool = False) -> FreeTerms:
-    """:class:`FreeTerms` at time t and state y (``left``: the scripts' and loads' left
-    limits); the last few kept (the laws' sensors and the equations ask in turn)."""
+def free_terms(fs: FreeSystem, t: float, y: np.ndarray, left: bool = False) -> Terms:
+    """:class:`~maneuver.driven.Terms` of the flyer and the driven joints at time t and
+    state y (``left``: the scripts' and loads' left limits); the last few kept (the laws'
+    sensors and the equations ask in turn)."""
     s = fs.s
     key = ("free", t, left, y[:-1].tobytes())
     hit = s._memo.get(key)
@@ -224,7 +205,7 @@ def free_terms(fs: FreeSystem, t: float, y: np.ndarray, left: bool = False) -> F
     M, h = _rigid(fs, pose, q, vb, v, a)
     Ph = fs.X[3:, 3:].T @ d["base_point"][0][3:6] if "base_point" in d \
         else np.zeros((3, s.k))
-    out = FreeTerms(q, v, a, p, Dm, K, B, M, h, r, d["omega"][0] ** 2, Ph)
+    out = Terms(q, v, a, p, Dm, K, B, M, h, r, d["omega"][0] ** 2, Ph)
     if len(s._memo) >= 8:
         s._memo.clear()
     s._memo[key] = out
@@ -360,7 +341,7 @@ class FreeHold:
                          now[2] if base_due else h[2], now[3] if base_due else h[3])
 
 
-def _momentum(fs: FreeSystem, y: np.ndarray, c: FreeTerms) -> np.ndarray:
+def _momentum(fs: FreeSystem, y: np.ndarray, c: Terms) -> np.ndarray:
     """The model's momentum about the world origin, world axes (6,): the base rows of
     dT/dnu, M_b nu + B_b^T eta' (the flyer's frame: force and moment about its origin),
     carried to the world by the base pose."""
