@@ -22,6 +22,17 @@ element, Y = Z x X, Z the plane's normal) into the element's axes.
 Spatial models: Exudyn's 3D beam reports ``ForceLocal`` (N, V_y, V_z) and ``TorqueLocal`` (T,
 M_y, M_z) in its local frame, whose reference is its nodes' frames, our element axes
 (:mod:`maneuver.exudyn_model`): they are taken as they are, then extrapolated the same way.
+
+The shears are the section force's components normal to the deformed axis, in the
+cross-section's current frame: in 2D Q = GA gamma_2, gamma = R(theta)^T r' - e_1 at the
+piece's midpoint, theta the mean of its nodes' rotations (Simo & Vu-Quoc 1986; Exudyn's
+``CObjectBeamGeometricallyExact2D``, one-point integrated); in 3D the strains of the
+relative motion of the piece's two node frames, constant along it. Ours are the same
+quantity to first order, -dM/dx (:mod:`modal_db.section_forces`), not the body-axes force
+Q + N w', which differs from both where a tension N meets a slope w'. Ours is constant
+along an element, its mean; Exudyn's at an element's middle is the mean of its two end
+values here (with two pieces an element, exactly the mean of the pieces'), the value to
+compare.
 """
 
 from __future__ import annotations

@@ -327,26 +327,52 @@ def test_stresses_without_section_forces_in_the_database(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_unfold_b2_root_moment_against_exudyn(tmp_path):
-    """The shipped unfold (25.7 s, complete model): B2's root bending moment M_z by mode
-    acceleration against Exudyn's geometrically exact beams (the independent engine), two
-    ways. (1) The elbow, a hinge at B2's root node with nothing else attached, transmits
-    exactly that moment, and Exudyn reports it as its drive's torque (its Lagrange
-    multiplier): measured 0.13 % of the peak (69.0 N m). (2) Exudyn's own beams' section
-    moment (a [stresses] section asks for it, maneuver/exudyn_sections.py: each piece's
-    midpoint, extrapolated to the element's end), at B2's root and B1's: measured 0.12 % and
-    0.18 % of their peaks (69.0, 168.3 N m). 2 % the acceptance bound; ours 0.5 %, 3-4x the
-    measured (Exudyn's linear beams with 4 pieces per element and its time step,
-    docs/exudyn.md, are ~0.1 % off the FE model). The engine's two routes agree to 2.2e-4
-    of the peak (bound 1e-3): the extrapolation's error, 3 h^2 M'' / 8."""
+def _with_section_forces(text: str) -> str:
+    """A shipped scenario's text with section forces in its database and a [stresses]
+    section (so that Exudyn reads its beams' section forces too)."""
+    return text.replace("[database]\n", "[database]\nsection_forces = true\n", 1) + "\n[stresses]\n"
+
+
+def _element_shear_error(sm, ex, body: str, comp: int, element: int = 0) -> float:
+    """Largest |ours - Exudyn's| of an element's shear (comp 1: V_y, 2: V_z) over the run, a
+    fraction of our peak. Ours comes from the element's stiffness, constant along it,
+    (M_1 - M_2) / l: the element's mean shear (for a uniform load along it exactly its
+    midpoint value, the consistent nodal load being half the element's), not the shear at
+    its node where a load is spread along the element (its own inertia; a stretched beam's
+    N kappa, below). So Exudyn's is taken at the element's middle too, the mean of its two
+    end values (maneuver/exudyn_sections.py; with two pieces an element exactly their
+    mean). Both are the shear normal to the deformed axis: Exudyn's ForceLocal resolves
+    the section force in the cross-section's current frame, ours is -dM/dx, not the
+    body-axes force Q + N w'."""
+    ours = sm.sections[body].forces[:, element, 0, comp]
+    theirs = np.interp(sm.t, ex.t, ex.sections[body].forces[:, element, :, comp].mean(axis=-1))
+    return float(np.abs(ours - theirs).max() / np.abs(ours).max())
+
+
+@pytest.fixture(scope="module")
+def unfold_runs(tmp_path_factory):
+    """The shipped unfold (25.7 s, complete model) with section forces: system modes
+    (mode acceleration) and Exudyn, each run once for the module."""
     pytest.importorskip("exudyn")
-    text = (SCENARIOS / "l_beam_unfold.toml").read_text()
-    path = tmp_path / "unfold.toml"
-    path.write_text(text.replace("[database]\n", "[database]\nsection_forces = true\n", 1)
-                    + "\n[stresses]\n")
+    path = tmp_path_factory.mktemp("unfold") / "unfold.toml"
+    path.write_text(_with_section_forces((SCENARIOS / "l_beam_unfold.toml").read_text()))
     scen = load_scenario(path)
-    sm = run_slew(scen, fps=None)
-    ex = run_slew(scen, method="exudyn", fps=None)
+    return run_slew(scen, fps=None), run_slew(scen, method="exudyn", fps=None)
+
+
+def test_unfold_b2_root_moment_against_exudyn(unfold_runs):
+    """The shipped unfold: B2's root bending moment M_z by mode acceleration against
+    Exudyn's geometrically exact beams (the independent engine), two ways. (1) The elbow,
+    a hinge at B2's root node with nothing else attached, transmits exactly that moment,
+    and Exudyn reports it as its drive's torque (its Lagrange multiplier): measured 0.13 %
+    of the peak (69.0 N m). (2) Exudyn's own beams' section moment (a [stresses] section
+    asks for it, maneuver/exudyn_sections.py: each piece's midpoint, extrapolated to the
+    element's end), at B2's root and B1's: measured 0.12 % and 0.18 % of their peaks (69.0,
+    168.3 N m). 2 % the acceptance bound; ours 0.5 %, 3-4x the measured (Exudyn's linear
+    beams with 2 pieces per element and its time step, docs/exudyn.md, are ~0.1 % off the
+    FE model). The engine's two routes agree to 2.2e-4 of the peak (bound 1e-3): the
+    extrapolation's error, 3 h^2 M'' / 8."""
+    sm, ex = unfold_runs
     m2 = sm.sections["B2"].forces[:, 0, 0, 5]
     # Our section convention: the part beyond (B2) on the part before, so M_z = -tau.
     tau = np.interp(sm.t, ex.t, ex.torque[:, 0])
@@ -366,14 +392,56 @@ def test_unfold_b2_root_moment_against_exudyn(tmp_path):
     assert inner <= 1e-3
 
 
+def test_unfold_root_shears_against_exudyn(unfold_runs):
+    """The unfold's root shears V_y of B1 and B2 (the stations of the moment test) against
+    Exudyn's beams' at the root elements' middles (:func:`_element_shear_error`): measured
+    0.38 % and 0.74 % of their peaks (10.0 and 10.2 N; at the elements' ends 0.40 % and
+    0.36 %). Bound 1 %, 1.3x the larger: the moments agree to 0.12-0.18 % (Exudyn's mesh
+    and step), the shears' rest is the second-order difference between the two sides'
+    element values (not split further here)."""
+    sm, ex = unfold_runs
+    err = {body: _element_shear_error(sm, ex, body, 1) for body in ("B1", "B2")}
+    print(f"\nunfold root shears against Exudyn's beams: B1 {err['B1']:.2e}, B2 {err['B2']:.2e}")
+    assert err["B1"] <= 0.01 and err["B2"] <= 0.01, err
+
+
+@pytest.fixture(scope="module")
+def kane_runs(tmp_path_factory):
+    """(rate, modes) -> (system modes, Exudyn): the shipped Kane spin-up to that final rate
+    with section forces on a database of that many modes, each run once for the module.
+    Exudyn's run is the shipped 4 modes' for every count (its step follows our highest
+    mode, and our truncation is what a count changes)."""
+    pytest.importorskip("exudyn")
+    d = tmp_path_factory.mktemp("kane")
+    runs = {}
+
+    def get(rate: float, modes: int = 4):
+        if (rate, modes) not in runs:
+            text = _with_section_forces((SCENARIOS / "kane_spinup.toml").read_text())
+            text = text.replace("rate_deg_s = 114.59155902616465",
+                                f"rate_deg_s = {math.degrees(rate)!r}")
+            text = text.replace("section_forces = true\nmodes = 4\n",
+                                f"section_forces = true\nmodes = {modes}\n", 1)
+            path = d / f"kane_{rate:g}_{modes}.toml"
+            path.write_text(text)
+            scen = load_scenario(path)
+            ex = (run_slew(scen, method="exudyn", fps=None) if modes == 4
+                  else get(rate)[1])
+            runs[rate, modes] = run_slew(scen, fps=None), ex
+        return runs[rate, modes]
+
+    return get
+
+
 @pytest.mark.parametrize("rate,bound", [(2.0, 0.01), (6.0, 0.03)])
-def test_kane_spinup_root_loads(tmp_path, rate, bound):
+def test_kane_spinup_root_loads(kane_runs, rate, bound):
     """The shipped Kane spin-up (a 10 m beam on a light hub, spun up in 15 s, then held) at
     2 and 6 rad/s: the root bending moment by mode acceleration against Exudyn's spin-drive
     torque less the hub's own I alpha (0.01 kg m^2: the drive turns the hub and, through
     its root, the beam); measured 0.32 % and 2.6 % of the peak (106.6 and 315.9 N m; at 6
-    rad/s, above the beam's first frequency of 3.8 rad/s, Exudyn's geometric exactness
-    counts). The root axial force held at the final rate against the element mean of the
+    rad/s, above the beam's first frequency of 3.8 rad/s, the 4 modes' truncation of the
+    centrifugal stiffening near the root: test_kane_spinup_root_shear_converges_with_modes).
+    The root axial force held at the final rate against the element mean of the
     centrifugal closed form rho A W^2 (L^2 - x^2) / 2 over the first element: measured
     1.7e-11, bound 2e-10 (the static response is linear in W^2 and exact at the nodes, the
     Jacobian's central differences truncate at ~1e-10; the axial modes are not excited).
@@ -382,17 +450,8 @@ def test_kane_spinup_root_loads(tmp_path, rate, bound):
     0.44 % of its peak (240, 2157 N), bound 1 % for the axial force (the acceptance asks 3
     %: its share of 0.13 % is our root value being the first element's mean, 2157.19 N at 6
     rad/s, where Exudyn's is extrapolated to the root, 2161.9 N, the closed form 2160 N plus
-    the stretch). The shear is not compared: Exudyn's is normal to the deformed axis, ours
-    to the undeformed element, apart by N w' (2.2 kN times the slope at 6 rad/s)."""
-    pytest.importorskip("exudyn")
-    text = (SCENARIOS / "kane_spinup.toml").read_text()
-    text = text.replace("[database]\n", "[database]\nsection_forces = true\n", 1)
-    text = text.replace("rate_deg_s = 114.59155902616465", f"rate_deg_s = {math.degrees(rate)!r}")
-    path = tmp_path / "kane.toml"
-    path.write_text(text + "\n[stresses]\n")
-    scen = load_scenario(path)
-    sm = run_slew(scen, fps=None)
-    ex = run_slew(scen, method="exudyn", fps=None)
+    the stretch)."""
+    sm, ex = kane_runs(rate)
     f = sm.sections["beam"].forces[:, 0, 0]
     tau = np.interp(sm.t, ex.t, ex.torque[:, 0]) - 0.01 * sm.qdd[:, 0]
     err = float(np.abs(f[:, 5] + tau).max() / np.abs(f[:, 5]).max())
@@ -406,6 +465,36 @@ def test_kane_spinup_root_loads(tmp_path, rate, bound):
     print(f"\nKane at {rate} rad/s against Exudyn's beams: root moment {beam[5]:.2e}, "
           f"axial force {beam[0]:.2e} of their peaks")
     assert beam[5] <= bound and beam[0] <= 0.01, beam
+
+
+@pytest.mark.parametrize("rate,bound_4,bound_16", [(2.0, 0.045, 0.005), (6.0, 0.25, 0.022)])
+def test_kane_spinup_root_shear_converges_with_modes(kane_runs, rate, bound_4, bound_16):
+    """The Kane spin-up's root shear V_y against Exudyn's beams' at the root element's
+    middle (:func:`_element_shear_error`), with the shipped 4 modes and with 16: measured
+    3.6 % and 0.35 % of the peak (17.0 N) at 2 rad/s, 22.6 % and 1.7 % (75.0 N) at 6 rad/s
+    (8 and 12 modes: 1.2 %, 0.68 % and 7.0 %, 3.6 %; the root moment's 2.45 % at 6 rad/s
+    falls to 0.19 % with 16). Ours is the side that is off, and by its modes alone: the
+    centrifugal tension N stiffens the beam near its clamp, where the shear normal to the
+    deformed axis falls along the beam by N kappa per metre; the unstiffened cantilever's
+    first modes do not hold that curvature, and the static correction of mode
+    acceleration, K^-1 F without the geometric stiffness, does not add it (mode
+    displacement is as far off, 23.1 % at 6 rad/s). At 6 rad/s and t = 8 s: Exudyn's
+    shear -78.2 N at the root and -68.8 N 0.625 m out (its first element's mean -73.5),
+    ours -63.8 N in that element and -62.3 N in the next; our full-order floating-frame
+    reference (the same FE model, every mode) -73.4 N, and over the whole run 0.43 % of
+    the peak from Exudyn's shear and 0.12 % from its moment (at 2 rad/s 0.16 % and 0.03
+    %; measured once, too slow for the suite). Bounds 1.1-1.4x the measured; and the
+    error falls at least 8x from 4 to 16 modes (measured 10x and 13x)."""
+    err = {m: _element_shear_error(*kane_runs(rate, m), "beam", 1) for m in (4, 16)}
+    sm, ex = kane_runs(rate, 16)
+    moment = float(np.abs(sm.sections["beam"].forces[:, 0, 0, 5] - np.interp(
+        sm.t, ex.t, ex.sections["beam"].forces[:, 0, 0, 5])).max()
+        / np.abs(sm.sections["beam"].forces[:, 0, 0, 5]).max())
+    print(f"\nKane at {rate} rad/s, root shear against Exudyn's beams: 4 modes {err[4]:.2e}, "
+          f"16 modes {err[16]:.2e} (root moment {moment:.2e})")
+    assert err[4] <= bound_4 and err[16] <= bound_16, err
+    assert err[16] <= err[4] / 8, err
+    assert moment <= 0.005, moment  # measured 0.035 % and 0.19 %: the truncation's rest
 
 
 def test_summary_lines_printed(cantilever_db, tmp_path, capsys):
@@ -734,28 +823,31 @@ def test_exudyn_section_conversion():
     np.testing.assert_allclose(out[1], [5.0, -2.0, 0.0, 0.0, 0.0, -7.0], atol=1e-14)
 
 
-def test_spatial_root_moments_against_exudyn(tmp_path):
-    """A 3D model (planar = false): the 2 m cantilever (4 elements) turned 20 deg in 0.5 s
-    about a tilted axis (0, 0.6, 0.8) through its root, so that its inertia bends it in
-    both planes: the root bending moments M_y and M_z by mode acceleration (6 modes)
-    against Exudyn's 3D beams' (Euler-parameter nodes, 4 pieces an element): measured
-    0.33 % of their peaks (1,201 and 1,601 N m) both, bound 1 %; no torsion either side
-    (the load passes through the axis: under 1e-6 of the moment's peak). The root shears
-    and axial force are not compared on this mesh: ours are the root element's nodal
-    forces, which carry its share of its own inertia ((h / L)^2 / 3 = 2.1 % of the shear,
-    measured 2.2 %; module docstring of modal_db.section_forces)."""
+@pytest.fixture(scope="module")
+def tilt_runs(tmp_path_factory):
+    """The 2 m cantilever (4 elements, 3D) turned 20 deg in 0.5 s about a tilted axis
+    (0, 0.6, 0.8) through its root, so that its inertia bends it in both planes: system
+    modes (6 modes) and Exudyn's 3D beams (Euler-parameter nodes, 4 pieces an element),
+    each run once for the module."""
     pytest.importorskip("exudyn")
     data = _cantilever(planar=False, elements=4)
     data["loads"] = {}
     data["joints"]["root"]["axis"] = [0.0, 0.6, 0.8]
     data["database"]["modes"] = 6
     data["slew"] = {"duration": 0.6}
-    path = tmp_path / "tilt.toml"
+    path = tmp_path_factory.mktemp("tilt") / "tilt.toml"
     path.write_text(scenario_toml(data) + '\n[[slew.joints.root]]\ntype = "move"\n'
                     'to_deg = 20.0\nduration = 0.5\n\n[stresses]\n')
     scen = load_scenario(path)
-    sm = run_slew(scen, fps=None)
-    ex = run_slew(scen, method="exudyn", fps=None)
+    return run_slew(scen, fps=None), run_slew(scen, method="exudyn", fps=None)
+
+
+def test_spatial_root_moments_against_exudyn(tilt_runs):
+    """The tilted turn (:func:`tilt_runs`): the root bending moments M_y and M_z by mode
+    acceleration against Exudyn's 3D beams': measured 0.33 % of their peaks (1,201 and
+    1,601 N m) both, bound 1 %; no torsion either side (the load passes through the axis:
+    under 1e-6 of the moment's peak)."""
+    sm, ex = tilt_runs
     assert "3D geometrically exact beams" in ex.attrs["engine_settings"]
     ours = sm.sections["B"].forces[:, 0, 0]
     theirs = np.stack([np.interp(sm.t, ex.t, ex.sections["B"].forces[:, 0, 0, c])
@@ -767,3 +859,77 @@ def test_spatial_root_moments_against_exudyn(tmp_path):
     assert err[4] <= 0.01 and err[5] <= 0.01, err
     peak = np.abs(ours[:, 4:]).max()
     assert np.abs(ours[:, 3]).max() <= 1e-6 * peak and np.abs(theirs[:, 3]).max() <= 1e-6 * peak
+
+
+def test_spatial_root_shears_against_exudyn(tilt_runs):
+    """The tilted turn's root shears V_y and V_z against Exudyn's 3D beams' at the root
+    element's middle (:func:`_element_shear_error`): measured 1.10 % of their peaks (1,172
+    and 879 N) both (at the element's end 2.2 %: the root element's share of its own
+    inertia, which its nodal force leaves out; modal_db.section_forces). Most of the 1.1 %
+    is what the two sides' element values are on this coarse mesh (h = L / 4) under the
+    load of a turn about the root, q = q' x (q' = rho A alpha): ours V(0) - 0.15 q' h^2 (the
+    consistent nodal load's share), the mean of Exudyn's ends, extrapolated from 4 pieces'
+    midpoints, V(0) - 0.227 q' h^2: apart by 0.153 (h / L)^2 = 0.96 % of the root shear
+    q' L^2 / 2. Bound 1.5 %: that, and the moments' 0.33 %."""
+    sm, ex = tilt_runs
+    err = {c: _element_shear_error(sm, ex, "B", c) for c in (1, 2)}
+    print(f"\n3D cantilever, root shears against Exudyn's 3D beams: V_y {err[1]:.2e}, "
+          f"V_z {err[2]:.2e}")
+    assert err[1] <= 0.015 and err[2] <= 0.015, err
+
+
+@pytest.fixture(scope="module")
+def arm3d_runs(tmp_path_factory):
+    """The shipped 3D arm (yaw shoulder, pitch elbow, payload off the link's axis) with
+    section forces over the first 2.8 s of its slew, where its root loads peak (M_z at
+    0.78 s, M_y 1.2 s, T 2.72 s; after the moves end at 4 s every component stays under
+    9 % of its peak): system modes and Exudyn's 3D beams at the engine's default mesh (16
+    elements per link, 2 per FE element; tests/test_exudyn.py's convergence test), each
+    run once for the module."""
+    pytest.importorskip("exudyn")
+    from dataclasses import replace
+
+    from maneuver.slew import parse_slew
+
+    path = tmp_path_factory.mktemp("arm3d") / "arm_3d_slew.toml"
+    path.write_text(_with_section_forces((SCENARIOS / "arm_3d_slew.toml").read_text()))
+    scen = load_scenario(path)
+    slew = replace(parse_slew(scen), duration=2.8)
+    return (run_slew(scen, fps=None, slew=slew),
+            run_slew(scen, method="exudyn", fps=None, slew=slew))
+
+
+def test_arm_3d_root_loads_against_exudyn(arm3d_runs):
+    """The 3D arm's peak bending moments about both section axes and its peak torsion at
+    each link's root (the shoulder's and the elbow's stations), mode acceleration against
+    Exudyn's 3D beams. Measured at link1's root (peaks 1.92 N m T, 1.63 M_y, 4.79 M_z): the
+    peaks within 0.18 %, 0.001 % and 0.05 % of ours, the histories within 0.22 %, 0.23 %,
+    0.14 % of the peak; at link2's (0.060, 1.55, 2.03 N m) 0.12 %, 0.04 %, 0.05 % and 0.18
+    %, 0.13 %, 0.21 %; the root shears V_y, V_z at the root elements' middles
+    (:func:`_element_shear_error`) 0.20 % and 0.33 % (link1), 0.21 % and 0.14 % (link2).
+    What the agreement is made of, measured once on this run: the engine's own
+    convergence (halving its element length moves these peaks by 0.055 % at most and the
+    histories by 0.20 %, halving its step 0.026 % and 0.21 %; the shears' histories 0.25
+    % and 0.18 %), our recovery (mode displacement would be up to 2.9 % off mode
+    acceleration at these stations, link2's M_y: the static correction carries the
+    payload's and the joints' inertia loads) and the complete model's linear couplings
+    (0.16 % at the tip, tests/test_exudyn.py). Bounds 0.3 % of the peak for the moments'
+    peaks and histories (1.3x the largest), 0.5 % for the shears (1.5x: the engine's
+    mesh moves them 0.25 %)."""
+    sm, ex = arm3d_runs
+    assert "16 elements per body (2 per FE element)" in ex.attrs["engine_settings"]
+    lines = []
+    for body in ("link1", "link2"):
+        ours = sm.sections[body].forces[:, 0, 0]
+        theirs = ex.sections[body].forces[:, 0, 0]
+        for c, name in ((3, "T"), (4, "M_y"), (5, "M_z")):
+            peak = np.abs(ours[:, c]).max()
+            peak_err = abs(np.abs(theirs[:, c]).max() / peak - 1)
+            hist_err = np.abs(ours[:, c] - np.interp(sm.t, ex.t, theirs[:, c])).max() / peak
+            lines.append(f"{body} {name} peak {peak:.4g} N m: {peak_err:.2e}, history "
+                         f"{hist_err:.2e}")
+            assert peak_err <= 0.003 and hist_err <= 0.003, lines[-1]
+        shear = {c: _element_shear_error(sm, ex, body, c) for c in (1, 2)}
+        lines.append(f"{body} shears V_y {shear[1]:.2e}, V_z {shear[2]:.2e}")
+        assert shear[1] <= 0.005 and shear[2] <= 0.005, lines[-1]
+    print("\n3D arm's root loads against Exudyn's 3D beams:\n  " + "\n  ".join(lines))
