@@ -81,6 +81,24 @@ def _settle_by_next_command(root: Path, k: int) -> None:
     (folder / "other.txt").unlink()
 
 
+def test_the_kills_below_fall_at_every_moment_of_the_commit(tmp_path, monkeypatch):
+    """Counted with a fault armed that never fires: the set hits each event as often as
+    EVENTS says, so the cases below are every hit of every event, and no other."""
+    _previous_set(tmp_path)
+    monkeypatch.setenv(faults.ENV, "enospc:write=1000000000")
+    faults.reset()
+    try:
+        with OutputSet() as outs:
+            for n in NAMES:
+                outs.write(tmp_path / n, NEW[n])
+        seen = {e: faults.seen(e) for e in faults.EVENTS if faults.seen(e)}
+    finally:
+        monkeypatch.delenv(faults.ENV)
+        faults.reset()
+    assert seen == {e: count for e, (count, _) in EVENTS.items()}
+    assert _files(tmp_path) == NEW
+
+
 @pytest.mark.parametrize("event,n", CASES, ids=[f"{e}={n}" for e, n in CASES])
 def test_a_set_killed_at_any_moment_is_settled_entirely_old_or_entirely_new(event, n,
                                                                           tmp_path):
