@@ -254,3 +254,85 @@ def scenario_toml(data: dict, prefix: str = "") -> str:
         if isinstance(v, dict):
             lines += ["", f"[{prefix}{k}]", scenario_toml(v, f"{prefix}{k}.")]
     return "\n".join(lines)
+
+
+# -- scenario tails of the torque-driven tests -------------------------------------------------
+# The [slew] and [control] sections that tests/test_driven.py, test_driven_exudyn_3d.py,
+# test_csi.py, test_gain_sweep.py and test_controller_exudyn.py append to their small arms
+# and link: written once here, each test naming only what its scenario changes. The text is
+# what those tests wrote by hand (they edit it with str.replace), so the layout is kept.
+
+
+class Raw(str):
+    """A value written into the TOML as it is (a ``str.format`` field of a template)."""
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, Raw):
+        return str(v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def slew_moves(duration, moves: dict, head: str = "", profile: str = "polynomial-345") -> str:
+    """A ``[slew]`` section of ``duration`` s (``head``: further lines of it, each ending in a
+    newline), one 3-4-5 ``move`` a joint: ``moves`` joint -> (to_deg, move duration s)."""
+    text = f"\n[slew]\nduration = {_toml_value(duration)}\n{head}"
+    for joint, (to_deg, move) in moves.items():
+        text += (f'[[slew.joints.{joint}]]\ntype = "move"\nto_deg = {_toml_value(to_deg)}\n'
+                 f'duration = {_toml_value(move)}\nprofile = "{profile}"\n')
+    return text
+
+
+def joint_laws(laws: dict) -> str:
+    """``[control.joints.<joint>]`` tables, ``laws`` joint -> {field: value} in the file's
+    order; a dict value is the joint's sub-table of that name (an open-loop ``torque``)."""
+    text = ""
+    for joint, fields in laws.items():
+        text += f"[control.joints.{joint}]\n"
+        subs = {k: v for k, v in fields.items() if isinstance(v, dict)}
+        text += "".join(f"{k} = {_toml_value(v)}\n" for k, v in fields.items()
+                        if k not in subs)
+        for name, sub in subs.items():
+            text += f"[control.joints.{joint}.{name}]\n" + "".join(
+                f"{k} = {_toml_value(v)}\n" for k, v in sub.items())
+    return text
+
+
+#: The two-joint arms' PD gains (kp N m/rad, kd N m s/rad): the loop at ~14 rad/s, well
+#: damped, on tests/data/arm_torque.toml and arm3d_torque.toml alike.
+ARM_GAINS = {"shoulder": (2000.0, 200.0), "elbow": (800.0, 80.0)}
+
+
+def arm_pd(shoulder_deg: float, elbow_deg: float) -> str:
+    """The two-joint arms' PD slew: both joints moved from their start by the given angles
+    (deg) on 3-4-5 polynomials in 0.25 s, a 0.3 s slew; PD with feed-forward on each
+    (:data:`ARM_GAINS`), rotors of 0.5 kg m^2."""
+    laws = {j: {"law": "pd", "kp": kp, "kd": kd, "feedforward": True, "rotor_inertia": 0.5}
+            for j, (kp, kd) in ARM_GAINS.items()}
+    return slew_moves(0.3, {"shoulder": (shoulder_deg, 0.25), "elbow": (elbow_deg, 0.25)}) \
+        + joint_laws(laws)
+
+
+def arm_bang_bang(shoulder: tuple, elbow: tuple, head: str = "") -> str:
+    """The two-joint arms' open-loop slew of 0.3 s (``head``: further ``[slew]`` lines):
+    each joint's torque a smoothed bang-bang, (magnitude N m, duration s, smoothing s,
+    start s), rotors of 0.5 kg m^2."""
+    def law(magnitude, duration, smoothing, start):
+        return {"law": "torque", "rotor_inertia": 0.5,
+                "torque": {"type": "bang-bang", "magnitude": magnitude, "duration": duration,
+                           "smoothing": smoothing, "start": start}}
+    return slew_moves(0.3, {}, head) + joint_laws({"shoulder": law(*shoulder),
+                                                   "elbow": law(*elbow)})
+
+
+#: The flexible link's hub under a PD reading the tip's angle seen from the hub (``point:
+#: tip``, non-collocated) and the hub's own rate, perturbed by a 0.05 deg step of its
+#: reference in 20 ms (tests/test_csi.py, test_gain_sweep.py, test_sensors.py). A template:
+#: ``duration`` (s), ``kp``, ``kd``, ``rotor`` (kg m^2).
+HUB_PERTURBED = slew_moves(Raw("{duration}"), {"hub": (0.05, 0.02)}) + joint_laws(
+    {"hub": {"law": "pd", "kp": Raw("{kp}"), "kd": Raw("{kd}"), "measure": "point:tip",
+             "measure_rate": "joint", "rotor_inertia": Raw("{rotor}")}})

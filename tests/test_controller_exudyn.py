@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import joint_laws, slew_moves
 from test_driven import ARM, GRID, PD
 
 from maneuver.controller import write_controller
@@ -37,25 +38,11 @@ LAWS = """
 [control]
 integrator = "stepped"
 controller = "lqg.npz"
-[control.joints.shoulder]
-law = "controller"
-feedforward = true
-rotor_inertia = 0.5
-[control.joints.elbow]
-law = "controller"
-feedforward = true
-rotor_inertia = 0.5
-"""
+""" + joint_laws({j: {"law": "controller", "feedforward": True, "rotor_inertia": 0.5}
+                  for j in ("shoulder", "elbow")})
 
-SMALL = """
-[slew]
-duration = 0.3
-[[slew.joints.shoulder]]
-type = "move"
-to_deg = 0.2
-duration = 0.05
-profile = "polynomial-345"
-"""
+#: A 0.2 deg step of the shoulder's reference in 50 ms, a 0.3 s slew.
+SMALL = slew_moves(0.3, {"shoulder": (0.2, 0.05)})
 
 
 def _lqg(model, angles: float):

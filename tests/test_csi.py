@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import HUB_PERTURBED
 
 from maneuver.cli import main as maneuver
 from maneuver.control import parse_control
@@ -31,23 +32,9 @@ LINK = Path(__file__).parent / "data" / "flexible_link.toml"
 ROTOR = 0.5  # kg m^2: the hub keeps its inertia (DOP853, not Radau: the test's time)
 KD = 100.0  # N m s/rad: the rigid mode well damped at the critical kp (-24 /s)
 
-#: A small reference step (0.05 deg in 20 ms) as the perturbation, then the run's growth.
-PERTURBED = """
-[slew]
-duration = {duration}
-[[slew.joints.hub]]
-type = "move"
-to_deg = 0.05
-duration = 0.02
-profile = "polynomial-345"
-[control.joints.hub]
-law = "pd"
-kp = {kp}
-kd = {kd}
-measure = "point:tip"
-measure_rate = "joint"
-rotor_inertia = {rotor}
-"""
+#: A small reference step (0.05 deg in 20 ms) as the perturbation, then the run's growth
+#: (tests/helpers.py).
+PERTURBED = HUB_PERTURBED
 
 
 def _scenario(folder: Path, kp: float, duration: float = 0.35) -> Path:

@@ -13,6 +13,7 @@ import h5py
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import arm_bang_bang, arm_pd
 from scipy.integrate import solve_ivp
 
 from maneuver.cli import main as maneuver
@@ -38,56 +39,13 @@ to_deg = 150.0
 step_deg = 15.0
 """
 
-OPEN_LOOP = """
-[slew]
-duration = 0.3
-model = "{model}"
-[control.joints.shoulder]
-law = "torque"
-rotor_inertia = 0.5
-[control.joints.shoulder.torque]
-type = "bang-bang"
-magnitude = 40.0
-duration = 0.25
-smoothing = 0.02
-start = 0.01
-[control.joints.elbow]
-law = "torque"
-rotor_inertia = 0.5
-[control.joints.elbow.torque]
-type = "bang-bang"
-magnitude = -4.0
-duration = 0.2
-smoothing = 0.02
-start = 0.03
-"""
+#: Open loop: a smoothed bang-bang on each joint, (magnitude N m, duration, smoothing,
+#: start s); ``model`` left to fill.
+OPEN_LOOP = arm_bang_bang((40.0, 0.25, 0.02, 0.01), (-4.0, 0.2, 0.02, 0.03),
+                          head='model = "{model}"\n')
 
-PD = """
-[slew]
-duration = 0.3
-[[slew.joints.shoulder]]
-type = "move"
-to_deg = 20.0
-duration = 0.25
-profile = "polynomial-345"
-[[slew.joints.elbow]]
-type = "move"
-to_deg = 30.0
-duration = 0.25
-profile = "polynomial-345"
-[control.joints.shoulder]
-law = "pd"
-kp = 2000.0
-kd = 200.0
-feedforward = true
-rotor_inertia = 0.5
-[control.joints.elbow]
-law = "pd"
-kp = 800.0
-kd = 80.0
-feedforward = true
-rotor_inertia = 0.5
-"""
+#: The PD slew: shoulder 20 deg, elbow 30 deg in 0.25 s (tests/helpers.py's arm_pd).
+PD = arm_pd(20.0, 30.0)
 
 
 def _scenario(folder: Path, tail: str, modes: int = 2, stiffness: float = 1.0) -> Path:

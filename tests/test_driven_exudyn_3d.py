@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import arm_bang_bang, arm_pd
 from test_driven import ARM, GRID, PD
 
 from maneuver.exudyn_drive import rotor_force, rotor_mass
@@ -44,55 +45,12 @@ to_deg = -20.0
 step_deg = 10.0
 """
 
-PD3D = """
-[slew]
-duration = 0.3
-[[slew.joints.shoulder]]
-type = "move"
-to_deg = 20.0
-duration = 0.25
-profile = "polynomial-345"
-[[slew.joints.elbow]]
-type = "move"
-to_deg = -50.0
-duration = 0.25
-profile = "polynomial-345"
-[control.joints.shoulder]
-law = "pd"
-kp = 2000.0
-kd = 200.0
-feedforward = true
-rotor_inertia = 0.5
-[control.joints.elbow]
-law = "pd"
-kp = 800.0
-kd = 80.0
-feedforward = true
-rotor_inertia = 0.5
-"""
+#: The PD slew of test_driven's PD on this arm: shoulder 20 deg, elbow -30 -> -50 deg.
+PD3D = arm_pd(20.0, -50.0)
 
-OPEN_LOOP3D = """
-[slew]
-duration = 0.3
-[control.joints.shoulder]
-law = "torque"
-rotor_inertia = 0.5
-[control.joints.shoulder.torque]
-type = "bang-bang"
-magnitude = 40.0
-duration = 0.25
-smoothing = 0.05
-start = 0.03
-[control.joints.elbow]
-law = "torque"
-rotor_inertia = 0.5
-[control.joints.elbow.torque]
-type = "bang-bang"
-magnitude = 6.0
-duration = 0.2
-smoothing = 0.05
-start = 0.05
-"""
+#: Open loop: a smoothed bang-bang on each joint, (magnitude N m, duration, smoothing,
+#: start s).
+OPEN_LOOP3D = arm_bang_bang((40.0, 0.25, 0.05, 0.03), (6.0, 0.2, 0.05, 0.05))
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from helpers import HUB_PERTURBED
 from scipy.optimize import brentq
 
 from maneuver.cli import main as maneuver
@@ -133,22 +134,7 @@ def test_rigid_pd_against_the_second_order_closed_form(rigid):
 
 
 # --- (2), (3) the control-structure interaction ------------------------------------------------
-CSI = """
-[slew]
-duration = 0.35
-[[slew.joints.hub]]
-type = "move"
-to_deg = 0.05
-duration = 0.02
-profile = "polynomial-345"
-[control.joints.hub]
-law = "pd"
-kp = 6.0e4
-kd = 100.0
-measure = "point:tip"
-measure_rate = "joint"
-rotor_inertia = 0.5
-"""
+CSI = HUB_PERTURBED.format(duration=0.35, kp="6.0e4", kd=100.0, rotor=0.5)
 #: The sweep's kp, as fractions of the critical gain.
 FRACTIONS = (0.97, 1.03, 2.0)
 
