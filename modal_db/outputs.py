@@ -344,17 +344,36 @@ def _settle_record(path: Path) -> None:
         return
     fd, record = found
     try:
+        ident = record.get("id")
         files = [(path.parent / rel, bool(had)) for rel, had in record["files"]]
+        # Only an output with this set's list beside it is touched (a record naming files
+        # elsewhere cannot make this remove or replace them); one without was done, or,
+        # killed while the lists were written, has at most its temporary to remove.
+        listed = [(p, had) for p, had in files if _has_list(p, ident)]
         commit = path if path.name.endswith(COMMIT) else path.parent / record["commit"]
         done = _read_record(commit) if commit != path else (None, record)
         if done is not None and done[0] is not None:
             os.close(done[0])
-        if done is not None and done[1].get("id") == record.get("id"):
-            _roll_forward(files, commit)
-        else:
-            _roll_back(files, commit)
+        if done is not None and done[1].get("id") == ident:
+            _roll_forward(listed, commit)
+            return
+        for p, _ in files:
+            if (p, True) not in listed and (p, False) not in listed:
+                _partial(p).unlink(missing_ok=True)
+        torn = commit.is_file() and not commit.is_symlink() and commit.stat().st_size == 0
+        _roll_back(listed, commit if torn else None)  # cut short by a kill: never written
     finally:
         os.close(fd)
+
+
+def _has_list(path: Path, ident) -> bool:
+    """Whether output ``path`` has the list of set ``ident`` beside it."""
+    try:
+        with open(path.with_name(path.name + LIST), "rb") as fh:
+            data = fh.read(1 << 20)
+        return data.startswith(b'{"' + MAGIC.encode()) and json.loads(data).get("id") == ident
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def _roll_forward(files: list[tuple[Path, bool]], commit: Path) -> None:
@@ -373,8 +392,8 @@ def _roll_forward(files: list[tuple[Path, bool]], commit: Path) -> None:
 
 def _roll_back(files: list[tuple[Path, bool]], commit: Path | None = None) -> None:
     """A set not committed (or revoked): each output as it was, nothing left beside.
-    ``files``: (output, whether it had a previous version); ``commit``: its commit record,
-    if any (one cut short by a kill before its one write)."""
+    ``files``: (output, whether it had a previous version); ``commit``: its commit record
+    to remove, if any (one cut short by a kill before its one write)."""
     for p, had in files:
         previous = _previous(p)
         if os.path.lexists(previous):

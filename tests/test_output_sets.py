@@ -193,3 +193,19 @@ def test_files_that_only_look_like_a_sets_records_are_not_touched(tmp_path):
     before = _files(tmp_path)
     settle(tmp_path)
     assert _files(tmp_path) == before
+
+
+def test_a_record_naming_files_without_the_sets_list_beside_them_leaves_them_alone(tmp_path):
+    """A list (as a killed command leaves one, uncommitted) naming a file elsewhere that
+    has no list of that set beside it: the file is neither removed (as new in the set) nor
+    replaced; the record names only what was really put in place with it."""
+    (tmp_path / "out").mkdir()
+    victim = tmp_path / "kept.txt"
+    victim.write_bytes(b"not an output of any set")
+    (tmp_path / "kept.txt.previous").write_bytes(b"not a previous version")
+    (tmp_path / "out" / "x.set").write_text(
+        '{"flexslew-output-set": 1, "id": "0", "commit": "x.set-commit", '
+        '"files": [["../kept.txt", false]]}\n')
+    before = _files(tmp_path)
+    settle(tmp_path / "out")
+    assert _files(tmp_path) == before
