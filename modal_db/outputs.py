@@ -149,6 +149,8 @@ class OutputSet:
         """Put every temporary in place, or, if anything fails on the way (a device
         error, no room for the journal), none: see :func:`settle` for the order."""
         outputs = [at for _, at in self._staged]
+        if not outputs:
+            return
         journal = _Journal(outputs) if len(outputs) > 1 else None  # one rename is atomic
         at = None
         try:

@@ -209,3 +209,20 @@ def test_a_record_naming_files_without_the_sets_list_beside_them_leaves_them_alo
     before = _files(tmp_path)
     settle(tmp_path / "out")
     assert _files(tmp_path) == before
+
+
+def test_an_empty_set_and_a_set_of_one_file_need_no_journal(tmp_path, monkeypatch):
+    """Nothing written: nothing happens. One file: its rename is atomic by itself, so no
+    list or commit record is written (the journal's events never hit)."""
+    with OutputSet():
+        pass
+    monkeypatch.setenv(faults.ENV, "enospc:write=1000000000")
+    faults.reset()
+    try:
+        with OutputSet() as outs:
+            outs.write(tmp_path / "one.csv", b"one")
+        assert [faults.seen(e) for e in ("journal", "commit", "clean")] == [0, 0, 0]
+    finally:
+        monkeypatch.delenv(faults.ENV)
+        faults.reset()
+    assert _files(tmp_path) == {"one.csv": b"one"}
