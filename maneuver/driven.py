@@ -59,8 +59,6 @@ from .control import (
     rate_limited,
 )
 from .controller import check_modes
-from .quasistatic import coupling_matrices as _coupling
-from .quasistatic import modal_forcing as _forcing
 from .sensing import beyond, elastic_limit, gains, readings, views
 from .sensing import setup as sensing_setup
 
@@ -262,12 +260,12 @@ class System:
                                f"[{math.degrees(lo):g}, {math.degrees(hi):g}] deg at "
                                f"t = {t:.4g} s ({math.degrees(q[c]):.4g} deg)")
 
-    def data(self, t: float, q: np.ndarray) -> tuple[dict, list]:
-        """The fields at q (name -> (1, ...)), held at the grid's edge beyond it (a trial
-        stage of the integrator may step outside; :meth:`check` refuses accepted samples
-        there), and their derivatives along the grid axes, [(column of q, name -> (1, ...)
-        per rad)] (of omega: omega^2's): the interpolation's own, exact for its cubic in
-        the cell (:meth:`cells`; central differences of 1e-6 rad gave them to ~1e-10)."""
+    def rows(self, q: np.ndarray) -> np.ndarray:
+        """The flat table of every field at q (the layout's rows: omega^2 for omega), held
+        at the grid's edge beyond it (a trial stage of the integrator may step outside;
+        :meth:`check` refuses accepted samples there), then its derivative along each grid
+        axis, per rad, (1 + G, F): the interpolation's own, exact for its cubic in the cell
+        (:meth:`cells`; central differences of 1e-6 rad gave them to ~1e-10)."""
         if self._cells is None:
             self._cells = self.cells()
         axes, strides, coef = self._cells
@@ -284,7 +282,19 @@ class System:
                                   axis=1).transpose(1, 2, 0).reshape(len(rows) + 1, -1) \
                 if j else np.array([m, dm])
             cell += i * stride
-        acc = rows @ coef[cell]  # (1 + G, F)
+        return rows @ coef[cell]
+
+    def fields_of(self, row: np.ndarray, names=None) -> dict:
+        """The fields of one flat row of :meth:`rows` (name -> view, without the leading
+        instant axis; omega holds omega^2), all or those ``names``."""
+        return {f: row[sl].reshape(sh) for f, (sl, sh) in self.layout.items()
+                if names is None or f in names}
+
+    def data(self, t: float, q: np.ndarray) -> tuple[dict, list]:
+        """The fields at q (name -> (1, ...)) as :mod:`maneuver.quasistatic` takes them, and
+        their derivatives along the grid axes, [(column of q, name -> (1, ...) per rad)]
+        (of omega: omega^2's), from :meth:`rows`."""
+        acc = self.rows(q)
         here = {f: (np.sqrt(acc[:1, sl]) if f == "omega" else acc[:1, sl]).reshape((1,) + sh)
                 for f, (sl, sh) in self.layout.items()}
         steps = [(c, {f: acc[1 + j:2 + j, sl].reshape((1,) + sh)
@@ -345,41 +355,97 @@ class System:
         return M[lo, hi] + self._rotor_diag, h[self.vi[self.D]]
 
 
-def _coupling_matrix(s: System, d: dict, eta: np.ndarray, grid_rates) -> np.ndarray:
-    """B (k, nd): the modal equations' dependence on the driven accelerations."""
-    B = d["rigid_influence"][0][:, s.D]
+def _coupling_matrix(s: System, f: dict, eta: np.ndarray) -> np.ndarray:
+    """B (k, nd) of the fields f (:meth:`System.fields_of`): the modal equations' dependence on
+    the driven accelerations, L_D + sum_i (A_i eta) + Gamma_d eta (module docstring)."""
+    B = f["rigid_influence"][:, s.D]  # a copy (fancy index)
     if s.complete:
-        B = B + (d["accel_stiffness"][0][s.D] @ eta).T
-        if "basis_rate" in d:
+        k = len(eta)
+        # (A_i eta) of the driven rows i, as one product over (nd k, k).
+        B += (f["accel_stiffness"][s.D].reshape(-1, k) @ eta).reshape(s.nd, k).T
+        if "basis_rate" in f:
             for g, j in s._driven_axes:
-                B[:, j] += d["basis_rate"][0, g] @ eta
-    return B.copy() if B.base is not None else B
+                B[:, j] += f["basis_rate"][g] @ eta
+    return B
 
 
-def _reaction(s: System, d: dict, v: np.ndarray, eta, deta, grid_rates, Bdot, dW2
-              ) -> np.ndarray:
-    """r (nq,) of the module docstring: for every rate-dependent term c of the modal
+def _coupling_rate(s: System, f: dict, slopes, v: np.ndarray, eta: np.ndarray,
+                   deta: np.ndarray) -> np.ndarray:
+    """B' (k, nd) = sum_c dB/dq_c q'_c + dB/deta eta': B is affine in eta and linear in the
+    data, so dB/dq_c is B of the data's derivative along c (``slopes``: (column, fields))
+    and dB/deta eta' is B's part linear in eta, at eta'."""
+    Bdot = _coupling_matrix(s, f, deta) - f["rigid_influence"][:, s.D]
+    for c, dd in slopes:
+        Bdot += _coupling_matrix(s, dd, eta) * v[c]
+    return Bdot
+
+
+def _forcing_one(s: System, f: dict, loads: np.ndarray, v: np.ndarray, a: np.ndarray,
+                 vv: np.ndarray) -> np.ndarray:
+    """p (k,): :func:`maneuver.quasistatic.modal_forcing` at one instant (the same sums as
+    matrix products: its einsums' set-up was most of their cost on these sizes); loads
+    (L,), v, a (nq,), vv the flat outer product v v^T (nq^2,)."""
+    k = len(f["omega"])
+    p = loads @ f["load_maps"] if len(loads) else np.zeros(k)
+    return p - f["rigid_influence"] @ a - f["velocity_influence"].reshape(k, -1) @ vv
+
+
+def _damping_stiffness(s: System, f: dict, loads: np.ndarray, v: np.ndarray, a: np.ndarray,
+                       vv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """D, K (k, k) of the modal equations at one instant (the complete model's:
+    :func:`maneuver.quasistatic.coupling_matrices`, the same sums as matrix products;
+    else 2 Z Omega and Omega^2), and sum_i q'_i G_i (k, k) (None without the complete
+    model)."""
+    w2 = f["omega"]
+    k = len(w2)
+    if not s.complete:
+        w = np.sqrt(w2)
+        return np.diag(2 * s.zeta * w), np.diag(w * w), None
+    kk, nq = k * k, len(v)
+    G = (v @ f["gyro"].reshape(nq, kk)).reshape(k, k)
+    D = np.diag(2 * s.zeta * np.sqrt(w2)) + G
+    K = a @ f["accel_stiffness"].reshape(nq, kk) + vv @ f["rate_stiffness"].reshape(-1, kk)
+    if len(loads):
+        K += loads @ f["load_stiffness"].reshape(len(loads), kk)
+    K = K.reshape(k, k)
+    K.flat[::k + 1] += w2
+    if "basis_rate" in f:
+        for d, col in s.grid_rates:
+            g1, g2 = f["basis_rate"][d], f["basis_rate2"][d]
+            D += 2 * v[col] * g1
+            K += a[col] * g1 + v[col] * v[col] * g2 + v[col] * (G @ g1)
+        if "basis_cross" in f:  # two different grid rates: sum_(d != e) q'_d q'_e Gamma2_de
+            for d, col in s.grid_rates:
+                for e, cole in s.grid_rates:
+                    if d != e:
+                        K += (v[col] * v[cole]) * f["basis_cross"][d, e]
+    return D, K, G
+
+
+def _reaction(s: System, f: dict, v: np.ndarray, eta, deta, G, Bdot, dW2) -> np.ndarray:
+    """r (nd,) of the module docstring: for every rate-dependent term c of the modal
     equations (c in eta'' = ... - c), a joint-space force whose power q'^T r equals the
     power eta'^T c it puts into the modes, so that the energy exchange between the joints
     and the modes balances; and - B'^T eta' - 1/2 eta^T dOmega^2/dq eta, the parts of
     dE/dt that the coupling and the stiffness's change with q bring. Only the driven rows
-    are used (a scripted joint's actuator supplies its own power)."""
-    # The contractions as products of small matrices (an einsum's set-up was most of them).
-    vi = d["velocity_influence"][0]
-    r = (deta @ vi.reshape(len(deta), -1)).reshape(vi.shape[1:]) @ v
+    are used (a scripted joint's actuator supplies its own power). G: sum_i q'_i G_i."""
+    # The contractions as products of small 2-D matrices (an einsum's set-up, or a stack of
+    # matrix products, was most of their cost).
+    k, nq = len(deta), len(v)
+    r = (deta @ f["velocity_influence"].reshape(k, -1)).reshape(nq, nq) @ v
     if s.complete:
-        r += (d["gyro"][0] @ deta) @ deta
-        r += ((d["rate_stiffness"][0] @ eta) @ deta) @ v
-        if "basis_rate" in d:
-            G = np.tensordot(v, d["gyro"][0], 1)
-            for g, col in grid_rates:
-                g1, g2 = d["basis_rate"][0, g], d["basis_rate2"][0, g]
+        r += (f["gyro"].reshape(-1, k) @ deta).reshape(nq, k) @ deta
+        r += ((f["rate_stiffness"].reshape(-1, k) @ eta).reshape(-1, k) @ deta).reshape(
+            nq, nq) @ v
+        if "basis_rate" in f:
+            for g, col in s.grid_rates:
+                g1, g2 = f["basis_rate"][g], f["basis_rate2"][g]
                 r[col] += 2 * deta @ g1 @ deta + v[col] * (deta @ g2 @ eta) \
                     + deta @ G @ g1 @ eta
-                if "basis_cross" in d:
-                    for e, cole in grid_rates:
+                if "basis_cross" in f:
+                    for e, cole in s.grid_rates:
                         if e != g:
-                            r[col] += v[cole] * (deta @ d["basis_cross"][0, g, e] @ eta)
+                            r[col] += v[cole] * (deta @ f["basis_cross"][g, e] @ eta)
     r = r[s.D] - Bdot.T @ deta
     for c, dw2 in dW2:
         where = np.flatnonzero(s.D == c)
@@ -425,26 +491,19 @@ def terms(s: System, t: float, y: np.ndarray, left: bool = False) -> Terms:
     qD, vD, eta, deta = y[:nd], y[nd:2 * nd], y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
     q, v, a = s.script(t, left)
     q[s.D], v[s.D], a[s.D] = qD, vD, 0.0
-    d, slopes = s.data(t, q)
-    loads = s.load_values(t, left)
-    p = _forcing(d, loads, v[None], a[None])[0]
-    grid_rates = s.grid_rates
-    if s.complete:
-        Dm, K = (x[0] for x in _coupling(d, s.zeta_v, v[None], a[None], loads, grid_rates))
-    else:
-        w = d["omega"][0]
-        Dm, K = np.diag(2 * s.zeta * w), np.diag(w * w)
-    B = _coupling_matrix(s, d, eta, grid_rates)
-    # B' = sum_c dB/dq_c q'_c + dB/deta eta' (B is affine in eta, and linear in the data:
-    # dB/dq_c is B of the data's derivative along c without its constant L_D); dOmega^2/dq_c.
-    Bdot = _coupling_matrix(s, d, deta, grid_rates) - d["rigid_influence"][0][:, s.D]
-    dW2 = []
-    for c, dd in slopes:
-        Bdot = Bdot + _coupling_matrix(s, dd, eta, grid_rates) * v[c]
-        dW2.append((c, dd["omega"][0]))
-    r = _reaction(s, d, v, eta, deta, grid_rates, Bdot, dW2)
+    acc = s.rows(q)
+    f = s.fields_of(acc[0])
+    slopes = [(c, s.fields_of(acc[1 + j], SLOPE_FIELDS)) for j, (c, _, _) in enumerate(s.grid)]
+    loads = s.load_values(t, left)[0]
+    vv = np.multiply.outer(v, v).ravel()
+    p = _forcing_one(s, f, loads, v, a, vv)
+    Dm, K, G = _damping_stiffness(s, f, loads, v, a, vv)
+    B = _coupling_matrix(s, f, eta)
+    Bdot = _coupling_rate(s, f, slopes, v, eta, deta)
+    dW2 = [(c, dd["omega"]) for c, dd in slopes]  # dOmega^2/dq_c
+    r = _reaction(s, f, v, eta, deta, G, Bdot, dW2)
     M, h_D = s.pinocchio(q, v, a)
-    out = Terms(q, v, a, p, Dm, K, B, M, h_D, r, d["omega"][0] ** 2)
+    out = Terms(q, v, a, p, Dm, K, B, M, h_D, r, f["omega"].copy())
     if len(s._memo) >= 8:
         s._memo.clear()
     s._memo[key] = out
@@ -637,11 +696,8 @@ def _failure(s: System, t: float, y: np.ndarray, message: str) -> str:
 def kept_inertia(s: System, t: float, y: np.ndarray) -> float:
     """The smallest eigenvalue of M_DD^-1/2 (M_DD - B^T B) M_DD^-1/2 at t: the share of
     its inertia a driven joint keeps once the tracked modes carry theirs (1: none carried)."""
-    nd = s.nd
-    q, v, a = s.script(t, False)
-    q[s.D] = y[:nd]
-    B = _coupling_matrix(s, s.data(t, q)[0], y[2 * nd:2 * nd + s.k], ())
-    M = s.pinocchio(q, v, a)[0]
+    c = terms(s, t, y)
+    M, B = c.M, c.B
     L = np.linalg.cholesky(M)
     X = np.linalg.solve(L, np.linalg.solve(L, (M - B.T @ B).T).T)
     return float(np.linalg.eigvalsh(0.5 * (X + X.T)).min())
