@@ -51,7 +51,8 @@ REPEAT = 5
 _MEASURE = r"""
 import json, sys, time
 import numpy as np
-from modal_db import build_structure, load_scenario
+from modal_db import build_structure
+from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from maneuver.fullorder import integrate_full_order
 

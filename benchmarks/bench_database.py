@@ -69,7 +69,8 @@ guard = 4
 
 
 def bench_warm(tmp: Path, points: int, chain: int) -> dict:
-    from modal_db import assemble, build_structure, load_scenario
+    from maneuver.scenario import load_scenario
+    from modal_db import assemble, build_structure
     from modal_db.modes import eigen_pairs, shifted_factor
     from modal_db.warm import OVERSAMPLE, chain_step
 
@@ -138,7 +139,8 @@ def bench_size(path: Path) -> dict:
         P = f["points/omega"].shape[0]
         m = f["points/omega"].shape[1]
         spec = __import__("json").loads(f.attrs["spec"])
-    from modal_db import assemble, build_structure, load_scenario
+    from maneuver.scenario import load_scenario
+    from modal_db import assemble, build_structure
     st = build_structure(load_scenario(path.parent / "mid.toml"))
     n = assemble(st, np.zeros(1)).n
     naive = P * n * m * 8
@@ -149,7 +151,8 @@ def bench_size(path: Path) -> dict:
 def bench_query(tmp: Path, rounds: int = 7, queries: int = 300) -> list[dict]:
     """Interpolation time per query; the models interleaved, best of ``rounds`` (the machine
     is shared: a burst of load hits one round of every model, not one model)."""
-    from modal_db import assemble, build_structure, load_scenario
+    from maneuver.scenario import load_scenario
+    from modal_db import assemble, build_structure
     from modal_db.build import build_database
     from modal_db.database import interpolate, open_database
 

@@ -52,9 +52,9 @@ sys.path.insert(0, str(ROOT))
 
 from maneuver.results import elastic_difference  # noqa: E402
 from maneuver.run import run_slew  # noqa: E402
+from maneuver.scenario import load_scenario  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
-from modal_db.scenario import load_scenario  # noqa: E402
 from modal_db.structure import build_structure  # noqa: E402
 
 sys.path.insert(0, str(ROOT / "benchmarks"))

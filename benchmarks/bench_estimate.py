@@ -41,8 +41,8 @@ from readme_block import write_block  # noqa: E402
 
 import maneuver.mesh_error as mesh_module  # noqa: E402
 import maneuver.run as run_module  # noqa: E402
+from maneuver.scenario import load_scenario  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
-from modal_db.scenario import load_scenario  # noqa: E402
 
 SLEWS = ("l_beam_unfold.toml", "two_link_arm.toml", "arm_3d_slew.toml")
 QUIET = dict(log=None, fps=0)

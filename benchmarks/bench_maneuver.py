@@ -34,12 +34,12 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from maneuver.fullorder import integrate_full_order  # noqa: E402
 from maneuver.quasistatic import integrate_system_modes  # noqa: E402
 from maneuver.run import time_grid, top_frequency  # noqa: E402
-from maneuver.slew import parse_slew  # noqa: E402
+from maneuver.scenario import load_scenario  # noqa: E402
+from maneuver.slew import slew_for  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
 from modal_db.database import open_database  # noqa: E402
 from modal_db.modes import system_modes  # noqa: E402
-from modal_db.scenario import load_scenario  # noqa: E402
 from modal_db.structure import build_structure  # noqa: E402
 
 # The two system-modes models, both with the cubic stencil (`maneuver run`'s default): the
@@ -57,7 +57,7 @@ def setup(name: str, tmp: Path):
     t_db = time.perf_counter() - t0
     db = open_database(tmp / (name + ".h5"), scen)
     st = build_structure(scen)
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     f_max = system_modes(assemble(st, scen.q0), db.modes).frequencies_hz.max()
     steps = [float(np.min(np.abs(np.diff(a)))) for a in db.axes if len(a) > 1]
     t_s = time_grid(slew, [], min(steps), None, f_top=top_frequency(db))

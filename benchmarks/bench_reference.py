@@ -36,9 +36,9 @@ from unfold_sweep import CASES, DURATIONS, SWEEP_ENGINE, rate_ratio, unfold_vari
 
 from maneuver.results import elastic_difference, torque_difference  # noqa: E402
 from maneuver.run import run_slew  # noqa: E402
+from maneuver.scenario import load_scenario  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
 from modal_db.database import open_database  # noqa: E402
-from modal_db.scenario import load_scenario  # noqa: E402
 
 QUIET = dict(log=lambda m: None, fps=None)
 SHIPPED = ("l_beam_unfold.toml", "l_beam_unfold_fast.toml", "two_link_arm.toml",
@@ -126,12 +126,12 @@ def main() -> int:
                 print(rows[-1], flush=True)
         from test_spinup import _error, variant  # the spin-up's own variants and measure
 
-        from maneuver.slew import parse_slew
+        from maneuver.slew import slew_for
         db = d / "kane.h5"
         build_database(variant(d, SPIN_RATES[0]), db, progress=False)
         for W in SPIN_RATES:
             scen = load_scenario(variant(d, W))
-            slew = parse_slew(scen)
+            slew = slew_for(scen)
             r = compare(scen, db, floating, {"step": 0.0025, **SWEEP_ENGINE},
                         lambda a, b, p, slew=slew: _error(a, b, slew))
             for vals in r["points"].values():

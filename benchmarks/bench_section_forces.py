@@ -39,11 +39,11 @@ def _best(fn) -> float:
 def measure(name: str, folder: Path) -> dict:
     """Sizes (bytes per point) and times (s) of one scenario, without and with."""
     from maneuver.run import run_slew
+    from maneuver.scenario import load_scenario
     from maneuver.section_loads import check_sections, section_histories
     from maneuver.stresses import parse_stresses
     from modal_db.build import build_database
     from modal_db.database import open_database
-    from modal_db.scenario import load_scenario
     from modal_db.structure import build_structure
 
     text = (ROOT / "scenarios" / f"{name}.toml").read_text()

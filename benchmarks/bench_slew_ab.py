@@ -34,7 +34,7 @@ sys.path.insert(0, tree)
 import numpy as np
 import maneuver
 from maneuver.run import run_slew
-from modal_db.scenario import load_scenario
+from maneuver.scenario import load_scenario
 assert maneuver.__file__.startswith(tree), maneuver.__file__
 scen = load_scenario(toml)
 Q = dict(log=lambda m: None, fps=None)

@@ -34,9 +34,9 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from maneuver.run import run_slew  # noqa: E402
+from maneuver.scenario import load_scenario  # noqa: E402
 from maneuver.sweep import prepare  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
-from modal_db.scenario import load_scenario  # noqa: E402
 
 UNFOLD = ROOT / "scenarios" / "l_beam_unfold.toml"
 

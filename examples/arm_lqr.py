@@ -32,9 +32,9 @@ import control
 import numpy as np
 
 from maneuver.controller import write_controller
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.statespace import torque_plant_at
 from modal_db.structure import build_structure
 

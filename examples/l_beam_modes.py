@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from modal_db import assemble, build_structure, load_scenario, system_modes
+from maneuver.scenario import load_scenario
+from modal_db import assemble, build_structure, system_modes
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -55,8 +55,8 @@ def _cmd_study(args) -> int:
     import json
 
     from modal_db.outputs import OutputSet
-    from modal_db.scenario import load_scenario
 
+    from .scenario import load_scenario
     from .study import METHODS, run_study, summary, write_plot, write_report
 
     if args.output:
@@ -116,11 +116,11 @@ def run_command(args) -> int:
     """The ``maneuver run`` command."""
     import numpy as np
 
-    from modal_db.scenario import load_scenario, scenario_notes
-    from modal_db.structure import build_structure
+    from modal_db.scenario import scenario_notes
 
     from .joint_reactions import summary_lines as reaction_lines
     from .run import engine_options, run_slew
+    from .scenario import load_scenario
     from .section_loads import summary_lines
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / (
@@ -139,7 +139,7 @@ def run_command(args) -> int:
     live = None
     if args.view:
         from .viewer.live import LiveViewer
-        live = LiveViewer(build_structure(scen), scale=args.scale, title=scen.name,
+        live = LiveViewer(scen.structure, scale=args.scale, title=scen.name,
                           log=_say, warn=_warn).__enter__()
     try:
         r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
@@ -427,15 +427,14 @@ def _modeshape_files(args, frames) -> None:
 
 
 def _cmd_sweep(args) -> int:
-    from modal_db.scenario import load_scenario
-
+    from .gain_sweep import GainSpec
     from .results import write_sweep
+    from .scenario import load_scenario
     from .sweep import Limits, check_shortest, find_shortest, prepare
     scen = load_scenario(args.scenario)
     out = Path(args.output) if args.output else Path("out") / scen.path.stem / "sweep"
     output_path(out, "-o", scen.path, folder=True)
-    from .gain_sweep import has_gains
-    if has_gains(scen):
+    if isinstance(scen.sweep, GainSpec):
         return _gain_sweep(args, scen, out)
     limits = None
     given = {"residual": args.max_residual, "peak": args.max_peak, "torque": args.max_torque,

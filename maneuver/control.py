@@ -175,13 +175,24 @@ def bang_bang(magnitude: float, duration: float, start: float = 0.0,
     return Table(tuple(t), tuple(v))
 
 
-def parse_control(scen, structure=None) -> Control | None:
+def parse_control(rd: Reader, t, scen, slew) -> Control | None:
     """Validate ``[control]`` (None: no joint is torque-driven). Every field error names the
-    file and the field (:class:`~modal_db.errors.ScenarioError`)."""
-    t = scen.extra.get("control")
+    file and the field (:class:`~modal_db.errors.ScenarioError`).
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader.
+    t
+        The ``[control]`` table as read, or None.
+    scen
+        The scenario's structure, validated (its joints and base).
+    slew
+        Its ``[slew]`` (:func:`maneuver.slew.parse_slew`), or None: a joint's script is the
+        reference of a feedback law and is refused for an open-loop torque.
+    """
     if t is None:
         return None
-    rd = Reader(scen.path)
     if not isinstance(t, Mapping):
         raise rd.fail("control", "a [control] table with [control.joints.<joint>] tables", t)
     rd.known(t, "control", ("joints", "integrator", "controller", "base"))
@@ -195,8 +206,7 @@ def parse_control(scen, structure=None) -> Control | None:
     if scen.base != "clamped" and integrator == "stepped":
         raise rd.fail("control.integrator", "\"adaptive\" on a free base (the stepped rule "
                       "takes the joints alone)", integrator)
-    slew_t = scen.extra.get("slew") if isinstance(scen.extra.get("slew"), Mapping) else {}
-    scripted = slew_t.get("joints", {}) if isinstance(slew_t.get("joints", {}), Mapping) else {}
+    scripted = {s.joint: bool(s.segments) for s in (slew.scripts if slew else ())}
     laws = []
     for name in names:  # scenario order
         if name not in joints_t:

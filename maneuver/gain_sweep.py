@@ -42,6 +42,7 @@ from modal_db.scenario import Scenario
 
 from .control import parse_control
 from .driven import LoopDiverged
+from .slew import slew_section
 from .sweep import measure
 
 GAINS = ("kp", "kd", "ki", "scale")
@@ -63,6 +64,8 @@ class GainSpec:
     band: float
     points: tuple[str, ...]
     point_band: float | None
+    #: The ``[control]`` of each value (validated as the run reads it), in ``values`` order.
+    controls: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -92,9 +95,14 @@ class GainResult:
     slew_angle: float
 
 
-def has_gains(scen: Scenario) -> bool:
-    """Whether the scenario's ``[sweep]`` sweeps a gain (``[sweep.gains]``)."""
-    t = scen.extra.get("sweep")
+def has_gains(t) -> bool:
+    """Whether a ``[sweep]`` table as read sweeps a gain (``[sweep.gains]``).
+
+    Parameters
+    ----------
+    t
+        The ``[sweep]`` table as read, or None.
+    """
     return isinstance(t, Mapping) and "gains" in t
 
 
@@ -124,11 +132,25 @@ def _values(rd: Reader, g: Mapping, key: str, positive: bool) -> tuple[float, ..
     return tuple(float(x) for x in v)
 
 
-def parse_gains(scen: Scenario, slew, control) -> GainSpec:
+def parse_gains(rd: Reader, t: Mapping, scen: Scenario, slew, control, control_t) -> GainSpec:
     """Validate ``[sweep]`` with ``[sweep.gains]`` (module docstring) against the slew and
-    ``[control]`` (:func:`maneuver.control.parse_control`, None: no driven joint)."""
-    rd = Reader(scen.path)
-    t = scen.extra["sweep"]
+    ``[control]``, and each value's law as the run will read it.
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader.
+    t
+        The ``[sweep]`` table as read.
+    scen
+        The scenario's structure, validated (its points and joints).
+    slew
+        Its ``[slew]`` (:func:`maneuver.slew.parse_slew`): the swept joint's reference.
+    control
+        Its ``[control]`` (:func:`maneuver.control.parse_control`), None: no driven joint.
+    control_t
+        The ``[control]`` table as read: each value's law is read from a copy of it.
+    """
     for key in ("durations", "profiles", "settle", "load_scale"):
         if key in t:
             raise rd.fail(f"sweep.{key}", "no durations, profiles, settle or load_scale "
@@ -170,26 +192,48 @@ def parse_gains(scen: Scenario, slew, control) -> GainSpec:
                       points)
     point_band = rd.number(t, "band", "sweep", positive=True, unit="m") if "band" in t \
         else None
-    return GainSpec(joint, gain, values, band, tuple(points), point_band)
+    controls = []
+    for v in values:
+        try:
+            controls.append(parse_control(rd, gain_table(control_t, joint, gain, v), scen,
+                                          slew))
+        except ScenarioError as exc:
+            raise ScenarioError(scen.path, f"sweep.gains.{gain}", f"values the law takes "
+                                f"({exc.expected})", v) from None
+    return GainSpec(joint, gain, values, band, tuple(points), point_band, tuple(controls))
 
 
-def with_gain(scen: Scenario, spec: GainSpec, value: float) -> Scenario:
-    """The scenario with the swept parameter of ``spec.joint``'s law set to ``value``
-    (``scale``: the file's kp, kd and ki times it); its ``[sweep]`` removed."""
-    control = dict(scen.extra["control"])
+def gain_table(control_t: Mapping, joint: str, gain: str, value: float) -> dict:
+    """A copy of the ``[control]`` table with ``joint``'s ``gain`` set to ``value``
+    (``scale``: the file's kp, kd and ki times it)."""
+    control = dict(control_t)
     joints = dict(control["joints"])
-    law = dict(joints[spec.joint])
-    if spec.gain == "scale":
+    law = dict(joints[joint])
+    if gain == "scale":
         for k in ("kp", "kd", "ki"):
             if k in law:
                 law[k] = float(law[k]) * value
     else:
-        law[spec.gain] = value
-    joints[spec.joint] = law
+        law[gain] = value
+    joints[joint] = law
     control["joints"] = joints
-    extra = {k: v for k, v in scen.extra.items() if k != "sweep"}
-    extra["control"] = control
-    return replace(scen, extra=extra)
+    return control
+
+
+def with_gain(scen, spec: GainSpec, value: float):
+    """The scenario with the swept parameter of ``spec.joint``'s law set to ``value``
+    (``scale``: the file's kp, kd and ki times it); its ``[sweep]`` removed.
+
+    Parameters
+    ----------
+    scen
+        The scenario, read by :func:`maneuver.scenario.load_scenario`.
+    spec
+        Its ``[sweep.gains]``.
+    value
+        One of ``spec.values``.
+    """
+    return replace(scen, control=spec.controls[spec.values.index(value)], sweep=None)
 
 
 @dataclass(frozen=True)
@@ -202,27 +246,27 @@ class GainSweep:
     db_path: str
 
 
-def prepare_gains(scen: Scenario, db_path: str | None = None, log=None) -> GainSweep:
-    """Validate ``[slew]``, ``[control]``, ``[sweep]`` and every value's law before the
-    database is opened, completed or built (once, as ``maneuver run`` would)."""
-    from modal_db.structure import build_structure
+def prepare_gains(scen, db_path: str | None = None, log=None) -> GainSweep:
+    """Open, complete or build the database once (as ``maneuver run`` would), for the
+    scenario's gain sweep (every value's law validated when the file was read).
 
+    Parameters
+    ----------
+    scen
+        The scenario with ``[sweep.gains]``, read by :func:`maneuver.scenario.load_scenario`.
+    db_path
+        The database; None: the cache beside the scenario.
+    log
+        Called with each progress line, or None.
+    """
     from .run import resolve_database
-    from .slew import parse_slew
 
-    st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    spec = parse_gains(scen, slew, parse_control(scen))
-    for v in spec.values:  # each value's law as the run will read it
-        try:
-            parse_control(with_gain(scen, spec, v))
-        except ScenarioError as exc:
-            raise ScenarioError(scen.path, f"sweep.gains.{spec.gain}", f"values the law "
-                                f"takes ({exc.expected})", v) from None
-    db, how = resolve_database(scen, db_path, log or (lambda m: None))
+    slew_section(scen)  # a file without [slew] is refused before any work
+    db, how = resolve_database(scen, db_path, log or (lambda m: None),
+                               structure=scen.structure)
     if log:
         log(how)
-    return GainSweep(scen, spec, str(db.path))
+    return GainSweep(scen, scen.sweep, str(db.path))
 
 
 def run_gains(sw: GainSweep, on_row=None) -> GainResult:

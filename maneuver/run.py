@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -42,33 +41,29 @@ import numpy as np
 from modal_db.errors import DatabaseError, DatabaseIncomplete, ScenarioError, asking
 from modal_db.fields import MAX_TIME_SAMPLES, Reader
 from modal_db.kinematics import frame_placements, frame_positions
-from modal_db.loads import parse_loads
 from modal_db.scenario import Scenario
-from modal_db.structure import build_structure
 
-from .control import parse_control
 from .joint_reactions import JointReactions, elastic_on_run, joint_reactions
-from .profiles import parse_profile
 from .results import SlewResults
 from .rigid import rigid_torques_many
 from .section_loads import bodies_of, body_sections, check_sections
-from .slew import Slew, parse_slew
-from .stresses import parse_stresses, with_stresses
+from .slew import Slew, slew_for, slew_section
+from .stresses import with_stresses
 from .viewer.colours import with_load_colours
 
 METHODS = ("system-modes", "direct", "floating-frame", "exudyn")
 
 
-def slew_loads(scen: Scenario, slew: Slew):
-    """The loads named in ``[slew] loads``, with their profiles."""
-    rd = Reader(scen.path)
-    names = slew.loads
-    specs = {ld.name: ld for ld in parse_loads(scen)}
+def slew_loads(scen, slew: Slew):
+    """The loads named in ``[slew] loads``, with their profiles (validated when the file was
+    read: :class:`maneuver.scenario.SlewScenario`)."""
+    specs = {ld.name: ld for ld in scen.loads}
     out = []
-    for n in names:
+    for n in slew.loads:
         if n not in specs:
-            raise rd.fail("slew.loads", "names of [loads.<name>] tables: " + ", ".join(specs), n)
-        out.append((specs[n], parse_profile(rd, specs[n].profile, f"loads.{n}.profile")))
+            raise Reader(scen.path).fail("slew.loads", "names of [loads.<name>] tables: "
+                                         + ", ".join(specs), n)
+        out.append((specs[n], scen.profiles[n]))
     return out
 
 
@@ -200,33 +195,35 @@ def _structure_hash(st) -> str:
     return structure_hash(st)
 
 
-def _scenario_hash(scen: Scenario, st_hash: str) -> str:
-    h = hashlib.sha256(st_hash.encode())
-    h.update(repr(sorted(scen.extra.get("slew", {}).items())).encode())
-    h.update(repr(sorted(scen.extra.get("loads", {}).items())).encode())
-    return h.hexdigest()
+def _scenario_hash(scen, st_hash: str) -> str:
+    return hashlib.sha256((st_hash + scen.inputs_hash).encode()).hexdigest()
 
 
 def resolve_database(scen: Scenario, db_path: str | None, log,
                      st_hash: str | None = None, workers: int | None = None,
-                     create: bool = False) -> tuple[object, str]:
+                     create: bool = False, structure=None) -> tuple[object, str]:
     """Open ``db_path``, or reuse / complete / build the cached database. Returns the opened
     database and a sentence saying which. ``st_hash``: the structure hash, if known. Two
     runs of one scenario: one builds the cache while the other waits for it
     (:func:`modal_db.lock.database_lock`), then reuses it. ``workers``: the build's local
     worker processes (:func:`modal_db.build.build_database`); ``create``: a ``db_path`` that
-    does not exist is built there (``modal-db build --for -o``), not refused."""
+    does not exist is built there (``modal-db build --for -o``), not refused. ``structure``:
+    the scenario's, if built (it is then neither built nor hashed again)."""
     from modal_db.build import default_output
     from modal_db.lock import database_lock
+    from modal_db.store import structure_hash
+    if structure is not None and st_hash is None:
+        st_hash = structure_hash(structure)
     target = Path(db_path) if db_path and create and not Path(db_path).exists() else None
     if db_path and target is None:
-        return _resolve_database(scen, db_path, log, st_hash, workers)
+        return _resolve_database(scen, db_path, log, st_hash, workers, None, structure)
     with database_lock(target or default_output(scen.path), log):
-        return _resolve_database(scen, None, log, st_hash, workers, target)
+        return _resolve_database(scen, None, log, st_hash, workers, target, structure)
 
 
 def _resolve_database(scen: Scenario, db_path: str | None, log, st_hash: str | None,
-                      workers: int | None = None, target: Path | None = None):
+                      workers: int | None = None, target: Path | None = None,
+                      structure=None):
     from modal_db.build import build_database, default_output
     from modal_db.database import open_database
     if db_path:
@@ -240,14 +237,14 @@ def _resolve_database(scen: Scenario, db_path: str | None, log, st_hash: str | N
             return open_database(path, scen, st_hash), f"reused cached database {path}"
         except DatabaseIncomplete:
             log(f"completing the cached database {path} ...")
-            build_database(scen.path, path, workers=workers, progress=True)
-            return open_database(path, scen), f"completed cached database {path}"
+            build_database(scen, path, workers=workers, progress=True, structure=structure)
+            return open_database(path, scen, st_hash), f"completed cached database {path}"
         except DatabaseError as exc:
             raise DatabaseError(path, "a cached database of this structure (delete it, or "
                                 "pass --db)", str(exc).split(": ", 1)[-1]) from None
     log(f"building the modal database {path} ...")
-    build_database(scen.path, path, workers=workers, progress=True)
-    return open_database(path, scen), f"built database {path}"
+    build_database(scen, path, workers=workers, progress=True, structure=structure)
+    return open_database(path, scen, st_hash), f"built database {path}"
 
 
 def _stale_cache(path) -> bool:
@@ -454,8 +451,9 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     if log is None:
         def log(msg: str) -> None:
             pass
-    stress_spec = parse_stresses(scen)
-    control = parse_control(scen)
+    slew_section(scen)  # a file without [slew] (or a scenario read without it) is refused
+    stress_spec = scen.stresses
+    control = scen.control
     if control is not None and (tolerance is not None or _refines(scen)):
         raise _no_refinement(scen)
     if control is not None and scen.base == "free":
@@ -483,9 +481,8 @@ def _no_refinement(scen: Scenario) -> ScenarioError:
                          "joints ([slew] refine, --tolerance): not implemented yet", "refine")
 
 
-def _refines(scen: Scenario) -> bool:
-    t = scen.extra.get("slew")
-    return isinstance(t, Mapping) and t.get("refine") is True
+def _refines(scen) -> bool:
+    return scen.slew is not None and scen.slew.refine
 
 
 def _check_free_drive(scen: Scenario, control, method: str) -> None:
@@ -493,8 +490,7 @@ def _check_free_drive(scen: Scenario, control, method: str) -> None:
     if method != "system-modes":
         raise ScenarioError(scen.path, "control", "--method system-modes for a torque-driven "
                             "free base (the engine drives joints of a clamped base)", method)
-    slew_t = scen.extra.get("slew")
-    if isinstance(slew_t, Mapping) and slew_t.get("loads"):
+    if scen.slew.loads:
         raise ScenarioError(scen.path, "slew.loads", "no loads with a torque-driven free "
                             "base (their wrench on the base rows is not implemented yet)",
                             "loads")
@@ -542,8 +538,8 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
 
     from .viewer.frames import decimate
 
-    st = build_structure(scen)
-    slew = parse_slew(scen, st) if given is None else given
+    st = scen.structure
+    slew = slew_for(scen, st) if given is None else given
     if tolerance is not None:
         if not (math.isfinite(tolerance) and 0.0 < tolerance < 1.0):
             raise ScenarioError(scen.path, "--tolerance", "a fraction of the peak in (0, 1), "
@@ -592,19 +588,16 @@ def _database_grid(scen: Scenario, slew: Slew, loads, load_breaks, db_path, log,
     it (its grid steps and top frequency bound the time step; :func:`time_grid`)."""
     # The slew's time samples are counted on the scenario's own grid before a database
     # is built for it (a refused slew must not cost a build, nor leave a file).
-    from modal_db.grid import parse_database
-    try:
-        spec = parse_database(scen)
-        spec_steps = [float(np.min(np.abs(np.diff(a)))) for a in spec.axes if len(a) > 1]
-    except ScenarioError:
-        spec, spec_steps = None, []  # resolve_database says what is wrong with [database]
+    spec = scen.database
+    spec_steps = [] if spec is None else [float(np.min(np.abs(np.diff(a))))
+                                          for a in spec.axes if len(a) > 1]
     if spec is not None:
         check_turned_loads(scen, spec.turns, slew, loads)
     time_grid(slew, load_breaks, min(spec_steps) if spec_steps else None, None,
               scen.path, count_only=True)
     if spec is not None and not (db_path and Path(db_path).exists()):
         check_within_spec(scen, spec, slew, db_path)  # the grid that will be built
-    db, how = resolve_database(scen, db_path, log, st_hash, workers, create)
+    db, how = resolve_database(scen, db_path, log, st_hash, workers, create, scen.structure)
     log(how)
     attrs["database"] = str(db.path)
     attrs["database_hash"] = db.structure_hash
@@ -632,13 +625,12 @@ def _reference_grid(scen: Scenario, st, method: str, slew: Slew, loads, load_bre
         from .exudyn_engine import check_representable, exudyn_version
         attrs["engine"] = f"exudyn {exudyn_version(scen.path)}"
         check_representable(st, scen.path, loads)
-        control = parse_control(scen)
-        if control is not None:  # what the engine cannot drive, before any progress
+        if scen.control is not None:  # what the engine cannot drive, before any progress
             from .exudyn_drive import check_drivable
-            check_drivable(st, control, scen.path)
-    elif parse_control(scen) is not None:  # what the full-order references cannot drive
+            check_drivable(st, scen.control, scen.path)
+    elif scen.control is not None:  # what the full-order references cannot drive
         from .fullorder_driven import check_drivable as check_full_order
-        check_full_order(st, parse_control(scen), scen.path)
+        check_full_order(st, scen.control, scen.path)
     if method == "floating-frame":
         from modal_db.specs import MatricesSpec
         for b in scen.bodies:
@@ -839,7 +831,7 @@ def refine_for_slew(scen: Scenario, db_path: str | None = None,
     if tolerance is None and not _refines(scen):
         raise ScenarioError(scen.path, "--tolerance", "the grid estimate's target: --tolerance "
                             "T, or [slew] tolerance with refine = true", "neither")
-    if parse_control(scen) is not None:
+    if scen.control is not None:
         raise _no_refinement(scen)
     plan = _plan(scen, "system-modes", db_path, log, 0, None, None, tolerance, workers,
                  create=True)

@@ -304,6 +304,8 @@ class Slew:
     interpolation: str = "cubic"
     refine: bool = False  # refine the database along the slew until its grid part meets
     #                       the tolerance (maneuver.grid_error)
+    #: ``[slew.limits]``: (rate deg/s, acceleration deg/s^2) per joint; empty: none.
+    limits: tuple[tuple[float, float], ...] = ()
 
     def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q', q'' at times t: arrays of shape (len(t), nq) (rad, rad/s, rad/s^2)."""
@@ -398,21 +400,76 @@ def default_model(scen: Scenario, transfer: str = "interpolate") -> str:
     return "complete"
 
 
-def parse_slew(scen: Scenario, structure=None) -> Slew:
-    """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables.
+def slew_for(scen, structure=None) -> Slew:
+    """The scenario's ``[slew]`` (validated when it was read), its shaped moves tuned to the
+    structure's modes (:func:`maneuver.shaping.tune`) and then checked against the limits.
 
     Parameters
     ----------
     scen
-        The scenario with its ``[slew]`` section.
+        The scenario, read by :func:`maneuver.scenario.load_scenario`.
     structure
-        Its structure, if built already: shaped moves are tuned to its modes
-        (:func:`maneuver.shaping.tune`); built here if needed and not given.
+        Its structure (:func:`modal_db.structure.build_structure`), if built already; built
+        here only if a shaped move needs it.
+
+    Raises
+    ------
+    ScenarioError
+        When the file has no ``[slew]`` section; a tuned move past ``[slew.limits]``.
     """
     from .shaping import PendingShaper, tune
 
-    rd = Reader(scen.path)
-    t = scen.extra.get("slew")
+    slew = slew_section(scen)
+    if any(isinstance(seg.law, PendingShaper) for s in slew.scripts for seg in s.segments):
+        if structure is None:
+            from modal_db.structure import build_structure
+            structure = build_structure(scen)
+        slew = tune(slew, structure, scen.path)
+        check_limits(Reader(scen.path), scen, slew)
+    return slew
+
+
+def slew_section(scen) -> Slew:
+    """The scenario's ``[slew]`` as read (shaped moves not tuned yet: :func:`slew_for`).
+
+    Parameters
+    ----------
+    scen
+        The scenario, read by :func:`maneuver.scenario.load_scenario`.
+
+    Raises
+    ------
+    ScenarioError
+        When the file has no ``[slew]`` section.
+    TypeError
+        For a scenario read without the slew's sections (:func:`modal_db.load_scenario`).
+    """
+    if not hasattr(scen, "slew"):
+        raise TypeError("a scenario read by maneuver.load_scenario (modal_db.load_scenario "
+                        "reads the structure's sections only)")
+    if scen.slew is None:
+        raise Reader(scen.path).fail("slew", "a [slew] table with duration and "
+                                     "[[slew.joints.<joint>]] segments", None)
+    return scen.slew
+
+
+def parse_slew(rd: Reader, t, scen: Scenario) -> Slew:
+    """Validate ``[slew]``: ``duration`` and ``[[slew.joints.<joint>]]`` segment tables.
+
+    Shaped moves are left to be tuned to the structure's modes (:func:`slew_for`), and the
+    limits then checked; every other move's limits are checked here.
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader (errors name it and the field).
+    t
+        The ``[slew]`` table as read.
+    scen
+        The scenario's structure, validated (its joints).
+    """
+    from .shaping import PendingShaper
+
     if not isinstance(t, Mapping):
         raise rd.fail("slew", "a [slew] table with duration and [[slew.joints.<joint>]] "
                       "segments", t)
@@ -479,13 +536,10 @@ def parse_slew(scen: Scenario, structure=None) -> Slew:
         raise rd.fail("slew.refine", "false with transfer = \"project\" (the grid estimate "
                       "that drives the refinement interpolates)", refine)
     slew = Slew(duration, tuple(scripts), tuple(loads), zeta, transfer, basis, model,
-                kinematics, tolerance, interpolation, refine)
-    if any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
-        if structure is None:
-            from modal_db.structure import build_structure
-            structure = build_structure(scen)
-        slew = tune(slew, structure, scen.path)
-    _check_limits(rd, scen, slew, rd.table(t, "limits", "slew"))
+                kinematics, tolerance, interpolation, refine,
+                _limits(rd, scen, rd.table(t, "limits", "slew")))
+    if not any(isinstance(seg.law, PendingShaper) for s in scripts for seg in s.segments):
+        check_limits(rd, scen, slew)
     return slew
 
 
@@ -595,21 +649,42 @@ def segment_samples(seg) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     return q, v, a, tk
 
 
-def _check_limits(rd: Reader, scen: Scenario, slew: Slew, limits: Mapping) -> None:
-    """Angles between the samples within the joint limits; rates and accelerations within
-    ``[slew.limits.<joint>]`` (deg/s, deg/s^2)."""
+def _limits(rd: Reader, scen: Scenario, limits: Mapping) -> tuple[tuple[float, float], ...]:
+    """``[slew.limits.<joint>]``: (rate deg/s, acceleration deg/s^2) per revolute joint, in
+    ``Scenario.movable`` order (inf: no limit)."""
     names = [j.name for j in scen.movable]
     for name in limits:
         if name not in names:
             raise rd.fail(f"slew.limits.{name}", "the name of a revolute joint: "
                           + ", ".join(names), name)
-    for j, script in zip(scen.movable, slew.scripts):
+    out = []
+    for j in scen.movable:
         lim = rd.table(limits, j.name, "slew.limits")
         p = f"slew.limits.{j.name}"
         rd.known(lim, p, ("rate_deg_s", "accel_deg_s2"))
-        rate = rd.number(lim, "rate_deg_s", p, default=math.inf, positive=True, unit="deg/s")
-        acc = rd.number(lim, "accel_deg_s2", p, default=math.inf, positive=True,
-                        unit="deg/s^2")
+        out.append((rd.number(lim, "rate_deg_s", p, default=math.inf, positive=True,
+                              unit="deg/s"),
+                    rd.number(lim, "accel_deg_s2", p, default=math.inf, positive=True,
+                              unit="deg/s^2")))
+    return tuple(out)
+
+
+def check_limits(rd: Reader, scen: Scenario, slew: Slew) -> None:
+    """Angles between the samples within the joint limits; rates and accelerations within
+    ``[slew.limits.<joint>]`` (deg/s, deg/s^2, :attr:`Slew.limits`).
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader (errors name it and the field).
+    scen
+        The scenario's structure (its joints' angle limits).
+    slew
+        The slew, its moves tuned.
+    """
+    limits = slew.limits or ((math.inf, math.inf),) * len(scen.movable)
+    for j, script, (rate, acc) in zip(scen.movable, slew.scripts, limits):
+        p = f"slew.limits.{j.name}"
         if script.segments and getattr(script.segments[-1], "end_rate", 0.0):
             q_end = float(script.evaluate(np.array([slew.duration]))[0][0])
             lo, hi = j.limits

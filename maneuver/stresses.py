@@ -76,8 +76,17 @@ class StressSpec:
     given: bool = False
 
 
-def parse_stresses(scen) -> StressSpec:
+def parse_stresses(rd: Reader, t, scen) -> StressSpec:
     """Validate ``[stresses]`` (absent: no stresses, the default recovery).
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader.
+    t
+        The ``[stresses]`` table as read, or None.
+    scen
+        The scenario's structure, validated (its bodies and their sections).
 
     Raises
     ------
@@ -85,8 +94,8 @@ def parse_stresses(scen) -> StressSpec:
         A body that is not a beam or lattice, an unknown shape, a missing or non-positive
         dimension, an allowable stress <= 0 or not finite.
     """
-    rd = Reader(scen.path)
-    t = scen.extra.get("stresses", {})
+    given = t is not None
+    t = {} if t is None else t
     if not isinstance(t, Mapping):
         raise rd.fail("stresses", "a table", t)
     names = [b.name for b in scen.bodies]
@@ -110,7 +119,7 @@ def parse_stresses(scen) -> StressSpec:
             if "allowable_stress" in sub else None
         s = b.section
         bodies[b.name] = SectionShape(b.name, shape, dims, s.A, s.Iy, s.Iz, s.J, allowable)
-    return StressSpec(recovery, bodies, "stresses" in scen.extra)
+    return StressSpec(recovery, bodies, given)
 
 
 def _roark_rectangle(b: float, h: float) -> float:

@@ -30,12 +30,12 @@ import scipy.sparse as sp
 from modal_db.assembly import assemble
 from modal_db.errors import ScenarioError, asking
 from modal_db.fields import MAX_MODES, MAX_TIME_SAMPLES, Reader
-from modal_db.loads import LoadSpec, load_vector, parse_loads, point_map
+from modal_db.loads import LoadSpec, load_vector, point_map
 from modal_db.scenario import Scenario
 from modal_db.structure import Structure, build_structure
 
 from .integrators import hht, integrate_modal
-from .profiles import Profile, parse_profile
+from .profiles import Profile
 from .ritz import ReducedModel, component_mode_model, craig_bampton_model, ritz, system_mode_model
 
 METHODS = ("system_modes", "component_modes", "craig_bampton", "direct")
@@ -64,10 +64,18 @@ class StudySpec:
     reference_source: str
 
 
-def parse_study(scen: Scenario) -> StudySpec:
-    """The scenario's ``[study]`` table (required for ``maneuver study``)."""
-    rd = Reader(scen.path)
-    t = scen.extra.get("study")
+def parse_study(rd: Reader, t, scen: Scenario) -> StudySpec:
+    """Validate the scenario's ``[study]`` table (required for ``maneuver study``).
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader.
+    t
+        The ``[study]`` table as read.
+    scen
+        The scenario's structure, validated (its points and mode count).
+    """
     if not isinstance(t, Mapping):
         raise rd.fail("study", "a [study] table (duration, output, ...)", t)
     p = "study"
@@ -116,13 +124,17 @@ def parse_study(scen: Scenario) -> StudySpec:
         reference_source=rd.string(ref, "source", f"{p}.reference", default=""))
 
 
-def load_cases(scen: Scenario) -> list[tuple[LoadSpec, Profile]]:
-    """Each ``[loads.<name>]`` with its validated profile."""
-    rd = Reader(scen.path)
-    loads = parse_loads(scen)
-    if not loads:
-        raise rd.fail("loads", "at least one [loads.<name>] table for a study")
-    return [(ld, parse_profile(rd, ld.profile, f"loads.{ld.name}.profile")) for ld in loads]
+def load_cases(scen) -> list[tuple[LoadSpec, Profile]]:
+    """Each ``[loads.<name>]`` with its profile (both validated when the file was read).
+
+    Parameters
+    ----------
+    scen
+        The scenario, read by :func:`maneuver.scenario.load_scenario`.
+    """
+    if not scen.loads:
+        raise Reader(scen.path).fail("loads", "at least one [loads.<name>] table for a study")
+    return [(ld, scen.profiles[ld.name]) for ld in scen.loads]
 
 
 def _grid_step(dt_max: float, breakpoints: list[float]) -> float:
@@ -272,9 +284,17 @@ def run_case(st: Structure, asm, spec: StudySpec, load: LoadSpec, profile: Profi
     return CaseResult(load.name, t, ys, metrics, conv)
 
 
-def run_study(scen: Scenario) -> tuple[StudySpec, list[CaseResult]]:
-    """Build the structure at the file's configuration and run every load case."""
-    spec = parse_study(scen)
+def run_study(scen) -> tuple[StudySpec, list[CaseResult]]:
+    """Build the structure at the file's configuration and run every load case.
+
+    Parameters
+    ----------
+    scen
+        The scenario with its ``[study]``, read by :func:`maneuver.scenario.load_scenario`.
+    """
+    spec = scen.study
+    if spec is None:
+        raise Reader(scen.path).fail("study", "a [study] table (duration, output, ...)", None)
     cases = load_cases(scen)
     st = build_structure(scen)
     asm = assemble(st, scen.q0)

@@ -48,8 +48,7 @@ from .quasistatic import advance_batch
 from .rigid import rigid_torques_many
 from .section_loads import check_sections, section_histories
 from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
-from .slew import LAWS, MAX_DURATION, Segment, Slew, motion_law
-from .stresses import parse_stresses
+from .slew import LAWS, MAX_DURATION, Segment, Slew, motion_law, slew_for, slew_section
 from .stresses import stresses as stress_of
 
 PROFILES = ("scripted",) + LAWS + tuple(f"{law}+{s}" for law in LAWS for s in SHAPERS)
@@ -67,10 +66,13 @@ class SweepSpec:
 
     durations: tuple[float, ...]
     profiles: tuple[str, ...]
-    settle: float
+    settle: float | None  # None until resolved: the [slew]'s own free vibration
     band: float | None
     points: tuple[str, ...]
     load_scale: float = 1.0
+    #: The [slew] model the family runs with: the file's, or "quasistatic" where the file
+    #: names none (the batch integrator carries the quasistatic model only).
+    model: str = "quasistatic"
 
 
 @dataclass(frozen=True)
@@ -98,10 +100,22 @@ def motion_end(slew: Slew) -> float:
     return max((s.end_time for s in slew.scripts), default=0.0)
 
 
-def parse_sweep(scen: Scenario, slew: Slew) -> SweepSpec:
-    """Validate ``[sweep]`` (``docs/slews-and-sweeps.md``)."""
-    rd = Reader(scen.path)
-    t = scen.extra.get("sweep")
+def parse_sweep(rd: Reader, t, scen: Scenario, slew: Slew, model_given: bool) -> SweepSpec:
+    """Validate ``[sweep]`` (``docs/slews-and-sweeps.md``).
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader.
+    t
+        The ``[sweep]`` table as read.
+    scen
+        The scenario's structure, validated (its points).
+    slew
+        Its ``[slew]`` (:func:`maneuver.slew.parse_slew`), the motion the family stretches.
+    model_given
+        Whether ``[slew]`` names its model (else the family's is "quasistatic").
+    """
     if not isinstance(t, Mapping):
         raise rd.fail("sweep", "a [sweep] table with durations (and profiles, settle, band)",
                       t)
@@ -135,11 +149,9 @@ def parse_sweep(scen: Scenario, slew: Slew) -> SweepSpec:
     if len(durations) * len(profiles) > MAX_SLEWS:
         raise rd.fail("sweep.durations", f"at most {MAX_SLEWS:,} slews (durations x "
                       "profiles)", len(durations) * len(profiles))
-    tail = slew.duration - motion_end(slew)
-    if "settle" not in t and tail <= 0:
-        raise rd.fail("sweep.settle", "a settle time after the motion (s): the [slew] "
-                      "has no free vibration after it", None)
-    settle = rd.number(t, "settle", "sweep", default=tail, positive=True, unit="s")
+    # Absent: the [slew]'s free vibration after its motion, once its moves are tuned
+    # (:func:`prepare`: a shaped move's length depends on the structure's modes).
+    settle = rd.number(t, "settle", "sweep", default=None, positive=True, unit="s")
     band = rd.number(t, "band", "sweep", positive=True, unit="m") if "band" in t else None
     names = [p.name for p in scen.points]
     points = t.get("points", names)
@@ -150,8 +162,21 @@ def parse_sweep(scen: Scenario, slew: Slew) -> SweepSpec:
     scale = rd.number(t, "load_scale", "sweep", default=1.0)
     if not math.isfinite(scale):
         raise rd.fail("sweep.load_scale", "a finite number", scale)
-    return SweepSpec(tuple(float(x) for x in durations), tuple(profiles), float(settle),
-                     band, tuple(points), float(scale))
+    return SweepSpec(tuple(float(x) for x in durations), tuple(profiles), settle,
+                     band, tuple(points), float(scale),
+                     slew.model if model_given else "quasistatic")
+
+
+def _with_settle(scen: Scenario, spec: SweepSpec, slew: Slew) -> SweepSpec:
+    """``spec`` with its default settle time: the tuned ``slew``'s free vibration after the
+    motion."""
+    if spec.settle is not None:
+        return spec
+    tail = slew.duration - motion_end(slew)
+    if tail <= 0:
+        raise Reader(scen.path).fail("sweep.settle", "a settle time after the motion (s): "
+                                     "the [slew] has no free vibration after it", None)
+    return replace(spec, settle=float(tail))
 
 
 def profile_law(profile: str):
@@ -225,28 +250,37 @@ class Sweep:
                           None if self.recovery is None else (self.stresses, self.recovery))
 
 
-def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
-    """Validate ``[slew]`` and ``[sweep]`` (and the family's time samples) before opening,
-    completing or building the database, as ``maneuver run`` does."""
-    from modal_db.grid import parse_database
-    from modal_db.structure import build_structure
+def prepare(scen, db_path: str | None = None, log=None) -> Sweep:
+    """Check the family's slews and time samples before opening, completing or building the
+    database, as ``maneuver run`` does; build the structure once.
 
+    Parameters
+    ----------
+    scen
+        The scenario with its ``[slew]`` and ``[sweep]`` (durations), read by
+        :func:`maneuver.scenario.load_scenario`.
+    db_path
+        The database; None: the cache beside the scenario (:func:`maneuver.run.run_slew`).
+    log
+        Called with each progress line, or None.
+    """
     from .run import check_turned_loads, grid_plan, resolve_database, slew_loads
-    from .slew import parse_slew
 
-    stress_spec = parse_stresses(scen)
-    st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    if "model" not in scen.extra["slew"]:
-        # The batch integrator carries the quasistatic model only: a sweep's default.
-        slew = replace(slew, model="quasistatic")
+    stress_spec = scen.stresses
+    slew = slew_section(scen)
+    if scen.sweep is None:
+        raise Reader(scen.path).fail("sweep", "a [sweep] table with durations (and "
+                                     "profiles, settle, band)", None)
+    spec = scen.sweep
+    st = scen.structure
+    slew = replace(slew_for(scen, st), model=spec.model)
     if slew.model != "quasistatic":
         raise ScenarioError(scen.path, "slew.model", "'quasistatic' for a sweep (the complete "
                             "model is not built for batches)", slew.model)
     if slew.transfer != "interpolate":
         raise ScenarioError(scen.path, "slew.transfer", "'interpolate' for a sweep",
                             slew.transfer)
-    spec = parse_sweep(scen, slew)
+    spec = _with_settle(scen, spec, slew)
     loads = slew_loads(scen, slew)
     if loads and scen.base == "free":
         # A free base's motion is stretched with the joints' (zero momentum scales as
@@ -262,21 +296,18 @@ def prepare(scen: Scenario, db_path: str | None = None, log=None) -> Sweep:
     # Every slew of the family valid, and their time samples counted, on the scenario's own
     # grid, before a database is opened or built.
     family = sw.family()
-    try:
-        dspec = parse_database(scen)
-        steps = [float(np.min(np.abs(np.diff(a)))) for a in dspec.axes if len(a) > 1]
+    dspec = scen.database
+    steps = [] if dspec is None else [float(np.min(np.abs(np.diff(a))))
+                                      for a in dspec.axes if len(a) > 1]
+    if dspec is not None:
         check_turned_loads(scen, dspec.turns, slew, loads)
-    except ScenarioError as exc:
-        if "loads." in exc.field:
-            raise
-        steps = []  # resolve_database says what is wrong with [database]
     breaks = [b for _, prof in loads for b in prof.breakpoints]
     total = sum(grid_plan(s, breaks, min(steps) if steps else None, None)[2]
                 for _, _, s in family)
     if total > MAX_TIME_SAMPLES:
         raise ScenarioError(scen.path, "sweep.durations", f"a family of at most "
                             f"{MAX_TIME_SAMPLES:,} time samples in all", f"{total:,}")
-    db, how = resolve_database(scen, db_path, log or (lambda m: None))
+    db, how = resolve_database(scen, db_path, log or (lambda m: None), structure=st)
     if log:
         log(how)
     recovery = check_sections(db, stress_spec)

@@ -30,7 +30,6 @@ point that was copied, and every overlap agrees with the data stored at its ends
 from __future__ import annotations
 
 import concurrent.futures as cf
-import functools
 import importlib
 import json
 import multiprocessing as mp
@@ -41,7 +40,6 @@ import socket
 import sys
 import threading
 import time
-import tomllib
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,12 +49,11 @@ import numpy as np
 from . import __version__, faults
 from .assembly import assemble
 from .errors import DatabaseError, ScenarioError
-from .grid import DatabaseSpec, chains, grid_edges, grid_points, parse_database
+from .grid import DatabaseSpec, chains, database_spec, grid_edges, grid_points
 from .inertial import inertial_maps
-from .loads import parse_loads
 from .reduced import body_frame_shapes, point_data
 from .refine import Interval, flagged_intervals, level_maps, refine_axes
-from .scenario import load_scenario, parse_scenario
+from .scenario import load_scenario
 from .second_order import path_elements, second_order_maps
 from .section_forces import modal_section_forces, static_section_forces
 from .store import (
@@ -117,18 +114,25 @@ def default_output(scenario_path: str | Path) -> Path:
 # Worker side (must be importable and picklable: runs in pool processes or Dask workers)
 
 
-@functools.lru_cache(maxsize=2)
-def _structure(text: str, path: str):
-    # Workers get the scenario's text, not a path they might not see (a Dask cluster).
-    scen = parse_scenario(tomllib.loads(text), Path(path))
-    return build_structure(scen)
+#: Structures by structure hash: the build's own, put here by :func:`build_database` so
+#: that chains solved in its process use it; a worker process builds each once.
+_STRUCTURES: dict = {}
+
+
+def _structure(key: str, scen):
+    # Workers get the validated scenario itself (plain data, pickled), not a file to read
+    # again: one parse per build, and a scenario made in code builds what it says.
+    if key not in _STRUCTURES:
+        _STRUCTURES.clear()  # one build's structure at a time
+        _STRUCTURES[key] = build_structure(scen)
+    return _STRUCTURES[key]
 
 
 def solve_chain(job: dict) -> list[dict]:
     """Solve the points of one chain in order; returns, per point, its flat index, the
     arrays to store, the body-frame shapes X and ``M_body X`` (for the overlaps), and the
     time."""
-    st = _structure(job["text"], job["path"])
+    st = _structure(job["key"], job["scen"])
     keep = job["count"]
     out = []
     link = None
@@ -407,10 +411,10 @@ class _Context:
     progress: bool
 
 
-def build_database(scenario_path: str | Path, out: str | Path | None = None,
+def build_database(scenario, out: str | Path | None = None,
                    workers: int | None = None, scheduler: str | None = None,
                    progress: bool = True, notes=None,
-                   bisect: tuple[Interval, ...] = ()) -> BuildReport:
+                   bisect: tuple[Interval, ...] = (), structure=None) -> BuildReport:
     """Compute (or complete) the modal database of a scenario's ``[database]`` grid.
 
     With ``[database.refine]``, each complete level is checked (:mod:`modal_db.refine`) and,
@@ -420,8 +424,9 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
 
     Parameters
     ----------
-    scenario_path
-        Scenario TOML with a ``[database]`` section.
+    scenario
+        The scenario: its TOML file (with a ``[database]`` section), or one read already
+        (:class:`modal_db.specs.Scenario`, e.g. changed in code for a parameter study).
     out
         Database file; default :func:`default_output`. An existing file is resumed.
     workers
@@ -438,15 +443,18 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
         Intervals of the grid axes to bisect once the database is complete: one more
         refinement round, by the same machinery (resumable, bitwise), whatever
         ``[database.refine]`` says (a slew's refinement, :mod:`maneuver.grid_error`).
+    structure
+        The scenario's structure if built already (:func:`modal_db.structure.build_structure`
+        of ``scenario``): not built again.
     """
     t_start = time.perf_counter()
-    scen = load_scenario(scenario_path)
+    scen = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
     if notes is not None:
         from .scenario import scenario_notes
         for note in scenario_notes(scen):
             notes(note)
-    spec = parse_database(scen)
-    out = Path(out) if out else default_output(scenario_path)
+    spec = database_spec(scen)
+    out = Path(out) if out else default_output(scen.path)
     executor = _Executor(workers, scheduler, in_process=_small(scen, spec))
     created = not out.exists()
     if created:
@@ -454,8 +462,8 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
         # connected now, so that an unreachable or malformed address leaves no file behind.
         executor.get()
     try:
-        st = build_structure(scen)
-        loads = parse_loads(scen)
+        st = structure if structure is not None else build_structure(scen)
+        loads = scen.loads
         asm0 = assemble(st, grid_points(spec, scen)[0])
         available = asm0.n - (len(asm0.rigid_dirs) if asm0.free else 0)
         if spec.count > available:
@@ -467,7 +475,7 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
             "scenario_name": scen.name,
             "q_columns": json.dumps([[j.name for j in scen.movable].index(n)
                                      for n in spec.joints]),
-            "provenance": _provenance(scenario_path, workers, scheduler),
+            "provenance": _provenance(scen.path, workers, scheduler),
             "base_spec": spec_to_json(spec)},
             lay={"count": spec.count, "nq": len(scen.movable), "n_dof": asm0.n,
                  "n_rates": len(scen.movable) + 3 * (scen.base == "free"),
@@ -477,6 +485,8 @@ def build_database(scenario_path: str | Path, out: str | Path | None = None,
                  "n_elements": int(st.model.elem_dofs.shape[0]),
                  "n_static": 0 if scen.base == "free" else
                  len(loads) + len(scen.movable) + len(scen.movable) ** 2}, progress=progress)
+        _STRUCTURES.clear()
+        _STRUCTURES[ctx.attrs["structure_hash"]] = st  # chains solved here use it
         faults.set_level(0)
         if not out.exists():
             _create(out, ctx, spec, [])
@@ -677,13 +687,12 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = 
     base = np.isin(spec.axes[-1], ctx.spec.axes[-1])
     chain_list = chains(spec.shape, spec.warm_chain if spec.warm_start else 1, base)
     jobs = []
-    text = Path(scen.path).read_text(encoding="utf-8")
     for ch in chain_list:
         hit = [i for i, p in enumerate(ch) if p in needed]
         if not hit:
             continue
         pts = ch[:max(hit) + 1]  # a chain is recomputed from its cold start
-        jobs.append({"text": text, "path": str(scen.path),
+        jobs.append({"key": ctx.attrs["structure_hash"], "scen": scen,
                      "points": [(p, qs[p].tolist()) for p in pts], "count": spec.count,
                      "warm_start": spec.warm_start,
                      "full_shapes": spec.full_shapes, "node_shapes": spec.node_shapes,

@@ -172,8 +172,7 @@ def _build_for(args) -> int:
     """``modal-db build --for SLEW.toml``: the slew's database refined along it ahead of
     time (:func:`maneuver.run.refine_for_slew`)."""
     from maneuver.run import refine_for_slew
-
-    from .scenario import load_scenario
+    from maneuver.scenario import load_scenario
 
     if args.scheduler is not None:
         raise ScenarioError(args.slew, "--scheduler", "local workers with --for (--workers N)",
@@ -289,15 +288,15 @@ def _cmd_verify(args) -> int:
 def _cmd_export(args) -> int:
     import math
 
+    from maneuver.scenario import load_scenario
+
     from .database import open_database
     from .export import lpv_variables, plant_variables, write
-    from .fields import Reader
     from .kinematics import frame_placements
-    from .scenario import load_scenario
     from .statespace import lpv, plant_at, torque_plant_at
-    from .structure import build_structure
+    from .store import structure_hash
 
-    scen = load_scenario(args.scenario)
+    scen = load_scenario(args.scenario)  # with its [slew]: the damping ratio
     if args.inputs == "torques" and not args.at:
         raise ScenarioError(args.scenario, "--inputs", "--at with torques as inputs (one plant "
                             "at a configuration; the LPV family takes accelerations)",
@@ -311,10 +310,8 @@ def _cmd_export(args) -> int:
         if not (math.isfinite(zeta) and 0.0 <= zeta < 1.0):
             raise ScenarioError(args.scenario, "--damping", "a ratio in [0, 1)", zeta)
     else:
-        slew = scen.extra.get("slew")
-        zeta = Reader(scen.path).ratio(slew, "damping_ratio", "slew", default=0.0) \
-            if isinstance(slew, dict) else 0.0
-    db = open_database(args.file, scen)
+        zeta = scen.slew.damping_ratio if scen.slew is not None else 0.0
+    db = open_database(args.file, scen, structure_hash(scen.structure))
     joints = tuple(j.name for j in scen.movable)
     free = scen.base == "free"
     if args.at:
@@ -330,7 +327,7 @@ def _cmd_export(args) -> int:
                 raise ScenarioError(args.scenario, "--at", f"{joints[j]} at "
                                     f"{math.degrees(db.q[0, j]):g} deg, where the database "
                                     "holds it", f"{math.degrees(q[j]):g}")
-        st = build_structure(scen)
+        st = scen.structure
         fids = [st.tree.point_frames[name] for name in db.point_names]
         frames = (frame_placements(st.tree, db.q, fids)[1],
                   frame_placements(st.tree, q[None], fids)[1])

@@ -114,7 +114,6 @@ def _strs(ds) -> tuple[str, ...]:
 
 
 def _scenario_check(f, path: Path, scenario, st_hash: str | None = None) -> None:
-    from .loads import parse_loads
     from .scenario import load_scenario
     from .store import structure_hash
     from .structure import build_structure
@@ -123,7 +122,7 @@ def _scenario_check(f, path: Path, scenario, st_hash: str | None = None) -> None
     if st_hash is None:
         st_hash = structure_hash(build_structure(scen))
     check_structure(f, path, st_hash, scen.path)
-    if str(f.attrs["loads_hash"]) != loads_hash(parse_loads(scen)):
+    if str(f.attrs["loads_hash"]) != loads_hash(scen.loads):
         raise DatabaseError(path, f"load maps of the [loads] of {scen.path}",
                             "maps of other loads (rebuild the database)")
 

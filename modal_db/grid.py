@@ -128,19 +128,45 @@ class DatabaseSpec:
         return int(np.prod(self.shape))
 
 
-def parse_database(scen) -> DatabaseSpec:
-    """Validate ``[database]`` of a scenario.
+def database_spec(scen) -> DatabaseSpec:
+    """The scenario's ``[database]`` (validated when it was read), for what needs a grid.
+
+    Parameters
+    ----------
+    scen
+        The scenario (:class:`modal_db.specs.Scenario`).
 
     Raises
     ------
     ScenarioError
-        Naming ``database.<field>``: no section, an unknown joint, an empty range, a step
-        that does not divide the range, an angle outside the joint's ``limits_deg``, ...
+        When the file has no ``[database]`` section.
     """
-    rd = Reader(scen.path)
-    t = scen.extra.get("database")
+    if scen.database is None:
+        raise Reader(scen.path).fail("database", "a [database] section with a grid "
+                                     "([database.joints.<name>])")
+    return scen.database
+
+
+def parse_database(rd: Reader, t, scen) -> DatabaseSpec | None:
+    """Validate ``[database]`` of a scenario (None: the file has none).
+
+    Parameters
+    ----------
+    rd
+        The scenario file's reader (errors name it and the field).
+    t
+        The ``[database]`` table as read, or None.
+    scen
+        The scenario's structure, validated (its joints and their angles).
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``database.<field>``: an unknown joint, an empty range, a step that does not
+        divide the range, an angle outside the joint's ``limits_deg``, ...
+    """
     if t is None:
-        raise rd.fail("database", "a [database] section with a grid ([database.joints.<name>])")
+        return None
     if not isinstance(t, Mapping):
         raise rd.fail("database", "a table", t)
     rd.known(t, "database", _FIELDS)

@@ -48,7 +48,7 @@ import numpy as np
 
 from .assembly import Assembly, axial_forces, modal_geometric_stiffness, node_operator
 from .frames import skew
-from .loads import load_vector, parse_loads
+from .loads import load_vector
 from .modes import stiffness_solver
 from .reduced import free_base_jacobians, jacobians, rate_product_loads
 from .structure import Structure
@@ -94,7 +94,7 @@ def inertial_maps(structure: Structure, asm: Assembly, shapes: np.ndarray,
     f_acc = -(asm.T.T @ (asm.M_full @ J_acc))
     f_rate = -(asm.T.T @ rate_product_loads(structure, asm, J_rate, dJ).reshape(J.shape[0],
                                                                                 nr * nr))
-    loads = parse_loads(structure.scenario)
+    loads = structure.scenario.loads
     f_load = np.array([load_vector(structure, asm, ld) for ld in loads]).T \
         if loads else np.zeros((asm.n, 0))
     f_all = np.column_stack([f_acc, f_rate, f_load]).reshape(asm.n, -1)

@@ -14,64 +14,12 @@ By virtual work the generalized force of a force F and moment C at P is
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from .assembly import Assembly
-from .fields import Reader, check_name
 from .frames import skew
+from .load_tables import LoadSpec
 from .structure import Structure
-
-LOAD_TYPES = ("force", "moment")
-LOAD_FRAMES = ("base", "body")
-
-
-@dataclass(frozen=True)
-class LoadSpec:
-    """The spatial part of a load: a unit force or moment at a named point.
-
-    ``direction`` is a unit vector in the base frame (``frame = "base"``) or in the body's frame
-    (``frame = "body"``, it then turns with the body). ``profile`` is the raw
-    ``[loads.<name>.profile]`` table.
-    """
-
-    name: str
-    point: str
-    type: str
-    direction: tuple[float, float, float]
-    frame: str
-    profile: Mapping = field(default_factory=dict)
-
-
-def parse_loads(scenario) -> tuple[LoadSpec, ...]:
-    """The ``[loads.<name>]`` tables of a scenario, validated (profiles kept verbatim)."""
-    rd = Reader(scenario.path)
-    tables = scenario.extra.get("loads", {})
-    if not isinstance(tables, Mapping):
-        raise rd.fail("loads", "a table of [loads.<name>] tables", tables)
-    points = {p.name for p in scenario.points}
-    out = []
-    for name, t in tables.items():
-        check_name(rd, "loads", name)
-        p = f"loads.{name}"
-        if not isinstance(t, Mapping):
-            raise rd.fail(p, "a table", t)
-        rd.known(t, p, ("point", "type", "direction", "frame", "profile"))
-        point = rd.string(t, "point", p)
-        if point not in points:
-            raise rd.fail(f"{p}.point", "the name of a point in [points]: "
-                          + ", ".join(sorted(points)) if points else "a point defined in "
-                          "[points] (there are none)", point)
-        d = np.array(rd.vector(t, "direction", p, nonzero=True))
-        prof = rd.table(t, "profile", p, required=True)
-        out.append(LoadSpec(name, point, rd.string(t, "type", p, default="force",
-                                                    choices=LOAD_TYPES),
-                            tuple(d / np.linalg.norm(d)),
-                            rd.string(t, "frame", p, default="base", choices=LOAD_FRAMES),
-                            dict(prof)))
-    return tuple(out)
 
 
 def point_map(structure: Structure, asm: Assembly, point: str) -> np.ndarray:

@@ -41,7 +41,7 @@ from .assembly import Assembly
 from .bodies import rigid_field
 from .frames import skew, turn_nodal
 from .kinematics import pin_configuration
-from .loads import load_vector, parse_loads, point_map
+from .loads import load_vector, point_map
 from .structure import Structure
 
 #: Step of the central differences of the node Jacobians, rad (see the module docstring).
@@ -264,7 +264,7 @@ def point_data(structure: Structure, asm: Assembly, omega: np.ndarray, shapes: n
     G = shapes.T @ inertial_fields(structure, asm)
     pts = np.array([point_map(structure, asm, p.name) @ shapes for p in scen.points]) \
         if scen.points else np.zeros((0, 6, k))
-    loads = parse_loads(scen)
+    loads = scen.loads
     lm = np.array([load_vector(structure, asm, ld) @ shapes for ld in loads]) \
         if loads else np.zeros((0, k))
     ns = None

@@ -5,8 +5,11 @@ that can be checked without building the finite-element model: types, signs, nam
 topology, the planar restriction. It converts degrees to radians; everything downstream works
 in SI units and radians. The field-by-field description is ``docs/scenario-format.md``.
 
-Sections the later stages own (``loads``, ``slew``, ``database``, ``outputs``, ...) are kept
-verbatim in :attr:`Scenario.extra` for them to validate.
+``[loads]`` (where each load acts) and ``[database]`` (the grid) are the database's and are
+validated here too. The slew's sections (``slew``, ``control``, ``sweep``, ``study``,
+``stresses``) are the maneuver package's: :func:`maneuver.scenario.parse_scenario` validates
+them from the same tables (:func:`read_tables`), once, when the file is read; here they are
+only known names.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +26,8 @@ from .beams import BENDING_THEORIES, Section
 from .errors import ScenarioError
 from .fields import MAX_DECK_CARDS, MAX_ELEMENTS, MAX_FILE_MB, MAX_MODES, Reader, check_name
 from .frames import BASE, joint_world_frames
+from .grid import parse_database
+from .load_tables import read_loads
 from .specs import (
     BeamSpec,
     ComponentSpec,
@@ -50,7 +56,7 @@ _LATER_SECTIONS = ("loads", "slew", "database", "outputs", "study", "viewer", "d
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file.
+    """Read and validate a scenario file (the structure, its loads and its grid).
 
     Parameters
     ----------
@@ -61,6 +67,22 @@ def load_scenario(path: str | Path) -> Scenario:
     ------
     ScenarioError
         With the file, the field path and what was expected, for any malformed input.
+    """
+    return parse_scenario(read_toml(path), Path(path))
+
+
+def read_toml(path: str | Path) -> Mapping:
+    """The tables of a scenario file, as ``tomllib`` reads them (one read per file).
+
+    Parameters
+    ----------
+    path
+        The scenario's TOML file.
+
+    Raises
+    ------
+    ScenarioError
+        A missing file, a file that is not UTF-8 text or not valid TOML.
     """
     path = Path(path)
     if not path.is_file():
@@ -78,7 +100,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except RecursionError:  # tomllib parses nested arrays and inline tables recursively
         raise ScenarioError(path, "(syntax)", "TOML nested at most a few hundred levels "
                             "deep (arrays or inline tables)", "deeper") from None
-    return parse_scenario(data, path)
+    return data
 
 
 def parse_scenario(data: Mapping, path: Path) -> Scenario:
@@ -92,6 +114,20 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
         The file it stands for: named in every error, and the folder that the files it names
         are found in, and must stay in unless ``[files] allow_outside = true`` (it need not
         exist when it names none).
+    """
+    return read_tables(data, path)[0]
+
+
+def read_tables(data: Mapping, path: Path) -> tuple[Scenario, Mapping]:
+    """:func:`parse_scenario`, and the tables the slew's sections are read from (a URDF
+    link renamed in the model is found by its URDF name there too).
+
+    Parameters
+    ----------
+    data
+        The scenario's tables, as ``tomllib`` reads a file.
+    path
+        The file it stands for (:func:`parse_scenario`).
     """
     rd = Reader(path)
     rd.known(data, "", _OWN_SECTIONS + _LATER_SECTIONS)
@@ -142,16 +178,7 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
     joints = tuple(_resolve_attachment(rd, j, points) for j in joints)
     order = _check_tree(rd, bodies, joints, base)
 
-    components = []
-    for n, t in _named_tables(rd, rd.table(data, "components", ""), "components"):
-        p = f"components.{n}"
-        if n not in body_names:
-            raise rd.fail(p, "the name of a body: " + ", ".join(body_names), n)
-        rd.known(t, p, ("interface", "count"))
-        components.append(ComponentSpec(
-            n, rd.string(t, "interface", p, default="clamped", choices=INTERFACES),
-            rd.integer(t, "count", p, default=mode_count, minimum=1, maximum=MAX_MODES)))
-
+    components = _components(rd, data, body_names, mode_count)
     ref = rd.table(data, "reference", "")
     rd.known(ref, "reference", ("system", "components"))
     ref_system = _reference(rd, rd.table(ref, "system", "reference"), "reference.system") \
@@ -168,11 +195,26 @@ def parse_scenario(data: Mapping, path: Path) -> Scenario:
         path=path, name=name, description=description, base=base, planar=planar,
         bodies=tuple(bodies), joints=tuple(joints[i] for i in order), points=points,
         point_masses=point_masses, components=tuple(components), reference_system=ref_system,
-        reference_components=ref_comp, mode_count=mode_count, urdf=urdf,
-        extra={k: data[k] for k in _LATER_SECTIONS if k in data}, notes=notes)
+        reference_components=ref_comp, mode_count=mode_count, urdf=urdf, notes=notes,
+        loads=read_loads(rd, data.get("loads"), {p.name for p in points}))
     if planar:
         _check_planar(rd, scen)
-    return scen
+    scen = replace(scen, database=parse_database(rd, data.get("database"), scen))
+    return scen, data
+
+
+def _components(rd: Reader, data: Mapping, body_names: list[str], mode_count: int) -> list:
+    """``[components.<body>]``: each body's component-mode interface and count."""
+    components = []
+    for n, t in _named_tables(rd, rd.table(data, "components", ""), "components"):
+        p = f"components.{n}"
+        if n not in body_names:
+            raise rd.fail(p, "the name of a body: " + ", ".join(body_names), n)
+        rd.known(t, p, ("interface", "count"))
+        components.append(ComponentSpec(
+            n, rd.string(t, "interface", p, default="clamped", choices=INTERFACES),
+            rd.integer(t, "count", p, default=mode_count, minimum=1, maximum=MAX_MODES)))
+    return components
 
 
 def _allow_outside(rd: Reader, data: Mapping) -> bool:

@@ -57,7 +57,7 @@ import scipy.sparse.linalg as spla
 
 from .assembly import Assembly
 from .frames import turn_nodal
-from .loads import load_vector, parse_loads
+from .loads import load_vector
 from .reduced import inertial_fields
 from .structure import Structure
 
@@ -155,7 +155,7 @@ def forcing_columns(structure: Structure, asm: Assembly) -> np.ndarray:
     ``rigid_influence`` and ``velocity_influence`` (:func:`modal_db.reduced.point_data`).
     The forcing is ``sum_l p_l F_l - sum_j q''_j F_j - sum_ij q'_i q'_j F_ij``."""
     nq = asm.q.size
-    loads = parse_loads(structure.scenario)
+    loads = structure.scenario.loads
     lv = [load_vector(structure, asm, ld) for ld in loads]
     inert = inertial_fields(structure, asm)[:, :nq + nq * nq]
     return np.column_stack(lv + [inert]) if lv else inert

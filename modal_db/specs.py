@@ -359,10 +359,14 @@ class Scenario:
     reference_components: Mapping[str, ReferenceSet]
     mode_count: int
     urdf: Path | None
-    extra: Mapping
     #: What the tree's source file held that the model reads past, locks or renames, one
     #: line each (:func:`modal_db.scenario.scenario_notes` reports them).
     notes: tuple[str, ...] = ()
+    #: ``[loads.<name>]``, where each load acts (:class:`modal_db.load_tables.LoadSpec`).
+    loads: tuple = ()
+    #: ``[database]``, the grid (:class:`modal_db.grid.DatabaseSpec`); None: no section
+    #: (:func:`modal_db.grid.database_spec` says so where a grid is needed).
+    database: object = None
 
     @property
     def body_names(self) -> tuple[str, ...]:

@@ -75,8 +75,8 @@ def capture(scenario: Path, db: Path) -> tuple[np.ndarray, ...] | None:
     if it runs the quasistatic model), its database built at ``db`` if missing."""
     import maneuver.quasistatic as qs
     from maneuver.run import run_slew
+    from maneuver.scenario import load_scenario
     from modal_db.build import build_database
-    from modal_db.scenario import load_scenario
 
     calls = []
     maps = qs.coupled_step_maps
@@ -125,8 +125,8 @@ def compare(folder: Path) -> float:
     import maneuver.quasistatic as qs
     from maneuver.integrators import coupled_maps
     from maneuver.run import run_slew
+    from maneuver.scenario import load_scenario
     from modal_db.build import build_database
-    from modal_db.scenario import load_scenario
 
     step, worst = qs.coupled_step_maps, 0.0
     for p in jobs(folder):

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from maneuver.cli import main as maneuver_main
+from maneuver.scenario import load_scenario
 from modal_db.errors import ScenarioError
-from modal_db.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = (ROOT / "scenarios" / "two_link_arm.toml").read_text()

@@ -26,8 +26,8 @@ from scipy.integrate import quad
 from maneuver.base import attitude_change
 from maneuver.cli import main as maneuver_main
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 
 HERE = Path(__file__).resolve().parent
 QUIET = dict(log=None, fps=0)

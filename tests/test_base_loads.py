@@ -24,11 +24,11 @@ from scipy.spatial.transform import Rotation
 from maneuver.base import attitude_change, free_base_motion
 from maneuver.profiles import Impulse, Step
 from maneuver.rigid import rigid_motion
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.assembly import assemble
 from modal_db.bodies import rigid_field
 from modal_db.loads import LoadSpec
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 HERE = Path(__file__).resolve().parent
@@ -68,13 +68,13 @@ def _scenario(folder: Path, planar: bool = True, extra: str = "", slew: str = SL
 @pytest.fixture(scope="module")
 def planar(tmp_path_factory):
     scen = load_scenario(_scenario(tmp_path_factory.mktemp("planar")))
-    return scen, build_structure(scen), parse_slew(scen)
+    return scen, build_structure(scen), slew_for(scen)
 
 
 @pytest.fixture(scope="module")
 def spatial(tmp_path_factory):
     scen = load_scenario(_scenario(tmp_path_factory.mktemp("spatial"), planar=False))
-    return scen, build_structure(scen), parse_slew(scen)
+    return scen, build_structure(scen), slew_for(scen)
 
 
 def _grid(breaks, end, dt):

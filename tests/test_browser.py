@@ -55,8 +55,9 @@ def hue_pixels(img: np.ndarray, color: int) -> int:
 
 @pytest.fixture(scope="module")
 def mode_page(tmp_path_factory):
+    from maneuver.scenario import load_scenario
     from maneuver.viewer.frames import frames_from_modes
-    from modal_db import assemble, build_structure, load_scenario, system_modes
+    from modal_db import assemble, build_structure, system_modes
 
     st = build_structure(load_scenario(ROOT / "scenarios/paper/l_beam_case2.toml"))
     q = st.scenario.q0

@@ -17,13 +17,12 @@ import numpy as np
 import pytest
 
 from maneuver.cli import main as maneuver
-from maneuver.control import parse_control
 from maneuver.controller import write_controller
 from maneuver.driven import System, _jacobian, evaluate, law_outputs, sensors
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.statespace import torque_plant_at
 from modal_db.structure import build_structure
 
@@ -111,8 +110,8 @@ def _poles(path: Path) -> np.ndarray:
     (finite differences), the controller's states included."""
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    ctl = parse_control(scen)
+    slew = slew_for(scen, st)
+    ctl = scen.control
     db = open_database(path.with_suffix(".db.h5"), scen)
     s = System(db, st, slew, ctl, (), 0.0, True, True, None)
     nd, k, nc = s.nd, s.k, ctl.continuous_states
@@ -207,7 +206,7 @@ def test_a_discrete_lqr_follows_its_sampled_plant(arm, integrator):
     with h5py.File(out) as f:
         t, q = f["t"][...], f["q"][...]
     scen = load_scenario(path)
-    slew = parse_slew(scen, build_structure(scen))
+    slew = slew_for(scen, build_structure(scen))
     x = np.zeros(n)
     x[:2] = slew(np.array([0.0]))[0][0]
     ts = np.arange(0.0, 0.3 + 1e-9, dt)

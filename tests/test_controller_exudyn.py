@@ -20,10 +20,10 @@ from test_driven import ARM, GRID, PD
 
 from maneuver.controller import write_controller
 from maneuver.run import run_slew
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.statespace import torque_plant_at
 from modal_db.structure import build_structure
 
@@ -105,7 +105,7 @@ def test_a_discrete_lqg_follows_its_linear_closed_loop(small, arm):
     ours, *_, ctl, (A, B, C) = small
     _, scen, st, _ = arm
     Ac, L, mK = ctl[:3]
-    slew = parse_slew(scen, st)
+    slew = slew_for(scen, st)
     ts = np.arange(0.0, 0.3 + 1e-9, DT)
     qr, vr, _ = slew(ts)
     n = A.shape[0]

@@ -15,8 +15,8 @@ import pytest
 from scipy.linalg import expm
 
 from maneuver.integrators import coupled_maps, expm_many, modal_step
-from maneuver.slew import parse_slew
-from modal_db.scenario import load_scenario
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
@@ -54,7 +54,7 @@ def march(Phi, g):
 def test_the_stored_steps_cover_every_shipped_complete_slew_and_the_sweep():
     shipped = {p.stem for p in (ROOT / "scenarios").glob("*.toml")
                if "\n[slew]" in p.read_text()
-               and parse_slew(load_scenario(p)).model == "complete"}
+               and slew_for(load_scenario(p)).model == "complete"}
     sweep = {f"unfold_case{c}_T{T:g}" for c in CASES for T in DURATIONS}
     assert set(SLEWS) == shipped | sweep
 

@@ -19,12 +19,11 @@ import pytest
 from helpers import HUB_PERTURBED
 
 from maneuver.cli import main as maneuver
-from maneuver.control import parse_control
 from maneuver.driven import integrate_driven
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.statespace import torque_plant_at
 from modal_db.structure import build_structure
 
@@ -147,8 +146,8 @@ def test_the_exported_plant_has_the_critical_gain(link, tmp_path):
 def _ours(link, kp: float):
     folder, _, st, db = link
     scen = load_scenario(_scenario(folder, kp))
-    slew = parse_slew(scen, st)
-    r = integrate_driven(db, st, slew, parse_control(scen),
+    slew = slew_for(scen, st)
+    r = integrate_driven(db, st, slew, scen.control,
                          np.linspace(0.0, slew.duration, 351))
     return r.t, r.eta[:, 0]
 
@@ -234,8 +233,8 @@ def test_a_gyro_on_the_tip_destabilises_the_first_mode(link):
     C[1, 2 + k:] = db.data["point_maps"][0, db.point_names.index("tip"), 5]  # about z
     pole = np.linalg.eigvals(plant.A - plant.B[:, :1] @ np.array([[1e4, 10.0]]) @ C).real.max()
     scen = load_scenario(path)
-    slew = parse_slew(scen, st)
-    r = integrate_driven(db, st, slew, parse_control(scen), np.linspace(0.0, 0.35, 351))
+    slew = slew_for(scen, st)
+    r = integrate_driven(db, st, slew, scen.control, np.linspace(0.0, 0.35, 351))
     ours = growth(r.t, r.eta[:, 0], 0.15)
     pytest.importorskip("exudyn")
     from maneuver.run import run_slew

@@ -480,9 +480,8 @@ def test_small_build_in_process_equals_process_pool(tmp_path, unfold_db):
     # default; the datasets must be those of a pool build, bit for bit (the module's, built
     # by two workers).
     from modal_db.build import IN_PROCESS_WORK, _small
-    from modal_db.grid import parse_database
     scen = load_scenario(SCENARIOS / "l_beam_unfold.toml")
-    assert _small(scen, parse_database(scen)) and 18 * 19 <= IN_PROCESS_WORK
+    assert _small(scen, scen.database) and 18 * 19 <= IN_PROCESS_WORK
     here = tmp_path / "here.h5"
     build_database(scen.path, here, progress=False)
     assert_bitwise_equal(unfold_db, here)

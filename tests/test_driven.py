@@ -17,14 +17,14 @@ from helpers import arm_bang_bang, arm_pd
 from scipy.integrate import solve_ivp
 
 from maneuver.cli import main as maneuver
-from maneuver.control import Control, JointLaw, bang_bang, parse_control
+from maneuver.control import Control, JointLaw, bang_bang
 from maneuver.driven import integrate_driven
 from maneuver.driven_step import integrate_stepped
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.kinematics import pin_configuration
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 ARM = Path(__file__).parent / "data" / "arm_torque.toml"
@@ -60,8 +60,8 @@ def _scenario(folder: Path, tail: str, modes: int = 2, stiffness: float = 1.0) -
 def _driven(path: Path, **kw):
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    ctl = parse_control(scen)
+    slew = slew_for(scen, st)
+    ctl = scen.control
     db = open_database(path.with_suffix(".db.h5"), scen)
     from maneuver.control import breakpoints
     t = np.linspace(0.0, slew.duration, 61)
@@ -288,8 +288,8 @@ def test_a_python_law_drives_the_joints(tmp_path):
     path = _scenario(tmp_path, SHORT_PD)
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    ctl = parse_control(scen)
+    slew = slew_for(scen, st)
+    ctl = scen.control
     t = np.linspace(0.0, slew.duration, 31)
     kp = np.array([w.kp for w in ctl.laws])
     kd = np.array([w.kd for w in ctl.laws])
@@ -327,8 +327,8 @@ def test_the_torque_plant_has_the_integrators_closed_loop_poles(tmp_path):
     build_database(path, tmp_path / "arm.db.h5", workers=None, progress=False)
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    ctl = parse_control(scen)
+    slew = slew_for(scen, st)
+    ctl = scen.control
     db = open_database(path.with_suffix(".db.h5"), scen)
     q0 = slew(np.array([0.0]))[0][0]
     rotor = np.array([w.rotor_inertia for w in ctl.laws])
@@ -403,7 +403,7 @@ def test_the_data_at_q_are_the_databases_interpolation(pd_run):
     scen = load_scenario(path)
     st = build_structure(scen)
     db = open_database(path.with_suffix(".db.h5"), scen)
-    s = System(db, st, parse_slew(scen, st), parse_control(scen), (), 0.0, True, True, None)
+    s = System(db, st, slew_for(scen, st), scen.control, (), 0.0, True, True, None)
     elbow = db.joint_index[0]
     h = 1e-6
     nodes = (-30.0, 0.0, 90.0, 150.0)
@@ -457,7 +457,7 @@ def test_the_data_on_a_two_axis_grid_are_the_databases_interpolation(tmp_path):
     scen = load_scenario(path)
     st = build_structure(scen)
     db = open_database(path.with_suffix(".db.h5"), scen)
-    s = System(db, st, parse_slew(scen, st), parse_control(scen), (), 0.0, True, True, None)
+    s = System(db, st, slew_for(scen, st), scen.control, (), 0.0, True, True, None)
     assert len(s.grid) == 2
     axis_of = {c: db.axes[d] for d, c in s.grid_rates}
     rng = np.random.default_rng(7)

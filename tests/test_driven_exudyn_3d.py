@@ -21,8 +21,8 @@ from test_driven import ARM, GRID, PD
 from maneuver.exudyn_drive import rotor_force, rotor_mass
 from maneuver.results import elastic_difference
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 
 pytest.importorskip("exudyn")
 

@@ -19,13 +19,13 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from maneuver.cli import main as maneuver
-from maneuver.control import bang_bang, breakpoints, parse_control
+from maneuver.control import bang_bang, breakpoints
 from maneuver.driven_free import integrate_free
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.kinematics import pin_configuration
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 HUB = Path(__file__).resolve().parent / "data" / "free_hub_beam.toml"
@@ -110,8 +110,8 @@ def _run(hub, name):
     path, db = hub[name]
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    control = parse_control(scen)
+    slew = slew_for(scen, st)
+    control = scen.control
     return st, control, integrate_free(open_database(db), st, slew, control, T,
                                        extra_breaks=breakpoints(control), rtol=RTOL,
                                        atol=RTOL * 1e-3)

@@ -17,13 +17,12 @@ import numpy as np
 import pytest
 from test_driven_free import _text
 
-from maneuver.control import parse_control
 from maneuver.driven_free import attitude, integrate_free
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import interpolate_many, open_database
 from modal_db.kinematics import pin_configuration, place
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 pytest.importorskip("exudyn")
@@ -49,9 +48,9 @@ def both(tmp_path_factory):
     build_database(path, db_path, workers=1, progress=False)
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
+    slew = slew_for(scen, st)
     db = open_database(db_path)
-    r = integrate_free(db, st, slew, parse_control(scen), T, rtol=1e-8, atol=1e-11)
+    r = integrate_free(db, st, slew, scen.control, T, rtol=1e-8, atol=1e-11)
     return r.t, _ours(st, db, r), _engine(st, slew, r.t, path), r
 
 

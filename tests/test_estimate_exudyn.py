@@ -32,8 +32,8 @@ import pytest
 
 from maneuver.cli import main as maneuver_main
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 TIP = (r"center_of_mass = \[0.05", "center_of_mass = [0.0")

@@ -23,8 +23,8 @@ from maneuver.cli import main as maneuver_main
 from maneuver.exudyn_engine import choose_settings
 from maneuver.results import elastic_difference, read_results, torque_difference
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 QUIET = dict(log=lambda m: None, fps=None)

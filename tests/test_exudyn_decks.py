@@ -80,7 +80,7 @@ def deck(path: Path, coupled: bool = True, elements=None, extra=(), pbar=None,
 def runs(request, tmp_path_factory):
     """Our slew and Exudyn's of the TOML model and of the deck, 3D and planar."""
     from maneuver.run import run_slew
-    from modal_db import load_scenario
+    from maneuver.scenario import load_scenario
     from modal_db.build import build_database
 
     planar = request.param == "planar"

@@ -28,8 +28,8 @@ from maneuver.coupled_step import (
 )
 from maneuver.integrators import coupled_maps, modal_step
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))

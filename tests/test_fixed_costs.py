@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, SCENARIOS
 
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import (
     interpolate_node_shapes,
@@ -18,7 +19,6 @@ from modal_db.database import (
     node_shapes,
     open_database,
 )
-from modal_db.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -10,10 +10,10 @@ from conftest import SCENARIOS
 
 from maneuver.base import free_base_motion
 from maneuver.rigid import rigid_motion
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.assembly import assemble
 from modal_db.bodies import rigid_field
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 
@@ -28,7 +28,7 @@ def _momentum(st, asm, q, v, a, base):
 def test_free_base_conserves_linear_and_angular_momentum():
     scen = load_scenario(SCENARIOS / "spacecraft_array_slew.toml")
     st = build_structure(scen)
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     t = np.linspace(0.0, 80.0, 801)
     q, v, a = slew(t)
     bm = free_base_motion(st, t, q, v, a)
@@ -51,7 +51,7 @@ def test_free_base_conserves_linear_and_angular_momentum():
 def test_free_base_pose_integration_is_second_order():
     scen = load_scenario(SCENARIOS / "spacecraft_array_slew.toml")
     st = build_structure(scen)
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     finals = []
     for n in (101, 201, 401):
         t = np.linspace(0.0, 60.0, n)
@@ -109,7 +109,7 @@ def test_full_order_field_of_a_free_base_is_in_the_mean_axis_frame():
 
     scen = load_scenario(Path(__file__).parent / "data" / "free_hub_beam.toml")
     st = build_structure(scen)
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     t = np.linspace(0.0, 15.0, 301)
     q, v, a = slew(t)
     bm = free_base_motion(st, t, q, v, a)

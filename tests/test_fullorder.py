@@ -27,8 +27,9 @@ from maneuver.base import free_base_motion
 from maneuver.fullorder import _setup, integrate_full_order, level
 from maneuver.keptlu import STAGNANT, kept_solve
 from maneuver.run import slew_loads
-from maneuver.slew import parse_slew
-from modal_db import assemble, build_structure, load_scenario
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
+from modal_db import assemble, build_structure
 from modal_db.assembly import body_axes, geometric_stiffness_matrix
 from modal_db.bodyaxes import (
     body_axes_model,
@@ -40,7 +41,6 @@ from modal_db.bodyaxes import (
     to_full,
 )
 from modal_db.kinematics import place
-from modal_db.loads import parse_loads
 
 # Planar and 3D chains, a free base, a Nastran deck's constraints, a URDF arm with payloads.
 NAMES = ("l_beam_unfold", "two_link_arm", "arm_3d_slew", "spacecraft_array_slew",
@@ -95,7 +95,7 @@ def test_level_is_the_fresh_level(name):
     nq = len(scen.movable)
     q = np.array(scen.q0, float) + rng.normal(size=nq)
     v, a = rng.normal(size=nq), rng.normal(size=nq)
-    loads = list(zip(parse_loads(scen), rng.normal(size=len(parse_loads(scen)))))
+    loads = list(zip(scen.loads, rng.normal(size=len(scen.loads))))
     base = None
     if scen.base == "free":
         base = (pin.neutral(st.tree.model)[:7], 0.1 * rng.normal(size=6),
@@ -160,7 +160,7 @@ def test_reference_slew_is_the_fresh_integration(name, method):
     # <= 7e-11, benchmarks/README.md.)
     scen = load_scenario(SCENARIOS / f"{name}.toml")
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
+    slew = slew_for(scen, st)
     t = 0.3 * slew.duration + 2e-3 * np.arange(61)
     q, v, a = slew(t)
     loads = [(s, pr.value(t)) for s, pr in slew_loads(scen, slew)]

@@ -14,10 +14,9 @@ import pytest
 from test_driven import ARM, GRID, OPEN_LOOP, PD
 
 from maneuver.cli import main as maneuver
-from maneuver.control import parse_control
 from maneuver.fullorder_driven import integrate_full_order_driven, time_samples
-from maneuver.slew import parse_slew
-from modal_db.scenario import load_scenario
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.structure import build_structure
 
 #: The open-loop bang-bang of test_driven, 0.1 s of it (the shoulder's first half), on
@@ -40,7 +39,7 @@ def _open_loop(tmp_path, method: str, three_d: bool = False):
     path.write_text(text + GRID.format(modes=2) + SHORT)
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew, ctl = parse_slew(scen, st), parse_control(scen)
+    slew, ctl = slew_for(scen, st), scen.control
     t = time_samples(ctl, np.linspace(0.0, 0.1, 101))
     return integrate_full_order_driven(st, slew, ctl, t, [], method, ("tip",))
 
@@ -168,7 +167,7 @@ def _brief(folder, tail: str, method: str = "direct"):
     path.write_text(ARM.read_text() + GRID.format(modes=2) + tail)
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew, ctl = parse_slew(scen, st), parse_control(scen)
+    slew, ctl = slew_for(scen, st), scen.control
     t = time_samples(ctl, np.linspace(0.0, 0.04, 41))
     return t, integrate_full_order_driven(st, slew, ctl, t, [], method, ("tip",))[1]
 

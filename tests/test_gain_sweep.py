@@ -8,7 +8,6 @@ decaying to a growing first mode and, far past it, to a loop reported as diverge
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import h5py
@@ -18,11 +17,11 @@ from helpers import HUB_PERTURBED
 from scipy.optimize import brentq
 
 from maneuver.cli import main as maneuver
-from maneuver.gain_sweep import GainSpec, with_gain
+from maneuver.gain_sweep import GainSpec, gain_table
 from maneuver.results import read_results
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 
 LINK = Path(__file__).parent / "data" / "flexible_link.toml"
 
@@ -208,11 +207,10 @@ def test_a_row_is_the_run_with_its_gain(csi):
 
 
 def test_a_scale_multiplies_every_gain():
-    scen = replace(load_scenario(LINK), extra={"control": {"joints": {"hub": {
-        "law": "pid", "kp": 10.0, "kd": 2.0, "ki": 0.5}}}})
-    law = with_gain(scen, GainSpec("hub", "scale", (3.0,), 0.02, (), None), 3.0)
-    assert law.extra["control"]["joints"]["hub"] == {"law": "pid", "kp": 30.0, "kd": 6.0,
-                                                      "ki": 1.5}
+    table = {"joints": {"hub": {"law": "pid", "kp": 10.0, "kd": 2.0, "ki": 0.5}}}
+    assert gain_table(table, "hub", "scale", 3.0) == {"joints": {"hub": {
+        "law": "pid", "kp": 30.0, "kd": 6.0, "ki": 1.5}}}
+    assert table["joints"]["hub"]["kp"] == 10.0  # the file's table is left as it was
 
 
 # --- (4) bad input ------------------------------------------------------------------------------

@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import maneuver.run as run_module
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.subgrid import coarsened, every_other
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -33,8 +33,8 @@ from scipy.optimize import brentq
 from test_section_forces import L, _cantilever
 
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 
 T, D, MOVES = 0.08, 10.0, 3  # s per move (W = 78.5 rad/s, 0.61 of the first mode), deg each
 ACC = 2 * math.pi * math.radians(D) / T**2  # the harmonic acceleration's amplitude, rad/s^2

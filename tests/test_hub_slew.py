@@ -20,8 +20,8 @@ import pytest
 
 from maneuver.results import elastic_difference
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 from modal_db.store import structure_hash
 from modal_db.structure import build_structure
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database, default_output
 from modal_db.database import open_database
 from modal_db.errors import DatabaseError, DatabaseIncomplete
-from modal_db.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -21,9 +21,9 @@ from helpers import fresh_state_matrices as _state_matrices
 from scipy.integrate import solve_ivp
 
 from maneuver.integrators import coupled_maps, modal_step
-from modal_db import assemble, build_structure, load_scenario, system_modes
+from maneuver.scenario import load_scenario
+from modal_db import assemble, build_structure, system_modes
 from modal_db.inertial import inertial_maps
-from modal_db.loads import parse_loads
 
 
 @pytest.mark.parametrize("name,q", [("l_beam_unfold", [0.7]), ("two_link_arm", [0.4, -0.9]),
@@ -42,7 +42,7 @@ def test_maps_are_the_floating_frame_matrices_in_the_modes(name, q):
     maps = inertial_maps(st, asm, P)
     rng = np.random.default_rng(7)
     v, a = rng.normal(size=q.size), rng.normal(size=q.size)
-    loads = parse_loads(scen)
+    loads = scen.loads
     s = rng.normal(size=len(loads))
     _, R, _, Kw, G, _ = _state_matrices(st, q, v, a, list(zip(loads, s)), True, None, True)
     Pw = R.T @ P  # the modes in body axes, the floating-frame equations' coordinates

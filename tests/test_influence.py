@@ -21,11 +21,11 @@ import numpy as np
 from conftest import RHO, SCENARIOS, A, cantilever, structure_of
 
 from maneuver.rigid import rigid_motion, rigid_torques
+from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.bodies import rigid_field
 from modal_db.modes import system_modes
 from modal_db.reduced import inertia_rate_load, node_jacobian, point_data
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 
@@ -110,7 +110,7 @@ def test_rigid_inertial_load_is_newton_euler(tmp_path):
     # torque). Without g (the centrifugal force of an offset centre of mass and the
     # gyroscopic moment w x I w) it is off by up to 10.6 % of the torque in these four
     # random states (1e-4 .. 0.11, smallest where the accelerations dominate the rates).
-    from modal_db.scenario import parse_scenario
+    from maneuver.scenario import parse_scenario
 
     data = {"scenario": {"name": "rigid chain"}, "base": {"type": "clamped", "planar": False},
             "bodies": {"A": {"type": "rigid", "mass": 3.0, "center_of_mass": [0.4, 0.1, -0.05],

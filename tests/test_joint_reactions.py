@@ -25,11 +25,11 @@ from maneuver.joint_reactions import (
 )
 from maneuver.results import read_results
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.build import build_database
 from modal_db.kinematics import pin_configuration
 from modal_db.modes import system_modes
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 QUIET = dict(log=lambda m: None, fps=None)

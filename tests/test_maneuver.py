@@ -15,10 +15,10 @@ from maneuver.cli import main as maneuver_main
 from maneuver.fullorder import integrate_full_order
 from maneuver.quasistatic import integrate_system_modes
 from maneuver.results import read_results
-from maneuver.slew import parse_slew
+from maneuver.scenario import load_scenario
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 
@@ -37,10 +37,11 @@ def _with(path: Path, dest: Path, grid_step: float | None = None, **slew_move) -
     text = path.read_text()
     if grid_step is not None:
         text = text.replace("step_deg = 5.0", f"step_deg = {grid_step}")
-    for k, v in slew_move.items():
-        data = tomllib.loads(text)
-        old = data["slew"]["joints"]["elbow"][0][k]
-        text = text.replace(f"{k} = {_toml_value(old)}", f"{k} = {_toml_value(v)}")
+    head, sep, slew = text.partition("[[slew.joints.elbow]]")
+    for k, v in slew_move.items():  # in the slew's move only (the grid has a to_deg too)
+        old = tomllib.loads(text)["slew"]["joints"]["elbow"][0][k]
+        slew = slew.replace(f"{k} = {_toml_value(old)}", f"{k} = {_toml_value(v)}", 1)
+    text = head + sep + slew
     dest.write_text(text)
     return dest
 
@@ -57,7 +58,7 @@ def unfold(tmp_path_factory):
 
 
 def _run(scen, db, dt, transfer="interpolate", methods=("floating-frame",), cubic=False):
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     t = np.arange(0.0, slew.duration + dt / 2, dt)
     q, v, a = slew(t)
     sm = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), len(db.load_names))),
@@ -84,7 +85,7 @@ def test_slow_unfold_system_modes_against_floating_frame(unfold):
     peak = np.abs(y).max()
     err = np.abs(sm.elastic["tip"] - y).max() / peak
     assert 0.0025 < err <= 0.0041, err
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     q, v, a = slew(t)
     proj = integrate_system_modes(db, t, q, v, a, np.zeros((len(t), len(db.load_names))),
                                   transfer="project")
@@ -121,7 +122,7 @@ def test_fast_unfold_the_complete_linear_reference_stays_close(unfold, tmp_path)
     assert np.abs(sm.elastic["tip"] - yd).max() / np.abs(yd).max() < 0.0014
     # What the stiffening contributes: without it the reference is far off.
     st = build_structure(fast)
-    slew = parse_slew(fast)
+    slew = slew_for(fast)
     q, v, a = slew(t)
     soft = integrate_full_order(st, t, q, v, a, [], "floating-frame", ("tip",), torques=False,
                                 geometric=False).elastic["tip"]
@@ -226,7 +227,7 @@ def test_adiabatic_invariant_of_a_free_vibration(tmp_path):
     build_database(p, tmp_path / "a.h5", progress=False)
     scen = load_scenario(p)
     db = open_database(tmp_path / "a.h5", scen)
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     t = np.arange(0.0, 60.0, 0.01)
     q, v, a = slew(t)
     eta0 = np.zeros(db.modes)
@@ -299,7 +300,7 @@ profile = "linear"
     build_database(p, tmp_path / "hub.h5", workers=1, progress=False)
     scen = load_scenario(p)
     db = open_database(tmp_path / "hub.h5", scen)
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     t = np.linspace(0.0, T / 2 - 1e-6, 2001)
     q, v, a = slew(t)
     assert np.allclose(a[:, 0], alpha)

@@ -21,10 +21,10 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from maneuver.cli import main as maneuver
+from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.bodies import body_matrices
 from modal_db.modes import system_modes
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -25,9 +25,9 @@ import maneuver.mesh_error as mesh_module
 import maneuver.run as run_module
 from maneuver.cli import main as maneuver_main
 from maneuver.mesh_error import MAPS, PAIRS, align, refined_scenario, solve_maps
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

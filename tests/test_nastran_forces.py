@@ -14,8 +14,8 @@ from helpers import write_deck
 
 from maneuver.results import read_results, write_results
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
-from modal_db.scenario import load_scenario
 from modal_db.section_forces import element_section_forces, nastran_element_forces
 from modal_db.structure import build_structure
 

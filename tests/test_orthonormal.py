@@ -21,11 +21,11 @@ import pytest
 import scipy.sparse as sp
 from conftest import SCENARIOS
 
+from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.build import build_database
 from modal_db.database import full_shapes, gram_correction, locate_many, open_database
 from modal_db.reduced import body_frame_shapes
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 #: Every shipped scenario with a grid of more than one point.

@@ -14,8 +14,8 @@ import tomllib
 import numpy as np
 from conftest import ROOT, SCENARIOS
 
+from maneuver.scenario import load_scenario
 from modal_db.report import component_table, reference_tables, side_by_side, system_table
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 REF = ROOT / "tests" / "data" / "l_beam_paper.toml"
@@ -81,7 +81,7 @@ def test_modelling_choice_matters():
     import copy
     from pathlib import Path
 
-    from modal_db.scenario import parse_scenario
+    from maneuver.scenario import parse_scenario
     data = tomllib.loads(CASES[2].read_text())
     for b in ("B1", "B2"):
         data["bodies"][b]["theory"] = "euler-bernoulli"

@@ -25,7 +25,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from modal_db import build_structure, load_scenario
+from maneuver.scenario import load_scenario
+from modal_db import build_structure
 from modal_db.kinematics import frame_position, pin_configuration
 from modal_db.scenario import scenario_notes
 

@@ -9,9 +9,9 @@ import pytest
 from conftest import SCENARIOS
 
 from maneuver.rigid import _read_joints
+from maneuver.scenario import load_scenario
 from modal_db.kinematics import frame_placements
 from modal_db.kinematics import joint_motions as _joint_motions
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 

@@ -17,12 +17,12 @@ from helpers import scenario_toml
 from maneuver.cli import main as maneuver
 from maneuver.results import read_results, write_results
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from maneuver.section_loads import element_slices, peak_bending
 from maneuver.stresses import SectionShape, stresses
 from modal_db.assembly import assemble
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.section_forces import body_axes_field, both_ends, element_section_forces
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -171,13 +171,13 @@ def _exact_ramp(st, t: np.ndarray, peak: float, rise: float) -> np.ndarray:
     eigh), each with the closed-form undamped response to a ramp-and-hold,
     eta = (p / w^2) g(t), g = t/T - sin(w t)/(w T) (t <= T), g = 1 - (sin(w t) -
     sin(w (t - T)))/(w T) after; returns the full reduced displacement (nt, n)."""
-    from modal_db.loads import load_vector, parse_loads
+    from modal_db.loads import load_vector
 
     asm = assemble(st, st.scenario.q0)
     K, M = asm.K.toarray(), asm.M.toarray()
     lam, phi = sla.eigh(K, M)
     w = np.sqrt(lam)
-    f = load_vector(st, asm, next(ld for ld in parse_loads(st.scenario) if ld.name == "ramp"))
+    f = load_vector(st, asm, next(ld for ld in st.scenario.loads if ld.name == "ramp"))
     p = peak * (phi.T @ f) / lam
     tt = t[:, None]
     g = np.where(tt <= rise, tt / rise - np.sin(w * tt) / (w * rise),
@@ -889,12 +889,12 @@ def arm3d_runs(tmp_path_factory):
     pytest.importorskip("exudyn")
     from dataclasses import replace
 
-    from maneuver.slew import parse_slew
+    from maneuver.slew import slew_for
 
     path = tmp_path_factory.mktemp("arm3d") / "arm_3d_slew.toml"
     path.write_text(_with_section_forces((SCENARIOS / "arm_3d_slew.toml").read_text()))
     scen = load_scenario(path)
-    slew = replace(parse_slew(scen), duration=2.8)
+    slew = replace(slew_for(scen), duration=2.8)
     return (run_slew(scen, fps=None, slew=slew),
             run_slew(scen, method="exudyn", fps=None, slew=slew))
 

@@ -17,13 +17,13 @@ from test_csi import LINK, PERTURBED
 from test_driven import ARM, GRID, PD, SHORT_PD, _scenario
 
 from maneuver.cli import main as maneuver
-from maneuver.control import Control, parse_control
+from maneuver.control import Control
 from maneuver.driven import System, evaluate, integrate_driven
+from maneuver.scenario import load_scenario
 from maneuver.sensing import readings, seen_from, views
-from maneuver.slew import parse_slew
+from maneuver.slew import slew_for
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 
@@ -35,8 +35,8 @@ def arm(tmp_path_factory):
     path = _scenario(folder, SHORT_PD)
     scen = load_scenario(path)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
-    ctl = parse_control(scen)
+    slew = slew_for(scen, st)
+    ctl = scen.control
     db = open_database(path.with_suffix(".db.h5"), scen)
     run = integrate_driven(db, st, slew, ctl, np.linspace(0.0, slew.duration, 301))
     s = System(db, st, slew, replace(ctl, sensors=("tip", "link1", "link2")), (), 0.0, True,
@@ -160,7 +160,7 @@ def link(tmp_path_factory):
     build_database(path, folder / "link.db.h5", workers=None, progress=False)
     scen = load_scenario(path)
     st = build_structure(scen)
-    return st, parse_slew(scen, st), parse_control(scen), open_database(
+    return st, slew_for(scen, st), scen.control, open_database(
         folder / "link.db.h5", scen)
 
 

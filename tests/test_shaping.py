@@ -20,15 +20,15 @@ import pytest
 from conftest import SCENARIOS
 
 from maneuver.quasistatic import integrate_system_modes
+from maneuver.scenario import load_scenario
 from maneuver.shaping import EI_TOLERANCE, ShapedLaw, impulses, unshaped
-from maneuver.slew import motion_law, parse_slew
+from maneuver.slew import motion_law, slew_for
 from maneuver.sweep import prepare, stretched
 from modal_db.assembly import assemble
 from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.kinematics import frame_placements
 from modal_db.modes import system_modes
-from modal_db.scenario import load_scenario
 
 # A 2 m aluminium cantilever on a hub joint: turning it changes nothing but its orientation,
 # so its first mode has one frequency along the whole slew.
@@ -159,7 +159,7 @@ def test_shaped_move_leaves_no_residual_on_a_single_mode(tmp_path, kind, zeta):
     from modal_db.structure import build_structure
     scen, db = _rotor(tmp_path, kind, zeta)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
+    slew = slew_for(scen, st)
     seg = slew.scripts[0].segments[0]
     # Tuned to the known frequency: the FE mode, 9e-7 from Euler-Bernoulli (10 elements).
     assert seg.law.omega == pytest.approx(OMEGA_EB, rel=2e-6)
@@ -179,7 +179,7 @@ def test_ei_leaves_its_tolerance_of_the_base_move(tmp_path):
     from modal_db.structure import build_structure
     scen, db = _rotor(tmp_path, "ei", 0.0)
     st = build_structure(scen)
-    slew = parse_slew(scen, st)
+    slew = slew_for(scen, st)
     seg = slew.scripts[0].segments[0]
     dt = seg.law.t[1] / 40
     base = replace(seg, T=seg.T - seg.law.t[-1], law=seg.law.base)

@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 from conftest import beam_table
 
-from maneuver.slew import motion_law, parse_slew
+from maneuver.scenario import parse_scenario
+from maneuver.slew import motion_law, slew_for
 from modal_db.errors import ScenarioError
-from modal_db.scenario import parse_scenario
 
 PATH = {"type": "path", "t": [1.0, 2.5, 4.0], "deg": [50.0, -20.0, 10.0]}
 
@@ -41,7 +41,7 @@ def _arm(segments, limits=None) -> dict:
 
 
 def _slew(data):
-    return parse_slew(parse_scenario(copy.deepcopy(data), Path("arm.toml")))
+    return slew_for(parse_scenario(copy.deepcopy(data), Path("arm.toml")))
 
 
 def _elbow(slew, t):

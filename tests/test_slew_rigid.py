@@ -9,9 +9,9 @@ import pytest
 from conftest import beam_table, structure_of
 
 from maneuver.rigid import rigid_motion, rigid_torques
-from maneuver.slew import LAWS, motion_law, parse_slew
+from maneuver.scenario import parse_scenario
+from maneuver.slew import LAWS, motion_law, slew_for
 from modal_db.assembly import assemble
-from modal_db.scenario import parse_scenario
 
 
 @pytest.mark.parametrize("name", LAWS)
@@ -66,7 +66,7 @@ def _arm(extra=""):
 def test_rigid_accelerations_match_finite_differences_of_positions():
     data = _arm()
     st = structure_of(data)
-    slew = parse_slew(st.scenario)
+    slew = slew_for(st.scenario)
     from modal_db.kinematics import place
     t0, h = 1.3, 1e-4
     q, v, a = (x[0] for x in slew([t0]))
@@ -136,7 +136,6 @@ def test_bad_slew_input(edit, field):
     from modal_db.errors import ScenarioError
     data = _arm()
     edit(data)
-    scen = parse_scenario(data, Path("arm.toml"))
     with pytest.raises(ScenarioError) as exc:
-        parse_slew(scen)
+        parse_scenario(data, Path("arm.toml"))
     assert field in str(exc.value) and "arm.toml" in str(exc.value)

@@ -20,8 +20,9 @@ from conftest import SCENARIOS
 
 from maneuver.cli import main as maneuver_main
 from maneuver.run import run_slew
-from maneuver.slew import RateLaw, parse_slew
-from modal_db import assemble, build_structure, load_scenario, system_modes
+from maneuver.scenario import load_scenario
+from maneuver.slew import RateLaw, slew_for
+from modal_db import assemble, build_structure, system_modes
 from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.grid import rigid_turn_joints
@@ -61,7 +62,7 @@ def test_kane_profile_is_the_closed_form(tmp_path):
     # q' = W / Ts (t - Ts / (2 pi) sin(2 pi t / Ts)) for t < Ts, W after (Kane et al. 1987);
     # q = W / Ts (t^2 / 2 + Ts^2 / (4 pi^2) (cos(2 pi t / Ts) - 1)), then W Ts / 2 + W (t - Ts).
     W = 2.0
-    slew = parse_slew(load_scenario(variant(tmp_path, W)))
+    slew = slew_for(load_scenario(variant(tmp_path, W)))
     t = np.linspace(0.0, 30.0, 3001)
     q, v, a = slew(t)
     up = t < TS
@@ -107,7 +108,7 @@ rate_deg_s = 0.0
 duration = 4.0
 profile = "linear"
 """, duration=14.0)
-    slew = parse_slew(load_scenario(path))
+    slew = slew_for(load_scenario(path))
     t = np.linspace(0.0, 14.0, 14001)
     q, v, _ = slew(t)
     W = math.radians(90.0)
@@ -250,7 +251,7 @@ def kane_db(tmp_path_factory):
 @pytest.mark.parametrize("W", sorted(SPIN))
 def test_spinup_against_exudyn(tmp_path, kane_db, W):
     scen = load_scenario(variant(tmp_path, W))
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     # Exudyn's step: 2.5 ms (its Newton iteration does not follow the 13 ms grid at W = 2).
     ex = run_slew(scen, "exudyn", **QUIET, engine_options={"step": 0.0025})
     ff = run_slew(scen, "floating-frame", **QUIET)
@@ -286,7 +287,7 @@ def test_without_stiffening_the_linear_model_diverges_at_6_rad_s(tmp_path):
     from maneuver.fullorder import integrate_full_order
     scen = load_scenario(variant(tmp_path, 6.0, duration=20.0))
     st = build_structure(scen)
-    slew = parse_slew(scen)
+    slew = slew_for(scen)
     t = np.linspace(0.0, 20.0, 1601)
     q, v, a = slew(t)
     soft = integrate_full_order(st, t, q, v, a, [], "floating-frame", ("tip",), torques=False,

@@ -17,10 +17,10 @@ import pytest
 from conftest import SCENARIOS
 
 from maneuver.run import run_slew
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.cli import main as modal_db
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 from modal_db.statespace import lpv, plant_at, to_control
 
 ZETA = 0.02
@@ -81,11 +81,8 @@ def test_forced_response_reproduces_the_run(held):
     r = run_slew(scen, db_path=str(db.path), fps=None)
     model = plant_at(db, np.array([math.pi / 2]), ZETA, ("elbow",), free=False)
     sys = to_control(model)
-    from maneuver.profiles import parse_profile
-    from modal_db.fields import Reader
-    rd = Reader(scen.path)
     u = np.zeros((len(model.inputs), len(r.t)))
-    prof = parse_profile(rd, scen.extra["loads"]["ramp"]["profile"], "loads.ramp")
+    prof = scen.profiles["ramp"]
     u[model.inputs.index("ramp (load profile unit)")] = prof.value(r.t)
     # python-control wants equally spaced times; the run's grid is uniform between its
     # breakpoints (the ramp's end): piece by piece, the state carried across.

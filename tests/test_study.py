@@ -13,10 +13,10 @@ from conftest import SCENARIOS
 from maneuver.cli import main as maneuver_main
 from maneuver.integrators import hht
 from maneuver.ritz import component_mode_model, craig_bampton_model, ritz, system_mode_model
-from maneuver.study import load_cases, parse_study, run_case
+from maneuver.scenario import parse_scenario
+from maneuver.study import load_cases, run_case
 from modal_db.assembly import assemble
 from modal_db.loads import load_vector, point_map
-from modal_db.scenario import parse_scenario
 from modal_db.structure import build_structure
 
 CASE = {c: SCENARIOS / "paper" / f"l_beam_case{c}.toml" for c in (1, 2, 3)}
@@ -77,7 +77,7 @@ def six_mode_cases():
     def get(c):
         if c not in runs:
             scen, st, asm = _setup(c, duration={1: 12.0, 2: 4.0, 3: 2.0}[c])
-            spec = parse_study(scen)
+            spec = scen.study
             models = {"system_modes": (system_mode_model(asm, 6), 0.0)}
             runs[c] = {load.name: run_case(st, asm, spec, load, prof, models, convergence=())
                        for load, prof in load_cases(scen)}
@@ -144,7 +144,7 @@ def test_bad_study_input_one_line(tmp_path, capsys, edit, field):
 
 def _impulse_study(c, convergence=()):
     scen, st, asm = _setup(c)
-    spec = parse_study(scen)
+    spec = scen.study
     # The study's own models, so that the shared time grid (and the direct reference's
     # accuracy) is the study's.
     models = {"system_modes": (system_mode_model(asm, 6), 0.0),

@@ -19,10 +19,10 @@ from conftest import SCENARIOS
 from maneuver.cli import main as maneuver
 from maneuver.quasistatic import integrate_batch, integrate_system_modes
 from maneuver.run import run_slew, time_grid
+from maneuver.scenario import load_scenario
 from maneuver.sweep import Limits, check_shortest, find_shortest, measure, prepare, stretched
 from modal_db.build import build_database
 from modal_db.kinematics import frame_placements
-from modal_db.scenario import load_scenario
 
 UNFOLD = SCENARIOS / "l_beam_unfold.toml"
 SETTLE = 14.3  # the shipped [slew]'s free vibration after its 25.7 s motion

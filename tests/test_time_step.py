@@ -13,9 +13,9 @@ from conftest import SCENARIOS
 
 from maneuver.quasistatic import excitation_shares
 from maneuver.run import EXCITED_STEPS, UNRESOLVED, run_slew, top_frequency
+from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
-from modal_db.scenario import load_scenario
 
 
 def _db(f_hz: np.ndarray) -> SimpleNamespace:

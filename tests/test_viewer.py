@@ -19,6 +19,7 @@ import pytest
 from helpers import synthetic_frames
 from scipy.spatial.transform import Rotation
 
+from maneuver.scenario import load_scenario
 from maneuver.viewer.frames import (
     TARGET_FRACTION,
     auto_scale,
@@ -30,7 +31,7 @@ from maneuver.viewer.frames import (
     write_frames,
 )
 from maneuver.viewer.scene import drawn_nodes, static_html, tracks, write_html
-from modal_db import assemble, build_structure, load_scenario, system_modes
+from modal_db import assemble, build_structure, system_modes
 from modal_db.errors import ModalDbError
 from modal_db.kinematics import place
 

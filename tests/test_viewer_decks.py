@@ -18,10 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from maneuver.scenario import load_scenario
 from maneuver.viewer.browser import READY_JS, Browser, find_chromium, show_time
 from maneuver.viewer.frames import draw_scale, frames_from_modes, max_elastic
 from maneuver.viewer.scene import write_html
-from modal_db import assemble, build_structure, load_scenario, system_modes
+from modal_db import assemble, build_structure, system_modes
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios/nastran_boom_unfold.toml"

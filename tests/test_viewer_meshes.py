@@ -20,10 +20,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from maneuver.scenario import load_scenario
 from maneuver.viewer.browser import READY_JS, Browser, find_chromium, show_time
 from maneuver.viewer.frames import frames_from_motion
 from maneuver.viewer.scene import ROOT, static_commands, write_html
-from modal_db import build_structure, load_scenario
+from modal_db import build_structure
 from modal_db.urdf import package_file
 
 DATA = Path(__file__).parent / "data" / "robots"

@@ -201,7 +201,8 @@ def _normalised(blob: str) -> str:
 
 
 def test_live_show_draws_a_structure():
-    from modal_db import assemble, build_structure, load_scenario
+    from maneuver.scenario import load_scenario
+    from modal_db import assemble, build_structure
 
     st = build_structure(load_scenario("scenarios/two_link_arm.toml"))
     q = np.radians([0.0, 45.0])
