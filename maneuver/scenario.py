@@ -62,31 +62,33 @@ class SlewScenario(Scenario):
         """The structure (:func:`modal_db.structure.build_structure`), built once."""
         return build_structure(self)
 
-    def __getstate__(self):
-        # Pickled (a build's workers) without the built structure: each worker builds its
-        # own once, and the payload stays the scenario's plain data.
-        state = dict(self.__dict__)
-        state.pop("structure", None)
-        return state
+
+#: The slew's sections, in the order they are read (each may depend on the ones before).
+SECTIONS = ("slew", "control", "stresses", "sweep", "study")
 
 
-def load_scenario(path: str | Path) -> SlewScenario:
+def load_scenario(path: str | Path, sections: tuple[str, ...] = SECTIONS) -> SlewScenario:
     """Read and validate a scenario file, every section (the file is read once).
 
     Parameters
     ----------
     path
         The scenario's TOML file; files it names (decks, matrices, URDFs) are found beside it.
+    sections
+        The slew's sections to read (:data:`SECTIONS`); the others are left as absent. A
+        plant exported to design a controller from (``modal-db export``) reads ``[slew]``
+        alone: ``[control]`` may name the controller file it is about to produce.
 
     Raises
     ------
     ScenarioError
         With the file, the field path and what was expected, for any malformed input.
     """
-    return parse_scenario(read_toml(path), Path(path))
+    return parse_scenario(read_toml(path), Path(path), sections)
 
 
-def parse_scenario(data: Mapping, path: str | Path) -> SlewScenario:
+def parse_scenario(data: Mapping, path: str | Path,
+                   sections: tuple[str, ...] = SECTIONS) -> SlewScenario:
     """Validate the tables of a scenario read already, or built in code (a dict).
 
     Parameters
@@ -96,9 +98,12 @@ def parse_scenario(data: Mapping, path: str | Path) -> SlewScenario:
     path
         The file it stands for: named in every error, and the folder the files it names are
         found in (:func:`modal_db.scenario.parse_scenario`).
+    sections
+        The slew's sections to read (:func:`load_scenario`).
     """
     path = Path(path)
     base, data = read_tables(data, path)
+    data = {k: v for k, v in data.items() if k not in SECTIONS or k in sections}
     rd = Reader(path)
     slew_t = data.get("slew")
     slew = parse_slew(rd, slew_t, base) if slew_t is not None else None

@@ -41,7 +41,7 @@ import sys
 import threading
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +56,7 @@ from .refine import Interval, flagged_intervals, level_maps, refine_axes
 from .scenario import load_scenario
 from .second_order import path_elements, second_order_maps
 from .section_forces import modal_section_forces, static_section_forces
+from .specs import Scenario
 from .store import (
     MODEL_VERSION,
     Layout,
@@ -687,12 +688,15 @@ def _run(f, ctx: _Context, spec: DatabaseSpec, executor: _Executor, desc: str = 
     base = np.isin(spec.axes[-1], ctx.spec.axes[-1])
     chain_list = chains(spec.shape, spec.warm_chain if spec.warm_start else 1, base)
     jobs = []
+    # The structure's sections alone: what a worker builds from (a subclass's own sections,
+    # a slew's laws, need not pickle).
+    plain = Scenario(**{f.name: getattr(scen, f.name) for f in fields(Scenario)})
     for ch in chain_list:
         hit = [i for i, p in enumerate(ch) if p in needed]
         if not hit:
             continue
         pts = ch[:max(hit) + 1]  # a chain is recomputed from its cold start
-        jobs.append({"key": ctx.attrs["structure_hash"], "scen": scen,
+        jobs.append({"key": ctx.attrs["structure_hash"], "scen": plain,
                      "points": [(p, qs[p].tolist()) for p in pts], "count": spec.count,
                      "warm_start": spec.warm_start,
                      "full_shapes": spec.full_shapes, "node_shapes": spec.node_shapes,

@@ -296,7 +296,9 @@ def _cmd_export(args) -> int:
     from .statespace import lpv, plant_at, torque_plant_at
     from .store import structure_hash
 
-    scen = load_scenario(args.scenario)  # with its [slew]: the damping ratio
+    # [slew] for its damping ratio; not [control], which may name the controller file
+    # that is about to be designed from this plant.
+    scen = load_scenario(args.scenario, sections=("slew",))
     if args.inputs == "torques" and not args.at:
         raise ScenarioError(args.scenario, "--inputs", "--at with torques as inputs (one plant "
                             "at a configuration; the LPV family takes accelerations)",

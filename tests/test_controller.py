@@ -73,7 +73,7 @@ def arm(tmp_path_factory):
     folder = tmp_path_factory.mktemp("lqr")
     path = _arm(folder)
     build_database(path, folder / "arm.db.h5", workers=None, progress=False)
-    scen = load_scenario(path)
+    scen = load_scenario(path, sections=())  # not [control]: its file is designed from this
     st = build_structure(scen)
     db = open_database(folder / "arm.db.h5", scen)
     q0 = np.radians([0.0, 30.0])
