@@ -38,12 +38,14 @@ breakpoints).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 from scipy.integrate import solve_ivp
+from scipy.linalg import lapack
 
 from modal_db.database import Database, locate_many, stencil_many
 from modal_db.errors import ScenarioError
@@ -122,6 +124,16 @@ class DrivenRun:
     energy: np.ndarray
 
 
+def solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A^-1 b for the small systems of an evaluation (n, n), (n, ...): LAPACK's gesv, as
+    ``numpy.linalg.solve`` calls it, without numpy's per-call checks (1.5 against 7.6 us
+    of CPU on 2 x 2, most of what the solve cost)."""
+    x, info = lapack.dgesv(A, b)[2:]
+    if info:
+        raise np.linalg.LinAlgError("singular matrix")
+    return x
+
+
 class Diverged(Exception):
     """The closed loop left the database grid or its state stopped being finite."""
 
@@ -180,6 +192,9 @@ class System:
         # Each grid axis's column among the driven joints (B's basis motion), or none.
         self._driven_axes = tuple((g, int(np.flatnonzero(self.D == c)[0]))
                                   for g, c in self.grid_rates if c in self.D)
+        # Each grid column's row among the driven joints (r's dOmega^2/dq term), if driven.
+        self._driven_row = {c: int(np.flatnonzero(self.D == c)[0]) for c, _, _ in self.grid
+                            if c in self.D}
         # Every field the dynamics take, one flat row per grid point (omega squared).
         parts, self.layout, at = [], {}, 0
         P = int(np.prod(db.shape))
@@ -202,6 +217,14 @@ class System:
         # two-link arm), which sets the pinned structure's top frequencies; a rotor's adds
         # to it (a real servo's, n^2 J_rotor, is often larger than the link's own).
         self.rotor = np.array([w.rotor_inertia for w in control.laws])
+        # The laws' gains, and which laws' torques follow the joints' state continuously (not
+        # an open-loop torque, not sampled: the stepped rule's implicit part through kp, kd,
+        # maneuver.driven_step).
+        self.kp = np.array([w.kp for w in control.laws])
+        self.kd = np.array([w.kd for w in control.laws])
+        self.follows = np.array([w.law != "torque" and not w.sample_period
+                                 for w in control.laws], dtype=bool)
+        self.follows_any = bool(self.follows.any())
         # What the laws read beyond the joints (None: the joints only), and when the modes
         # have grown past what they can describe (a diverged closed loop).
         self.sensing = sensing_setup(db, structure, control, cubic)
@@ -224,6 +247,12 @@ class System:
                 a = self.slew.left_accelerations(np.array([t]), a[None])[0]
             hit = self._recent[key] = (q, v, a)
         return tuple(x.copy() for x in hit)
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The driven joints' references q_r, q_r' (nd,) at t: their scripts."""
+        hit = self._known.get((t, False))
+        q, v, _ = hit if hit is not None else self.script(t, False)
+        return q[self.D], v[self.D]
 
     def prepare(self, t: np.ndarray) -> None:
         """The scripts at instants t (n,) s known ahead (the output samples, the stepped
@@ -271,16 +300,19 @@ class System:
         axes, strides, coef = self._cells
         cell, rows = 0, np.ones((1, 1))
         for j, (axis, stride) in enumerate(zip(axes, strides)):
-            x = min(max(q[self.grid[j][0]], axis[0]), axis[-1])
-            i = min(max(int(np.searchsorted(axis, x, side="right")) - 1, 0), len(axis) - 2)
+            x = min(max(float(q[self.grid[j][0]]), axis[0]), axis[-1])
+            i = min(max(bisect.bisect_right(axis, x) - 1, 0), len(axis) - 2)
             h = axis[i + 1] - axis[i]
             s = (x - axis[i]) / h
-            m = np.array([1.0, s, s * s, s * s * s])
-            dm = np.array([0.0, 1.0, 2 * s, 3 * s * s]) / h
+            m = [1.0, s, s * s, s * s * s]
+            dm = [0.0, 1.0 / h, 2 * s / h, 3 * s * s / h]
             # Rows: the value, then each axis's derivative (the tensor product's factors).
-            rows = np.concatenate([rows * m[:, None, None], rows[:1] * dm[:, None, None]],
-                                  axis=1).transpose(1, 2, 0).reshape(len(rows) + 1, -1) \
-                if j else np.array([m, dm])
+            if j:
+                m, dm = np.array(m), np.array(dm)
+                rows = np.concatenate([rows * m[:, None, None], rows[:1] * dm[:, None, None]],
+                                      axis=1).transpose(1, 2, 0).reshape(len(rows) + 1, -1)
+            else:
+                rows = np.array([m, dm])
             cell += i * stride
         return rows @ coef[cell]
 
@@ -330,7 +362,8 @@ class System:
         values = self.blend(Q).reshape((n_cells,) + (4,) * G + (-1,))
         for j in range(G):  # samples -> coefficients along each axis
             values = np.moveaxis(np.tensordot(Vinv, values, axes=([1], [1 + j])), 0, 1 + j)
-        return axes, strides, values.reshape(n_cells, 4 ** G, -1)
+        # The axes as lists: a bisection on one is cheaper than numpy's on a scalar.
+        return [a.tolist() for a in axes], strides, values.reshape(n_cells, 4 ** G, -1)
 
     def blend(self, Q: np.ndarray) -> np.ndarray:
         """The flat table of every field (omega^2 for omega) at the configurations Q
@@ -448,9 +481,8 @@ def _reaction(s: System, f: dict, v: np.ndarray, eta, deta, G, Bdot, dW2) -> np.
                             r[col] += v[cole] * (deta @ f["basis_cross"][g, e] @ eta)
     r = r[s.D] - Bdot.T @ deta
     for c, dw2 in dW2:
-        where = np.flatnonzero(s.D == c)
-        if len(where):
-            r[where[0]] -= 0.5 * eta @ (dw2 * eta)
+        if c in s._driven_row:
+            r[s._driven_row[c]] -= 0.5 * eta @ (dw2 * eta)
     return r
 
 
@@ -510,17 +542,25 @@ def terms(s: System, t: float, y: np.ndarray, left: bool = False) -> Terms:
     return out
 
 
-def evaluate(s: System, t: float, y: np.ndarray, tau: np.ndarray, left: bool = False):
-    """q_D'', eta'' and what the outputs need, at time t and state y, torques tau (nd,)."""
+def accelerations(s: System, t: float, y: np.ndarray, tau: np.ndarray, left: bool = False
+                  ) -> tuple[np.ndarray, np.ndarray, Terms]:
+    """q_D'' (nd,), eta'' (k,) and the terms at time t and state y, torques tau (nd,)."""
     nd, k = s.nd, s.k
-    vD, eta, deta = y[nd:2 * nd], y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
     c = terms(s, t, y, left)
-    f_e = c.p - c.D @ deta - c.K @ eta
-    aD = np.linalg.solve(c.M - c.B.T @ c.B, tau + c.r - c.h - c.B.T @ f_e)
-    eta_dd = f_e - c.B @ aD
+    f_e = c.p - c.D @ y[2 * nd + k:2 * nd + 2 * k] - c.K @ y[2 * nd:2 * nd + k]
+    aD = solve(c.M - c.B.T @ c.B, tau + c.r - c.h - c.B.T @ f_e)
+    return aD, f_e - c.B @ aD, c
+
+
+def evaluate(s: System, t: float, y: np.ndarray, tau: np.ndarray, left: bool = False):
+    """q_D'', eta'' and what the outputs need, at time t and state y, torques tau (nd,):
+    (q_D'', eta'', every joint's q, q', q'' (nq,), the energy)."""
+    nd, k = s.nd, s.k
+    aD, eta_dd, c = accelerations(s, t, y, tau, left)
     a = c.a.copy()
     a[s.D] = aD
-    return aD, eta_dd, c.q, c.v, a, energy(c, vD, eta, deta)
+    return aD, eta_dd, c.q, c.v, a, energy(c, y[nd:2 * nd], y[2 * nd:2 * nd + k],
+                                         y[2 * nd + k:2 * nd + 2 * k])
 
 
 def energy(c: Terms, vD: np.ndarray, eta: np.ndarray, deta: np.ndarray) -> float:
@@ -586,7 +626,7 @@ def sensed(s: System, t: float, y: np.ndarray, sen: Sensors,
     eta, deta = y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
     eta_dd = None
     if held is not None:
-        aD, eta_dd = evaluate(s, t, y, held, True)[:2]
+        aD, eta_dd = accelerations(s, t, y, held, True)[:2]
         a[s.D] = aD
     points, bodies, rigid, kin = readings(s.sensing, s.db, s.tree, q, v, a, eta, deta,
                                           eta_dd)
@@ -722,6 +762,7 @@ class Hold:
         self.s, self.t0 = s, t0
         self.sampled = np.array([w.sample_period is not None for w in s.control.laws],
                                 dtype=bool)
+        self._any_sampled = bool(self.sampled.any())
         c = s.control.controller
         self._controlled = np.array([w.law == "controller" for w in s.control.laws],
                                     dtype=bool)
@@ -743,6 +784,8 @@ class Hold:
         if self.s.control.law is None and self.sampled.all():
             return self.held
         cmd, app = law_outputs(self.s, t, y, left, self.xc)
+        if not self._any_sampled:
+            return cmd, app
         return (np.where(self.sampled, self.held[0], cmd),
                 np.where(self.sampled, self.held[1], app))
 
@@ -772,38 +815,37 @@ class Recorder:
                a_right: np.ndarray | None = None, a_left: np.ndarray | None = None,
                tau_left: np.ndarray | None = None,
                torques: tuple[np.ndarray, np.ndarray] | None = None,
-               sen: Sensors | None = None) -> None:
+               ref: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Sample i at (t, y): ``a_right`` the driven accelerations there (None: the
         equations' with the torques now); their left limit ``a_left``, or the equations'
         with the torques the step ended on, ``tau_left``, or (both None) no jump.
-        ``torques`` (commanded, applied) and ``sen`` the laws' torques and sensors at (t, y)
+        ``torques`` (commanded, applied) and ``ref`` the references (q_r, q_r') at (t, y)
         where the caller has them (a step's end where nothing jumps): not asked again."""
         s, nd, k = self.s, self.s.nd, self.s.k
-        if not np.all(np.isfinite(y)):
+        if not np.isfinite(y).all():
             raise Diverged(f"the state stopped being finite at t = {t:.4g} s")
         cmd, tau = hold.at(t, y) if torques is None else torques
         if a_right is None:
             _, _, q, v, a, e = evaluate(s, t, y, tau)
         else:  # the accelerations are known: the coefficients (kept by terms) and energy
             c = terms(s, t, y)
-            q, v, a = c.q, c.v, c.a.copy()
+            q, v, a = c.q, c.v, c.a
             e = energy(c, y[nd:2 * nd], y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k])
         s.check(t, q)
         deflection(s, t, y, q)
+        o = self.out
+        o["q"][i], o["v"][i], o["a"][i] = q, v, a
         if a_right is not None:
-            a[s.D] = a_right
-        left = a.copy()
+            o["a"][i, s.D] = a_right
+        o["a_left"][i] = o["a"][i]
         if a_left is not None:
-            left[s.D] = a_left
+            o["a_left"][i, s.D] = a_left
         elif tau_left is not None:
-            left = evaluate(s, t, y, tau_left, True)[4]
-        self.out["q"][i], self.out["v"][i] = q, v
-        self.out["a"][i], self.out["a_left"][i] = a, left
+            o["a_left"][i] = evaluate(s, t, y, tau_left, True)[4]
         self.eta[i], self.deta[i] = y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
-        if sen is None:
-            sen = sensors(s, t, y)
-        for name, x in zip(("cmd", "app", "ref", "vref"), (cmd, tau, sen.q_ref, sen.v_ref)):
-            self.torque[name][i] = x
+        q_ref, v_ref = s.reference(t) if ref is None else ref
+        c = self.torque
+        c["cmd"][i], c["app"][i], c["ref"][i], c["vref"][i] = cmd, tau, q_ref, v_ref
         self.work[i], self.energy[i] = y[-1], e
 
     def run(self) -> DrivenRun:
@@ -854,11 +896,10 @@ def integrate_driven(db: Database, structure, slew, control: Control, t: np.ndar
 
     def rhs(tt, yy):
         tau = hold.at(tt, yy)[1]
-        aD, eta_dd = evaluate(s, tt, yy, tau)[:2]
-        sen = sensors(s, tt, yy)
-        rate = controller_rate(control, sen) if nc else ()
+        aD, eta_dd = accelerations(s, tt, yy, tau)[:2]
+        rate = controller_rate(control, sensors(s, tt, yy)) if nc else ()
         return np.concatenate([yy[nd:2 * nd], aD, yy[2 * nd + k:2 * nd + 2 * k], eta_dd,
-                               sen.q_ref - sen.q, rate, [tau @ yy[nd:2 * nd]]])
+                               s.reference(tt)[0] - yy[:nd], rate, [tau @ yy[nd:2 * nd]]])
 
     active = 2 * nd + 2 * k + (nd + nc if nc or any(w.ki for w in control.laws) else 0)
     if method is None:

@@ -41,13 +41,13 @@ from .driven import (
     Hold,
     Recorder,
     System,
+    accelerations,
     boundaries,
     diverged,
-    evaluate,
     kept_inertia,
     law_outputs,
     merged_samples,
-    sensors,
+    solve,
     terms,
 )
 
@@ -88,17 +88,13 @@ def forcing_maps(D: np.ndarray, K: np.ndarray, h: float
     return E[:2 * k, :2 * k], E12 - E13 / h, E13 / h
 
 
-def _pd_slope(s: System, h: float, cmd: np.ndarray, app: np.ndarray) -> np.ndarray:
+def _pd_slope(s: System, h: float, cmd: np.ndarray, app: np.ndarray) -> np.ndarray | None:
     """d tau(t_n+1) / d a (nd,): a continuous PD / PID law's torque through the step's end
     state, -(kp h^2 / 6 + kd h / 2); 0 where the law is sampled, open-loop, a Python law or
-    at its limit (the torque then does not follow a)."""
-    out = np.zeros(s.nd)
-    if s.control.law is not None:
-        return out
-    for i, w in enumerate(s.control.laws):
-        if w.law != "torque" and not w.sample_period and cmd[i] == app[i]:
-            out[i] = -(w.kp * h * h / 6 + w.kd * h / 2)
-    return out
+    at its limit (the torque then does not follow a); None where no law's can follow a."""
+    if s.control.law is not None or not s.follows_any:
+        return None
+    return np.where(s.follows & (cmd == app), -(s.kp * h * h / 6 + s.kd * h / 2), 0.0)
 
 
 class _Affine:
@@ -112,19 +108,24 @@ class _Affine:
 
     def __init__(self, s: System, hold: Hold):
         self.s, self.hold, self.t = s, hold, None
-        self.kp = np.array([w.kp for w in s.control.laws])
-        self.kd = np.array([w.kd for w in s.control.laws])
+        self.kp, self.kd = s.kp, s.kd
         lim = np.array([w.limit if w.limit is not None else np.inf for w in s.control.laws])
         self.lim = lim if np.isfinite(lim).any() else None  # maneuver.control.limited's
+        # Every law sampled: the held torques whatever the state; none: the laws' own.
+        self.held_only, self.none_held = bool(hold.sampled.all()), not hold.sampled.any()
 
     def at(self, t: float, y: np.ndarray, left: bool = False
            ) -> tuple[np.ndarray, np.ndarray]:
         nd, hold = self.s.nd, self.hold
+        if self.held_only:
+            return hold.held
         if t != self.t:
             self.t, self.q, self.v = t, y[:nd].copy(), y[nd:2 * nd].copy()
             self.cmd = law_outputs(self.s, t, y, left, hold.xc)[0]
         cmd = self.cmd - self.kp * (y[:nd] - self.q) - self.kd * (y[nd:2 * nd] - self.v)
         app = cmd if self.lim is None else np.clip(cmd, -self.lim, self.lim)
+        if self.none_held:
+            return cmd, app
         return (np.where(hold.sampled, hold.held[0], cmd),
                 np.where(hold.sampled, hold.held[1], app))
 
@@ -138,27 +139,37 @@ def _step(s: System, t0: float, t1: float, y: np.ndarray, a0: np.ndarray, tau_of
     c0 = terms(s, t0, y)
     x0 = y[2 * nd:2 * nd + 2 * k]
     p0 = c0.p - c0.B @ a0
-    a = a0.copy()
+    a = a0
     y1 = y.copy()
     y1[2 * nd:2 * nd + k] = x0[:k] + h * x0[k:]  # a first guess of the modes' state
+    # The joints' end state less its part in a (the linear-acceleration rule above).
+    q_a0 = y[:nd] + h * y[nd:2 * nd] + h * h * (2 * a0) / 6
+    v_a0 = y[nd:2 * nd] + h * a0 / 2
     for it in range(ITERATIONS):
-        y1[:nd] = y[:nd] + h * y[nd:2 * nd] + h * h * (2 * a0 + a) / 6
-        y1[nd:2 * nd] = y[nd:2 * nd] + h * (a0 + a) / 2
-        c1 = terms(s, t1, y1, left=True) if it else c0
-        Phi, G0, G1 = forcing_maps(0.5 * (c0.D + c1.D), 0.5 * (c0.K + c1.K), h)
+        y1[:nd] = q_a0 + h * h * a / 6
+        y1[nd:2 * nd] = v_a0 + h * a / 2
+        if it:
+            c1 = terms(s, t1, y1, left=True)
+            Phi, G0, G1 = forcing_maps(0.5 * (c0.D + c1.D), 0.5 * (c0.K + c1.K), h)
+        else:  # the step's start coefficients (the mean of c0's with itself is c0's)
+            c1 = c0
+            Phi, G0, G1 = forcing_maps(c0.D, c0.K, h)
         xc = Phi @ x0 + G0 @ p0 + G1 @ c1.p  # the modes at t1 without the driven part
         X = -G1 @ c1.B  # ... and their dependence on a, (2k, nd)
-        fe = c1.p - c1.D @ xc[k:] - c1.K @ xc[:k]
-        dfe = -(c1.D @ X[k:] + c1.K @ X[:k])
+        KD = np.concatenate((c1.K, c1.D), axis=1)  # f_e = p - K eta - D eta'
+        fe = c1.p - KD @ xc
+        BT = c1.B.T
         cmd, tau = tau_of(t1, y1)
         g = _pd_slope(s, h, cmd, tau)
-        lhs = c1.M - c1.B.T @ c1.B + c1.B.T @ dfe - np.diag(g)
-        rhs = tau - g * a + c1.r - c1.h - c1.B.T @ fe
-        a = np.linalg.solve(lhs, rhs)
-        x1 = xc + X @ a
-        y1[2 * nd:2 * nd + 2 * k] = x1
-    y1[:nd] = y[:nd] + h * y[nd:2 * nd] + h * h * (2 * a0 + a) / 6
-    y1[nd:2 * nd] = y[nd:2 * nd] + h * (a0 + a) / 2
+        lhs = c1.M - BT @ (c1.B + KD @ X)
+        rhs = tau + c1.r - c1.h - BT @ fe
+        if g is not None:
+            lhs.flat[::nd + 1] -= g
+            rhs -= g * a
+        a = solve(lhs, rhs)
+        y1[2 * nd:2 * nd + 2 * k] = xc + X @ a
+    y1[:nd] = q_a0 + h * h * a / 6
+    y1[nd:2 * nd] = v_a0 + h * a / 2
     return y1, a
 
 
@@ -197,7 +208,7 @@ def _march(s: System, t: np.ndarray, bounds: np.ndarray) -> DrivenRun:
     hold, rec = Hold(s, t0, y), Recorder(s, t)
     bset = set(float(b) for b in bounds)
     s.prepare(t)  # every step's scripts from one call of the slew
-    a0 = evaluate(s, t0, y, hold.at(t0, y)[1])[0]
+    a0 = accelerations(s, t0, y, hold.at(t0, y)[1])[0]
     rec.record(0, t0, y, hold, a0)
     # Where the laws read only the joints' angles and rates (no error integral, no Python
     # law or controller state), the torque a step ends on is the next one's start torque
@@ -208,26 +219,28 @@ def _march(s: System, t: np.ndarray, bounds: np.ndarray) -> DrivenRun:
     # left flag reads only a profile's): the step's end torques are then the sample's too.
     same = plain and not any(w.law == "torque" for w in s.control.laws)
     laws = _Affine(s, hold).at if same and s.sensing is None else hold.at
-    tau_a, err0 = hold.at(t0, y)[1], sensors(s, t0, y)
+    tau_a = hold.at(t0, y)[1]
+    ref0 = s.reference(t0)
+    err0 = ref0[0] - y[:nd]  # the tracking error q_ref - q (it does not read the integral)
     for i in range(len(t) - 1):
         ta, tb = float(t[i]), float(t[i + 1])
         y1, a_left = _step(s, ta, tb, y, a0, laws)
         ends = laws(tb, y1, left=True)
         tau_b = ends[1]
-        err1 = sensors(s, tb, y1)
+        ref1 = s.reference(tb)
+        err1 = ref1[0] - y1[:nd]
         h = tb - ta
         # The error integral and the work by the trapezoid rule over the step.
-        y1[2 * nd + 2 * k:3 * nd + 2 * k] += 0.5 * h * ((err0.q_ref - err0.q)
-                                                         + (err1.q_ref - err1.q))
+        y1[2 * nd + 2 * k:3 * nd + 2 * k] += 0.5 * h * (err0 + err1)
         y1[-1] = y[-1] + 0.5 * h * (tau_a @ y[nd:2 * nd] + tau_b @ y1[nd:2 * nd])
         a_right = a_left
-        if tb in bset:  # a sampled law takes its new sample; a profile may jump
+        jump = tb in bset
+        if jump:  # a sampled law takes its new sample; a profile may jump
             hold.sample(tb, y1)
-            a_right = evaluate(s, tb, y1, hold.at(tb, y1)[1])[0]
+            a_right = accelerations(s, tb, y1, hold.at(tb, y1)[1])[0]
         y = y1
-        # err1's references are the sample's (the error integral added since is not read).
         rec.record(i + 1, tb, y, hold, a_right, a_left,
-                   torques=ends if same and tb not in bset else None, sen=err1)
-        a0, err0 = a_right, err1  # the error q_ref - q does not read the integral
-        tau_a = tau_b if plain and tb not in bset else hold.at(tb, y)[1]
+                   torques=ends if same and not jump else None, ref=ref1)
+        a0, err0 = a_right, err1
+        tau_a = tau_b if plain and not jump else hold.at(tb, y)[1]
     return rec.run()

@@ -387,6 +387,18 @@ def test_the_stepped_integrator_refuses_a_joint_that_keeps_no_inertia(tmp_path, 
     assert not (tmp_path / "r.h5").exists()
 
 
+def _pd_system(pd_run, zeta: float = 0.0):
+    """The driven equations' set-up (maneuver.driven.System) of the PD slew's scenario and
+    its database, complete model, cubic interpolation."""
+    from maneuver.driven import System
+
+    _, path = pd_run
+    scen = load_scenario(path)
+    st = build_structure(scen)
+    db = open_database(path.with_suffix(".db.h5"), scen)
+    return System(db, st, slew_for(scen, st), scen.control, (), zeta, True, True, None), db
+
+
 def test_the_data_at_q_are_the_databases_interpolation(pd_run):
     # The equations take the data from their cubic in each grid cell, fitted once per run
     # (maneuver.driven.System.cells): against the database's own interpolation
@@ -396,14 +408,10 @@ def test_the_data_at_q_are_the_databases_interpolation(pd_run):
     # Bounds: 1e-13 of each field's largest value (round-off of the fit's 4 x 4 inverse,
     # condition ~100; measured 2.1e-15), and 1e-8 for the derivatives (the differences'
     # round-off, 1e-16 / 1e-6 rad, times the data's scale; measured 1.2e-10).
-    from maneuver.driven import SLOPE_FIELDS, System
+    from maneuver.driven import SLOPE_FIELDS
     from modal_db.database import interpolate_many
 
-    _, path = pd_run
-    scen = load_scenario(path)
-    st = build_structure(scen)
-    db = open_database(path.with_suffix(".db.h5"), scen)
-    s = System(db, st, slew_for(scen, st), scen.control, (), 0.0, True, True, None)
+    s, db = _pd_system(pd_run)
     elbow = db.joint_index[0]
     h = 1e-6
     nodes = (-30.0, 0.0, 90.0, 150.0)
@@ -427,6 +435,33 @@ def test_the_data_at_q_are_the_databases_interpolation(pd_run):
                 fd = (up - dn) / (Q[1, elbow] - Q[2, elbow])
                 assert np.abs(dd[f][0] - fd).max() <= 1e-8 * max(np.abs(fd).max(), scale), \
                     (deg, f)
+
+
+def test_the_coefficients_at_one_instant_are_the_system_modes_ones(pd_run):
+    # The torque-driven equations take p, D and K at one instant as matrix products of the
+    # fields (maneuver.driven.terms); the system-modes integrator's batch functions
+    # (maneuver.quasistatic.modal_forcing, coupling_matrices) are the reference, at seeded
+    # states across the elbow's grid with the driven accelerations zero. Bound: 1e-14 of
+    # each matrix's largest entry (the two sum in different orders: round-off, a few ulps
+    # of sums of up to a dozen terms; measured 2.2e-16).
+    from maneuver.driven import terms
+    from maneuver.quasistatic import coupling_matrices, modal_forcing
+
+    s, db = _pd_system(pd_run, zeta=0.02)
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        y = np.zeros(3 * s.nd + 2 * s.k + 1)
+        y[:s.nd] = rng.uniform(-0.5, 1.5, s.nd)  # inside the grid, -30 .. 150 deg
+        y[s.nd:2 * s.nd + 2 * s.k] = rng.normal(0.0, 1.0, s.nd + 2 * s.k)
+        t = float(rng.uniform(0.0, 0.3))
+        c = terms(s, t, y)
+        d = s.data(t, c.q)[0]
+        loads = np.zeros((1, len(db.load_names)))
+        p = modal_forcing(d, loads, c.v[None], c.a[None])[0]
+        D, K = (x[0] for x in coupling_matrices(d, s.zeta_v, c.v[None], c.a[None], loads,
+                                                s.grid_rates))
+        for ours, ref in ((c.p, p), (c.D, D), (c.K, K)):
+            assert np.abs(ours - ref).max() <= 1e-14 * np.abs(ref).max()
 
 
 GRID_2D = """
