@@ -70,7 +70,7 @@ def arm(tmp_path_factory):
     path.write_text(ARM.read_text() + GRID_NARROW.format(modes=2) + SMALL
                     + LAWS.replace("feedforward = true\n", ""))
     build_database(path, folder / "arm.db.h5", workers=None, progress=False)
-    scen = load_scenario(path)
+    scen = load_scenario(path, sections=("slew",))  # [control]'s file is designed from it
     db = open_database(folder / "arm.db.h5", scen)
     return folder, scen, build_structure(scen), db
 
@@ -94,7 +94,7 @@ def small(arm):
     model = torque_plant_at(db, st, np.zeros(2), 0.0, rotor=np.array([0.5, 0.5]))
     ctl, plant = _lqg(model, 1e4)
     write_controller(folder / "lqg.npz", *ctl, dt=DT)
-    return _runs(folder, scen) + (ctl, plant)
+    return _runs(folder, load_scenario(scen.path)) + (ctl, plant)  # now with [control]
 
 
 def test_a_discrete_lqg_follows_its_linear_closed_loop(small, arm):
