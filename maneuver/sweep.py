@@ -264,7 +264,8 @@ def prepare(scen, db_path: str | None = None, log=None) -> Sweep:
     log
         Called with each progress line, or None.
     """
-    from .run import check_turned_loads, grid_plan, resolve_database, slew_loads
+    from .grid_checks import check_turned_loads
+    from .run import grid_plan, resolve_database, slew_loads
 
     stress_spec = scen.stresses
     slew = slew_section(scen)
@@ -320,7 +321,8 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
     """Integrate a family of slews (:meth:`Sweep.family`) on database ``db`` in batches and
     measure each (module docstring); ``stresses``: (StressSpec, recovery) to measure the
     peak stresses too, or None."""
-    from .run import check_within_grid, time_grid, top_frequency
+    from .grid_checks import check_within_grid
+    from .run import time_grid, top_frequency
 
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     steps = [float(np.min(np.abs(np.diff(ax)))) for ax in db.axes if len(ax) > 1]

@@ -228,7 +228,7 @@ def rigid_turn_joints(scen) -> tuple[str, ...]:
     then turns the subtree, which holds every flexible body and every elastic joint, about a
     fixed axis; its own spring, if it has one, turns about its own axis and stays the same.
     The modal data of such a joint need no grid axis, and a slew may turn it without limit
-    (:func:`maneuver.run.check_within_grid`). A free base does not qualify: turning a
+    (:func:`maneuver.grid_checks.check_within_grid`). A free base does not qualify: turning a
     subtree moves the system's centre of mass and inertia relative to the hub.
     """
     from .specs import RigidSpec
