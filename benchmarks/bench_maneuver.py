@@ -33,9 +33,9 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from maneuver.fullorder import integrate_full_order  # noqa: E402
 from maneuver.quasistatic import integrate_system_modes  # noqa: E402
-from maneuver.run import time_grid, top_frequency  # noqa: E402
 from maneuver.scenario import load_scenario  # noqa: E402
 from maneuver.slew import slew_for  # noqa: E402
+from maneuver.time_steps import time_grid, top_frequency  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
 from modal_db.database import open_database  # noqa: E402
@@ -48,7 +48,7 @@ MODELS = (dict(complete=False, cubic=True), dict(complete=True, cubic=True))
 
 
 def setup(name: str, tmp: Path):
-    """Each method on the time grid it needs (maneuver.run.time_grid): the system-modes grid
+    """Each method on the time grid it needs (maneuver.time_steps.time_grid): the system-modes grid
     is set by the slew and the database grid; the full-order one also by 20 steps per period
     of the highest retained mode, because Newmark needs them and the exact update does not."""
     scen = load_scenario(ROOT / "scenarios" / name)

@@ -6,7 +6,7 @@ is stretched in time by T / T0 (T0 the end of the scripted motion; angles unchan
 ``move`` and ``waypoints`` piece takes the profile's law (``"scripted"`` keeps its own; a
 ``path`` keeps its spline, stretched), and ``settle`` seconds of free vibration follow. The
 loads of ``[slew] loads`` act as scripted (not stretched), times ``load_scale``. Each slew
-has the time grid ``maneuver run`` would give it (:func:`maneuver.run.time_grid`); the family
+has the time grid ``maneuver run`` would give it (:func:`maneuver.time_steps.time_grid`); the family
 is integrated together by :func:`maneuver.quasistatic.integrate_batch`.
 
 What is measured, per slew (``docs/slews-and-sweeps.md``), at each named point P with
@@ -265,7 +265,8 @@ def prepare(scen, db_path: str | None = None, log=None) -> Sweep:
         Called with each progress line, or None.
     """
     from .grid_checks import check_turned_loads
-    from .run import grid_plan, resolve_database, slew_loads
+    from .run import resolve_database
+    from .time_steps import grid_plan, slew_loads
 
     stress_spec = scen.stresses
     slew = slew_section(scen)
@@ -322,7 +323,7 @@ def run_family(scen: Scenario, st, db, slew: Slew, loads: list, spec: SweepSpec,
     measure each (module docstring); ``stresses``: (StressSpec, recovery) to measure the
     peak stresses too, or None."""
     from .grid_checks import check_within_grid
-    from .run import time_grid, top_frequency
+    from .time_steps import time_grid, top_frequency
 
     load_breaks = [b for _, prof in loads for b in prof.breakpoints]
     steps = [float(np.min(np.abs(np.diff(ax)))) for ax in db.axes if len(ax) > 1]

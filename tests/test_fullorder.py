@@ -26,9 +26,9 @@ from helpers import fresh_full_order, fresh_state_matrices
 from maneuver.base import free_base_motion
 from maneuver.fullorder import _setup, integrate_full_order, level
 from maneuver.keptlu import STAGNANT, kept_solve
-from maneuver.run import slew_loads
 from maneuver.scenario import load_scenario
 from maneuver.slew import slew_for
+from maneuver.time_steps import slew_loads
 from modal_db import assemble, build_structure
 from modal_db.assembly import body_axes, geometric_stiffness_matrix
 from modal_db.bodyaxes import (

@@ -1,6 +1,6 @@
-"""The system-modes time step set by the modes the forcing excites (maneuver.run.top_frequency
-with the shares of maneuver.quasistatic.excitation_shares): which modes count, and the shares
-against the response of the run itself."""
+"""The system-modes time step set by the modes the forcing excites
+(maneuver.time_steps.top_frequency with the shares of maneuver.quasistatic.excitation_shares):
+which modes count, and the shares against the response of the run itself."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ import pytest
 from conftest import SCENARIOS
 
 from maneuver.quasistatic import excitation_shares
-from maneuver.run import EXCITED_STEPS, UNRESOLVED, run_slew, top_frequency
+from maneuver.run import run_slew
 from maneuver.scenario import load_scenario
+from maneuver.time_steps import EXCITED_STEPS, UNRESOLVED, top_frequency
 from modal_db.build import build_database
 from modal_db.database import open_database
 
