@@ -259,7 +259,7 @@ def prepare_gains(scen, db_path: str | None = None, log=None) -> GainSweep:
     log
         Called with each progress line, or None.
     """
-    from .run import resolve_database
+    from .database_cache import resolve_database
 
     slew_section(scen)  # a file without [slew] is refused before any work
     db, how = resolve_database(scen, db_path, log or (lambda m: None),

@@ -6,26 +6,24 @@ Choices written down:
   define loads for the transient study; a slew does not apply them unless asked).
 * The time step: :mod:`maneuver.time_steps` (every breakpoint a sample, the database's
   grid and the modes the forcing excites bound it).
-* Without ``--db``, the database is ``<scenario>.db.h5`` next to the scenario
-  (:func:`modal_db.build.default_output`): reused when it was built for this structure and
-  complete, completed when it is partial, and refused (with a message) when it belongs to
-  another structure, rather than overwritten: it may have cost hours.
+* Without ``--db``, the database is the cache ``<scenario>.db.h5`` beside the scenario,
+  reused, completed or built: :mod:`maneuver.database_cache`.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from modal_db.errors import DatabaseError, DatabaseIncomplete, ScenarioError, asking
+from modal_db.errors import DatabaseError, ScenarioError, asking
 from modal_db.fields import Reader
 from modal_db.kinematics import frame_placements, frame_positions
 from modal_db.scenario import Scenario
 
+from .database_cache import resolve_database, scenario_hash
 from .grid_checks import check_turned_loads, check_within_grid, check_within_spec
 from .joint_reactions import JointReactions, elastic_on_run, joint_reactions
 from .results import SlewResults
@@ -37,77 +35,6 @@ from .time_steps import EXCITED_STEPS, excited_shares, slew_loads, time_grid, to
 from .viewer.colours import with_load_colours
 
 METHODS = ("system-modes", "direct", "floating-frame", "exudyn")
-
-
-def _structure_hash(st) -> str:
-    from modal_db.store import structure_hash
-    return structure_hash(st)
-
-
-def _scenario_hash(scen, st_hash: str) -> str:
-    return hashlib.sha256((st_hash + scen.inputs_hash).encode()).hexdigest()
-
-
-def resolve_database(scen: Scenario, db_path: str | None, log,
-                     st_hash: str | None = None, workers: int | None = None,
-                     create: bool = False, structure=None) -> tuple[object, str]:
-    """Open ``db_path``, or reuse / complete / build the cached database. Returns the opened
-    database and a sentence saying which. ``st_hash``: the structure hash, if known. Two
-    runs of one scenario: one builds the cache while the other waits for it
-    (:func:`modal_db.lock.database_lock`), then reuses it. ``workers``: the build's local
-    worker processes (:func:`modal_db.build.build_database`); ``create``: a ``db_path`` that
-    does not exist is built there (``modal-db build --for -o``), not refused. ``structure``:
-    the scenario's, if built (it is then neither built nor hashed again)."""
-    from modal_db.build import default_output
-    from modal_db.lock import database_lock
-    from modal_db.store import structure_hash
-    if structure is not None and st_hash is None:
-        st_hash = structure_hash(structure)
-    target = Path(db_path) if db_path and create and not Path(db_path).exists() else None
-    if db_path and target is None:
-        return _resolve_database(scen, db_path, log, st_hash, workers, None, structure)
-    with database_lock(target or default_output(scen.path), log):
-        return _resolve_database(scen, None, log, st_hash, workers, target, structure)
-
-
-def _resolve_database(scen: Scenario, db_path: str | None, log, st_hash: str | None,
-                      workers: int | None = None, target: Path | None = None,
-                      structure=None):
-    from modal_db.build import build_database, default_output
-    from modal_db.database import open_database
-    if db_path:
-        return open_database(db_path, scen, st_hash), f"database {db_path} (given)"
-    path = target or default_output(scen.path)
-    if path.exists() and _stale_cache(path):
-        log(f"rebuilding the cached database {path}: it holds an older model's maps")
-        path.unlink()
-    if path.exists():
-        try:
-            return open_database(path, scen, st_hash), f"reused cached database {path}"
-        except DatabaseIncomplete:
-            log(f"completing the cached database {path} ...")
-            build_database(scen, path, workers=workers, progress=True, structure=structure)
-            return open_database(path, scen, st_hash), f"completed cached database {path}"
-        except DatabaseError as exc:
-            raise DatabaseError(path, "a cached database of this structure (delete it, or "
-                                "pass --db)", str(exc).split(": ", 1)[-1]) from None
-    log(f"building the modal database {path} ...")
-    build_database(scen, path, workers=workers, progress=True, structure=structure)
-    return open_database(path, scen, st_hash), f"built database {path}"
-
-
-def _stale_cache(path) -> bool:
-    """Whether a cached database was built for another model version (it is ours to rebuild;
-    a file given with --db is refused instead, by open_database)."""
-    import h5py
-
-    from modal_db.database import model_version
-    from modal_db.store import MODEL_VERSION
-    try:
-        with h5py.File(path, "r") as f:
-            return model_version(f) != MODEL_VERSION
-    except OSError:
-        return False  # not HDF5: open_database says so
 
 
 def _world_point(st, q, base_q, fid, u_base_axes):
@@ -310,6 +237,7 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
     the engine), and sample the rigid motion on it. ``workers``, ``create``: of a database
     built for it (:func:`resolve_database`)."""
     from modal_db import __version__
+    from modal_db.store import structure_hash
 
     from .viewer.frames import decimate
 
@@ -326,8 +254,8 @@ def _plan(scen: Scenario, method: str, db_path, log, fps, engine_options,
         slew = replace(slew, tolerance=tolerance, refine=True)
     loads = slew_loads(scen, slew)
     rd = Reader(scen.path)
-    st_hash = _structure_hash(st)
-    attrs = {"scenario": str(scen.path), "scenario_hash": _scenario_hash(scen, st_hash),
+    st_hash = structure_hash(st)
+    attrs = {"scenario": str(scen.path), "scenario_hash": scenario_hash(scen, st_hash),
              "structure_hash": st_hash, "method": method,
              "software_version": __version__, "units": "SI; angles in rad"}
     if given is not None:

@@ -264,8 +264,8 @@ def prepare(scen, db_path: str | None = None, log=None) -> Sweep:
     log
         Called with each progress line, or None.
     """
+    from .database_cache import resolve_database
     from .grid_checks import check_turned_loads
-    from .run import resolve_database
     from .time_steps import grid_plan, slew_loads
 
     stress_spec = scen.stresses
