@@ -35,6 +35,7 @@ Any :class:`~modal_db.errors.ModalDbError` becomes one line on stderr and exit s
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -119,7 +120,7 @@ def run_command(args) -> int:
     from modal_db.scenario import scenario_notes
 
     from .joint_reactions import summary_lines as reaction_lines
-    from .run import engine_options, run_slew
+    from .run import run_slew
     from .scenario import load_scenario
     from .section_loads import summary_lines
     scen = load_scenario(args.scenario)
@@ -143,7 +144,7 @@ def run_command(args) -> int:
                           log=_say, warn=_warn).__enter__()
     try:
         r = run_slew(scen, args.method, args.db, log, fps=args.fps, scale=args.scale,
-                     live=live, engine_options=engine_options(scen, args),
+                     live=live, engine_options=_engine_options(scen, args),
                      tolerance=args.tolerance)
         written = _write_outputs(args, out, r, scen.name)
     except BaseException:
@@ -194,6 +195,26 @@ def run_command(args) -> int:
         finally:
             live.close()
     return 0
+
+
+def _engine_options(scen, args) -> dict:
+    """``--exudyn-split`` / ``--exudyn-step``, checked; only with ``--method exudyn`` (the
+    ``engine_options`` of :func:`maneuver.run.run_slew`)."""
+    out = {}
+    for opt, key, ok, what in (("--exudyn-split", "split", lambda x: 1 <= x <= 64,
+                                "an integer in [1, 64]"),
+                               ("--exudyn-step", "step", lambda x: 1e-6 <= x <= 1.0,
+                                "a step in [1e-6, 1] s")):
+        value = getattr(args, opt[2:].replace("-", "_"), None)
+        if value is None:
+            continue
+        if args.method != "exudyn":
+            raise ScenarioError(scen.path, opt, "--method exudyn with this option",
+                                args.method)
+        if not (math.isfinite(value) and ok(value)):
+            raise ScenarioError(scen.path, opt, what, value)
+        out[key] = value
+    return out
 
 
 def _write_outputs(args, out: Path, r, title: str) -> dict:

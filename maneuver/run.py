@@ -832,24 +832,3 @@ def _frames(scen: Scenario, st, t, q, u_rows, keep, method, fps, scale):
     return frames_from_motion(st, t, q, u, fps=fps, scale=scale,
                               title=f"{scen.name} ({method})")
 
-
-def engine_options(scen: Scenario, args) -> dict:
-    """``--exudyn-split`` / ``--exudyn-step``, checked; only with ``--method exudyn``."""
-    out = {}
-    for opt, key, ok, what in (("--exudyn-split", "split", lambda x: 1 <= x <= 64,
-                                "an integer in [1, 64]"),
-                               ("--exudyn-step", "step", lambda x: 1e-6 <= x <= 1.0,
-                                "a step in [1e-6, 1] s")):
-        value = getattr(args, opt[2:].replace("-", "_"), None)
-        if value is None:
-            continue
-        if args.method != "exudyn":
-            raise ScenarioError(scen.path, opt, "--method exudyn with this option",
-                                args.method)
-        if not (math.isfinite(value) and ok(value)):
-            raise ScenarioError(scen.path, opt, what, value)
-        out[key] = value
-    return out
-
-
-

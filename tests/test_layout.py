@@ -7,6 +7,10 @@
   the MeshCat bridge's own process entry (``maneuver/viewer/server.py``, ``_serve`` and its
   ``__main__`` block, and its parent watch), which speaks a line protocol to its parent on stdout.
 * No module imports a private (underscore) name from another module.
+* No argparse object outside the command layers: no function elsewhere reads attributes of a
+  parameter named ``args`` (the command layers' name for the parsed namespace), and only
+  they (and the MeshCat bridge's process entry, which parses its own two ports) import
+  ``argparse``; the library takes values, so that a Python caller needs no namespace.
 * No function is longer than ``MAX_BODY`` lines, docstring excluded (issue 11: "functions stay
   short enough to read"): 80 lines is what fits a screen beside its docstring.
 """
@@ -180,3 +184,52 @@ def test_no_function_is_longer_than_a_screen():
     assert offenders == []
     # The check sees what it looks for: with a limit of 5 lines, this module's functions.
     assert long_functions(Path(__file__), 5)
+
+
+def reading_args(source: str) -> list[tuple[int, str]]:
+    """(line, name) of each function in ``source`` that reads an attribute of its parameter
+    named ``args`` (``args.x`` or ``getattr(args, ...)``)."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        a = node.args
+        if "args" not in {p.arg for p in a.posonlyargs + a.args + a.kwonlyargs}:
+            continue
+        for n in ast.walk(node):
+            attr = isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) \
+                and n.value.id == "args"
+            get = isinstance(n, ast.Call) and isinstance(n.func, ast.Name) \
+                and n.func.id == "getattr" and n.args and isinstance(n.args[0], ast.Name) \
+                and n.args[0].id == "args"
+            if attr or get:
+                out.append((node.lineno, node.name))
+                break
+    return out
+
+
+def importing_argparse(source: str) -> bool:
+    """Whether ``source`` imports argparse (anywhere, function-level included)."""
+    return any(isinstance(n, ast.Import) and any(a.name == "argparse" for a in n.names)
+               or isinstance(n, ast.ImportFrom) and n.module == "argparse"
+               for n in ast.walk(ast.parse(source)))
+
+
+def test_no_argparse_object_outside_the_command_layers():
+    readers, importers = [], []
+    for path in modules().values():
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in COMMAND_LAYER:
+            continue
+        source = path.read_text()
+        readers += [f"{rel}:{line} ({fn})" for line, fn in reading_args(source)]
+        if importing_argparse(source) and rel != "maneuver/viewer/server.py":
+            importers.append(rel)
+    assert readers == [] and importers == []
+    # The checks see what they look for: the command layer's own functions, and a library
+    # function taking the namespace as run.py's engine_options once did.
+    cli = (ROOT / "maneuver" / "cli.py").read_text()
+    assert reading_args(cli) and importing_argparse(cli)
+    assert reading_args("def engine_options(scen, args):\n"
+                        "    return getattr(args, 'exudyn_step', None)\n") == \
+        [(1, "engine_options")]
