@@ -212,6 +212,12 @@ class System:
             parts.append(x.reshape(P, -1))
             self.layout["base_point"] = (slice(at, at + parts[-1].shape[1]), x.shape[1:])
         self.flat = np.concatenate(parts, axis=1)
+        # The workspace of :meth:`rows` and its fields' views (an evaluation's views of a
+        # fresh row cost it ~30 calls).
+        self._row = np.empty((1 + len(self.grid), self.flat.shape[1]))
+        self._views = (self.fields_of(self._row[0]),
+                       [(c, self.fields_of(self._row[1 + j], SLOPE_FIELDS))
+                        for j, (c, _, _) in enumerate(self.grid)])
         # The motors' reflected rotor inertias: with the joints free, the inertia left to a
         # joint once its modes carry theirs (M_DD - B^T B) is small (0.2 % of M_DD on the
         # two-link arm), which sets the pinned structure's top frequencies; a rotor's adds
@@ -294,7 +300,8 @@ class System:
         at the grid's edge beyond it (a trial stage of the integrator may step outside;
         :meth:`check` refuses accepted samples there), then its derivative along each grid
         axis, per rad, (1 + G, F): the interpolation's own, exact for its cubic in the cell
-        (:meth:`cells`; central differences of 1e-6 rad gave them to ~1e-10)."""
+        (:meth:`cells`; central differences of 1e-6 rad gave them to ~1e-10). In the
+        workspace the next call overwrites."""
         if self._cells is None:
             self._cells = self.cells()
         axes, strides, coef = self._cells
@@ -314,7 +321,15 @@ class System:
             else:
                 rows = np.array([m, dm])
             cell += i * stride
-        return rows @ coef[cell]
+        return np.matmul(rows, coef[cell], out=self._row)
+
+    def views(self, q: np.ndarray) -> tuple[dict, list]:
+        """The fields at q and their derivatives along the grid axes, views of the workspace
+        :meth:`rows` fills, made once (name -> array without the instant axis, omega holding
+        omega^2; the derivatives [(column of q, the slope fields)]). Valid until the next
+        call: a caller keeps copies."""
+        self.rows(q)
+        return self._views
 
     def fields_of(self, row: np.ndarray, names=None) -> dict:
         """The fields of one flat row of :meth:`rows` (name -> view, without the leading
@@ -326,7 +341,7 @@ class System:
         """The fields at q (name -> (1, ...)) as :mod:`maneuver.quasistatic` takes them, and
         their derivatives along the grid axes, [(column of q, name -> (1, ...) per rad)]
         (of omega: omega^2's), from :meth:`rows`."""
-        acc = self.rows(q)
+        acc = self.rows(q).copy()
         here = {f: (np.sqrt(acc[:1, sl]) if f == "omega" else acc[:1, sl]).reshape((1,) + sh)
                 for f, (sl, sh) in self.layout.items()}
         steps = [(c, {f: acc[1 + j:2 + j, sl].reshape((1,) + sh)
@@ -523,9 +538,7 @@ def terms(s: System, t: float, y: np.ndarray, left: bool = False) -> Terms:
     qD, vD, eta, deta = y[:nd], y[nd:2 * nd], y[2 * nd:2 * nd + k], y[2 * nd + k:2 * nd + 2 * k]
     q, v, a = s.script(t, left)
     q[s.D], v[s.D], a[s.D] = qD, vD, 0.0
-    acc = s.rows(q)
-    f = s.fields_of(acc[0])
-    slopes = [(c, s.fields_of(acc[1 + j], SLOPE_FIELDS)) for j, (c, _, _) in enumerate(s.grid)]
+    f, slopes = s.views(q)
     loads = s.load_values(t, left)[0]
     vv = np.multiply.outer(v, v).ravel()
     p = _forcing_one(s, f, loads, v, a, vv)
