@@ -8,8 +8,8 @@ benchmarks/README.md). For each shipped slew below, on a database built beforeha
 is not timed), in-process and warm (the first run of each kind discarded):
 
 * ``without``: ``maneuver.run.run_slew`` with the estimate's grid and modes parts switched
-  off (``maneuver.run._with_estimate_parts`` replaced by the identity for the measurement
-  only): what a slew cost before those parts existed;
+  off (``maneuver.method_system_modes.with_estimate_parts`` replaced by the identity for the
+  measurement only): what a slew cost before those parts existed;
 * ``with``: ``run_slew`` with the grid part (one more integration on the coarsened
   database) and the modes part (one more with the guard modes), the mesh part switched off
   (``maneuver.mesh_error.mesh_estimate`` replaced by ``None``'s);
@@ -40,6 +40,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from readme_block import write_block  # noqa: E402
 
 import maneuver.mesh_error as mesh_module  # noqa: E402
+import maneuver.method_system_modes as modes_module  # noqa: E402
 import maneuver.run as run_module  # noqa: E402
 from maneuver.scenario import load_scenario  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
@@ -54,14 +55,14 @@ def measure(name: str, tmp: Path, repeats: int) -> dict:
     build_database(p, db, workers=2, progress=False)
     scen = load_scenario(p)
     tol = None
-    real = run_module._with_estimate_parts
+    real = modes_module.with_estimate_parts
 
     def without():
-        run_module._with_estimate_parts = lambda run, *a: run
+        modes_module.with_estimate_parts = lambda run, *a: run
         try:
             return run_module.run_slew(scen, "system-modes", str(db), **QUIET)
         finally:
-            run_module._with_estimate_parts = real
+            modes_module.with_estimate_parts = real
 
     def no_mesh():
         keep = mesh_module.mesh_estimate

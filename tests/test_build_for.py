@@ -21,7 +21,7 @@ import h5py
 import numpy as np
 import pytest
 
-import maneuver.run as run_module
+import maneuver.method_system_modes as modes_module
 from maneuver.cli import main as maneuver_main
 from modal_db.cli import main
 from modal_db.database import open_database
@@ -108,7 +108,7 @@ def test_build_for_resumed_after_one_round_is_the_same_file(runs, monkeypatch, c
     folder.mkdir()
     (folder / "arm.toml").write_text(text)
     args = ["build", "--for", str(folder / "arm.toml"), "--tolerance", "0.001", "-q"]
-    monkeypatch.setattr(run_module, "REFINE_ROUNDS", 1)
+    monkeypatch.setattr(modes_module, "REFINE_ROUNDS", 1)
     assert main(args + ["--workers", "1"]) == 0
     first = len(open_database(folder / "arm.db.h5").axes[0])
     monkeypatch.undo()

@@ -20,6 +20,8 @@ import numpy as np
 import pytest
 
 import maneuver.run as run_module
+from maneuver.method_system_modes import system_modes_motion
+from maneuver.plan import make_plan
 from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
@@ -66,11 +68,11 @@ def _measured(p: Path, pf: Path):
     slew on the same time samples on the finer database (the plan's database swapped; no
     public entry runs a slew on another database's time samples)."""
     scen = load_scenario(p)
-    plan = run_module._plan(scen, "system-modes", str(p.with_suffix(".db.h5")),
-                            lambda m: None, 0, None)
-    run = run_module._system_modes(plan, lambda m: None, 0, None, None)
+    plan = make_plan(scen, "system-modes", str(p.with_suffix(".db.h5")), lambda m: None, 0,
+                     None)
+    run = system_modes_motion(plan, lambda m: None, 0, None, None)
     plan.db = open_database(pf.with_suffix(".db.h5"))
-    ref = run_module._system_modes(plan, lambda m: None, 0, None, None)
+    ref = system_modes_motion(plan, lambda m: None, 0, None, None)
     return run, _peak_difference(run.elastic, ref.elastic)
 
 
@@ -165,10 +167,10 @@ def test_refinement_along_the_slew_meets_the_tolerance_with_half_the_points(tmp_
     assert after[0] == before[0]  # the shoulder: no share, no points
     uniform = np.prod([4 * (n - 1) + 1 for n in before])
     assert np.prod(after) <= uniform / 2
-    plan = run_module._plan(scen, "system-modes", str(db), lambda m: None, 0, None)
-    run = run_module._system_modes(plan, lambda m: None, 0, None, None)
+    plan = make_plan(scen, "system-modes", str(db), lambda m: None, 0, None)
+    run = system_modes_motion(plan, lambda m: None, 0, None, None)
     plan.db = open_database(pf.with_suffix(".db.h5"))
-    ref = run_module._system_modes(plan, lambda m: None, 0, None, None)
+    ref = system_modes_motion(plan, lambda m: None, 0, None, None)
     err = _peak_difference(run.elastic, ref.elastic)
     print(f"refined run against the 8x grid: {err:.4%}")
     assert err <= 0.0015

@@ -25,6 +25,8 @@ import maneuver.mesh_error as mesh_module
 import maneuver.run as run_module
 from maneuver.cli import main as maneuver_main
 from maneuver.mesh_error import MAPS, PAIRS, align, refined_scenario, solve_maps
+from maneuver.method_system_modes import system_modes_motion
+from maneuver.plan import make_plan
 from maneuver.scenario import load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
@@ -118,11 +120,11 @@ def test_mesh_part_within_a_factor_two_of_the_mesh_error(built, tag):
     # Achieved when written: 1.00 (unfold, 0.248 % measured), 1.05 (fast unfold, 0.786 %);
     # off the test, the two-link arm at one element a link: 0.89 (0.143 %).
     pc, pf = built[tag]
-    plan = run_module._plan(load_scenario(pc), "system-modes", str(pc.with_suffix(".db.h5")),
-                            lambda m: None, 0, None)
-    run = run_module._system_modes(plan, lambda m: None, 0, None, None)
+    plan = make_plan(load_scenario(pc), "system-modes", str(pc.with_suffix(".db.h5")),
+                     lambda m: None, 0, None)
+    run = system_modes_motion(plan, lambda m: None, 0, None, None)
     plan.db = open_database(pf.with_suffix(".db.h5"))
-    ref = run_module._system_modes(plan, lambda m: None, 0, None, None)
+    ref = system_modes_motion(plan, lambda m: None, 0, None, None)
     err = max(float(np.linalg.norm(run.elastic[n] - ref.elastic[n], axis=1).max()
                     / np.linalg.norm(ref.elastic[n], axis=1).max()) for n in ref.elastic)
     est = float(run.monitor["estimate_mesh"].max())
