@@ -209,14 +209,24 @@ def test_rigid_slew_torque_matches_inertia(tmp_path, planar):
 
 
 @pytest.fixture(scope="module")
-def unfold_runs(tmp_path_factory):
-    d = tmp_path_factory.mktemp("unfold_exudyn")
+def unfold_db(tmp_path_factory) -> Path:
+    """The shipped L-beam unfold's database, built once for the module. Its fast variant
+    and the rate sweep's case 2 are the same beams on the same grid (only the slew's
+    durations differ), so the same database serves them."""
+    d = tmp_path_factory.mktemp("unfold_db")
     p = Path(shutil.copy(SCENARIOS / "l_beam_unfold.toml", d / "l_beam_unfold.toml"))
     build_database(p, d / "db.h5", workers=2, progress=False)
+    return d / "db.h5"
+
+
+@pytest.fixture(scope="module")
+def unfold_runs(tmp_path_factory, unfold_db):
+    d = tmp_path_factory.mktemp("unfold_exudyn")
+    p = Path(shutil.copy(SCENARIOS / "l_beam_unfold.toml", d / "l_beam_unfold.toml"))
     scen = load_scenario(p)
-    sm = run_slew(scen, "system-modes", str(d / "db.h5"), **QUIET)
+    sm = run_slew(scen, "system-modes", str(unfold_db), **QUIET)
     ex = run_slew(scen, "exudyn", **QUIET)
-    return p, d / "db.h5", sm, ex
+    return p, unfold_db, sm, ex
 
 
 def test_unfold_choice_is_converged(unfold_runs):
@@ -345,11 +355,15 @@ def test_exudyn_results_have_the_common_layout(unfold_runs, tmp_path, capsys):
 # -- the shipped slews ----------------------------------------------------------------------
 
 
-def _shipped(tmp_path: Path, name: str, ex=None):
-    """System modes (on a database built here; the default, complete model) and Exudyn on a
-    shipped scenario (``ex``: that engine run, done already)."""
+def _shipped(tmp_path: Path, name: str, ex=None, db: Path | None = None):
+    """System modes (on a database built here, or ``db``, one of the same structure and
+    grid; the default, complete model) and Exudyn on a shipped scenario (``ex``: that
+    engine run, done already)."""
     p = Path(shutil.copy(SCENARIOS / name, tmp_path / name))
-    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    if db is None:
+        build_database(p, tmp_path / "db.h5", workers=2, progress=False)
+    else:
+        (tmp_path / "db.h5").symlink_to(db)
     scen = load_scenario(p)
     sm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
     assert sm.attrs["model"] == "complete"
@@ -366,7 +380,7 @@ def _quasistatic(tmp_path: Path, name: str):
     return run_slew(load_scenario(p), "system-modes", str(tmp_path / "db.h5"), **QUIET)
 
 
-def test_fast_unfold_shows_what_the_linear_models_miss(tmp_path, fast_unfold_ex):
+def test_fast_unfold_shows_what_the_linear_models_miss(tmp_path, fast_unfold_ex, unfold_db):
     # Rate ratio 0.3, 2.4 m of tip deflection on 10 m: system modes were 12.5 % of the peak
     # from the engine with linear outputs (issue 10 measured 14 % at 2.5 s), the beams'
     # foreshortening; with the second-order kinematics (the default) the quasistatic model
@@ -375,7 +389,7 @@ def test_fast_unfold_shows_what_the_linear_models_miss(tmp_path, fast_unfold_ex)
     # seeing the nonlinear dynamics left (error too small) or if the model got worse.
     # Bounds about 1.3x for the complete model. The error estimates: 2.2 % (quasistatic)
     # and 1.56 % (complete), both a warning at the 1 % tolerance.
-    cm, ex = _shipped(tmp_path, "l_beam_unfold_fast.toml", fast_unfold_ex)
+    cm, ex = _shipped(tmp_path, "l_beam_unfold_fast.toml", fast_unfold_ex, unfold_db)
     sm = _quasistatic(tmp_path, "l_beam_unfold_fast.toml")
     err, cerr = _diff(sm, ex), _diff(cm, ex)
     print(f"fast unfold: quasistatic {err:.4%} / {_torque_diff(sm, ex):.4%}, complete "
@@ -389,7 +403,7 @@ def test_fast_unfold_shows_what_the_linear_models_miss(tmp_path, fast_unfold_ex)
     _estimate_holds(cm, cerr, factor=True)
 
 
-def test_two_link_arm_against_exudyn(tmp_path):
+def test_two_link_arm_against_exudyn(tmp_path, two_link_arm):
     # Rate ratio 0.02: system modes 0.16 % of the peak from the engine (complete model, the
     # default), 0.057 % with the quasistatic model; torques 0.24 % / 0.42 % and 0.12 % /
     # 0.12 %. (Floating-frame, the complete model at full order, is 0.18 %: what separates
@@ -400,7 +414,7 @@ def test_two_link_arm_against_exudyn(tmp_path):
     # step, whose period the second mode passed through (now bounded by Nyquist), the rest
     # the multilinear blend across the 10 deg elbow grid (now the cubic stencil). Bounds
     # about 1.3x.
-    cm, ex = _shipped(tmp_path, "two_link_arm.toml")
+    cm, ex = _shipped(tmp_path, "two_link_arm.toml", db=two_link_arm.with_suffix(".db.h5"))
     sm = _quasistatic(tmp_path, "two_link_arm.toml")
     print(f"two-link arm: quasistatic {_diff(sm, ex):.4%} / {_torque_diff(sm, ex, 0):.4%} / "
           f"{_torque_diff(sm, ex, 1):.4%}, complete {_diff(cm, ex):.4%} / "
@@ -572,14 +586,11 @@ def _estimate_holds(run, err: float, factor: bool) -> None:
 
 
 @pytest.fixture(scope="module")
-def sweep_dbs(tmp_path_factory):
+def sweep_dbs(tmp_path_factory, unfold_db):
     d = tmp_path_factory.mktemp("sweep")
-    out = {}
-    for case in (2, 3):
-        p = unfold_variant(d, 40.0, case)
-        build_database(p, d / f"db{case}.h5", workers=2, progress=False)
-        out[case] = d / f"db{case}.h5"
-    return d, out
+    p = unfold_variant(d, 40.0, 3)
+    build_database(p, d / "db3.h5", workers=2, progress=False)
+    return d, {2: unfold_db, 3: d / "db3.h5"}  # case 2: the shipped beams
 
 
 @pytest.fixture(scope="module")
@@ -901,7 +912,7 @@ def test_arm_payload_at_the_tip_refined_for_the_slew_against_exudyn(tmp_path):
 
 
 @pytest.mark.slow
-def test_two_joints_at_once_complete_model_beside_floating_frame(tmp_path):
+def test_two_joints_at_once_complete_model_beside_floating_frame(tmp_path, two_link_arm):
     # The two-link arm moved in 0.5 s, both joints at once (rate ratio 0.15): every rate's
     # gyroscopic term acting on every grid rate's basis motion (the shoulder turns the
     # structure, so its own basis does not move, but its gyroscopic term meets the elbow's).
@@ -911,9 +922,9 @@ def test_two_joints_at_once_complete_model_beside_floating_frame(tmp_path):
     # (bound 0.5 %). What both linear models still miss, ~2 %, is not in the estimate.
     p = _arm_variant(tmp_path, "fast.toml", [("duration = 4.0", "duration = 0.5"),
                                              ("duration = 6.0", "duration = 2.0")])
-    build_database(p, tmp_path / "db.h5", workers=2, progress=False)
     scen = load_scenario(p)
-    cm = run_slew(scen, "system-modes", str(tmp_path / "db.h5"), **QUIET)
+    # The shipped arm's database: only the slew differs, not the structure or the grid.
+    cm = run_slew(scen, "system-modes", str(two_link_arm.with_suffix(".db.h5")), **QUIET)
     ff = run_slew(scen, "floating-frame", **QUIET)
     ex = run_slew(scen, "exudyn", **QUIET, engine_options={"split": 8})
     cerr, ferr = _diff(cm, ex), _diff(ff, ex)
