@@ -100,22 +100,18 @@ def test_what_the_full_order_references_do_not_drive_is_one_line(tmp_path, capsy
 
 @pytest.fixture(scope="module")
 def pd(tmp_path_factory):
-    """The PD slew of tests/test_driven.py (20 / 30 deg, feed-forward, rotors) by each
-    method: system-modes, Exudyn, direct, floating-frame."""
+    """The PD slew of tests/test_driven.py (20 / 30 deg, feed-forward, rotors) by Exudyn and
+    by each full-order reference. (The system-modes run of the same slew against Exudyn is
+    tests/test_driven_exudyn.py's.)"""
     from test_driven_exudyn import GRID_NARROW
 
     from maneuver.run import run_slew
-    from modal_db.build import build_database
 
-    folder = tmp_path_factory.mktemp("fullorder_pd")
-    path = folder / "pd.toml"
+    path = tmp_path_factory.mktemp("fullorder_pd") / "pd.toml"
     path.write_text(ARM.read_text() + GRID_NARROW.format(modes=2) + PD)
-    build_database(path, folder / "arm.db.h5", workers=None, progress=False)
     scen = load_scenario(path)
-    quiet = dict(log=lambda m: None, fps=None)
-    return {m: run_slew(scen, m, db_path=str(folder / "arm.db.h5") if m == "system-modes"
-                        else None, **quiet)
-            for m in ("system-modes", "exudyn", "direct", "floating-frame")}
+    return {m: run_slew(scen, m, log=lambda x: None, fps=None)
+            for m in ("exudyn", "direct", "floating-frame")}
 
 
 def _joints(a, b) -> list[float]:
@@ -126,18 +122,17 @@ def _joints(a, b) -> list[float]:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["direct", "floating-frame"])
-def test_pd_slew_against_exudyn_and_the_system_modes(pd, method):
+def test_pd_slew_against_exudyn(pd, method):
     from maneuver.results import elastic_difference
 
-    ours, engine, modes = pd[method], pd["exudyn"], pd["system-modes"]
+    ours, engine = pd[method], pd["exudyn"]
     joints = _joints(ours, engine)
     tip = elastic_difference(ours, engine, "tip")
     print(f"{method} vs exudyn: joints {100 * joints[0]:.3g} / {100 * joints[1]:.3g} %, "
-          f"tip {100 * tip:.3g} %; vs system-modes: joints "
-          + " / ".join(f"{100 * x:.3g}" for x in _joints(ours, modes)) + " %, tip "
-          f"{100 * elastic_difference(ours, modes, 'tip'):.3g} %")
+          f"tip {100 * tip:.3g} %")
     # The tip: 1 % of its peak asked; measured 0.12 % (direct) and 0.11 % (floating-frame),
-    # where the system-modes run is 0.94 % (its two modes of the four-element links).
+    # where the system-modes run is 0.95 % (its two modes of the four-element links;
+    # tests/test_driven_exudyn.py's test_pd_tip_deflection_matches_exudyn).
     # Bound 0.2 %, so that a regression shows.
     assert tip < 2e-3
     # The joints: 0.1 % of the slew asked; measured 0.049 / 0.073 % (direct) and 0.051 /
