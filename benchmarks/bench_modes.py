@@ -59,10 +59,10 @@ import scipy.sparse as sp  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
 import modal_db.modes as mm  # noqa: E402
-from maneuver.scenario import parse_scenario  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.errors import ModelError, SolverError  # noqa: E402
 from modal_db.modes import system_modes  # noqa: E402
+from modal_db.scenario import parse_scenario  # noqa: E402
 from modal_db.structure import build_structure  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "lattice_boom.toml"

@@ -18,8 +18,7 @@ import control
 import numpy as np
 import scipy.linalg
 
-from maneuver.scenario import load_scenario
-from modal_db import assemble, build_structure
+from modal_db import assemble, build_structure, load_scenario
 from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.statespace import plant_at, to_control

@@ -11,8 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from maneuver.scenario import load_scenario
-from modal_db import assemble, build_structure, system_modes
+from modal_db import assemble, build_structure, load_scenario, system_modes
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from maneuver.scenario import parse_scenario
 from modal_db import assemble, build_structure, system_modes
+from modal_db.scenario import parse_scenario
 
 E, RHO, A, I, L = 70.0e9, 2700.0, 5.0e-4, 2.0e-7, 2.0
 BEAM_MASS = RHO * A * L

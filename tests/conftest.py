@@ -20,9 +20,9 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np
 import pytest
 
-from maneuver.scenario import parse_scenario
 from modal_db.assembly import assemble
 from modal_db.modes import system_modes
+from modal_db.scenario import parse_scenario
 from modal_db.structure import build_structure
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -28,12 +28,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from conftest import SCENARIOS
 
-from maneuver.scenario import load_scenario
 from modal_db import matrix_checks
 from modal_db.assembly import assemble
 from modal_db.cli import main as modal_db
 from modal_db.modes import system_modes
-from modal_db.scenario import scenario_notes
+from modal_db.scenario import load_scenario, scenario_notes
 from modal_db.structure import build_structure
 
 FILES = SCENARIOS / "matrices"

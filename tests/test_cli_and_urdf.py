@@ -9,12 +9,11 @@ import pinocchio as pin
 import pytest
 from conftest import SCENARIOS
 
-from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.cli import main
 from modal_db.kinematics import frame_position, place
 from modal_db.modes import system_modes
-from modal_db.scenario import scenario_notes
+from modal_db.scenario import load_scenario, scenario_notes
 from modal_db.specs import BeamSpec
 from modal_db.structure import build_structure
 

@@ -67,7 +67,7 @@ def test_outboard_rigid_coupling_moves_the_axial_mode():
     from conftest import SCENARIOS
     from scipy.optimize import brentq
 
-    from maneuver.scenario import load_scenario
+    from modal_db.scenario import load_scenario
     from modal_db.structure import build_structure
     s = load_scenario(SCENARIOS / "paper" / "l_beam_case3.toml")
     st = build_structure(s)

@@ -9,8 +9,8 @@ import pytest
 from conftest import SCENARIOS, beam_table, structure_of
 from helpers import frame_jacobian
 
-from maneuver.scenario import load_scenario
 from modal_db.kinematics import frame_position, place
+from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 

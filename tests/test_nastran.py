@@ -25,12 +25,12 @@ import scipy.linalg as sla
 from helpers import nastran_card as card
 from helpers import write_deck
 
-from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.bodies import rigid_inertia
 from modal_db.cli import main as modal_db
 from modal_db.loads import point_map
 from modal_db.modes import system_modes
+from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 pytest.importorskip("pyNastran")

@@ -14,11 +14,11 @@ import pytest
 from helpers import nastran_card as card
 from helpers import write_deck
 
-from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.beams import frame_element_matrices
 from modal_db.modes import system_modes
 from modal_db.nastran_taper import tapered_mass, tapered_stiffness
+from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 L, E, G, RHO = 0.7, 7.0e10, 2.6e10, 2700.0

@@ -29,8 +29,7 @@ from test_database import (
     write,
 )
 
-from maneuver.scenario import load_scenario
-from modal_db import assemble, build_structure, system_modes
+from modal_db import assemble, build_structure, load_scenario, system_modes
 from modal_db.build import build_database
 from modal_db.cli import main
 from modal_db.database import database_info, interpolate, open_database, verify_database

@@ -24,7 +24,6 @@ import pytest
 import scipy.sparse as sp
 from conftest import SCENARIOS, cantilever, modes_of
 
-from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.modes import (
     FLOOR_FACTOR,
@@ -34,6 +33,7 @@ from modal_db.modes import (
     pair_residuals,
     stiffness_solver,
 )
+from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 

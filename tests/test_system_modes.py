@@ -7,9 +7,9 @@ import pytest
 import scipy.linalg as sla
 from conftest import SCENARIOS, beam_table, cantilever, modes_of
 
-from maneuver.scenario import load_scenario
 from modal_db.assembly import assemble
 from modal_db.modes import DENSE_LIMIT, RESIDUAL_TOL, system_modes
+from modal_db.scenario import load_scenario
 from modal_db.structure import build_structure
 
 

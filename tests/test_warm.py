@@ -231,8 +231,8 @@ def test_fine_mesh_warm_starts_match_cold_solves(tmp_path):
     # warm points; the chain's cold points, 12 modes, differ from the 8-mode cold solve by
     # up to 5.5e-7, this pencil's conditioning) and shapes to a MAC of 1 - 1e-12 (achieved
     # 2e-14).
-    from maneuver.scenario import load_scenario
     from modal_db.modes import eigen_pairs
+    from modal_db.scenario import load_scenario
 
     text = (SCENARIOS / "l_beam_unfold.toml").read_text()
     path = tmp_path / "unfold512.toml"
