@@ -16,8 +16,9 @@ the shoulder 20 deg and the elbow 30 deg (polynomial-345), both PD with the feed
   100 Hz (``sample_period = 0.01``, a zero-order hold; the fast slew's gains are unstable
   sampled at 100 Hz).
 
-For each, in-process (imports excluded, best of ``REPEAT``; the database built once before,
-not timed): (b) one more run of ours (``run_slew``, system modes: the driven integration
+For each, in-process (imports excluded, best of ``REPEAT`` in wall time and, for our own
+runs, in CPU time, the figure a shared, loaded machine moves least; the database built once
+before, not timed): (b) one more run of ours (``run_slew``, system modes: the driven integration
 and the system-modes pass that makes the outputs), with the adaptive integrator (DOP853 at
 1e-9) and the stepped one; for ``fast`` also (c) Exudyn's torque-driven run of the same slew
 at the same mesh (``--method exudyn --exudyn-split 1``), its model build and solve
@@ -43,6 +44,7 @@ import math  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
+import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -147,10 +149,16 @@ def measure(folder: Path, repeat: int, elements: int) -> dict:
             if name == "fast" and integrator is None:
                 continue
             scen = load_scenario(scenario(folder, name, integrator, elements))
-            out[name, integrator] = timed(
-                lambda scen=scen: run_slew(scen, "system-modes", str(db), **QUIET), repeat)
-            print(f"{name} {integrator or 'scripted'}: {out[name, integrator][0]:.3f} s",
-                  flush=True)
+            cpu = []
+
+            def run(scen=scen, cpu=cpu):  # each run's CPU time beside timed's wall time
+                c0 = time.process_time()
+                r = run_slew(scen, "system-modes", str(db), **QUIET)
+                cpu.append(time.process_time() - c0)
+                return r
+            out[name, integrator] = timed(run, repeat) + (min(cpu),)
+            print(f"{name} {integrator or 'scripted'}: {out[name, integrator][0]:.3f} s, "
+                  f"CPU {min(cpu):.3f} s", flush=True)
     scen = load_scenario(scenario(folder, "fast", "adaptive", elements))
     best, ex = np.inf, None
     for _ in range(repeat):
@@ -166,30 +174,32 @@ def measure(folder: Path, repeat: int, elements: int) -> dict:
 def tables(r: dict) -> list[str]:
     ex_s, ex = r["exudyn"]
     lines = ["| PD slew, 0.3 s, continuous law | DOF | (b) one more run of ours [s] | "
-             "(c) Exudyn [s] | (c)/(b) | joints vs Exudyn | tip vs Exudyn |",
-             "|---|---|---|---|---|---|---|"]
+             "(b) CPU [s] | (c) Exudyn [s] | (c)/(b) | joints vs Exudyn | tip vs Exudyn |",
+             "|---|---|---|---|---|---|---|---|"]
     for integ in ("adaptive", "stepped"):
-        b, ours = r["fast", integ]
-        lines.append(f"| {integ} | {r['dof']:,} | {b:.3f} | {ex_s:.2f} | **{ex_s / b:.1f}x** | "
-                     f"{100 * joint_error(ours, ex):.3f} % | "
+        b, ours, b_cpu = r["fast", integ]
+        lines.append(f"| {integ} | {r['dof']:,} | {b:.3f} | {b_cpu:.3f} | {ex_s:.2f} | "
+                     f"**{ex_s / b:.1f}x** | {100 * joint_error(ours, ex):.3f} % | "
                      f"{100 * elastic_difference(ours, ex, 'tip'):.2f} % |")
-    sc, scripted = r["sampled", None]
+    sc, scripted, sc_cpu = r["sampled", None]
     T = float(scripted.t[-1])
     lines += ["", "| PD slew, 1.5 s, law sampled at 100 Hz | driven [s] | scripted [s] | "
-              "driven per simulated s [s] | scripted per simulated s [s] | driven / scripted |",
-              "|---|---|---|---|---|---|"]
+              "driven per simulated s [s] | scripted per simulated s [s] | driven / scripted | "
+              "CPU: driven, scripted [s] | CPU: driven / scripted |",
+              "|---|---|---|---|---|---|---|---|"]
     for integ in ("adaptive", "stepped"):
-        d, _ = r["sampled", integ]
+        d, _, d_cpu = r["sampled", integ]
         lines.append(f"| {integ} | {d:.3f} | {sc:.3f} | {d / T:.3f} | {sc / T:.3f} | "
-                     f"**{d / sc:.1f}x** |")
+                     f"**{d / sc:.1f}x** | {d_cpu:.3f}, {sc_cpu:.3f} | {d_cpu / sc_cpu:.1f}x |")
     best_fast = max(ex_s / r["fast", i][0] for i in ("adaptive", "stepped"))
     best_sampled = min(r["sampled", i][0] for i in ("adaptive", "stepped")) / sc
+    best_cpu = min(r["sampled", i][2] for i in ("adaptive", "stepped")) / sc_cpu
     lines += ["", "| target | figure | result |", "|---|---|---|",
               f"| one more closed-loop (PD) run >= 100x faster than Exudyn's torque-driven run "
               f"at ~500 DOF (in-process) | {best_fast:.1f}x at {r['dof']:,} DOF | "
               f"{'pass' if best_fast >= 100 else 'fail'} |",
               f"| a 100 Hz discrete controller at most 2x the scripted slew's time per "
-              f"simulated second | {best_sampled:.1f}x | "
+              f"simulated second | {best_sampled:.1f}x (CPU {best_cpu:.1f}x) | "
               f"{'pass' if best_sampled <= 2 else 'fail'} |"]
     return lines
 
