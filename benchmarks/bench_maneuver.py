@@ -32,9 +32,9 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from maneuver.fullorder import integrate_full_order  # noqa: E402
-from maneuver.quasistatic import integrate_system_modes  # noqa: E402
 from maneuver.scenario import load_scenario  # noqa: E402
 from maneuver.slew import slew_for  # noqa: E402
+from maneuver.system_modes import integrate_system_modes  # noqa: E402
 from maneuver.time_steps import time_grid, top_frequency  # noqa: E402
 from modal_db.assembly import assemble  # noqa: E402
 from modal_db.build import build_database  # noqa: E402

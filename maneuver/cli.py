@@ -479,7 +479,7 @@ def _cmd_sweep(args) -> int:
     res = sw.run()
     print(f"{scen.name}: {len(res.duration)} slews ({', '.join(sw.spec.profiles)}), "
           f"{res.duration.min():g} to {res.duration.max():g} s, settle {sw.spec.settle:g} s")
-    from .quasistatic import THRESHOLDS
+    from .system_modes import THRESHOLDS
     over = res.rate_ratio > THRESHOLDS["rate_ratio"]
     if over.any():
         print(f"  warning: {int(over.sum())} slews have a rate ratio above "

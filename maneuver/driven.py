@@ -13,7 +13,7 @@ Pinocchio and the coupling from the database):
   q_D'' = 0 (RNEA: Coriolis, centrifugal, gravity and the scripted joints' accelerations
   M_DS q_S'');
 * f_e = p - D eta' - K eta: the system-modes right-hand side of
-  :mod:`maneuver.quasistatic` with the driven accelerations set to zero (the loads, the
+  :mod:`maneuver.system_modes` with the driven accelerations set to zero (the loads, the
   scripted accelerations, the rate products; with the complete model its gyroscopic,
   centrifugal and geometric-stiffness matrices D, K);
 * B = L_D + sum (A_i eta) + Gamma_d eta: what the modal equations take from each driven
@@ -338,7 +338,7 @@ class System:
                 if names is None or f in names}
 
     def data(self, t: float, q: np.ndarray) -> tuple[dict, list]:
-        """The fields at q (name -> (1, ...)) as :mod:`maneuver.quasistatic` takes them, and
+        """The fields at q (name -> (1, ...)) as :mod:`maneuver.system_modes` takes them, and
         their derivatives along the grid axes, [(column of q, name -> (1, ...) per rad)]
         (of omega: omega^2's), from :meth:`rows`."""
         acc = self.rows(q).copy()
@@ -430,7 +430,7 @@ def _coupling_rate(s: System, f: dict, slopes, v: np.ndarray, eta: np.ndarray,
 
 def _forcing_one(s: System, f: dict, loads: np.ndarray, v: np.ndarray, a: np.ndarray,
                  vv: np.ndarray) -> np.ndarray:
-    """p (k,): :func:`maneuver.quasistatic.modal_forcing` at one instant (the same sums as
+    """p (k,): :func:`maneuver.system_modes.modal_forcing` at one instant (the same sums as
     matrix products: its einsums' set-up was most of their cost on these sizes); loads
     (L,), v, a (nq,), vv the flat outer product v v^T (nq^2,)."""
     k = len(f["omega"])
@@ -441,7 +441,7 @@ def _forcing_one(s: System, f: dict, loads: np.ndarray, v: np.ndarray, a: np.nda
 def _damping_stiffness(s: System, f: dict, loads: np.ndarray, v: np.ndarray, a: np.ndarray,
                        vv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """D, K (k, k) of the modal equations at one instant (the complete model's:
-    :func:`maneuver.quasistatic.coupling_matrices`, the same sums as matrix products;
+    :func:`maneuver.system_modes.coupling_matrices`, the same sums as matrix products;
     else 2 Z Omega and Omega^2), and sum_i q'_i G_i (k, k) (None without the complete
     model)."""
     w2 = f["omega"]

@@ -11,7 +11,7 @@ base with the base rows added,
 
 * M_nn, h_n: the free flyer's and the driven joints' rows and columns of Pinocchio's CRBA and
   RNEA(q, nu, a) with a_b = 0 and q_D'' = 0 (the scripted joints' accelerations in h);
-* the modal forcing of a free base (:mod:`maneuver.quasistatic`) takes the base frame's
+* the modal forcing of a free base (:mod:`maneuver.system_modes`) takes the base frame's
   classical acceleration a_F = X a_b + [omega_F x v_F; 0] (X the constant motion transform from
   the free flyer's frame to the FE base frame's) and its angular velocity omega_F: the
   columns of B for the base are (Phi^T M R + sum_i (A_i eta)) X, the database's
@@ -58,8 +58,8 @@ from .driven import (
     merged_samples,
     sampled_now,
 )
-from .quasistatic import coupling_matrices as _coupling
-from .quasistatic import modal_forcing as _forcing
+from .system_modes import coupling_matrices as _coupling
+from .system_modes import modal_forcing as _forcing
 
 #: The state's parts before the driven joints': the pose (xyz, quaternion xyzw) and twist.
 POSE, TWIST = slice(0, 7), slice(7, 13)

@@ -27,7 +27,7 @@ through where the coarse level's data disagree with the stored values most
 (:func:`intervals_for`).
 
 Not in this part: the modes kept, the FE mesh, and the model's own omissions (their parts
-are :func:`maneuver.quasistatic.error_estimate`'s).
+are :func:`maneuver.system_modes.error_estimate`'s).
 """
 
 from __future__ import annotations

@@ -71,7 +71,7 @@ def drive(p: Plan, control, fps, log) -> None:
 
 def system_modes_motion(p: Plan, log, fps, scale, live) -> Motion:
     """The plan integrated in system modes on its database
-    (:func:`maneuver.quasistatic.integrate_system_modes`), with the parts of its error
+    (:func:`maneuver.system_modes.integrate_system_modes`), with the parts of its error
     estimate (:func:`with_estimate_parts`) and the viewer frames.
 
     Parameters
@@ -92,7 +92,7 @@ def system_modes_motion(p: Plan, log, fps, scale, live) -> Motion:
     """
     from modal_db.database import interpolate_node_shapes, node_displacements, node_shapes
 
-    from .quasistatic import guard_response, integrate_system_modes
+    from .system_modes import guard_response, integrate_system_modes
 
     db, t, q = p.db, p.t, p.q
     ortho = p.slew.basis == "orthonormal"
@@ -233,7 +233,7 @@ def with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: Plan):
     * grid (:mod:`maneuver.grid_error`): none when the slew moves along no grid axis of
       >= 3 values;
     * modes kept: the response of the database's guard modes to the same slew, each alone
-      (:func:`maneuver.quasistatic.guard_response` on the database opened with them,
+      (:func:`maneuver.system_modes.guard_response` on the database opened with them,
       ``beyond``), the leading part of what the k modes leave out (the static remainder of
       the modes above them is not in it); none without guard modes;
     * the FE mesh (:mod:`maneuver.mesh_error`): one level of refinement of the beams and
@@ -242,7 +242,7 @@ def with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: Plan):
     Parameters
     ----------
     run
-        The system-modes run (:class:`maneuver.quasistatic.ModalRun`).
+        The system-modes run (:class:`maneuver.system_modes.ModalRun`).
     db
         Its database.
     q
@@ -262,7 +262,7 @@ def with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: Plan):
 
     from . import grid_error as ge
     from .mesh_error import mesh_estimate
-    from .quasistatic import estimate_warnings
+    from .system_modes import estimate_warnings
 
     mon = dict(run.monitor)
     total = mon.get("error_estimate")

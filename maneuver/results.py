@@ -424,7 +424,7 @@ def write_plots(folder: Path, r: SlewResults, title: str,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .quasistatic import THRESHOLDS
+    from .system_modes import THRESHOLDS
 
     folder = Path(folder)
     images = []
@@ -587,7 +587,7 @@ def write_sweep(folder: Path, res, title: str, shortest=()) -> list[Path]:
             g = f.create_group("shortest")
             for s in shortest:
                 g.attrs[s.profile] = np.nan if s.duration is None else s.duration
-    from .quasistatic import THRESHOLDS
+    from .system_modes import THRESHOLDS
 
     p0 = res.points[0]
     settling = "settling time of " + p0 if np.isfinite(res.settling).any() else \

@@ -7,7 +7,7 @@ is stretched in time by T / T0 (T0 the end of the scripted motion; angles unchan
 ``path`` keeps its spline, stretched), and ``settle`` seconds of free vibration follow. The
 loads of ``[slew] loads`` act as scripted (not stretched), times ``load_scale``. Each slew
 has the time grid ``maneuver run`` would give it (:func:`maneuver.time_steps.time_grid`); the family
-is integrated together by :func:`maneuver.quasistatic.integrate_batch`.
+is integrated together by :func:`maneuver.system_modes.integrate_batch`.
 
 What is measured, per slew (``docs/slews-and-sweeps.md``), at each named point P with
 u_P(t) its elastic displacement (base frame, m) and T the end of the motion:
@@ -44,12 +44,12 @@ from modal_db.fields import MAX_TIME_SAMPLES, Reader
 from modal_db.kinematics import frame_placements
 from modal_db.scenario import Scenario
 
-from .quasistatic import advance_batch
 from .rigid import rigid_torques_many
 from .section_loads import check_sections, section_histories
 from .shaping import SHAPERS, PendingShaper, ShapedLaw, tune
 from .slew import LAWS, MAX_DURATION, Segment, Slew, motion_law, slew_for, slew_section
 from .stresses import stresses as stress_of
+from .system_modes import advance_batch
 
 PROFILES = ("scripted",) + LAWS + tuple(f"{law}+{s}" for law in LAWS for s in SHAPERS)
 MAX_SLEWS = 10_000

@@ -120,7 +120,7 @@ def top_frequency(db, shares: np.ndarray | None = None) -> float | None:
     """The system-modes time step's Nyquist bound (Hz; module docstring): the highest
     frequency anywhere on the database's grid of the modes that count, None if none does.
     ``shares`` (k,): each tracked mode's share of the slew's peak
-    (:func:`maneuver.quasistatic.excitation_shares`); the modes are taken from the highest
+    (:func:`maneuver.system_modes.excitation_shares`); the modes are taken from the highest
     (their largest frequency on the grid) down and left out while their shares sum to at
     most :data:`UNRESOLVED`. None: every tracked mode counts."""
     w = db.data["omega"]
@@ -140,7 +140,7 @@ def excited_shares(scen: Scenario, slew: Slew, loads, load_breaks: list[float], 
     """Each tracked mode's share of the slew's peak (:func:`top_frequency`), from the slew
     sampled on its time grid without the Nyquist bound; None on a free base, whose motion
     (and so its forcing) is known only on the final grid."""
-    from .quasistatic import excitation_shares
+    from .system_modes import excitation_shares
 
     if scen.base == "free":
         return None

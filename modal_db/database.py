@@ -524,7 +524,7 @@ def basis_rates(overlaps: np.ndarray, steps: np.ndarray, axes) -> tuple[np.ndarr
     Central differences of the overlaps with both neighbours (second order on an uneven
     grid), one-sided Gamma at the grid's ends with the neighbour's Gamma2: C_a,a+1 is exact,
     not truncated to the stored modes, so Gamma2 is Phi^T M Phi'' itself to O(dq^2). The
-    complete model's basis-motion terms (:func:`maneuver.quasistatic._coupling`)."""
+    complete model's basis-motion terms (:func:`maneuver.system_modes._coupling`)."""
     shape = tuple(len(a) for a in axes)
     P, G = int(np.prod(shape)), len(shape)
     k = overlaps.shape[1] if len(overlaps) else 0
@@ -572,7 +572,7 @@ def cross_rates(g1: np.ndarray, axes) -> np.ndarray:
     averaged with the same expression in (e, d) (the two are one quantity; their mean halves
     the differencing error), the derivative along the grid by second-order differences on
     the uneven axis (numpy.gradient with the axis' values). The complete model's
-    basis-motion term of two grid rates (:func:`maneuver.quasistatic._coupling`)."""
+    basis-motion term of two grid rates (:func:`maneuver.system_modes._coupling`)."""
     shape = tuple(len(a) for a in axes)
     P, G = g1.shape[:2]
     k = g1.shape[-1]

@@ -15,7 +15,7 @@ displacement (the largest over the points): the figure docs/slews-and-sweeps.md 
 
 For each slew (``scenarios/*.toml`` with a [slew] the complete model runs, and the variants
 of :mod:`unfold_sweep`), ``maneuver run``'s own coefficients D, K (n - 1, k, k), the forcing
-p0, p1 (n - 1, k) and steps h (n - 1,), as :func:`maneuver.quasistatic.integrate_system_modes`
+p0, p1 (n - 1, k) and steps h (n - 1,), as :func:`maneuver.system_modes.integrate_system_modes`
 hands them to ``coupled_maps`` (its first call: the run itself, not the grid estimate's
 coarsened runs), of which :func:`select` keeps ``STEPS`` steps: half where the coupling
 (the off-diagonal of K and all of D) is largest against the diagonal, half spread evenly
@@ -73,7 +73,7 @@ def window(D, K, p0, p1, h, steps: int = WINDOW) -> dict:
 def capture(scenario: Path, db: Path) -> tuple[np.ndarray, ...] | None:
     """The coefficients ``coupled_maps`` receives on ``maneuver run`` of ``scenario`` (None
     if it runs the quasistatic model), its database built at ``db`` if missing."""
-    import maneuver.quasistatic as qs
+    import maneuver.system_modes as qs
     from maneuver.run import run_slew
     from maneuver.scenario import load_scenario
     from modal_db.build import build_database
@@ -122,7 +122,7 @@ def database(p: Path, folder: Path) -> Path:
 def compare(folder: Path) -> float:
     """Each slew run whole with the interpolated step and with the exact one (module
     docstring); prints one line a slew and returns the largest difference."""
-    import maneuver.quasistatic as qs
+    import maneuver.system_modes as qs
     from maneuver.integrators import coupled_maps
     from maneuver.run import run_slew
     from maneuver.scenario import load_scenario

@@ -440,12 +440,12 @@ def test_the_data_at_q_are_the_databases_interpolation(pd_run):
 def test_the_coefficients_at_one_instant_are_the_system_modes_ones(pd_run):
     # The torque-driven equations take p, D and K at one instant as matrix products of the
     # fields (maneuver.driven.terms); the system-modes integrator's batch functions
-    # (maneuver.quasistatic.modal_forcing, coupling_matrices) are the reference, at seeded
+    # (maneuver.system_modes.modal_forcing, coupling_matrices) are the reference, at seeded
     # states across the elbow's grid with the driven accelerations zero. Bound: 1e-14 of
     # each matrix's largest entry (the two sum in different orders: round-off, a few ulps
     # of sums of up to a dozen terms; measured 2.2e-16).
     from maneuver.driven import terms
-    from maneuver.quasistatic import coupling_matrices, modal_forcing
+    from maneuver.system_modes import coupling_matrices, modal_forcing
 
     s, db = _pd_system(pd_run, zeta=0.02)
     rng = np.random.default_rng(11)

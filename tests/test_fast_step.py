@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import maneuver.quasistatic as qs
+import maneuver.system_modes as qs
 from maneuver.coupled_step import (
     NODE_SPACING,
     _uncoupled,
@@ -142,7 +142,7 @@ def test_blocked_march_is_stepping_one_by_one():
 
 
 def _stepwise(db, t, x, eta, deta, omega, refs, table, on_step, mon):
-    """quasistatic._march_known as quasistatic._march does it, a step at a time."""
+    """system_modes._march_known as system_modes._march does it, a step at a time."""
     k = eta.shape[1]
     return qs._march(db, t, lambda i: (x[i + 1, :k], x[i + 1, k:]), eta, deta, omega, refs,
                      table, False, on_step, mon)

@@ -13,10 +13,10 @@ from conftest import SCENARIOS
 
 from maneuver.cli import main as maneuver_main
 from maneuver.fullorder import integrate_full_order
-from maneuver.quasistatic import integrate_system_modes
 from maneuver.results import read_results
 from maneuver.scenario import load_scenario
 from maneuver.slew import slew_for
+from maneuver.system_modes import integrate_system_modes
 from modal_db.build import build_database
 from modal_db.database import open_database
 from modal_db.structure import build_structure

@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 
-from maneuver.quasistatic import integrate_system_modes
 from maneuver.scenario import load_scenario
 from maneuver.shaping import EI_TOLERANCE, ShapedLaw, impulses, unshaped
 from maneuver.slew import motion_law, slew_for
 from maneuver.sweep import prepare, stretched
+from maneuver.system_modes import integrate_system_modes
 from modal_db.assembly import assemble
 from modal_db.build import build_database
 from modal_db.database import open_database

@@ -17,10 +17,10 @@ import pytest
 from conftest import SCENARIOS
 
 from maneuver.cli import main as maneuver
-from maneuver.quasistatic import integrate_batch, integrate_system_modes
 from maneuver.run import run_slew
 from maneuver.scenario import load_scenario
 from maneuver.sweep import Limits, check_shortest, find_shortest, measure, prepare, stretched
+from maneuver.system_modes import integrate_batch, integrate_system_modes
 from maneuver.time_steps import time_grid
 from modal_db.build import build_database
 from modal_db.kinematics import frame_placements

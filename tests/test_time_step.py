@@ -1,5 +1,5 @@
 """The system-modes time step set by the modes the forcing excites
-(maneuver.time_steps.top_frequency with the shares of maneuver.quasistatic.excitation_shares):
+(maneuver.time_steps.top_frequency with the shares of maneuver.system_modes.excitation_shares):
 which modes count, and the shares against the response of the run itself."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from conftest import SCENARIOS
 
-from maneuver.quasistatic import excitation_shares
 from maneuver.run import run_slew
 from maneuver.scenario import load_scenario
+from maneuver.system_modes import excitation_shares
 from maneuver.time_steps import EXCITED_STEPS, UNRESOLVED, top_frequency
 from modal_db.build import build_database
 from modal_db.database import open_database

@@ -1,5 +1,7 @@
 """The system-modes slew integrator: walk through the modal database, interpolating and
-switching.
+switching, in both models of ``[slew] model``: the quasistatic one (the paper's) and the
+complete one (the default: the basis-motion coupling too, :mod:`maneuver.coupled_step`), and
+the batch of a sweep; with the error estimate and the validity monitor.
 
 Model (docs/slew-simulation.md; the paper's quasistatic system-mode solution):
 
