@@ -58,6 +58,15 @@ def frame(tmp_path_factory) -> tuple[Path, Path]:
     return path, folder / "ref.h5"
 
 
+def _ctrl_c_as_at_a_terminal() -> None:
+    """A command started at a terminal has SIGINT at its default, and Python turns it into
+    KeyboardInterrupt. A test run started in the background of a non-interactive shell
+    hands its children SIGINT ignored, which Python then leaves ignored: the fault's Ctrl-C
+    would not land (the clean-clone run failed so). Each command here gets the terminal's
+    disposition back before it starts."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _build(path: Path, out: Path, fault: str | None = None) -> tuple[int, str, int]:
     """``modal-db build --workers 2`` in a session of its own: (exit status, stderr, the
     group's id). A hang is stopped (the whole group) and fails the status check."""
@@ -66,7 +75,8 @@ def _build(path: Path, out: Path, fault: str | None = None) -> tuple[int, str, i
         env["FLEXSLEW_FAULT"] = fault
     p = subprocess.Popen([PY, "-m", "modal_db.cli", "build", str(path), "-o", str(out),
                           "--workers", "2", "-q"], cwd=ROOT, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+                         stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                         preexec_fn=_ctrl_c_as_at_a_terminal)
     try:
         err = p.communicate(timeout=BOUND_S)[1]
     except subprocess.TimeoutExpired:
@@ -361,7 +371,8 @@ def test_ctrl_c_before_the_imports_is_one_line_exit_130(tmp_path):
                  ["maneuver.cli", "run", str(SCENARIOS / "l_beam_unfold.toml"), "-o",
                   str(tmp_path / "r.h5")]):
         proc = subprocess.run([PY, "-m"] + argv, cwd=ROOT, capture_output=True, text=True,
-                              env=env, start_new_session=True, timeout=BOUND_S)
+                              env=env, start_new_session=True, timeout=BOUND_S,
+                              preexec_fn=_ctrl_c_as_at_a_terminal)
         prog = "modal-db" if argv[0] == "modal_db.cli" else "maneuver"
         assert proc.returncode == 130 and proc.stderr == f"{prog}: interrupted\n", proc.stderr
     assert not list(tmp_path.iterdir())

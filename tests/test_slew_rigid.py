@@ -64,9 +64,9 @@ def _arm(extra=""):
 
 
 def test_rigid_accelerations_match_finite_differences_of_positions():
-    data = _arm()
-    st = structure_of(data)
-    slew = slew_for(st.scenario)
+    scen = parse_scenario(_arm(), Path("test.toml"))
+    st = scen.structure
+    slew = slew_for(scen, st)
     from modal_db.kinematics import place
     t0, h = 1.3, 1e-4
     q, v, a = (x[0] for x in slew([t0]))
