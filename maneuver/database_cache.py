@@ -50,15 +50,46 @@ def resolve_database(scen: Scenario, db_path: str | None, log,
     does not exist is built there (``modal-db build --for -o``), not refused. ``structure``:
     the scenario's, if built (it is then neither built nor hashed again)."""
     from modal_db.build import default_output
+    from modal_db.database import Database
     from modal_db.lock import database_lock
     from modal_db.store import structure_hash
     if structure is not None and st_hash is None:
         st_hash = structure_hash(structure)
+    if isinstance(db_path, Database):  # opened already: checked, not read again
+        given_database(scen, db_path, st_hash or structure_hash(scen.structure))
+        return db_path, f"database {db_path.path} (given, open)"
     target = Path(db_path) if db_path and create and not Path(db_path).exists() else None
     if db_path and target is None:
         return _resolve_database(scen, db_path, log, st_hash, workers, None, structure)
     with database_lock(target or default_output(scen.path), log):
         return _resolve_database(scen, None, log, st_hash, workers, target, structure)
+
+
+def given_database(scen, db, st_hash: str) -> None:
+    """Check that an opened database (:func:`modal_db.database.open_database`) was built for
+    this scenario's structure and loads, as opening its file would.
+
+    Parameters
+    ----------
+    scen
+        The scenario.
+    db
+        The opened :class:`modal_db.database.Database`.
+    st_hash
+        The scenario's structure hash (:func:`modal_db.store.structure_hash`).
+
+    Raises
+    ------
+    DatabaseError
+        Naming the database's file: another structure's, or maps of other loads.
+    """
+    from modal_db.store import loads_hash
+    if db.structure_hash != st_hash:
+        raise DatabaseError(db.path, f"a database of the structure of {scen.path}",
+                            "another structure's (open the one built for this scenario)")
+    if str(db.attrs.get("loads_hash")) != loads_hash(scen.loads):
+        raise DatabaseError(db.path, f"load maps of the [loads] of {scen.path}",
+                            "maps of other loads (rebuild the database)")
 
 
 def _resolve_database(scen: Scenario, db_path: str | None, log, st_hash: str | None,

@@ -258,8 +258,6 @@ def with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: Plan):
     -------
     The run with the parts in its monitor and its warnings.
     """
-    from modal_db.database import open_database
-
     from . import grid_error as ge
     from .mesh_error import mesh_estimate
     from .system_modes import estimate_warnings
@@ -284,7 +282,7 @@ def with_estimate_parts(run, db, q: np.ndarray, integrate, beyond, p: Plan):
     else:
         p.attrs["grid_estimate"] = "none: the slew moves along no grid axis of 3 values"
     if db.path is not None:
-        wide = open_database(db.path, guard=True)
+        wide = db.with_guard
         if wide.modes > db.modes:
             extra = beyond(wide)  # the run with the next modes' response added, against it
             mon["estimate_modes"] = ge.relative_difference(

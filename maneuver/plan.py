@@ -230,7 +230,9 @@ def _database_grid(scen: Scenario, slew: Slew, loads, load_breaks, db_path, log,
         check_turned_loads(scen, spec.turns, slew, loads)
     time_grid(slew, load_breaks, min(spec_steps) if spec_steps else None, None,
               scen.path, count_only=True)
-    if spec is not None and not (db_path and Path(db_path).exists()):
+    given = db_path is not None and not isinstance(db_path, (str, Path)) or \
+        (db_path and Path(db_path).exists())  # an opened Database, or its file
+    if spec is not None and not given:
         check_within_spec(scen, spec, slew, db_path)  # the grid that will be built
     db, how = resolve_database(scen, db_path, log, st_hash, workers, create, scen.structure)
     log(how)

@@ -32,7 +32,7 @@ from .slew import Slew, slew_section
 METHODS = ("system-modes", "direct", "floating-frame", "exudyn")
 
 
-def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None = None,
+def run_slew(scen: Scenario, method: str = "system-modes", db_path=None,
              log=None, fps: float | None = 30.0, scale: float | None = None,
              live=None, engine_options: dict | None = None,
              slew: Slew | None = None, tolerance: float | None = None) -> SlewResults:
@@ -41,13 +41,15 @@ def run_slew(scen: Scenario, method: str = "system-modes", db_path: str | None =
     Parameters
     ----------
     scen
-        The scenario, with its ``[slew]`` (:func:`modal_db.scenario.load_scenario`).
+        The scenario, with its ``[slew]`` (:func:`maneuver.scenario.load_scenario`).
     method
         ``"system-modes"`` (on the modal database), ``"direct"`` or ``"floating-frame"``
         (full-order references), ``"exudyn"`` (the independent engine).
     db_path
-        The database for system modes; None: the cache ``<scenario>.db.h5`` beside the
-        scenario, reused, completed or built.
+        The database for system modes: its file, or the database opened already
+        (:func:`modal_db.database.open_database`; checked against the scenario, not read
+        again: a study's many runs open it once); None: the cache ``<scenario>.db.h5``
+        beside the scenario, reused, completed or built.
     log
         Called with each progress line (the command layer passes a printer); None: nowhere.
     fps

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -103,6 +104,13 @@ class Database:
     steps: np.ndarray | None = None  # (P, G) edge to the upper neighbour, see _corner_steps
     overlaps_all: np.ndarray | None = None  # (E, m, m) tracked, guard modes included
     turns: tuple[str, ...] = ()  # joints any angle of which the data hold (DatabaseSpec)
+
+    @cached_property
+    def with_guard(self) -> Database:
+        """This database with its guard modes as tracked modes too
+        (:func:`open_database` with ``guard = True``), read from its file on first use and
+        kept: the error estimate's next-modes part of every run on it."""
+        return open_database(self.path, guard=True)
 
     @property
     def shape(self) -> tuple[int, ...]:

@@ -116,3 +116,37 @@ def test_a_build_parses_no_section_per_grid_point(counts, unfold):
     # modal-db reads the structure's sections only: no slew, control, sweep or profiles.
     assert dict(counts) == {"toml": 1, "build_structure": 1, "read_loads": 1,
                             "parse_database": 1}
+
+
+def test_runs_on_an_open_database_read_it_once_and_are_the_same(unfold, monkeypatch):
+    # A study's many runs open the database once: run_slew given the opened Database is
+    # bitwise the run given its file, and opens nothing after its first run (which reads
+    # the guard modes' view once); one of another structure (a stiffer beam, whose hash
+    # differs) is refused naming the database's file.
+    import numpy as np
+
+    import modal_db.database as dbm
+    from maneuver import load_scenario, run_slew
+    from modal_db.errors import DatabaseError
+
+    assert modal_db_main(["build", str(unfold)]) == 0
+    path = unfold.with_name("unfold.db.h5")
+    scen = load_scenario(unfold)
+    by_file = run_slew(scen, db_path=str(path), fps=None)
+    db = dbm.open_database(path, scen)
+    opened = []
+    real = dbm.open_database
+    monkeypatch.setattr(dbm, "open_database", lambda *a, **k: opened.append(a) or real(*a, **k))
+    run_slew(scen, db_path=db, fps=None)
+    assert len(opened) == 1  # its guard modes' view (the estimate's next-modes part), kept
+    by_db = run_slew(scen, db_path=db, fps=None)
+    assert len(opened) == 1
+    assert np.array_equal(by_file.t, by_db.t) and np.array_equal(by_file.q, by_db.q)
+    for name in by_file.elastic:
+        assert np.array_equal(by_file.elastic[name], by_db.elastic[name]), name
+    stiffer = unfold.with_name("stiffer.toml")
+    stiffer.write_text(unfold.read_text().replace("youngs_modulus = 2.0e7",
+                                                  "youngs_modulus = 4.0e7"))
+    other = load_scenario(stiffer)
+    with pytest.raises(DatabaseError, match="unfold.db.h5.*another structure"):
+        run_slew(other, db_path=db, fps=None)
