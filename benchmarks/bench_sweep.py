@@ -7,8 +7,13 @@ Measured side by side in one process, on the shipped L-beam unfold (case 2) and 
 vibration each), all from one database built beforehand (its build is reported, not counted):
 
 * the sweep: ``Sweep.run()``, the whole family in batches;
-* the same 150 slews run one by one through ``run_slew`` (what a script looping over
-  ``maneuver run`` does, without the process start-ups): target >= 10x slower;
+* the same 150 slews run one by one through ``run_slew``, each from its own scenario file
+  (what a script looping over ``maneuver run`` does, without the process start-ups; each
+  loaded scenario builds its structure on its first run and keeps it, so the best of the
+  repeats holds no build): target >= 10x slower;
+* the same 150 slews one by one on one loaded scenario and one opened database
+  (``run_slew(scen, db_path=db, slew=...)``: its structure built and its database read once,
+  the way a Python study loops);
 * a shell loop over ``maneuver run`` (a process per slew), timed on every tenth slew;
 * one Exudyn run of one slew of the family (the 20 s cycloidal one) with the settings
   ``--method exudyn`` chooses: how many slews the sweep does in the time Exudyn does one.
@@ -37,6 +42,7 @@ from maneuver.run import run_slew  # noqa: E402
 from maneuver.scenario import load_scenario  # noqa: E402
 from maneuver.sweep import prepare  # noqa: E402
 from modal_db.build import build_database  # noqa: E402
+from modal_db.database import open_database  # noqa: E402
 
 UNFOLD = ROOT / "scenarios" / "l_beam_unfold.toml"
 
@@ -88,6 +94,13 @@ def main() -> int:
             for s in scens:
                 run_slew(s, db_path=str(db_path), fps=None)
         t_seq = best(one_by_one, args.repeat)  # best of the same number as the sweep
+        scen = load_scenario(scen_path)
+        db = open_database(db_path, scen)
+
+        def on_one_scenario():
+            for _, _, s in family:
+                run_slew(scen, db_path=db, fps=None, slew=s)
+        t_one = best(on_one_scenario, args.repeat)
         # What a shell loop over `maneuver run` costs: a process per slew (start-up, imports,
         # database opened, results written). Every tenth slew of the family, per slew.
         import subprocess
@@ -119,6 +132,9 @@ def main() -> int:
         f"{1e3 * per:.1f} ms | 1 |",
         f"| the same {n} slews one by one (`run_slew`) | {t_seq:.1f} s | {1e3 * t_seq / n:.0f} ms "
         f"| **{t_seq / t_sweep:.1f}x** slower (target >= 10x) |",
+        f"| the same {n} slews one by one on one scenario and its opened database "
+        f"(`run_slew(scen, db_path=db, slew=...)`) | {t_one:.1f} s | {1e3 * t_one / n:.0f} ms "
+        f"| {t_one / t_sweep:.1f}x slower |",
     ]
     lines.append(f"| a shell loop over `maneuver run` ({len(sub)} of the {n} slews timed, one "
                  f"process each) | {t_cli * n:.0f} s for {n} (extrapolated) | "
